@@ -1,0 +1,60 @@
+# rsm-render: the C core (a static library), its CPython 3.11 extension (placed into
+# addon/rsm_render/ where the addon imports it) and the C tests.
+cmake_minimum_required(VERSION 3.18)
+project(rsm_render C)
+
+set(CMAKE_C_STANDARD 11)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(RSM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(RSM_PYTHON "Build the CPython extension" ON)
+option(RSM_TESTS "Build the C tests" ON)
+
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(CMAKE_BUILD_TYPE STREQUAL "Release")
+  add_compile_options(-O3)
+endif()
+if(RSM_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Threads REQUIRED)
+
+add_library(rsm_core STATIC
+  csrc/rsm_context.c
+  csrc/rsm_validate.c
+  csrc/rsm_raster.c
+  csrc/rsm_light.c
+  csrc/rsm_shadow.c
+  csrc/rsm_reflective.c
+  csrc/rsm_gather.c
+  csrc/rsm_interp.c
+  csrc/rsm_render.c)
+target_include_directories(rsm_core PUBLIC csrc)
+target_link_libraries(rsm_core PUBLIC Threads::Threads m)
+
+if(RSM_PYTHON)
+  # Blender 4.x (pip bpy) and Debian's Blender 3.4 both run CPython 3.11.
+  find_package(Python3 3.11 EXACT REQUIRED COMPONENTS Interpreter Development.Module)
+  Python3_add_library(_core MODULE WITH_SOABI csrc/rsm_binding.c)
+  target_link_libraries(_core PRIVATE rsm_core)
+  set_target_properties(_core PROPERTIES
+    LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/addon/rsm_render)
+endif()
+
+if(RSM_TESTS)
+  enable_testing()
+  file(GLOB RSM_C_TESTS ${CMAKE_CURRENT_SOURCE_DIR}/tests/c/test_*.c)
+  foreach(src ${RSM_C_TESTS})
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(${name} ${src})
+    target_link_libraries(${name} PRIVATE rsm_core)
+    add_test(NAME ${name} COMMAND ${name})
+  endforeach()
+endif()

@@ -1,0 +1,147 @@
+"""The C core seen from Python: scene arrays in, image arrays out. No bpy here.
+
+This module is importable from any CPython 3.11 with numpy (tests, benchmarks) and is what
+the Blender side (``export.py``/``engine.py``) calls. It only shapes arrays; every check that
+matters is done again by the C core, which names the field and value of anything it refuses.
+
+Conventions (the same as Blender's and Cycles'):
+- world space in metres, right-handed, Z up; the camera looks down its local -Z, +Y up;
+- colours are linear scene-referred RGB;
+- light strength is ``color * energy``: watts for point, spot and area lights (Cycles' units:
+  point and spot have intensity P/(4*pi) W/sr, an area light has radiance P/(4*A)), W/m^2 of
+  irradiance facing the light for a sun;
+- images come back with **row 0 at the bottom**, as Blender's render result stores them.
+
+Scene dict (arrays are converted to the dtypes below, C-contiguous):
+    positions     float32 (V, 3)  world-space vertex positions
+    normals       float32 (V, 3)  shading normals per vertex (unit length)
+    triangles     uint32  (T, 3)  vertex indices
+    tri_material  int32   (T,)    index into the material arrays
+    mat_albedo    float32 (M, 3)  diffuse albedo, each channel in [0, 1]
+    mat_emission  float32 (M, 3)  emitted radiance, W/(m^2 sr), >= 0
+    lights        float32 (L, len(LIGHT_COLUMNS)), rows made with ``light_row``
+    camera        dict: to_world float (4, 4) camera-to-world matrix, ortho bool,
+                  plane (left, right, bottom, top) of the image plane at distance 1 for a
+                  perspective camera (shift and sensor fit included) or in metres for an
+                  orthographic one, clip (start, end) in metres
+    background    3 floats, the radiance the camera sees where there is no geometry
+
+Settings dict: any key of ``DEFAULT_SETTINGS``; unknown keys are refused.
+"""
+
+import numpy as np
+
+from . import _core
+
+LIGHT_POINT, LIGHT_SPOT, LIGHT_SUN, LIGHT_AREA = 0, 1, 2, 3
+AREA_RECTANGLE, AREA_ELLIPSE = 0, 1
+
+# Column names of the lights array, in the C core's order (one source of truth: csrc/rsm.h).
+LIGHT_COLUMNS = tuple(_core.LIGHT_COLUMNS)
+DEFAULT_SETTINGS = dict(_core.DEFAULT_SETTINGS)
+Cancelled = _core.Cancelled
+
+_IMAGE_PLANES = {  # output name -> channels
+    "combined": 4, "direct": 3, "indirect": 3, "emission": 3, "albedo": 3, "normal": 3,
+    "depth": 1, "shadow": 1,
+}
+
+
+def light_row(type, power, position=(0.0, 0.0, 0.0), matrix=None, **fields):
+    """One row of the lights array.
+
+    type: LIGHT_POINT, LIGHT_SPOT, LIGHT_SUN or LIGHT_AREA.
+    power: RGB ``color * energy`` (W, or W/m^2 for a sun).
+    matrix: the light's 4x4 world matrix (its -Z is where it points, +X and +Y span an area
+    light); its translation overrides ``position``. Without it the light points down -Z.
+    fields: any other column by name: radius (m; for a sun the angle in radians), spot_size
+    (rad), spot_blend, size_x, size_y (m), shape (AREA_RECTANGLE or AREA_ELLIPSE),
+    use_shadow (0/1), use_rsm (0/1), map_size (texels, 0 = the scene setting).
+    """
+    row = np.zeros(len(LIGHT_COLUMNS), dtype=np.float32)
+    col = {name: i for i, name in enumerate(LIGHT_COLUMNS)}
+    m = np.eye(4) if matrix is None else np.asarray(matrix, dtype=np.float64)
+    axis_x = m[:3, 0] / max(np.linalg.norm(m[:3, 0]), 1e-30)
+    axis_y = m[:3, 1] / max(np.linalg.norm(m[:3, 1]), 1e-30)
+    axis_z = m[:3, 2] / max(np.linalg.norm(m[:3, 2]), 1e-30)
+    pos = m[:3, 3] if matrix is not None else np.asarray(position, dtype=np.float64)
+    values = {
+        "type": type, "use_shadow": 1.0, "use_rsm": 1.0, "spot_size": np.pi / 4,
+        "spot_blend": 0.15, "size_x": 0.25, "size_y": 0.25,
+    }
+    values.update(fields)
+    for name, value in values.items():
+        if name not in col:
+            raise ValueError(f"light_row: unknown light field {name!r}")
+        row[col[name]] = value
+    row[col["power_r"]:col["power_r"] + 3] = power
+    row[col["pos_x"]:col["pos_x"] + 3] = pos
+    row[col["dir_x"]:col["dir_x"] + 3] = -axis_z
+    row[col["axis_x_x"]:col["axis_x_x"] + 3] = axis_x
+    row[col["axis_y_x"]:col["axis_y_x"] + 3] = axis_y
+    return row
+
+
+def _as(array, dtype, shape_tail, name):
+    a = np.ascontiguousarray(array, dtype=dtype)
+    if a.size == 0:
+        a = a.reshape((0,) + shape_tail)
+    if a.ndim != 1 + len(shape_tail) or a.shape[1:] != shape_tail:
+        raise ValueError(f"scene[{name!r}] must have shape (N, {', '.join(map(str, shape_tail))})"
+                         f" but has shape {a.shape}")
+    return a
+
+
+def pack_scene(scene):
+    """Scene dict -> dict of contiguous arrays of the dtypes the core takes."""
+    cam = scene["camera"]
+    return {
+        "positions": _as(scene["positions"], np.float32, (3,), "positions"),
+        "normals": _as(scene["normals"], np.float32, (3,), "normals"),
+        "triangles": _as(scene["triangles"], np.uint32, (3,), "triangles"),
+        "tri_material": np.ascontiguousarray(scene["tri_material"], dtype=np.int32).reshape(-1),
+        "mat_albedo": _as(scene["mat_albedo"], np.float32, (3,), "mat_albedo"),
+        "mat_emission": _as(scene["mat_emission"], np.float32, (3,), "mat_emission"),
+        "lights": _as(scene.get("lights", np.zeros((0, len(LIGHT_COLUMNS)))), np.float32,
+                      (len(LIGHT_COLUMNS),), "lights"),
+        "cam_to_world": np.ascontiguousarray(cam["to_world"], dtype=np.float32).reshape(16),
+        "cam_ortho": bool(cam.get("ortho", False)),
+        "cam_plane": np.ascontiguousarray(cam["plane"], dtype=np.float32).reshape(4),
+        "cam_clip": np.ascontiguousarray(cam.get("clip", (0.1, 100.0)),
+                                         dtype=np.float32).reshape(2),
+        "background": np.ascontiguousarray(scene.get("background", (0.0, 0.0, 0.0)),
+                                           dtype=np.float32).reshape(3),
+    }
+
+
+def render(scene, settings=None, progress=None, outputs=None):
+    """Render a scene dict with a settings dict; returns a dict of images, stats and plan.
+
+    progress: optional callable(fraction in [0, 1]) -> bool, called from this thread a few
+    times a second while the core runs (the GIL is released meanwhile); return True to cancel,
+    which raises ``Cancelled``.
+    outputs: names of the image planes wanted (default all of ``_IMAGE_PLANES``); each is a
+    float32 array of shape (height, width, channels) ((height, width) for one channel).
+
+    Raises ValueError naming the field and value of bad input, MemoryError when the render
+    would not fit in memory (checked before allocating), Cancelled when cancelled.
+    """
+    s = dict(DEFAULT_SETTINGS)
+    for key, value in (settings or {}).items():
+        if key not in s:
+            raise ValueError(f"unknown setting {key!r}")
+        s[key] = value
+    w, h = int(s["width"]), int(s["height"])
+    names = list(_IMAGE_PLANES) if outputs is None else list(outputs)
+    planes = {}
+    for name in names:
+        if name not in _IMAGE_PLANES:
+            raise ValueError(f"unknown output {name!r}")
+    if w > 0 and h > 0:
+        _core.check_size(w, h, s)  # refuses a render that would not fit, before allocating
+        for name in names:
+            c = _IMAGE_PLANES[name]
+            planes[name] = np.zeros((h, w, c) if c > 1 else (h, w), dtype=np.float32)
+    result = _core.render(pack_scene(scene), s, planes, progress)
+    result.update(planes)
+    return result

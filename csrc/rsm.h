@@ -1,0 +1,182 @@
+/* rsm.h: the public interface of the rsm-render core (pure C11, no Python).
+ *
+ * One call, rsm_render(), turns a scene held in caller-owned flat arrays into caller-owned
+ * image planes: direct light from point, spot, sun and area lights in Cycles' units, with
+ * shadow maps, plus one bounce of diffuse indirect light gathered from Reflective Shadow Maps
+ * (Dachsbacher and Stamminger 2005; see shared/reference/rsm.md).
+ *
+ * Units and spaces
+ *   - World space in metres, right-handed, Z up. A camera or light looks down its local -Z.
+ *   - Colours are linear RGB. Light power is colour x energy: W for point, spot and area lights
+ *     (point and spot intensity P/(4 pi) W/sr, area radiance P/(4 A)), W/m^2 of irradiance
+ *     facing the light for a sun. Emission is radiance, W/(m^2 sr).
+ *   - Images: row 0 is the BOTTOM row (Blender's order), pixels are row-major, channels
+ *     interleaved. Every output plane is width x height x channels floats.
+ *
+ * Ownership: the core reads the scene arrays, writes the output planes the caller passed
+ * (any may be NULL) and keeps nothing after it returns. All scratch memory comes from the
+ * allocator in rsm_callbacks (malloc when NULL) and is freed on every path.
+ *
+ * Errors: every entry point returns an rsm_status; on failure `error` holds a sentence that
+ * names the field and the value that was refused. Nothing is printed, nothing aborts.
+ */
+#ifndef RSM_H
+#define RSM_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef enum rsm_status {
+    RSM_OK = 0,
+    RSM_ERR_INVALID = 1,   /* a scene array or setting is out of range */
+    RSM_ERR_NOMEM = 2,     /* too large for memory (refused up front) or allocation failed */
+    RSM_ERR_CANCELLED = 3, /* the progress callback asked to stop */
+} rsm_status;
+
+enum rsm_light_type { RSM_LIGHT_POINT = 0, RSM_LIGHT_SPOT = 1, RSM_LIGHT_SUN = 2, RSM_LIGHT_AREA = 3 };
+enum rsm_area_shape { RSM_AREA_RECTANGLE = 0, RSM_AREA_ELLIPSE = 1 };
+
+/* Columns of one light row (floats). X(name) lists them once for the header and the binding. */
+#define RSM_LIGHT_COLUMNS(X)                                                                 \
+    X(type)                          /* enum rsm_light_type */                              \
+    X(power_r) X(power_g) X(power_b) /* colour x energy: W, or W/m^2 for a sun */           \
+    X(pos_x) X(pos_y) X(pos_z)       /* world position, m */                                \
+    X(dir_x) X(dir_y) X(dir_z)       /* where it points: the light's -Z axis */             \
+    X(axis_x_x) X(axis_x_y) X(axis_x_z) /* the light's +X axis (area width) */              \
+    X(axis_y_x) X(axis_y_y) X(axis_y_z) /* the light's +Y axis (area height) */             \
+    X(radius)                        /* m; for a sun the angular diameter, rad */           \
+    X(spot_size)                     /* full cone angle, rad, (0, pi] */                    \
+    X(spot_blend)                    /* [0, 1] */                                           \
+    X(size_x) X(size_y)              /* area light extent, m */                             \
+    X(shape)                         /* enum rsm_area_shape */                              \
+    X(use_shadow)                    /* 0 or 1 */                                           \
+    X(use_rsm)                       /* 0 or 1: may this light's bounce be gathered */      \
+    X(map_size)                      /* RSM texels per side, 0 = the scene setting */
+
+enum rsm_light_column {
+#define RSM_X_ENUM(name) RSM_L_##name,
+    RSM_LIGHT_COLUMNS(RSM_X_ENUM)
+#undef RSM_X_ENUM
+    RSM_LIGHT_STRIDE
+};
+
+typedef struct rsm_camera {
+    float to_world[16]; /* camera-to-world, row-major 4x4; its rotation part may carry scale */
+    int ortho;          /* 0 perspective, 1 orthographic */
+    float plane[4];     /* left, right, bottom, top of the image plane: at distance 1 for a
+                           perspective camera (shift and sensor fit included), metres if ortho */
+    float clip_start, clip_end; /* m */
+} rsm_camera;
+
+typedef struct rsm_scene {
+    const float *positions;       /* n_vertices x 3, world space */
+    const float *normals;         /* n_vertices x 3, shading normals (zero: use the face's) */
+    size_t n_vertices;
+    const uint32_t *triangles;    /* n_triangles x 3 vertex indices */
+    const int32_t *tri_material;  /* n_triangles material indices */
+    size_t n_triangles;
+    const float *mat_albedo;      /* n_materials x 3, diffuse albedo in [0, 1] */
+    const float *mat_emission;    /* n_materials x 3, radiance >= 0 */
+    size_t n_materials;
+    const float *lights;          /* n_lights x RSM_LIGHT_STRIDE */
+    size_t n_lights;
+    rsm_camera camera;
+    float background[3];          /* radiance seen where no geometry is */
+} rsm_scene;
+
+/* Settings with their defaults in one place (rsm_settings_default). X(type, name, default). */
+#define RSM_SETTINGS(X)                                                                      \
+    X(int, width, 256)            /* pixels */                                              \
+    X(int, height, 256)                                                                     \
+    X(int, aa_samples, 8)         /* camera samples per pixel (jittered, box filter) */      \
+    X(int, threads, 0)            /* 0 = all cores */                                       \
+    X(int, indirect, 1)           /* gather one bounce from the RSMs */                     \
+    X(int, samples, 400)          /* gather samples per pixel and light */                  \
+    X(float, radius, 1.0f)        /* gather radius as a fraction of the map side */         \
+    X(int, map_size, 256)         /* RSM texels per side */                                 \
+    X(int, shadow_map_size, 1024) /* shadow map texels per side */                          \
+    X(int, interpolation, 1)      /* screen-space interpolation of indirect light */        \
+    X(int, interp_step, 4)        /* coarse grid spacing, pixels */                         \
+    X(int, weighting, 0)          /* 0 consistent (weight ~ xi1), 1 the paper's xi1^2 */    \
+    X(int, brute_force, 0)        /* gather every texel (exact for the RSM, slow) */        \
+    X(int, film_transparent, 0)   /* background alpha 0 */                                  \
+    X(int, seed, 0)               /* varies the per-pixel hash */                           \
+    X(double, memory_limit, 0.0)  /* bytes; 0 = 3/4 of physical memory */
+
+typedef struct rsm_settings {
+#define RSM_X_FIELD(type, name, def) type name;
+    RSM_SETTINGS(RSM_X_FIELD)
+#undef RSM_X_FIELD
+} rsm_settings;
+
+void rsm_settings_default(rsm_settings *s);
+
+/* Output planes, each width x height x channels floats, row 0 at the bottom; NULL = not wanted. */
+typedef struct rsm_output {
+    float *combined;  /* 4: RGBA, direct + indirect + emission (+ background) */
+    float *direct;    /* 3: diffuse direct light, radiance */
+    float *indirect;  /* 3: diffuse indirect light, radiance */
+    float *emission;  /* 3: emitted radiance */
+    float *albedo;    /* 3: diffuse colour */
+    float *normal;    /* 3: world-space shading normal */
+    float *depth;     /* 1: distance along the camera axis, m (clip_end + where empty) */
+    float *shadow;    /* 1: fraction of unshadowed direct light (1 where nothing is lit) */
+} rsm_output;
+
+enum { RSM_MAX_LIGHTS_PLAN = 64 };
+
+/* What the render did for one light, and why (readable by tests and shown in the stats). */
+typedef struct rsm_light_plan {
+    int direct;        /* direct light evaluated */
+    int shadow_views;  /* shadow map faces rendered (0: no shadow map) */
+    int rsm_views;     /* RSM faces rendered (0: no RSM and no gather) */
+    int map_size;      /* RSM texels per side */
+    double rsm_flux[3];/* sum of the reflected flux of all RSM texels, W */
+    char reason[96];   /* why something was skipped, empty when nothing was */
+} rsm_light_plan;
+
+typedef struct rsm_stats {
+    double time_raster, time_shadow, time_rsm, time_gather, time_shade, time_total; /* s */
+    double interpolated_share;  /* fraction of camera samples whose indirect was interpolated */
+    int64_t gather_samples;     /* texel evaluations made by the gather */
+    int64_t triangles_drawn;    /* camera-view triangles that reached the rasterizer */
+    int threads;
+    int n_plan;                 /* entries in plan (min(n_lights, RSM_MAX_LIGHTS_PLAN)) */
+    rsm_light_plan plan[RSM_MAX_LIGHTS_PLAN];
+} rsm_stats;
+
+typedef struct rsm_callbacks {
+    /* Called from the calling thread between pieces of work, a few times a second;
+       return nonzero to cancel. NULL: never cancelled. */
+    int (*progress)(void *user, float fraction);
+    void *progress_user;
+    /* Allocator; NULL alloc means malloc/free. */
+    void *(*alloc)(void *user, size_t size);
+    void (*free)(void *user, void *ptr);
+    void *alloc_user;
+} rsm_callbacks;
+
+enum { RSM_ERROR_LEN = 256 };
+
+/* Checks the scene and settings, renders, fills the planes of `out` and `stats`.
+   `stats` may be NULL. `error` (RSM_ERROR_LEN chars, may be NULL) gets the reason of a failure. */
+rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *settings, rsm_output *out,
+                      rsm_stats *stats, const rsm_callbacks *callbacks, char *error);
+
+/* Checks only the settings' ranges and that a render of this size fits in memory, before anyone
+   allocates the output planes (`n_triangles` and `n_lights` may be 0 when not yet known). */
+rsm_status rsm_check_settings(const rsm_settings *settings, size_t n_triangles, size_t n_lights,
+                              char *error);
+
+/* Bytes the core will allocate for a render of this size (the output planes not included). */
+double rsm_memory_estimate(const rsm_settings *settings, size_t n_vertices, size_t n_triangles,
+                           size_t n_lights);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

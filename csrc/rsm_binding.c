@@ -1,0 +1,405 @@
+/* rsm_binding.c: the CPython module rsm_render._core, the only file that includes Python.h.
+ * It takes arrays through the buffer protocol, checks their dtype, shape, contiguity and
+ * writability, turns dicts into the core's structs, releases the GIL around the render and
+ * turns a status into an exception that names the problem. */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include <string.h>
+
+#include "rsm.h"
+
+static PyObject *Cancelled;
+
+typedef struct buffers {
+    Py_buffer views[24];
+    int n;
+} buffers;
+
+static void buffers_release(buffers *b)
+{
+    for (int i = 0; i < b->n; i++) PyBuffer_Release(&b->views[i]);
+    b->n = 0;
+}
+
+/* Borrows dict[key] as a C-contiguous buffer of `format` items whose count is a multiple of
+   `group`; stores the pointer and the number of groups. */
+static int get_array(PyObject *dict, const char *key, const char *format, Py_ssize_t itemsize,
+                     Py_ssize_t group, int writable, buffers *b, void **ptr, size_t *count)
+{
+    PyObject *obj = PyDict_GetItemString(dict, key);
+    if (!obj) {
+        PyErr_Format(PyExc_ValueError, "scene array %s is missing", key);
+        return -1;
+    }
+    if (b->n >= (int)(sizeof b->views / sizeof b->views[0])) {
+        PyErr_SetString(PyExc_RuntimeError, "too many arrays");
+        return -1;
+    }
+    Py_buffer *view = &b->views[b->n];
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, view, flags) < 0) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_ValueError, "%s must be a C-contiguous%s array of %s (got %R)", key,
+                     writable ? ", writable" : "", format[0] == 'f' ? "float32" :
+                     format[0] == 'I' ? "uint32" : "int32", (PyObject *)Py_TYPE(obj));
+        return -1;
+    }
+    b->n++;
+    const char *f = view->format ? view->format : "B";
+    if (f[0] == '=' || f[0] == '<' || f[0] == '@') f++;
+    /* uint32 is 'I' (or 'L' where long is 32 bits); int32 'i' (or 'l'). */
+    int ok = view->itemsize == itemsize &&
+             (f[0] == format[0] || (format[0] == 'I' && f[0] == 'L' && sizeof(long) == 4) ||
+              (format[0] == 'i' && f[0] == 'l' && sizeof(long) == 4)) && f[1] == '\0';
+    if (!ok) {
+        PyErr_Format(PyExc_ValueError, "%s must hold %s items, not format '%s' of %zd bytes", key,
+                     format[0] == 'f' ? "float32" : format[0] == 'I' ? "uint32" : "int32", f,
+                     view->itemsize);
+        return -1;
+    }
+    Py_ssize_t items = view->len / itemsize;
+    if (items % group != 0) {
+        PyErr_Format(PyExc_ValueError, "%s has %zd items, not a multiple of %zd", key, items, group);
+        return -1;
+    }
+    *ptr = view->buf;
+    *count = (size_t)(items / group);
+    return 0;
+}
+
+static int get_float_seq(PyObject *dict, const char *key, float *dst, int n)
+{
+    buffers b = {0};
+    void *p;
+    size_t count;
+    if (get_array(dict, key, "f", 4, n, 0, &b, &p, &count) < 0) return -1;
+    if (count != 1) {
+        buffers_release(&b);
+        PyErr_Format(PyExc_ValueError, "%s must hold exactly %d float32 values", key, n);
+        return -1;
+    }
+    memcpy(dst, p, sizeof(float) * (size_t)n);
+    buffers_release(&b);
+    return 0;
+}
+
+/* settings dict -> rsm_settings, refusing unknown keys and values that are not numbers. */
+static int parse_settings(PyObject *dict, rsm_settings *s)
+{
+    rsm_settings_default(s);
+    if (!PyDict_Check(dict)) {
+        PyErr_SetString(PyExc_TypeError, "settings must be a dict");
+        return -1;
+    }
+    PyObject *key, *value;
+    Py_ssize_t pos = 0;
+    while (PyDict_Next(dict, &pos, &key, &value)) {
+        const char *name = PyUnicode_Check(key) ? PyUnicode_AsUTF8(key) : NULL;
+        if (!name) {
+            PyErr_Format(PyExc_ValueError, "setting names must be strings, not %R", key);
+            return -1;
+        }
+        int found = 0;
+#define RSM_X_PARSE(type, field, def)                                                         \
+        if (!found && strcmp(name, #field) == 0) {                                            \
+            found = 1;                                                                        \
+            if (!PyNumber_Check(value) || PyComplex_Check(value)) {                           \
+                PyErr_Format(PyExc_ValueError, "setting %s must be a number, not %R", name, value); \
+                return -1;                                                                    \
+            }                                                                                 \
+            double d = PyFloat_AsDouble(value);                                               \
+            if (d == -1.0 && PyErr_Occurred()) return -1;                                     \
+            if (d != d) {                                                                     \
+                PyErr_Format(PyExc_ValueError, "setting %s is NaN", name);                    \
+                return -1;                                                                    \
+            }                                                                                 \
+            if (d > 1e300 || d < -1e300) {                                                    \
+                PyErr_Format(PyExc_ValueError, "setting %s = %R is not finite", name, value); \
+                return -1;                                                                    \
+            }                                                                                 \
+            if ((type)1 / 2 == 0 && (d != (double)(long long)d || d > 2147483647.0 || d < -2147483648.0)) { \
+                PyErr_Format(PyExc_ValueError, "setting %s = %R must be a whole number", name, value); \
+                return -1;                                                                    \
+            }                                                                                 \
+            s->field = (type)d;                                                               \
+        }
+        RSM_SETTINGS(RSM_X_PARSE)
+#undef RSM_X_PARSE
+        if (!found) {
+            PyErr_Format(PyExc_ValueError, "unknown setting %R", key);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static PyObject *raise_status(rsm_status st, const char *error)
+{
+    switch (st) {
+    case RSM_ERR_NOMEM: PyErr_SetString(PyExc_MemoryError, error[0] ? error : "out of memory"); break;
+    case RSM_ERR_CANCELLED: PyErr_SetString(Cancelled, "render cancelled"); break;
+    default: PyErr_SetString(PyExc_ValueError, error[0] ? error : "invalid input"); break;
+    }
+    return NULL;
+}
+
+static PyObject *py_check_size(PyObject *self, PyObject *args)
+{
+    (void)self;
+    int w, h;
+    PyObject *settings;
+    if (!PyArg_ParseTuple(args, "iiO", &w, &h, &settings)) return NULL;
+    rsm_settings s;
+    if (parse_settings(settings, &s) < 0) return NULL;
+    s.width = w;
+    s.height = h;
+    char error[RSM_ERROR_LEN] = "";
+    rsm_status st = rsm_check_settings(&s, 0, 0, error);
+    if (st != RSM_OK) return raise_status(st, error);
+    Py_RETURN_NONE;
+}
+
+typedef struct progress_state {
+    PyObject *fn;
+    PyThreadState *saved;
+    int failed; /* the callback raised: cancel, and re-raise after */
+    PyObject *exc_type, *exc_value, *exc_tb;
+} progress_state;
+
+static int progress_cb(void *user, float fraction)
+{
+    progress_state *ps = (progress_state *)user;
+    if (ps->failed) return 1;
+    PyEval_RestoreThread(ps->saved);
+    int cancel = 0;
+    PyObject *r = PyObject_CallFunction(ps->fn, "d", (double)fraction);
+    if (!r) {
+        ps->failed = 1;
+        PyErr_Fetch(&ps->exc_type, &ps->exc_value, &ps->exc_tb);
+        cancel = 1;
+    } else {
+        cancel = PyObject_IsTrue(r) == 1;
+        Py_DECREF(r);
+    }
+    ps->saved = PyEval_SaveThread();
+    return cancel;
+}
+
+static int put(PyObject *d, const char *k, PyObject *v)
+{
+    if (!v) return -1;
+    int r = PyDict_SetItemString(d, k, v);
+    Py_DECREF(v);
+    return r;
+}
+
+static PyObject *stats_to_dict(const rsm_stats *st)
+{
+    PyObject *d = PyDict_New();
+    if (!d) return NULL;
+    if (put(d, "time_raster", PyFloat_FromDouble(st->time_raster)) < 0 ||
+        put(d, "time_shadow", PyFloat_FromDouble(st->time_shadow)) < 0 ||
+        put(d, "time_rsm", PyFloat_FromDouble(st->time_rsm)) < 0 ||
+        put(d, "time_gather", PyFloat_FromDouble(st->time_gather)) < 0 ||
+        put(d, "time_shade", PyFloat_FromDouble(st->time_shade)) < 0 ||
+        put(d, "time_total", PyFloat_FromDouble(st->time_total)) < 0 ||
+        put(d, "interpolated_share", PyFloat_FromDouble(st->interpolated_share)) < 0 ||
+        put(d, "gather_samples", PyLong_FromLongLong(st->gather_samples)) < 0 ||
+        put(d, "triangles_drawn", PyLong_FromLongLong(st->triangles_drawn)) < 0 ||
+        put(d, "threads", PyLong_FromLong(st->threads)) < 0) {
+        Py_DECREF(d);
+        return NULL;
+    }
+    return d;
+}
+
+static PyObject *plan_to_list(const rsm_stats *st)
+{
+    PyObject *list = PyList_New(0);
+    if (!list) return NULL;
+    for (int i = 0; i < st->n_plan; i++) {
+        const rsm_light_plan *p = &st->plan[i];
+        PyObject *d = PyDict_New();
+        if (!d || put(d, "direct", PyBool_FromLong(p->direct)) < 0 ||
+            put(d, "shadow_views", PyLong_FromLong(p->shadow_views)) < 0 ||
+            put(d, "rsm_views", PyLong_FromLong(p->rsm_views)) < 0 ||
+            put(d, "map_size", PyLong_FromLong(p->map_size)) < 0 ||
+            put(d, "rsm_flux", Py_BuildValue("(ddd)", p->rsm_flux[0], p->rsm_flux[1], p->rsm_flux[2])) < 0 ||
+            put(d, "reason", PyUnicode_FromString(p->reason)) < 0 || PyList_Append(list, d) < 0) {
+            Py_XDECREF(d);
+            Py_DECREF(list);
+            return NULL;
+        }
+        Py_DECREF(d);
+    }
+    return list;
+}
+
+static PyObject *py_render(PyObject *self, PyObject *args)
+{
+    (void)self;
+    PyObject *scene_d, *settings_d, *planes_d, *progress;
+    if (!PyArg_ParseTuple(args, "O!O!O!O", &PyDict_Type, &scene_d, &PyDict_Type, &settings_d,
+                          &PyDict_Type, &planes_d, &progress))
+        return NULL;
+    if (progress != Py_None && !PyCallable_Check(progress)) {
+        PyErr_SetString(PyExc_TypeError, "progress must be callable or None");
+        return NULL;
+    }
+    rsm_settings s;
+    if (parse_settings(settings_d, &s) < 0) return NULL;
+
+    rsm_scene sc;
+    memset(&sc, 0, sizeof sc);
+    buffers b = {0};
+    void *p;
+    size_t nv_pos, nv_nrm, nt, nt_mat, nm_alb, nm_em, nl;
+    PyObject *result = NULL;
+    if (get_array(scene_d, "positions", "f", 4, 3, 0, &b, &p, &nv_pos) < 0) goto out;
+    sc.positions = p;
+    if (get_array(scene_d, "normals", "f", 4, 3, 0, &b, &p, &nv_nrm) < 0) goto out;
+    sc.normals = p;
+    if (get_array(scene_d, "triangles", "I", 4, 3, 0, &b, &p, &nt) < 0) goto out;
+    sc.triangles = p;
+    if (get_array(scene_d, "tri_material", "i", 4, 1, 0, &b, &p, &nt_mat) < 0) goto out;
+    sc.tri_material = p;
+    if (get_array(scene_d, "mat_albedo", "f", 4, 3, 0, &b, &p, &nm_alb) < 0) goto out;
+    sc.mat_albedo = p;
+    if (get_array(scene_d, "mat_emission", "f", 4, 3, 0, &b, &p, &nm_em) < 0) goto out;
+    sc.mat_emission = p;
+    if (get_array(scene_d, "lights", "f", 4, RSM_LIGHT_STRIDE, 0, &b, &p, &nl) < 0) goto out;
+    sc.lights = p;
+    if (nv_pos != nv_nrm) {
+        PyErr_Format(PyExc_ValueError, "positions has %zu vertices but normals %zu", nv_pos, nv_nrm);
+        goto out;
+    }
+    if (nt != nt_mat) {
+        PyErr_Format(PyExc_ValueError, "triangles has %zu triangles but tri_material %zu", nt, nt_mat);
+        goto out;
+    }
+    if (nm_alb != nm_em) {
+        PyErr_Format(PyExc_ValueError, "mat_albedo has %zu materials but mat_emission %zu", nm_alb, nm_em);
+        goto out;
+    }
+    sc.n_vertices = nv_pos;
+    sc.n_triangles = nt;
+    sc.n_materials = nm_alb;
+    sc.n_lights = nl;
+    if (get_float_seq(scene_d, "cam_to_world", sc.camera.to_world, 16) < 0) goto out;
+    if (get_float_seq(scene_d, "cam_plane", sc.camera.plane, 4) < 0) goto out;
+    float clip[2];
+    if (get_float_seq(scene_d, "cam_clip", clip, 2) < 0) goto out;
+    sc.camera.clip_start = clip[0];
+    sc.camera.clip_end = clip[1];
+    if (get_float_seq(scene_d, "background", sc.background, 3) < 0) goto out;
+    PyObject *ortho = PyDict_GetItemString(scene_d, "cam_ortho");
+    sc.camera.ortho = ortho ? PyObject_IsTrue(ortho) : 0;
+    if (sc.camera.ortho < 0) goto out;
+
+    rsm_output o;
+    memset(&o, 0, sizeof o);
+    struct { const char *name; float **dst; int channels; } planes[] = {
+        {"combined", &o.combined, 4}, {"direct", &o.direct, 3}, {"indirect", &o.indirect, 3},
+        {"emission", &o.emission, 3}, {"albedo", &o.albedo, 3}, {"normal", &o.normal, 3},
+        {"depth", &o.depth, 1},       {"shadow", &o.shadow, 1},
+    };
+    const size_t n_pixels = (size_t)(s.width > 0 ? s.width : 0) * (size_t)(s.height > 0 ? s.height : 0);
+    Py_ssize_t n_given = PyDict_Size(planes_d), n_known = 0;
+    for (size_t i = 0; i < sizeof planes / sizeof planes[0]; i++) {
+        if (!PyDict_GetItemString(planes_d, planes[i].name)) continue;
+        n_known++;
+        size_t count;
+        if (get_array(planes_d, planes[i].name, "f", 4, planes[i].channels, 1, &b, &p, &count) < 0)
+            goto out;
+        if (count != n_pixels) {
+            PyErr_Format(PyExc_ValueError, "output %s holds %zu pixels, the settings ask for %d x %d",
+                         planes[i].name, count, s.width, s.height);
+            goto out;
+        }
+        *planes[i].dst = p;
+    }
+    if (n_known != n_given) {
+        PyErr_SetString(PyExc_ValueError, "outputs has a plane the core does not know");
+        goto out;
+    }
+
+    progress_state ps = {progress, NULL, 0, NULL, NULL, NULL};
+    rsm_callbacks cb;
+    memset(&cb, 0, sizeof cb);
+    if (progress != Py_None) {
+        cb.progress = progress_cb;
+        cb.progress_user = &ps;
+    }
+    rsm_stats *stats = PyMem_Calloc(1, sizeof(rsm_stats));
+    if (!stats) {
+        PyErr_NoMemory();
+        goto out;
+    }
+    char error[RSM_ERROR_LEN] = "";
+    ps.saved = PyEval_SaveThread();
+    rsm_status st = rsm_render(&sc, &s, &o, stats, &cb, error);
+    PyEval_RestoreThread(ps.saved);
+    if (ps.failed) {
+        PyErr_Restore(ps.exc_type, ps.exc_value, ps.exc_tb);
+    } else if (st != RSM_OK) {
+        raise_status(st, error);
+    } else {
+        result = PyDict_New();
+        if (result && (put(result, "stats", stats_to_dict(stats)) < 0 ||
+                       put(result, "plan", plan_to_list(stats)) < 0))
+            Py_CLEAR(result);
+    }
+    PyMem_Free(stats);
+out:
+    buffers_release(&b);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"render", py_render, METH_VARARGS,
+     "render(scene, settings, planes, progress) -> {'stats': dict, 'plan': list}\n"
+     "Renders into the float32 arrays of `planes` (see rsm_render/core.py for the layout)."},
+    {"check_size", py_check_size, METH_VARARGS,
+     "check_size(width, height, settings): raise MemoryError if the render would not fit."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_core",
+                                    "The rsm-render C core (see csrc/rsm.h).", -1, methods,
+                                    NULL, NULL, NULL, NULL};
+
+PyMODINIT_FUNC PyInit__core(void)
+{
+    PyObject *m = PyModule_Create(&module);
+    if (!m) return NULL;
+    Cancelled = PyErr_NewException("rsm_render._core.Cancelled", NULL, NULL);
+    if (!Cancelled || PyModule_AddObject(m, "Cancelled", Cancelled) < 0) goto fail;
+    Py_INCREF(Cancelled);
+    PyObject *cols = Py_BuildValue("("
+#define RSM_X_FMT(name) "s"
+                                   RSM_LIGHT_COLUMNS(RSM_X_FMT)
+#undef RSM_X_FMT
+                                   ")"
+#define RSM_X_STR(name) , #name
+                                   RSM_LIGHT_COLUMNS(RSM_X_STR)
+#undef RSM_X_STR
+    );
+    if (!cols || PyModule_AddObject(m, "LIGHT_COLUMNS", cols) < 0) goto fail;
+    rsm_settings s;
+    rsm_settings_default(&s);
+    PyObject *defaults = PyDict_New();
+    if (!defaults) goto fail;
+#define RSM_X_DEF(type, name, def)                                                            \
+    if (put(defaults, #name, (type)1 / 2 == 0 ? PyLong_FromLong((long)s.name)                 \
+                                              : PyFloat_FromDouble((double)s.name)) < 0)     \
+        goto fail;
+    RSM_SETTINGS(RSM_X_DEF)
+#undef RSM_X_DEF
+    if (PyModule_AddObject(m, "DEFAULT_SETTINGS", defaults) < 0) goto fail;
+    if (PyModule_AddIntConstant(m, "LIGHT_STRIDE", RSM_LIGHT_STRIDE) < 0) goto fail;
+    return m;
+fail:
+    Py_DECREF(m);
+    return NULL;
+}

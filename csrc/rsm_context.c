@@ -1,0 +1,157 @@
+/* rsm_context.c: allocation, errors, timing and the deterministic parallel-for. */
+#define _POSIX_C_SOURCE 200809L
+#include "rsm_context.h"
+
+#include <pthread.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+void *rsm_alloc(rsm_ctx *ctx, size_t count, size_t size)
+{
+    if (count == 0 || size == 0) count = size = 1; /* never ask for zero bytes */
+    if (count > SIZE_MAX / size) {
+        rsm_fail(ctx, RSM_ERR_NOMEM, "allocation of %zu x %zu bytes overflows", count, size);
+        return NULL;
+    }
+    void *p = ctx->cb && ctx->cb->alloc ? ctx->cb->alloc(ctx->cb->alloc_user, count * size)
+                                        : malloc(count * size);
+    if (!p) rsm_fail(ctx, RSM_ERR_NOMEM, "out of memory allocating %zu bytes", count * size);
+    return p;
+}
+
+void *rsm_calloc(rsm_ctx *ctx, size_t count, size_t size)
+{
+    void *p = rsm_alloc(ctx, count, size);
+    if (p) memset(p, 0, (count ? count : 1) * (size ? size : 1));
+    return p;
+}
+
+void rsm_free(rsm_ctx *ctx, void *ptr)
+{
+    if (!ptr) return;
+    if (ctx->cb && ctx->cb->alloc) {
+        if (ctx->cb->free) ctx->cb->free(ctx->cb->alloc_user, ptr);
+    } else {
+        free(ptr);
+    }
+}
+
+rsm_status rsm_fail(rsm_ctx *ctx, rsm_status status, const char *fmt, ...)
+{
+    if (ctx->error && ctx->error[0] == '\0') {
+        va_list ap;
+        va_start(ap, fmt);
+        vsnprintf(ctx->error, RSM_ERROR_LEN, fmt, ap);
+        va_end(ap);
+    }
+    return status;
+}
+
+double rsm_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+int rsm_cpu_count(void)
+{
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n < 1 ? 1 : (n > 256 ? 256 : (int)n);
+}
+
+double rsm_physical_memory(void)
+{
+    long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
+    return (pages > 0 && page > 0) ? (double)pages * (double)page : 0.0;
+}
+
+void rsm_progress_stage(rsm_ctx *ctx, float base, float span)
+{
+    ctx->progress_base = base;
+    ctx->progress_span = span;
+}
+
+typedef struct pool_job {
+    rsm_ctx *ctx;
+    int64_t n;
+    rsm_task_fn task;
+    void *user;
+    atomic_llong next;
+    atomic_llong done;
+    atomic_int status; /* first failure */
+} pool_job;
+
+static void run_tasks(pool_job *job, int thread, int is_caller)
+{
+    rsm_ctx *ctx = job->ctx;
+    for (;;) {
+        if (atomic_load(&ctx->cancelled) || atomic_load(&job->status) != RSM_OK) return;
+        int64_t i = atomic_fetch_add(&job->next, 1);
+        if (i >= job->n) return;
+        rsm_status st = job->task(job->user, i, thread);
+        if (st != RSM_OK) {
+            int expected = RSM_OK;
+            atomic_compare_exchange_strong(&job->status, &expected, (int)st);
+        }
+        int64_t done = atomic_fetch_add(&job->done, 1) + 1;
+        /* Progress and cancel are asked on the calling thread only, where a Python callback
+           may take the interpreter lock. Every 50 ms keeps Esc well under a second. */
+        if (is_caller && ctx->cb && ctx->cb->progress) {
+            double t = rsm_now();
+            if (t - ctx->last_progress_time > 0.05) {
+                ctx->last_progress_time = t;
+                float f = ctx->progress_base + ctx->progress_span * (float)done / (float)job->n;
+                if (ctx->cb->progress(ctx->cb->progress_user, f)) atomic_store(&ctx->cancelled, 1);
+            }
+        }
+    }
+}
+
+typedef struct worker_arg { pool_job *job; int thread; } worker_arg;
+
+static void *worker_main(void *p)
+{
+    worker_arg *a = (worker_arg *)p;
+    run_tasks(a->job, a->thread, 0);
+    return NULL;
+}
+
+rsm_status rsm_parallel_for(rsm_ctx *ctx, int64_t n, rsm_task_fn task, void *user)
+{
+    if (atomic_load(&ctx->cancelled)) return RSM_ERR_CANCELLED;
+    if (n <= 0) return RSM_OK;
+    pool_job job;
+    job.ctx = ctx;
+    job.n = n;
+    job.task = task;
+    job.user = user;
+    atomic_init(&job.next, 0);
+    atomic_init(&job.done, 0);
+    atomic_init(&job.status, RSM_OK);
+
+    enum { MAX_WORKERS = 255 };
+    pthread_t tids[MAX_WORKERS];
+    worker_arg args[MAX_WORKERS];
+    int want = ctx->threads - 1;
+    if (want > MAX_WORKERS) want = MAX_WORKERS;
+    if ((int64_t)want > n - 1) want = (int)(n - 1);
+    int started = 0;
+    for (int t = 0; t < want; t++) {
+        args[t].job = &job;
+        args[t].thread = t + 1;
+        /* A thread that cannot be started only costs speed: the others take its tasks. */
+        if (pthread_create(&tids[started], NULL, worker_main, &args[t]) != 0) break;
+        started++;
+    }
+    run_tasks(&job, 0, 1);
+    for (int t = 0; t < started; t++) pthread_join(tids[t], NULL);
+
+    if (atomic_load(&job.status) != RSM_OK) return (rsm_status)atomic_load(&job.status);
+    if (atomic_load(&ctx->cancelled)) return rsm_fail(ctx, RSM_ERR_CANCELLED, "cancelled");
+    return RSM_OK;
+}

@@ -1,0 +1,140 @@
+/* rsm_interp.c: the coarse gather grid and the agreement test that decides where to reuse it. */
+#include "rsm_interp.h"
+
+#include <string.h>
+
+float rsm_pixel_world(const rsm_view *view, float depth)
+{
+    float plane = (view->r - view->l) / (float)view->width;
+    return view->ortho ? plane : plane * depth;
+}
+
+uint32_t rsm_pixel_hash(uint32_t seed, int x, int y, int k, uint32_t purpose)
+{
+    return rsm_hash3((uint32_t)x * 0x8da6b343u ^ (uint32_t)y * 0xd8163841u,
+                     (uint32_t)k ^ (purpose << 24), seed * 0x9E3779B9u + purpose);
+}
+
+typedef struct coarse_job {
+    const rsm_camera_surfaces *cam;
+    const rsm_rsm *const *rsm;
+    int n_rsm;
+    const rsm_gather_params *params;
+    uint32_t seed;
+    rsm_coarse *c;
+} coarse_job;
+
+enum { PURPOSE_GATHER = 3 };
+
+static rsm_status coarse_row_task(void *user, int64_t gy, int thread)
+{
+    (void)thread;
+    coarse_job *job = (coarse_job *)user;
+    rsm_coarse *c = job->c;
+    const rsm_view *view = job->cam->view;
+    int64_t evals = 0;
+    for (int gx = 0; gx < c->gw; gx++) {
+        const size_t node = (size_t)gy * c->gw + gx;
+        const int x = c->xs[gx], y = c->ys[gy];
+        /* The node takes the surface of its pixel's first sample. */
+        const int64_t e = ((int64_t)y * view->width + x) * view->spp;
+        c->valid[node] = 0;
+        for (int k = 0; k < 3; k++) c->E[3 * node + k] = c->p[3 * node + k] = c->n[3 * node + k] = 0.0f;
+        int32_t tri = job->cam->vb->tri[e];
+        if (tri < 0) continue;
+        rsm_surface s = rsm_surface_at(job->cam->scene, view, tri, job->cam->vb->b1[e],
+                                       job->cam->vb->b2[e]);
+        v3 E = rsm_gather(job->rsm, job->n_rsm, job->params, s.p, s.n,
+                          rsm_pixel_hash(job->seed, x, y, 0, PURPOSE_GATHER), &evals);
+        c->E[3 * node] = E.x; c->E[3 * node + 1] = E.y; c->E[3 * node + 2] = E.z;
+        c->p[3 * node] = s.p.x; c->p[3 * node + 1] = s.p.y; c->p[3 * node + 2] = s.p.z;
+        c->n[3 * node] = s.n.x; c->n[3 * node + 1] = s.n.y; c->n[3 * node + 2] = s.n.z;
+        c->valid[node] = 1;
+    }
+    c->row_evals[gy] = evals;
+    return RSM_OK;
+}
+
+rsm_status rsm_coarse_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam, const rsm_rsm *const *rsm,
+                            int n_rsm, const rsm_gather_params *params, int step, uint32_t seed,
+                            rsm_coarse *c)
+{
+    memset(c, 0, sizeof *c);
+    const int W = cam->view->width, H = cam->view->height;
+    c->step = step;
+    /* Nodes every `step` pixels, and one on the last row and column so every pixel is inside. */
+    c->gw = (W - 1 + step - 1) / step + 1;
+    c->gh = (H - 1 + step - 1) / step + 1;
+    const size_t n = (size_t)c->gw * c->gh;
+    c->xs = rsm_alloc(ctx, (size_t)c->gw, sizeof(int));
+    c->ys = rsm_alloc(ctx, (size_t)c->gh, sizeof(int));
+    c->E = rsm_alloc(ctx, n * 3, sizeof(float));
+    c->p = rsm_alloc(ctx, n * 3, sizeof(float));
+    c->n = rsm_alloc(ctx, n * 3, sizeof(float));
+    c->valid = rsm_alloc(ctx, n, 1);
+    c->row_evals = rsm_calloc(ctx, (size_t)c->gh, sizeof(int64_t));
+    if (!c->xs || !c->ys || !c->E || !c->p || !c->n || !c->valid || !c->row_evals) return RSM_ERR_NOMEM;
+    for (int i = 0; i < c->gw; i++) c->xs[i] = i * step < W - 1 ? i * step : W - 1;
+    for (int i = 0; i < c->gh; i++) c->ys[i] = i * step < H - 1 ? i * step : H - 1;
+    coarse_job job = {cam, rsm, n_rsm, params, seed, c};
+    return rsm_parallel_for(ctx, c->gh, coarse_row_task, &job);
+}
+
+void rsm_coarse_free(rsm_ctx *ctx, rsm_coarse *c)
+{
+    rsm_free(ctx, c->xs);
+    rsm_free(ctx, c->ys);
+    rsm_free(ctx, c->E);
+    rsm_free(ctx, c->p);
+    rsm_free(ctx, c->n);
+    rsm_free(ctx, c->valid);
+    rsm_free(ctx, c->row_evals);
+    memset(c, 0, sizeof *c);
+}
+
+int64_t rsm_coarse_evals(const rsm_coarse *c)
+{
+    int64_t s = 0;
+    for (int i = 0; i < c->gh; i++) s += c->row_evals[i];
+    return s;
+}
+
+/* Node index gi below continuous coordinate `pos` and the weight of node gi + 1. */
+static void locate(const int *coords, int count, int step, float pos, int *gi, float *frac)
+{
+    int i = (int)floorf((pos - 0.5f) / (float)step);
+    i = clampi(i, 0, count > 1 ? count - 2 : 0);
+    *gi = i;
+    if (count < 2) { *frac = 0.0f; return; }
+    float a = (float)coords[i] + 0.5f, b = (float)coords[i + 1] + 0.5f;
+    *frac = clampf((pos - a) / (b - a), 0.0f, 1.0f);
+}
+
+int rsm_coarse_lookup(const rsm_coarse *c, const rsm_view *view, float px, float py, v3 p, v3 n,
+                      float depth, v3 *E)
+{
+    int gx, gy;
+    float fx, fy;
+    locate(c->xs, c->gw, c->step, px, &gx, &fx);
+    locate(c->ys, c->gh, c->step, py, &gy, &fy);
+    const int gx1 = c->gw > 1 ? gx + 1 : gx, gy1 = c->gh > 1 ? gy + 1 : gy;
+    const int nodes[4] = {gy * c->gw + gx, gy * c->gw + gx1, gy1 * c->gw + gx, gy1 * c->gw + gx1};
+    const float w[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
+    const float plane_tol = 0.5f * (float)c->step * rsm_pixel_world(view, depth);
+    float wsum = 0.0f;
+    int agree = 0;
+    v3 sum = v3_make(0, 0, 0);
+    for (int i = 0; i < 4; i++) {
+        const int j = nodes[i];
+        if (!c->valid[j]) continue;
+        v3 pj = v3_load(c->p + 3 * j), nj = v3_load(c->n + 3 * j);
+        if (v3_dot(nj, n) < 0.9f) continue;
+        if (fabsf(v3_dot(v3_sub(pj, p), n)) > plane_tol) continue;
+        agree++;
+        wsum += w[i];
+        sum = v3_madd(sum, v3_load(c->E + 3 * j), w[i]);
+    }
+    if (agree < 3 || !(wsum > 1e-6f)) return 0;
+    *E = v3_mul(sum, 1.0f / wsum);
+    return 1;
+}

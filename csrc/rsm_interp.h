@@ -1,0 +1,43 @@
+/* rsm_interp.h: screen-space interpolation of indirect light (the paper's section 5): gather on
+ * a coarse grid of pixels, and reuse it where the neighbours' surfaces agree with the pixel's. */
+#ifndef RSM_INTERP_H
+#define RSM_INTERP_H
+
+#include "rsm_gather.h"
+
+typedef struct rsm_coarse {
+    int gw, gh;            /* nodes across and down */
+    int step;              /* pixels between nodes */
+    int *xs, *ys;          /* node pixel coordinates */
+    float *E;              /* 3 per node: irradiance, W/m^2 */
+    float *p, *n;          /* 3 per node: surface position and normal */
+    unsigned char *valid;  /* a surface was hit at the node */
+    int64_t *row_evals;    /* texel evaluations per node row */
+} rsm_coarse;
+
+/* Where the camera's surfaces come from: the camera view and its visibility buffer. */
+typedef struct rsm_camera_surfaces {
+    const rsm_scene *scene;
+    const rsm_view *view;
+    const rsm_vbuffer *vb;
+} rsm_camera_surfaces;
+
+/* World size of a pixel at depth `depth`. */
+float rsm_pixel_world(const rsm_view *view, float depth);
+/* The hash that seeds pixel (x, y)'s randomness for a given purpose. */
+uint32_t rsm_pixel_hash(uint32_t seed, int x, int y, int k, uint32_t purpose);
+
+rsm_status rsm_coarse_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam, const rsm_rsm *const *rsm,
+                            int n_rsm, const rsm_gather_params *params, int step, uint32_t seed,
+                            rsm_coarse *coarse);
+void rsm_coarse_free(rsm_ctx *ctx, rsm_coarse *coarse);
+int64_t rsm_coarse_evals(const rsm_coarse *coarse);
+
+/* Indirect irradiance for the camera sample at continuous pixel position (px, py) with surface
+   (p, n) at `depth`, interpolated from at least 3 of its 4 surrounding nodes whose surfaces
+   agree (normals within ~25 degrees, on the pixel's plane within half the node spacing).
+   Returns 0, leaving E untouched, where they do not: the caller gathers in full there. */
+int rsm_coarse_lookup(const rsm_coarse *coarse, const rsm_view *view, float px, float py, v3 p,
+                      v3 n, float depth, v3 *E);
+
+#endif

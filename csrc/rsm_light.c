@@ -1,0 +1,281 @@
+/* rsm_light.c: point, spot, sun and area lights as Cycles defines them, and their map views. */
+#include "rsm_light.h"
+
+#include <float.h>
+#include <string.h>
+
+void rsm_light_load(const float *row, rsm_light *L)
+{
+    memset(L, 0, sizeof *L);
+    L->type = (int)row[RSM_L_type];
+    L->power = v3_load(row + RSM_L_power_r);
+    L->pos = v3_load(row + RSM_L_pos_x);
+    L->dir = v3_normalize_or(v3_load(row + RSM_L_dir_x), v3_make(0, 0, -1));
+    /* Re-orthonormalise the axes: a light's matrix may carry shear or scale. */
+    v3 ax = v3_load(row + RSM_L_axis_x_x);
+    v3 z = v3_neg(L->dir);
+    ax = v3_normalize_or(v3_sub(ax, v3_mul(z, v3_dot(ax, z))), v3_make(0, 0, 0));
+    if (v3_len2(ax) == 0.0f) ax = frame_looking(L->pos, L->dir, v3_make(0, 0, 1)).x;
+    L->frame.x = ax;
+    L->frame.z = z;
+    L->frame.y = v3_cross(z, ax);
+    /* Keep the handedness of the given +Y (a mirrored light keeps its area orientation). */
+    if (v3_dot(L->frame.y, v3_load(row + RSM_L_axis_y_x)) < 0.0f) L->frame.y = v3_neg(L->frame.y);
+    L->frame.origin = L->pos;
+    L->radius = row[RSM_L_radius];
+    float half = 0.5f * row[RSM_L_spot_size];
+    L->cos_half_spot = cosf(half);
+    float blend = row[RSM_L_spot_blend];
+    float smooth = (1.0f - L->cos_half_spot) * blend;
+    L->spot_smooth_inv = smooth > 0.0f ? 1.0f / smooth : 0.0f;
+    L->size_x = row[RSM_L_size_x];
+    L->size_y = row[RSM_L_size_y];
+    L->shape = (int)row[RSM_L_shape];
+    L->area = L->shape == RSM_AREA_ELLIPSE ? 0.25f * RSM_PI * L->size_x * L->size_y
+                                           : L->size_x * L->size_y;
+    L->use_shadow = row[RSM_L_use_shadow] != 0.0f;
+    L->use_rsm = row[RSM_L_use_rsm] != 0.0f;
+    L->map_size = (int)row[RSM_L_map_size];
+}
+
+static float spot_mask(const rsm_light *L, v3 w)
+{
+    float c = v3_dot(w, L->dir);
+    if (c <= L->cos_half_spot) return 0.0f;
+    if (L->spot_smooth_inv == 0.0f) return 1.0f;
+    return smoothstepf((c - L->cos_half_spot) * L->spot_smooth_inv);
+}
+
+v3 rsm_light_intensity(const rsm_light *L, v3 w)
+{
+    switch (L->type) {
+    case RSM_LIGHT_POINT:
+        return v3_mul(L->power, 0.25f * RSM_INV_PI);
+    case RSM_LIGHT_SPOT:
+        return v3_mul(L->power, 0.25f * RSM_INV_PI * spot_mask(L, w));
+    case RSM_LIGHT_AREA: {
+        /* A one-sided Lambertian emitter of radiance P/(4A): I(theta) = P/4 cos(theta). */
+        float c = v3_dot(w, L->dir);
+        return c > 0.0f ? v3_mul(L->power, 0.25f * c) : v3_make(0, 0, 0);
+    }
+    default:
+        return v3_make(0, 0, 0);
+    }
+}
+
+enum { ELLIPSE_SEGMENTS = 24, MAX_POLY = ELLIPSE_SEGMENTS + 8 };
+
+/* Irradiance at x (normal n) from a uniform Lambertian polygon of unit radiance, by Lambert's
+   formula: E = 1/2 sum_i angle(r_i, r_i+1) n . unit(r_i x r_i+1), after clipping the polygon to
+   the receiver's upper half-space so that no part below the horizon counts. */
+static float polygon_irradiance(const v3 *poly, int n, v3 x, v3 n_x)
+{
+    v3 a[MAX_POLY * 2], b[MAX_POLY * 2];
+    int na = 0;
+    for (int i = 0; i < n; i++) a[i] = v3_sub(poly[i], x);
+    na = n;
+    int nb = 0;
+    for (int i = 0; i < na; i++) {
+        v3 p = a[i], q = a[(i + 1) % na];
+        float dp = v3_dot(p, n_x), dq = v3_dot(q, n_x);
+        if (dp >= 0.0f) b[nb++] = p;
+        if ((dp >= 0.0f) != (dq >= 0.0f)) {
+            float t = dp / (dp - dq);
+            b[nb++] = v3_add(p, v3_mul(v3_sub(q, p), t));
+        }
+    }
+    if (nb < 3) return 0.0f;
+    float sum = 0.0f;
+    for (int i = 0; i < nb; i++) {
+        v3 p = v3_normalize_or(b[i], v3_make(0, 0, 0));
+        v3 q = v3_normalize_or(b[(i + 1) % nb], v3_make(0, 0, 0));
+        v3 c = v3_cross(p, q);
+        float s = v3_len(c);
+        if (!(s > 1e-12f)) continue;
+        float angle = atan2f(s, v3_dot(p, q));
+        sum += angle * v3_dot(n_x, c) / s;
+    }
+    return 0.5f * fabsf(sum);
+}
+
+v3 rsm_light_irradiance(const rsm_light *L, v3 x, v3 n, v3 *wi, float *dist)
+{
+    v3 zero = v3_make(0, 0, 0);
+    if (L->type == RSM_LIGHT_SUN) {
+        *wi = v3_neg(L->dir);
+        *dist = FLT_MAX;
+        float c = v3_dot(n, *wi);
+        return c > 0.0f ? v3_mul(L->power, c) : zero;
+    }
+    v3 d = v3_sub(L->pos, x);
+    float d2 = v3_len2(d);
+    if (!(d2 > 0.0f)) {
+        *wi = n;
+        *dist = 0.0f;
+        return zero;
+    }
+    float dl = sqrtf(d2);
+    *wi = v3_mul(d, 1.0f / dl);
+    *dist = dl;
+    if (L->type == RSM_LIGHT_AREA) {
+        /* One-sided: only points on the emitting side (along dir) see it. */
+        if (v3_dot(v3_sub(x, L->pos), L->dir) <= 0.0f || !(L->area > 0.0f)) return zero;
+        v3 poly[MAX_POLY];
+        int np;
+        v3 hx = v3_mul(L->frame.x, 0.5f * L->size_x), hy = v3_mul(L->frame.y, 0.5f * L->size_y);
+        if (L->shape == RSM_AREA_ELLIPSE) {
+            /* Inscribed polygon scaled to the ellipse's area so the power stays right. */
+            float k = sqrtf((RSM_PI / (float)ELLIPSE_SEGMENTS) /
+                            (0.5f * sinf(2.0f * RSM_PI / (float)ELLIPSE_SEGMENTS)));
+            for (int i = 0; i < ELLIPSE_SEGMENTS; i++) {
+                float t = 2.0f * RSM_PI * (float)i / (float)ELLIPSE_SEGMENTS;
+                poly[i] = v3_add(L->pos, v3_add(v3_mul(hx, k * cosf(t)), v3_mul(hy, k * sinf(t))));
+            }
+            np = ELLIPSE_SEGMENTS;
+        } else {
+            poly[0] = v3_add(L->pos, v3_add(hx, hy));
+            poly[1] = v3_add(L->pos, v3_sub(hy, hx));
+            poly[2] = v3_sub(L->pos, v3_add(hx, hy));
+            poly[3] = v3_add(L->pos, v3_sub(hx, hy));
+            np = 4;
+        }
+        float e = polygon_irradiance(poly, np, x, n);
+        return v3_mul(L->power, e / (4.0f * L->area));
+    }
+    float c = v3_dot(n, *wi);
+    if (c <= 0.0f) return zero;
+    v3 I = rsm_light_intensity(L, v3_neg(*wi));
+    return v3_mul(I, c / d2);
+}
+
+/* Cube face f looks along +x, -x, +y, -y, +z, -z of the light's frame. */
+static void cube_face_axes(const frame3 *f, int face, v3 *forward, v3 *up)
+{
+    v3 axis[3] = {f->x, f->y, f->z};
+    int a = face / 2;
+    *forward = face % 2 ? v3_neg(axis[a]) : axis[a];
+    *up = a == 2 ? f->y : f->z;
+}
+
+static void bounds_corners(rsm_bounds b, v3 c[8])
+{
+    for (int i = 0; i < 8; i++)
+        c[i] = v3_make(i & 1 ? b.hi.x : b.lo.x, i & 2 ? b.hi.y : b.lo.y, i & 4 ? b.hi.z : b.lo.z);
+}
+
+/* How far the farthest corner of `b` is from p, plus a little: the far plane of a light. */
+static float far_distance(rsm_bounds b, v3 p)
+{
+    v3 c[8];
+    bounds_corners(b, c);
+    float m = 0.0f;
+    for (int i = 0; i < 8; i++) m = fmaxf(m, v3_len(v3_sub(c[i], p)));
+    return m * 1.01f + 1e-3f;
+}
+
+void rsm_light_make_views(const rsm_light *L, int size, int margin, rsm_bounds scene,
+                          rsm_bounds focus, float grow, rsm_light_views *out)
+{
+    memset(out, 0, sizeof *out);
+    for (int f = 0; f < 6; f++) out->view_of_face[f] = -1;
+    const float border = 1.0f + 2.0f * (float)margin / (float)size;
+    const float extent = v3_len(v3_sub(scene.hi, scene.lo));
+    /* The near plane: close enough to keep geometry a hair from the light, far enough for
+       float depth precision over the scene. */
+    const float znear = fmaxf(1e-5f * extent, 1e-6f);
+
+    if (L->type == RSM_LIGHT_SUN) {
+        rsm_view *v = &out->view[0];
+        v3 c = v3_mul(v3_add(scene.lo, scene.hi), 0.5f);
+        frame3 fr = frame_looking(c, L->dir, L->frame.y);
+        v3 corners[8];
+        /* Across the light: what the camera sees (grown, clipped to the scene). */
+        rsm_bounds fb = focus;
+        v3 gext = v3_mul(v3_sub(fb.hi, fb.lo), grow);
+        fb.lo = v3_sub(fb.lo, gext);
+        fb.hi = v3_add(fb.hi, gext);
+        fb.lo = v3_make(fmaxf(fb.lo.x, scene.lo.x), fmaxf(fb.lo.y, scene.lo.y), fmaxf(fb.lo.z, scene.lo.z));
+        fb.hi = v3_make(fminf(fb.hi.x, scene.hi.x), fminf(fb.hi.y, scene.hi.y), fminf(fb.hi.z, scene.hi.z));
+        bounds_corners(fb, corners);
+        float x0 = FLT_MAX, x1 = -FLT_MAX, y0 = FLT_MAX, y1 = -FLT_MAX;
+        for (int i = 0; i < 8; i++) {
+            v3 q = frame_to_local(&fr, corners[i]);
+            x0 = fminf(x0, q.x); x1 = fmaxf(x1, q.x);
+            y0 = fminf(y0, q.y); y1 = fmaxf(y1, q.y);
+        }
+        /* Along the light: everything in the scene that may cast a shadow. */
+        bounds_corners(scene, corners);
+        float z0 = FLT_MAX, z1 = -FLT_MAX;
+        for (int i = 0; i < 8; i++) {
+            v3 q = frame_to_local(&fr, corners[i]);
+            z0 = fminf(z0, q.z); z1 = fmaxf(z1, q.z);
+        }
+        /* A square map with the side rounded up to 2^(k/8) and its corner snapped to the texel
+           grid: a camera or light that moves a little moves no texel (no shimmering). */
+        float side = fmaxf(fmaxf(x1 - x0, y1 - y0), 1e-6f * fmaxf(extent, 1e-6f));
+        side = exp2f(ceilf(log2f(side) * 8.0f) / 8.0f);
+        float texel = side * border / (float)size;
+        float cx = 0.5f * (x0 + x1), cy = 0.5f * (y0 + y1);
+        float l = floorf((cx - 0.5f * side * border) / texel) * texel;
+        float b = floorf((cy - 0.5f * side * border) / texel) * texel;
+        fr.origin = frame_to_world(&fr, v3_make(0, 0, z1 + 0.01f * extent + 1e-4f));
+        v->frame = fr;
+        v->ortho = 1;
+        v->l = l;
+        v->r = l + texel * (float)size;
+        v->b = b;
+        v->t = b + texel * (float)size;
+        v->znear = 0.0f;
+        v->zfar = (z1 - z0) * 1.02f + 0.02f * extent + 1e-3f;
+        v->width = v->height = size;
+        v->spp = 1;
+        out->n = 1;
+        return;
+    }
+
+    const float zfar = far_distance(scene, L->pos);
+    float half = acosf(clampf(L->cos_half_spot, -1.0f, 1.0f));
+    if (L->type == RSM_LIGHT_SPOT && half <= RSM_PI / 3.0f) {
+        rsm_view *v = &out->view[0];
+        v->frame = frame_looking(L->pos, L->dir, L->frame.y);
+        float t = tanf(half) * border;
+        v->l = -t; v->r = t; v->b = -t; v->t = t;
+        v->znear = znear;
+        v->zfar = zfar;
+        v->width = v->height = size;
+        v->spp = 1;
+        out->n = 1;
+        return;
+    }
+    out->cube = 1;
+    for (int f = 0; f < 6; f++) {
+        v3 fwd, up;
+        cube_face_axes(&L->frame, f, &fwd, &up);
+        /* Faces no light leaves through: behind an area light, outside a wide spot's cone
+           (a face spans 54.7 degrees from its axis to its corners). */
+        if (L->type == RSM_LIGHT_AREA && f == 4) continue;
+        if (L->type == RSM_LIGHT_SPOT && acosf(clampf(v3_dot(fwd, L->dir), -1, 1)) > half + 0.9553f)
+            continue;
+        rsm_view *v = &out->view[out->n];
+        v->frame = frame_looking(L->pos, fwd, up);
+        v->l = -border; v->r = border; v->b = -border; v->t = border;
+        v->znear = znear;
+        v->zfar = zfar;
+        v->width = v->height = size;
+        v->spp = 1;
+        out->view_of_face[f] = out->n++;
+    }
+}
+
+int rsm_light_view_for(const rsm_light_views *views, const rsm_light *L, v3 x)
+{
+    if (views->n == 0) return -1;
+    if (!views->cube) return 0;
+    v3 d = frame_dir_to_local(&L->frame, v3_sub(x, L->pos));
+    float ax = fabsf(d.x), ay = fabsf(d.y), az = fabsf(d.z);
+    int face;
+    if (ax >= ay && ax >= az) face = d.x >= 0 ? 0 : 1;
+    else if (ay >= az) face = d.y >= 0 ? 2 : 3;
+    else face = d.z >= 0 ? 4 : 5;
+    return views->view_of_face[face];
+}

@@ -1,0 +1,51 @@
+/* rsm_light.h: the light model in Cycles' units, and the views (faces) a light's maps use. */
+#ifndef RSM_LIGHT_H
+#define RSM_LIGHT_H
+
+#include "rsm.h"
+#include "rsm_math.h"
+#include "rsm_raster.h"
+
+typedef struct rsm_light {
+    int type, shape, use_shadow, use_rsm, map_size;
+    v3 power;            /* colour x energy: W, or W/m^2 for a sun */
+    v3 pos, dir;         /* dir: where it points, unit */
+    frame3 frame;        /* x, y = the light's axes, z = -dir */
+    float radius;        /* m; a sun's angular diameter, rad */
+    float cos_half_spot, spot_smooth_inv; /* spot cone and blend (Cycles' smoothstep) */
+    float size_x, size_y, area;           /* area light extent, m, and area, m^2 */
+} rsm_light;
+
+void rsm_light_load(const float *row, rsm_light *light);
+
+/* Radiant intensity (W/sr) a point, spot or area light sends along unit direction `w` (from
+   the light); the spot cone and blend included. Zero for a sun. */
+v3 rsm_light_intensity(const rsm_light *light, v3 w);
+
+/* Unshadowed irradiance (W/m^2) at x on a surface with normal n, and the unit direction to the
+   light and its distance (FLT_MAX for a sun) for the shadow test. */
+v3 rsm_light_irradiance(const rsm_light *light, v3 x, v3 n, v3 *wi, float *dist);
+
+/* Axis-aligned bounds. */
+typedef struct rsm_bounds { v3 lo, hi; int empty; } rsm_bounds;
+
+/* The faces a light's shadow map or RSM is made of. */
+enum { RSM_MAX_VIEWS = 6 };
+typedef struct rsm_light_views {
+    int n;
+    int cube;                     /* faces of a cube around the light, aligned to light->frame */
+    int view_of_face[6];          /* cube face (+x, -x, +y, -y, +z, -z) -> view, -1 if absent */
+    rsm_view view[RSM_MAX_VIEWS];
+} rsm_light_views;
+
+/* Chooses the views of `light` at `size` texels per side. `margin` texels of border keep
+   filters inside a face. A sun's orthographic view covers `focus` (what the camera sees,
+   grown by `grow` of its extent, clipped to the scene) and looks through all of `scene`. */
+void rsm_light_make_views(const rsm_light *light, int size, int margin, rsm_bounds scene,
+                          rsm_bounds focus, float grow, rsm_light_views *views);
+
+/* The view of `views` that holds world point x (-1 if none): the cube face its direction falls
+   in, or the single view. */
+int rsm_light_view_for(const rsm_light_views *views, const rsm_light *light, v3 x);
+
+#endif

@@ -1,0 +1,333 @@
+/* rsm_raster.c: near-plane clipping, binning into row bands and sample coverage with the
+ * top-left rule, so that triangles sharing an edge neither overlap nor leave cracks. */
+#include "rsm_raster.h"
+
+#include <float.h>
+#include <string.h>
+
+enum { BAND_ROWS = 16, MAX_CLIPPED = 2 };
+
+/* A clipped, projected triangle: screen positions, 1/w, depth, and for each corner its
+   barycentric weights in the original triangle (clipping creates new corners). */
+typedef struct tri_setup {
+    float px[3], py[3], invw[3], depth[3];
+    float bw[3][3];
+    int32_t tri;
+    int32_t x0, x1, y0, y1; /* pixel bounds, [x0, x1) x [y0, y1) */
+} tri_setup;
+
+typedef struct raster_job {
+    const rsm_scene *scene;
+    const rsm_view *view;
+    rsm_vbuffer *vb;
+    tri_setup *setups;      /* MAX_CLIPPED per triangle; tri = -1 for unused */
+    int64_t *band_start;    /* n_bands + 1 */
+    int32_t *band_list;     /* setup indices, ascending within a band */
+    int n_bands;
+} raster_job;
+
+rsm_status rsm_vbuffer_alloc(rsm_ctx *ctx, rsm_vbuffer *vb, int64_t n)
+{
+    memset(vb, 0, sizeof *vb);
+    vb->tri = rsm_alloc(ctx, (size_t)n, sizeof(int32_t));
+    vb->b1 = rsm_alloc(ctx, (size_t)n, sizeof(float));
+    vb->b2 = rsm_alloc(ctx, (size_t)n, sizeof(float));
+    vb->depth = rsm_alloc(ctx, (size_t)n, sizeof(float));
+    if (!vb->tri || !vb->b1 || !vb->b2 || !vb->depth) {
+        rsm_vbuffer_free(ctx, vb);
+        return RSM_ERR_NOMEM;
+    }
+    return RSM_OK;
+}
+
+void rsm_vbuffer_free(rsm_ctx *ctx, rsm_vbuffer *vb)
+{
+    rsm_free(ctx, vb->tri);
+    rsm_free(ctx, vb->b1);
+    rsm_free(ctx, vb->b2);
+    rsm_free(ctx, vb->depth);
+    memset(vb, 0, sizeof *vb);
+}
+
+void rsm_view_sample_offset(const rsm_view *view, int x, int y, int k, float *ox, float *oy)
+{
+    if (view->spp <= 1) {
+        *ox = *oy = 0.5f;
+        return;
+    }
+    /* A rank-1 lattice (stratified in x, golden-ratio steps in y), shifted per pixel by a hash
+       (Cranley-Patterson rotation): well spread for any sample count, and replayable. */
+    uint32_t h = rsm_hash3((uint32_t)x, (uint32_t)y, view->seed * 0x9E3779B9u + 0x5bd1e995u);
+    float u1 = rsm_u01(h), u2 = rsm_u01(rsm_hash(h));
+    float fx = ((float)k + u1) / (float)view->spp;
+    float fy = (float)k * 0.61803398875f + u2;
+    *ox = fx - floorf(fx);
+    *oy = fy - floorf(fy);
+}
+
+int rsm_view_project(const rsm_view *view, v3 p_world, float *px, float *py, float *depth)
+{
+    v3 q = frame_to_local(&view->frame, p_world);
+    float d = -q.z, u = q.x, v = q.y;
+    if (!view->ortho) {
+        if (!(d > 1e-12f)) return 0;
+        u /= d;
+        v /= d;
+    }
+    *px = (u - view->l) / (view->r - view->l) * (float)view->width;
+    *py = (v - view->b) / (view->t - view->b) * (float)view->height;
+    *depth = d;
+    return 1;
+}
+
+v3 rsm_view_ray(const rsm_view *view, float px, float py, v3 *origin)
+{
+    float u = view->l + (view->r - view->l) * px / (float)view->width;
+    float v = view->b + (view->t - view->b) * py / (float)view->height;
+    if (view->ortho) {
+        *origin = frame_to_world(&view->frame, v3_make(u, v, 0.0f));
+        return v3_neg(view->frame.z);
+    }
+    *origin = view->frame.origin;
+    v3 d = v3_add(v3_mul(view->frame.x, u), v3_add(v3_mul(view->frame.y, v), v3_neg(view->frame.z)));
+    return v3_normalize_or(d, v3_neg(view->frame.z));
+}
+
+typedef struct clip_vert { v3 p; float bw[3]; } clip_vert;
+
+/* Clips a view-space triangle to z <= -znear and projects what is left; returns how many
+   setups (0..2) it filled. */
+static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_setup *out)
+{
+    clip_vert in[3], poly[4];
+    for (int i = 0; i < 3; i++) {
+        in[i].p = q[i];
+        for (int j = 0; j < 3; j++) in[i].bw[j] = (i == j) ? 1.0f : 0.0f;
+    }
+    int n = 0;
+    const float zc = -view->znear;
+    for (int i = 0; i < 3; i++) {
+        const clip_vert *a = &in[i], *b = &in[(i + 1) % 3];
+        int a_in = a->p.z <= zc, b_in = b->p.z <= zc;
+        if (a_in) poly[n++] = *a;
+        if (a_in != b_in) {
+            float t = (zc - a->p.z) / (b->p.z - a->p.z);
+            clip_vert c;
+            c.p = v3_add(a->p, v3_mul(v3_sub(b->p, a->p), t));
+            c.p.z = zc; /* exactly on the plane, so the projection below stays finite */
+            for (int j = 0; j < 3; j++) c.bw[j] = a->bw[j] + (b->bw[j] - a->bw[j]) * t;
+            poly[n++] = c;
+        }
+    }
+    if (n < 3) return 0;
+
+    float sx[4], sy[4], iw[4], dz[4];
+    const float W = (float)view->width, H = (float)view->height;
+    const float kx = W / (view->r - view->l), ky = H / (view->t - view->b);
+    for (int i = 0; i < n; i++) {
+        float d = -poly[i].p.z, u = poly[i].p.x, v = poly[i].p.y;
+        iw[i] = 1.0f;
+        if (!view->ortho) {
+            iw[i] = 1.0f / d;
+            u *= iw[i];
+            v *= iw[i];
+        }
+        sx[i] = (u - view->l) * kx;
+        sy[i] = (v - view->b) * ky;
+        dz[i] = d;
+    }
+    int filled = 0;
+    for (int f = 0; f + 2 < n; f++) {
+        int idx[3] = {0, f + 1, f + 2};
+        float area = (sx[idx[1]] - sx[idx[0]]) * (sy[idx[2]] - sy[idx[0]]) -
+                     (sy[idx[1]] - sy[idx[0]]) * (sx[idx[2]] - sx[idx[0]]);
+        if (!(fabsf(area) > 1e-12f) || !isfinite(area)) continue; /* edge-on or degenerate */
+        if (area < 0.0f) { int t = idx[1]; idx[1] = idx[2]; idx[2] = t; }
+        tri_setup *s = &out[filled];
+        float xmin = FLT_MAX, xmax = -FLT_MAX, ymin = FLT_MAX, ymax = -FLT_MAX;
+        for (int c = 0; c < 3; c++) {
+            int i = idx[c];
+            s->px[c] = sx[i];
+            s->py[c] = sy[i];
+            s->invw[c] = iw[i];
+            s->depth[c] = dz[i];
+            for (int j = 0; j < 3; j++) s->bw[c][j] = poly[i].bw[j];
+            xmin = fminf(xmin, sx[i]); xmax = fmaxf(xmax, sx[i]);
+            ymin = fminf(ymin, sy[i]); ymax = fmaxf(ymax, sy[i]);
+        }
+        if (xmax < 0.0f || ymax < 0.0f || xmin > W || ymin > H) continue;
+        s->x0 = (int32_t)floorf(fmaxf(xmin, 0.0f));
+        s->y0 = (int32_t)floorf(fmaxf(ymin, 0.0f));
+        s->x1 = (int32_t)fminf(ceilf(xmax) + 1.0f, W);
+        s->y1 = (int32_t)fminf(ceilf(ymax) + 1.0f, H);
+        if (s->x0 >= s->x1 || s->y0 >= s->y1) continue;
+        s->tri = tri;
+        filled++;
+    }
+    return filled;
+}
+
+enum { SETUP_CHUNK = 4096 };
+
+static rsm_status setup_task(void *user, int64_t chunk, int thread)
+{
+    (void)thread;
+    raster_job *job = (raster_job *)user;
+    const rsm_scene *sc = job->scene;
+    int64_t t0 = chunk * SETUP_CHUNK, t1 = t0 + SETUP_CHUNK;
+    if (t1 > (int64_t)sc->n_triangles) t1 = (int64_t)sc->n_triangles;
+    for (int64_t t = t0; t < t1; t++) {
+        v3 q[3];
+        for (int c = 0; c < 3; c++) {
+            uint32_t vi = sc->triangles[3 * t + c];
+            q[c] = frame_to_local(&job->view->frame, v3_load(sc->positions + 3 * (size_t)vi));
+        }
+        tri_setup *s = &job->setups[MAX_CLIPPED * t];
+        s[0].tri = s[1].tri = -1;
+        /* Entirely beyond the far plane, or entirely behind the near plane: nothing to draw. */
+        float zmax = fmaxf(q[0].z, fmaxf(q[1].z, q[2].z)), zmin = fminf(q[0].z, fminf(q[1].z, q[2].z));
+        if (-zmax > job->view->zfar || -zmin < job->view->znear) continue;
+        setup_triangle(job->view, q, (int32_t)t, s);
+    }
+    return RSM_OK;
+}
+
+static inline int top_left(float dx, float dy) { return dy < 0.0f || (dy == 0.0f && dx < 0.0f); }
+
+static rsm_status band_task(void *user, int64_t band, int thread)
+{
+    (void)thread;
+    raster_job *job = (raster_job *)user;
+    const rsm_view *view = job->view;
+    rsm_vbuffer *vb = job->vb;
+    const int W = view->width, spp = view->spp;
+    const int yb0 = (int)band * BAND_ROWS;
+    const int yb1 = yb0 + BAND_ROWS < view->height ? yb0 + BAND_ROWS : view->height;
+    const int64_t e0 = (int64_t)yb0 * W * spp, e1 = (int64_t)yb1 * W * spp;
+    for (int64_t e = e0; e < e1; e++) {
+        vb->tri[e] = -1;
+        vb->depth[e] = FLT_MAX;
+        vb->b1[e] = vb->b2[e] = 0.0f;
+    }
+    for (int64_t li = job->band_start[band]; li < job->band_start[band + 1]; li++) {
+        const tri_setup *s = &job->setups[job->band_list[li]];
+        const float ax = s->px[0], ay = s->py[0], bx = s->px[1], by = s->py[1];
+        const float cx = s->px[2], cy = s->py[2];
+        const float area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax);
+        const float inv_area = 1.0f / area;
+        const int tl0 = top_left(cx - bx, cy - by); /* edge b->c, weight of a */
+        const int tl1 = top_left(ax - cx, ay - cy); /* edge c->a, weight of b */
+        const int tl2 = top_left(bx - ax, by - ay); /* edge a->b, weight of c */
+        const int y0 = s->y0 > yb0 ? s->y0 : yb0, y1 = s->y1 < yb1 ? s->y1 : yb1;
+        for (int y = y0; y < y1; y++) {
+            for (int x = s->x0; x < s->x1; x++) {
+                for (int k = 0; k < spp; k++) {
+                    float ox, oy;
+                    rsm_view_sample_offset(view, x, y, k, &ox, &oy);
+                    const float px = (float)x + ox, py = (float)y + oy;
+                    const float w0 = (cx - bx) * (py - by) - (cy - by) * (px - bx);
+                    const float w1 = (ax - cx) * (py - cy) - (ay - cy) * (px - cx);
+                    const float w2 = (bx - ax) * (py - ay) - (by - ay) * (px - ax);
+                    if (w0 < 0.0f || (w0 == 0.0f && !tl0)) continue;
+                    if (w1 < 0.0f || (w1 == 0.0f && !tl1)) continue;
+                    if (w2 < 0.0f || (w2 == 0.0f && !tl2)) continue;
+                    const float l0 = w0 * inv_area, l1 = w1 * inv_area, l2 = w2 * inv_area;
+                    float depth, q0, q1, q2;
+                    if (view->ortho) {
+                        depth = l0 * s->depth[0] + l1 * s->depth[1] + l2 * s->depth[2];
+                        q0 = l0; q1 = l1; q2 = l2;
+                    } else {
+                        /* 1/depth is linear in screen space: perspective-correct weights. */
+                        q0 = l0 * s->invw[0]; q1 = l1 * s->invw[1]; q2 = l2 * s->invw[2];
+                        const float sum = q0 + q1 + q2;
+                        depth = 1.0f / sum;
+                        q0 *= depth; q1 *= depth; q2 *= depth;
+                    }
+                    if (!(depth >= view->znear && depth <= view->zfar)) continue;
+                    const int64_t e = ((int64_t)y * W + x) * spp + k;
+                    if (!(depth < vb->depth[e])) continue;
+                    vb->depth[e] = depth;
+                    vb->tri[e] = s->tri;
+                    vb->b1[e] = q0 * s->bw[0][1] + q1 * s->bw[1][1] + q2 * s->bw[2][1];
+                    vb->b2[e] = q0 * s->bw[0][2] + q1 * s->bw[1][2] + q2 * s->bw[2][2];
+                }
+            }
+        }
+    }
+    return RSM_OK;
+}
+
+rsm_status rsm_raster_view(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *view,
+                           rsm_vbuffer *vb, int64_t *triangles_drawn)
+{
+    raster_job job;
+    memset(&job, 0, sizeof job);
+    job.scene = scene;
+    job.view = view;
+    job.vb = vb;
+    job.n_bands = (view->height + BAND_ROWS - 1) / BAND_ROWS;
+    const int64_t n_setups = (int64_t)scene->n_triangles * MAX_CLIPPED;
+    rsm_status st = RSM_OK;
+
+    job.setups = rsm_alloc(ctx, (size_t)(n_setups ? n_setups : 1), sizeof(tri_setup));
+    job.band_start = rsm_calloc(ctx, (size_t)job.n_bands + 1, sizeof(int64_t));
+    if (!job.setups || !job.band_start) { st = RSM_ERR_NOMEM; goto done; }
+
+    st = rsm_parallel_for(ctx, ((int64_t)scene->n_triangles + SETUP_CHUNK - 1) / SETUP_CHUNK,
+                          setup_task, &job);
+    if (st != RSM_OK) goto done;
+
+    /* Bin the setups into row bands, in triangle order (a counting sort keeps it stable). */
+    int64_t drawn = 0;
+    for (int64_t i = 0; i < n_setups; i++) {
+        const tri_setup *s = &job.setups[i];
+        if (s->tri < 0) continue;
+        if (i % MAX_CLIPPED == 0) drawn++; /* setups fill their slots from the first */
+        for (int b = s->y0 / BAND_ROWS; b <= (s->y1 - 1) / BAND_ROWS; b++) job.band_start[b + 1]++;
+    }
+    for (int b = 0; b < job.n_bands; b++) job.band_start[b + 1] += job.band_start[b];
+    const int64_t n_refs = job.band_start[job.n_bands];
+    job.band_list = rsm_alloc(ctx, (size_t)(n_refs ? n_refs : 1), sizeof(int32_t));
+    int64_t *fill = rsm_alloc(ctx, (size_t)job.n_bands, sizeof(int64_t));
+    if (!job.band_list || !fill) { rsm_free(ctx, fill); st = RSM_ERR_NOMEM; goto done; }
+    memcpy(fill, job.band_start, sizeof(int64_t) * (size_t)job.n_bands);
+    for (int64_t i = 0; i < n_setups; i++) {
+        const tri_setup *s = &job.setups[i];
+        if (s->tri < 0) continue;
+        for (int b = s->y0 / BAND_ROWS; b <= (s->y1 - 1) / BAND_ROWS; b++)
+            job.band_list[fill[b]++] = (int32_t)i;
+    }
+    rsm_free(ctx, fill);
+    if (triangles_drawn) *triangles_drawn = drawn;
+
+    st = rsm_parallel_for(ctx, job.n_bands, band_task, &job);
+done:
+    rsm_free(ctx, job.setups);
+    rsm_free(ctx, job.band_start);
+    rsm_free(ctx, job.band_list);
+    return st;
+}
+
+rsm_surface rsm_surface_at(const rsm_scene *scene, const rsm_view *view, int32_t tri, float b1,
+                           float b2)
+{
+    rsm_surface s;
+    const uint32_t *vi = scene->triangles + 3 * (size_t)tri;
+    const v3 p0 = v3_load(scene->positions + 3 * (size_t)vi[0]);
+    const v3 p1 = v3_load(scene->positions + 3 * (size_t)vi[1]);
+    const v3 p2 = v3_load(scene->positions + 3 * (size_t)vi[2]);
+    const float b0 = 1.0f - b1 - b2;
+    s.p = v3_add(v3_mul(p0, b0), v3_add(v3_mul(p1, b1), v3_mul(p2, b2)));
+    s.ng = v3_normalize_or(v3_cross(v3_sub(p1, p0), v3_sub(p2, p0)), v3_make(0, 0, 1));
+    const v3 n0 = v3_load(scene->normals + 3 * (size_t)vi[0]);
+    const v3 n1 = v3_load(scene->normals + 3 * (size_t)vi[1]);
+    const v3 n2 = v3_load(scene->normals + 3 * (size_t)vi[2]);
+    s.n = v3_normalize_or(v3_add(v3_mul(n0, b0), v3_add(v3_mul(n1, b1), v3_mul(n2, b2))), s.ng);
+    const v3 toward = view->ortho ? view->frame.z : v3_sub(view->frame.origin, s.p);
+    if (v3_dot(s.ng, toward) < 0.0f) { /* seen from behind: shade the side that is seen */
+        s.ng = v3_neg(s.ng);
+        s.n = v3_neg(s.n);
+    }
+    s.material = scene->tri_material[tri];
+    return s;
+}

@@ -1,0 +1,59 @@
+/* rsm_raster.h: triangle rasterization into a visibility buffer, for the camera and light views. */
+#ifndef RSM_RASTER_H
+#define RSM_RASTER_H
+
+#include "rsm.h"
+#include "rsm_context.h"
+#include "rsm_math.h"
+
+/* A pinhole (or orthographic) view: view space = frame_to_local(world), looking down -Z. */
+typedef struct rsm_view {
+    frame3 frame;
+    int ortho;
+    float l, r, b, t;    /* image plane bounds at distance 1 (perspective) or metres (ortho) */
+    float znear, zfar;   /* depth range along -Z, m */
+    int width, height;   /* pixels */
+    int spp;             /* samples per pixel */
+    uint32_t seed;       /* varies the sample jitter when spp > 1 */
+} rsm_view;
+
+/* One entry per sample, at index (y * width + x) * spp + k, row 0 at the bottom. */
+typedef struct rsm_vbuffer {
+    int32_t *tri;   /* triangle index, -1 where nothing was hit */
+    float *b1, *b2; /* barycentric weights of the triangle's 2nd and 3rd vertex */
+    float *depth;   /* distance along the view axis, m */
+} rsm_vbuffer;
+
+/* The surface at one visibility-buffer entry, normals facing `toward` (a direction). */
+typedef struct rsm_surface {
+    v3 p;      /* world position */
+    v3 n;      /* shading normal */
+    v3 ng;     /* geometric normal */
+    int material;
+} rsm_surface;
+
+rsm_status rsm_vbuffer_alloc(rsm_ctx *ctx, rsm_vbuffer *vb, int64_t n_samples);
+void rsm_vbuffer_free(rsm_ctx *ctx, rsm_vbuffer *vb);
+
+/* Sample k of pixel (x, y): its offset in [0, 1)^2 within the pixel. */
+void rsm_view_sample_offset(const rsm_view *view, int x, int y, int k, float *ox, float *oy);
+
+/* World point -> continuous pixel coordinates and depth; returns 0 when behind the near plane. */
+int rsm_view_project(const rsm_view *view, v3 p_world, float *px, float *py, float *depth);
+
+/* Direction (world, unit) from the view's eye through continuous pixel (px, py); for an
+   orthographic view the eye moves with the pixel and `origin` says where it is. */
+v3 rsm_view_ray(const rsm_view *view, float px, float py, v3 *origin);
+
+/* Draws every triangle of the scene into `vb` (width * height * spp entries). The nearest
+   surface wins; ties go to the lower triangle index, so the result does not depend on threads. */
+rsm_status rsm_raster_view(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *view,
+                           rsm_vbuffer *vb, int64_t *triangles_drawn);
+
+/* Interpolates position and normals of triangle `tri` at (b1, b2), as seen from `view`: both
+   normals are flipped, as Cycles does, when the geometric normal faces away from the eye.
+   A zero or non-finite shading normal falls back to the geometric one. */
+rsm_surface rsm_surface_at(const rsm_scene *scene, const rsm_view *view, int32_t tri, float b1,
+                           float b2);
+
+#endif

@@ -1,0 +1,376 @@
+/* rsm_render.c: the pipeline. Validate, rasterize the camera view, plan each light, render its
+ * shadow map and RSM, gather on the coarse grid, then shade every camera sample and resolve
+ * the pixels (box filter). Each stage is a parallel loop whose tasks own their output rows. */
+#include <float.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "rsm_interp.h"
+#include "rsm_shadow.h"
+#include "rsm_validate.h"
+
+/* Sun RSMs cover what the camera sees grown by this share of its extent on each side: bounce
+   light comes from surfaces near the visible ones. */
+#define SUN_RSM_GROW 0.5f
+
+enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2 };
+
+typedef struct render_state {
+    const rsm_scene *scene;
+    const rsm_settings *set;
+    rsm_output *out;
+    rsm_view cam;
+    rsm_vbuffer vb;
+    int n_lights;
+    rsm_light *lights;
+    int *light_direct;
+    rsm_shadow_map *shadow;     /* one per light; views.n == 0 where none */
+    rsm_rsm *rsm;               /* one per light */
+    const rsm_rsm **rsm_list;   /* the lights that are gathered */
+    int n_rsm;
+    rsm_gather_params gather;
+    rsm_coarse coarse;
+    int use_coarse;
+    rsm_bounds *row_bounds;     /* visible bounds per camera row */
+    int64_t *row_evals, *row_interp, *row_surface;
+} render_state;
+
+static void bounds_add(rsm_bounds *b, v3 p)
+{
+    if (b->empty) {
+        b->lo = b->hi = p;
+        b->empty = 0;
+        return;
+    }
+    b->lo = v3_make(fminf(b->lo.x, p.x), fminf(b->lo.y, p.y), fminf(b->lo.z, p.z));
+    b->hi = v3_make(fmaxf(b->hi.x, p.x), fmaxf(b->hi.y, p.y), fmaxf(b->hi.z, p.z));
+}
+
+static rsm_status visible_row_task(void *user, int64_t y, int thread)
+{
+    (void)thread;
+    render_state *rs = (render_state *)user;
+    rsm_bounds b;
+    memset(&b, 0, sizeof b);
+    b.empty = 1;
+    const int64_t e0 = y * rs->cam.width * rs->cam.spp, e1 = e0 + (int64_t)rs->cam.width * rs->cam.spp;
+    for (int64_t e = e0; e < e1; e++) {
+        if (rs->vb.tri[e] < 0) continue;
+        rsm_surface s = rsm_surface_at(rs->scene, &rs->cam, rs->vb.tri[e], rs->vb.b1[e], rs->vb.b2[e]);
+        bounds_add(&b, s.p);
+    }
+    rs->row_bounds[y] = b;
+    return RSM_OK;
+}
+
+static void camera_view(const rsm_scene *sc, const rsm_settings *set, rsm_view *v)
+{
+    const float *m = sc->camera.to_world;
+    v3 X = v3_make(m[0], m[4], m[8]), Y = v3_make(m[1], m[5], m[9]), Z = v3_make(m[2], m[6], m[10]);
+    memset(v, 0, sizeof *v);
+    /* Orthonormalise: a camera's matrix may carry scale (Blender ignores it for the view). */
+    v->frame.z = v3_normalize_or(Z, v3_make(0, 0, 1));
+    v->frame.x = v3_normalize_or(v3_sub(X, v3_mul(v->frame.z, v3_dot(X, v->frame.z))),
+                                 frame_looking(v3_make(0, 0, 0), v3_neg(v->frame.z), Y).x);
+    v->frame.y = v3_cross(v->frame.z, v->frame.x);
+    if (v3_dot(v->frame.y, Y) < 0.0f) v->frame.y = v3_neg(v->frame.y);
+    v->frame.origin = v3_make(m[3], m[7], m[11]);
+    v->ortho = sc->camera.ortho;
+    v->l = sc->camera.plane[0];
+    v->r = sc->camera.plane[1];
+    v->b = sc->camera.plane[2];
+    v->t = sc->camera.plane[3];
+    v->znear = sc->camera.clip_start;
+    v->zfar = sc->camera.clip_end;
+    v->width = set->width;
+    v->height = set->height;
+    v->spp = set->aa_samples;
+    v->seed = (uint32_t)set->seed;
+}
+
+static void add3(float *dst, v3 a) { dst[0] += a.x; dst[1] += a.y; dst[2] += a.z; }
+
+static rsm_status shade_row_task(void *user, int64_t y, int thread)
+{
+    (void)thread;
+    render_state *rs = (render_state *)user;
+    const rsm_scene *sc = rs->scene;
+    const rsm_view *cam = &rs->cam;
+    rsm_output *out = rs->out;
+    const int W = cam->width, spp = cam->spp;
+    const float inv_spp = 1.0f / (float)spp;
+    const v3 background = v3_load(sc->background);
+    int64_t evals = 0, interp = 0, surfaces = 0;
+
+    for (int x = 0; x < W; x++) {
+        float combined[4] = {0, 0, 0, 0}, direct[3] = {0, 0, 0}, indirect[3] = {0, 0, 0};
+        float emission[3] = {0, 0, 0}, albedo_sum[3] = {0, 0, 0}, normal[3] = {0, 0, 0};
+        float depth = FLT_MAX;
+        double lit = 0.0, unshadowed = 0.0;
+        for (int k = 0; k < spp; k++) {
+            const int64_t e = ((int64_t)y * W + x) * spp + k;
+            const int32_t tri = rs->vb.tri[e];
+            if (tri < 0) {
+                if (!rs->set->film_transparent) {
+                    add3(combined, background);
+                    combined[3] += 1.0f;
+                }
+                continue;
+            }
+            surfaces++;
+            rsm_surface s = rsm_surface_at(sc, cam, tri, rs->vb.b1[e], rs->vb.b2[e]);
+            const v3 rho = v3_load(sc->mat_albedo + 3 * (size_t)s.material);
+            const v3 Le = v3_load(sc->mat_emission + 3 * (size_t)s.material);
+            v3 E_direct = v3_make(0, 0, 0);
+            for (int l = 0; l < rs->n_lights; l++) {
+                if (!rs->light_direct[l]) continue;
+                v3 wi;
+                float dist;
+                v3 E = rsm_light_irradiance(&rs->lights[l], s.p, s.n, &wi, &dist);
+                if (E.x == 0.0f && E.y == 0.0f && E.z == 0.0f) continue;
+                float lum = E.x + E.y + E.z;
+                unshadowed += lum;
+                if (rs->shadow[l].views.n > 0) {
+                    uint32_t h = rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, k, PURPOSE_SHADOW + 8u * (uint32_t)l);
+                    float vis = rsm_shadow_visibility(&rs->shadow[l], &rs->lights[l], s.p, s.ng, wi, h);
+                    E = v3_mul(E, vis);
+                    lum *= vis;
+                }
+                lit += lum;
+                E_direct = v3_add(E_direct, E);
+            }
+            v3 E_ind = v3_make(0, 0, 0);
+            if (rs->n_rsm > 0) {
+                float ox, oy;
+                rsm_view_sample_offset(cam, x, (int)y, k, &ox, &oy);
+                if (rs->use_coarse &&
+                    rsm_coarse_lookup(&rs->coarse, cam, (float)x + ox, (float)y + oy, s.p, s.n,
+                                      rs->vb.depth[e], &E_ind)) {
+                    interp++;
+                } else {
+                    E_ind = rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s.p, s.n,
+                                       rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, k, PURPOSE_SHADE_GATHER),
+                                       &evals);
+                }
+            }
+            const v3 L_direct = v3_mul(v3_hadamard(rho, E_direct), RSM_INV_PI);
+            const v3 L_indirect = v3_mul(v3_hadamard(rho, E_ind), RSM_INV_PI);
+            add3(combined, v3_add(v3_add(L_direct, L_indirect), Le));
+            combined[3] += 1.0f;
+            add3(direct, L_direct);
+            add3(indirect, L_indirect);
+            add3(emission, Le);
+            add3(albedo_sum, rho);
+            add3(normal, s.n);
+            depth = fminf(depth, rs->vb.depth[e]);
+        }
+        const size_t p = (size_t)y * W + x;
+        if (out->combined)
+            for (int c = 0; c < 4; c++) out->combined[4 * p + c] = combined[c] * inv_spp;
+        for (int c = 0; c < 3; c++) {
+            if (out->direct) out->direct[3 * p + c] = direct[c] * inv_spp;
+            if (out->indirect) out->indirect[3 * p + c] = indirect[c] * inv_spp;
+            if (out->emission) out->emission[3 * p + c] = emission[c] * inv_spp;
+            if (out->albedo) out->albedo[3 * p + c] = albedo_sum[c] * inv_spp;
+            if (out->normal) out->normal[3 * p + c] = normal[c] * inv_spp;
+        }
+        /* Blender's Z pass holds 1e10 where nothing was hit. */
+        if (out->depth) out->depth[p] = depth == FLT_MAX ? 1e10f : depth;
+        if (out->shadow) out->shadow[p] = unshadowed > 0.0 ? (float)(lit / unshadowed) : 1.0f;
+    }
+    rs->row_evals[y] = evals;
+    rs->row_interp[y] = interp;
+    rs->row_surface[y] = surfaces;
+    return RSM_OK;
+}
+
+static void plan_reason(rsm_stats *stats, int l, const char *reason)
+{
+    if (stats && l < RSM_MAX_LIGHTS_PLAN && stats->plan[l].reason[0] == '\0')
+        snprintf(stats->plan[l].reason, sizeof stats->plan[l].reason, "%s", reason);
+}
+
+static void free_state(rsm_ctx *ctx, render_state *rs)
+{
+    rsm_vbuffer_free(ctx, &rs->vb);
+    for (int l = 0; l < rs->n_lights; l++) {
+        if (rs->shadow) rsm_shadow_free(ctx, &rs->shadow[l]);
+        if (rs->rsm) rsm_rsm_free(ctx, &rs->rsm[l]);
+    }
+    rsm_free(ctx, rs->lights);
+    rsm_free(ctx, rs->light_direct);
+    rsm_free(ctx, rs->shadow);
+    rsm_free(ctx, rs->rsm);
+    rsm_free(ctx, (void *)rs->rsm_list);
+    rsm_coarse_free(ctx, &rs->coarse);
+    rsm_free(ctx, rs->row_bounds);
+    rsm_free(ctx, rs->row_evals);
+    rsm_free(ctx, rs->row_interp);
+    rsm_free(ctx, rs->row_surface);
+}
+
+rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_output *out,
+                      rsm_stats *stats, const rsm_callbacks *callbacks, char *error)
+{
+    if (error) error[0] = '\0';
+    if (!scene || !set || !out) {
+        if (error) snprintf(error, RSM_ERROR_LEN, "rsm_render needs a scene, settings and outputs");
+        return RSM_ERR_INVALID;
+    }
+    if (stats) memset(stats, 0, sizeof *stats);
+    rsm_status st = rsm_validate_scene(scene, error);
+    if (st == RSM_OK)
+        st = rsm_validate_settings(set, scene->n_vertices, scene->n_triangles, scene->n_lights, error);
+    if (st != RSM_OK) return st;
+
+    const double t_start = rsm_now();
+    rsm_ctx ctx;
+    memset(&ctx, 0, sizeof ctx);
+    ctx.cb = callbacks;
+    ctx.threads = set->threads > 0 ? set->threads : rsm_cpu_count();
+    atomic_init(&ctx.cancelled, 0);
+    ctx.error = error;
+    ctx.last_progress_time = t_start;
+
+    render_state rs;
+    memset(&rs, 0, sizeof rs);
+    rs.scene = scene;
+    rs.set = set;
+    rs.out = out;
+    rs.n_lights = (int)scene->n_lights;
+    camera_view(scene, set, &rs.cam);
+    const int H = set->height;
+    rs.row_bounds = rsm_alloc(&ctx, (size_t)H, sizeof(rsm_bounds));
+    rs.row_evals = rsm_calloc(&ctx, (size_t)H, sizeof(int64_t));
+    rs.row_interp = rsm_calloc(&ctx, (size_t)H, sizeof(int64_t));
+    rs.row_surface = rsm_calloc(&ctx, (size_t)H, sizeof(int64_t));
+    rs.lights = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_light));
+    rs.light_direct = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
+    rs.shadow = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_shadow_map));
+    rs.rsm = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_rsm));
+    rs.rsm_list = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_rsm *));
+    if (!rs.row_bounds || !rs.row_evals || !rs.row_interp || !rs.row_surface || !rs.lights ||
+        !rs.light_direct || !rs.shadow || !rs.rsm || !rs.rsm_list) {
+        st = RSM_ERR_NOMEM;
+        goto done;
+    }
+
+    /* 1. The camera's visibility buffer, and the bounds of what it sees. */
+    double t0 = rsm_now();
+    rsm_progress_stage(&ctx, 0.0f, 0.1f);
+    st = rsm_vbuffer_alloc(&ctx, &rs.vb, (int64_t)set->width * H * set->aa_samples);
+    if (st != RSM_OK) goto done;
+    int64_t drawn = 0;
+    st = rsm_raster_view(&ctx, scene, &rs.cam, &rs.vb, &drawn);
+    if (st != RSM_OK) goto done;
+    st = rsm_parallel_for(&ctx, H, visible_row_task, &rs);
+    if (st != RSM_OK) goto done;
+    rsm_bounds visible, world;
+    memset(&visible, 0, sizeof visible);
+    memset(&world, 0, sizeof world);
+    visible.empty = world.empty = 1;
+    for (int y = 0; y < H; y++) {
+        if (rs.row_bounds[y].empty) continue;
+        bounds_add(&visible, rs.row_bounds[y].lo);
+        bounds_add(&visible, rs.row_bounds[y].hi);
+    }
+    for (size_t i = 0; i < scene->n_vertices; i++) bounds_add(&world, v3_load(scene->positions + 3 * i));
+    if (stats) {
+        stats->time_raster = rsm_now() - t0;
+        stats->triangles_drawn = drawn;
+    }
+
+    /* 2. Plan each light, then its shadow map and RSM. */
+    t0 = rsm_now();
+    double t_rsm = 0.0;
+    rsm_progress_stage(&ctx, 0.1f, 0.2f);
+    for (int l = 0; l < rs.n_lights; l++) {
+        rsm_light *L = &rs.lights[l];
+        rsm_light_load(scene->lights + (size_t)RSM_LIGHT_STRIDE * l, L);
+        rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
+        if (!(v3_max3(L->power) > 0.0f)) {
+            plan_reason(stats, l, "no power (colour or energy is zero)");
+            continue;
+        }
+        if (visible.empty) {
+            plan_reason(stats, l, "the camera sees no surface");
+            continue;
+        }
+        if (L->type == RSM_LIGHT_AREA && !(L->area > 0.0f)) {
+            plan_reason(stats, l, "area light of zero size emits nothing");
+            continue;
+        }
+        rs.light_direct[l] = 1;
+        if (plan) plan->direct = 1;
+        if (L->use_shadow) {
+            st = rsm_shadow_build(&ctx, scene, L, set->shadow_map_size, world, visible, &rs.shadow[l]);
+            if (st != RSM_OK) goto done;
+            if (plan) plan->shadow_views = rs.shadow[l].views.n;
+        } else {
+            plan_reason(stats, l, "shadows off for this light: no shadow map");
+        }
+        if (!set->indirect) {
+            plan_reason(stats, l, "indirect light off: no RSM");
+            continue;
+        }
+        if (!L->use_rsm) {
+            plan_reason(stats, l, "RSM off for this light");
+            continue;
+        }
+        double tr = rsm_now();
+        int size = L->map_size > 0 ? L->map_size : set->map_size;
+        st = rsm_rsm_build(&ctx, scene, L, size, world, visible, SUN_RSM_GROW, &rs.rsm[l]);
+        t_rsm += rsm_now() - tr;
+        if (st != RSM_OK) goto done;
+        if (plan) {
+            plan->rsm_views = rs.rsm[l].views.n;
+            plan->map_size = size;
+            for (int c = 0; c < 3; c++) plan->rsm_flux[c] = rs.rsm[l].flux[c];
+        }
+        rs.rsm_list[rs.n_rsm++] = &rs.rsm[l];
+    }
+    if (stats) {
+        stats->time_rsm = t_rsm;
+        stats->time_shadow = rsm_now() - t0 - t_rsm;
+        stats->n_plan = rs.n_lights < RSM_MAX_LIGHTS_PLAN ? rs.n_lights : RSM_MAX_LIGHTS_PLAN;
+    }
+
+    /* 3. The gather on the coarse grid. */
+    rs.gather.samples = set->samples;
+    rs.gather.radius = set->radius;
+    rs.gather.weighting = set->weighting;
+    rs.gather.brute_force = set->brute_force;
+    t0 = rsm_now();
+    rsm_progress_stage(&ctx, 0.3f, 0.3f);
+    rs.use_coarse = rs.n_rsm > 0 && set->interpolation && set->interp_step > 1;
+    if (rs.use_coarse) {
+        rsm_camera_surfaces cs = {scene, &rs.cam, &rs.vb};
+        st = rsm_coarse_build(&ctx, &cs, rs.rsm_list, rs.n_rsm, &rs.gather, set->interp_step,
+                              (uint32_t)set->seed, &rs.coarse);
+        if (st != RSM_OK) goto done;
+    }
+    if (stats) stats->time_gather = rsm_now() - t0;
+
+    /* 4. Shade every sample and resolve the pixels. */
+    t0 = rsm_now();
+    rsm_progress_stage(&ctx, 0.6f, 0.4f);
+    st = rsm_parallel_for(&ctx, H, shade_row_task, &rs);
+    if (st != RSM_OK) goto done;
+    if (stats) {
+        stats->time_shade = rsm_now() - t0;
+        int64_t evals = rs.use_coarse ? rsm_coarse_evals(&rs.coarse) : 0, interp = 0, surf = 0;
+        for (int y = 0; y < H; y++) {
+            evals += rs.row_evals[y];
+            interp += rs.row_interp[y];
+            surf += rs.row_surface[y];
+        }
+        stats->gather_samples = evals;
+        stats->interpolated_share = surf > 0 && rs.n_rsm > 0 ? (double)interp / (double)surf : 0.0;
+        stats->threads = ctx.threads;
+        stats->time_total = rsm_now() - t_start;
+    }
+    if (callbacks && callbacks->progress) callbacks->progress(callbacks->progress_user, 1.0f);
+done:
+    free_state(&ctx, &rs);
+    return st;
+}

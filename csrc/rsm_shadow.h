@@ -1,0 +1,27 @@
+/* rsm_shadow.h: shadow maps (depth per texel from the light) and the filtered shadow test. */
+#ifndef RSM_SHADOW_H
+#define RSM_SHADOW_H
+
+#include "rsm_light.h"
+
+typedef struct rsm_shadow_map {
+    rsm_light_views views;
+    float *depth[RSM_MAX_VIEWS]; /* width x height per view; FLT_MAX where nothing is */
+} rsm_shadow_map;
+
+/* Texels of border each face keeps so that filter taps stay inside it. */
+enum { RSM_SHADOW_MARGIN = 16 };
+
+rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *light,
+                            int size, rsm_bounds scene_bounds, rsm_bounds visible,
+                            rsm_shadow_map *sm);
+void rsm_shadow_free(rsm_ctx *ctx, rsm_shadow_map *sm);
+
+/* Fraction in [0, 1] of the light that reaches x. ng: geometric normal facing the viewer;
+   wi: unit direction to the light; `rnd` a per-sample hash that rotates the filter taps. A light
+   radius (or a sun's angle) widens the filter with the blocker distance (PCSS, Fernando 2005):
+   an approximation of the penumbra, not a sampled area light. */
+float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *light, v3 x, v3 ng,
+                            v3 wi, uint32_t rnd);
+
+#endif

@@ -1,0 +1,236 @@
+/* rsm_validate.c: every array and setting is checked before any work starts, so that a bad
+ * scene becomes a sentence naming the field and the value, never a crash. */
+#include "rsm_validate.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "rsm_context.h"
+
+void rsm_settings_default(rsm_settings *s)
+{
+#define RSM_X_DEFAULT(type, name, def) s->name = (type)(def);
+    RSM_SETTINGS(RSM_X_DEFAULT)
+#undef RSM_X_DEFAULT
+}
+
+#if defined(__GNUC__)
+__attribute__((format(printf, 2, 3)))
+#endif
+static rsm_status fail(char *error, const char *fmt, ...)
+{
+    if (error) {
+        va_list ap;
+        va_start(ap, fmt);
+        vsnprintf(error, RSM_ERROR_LEN, fmt, ap);
+        va_end(ap);
+    }
+    return RSM_ERR_INVALID;
+}
+
+#define CHECK_RANGE(field, lo, hi)                                                            \
+    do {                                                                                      \
+        if (!(s->field >= (lo) && s->field <= (hi)))                                          \
+            return fail(error, "setting " #field " = %g is outside [%g, %g]",                 \
+                        (double)s->field, (double)(lo), (double)(hi));                         \
+    } while (0)
+
+double rsm_memory_estimate(const rsm_settings *s, size_t n_vertices, size_t n_triangles,
+                           size_t n_lights)
+{
+    (void)n_vertices;
+    const double px = (double)s->width * (double)s->height;
+    const double samples = px * (double)s->aa_samples;
+    /* Camera visibility buffer: triangle id, two barycentrics and depth per sample. */
+    double bytes = samples * 16.0;
+    /* Triangle setups, two slots of 104 bytes per triangle, plus band lists. */
+    bytes += (double)n_triangles * (2.0 * 104.0 + 16.0);
+    /* Per light at most six faces; the shadow depth planes stay while the RSMs are made, and
+       the largest face's visibility buffer is alive while it renders. */
+    const double sm = (double)s->shadow_map_size * (double)s->shadow_map_size;
+    const double rm = (double)s->map_size * (double)s->map_size;
+    double per_light = 6.0 * sm * 4.0;
+    if (s->indirect) per_light += 6.0 * rm * 40.0;
+    bytes += (double)n_lights * per_light;
+    bytes += (sm > rm ? sm : rm) * 16.0;
+    /* Coarse interpolation grid. */
+    bytes += px / ((double)s->interp_step * (double)s->interp_step) * 44.0 + 4096.0;
+    return bytes;
+}
+
+rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_t n_triangles,
+                                 size_t n_lights, char *error)
+{
+    CHECK_RANGE(width, 1, RSM_MAX_RESOLUTION);
+    CHECK_RANGE(height, 1, RSM_MAX_RESOLUTION);
+    CHECK_RANGE(aa_samples, 1, 256);
+    CHECK_RANGE(threads, 0, 256);
+    CHECK_RANGE(indirect, 0, 1);
+    CHECK_RANGE(samples, 1, 65536);
+    CHECK_RANGE(radius, 1e-6, 4.0);
+    CHECK_RANGE(map_size, 1, RSM_MAX_MAP_SIZE);
+    CHECK_RANGE(shadow_map_size, 1, RSM_MAX_MAP_SIZE);
+    CHECK_RANGE(interpolation, 0, 1);
+    CHECK_RANGE(interp_step, 1, 64);
+    CHECK_RANGE(weighting, 0, 1);
+    CHECK_RANGE(brute_force, 0, 1);
+    CHECK_RANGE(film_transparent, 0, 1);
+    if (!(s->memory_limit >= 0.0 && isfinite(s->memory_limit)))
+        return fail(error, "setting memory_limit = %g must be a finite number of bytes >= 0",
+                    s->memory_limit);
+    if ((double)s->width * (double)s->height * (double)s->aa_samples > 2147483647.0)
+        return fail(error, "%d x %d pixels x %d samples is more than 2^31 camera samples",
+                    s->width, s->height, s->aa_samples);
+    double limit = s->memory_limit;
+    if (limit == 0.0) limit = 0.75 * rsm_physical_memory();
+    double need = rsm_memory_estimate(s, n_vertices, n_triangles, n_lights) +
+                  (double)s->width * (double)s->height * 4.0 * 22.0; /* the output planes */
+    if (limit > 0.0 && need > limit) {
+        if (error)
+            snprintf(error, RSM_ERROR_LEN,
+                     "a %d x %d render with %d samples per pixel needs about %.1f GiB, more than "
+                     "the %.1f GiB allowed; lower the resolution, anti-aliasing samples or map sizes",
+                     s->width, s->height, s->aa_samples, need / 1073741824.0, limit / 1073741824.0);
+        return RSM_ERR_NOMEM;
+    }
+    return RSM_OK;
+}
+
+rsm_status rsm_check_settings(const rsm_settings *s, size_t n_triangles, size_t n_lights, char *error)
+{
+    return rsm_validate_settings(s, 0, n_triangles, n_lights, error);
+}
+
+static int finite3(const float *p) { return isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2]); }
+
+static const char *const LIGHT_COLUMN_NAMES[] = {
+#define RSM_X_NAME(name) #name,
+    RSM_LIGHT_COLUMNS(RSM_X_NAME)
+#undef RSM_X_NAME
+};
+
+static rsm_status validate_light(const float *row, size_t i, char *error)
+{
+    for (int c = 0; c < RSM_LIGHT_STRIDE; c++)
+        if (!isfinite(row[c]))
+            return fail(error, "lights[%zu].%s = %g is not finite", i, LIGHT_COLUMN_NAMES[c], row[c]);
+    const float type = row[RSM_L_type];
+    if (!(type == RSM_LIGHT_POINT || type == RSM_LIGHT_SPOT || type == RSM_LIGHT_SUN ||
+          type == RSM_LIGHT_AREA))
+        return fail(error, "lights[%zu].type = %g is not 0 (point), 1 (spot), 2 (sun) or 3 (area)",
+                    i, type);
+    for (int c = 0; c < 3; c++)
+        if (!(row[RSM_L_power_r + c] >= 0.0f && row[RSM_L_power_r + c] <= 1e20f))
+            return fail(error, "lights[%zu].%s = %g must be in [0, 1e20]", i,
+                        LIGHT_COLUMN_NAMES[RSM_L_power_r + c], row[RSM_L_power_r + c]);
+    for (int c = 0; c < 3; c++)
+        if (!(fabsf(row[RSM_L_pos_x + c]) <= RSM_MAX_COORD))
+            return fail(error, "lights[%zu].%s = %g is beyond %g m", i,
+                        LIGHT_COLUMN_NAMES[RSM_L_pos_x + c], row[RSM_L_pos_x + c], RSM_MAX_COORD);
+    const float *d = row + RSM_L_dir_x;
+    if (!(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > 1e-12f))
+        return fail(error, "lights[%zu] direction (%g, %g, %g) has no length", i, d[0], d[1], d[2]);
+    if (!(row[RSM_L_radius] >= 0.0f && row[RSM_L_radius] <= 1e6f))
+        return fail(error, "lights[%zu].radius = %g must be in [0, 1e6]", i, row[RSM_L_radius]);
+    if (type == RSM_LIGHT_SUN && !(row[RSM_L_radius] <= 3.1415927f))
+        return fail(error, "lights[%zu].radius (sun angle) = %g must be in [0, pi]", i,
+                    row[RSM_L_radius]);
+    if (type == RSM_LIGHT_SPOT && !(row[RSM_L_spot_size] > 0.0f && row[RSM_L_spot_size] <= 3.1415927f))
+        return fail(error, "lights[%zu].spot_size = %g must be in (0, pi]", i, row[RSM_L_spot_size]);
+    if (!(row[RSM_L_spot_blend] >= 0.0f && row[RSM_L_spot_blend] <= 1.0f))
+        return fail(error, "lights[%zu].spot_blend = %g must be in [0, 1]", i, row[RSM_L_spot_blend]);
+    if (!(row[RSM_L_size_x] >= 0.0f && row[RSM_L_size_x] <= 1e6f && row[RSM_L_size_y] >= 0.0f &&
+          row[RSM_L_size_y] <= 1e6f))
+        return fail(error, "lights[%zu] size (%g, %g) must be in [0, 1e6] m", i, row[RSM_L_size_x],
+                    row[RSM_L_size_y]);
+    if (!(row[RSM_L_shape] == RSM_AREA_RECTANGLE || row[RSM_L_shape] == RSM_AREA_ELLIPSE))
+        return fail(error, "lights[%zu].shape = %g is not 0 (rectangle) or 1 (ellipse)", i,
+                    row[RSM_L_shape]);
+    if (!(row[RSM_L_use_shadow] == 0.0f || row[RSM_L_use_shadow] == 1.0f))
+        return fail(error, "lights[%zu].use_shadow = %g is not 0 or 1", i, row[RSM_L_use_shadow]);
+    if (!(row[RSM_L_use_rsm] == 0.0f || row[RSM_L_use_rsm] == 1.0f))
+        return fail(error, "lights[%zu].use_rsm = %g is not 0 or 1", i, row[RSM_L_use_rsm]);
+    const float ms = row[RSM_L_map_size];
+    if (!(ms == 0.0f || (ms >= 1.0f && ms <= RSM_MAX_MAP_SIZE && ms == floorf(ms))))
+        return fail(error, "lights[%zu].map_size = %g must be 0 or a whole number in [1, %d]", i,
+                    ms, RSM_MAX_MAP_SIZE);
+    return RSM_OK;
+}
+
+rsm_status rsm_validate_scene(const rsm_scene *sc, char *error)
+{
+    if (sc->n_vertices > RSM_MAX_ELEMENTS || sc->n_triangles > RSM_MAX_ELEMENTS ||
+        sc->n_materials > RSM_MAX_ELEMENTS || sc->n_lights > 65536)
+        return fail(error, "the scene has %zu vertices, %zu triangles, %zu materials, %zu lights: "
+                    "over the limit of %d elements (65536 lights)",
+                    sc->n_vertices, sc->n_triangles, sc->n_materials, sc->n_lights, RSM_MAX_ELEMENTS);
+    if ((sc->n_vertices && (!sc->positions || !sc->normals)) ||
+        (sc->n_triangles && (!sc->triangles || !sc->tri_material)) ||
+        (sc->n_materials && (!sc->mat_albedo || !sc->mat_emission)) || (sc->n_lights && !sc->lights))
+        return fail(error, "a scene array with a nonzero count is missing (NULL)");
+    for (size_t i = 0; i < sc->n_vertices; i++) {
+        const float *p = sc->positions + 3 * i;
+        if (!finite3(p))
+            return fail(error, "positions[%zu] = (%g, %g, %g) is not finite", i, p[0], p[1], p[2]);
+        if (!(fabsf(p[0]) <= RSM_MAX_COORD && fabsf(p[1]) <= RSM_MAX_COORD && fabsf(p[2]) <= RSM_MAX_COORD))
+            return fail(error, "positions[%zu] = (%g, %g, %g) is beyond %g m", i, p[0], p[1], p[2],
+                        RSM_MAX_COORD);
+        const float *n = sc->normals + 3 * i;
+        if (!finite3(n))
+            return fail(error, "normals[%zu] = (%g, %g, %g) is not finite", i, n[0], n[1], n[2]);
+    }
+    if (sc->n_triangles && !sc->n_materials)
+        return fail(error, "the scene has %zu triangles but no materials", sc->n_triangles);
+    for (size_t t = 0; t < sc->n_triangles; t++) {
+        for (int c = 0; c < 3; c++)
+            if (sc->triangles[3 * t + c] >= sc->n_vertices)
+                return fail(error, "triangles[%zu][%d] = %u is not below the vertex count %zu", t, c,
+                            (unsigned)sc->triangles[3 * t + c], sc->n_vertices);
+        if (sc->tri_material[t] < 0 || (size_t)sc->tri_material[t] >= sc->n_materials)
+            return fail(error, "tri_material[%zu] = %d is not a material index in [0, %zu)", t,
+                        (int)sc->tri_material[t], sc->n_materials);
+    }
+    for (size_t m = 0; m < sc->n_materials; m++) {
+        const float *a = sc->mat_albedo + 3 * m, *e = sc->mat_emission + 3 * m;
+        for (int c = 0; c < 3; c++) {
+            if (!(a[c] >= 0.0f && a[c] <= 1.0f))
+                return fail(error, "mat_albedo[%zu][%d] = %g must be in [0, 1]", m, c, a[c]);
+            if (!(e[c] >= 0.0f && e[c] <= 1e20f))
+                return fail(error, "mat_emission[%zu][%d] = %g must be in [0, 1e20]", m, c, e[c]);
+        }
+    }
+    for (size_t l = 0; l < sc->n_lights; l++) {
+        rsm_status st = validate_light(sc->lights + (size_t)RSM_LIGHT_STRIDE * l, l, error);
+        if (st != RSM_OK) return st;
+    }
+    const rsm_camera *cam = &sc->camera;
+    for (int i = 0; i < 16; i++)
+        if (!isfinite(cam->to_world[i]))
+            return fail(error, "camera.to_world[%d] = %g is not finite", i, cam->to_world[i]);
+    const float *m = cam->to_world;
+    float ax[3] = {m[0], m[4], m[8]}, ay[3] = {m[1], m[5], m[9]}, az[3] = {m[2], m[6], m[10]};
+    float cx = ay[1] * az[2] - ay[2] * az[1], cy = ay[2] * az[0] - ay[0] * az[2],
+          cz = ay[0] * az[1] - ay[1] * az[0];
+    float det = ax[0] * cx + ax[1] * cy + ax[2] * cz;
+    if (!(fabsf(det) > 1e-18f))
+        return fail(error, "camera.to_world is singular (determinant %g): the camera has no "
+                    "orientation", det);
+    if (!(cam->ortho == 0 || cam->ortho == 1))
+        return fail(error, "camera.ortho = %d is not 0 or 1", cam->ortho);
+    for (int i = 0; i < 4; i++)
+        if (!isfinite(cam->plane[i]))
+            return fail(error, "camera.plane[%d] = %g is not finite", i, cam->plane[i]);
+    if (!(cam->plane[1] - cam->plane[0] > 1e-9f) || !(cam->plane[3] - cam->plane[2] > 1e-9f))
+        return fail(error, "camera.plane (%g, %g, %g, %g) must have left < right and bottom < top",
+                    cam->plane[0], cam->plane[1], cam->plane[2], cam->plane[3]);
+    if (!(cam->clip_start >= 0.0f && cam->clip_end > cam->clip_start && isfinite(cam->clip_end)) ||
+        (!cam->ortho && !(cam->clip_start > 0.0f)))
+        return fail(error, "camera clip range (%g, %g) must satisfy 0 < start < end (start may be "
+                    "0 only for an orthographic camera)", cam->clip_start, cam->clip_end);
+    for (int c = 0; c < 3; c++)
+        if (!(sc->background[c] >= 0.0f && sc->background[c] <= 1e20f))
+            return fail(error, "background[%d] = %g must be in [0, 1e20]", c, sc->background[c]);
+    return RSM_OK;
+}

@@ -1,0 +1,16 @@
+/* rsm_validate.h: input checks and the limits they enforce. */
+#ifndef RSM_VALIDATE_H
+#define RSM_VALIDATE_H
+
+#include "rsm.h"
+
+#define RSM_MAX_RESOLUTION 65536
+#define RSM_MAX_MAP_SIZE 8192
+#define RSM_MAX_ELEMENTS (1 << 30)
+#define RSM_MAX_COORD 1e8f /* m: beyond it float positions are spaced 8 m apart */
+
+rsm_status rsm_validate_scene(const rsm_scene *scene, char *error);
+rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_t n_triangles,
+                                 size_t n_lights, char *error);
+
+#endif
