@@ -26,7 +26,7 @@ void *rsm_alloc(rsm_ctx *ctx, size_t count, size_t size)
 void *rsm_calloc(rsm_ctx *ctx, size_t count, size_t size)
 {
     void *p = rsm_alloc(ctx, count, size);
-    if (p) memset(p, 0, (count ? count : 1) * (size ? size : 1));
+    if (p) memset(p, 0, count * size); /* rsm_alloc refused an overflowing product */
     return p;
 }
 

@@ -101,16 +101,18 @@ def plane_under_point(power=1000.0, height=2.0, albedo=0.8, size=20.0, light_typ
     return b.scene(orthographic((0, 0, 5), (0, 0, 0), 1.0, clip=(0.1, 10.0)))
 
 
-def cornell_box(light="spot", power=300.0, boxes=True, subdivide=1):
+def cornell_box(light="spot", power=300.0, boxes=True, subdivide=1, ceiling=True):
     """A closed 2 m room: white floor, ceiling and back wall, red left wall, green right wall,
-    two white boxes on the floor, a camera inside near the front wall."""
+    two white boxes on the floor, a camera inside near the front wall. Without the ceiling a
+    sun shines in from above."""
     b = SceneBuilder()
     white = b.material((0.8, 0.8, 0.8))
     red = b.material((0.8, 0.1, 0.1))
     green = b.material((0.1, 0.8, 0.1))
     S = subdivide
     b.quad((-1, -1, 0), (2, 0, 0), (0, 2, 0), white, S)        # floor
-    b.quad((-1, -1, 2), (0, 2, 0), (2, 0, 0), white, S)        # ceiling
+    if ceiling:
+        b.quad((-1, -1, 2), (0, 2, 0), (2, 0, 0), white, S)    # ceiling
     b.quad((-1, 1, 0), (2, 0, 0), (0, 0, 2), white, S)         # back
     b.quad((-1, -1, 0), (0, 2, 0), (0, 0, 2), red, S)          # left, x = -1
     b.quad((1, -1, 0), (0, 0, 2), (0, 2, 0), green, S)         # right, x = +1

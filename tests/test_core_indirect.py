@@ -1,0 +1,102 @@
+"""One bounce from Reflective Shadow Maps, in the C core alone: flux, convergence, stability."""
+
+import numpy as np
+import pytest
+
+from rsm_render import core
+import core_scenes as cs
+
+
+def rel_rmse(img, ref):
+    return float(np.sqrt(np.mean((img - ref) ** 2)) / np.mean(ref))
+
+
+def test_spot_rsm_flux_equals_flux_into_the_cone_times_albedo():
+    # A spot of power P sends I * 2 pi (1 - cos(size/2)) W into its cone (I = P / 4 pi); a large
+    # plane facing it reflects albedo times that. Measured: -0.06 % at 256^2 texels.
+    P, albedo, size = 1000.0, 0.5, np.radians(90.0)
+    sc = cs.plane_under_point(P, 1.0, albedo=albedo, size=100.0, light_type=core.LIGHT_SPOT,
+                              spot_size=size, spot_blend=0.0)
+    r = core.render(sc, {"width": 8, "height": 8, "map_size": 256})
+    flux = np.array(r["plan"][0]["rsm_flux"])
+    expect = albedo * P / (4 * np.pi) * 2 * np.pi * (1 - np.cos(size / 2))
+    np.testing.assert_allclose(flux, expect, rtol=0.01)
+
+
+def test_sun_rsm_flux_is_irradiance_times_covered_area():
+    # An orthographic sun map over a plane: sum of texel flux = albedo * E * (area it covers).
+    b = cs.SceneBuilder()
+    m = b.material((0.5,) * 3)
+    b.quad((-1, -1, 0), (2, 0, 0), (0, 2, 0), m)
+    b.light(core.LIGHT_SUN, (3.0,) * 3, matrix=cs.look_at((0, 0, 1), (0, 0, 0)))
+    sc = b.scene(cs.orthographic((0, 0, 5), (0, 0, 0), 2.0, clip=(0.1, 10)))
+    r = core.render(sc, {"width": 16, "height": 16, "map_size": 128})
+    # The camera sees the whole 2 x 2 m plane, so the map covers all of it (4 m^2).
+    np.testing.assert_allclose(r["plan"][0]["rsm_flux"], 0.5 * 3.0 * 4.0, rtol=0.01)
+
+
+@pytest.mark.parametrize("light", ["spot", "sun"])
+def test_gather_converges_to_the_sum_over_all_texels(light):
+    # With the radius covering the whole map, the importance-sampled estimate approaches the
+    # brute-force sum over every texel as the sample count grows, error ~ 1/sqrt(N).
+    sc = cs.cornell_box(light=light, ceiling=(light != "sun"))
+    base = {"width": 24, "height": 24, "aa_samples": 1, "map_size": 32, "radius": 1.5,
+            "interpolation": 0}
+    ref = core.render(sc, dict(base, brute_force=1), outputs=["indirect"])["indirect"]
+    assert np.isfinite(ref).all() and ref.mean() > 0
+    errors = []
+    for n in (16, 64, 256, 1024):
+        img = core.render(sc, dict(base, samples=n), outputs=["indirect"])["indirect"]
+        errors.append(rel_rmse(img, ref))
+    print(light, "rel RMSE vs brute force for N = 16, 64, 256, 1024:", errors)
+    assert all(b < a for a, b in zip(errors, errors[1:]))
+    # 1/sqrt(N) predicts a factor 8 from 16 to 1024 samples; the stratified pattern does better:
+    # measured 0.667 -> 0.027 (x25) for the spot, 0.812 -> 0.045 (x18) for the sun.
+    assert errors[-1] < errors[0] / 5
+    assert errors[-1] < 0.05
+
+
+def test_paper_weighting_is_a_named_option_and_differs():
+    sc = cs.cornell_box()
+    s = {"width": 24, "height": 24, "aa_samples": 1, "map_size": 32, "interpolation": 0}
+    a = core.render(sc, dict(s, weighting=0), outputs=["indirect"])["indirect"]
+    b = core.render(sc, dict(s, weighting=1), outputs=["indirect"])["indirect"]
+    assert np.isfinite(b).all() and not np.allclose(a, b)
+
+
+def test_receiver_touching_a_lit_surface_stays_finite_and_bounded():
+    # A box standing on a lit floor: texels and receivers meet at the seam (d -> 0).
+    b = cs.SceneBuilder()
+    white = b.material((1.0, 1.0, 1.0))
+    b.quad((-2, -2, 0), (4, 0, 0), (0, 4, 0), white, subdivide=4)
+    b.box((-0.3, -0.3, 0.0), (0.3, 0.3, 0.6), white)
+    b.light(core.LIGHT_SPOT, (500.0,) * 3, position=(0.6, -0.6, 1.5),
+            spot_size=np.radians(120.0), spot_blend=0.1)
+    sc = b.scene(cs.perspective((1.5, -1.5, 0.8), (0, 0, 0.2), fov_deg=60.0))
+    r = core.render(sc, {"width": 96, "height": 96})
+    for name in ("combined", "direct", "indirect"):
+        assert np.isfinite(r[name]).all(), name
+    # Each texel is bounded by Phi_p / (pi r_p^2): no firefly may exceed the brightest direct
+    # pixel (measured: max indirect 0.21 x max direct).
+    assert r["indirect"].max() < r["direct"].max()
+    assert 0.0 < r["stats"]["interpolated_share"] <= 1.0
+
+
+def test_indirect_off_builds_no_rsm_and_adds_nothing():
+    sc = cs.cornell_box()
+    r = core.render(sc, {"width": 32, "height": 32, "indirect": 0})
+    assert r["plan"][0]["rsm_views"] == 0 and "indirect light off" in r["plan"][0]["reason"]
+    assert r["stats"]["gather_samples"] == 0
+    assert not r["indirect"].any()
+
+
+def test_interpolation_matches_full_gather_closely():
+    # The coarse grid is reused only where surfaces agree: the image stays close to the fully
+    # gathered one. Measured: rel RMSE 0.022 between the two, 93 % interpolated.
+    sc = cs.cornell_box()
+    s = {"width": 128, "height": 128, "aa_samples": 2}
+    full = core.render(sc, dict(s, interpolation=0))
+    interp = core.render(sc, dict(s, interpolation=1))
+    assert interp["stats"]["interpolated_share"] > 0.8
+    assert rel_rmse(interp["indirect"], full["indirect"]) < 0.06
+    assert interp["stats"]["gather_samples"] < 0.5 * full["stats"]["gather_samples"]
