@@ -13,7 +13,7 @@ def rel_rmse(img, ref):
 
 def test_spot_rsm_flux_equals_flux_into_the_cone_times_albedo():
     # A spot of power P sends I * 2 pi (1 - cos(size/2)) W into its cone (I = P / 4 pi); a large
-    # plane facing it reflects albedo times that. Measured: -0.06 % at 256^2 texels.
+    # plane facing it reflects albedo times that. Measured: -0.005 % at 256^2 texels.
     P, albedo, size = 1000.0, 0.5, np.radians(90.0)
     sc = cs.plane_under_point(P, 1.0, albedo=albedo, size=100.0, light_type=core.LIGHT_SPOT,
                               spot_size=size, spot_blend=0.0)
@@ -92,7 +92,8 @@ def test_indirect_off_builds_no_rsm_and_adds_nothing():
 
 def test_interpolation_matches_full_gather_closely():
     # The coarse grid is reused only where surfaces agree: the image stays close to the fully
-    # gathered one. Measured: rel RMSE 0.022 between the two, 93 % interpolated.
+    # gathered one. Measured: rel RMSE 0.040 between the two, 86 % interpolated, 17 % of the
+    # full gather's texel evaluations.
     sc = cs.cornell_box()
     s = {"width": 128, "height": 128, "aa_samples": 2}
     full = core.render(sc, dict(s, interpolation=0))
