@@ -170,7 +170,7 @@ static float far_distance(rsm_bounds b, v3 p)
     bounds_corners(b, c);
     float m = 0.0f;
     for (int i = 0; i < 8; i++) m = fmaxf(m, v3_len(v3_sub(c[i], p)));
-    return m * 1.01f + 1e-3f;
+    return m * 1.01f + RSM_TINY;
 }
 
 void rsm_light_make_views(const rsm_light *L, int size, int margin, rsm_bounds scene,
@@ -179,10 +179,12 @@ void rsm_light_make_views(const rsm_light *L, int size, int margin, rsm_bounds s
     memset(out, 0, sizeof *out);
     for (int f = 0; f < 6; f++) out->view_of_face[f] = -1;
     const float border = 1.0f + 2.0f * (float)margin / (float)size;
-    const float extent = v3_len(v3_sub(scene.hi, scene.lo));
+    /* Every length below is relative to the scene's size, so that a scene scaled by s renders
+       the same maps scaled by s (RSM_TINY only keeps a scene of one point finite). */
+    const float extent = fmaxf(v3_len(v3_sub(scene.hi, scene.lo)), RSM_TINY);
     /* The near plane: close enough to keep geometry a hair from the light, far enough for
        float depth precision over the scene. */
-    const float znear = fmaxf(1e-5f * extent, 1e-6f);
+    const float znear = 1e-5f * extent;
 
     if (L->type == RSM_LIGHT_SUN) {
         rsm_view *v = &out->view[0];
@@ -210,15 +212,16 @@ void rsm_light_make_views(const rsm_light *L, int size, int margin, rsm_bounds s
             v3 q = frame_to_local(&fr, corners[i]);
             z0 = fminf(z0, q.z); z1 = fmaxf(z1, q.z);
         }
-        /* A square map with the side rounded up to 2^(k/8) and its corner snapped to the texel
-           grid: a camera or light that moves a little moves no texel (no shimmering). */
-        float side = fmaxf(fmaxf(x1 - x0, y1 - y0), 1e-6f * fmaxf(extent, 1e-6f));
-        side = exp2f(ceilf(log2f(side) * 8.0f) / 8.0f);
+        /* A square map with the side rounded up to 2^(k/8) of the scene's extent and its corner
+           snapped to the texel grid: a camera or light that moves a little moves no texel (no
+           shimmering). */
+        float side = fmaxf(fmaxf(x1 - x0, y1 - y0), 1e-6f * extent);
+        side = extent * exp2f(ceilf(log2f(side / extent) * 8.0f) / 8.0f);
         float texel = side * border / (float)size;
         float cx = 0.5f * (x0 + x1), cy = 0.5f * (y0 + y1);
         float l = floorf((cx - 0.5f * side * border) / texel) * texel;
         float b = floorf((cy - 0.5f * side * border) / texel) * texel;
-        fr.origin = frame_to_world(&fr, v3_make(0, 0, z1 + 0.01f * extent + 1e-4f));
+        fr.origin = frame_to_world(&fr, v3_make(0, 0, z1 + 0.01f * extent));
         v->frame = fr;
         v->ortho = 1;
         v->l = l;
@@ -226,7 +229,7 @@ void rsm_light_make_views(const rsm_light *L, int size, int margin, rsm_bounds s
         v->b = b;
         v->t = b + texel * (float)size;
         v->znear = 0.0f;
-        v->zfar = (z1 - z0) * 1.02f + 0.02f * extent + 1e-3f;
+        v->zfar = (z1 - z0) * 1.02f + 0.02f * extent;
         v->width = v->height = size;
         v->spp = 1;
         out->n = 1;

@@ -7,6 +7,7 @@
 
 #define RSM_PI 3.14159265358979323846f
 #define RSM_INV_PI 0.31830988618379067154f
+#define RSM_TINY 1e-20f /* a length floor that only keeps degenerate scenes finite */
 
 typedef struct v3 { float x, y, z; } v3;
 
