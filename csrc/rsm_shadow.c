@@ -35,19 +35,27 @@ void rsm_shadow_free(rsm_ctx *ctx, rsm_shadow_map *sm)
     memset(sm, 0, sizeof *sm);
 }
 
-/* 1 where the receiver at depth d is in front of the stored depths, bilinearly weighted over
-   the 2x2 texels around (px, py): continuous as the receiver or the light moves. */
-static float pcf_bilinear(const float *depth, int size, float px, float py, float d)
+/* The receiver's plane seen from the light: its depth is d + gx dx + gy dy at dx, dy texels
+   from where the receiver projects (receiver-plane depth bias, so that filter taps away from
+   the receiver compare against the plane there, not against the receiver's own depth). */
+typedef struct receiver_plane { float px, py, d, gx, gy; } receiver_plane;
+
+/* 1 where the receiver's plane is in front of the stored depths, bilinearly weighted over the
+   2x2 texels around (px, py): continuous as the receiver or the light moves. */
+static float pcf_bilinear(const float *depth, int size, const receiver_plane *rp, float px, float py)
 {
     float fx = px - 0.5f, fy = py - 0.5f;
     float ix = floorf(fx), iy = floorf(fy);
     float ax = fx - ix, ay = fy - iy;
     int x0 = clampi((int)ix, 0, size - 1), x1 = clampi((int)ix + 1, 0, size - 1);
     int y0 = clampi((int)iy, 0, size - 1), y1 = clampi((int)iy + 1, 0, size - 1);
-    float s00 = d <= depth[(size_t)y0 * size + x0] ? 1.0f : 0.0f;
-    float s10 = d <= depth[(size_t)y0 * size + x1] ? 1.0f : 0.0f;
-    float s01 = d <= depth[(size_t)y1 * size + x0] ? 1.0f : 0.0f;
-    float s11 = d <= depth[(size_t)y1 * size + x1] ? 1.0f : 0.0f;
+    /* The plane's depth at the centres of the four texels. */
+    float dx0 = ix + 1.0f - rp->px, dy0 = iy + 1.0f - rp->py;
+    float d00 = rp->d + rp->gx * (dx0 - 0.5f) + rp->gy * (dy0 - 0.5f);
+    float s00 = d00 <= depth[(size_t)y0 * size + x0] ? 1.0f : 0.0f;
+    float s10 = d00 + rp->gx <= depth[(size_t)y0 * size + x1] ? 1.0f : 0.0f;
+    float s01 = d00 + rp->gy <= depth[(size_t)y1 * size + x0] ? 1.0f : 0.0f;
+    float s11 = d00 + rp->gx + rp->gy <= depth[(size_t)y1 * size + x1] ? 1.0f : 0.0f;
     return (s00 * (1 - ax) + s10 * ax) * (1 - ay) + (s01 * (1 - ax) + s11 * ax) * ay;
 }
 
@@ -90,9 +98,22 @@ float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, 
     v3 xo = v3_add(x, v3_mul(n_l, texel * (0.5f + sin_t)));
     if (!rsm_view_project(v, xo, &px, &py, &d)) return 1.0f;
     if (px < 0.0f || py < 0.0f || px > (float)size || py > (float)size) return 1.0f;
-    /* Slope-scaled depth bias: a tilted surface spans tan(theta) texels of depth per texel. */
-    const float bias = texel * (0.5f + tan_t);
+    /* Slope-scaled depth bias: a tilted surface spans tan(theta) texels of depth per texel, and
+       a texel's stored depth is that of its centre. */
+    const float bias = texel * (0.5f + 0.75f * tan_t);
     const float dr = d - bias;
+    /* The receiver plane's depth gradient per texel: moving (dx, dy) texels across the map
+       moves the depth by texel (n.x dx + n.y dy) / (n . toward the light), in view space. */
+    receiver_plane rp = {px, py, dr, 0.0f, 0.0f};
+    {
+        v3 nv = frame_dir_to_local(&v->frame, n_l);
+        v3 q = frame_to_local(&v->frame, xo);
+        float u = v->ortho ? 0.0f : q.x / d, w = v->ortho ? 0.0f : q.y / d;
+        float ray = sqrtf(1.0f + u * u + w * w);
+        float den = fmaxf(nv.z - nv.x * u - nv.y * w, 0.05f * ray); /* up to ~87 degrees */
+        rp.gx = clampf(texel * nv.x / den, -20.0f * texel, 20.0f * texel);
+        rp.gy = clampf(texel * nv.y / den, -20.0f * texel, 20.0f * texel);
+    }
 
     float angle = rsm_u01(rnd) * 2.0f * RSM_PI;
     float ca = cosf(angle), sa = sinf(angle);
@@ -110,7 +131,7 @@ float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, 
             float ox = (ca * POISSON[i][0] - sa * POISSON[i][1]) * search;
             float oy = (sa * POISSON[i][0] + ca * POISSON[i][1]) * search;
             float zb = texel_depth(depth, size, px + ox, py + oy);
-            if (zb < dr) { sum_b += zb; n_b++; }
+            if (zb < dr + rp.gx * ox + rp.gy * oy) { sum_b += zb; n_b++; }
         }
         if (n_b == 0) return 1.0f;
         float zb = sum_b / (float)n_b;
@@ -123,7 +144,7 @@ float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, 
     for (int i = 0; i < N_TAPS; i++) {
         float ox = (ca * POISSON[i][0] - sa * POISSON[i][1]) * filter;
         float oy = (sa * POISSON[i][0] + ca * POISSON[i][1]) * filter;
-        sum += pcf_bilinear(depth, size, px + ox, py + oy, dr);
+        sum += pcf_bilinear(depth, size, &rp, px + ox, py + oy);
     }
     return sum / (float)N_TAPS;
 }
