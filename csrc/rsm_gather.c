@@ -46,18 +46,31 @@ static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gat
     const float scale = p->weighting ? 3.0f * RSM_PI * R * R / (float)n_samples
                                      : 2.0f * RSM_PI * R * R / (float)n_samples;
     const float u1 = rsm_u01(rnd), u2 = rsm_u01(rsm_hash(rnd));
+    /* xi2 = frac(k phi + u2): the per-pixel u2 rotates every direction by the same angle. */
+    const float rot_s = sinf(2.0f * RSM_PI * u2), rot_c = cosf(2.0f * RSM_PI * u2);
     for (int k = 0; k < n_samples; k++) {
         const float xi1 = ((float)k + u1) / (float)n_samples;
-        float xi2 = (float)k * 0.61803398875f + u2;
-        xi2 -= floorf(xi2);
-        const float r = R * xi1, a = 2.0f * RSM_PI * xi2;
-        const int tx = (int)floorf(s + r * sinf(a)), ty = (int)floorf(t + r * cosf(a));
+        const float bs = p->directions[2 * k], bc = p->directions[2 * k + 1];
+        const float sin_a = bs * rot_c + bc * rot_s, cos_a = bc * rot_c - bs * rot_s;
+        const float r = R * xi1;
+        const int tx = (int)floorf(s + r * sin_a), ty = (int)floorf(t + r * cos_a);
         if (tx < 0 || ty < 0 || tx >= size || ty >= size) continue;
         const float w = scale * (p->weighting ? xi1 * xi1 : xi1);
         E = v3_madd(E, texel_irradiance(m, (size_t)ty * size + tx, x, n), w);
     }
     *evals += n_samples;
     return E;
+}
+
+void rsm_gather_directions(float *dst, int n)
+{
+    for (int k = 0; k < n; k++) {
+        /* frac in double: k phi loses its fraction in float for large k. */
+        double f = (double)k * 0.6180339887498949;
+        float a = (float)(2.0 * 3.14159265358979323846 * (f - floor(f)));
+        dst[2 * k] = sinf(a);
+        dst[2 * k + 1] = cosf(a);
+    }
 }
 
 v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *params, v3 x, v3 n,

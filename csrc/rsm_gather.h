@@ -9,7 +9,12 @@ typedef struct rsm_gather_params {
     float radius;     /* fraction of the map side */
     int weighting;    /* 0 consistent, 1 the paper's xi1^2 */
     int brute_force;  /* every texel, weight 1 */
+    const float *directions; /* `samples` pairs (sin, cos) of 2 pi frac(k phi): the pattern's
+                                angles before the per-pixel rotation (rsm_gather_directions) */
 } rsm_gather_params;
+
+/* Fills dst (2 x n floats) with the sampling pattern's unrotated directions. */
+void rsm_gather_directions(float *dst, int n);
 
 /* E = 1/pi sum_p Phi_p cos(theta_p) cos(theta_x) / (d^2 + r_p^2), W/m^2, over the RSMs of
    `n_rsm` lights, at x with unit normal n. Each texel is taken as a disk of its own area, so

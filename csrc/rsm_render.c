@@ -29,6 +29,7 @@ typedef struct render_state {
     const rsm_rsm **rsm_list;   /* the lights that are gathered */
     int n_rsm;
     rsm_gather_params gather;
+    float *directions;          /* the gather pattern's directions, 2 x samples */
     rsm_coarse coarse;
     int use_coarse;
     rsm_bounds *row_bounds;     /* visible bounds per camera row */
@@ -203,6 +204,7 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->rsm);
     rsm_free(ctx, (void *)rs->rsm_list);
     rsm_coarse_free(ctx, &rs->coarse);
+    rsm_free(ctx, rs->directions);
     rsm_free(ctx, rs->row_bounds);
     rsm_free(ctx, rs->row_evals);
     rsm_free(ctx, rs->row_interp);
@@ -340,6 +342,13 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     rs.gather.radius = set->radius;
     rs.gather.weighting = set->weighting;
     rs.gather.brute_force = set->brute_force;
+    rs.directions = rsm_alloc(&ctx, (size_t)set->samples * 2, sizeof(float));
+    if (!rs.directions) {
+        st = RSM_ERR_NOMEM;
+        goto done;
+    }
+    rsm_gather_directions(rs.directions, set->samples);
+    rs.gather.directions = rs.directions;
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.3f, 0.3f);
     rs.use_coarse = rs.n_rsm > 0 && set->interpolation && set->interp_step > 1;
