@@ -105,6 +105,8 @@ typedef struct rsm_scene {
     X(int, brute_force, 0)        /* gather every texel (exact for the RSM, slow) */        \
     X(int, film_transparent, 0)   /* background alpha 0 */                                  \
     X(int, seed, 0)               /* varies the per-pixel hash */                           \
+    X(float, prune_radiance, 3e-5f) /* skip a bounce that cannot add this much radiance */  \
+    X(int, force_all, 0)          /* 1: skip nothing the plan could skip (for comparison) */ \
     X(double, memory_limit, 0.0)  /* bytes; 0 = 3/4 of physical memory */
 
 typedef struct rsm_settings {
@@ -133,10 +135,12 @@ enum { RSM_MAX_LIGHTS_PLAN = 64 };
 typedef struct rsm_light_plan {
     int direct;        /* direct light evaluated */
     int shadow_views;  /* shadow map faces rendered (0: no shadow map) */
-    int rsm_views;     /* RSM faces rendered (0: no RSM and no gather) */
+    int rsm_views;     /* RSM faces rendered (0: no RSM) */
+    int gather;        /* its RSM was gathered */
     int map_size;      /* RSM texels per side */
     double rsm_flux[3];/* sum of the reflected flux of all RSM texels, W */
-    char reason[96];   /* why something was skipped, empty when nothing was */
+    double bounce_bound; /* upper bound of the radiance its bounce adds to a visible pixel */
+    char reason[160];  /* what was skipped and why, empty when nothing was */
 } rsm_light_plan;
 
 typedef struct rsm_stats {
@@ -145,6 +149,10 @@ typedef struct rsm_stats {
     int64_t gather_samples;     /* texel evaluations made by the gather */
     int64_t triangles_drawn;    /* camera-view triangles that reached the rasterizer */
     int threads;
+    int plan_emission;          /* some material emits: emission is added */
+    int plan_background;        /* the camera sees the non-black world somewhere */
+    int plan_interpolation;     /* the coarse grid was gathered */
+    int faces_rendered;         /* light-view faces rasterized (shadow maps and RSMs) */
     int n_plan;                 /* entries in plan (min(n_lights, RSM_MAX_LIGHTS_PLAN)) */
     rsm_light_plan plan[RSM_MAX_LIGHTS_PLAN];
 } rsm_stats;

@@ -207,7 +207,11 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "interpolated_share", PyFloat_FromDouble(st->interpolated_share)) < 0 ||
         put(d, "gather_samples", PyLong_FromLongLong(st->gather_samples)) < 0 ||
         put(d, "triangles_drawn", PyLong_FromLongLong(st->triangles_drawn)) < 0 ||
-        put(d, "threads", PyLong_FromLong(st->threads)) < 0) {
+        put(d, "threads", PyLong_FromLong(st->threads)) < 0 ||
+        put(d, "faces_rendered", PyLong_FromLong(st->faces_rendered)) < 0 ||
+        put(d, "plan_emission", PyBool_FromLong(st->plan_emission)) < 0 ||
+        put(d, "plan_background", PyBool_FromLong(st->plan_background)) < 0 ||
+        put(d, "plan_interpolation", PyBool_FromLong(st->plan_interpolation)) < 0) {
         Py_DECREF(d);
         return NULL;
     }
@@ -224,6 +228,8 @@ static PyObject *plan_to_list(const rsm_stats *st)
         if (!d || put(d, "direct", PyBool_FromLong(p->direct)) < 0 ||
             put(d, "shadow_views", PyLong_FromLong(p->shadow_views)) < 0 ||
             put(d, "rsm_views", PyLong_FromLong(p->rsm_views)) < 0 ||
+            put(d, "gather", PyBool_FromLong(p->gather)) < 0 ||
+            put(d, "bounce_bound", PyFloat_FromDouble(p->bounce_bound)) < 0 ||
             put(d, "map_size", PyLong_FromLong(p->map_size)) < 0 ||
             put(d, "rsm_flux", Py_BuildValue("(ddd)", p->rsm_flux[0], p->rsm_flux[1], p->rsm_flux[2])) < 0 ||
             put(d, "reason", PyUnicode_FromString(p->reason)) < 0 || PyList_Append(list, d) < 0) {

@@ -83,7 +83,7 @@ v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *par
         int per_view = params->samples / (r->views.n > 0 ? r->views.n : 1);
         if (per_view < 1) per_view = 1;
         for (int v = 0; v < r->views.n; v++) {
-            uint32_t h = rsm_hash3(rnd, (uint32_t)l, (uint32_t)v);
+            uint32_t h = rsm_hash3(rnd, (uint32_t)r->light_index, (uint32_t)v);
             E = v3_add(E, gather_view(&r->views.view[v], &r->map[v], params, per_view, x, n, h, evals));
         }
     }

@@ -173,8 +173,32 @@ static float far_distance(rsm_bounds b, v3 p)
     return m * 1.01f + RSM_TINY;
 }
 
+int rsm_view_may_see(const rsm_view *v, rsm_bounds b)
+{
+    if (b.empty) return 0;
+    v3 c[8];
+    bounds_corners(b, c);
+    /* Each frustum plane as a signed distance, >= 0 inside; the box is out if all its corners
+       are outside one plane. Perspective: l <= x/d <= r, b <= y/d <= t with d = -z. */
+    int out_mask = 0x3f;
+    for (int i = 0; i < 8; i++) {
+        v3 q = frame_to_local(&v->frame, c[i]);
+        float d = -q.z, sx = v->ortho ? 1.0f : d;
+        int mask = 0;
+        if (q.x - v->l * sx < 0.0f) mask |= 1;
+        if (v->r * sx - q.x < 0.0f) mask |= 2;
+        if (q.y - v->b * sx < 0.0f) mask |= 4;
+        if (v->t * sx - q.y < 0.0f) mask |= 8;
+        if (d < v->znear) mask |= 16;
+        if (d > v->zfar) mask |= 32;
+        out_mask &= mask;
+    }
+    return out_mask == 0;
+}
+
 void rsm_light_make_views(const rsm_light *L, int size, int margin, rsm_bounds scene,
-                          rsm_bounds focus, float grow, rsm_light_views *out)
+                          rsm_bounds focus, float grow, const rsm_bounds *need,
+                          rsm_light_views *out)
 {
     memset(out, 0, sizeof *out);
     for (int f = 0; f < 6; f++) out->view_of_face[f] = -1;
@@ -232,7 +256,7 @@ void rsm_light_make_views(const rsm_light *L, int size, int margin, rsm_bounds s
         v->zfar = (z1 - z0) * 1.02f + 0.02f * extent;
         v->width = v->height = size;
         v->spp = 1;
-        out->n = 1;
+        out->n = !need || rsm_view_may_see(v, *need);
         return;
     }
 
@@ -247,7 +271,7 @@ void rsm_light_make_views(const rsm_light *L, int size, int margin, rsm_bounds s
         v->zfar = zfar;
         v->width = v->height = size;
         v->spp = 1;
-        out->n = 1;
+        out->n = !need || rsm_view_may_see(v, *need);
         return;
     }
     out->cube = 1;
@@ -266,6 +290,7 @@ void rsm_light_make_views(const rsm_light *L, int size, int margin, rsm_bounds s
         v->zfar = zfar;
         v->width = v->height = size;
         v->spp = 1;
+        if (need && !rsm_view_may_see(v, *need)) continue; /* this face sees nothing needed */
         out->view_of_face[f] = out->n++;
     }
 }

@@ -40,9 +40,15 @@ typedef struct rsm_light_views {
 
 /* Chooses the views of `light` at `size` texels per side. `margin` texels of border keep
    filters inside a face. A sun's orthographic view covers `focus` (what the camera sees,
-   grown by `grow` of its extent, clipped to the scene) and looks through all of `scene`. */
+   grown by `grow` of its extent, clipped to the scene) and looks through all of `scene`.
+   Faces whose frustum cannot contain any point of `need` are left out (NULL: keep all). */
 void rsm_light_make_views(const rsm_light *light, int size, int margin, rsm_bounds scene,
-                          rsm_bounds focus, float grow, rsm_light_views *views);
+                          rsm_bounds focus, float grow, const rsm_bounds *need,
+                          rsm_light_views *views);
+
+/* Whether some point of box b may lie inside the view's frustum (conservative: a box that
+   straddles no single frustum plane's outside is kept). */
+int rsm_view_may_see(const rsm_view *view, rsm_bounds b);
 
 /* The view of `views` that holds world point x (-1 if none): the cube face its direction falls
    in, or the single view. */

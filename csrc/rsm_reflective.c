@@ -87,10 +87,12 @@ static void free_map(rsm_ctx *ctx, rsm_rsm_view *m)
 }
 
 rsm_status rsm_rsm_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *light, int size,
-                         rsm_bounds scene_bounds, rsm_bounds visible, float grow, rsm_rsm *rsm)
+                         rsm_bounds scene_bounds, rsm_bounds visible, float grow, int cull,
+                         rsm_rsm *rsm)
 {
     memset(rsm, 0, sizeof *rsm);
-    rsm_light_make_views(light, size, 0, scene_bounds, visible, grow, &rsm->views);
+    rsm_light_make_views(light, size, 0, scene_bounds, visible, grow, cull ? &scene_bounds : NULL,
+                         &rsm->views);
     double *row_flux = rsm_alloc(ctx, (size_t)size * 3, sizeof(double));
     if (!row_flux) return RSM_ERR_NOMEM;
     rsm_status st = RSM_OK;
@@ -112,6 +114,28 @@ rsm_status rsm_rsm_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *
     }
     rsm_free(ctx, row_flux);
     return st;
+}
+
+double rsm_rsm_radiance_bound(const rsm_rsm *rsm, rsm_bounds visible, float albedo_max)
+{
+    double sum = 0.0;
+    for (int v = 0; v < rsm->views.n; v++) {
+        const rsm_rsm_view *m = &rsm->map[v];
+        for (size_t i = 0; i < (size_t)m->size * m->size; i++) {
+            double phi = fmax((double)m->fr[i], fmax((double)m->fg[i], (double)m->fb[i]));
+            if (phi == 0.0) continue;
+            /* Squared distance from the texel to the box (0 inside). */
+            double d2 = 0.0, p[3] = {m->px[i], m->py[i], m->pz[i]};
+            double lo[3] = {visible.lo.x, visible.lo.y, visible.lo.z};
+            double hi[3] = {visible.hi.x, visible.hi.y, visible.hi.z};
+            for (int c = 0; c < 3; c++) {
+                double e = p[c] < lo[c] ? lo[c] - p[c] : (p[c] > hi[c] ? p[c] - hi[c] : 0.0);
+                d2 += e * e;
+            }
+            sum += phi / (d2 + (double)m->r2[i]);
+        }
+    }
+    return (double)albedo_max * sum / (3.14159265358979323846 * 3.14159265358979323846);
 }
 
 void rsm_rsm_free(rsm_ctx *ctx, rsm_rsm *rsm)

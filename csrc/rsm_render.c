@@ -2,6 +2,7 @@
  * shadow map and RSM, gather on the coarse grid, then shade every camera sample and resolve
  * the pixels (box filter). Each stage is a parallel loop whose tasks own their output rows. */
 #include <float.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -32,6 +33,7 @@ typedef struct render_state {
     float *directions;          /* the gather pattern's directions, 2 x samples */
     rsm_coarse coarse;
     int use_coarse;
+    int has_emission, has_background;
     rsm_bounds *row_bounds;     /* visible bounds per camera row */
     int64_t *row_evals, *row_interp, *row_surface;
 } render_state;
@@ -113,7 +115,7 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
             const int32_t tri = rs->vb.tri[e];
             if (tri < 0) {
                 if (!rs->set->film_transparent) {
-                    add3(combined, background);
+                    if (rs->has_background) add3(combined, background);
                     combined[3] += 1.0f;
                 }
                 continue;
@@ -121,7 +123,8 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
             surfaces++;
             rsm_surface s = rsm_surface_at(sc, cam, tri, rs->vb.b1[e], rs->vb.b2[e]);
             const v3 rho = v3_load(sc->mat_albedo + 3 * (size_t)s.material);
-            const v3 Le = v3_load(sc->mat_emission + 3 * (size_t)s.material);
+            const v3 Le = rs->has_emission ? v3_load(sc->mat_emission + 3 * (size_t)s.material)
+                                           : v3_make(0, 0, 0);
             v3 E_direct = v3_make(0, 0, 0);
             for (int l = 0; l < rs->n_lights; l++) {
                 if (!rs->light_direct[l]) continue;
@@ -185,10 +188,46 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
     return RSM_OK;
 }
 
-static void plan_reason(rsm_stats *stats, int l, const char *reason)
+/* Adds a sentence to light l's plan: what was skipped and why. */
+static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
 {
-    if (stats && l < RSM_MAX_LIGHTS_PLAN && stats->plan[l].reason[0] == '\0')
-        snprintf(stats->plan[l].reason, sizeof stats->plan[l].reason, "%s", reason);
+    if (!stats || l >= RSM_MAX_LIGHTS_PLAN) return;
+    char *r = stats->plan[l].reason;
+    size_t used = strlen(r), cap = sizeof stats->plan[l].reason;
+    if (used > 0 && used + 2 < cap) {
+        memcpy(r + used, "; ", 3);
+        used += 2;
+    }
+    if (used + 1 >= cap) return;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(r + used, cap - used, fmt, ap);
+    va_end(ap);
+}
+
+/* Whether the light can reach a point the camera sees: some face of its maps looks at the
+   visible box (a spot's cone, a point light's sphere), and for an area light the box is not
+   wholly behind it. A sun reaches everything. */
+static int light_reaches(const rsm_light *L, rsm_bounds world, rsm_bounds visible)
+{
+    if (L->type == RSM_LIGHT_SUN) return 1;
+    if (L->type == RSM_LIGHT_AREA) {
+        int in_front = 0;
+        for (int i = 0; i < 8; i++) {
+            v3 c = v3_make(i & 1 ? visible.hi.x : visible.lo.x, i & 2 ? visible.hi.y : visible.lo.y,
+                           i & 4 ? visible.hi.z : visible.lo.z);
+            if (v3_dot(v3_sub(c, L->pos), L->dir) > 0.0f) in_front = 1;
+        }
+        if (!in_front) return 0;
+    }
+    rsm_light_views probe;
+    rsm_light_make_views(L, 1, 0, world, visible, 0.0f, &visible, &probe);
+    return probe.n > 0;
 }
 
 static void free_state(rsm_ctx *ctx, render_state *rs)
@@ -277,6 +316,14 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         bounds_add(&visible, rs.row_bounds[y].hi);
     }
     for (size_t i = 0; i < scene->n_vertices; i++) bounds_add(&world, v3_load(scene->positions + 3 * i));
+    /* The brightest albedo anywhere bounds how much of a bounce any receiver reflects; whether
+       any surface emits decides whether emission is added at all. */
+    float albedo_max = 0.0f;
+    for (size_t m = 0; m < scene->n_materials; m++) {
+        albedo_max = fmaxf(albedo_max, v3_max3(v3_load(scene->mat_albedo + 3 * m)));
+        if (v3_max3(v3_load(scene->mat_emission + 3 * m)) > 0.0f) rs.has_emission = 1;
+    }
+    rs.has_background = v3_max3(v3_load(scene->background)) > 0.0f && !set->film_transparent;
     if (stats) {
         stats->time_raster = rsm_now() - t0;
         stats->triangles_drawn = drawn;
@@ -290,26 +337,37 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         rsm_light *L = &rs.lights[l];
         rsm_light_load(scene->lights + (size_t)RSM_LIGHT_STRIDE * l, L);
         rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
+        const int force = set->force_all;
         if (!(v3_max3(L->power) > 0.0f)) {
-            plan_reason(stats, l, "no power (colour or energy is zero)");
-            continue;
-        }
-        if (visible.empty) {
-            plan_reason(stats, l, "the camera sees no surface");
+            plan_reason(stats, l, "no power (colour or energy is zero): nothing rendered");
             continue;
         }
         if (L->type == RSM_LIGHT_AREA && !(L->area > 0.0f)) {
-            plan_reason(stats, l, "area light of zero size emits nothing");
+            plan_reason(stats, l, "area light of zero size emits nothing: nothing rendered");
             continue;
         }
-        rs.light_direct[l] = 1;
-        if (plan) plan->direct = 1;
-        if (L->use_shadow) {
-            st = rsm_shadow_build(&ctx, scene, L, set->shadow_map_size, world, visible, &rs.shadow[l]);
-            if (st != RSM_OK) goto done;
-            if (plan) plan->shadow_views = rs.shadow[l].views.n;
+        if (visible.empty && !force) {
+            plan_reason(stats, l, "the camera sees no surface: nothing rendered");
+            continue;
+        }
+        if (force || light_reaches(L, world, visible)) {
+            rs.light_direct[l] = 1;
+            if (plan) plan->direct = 1;
+            if (L->use_shadow) {
+                st = rsm_shadow_build(&ctx, scene, L, set->shadow_map_size, world, visible, !force,
+                                      &rs.shadow[l]);
+                if (st != RSM_OK) goto done;
+                if (plan) plan->shadow_views = rs.shadow[l].views.n;
+                if (stats) stats->faces_rendered += rs.shadow[l].views.n;
+                const int all_faces = L->type == RSM_LIGHT_AREA ? 5 : 6;
+                if (rs.shadow[l].views.cube && rs.shadow[l].views.n < all_faces)
+                    plan_reason(stats, l, "%d of %d shadow faces see nothing visible: not rendered",
+                                all_faces - rs.shadow[l].views.n, all_faces);
+            } else {
+                plan_reason(stats, l, "shadows off for this light: no shadow map");
+            }
         } else {
-            plan_reason(stats, l, "shadows off for this light: no shadow map");
+            plan_reason(stats, l, "reaches nothing the camera sees: no direct light, no shadow map");
         }
         if (!set->indirect) {
             plan_reason(stats, l, "indirect light off: no RSM");
@@ -321,14 +379,25 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         }
         double tr = rsm_now();
         int size = L->map_size > 0 ? L->map_size : set->map_size;
-        st = rsm_rsm_build(&ctx, scene, L, size, world, visible, SUN_RSM_GROW, &rs.rsm[l]);
+        st = rsm_rsm_build(&ctx, scene, L, size, world, visible, SUN_RSM_GROW, !force, &rs.rsm[l]);
         t_rsm += rsm_now() - tr;
         if (st != RSM_OK) goto done;
+        if (stats) stats->faces_rendered += rs.rsm[l].views.n;
+        rs.rsm[l].light_index = l;
+        const double bound = rsm_rsm_radiance_bound(&rs.rsm[l], visible, albedo_max);
         if (plan) {
             plan->rsm_views = rs.rsm[l].views.n;
             plan->map_size = size;
+            plan->bounce_bound = bound;
             for (int c = 0; c < 3; c++) plan->rsm_flux[c] = rs.rsm[l].flux[c];
         }
+        if (!force && !(bound >= (double)set->prune_radiance)) {
+            plan_reason(stats, l, "its bounce adds at most %.3g to a pixel, below %.3g: not gathered",
+                        bound, (double)set->prune_radiance);
+            rsm_rsm_free(&ctx, &rs.rsm[l]);
+            continue;
+        }
+        if (plan) plan->gather = 1;
         rs.rsm_list[rs.n_rsm++] = &rs.rsm[l];
     }
     if (stats) {
@@ -376,6 +445,9 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         stats->gather_samples = evals;
         stats->interpolated_share = surf > 0 && rs.n_rsm > 0 ? (double)interp / (double)surf : 0.0;
         stats->threads = ctx.threads;
+        stats->plan_emission = rs.has_emission;
+        stats->plan_background = rs.has_background;
+        stats->plan_interpolation = rs.use_coarse;
         stats->time_total = rsm_now() - t_start;
     }
     if (callbacks && callbacks->progress) callbacks->progress(callbacks->progress_user, 1.0f);

@@ -6,12 +6,13 @@
 #include <string.h>
 
 rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *light,
-                            int size, rsm_bounds scene_bounds, rsm_bounds visible,
+                            int size, rsm_bounds scene_bounds, rsm_bounds visible, int cull,
                             rsm_shadow_map *sm)
 {
     memset(sm, 0, sizeof *sm);
     /* A sun's shadow map covers exactly what the camera sees (plus the filter margin). */
-    rsm_light_make_views(light, size, RSM_SHADOW_MARGIN, scene_bounds, visible, 0.0f, &sm->views);
+    rsm_light_make_views(light, size, RSM_SHADOW_MARGIN, scene_bounds, visible, 0.0f,
+                         cull ? &visible : NULL, &sm->views);
     const int64_t n = (int64_t)size * size;
     for (int v = 0; v < sm->views.n; v++) {
         rsm_vbuffer vb;

@@ -12,8 +12,10 @@ typedef struct rsm_shadow_map {
 /* Texels of border each face keeps so that filter taps stay inside it. */
 enum { RSM_SHADOW_MARGIN = 16 };
 
+/* Renders the faces of the light's shadow map that can hold a visible receiver (all faces
+   when `cull` is 0). */
 rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *light,
-                            int size, rsm_bounds scene_bounds, rsm_bounds visible,
+                            int size, rsm_bounds scene_bounds, rsm_bounds visible, int cull,
                             rsm_shadow_map *sm);
 void rsm_shadow_free(rsm_ctx *ctx, rsm_shadow_map *sm);
 

@@ -1,0 +1,114 @@
+"""The render plan: only the effects a scene calls for are simulated, and skipping the rest
+changes the image by no more than the plan's stated bound."""
+
+import numpy as np
+import pytest
+
+from rsm_render import core
+import core_scenes as cs
+
+SETTINGS = {"width": 64, "height": 64, "aa_samples": 2}
+
+
+def many_lights_room():
+    """The Cornell box with six lights, of which only the first two can change the image."""
+    sc = cs.cornell_box()  # light 0: the spot under the ceiling
+    rows = [sc["lights"][0],
+            # 1: a point light behind the camera, whose face toward the front wall sees nothing
+            # the camera sees
+            core.light_row(core.LIGHT_POINT, (50.0,) * 3, position=(0.0, -0.5, 1.0)),
+            # 2: zero energy, 3: black colour
+            core.light_row(core.LIGHT_POINT, (0.0,) * 3, position=(0.0, 0.0, 1.0)),
+            core.light_row(core.LIGHT_SPOT, (0.0, 0.0, 0.0), position=(0.0, 0.5, 1.5)),
+            # 4: a narrow spot outside the room pointing away from it
+            core.light_row(core.LIGHT_SPOT, (500.0,) * 3,
+                           matrix=cs.look_at((0.0, 0.0, 2.5), (0.0, 0.0, 10.0)),
+                           spot_size=np.radians(30.0)),
+            # 5: a light so faint that its bounce cannot reach a display step (the bound is
+            # conservative: it adds every texel's nearest-case term, 7.7e-5 at 1e-9 W)
+            core.light_row(core.LIGHT_POINT, (1e-12,) * 3, position=(-0.5, 0.5, 1.0)),
+            # 6: shadows off
+            core.light_row(core.LIGHT_POINT, (20.0,) * 3, position=(0.5, -0.5, 1.5),
+                           use_shadow=0)]
+    sc["lights"] = np.stack(rows)
+    return sc
+
+
+def test_the_plan_skips_what_cannot_matter():
+    r = core.render(many_lights_room(), SETTINGS)
+    plan = r["plan"]
+    for i in (2, 3):  # no power: nothing at all
+        assert not plan[i]["direct"] and plan[i]["shadow_views"] == 0 and plan[i]["rsm_views"] == 0
+        assert "no power" in plan[i]["reason"]
+    # The spot outside pointing away: no direct light, no shadow map; its RSM sees the roof's
+    # outside only, and its bounce is out of sight (bounded below a display step).
+    assert not plan[4]["direct"] and plan[4]["shadow_views"] == 0
+    assert "reaches nothing the camera sees" in plan[4]["reason"]
+    assert not plan[4]["gather"]
+    # The faint light: direct light (cheap) but no gather.
+    assert plan[5]["direct"] and not plan[5]["gather"]
+    assert plan[5]["bounce_bound"] < core.DEFAULT_SETTINGS["prune_radiance"]
+    assert "not gathered" in plan[5]["reason"]
+    # Shadows off: direct light without a shadow map.
+    assert plan[6]["direct"] and plan[6]["shadow_views"] == 0 and "shadows off" in plan[6]["reason"]
+    # The spot that matters gets everything.
+    assert plan[0]["direct"] and plan[0]["shadow_views"] == 1 and plan[0]["gather"]
+    assert plan[0]["reason"] == ""
+    # The point light behind the camera: its face toward the front wall sees nothing visible.
+    assert plan[1]["direct"] and plan[1]["shadow_views"] == 5 and plan[1]["gather"]
+    assert "1 of 6 shadow faces" in plan[1]["reason"]
+    assert not r["stats"]["plan_emission"] and not r["stats"]["plan_background"]
+
+
+def test_pruning_changes_the_image_by_no_more_than_its_bound():
+    sc = many_lights_room()
+    exact = dict(SETTINGS, brute_force=1, map_size=32, interpolation=0, aa_samples=1)
+    planned = core.render(sc, exact)
+    forced = core.render(sc, dict(exact, force_all=1))
+    # Counters of the work done, not timing: fewer faces rasterized and texels gathered.
+    assert planned["stats"]["faces_rendered"] < forced["stats"]["faces_rendered"]
+    assert planned["stats"]["gather_samples"] < forced["stats"]["gather_samples"]
+    # With the exact (brute-force) gather, the only difference is the skipped bounces, each
+    # bounded by its plan entry.
+    bound = sum(p["bounce_bound"] for p in planned["plan"] if p["rsm_views"] and not p["gather"])
+    diff = np.abs(planned["combined"][..., :3] - forced["combined"][..., :3])
+    assert diff.max() <= bound
+    assert np.array_equal(planned["direct"], forced["direct"])
+
+
+def test_pruning_with_the_sampled_gather_stays_within_noise_of_the_bound():
+    sc = many_lights_room()
+    planned = core.render(sc, SETTINGS)
+    forced = core.render(sc, dict(SETTINGS, force_all=1))
+    assert planned["stats"]["gather_samples"] < forced["stats"]["gather_samples"]
+    bound = sum(p["bounce_bound"] for p in planned["plan"] if p["rsm_views"] and not p["gather"])
+    diff = np.abs(planned["combined"][..., :3] - forced["combined"][..., :3])
+    # The sampled estimate matches the exact sum in the mean; the bound holds for the mean.
+    assert diff.mean() <= bound
+    assert np.array_equal(planned["direct"], forced["direct"])
+
+
+def test_black_bounce_surfaces_get_no_gather():
+    sc = cs.cornell_box()
+    sc["mat_albedo"] = np.full((3, 3), 1e-6, dtype=np.float32)
+    r = core.render(sc, SETTINGS)
+    assert r["plan"][0]["rsm_views"] == 1 and not r["plan"][0]["gather"]
+    assert r["stats"]["gather_samples"] == 0 and not r["stats"]["plan_interpolation"]
+
+
+def test_indirect_off_means_no_rsm_at_all():
+    r = core.render(many_lights_room(), dict(SETTINGS, indirect=0))
+    assert all(p["rsm_views"] == 0 for p in r["plan"])
+    assert r["stats"]["gather_samples"] == 0
+
+
+def test_emission_and_world_only_when_present():
+    sc = cs.cornell_box()
+    assert not core.render(sc, SETTINGS)["stats"]["plan_emission"]
+    sc["mat_emission"] = np.array([[0, 0, 0], [2.0, 0, 0], [0, 0, 0]], dtype=np.float32)
+    sc["background"] = (0.1, 0.2, 0.3)
+    r = core.render(sc, SETTINGS)
+    assert r["stats"]["plan_emission"]
+    # The room is closed, so the camera sees no background; the plan still adds it where seen.
+    assert r["stats"]["plan_background"]
+    assert r["emission"][..., 0].max() == pytest.approx(2.0)
