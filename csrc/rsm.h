@@ -55,7 +55,9 @@ enum rsm_area_shape { RSM_AREA_RECTANGLE = 0, RSM_AREA_ELLIPSE = 1 };
     X(shape)                         /* enum rsm_area_shape */                              \
     X(use_shadow)                    /* 0 or 1 */                                           \
     X(use_rsm)                       /* 0 or 1: may this light's bounce be gathered */      \
-    X(map_size)                      /* RSM texels per side, 0 = the scene setting */
+    X(map_size)                      /* RSM texels per side, 0 = the scene setting */       \
+    X(spot_cos)                      /* 1: spot intensity x cos(angle to its axis), as     \
+                                        Cycles before Blender 4.0 */
 
 enum rsm_light_column {
 #define RSM_X_ENUM(name) RSM_L_##name,

@@ -36,14 +36,15 @@ void rsm_light_load(const float *row, rsm_light *L)
     L->use_shadow = row[RSM_L_use_shadow] != 0.0f;
     L->use_rsm = row[RSM_L_use_rsm] != 0.0f;
     L->map_size = (int)row[RSM_L_map_size];
+    L->spot_cos = row[RSM_L_spot_cos] != 0.0f;
 }
 
 static float spot_mask(const rsm_light *L, v3 w)
 {
     float c = v3_dot(w, L->dir);
     if (c <= L->cos_half_spot) return 0.0f;
-    if (L->spot_smooth_inv == 0.0f) return 1.0f;
-    return smoothstepf((c - L->cos_half_spot) * L->spot_smooth_inv);
+    float mask = L->spot_smooth_inv == 0.0f ? 1.0f : smoothstepf((c - L->cos_half_spot) * L->spot_smooth_inv);
+    return L->spot_cos ? mask * c : mask;
 }
 
 v3 rsm_light_intensity(const rsm_light *L, v3 w)

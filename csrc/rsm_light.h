@@ -7,7 +7,7 @@
 #include "rsm_raster.h"
 
 typedef struct rsm_light {
-    int type, shape, use_shadow, use_rsm, map_size;
+    int type, shape, use_shadow, use_rsm, map_size, spot_cos;
     v3 power;            /* colour x energy: W, or W/m^2 for a sun */
     v3 pos, dir;         /* dir: where it points, unit */
     frame3 frame;        /* x, y = the light's axes, z = -dir */

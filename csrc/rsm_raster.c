@@ -8,9 +8,12 @@
 enum { BAND_ROWS = 16, MAX_CLIPPED = 2 };
 
 /* A clipped, projected triangle: screen positions, 1/w, depth, and for each corner its
-   barycentric weights in the original triangle (clipping creates new corners). */
+   barycentric weights in the original triangle (clipping creates new corners). Screen positions
+   are doubles: a triangle clipped at a light's near plane can reach 1e6 pixels off screen, where
+   float edge functions lose the fraction of a pixel that decides coverage. */
 typedef struct tri_setup {
-    float px[3], py[3], invw[3], depth[3];
+    double px[3], py[3];
+    float invw[3], depth[3];
     float bw[3][3];
     int32_t tri;
     int32_t x0, x1, y0, y1; /* pixel bounds, [x0, x1) x [y0, y1) */
@@ -121,30 +124,31 @@ static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_
     }
     if (n < 3) return 0;
 
-    float sx[4], sy[4], iw[4], dz[4];
-    const float W = (float)view->width, H = (float)view->height;
-    const float kx = W / (view->r - view->l), ky = H / (view->t - view->b);
+    double sx[4], sy[4];
+    float iw[4], dz[4];
+    const double W = (double)view->width, H = (double)view->height;
+    const double kx = W / ((double)view->r - view->l), ky = H / ((double)view->t - view->b);
     for (int i = 0; i < n; i++) {
-        float d = -poly[i].p.z, u = poly[i].p.x, v = poly[i].p.y;
+        double d = -(double)poly[i].p.z, u = poly[i].p.x, v = poly[i].p.y;
         iw[i] = 1.0f;
         if (!view->ortho) {
-            iw[i] = 1.0f / d;
-            u *= iw[i];
-            v *= iw[i];
+            iw[i] = (float)(1.0 / d);
+            u /= d;
+            v /= d;
         }
         sx[i] = (u - view->l) * kx;
         sy[i] = (v - view->b) * ky;
-        dz[i] = d;
+        dz[i] = (float)d;
     }
     int filled = 0;
     for (int f = 0; f + 2 < n; f++) {
         int idx[3] = {0, f + 1, f + 2};
-        float area = (sx[idx[1]] - sx[idx[0]]) * (sy[idx[2]] - sy[idx[0]]) -
-                     (sy[idx[1]] - sy[idx[0]]) * (sx[idx[2]] - sx[idx[0]]);
-        if (!(fabsf(area) > 1e-12f) || !isfinite(area)) continue; /* edge-on or degenerate */
-        if (area < 0.0f) { int t = idx[1]; idx[1] = idx[2]; idx[2] = t; }
+        double area = (sx[idx[1]] - sx[idx[0]]) * (sy[idx[2]] - sy[idx[0]]) -
+                      (sy[idx[1]] - sy[idx[0]]) * (sx[idx[2]] - sx[idx[0]]);
+        if (!(fabs(area) > 1e-12) || !isfinite(area)) continue; /* edge-on or degenerate */
+        if (area < 0.0) { int t = idx[1]; idx[1] = idx[2]; idx[2] = t; }
         tri_setup *s = &out[filled];
-        float xmin = FLT_MAX, xmax = -FLT_MAX, ymin = FLT_MAX, ymax = -FLT_MAX;
+        double xmin = DBL_MAX, xmax = -DBL_MAX, ymin = DBL_MAX, ymax = -DBL_MAX;
         for (int c = 0; c < 3; c++) {
             int i = idx[c];
             s->px[c] = sx[i];
@@ -152,14 +156,14 @@ static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_
             s->invw[c] = iw[i];
             s->depth[c] = dz[i];
             for (int j = 0; j < 3; j++) s->bw[c][j] = poly[i].bw[j];
-            xmin = fminf(xmin, sx[i]); xmax = fmaxf(xmax, sx[i]);
-            ymin = fminf(ymin, sy[i]); ymax = fmaxf(ymax, sy[i]);
+            xmin = fmin(xmin, sx[i]); xmax = fmax(xmax, sx[i]);
+            ymin = fmin(ymin, sy[i]); ymax = fmax(ymax, sy[i]);
         }
-        if (xmax < 0.0f || ymax < 0.0f || xmin > W || ymin > H) continue;
-        s->x0 = (int32_t)floorf(fmaxf(xmin, 0.0f));
-        s->y0 = (int32_t)floorf(fmaxf(ymin, 0.0f));
-        s->x1 = (int32_t)fminf(ceilf(xmax) + 1.0f, W);
-        s->y1 = (int32_t)fminf(ceilf(ymax) + 1.0f, H);
+        if (xmax < 0.0 || ymax < 0.0 || xmin > W || ymin > H) continue;
+        s->x0 = (int32_t)floor(fmax(xmin, 0.0));
+        s->y0 = (int32_t)floor(fmax(ymin, 0.0));
+        s->x1 = (int32_t)fmin(ceil(xmax) + 1.0, W);
+        s->y1 = (int32_t)fmin(ceil(ymax) + 1.0, H);
         if (s->x0 >= s->x1 || s->y0 >= s->y1) continue;
         s->tri = tri;
         filled++;
@@ -192,7 +196,7 @@ static rsm_status setup_task(void *user, int64_t chunk, int thread)
     return RSM_OK;
 }
 
-static inline int top_left(float dx, float dy) { return dy < 0.0f || (dy == 0.0f && dx < 0.0f); }
+static inline int top_left(double dx, double dy) { return dy < 0.0 || (dy == 0.0 && dx < 0.0); }
 
 static rsm_status band_task(void *user, int64_t band, int thread)
 {
@@ -211,10 +215,10 @@ static rsm_status band_task(void *user, int64_t band, int thread)
     }
     for (int64_t li = job->band_start[band]; li < job->band_start[band + 1]; li++) {
         const tri_setup *s = &job->setups[job->band_list[li]];
-        const float ax = s->px[0], ay = s->py[0], bx = s->px[1], by = s->py[1];
-        const float cx = s->px[2], cy = s->py[2];
-        const float area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax);
-        const float inv_area = 1.0f / area;
+        const double ax = s->px[0], ay = s->py[0], bx = s->px[1], by = s->py[1];
+        const double cx = s->px[2], cy = s->py[2];
+        const double area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax);
+        const double inv_area = 1.0 / area;
         const int tl0 = top_left(cx - bx, cy - by); /* edge b->c, weight of a */
         const int tl1 = top_left(ax - cx, ay - cy); /* edge c->a, weight of b */
         const int tl2 = top_left(bx - ax, by - ay); /* edge a->b, weight of c */
@@ -224,14 +228,15 @@ static rsm_status band_task(void *user, int64_t band, int thread)
                 for (int k = 0; k < spp; k++) {
                     float ox, oy;
                     rsm_view_sample_offset(view, x, y, k, &ox, &oy);
-                    const float px = (float)x + ox, py = (float)y + oy;
-                    const float w0 = (cx - bx) * (py - by) - (cy - by) * (px - bx);
-                    const float w1 = (ax - cx) * (py - cy) - (ay - cy) * (px - cx);
-                    const float w2 = (bx - ax) * (py - ay) - (by - ay) * (px - ax);
-                    if (w0 < 0.0f || (w0 == 0.0f && !tl0)) continue;
-                    if (w1 < 0.0f || (w1 == 0.0f && !tl1)) continue;
-                    if (w2 < 0.0f || (w2 == 0.0f && !tl2)) continue;
-                    const float l0 = w0 * inv_area, l1 = w1 * inv_area, l2 = w2 * inv_area;
+                    const double px = (double)x + ox, py = (double)y + oy;
+                    const double w0 = (cx - bx) * (py - by) - (cy - by) * (px - bx);
+                    const double w1 = (ax - cx) * (py - cy) - (ay - cy) * (px - cx);
+                    const double w2 = (bx - ax) * (py - ay) - (by - ay) * (px - ax);
+                    if (w0 < 0.0 || (w0 == 0.0 && !tl0)) continue;
+                    if (w1 < 0.0 || (w1 == 0.0 && !tl1)) continue;
+                    if (w2 < 0.0 || (w2 == 0.0 && !tl2)) continue;
+                    const float l0 = (float)(w0 * inv_area), l1 = (float)(w1 * inv_area);
+                    const float l2 = (float)(w2 * inv_area);
                     float depth, q0, q1, q2;
                     if (view->ortho) {
                         depth = l0 * s->depth[0] + l1 * s->depth[1] + l2 * s->depth[2];

@@ -45,8 +45,8 @@ double rsm_memory_estimate(const rsm_settings *s, size_t n_vertices, size_t n_tr
     const double samples = px * (double)s->aa_samples;
     /* Camera visibility buffer: triangle id, two barycentrics and depth per sample. */
     double bytes = samples * 16.0;
-    /* Triangle setups, two slots of 104 bytes per triangle, plus band lists. */
-    bytes += (double)n_triangles * (2.0 * 104.0 + 16.0);
+    /* Triangle setups, two slots of 128 bytes per triangle, plus band lists. */
+    bytes += (double)n_triangles * (2.0 * 128.0 + 16.0);
     /* Per light at most six faces; the shadow depth planes stay while the RSMs are made, and
        the largest face's visibility buffer is alive while it renders. */
     const double sm = (double)s->shadow_map_size * (double)s->shadow_map_size;
@@ -152,6 +152,8 @@ static rsm_status validate_light(const float *row, size_t i, char *error)
                     row[RSM_L_shape]);
     if (!(row[RSM_L_use_shadow] == 0.0f || row[RSM_L_use_shadow] == 1.0f))
         return fail(error, "lights[%zu].use_shadow = %g is not 0 or 1", i, row[RSM_L_use_shadow]);
+    if (!(row[RSM_L_spot_cos] == 0.0f || row[RSM_L_spot_cos] == 1.0f))
+        return fail(error, "lights[%zu].spot_cos = %g is not 0 or 1", i, row[RSM_L_spot_cos]);
     if (!(row[RSM_L_use_rsm] == 0.0f || row[RSM_L_use_rsm] == 1.0f))
         return fail(error, "lights[%zu].use_rsm = %g is not 0 or 1", i, row[RSM_L_use_rsm]);
     const float ms = row[RSM_L_map_size];

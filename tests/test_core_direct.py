@@ -141,3 +141,16 @@ def test_rows_bottom_to_top_and_not_mirrored():
     ys, xs = np.nonzero(lit)
     assert ys.min() >= 14 and xs.max() <= 6
     assert img[ys[0], xs[0], :3] == pytest.approx((1.0, 0.5, 0.25))
+
+
+def test_spot_cos_falloff_of_blender_3():
+    # Cycles before 4.0 multiplied a spot's intensity by cos(angle to its axis); measured in
+    # Blender 3.4 at 40 degrees off the axis: spot / point = 0.766 = cos 40 degrees.
+    P, h = 1000.0, 1.0
+    common = dict(light_type=core.LIGHT_SPOT, spot_size=np.radians(170.0), spot_blend=0.0)
+    plain = core.render(cs.plane_under_point(P, h, **common), {"width": 64, "height": 64})
+    tilted = core.render(cs.plane_under_point(P, h, spot_cos=1, **common),
+                         {"width": 64, "height": 64})
+    xs = (np.arange(64) + 0.5) / 64 * 2 - 1
+    ratio = tilted["direct"][32, :, 0] / plain["direct"][32, :, 0]
+    np.testing.assert_allclose(ratio, h / np.hypot(xs, h), rtol=1e-4)

@@ -56,7 +56,8 @@ def light_row(type, power, position=(0.0, 0.0, 0.0), matrix=None, **fields):
     light); its translation overrides ``position``. Without it the light points down -Z.
     fields: any other column by name: radius (m; for a sun the angle in radians), spot_size
     (rad), spot_blend, size_x, size_y (m), shape (AREA_RECTANGLE or AREA_ELLIPSE),
-    use_shadow (0/1), use_rsm (0/1), map_size (texels, 0 = the scene setting).
+    use_shadow (0/1), use_rsm (0/1), map_size (texels, 0 = the scene setting), spot_cos (0/1:
+    spot intensity times the cosine of the angle to its axis, as Cycles did before 4.0).
     """
     row = np.zeros(len(LIGHT_COLUMNS), dtype=np.float32)
     col = {name: i for i, name in enumerate(LIGHT_COLUMNS)}
