@@ -148,9 +148,9 @@ def test_spot_cos_falloff_of_blender_3():
     # Blender 3.4 at 40 degrees off the axis: spot / point = 0.766 = cos 40 degrees.
     P, h = 1000.0, 1.0
     common = dict(light_type=core.LIGHT_SPOT, spot_size=np.radians(170.0), spot_blend=0.0)
-    plain = core.render(cs.plane_under_point(P, h, **common), {"width": 64, "height": 64})
-    tilted = core.render(cs.plane_under_point(P, h, spot_cos=1, **common),
-                         {"width": 64, "height": 64})
+    settings = {"width": 64, "height": 64, "aa_samples": 1}  # one sample at each pixel centre
+    plain = core.render(cs.plane_under_point(P, h, **common), settings)
+    tilted = core.render(cs.plane_under_point(P, h, spot_cos=1, **common), settings)
     xs = (np.arange(64) + 0.5) / 64 * 2 - 1
     ratio = tilted["direct"][32, :, 0] / plain["direct"][32, :, 0]
     np.testing.assert_allclose(ratio, h / np.hypot(xs, h), rtol=1e-4)
