@@ -106,6 +106,9 @@ static void run_tasks(pool_job *job, int thread, int is_caller)
             if (t - ctx->last_progress_time > 0.05) {
                 ctx->last_progress_time = t;
                 float f = ctx->progress_base + ctx->progress_span * (float)done / (float)job->n;
+                /* A stage made of several loops reports each from its start: keep it rising. */
+                if (f < ctx->progress_last) f = ctx->progress_last;
+                ctx->progress_last = f;
                 if (ctx->cb->progress(ctx->cb->progress_user, f)) atomic_store(&ctx->cancelled, 1);
             }
         }

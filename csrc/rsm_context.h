@@ -14,6 +14,7 @@ typedef struct rsm_ctx {
     atomic_int cancelled;
     double last_progress_time; /* s, monotonic; touched by the calling thread only */
     float progress_base, progress_span; /* the current stage's share of the whole render */
+    float progress_last;       /* the last fraction reported: never goes back */
     char *error;               /* RSM_ERROR_LEN chars or NULL */
 } rsm_ctx;
 

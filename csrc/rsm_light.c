@@ -115,6 +115,9 @@ v3 rsm_light_irradiance(const rsm_light *L, v3 x, v3 n, v3 *wi, float *dist)
         *dist = 0.0f;
         return zero;
     }
+    /* A receiver closer than a micrometre to a point light: the 1/d^2 stays finite (power is
+       at most 1e20 W, so E stays below 1e31). */
+    d2 = fmaxf(d2, RSM_MIN_DIST2);
     float dl = sqrtf(d2);
     *wi = v3_mul(d, 1.0f / dl);
     *dist = dl;

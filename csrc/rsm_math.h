@@ -8,6 +8,7 @@
 #define RSM_PI 3.14159265358979323846f
 #define RSM_INV_PI 0.31830988618379067154f
 #define RSM_TINY 1e-20f /* a length floor that only keeps degenerate scenes finite */
+#define RSM_MIN_DIST2 1e-12f /* m^2: squared distances below this count as this (1 um) */
 
 typedef struct v3 { float x, y, z; } v3;
 
@@ -29,9 +30,12 @@ static inline v3 v3_cross(v3 a, v3 b)
 /* Unit vector, or `fallback` where `a` has no usable length. */
 static inline v3 v3_normalize_or(v3 a, v3 fallback)
 {
-    float l2 = v3_dot(a, a);
-    if (!(l2 > 1e-30f) || !isfinite(l2)) return fallback;
-    return v3_mul(a, 1.0f / sqrtf(l2));
+    /* Scale by the largest component first: a direction of length 1e30 or 1e-30 must not
+       overflow or underflow its squared length. */
+    float m = fmaxf(fabsf(a.x), fmaxf(fabsf(a.y), fabsf(a.z)));
+    if (!(m > 1e-35f) || !isfinite(m)) return fallback;
+    a = v3_mul(a, 1.0f / m);
+    return v3_mul(a, 1.0f / sqrtf(v3_dot(a, a)));
 }
 static inline float v3_max3(v3 a) { return fmaxf(a.x, fmaxf(a.y, a.z)); }
 

@@ -114,11 +114,14 @@ static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_
         int a_in = a->p.z <= zc, b_in = b->p.z <= zc;
         if (a_in) poly[n++] = *a;
         if (a_in != b_in) {
-            float t = (zc - a->p.z) / (b->p.z - a->p.z);
+            /* Interpolate from the inside end, so that two triangles sharing this edge (each
+               walking it in its own direction) compute the very same clipped point. */
+            const clip_vert *from = a_in ? a : b, *to = a_in ? b : a;
+            float t = (zc - from->p.z) / (to->p.z - from->p.z);
             clip_vert c;
-            c.p = v3_add(a->p, v3_mul(v3_sub(b->p, a->p), t));
+            c.p = v3_add(from->p, v3_mul(v3_sub(to->p, from->p), t));
             c.p.z = zc; /* exactly on the plane, so the projection below stays finite */
-            for (int j = 0; j < 3; j++) c.bw[j] = a->bw[j] + (b->bw[j] - a->bw[j]) * t;
+            for (int j = 0; j < 3; j++) c.bw[j] = from->bw[j] + (to->bw[j] - from->bw[j]) * t;
             poly[n++] = c;
         }
     }

@@ -59,7 +59,7 @@ static rsm_status rsm_row_task(void *user, int64_t y, int thread)
         m->px[i] = s.p.x; m->py[i] = s.p.y; m->pz[i] = s.p.z;
         m->nx[i] = s.n.x; m->ny[i] = s.n.y; m->nz[i] = s.n.z;
         m->fr[i] = phi.x; m->fg[i] = phi.y; m->fb[i] = phi.z;
-        m->r2[i] = area_perp / cos_s * RSM_INV_PI;
+        m->r2[i] = fmaxf(area_perp / cos_s * RSM_INV_PI, RSM_MIN_DIST2);
         fsum[0] += phi.x; fsum[1] += phi.y; fsum[2] += phi.z;
     }
     for (int c = 0; c < 3; c++) job->row_flux[3 * y + c] = fsum[c];

@@ -260,8 +260,14 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     if (stats) memset(stats, 0, sizeof *stats);
     rsm_status st = rsm_validate_scene(scene, error);
-    if (st == RSM_OK)
-        st = rsm_validate_settings(set, scene->n_vertices, scene->n_triangles, scene->n_lights, error);
+    if (st != RSM_OK) return st;
+    /* The memory check counts the largest RSM any light asks for with its own map_size. */
+    rsm_settings sized = *set;
+    for (size_t l = 0; l < scene->n_lights; l++) {
+        int ms = (int)scene->lights[(size_t)RSM_LIGHT_STRIDE * l + RSM_L_map_size];
+        if (ms > sized.map_size) sized.map_size = ms;
+    }
+    st = rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles, scene->n_lights, error);
     if (st != RSM_OK) return st;
 
     const double t_start = rsm_now();
