@@ -178,13 +178,14 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *settings, rsm_
                       rsm_stats *stats, const rsm_callbacks *callbacks, char *error);
 
 /* Checks only the settings' ranges and that a render of this size fits in memory, before anyone
-   allocates the output planes (`n_triangles` and `n_lights` may be 0 when not yet known). */
-rsm_status rsm_check_settings(const rsm_settings *settings, size_t n_triangles, size_t n_lights,
+   allocates the output planes (`n_triangles` and `n_light_faces`, the shadow map and RSM faces
+   of all lights, may be 0 when not yet known). */
+rsm_status rsm_check_settings(const rsm_settings *settings, size_t n_triangles, size_t n_light_faces,
                               char *error);
 
 /* Bytes the core will allocate for a render of this size (the output planes not included). */
 double rsm_memory_estimate(const rsm_settings *settings, size_t n_vertices, size_t n_triangles,
-                           size_t n_lights);
+                           size_t n_light_faces);
 
 #ifdef __cplusplus
 }

@@ -31,6 +31,7 @@ typedef struct render_state {
     int n_rsm;
     rsm_gather_params gather;
     float *directions;          /* the gather pattern's directions, 2 x samples */
+    float *tri_plane;           /* per triangle plane, for the shadow test (made on first use) */
     rsm_coarse coarse;
     int use_coarse;
     int has_emission, has_background;
@@ -244,6 +245,7 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, (void *)rs->rsm_list);
     rsm_coarse_free(ctx, &rs->coarse);
     rsm_free(ctx, rs->directions);
+    rsm_free(ctx, rs->tri_plane);
     rsm_free(ctx, rs->row_bounds);
     rsm_free(ctx, rs->row_evals);
     rsm_free(ctx, rs->row_interp);
@@ -261,13 +263,20 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     if (stats) memset(stats, 0, sizeof *stats);
     rsm_status st = rsm_validate_scene(scene, error);
     if (st != RSM_OK) return st;
-    /* The memory check counts the largest RSM any light asks for with its own map_size. */
+    /* The memory check counts every light's faces (a point light has six, an area light five,
+       a spot one or, wider than 120 degrees, up to six) at the largest RSM any light asks for
+       with its own map_size. */
     rsm_settings sized = *set;
+    size_t faces = 0;
     for (size_t l = 0; l < scene->n_lights; l++) {
-        int ms = (int)scene->lights[(size_t)RSM_LIGHT_STRIDE * l + RSM_L_map_size];
+        const float *row = scene->lights + (size_t)RSM_LIGHT_STRIDE * l;
+        int ms = (int)row[RSM_L_map_size];
         if (ms > sized.map_size) sized.map_size = ms;
+        int type = (int)row[RSM_L_type];
+        faces += type == RSM_LIGHT_POINT ? 6 : type == RSM_LIGHT_AREA ? 5
+               : type == RSM_LIGHT_SPOT && row[RSM_L_spot_size] > 2.0f * RSM_PI / 3.0f ? 6 : 1;
     }
-    st = rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles, scene->n_lights, error);
+    st = rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles, faces, error);
     if (st != RSM_OK) return st;
 
     const double t_start = rsm_now();
@@ -360,8 +369,16 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             rs.light_direct[l] = 1;
             if (plan) plan->direct = 1;
             if (L->use_shadow) {
+                if (!rs.tri_plane) {
+                    rs.tri_plane = rsm_alloc(&ctx, scene->n_triangles, 4 * sizeof(float));
+                    if (!rs.tri_plane) {
+                        st = RSM_ERR_NOMEM;
+                        goto done;
+                    }
+                    rsm_triangle_planes(scene, rs.tri_plane);
+                }
                 st = rsm_shadow_build(&ctx, scene, L, set->shadow_map_size, world, visible, !force,
-                                      &rs.shadow[l]);
+                                      rs.tri_plane, &rs.shadow[l]);
                 if (st != RSM_OK) goto done;
                 if (plan) plan->shadow_views = rs.shadow[l].views.n;
                 if (stats) stats->faces_rendered += rs.shadow[l].views.n;

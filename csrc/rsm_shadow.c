@@ -1,5 +1,6 @@
-/* rsm_shadow.c: rendering depth maps from the light, and the shadow test: normal offset plus
- * slope-scaled bias against acne, bilinear PCF against jaggies, PCSS for soft shadows. */
+/* rsm_shadow.c: rendering depth maps from the light, and the shadow test: a triangle-ID test
+ * plus a small slope-scaled bias and normal offset against acne, bilinear PCF against jaggies,
+ * PCSS for soft shadows. */
 #include "rsm_shadow.h"
 
 #include <float.h>
@@ -7,9 +8,10 @@
 
 rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *light,
                             int size, rsm_bounds scene_bounds, rsm_bounds visible, int cull,
-                            rsm_shadow_map *sm)
+                            const float *tri_plane, rsm_shadow_map *sm)
 {
     memset(sm, 0, sizeof *sm);
+    sm->tri_plane = tri_plane;
     /* A sun's shadow map covers exactly what the camera sees (plus the filter margin). */
     rsm_light_make_views(light, size, RSM_SHADOW_MARGIN, scene_bounds, visible, 0.0f,
                          cull ? &visible : NULL, &sm->views);
@@ -20,9 +22,11 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
         if (st != RSM_OK) return st;
         st = rsm_raster_view(ctx, scene, &sm->views.view[v], &vb, NULL);
         if (st == RSM_OK) {
-            /* Keep the depth plane, drop the rest. */
+            /* Keep the depth and triangle planes, drop the barycentrics. */
             sm->depth[v] = vb.depth;
+            sm->tri[v] = vb.tri;
             vb.depth = NULL;
+            vb.tri = NULL;
         }
         rsm_vbuffer_free(ctx, &vb);
         if (st != RSM_OK) return st;
@@ -32,38 +36,54 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
 
 void rsm_shadow_free(rsm_ctx *ctx, rsm_shadow_map *sm)
 {
-    for (int v = 0; v < RSM_MAX_VIEWS; v++) rsm_free(ctx, sm->depth[v]);
+    for (int v = 0; v < RSM_MAX_VIEWS; v++) {
+        rsm_free(ctx, sm->depth[v]);
+        rsm_free(ctx, sm->tri[v]);
+    }
     memset(sm, 0, sizeof *sm);
 }
 
-/* The receiver's plane seen from the light: its depth is d + gx dx + gy dy at dx, dy texels
-   from where the receiver projects (receiver-plane depth bias, so that filter taps away from
-   the receiver compare against the plane there, not against the receiver's own depth). */
-typedef struct receiver_plane { float px, py, d, gx, gy; } receiver_plane;
+/* What a filter tap compares: the receiver's depth (bias included) and its surface's plane.
+   A texel whose triangle lies in that plane is the receiver's own surface, which cannot shadow
+   it (no acne at any angle, hence no slope-dependent bias that would let light leak through the
+   seams of thin walls); any other surface shadows it when nearer to the light. */
+typedef struct receiver {
+    float d;      /* depth minus bias */
+    v3 x;         /* position (normal offset included) */
+    v3 n;         /* geometric normal of the receiver's surface */
+    float tol;    /* how far (m) a triangle's plane may pass from x and count as its own */
+    const float *tri_plane;   /* per triangle: unit normal and n . p, 4 floats */
+    const int32_t *tri;       /* the texels' triangles */
+} receiver;
 
-/* 1 where the receiver's plane is in front of the stored depths, bilinearly weighted over the
-   2x2 texels around (px, py): continuous as the receiver or the light moves. */
-static float pcf_bilinear(const float *depth, int size, const receiver_plane *rp, float px, float py)
+static inline float lit_by(const receiver *rc, const float *depth, size_t i)
+{
+    if (rc->d <= depth[i]) return 1.0f;
+    const int32_t t = rc->tri[i];
+    if (t < 0) return 1.0f;
+    const float *q = rc->tri_plane + 4 * (size_t)t;
+    /* Its own surface: normals within 30 degrees (either way round, so the neighbouring facets
+       of a curved mesh count too) and x on that triangle's plane. */
+    if (fabsf(q[0] * rc->n.x + q[1] * rc->n.y + q[2] * rc->n.z) > 0.866f &&
+        fabsf(q[0] * rc->x.x + q[1] * rc->x.y + q[2] * rc->x.z - q[3]) < rc->tol)
+        return 1.0f;
+    return 0.0f;
+}
+
+/* Fraction of the 2x2 texels around (px, py) that let light through, bilinearly weighted:
+   continuous as the receiver or the light moves. */
+static float pcf_bilinear(const float *depth, int size, const receiver *rc, float px, float py)
 {
     float fx = px - 0.5f, fy = py - 0.5f;
     float ix = floorf(fx), iy = floorf(fy);
     float ax = fx - ix, ay = fy - iy;
     int x0 = clampi((int)ix, 0, size - 1), x1 = clampi((int)ix + 1, 0, size - 1);
     int y0 = clampi((int)iy, 0, size - 1), y1 = clampi((int)iy + 1, 0, size - 1);
-    /* The plane's depth at the centres of the four texels. */
-    float dx0 = ix + 1.0f - rp->px, dy0 = iy + 1.0f - rp->py;
-    float d00 = rp->d + rp->gx * (dx0 - 0.5f) + rp->gy * (dy0 - 0.5f);
-    float s00 = d00 <= depth[(size_t)y0 * size + x0] ? 1.0f : 0.0f;
-    float s10 = d00 + rp->gx <= depth[(size_t)y0 * size + x1] ? 1.0f : 0.0f;
-    float s01 = d00 + rp->gy <= depth[(size_t)y1 * size + x0] ? 1.0f : 0.0f;
-    float s11 = d00 + rp->gx + rp->gy <= depth[(size_t)y1 * size + x1] ? 1.0f : 0.0f;
+    float s00 = lit_by(rc, depth, (size_t)y0 * size + x0);
+    float s10 = lit_by(rc, depth, (size_t)y0 * size + x1);
+    float s01 = lit_by(rc, depth, (size_t)y1 * size + x0);
+    float s11 = lit_by(rc, depth, (size_t)y1 * size + x1);
     return (s00 * (1 - ax) + s10 * ax) * (1 - ay) + (s01 * (1 - ax) + s11 * ax) * ay;
-}
-
-static float texel_depth(const float *depth, int size, float px, float py)
-{
-    int x = clampi((int)floorf(px), 0, size - 1), y = clampi((int)floorf(py), 0, size - 1);
-    return depth[(size_t)y * size + x];
 }
 
 /* A 16-tap Poisson disk in the unit circle. */
@@ -91,30 +111,20 @@ float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, 
     /* World size of one texel at the receiver. */
     const float plane_texel = (v->r - v->l) / (float)size;
     const float texel = v->ortho ? plane_texel : plane_texel * d;
-    /* Normal offset: move the receiver off its surface, toward the light's side. */
+    /* Normal offset: move the receiver a little off its surface, toward the light's side. */
     v3 n_l = v3_dot(ng, wi) >= 0.0f ? ng : v3_neg(ng);
-    float cos_t = fabsf(v3_dot(n_l, wi));
-    float sin_t = sqrtf(fmaxf(0.0f, 1.0f - cos_t * cos_t));
-    float tan_t = fminf(sin_t / fmaxf(cos_t, 1e-3f), 8.0f);
-    v3 xo = v3_add(x, v3_mul(n_l, texel * (0.5f + sin_t)));
+    v3 xo = v3_add(x, v3_mul(n_l, 0.5f * texel));
     if (!rsm_view_project(v, xo, &px, &py, &d)) return 1.0f;
     if (px < 0.0f || py < 0.0f || px > (float)size || py > (float)size) return 1.0f;
-    /* Slope-scaled depth bias: a tilted surface spans tan(theta) texels of depth per texel, and
-       a texel's stored depth is that of its centre. */
-    const float bias = texel * (0.5f + 0.75f * tan_t);
-    const float dr = d - bias;
-    /* The receiver plane's depth gradient per texel: moving (dx, dy) texels across the map
-       moves the depth by texel (n.x dx + n.y dy) / (n . toward the light), in view space. */
-    receiver_plane rp = {px, py, dr, 0.0f, 0.0f};
-    {
-        v3 nv = frame_dir_to_local(&v->frame, n_l);
-        v3 q = frame_to_local(&v->frame, xo);
-        float u = v->ortho ? 0.0f : q.x / d, w = v->ortho ? 0.0f : q.y / d;
-        float ray = sqrtf(1.0f + u * u + w * w);
-        float den = fmaxf(nv.z - nv.x * u - nv.y * w, 0.05f * ray); /* up to ~87 degrees */
-        rp.gx = clampf(texel * nv.x / den, -20.0f * texel, 20.0f * texel);
-        rp.gy = clampf(texel * nv.y / den, -20.0f * texel, 20.0f * texel);
-    }
+    /* The receiver's own surface is recognised by its triangles (lit_by), so the bias need not
+       grow with the slope: half a texel, and light cannot leak through a seam wider than that. */
+    receiver rc;
+    rc.d = d - 0.5f * texel;
+    rc.x = xo;
+    rc.n = ng;
+    rc.tol = 2.0f * texel;
+    rc.tri_plane = sm->tri_plane;
+    rc.tri = sm->tri[vi];
 
     float angle = rsm_u01(rnd) * 2.0f * RSM_PI;
     float ca = cosf(angle), sa = sinf(angle);
@@ -131,8 +141,9 @@ float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, 
         for (int i = 0; i < N_TAPS; i++) {
             float ox = (ca * POISSON[i][0] - sa * POISSON[i][1]) * search;
             float oy = (sa * POISSON[i][0] + ca * POISSON[i][1]) * search;
-            float zb = texel_depth(depth, size, px + ox, py + oy);
-            if (zb < dr + rp.gx * ox + rp.gy * oy) { sum_b += zb; n_b++; }
+            int tx = clampi((int)floorf(px + ox), 0, size - 1), ty = clampi((int)floorf(py + oy), 0, size - 1);
+            size_t ti = (size_t)ty * size + tx;
+            if (!lit_by(&rc, depth, ti)) { sum_b += depth[ti]; n_b++; }
         }
         if (n_b == 0) return 1.0f;
         float zb = sum_b / (float)n_b;
@@ -145,7 +156,22 @@ float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, 
     for (int i = 0; i < N_TAPS; i++) {
         float ox = (ca * POISSON[i][0] - sa * POISSON[i][1]) * filter;
         float oy = (sa * POISSON[i][0] + ca * POISSON[i][1]) * filter;
-        sum += pcf_bilinear(depth, size, &rp, px + ox, py + oy);
+        sum += pcf_bilinear(depth, size, &rc, px + ox, py + oy);
     }
     return sum / (float)N_TAPS;
+}
+
+void rsm_triangle_planes(const rsm_scene *scene, float *dst)
+{
+    for (size_t t = 0; t < scene->n_triangles; t++) {
+        const uint32_t *vi = scene->triangles + 3 * t;
+        const v3 p0 = v3_load(scene->positions + 3 * (size_t)vi[0]);
+        const v3 p1 = v3_load(scene->positions + 3 * (size_t)vi[1]);
+        const v3 p2 = v3_load(scene->positions + 3 * (size_t)vi[2]);
+        const v3 n = v3_normalize_or(v3_cross(v3_sub(p1, p0), v3_sub(p2, p0)), v3_make(0, 0, 0));
+        dst[4 * t] = n.x;
+        dst[4 * t + 1] = n.y;
+        dst[4 * t + 2] = n.z;
+        dst[4 * t + 3] = v3_dot(n, p0);
+    }
 }

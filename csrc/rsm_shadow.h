@@ -7,16 +7,21 @@
 typedef struct rsm_shadow_map {
     rsm_light_views views;
     float *depth[RSM_MAX_VIEWS]; /* width x height per view; FLT_MAX where nothing is */
+    int32_t *tri[RSM_MAX_VIEWS]; /* the triangle seen in each texel, -1 where none */
+    const float *tri_plane;      /* per scene triangle: unit normal and n . p (not owned) */
 } rsm_shadow_map;
 
 /* Texels of border each face keeps so that filter taps stay inside it. */
 enum { RSM_SHADOW_MARGIN = 16 };
 
 /* Renders the faces of the light's shadow map that can hold a visible receiver (all faces
-   when `cull` is 0). */
+   when `cull` is 0). tri_plane: 4 floats per scene triangle (rsm_triangle_planes). */
 rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *light,
                             int size, rsm_bounds scene_bounds, rsm_bounds visible, int cull,
-                            rsm_shadow_map *sm);
+                            const float *tri_plane, rsm_shadow_map *sm);
+
+/* Unit normal and n . p of every triangle (zero normal for a degenerate one), 4 floats each. */
+void rsm_triangle_planes(const rsm_scene *scene, float *dst);
 void rsm_shadow_free(rsm_ctx *ctx, rsm_shadow_map *sm);
 
 /* Fraction in [0, 1] of the light that reaches x. ng: geometric normal facing the viewer;

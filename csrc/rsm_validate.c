@@ -38,7 +38,7 @@ static rsm_status fail(char *error, const char *fmt, ...)
     } while (0)
 
 double rsm_memory_estimate(const rsm_settings *s, size_t n_vertices, size_t n_triangles,
-                           size_t n_lights)
+                           size_t n_light_faces)
 {
     (void)n_vertices;
     const double px = (double)s->width * (double)s->height;
@@ -46,14 +46,14 @@ double rsm_memory_estimate(const rsm_settings *s, size_t n_vertices, size_t n_tr
     /* Camera visibility buffer: triangle id, two barycentrics and depth per sample. */
     double bytes = samples * 16.0;
     /* Triangle setups, two slots of 128 bytes per triangle, plus band lists. */
-    bytes += (double)n_triangles * (2.0 * 128.0 + 16.0);
-    /* Per light at most six faces; the shadow depth planes stay while the RSMs are made, and
+    bytes += (double)n_triangles * (2.0 * 128.0 + 16.0 + 16.0); /* + the triangle planes */
+    /* Per light face: the shadow depth and triangle planes stay while the RSMs are made, and
        the largest face's visibility buffer is alive while it renders. */
     const double sm = (double)s->shadow_map_size * (double)s->shadow_map_size;
     const double rm = (double)s->map_size * (double)s->map_size;
-    double per_light = 6.0 * sm * 4.0;
-    if (s->indirect) per_light += 6.0 * rm * 40.0;
-    bytes += (double)n_lights * per_light;
+    double per_face = sm * 8.0;
+    if (s->indirect) per_face += rm * 40.0;
+    bytes += (double)n_light_faces * per_face;
     bytes += (sm > rm ? sm : rm) * 16.0;
     /* Coarse interpolation grid. */
     bytes += px / ((double)s->interp_step * (double)s->interp_step) * 44.0 + 4096.0;
@@ -61,7 +61,7 @@ double rsm_memory_estimate(const rsm_settings *s, size_t n_vertices, size_t n_tr
 }
 
 rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_t n_triangles,
-                                 size_t n_lights, char *error)
+                                 size_t n_light_faces, char *error)
 {
     CHECK_RANGE(width, 1, RSM_MAX_RESOLUTION);
     CHECK_RANGE(height, 1, RSM_MAX_RESOLUTION);
@@ -87,7 +87,7 @@ rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_
                     s->width, s->height, s->aa_samples);
     double limit = s->memory_limit;
     if (limit == 0.0) limit = 0.75 * rsm_physical_memory();
-    double need = rsm_memory_estimate(s, n_vertices, n_triangles, n_lights) +
+    double need = rsm_memory_estimate(s, n_vertices, n_triangles, n_light_faces) +
                   (double)s->width * (double)s->height * 4.0 * 22.0; /* the output planes */
     if (limit > 0.0 && need > limit) {
         if (error)
@@ -100,9 +100,10 @@ rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_
     return RSM_OK;
 }
 
-rsm_status rsm_check_settings(const rsm_settings *s, size_t n_triangles, size_t n_lights, char *error)
+rsm_status rsm_check_settings(const rsm_settings *s, size_t n_triangles, size_t n_light_faces,
+                              char *error)
 {
-    return rsm_validate_settings(s, 0, n_triangles, n_lights, error);
+    return rsm_validate_settings(s, 0, n_triangles, n_light_faces, error);
 }
 
 static int finite3(const float *p) { return isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2]); }
