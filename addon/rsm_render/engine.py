@@ -1,0 +1,150 @@
+"""The RSM render engine as Blender sees it: export, render with the C core, hand back pixels."""
+
+import time
+import traceback
+
+import bpy
+import numpy as np
+
+from . import core, export, props
+
+# At most this many distinct export warnings are reported one by one; the rest are counted.
+MAX_REPORTED_WARNINGS = 20
+
+# Core stages in the order they run: (key in result['stats'], label in the stats line).
+_CORE_STAGES = (("time_raster", "Raster"), ("time_shadow", "Shadow"), ("time_rsm", "RSM"),
+                ("time_gather", "Gather"), ("time_shade", "Shade"))
+
+
+def stats_line(export_time, stats, handback_time):
+    """One line of stage times, e.g. 'Export 0.01s | Raster 0.05s | ... | Hand-back 0.00s'."""
+    parts = [f"Export {export_time:.2f}s"]
+    for key, label in _CORE_STAGES:
+        if key in stats:
+            part = f"{label} {stats[key]:.2f}s"
+            if key == "time_gather" and "interpolated_share" in stats:
+                part += f" ({100.0 * stats['interpolated_share']:.0f}% interpolated)"
+            parts.append(part)
+    parts.append(f"Hand-back {handback_time:.2f}s")
+    return " | ".join(parts)
+
+
+# Shape of the pixel array rect.foreach_set() takes: (w*h, 4) in Blender 3.4 (a flat array is
+# refused), flat in 4.5 (a (w*h, 4) array is refused). Versions between are tried both ways.
+_RECT_TAKES_ROWS = bpy.app.version < (4, 0, 0)
+
+
+def _set_rect(rect, pixels):
+    """Copy (w*h, 4) C-contiguous float32 pixels, rows bottom to top, into a pass's rect."""
+    first, second = (pixels, pixels.reshape(-1)) if _RECT_TAKES_ROWS else (pixels.reshape(-1),
+                                                                          pixels)
+    try:
+        rect.foreach_set(first)
+    except TypeError:  # refused before anything was copied: the other shape
+        rect.foreach_set(second)
+
+
+def _crop_to_border(render, settings, camera):
+    """Render only the render border: Blender's result then holds just those pixels.
+
+    The image plane shrinks to the border's pixels, so each pixel keeps the position on the
+    plane it has in the full frame.
+    """
+    width, height = settings["width"], settings["height"]
+    x0, y0, x1, y1 = props.border_region(render, width, height)
+    if (x0, y0, x1, y1) == (0, 0, width, height):
+        return
+    left, right, bottom, top = camera["plane"]
+    camera["plane"] = (left + (right - left) * x0 / width, left + (right - left) * x1 / width,
+                       bottom + (top - bottom) * y0 / height, bottom + (top - bottom) * y1 / height)
+    settings["width"], settings["height"] = x1 - x0, y1 - y0
+
+
+class RSMRenderEngine(bpy.types.RenderEngine):
+    bl_idname = "RSM"
+    bl_label = "RSM"
+    bl_use_preview = False
+    # Read the Cycles/EEVEE shader nodes (Diffuse, Principled, Emission) of materials.
+    bl_use_shading_nodes_custom = False
+    # Material Preview in the viewport draws with EEVEE, the closest look to ours.
+    bl_use_eevee_viewport = True
+
+    def render(self, depsgraph):
+        # Blender must survive anything that happens here: every failure becomes a report.
+        warnings = {}  # insertion-ordered set of distinct messages
+        try:
+            self._render(depsgraph, lambda message: warnings.setdefault(str(message)))
+        except core.Cancelled:
+            pass
+        except (export.ExportError, ValueError, MemoryError) as error:
+            self._fail(str(error) or type(error).__name__)
+        except Exception as error:  # a bug of ours: keep Blender alive and say where
+            traceback.print_exc()
+            self._fail(f"RSM internal error: {type(error).__name__}: {error}")
+        finally:
+            self._report_warnings(list(warnings))
+
+    def _render(self, depsgraph, warn):
+        scene = depsgraph.scene_eval
+        start = time.perf_counter()
+        self.update_stats("", "Exporting scene")
+        settings = props.settings_from_scene(scene)
+        scene_dict = export.export_scene(depsgraph, warn, camera=self.camera_override,
+                                         test_break=self.test_break)
+        _crop_to_border(scene.render, settings, scene_dict["camera"])
+        export_time = time.perf_counter() - start
+        self.update_stats("", f"Export {export_time:.2f}s | Rendering")
+
+        def progress(fraction):
+            self.update_progress(fraction)
+            return self.test_break()
+
+        result = core.render(scene_dict, settings, progress=progress, outputs=["combined"])
+        combined = result["combined"]
+
+        start = time.perf_counter()
+        height, width = combined.shape[:2]
+        pixels = np.ascontiguousarray(combined.reshape(-1, 4), dtype=np.float32)
+        render_result = self.begin_result(0, 0, width, height,
+                                          layer=depsgraph.view_layer.name)
+        mismatch = None
+        try:
+            # A Python exception before end_result has crashed Blender 3.4: none may leave here
+            # without end_result, and none is raised on purpose before it.
+            rect = render_result.layers[0].passes["Combined"].rect
+            if len(rect) == width * height:
+                _set_rect(rect, pixels)
+            else:
+                mismatch = len(rect)
+        finally:
+            self.end_result(render_result)
+        if mismatch is not None:
+            raise ValueError(f"Blender's render result has {mismatch} pixels where the image "
+                             f"has {width}x{height}")
+        handback_time = time.perf_counter() - start
+        self.update_progress(1.0)
+        self.update_stats("", stats_line(export_time, result["stats"], handback_time))
+
+    def _fail(self, message):
+        # The ERROR report fails the render job (no image is written). error_set only adds the
+        # message to the image editor, and Blender reports it once more, so it is left out in
+        # background renders where there is no image editor and it would print twice.
+        self.report({'ERROR'}, message)
+        error_set = getattr(self, "error_set", None)
+        if error_set is not None and not bpy.app.background:
+            error_set(message)
+
+    def _report_warnings(self, messages):
+        for message in messages[:MAX_REPORTED_WARNINGS]:
+            self.report({'WARNING'}, message)
+        if len(messages) > MAX_REPORTED_WARNINGS:
+            self.report({'WARNING'}, f"... and {len(messages) - MAX_REPORTED_WARNINGS} more "
+                                     "RSM warnings")
+
+
+def register():
+    bpy.utils.register_class(RSMRenderEngine)
+
+
+def unregister():
+    bpy.utils.unregister_class(RSMRenderEngine)

@@ -1,0 +1,138 @@
+"""The RSM settings a user sets (``scene.rsm``) and their mapping to the core's settings dict.
+
+Defaults live in one place, the C core (``core.DEFAULT_SETTINGS``); this module only reads them.
+"""
+
+import math
+
+import bpy
+import numpy as np
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
+
+from . import core
+
+_DEFAULTS = core.DEFAULT_SETTINGS
+
+# Enum identifier <-> the core's integer value of the "weighting" setting.
+WEIGHTING_VALUES = {'CONSISTENT': 0, 'PAPER': 1}
+_WEIGHTING_NAMES = {value: name for name, value in WEIGHTING_VALUES.items()}
+
+
+class RSMSceneSettings(bpy.types.PropertyGroup):
+    # Hard limits are the ranges the core accepts (csrc/rsm_validate.c), soft ones the useful.
+    aa_samples: IntProperty(
+        name="Samples",
+        description="Anti-aliasing samples per pixel. Render time of every stage that shades "
+                    "pixels grows in proportion",
+        default=_DEFAULTS["aa_samples"], min=1, max=256, soft_max=64)
+    indirect: BoolProperty(
+        name="Indirect",
+        description="One bounce of indirect diffuse light gathered from the reflective shadow "
+                    "maps. Off: direct light only, and the gather cost goes away",
+        default=bool(_DEFAULTS["indirect"]))
+    samples: IntProperty(
+        name="Gather Samples",
+        description="Reflective shadow map texels gathered per shaded point for indirect "
+                    "light. Gather time grows in proportion; fewer samples give more noise",
+        default=_DEFAULTS["samples"], min=1, max=65536, soft_max=2000)
+    radius: FloatProperty(
+        name="Radius",
+        description="Gather radius as a fraction of the reflective shadow map's width. Larger "
+                    "reaches light from farther away at the same cost, with more noise",
+        default=_DEFAULTS["radius"], min=0.001, max=1.5, subtype='FACTOR')
+    map_size: IntProperty(
+        name="Map Size",
+        description="Reflective shadow map texels per side, per light (a point light has six "
+                    "such maps). Memory and the time to render the maps grow with its square",
+        default=_DEFAULTS["map_size"], min=16, max=8192, soft_max=1024)
+    shadow_map_size: IntProperty(
+        name="Shadow Map Size",
+        description="Shadow map texels per side, per light, for direct shadows. Sharper "
+                    "shadows; memory and the time to render the maps grow with its square",
+        default=_DEFAULTS["shadow_map_size"], min=16, max=8192, soft_max=4096)
+    interpolation: BoolProperty(
+        name="Interpolation",
+        description="Gather indirect light on a coarse grid of pixels and interpolate it "
+                    "where neighbours agree in position and normal. Much faster gathers; can "
+                    "blur small indirect detail",
+        default=bool(_DEFAULTS["interpolation"]))
+    interp_step: IntProperty(
+        name="Step",
+        description="Spacing in pixels of the coarse interpolation grid. Larger is faster and "
+                    "blurs more indirect detail",
+        default=_DEFAULTS["interp_step"], min=1, max=64, soft_max=16, subtype='PIXEL')
+    threads: IntProperty(
+        name="Threads",
+        description="Render threads; 0 uses all cores. Fewer leave cores free for other work "
+                    "and render slower; the image is the same for any count",
+        default=_DEFAULTS["threads"], min=0, max=256, soft_max=64)
+    weighting: EnumProperty(
+        name="Weighting",
+        description="How the gather weights its samples",
+        items=(
+            ('CONSISTENT', "Consistent",
+             "Weights that converge to the sum over all texels as samples grow (use this)", 0),
+            ('PAPER', "Paper",
+             "The original paper's squared weights: biased, for comparison with it", 1),
+        ),
+        default=_WEIGHTING_NAMES[_DEFAULTS["weighting"]])
+
+
+# scene.rsm attribute -> the core setting it fills (the same name for all of them).
+USER_SETTINGS = ("aa_samples", "indirect", "samples", "radius", "map_size", "shadow_map_size",
+                 "interpolation", "interp_step", "threads", "weighting")
+
+
+def render_size(render):
+    """Final image size in pixels, as Blender computes it (integer percentage scaling)."""
+    scale = render.resolution_percentage
+    return render.resolution_x * scale // 100, render.resolution_y * scale // 100
+
+
+def border_region(render, width, height):
+    """Pixels (x0, y0, x1, y1) of the full frame that Blender's render result covers.
+
+    With a render border the result holds only the border's pixels, counted from the bottom
+    left; Blender computes them as float32 products truncated to int.
+    """
+    if not render.use_border:
+        return 0, 0, width, height
+    f32 = np.float32
+    return (int(f32(render.border_min_x) * f32(width)), int(f32(render.border_min_y) * f32(height)),
+            int(f32(render.border_max_x) * f32(width)), int(f32(render.border_max_y) * f32(height)))
+
+
+def settings_from_scene(scene):
+    """scene.rsm and scene.render -> the core's settings dict (keys of core.DEFAULT_SETTINGS).
+
+    Raises ValueError naming the property when a value is not a finite number (a driver or a
+    script can put NaN or infinity into a float property).
+    """
+    rsm = scene.rsm
+    settings = dict(_DEFAULTS)
+    width, height = render_size(scene.render)
+    settings.update(width=width, height=height,
+                    film_transparent=int(scene.render.film_transparent))
+    for name in USER_SETTINGS:
+        value = getattr(rsm, name)
+        if name == "weighting":
+            value = WEIGHTING_VALUES[value]
+        elif isinstance(value, bool):
+            value = int(value)  # the core's switches are ints
+        elif isinstance(value, float) and not math.isfinite(value):
+            label = rsm.bl_rna.properties[name].name
+            raise ValueError(f"RSM setting '{label}' (scene.rsm.{name}) is {value}: "
+                             "it must be a finite number")
+        settings[name] = value
+    return settings
+
+
+def register():
+    bpy.utils.register_class(RSMSceneSettings)
+    bpy.types.Scene.rsm = PointerProperty(type=RSMSceneSettings, name="RSM Render",
+                                          description="RSM Render settings")
+
+
+def unregister():
+    del bpy.types.Scene.rsm
+    bpy.utils.unregister_class(RSMSceneSettings)

@@ -1,0 +1,266 @@
+"""Properties-editor panels for the RSM engine, laid out like Cycles'.
+
+Our own panels cover render settings, lights, material and world surfaces; Blender's generic
+panels (output, format, dimensions, object, physics, ...) are shown for RSM too by adding 'RSM'
+to their COMPAT_ENGINES, which is undone on unregister.
+"""
+
+import bpy
+from bpy.types import Panel
+
+ENGINE = 'RSM'
+
+# Generic panels (those for 'BLENDER_RENDER') that do not apply to RSM or that our own panels
+# replace: previews (no preview renders), Blender's light panels (ours draw what RSM uses; the
+# spot shape panel hangs below EEVEE's light panel) and the old falloff curve.
+_EXCLUDED_PANELS = frozenset({
+    'DATA_PT_area', 'DATA_PT_falloff_curve', 'DATA_PT_light', 'DATA_PT_preview',
+    'DATA_PT_spot', 'MATERIAL_PT_preview', 'NODE_DATA_PT_light', 'NODE_DATA_PT_spot',
+    'TEXTURE_PT_preview',
+})
+# EEVEE panels that are engine-neutral: the material slot list.
+_EXTRA_PANELS = frozenset({'EEVEE_MATERIAL_PT_context_material'})
+
+
+class RSMButtonsPanel:
+    bl_space_type = 'PROPERTIES'
+    bl_region_type = 'WINDOW'
+    bl_context = "render"
+    COMPAT_ENGINES = {ENGINE}
+
+    @classmethod
+    def poll(cls, context):
+        return context.engine in cls.COMPAT_ENGINES
+
+
+def _split(layout):
+    layout.use_property_split = True
+    layout.use_property_decorate = False
+    return layout
+
+
+# Render properties ---------------------------------------------------------------------------
+
+class RSM_RENDER_PT_sampling(RSMButtonsPanel, Panel):
+    bl_label = "Sampling"
+
+    def draw(self, context):
+        _split(self.layout).prop(context.scene.rsm, "aa_samples")
+
+
+class RSM_RENDER_PT_light_paths(RSMButtonsPanel, Panel):
+    bl_label = "Light Paths"
+
+    def draw(self, context):
+        pass
+
+
+class RSM_RENDER_PT_indirect(RSMButtonsPanel, Panel):
+    bl_label = "Indirect"
+    bl_parent_id = "RSM_RENDER_PT_light_paths"
+
+    def draw_header(self, context):
+        self.layout.prop(context.scene.rsm, "indirect", text="")
+
+    def draw(self, context):
+        rsm = context.scene.rsm
+        layout = _split(self.layout)
+        layout.active = rsm.indirect
+        col = layout.column(align=True)
+        col.prop(rsm, "samples")
+        col.prop(rsm, "radius")
+        layout.prop(rsm, "map_size")
+        layout.prop(rsm, "weighting")
+
+
+class RSM_RENDER_PT_interpolation(RSMButtonsPanel, Panel):
+    bl_label = "Interpolation"
+    bl_parent_id = "RSM_RENDER_PT_indirect"
+
+    def draw_header(self, context):
+        rsm = context.scene.rsm
+        self.layout.active = rsm.indirect
+        self.layout.prop(rsm, "interpolation", text="")
+
+    def draw(self, context):
+        rsm = context.scene.rsm
+        layout = _split(self.layout)
+        layout.active = rsm.indirect and rsm.interpolation
+        layout.prop(rsm, "interp_step")
+
+
+class RSM_RENDER_PT_shadows(RSMButtonsPanel, Panel):
+    bl_label = "Shadows"
+
+    def draw(self, context):
+        _split(self.layout).prop(context.scene.rsm, "shadow_map_size")
+
+
+class RSM_RENDER_PT_film(RSMButtonsPanel, Panel):
+    bl_label = "Film"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        _split(self.layout).prop(context.scene.render, "film_transparent", text="Transparent")
+
+
+class RSM_RENDER_PT_performance(RSMButtonsPanel, Panel):
+    bl_label = "Performance"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        _split(self.layout).prop(context.scene.rsm, "threads")
+
+
+# Light, material and world -------------------------------------------------------------------
+
+class RSM_LIGHT_PT_light(RSMButtonsPanel, Panel):
+    bl_label = "Light"
+    bl_context = "data"
+
+    @classmethod
+    def poll(cls, context):
+        return context.light and super().poll(context)
+
+    def draw(self, context):
+        layout = self.layout
+        light = context.light
+        layout.row().prop(light, "type", expand=True)
+        _split(layout)
+
+        col = layout.column()
+        if hasattr(light, "use_temperature"):  # Blender 4.5 and later
+            row = col.row(heading="Temperature", align=True)
+            row.prop(light, "use_temperature", text="")
+            sub = row.row(align=True)
+            sub.active = light.use_temperature
+            sub.prop(light, "temperature", text="")
+            col.prop(light, "color", text="Tint" if light.use_temperature else "Color")
+        else:
+            col.prop(light, "color")
+
+        col = layout.column()
+        col.prop(light, "energy")
+        for name in ("exposure", "normalize"):  # Blender 4.x
+            if hasattr(light, name):
+                col.prop(light, name)
+
+        col = layout.column()
+        if light.type in {'POINT', 'SPOT'}:
+            col.prop(light, "shadow_soft_size", text="Radius")
+        elif light.type == 'SUN':
+            col.prop(light, "angle")
+        elif light.type == 'AREA':
+            col.prop(light, "shape")
+            sub = col.column(align=True)
+            if light.shape in {'SQUARE', 'DISK'}:
+                sub.prop(light, "size")
+            else:
+                sub.prop(light, "size", text="Size X")
+                sub.prop(light, "size_y", text="Y")
+        layout.prop(light, "use_shadow", text="Cast Shadow")
+
+
+class RSM_LIGHT_PT_spot(RSMButtonsPanel, Panel):
+    bl_label = "Spot Shape"
+    bl_context = "data"
+    bl_parent_id = "RSM_LIGHT_PT_light"
+
+    @classmethod
+    def poll(cls, context):
+        return context.light and context.light.type == 'SPOT' and super().poll(context)
+
+    def draw(self, context):
+        light = context.light
+        col = _split(self.layout).column()
+        col.prop(light, "spot_size", text="Size")
+        col.prop(light, "spot_blend", text="Blend", slider=True)
+        col.prop(light, "show_cone")
+
+
+def _draw_node_surface(layout, id_data, fallback_property):
+    """The node view of the shader that feeds the Cycles output's Surface, as Cycles draws it."""
+    if not id_data.use_nodes or id_data.node_tree is None:
+        layout.prop(id_data, "use_nodes", icon='NODETREE')
+        _split(layout).prop(id_data, fallback_property)
+        return
+    tree = id_data.node_tree
+    output = tree.get_output_node('CYCLES')
+    if output is None:
+        layout.label(text="No output node")
+        return
+    surface = output.inputs.get("Surface")
+    if surface is None:
+        layout.label(text="Incompatible output node")
+        return
+    layout.use_property_split = True
+    layout.template_node_view(tree, output, surface)
+
+
+class RSM_MATERIAL_PT_surface(RSMButtonsPanel, Panel):
+    bl_label = "Surface"
+    bl_context = "material"
+
+    @classmethod
+    def poll(cls, context):
+        material = context.material
+        return (material is not None and not material.grease_pencil
+                and super().poll(context))
+
+    def draw(self, context):
+        _draw_node_surface(self.layout, context.material, "diffuse_color")
+
+
+class RSM_WORLD_PT_surface(RSMButtonsPanel, Panel):
+    bl_label = "Surface"
+    bl_context = "world"
+
+    @classmethod
+    def poll(cls, context):
+        return context.world is not None and super().poll(context)
+
+    def draw(self, context):
+        _draw_node_surface(self.layout, context.world, "color")
+
+
+classes = (
+    RSM_RENDER_PT_sampling,
+    RSM_RENDER_PT_light_paths,
+    RSM_RENDER_PT_indirect,
+    RSM_RENDER_PT_interpolation,
+    RSM_RENDER_PT_shadows,
+    RSM_RENDER_PT_film,
+    RSM_RENDER_PT_performance,
+    RSM_LIGHT_PT_light,
+    RSM_LIGHT_PT_spot,
+    RSM_MATERIAL_PT_surface,
+    RSM_WORLD_PT_surface,
+)
+
+# Blender panels we added ENGINE to, so that unregister removes it from exactly those.
+_extended_panels = []
+
+
+def _generic_panels():
+    for panel in bpy.types.Panel.__subclasses__():
+        engines = getattr(panel, "COMPAT_ENGINES", None)
+        if not isinstance(engines, set) or panel.__name__ in _EXCLUDED_PANELS:
+            continue
+        if 'BLENDER_RENDER' in engines or panel.__name__ in _EXTRA_PANELS:
+            yield panel
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    for panel in _generic_panels():
+        if ENGINE not in panel.COMPAT_ENGINES:
+            panel.COMPAT_ENGINES.add(ENGINE)
+            _extended_panels.append(panel)
+
+
+def unregister():
+    while _extended_panels:
+        _extended_panels.pop().COMPAT_ENGINES.discard(ENGINE)
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)
