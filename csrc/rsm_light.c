@@ -43,6 +43,26 @@ void rsm_light_load(const float *row, rsm_light *L)
     L->spot_cos = row[RSM_L_spot_cos] != 0.0f;
 }
 
+int rsm_light_parts(const rsm_light *L, rsm_light *parts)
+{
+    parts[0] = *L;
+    if (L->type != RSM_LIGHT_AREA || L->shape != RSM_AREA_RECTANGLE) return 1;
+    for (int k = 0; k < 4; k++) {
+        rsm_light *q = &parts[k];
+        *q = *L;
+        const float sx = k & 1 ? 0.25f : -0.25f, sy = k & 2 ? 0.25f : -0.25f;
+        q->pos = v3_add(L->pos, v3_add(v3_mul(L->frame.x, sx * L->size_x),
+                                       v3_mul(L->frame.y, sy * L->size_y)));
+        q->frame.origin = q->pos;
+        q->size_x = 0.5f * L->size_x;
+        q->size_y = 0.5f * L->size_y;
+        q->area = 0.25f * L->area;
+        q->power = v3_mul(L->power, 0.25f); /* the same radiance P/(4A) */
+        q->radius = 0.5f * sqrtf(q->area * RSM_INV_PI);
+    }
+    return 4;
+}
+
 static float spot_mask(const rsm_light *L, v3 w)
 {
     float c = v3_dot(w, L->dir);

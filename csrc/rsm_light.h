@@ -18,6 +18,13 @@ typedef struct rsm_light {
 
 void rsm_light_load(const float *row, rsm_light *light);
 
+/* The parts a light's direct light and shadows are computed in: a rectangular area light
+   splits into its 2 x 2 quarters (each with the same radiance and its own shadow map, so that
+   penumbrae come from where the light is, not from one point); any other light is one part.
+   Returns the number of parts written to `parts` (at most RSM_MAX_PARTS). */
+enum { RSM_MAX_PARTS = 4 };
+int rsm_light_parts(const rsm_light *light, rsm_light *parts);
+
 /* Radiant intensity (W/sr) a point, spot or area light sends along unit direction `w` (from
    the light); the spot cone and blend included. Zero for a sun. */
 v3 rsm_light_intensity(const rsm_light *light, v3 w);

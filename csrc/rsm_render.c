@@ -25,7 +25,9 @@ typedef struct render_state {
     int n_lights;
     rsm_light *lights;
     int *light_direct;
-    rsm_shadow_map *shadow;     /* one per light; views.n == 0 where none */
+    int *n_parts;               /* per light: the parts of its direct light (rsm_light_parts) */
+    rsm_light *part;            /* RSM_MAX_PARTS per light */
+    rsm_shadow_map *shadow;     /* RSM_MAX_PARTS per light, one per part; views.n == 0: none */
     rsm_rsm *rsm;               /* one per light */
     const rsm_rsm **rsm_list;   /* the lights that are gathered */
     int n_rsm;
@@ -129,20 +131,25 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
             v3 E_direct = v3_make(0, 0, 0);
             for (int l = 0; l < rs->n_lights; l++) {
                 if (!rs->light_direct[l]) continue;
-                v3 wi;
-                float dist;
-                v3 E = rsm_light_irradiance(&rs->lights[l], s.p, s.n, &wi, &dist);
-                if (E.x == 0.0f && E.y == 0.0f && E.z == 0.0f) continue;
-                float lum = E.x + E.y + E.z;
-                unshadowed += lum;
-                if (rs->shadow[l].views.n > 0) {
-                    uint32_t h = rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, k, PURPOSE_SHADOW + 8u * (uint32_t)l);
-                    float vis = rsm_shadow_visibility(&rs->shadow[l], &rs->lights[l], s.p, s.ng, wi, h);
-                    E = v3_mul(E, vis);
-                    lum *= vis;
+                for (int q = 0; q < rs->n_parts[l]; q++) {
+                    const int i = l * RSM_MAX_PARTS + q;
+                    v3 wi;
+                    float dist;
+                    v3 E = rsm_light_irradiance(&rs->part[i], s.p, s.n, &wi, &dist);
+                    if (E.x == 0.0f && E.y == 0.0f && E.z == 0.0f) continue;
+                    float lum = E.x + E.y + E.z;
+                    unshadowed += lum;
+                    if (rs->shadow[i].views.n > 0) {
+                        uint32_t h = rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, k,
+                                                    PURPOSE_SHADOW + 8u * (uint32_t)i);
+                        float vis = rsm_shadow_visibility(&rs->shadow[i], &rs->part[i], s.p, s.ng,
+                                                          wi, h);
+                        E = v3_mul(E, vis);
+                        lum *= vis;
+                    }
+                    lit += lum;
+                    E_direct = v3_add(E_direct, E);
                 }
-                lit += lum;
-                E_direct = v3_add(E_direct, E);
             }
             v3 E_ind = v3_make(0, 0, 0);
             if (rs->n_rsm > 0) {
@@ -235,11 +242,14 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
 {
     rsm_vbuffer_free(ctx, &rs->vb);
     for (int l = 0; l < rs->n_lights; l++) {
-        if (rs->shadow) rsm_shadow_free(ctx, &rs->shadow[l]);
+        if (rs->shadow)
+            for (int q = 0; q < RSM_MAX_PARTS; q++) rsm_shadow_free(ctx, &rs->shadow[l * RSM_MAX_PARTS + q]);
         if (rs->rsm) rsm_rsm_free(ctx, &rs->rsm[l]);
     }
     rsm_free(ctx, rs->lights);
     rsm_free(ctx, rs->light_direct);
+    rsm_free(ctx, rs->n_parts);
+    rsm_free(ctx, rs->part);
     rsm_free(ctx, rs->shadow);
     rsm_free(ctx, rs->rsm);
     rsm_free(ctx, (void *)rs->rsm_list);
@@ -263,9 +273,9 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     if (stats) memset(stats, 0, sizeof *stats);
     rsm_status st = rsm_validate_scene(scene, error);
     if (st != RSM_OK) return st;
-    /* The memory check counts every light's faces (a point light has six, an area light five,
-       a spot one or, wider than 120 degrees, up to six) at the largest RSM any light asks for
-       with its own map_size. */
+    /* The memory check counts every light's faces (a point light has six; an area light five
+       for its RSM and five for each part's shadow map; a spot one or, wider than 120 degrees,
+       up to six) at the largest RSM any light asks for with its own map_size. */
     rsm_settings sized = *set;
     size_t faces = 0;
     for (size_t l = 0; l < scene->n_lights; l++) {
@@ -273,7 +283,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         int ms = (int)row[RSM_L_map_size];
         if (ms > sized.map_size) sized.map_size = ms;
         int type = (int)row[RSM_L_type];
-        faces += type == RSM_LIGHT_POINT ? 6 : type == RSM_LIGHT_AREA ? 5
+        faces += type == RSM_LIGHT_POINT ? 6 : type == RSM_LIGHT_AREA ? 5 * (1 + RSM_MAX_PARTS)
                : type == RSM_LIGHT_SPOT && row[RSM_L_spot_size] > 2.0f * RSM_PI / 3.0f ? 6 : 1;
     }
     st = rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles, faces, error);
@@ -302,11 +312,13 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     rs.row_surface = rsm_calloc(&ctx, (size_t)H, sizeof(int64_t));
     rs.lights = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_light));
     rs.light_direct = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
-    rs.shadow = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_shadow_map));
+    rs.n_parts = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
+    rs.part = rsm_calloc(&ctx, (size_t)rs.n_lights * RSM_MAX_PARTS, sizeof(rsm_light));
+    rs.shadow = rsm_calloc(&ctx, (size_t)rs.n_lights * RSM_MAX_PARTS, sizeof(rsm_shadow_map));
     rs.rsm = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_rsm));
     rs.rsm_list = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_rsm *));
     if (!rs.row_bounds || !rs.row_evals || !rs.row_interp || !rs.row_surface || !rs.lights ||
-        !rs.light_direct || !rs.shadow || !rs.rsm || !rs.rsm_list) {
+        !rs.light_direct || !rs.n_parts || !rs.part || !rs.shadow || !rs.rsm || !rs.rsm_list) {
         st = RSM_ERR_NOMEM;
         goto done;
     }
@@ -351,6 +363,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     for (int l = 0; l < rs.n_lights; l++) {
         rsm_light *L = &rs.lights[l];
         rsm_light_load(scene->lights + (size_t)RSM_LIGHT_STRIDE * l, L);
+        rs.n_parts[l] = rsm_light_parts(L, &rs.part[l * RSM_MAX_PARTS]);
         rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
         const int force = set->force_all;
         if (!(v3_max3(L->power) > 0.0f)) {
@@ -377,15 +390,21 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
                     }
                     rsm_triangle_planes(scene, rs.tri_plane);
                 }
-                st = rsm_shadow_build(&ctx, scene, L, set->shadow_map_size, world, visible, !force,
-                                      rs.tri_plane, &rs.shadow[l]);
-                if (st != RSM_OK) goto done;
-                if (plan) plan->shadow_views = rs.shadow[l].views.n;
-                if (stats) stats->faces_rendered += rs.shadow[l].views.n;
-                const int all_faces = L->type == RSM_LIGHT_AREA ? 5 : 6;
-                if (rs.shadow[l].views.cube && rs.shadow[l].views.n < all_faces)
+                int faces = 0, cube_faces = 0;
+                for (int q = 0; q < rs.n_parts[l]; q++) {
+                    rsm_shadow_map *sm = &rs.shadow[l * RSM_MAX_PARTS + q];
+                    st = rsm_shadow_build(&ctx, scene, &rs.part[l * RSM_MAX_PARTS + q],
+                                          set->shadow_map_size, world, visible, !force,
+                                          rs.tri_plane, sm);
+                    if (st != RSM_OK) goto done;
+                    faces += sm->views.n;
+                    if (sm->views.cube) cube_faces += L->type == RSM_LIGHT_AREA ? 5 : 6;
+                }
+                if (plan) plan->shadow_views = faces;
+                if (stats) stats->faces_rendered += faces;
+                if (faces < cube_faces)
                     plan_reason(stats, l, "%d of %d shadow faces see nothing visible: not rendered",
-                                all_faces - rs.shadow[l].views.n, all_faces);
+                                cube_faces - faces, cube_faces);
             } else {
                 plan_reason(stats, l, "shadows off for this light: no shadow map");
             }

@@ -205,7 +205,6 @@ class _GeometryBuilder:
         positions = np.empty((n_corners, 3), dtype=np.float32)
         normals = np.empty((n_corners, 3), dtype=np.float32)
         tri_material = np.empty(n_corners // 3, dtype=np.int32)
-        valid = np.ones(n_corners // 3, dtype=bool)
         start = 0
         for (key, material_ids, name), matrices in self.groups.items():
             local_positions, local_normals, material_index, _ = self.meshes[key]
@@ -213,14 +212,13 @@ class _GeometryBuilder:
             n_tris = len(material_index)
             end = start + len(matrices) * 3 * n_tris
             world = transform_points(matrices, local_positions)
-            # NaN/inf from the mesh or the matrix, or beyond float32: drop the triangle, since
-            # one bad vertex should not cost the whole render.
-            finite = (np.abs(world) <= _FLOAT32_MAX).reshape(len(matrices), n_tris, 9).all(-1)
-            n_bad = finite.size - np.count_nonzero(finite)
-            if n_bad:
-                self.warn(f"Object '{name}': {n_bad} triangles with non-finite vertex positions "
-                          "(NaN or infinite) are not rendered")
-                valid[start // 3:end // 3] = finite.reshape(-1)
+            # NaN/inf from the mesh or the matrix, or beyond float32: refuse the render and say
+            # where, rather than draw a scene that is not the one the user made.
+            finite = np.abs(world) <= _FLOAT32_MAX
+            if not finite.all():
+                n_bad = int(np.count_nonzero(~finite.reshape(-1, 9).all(-1)))
+                raise ExportError(f"Object '{name}' has {n_bad} triangles with non-finite vertex "
+                                  "positions (NaN or infinite); fix the mesh or its transform")
             positions[start:end] = world.reshape(-1, 3)
             normals[start:end] = transform_normals(matrices, local_normals).reshape(-1, 3)
             # Blender clamps a face's material index to the last slot.
@@ -228,10 +226,6 @@ class _GeometryBuilder:
             tri_material[start // 3:end // 3] = np.tile(np.asarray(material_ids)[slot],
                                                         len(matrices))
             start = end
-        if not valid.all():
-            corner_valid = np.repeat(valid, 3)
-            positions, normals = positions[corner_valid], normals[corner_valid]
-            tri_material = tri_material[valid]
         return positions, normals, tri_material
 
 
