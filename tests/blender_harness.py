@@ -1,0 +1,367 @@
+"""Run test renders in Blender subprocesses, cache the Cycles references, compare images.
+
+Used by the tests (run in the venv that has pytest); it never imports bpy itself. Each render
+is one Blender process running ``tests/blender/render_scene.py`` (a crash or a leak in one
+render cannot touch another). Cycles references are cached in ``tests/.cache`` under a key
+made of everything that determines them (scene, resolution, bounces, samples, seed, the
+Blender version, and hashes of scenes.py and render_scene.py), and in memory for the
+session.
+
+Also a command line for measurements that are reports, not tests:
+    python tests/blender_harness.py noise         # Cycles reference noise and times
+    python tests/blender_harness.py lights        # Cycles' spot/point/area/sun units
+"""
+
+import argparse
+import functools
+import hashlib
+import importlib.util
+import json
+import math
+import os
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+TESTS = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(TESTS)
+SCRIPT = os.path.join(TESTS, "blender", "render_scene.py")
+SCENES = os.path.join(TESTS, "blender", "scenes.py")
+CACHE_DIR = os.path.join(TESTS, ".cache")
+OUT_DIR = os.path.join(TESTS, "out")
+FIGURES = os.path.join(OUT_DIR, "figures.txt")
+
+RES = 256
+
+# Cycles samples per pixel for the references, by (scene, max_bounces). Measured 2026-12-14
+# with ``python tests/blender_harness.py noise`` (two seeds: rel RMSE between them / sqrt 2)
+# and the CPU seconds of one reference (user + system; the machine was shared, so wall times
+# varied from 1x to 2x those):
+#   scene, bounces, spp    noise 4.5 | 3.4     CPU s 4.5 | 3.4
+#   cornell_spot  0   64   0.64 %  | 0.70 %     8   |  8
+#   cornell_point 0   32   0.28 %  | 0.26 %     6   |  6
+#   sun_room      0  128   0.84 %  | 0.80 %    16   | 14
+#   cornell_area  0  128   0.52 %  | 0.51 %    20   | 17
+#   cornell_spot  1  512   1.24 %  | 1.18 %   100   | 79
+#   sun_room      1  512   1.74 %  | 1.65 %    92   | 68
+# The bounce-1 references miss the 1 % aim: it would take about 800 and 1500 samples, which
+# doubles the time of the whole suite. Their tests compare errors of 8-50 % and region means,
+# where 1-2 % of noise adds under 0.2 points (errors add in quadrature).
+CYCLES_SAMPLES = {
+    ("cornell_spot", 0): 64,
+    ("cornell_point", 0): 32,
+    ("sun_room", 0): 128,
+    ("cornell_area", 0): 128,
+    ("cornell_spot", 1): 512,
+    ("sun_room", 1): 512,
+}
+
+
+def _find_blenders():
+    found = {}
+    if importlib.util.find_spec("bpy") is not None:
+        found["bpy"] = [sys.executable, SCRIPT, "--"]
+    program = shutil.which("blender")
+    if program:
+        found["blender3"] = [program, "-b", "--factory-startup", "--python-exit-code", "3",
+                             "--python", SCRIPT, "--"]
+    return found
+
+
+# name -> command prefix that runs render_scene.py; the arguments follow.
+BLENDERS = _find_blenders()
+
+
+@functools.lru_cache(maxsize=None)
+def blender_version(blender):
+    """The version string of a Blender, e.g. '4.5.17 LTS' (asked once per session)."""
+    if blender == "bpy":
+        cmd = [BLENDERS["bpy"][0], "-c",
+               "import os, bpy; print('VERSION=' + bpy.app.version_string, flush=True); "
+               "os._exit(0)"]
+    else:
+        cmd = [BLENDERS[blender][0], "-b", "--factory-startup", "--python-expr",
+               "import bpy; print('VERSION=' + bpy.app.version_string)"]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120).stdout
+    for line in out.splitlines():
+        if line.startswith("VERSION="):
+            return line[len("VERSION="):].strip()
+    raise RuntimeError(f"could not read the version of {blender}: {out[-2000:]}")
+
+
+class RenderFailed(Exception):
+    """A render subprocess that did not produce an image."""
+
+    def __init__(self, run):
+        self.run = run
+        super().__init__(f"{run.describe()}\n{run.output[-4000:]}")
+
+
+@dataclass
+class Run:
+    """One finished render subprocess."""
+    cmd: list
+    returncode: int
+    stdout: str
+    stderr: str
+    wall: float            # seconds, the whole process
+    max_rss_kb: int        # peak resident memory of that process
+    cpu: float             # user + system CPU seconds of that process
+    out: str
+
+    @property
+    def output(self):
+        return self.stdout + self.stderr
+
+    @property
+    def crashed(self):
+        return self.returncode < 0  # killed by a signal (SIGSEGV, SIGABRT, ...)
+
+    @property
+    def message(self):
+        """The error printed by render_scene.py, or ''."""
+        lines = [ln for ln in self.stderr.splitlines() if ln.startswith("RENDER FAILED:")]
+        return lines[-1][len("RENDER FAILED:"):].strip() if lines else ""
+
+    def describe(self):
+        what = (f"crashed (signal {-self.returncode})" if self.crashed
+                else f"exited with {self.returncode}")
+        return f"{' '.join(self.cmd)}: {what} after {self.wall:.1f} s; {self.message}"
+
+
+def run_render(blender, scene, engine, res=RES, bounces=0, samples=64, settings=None,
+               seed=0, regions=False, out=None, timeout=1800, memory_limit_gb=None):
+    """Run one render subprocess and return its Run (whatever its outcome)."""
+    if blender not in BLENDERS:
+        raise RuntimeError(f"Blender {blender!r} is not installed here (have {list(BLENDERS)})")
+    if out is None:
+        fd, out = tempfile.mkstemp(suffix=".npz", prefix=f"{scene}_{engine}_")
+        os.close(fd)
+    args = ["--scene", scene, "--engine", engine, "--res", str(res), "--out", out,
+            "--bounces", str(bounces), "--samples", str(samples), "--seed", str(seed)]
+    if regions:
+        args.append("--regions")
+    for key, value in (settings or {}).items():
+        if isinstance(value, bool):
+            value = "true" if value else "false"
+        args += ["--set", f"{key}={value}"]
+    cmd = BLENDERS[blender] + args
+
+    def limit():
+        if memory_limit_gb:
+            n = int(memory_limit_gb * 2**30)
+            resource.setrlimit(resource.RLIMIT_AS, (n, n))
+
+    t0 = time.perf_counter()
+    with tempfile.TemporaryFile("w+") as so, tempfile.TemporaryFile("w+") as se:
+        proc = subprocess.Popen(cmd, stdout=so, stderr=se, cwd=REPO, preexec_fn=limit)
+        deadline = t0 + timeout
+        while True:
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                break
+            if time.perf_counter() > deadline:
+                proc.kill()
+                pid, status, usage = os.wait4(proc.pid, 0)
+                break
+            time.sleep(0.02)
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        so.seek(0)
+        se.seek(0)
+        stdout, stderr = so.read(), se.read()
+    wall = time.perf_counter() - t0
+    if wall > timeout:
+        stderr += f"\nRENDER FAILED: timed out after {timeout} s"
+    return Run(cmd, proc.returncode, stdout, stderr, wall, usage.ru_maxrss,
+               usage.ru_utime + usage.ru_stime, out)
+
+
+@dataclass
+class Result:
+    image: np.ndarray      # float32 (H, W, 4), rows bottom to top, linear
+    seconds: float         # the time of bpy.ops.render.render
+    version: str
+    info: dict
+    regions: dict = field(default_factory=dict)  # name -> bool (H, W)
+    wall: float = 0.0      # the whole subprocess, or 0 from the cache
+    cpu: float = 0.0       # its CPU seconds (user + system), or 0 from the cache
+
+    def rgb(self):
+        return self.image[..., :3].astype(np.float64)
+
+
+def _load(path, wall=0.0, cpu=0.0):
+    with np.load(path, allow_pickle=False) as d:
+        names = [str(n) for n in d["region_names"]]
+        return Result(image=d["image"], seconds=float(d["seconds"]),
+                      version=str(d["version"]), info=json.loads(str(d["info"])),
+                      regions={n: d["regions"][i] for i, n in enumerate(names)}, wall=wall,
+                      cpu=cpu)
+
+
+def _file_hash(path):
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()[:16]
+
+
+def cache_key(blender, scene, res, bounces, samples, seed):
+    parts = dict(scene=scene, res=res, bounces=bounces, samples=samples, seed=seed,
+                 blender=blender_version(blender), scenes=_file_hash(SCENES),
+                 script=_file_hash(SCRIPT))
+    return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:24]
+
+
+_SESSION = {}  # cache key -> Result, for this Python process
+
+
+def render_result(blender, scene, engine, res=RES, bounces=0, samples=None, settings=None,
+                  seed=0, regions=False):
+    """Render and return a Result; raise RenderFailed if no image came out.
+
+    CYCLES renders are references: cached in memory and in tests/.cache, always with their
+    region masks. samples=None takes CYCLES_SAMPLES for the scene.
+    """
+    if samples is None:
+        samples = CYCLES_SAMPLES.get((scene, bounces), 64)
+    if engine == "CYCLES":
+        key = cache_key(blender, scene, res, bounces, samples, seed)
+        if key in _SESSION:
+            return _SESSION[key]
+        path = os.path.join(CACHE_DIR, f"{scene}-b{bounces}-s{samples}-{blender}-{key}.npz")
+        if not os.path.exists(path):
+            os.makedirs(CACHE_DIR, exist_ok=True)
+            tmp = path + f".{os.getpid()}.tmp.npz"
+            run = run_render(blender, scene, engine, res, bounces, samples, None, seed,
+                             regions=True, out=tmp)
+            if run.returncode != 0 or not os.path.exists(tmp):
+                raise RenderFailed(run)
+            os.replace(tmp, path)
+            result = _load(path, run.wall, run.cpu)
+        else:
+            result = _load(path)
+        _SESSION[key] = result
+        return result
+    run = run_render(blender, scene, engine, res, bounces, samples, settings, seed, regions)
+    try:
+        if run.returncode != 0 or not os.path.exists(run.out) or os.path.getsize(run.out) == 0:
+            raise RenderFailed(run)
+        return _load(run.out, run.wall, run.cpu)
+    finally:
+        if os.path.exists(run.out):
+            os.remove(run.out)
+
+
+def render(blender, scene, engine, res=RES, bounces=0, samples=None, settings=None):
+    """(image, seconds): image float32 (H, W, 4), rows bottom to top, linear."""
+    r = render_result(blender, scene, engine, res, bounces, samples, settings)
+    return r.image, r.seconds
+
+
+# ----------------------------------------------------------------------------- metrics
+
+def _rgb(img):
+    return np.asarray(img, dtype=np.float64)[..., :3]
+
+
+def rel_rmse(img, ref):
+    """RMSE over all pixels and the three colour channels, divided by the reference's mean."""
+    a, b = _rgb(img), _rgb(ref)
+    return float(np.sqrt(np.mean((a - b) ** 2)) / np.mean(b))
+
+
+def mean_ratio(img, ref):
+    """Mean of the image's RGB over the reference's."""
+    return float(np.mean(_rgb(img)) / np.mean(_rgb(ref)))
+
+
+def region_mean(img, mask):
+    """Mean RGB (3,) over the pixels of a bool (H, W) mask."""
+    mask = np.asarray(mask, dtype=bool)
+    if not mask.any():
+        raise ValueError("empty region mask")
+    return _rgb(img)[mask].mean(axis=0)
+
+
+def noise_estimate(a, b):
+    """The noise of one render, from two renders that differ only in their seed."""
+    return rel_rmse(a, b) / math.sqrt(2.0)
+
+
+def record(name, **figures):
+    """Print the figures of a test and append them to tests/out/figures.txt."""
+    def fmt(v):
+        return f"{v:.5g}" if isinstance(v, float) else str(v)
+    line = f"{time.strftime('%Y-%m-%d %H:%M:%S')} {name}: " + ", ".join(
+        f"{k}={fmt(v)}" for k, v in figures.items())
+    print(line)
+    os.makedirs(OUT_DIR, exist_ok=True)
+    with open(FIGURES, "a") as f:
+        f.write(line + "\n")
+
+
+# ----------------------------------------------------------------------------- measurements
+
+def measure_noise(blenders, cases, seeds=(0, 1)):
+    """Render each Cycles reference at two seeds (not cached); print noise and time."""
+    for blender in blenders:
+        for (scene, bounces), samples in cases:
+            results = []
+            for seed in seeds:
+                run = run_render(blender, scene, "CYCLES", RES, bounces, samples, seed=seed)
+                if run.returncode != 0:
+                    raise RenderFailed(run)
+                results.append(_load(run.out, run.wall, run.cpu))
+                os.remove(run.out)
+            n = noise_estimate(results[0].image, results[1].image)
+            record("cycles-noise", blender=blender, version=results[0].version, scene=scene,
+                   bounces=bounces, samples=samples, noise_rel_rmse=n,
+                   render_s=results[0].seconds, wall_s=results[0].wall,
+                   cpu_s=results[0].cpu, load=os.getloadavg()[0])
+
+
+def measure_lights(blenders, samples=64):
+    """Cycles' light units, read at the foot of a light 2 m above a white (0.8) plane."""
+    albedo, height, power = 0.8, 2.0, 1000.0
+    for blender in blenders:
+        foot = {}
+        for scene in ("probe_point", "probe_spot_axis", "probe_spot_tilted", "probe_area",
+                      "probe_sun", "plane_point"):
+            r = render_result(blender, scene, "CYCLES", RES, 0, samples)
+            foot[scene] = float(region_mean(r.image, r.regions["foot"]).mean())
+        tilt = math.radians(40.0)
+        point = foot["probe_point"]
+        record("cycles-lights", blender=blender, version=blender_version(blender),
+               point_pixel=point,
+               point_expected=albedo / math.pi * power / (4 * math.pi * height ** 2),
+               spot_axis_over_point=foot["probe_spot_axis"] / point,
+               spot_40deg_over_point=foot["probe_spot_tilted"] / point,
+               cos40=math.cos(tilt),
+               area_irradiance=foot["probe_area"] * math.pi / albedo,
+               area_expected_P_over_4d2=power / (4 * height ** 2),
+               sun3_pixel=foot["probe_sun"], sun3_expected=albedo / math.pi * 3.0)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("what", choices=("noise", "lights"))
+    p.add_argument("--blender", action="append", choices=sorted(BLENDERS))
+    p.add_argument("--scene", action="append", help="noise: only these scenes")
+    p.add_argument("--samples", type=int, help="noise: this many samples instead")
+    a = p.parse_args(argv)
+    blenders = a.blender or sorted(BLENDERS)
+    if a.what == "noise":
+        cases = [((s, b), a.samples or n) for (s, b), n in CYCLES_SAMPLES.items()
+                 if not a.scene or s in a.scene]
+        measure_noise(blenders, cases)
+    else:
+        measure_lights(blenders)
+
+
+if __name__ == "__main__":
+    main()

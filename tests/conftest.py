@@ -1,0 +1,53 @@
+"""Fixtures for the Blender tests: which Blender, and renders cached for the session.
+
+Both Blenders are required (the README installs both): a missing one fails its tests, it
+does not skip them. Cycles references are rendered once per session (and kept on disk in
+tests/.cache between sessions); RSM renders are kept in memory for the session, so a test
+that needs the same RSM image as another does not render it again.
+"""
+
+import os
+import sys
+
+import pytest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import blender_harness as bh  # noqa: E402
+
+BLENDER_IDS = {"bpy": "bpy-4.5", "blender3": "blender-3.4"}
+HOW = {"bpy": "pip install bpy==4.5.* into the test venv (Python 3.11)",
+       "blender3": "apt-get install blender (Debian 12: Blender 3.4)"}
+
+
+@pytest.fixture(scope="session", params=list(BLENDER_IDS), ids=list(BLENDER_IDS.values()))
+def blender(request):
+    """The name of a Blender in blender_harness.BLENDERS: 'bpy' or 'blender3'."""
+    name = request.param
+    if name not in bh.BLENDERS:
+        pytest.fail(f"{BLENDER_IDS[name]} is not available ({HOW[name]}); found "
+                    f"{sorted(bh.BLENDERS)}", pytrace=False)
+    return name
+
+
+@pytest.fixture(scope="session")
+def cycles_reference():
+    """cycles_reference(blender, scene, bounces) -> blender_harness.Result, cached."""
+    def get(blender, scene, bounces=0):
+        return bh.render_result(blender, scene, "CYCLES", bh.RES, bounces)
+    return get
+
+
+@pytest.fixture(scope="session")
+def rsm():
+    """rsm(blender, scene, regions=False, **settings) -> blender_harness.Result, cached for
+    the session (the engine does not change during a run)."""
+    cache = {}
+
+    def get(blender, scene, regions=False, **settings):
+        key = (blender, scene, regions, tuple(sorted(settings.items())))
+        if key not in cache:
+            cache[key] = bh.render_result(blender, scene, "RSM", bh.RES, settings=settings,
+                                          regions=regions)
+        return cache[key]
+    return get

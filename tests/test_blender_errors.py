@@ -1,0 +1,86 @@
+"""Bad scenes in the RSM engine inside Blender: a clear error or a clean render, never a
+crash (a crash of Blender loses the user's unsaved session).
+
+Each case is one Blender process; render_scene.py exits with 2 and prints the engine's
+error when the render failed, and a crash shows as a negative exit status (a signal).
+"""
+
+import os
+import re
+
+import numpy as np
+import pytest
+
+import blender_harness as bh
+
+pytestmark = pytest.mark.blender
+
+
+def _run(blender, scene, res=64, **kwargs):
+    # The memory limit turns a runaway allocation into a failure instead of a swap storm;
+    # Blender itself needs well under 2 GB here.
+    run = bh.run_render(blender, scene, "RSM", res=res, timeout=300, memory_limit_gb=12,
+                        **kwargs)
+    return run
+
+
+def _cleanup(run):
+    if os.path.exists(run.out):
+        os.remove(run.out)
+
+
+def _assert_refused(run, pattern):
+    assert not run.crashed, f"Blender crashed: {run.describe()}\n{run.output[-3000:]}"
+    assert run.returncode == 2, (
+        f"expected the render to fail with an error: {run.describe()}\n{run.output[-3000:]}")
+    assert re.search(pattern, run.message, re.IGNORECASE), (
+        f"the error {run.message!r} does not say what is wrong (/{pattern}/)")
+
+
+def test_no_camera(blender):
+    run = _run(blender, "no_camera")
+    _cleanup(run)
+    bh.record(f"error_no_camera[{blender}]", returncode=run.returncode, wall_s=run.wall,
+              message=run.message)
+    _assert_refused(run, r"camera")
+
+
+def test_nan_vertex(blender):
+    run = _run(blender, "nan_vertex")
+    _cleanup(run)
+    bh.record(f"error_nan_vertex[{blender}]", returncode=run.returncode, wall_s=run.wall,
+              message=run.message)
+    _assert_refused(run, r"nan|finite")
+
+
+def test_empty_mesh_renders(blender):
+    run = _run(blender, "empty_mesh")
+    try:
+        assert not run.crashed, f"Blender crashed: {run.describe()}\n{run.output[-3000:]}"
+        assert run.returncode == 0, f"{run.describe()}\n{run.output[-3000:]}"
+        with np.load(run.out) as d:
+            image = d["image"]
+    finally:
+        _cleanup(run)
+    bh.record(f"empty_mesh[{blender}]", returncode=run.returncode, wall_s=run.wall,
+              mean=float(image[..., :3].mean()))
+    assert np.isfinite(image).all()
+    assert image[..., :3].mean() > 0, "the plane beside the empty mesh did not render"
+
+
+def test_huge_resolution_refused(blender):
+    """100000 x 100000 asked: refused before allocating, quickly.
+
+    Blender clamps resolution_x/y to 65536, so the engine sees 65536 x 65536 (69 GB of RGBA
+    float for the image alone); the refusal is what is tested.
+    """
+    run = _run(blender, "plane_point", res=100000)
+    _cleanup(run)
+    bh.record(f"error_huge_resolution[{blender}]", returncode=run.returncode,
+              wall_s=run.wall, max_rss_mb=run.max_rss_kb // 1024, message=run.message)
+    _assert_refused(run, r"resolution|size|large|memory|pixel|100000|100 000")
+    assert "Unable to allocate" not in run.output, "it tried to allocate first"
+    # Measured 2026-12-14: refused in 0.9 s (4.5) / 1.7 s (3.4) of process time, peak
+    # 263 / 248 MB; Blender's start and the scene build are most of it.
+    assert run.wall < 30.0, f"took {run.wall:.1f} s"
+    assert run.max_rss_kb < 3 * 2**20, f"peak memory {run.max_rss_kb // 1024} MB"
