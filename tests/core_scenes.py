@@ -131,3 +131,27 @@ def cornell_box(light="spot", power=300.0, boxes=True, subdivide=1, ceiling=True
         m = look_at((0.3, -0.2, 3.0), (0, 0, 0))
         b.light(core.LIGHT_SUN, (3.0,) * 3, matrix=m, radius=0.0)
     return b.scene(perspective((0.0, -0.95, 1.0), (0.0, 1.0, 1.0), fov_deg=80.0))
+
+
+def many_lights_room():
+    """The Cornell box with six lights, of which only the first two can change the image."""
+    sc = cornell_box()  # light 0: the spot under the ceiling
+    rows = [sc["lights"][0],
+            # 1: a point light behind the camera, whose face toward the front wall sees nothing
+            # the camera sees
+            core.light_row(core.LIGHT_POINT, (50.0,) * 3, position=(0.0, -0.5, 1.0)),
+            # 2: zero energy, 3: black colour
+            core.light_row(core.LIGHT_POINT, (0.0,) * 3, position=(0.0, 0.0, 1.0)),
+            core.light_row(core.LIGHT_SPOT, (0.0, 0.0, 0.0), position=(0.0, 0.5, 1.5)),
+            # 4: a narrow spot outside the room pointing away from it
+            core.light_row(core.LIGHT_SPOT, (500.0,) * 3,
+                           matrix=look_at((0.0, 0.0, 2.5), (0.0, 0.0, 10.0)),
+                           spot_size=np.radians(30.0)),
+            # 5: a light so faint that its bounce cannot reach a display step (the bound is
+            # conservative: it adds every texel's nearest-case term, 7.7e-5 at 1e-9 W)
+            core.light_row(core.LIGHT_POINT, (1e-12,) * 3, position=(-0.5, 0.5, 1.0)),
+            # 6: shadows off
+            core.light_row(core.LIGHT_POINT, (20.0,) * 3, position=(0.5, -0.5, 1.5),
+                           use_shadow=0)]
+    sc["lights"] = np.stack(rows)
+    return sc

@@ -10,32 +10,8 @@ import core_scenes as cs
 SETTINGS = {"width": 64, "height": 64, "aa_samples": 2}
 
 
-def many_lights_room():
-    """The Cornell box with six lights, of which only the first two can change the image."""
-    sc = cs.cornell_box()  # light 0: the spot under the ceiling
-    rows = [sc["lights"][0],
-            # 1: a point light behind the camera, whose face toward the front wall sees nothing
-            # the camera sees
-            core.light_row(core.LIGHT_POINT, (50.0,) * 3, position=(0.0, -0.5, 1.0)),
-            # 2: zero energy, 3: black colour
-            core.light_row(core.LIGHT_POINT, (0.0,) * 3, position=(0.0, 0.0, 1.0)),
-            core.light_row(core.LIGHT_SPOT, (0.0, 0.0, 0.0), position=(0.0, 0.5, 1.5)),
-            # 4: a narrow spot outside the room pointing away from it
-            core.light_row(core.LIGHT_SPOT, (500.0,) * 3,
-                           matrix=cs.look_at((0.0, 0.0, 2.5), (0.0, 0.0, 10.0)),
-                           spot_size=np.radians(30.0)),
-            # 5: a light so faint that its bounce cannot reach a display step (the bound is
-            # conservative: it adds every texel's nearest-case term, 7.7e-5 at 1e-9 W)
-            core.light_row(core.LIGHT_POINT, (1e-12,) * 3, position=(-0.5, 0.5, 1.0)),
-            # 6: shadows off
-            core.light_row(core.LIGHT_POINT, (20.0,) * 3, position=(0.5, -0.5, 1.5),
-                           use_shadow=0)]
-    sc["lights"] = np.stack(rows)
-    return sc
-
-
 def test_the_plan_skips_what_cannot_matter():
-    r = core.render(many_lights_room(), SETTINGS)
+    r = core.render(cs.many_lights_room(), SETTINGS)
     plan = r["plan"]
     for i in (2, 3):  # no power: nothing at all
         assert not plan[i]["direct"] and plan[i]["shadow_views"] == 0 and plan[i]["rsm_views"] == 0
@@ -61,7 +37,7 @@ def test_the_plan_skips_what_cannot_matter():
 
 
 def test_pruning_changes_the_image_by_no_more_than_its_bound():
-    sc = many_lights_room()
+    sc = cs.many_lights_room()
     exact = dict(SETTINGS, brute_force=1, map_size=32, interpolation=0, aa_samples=1)
     planned = core.render(sc, exact)
     forced = core.render(sc, dict(exact, force_all=1))
@@ -77,7 +53,7 @@ def test_pruning_changes_the_image_by_no_more_than_its_bound():
 
 
 def test_pruning_with_the_sampled_gather_stays_within_noise_of_the_bound():
-    sc = many_lights_room()
+    sc = cs.many_lights_room()
     planned = core.render(sc, SETTINGS)
     forced = core.render(sc, dict(SETTINGS, force_all=1))
     assert planned["stats"]["gather_samples"] < forced["stats"]["gather_samples"]
@@ -97,7 +73,7 @@ def test_black_bounce_surfaces_get_no_gather():
 
 
 def test_indirect_off_means_no_rsm_at_all():
-    r = core.render(many_lights_room(), dict(SETTINGS, indirect=0))
+    r = core.render(cs.many_lights_room(), dict(SETTINGS, indirect=0))
     assert all(p["rsm_views"] == 0 for p in r["plan"])
     assert r["stats"]["gather_samples"] == 0
 

@@ -60,6 +60,16 @@ def _crop_to_border(render, settings, camera):
     settings["width"], settings["height"] = x1 - x0, y1 - y0
 
 
+def plan_summary(plan):
+    """'Lights: 3 direct, 2 shadowed, 1 bounce (1 skipped)' from the core's render plan."""
+    direct = sum(1 for p in plan if p["direct"])
+    shadowed = sum(1 for p in plan if p["shadow_views"])
+    bounce = sum(1 for p in plan if p["gather"])
+    skipped = sum(1 for p in plan if not p["direct"] and not p["gather"])
+    return (f"Lights: {direct} direct, {shadowed} shadowed, {bounce} bounce"
+            + (f" ({skipped} skipped)" if skipped else ""))
+
+
 class RSMRenderEngine(bpy.types.RenderEngine):
     bl_idname = "RSM"
     bl_label = "RSM"
@@ -123,7 +133,12 @@ class RSMRenderEngine(bpy.types.RenderEngine):
                              f"has {width}x{height}")
         handback_time = time.perf_counter() - start
         self.update_progress(1.0)
-        self.update_stats("", stats_line(export_time, result["stats"], handback_time))
+        self.update_stats("", stats_line(export_time, result["stats"], handback_time)
+                          + " | " + plan_summary(result["plan"]))
+        # What the render plan skipped, and why: one line per light that had something skipped.
+        for name, entry in zip(scene_dict["light_names"], result["plan"]):
+            if entry["reason"]:
+                self.report({'INFO'}, f"RSM light '{name}': {entry['reason']}")
 
     def _fail(self, message):
         # The ERROR report fails the render job (no image is written). error_set only adds the

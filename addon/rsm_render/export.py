@@ -52,7 +52,7 @@ def export_scene(depsgraph, warn, camera=None, test_break=None):
     camera_dict = export_camera(camera if camera is not None else scene.camera, depsgraph)
     materials = MaterialTable(warn)
     geometry = _GeometryBuilder(materials, warn)
-    lights = []
+    lights, light_names = [], []
     for count, instance in enumerate(depsgraph.object_instances):
         if test_break is not None and count % 256 == 0 and test_break():
             raise core.Cancelled("export cancelled")
@@ -64,6 +64,7 @@ def export_scene(depsgraph, warn, camera=None, test_break=None):
             row = light_row(ob, np.array(instance.matrix_world, dtype=np.float64), warn)
             if row is not None:
                 lights.append(row)
+                light_names.append(ob.name)
         elif ob.type in MESH_TYPES:
             if not getattr(ob, "visible_camera", True):  # Object > Visibility > Camera
                 # The core has no per-object ray visibility: leaving the object out is the
@@ -81,6 +82,7 @@ def export_scene(depsgraph, warn, camera=None, test_break=None):
         "tri_material": tri_material,
         "mat_albedo": mat_albedo,
         "mat_emission": mat_emission,
+        "light_names": light_names,  # for the render report; the core ignores it
         "lights": (np.stack(lights) if lights
                    else np.zeros((0, len(core.LIGHT_COLUMNS)), dtype=np.float32)),
         "camera": camera_dict,
