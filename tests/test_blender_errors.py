@@ -84,3 +84,35 @@ def test_huge_resolution_refused(blender):
     # 263 / 248 MB; Blender's start and the scene build are most of it.
     assert run.wall < 30.0, f"took {run.wall:.1f} s"
     assert run.max_rss_kb < 3 * 2**20, f"peak memory {run.max_rss_kb // 1024} MB"
+
+
+def test_odd_file_renders_with_warnings(blender):
+    """What real files hold renders, with a warning where it is drawn differently from Cycles:
+    an empty, a curve without points, an empty text, an empty material slot, nodes without an
+    output, an unknown shader, a zero-size area light and an instance scaled flat."""
+    run = _run(blender, "odd_file")
+    try:
+        assert not run.crashed, f"Blender crashed: {run.describe()}\n{run.output[-3000:]}"
+        assert run.returncode == 0, f"{run.describe()}\n{run.output[-3000:]}"
+        with np.load(run.out) as d:
+            image = d["image"]
+    finally:
+        _cleanup(run)
+    bh.record(f"odd_file[{blender}]", returncode=run.returncode, wall_s=run.wall,
+              mean=float(image[..., :3].mean()))
+    assert np.isfinite(image).all()
+    assert image[..., :3].mean() > 0, "the plane did not render"
+    for pattern in (r"Warning: Object 'EmptySlot': material slot 1 is empty",
+                    r"Warning: Material 'NoOutput' has no Material Output",
+                    r"Warning: Material 'Toon': shader .* is not supported",
+                    r"'ZeroSizeArea': area light of zero size"):
+        assert re.search(pattern, run.output), f"no report matching /{pattern}/"
+
+
+def test_nan_in_a_setting_is_refused(blender):
+    """NaN reaching a setting (a driver, a script) is refused with the setting's name."""
+    run = _run(blender, "plane_point", settings={"radius": "nan"})
+    _cleanup(run)
+    bh.record(f"error_nan_setting[{blender}]", returncode=run.returncode, wall_s=run.wall,
+              message=run.message)
+    _assert_refused(run, r"radius.*nan")

@@ -341,6 +341,46 @@ def build_empty_mesh(resolution):
     return info
 
 
+def build_odd_file(resolution):
+    """The plane scene plus what real files hold: an object without geometry (an empty), a
+    curve without points, an empty text, a mesh with an empty material slot, one whose
+    material has nodes but no output, one whose shader the engine does not know, an area light
+    of zero size and an instance scaled flat (a singular matrix)."""
+    info = build_plane_point(resolution)
+    scene_collection = bpy.context.scene.collection
+    scene_collection.objects.link(bpy.data.objects.new("Empty", None))
+    curve = bpy.data.curves.new("NoPoints", "CURVE")
+    scene_collection.objects.link(bpy.data.objects.new("NoPoints", curve))
+    text = bpy.data.curves.new("NoText", "FONT")
+    text.body = ""
+    scene_collection.objects.link(bpy.data.objects.new("NoText", text))
+    slot = mesh_object("EmptySlot", [(-0.9, -0.9, 0.3), (-0.7, -0.9, 0.3), (-0.7, -0.7, 0.3)],
+                       [(0, 1, 2)], None)
+    slot.data.materials.append(None)
+    no_output = bpy.data.materials.new("NoOutput")
+    no_output.use_nodes = True
+    for node in list(no_output.node_tree.nodes):
+        if node.type == 'OUTPUT_MATERIAL':
+            no_output.node_tree.nodes.remove(node)
+    mesh_object("NoOutputMesh", [(0.7, -0.9, 0.3), (0.9, -0.9, 0.3), (0.9, -0.7, 0.3)],
+                [(0, 1, 2)], no_output)
+    toon = bpy.data.materials.new("Toon")
+    toon.use_nodes = True
+    nodes = toon.node_tree.nodes
+    output = next(n for n in nodes if n.type == 'OUTPUT_MATERIAL')
+    shader = nodes.new("ShaderNodeBsdfToon")
+    toon.node_tree.links.new(shader.outputs[0], output.inputs["Surface"])
+    mesh_object("ToonMesh", [(0.7, 0.7, 0.3), (0.9, 0.7, 0.3), (0.9, 0.9, 0.3)],
+                [(0, 1, 2)], toon)
+    zero = light("AREA", (0.5, 0.5, 1.0), target=(0.5, 0.5, 0.0), energy=100.0, shape="SQUARE",
+                 size=0.0)
+    zero.name = "ZeroSizeArea"
+    flat = mesh_object("FlatInstance", [(-0.9, 0.7, 0.3), (-0.7, 0.7, 0.3), (-0.7, 0.9, 0.5)],
+                       [(0, 1, 2)], diffuse("FlatWhite", WHITE))
+    flat.scale = (1.0, 0.0, 1.0)
+    return info
+
+
 # ----------------------------------------------------------------------------- light probes
 # Small scenes for measuring Cycles' light units (blender_harness.py measure-lights).
 
