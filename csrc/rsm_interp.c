@@ -39,19 +39,66 @@ static rsm_status coarse_row_task(void *user, int64_t gy, int thread)
         /* The node takes the surface of its pixel's first sample. */
         const int64_t e = ((int64_t)y * view->width + x) * view->spp;
         c->valid[node] = 0;
-        for (int k = 0; k < 3; k++) c->E[3 * node + k] = c->p[3 * node + k] = c->n[3 * node + k] = 0.0f;
+        c->depth[node] = 0.0f;
+        for (int k = 0; k < 3; k++)
+            c->E_raw[3 * node + k] = c->p[3 * node + k] = c->n[3 * node + k] = 0.0f;
         int32_t tri = job->cam->vb->tri[e];
         if (tri < 0) continue;
         rsm_surface s = rsm_surface_at(job->cam->scene, view, tri, job->cam->vb->b1[e],
                                        job->cam->vb->b2[e]);
         v3 E = rsm_gather(job->rsm, job->n_rsm, job->params, s.p, s.n,
                           rsm_pixel_hash(job->seed, x, y, 0, PURPOSE_GATHER), &evals);
-        c->E[3 * node] = E.x; c->E[3 * node + 1] = E.y; c->E[3 * node + 2] = E.z;
+        c->E_raw[3 * node] = E.x; c->E_raw[3 * node + 1] = E.y; c->E_raw[3 * node + 2] = E.z;
+        c->depth[node] = job->cam->vb->depth[e];
         c->p[3 * node] = s.p.x; c->p[3 * node + 1] = s.p.y; c->p[3 * node + 2] = s.p.z;
         c->n[3 * node] = s.n.x; c->n[3 * node + 1] = s.n.y; c->n[3 * node + 2] = s.n.z;
         c->valid[node] = 1;
     }
     c->row_evals[gy] = evals;
+    return RSM_OK;
+}
+
+/* A small bilateral filter over the coarse grid (rsm.md: the per-pixel rotation trades banding
+   for noise that such a filter takes): each node averages the 5 x 5 nodes around it whose
+   surfaces agree with its own (normals within ~25 degrees, on its plane within the node
+   spacing), weighted by a Gaussian of their distance in nodes. */
+enum { FILTER_RADIUS = 2 };
+
+static rsm_status filter_row_task(void *user, int64_t gy, int thread)
+{
+    (void)thread;
+    coarse_job *job = (coarse_job *)user;
+    rsm_coarse *c = job->c;
+    static const float gauss[FILTER_RADIUS + 1] = {1.0f, 0.6065307f, 0.1353353f}; /* e^(-d^2/2) */
+    for (int gx = 0; gx < c->gw; gx++) {
+        const size_t i = (size_t)gy * c->gw + gx;
+        for (int k = 0; k < 3; k++) c->E[3 * i + k] = c->E_raw[3 * i + k];
+        if (!c->valid[i]) continue;
+        const v3 p = v3_load(c->p + 3 * i), n = v3_load(c->n + 3 * i);
+        const float tol = (float)c->step * rsm_pixel_world(job->cam->view, c->depth[i]);
+        v3 sum = v3_make(0, 0, 0);
+        float wsum = 0.0f;
+        for (int dy = -FILTER_RADIUS; dy <= FILTER_RADIUS; dy++) {
+            const int y = (int)gy + dy;
+            if (y < 0 || y >= c->gh) continue;
+            for (int dx = -FILTER_RADIUS; dx <= FILTER_RADIUS; dx++) {
+                const int x = gx + dx;
+                if (x < 0 || x >= c->gw) continue;
+                const size_t j = (size_t)y * c->gw + x;
+                if (!c->valid[j]) continue;
+                const v3 nj = v3_load(c->n + 3 * j);
+                if (v3_dot(nj, n) < 0.9f) continue;
+                if (fabsf(v3_dot(v3_sub(v3_load(c->p + 3 * j), p), n)) > tol) continue;
+                const float w = gauss[dx < 0 ? -dx : dx] * gauss[dy < 0 ? -dy : dy];
+                sum = v3_madd(sum, v3_load(c->E_raw + 3 * j), w);
+                wsum += w;
+            }
+        }
+        if (wsum > 0.0f) {
+            const v3 E = v3_mul(sum, 1.0f / wsum);
+            c->E[3 * i] = E.x; c->E[3 * i + 1] = E.y; c->E[3 * i + 2] = E.z;
+        }
+    }
     return RSM_OK;
 }
 
@@ -69,15 +116,21 @@ rsm_status rsm_coarse_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam, const 
     c->xs = rsm_alloc(ctx, (size_t)c->gw, sizeof(int));
     c->ys = rsm_alloc(ctx, (size_t)c->gh, sizeof(int));
     c->E = rsm_alloc(ctx, n * 3, sizeof(float));
+    c->E_raw = rsm_alloc(ctx, n * 3, sizeof(float));
+    c->depth = rsm_alloc(ctx, n, sizeof(float));
     c->p = rsm_alloc(ctx, n * 3, sizeof(float));
     c->n = rsm_alloc(ctx, n * 3, sizeof(float));
     c->valid = rsm_alloc(ctx, n, 1);
     c->row_evals = rsm_calloc(ctx, (size_t)c->gh, sizeof(int64_t));
-    if (!c->xs || !c->ys || !c->E || !c->p || !c->n || !c->valid || !c->row_evals) return RSM_ERR_NOMEM;
+    if (!c->xs || !c->ys || !c->E || !c->E_raw || !c->depth || !c->p || !c->n || !c->valid ||
+        !c->row_evals)
+        return RSM_ERR_NOMEM;
     for (int i = 0; i < c->gw; i++) c->xs[i] = i * step < W - 1 ? i * step : W - 1;
     for (int i = 0; i < c->gh; i++) c->ys[i] = i * step < H - 1 ? i * step : H - 1;
     coarse_job job = {cam, rsm, n_rsm, params, seed, c};
-    return rsm_parallel_for(ctx, c->gh, coarse_row_task, &job);
+    rsm_status st = rsm_parallel_for(ctx, c->gh, coarse_row_task, &job);
+    if (st != RSM_OK) return st;
+    return rsm_parallel_for(ctx, c->gh, filter_row_task, &job);
 }
 
 void rsm_coarse_free(rsm_ctx *ctx, rsm_coarse *c)
@@ -85,6 +138,8 @@ void rsm_coarse_free(rsm_ctx *ctx, rsm_coarse *c)
     rsm_free(ctx, c->xs);
     rsm_free(ctx, c->ys);
     rsm_free(ctx, c->E);
+    rsm_free(ctx, c->E_raw);
+    rsm_free(ctx, c->depth);
     rsm_free(ctx, c->p);
     rsm_free(ctx, c->n);
     rsm_free(ctx, c->valid);

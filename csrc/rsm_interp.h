@@ -9,7 +9,9 @@ typedef struct rsm_coarse {
     int gw, gh;            /* nodes across and down */
     int step;              /* pixels between nodes */
     int *xs, *ys;          /* node pixel coordinates */
-    float *E;              /* 3 per node: irradiance, W/m^2 */
+    float *E;              /* 3 per node: irradiance, W/m^2 (after the bilateral filter) */
+    float *E_raw;          /* 3 per node: as gathered */
+    float *depth;          /* per node: camera depth of its surface */
     float *p, *n;          /* 3 per node: surface position and normal */
     unsigned char *valid;  /* a surface was hit at the node */
     int64_t *row_evals;    /* texel evaluations per node row */
