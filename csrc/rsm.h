@@ -92,8 +92,8 @@ typedef struct rsm_scene {
 
 /* Settings with their defaults in one place (rsm_settings_default). X(type, name, default).
    The gather's defaults are measured against Cycles with one bounce at 256 x 256 (rel RMSE,
-   Cornell box | sun room): map_size 256 gives 7.9 % | 13.1 % (128: 7.9 % | 13.8 %, 64: 7.9 % |
-   15.3 %); samples 400 gives 7.9 % on the Cornell box (100: 9.0 %, 1600: 7.8 %). */
+   Cornell box | sun room): map_size 256 gives 7.7 % | 13.1 % (128: 7.8 % | 13.9 %, 64: 7.7 % |
+   15.3 %); samples 400 gives 7.7 % on the Cornell box (100: 8.1 %, 1600: 7.7 %). */
 #define RSM_SETTINGS(X)                                                                      \
     X(int, width, 256)            /* pixels */                                              \
     X(int, height, 256)                                                                     \

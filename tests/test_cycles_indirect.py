@@ -36,7 +36,7 @@ def test_indirect_vs_cycles(blender, scene, cycles_reference, rsm):
     # of noise; the indirect light is 38-39 % (cornell_spot) and 30 % (sun_room) of their
     # mean (cycles_indirect_share). Measured 2026-12-14 (mean ratio; RMSE with/without
     # indirect), 4.5 | 3.4:
-    #   cornell_spot  1.048; 0.079/0.490 = 0.16 | 1.048; 0.078/0.477 = 0.16
+    #   cornell_spot  1.048; 0.077/0.490 = 0.16 | 1.048; 0.076/0.477 = 0.16
     #   sun_room      1.024; 0.131/0.450 = 0.29 | 1.024; 0.130/0.450 = 0.29
     assert abs(ratio - 1.0) < 0.05, f"mean brightness RSM/Cycles = {ratio:.4f}"
     assert err_indirect < 0.5 * err_direct, (
