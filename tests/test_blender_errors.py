@@ -29,6 +29,17 @@ def _cleanup(run):
         os.remove(run.out)
 
 
+def _rendered_image(run):
+    """The image of a render that must have succeeded (no crash, exit 0)."""
+    try:
+        assert not run.crashed, f"Blender crashed: {run.describe()}\n{run.output[-3000:]}"
+        assert run.returncode == 0, f"{run.describe()}\n{run.output[-3000:]}"
+        with np.load(run.out) as d:
+            return d["image"]
+    finally:
+        _cleanup(run)
+
+
 def _assert_refused(run, pattern):
     assert not run.crashed, f"Blender crashed: {run.describe()}\n{run.output[-3000:]}"
     assert run.returncode == 2, (
@@ -55,13 +66,7 @@ def test_nan_vertex(blender):
 
 def test_empty_mesh_renders(blender):
     run = _run(blender, "empty_mesh")
-    try:
-        assert not run.crashed, f"Blender crashed: {run.describe()}\n{run.output[-3000:]}"
-        assert run.returncode == 0, f"{run.describe()}\n{run.output[-3000:]}"
-        with np.load(run.out) as d:
-            image = d["image"]
-    finally:
-        _cleanup(run)
+    image = _rendered_image(run)
     bh.record(f"empty_mesh[{blender}]", returncode=run.returncode, wall_s=run.wall,
               mean=float(image[..., :3].mean()))
     assert np.isfinite(image).all()
@@ -91,13 +96,7 @@ def test_odd_file_renders_with_warnings(blender):
     an empty, a curve without points, an empty text, an empty material slot, nodes without an
     output, an unknown shader, a zero-size area light and an instance scaled flat."""
     run = _run(blender, "odd_file")
-    try:
-        assert not run.crashed, f"Blender crashed: {run.describe()}\n{run.output[-3000:]}"
-        assert run.returncode == 0, f"{run.describe()}\n{run.output[-3000:]}"
-        with np.load(run.out) as d:
-            image = d["image"]
-    finally:
-        _cleanup(run)
+    image = _rendered_image(run)
     bh.record(f"odd_file[{blender}]", returncode=run.returncode, wall_s=run.wall,
               mean=float(image[..., :3].mean()))
     assert np.isfinite(image).all()
