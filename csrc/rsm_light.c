@@ -201,6 +201,20 @@ static float far_distance(rsm_bounds b, v3 p)
     return m * 1.01f + RSM_TINY;
 }
 
+/* A spot up to this half angle gets one perspective face, a wider one cube faces. */
+#define SPOT_SINGLE_VIEW_HALF (RSM_PI / 3.0f)
+
+int rsm_light_max_faces(const rsm_light *L)
+{
+    switch (L->type) {
+    case RSM_LIGHT_SUN: return 1;
+    case RSM_LIGHT_AREA: return 5;
+    case RSM_LIGHT_SPOT:
+        return acosf(clampf(L->cos_half_spot, -1.0f, 1.0f)) <= SPOT_SINGLE_VIEW_HALF ? 1 : 6;
+    default: return 6;
+    }
+}
+
 int rsm_view_may_see(const rsm_view *v, rsm_bounds b)
 {
     if (b.empty) return 0;
@@ -290,7 +304,7 @@ void rsm_light_make_views(const rsm_light *L, int size, int margin, rsm_bounds s
 
     const float zfar = far_distance(scene, L->pos);
     float half = acosf(clampf(L->cos_half_spot, -1.0f, 1.0f));
-    if (L->type == RSM_LIGHT_SPOT && half <= RSM_PI / 3.0f) {
+    if (L->type == RSM_LIGHT_SPOT && half <= SPOT_SINGLE_VIEW_HALF) {
         rsm_view *v = &out->view[0];
         v->frame = frame_looking(L->pos, L->dir, L->frame.y);
         float t = tanf(half) * border;
@@ -334,4 +348,20 @@ int rsm_light_view_for(const rsm_light_views *views, const rsm_light *L, v3 x)
     else if (ay >= az) face = d.y >= 0 ? 2 : 3;
     else face = d.z >= 0 ? 4 : 5;
     return views->view_of_face[face];
+}
+
+int rsm_light_reaches(const rsm_light *L, rsm_bounds scene, rsm_bounds visible)
+{
+    if (L->type == RSM_LIGHT_SUN) return 1;
+    if (L->type == RSM_LIGHT_AREA) {
+        v3 c[8];
+        bounds_corners(visible, c);
+        int in_front = 0;
+        for (int i = 0; i < 8; i++)
+            if (v3_dot(v3_sub(c[i], L->pos), L->dir) > 0.0f) in_front = 1;
+        if (!in_front) return 0;
+    }
+    rsm_light_views probe;
+    rsm_light_make_views(L, 1, 0, scene, visible, 0.0f, &visible, &probe);
+    return probe.n > 0;
 }

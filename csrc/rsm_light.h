@@ -57,6 +57,15 @@ void rsm_light_make_views(const rsm_light *light, int size, int margin, rsm_boun
    straddles no single frustum plane's outside is kept). */
 int rsm_view_may_see(const rsm_view *view, rsm_bounds b);
 
+/* How many faces one map of the light has at most (1 for a sun or a spot up to 120 degrees,
+   5 for an area light, 6 for a point light or a wider spot), before any are culled. */
+int rsm_light_max_faces(const rsm_light *light);
+
+/* Whether the light can reach a point of `visible`: some face of its maps looks at the box (a
+   spot's cone, a point light's sphere), and for an area light the box is not wholly behind it.
+   A sun reaches everything. `scene` bounds the whole scene. */
+int rsm_light_reaches(const rsm_light *light, rsm_bounds scene, rsm_bounds visible);
+
 /* The view of `views` that holds world point x (-1 if none): the cube face its direction falls
    in, or the single view. */
 int rsm_light_view_for(const rsm_light_views *views, const rsm_light *light, v3 x);

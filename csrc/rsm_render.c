@@ -218,26 +218,6 @@ static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
     va_end(ap);
 }
 
-/* Whether the light can reach a point the camera sees: some face of its maps looks at the
-   visible box (a spot's cone, a point light's sphere), and for an area light the box is not
-   wholly behind it. A sun reaches everything. */
-static int light_reaches(const rsm_light *L, rsm_bounds world, rsm_bounds visible)
-{
-    if (L->type == RSM_LIGHT_SUN) return 1;
-    if (L->type == RSM_LIGHT_AREA) {
-        int in_front = 0;
-        for (int i = 0; i < 8; i++) {
-            v3 c = v3_make(i & 1 ? visible.hi.x : visible.lo.x, i & 2 ? visible.hi.y : visible.lo.y,
-                           i & 4 ? visible.hi.z : visible.lo.z);
-            if (v3_dot(v3_sub(c, L->pos), L->dir) > 0.0f) in_front = 1;
-        }
-        if (!in_front) return 0;
-    }
-    rsm_light_views probe;
-    rsm_light_make_views(L, 1, 0, world, visible, 0.0f, &visible, &probe);
-    return probe.n > 0;
-}
-
 static void free_state(rsm_ctx *ctx, render_state *rs)
 {
     rsm_vbuffer_free(ctx, &rs->vb);
@@ -279,12 +259,10 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     rsm_settings sized = *set;
     size_t faces = 0;
     for (size_t l = 0; l < scene->n_lights; l++) {
-        const float *row = scene->lights + (size_t)RSM_LIGHT_STRIDE * l;
-        int ms = (int)row[RSM_L_map_size];
-        if (ms > sized.map_size) sized.map_size = ms;
-        int type = (int)row[RSM_L_type];
-        faces += type == RSM_LIGHT_POINT ? 6 : type == RSM_LIGHT_AREA ? 5 * (1 + RSM_MAX_PARTS)
-               : type == RSM_LIGHT_SPOT && row[RSM_L_spot_size] > 2.0f * RSM_PI / 3.0f ? 6 : 1;
+        rsm_light L;
+        rsm_light_load(scene->lights + (size_t)RSM_LIGHT_STRIDE * l, &L);
+        if (L.map_size > sized.map_size) sized.map_size = L.map_size;
+        faces += (size_t)rsm_light_max_faces(&L) * (L.type == RSM_LIGHT_AREA ? 1 + RSM_MAX_PARTS : 1);
     }
     st = rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles, faces, error);
     if (st != RSM_OK) return st;
@@ -378,7 +356,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             plan_reason(stats, l, "the camera sees no surface: nothing rendered");
             continue;
         }
-        if (force || light_reaches(L, world, visible)) {
+        if (force || rsm_light_reaches(L, world, visible)) {
             rs.light_direct[l] = 1;
             if (plan) plan->direct = 1;
             if (L->use_shadow) {
