@@ -149,7 +149,10 @@ typedef struct rsm_light_plan {
 } rsm_light_plan;
 
 typedef struct rsm_stats {
-    double time_raster, time_shadow, time_rsm, time_gather, time_shade, time_total; /* s */
+    /* Wall time of each stage, s: the camera raster, shadow maps, RSMs, the gather on the
+       coarse grid, the indirect light per pixel (interpolated, or gathered where it cannot be),
+       direct shading with every output plane, and the whole call. */
+    double time_raster, time_shadow, time_rsm, time_gather, time_interp, time_shade, time_total;
     double interpolated_share;  /* fraction of camera samples whose indirect was interpolated */
     int64_t gather_samples;     /* texel evaluations made by the gather */
     int64_t triangles_drawn;    /* camera-view triangles that reached the rasterizer */

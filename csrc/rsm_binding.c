@@ -202,6 +202,7 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "time_shadow", PyFloat_FromDouble(st->time_shadow)) < 0 ||
         put(d, "time_rsm", PyFloat_FromDouble(st->time_rsm)) < 0 ||
         put(d, "time_gather", PyFloat_FromDouble(st->time_gather)) < 0 ||
+        put(d, "time_interp", PyFloat_FromDouble(st->time_interp)) < 0 ||
         put(d, "time_shade", PyFloat_FromDouble(st->time_shade)) < 0 ||
         put(d, "time_total", PyFloat_FromDouble(st->time_total)) < 0 ||
         put(d, "interpolated_share", PyFloat_FromDouble(st->interpolated_share)) < 0 ||

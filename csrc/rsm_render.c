@@ -39,6 +39,8 @@ typedef struct render_state {
     int has_emission, has_background;
     rsm_bounds *row_bounds;     /* visible bounds per camera row */
     int64_t *row_evals, *row_interp, *row_surface;
+    float *indirect;            /* 3 per pixel: indirect radiance (the output plane, or scratch) */
+    int own_indirect;           /* indirect is scratch of ours */
 } render_state;
 
 static void bounds_add(rsm_bounds *b, v3 p)
@@ -96,6 +98,50 @@ static void camera_view(const rsm_scene *sc, const rsm_settings *set, rsm_view *
 
 static void add3(float *dst, v3 a) { dst[0] += a.x; dst[1] += a.y; dst[2] += a.z; }
 
+/* Indirect light of one row: per pixel, the mean over its camera samples of rho E_ind / pi,
+   interpolated from the coarse grid where the surfaces agree and gathered where they do not. */
+static rsm_status indirect_row_task(void *user, int64_t y, int thread)
+{
+    (void)thread;
+    render_state *rs = (render_state *)user;
+    const rsm_scene *sc = rs->scene;
+    const rsm_view *cam = &rs->cam;
+    const int W = cam->width, spp = cam->spp;
+    const float scale = RSM_INV_PI / (float)spp;
+    int64_t evals = 0, interp = 0, surfaces = 0;
+    for (int x = 0; x < W; x++) {
+        float indirect[3] = {0, 0, 0};
+        for (int k = 0; k < spp; k++) {
+            const int64_t e = ((int64_t)y * W + x) * spp + k;
+            const int32_t tri = rs->vb.tri[e];
+            if (tri < 0) continue;
+            surfaces++;
+            rsm_surface s = rsm_surface_at(sc, cam, tri, rs->vb.b1[e], rs->vb.b2[e]);
+            float ox, oy;
+            rsm_view_sample_offset(cam, x, (int)y, k, &ox, &oy);
+            v3 E_ind;
+            if (rs->use_coarse &&
+                rsm_coarse_lookup(&rs->coarse, cam, (float)x + ox, (float)y + oy, s.p, s.n,
+                                  rs->vb.depth[e], &E_ind)) {
+                interp++;
+            } else {
+                E_ind = rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s.p, s.n,
+                                   rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, k, PURPOSE_SHADE_GATHER),
+                                   &evals);
+            }
+            add3(indirect, v3_hadamard(v3_load(sc->mat_albedo + 3 * (size_t)s.material), E_ind));
+        }
+        float *dst = rs->indirect + 3 * ((size_t)y * W + x);
+        for (int c = 0; c < 3; c++) dst[c] = indirect[c] * scale;
+    }
+    rs->row_evals[y] = evals;
+    rs->row_interp[y] = interp;
+    rs->row_surface[y] = surfaces;
+    return RSM_OK;
+}
+
+/* Direct light and emission of one row, and every output plane (the indirect light of each
+   pixel comes from indirect_row_task, or is zero when nothing is gathered). */
 static rsm_status shade_row_task(void *user, int64_t y, int thread)
 {
     (void)thread;
@@ -106,10 +152,9 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
     const int W = cam->width, spp = cam->spp;
     const float inv_spp = 1.0f / (float)spp;
     const v3 background = v3_load(sc->background);
-    int64_t evals = 0, interp = 0, surfaces = 0;
 
     for (int x = 0; x < W; x++) {
-        float combined[4] = {0, 0, 0, 0}, direct[3] = {0, 0, 0}, indirect[3] = {0, 0, 0};
+        float combined[4] = {0, 0, 0, 0}, direct[3] = {0, 0, 0};
         float emission[3] = {0, 0, 0}, albedo_sum[3] = {0, 0, 0}, normal[3] = {0, 0, 0};
         float depth = FLT_MAX;
         double lit = 0.0, unshadowed = 0.0;
@@ -123,7 +168,6 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                 }
                 continue;
             }
-            surfaces++;
             rsm_surface s = rsm_surface_at(sc, cam, tri, rs->vb.b1[e], rs->vb.b2[e]);
             const v3 rho = v3_load(sc->mat_albedo + 3 * (size_t)s.material);
             const v3 Le = rs->has_emission ? v3_load(sc->mat_emission + 3 * (size_t)s.material)
@@ -151,37 +195,26 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                     E_direct = v3_add(E_direct, E);
                 }
             }
-            v3 E_ind = v3_make(0, 0, 0);
-            if (rs->n_rsm > 0) {
-                float ox, oy;
-                rsm_view_sample_offset(cam, x, (int)y, k, &ox, &oy);
-                if (rs->use_coarse &&
-                    rsm_coarse_lookup(&rs->coarse, cam, (float)x + ox, (float)y + oy, s.p, s.n,
-                                      rs->vb.depth[e], &E_ind)) {
-                    interp++;
-                } else {
-                    E_ind = rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s.p, s.n,
-                                       rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, k, PURPOSE_SHADE_GATHER),
-                                       &evals);
-                }
-            }
             const v3 L_direct = v3_mul(v3_hadamard(rho, E_direct), RSM_INV_PI);
-            const v3 L_indirect = v3_mul(v3_hadamard(rho, E_ind), RSM_INV_PI);
-            add3(combined, v3_add(v3_add(L_direct, L_indirect), Le));
+            add3(combined, v3_add(L_direct, Le));
             combined[3] += 1.0f;
             add3(direct, L_direct);
-            add3(indirect, L_indirect);
             add3(emission, Le);
             add3(albedo_sum, rho);
             add3(normal, s.n);
             depth = fminf(depth, rs->vb.depth[e]);
         }
         const size_t p = (size_t)y * W + x;
-        if (out->combined)
+        const float *indirect = rs->indirect ? rs->indirect + 3 * p : NULL;
+        if (out->combined) {
             for (int c = 0; c < 4; c++) out->combined[4 * p + c] = combined[c] * inv_spp;
+            if (indirect)
+                for (int c = 0; c < 3; c++) out->combined[4 * p + c] += indirect[c];
+        }
         for (int c = 0; c < 3; c++) {
             if (out->direct) out->direct[3 * p + c] = direct[c] * inv_spp;
-            if (out->indirect) out->indirect[3 * p + c] = indirect[c] * inv_spp;
+            if (out->indirect && out->indirect != rs->indirect)
+                out->indirect[3 * p + c] = indirect ? indirect[c] : 0.0f;
             if (out->emission) out->emission[3 * p + c] = emission[c] * inv_spp;
             if (out->albedo) out->albedo[3 * p + c] = albedo_sum[c] * inv_spp;
             if (out->normal) out->normal[3 * p + c] = normal[c] * inv_spp;
@@ -190,9 +223,6 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
         if (out->depth) out->depth[p] = depth == FLT_MAX ? 1e10f : depth;
         if (out->shadow) out->shadow[p] = unshadowed > 0.0 ? (float)(lit / unshadowed) : 1.0f;
     }
-    rs->row_evals[y] = evals;
-    rs->row_interp[y] = interp;
-    rs->row_surface[y] = surfaces;
     return RSM_OK;
 }
 
@@ -240,6 +270,7 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->row_evals);
     rsm_free(ctx, rs->row_interp);
     rsm_free(ctx, rs->row_surface);
+    if (rs->own_indirect) rsm_free(ctx, rs->indirect);
 }
 
 rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_output *out,
@@ -449,9 +480,28 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     if (stats) stats->time_gather = rsm_now() - t0;
 
-    /* 4. Shade every sample and resolve the pixels. */
+    /* 4. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
     t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.6f, 0.4f);
+    rsm_progress_stage(&ctx, 0.6f, 0.25f);
+    if (rs.n_rsm > 0) {
+        if (out->indirect) {
+            rs.indirect = out->indirect;
+        } else {
+            rs.indirect = rsm_alloc(&ctx, (size_t)set->width * H, 3 * sizeof(float));
+            if (!rs.indirect) {
+                st = RSM_ERR_NOMEM;
+                goto done;
+            }
+            rs.own_indirect = 1;
+        }
+        st = rsm_parallel_for(&ctx, H, indirect_row_task, &rs);
+        if (st != RSM_OK) goto done;
+    }
+    if (stats) stats->time_interp = rsm_now() - t0;
+
+    /* 5. Direct light, emission and the pixels of every plane. */
+    t0 = rsm_now();
+    rsm_progress_stage(&ctx, 0.85f, 0.15f);
     st = rsm_parallel_for(&ctx, H, shade_row_task, &rs);
     if (st != RSM_OK) goto done;
     if (stats) {

@@ -13,7 +13,8 @@ MAX_REPORTED_WARNINGS = 20
 
 # Core stages in the order they run: (key in result['stats'], label in the stats line).
 _CORE_STAGES = (("time_raster", "Raster"), ("time_shadow", "Shadow"), ("time_rsm", "RSM"),
-                ("time_gather", "Gather"), ("time_shade", "Shade"))
+                ("time_gather", "Gather"), ("time_interp", "Interpolation"),
+                ("time_shade", "Shade"))
 
 
 def stats_line(export_time, stats, handback_time):
@@ -22,7 +23,7 @@ def stats_line(export_time, stats, handback_time):
     for key, label in _CORE_STAGES:
         if key in stats:
             part = f"{label} {stats[key]:.2f}s"
-            if key == "time_gather" and "interpolated_share" in stats:
+            if key == "time_interp" and "interpolated_share" in stats:
                 part += f" ({100.0 * stats['interpolated_share']:.0f}% interpolated)"
             parts.append(part)
     parts.append(f"Hand-back {handback_time:.2f}s")
