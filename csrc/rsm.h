@@ -91,13 +91,16 @@ typedef struct rsm_scene {
 } rsm_scene;
 
 /* Settings with their defaults in one place (rsm_settings_default). X(type, name, default).
+   aa_samples 16: against Cycles' direct light at 256 x 256 the sun room's rel RMSE, all of it at
+   edges, is 4.6 % (8 samples: 6.5 %, 32: 2.1 %); the bounce is shared by a pixel's samples on
+   one surface, so it costs only the raster and the direct shading twice.
    The gather's defaults are measured against Cycles with one bounce at 256 x 256 (rel RMSE,
    Cornell box | sun room): map_size 256 gives 7.7 % | 13.1 % (128: 7.8 % | 13.9 %, 64: 7.7 % |
    15.3 %); samples 400 gives 7.7 % on the Cornell box (100: 8.1 %, 1600: 7.7 %). */
 #define RSM_SETTINGS(X)                                                                      \
     X(int, width, 256)            /* pixels */                                              \
     X(int, height, 256)                                                                     \
-    X(int, aa_samples, 8)         /* camera samples per pixel (jittered, box filter) */      \
+    X(int, aa_samples, 16)        /* camera samples per pixel (rank-1 lattice, box filter) */ \
     X(int, threads, 0)            /* 0 = all cores */                                       \
     X(int, indirect, 1)           /* gather one bounce from the RSMs */                     \
     X(int, samples, 400)          /* gather samples per pixel and light */                  \
@@ -113,6 +116,9 @@ typedef struct rsm_scene {
     X(float, prune_radiance, 3e-5f) /* skip a bounce that cannot add this much radiance */  \
     X(int, force_all, 0)          /* 1: skip nothing the plan could skip (for comparison) */ \
     X(double, memory_limit, 0.0)  /* bytes; 0 = 3/4 of physical memory */
+
+/* Most camera samples per pixel (the range of aa_samples). */
+enum { RSM_MAX_AA = 256 };
 
 typedef struct rsm_settings {
 #define RSM_X_FIELD(type, name, def) type name;

@@ -99,7 +99,10 @@ static void camera_view(const rsm_scene *sc, const rsm_settings *set, rsm_view *
 static void add3(float *dst, v3 a) { dst[0] += a.x; dst[1] += a.y; dst[2] += a.z; }
 
 /* Indirect light of one row: per pixel, the mean over its camera samples of rho E_ind / pi,
-   interpolated from the coarse grid where the surfaces agree and gathered where they do not. */
+   interpolated from the coarse grid where the surfaces agree and gathered where they do not.
+   The samples of a pixel that continue the surface of an earlier one (normals within ~11
+   degrees, on its plane within a pixel) share its irradiance: it varies over far more than a
+   pixel, and the anti-aliasing samples are there for edges, not for the bounce. */
 static rsm_status indirect_row_task(void *user, int64_t y, int thread)
 {
     (void)thread;
@@ -109,25 +112,45 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
     const int W = cam->width, spp = cam->spp;
     const float scale = RSM_INV_PI / (float)spp;
     int64_t evals = 0, interp = 0, surfaces = 0;
+    v3 rep_p[RSM_MAX_AA], rep_n[RSM_MAX_AA], rep_E[RSM_MAX_AA];
+    int rep_interp[RSM_MAX_AA];
     for (int x = 0; x < W; x++) {
         float indirect[3] = {0, 0, 0};
+        int n_rep = 0;
         for (int k = 0; k < spp; k++) {
             const int64_t e = ((int64_t)y * W + x) * spp + k;
             const int32_t tri = rs->vb.tri[e];
             if (tri < 0) continue;
             surfaces++;
             rsm_surface s = rsm_surface_at(sc, cam, tri, rs->vb.b1[e], rs->vb.b2[e]);
-            float ox, oy;
-            rsm_view_sample_offset(cam, x, (int)y, k, &ox, &oy);
+            const float tol = rsm_pixel_world(cam, rs->vb.depth[e]);
             v3 E_ind;
-            if (rs->use_coarse &&
-                rsm_coarse_lookup(&rs->coarse, cam, (float)x + ox, (float)y + oy, s.p, s.n,
-                                  rs->vb.depth[e], &E_ind)) {
-                interp++;
+            int r = 0;
+            while (r < n_rep && !(v3_dot(rep_n[r], s.n) >= 0.98f &&
+                                  fabsf(v3_dot(v3_sub(s.p, rep_p[r]), rep_n[r])) <= tol))
+                r++;
+            if (r < n_rep) {
+                E_ind = rep_E[r];
+                interp += rep_interp[r];
             } else {
-                E_ind = rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s.p, s.n,
-                                   rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, k, PURPOSE_SHADE_GATHER),
-                                   &evals);
+                int interpolated = 0;
+                float ox, oy;
+                rsm_view_sample_offset(cam, x, (int)y, k, &ox, &oy);
+                if (rs->use_coarse &&
+                    rsm_coarse_lookup(&rs->coarse, cam, (float)x + ox, (float)y + oy, s.p, s.n,
+                                      rs->vb.depth[e], &E_ind)) {
+                    interpolated = 1;
+                } else {
+                    E_ind = rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s.p, s.n,
+                                       rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, k, PURPOSE_SHADE_GATHER),
+                                       &evals);
+                }
+                interp += interpolated;
+                rep_interp[n_rep] = interpolated;
+                rep_p[n_rep] = s.p;
+                rep_n[n_rep] = s.n;
+                rep_E[n_rep] = E_ind;
+                n_rep++;
             }
             add3(indirect, v3_hadamard(v3_load(sc->mat_albedo + 3 * (size_t)s.material), E_ind));
         }
@@ -187,7 +210,7 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                         uint32_t h = rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, k,
                                                     PURPOSE_SHADOW + 8u * (uint32_t)i);
                         float vis = rsm_shadow_visibility(&rs->shadow[i], &rs->part[i], s.p, s.ng,
-                                                          wi, h);
+                                                          tri, wi, dist, h);
                         E = v3_mul(E, vis);
                         lum *= vis;
                     }

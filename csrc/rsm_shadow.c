@@ -1,6 +1,7 @@
-/* rsm_shadow.c: rendering depth maps from the light, and the shadow test: a triangle-ID test
- * plus a small slope-scaled bias and normal offset against acne, bilinear PCF against jaggies,
- * PCSS for soft shadows. */
+/* rsm_shadow.c: rendering depth maps from the light, and the shadow test: exact for a hard
+ * shadow (the ray to the light against the triangles the map names around the receiver), and
+ * for a soft one a triangle-ID test plus a small bias and normal offset against acne, bilinear
+ * PCF, and PCSS for the penumbra. */
 #include "rsm_shadow.h"
 
 #include <float.h>
@@ -12,6 +13,7 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
 {
     memset(sm, 0, sizeof *sm);
     sm->tri_plane = tri_plane;
+    sm->scene = scene;
     /* A sun's shadow map covers exactly what the camera sees (plus the filter margin). */
     rsm_light_make_views(light, size, RSM_SHADOW_MARGIN, scene_bounds, visible, 0.0f,
                          cull ? &visible : NULL, &sm->views);
@@ -86,6 +88,57 @@ static float pcf_bilinear(const float *depth, int size, const receiver *rc, floa
     return (s00 * (1 - ax) + s10 * ax) * (1 - ay) + (s01 * (1 - ax) + s11 * ax) * ay;
 }
 
+/* Does the segment from x along unit d, for t in (t_min, t_max), cross triangle t? (Moller and
+   Trumbore 1997, both sides.) */
+static int segment_hits(const rsm_scene *sc, int32_t t, v3 x, v3 d, float t_min, float t_max)
+{
+    const uint32_t *vi = sc->triangles + 3 * (size_t)t;
+    const v3 p0 = v3_load(sc->positions + 3 * (size_t)vi[0]);
+    const v3 e1 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[1]), p0);
+    const v3 e2 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[2]), p0);
+    const v3 pv = v3_cross(d, e2);
+    const float det = v3_dot(e1, pv);
+    if (!(fabsf(det) > 0.0f)) return 0; /* the ray runs in the triangle's plane, or it is degenerate */
+    const float inv = 1.0f / det;
+    const v3 s = v3_sub(x, p0);
+    const float u = v3_dot(s, pv) * inv;
+    if (u < 0.0f || u > 1.0f) return 0;
+    const v3 q = v3_cross(s, e1);
+    const float v = v3_dot(d, q) * inv;
+    if (v < 0.0f || u + v > 1.0f) return 0;
+    const float h = v3_dot(e2, q) * inv;
+    return h > t_min && h < t_max;
+}
+
+/* Hard shadow, exact: an occluder of the ray from x to the light covers x's projection, so it
+   is among the triangles the map holds in the 3 x 3 texels around it (unless it is thinner than
+   a texel and hidden there behind a nearer surface that does not cross the ray). The receiver's
+   own triangle cannot shadow it; hits nearer than a hundredth of a texel are its neighbours in
+   the same surface. */
+static float hard_visibility(const rsm_shadow_map *sm, const int32_t *tri, int size, float px,
+                             float py, float texel, v3 x, int32_t own_tri, v3 wi, float dist)
+{
+    const int cx = (int)floorf(px), cy = (int)floorf(py);
+    int32_t seen[9];
+    int n_seen = 0;
+    const float t_min = 0.01f * texel;
+    const float t_max = dist < FLT_MAX ? dist * (1.0f - 1e-5f) : FLT_MAX;
+    for (int y = cy - 1; y <= cy + 1; y++) {
+        if (y < 0 || y >= size) continue;
+        for (int xx = cx - 1; xx <= cx + 1; xx++) {
+            if (xx < 0 || xx >= size) continue;
+            const int32_t t = tri[(size_t)y * size + xx];
+            if (t < 0 || t == own_tri) continue;
+            int dup = 0;
+            for (int i = 0; i < n_seen; i++) dup |= seen[i] == t;
+            if (dup) continue;
+            seen[n_seen++] = t;
+            if (segment_hits(sm->scene, t, x, wi, t_min, t_max)) return 0.0f;
+        }
+    }
+    return 1.0f;
+}
+
 /* A 16-tap Poisson disk in the unit circle. */
 static const float POISSON[16][2] = {
     {-0.94201624f, -0.39906216f}, {0.94558609f, -0.76890725f}, {-0.09418410f, -0.92938870f},
@@ -97,8 +150,8 @@ static const float POISSON[16][2] = {
 };
 enum { N_TAPS = 16 };
 
-float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, v3 ng, v3 wi,
-                            uint32_t rnd)
+float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, v3 ng,
+                            int32_t own_tri, v3 wi, float dist, uint32_t rnd)
 {
     int vi = rsm_light_view_for(&sm->views, L, x);
     if (vi < 0 || !sm->depth[vi]) return 1.0f;
@@ -111,6 +164,10 @@ float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, 
     /* World size of one texel at the receiver. */
     const float plane_texel = (v->r - v->l) / (float)size;
     const float texel = v->ortho ? plane_texel : plane_texel * d;
+    if (!(L->radius > 0.0f)) {
+        if (px < 0.0f || py < 0.0f || px > (float)size || py > (float)size) return 1.0f;
+        return hard_visibility(sm, sm->tri[vi], size, px, py, texel, x, own_tri, wi, dist);
+    }
     /* Normal offset: move the receiver a little off its surface, toward the light's side. */
     v3 n_l = v3_dot(ng, wi) >= 0.0f ? ng : v3_neg(ng);
     v3 xo = v3_add(x, v3_mul(n_l, 0.5f * texel));

@@ -9,6 +9,7 @@ typedef struct rsm_shadow_map {
     float *depth[RSM_MAX_VIEWS]; /* width x height per view; FLT_MAX where nothing is */
     int32_t *tri[RSM_MAX_VIEWS]; /* the triangle seen in each texel, -1 where none */
     const float *tri_plane;      /* per scene triangle: unit normal and n . p (not owned) */
+    const rsm_scene *scene;      /* the triangles the texels name (not owned) */
 } rsm_shadow_map;
 
 /* Texels of border each face keeps so that filter taps stay inside it. */
@@ -24,11 +25,15 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
 void rsm_triangle_planes(const rsm_scene *scene, float *dst);
 void rsm_shadow_free(rsm_ctx *ctx, rsm_shadow_map *sm);
 
-/* Fraction in [0, 1] of the light that reaches x. ng: geometric normal facing the viewer;
-   wi: unit direction to the light; `rnd` a per-sample hash that rotates the filter taps. A light
-   radius (or a sun's angle) widens the filter with the blocker distance (PCSS, Fernando 2005):
-   an approximation of the penumbra, not a sampled area light. */
+/* Fraction in [0, 1] of the light that reaches x, a point of triangle `own_tri`. ng: geometric
+   normal facing the viewer; wi: unit direction to the light; dist: distance to it (FLT_MAX for
+   a sun); `rnd` a per-sample hash that rotates the filter taps.
+   A light without radius casts a hard shadow, and the test is exact: the map only says which
+   triangles lie around x's projection, and the ray from x to the light is intersected with
+   those triangles, so no bias, filter or texel size decides where a shadow ends.
+   A light radius (or a sun's angle) widens a filter with the blocker distance (PCSS, Fernando
+   2005): an approximation of the penumbra, not a sampled area light. */
 float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *light, v3 x, v3 ng,
-                            v3 wi, uint32_t rnd);
+                            int32_t own_tri, v3 wi, float dist, uint32_t rnd);
 
 #endif

@@ -65,7 +65,7 @@ rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_
 {
     CHECK_RANGE(width, 1, RSM_MAX_RESOLUTION);
     CHECK_RANGE(height, 1, RSM_MAX_RESOLUTION);
-    CHECK_RANGE(aa_samples, 1, 256);
+    CHECK_RANGE(aa_samples, 1, RSM_MAX_AA);
     CHECK_RANGE(threads, 0, 256);
     CHECK_RANGE(indirect, 0, 1);
     CHECK_RANGE(samples, 1, 65536);

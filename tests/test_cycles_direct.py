@@ -34,15 +34,7 @@ def test_plane_point_analytic(blender, rsm):
     assert np.all(np.abs(err) < 0.005), f"foot radiance {foot} vs analytic {expected:.5f}"
 
 
-# A known shortfall, kept running so that it is seen, and strict so that a fix must remove the
-# mark: shadow maps lose resolution where the sun grazes a wall, and a line of light leaks where
-# the ceiling meets it (rel RMSE 16 % in both Blenders, mean +1.4 %; 28 % before the
-# triangle-ID shadow test). Issue 2 stays open on it.
-SUN_ROOM_SEAMS = pytest.mark.xfail(strict=True, reason="sun leaks along wall seams: 16 % RMSE")
-
-
-@pytest.mark.parametrize("scene", ["cornell_spot", pytest.param("sun_room", marks=SUN_ROOM_SEAMS),
-                                   "cornell_point", "cornell_area"])
+@pytest.mark.parametrize("scene", ["cornell_spot", "sun_room", "cornell_point", "cornell_area"])
 def test_direct_vs_cycles(blender, scene, cycles_reference, rsm):
     ref = cycles_reference(blender, scene, bounces=0)
     r = rsm(blender, scene, **DIRECT_ONLY)
@@ -53,10 +45,12 @@ def test_direct_vs_cycles(blender, scene, cycles_reference, rsm):
               mean_ratio=ratio, rel_rmse=err, rsm_s=r.seconds, cycles_s=ref.seconds,
               cycles_samples=bh.CYCLES_SAMPLES[(scene, 0)])
     # Cycles' reference noise is below 1 % rel RMSE (blender_harness.CYCLES_SAMPLES).
-    # Measured 2026-12-14 (mean ratio, rel RMSE), 4.5 | 3.4:
-    #   cornell_spot   0.9993, 3.4 %  | 0.9993, 3.4 %   (edges only)
-    #   sun_room       1.014, 16 %    | 1.014, 16 %     (light leaks along the wall seams)
-    #   cornell_point  0.9998, 0.84 % | 0.9998, 0.80 %
-    #   cornell_area   1.0005, 2.8 %  | 1.0005, 2.8 %   (2x2 parts, each with a shadow map)
+    # Measured 2026-12-14 at the defaults (16 camera samples, exact hard shadows), (mean ratio,
+    # rel RMSE), 4.5 | 3.4; what is left is the edges' anti-aliasing (sun room: 6.5 % at 8
+    # samples, 2.1 % at 32):
+    #   cornell_spot   1.0000, 1.8 %  | 1.0000, 2.0 %
+    #   sun_room       1.0002, 4.6 %  | 1.0002, 4.5 %   (16 % with the biased, filtered test)
+    #   cornell_point  1.0000, 0.54 % | 1.0000, 0.54 %
+    #   cornell_area   1.0006, 2.5 %  | 1.0005, 2.5 %   (2x2 parts, each with a shadow map)
     assert abs(ratio - 1.0) < 0.01, f"mean brightness RSM/Cycles = {ratio:.4f}"
     assert err < 0.05, f"rel RMSE RSM vs Cycles = {err:.4f}"
