@@ -113,7 +113,9 @@ typedef struct rsm_scene {
     X(int, brute_force, 0)        /* gather every texel (exact for the RSM, slow) */        \
     X(int, film_transparent, 0)   /* background alpha 0 */                                  \
     X(int, seed, 0)               /* varies the per-pixel hash */                           \
-    X(float, prune_radiance, 3e-5f) /* skip a bounce that cannot add this much radiance */  \
+    X(float, prune_radiance, 3e-5f) /* skip a bounce that cannot add this much radiance: a    \
+                                       tenth of the first 8-bit sRGB step above black (3e-4,  \
+                                       linear) at exposure 0 */                                \
     X(int, force_all, 0)          /* 1: skip nothing the plan could skip (for comparison) */ \
     X(double, memory_limit, 0.0)  /* bytes; 0 = 3/4 of physical memory */
 
@@ -155,10 +157,11 @@ typedef struct rsm_light_plan {
 } rsm_light_plan;
 
 typedef struct rsm_stats {
-    /* Wall time of each stage, s: the camera raster, shadow maps, RSMs, the gather on the
-       coarse grid, the indirect light per pixel (interpolated, or gathered where it cannot be),
-       direct shading with every output plane, and the whole call. */
-    double time_raster, time_shadow, time_rsm, time_gather, time_interp, time_shade, time_total;
+    /* Wall time of each stage, s: the camera raster, the render plan, shadow maps, RSMs, the
+       gather on the coarse grid, the indirect light per pixel (interpolated, or gathered where
+       it cannot be), direct shading with every output plane, and the whole call. */
+    double time_raster, time_plan, time_shadow, time_rsm, time_gather, time_interp, time_shade,
+        time_total;
     double interpolated_share;  /* fraction of camera samples whose indirect was interpolated */
     int64_t gather_samples;     /* texel evaluations made by the gather */
     int64_t triangles_drawn;    /* camera-view triangles that reached the rasterizer */

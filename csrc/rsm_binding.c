@@ -199,6 +199,7 @@ static PyObject *stats_to_dict(const rsm_stats *st)
     PyObject *d = PyDict_New();
     if (!d) return NULL;
     if (put(d, "time_raster", PyFloat_FromDouble(st->time_raster)) < 0 ||
+        put(d, "time_plan", PyFloat_FromDouble(st->time_plan)) < 0 ||
         put(d, "time_shadow", PyFloat_FromDouble(st->time_shadow)) < 0 ||
         put(d, "time_rsm", PyFloat_FromDouble(st->time_rsm)) < 0 ||
         put(d, "time_gather", PyFloat_FromDouble(st->time_gather)) < 0 ||

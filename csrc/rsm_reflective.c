@@ -4,6 +4,7 @@
 #include "rsm_reflective.h"
 
 #include <float.h>
+#include <math.h>
 #include <string.h>
 
 typedef struct rsm_job {
@@ -116,26 +117,131 @@ rsm_status rsm_rsm_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *
     return st;
 }
 
-double rsm_rsm_radiance_bound(const rsm_rsm *rsm, rsm_bounds visible, float albedo_max)
+/* Squared distance from p to triangle (a, b, c): the closest point by Voronoi regions
+   (Ericson, Real-Time Collision Detection, 5.1.5), in double. */
+static double point_triangle_dist2(const double p[3], const double a[3], const double b[3],
+                                   const double c[3])
 {
-    double sum = 0.0;
-    for (int v = 0; v < rsm->views.n; v++) {
-        const rsm_rsm_view *m = &rsm->map[v];
-        for (size_t i = 0; i < (size_t)m->size * m->size; i++) {
-            double phi = fmax((double)m->fr[i], fmax((double)m->fg[i], (double)m->fb[i]));
-            if (phi == 0.0) continue;
-            /* Squared distance from the texel to the box (0 inside). */
-            double d2 = 0.0, p[3] = {m->px[i], m->py[i], m->pz[i]};
-            double lo[3] = {visible.lo.x, visible.lo.y, visible.lo.z};
-            double hi[3] = {visible.hi.x, visible.hi.y, visible.hi.z};
-            for (int c = 0; c < 3; c++) {
-                double e = p[c] < lo[c] ? lo[c] - p[c] : (p[c] > hi[c] ? p[c] - hi[c] : 0.0);
-                d2 += e * e;
-            }
-            sum += phi / (d2 + (double)m->r2[i]);
-        }
+    double ab[3], ac[3], ap[3], q[3];
+    for (int k = 0; k < 3; k++) {
+        ab[k] = b[k] - a[k];
+        ac[k] = c[k] - a[k];
+        ap[k] = p[k] - a[k];
     }
-    return (double)albedo_max * sum / (3.14159265358979323846 * 3.14159265358979323846);
+#define DOT(u, v) ((u)[0] * (v)[0] + (u)[1] * (v)[1] + (u)[2] * (v)[2])
+    const double d1 = DOT(ab, ap), d2 = DOT(ac, ap);
+    double bp[3], cp[3];
+    for (int k = 0; k < 3; k++) {
+        bp[k] = p[k] - b[k];
+        cp[k] = p[k] - c[k];
+    }
+    const double d3 = DOT(ab, bp), d4 = DOT(ac, bp), d5 = DOT(ab, cp), d6 = DOT(ac, cp);
+    const double va = d3 * d6 - d5 * d4, vb = d5 * d2 - d1 * d6, vc = d1 * d4 - d3 * d2;
+#undef DOT
+    double u, v; /* q = a + u ab + v ac */
+    if (d1 <= 0 && d2 <= 0) {
+        u = 0, v = 0;
+    } else if (d3 >= 0 && d4 <= d3) {
+        u = 1, v = 0;
+    } else if (d6 >= 0 && d5 <= d6) {
+        u = 0, v = 1;
+    } else if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+        u = d1 / (d1 - d3), v = 0;
+    } else if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+        u = 0, v = d2 / (d2 - d6);
+    } else if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0) {
+        const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        u = 1 - w, v = w;
+    } else {
+        const double den = 1.0 / (va + vb + vc);
+        u = vb * den, v = vc * den;
+    }
+    double d = 0.0;
+    for (int k = 0; k < 3; k++) {
+        q[k] = a[k] + u * ab[k] + v * ac[k] - p[k];
+        d += q[k] * q[k];
+    }
+    return d;
+}
+
+static double box_gap2(rsm_bounds a, rsm_bounds b)
+{
+    const double alo[3] = {a.lo.x, a.lo.y, a.lo.z}, ahi[3] = {a.hi.x, a.hi.y, a.hi.z};
+    const double blo[3] = {b.lo.x, b.lo.y, b.lo.z}, bhi[3] = {b.hi.x, b.hi.y, b.hi.z};
+    double d = 0.0;
+    for (int k = 0; k < 3; k++) {
+        const double g = fmax(0.0, fmax(blo[k] - ahi[k], alo[k] - bhi[k]));
+        d += g * g;
+    }
+    return d;
+}
+
+double rsm_rsm_bounce_bound(const rsm_scene *scene, const rsm_light *L, rsm_bounds scene_bounds,
+                            rsm_bounds visible, float grow, float albedo_max)
+{
+    const double P = v3_max3(L->power); /* W, or W/m^2 for a sun */
+    if (!(P > 0.0) || !(albedo_max > 0.0f) || visible.empty) return 0.0;
+    /* The faces the RSM would have (their size does not change what they see). */
+    rsm_light_views views;
+    rsm_light_make_views(L, 1, 0, scene_bounds, visible, grow, &scene_bounds, &views);
+    const double lp[3] = {L->pos.x, L->pos.y, L->pos.z};
+    double dmin2 = HUGE_VAL;
+    rsm_bounds reach;
+    memset(&reach, 0, sizeof reach);
+    reach.empty = 1;
+    for (size_t t = 0; t < scene->n_triangles; t++) {
+        const uint32_t *vi = scene->triangles + 3 * t;
+        double c[3][3];
+        rsm_bounds b;
+        for (int k = 0; k < 3; k++) {
+            const float *q = scene->positions + 3 * (size_t)vi[k];
+            for (int a = 0; a < 3; a++) c[k][a] = q[a];
+            const v3 qv = v3_load(q);
+            if (k == 0) {
+                b.lo = b.hi = qv;
+            } else {
+                b.lo = v3_make(fminf(b.lo.x, qv.x), fminf(b.lo.y, qv.y), fminf(b.lo.z, qv.z));
+                b.hi = v3_make(fmaxf(b.hi.x, qv.x), fmaxf(b.hi.y, qv.y), fmaxf(b.hi.z, qv.z));
+            }
+        }
+        b.empty = 0;
+        int seen = 0;
+        for (int v = 0; v < views.n && !seen; v++) seen = rsm_view_may_see(&views.view[v], b);
+        if (!seen) continue;
+        if (reach.empty) {
+            reach = b;
+        } else {
+            reach.lo = v3_make(fminf(reach.lo.x, b.lo.x), fminf(reach.lo.y, b.lo.y), fminf(reach.lo.z, b.lo.z));
+            reach.hi = v3_make(fmaxf(reach.hi.x, b.hi.x), fmaxf(reach.hi.y, b.hi.y), fmaxf(reach.hi.z, b.hi.z));
+        }
+        if (L->type == RSM_LIGHT_POINT || L->type == RSM_LIGHT_SPOT)
+            dmin2 = fmin(dmin2, point_triangle_dist2(lp, c[0], c[1], c[2]));
+    }
+    if (reach.empty) return 0.0;
+    double E_max, phi_in;
+    switch (L->type) {
+    case RSM_LIGHT_SUN: {
+        const rsm_view *v = &views.view[0];
+        E_max = P;
+        phi_in = P * (double)(v->r - v->l) * (double)(v->t - v->b);
+        break;
+    }
+    case RSM_LIGHT_AREA:
+        /* Radiance P/(4A): a receiver facing the whole light gets at most pi times it, and the
+           light sends out pi A times it. */
+        E_max = 3.14159265358979323846 * P / (4.0 * (double)L->area);
+        phi_in = 3.14159265358979323846 * P / 4.0;
+        break;
+    default: /* point and spot: intensity at most P/(4 pi) (the cone and blend only lower it) */
+        E_max = dmin2 > 0.0 ? P / (4.0 * 3.14159265358979323846 * dmin2) : HUGE_VAL;
+        phi_in = P;
+        break;
+    }
+    const double near = RSM_BOUNCE_LAYERS * (double)albedo_max * E_max;
+    const double gap2 = box_gap2(reach, visible);
+    const double far = gap2 > 0.0 ? (double)albedo_max * phi_in / (3.14159265358979323846 * gap2)
+                                  : HUGE_VAL;
+    return (double)albedo_max / 3.14159265358979323846 * fmin(near, far);
 }
 
 void rsm_rsm_free(rsm_ctx *ctx, rsm_rsm *rsm)

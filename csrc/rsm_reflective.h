@@ -28,10 +28,25 @@ rsm_status rsm_rsm_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *
                          rsm_bounds scene_bounds, rsm_bounds visible, float grow, int cull,
                          rsm_rsm *rsm);
 
-/* An upper bound of the radiance the RSM's bounce can add to any surface inside `visible`
-   whose albedo is at most `albedo_max`: L <= albedo_max/pi * 1/pi * sum_p Phi_p / (d_p^2 + r_p^2),
-   d_p the distance from texel p to the box (each texel's term with both cosines at 1). */
-double rsm_rsm_radiance_bound(const rsm_rsm *rsm, rsm_bounds visible, float albedo_max);
+/* The plan's bound, known before any map is rendered, of the radiance a light's bounce can add
+   to a visible pixel (at most `albedo_max` albedo anywhere, `visible` the box of what the camera
+   sees). Every RSM texel is a disk of radius r_p and exitance M_p = Phi_p / (pi r_p^2), and the
+   gather converges to
+       L(x) = rho_x/pi * sum_p M_p G_p(x),   G_p = r_p^2 cos_p cos_x / (d_p^2 (d_p^2 + r_p^2)),
+   G_p <= 1 being texel p's form factor from x (on-axis exact). Two bounds follow:
+     near: M_p <= albedo_max E_max, the brightest irradiance the light gives any surface it
+           reaches (I_max / d_min^2 at the nearest triangle for a point or spot, E for a sun, pi
+           times the radiance for an area light), and sum_p G_p <= RSM_BOUNCE_LAYERS, the form
+           factor of lit surfaces that a visible point sees each at most that many times over
+           (1 for a convex room; 2 allows a lit table over a lit floor);
+     far:  G_p M_p <= Phi_p / (pi d_p^2) and sum_p Phi_p <= albedo_max Phi_in, the power the
+           light sends out, with d_p >= D, the distance from `visible` to the box of the
+           triangles the light's faces can see.
+   L <= albedo_max/pi * min(near, far). The far bound is rigorous; the near one holds as long as
+   lit surfaces overlap no more than RSM_BOUNCE_LAYERS deep as seen from a visible point. */
+#define RSM_BOUNCE_LAYERS 2.0
+double rsm_rsm_bounce_bound(const rsm_scene *scene, const rsm_light *light, rsm_bounds scene_bounds,
+                            rsm_bounds visible, float grow, float albedo_max);
 void rsm_rsm_free(rsm_ctx *ctx, rsm_rsm *rsm);
 
 #endif

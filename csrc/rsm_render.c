@@ -1,6 +1,7 @@
-/* rsm_render.c: the pipeline. Validate, rasterize the camera view, plan each light, render its
- * shadow map and RSM, gather on the coarse grid, then shade every camera sample and resolve
- * the pixels (box filter). Each stage is a parallel loop whose tasks own their output rows. */
+/* rsm_render.c: the pipeline. Validate, rasterize the camera view, make the render plan (what
+ * each light gets and why), render the planned shadow maps and RSMs, gather on the coarse grid,
+ * add the indirect light per pixel, then shade every camera sample and resolve the pixels (box
+ * filter). Each stage is a parallel loop whose tasks own their output rows. */
 #include <float.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -24,7 +25,7 @@ typedef struct render_state {
     rsm_vbuffer vb;
     int n_lights;
     rsm_light *lights;
-    int *light_direct;
+    int *light_direct, *light_shadow, *light_rsm; /* the plan: per light, what it gets */
     int *n_parts;               /* per light: the parts of its direct light (rsm_light_parts) */
     rsm_light *part;            /* RSM_MAX_PARTS per light */
     rsm_shadow_map *shadow;     /* RSM_MAX_PARTS per light, one per part; views.n == 0: none */
@@ -281,6 +282,8 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     }
     rsm_free(ctx, rs->lights);
     rsm_free(ctx, rs->light_direct);
+    rsm_free(ctx, rs->light_shadow);
+    rsm_free(ctx, rs->light_rsm);
     rsm_free(ctx, rs->n_parts);
     rsm_free(ctx, rs->part);
     rsm_free(ctx, rs->shadow);
@@ -344,13 +347,15 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     rs.row_surface = rsm_calloc(&ctx, (size_t)H, sizeof(int64_t));
     rs.lights = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_light));
     rs.light_direct = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
+    rs.light_shadow = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
+    rs.light_rsm = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
     rs.n_parts = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
     rs.part = rsm_calloc(&ctx, (size_t)rs.n_lights * RSM_MAX_PARTS, sizeof(rsm_light));
     rs.shadow = rsm_calloc(&ctx, (size_t)rs.n_lights * RSM_MAX_PARTS, sizeof(rsm_shadow_map));
     rs.rsm = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_rsm));
     rs.rsm_list = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_rsm *));
     if (!rs.row_bounds || !rs.row_evals || !rs.row_interp || !rs.row_surface || !rs.lights ||
-        !rs.light_direct || !rs.n_parts || !rs.part || !rs.shadow || !rs.rsm || !rs.rsm_list) {
+        !rs.light_direct || !rs.light_shadow || !rs.light_rsm || !rs.n_parts || !rs.part || !rs.shadow || !rs.rsm || !rs.rsm_list) {
         st = RSM_ERR_NOMEM;
         goto done;
     }
@@ -388,16 +393,14 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         stats->triangles_drawn = drawn;
     }
 
-    /* 2. Plan each light, then its shadow map and RSM. */
+    /* 2. The render plan: for each light, before any of its passes, what it gets and why. */
     t0 = rsm_now();
-    double t_rsm = 0.0;
-    rsm_progress_stage(&ctx, 0.1f, 0.2f);
+    const int force = set->force_all;
     for (int l = 0; l < rs.n_lights; l++) {
         rsm_light *L = &rs.lights[l];
         rsm_light_load(scene->lights + (size_t)RSM_LIGHT_STRIDE * l, L);
         rs.n_parts[l] = rsm_light_parts(L, &rs.part[l * RSM_MAX_PARTS]);
         rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
-        const int force = set->force_all;
         if (!(v3_max3(L->power) > 0.0f)) {
             plan_reason(stats, l, "no power (colour or energy is zero): nothing rendered");
             continue;
@@ -413,33 +416,10 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         if (force || rsm_light_reaches(L, world, visible)) {
             rs.light_direct[l] = 1;
             if (plan) plan->direct = 1;
-            if (L->use_shadow) {
-                if (!rs.tri_plane) {
-                    rs.tri_plane = rsm_alloc(&ctx, scene->n_triangles, 4 * sizeof(float));
-                    if (!rs.tri_plane) {
-                        st = RSM_ERR_NOMEM;
-                        goto done;
-                    }
-                    rsm_triangle_planes(scene, rs.tri_plane);
-                }
-                int faces = 0, cube_faces = 0;
-                for (int q = 0; q < rs.n_parts[l]; q++) {
-                    rsm_shadow_map *sm = &rs.shadow[l * RSM_MAX_PARTS + q];
-                    st = rsm_shadow_build(&ctx, scene, &rs.part[l * RSM_MAX_PARTS + q],
-                                          set->shadow_map_size, world, visible, !force,
-                                          rs.tri_plane, sm);
-                    if (st != RSM_OK) goto done;
-                    faces += sm->views.n;
-                    if (sm->views.cube) cube_faces += L->type == RSM_LIGHT_AREA ? 5 : 6;
-                }
-                if (plan) plan->shadow_views = faces;
-                if (stats) stats->faces_rendered += faces;
-                if (faces < cube_faces)
-                    plan_reason(stats, l, "%d of %d shadow faces see nothing visible: not rendered",
-                                cube_faces - faces, cube_faces);
-            } else {
+            if (L->use_shadow)
+                rs.light_shadow[l] = 1;
+            else
                 plan_reason(stats, l, "shadows off for this light: no shadow map");
-            }
         } else {
             plan_reason(stats, l, "reaches nothing the camera sees: no direct light, no shadow map");
         }
@@ -451,36 +431,76 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             plan_reason(stats, l, "RSM off for this light");
             continue;
         }
-        double tr = rsm_now();
-        int size = L->map_size > 0 ? L->map_size : set->map_size;
-        st = rsm_rsm_build(&ctx, scene, L, size, world, visible, SUN_RSM_GROW, !force, &rs.rsm[l]);
-        t_rsm += rsm_now() - tr;
-        if (st != RSM_OK) goto done;
-        if (stats) stats->faces_rendered += rs.rsm[l].views.n;
-        rs.rsm[l].light_index = l;
-        const double bound = rsm_rsm_radiance_bound(&rs.rsm[l], visible, albedo_max);
+        const double bound = rsm_rsm_bounce_bound(scene, L, world, visible, SUN_RSM_GROW, albedo_max);
         if (plan) {
-            plan->rsm_views = rs.rsm[l].views.n;
-            plan->map_size = size;
+            plan->map_size = L->map_size > 0 ? L->map_size : set->map_size;
             plan->bounce_bound = bound;
-            for (int c = 0; c < 3; c++) plan->rsm_flux[c] = rs.rsm[l].flux[c];
         }
         if (!force && !(bound >= (double)set->prune_radiance)) {
-            plan_reason(stats, l, "its bounce adds at most %.3g to a pixel, below %.3g: not gathered",
+            plan_reason(stats, l, "its bounce adds at most %.3g to a pixel, below %.3g: no RSM",
                         bound, (double)set->prune_radiance);
-            rsm_rsm_free(&ctx, &rs.rsm[l]);
             continue;
         }
+        rs.light_rsm[l] = 1;
         if (plan) plan->gather = 1;
-        rs.rsm_list[rs.n_rsm++] = &rs.rsm[l];
+    }
+    const double t_plan = rsm_now() - t0;
+
+    /* 3. The planned shadow maps and RSMs (a face that cannot hold a visible receiver is left
+       out as its map is made). */
+    t0 = rsm_now();
+    double t_rsm = 0.0;
+    rsm_progress_stage(&ctx, 0.1f, 0.2f);
+    for (int l = 0; l < rs.n_lights; l++) {
+        const rsm_light *L = &rs.lights[l];
+        rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
+        if (rs.light_shadow[l]) {
+            if (!rs.tri_plane) {
+                rs.tri_plane = rsm_alloc(&ctx, scene->n_triangles, 4 * sizeof(float));
+                if (!rs.tri_plane) {
+                    st = RSM_ERR_NOMEM;
+                    goto done;
+                }
+                rsm_triangle_planes(scene, rs.tri_plane);
+            }
+            int faces = 0, cube_faces = 0;
+            for (int q = 0; q < rs.n_parts[l]; q++) {
+                rsm_shadow_map *sm = &rs.shadow[l * RSM_MAX_PARTS + q];
+                st = rsm_shadow_build(&ctx, scene, &rs.part[l * RSM_MAX_PARTS + q],
+                                      set->shadow_map_size, world, visible, !force, rs.tri_plane, sm);
+                if (st != RSM_OK) goto done;
+                faces += sm->views.n;
+                if (sm->views.cube) cube_faces += L->type == RSM_LIGHT_AREA ? 5 : 6;
+            }
+            if (plan) plan->shadow_views = faces;
+            if (stats) stats->faces_rendered += faces;
+            if (faces < cube_faces)
+                plan_reason(stats, l, "%d of %d shadow faces see nothing visible: not rendered",
+                            cube_faces - faces, cube_faces);
+        }
+        if (rs.light_rsm[l]) {
+            double tr = rsm_now();
+            const int size = L->map_size > 0 ? L->map_size : set->map_size;
+            st = rsm_rsm_build(&ctx, scene, L, size, world, visible, SUN_RSM_GROW, !force, &rs.rsm[l]);
+            t_rsm += rsm_now() - tr;
+            if (st != RSM_OK) goto done;
+            if (stats) stats->faces_rendered += rs.rsm[l].views.n;
+            rs.rsm[l].light_index = l;
+            if (plan) {
+                plan->rsm_views = rs.rsm[l].views.n;
+                for (int c = 0; c < 3; c++) plan->rsm_flux[c] = rs.rsm[l].flux[c];
+            }
+            rs.rsm_list[rs.n_rsm++] = &rs.rsm[l];
+        }
     }
     if (stats) {
+        stats->time_plan = t_plan;
         stats->time_rsm = t_rsm;
         stats->time_shadow = rsm_now() - t0 - t_rsm;
         stats->n_plan = rs.n_lights < RSM_MAX_LIGHTS_PLAN ? rs.n_lights : RSM_MAX_LIGHTS_PLAN;
     }
 
-    /* 3. The gather on the coarse grid. */
+    /* 4. The gather on the coarse grid. */
     rs.gather.samples = set->samples;
     rs.gather.radius = set->radius;
     rs.gather.weighting = set->weighting;
@@ -503,7 +523,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     if (stats) stats->time_gather = rsm_now() - t0;
 
-    /* 4. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
+    /* 5. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.6f, 0.25f);
     if (rs.n_rsm > 0) {
@@ -522,7 +542,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     if (stats) stats->time_interp = rsm_now() - t0;
 
-    /* 5. Direct light, emission and the pixels of every plane. */
+    /* 6. Direct light, emission and the pixels of every plane. */
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.85f, 0.15f);
     st = rsm_parallel_for(&ctx, H, shade_row_task, &rs);

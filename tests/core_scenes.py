@@ -147,9 +147,9 @@ def many_lights_room():
             core.light_row(core.LIGHT_SPOT, (500.0,) * 3,
                            matrix=look_at((0.0, 0.0, 2.5), (0.0, 0.0, 10.0)),
                            spot_size=np.radians(30.0)),
-            # 5: a light so faint that its bounce cannot reach a display step (the bound is
-            # conservative: it adds every texel's nearest-case term, 7.7e-5 at 1e-9 W)
-            core.light_row(core.LIGHT_POINT, (1e-12,) * 3, position=(-0.5, 0.5, 1.0)),
+            # 5: a 10 uW light, 3e7 times fainter than the spot, 0.4 m above the tall box: its
+            # bounce is bounded below a display step before any map is made
+            core.light_row(core.LIGHT_POINT, (1e-5,) * 3, position=(-0.5, 0.5, 1.5)),
             # 6: shadows off
             core.light_row(core.LIGHT_POINT, (20.0,) * 3, position=(0.5, -0.5, 1.5),
                            use_shadow=0)]

@@ -10,21 +10,27 @@ import core_scenes as cs
 SETTINGS = {"width": 64, "height": 64, "aa_samples": 2}
 
 
+def _pruned_bound(plan):
+    """The radiance the bounces the plan skipped by its bound could have added, at most."""
+    return sum(p["bounce_bound"] for p in plan if "its bounce adds at most" in p["reason"])
+
+
 def test_the_plan_skips_what_cannot_matter():
     r = core.render(cs.many_lights_room(), SETTINGS)
     plan = r["plan"]
     for i in (2, 3):  # no power: nothing at all
         assert not plan[i]["direct"] and plan[i]["shadow_views"] == 0 and plan[i]["rsm_views"] == 0
         assert "no power" in plan[i]["reason"]
-    # The spot outside pointing away: no direct light, no shadow map; its RSM sees the roof's
-    # outside only, and its bounce is out of sight (bounded below a display step).
+    # The spot outside pointing away: no direct light, no shadow map; its cone holds no
+    # triangle, so its bounce is bounded by 0 and it gets no RSM.
     assert not plan[4]["direct"] and plan[4]["shadow_views"] == 0
     assert "reaches nothing the camera sees" in plan[4]["reason"]
-    assert not plan[4]["gather"]
-    # The faint light: direct light (cheap) but no gather.
-    assert plan[5]["direct"] and not plan[5]["gather"]
-    assert plan[5]["bounce_bound"] < core.DEFAULT_SETTINGS["prune_radiance"]
-    assert "not gathered" in plan[5]["reason"]
+    assert not plan[4]["gather"] and plan[4]["rsm_views"] == 0 and plan[4]["bounce_bound"] == 0
+    # The faint light: direct light (cheap) but no RSM. Its bound, 2.0e-6, is the near one:
+    # 2 layers x albedo 0.8 x the irradiance 5e-6 W/m^2 it gives the box top 0.4 m below it.
+    assert plan[5]["direct"] and not plan[5]["gather"] and plan[5]["rsm_views"] == 0
+    assert 0 < plan[5]["bounce_bound"] < core.DEFAULT_SETTINGS["prune_radiance"]
+    assert "no RSM" in plan[5]["reason"]
     # Shadows off: direct light without a shadow map.
     assert plan[6]["direct"] and plan[6]["shadow_views"] == 0 and "shadows off" in plan[6]["reason"]
     # The spot that matters gets everything.
@@ -46,8 +52,10 @@ def test_pruning_changes_the_image_by_no_more_than_its_bound():
     assert planned["stats"]["gather_samples"] < forced["stats"]["gather_samples"]
     # With the exact (brute-force) gather, the only difference is the skipped bounces, each
     # bounded by its plan entry.
-    bound = sum(p["bounce_bound"] for p in planned["plan"] if p["rsm_views"] and not p["gather"])
+    bound = _pruned_bound(planned["plan"])
+    assert bound > 0
     diff = np.abs(planned["combined"][..., :3] - forced["combined"][..., :3])
+    # Measured: the faint light's bounce adds at most 4.8e-7 where its bound says 2.0e-6.
     assert diff.max() <= bound
     assert np.array_equal(planned["direct"], forced["direct"])
 
@@ -57,7 +65,7 @@ def test_pruning_with_the_sampled_gather_stays_within_noise_of_the_bound():
     planned = core.render(sc, SETTINGS)
     forced = core.render(sc, dict(SETTINGS, force_all=1))
     assert planned["stats"]["gather_samples"] < forced["stats"]["gather_samples"]
-    bound = sum(p["bounce_bound"] for p in planned["plan"] if p["rsm_views"] and not p["gather"])
+    bound = _pruned_bound(planned["plan"])
     diff = np.abs(planned["combined"][..., :3] - forced["combined"][..., :3])
     # The sampled estimate matches the exact sum in the mean; the bound holds for the mean.
     assert diff.mean() <= bound
@@ -68,7 +76,9 @@ def test_black_bounce_surfaces_get_no_gather():
     sc = cs.cornell_box()
     sc["mat_albedo"] = np.full((3, 3), 1e-6, dtype=np.float32)
     r = core.render(sc, SETTINGS)
-    assert r["plan"][0]["rsm_views"] == 1 and not r["plan"][0]["gather"]
+    # Decided before any map is made: no RSM, no gather.
+    assert r["plan"][0]["rsm_views"] == 0 and not r["plan"][0]["gather"]
+    assert "no RSM" in r["plan"][0]["reason"]
     assert r["stats"]["gather_samples"] == 0 and not r["stats"]["plan_interpolation"]
 
 

@@ -158,13 +158,16 @@ def test_triangles_crossing_the_camera_and_light_near_planes():
 
 @pytest.mark.parametrize("energy", [1e-6, 1e6])
 def test_extreme_energies_scale_linearly(energy):
+    # The numbers must scale; whether a microwatt's bounce is worth a gather is the plan's
+    # business (tests/test_core_plan.py), so nothing is pruned here.
+    settings = dict(SMALL, prune_radiance=0.0)
     base = cs.cornell_box(power=1.0)
-    ref = core.render(base, SMALL)
+    ref = core.render(base, settings)
     sc = dict(base)
     lights = np.array(base["lights"], dtype=np.float64)
     lights[:, COL["power_r"]:COL["power_r"] + 3] *= energy
     sc["lights"] = lights
-    r = core.render(sc, SMALL)
+    r = core.render(sc, settings)
     assert all_finite(r)
     np.testing.assert_allclose(r["combined"][..., :3], ref["combined"][..., :3] * energy,
                                rtol=1e-4, atol=1e-7 * energy * ref["combined"].max())

@@ -124,6 +124,11 @@ def settings_from_scene(scene):
             raise ValueError(f"RSM setting '{label}' (scene.rsm.{name}) is {value}: "
                              "it must be a finite number")
         settings[name] = value
+    # The plan skips a bounce that cannot change a displayed pixel: the core's threshold is for
+    # exposure 0, and each stop of the view's exposure makes a display step half as much light.
+    exposure = scene.view_settings.exposure
+    if math.isfinite(exposure):
+        settings["prune_radiance"] = _DEFAULTS["prune_radiance"] * 2.0 ** -min(max(exposure, -32.0), 32.0)
     return settings
 
 
