@@ -39,6 +39,9 @@ static inline v3 v3_normalize_or(v3 a, v3 fallback)
 }
 static inline float v3_max3(v3 a) { return fmaxf(a.x, fmaxf(a.y, a.z)); }
 
+/* min and max of numbers known not to be NaN: inlined, where fminf and fmaxf are libm calls. */
+static inline float minf(float a, float b) { return a < b ? a : b; }
+static inline float maxf(float a, float b) { return a > b ? a : b; }
 static inline float clampf(float x, float lo, float hi) { return x < lo ? lo : (x > hi ? hi : x); }
 static inline int clampi(int x, int lo, int hi) { return x < lo ? lo : (x > hi ? hi : x); }
 static inline float smoothstepf(float x)

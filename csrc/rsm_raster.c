@@ -54,18 +54,9 @@ void rsm_vbuffer_free(rsm_ctx *ctx, rsm_vbuffer *vb)
 
 void rsm_view_sample_offset(const rsm_view *view, int x, int y, int k, float *ox, float *oy)
 {
-    if (view->spp <= 1) {
-        *ox = *oy = 0.5f;
-        return;
-    }
-    /* A rank-1 lattice (stratified in x, golden-ratio steps in y), shifted per pixel by a hash
-       (Cranley-Patterson rotation): well spread for any sample count, and replayable. */
-    uint32_t h = rsm_hash3((uint32_t)x, (uint32_t)y, view->seed * 0x9E3779B9u + 0x5bd1e995u);
-    float u1 = rsm_u01(h), u2 = rsm_u01(rsm_hash(h));
-    float fx = ((float)k + u1) / (float)view->spp;
-    float fy = (float)k * 0.61803398875f + u2;
-    *ox = fx - floorf(fx);
-    *oy = fy - floorf(fy);
+    float u1, u2;
+    rsm_view_pixel_shift(view, x, y, &u1, &u2);
+    rsm_view_shifted_offset(view, k, u1, u2, ox, oy);
 }
 
 int rsm_view_project(const rsm_view *view, v3 p_world, float *px, float *py, float *depth)
@@ -226,12 +217,24 @@ static rsm_status band_task(void *user, int64_t band, int thread)
         const int tl1 = top_left(ax - cx, ay - cy); /* edge c->a, weight of b */
         const int tl2 = top_left(bx - ax, by - ay); /* edge a->b, weight of c */
         const int y0 = s->y0 > yb0 ? s->y0 : yb0, y1 = s->y1 < yb1 ? s->y1 : yb1;
+        /* How much each edge function can grow across a pixel from its corner (x, y). */
+        const double g0 = fmax(0.0, -(cy - by)) + fmax(0.0, cx - bx);
+        const double g1 = fmax(0.0, -(ay - cy)) + fmax(0.0, ax - cx);
+        const double g2 = fmax(0.0, -(by - ay)) + fmax(0.0, bx - ax);
         for (int y = y0; y < y1; y++) {
             for (int x = s->x0; x < s->x1; x++) {
+                /* A pixel wholly outside one edge holds no sample of the triangle. */
+                const double X = (double)x, Y = (double)y;
+                if ((cx - bx) * (Y - by) - (cy - by) * (X - bx) + g0 < 0.0 ||
+                    (ax - cx) * (Y - cy) - (ay - cy) * (X - cx) + g1 < 0.0 ||
+                    (bx - ax) * (Y - ay) - (by - ay) * (X - ax) + g2 < 0.0)
+                    continue;
+                float u1, u2;
+                rsm_view_pixel_shift(view, x, y, &u1, &u2);
                 for (int k = 0; k < spp; k++) {
                     float ox, oy;
-                    rsm_view_sample_offset(view, x, y, k, &ox, &oy);
-                    const double px = (double)x + ox, py = (double)y + oy;
+                    rsm_view_shifted_offset(view, k, u1, u2, &ox, &oy);
+                    const double px = X + ox, py = Y + oy;
                     const double w0 = (cx - bx) * (py - by) - (cy - by) * (px - bx);
                     const double w1 = (ax - cx) * (py - cy) - (ay - cy) * (px - cx);
                     const double w2 = (bx - ax) * (py - ay) - (by - ay) * (px - ax);
@@ -314,6 +317,16 @@ done:
     rsm_free(ctx, job.band_start);
     rsm_free(ctx, job.band_list);
     return st;
+}
+
+v3 rsm_surface_position(const rsm_scene *scene, int32_t tri, float b1, float b2)
+{
+    const uint32_t *vi = scene->triangles + 3 * (size_t)tri;
+    const v3 p0 = v3_load(scene->positions + 3 * (size_t)vi[0]);
+    const v3 p1 = v3_load(scene->positions + 3 * (size_t)vi[1]);
+    const v3 p2 = v3_load(scene->positions + 3 * (size_t)vi[2]);
+    const float b0 = 1.0f - b1 - b2;
+    return v3_add(v3_mul(p0, b0), v3_add(v3_mul(p1, b1), v3_mul(p2, b2)));
 }
 
 rsm_surface rsm_surface_at(const rsm_scene *scene, const rsm_view *view, int32_t tri, float b1,

@@ -37,6 +37,28 @@ void rsm_vbuffer_free(rsm_ctx *ctx, rsm_vbuffer *vb);
 
 /* Sample k of pixel (x, y): its offset in [0, 1)^2 within the pixel. */
 void rsm_view_sample_offset(const rsm_view *view, int x, int y, int k, float *ox, float *oy);
+/* The same in two steps, for loops over a pixel's samples: the pixel's shift, then sample k.
+   A rank-1 lattice (stratified in x, golden-ratio steps in y), shifted per pixel by a hash
+   (Cranley-Patterson rotation): well spread for any sample count, and replayable. */
+static inline void rsm_view_pixel_shift(const rsm_view *view, int x, int y, float *u1, float *u2)
+{
+    uint32_t h = rsm_hash3((uint32_t)x, (uint32_t)y, view->seed * 0x9E3779B9u + 0x5bd1e995u);
+    *u1 = rsm_u01(h);
+    *u2 = rsm_u01(rsm_hash(h));
+}
+
+static inline void rsm_view_shifted_offset(const rsm_view *view, int k, float u1, float u2,
+                                           float *ox, float *oy)
+{
+    if (view->spp <= 1) {
+        *ox = *oy = 0.5f;
+        return;
+    }
+    float fx = ((float)k + u1) / (float)view->spp;
+    float fy = (float)k * 0.61803398875f + u2;
+    *ox = fx - floorf(fx);
+    *oy = fy - floorf(fy);
+}
 
 /* World point -> continuous pixel coordinates and depth; returns 0 when behind the near plane. */
 int rsm_view_project(const rsm_view *view, v3 p_world, float *px, float *py, float *depth);
@@ -53,6 +75,8 @@ rsm_status rsm_raster_view(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view 
 /* Interpolates position and normals of triangle `tri` at (b1, b2), as seen from `view`: both
    normals are flipped, as Cycles does, when the geometric normal faces away from the eye.
    A zero or non-finite shading normal falls back to the geometric one. */
+/* World position of the point (b1, b2) of triangle tri. */
+v3 rsm_surface_position(const rsm_scene *scene, int32_t tri, float b1, float b2);
 rsm_surface rsm_surface_at(const rsm_scene *scene, const rsm_view *view, int32_t tri, float b1,
                            float b2);
 

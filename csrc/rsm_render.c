@@ -51,8 +51,8 @@ static void bounds_add(rsm_bounds *b, v3 p)
         b->empty = 0;
         return;
     }
-    b->lo = v3_make(fminf(b->lo.x, p.x), fminf(b->lo.y, p.y), fminf(b->lo.z, p.z));
-    b->hi = v3_make(fmaxf(b->hi.x, p.x), fmaxf(b->hi.y, p.y), fmaxf(b->hi.z, p.z));
+    b->lo = v3_make(minf(b->lo.x, p.x), minf(b->lo.y, p.y), minf(b->lo.z, p.z));
+    b->hi = v3_make(maxf(b->hi.x, p.x), maxf(b->hi.y, p.y), maxf(b->hi.z, p.z));
 }
 
 static rsm_status visible_row_task(void *user, int64_t y, int thread)
@@ -65,8 +65,7 @@ static rsm_status visible_row_task(void *user, int64_t y, int thread)
     const int64_t e0 = y * rs->cam.width * rs->cam.spp, e1 = e0 + (int64_t)rs->cam.width * rs->cam.spp;
     for (int64_t e = e0; e < e1; e++) {
         if (rs->vb.tri[e] < 0) continue;
-        rsm_surface s = rsm_surface_at(rs->scene, &rs->cam, rs->vb.tri[e], rs->vb.b1[e], rs->vb.b2[e]);
-        bounds_add(&b, s.p);
+        bounds_add(&b, rsm_surface_position(rs->scene, rs->vb.tri[e], rs->vb.b1[e], rs->vb.b2[e]));
     }
     rs->row_bounds[y] = b;
     return RSM_OK;
