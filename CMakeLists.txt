@@ -15,6 +15,10 @@ option(RSM_PYTHON "Build the CPython extension" ON)
 option(RSM_TESTS "Build the C tests" ON)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# The core never reads errno or the floating-point exception flags: without these, sqrtf keeps
+# its error path and selects stay branches, and the gather's loops stay scalar. Neither changes
+# a result (no reassociation, no fused multiply-add: every machine computes the same pixels).
+add_compile_options(-fno-math-errno -fno-trapping-math)
 if(CMAKE_BUILD_TYPE STREQUAL "Release")
   add_compile_options(-O3)
 endif()

@@ -10,27 +10,99 @@
 
 #include <float.h>
 
-static inline v3 texel_irradiance(const rsm_rsm_view *m, size_t i, v3 x, v3 n)
+enum { GATHER_BLOCK = 64, TEXEL_FLOATS = (int)(sizeof(rsm_texel) / sizeof(float)) };
+
+static inline v3 texel_irradiance(const rsm_texel *t, v3 x, v3 n)
 {
-    const float fr = m->fr[i], fg = m->fg[i], fb = m->fb[i];
-    if (fr == 0.0f && fg == 0.0f && fb == 0.0f) return v3_make(0, 0, 0);
-    const v3 v = v3_make(x.x - m->px[i], x.y - m->py[i], x.z - m->pz[i]); /* x - x_p */
+    if (t->fr == 0.0f && t->fg == 0.0f && t->fb == 0.0f) return v3_make(0, 0, 0);
+    const v3 v = v3_make(x.x - t->px, x.y - t->py, x.z - t->pz); /* x - x_p */
     const float d2 = v3_dot(v, v);
     if (!(d2 > 1e-20f)) return v3_make(0, 0, 0);
-    const float cos_p = m->nx[i] * v.x + m->ny[i] * v.y + m->nz[i] * v.z; /* x d */
-    const float cos_x = -(n.x * v.x + n.y * v.y + n.z * v.z);              /* x d */
-    if (cos_p <= 0.0f || cos_x <= 0.0f) return v3_make(0, 0, 0);
-    const float g = cos_p * cos_x / (d2 * (d2 + m->r2[i]));
-    return v3_make(fr * g, fg * g, fb * g);
+    const float cos_x = -v3_dot(n, v); /* x d */
+    if (cos_x <= 0.0f) return v3_make(0, 0, 0);
+    const float cos_p = v3_dot(rsm_oct_decode(t->n_oct), v); /* x d */
+    if (cos_p <= 0.0f) return v3_make(0, 0, 0);
+    const float g = cos_p * cos_x / (d2 * (d2 + t->r2));
+    return v3_make(t->fr * g, t->fg * g, t->fb * g);
+}
+
+/* The sampled gather over one map, in blocks of GATHER_BLOCK samples, as three loops the
+   compiler vectorizes (gcc -fopt-info-vec lists them): where each sample lands, what its texel
+   adds, and the sum. Nothing in them branches on the data, so no sample costs a mispredicted
+   branch; a sample outside the map reads texel 0 with weight 0. The AVX2 clone (chosen at run
+   time where the CPU has it) does the same operations in the same order, so every machine gets
+   the same pixels. */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+static v3 gather_samples(const rsm_texel *texel, int size, const float *directions, int n_samples,
+                         float s, float t, float R, float scale, int weighting, float u1,
+                         float rot_s, float rot_c, v3 x, v3 n)
+{
+    float E[3] = {0.0f, 0.0f, 0.0f};
+    const float inv_n = 1.0f / (float)n_samples;
+    /* The weight's extra xi1 of the paper's weighting, as 0 or 1: exact, and no branch. */
+    const float paper = weighting ? 1.0f : 0.0f;
+    /* The texels as floats (rsm_texel: px, py, pz, r2, fr, fg, fb, n_oct), indexed by float. */
+    const float *tf = (const float *)texel;
+    const int32_t *ti = (const int32_t *)texel;
+    int32_t bi[GATHER_BLOCK];
+    float bw[GATHER_BLOCK], br[GATHER_BLOCK], bgc[GATHER_BLOCK], bb[GATHER_BLOCK];
+    for (int k0 = 0; k0 < n_samples; k0 += GATHER_BLOCK) {
+        const int m_n = n_samples - k0 < GATHER_BLOCK ? n_samples - k0 : GATHER_BLOCK;
+        for (int j = 0; j < m_n; j++) {
+            const int k = k0 + j;
+            const float xi1 = ((float)k + u1) * inv_n;
+            const float bs = directions[2 * k], bc = directions[2 * k + 1];
+            const float sin_a = bs * rot_c + bc * rot_s, cos_a = bc * rot_c - bs * rot_s;
+            const float r = R * xi1;
+            const float fx = s + r * sin_a, fy = t + r * cos_a;
+            /* floor, written so that it vectorizes without SSE4.1 */
+            int32_t tx = (int32_t)fx, ty = (int32_t)fy;
+            tx -= fx < (float)tx;
+            ty -= fy < (float)ty;
+            const int inside = (tx >= 0) & (ty >= 0) & (tx < size) & (ty < size);
+            bi[j] = (ty * size + tx) * inside * TEXEL_FLOATS;
+            bw[j] = inside ? scale * xi1 * (paper * xi1 + (1.0f - paper)) : 0.0f;
+        }
+        for (int j = 0; j < m_n; j++) {
+            const int32_t i = bi[j];
+            const float vx = x.x - tf[i], vy = x.y - tf[i + 1], vz = x.z - tf[i + 2]; /* x - x_p */
+            const float d2 = vx * vx + vy * vy + vz * vz;
+            const float cos_x = -(n.x * vx + n.y * vy + n.z * vz); /* x d */
+            /* The texel's normal (rsm_oct_decode, without branches). */
+            const int32_t e = ti[i + 7];
+            float u = (float)(int16_t)(e & 0xffff) * (1.0f / 32767.0f);
+            float v = (float)(e >> 16) * (1.0f / 32767.0f);
+            const float au = fabsf(u), av = fabsf(v), nz = 1.0f - au - av;
+            const float fu = copysignf(1.0f - av, u), fv = copysignf(1.0f - au, v);
+            u = nz < 0.0f ? fu : u;
+            v = nz < 0.0f ? fv : v;
+            const float inv = 1.0f / sqrtf(u * u + v * v + nz * nz);
+            const float cos_p = (u * vx + v * vy + nz * vz) * inv; /* x d */
+            const float g = cos_p * cos_x / (d2 * (d2 + tf[i + 3]));
+            const int faces = (cos_p > 0.0f) & (cos_x > 0.0f) & (d2 > 1e-20f);
+            const float gw = faces ? g * bw[j] : 0.0f;
+            br[j] = tf[i + 4] * gw;
+            bgc[j] = tf[i + 5] * gw;
+            bb[j] = tf[i + 6] * gw;
+        }
+        for (int j = 0; j < m_n; j++) {
+            E[0] += br[j];
+            E[1] += bgc[j];
+            E[2] += bb[j];
+        }
+    }
+    return v3_make(E[0], E[1], E[2]);
 }
 
 static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gather_params *p,
                       int n_samples, v3 x, v3 n, uint32_t rnd, int64_t *evals)
 {
-    v3 E = v3_make(0, 0, 0);
     const int size = m->size;
     if (p->brute_force) {
-        for (size_t i = 0; i < (size_t)size * size; i++) E = v3_add(E, texel_irradiance(m, i, x, n));
+        v3 E = v3_make(0, 0, 0);
+        for (size_t i = 0; i < (size_t)size * size; i++) E = v3_add(E, texel_irradiance(&m->texel[i], x, n));
         *evals += (int64_t)size * size;
         return E;
     }
@@ -48,18 +120,9 @@ static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gat
     const float u1 = rsm_u01(rnd), u2 = rsm_u01(rsm_hash(rnd));
     /* xi2 = frac(k phi + u2): the per-pixel u2 rotates every direction by the same angle. */
     const float rot_s = sinf(2.0f * RSM_PI * u2), rot_c = cosf(2.0f * RSM_PI * u2);
-    for (int k = 0; k < n_samples; k++) {
-        const float xi1 = ((float)k + u1) / (float)n_samples;
-        const float bs = p->directions[2 * k], bc = p->directions[2 * k + 1];
-        const float sin_a = bs * rot_c + bc * rot_s, cos_a = bc * rot_c - bs * rot_s;
-        const float r = R * xi1;
-        const int tx = (int)floorf(s + r * sin_a), ty = (int)floorf(t + r * cos_a);
-        if (tx < 0 || ty < 0 || tx >= size || ty >= size) continue;
-        const float w = scale * (p->weighting ? xi1 * xi1 : xi1);
-        E = v3_madd(E, texel_irradiance(m, (size_t)ty * size + tx, x, n), w);
-    }
     *evals += n_samples;
-    return E;
+    return gather_samples(m->texel, size, p->directions, n_samples, s, t, R, scale, p->weighting,
+                          u1, rot_s, rot_c, x, n);
 }
 
 void rsm_gather_directions(float *dst, int n)

@@ -28,11 +28,10 @@ static rsm_status rsm_row_task(void *user, int64_t y, int thread)
     double fsum[3] = {0, 0, 0};
     for (int x = 0; x < size; x++) {
         const size_t i = (size_t)y * size + x;
-        m->px[i] = m->py[i] = m->pz[i] = 0.0f;
-        m->nx[i] = m->ny[i] = 0.0f;
-        m->nz[i] = 1.0f;
-        m->fr[i] = m->fg[i] = m->fb[i] = 0.0f;
-        m->r2[i] = 1.0f;
+        rsm_texel *tx = &m->texel[i];
+        memset(tx, 0, sizeof *tx);
+        tx->r2 = 1.0f;
+        tx->n_oct = rsm_oct_encode(v3_make(0, 0, 1));
         int32_t tri = job->vb->tri[i];
         if (tri < 0) continue;
         v3 eye;
@@ -57,10 +56,10 @@ static rsm_status rsm_row_task(void *user, int64_t y, int thread)
         v3 phi = v3_hadamard(albedo, flux);
         /* The texel's area on the surface grows as 1/cos at grazing light; capped at 20x. */
         float cos_s = fmaxf(fabsf(v3_dot(s.ng, w)), 0.05f);
-        m->px[i] = s.p.x; m->py[i] = s.p.y; m->pz[i] = s.p.z;
-        m->nx[i] = s.n.x; m->ny[i] = s.n.y; m->nz[i] = s.n.z;
-        m->fr[i] = phi.x; m->fg[i] = phi.y; m->fb[i] = phi.z;
-        m->r2[i] = fmaxf(area_perp / cos_s * RSM_INV_PI, RSM_MIN_DIST2);
+        tx->px = s.p.x; tx->py = s.p.y; tx->pz = s.p.z;
+        tx->n_oct = rsm_oct_encode(s.n);
+        tx->fr = phi.x; tx->fg = phi.y; tx->fb = phi.z;
+        tx->r2 = fmaxf(area_perp / cos_s * RSM_INV_PI, RSM_MIN_DIST2);
         fsum[0] += phi.x; fsum[1] += phi.y; fsum[2] += phi.z;
     }
     for (int c = 0; c < 3; c++) job->row_flux[3 * y + c] = fsum[c];
@@ -70,20 +69,17 @@ static rsm_status rsm_row_task(void *user, int64_t y, int thread)
 static rsm_status alloc_map(rsm_ctx *ctx, rsm_rsm_view *m, int size)
 {
     const size_t n = (size_t)size * size;
-    float **planes[10] = {&m->px, &m->py, &m->pz, &m->nx, &m->ny, &m->nz,
-                          &m->fr, &m->fg, &m->fb, &m->r2};
     m->size = size;
-    for (int p = 0; p < 10; p++) {
-        *planes[p] = rsm_alloc(ctx, n, sizeof(float));
-        if (!*planes[p]) return RSM_ERR_NOMEM;
-    }
+    /* One spare record to align the texels to 32 bytes whatever the allocator's alignment. */
+    m->block = rsm_alloc(ctx, n + 1, sizeof(rsm_texel));
+    if (!m->block) return RSM_ERR_NOMEM;
+    m->texel = (rsm_texel *)(((uintptr_t)m->block + 31u) & ~(uintptr_t)31u);
     return RSM_OK;
 }
 
 static void free_map(rsm_ctx *ctx, rsm_rsm_view *m)
 {
-    float *planes[10] = {m->px, m->py, m->pz, m->nx, m->ny, m->nz, m->fr, m->fg, m->fb, m->r2};
-    for (int p = 0; p < 10; p++) rsm_free(ctx, planes[p]);
+    rsm_free(ctx, m->block);
     memset(m, 0, sizeof *m);
 }
 

@@ -5,13 +5,56 @@
 
 #include "rsm_light.h"
 
+/* One texel, 32 bytes: the gather reads texels at scattered places, so each is one aligned
+   half cache line rather than ten planes (ten cache misses). The normal is octahedron-encoded
+   in two 16-bit numbers (error below 1e-4 rad). */
+typedef struct rsm_texel {
+    float px, py, pz;      /* world position x_p, m */
+    float r2;              /* (texel surface area)/pi, m^2: the radius^2 of a disk of equal area */
+    float fr, fg, fb;      /* reflected flux Phi_p = albedo x flux reaching the texel, W */
+    uint32_t n_oct;        /* normal n_p, facing the light (rsm_oct_encode) */
+} rsm_texel;
+
 typedef struct rsm_rsm_view {
     int size;              /* texels per side */
-    float *px, *py, *pz;   /* texel world position x_p, m */
-    float *nx, *ny, *nz;   /* texel normal n_p, facing the light */
-    float *fr, *fg, *fb;   /* reflected flux Phi_p = albedo x flux reaching the texel, W */
-    float *r2;             /* (texel surface area)/pi, m^2: the radius^2 of a disk of equal area */
+    rsm_texel *texel;      /* size x size, 32-byte aligned */
+    void *block;           /* the allocation texel points into */
 } rsm_rsm_view;
+
+static inline int16_t rsm_oct_quantize(float v)
+{
+    v = clampf(v, -1.0f, 1.0f) * 32767.0f;
+    return (int16_t)(v >= 0.0f ? v + 0.5f : v - 0.5f);
+}
+
+/* Unit vector -> two signed 16-bit numbers (octahedral map; Cigolle et al. 2014). */
+static inline uint32_t rsm_oct_encode(v3 n)
+{
+    const float l1 = fabsf(n.x) + fabsf(n.y) + fabsf(n.z);
+    float u = l1 > 0.0f ? n.x / l1 : 0.0f, v = l1 > 0.0f ? n.y / l1 : 0.0f;
+    if (n.z < 0.0f) {
+        const float fu = (1.0f - fabsf(v)) * (u >= 0.0f ? 1.0f : -1.0f);
+        const float fv = (1.0f - fabsf(u)) * (v >= 0.0f ? 1.0f : -1.0f);
+        u = fu;
+        v = fv;
+    }
+    return (uint32_t)(uint16_t)rsm_oct_quantize(u) | ((uint32_t)(uint16_t)rsm_oct_quantize(v) << 16);
+}
+
+static inline v3 rsm_oct_decode(uint32_t e)
+{
+    float u = (float)(int16_t)(uint16_t)(e & 0xffffu) * (1.0f / 32767.0f);
+    float v = (float)(int16_t)(uint16_t)(e >> 16) * (1.0f / 32767.0f);
+    const float z = 1.0f - fabsf(u) - fabsf(v);
+    if (z < 0.0f) {
+        const float fu = (1.0f - fabsf(v)) * (u >= 0.0f ? 1.0f : -1.0f);
+        const float fv = (1.0f - fabsf(u)) * (v >= 0.0f ? 1.0f : -1.0f);
+        u = fu;
+        v = fv;
+    }
+    const float inv = 1.0f / sqrtf(u * u + v * v + z * z);
+    return v3_make(u * inv, v * inv, z * inv);
+}
 
 typedef struct rsm_rsm {
     rsm_light_views views;

@@ -1,0 +1,306 @@
+"""Where the time goes, and how far it is from the targets of issue 8.
+
+    .venv/bin/python bench/perf.py            # everything (about 10 minutes on 2 cores)
+    .venv/bin/python bench/perf.py --quick    # the core sweeps at small sizes only
+
+Prints, measured side by side in one run:
+  1. per-stage times of the core and their scaling with resolution (256^2 to 1920x1080),
+     triangles (1k to 1M), lights (1 to 8), gather samples (16 to 1024) and threads (1, 2);
+  2. gather throughput (texel evaluations per second per core) against the machine's limit,
+     estimated from the bytes and flops one evaluation needs and the measured memory bandwidth;
+  3. in Blender (pip bpy, one process per render): the whole render, export and hand-back of a
+     1920x1080 spot-lit 300k-triangle scene, the export of 1M triangles, and peak memory;
+  4. the Cycles time to reach the RSM default's error at 1920x1080 on the Cornell box, over the
+     RSM time there.
+Core times are medians of --repeat runs; the machine may be shared, so each table's ratios are
+measured back to back in one run.
+"""
+
+import argparse
+import json
+import math
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(HERE)
+sys.path[:0] = [os.path.join(REPO, "addon"), os.path.join(REPO, "tests")]
+
+import numpy as np  # noqa: E402
+
+STAGES = ("time_raster", "time_plan", "time_shadow", "time_rsm", "time_gather", "time_interp",
+          "time_shade", "time_total")
+HEAD = ("raster", "plan", "shadow", "RSM", "gather", "interp", "shade", "total")
+
+# Targets of issue 8.
+TARGET_RENDER_S = 1.0         # 1920x1080, one spot, 400 samples, 512^2 map, 300k triangles
+TARGET_GATHER_RATE = 1e9      # texel evaluations per second, both cores
+TARGET_EXPORT_S = 0.5         # export of 1M triangles
+TARGET_PEAK_BYTES = 1 << 30   # peak memory of that scene
+TARGET_CYCLES_RATIO = 20.0    # Cycles time at the RSM default's error / RSM time, 1920x1080
+
+
+# ----------------------------------------------------------------------------- the core
+
+def core_render(scene, settings, repeat):
+    from rsm_render import core
+    times, result = [], None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        result = core.render(scene, settings, outputs=["combined"])
+        times.append(time.perf_counter() - t)
+    stats = dict(result["stats"])
+    stats["wall"] = statistics.median(times)
+    return stats
+
+
+def print_table(title, rows):
+    print(f"\n{title}")
+    print(f"{'':>16} " + " ".join(f"{h:>7}" for h in HEAD) + f" {'wall':>7} {'Msamples':>9}")
+    for label, st in rows:
+        print(f"{label:>16} " + " ".join(f"{st[k]:7.3f}" for k in STAGES)
+              + f" {st['wall']:7.3f} {st['gather_samples'] / 1e6:9.1f}")
+
+
+def cornell(triangles=None, lights=1):
+    """The Cornell box with its spot light, its walls subdivided to about `triangles`."""
+    import core_scenes as cs
+    from rsm_render import core
+    if triangles is None:
+        sc = cs.cornell_box("spot")
+    else:
+        # 6 walls of 2 S^2 triangles (+ 24 for the boxes).
+        s = max(1, int(round(math.sqrt(max(triangles - 24, 12) / 12.0))))
+        sc = cs.cornell_box("spot", subdivide=s)
+    if lights > 1:
+        rows = [sc["lights"][0]]
+        for i in range(1, lights):
+            a = 2 * math.pi * i / lights
+            rows.append(core.light_row(core.LIGHT_POINT, (40.0,) * 3,
+                                       position=(0.6 * math.cos(a), 0.6 * math.sin(a), 1.6)))
+        sc["lights"] = np.stack(rows)
+    return sc
+
+
+def core_sweeps(args):
+    base = {"samples": 400, "map_size": 512}
+    res_list = [(256, 256), (512, 512), (1280, 720), (1920, 1080)]
+    tri_list = [1_000, 10_000, 100_000, 1_000_000]
+    if args.quick:
+        res_list, tri_list = res_list[:2], tri_list[:2]
+    out = {}
+    rows = []
+    for w, h in res_list:
+        rows.append((f"{w}x{h}", core_render(cornell(), dict(base, width=w, height=h), args.repeat)))
+    print_table("Resolution (Cornell box, spot, 400 samples, 512^2 map), s:", rows)
+    out["resolution"] = rows
+    w, h = (512, 512) if args.quick else (1280, 720)
+    rows = []
+    for n in tri_list:
+        sc = cornell(triangles=n)
+        rows.append((f"{len(sc['triangles'])} tris",
+                     core_render(sc, dict(base, width=w, height=h), args.repeat)))
+    print_table(f"Triangles ({w}x{h}), s:", rows)
+    rows = []
+    for n in (1, 2, 4, 8):
+        rows.append((f"{n} lights", core_render(cornell(lights=n), dict(base, width=w, height=h),
+                                                args.repeat)))
+    print_table(f"Lights ({w}x{h}; the others are point lights), s:", rows)
+    rows = []
+    for n in (16, 64, 256, 1024):
+        rows.append((f"{n} samples", core_render(cornell(), dict(base, width=w, height=h, samples=n),
+                                                 args.repeat)))
+    print_table(f"Gather samples ({w}x{h}), s:", rows)
+    rows = []
+    for n in (1, 2):
+        rows.append((f"{n} threads", core_render(cornell(), dict(base, width=w, height=h, threads=n),
+                                                 args.repeat)))
+    print_table(f"Threads ({w}x{h}), s:", rows)
+    one, two = rows[0][1]["wall"], rows[1][1]["wall"]
+    print(f"  speed-up with 2 threads: {one / two:.2f}x")
+    return out
+
+
+# ----------------------------------------------------------------------------- the gather
+
+def memory_bandwidth():
+    """Bytes per second of a large copy (read + write), one thread: numpy's memcpy."""
+    a = np.ones(64 << 20, dtype=np.uint8)  # 64 MiB, far beyond the caches
+    b = np.empty_like(a)
+    best = float("inf")
+    for _ in range(5):
+        t = time.perf_counter()
+        np.copyto(b, a)
+        best = min(best, time.perf_counter() - t)
+    return 2 * a.nbytes / best
+
+
+def gather_throughput(args):
+    """Texel evaluations per second of the gather alone: the brute-force-free gather on every
+    pixel (interpolation off) minus the same render with 16 samples, per evaluation."""
+    w = h = 256 if args.quick else 512
+    sc = cornell()
+    runs = {}
+    for n in (16, 1024):
+        runs[n] = core_render(sc, {"width": w, "height": h, "aa_samples": 1, "samples": n,
+                                   "interpolation": 0, "map_size": 512}, args.repeat)
+    evals = runs[1024]["gather_samples"] - runs[16]["gather_samples"]
+    seconds = runs[1024]["time_interp"] - runs[16]["time_interp"]
+    rate = evals / seconds
+    threads = runs[1024]["threads"]
+    bw = memory_bandwidth()
+    # One evaluation: reads 10 floats of the texel (position, normal, flux, r^2: 40 bytes, from
+    # ten planes, a cache line each when the sample jumps) and does about 30 flops (two dot
+    # products, d^2, the weight, one division, three multiply-adds).
+    bytes_per_eval, flops_per_eval = 40, 30
+    print(f"\nGather ({w}x{h}, 1 camera sample, 1024 vs 16 samples, {threads} threads):")
+    print(f"  {rate / 1e9:.3f}e9 evaluations/s in all, {rate / threads / 1e9:.3f}e9 per core "
+          f"(target {TARGET_GATHER_RATE / 1e9:.0f}e9 on both cores)")
+    print(f"  memory bandwidth (copy, one thread): {bw / 1e9:.1f} GB/s -> at {bytes_per_eval} "
+          f"bytes/evaluation at most {bw / bytes_per_eval / 1e9:.2f}e9 evaluations/s from DRAM; "
+          f"in cache the bound is the ~{flops_per_eval} flops each")
+    return {"rate": rate, "per_core": rate / threads, "bandwidth": bw}
+
+
+# ----------------------------------------------------------------------------- Blender
+
+WORKER = r"""
+import json, math, os, resource, sys, time
+sys.path[:0] = [os.path.join(REPO, "addon"), os.path.join(REPO, "tests", "blender")]
+import bpy
+import scenes
+spec = json.loads(SPEC)
+scenes.clear_scene(64)
+info = getattr(scenes, "build_" + spec["scene"])(64)
+scene = bpy.context.scene
+scene.render.resolution_x, scene.render.resolution_y = spec["res"]
+if spec.get("extra_triangles"):
+    # A subdivided grid standing in the room, as many triangles as asked for.
+    n = int(math.sqrt(spec["extra_triangles"] / 2))
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=n, y_subdivisions=n, size=0.8,
+                                    location=(-0.3, 0.3, 0.9), rotation=(1.2, 0.0, 0.4))
+    bpy.context.active_object.data.materials.append(bpy.data.materials[0])
+import render_scene
+render_scene.setup_output(scene, os.path.join(spec["tmp"], "out.exr"))
+out = {}
+if spec["engine"] == "CYCLES":
+    scene.render.engine = "CYCLES"
+    render_scene.setup_cycles(scene, spec["bounces"], spec["samples"], 0)
+else:
+    render_scene.setup_rsm(scene, [f"{k}={v}" for k, v in spec.get("settings", {}).items()])
+    from rsm_render import export
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    t = time.perf_counter()
+    exported = export.export_scene(depsgraph, lambda m: None)
+    out["export_s"] = time.perf_counter() - t
+    out["triangles"] = int(len(exported["triangles"]))
+    from rsm_render import core, props
+    t = time.perf_counter()
+    core.render(exported, props.settings_from_scene(scene), outputs=["combined"])
+    out["core_s"] = time.perf_counter() - t
+    del exported
+bpy.ops.render.render()  # warm-up: the first render also loads kernels and fills caches
+times = []
+for _ in range(spec["repeat"]):
+    t = time.perf_counter()
+    bpy.ops.render.render()
+    times.append(time.perf_counter() - t)
+times.sort()
+out["render_s"] = times[len(times) // 2]
+out["peak_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+print("PERF=" + json.dumps(out))
+"""
+
+
+def blender_run(spec):
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        spec = dict(spec, tmp=tmp)
+        code = f"REPO = {REPO!r}\nSPEC = {json.dumps(spec)!r}\n" + WORKER
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              timeout=3600)
+    for line in proc.stdout.splitlines():
+        if line.startswith("PERF="):
+            return json.loads(line[5:])
+    raise RuntimeError(f"Blender worker failed ({spec['engine']}): {proc.stderr[-3000:]}")
+
+
+def blender_targets(args):
+    res = [1920, 1080]
+    rsm = {"samples": 400, "map_size": 512}
+    big = blender_run({"scene": "cornell_spot", "engine": "RSM", "res": res, "repeat": 3,
+                       "settings": rsm, "extra_triangles": 300_000})
+    print(f"\nIn Blender {'(pip bpy)'}: 1920x1080, one spot, 400 samples, 512^2 map, "
+          f"{big['triangles']} triangles:")
+    print(f"  whole render {big['render_s']:.2f} s (target {TARGET_RENDER_S} s): export "
+          f"{big['export_s']:.2f} s, core {big['core_s']:.2f} s, hand-back and Blender's own "
+          f"work {big['render_s'] - big['export_s'] - big['core_s']:.2f} s; peak memory "
+          f"{big['peak_rss'] / 2**20:.0f} MiB")
+    huge = blender_run({"scene": "cornell_spot", "engine": "RSM", "res": [640, 360], "repeat": 1,
+                        "settings": rsm, "extra_triangles": 1_000_000})
+    print(f"  export of {huge['triangles']} triangles: {huge['export_s']:.2f} s (target "
+          f"{TARGET_EXPORT_S} s); peak memory of that render (640x360): "
+          f"{huge['peak_rss'] / 2**20:.0f} MiB (target {TARGET_PEAK_BYTES / 2**20:.0f} MiB)")
+    return {"big": big, "huge": huge}
+
+
+def cycles_ratio(args):
+    """Cycles' time at 1920x1080 to reach the RSM default's error, over the RSM time there.
+
+    Errors are measured at 256^2 against the 512-sample Cycles reference of the tests (whose own
+    noise is subtracted in quadrature): Cycles' error falls as c / sqrt(spp) and RSM's is mostly
+    bias, and neither depends on the resolution, so the spp Cycles needs at 256^2 is the spp it
+    needs at 1920x1080. Cycles' time at 1920x1080 is measured at two sample counts and fitted
+    as a + b spp."""
+    import blender_harness as bh
+    ref = bh.render_result("bpy", "cornell_spot", "CYCLES", 256, 1)
+    ref_noise = 0.0124  # blender_harness.CYCLES_SAMPLES: cornell_spot, 1 bounce, 512 spp, 4.5
+    rsm = bh.render_result("bpy", "cornell_spot", "RSM", 256)
+    e_rsm = bh.rel_rmse(rsm.image, ref.image)
+    points = []
+    for spp in (16, 64):
+        r = bh.render_result("bpy", "cornell_spot", "CYCLES", 256, 1, samples=spp, seed=7)
+        e = math.sqrt(max(bh.rel_rmse(r.image, ref.image) ** 2 - ref_noise ** 2, 0.0))
+        points.append((spp, e))
+    c = statistics.mean(e * math.sqrt(spp) for spp, e in points)
+    spp_needed = (c / e_rsm) ** 2
+    timing = {}
+    for spp in (4, 16):
+        timing[spp] = blender_run({"scene": "cornell_spot", "engine": "CYCLES", "res": [1920, 1080],
+                                   "repeat": 1, "bounces": 1, "samples": spp})["render_s"]
+    b = (timing[16] - timing[4]) / 12.0
+    a = timing[4] - 4 * b
+    t_cycles = a + b * spp_needed
+    t_rsm = blender_run({"scene": "cornell_spot", "engine": "RSM", "res": [1920, 1080],
+                         "repeat": 3})["render_s"]
+    print("\nCycles against RSM at 1920x1080 (Cornell box, spot, one bounce):")
+    print(f"  RSM default: rel RMSE {e_rsm:.3f} against Cycles; Cycles' error "
+          + ", ".join(f"{e:.3f} at {spp} spp" for spp, e in points)
+          + f" -> {spp_needed:.0f} spp for RSM's error")
+    print(f"  Cycles at 1920x1080: {timing[4]:.1f} s at 4 spp, {timing[16]:.1f} s at 16 spp -> "
+          f"{t_cycles:.1f} s at {spp_needed:.0f} spp; RSM {t_rsm:.2f} s")
+    print(f"  ratio {t_cycles / t_rsm:.1f}x (target {TARGET_CYCLES_RATIO:.0f}x)")
+    return {"e_rsm": e_rsm, "spp_needed": spp_needed, "t_cycles": t_cycles, "t_rsm": t_rsm}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--quick", action="store_true", help="core sweeps at small sizes only")
+    args = ap.parse_args()
+    print(f"rsm-render perf, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d %H:%M')}")
+    core_sweeps(args)
+    gather_throughput(args)
+    if not args.quick:
+        blender_targets(args)
+        cycles_ratio(args)
+    print(f"\nthis process's peak memory: "
+          f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()
