@@ -30,6 +30,8 @@ static inline v3 v3_cross(v3 a, v3 b)
 /* Unit vector, or `fallback` where `a` has no usable length. */
 static inline v3 v3_normalize_or(v3 a, v3 fallback)
 {
+    const float l2 = a.x * a.x + a.y * a.y + a.z * a.z;
+    if (l2 > 1e-30f && l2 < 1e30f) return v3_mul(a, 1.0f / sqrtf(l2)); /* the usual case */
     /* Scale by the largest component first: a direction of length 1e30 or 1e-30 must not
        overflow or underflow its squared length. */
     float m = fmaxf(fabsf(a.x), fmaxf(fabsf(a.y), fabsf(a.z)));
