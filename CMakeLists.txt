@@ -46,6 +46,13 @@ if(RSM_PYTHON)
   target_link_libraries(_core PRIVATE rsm_core)
   set_target_properties(_core PROPERTIES
     LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/addon/rsm_render)
+  # The installable add-on zip with this core inside, in dist/ (tools/build_zip.py).
+  add_custom_target(addon_zip
+    COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/tools/build_zip.py --no-build
+            --python ${Python3_EXECUTABLE}
+    DEPENDS _core
+    WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
+    VERBATIM)
 endif()
 
 if(RSM_TESTS)
