@@ -74,12 +74,19 @@ def core_problem(package_dir=None, suffixes=None, cache_tag=None):
 
 def _import_core():
     """Check and import the core, turning any failure into one CoreError with a clear message."""
+    import sys
+
     problem = core_problem()
     if problem is not None:
         raise CoreError(problem)
     try:
         from . import core  # noqa: F401 (imported to check it loads)
     except ImportError as error:
+        if error.name and not error.name.endswith(_CORE_STEM):  # e.g. numpy, not the core
+            raise CoreError(
+                f"RSM Render needs the Python module '{error.name}', which this Blender's "
+                f"Python ({sys.executable}, {sys.version.split()[0]}) cannot import: {error}"
+            ) from None
         raise CoreError(
             f"RSM Render: the C core is built for this Python but does not load ({error}). "
             "Rebuild it with 'cmake --build <checkout>/build -j2' or reinstall the add-on zip."
