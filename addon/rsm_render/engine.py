@@ -6,7 +6,7 @@ import traceback
 import bpy
 import numpy as np
 
-from . import core, export, props
+from . import core, export, props, viewport
 
 # At most this many distinct export warnings are reported one by one; the rest are counted.
 MAX_REPORTED_WARNINGS = 20
@@ -140,6 +140,12 @@ class RSMRenderEngine(bpy.types.RenderEngine):
         for name, entry in zip(scene_dict["light_names"], result["plan"]):
             if entry["reason"]:
                 self.report({'INFO'}, f"RSM light '{name}': {entry['reason']}")
+
+    def view_update(self, context, depsgraph):
+        viewport.view_update(self, context, depsgraph)
+
+    def view_draw(self, context, depsgraph):
+        viewport.view_draw(self, context, depsgraph)
 
     def _fail(self, message):
         # The ERROR report fails the render job (no image is written). error_set only adds the
