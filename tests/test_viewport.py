@@ -206,6 +206,33 @@ def test_session_restart_cancels_the_running_pass():
     np.testing.assert_array_equal(frame.pixels, expected)
 
 
+def test_passes_stop_when_the_engine_goes():
+    """Leaving Rendered shading frees the engine and with it the viewport state: the worker
+    stops after the pass in progress instead of rendering the passes still to come."""
+    class Engine:  # stands in for a RenderEngine instance
+        pass
+
+    entered, release, calls = threading.Event(), threading.Event(), []
+
+    def render(scene_, settings_, **kwargs):
+        calls.append(settings_["width"])
+        entered.set()
+        release.wait(10)
+        return core.render(scene_, settings_, **kwargs)
+
+    engine = Engine()
+    state = viewport._state(engine)
+    state.session = viewport.ViewportSession(render_fn=render)
+    session = state.session
+    session.start(_small_scene(), _settings())
+    assert entered.wait(10)
+    thread = session._thread
+    del engine, state  # what Blender does when it frees the engine
+    release.set()
+    thread.join(30)
+    assert not thread.is_alive() and len(calls) == 1, calls
+
+
 def test_session_reports_errors():
     scene, settings = _small_scene(), _settings()
     session = viewport.ViewportSession()

@@ -10,11 +10,14 @@ SECONDS (default 4) is how long the passes run before the screenshot.
 
 For looking at the viewport path by eye (there is no GPU drawing in background mode). Prints
 the engine's viewport status line ("RSM sample k/8 | t s") as it goes and quits after the
-screenshot; exits with 1 if no screenshot was written.
+screenshot, once the viewport's worker thread has stopped after leaving Rendered shading;
+exits with 1 if no screenshot was written or the thread goes on.
 """
 
 import os
 import sys
+import threading
+import time
 
 import bpy
 
@@ -81,8 +84,16 @@ def step():
             else:
                 bpy.ops.screen.screenshot(override(window, area, region), filepath=OUT)
         print(f"SCREENSHOT {OUT} exists={os.path.exists(OUT)}", flush=True)
-        return 0.5
-    code = 0 if os.path.exists(OUT) else 1
+        space.shading.type = 'SOLID'  # leave Rendered shading: Blender frees the engine
+        STEPS["left"] = time.monotonic()
+        return 0.2
+    alive = any(t.name == "RSM viewport" and t.is_alive() for t in threading.enumerate())
+    waited = time.monotonic() - STEPS["left"]
+    if alive and waited < 30.0:
+        return 0.2
+    print(f"VIEWPORT THREAD {'STILL RUNNING' if alive else 'STOPPED'} {waited:.1f} s after "
+          "leaving Rendered shading", flush=True)
+    code = 0 if os.path.exists(OUT) and not alive else 1
     sys.stdout.flush()
     os._exit(code)
 

@@ -327,7 +327,11 @@ def _view_key(context):
 
 
 class _EngineViewport:
-    """What one RenderEngine instance keeps for its viewport."""
+    """What one RenderEngine instance keeps for its viewport (as its attribute _rsm_viewport).
+
+    Blender frees the engine when the viewport leaves Rendered shading; this object goes with
+    it (the worker thread holds only the session), and stops the passes still to come.
+    """
 
     def __init__(self):
         self.session = ViewportSession()
@@ -336,6 +340,9 @@ class _EngineViewport:
         self.warnings = []
         self.texture = None
         self.texture_frame = None
+
+    def __del__(self):
+        self.session.stop()
 
     def restart(self, context, depsgraph):
         camera = camera_from_view(context.region_data.view_matrix,
