@@ -79,8 +79,10 @@ def build_core(build_dir, python):
 def check_core_imports(python, suffix):
     """The core in addon/ must import in the target Python (a core that does not load there
     would only fail when the user enables the add-on)."""
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); import rsm_render.core as c; "
-            "print(c._core.__file__)")
+    # The extension alone (it needs no numpy, which the target Blender brings but the Python
+    # that builds may lack).
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import rsm_render._core as c; "
+            "print(c.__file__)")
     run = subprocess.run([python, "-c", code, os.path.dirname(ADDON)], capture_output=True,
                          text=True)
     if run.returncode != 0 or not run.stdout.strip().endswith(suffix):
