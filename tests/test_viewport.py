@@ -324,3 +324,90 @@ def test_viewport_frame_from_a_depsgraph(blender, tmp_path):
     # both Blenders (record 'viewport_vs_final'). Measured on the core's Cornell box at 64 x 64:
     # the image plane shifted by 1 pixel gives 0.13, by a tenth of a pixel 0.024.
     assert rel < 1e-4, f"viewport frame differs from the final render: rel RMSE {rel:.2e}"
+
+
+DRAW_SCRIPT = textwrap.dedent('''
+    import os, sys, time
+    import bpy
+    import numpy as np
+    repo, out = sys.argv[sys.argv.index("--") + 1:]
+    sys.path[:0] = [os.path.join(repo, "addon"), os.path.join(repo, "tests", "blender")]
+    if "--factory-startup" not in sys.argv:
+        bpy.ops.wm.read_factory_settings(use_empty=False)
+    import rsm_render, scenes
+    from rsm_render import engine as engine_module, viewport
+    rsm_render.register()
+    scenes.build_cornell_point(%(res)d)
+    scene = bpy.context.scene
+    scene.render.engine = "RSM"
+    scene.rsm.threads = 2
+    # Small maps and few samples: eight full passes at 64 x 64 in about a second.
+    scene.rsm.aa_samples, scene.rsm.samples = 2, 64
+    scene.rsm.map_size, scene.rsm.shadow_map_size = 64, 256
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    cam = scene.camera.evaluated_get(depsgraph)
+
+    class Region:  # what context.region and context.region_data give view_update/view_draw
+        width = height = %(res)d
+    class RegionData:
+        view_matrix = cam.matrix_world.inverted()
+        window_matrix = cam.calc_matrix_camera(depsgraph, x=%(res)d, y=%(res)d)
+    class Context:
+        region, region_data = Region(), RegionData()
+    class Engine:  # records what RSMRenderEngine's methods ask of Blender
+        def __init__(self):
+            self.stats, self.redraws = [], 0
+        def update_stats(self, a, b):
+            self.stats.append(b)
+        def tag_redraw(self):
+            self.redraws += 1
+    drawn = []
+    viewport.draw_pixels = lambda engine, state, frame, scene, region: drawn.append(frame)
+
+    engine, context = Engine(), Context()
+    engine_module.RSMRenderEngine.view_update(engine, context, depsgraph)
+    restarts = 0
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 120:
+        engine_module.RSMRenderEngine.view_draw(engine, context, depsgraph)
+        if drawn and drawn[-1].final and restarts:
+            break
+        if len(drawn) >= 2 and not restarts:  # the view changes: orbit a little
+            from mathutils import Matrix
+            RegionData.view_matrix = RegionData.view_matrix @ Matrix.Rotation(0.05, 4, "Z")
+            restarts = 1
+        time.sleep(0.01)
+    final = drawn[-1]
+    np.savez(out, final=final.pixels, generation=final.generation, n_frames=len(drawn),
+             redraws=engine.redraws, stats=np.array(engine.stats[-3:], dtype=str),
+             generations=np.array([f.generation for f in drawn]),
+             shapes=np.array([f.pixels.shape[:2] for f in drawn]))
+    sys.stdout.flush(); os._exit(0)
+''') % {"res": RES}
+
+
+@pytest.mark.blender
+def test_engine_view_update_and_draw(blender, tmp_path):
+    """RSMRenderEngine.view_update / view_draw with a stand-in context (the GPU draw call
+    recorded instead of made): the first image comes at a quarter of the resolution, redraws
+    are asked for while passes run, an orbit restarts the passes, the last image is final."""
+    script = tmp_path / "draw.py"
+    script.write_text(DRAW_SCRIPT)
+    out = str(tmp_path / "draw.npz")
+    if blender == "bpy":
+        cmd = [sys.executable, str(script), "--", bh.REPO, out]
+    else:
+        cmd = [bh.BLENDERS["blender3"][0], "-b", "--factory-startup", "--python-exit-code",
+               "3", "--python", str(script), "--", bh.REPO, out]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=bh.REPO)
+    assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
+    d = np.load(out)
+    shapes, generations = d["shapes"], d["generations"]
+    bh.record(f"viewport_engine[{blender}]", frames_drawn=int(d["n_frames"]),
+              redraws=int(d["redraws"]), last_stats=str(d["stats"][-1]))
+    assert tuple(shapes[0]) == (RES // 4, RES // 4), shapes
+    assert tuple(shapes[-1]) == (RES, RES)
+    assert generations[0] == 1 and generations[-1] == 2, generations  # restarted once
+    assert int(d["redraws"]) > 0, "no redraw was asked for while passes ran"
+    assert str(d["stats"][-1]).startswith(f"RSM sample {viewport.MAX_ACCUMULATED}/"), d["stats"]
+    assert np.isfinite(d["final"]).all() and d["final"][..., :3].mean() > 0.01
