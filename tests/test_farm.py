@@ -199,3 +199,17 @@ def test_setup_fails_the_task_when_the_addon_cannot_register(farms, tmp_path):
     assert code == 2, f"exit {code}\n{out[-3000:]}"
     assert "built for another Python" in out
     assert not os.path.exists(output) or not os.listdir(output), "a frame was written"
+
+
+@pytest.mark.blender
+def test_render_chunk_fails_without_the_addon(farms, tmp_path):
+    """farm/render_chunk.py (the bpy module's chunk command) exits with 1 and writes no frame
+    when the add-on is not installed, rather than rendering with another engine."""
+    farm = farms("bpy")
+    env = dict(farm.env, BLENDER_USER_SCRIPTS=str(tmp_path / "no_scripts"))
+    output = tmp_path / "out"
+    run = subprocess.run(farm.chunk_argv(1, 1, str(output / "frame_####")), env=env,
+                         capture_output=True, text=True, timeout=300, cwd=farm.root)
+    assert run.returncode == 1, (run.stdout + run.stderr)[-3000:]
+    assert "did not enable" in run.stderr and "rsm_render" in run.stderr
+    assert not output.exists() or not list(output.iterdir()), "a frame was written"
