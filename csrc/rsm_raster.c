@@ -217,30 +217,39 @@ static rsm_status band_task(void *user, int64_t band, int thread)
         const int tl1 = top_left(ax - cx, ay - cy); /* edge c->a, weight of b */
         const int tl2 = top_left(bx - ax, by - ay); /* edge a->b, weight of c */
         const int y0 = s->y0 > yb0 ? s->y0 : yb0, y1 = s->y1 < yb1 ? s->y1 : yb1;
-        /* How much each edge function can grow across a pixel from its corner (x, y). */
-        const double g0 = fmax(0.0, -(cy - by)) + fmax(0.0, cx - bx);
-        const double g1 = fmax(0.0, -(ay - cy)) + fmax(0.0, ax - cx);
-        const double g2 = fmax(0.0, -(by - ay)) + fmax(0.0, bx - ax);
+        /* Edge functions as planes over the screen, w_i = A_i x + B_i y + C_i (w0: edge b->c,
+           the weight of a; w1: c->a; w2: a->b), stepped by A_i from pixel to pixel. */
+        const double A0 = -(cy - by), B0 = cx - bx, C0 = (cy - by) * bx - (cx - bx) * by;
+        const double A1 = -(ay - cy), B1 = ax - cx, C1 = (ay - cy) * cx - (ax - cx) * cy;
+        const double A2 = -(by - ay), B2 = bx - ax, C2 = (by - ay) * ax - (bx - ax) * ay;
+        /* How far each can fall and rise across a pixel from its corner. */
+        const double lo0 = fmin(A0, 0.0) + fmin(B0, 0.0), hi0 = fmax(A0, 0.0) + fmax(B0, 0.0);
+        const double lo1 = fmin(A1, 0.0) + fmin(B1, 0.0), hi1 = fmax(A1, 0.0) + fmax(B1, 0.0);
+        const double lo2 = fmin(A2, 0.0) + fmin(B2, 0.0), hi2 = fmax(A2, 0.0) + fmax(B2, 0.0);
         for (int y = y0; y < y1; y++) {
-            for (int x = s->x0; x < s->x1; x++) {
-                /* A pixel wholly outside one edge holds no sample of the triangle. */
-                const double X = (double)x, Y = (double)y;
-                if ((cx - bx) * (Y - by) - (cy - by) * (X - bx) + g0 < 0.0 ||
-                    (ax - cx) * (Y - cy) - (ay - cy) * (X - cx) + g1 < 0.0 ||
-                    (bx - ax) * (Y - ay) - (by - ay) * (X - ax) + g2 < 0.0)
-                    continue;
+            const double Y = (double)y;
+            double W0 = A0 * (double)s->x0 + B0 * Y + C0;
+            double W1 = A1 * (double)s->x0 + B1 * Y + C1;
+            double W2 = A2 * (double)s->x0 + B2 * Y + C2;
+            for (int x = s->x0; x < s->x1; x++, W0 += A0, W1 += A1, W2 += A2) {
+                /* A pixel wholly outside one edge holds no sample of the triangle; one wholly
+                   inside all three needs no test per sample. */
+                if (W0 + hi0 < 0.0 || W1 + hi1 < 0.0 || W2 + hi2 < 0.0) continue;
+                const int inside = W0 + lo0 > 0.0 && W1 + lo1 > 0.0 && W2 + lo2 > 0.0;
                 float u1, u2;
                 rsm_view_pixel_shift(view, x, y, &u1, &u2);
+                const int64_t e_pixel = ((int64_t)y * W + x) * spp;
                 for (int k = 0; k < spp; k++) {
                     float ox, oy;
                     rsm_view_shifted_offset(view, k, u1, u2, &ox, &oy);
-                    const double px = X + ox, py = Y + oy;
-                    const double w0 = (cx - bx) * (py - by) - (cy - by) * (px - bx);
-                    const double w1 = (ax - cx) * (py - cy) - (ay - cy) * (px - cx);
-                    const double w2 = (bx - ax) * (py - ay) - (by - ay) * (px - ax);
-                    if (w0 < 0.0 || (w0 == 0.0 && !tl0)) continue;
-                    if (w1 < 0.0 || (w1 == 0.0 && !tl1)) continue;
-                    if (w2 < 0.0 || (w2 == 0.0 && !tl2)) continue;
+                    const double w0 = W0 + A0 * ox + B0 * oy;
+                    const double w1 = W1 + A1 * ox + B1 * oy;
+                    const double w2 = W2 + A2 * ox + B2 * oy;
+                    if (!inside) {
+                        if (w0 < 0.0 || (w0 == 0.0 && !tl0)) continue;
+                        if (w1 < 0.0 || (w1 == 0.0 && !tl1)) continue;
+                        if (w2 < 0.0 || (w2 == 0.0 && !tl2)) continue;
+                    }
                     const float l0 = (float)(w0 * inv_area), l1 = (float)(w1 * inv_area);
                     const float l2 = (float)(w2 * inv_area);
                     float depth, q0, q1, q2;
@@ -255,7 +264,7 @@ static rsm_status band_task(void *user, int64_t band, int thread)
                         q0 *= depth; q1 *= depth; q2 *= depth;
                     }
                     if (!(depth >= view->znear && depth <= view->zfar)) continue;
-                    const int64_t e = ((int64_t)y * W + x) * spp + k;
+                    const int64_t e = e_pixel + k;
                     if (!(depth < vb->depth[e])) continue;
                     vb->depth[e] = depth;
                     vb->tri[e] = s->tri;
