@@ -86,6 +86,26 @@ typedef struct pool_job {
     atomic_int status; /* first failure */
 } pool_job;
 
+/* Progress and cancel are asked on the calling thread only, where a Python callback may take
+   the interpreter lock. Every 50 ms keeps Esc well under a second. */
+static void report_progress(rsm_ctx *ctx, float f)
+{
+    if (!ctx->cb || !ctx->cb->progress) return;
+    double t = rsm_now();
+    if (t - ctx->last_progress_time <= 0.05) return;
+    ctx->last_progress_time = t;
+    /* A stage made of several loops reports each from its start: keep it rising. */
+    if (f < ctx->progress_last) f = ctx->progress_last;
+    ctx->progress_last = f;
+    if (ctx->cb->progress(ctx->cb->progress_user, f)) atomic_store(&ctx->cancelled, 1);
+}
+
+int rsm_poll(rsm_ctx *ctx, int thread)
+{
+    if (thread == 0) report_progress(ctx, ctx->progress_last);
+    return atomic_load_explicit(&ctx->cancelled, memory_order_relaxed);
+}
+
 static void run_tasks(pool_job *job, int thread, int is_caller)
 {
     rsm_ctx *ctx = job->ctx;
@@ -99,19 +119,8 @@ static void run_tasks(pool_job *job, int thread, int is_caller)
             atomic_compare_exchange_strong(&job->status, &expected, (int)st);
         }
         int64_t done = atomic_fetch_add(&job->done, 1) + 1;
-        /* Progress and cancel are asked on the calling thread only, where a Python callback
-           may take the interpreter lock. Every 50 ms keeps Esc well under a second. */
-        if (is_caller && ctx->cb && ctx->cb->progress) {
-            double t = rsm_now();
-            if (t - ctx->last_progress_time > 0.05) {
-                ctx->last_progress_time = t;
-                float f = ctx->progress_base + ctx->progress_span * (float)done / (float)job->n;
-                /* A stage made of several loops reports each from its start: keep it rising. */
-                if (f < ctx->progress_last) f = ctx->progress_last;
-                ctx->progress_last = f;
-                if (ctx->cb->progress(ctx->cb->progress_user, f)) atomic_store(&ctx->cancelled, 1);
-            }
-        }
+        if (is_caller)
+            report_progress(ctx, ctx->progress_base + ctx->progress_span * (float)done / (float)job->n);
     }
 }
 

@@ -40,6 +40,12 @@ double rsm_now(void); /* monotonic seconds */
 typedef rsm_status (*rsm_task_fn)(void *user, int64_t index, int thread);
 rsm_status rsm_parallel_for(rsm_ctx *ctx, int64_t n, rsm_task_fn task, void *user);
 
+/* For tasks that run long (a row of many gathers, a band of many triangles): call it every
+   pixel or so with the task's `thread`. On the calling thread (0) it reports progress and asks
+   whether to stop at most every 50 ms; on any thread it returns nonzero once the render is
+   cancelled, and the task should then return RSM_ERR_CANCELLED. */
+int rsm_poll(rsm_ctx *ctx, int thread);
+
 /* Sets the fraction of the render a following rsm_parallel_for covers. */
 void rsm_progress_stage(rsm_ctx *ctx, float base, float span);
 

@@ -16,6 +16,7 @@ uint32_t rsm_pixel_hash(uint32_t seed, int x, int y, int k, uint32_t purpose)
 }
 
 typedef struct coarse_job {
+    rsm_ctx *ctx;
     const rsm_camera_surfaces *cam;
     const rsm_rsm *const *rsm;
     int n_rsm;
@@ -28,12 +29,12 @@ enum { PURPOSE_GATHER = 3 };
 
 static rsm_status coarse_row_task(void *user, int64_t gy, int thread)
 {
-    (void)thread;
     coarse_job *job = (coarse_job *)user;
     rsm_coarse *c = job->c;
     const rsm_view *view = job->cam->view;
     int64_t evals = 0;
     for (int gx = 0; gx < c->gw; gx++) {
+        if (rsm_poll(job->ctx, thread)) return RSM_ERR_CANCELLED;
         const size_t node = (size_t)gy * c->gw + gx;
         const int x = c->xs[gx], y = c->ys[gy];
         /* The node takes the surface of its pixel's first sample. */
@@ -132,7 +133,7 @@ rsm_status rsm_coarse_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam, const 
         return RSM_ERR_NOMEM;
     for (int i = 0; i < c->gw; i++) c->xs[i] = i * step < W - 1 ? i * step : W - 1;
     for (int i = 0; i < c->gh; i++) c->ys[i] = i * step < H - 1 ? i * step : H - 1;
-    coarse_job job = {cam, rsm, n_rsm, params, seed, c};
+    coarse_job job = {ctx, cam, rsm, n_rsm, params, seed, c};
     rsm_status st = rsm_parallel_for(ctx, c->gh, coarse_row_task, &job);
     if (st != RSM_OK) return st;
     return rsm_parallel_for(ctx, c->gh, filter_row_task, &job);

@@ -20,6 +20,7 @@ typedef struct tri_setup {
 } tri_setup;
 
 typedef struct raster_job {
+    rsm_ctx *ctx;
     const rsm_scene *scene;
     const rsm_view *view;
     rsm_vbuffer *vb;
@@ -194,7 +195,6 @@ static inline int top_left(double dx, double dy) { return dy < 0.0 || (dy == 0.0
 
 static rsm_status band_task(void *user, int64_t band, int thread)
 {
-    (void)thread;
     raster_job *job = (raster_job *)user;
     const rsm_view *view = job->view;
     rsm_vbuffer *vb = job->vb;
@@ -227,6 +227,7 @@ static rsm_status band_task(void *user, int64_t band, int thread)
         const double lo1 = fmin(A1, 0.0) + fmin(B1, 0.0), hi1 = fmax(A1, 0.0) + fmax(B1, 0.0);
         const double lo2 = fmin(A2, 0.0) + fmin(B2, 0.0), hi2 = fmax(A2, 0.0) + fmax(B2, 0.0);
         for (int y = y0; y < y1; y++) {
+            if (rsm_poll(job->ctx, thread)) return RSM_ERR_CANCELLED;
             const double Y = (double)y;
             double W0 = A0 * (double)s->x0 + B0 * Y + C0;
             double W1 = A1 * (double)s->x0 + B1 * Y + C1;
@@ -282,6 +283,7 @@ rsm_status rsm_raster_view(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view 
 {
     raster_job job;
     memset(&job, 0, sizeof job);
+    job.ctx = ctx;
     job.scene = scene;
     job.view = view;
     job.vb = vb;

@@ -18,6 +18,7 @@
 enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2 };
 
 typedef struct render_state {
+    rsm_ctx *ctx;
     const rsm_scene *scene;
     const rsm_settings *set;
     rsm_output *out;
@@ -105,7 +106,6 @@ static void add3(float *dst, v3 a) { dst[0] += a.x; dst[1] += a.y; dst[2] += a.z
    pixel, and the anti-aliasing samples are there for edges, not for the bounce. */
 static rsm_status indirect_row_task(void *user, int64_t y, int thread)
 {
-    (void)thread;
     render_state *rs = (render_state *)user;
     const rsm_scene *sc = rs->scene;
     const rsm_view *cam = &rs->cam;
@@ -115,6 +115,7 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
     v3 rep_p[RSM_MAX_AA], rep_n[RSM_MAX_AA], rep_E[RSM_MAX_AA];
     int rep_interp[RSM_MAX_AA];
     for (int x = 0; x < W; x++) {
+        if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
         float indirect[3] = {0, 0, 0};
         int n_rep = 0;
         for (int k = 0; k < spp; k++) {
@@ -167,7 +168,6 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
    pixel comes from indirect_row_task, or is zero when nothing is gathered). */
 static rsm_status shade_row_task(void *user, int64_t y, int thread)
 {
-    (void)thread;
     render_state *rs = (render_state *)user;
     const rsm_scene *sc = rs->scene;
     const rsm_view *cam = &rs->cam;
@@ -177,6 +177,7 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
     const v3 background = v3_load(sc->background);
 
     for (int x = 0; x < W; x++) {
+        if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
         float combined[4] = {0, 0, 0, 0}, direct[3] = {0, 0, 0};
         float emission[3] = {0, 0, 0}, albedo_sum[3] = {0, 0, 0}, normal[3] = {0, 0, 0};
         float depth = FLT_MAX;
@@ -334,6 +335,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
 
     render_state rs;
     memset(&rs, 0, sizeof rs);
+    rs.ctx = &ctx;
     rs.scene = scene;
     rs.set = set;
     rs.out = out;
