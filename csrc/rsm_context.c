@@ -90,7 +90,7 @@ typedef struct pool_job {
    the interpreter lock. Every 50 ms keeps Esc well under a second. */
 static void report_progress(rsm_ctx *ctx, float f)
 {
-    if (!ctx->cb || !ctx->cb->progress) return;
+    if (!ctx->cb || !ctx->cb->progress || atomic_load(&ctx->cancelled)) return;
     double t = rsm_now();
     if (t - ctx->last_progress_time <= 0.05) return;
     ctx->last_progress_time = t;
@@ -163,7 +163,8 @@ rsm_status rsm_parallel_for(rsm_ctx *ctx, int64_t n, rsm_task_fn task, void *use
     run_tasks(&job, 0, 1);
     for (int t = 0; t < started; t++) pthread_join(tids[t], NULL);
 
-    if (atomic_load(&job.status) != RSM_OK) return (rsm_status)atomic_load(&job.status);
+    /* Cancelled first: tasks that saw it return RSM_ERR_CANCELLED without a message. */
     if (atomic_load(&ctx->cancelled)) return rsm_fail(ctx, RSM_ERR_CANCELLED, "cancelled");
+    if (atomic_load(&job.status) != RSM_OK) return (rsm_status)atomic_load(&job.status);
     return RSM_OK;
 }
