@@ -130,7 +130,8 @@ typedef struct rsm_output {
     float *emission;  /* 3: emitted radiance */
     float *albedo;    /* 3: diffuse colour */
     float *normal;    /* 3: world-space shading normal */
-    float *depth;     /* 1: distance along the camera axis, m (clip_end + where empty) */
+    float *depth;     /* 1: distance along the camera axis, m, of the pixel's first camera
+                         sample, as Cycles' Z; 1e10 where that sample sees nothing */
     float *shadow;    /* 1: fraction of unshadowed direct light (1 where nothing is lit) */
 } rsm_output;
 

@@ -156,6 +156,8 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
     for (int x = 0; x < W; x++) {
         float combined[4] = {0, 0, 0, 0}, direct[3] = {0, 0, 0};
         float emission[3] = {0, 0, 0}, albedo_sum[3] = {0, 0, 0}, normal[3] = {0, 0, 0};
+        /* Z as Cycles writes it: the depth of the pixel's first camera sample (a jittered
+           point in the pixel), never a blend of two surfaces at an edge. */
         float depth = FLT_MAX;
         double lit = 0.0, unshadowed = 0.0;
         for (int k = 0; k < spp; k++) {
@@ -202,7 +204,7 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
             add3(emission, Le);
             add3(albedo_sum, rho);
             add3(normal, s.n);
-            depth = fminf(depth, rs->vb.depth[e]);
+            if (k == 0) depth = rs->vb.depth[e];
         }
         const size_t p = (size_t)y * W + x;
         const float *indirect = rs->indirect ? rs->indirect + 3 * p : NULL;

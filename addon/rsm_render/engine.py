@@ -45,6 +45,61 @@ def _set_rect(rect, pixels):
         rect.foreach_set(second)
 
 
+# Render passes beside Combined, as Cycles names them and lays them out:
+# (pass name, channels, channel ids, type, the view layer's flag that turns it on).
+# Cycles' light passes hold the light with the surface colour divided out, so that
+# Combined = DiffCol * (DiffDir + DiffInd) + Emit (+ the background, which no pass holds).
+# Cycles has no Shadow pass since 3.0; the view layer's use_pass_shadow flag is EEVEE's, whose
+# Shadow pass (RGB) is what is written here: the unshadowed fraction of the direct light.
+PASSES = (
+    ("DiffDir", 3, "RGB", 'COLOR', "use_pass_diffuse_direct"),
+    ("DiffInd", 3, "RGB", 'COLOR', "use_pass_diffuse_indirect"),
+    ("DiffCol", 3, "RGB", 'COLOR', "use_pass_diffuse_color"),
+    ("Emit", 3, "RGB", 'COLOR', "use_pass_emit"),
+    ("Normal", 3, "XYZ", 'VECTOR', "use_pass_normal"),
+    ("Depth", 1, "Z", 'VALUE', "use_pass_z"),
+    ("Shadow", 3, "RGB", 'COLOR', "use_pass_shadow"),
+)
+
+# The core's output planes each pass is made of.
+_PASS_PLANES = {"DiffDir": ("direct", "albedo"), "DiffInd": ("indirect", "albedo"),
+                "DiffCol": ("albedo",), "Emit": ("emission",), "Normal": ("normal",),
+                "Depth": ("depth",), "Shadow": ("shadow",)}
+
+
+def enabled_passes(view_layer):
+    """The PASSES rows whose flag is on in a view layer."""
+    return [row for row in PASSES if getattr(view_layer, row[4], False)]
+
+
+def _divide_color(light, color):
+    """Light with the surface colour divided out (Cycles: 0 where the colour is 0)."""
+    out = np.zeros_like(light)
+    np.divide(light, color, out=out, where=color > 0.0)
+    return out
+
+
+def pass_pixels(name, planes):
+    """(w*h, channels) float32 pixels of a pass, rows bottom to top, from the core's planes."""
+    if name == "DiffDir":
+        data = _divide_color(planes["direct"], planes["albedo"])
+    elif name == "DiffInd":
+        data = _divide_color(planes["indirect"], planes["albedo"])
+    elif name == "DiffCol":
+        data = planes["albedo"]
+    elif name == "Emit":
+        data = planes["emission"]
+    elif name == "Normal":
+        data = planes["normal"]
+    elif name == "Depth":
+        data = planes["depth"][..., None]
+    elif name == "Shadow":
+        data = np.repeat(planes["shadow"][..., None], 3, axis=-1)
+    else:
+        raise KeyError(name)
+    return np.ascontiguousarray(data.reshape(-1, data.shape[-1]), dtype=np.float32)
+
+
 def _crop_to_border(render, settings, camera):
     """Render only the render border: Blender's result then holds just those pixels.
 
@@ -61,6 +116,17 @@ def _crop_to_border(render, settings, camera):
     settings["width"], settings["height"] = x1 - x0, y1 - y0
 
 
+# A preview (material sphere, light, world thumbnails) is small and redrawn on every edit:
+# fewer camera samples and smaller maps. Measured on the material preview sphere (4.5): see
+# tests/test_passes.py::test_material_preview.
+PREVIEW_SETTINGS = {"aa_samples": 4, "map_size": 64, "shadow_map_size": 512, "samples": 100}
+
+
+def preview_settings(settings):
+    """The settings a preview renders with: the scene's, capped at PREVIEW_SETTINGS."""
+    return {key: min(settings[key], value) for key, value in PREVIEW_SETTINGS.items()}
+
+
 def plan_summary(plan):
     """'Lights: 3 direct, 2 shadowed, 1 bounce (1 skipped)' from the core's render plan."""
     direct = sum(1 for p in plan if p["direct"])
@@ -74,11 +140,18 @@ def plan_summary(plan):
 class RSMRenderEngine(bpy.types.RenderEngine):
     bl_idname = "RSM"
     bl_label = "RSM"
-    bl_use_preview = False
+    # Material, light and world previews in the Properties editor render with RSM.
+    bl_use_preview = True
     # Read the Cycles/EEVEE shader nodes (Diffuse, Principled, Emission) of materials.
     bl_use_shading_nodes_custom = False
     # Material Preview in the viewport draws with EEVEE, the closest look to ours.
     bl_use_eevee_viewport = True
+
+    def update_render_passes(self, scene=None, renderlayer=None):
+        """The passes of a view layer, for the compositor's Render Layers node and for EXR."""
+        self.register_pass(scene, renderlayer, "Combined", 4, "RGBA", 'COLOR')
+        for name, channels, chan_id, kind, _flag in enabled_passes(renderlayer):
+            self.register_pass(scene, renderlayer, name, channels, chan_id, kind)
 
     def render(self, depsgraph):
         # Blender must survive anything that happens here: every failure becomes a report.
@@ -100,6 +173,8 @@ class RSMRenderEngine(bpy.types.RenderEngine):
         start = time.perf_counter()
         self.update_stats("", "Exporting scene")
         settings = props.settings_from_scene(scene)
+        if self.is_preview:
+            settings.update(preview_settings(settings))
         scene_dict = export.export_scene(depsgraph, warn, camera=self.camera_override,
                                          test_break=self.test_break)
         _crop_to_border(scene.render, settings, scene_dict["camera"])
@@ -110,23 +185,34 @@ class RSMRenderEngine(bpy.types.RenderEngine):
             self.update_progress(fraction)
             return self.test_break()
 
-        result = core.render(scene_dict, settings, progress=progress, outputs=["combined"])
+        view_layer = depsgraph.view_layer
+        passes = [] if self.is_preview else enabled_passes(view_layer)
+        outputs = ["combined"]
+        for name, *_ in passes:
+            outputs += [plane for plane in _PASS_PLANES[name] if plane not in outputs]
+        result = core.render(scene_dict, settings, progress=progress, outputs=outputs)
         combined = result["combined"]
 
         start = time.perf_counter()
         height, width = combined.shape[:2]
-        pixels = np.ascontiguousarray(combined.reshape(-1, 4), dtype=np.float32)
-        render_result = self.begin_result(0, 0, width, height,
-                                          layer=depsgraph.view_layer.name)
+        pixels = {"Combined": np.ascontiguousarray(combined.reshape(-1, 4), dtype=np.float32)}
+        for name, *_ in passes:
+            pixels[name] = pass_pixels(name, result)
+        render_result = self.begin_result(0, 0, width, height, layer=view_layer.name)
         mismatch = None
         try:
             # A Python exception before end_result has crashed Blender 3.4: none may leave here
             # without end_result, and none is raised on purpose before it.
-            rect = render_result.layers[0].passes["Combined"].rect
-            if len(rect) == width * height:
-                _set_rect(rect, pixels)
-            else:
-                mismatch = len(rect)
+            layer_passes = render_result.layers[0].passes
+            for name, data in pixels.items():
+                render_pass = layer_passes.get(name)
+                if render_pass is None:
+                    continue  # not in this result (e.g. a preview or a pass turned off)
+                rect = render_pass.rect
+                if len(rect) == width * height:
+                    _set_rect(rect, data)
+                else:
+                    mismatch = len(rect)
         finally:
             self.end_result(render_result)
         if mismatch is not None:

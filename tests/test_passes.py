@@ -1,0 +1,118 @@
+"""Render passes: every pass turned on in the view layer is in Blender's multilayer EXR, holds
+what Cycles holds there, and the passes recombine into Combined as Cycles' do.
+
+Cycles' convention (measured here, both Blenders, on passes_room): the light passes have the
+surface colour divided out, Combined = DiffCol * (DiffDir + DiffInd) + Emit to 5e-7. Its Z is
+the distance along the camera axis (pixels at the image corners, 33 degrees off the axis,
+agree with ours to 1.000, where the distance along the ray would be 1.2 times larger) of one
+sample per pixel, 1e10 where nothing is hit; its Normal the world-space shading normal
+averaged over the pixel's samples (0 on the background).
+"""
+
+import numpy as np
+import pytest
+
+import blender_harness as bh
+import feature_harness as fh
+
+RES = 64
+ALL_PASSES = ("use_pass_diffuse_direct", "use_pass_diffuse_indirect", "use_pass_diffuse_color",
+              "use_pass_emit", "use_pass_normal", "use_pass_z", "use_pass_shadow")
+CHANNELS = {"Combined": 4, "DiffDir": 3, "DiffInd": 3, "DiffCol": 3, "Emit": 3, "Normal": 3,
+            "Depth": 1, "Shadow": 3}
+_cache = {}
+
+
+def _render(blender, engine):
+    key = (blender, engine)
+    if key not in _cache:
+        # Cycles: 64 samples and one bounce take about 3 s at 64 x 64.
+        _cache[key] = fh.render(blender, "passes_room", engine, RES, ALL_PASSES,
+                                samples=64, bounces=1)
+    return _cache[key]
+
+
+def _interior(hit, normal=None):
+    """Pixels that hit geometry and whose 8 neighbours do too (no silhouette edge), and when
+    a normal pass is given, whose 8 neighbours have the same normal (no edge between faces)."""
+    inner = hit.copy()
+    inner[[0, -1], :] = False
+    inner[:, [0, -1]] = False
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            inner[1:-1, 1:-1] &= hit[1 + dy:RES - 1 + dy, 1 + dx:RES - 1 + dx]
+            if normal is not None:
+                step = normal[1 + dy:RES - 1 + dy, 1 + dx:RES - 1 + dx] - normal[1:-1, 1:-1]
+                inner[1:-1, 1:-1] &= np.abs(step).max(axis=-1) < 1e-3
+    return inner
+
+
+def test_every_pass_present_and_recombines(blender):
+    passes, _ = _render(blender, "RSM")
+    assert {name: p.shape[-1] for name, p in passes.items()} == CHANNELS
+    combined = passes["Combined"][..., :3]
+    recombined = passes["DiffCol"] * (passes["DiffDir"] + passes["DiffInd"]) + passes["Emit"]
+    err = float(np.abs(recombined - combined).max())
+    bh.record("passes-recombine", blender=blender, max_abs_err=err,
+              combined_max=float(combined.max()))
+    assert err < 1e-5  # float rounding: measured 2.4e-7 (combined up to 2.0)
+    # Each pass has something in it: direct and bounce light, the emitter, a shadow.
+    assert passes["DiffDir"].max() > 0.5 and passes["DiffInd"].max() > 0.05
+    assert passes["Emit"].max() == pytest.approx(2.0, rel=1e-5)
+    shadow = passes["Shadow"]
+    assert np.array_equal(shadow[..., 0], shadow[..., 2])
+    assert 0.0 <= shadow.min() < 0.2 and shadow.max() == 1.0
+    background = passes["Depth"][..., 0] >= 1e9
+    assert background.any() and (shadow[background] == 1.0).all()
+
+
+def test_cycles_passes_recombine(blender):
+    """The convention the RSM passes follow, checked on Cycles itself."""
+    c, _ = _render(blender, "CYCLES")
+    recombined = c["DiffCol"] * (c["DiffDir"] + c["DiffInd"]) + c["Emit"]
+    err = float(np.abs(recombined - c["Combined"][..., :3]).max())
+    bh.record("passes-cycles-recombine", blender=blender, max_abs_err=err)
+    assert err < 1e-5  # measured 3.6e-7 (4.5) and 4.8e-7 (3.4)
+
+
+def test_normal_and_colour_passes_match_cycles(blender):
+    r, _ = _render(blender, "RSM")
+    c, _ = _render(blender, "CYCLES")
+    figures = {name: float(np.abs(r[name] - c[name]).mean())
+               for name in ("Normal", "DiffCol", "Emit")}
+    hit = (c["Depth"][..., 0] < 1e9) & (r["Depth"][..., 0] < 1e9)
+    inner = _interior(hit, c["Normal"])
+    normal_inner = float(np.abs(r["Normal"][inner] - c["Normal"][inner]).max())
+    bh.record("passes-vs-cycles", blender=blender, normal_inner_max=normal_inner,
+              **{f"{k}_mean_abs": v for k, v in figures.items()})
+    # Measured mean |RSM - Cycles| (4.5 | 3.4): Normal 0.0017 | 0.0017, DiffCol 0.0020 | 0.0021,
+    # Emit 0.00033 | 0.00034: all at silhouette pixels, whose samples fall differently.
+    assert figures["Normal"] < 0.005
+    assert figures["DiffCol"] < 0.006
+    assert figures["Emit"] < 0.001
+    # Away from silhouettes the normals are the same flat-face normals: measured 1.2e-7.
+    assert inner.sum() > RES * RES // 4 and normal_inner < 1e-4
+    # A flipped or mirrored normal pass would differ by up to 2 here.
+    assert np.abs(r["Normal"]).max() == pytest.approx(1.0, abs=1e-5)
+
+
+def test_depth_matches_cycles(blender):
+    r, _ = _render(blender, "RSM")
+    c, _ = _render(blender, "CYCLES")
+    zr, zc = r["Depth"][..., 0], c["Depth"][..., 0]
+    assert (zr[zr >= 1e9] == 1e10).all() and (zc[zc >= 1e9] == 1e10).all()
+    hit = (zc < 1e9) & (zr < 1e9)
+    inner = _interior(hit)
+    ratio = zr[inner] / zc[inner]
+    median, p90 = float(np.median(np.abs(ratio - 1.0))), float(np.percentile(np.abs(ratio - 1.0), 90))
+    bg_disagree = float(np.mean((zc >= 1e9) != (zr >= 1e9)))
+    bh.record("passes-depth-vs-cycles", blender=blender, median_rel=median, p90_rel=p90,
+              background_disagree=bg_disagree)
+    # Both are one jittered sample per pixel at different points of it, so they differ by the
+    # depth change across a pixel. Measured, the same in 4.5 and 3.4: median 0.36 %, 90th
+    # percentile 1.07 %, 1.6 % of pixels background in one and not the other (silhouettes).
+    # The minimum over the pixel's samples (what the core wrote before) gave a median of
+    # 0.88 %; the distance along the ray would be up to 20 % off at the corners.
+    assert median < 0.006
+    assert p90 < 0.02
+    assert bg_disagree < 0.03
