@@ -35,7 +35,8 @@ add_library(rsm_core STATIC
   csrc/rsm_reflective.c
   csrc/rsm_gather.c
   csrc/rsm_interp.c
-  csrc/rsm_render.c)
+  csrc/rsm_render.c
+  csrc/rsm_texture.c)
 target_include_directories(rsm_core PUBLIC csrc)
 target_link_libraries(rsm_core PUBLIC Threads::Threads m)
 

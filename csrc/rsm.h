@@ -66,6 +66,31 @@ enum rsm_light_column {
     RSM_LIGHT_STRIDE
 };
 
+/* Columns of one texture row (int32): where its texels start in tex_pixels (in texels, i.e.
+   RGB triplets), its size, how it extends beyond [0, 1] and how it interpolates. */
+#define RSM_TEXTURE_COLUMNS(X) X(offset) X(width) X(height) X(extension) X(interpolation)
+
+enum rsm_texture_column {
+#define RSM_X_ENUM(name) RSM_T_##name,
+    RSM_TEXTURE_COLUMNS(RSM_X_ENUM)
+#undef RSM_X_ENUM
+    RSM_TEXTURE_STRIDE
+};
+
+/* Image Texture node settings, as Cycles reads them. */
+enum rsm_texture_extension { RSM_TEX_REPEAT = 0, RSM_TEX_EXTEND = 1, RSM_TEX_CLIP = 2 };
+enum rsm_texture_interpolation { RSM_TEX_LINEAR = 0, RSM_TEX_CLOSEST = 1 };
+
+/* Bits of mat_flags. */
+enum rsm_material_flag {
+    RSM_MAT_VERTEX_COLOR = 1, /* the albedo is multiplied by the interpolated vertex colour */
+    RSM_MAT_HOLDOUT = 2,      /* seen by the camera as a hole: colour 0, alpha 0 (Cycles'
+                                 holdout); it still shadows and bounces light */
+    RSM_MAT_CAMERA_HIDDEN = 4,/* not seen by the camera (ray visibility); it still shadows and
+                                 bounces light */
+};
+#define RSM_MAT_ALL_FLAGS 7
+
 typedef struct rsm_camera {
     float to_world[16]; /* camera-to-world, row-major 4x4; its rotation part may carry scale */
     int ortho;          /* 0 perspective, 1 orthographic */
@@ -84,6 +109,17 @@ typedef struct rsm_scene {
     const float *mat_albedo;      /* n_materials x 3, diffuse albedo in [0, 1] */
     const float *mat_emission;    /* n_materials x 3, radiance >= 0 */
     size_t n_materials;
+    /* Optional (NULL: none); when given, one entry per vertex or material like the above. */
+    const float *uvs;             /* n_vertices x 2, texture coordinates, finite */
+    const float *colors;          /* n_vertices x 3, linear RGB vertex colours in [0, 1] */
+    const int32_t *mat_texture;   /* n_materials texture indices, -1 for none: the albedo is
+                                     mat_albedo x the texture at the point's UV */
+    const int32_t *mat_flags;     /* n_materials RSM_MAT_* bits */
+    const int32_t *textures;      /* n_textures x RSM_TEXTURE_STRIDE */
+    size_t n_textures;
+    const float *tex_pixels;      /* n_texels x 3 linear RGB in [0, 1] of all textures, each
+                                     row-major with row 0 at the bottom (Blender's order) */
+    size_t n_texels;
     const float *lights;          /* n_lights x RSM_LIGHT_STRIDE */
     size_t n_lights;
     rsm_camera camera;
@@ -128,7 +164,7 @@ typedef struct rsm_output {
     float *direct;    /* 3: diffuse direct light, radiance */
     float *indirect;  /* 3: diffuse indirect light, radiance */
     float *emission;  /* 3: emitted radiance */
-    float *albedo;    /* 3: diffuse colour */
+    float *albedo;    /* 3: diffuse colour (textures and vertex colours included) */
     float *normal;    /* 3: world-space shading normal */
     float *depth;     /* 1: distance along the camera axis, m, of the pixel's first camera
                          sample, as Cycles' Z; 1e10 where that sample sees nothing */

@@ -12,7 +12,7 @@
 static PyObject *Cancelled;
 
 typedef struct buffers {
-    Py_buffer views[24];
+    Py_buffer views[32];
     int n;
 } buffers;
 
@@ -65,6 +65,31 @@ static int get_array(PyObject *dict, const char *key, const char *format, Py_ssi
     }
     *ptr = view->buf;
     *count = (size_t)(items / group);
+    return 0;
+}
+
+/* Like get_array, for an array the scene may leave out (missing or None: NULL, count 0). */
+static int get_optional_array(PyObject *dict, const char *key, const char *format,
+                              Py_ssize_t itemsize, Py_ssize_t group, buffers *b, void **ptr,
+                              size_t *count)
+{
+    PyObject *obj = PyDict_GetItemString(dict, key);
+    *ptr = NULL;
+    *count = 0;
+    if (!obj || obj == Py_None) return 0;
+    if (get_array(dict, key, format, itemsize, group, 0, b, ptr, count) < 0) return -1;
+    if (*count == 0) *ptr = NULL;
+    return 0;
+}
+
+/* An optional per-vertex or per-material array has either no rows or one per element. */
+static int check_rows(const char *key, size_t count, const char *what, size_t expected)
+{
+    if (count != 0 && count != expected) {
+        PyErr_Format(PyExc_ValueError, "%s has %zu rows but the scene has %zu %s", key, count,
+                     expected, what);
+        return -1;
+    }
     return 0;
 }
 
@@ -293,6 +318,24 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     sc.n_triangles = nt;
     sc.n_materials = nm_alb;
     sc.n_lights = nl;
+    size_t n_uv, n_col, n_mtex, n_mflag;
+    if (get_optional_array(scene_d, "uvs", "f", 4, 2, &b, &p, &n_uv) < 0 ||
+        check_rows("uvs", n_uv, "vertices", nv_pos) < 0) goto out;
+    sc.uvs = p;
+    if (get_optional_array(scene_d, "colors", "f", 4, 3, &b, &p, &n_col) < 0 ||
+        check_rows("colors", n_col, "vertices", nv_pos) < 0) goto out;
+    sc.colors = p;
+    if (get_optional_array(scene_d, "mat_texture", "i", 4, 1, &b, &p, &n_mtex) < 0 ||
+        check_rows("mat_texture", n_mtex, "materials", nm_alb) < 0) goto out;
+    sc.mat_texture = p;
+    if (get_optional_array(scene_d, "mat_flags", "i", 4, 1, &b, &p, &n_mflag) < 0 ||
+        check_rows("mat_flags", n_mflag, "materials", nm_alb) < 0) goto out;
+    sc.mat_flags = p;
+    if (get_optional_array(scene_d, "textures", "i", 4, RSM_TEXTURE_STRIDE, &b, &p,
+                           &sc.n_textures) < 0) goto out;
+    sc.textures = p;
+    if (get_optional_array(scene_d, "tex_pixels", "f", 4, 3, &b, &p, &sc.n_texels) < 0) goto out;
+    sc.tex_pixels = p;
     if (get_float_seq(scene_d, "cam_to_world", sc.camera.to_world, 16) < 0) goto out;
     if (get_float_seq(scene_d, "cam_plane", sc.camera.plane, 4) < 0) goto out;
     float clip[2];
@@ -405,6 +448,7 @@ PyMODINIT_FUNC PyInit__core(void)
 #undef RSM_X_DEF
     if (PyModule_AddObject(m, "DEFAULT_SETTINGS", defaults) < 0) goto fail;
     if (PyModule_AddIntConstant(m, "LIGHT_STRIDE", RSM_LIGHT_STRIDE) < 0) goto fail;
+    if (PyModule_AddIntConstant(m, "TEXTURE_STRIDE", RSM_TEXTURE_STRIDE) < 0) goto fail;
     return m;
 fail:
     Py_DECREF(m);

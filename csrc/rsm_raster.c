@@ -191,6 +191,9 @@ static rsm_status setup_task(void *user, int64_t chunk, int thread)
         }
         tri_setup *s = &job->setups[MAX_CLIPPED * t];
         s[0].tri = s[1].tri = -1;
+        if (job->view->skip_flags && sc->mat_flags &&
+            (sc->mat_flags[sc->tri_material[t]] & job->view->skip_flags))
+            continue; /* hidden from this view */
         /* Entirely beyond the far plane, or entirely behind the near plane: nothing to draw. */
         float zmax = fmaxf(q[0].z, fmaxf(q[1].z, q[2].z)), zmin = fminf(q[0].z, fminf(q[1].z, q[2].z));
         if (-zmax > job->view->zfar || -zmin < job->view->znear) continue;

@@ -15,6 +15,8 @@ typedef struct rsm_view {
     int width, height;   /* pixels */
     int spp;             /* samples per pixel */
     uint32_t seed;       /* varies the sample jitter when spp > 1 */
+    int32_t skip_flags;  /* triangles whose material has any of these RSM_MAT_* bits are not
+                            drawn (the camera skips RSM_MAT_CAMERA_HIDDEN); 0 for light views */
 } rsm_view;
 
 /* One entry per sample, at index (y * width + x) * spp + k, row 0 at the bottom. */

@@ -2,6 +2,7 @@
  * off the axis subtends Omega_p = a cos^3(theta) (a = its area on the plane at distance 1) and
  * receives I(w) Omega_p; an orthographic texel of area A receives E_sun A. */
 #include "rsm_reflective.h"
+#include "rsm_texture.h"
 
 #include <float.h>
 #include <string.h>
@@ -37,7 +38,7 @@ static rsm_status rsm_row_task(void *user, int64_t y, int thread)
         v3 eye;
         v3 w = rsm_view_ray(v, (float)x + 0.5f, (float)y + 0.5f, &eye); /* from the light */
         rsm_surface s = rsm_surface_at(job->scene, v, tri, job->vb->b1[i], job->vb->b2[i]);
-        const v3 albedo = v3_load(job->scene->mat_albedo + 3 * (size_t)s.material);
+        const v3 albedo = rsm_albedo_at(job->scene, tri, job->vb->b1[i], job->vb->b2[i]);
         v3 flux;          /* W reaching the texel */
         float area_perp;  /* m^2 of the texel's footprint across the light direction */
         if (v->ortho) {

@@ -8,6 +8,7 @@
 
 #include "rsm_interp.h"
 #include "rsm_shadow.h"
+#include "rsm_texture.h"
 #include "rsm_validate.h"
 
 /* Sun RSMs cover what the camera sees grown by this share of its extent on each side: bounce
@@ -94,9 +95,16 @@ static void camera_view(const rsm_scene *sc, const rsm_settings *set, rsm_view *
     v->height = set->height;
     v->spp = set->aa_samples;
     v->seed = (uint32_t)set->seed;
+    v->skip_flags = RSM_MAT_CAMERA_HIDDEN;
 }
 
 static void add3(float *dst, v3 a) { dst[0] += a.x; dst[1] += a.y; dst[2] += a.z; }
+
+/* A holdout surface is a hole in the image: no colour, no alpha, nothing in any pass. */
+static int is_holdout(const rsm_scene *sc, int32_t tri)
+{
+    return sc->mat_flags && (sc->mat_flags[sc->tri_material[tri]] & RSM_MAT_HOLDOUT);
+}
 
 /* Indirect light of one row: per pixel, the mean over its camera samples of rho E_ind / pi,
    interpolated from the coarse grid where the surfaces agree and gathered where they do not. */
@@ -114,7 +122,7 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
         for (int k = 0; k < spp; k++) {
             const int64_t e = ((int64_t)y * W + x) * spp + k;
             const int32_t tri = rs->vb.tri[e];
-            if (tri < 0) continue;
+            if (tri < 0 || is_holdout(sc, tri)) continue;
             surfaces++;
             rsm_surface s = rsm_surface_at(sc, cam, tri, rs->vb.b1[e], rs->vb.b2[e]);
             float ox, oy;
@@ -129,7 +137,7 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
                                    rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, k, PURPOSE_SHADE_GATHER),
                                    &evals);
             }
-            add3(indirect, v3_hadamard(v3_load(sc->mat_albedo + 3 * (size_t)s.material), E_ind));
+            add3(indirect, v3_hadamard(rsm_albedo_at(sc, tri, rs->vb.b1[e], rs->vb.b2[e]), E_ind));
         }
         float *dst = rs->indirect + 3 * ((size_t)y * W + x);
         for (int c = 0; c < 3; c++) dst[c] = indirect[c] * scale;
@@ -170,8 +178,9 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                 }
                 continue;
             }
+            if (is_holdout(sc, tri)) continue;
             rsm_surface s = rsm_surface_at(sc, cam, tri, rs->vb.b1[e], rs->vb.b2[e]);
-            const v3 rho = v3_load(sc->mat_albedo + 3 * (size_t)s.material);
+            const v3 rho = rsm_albedo_at(sc, tri, rs->vb.b1[e], rs->vb.b2[e]);
             const v3 Le = rs->has_emission ? v3_load(sc->mat_emission + 3 * (size_t)s.material)
                                            : v3_make(0, 0, 0);
             v3 E_direct = v3_make(0, 0, 0);
@@ -358,7 +367,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
        any surface emits decides whether emission is added at all. */
     float albedo_max = 0.0f;
     for (size_t m = 0; m < scene->n_materials; m++) {
-        albedo_max = fmaxf(albedo_max, v3_max3(v3_load(scene->mat_albedo + 3 * m)));
+        albedo_max = fmaxf(albedo_max, rsm_material_albedo_max(scene, m));
         if (v3_max3(v3_load(scene->mat_emission + 3 * m)) > 0.0f) rs.has_emission = 1;
     }
     rs.has_background = v3_max3(v3_load(scene->background)) > 0.0f && !set->film_transparent;

@@ -164,6 +164,79 @@ static rsm_status validate_light(const float *row, size_t i, char *error)
     return RSM_OK;
 }
 
+static const char *const TEXTURE_COLUMN_NAMES[] = {
+#define RSM_X_NAME(name) #name,
+    RSM_TEXTURE_COLUMNS(RSM_X_NAME)
+#undef RSM_X_NAME
+};
+
+/* UVs, vertex colours, textures and the per-material texture indices and flags. */
+static rsm_status validate_surface_data(const rsm_scene *sc, char *error)
+{
+    if (sc->n_textures > RSM_MAX_ELEMENTS || sc->n_texels > RSM_MAX_ELEMENTS)
+        return fail(error, "the scene has %zu textures with %zu texels: over the limit of %d",
+                    sc->n_textures, sc->n_texels, RSM_MAX_ELEMENTS);
+    if ((sc->n_textures && !sc->textures) || (sc->n_texels && !sc->tex_pixels))
+        return fail(error, "a texture array with a nonzero count is missing (NULL)");
+    for (size_t i = 0; i < sc->n_texels; i++) {
+        const float *c = sc->tex_pixels + 3 * i;
+        for (int k = 0; k < 3; k++)
+            if (!(c[k] >= 0.0f && c[k] <= 1.0f))
+                return fail(error, "tex_pixels[%zu][%d] = %g must be in [0, 1]", i, k, c[k]);
+    }
+    for (size_t t = 0; t < sc->n_textures; t++) {
+        const int32_t *row = sc->textures + (size_t)RSM_TEXTURE_STRIDE * t;
+        const int32_t w = row[RSM_T_width], h = row[RSM_T_height], off = row[RSM_T_offset];
+        if (w < 1 || h < 1 || w > RSM_MAX_TEXTURE_SIZE || h > RSM_MAX_TEXTURE_SIZE)
+            return fail(error, "textures[%zu] is %d x %d texels: each side must be in [1, %d]", t,
+                        (int)w, (int)h, RSM_MAX_TEXTURE_SIZE);
+        if (off < 0 || (uint64_t)off + (uint64_t)w * (uint64_t)h > (uint64_t)sc->n_texels)
+            return fail(error, "textures[%zu] (%d x %d texels from offset %d) reaches past the "
+                        "%zu texels of tex_pixels", t, (int)w, (int)h, (int)off, sc->n_texels);
+        if (!(row[RSM_T_extension] >= RSM_TEX_REPEAT && row[RSM_T_extension] <= RSM_TEX_CLIP))
+            return fail(error, "textures[%zu].%s = %d is not 0 (repeat), 1 (extend) or 2 (clip)",
+                        t, TEXTURE_COLUMN_NAMES[RSM_T_extension], (int)row[RSM_T_extension]);
+        if (!(row[RSM_T_interpolation] == RSM_TEX_LINEAR || row[RSM_T_interpolation] == RSM_TEX_CLOSEST))
+            return fail(error, "textures[%zu].%s = %d is not 0 (linear) or 1 (closest)", t,
+                        TEXTURE_COLUMN_NAMES[RSM_T_interpolation], (int)row[RSM_T_interpolation]);
+    }
+    int need_uvs = 0, need_colors = 0;
+    for (size_t m = 0; m < sc->n_materials; m++) {
+        if (sc->mat_texture) {
+            const int32_t t = sc->mat_texture[m];
+            if (t < -1 || (t >= 0 && (size_t)t >= sc->n_textures))
+                return fail(error, "mat_texture[%zu] = %d is not -1 or a texture index in [0, %zu)",
+                            m, (int)t, sc->n_textures);
+            if (t >= 0) need_uvs = 1;
+        }
+        if (sc->mat_flags) {
+            const int32_t f = sc->mat_flags[m];
+            if (f & ~RSM_MAT_ALL_FLAGS)
+                return fail(error, "mat_flags[%zu] = %d has bits other than 1 (vertex colour), 2 "
+                            "(holdout) and 4 (hidden from the camera)", m, (int)f);
+            if (f & RSM_MAT_VERTEX_COLOR) need_colors = 1;
+        }
+    }
+    if (need_uvs && sc->n_vertices && !sc->uvs)
+        return fail(error, "a material has a texture but the scene has no uvs");
+    if (need_colors && sc->n_vertices && !sc->colors)
+        return fail(error, "a material multiplies by the vertex colour but the scene has no colors");
+    if (sc->uvs)
+        for (size_t i = 0; i < sc->n_vertices; i++) {
+            const float *uv = sc->uvs + 2 * i;
+            if (!(isfinite(uv[0]) && isfinite(uv[1]) && fabsf(uv[0]) <= 1e30f && fabsf(uv[1]) <= 1e30f))
+                return fail(error, "uvs[%zu] = (%g, %g) is not finite", i, uv[0], uv[1]);
+        }
+    if (sc->colors)
+        for (size_t i = 0; i < sc->n_vertices; i++) {
+            const float *c = sc->colors + 3 * i;
+            for (int k = 0; k < 3; k++)
+                if (!(c[k] >= 0.0f && c[k] <= 1.0f))
+                    return fail(error, "colors[%zu][%d] = %g must be in [0, 1]", i, k, c[k]);
+        }
+    return RSM_OK;
+}
+
 rsm_status rsm_validate_scene(const rsm_scene *sc, char *error)
 {
     if (sc->n_vertices > RSM_MAX_ELEMENTS || sc->n_triangles > RSM_MAX_ELEMENTS ||
@@ -206,6 +279,8 @@ rsm_status rsm_validate_scene(const rsm_scene *sc, char *error)
                 return fail(error, "mat_emission[%zu][%d] = %g must be in [0, 1e20]", m, c, e[c]);
         }
     }
+    rsm_status st = validate_surface_data(sc, error);
+    if (st != RSM_OK) return st;
     for (size_t l = 0; l < sc->n_lights; l++) {
         rsm_status st = validate_light(sc->lights + (size_t)RSM_LIGHT_STRIDE * l, l, error);
         if (st != RSM_OK) return st;

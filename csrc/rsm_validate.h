@@ -7,6 +7,7 @@
 #define RSM_MAX_RESOLUTION 65536
 #define RSM_MAX_MAP_SIZE 8192
 #define RSM_MAX_ELEMENTS (1 << 30)
+#define RSM_MAX_TEXTURE_SIZE 65536 /* texels per side */
 #define RSM_MAX_COORD 1e8f /* m: beyond it float positions are spaced 8 m apart */
 
 rsm_status rsm_validate_scene(const rsm_scene *scene, char *error);

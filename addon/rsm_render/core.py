@@ -20,6 +20,20 @@ Scene dict (arrays are converted to the dtypes below, C-contiguous):
     mat_albedo    float32 (M, 3)  diffuse albedo, each channel in [0, 1]
     mat_emission  float32 (M, 3)  emitted radiance, W/(m^2 sr), >= 0
     lights        float32 (L, len(LIGHT_COLUMNS)), rows made with ``light_row``
+  optional (left out or None: none):
+    uvs           float32 (V, 2)  texture coordinates per vertex
+    colors        float32 (V, 3)  linear vertex colours in [0, 1]
+    mat_texture   int32   (M,)    texture index per material, -1 for none: the albedo is
+                                  mat_albedo times the texture at the point's UV
+    mat_flags     int32   (M,)    MAT_VERTEX_COLOR (albedo times the vertex colour),
+                                  MAT_HOLDOUT (a hole in the image, alpha 0, as Cycles'),
+                                  MAT_CAMERA_HIDDEN (unseen by the camera; still shadows and
+                                  bounces light), or-ed
+    textures      int32   (N, len(TEXTURE_COLUMNS)) offset (in texels into tex_pixels),
+                                  width, height, extension (TEX_REPEAT, TEX_EXTEND, TEX_CLIP),
+                                  interpolation (TEX_LINEAR, TEX_CLOSEST); rows from texture_row
+    tex_pixels    float32 (P, 3)  linear RGB texels in [0, 1] of all textures, each image
+                                  row-major, row 0 at the bottom (Blender's image order)
     camera        dict: to_world float (4, 4) camera-to-world matrix, ortho bool,
                   plane (left, right, bottom, top) of the image plane at distance 1 for a
                   perspective camera (shift and sensor fit included) or in metres for an
@@ -35,6 +49,12 @@ from . import _core
 
 LIGHT_POINT, LIGHT_SPOT, LIGHT_SUN, LIGHT_AREA = 0, 1, 2, 3
 AREA_RECTANGLE, AREA_ELLIPSE = 0, 1
+
+TEX_REPEAT, TEX_EXTEND, TEX_CLIP = 0, 1, 2
+TEX_LINEAR, TEX_CLOSEST = 0, 1
+MAT_VERTEX_COLOR, MAT_HOLDOUT, MAT_CAMERA_HIDDEN = 1, 2, 4
+TEXTURE_COLUMNS = ("offset", "width", "height", "extension", "interpolation")
+assert len(TEXTURE_COLUMNS) == _core.TEXTURE_STRIDE
 
 # Column names of the lights array, in the C core's order (one source of truth: csrc/rsm.h).
 LIGHT_COLUMNS = tuple(_core.LIGHT_COLUMNS)
@@ -93,10 +113,30 @@ def _as(array, dtype, shape_tail, name):
     return a
 
 
+def texture_row(offset, width, height, extension=TEX_REPEAT, interpolation=TEX_LINEAR):
+    """One row of the textures array."""
+    return np.array([offset, width, height, extension, interpolation], dtype=np.int32)
+
+
+def _optional(scene, name, dtype, shape_tail):
+    value = scene.get(name)
+    if value is None:
+        return None
+    if not shape_tail:
+        return np.ascontiguousarray(value, dtype=dtype).reshape(-1)
+    return _as(value, dtype, shape_tail, name)
+
+
 def pack_scene(scene):
     """Scene dict -> dict of contiguous arrays of the dtypes the core takes."""
     cam = scene["camera"]
     return {
+        "uvs": _optional(scene, "uvs", np.float32, (2,)),
+        "colors": _optional(scene, "colors", np.float32, (3,)),
+        "mat_texture": _optional(scene, "mat_texture", np.int32, ()),
+        "mat_flags": _optional(scene, "mat_flags", np.int32, ()),
+        "textures": _optional(scene, "textures", np.int32, (len(TEXTURE_COLUMNS),)),
+        "tex_pixels": _optional(scene, "tex_pixels", np.float32, (3,)),
         "positions": _as(scene["positions"], np.float32, (3,), "positions"),
         "normals": _as(scene["normals"], np.float32, (3,), "normals"),
         "triangles": _as(scene["triangles"], np.uint32, (3,), "triangles"),

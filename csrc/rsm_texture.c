@@ -1,0 +1,116 @@
+/* rsm_texture.c: image textures and vertex colours where the albedo is read. Sampling follows
+ * Cycles' image textures: Closest takes the texel the point falls in, Linear blends the four
+ * nearest texel centres; REPEAT wraps, EXTEND repeats the edge texels, CLIP is black outside
+ * [0, 1] and blends with black beyond the edge texels. */
+#include "rsm_texture.h"
+
+#include <math.h>
+
+/* Texel (i, j) of texture row `tex`, or black when a CLIP texture is read outside. */
+static v3 texel(const rsm_scene *sc, const int32_t *tex, int i, int j)
+{
+    const int w = tex[RSM_T_width], h = tex[RSM_T_height];
+    switch (tex[RSM_T_extension]) {
+    case RSM_TEX_REPEAT:
+        i %= w;
+        if (i < 0) i += w;
+        j %= h;
+        if (j < 0) j += h;
+        break;
+    case RSM_TEX_EXTEND:
+        i = clampi(i, 0, w - 1);
+        j = clampi(j, 0, h - 1);
+        break;
+    default: /* RSM_TEX_CLIP */
+        if (i < 0 || j < 0 || i >= w || j >= h) return v3_make(0, 0, 0);
+        break;
+    }
+    return v3_load(sc->tex_pixels + 3 * ((size_t)tex[RSM_T_offset] + (size_t)j * w + (size_t)i));
+}
+
+/* floor() of a texture coordinate as an int, kept in a range where int arithmetic is safe
+   (REPEAT reduces it modulo the size, so any far coordinate maps to some texel). */
+static int floor_to_int(float x, int size, int repeat)
+{
+    double f = floor((double)x);
+    if (repeat) f = fmod(f, (double)size);
+    if (f > 1e9) f = 1e9;
+    if (f < -1e9) f = -1e9;
+    return (int)f;
+}
+
+v3 rsm_texture_sample(const rsm_scene *sc, int t, float u, float v)
+{
+    const int32_t *tex = sc->textures + (size_t)RSM_TEXTURE_STRIDE * (size_t)t;
+    const int w = tex[RSM_T_width], h = tex[RSM_T_height];
+    const int ext = tex[RSM_T_extension];
+    if (!isfinite(u) || !isfinite(v)) return v3_make(0, 0, 0);
+    if (ext == RSM_TEX_CLIP && (u < 0.0f || v < 0.0f || u > 1.0f || v > 1.0f)) return v3_make(0, 0, 0);
+    const int repeat = ext == RSM_TEX_REPEAT;
+    /* Coordinates in texels; for REPEAT the whole periods are taken off first so that the
+       fraction keeps its precision far from the origin. */
+    double x = (double)u * w, y = (double)v * h;
+    if (repeat) {
+        x -= floor(x / w) * w;
+        y -= floor(y / h) * h;
+    }
+    if (tex[RSM_T_interpolation] == RSM_TEX_CLOSEST) {
+        int i = floor_to_int((float)x, w, repeat), j = floor_to_int((float)y, h, repeat);
+        /* u = 1 exactly is the last texel, not the one past it. */
+        if (!repeat) {
+            if (i == w) i = w - 1;
+            if (j == h) j = h - 1;
+        }
+        return texel(sc, tex, i, j);
+    }
+    const double xs = x - 0.5, ys = y - 0.5;
+    const double fx0 = floor(xs), fy0 = floor(ys);
+    const float fx = (float)(xs - fx0), fy = (float)(ys - fy0);
+    const int i0 = floor_to_int((float)fx0, w, repeat), j0 = floor_to_int((float)fy0, h, repeat);
+    const v3 a = texel(sc, tex, i0, j0), b = texel(sc, tex, i0 + 1, j0);
+    const v3 c = texel(sc, tex, i0, j0 + 1), d = texel(sc, tex, i0 + 1, j0 + 1);
+    const v3 bottom = v3_add(v3_mul(a, 1.0f - fx), v3_mul(b, fx));
+    const v3 top = v3_add(v3_mul(c, 1.0f - fx), v3_mul(d, fx));
+    return v3_add(v3_mul(bottom, 1.0f - fy), v3_mul(top, fy));
+}
+
+int rsm_scene_has_varying_albedo(const rsm_scene *sc)
+{
+    for (size_t m = 0; m < sc->n_materials; m++) {
+        if (sc->mat_texture && sc->mat_texture[m] >= 0) return 1;
+        if (sc->mat_flags && (sc->mat_flags[m] & RSM_MAT_VERTEX_COLOR)) return 1;
+    }
+    return 0;
+}
+
+float rsm_material_albedo_max(const rsm_scene *sc, size_t m)
+{
+    return v3_max3(v3_load(sc->mat_albedo + 3 * m));
+}
+
+v3 rsm_albedo_at(const rsm_scene *sc, int32_t tri, float b1, float b2)
+{
+    const size_t m = (size_t)sc->tri_material[tri];
+    v3 rho = v3_load(sc->mat_albedo + 3 * m);
+    const int t = sc->mat_texture ? sc->mat_texture[m] : -1;
+    const int vcol = sc->mat_flags && (sc->mat_flags[m] & RSM_MAT_VERTEX_COLOR);
+    if (t < 0 && !vcol) return rho;
+    const uint32_t *vi = sc->triangles + 3 * (size_t)tri;
+    const float b0 = 1.0f - b1 - b2;
+    if (t >= 0) {
+        const float *uv0 = sc->uvs + 2 * (size_t)vi[0], *uv1 = sc->uvs + 2 * (size_t)vi[1];
+        const float *uv2 = sc->uvs + 2 * (size_t)vi[2];
+        const float u = uv0[0] * b0 + uv1[0] * b1 + uv2[0] * b2;
+        const float v = uv0[1] * b0 + uv1[1] * b1 + uv2[1] * b2;
+        rho = v3_hadamard(rho, rsm_texture_sample(sc, t, u, v));
+    }
+    if (vcol) {
+        const v3 c0 = v3_load(sc->colors + 3 * (size_t)vi[0]);
+        const v3 c1 = v3_load(sc->colors + 3 * (size_t)vi[1]);
+        const v3 c2 = v3_load(sc->colors + 3 * (size_t)vi[2]);
+        const v3 c = v3_add(v3_mul(c0, b0), v3_add(v3_mul(c1, b1), v3_mul(c2, b2)));
+        /* Barycentric weights a hair outside [0, 1] must not push a colour out of range. */
+        rho = v3_hadamard(rho, v3_make(clampf(c.x, 0, 1), clampf(c.y, 0, 1), clampf(c.z, 0, 1)));
+    }
+    return rho;
+}

@@ -1,0 +1,26 @@
+/* rsm_texture.h: the diffuse colour of a surface point: the material's albedo times its image
+ * texture (sampled at the interpolated UV, as Cycles' Image Texture node samples) times the
+ * interpolated vertex colour, each where the material asks for it. */
+#ifndef RSM_TEXTURE_H
+#define RSM_TEXTURE_H
+
+#include "rsm.h"
+#include "rsm_math.h"
+
+/* RGB of texture `t` at (u, v) (texture space: (0, 0) the bottom-left corner of the image,
+   (1, 1) the top-right; texel centres at (i + 0.5) / width), with its extension and
+   interpolation. The texture table entry must have been validated. */
+v3 rsm_texture_sample(const rsm_scene *scene, int t, float u, float v);
+
+/* Diffuse albedo of triangle `tri` at barycentric weights (b1, b2) of its 2nd and 3rd vertex. */
+v3 rsm_albedo_at(const rsm_scene *scene, int32_t tri, float b1, float b2);
+
+/* Whether any material reads a texture or the vertex colours (else the albedo is constant per
+   material and rsm_albedo_at is just mat_albedo). */
+int rsm_scene_has_varying_albedo(const rsm_scene *scene);
+
+/* Largest value any channel of rsm_albedo_at can take for material m (texture and vertex
+   colours are in [0, 1], so at most the material's albedo; an upper bound of the bounce). */
+float rsm_material_albedo_max(const rsm_scene *scene, size_t m);
+
+#endif
