@@ -67,8 +67,10 @@ enum rsm_light_column {
 };
 
 /* Columns of one texture row (int32): where its texels start in tex_pixels (in texels, i.e.
-   RGB triplets), its size, how it extends beyond [0, 1] and how it interpolates. */
-#define RSM_TEXTURE_COLUMNS(X) X(offset) X(width) X(height) X(extension) X(interpolation)
+   RGB triplets), its size, how it extends beyond [0, 1], how it interpolates, and srgb: 1 when
+   the texels are sRGB-encoded (an 8-bit sRGB image), decoded to linear after interpolating,
+   as Cycles does for 8-bit images. */
+#define RSM_TEXTURE_COLUMNS(X) X(offset) X(width) X(height) X(extension) X(interpolation) X(srgb)
 
 enum rsm_texture_column {
 #define RSM_X_ENUM(name) RSM_T_##name,
@@ -117,8 +119,9 @@ typedef struct rsm_scene {
     const int32_t *mat_flags;     /* n_materials RSM_MAT_* bits */
     const int32_t *textures;      /* n_textures x RSM_TEXTURE_STRIDE */
     size_t n_textures;
-    const float *tex_pixels;      /* n_texels x 3 linear RGB in [0, 1] of all textures, each
-                                     row-major with row 0 at the bottom (Blender's order) */
+    const float *tex_pixels;      /* n_texels x 3 RGB in [0, 1] of all textures (linear, or
+                                     sRGB-encoded where the texture says so), each row-major
+                                     with row 0 at the bottom (Blender's order) */
     size_t n_texels;
     const float *lights;          /* n_lights x RSM_LIGHT_STRIDE */
     size_t n_lights;

@@ -199,6 +199,9 @@ static rsm_status validate_surface_data(const rsm_scene *sc, char *error)
         if (!(row[RSM_T_interpolation] == RSM_TEX_LINEAR || row[RSM_T_interpolation] == RSM_TEX_CLOSEST))
             return fail(error, "textures[%zu].%s = %d is not 0 (linear) or 1 (closest)", t,
                         TEXTURE_COLUMN_NAMES[RSM_T_interpolation], (int)row[RSM_T_interpolation]);
+        if (!(row[RSM_T_srgb] == 0 || row[RSM_T_srgb] == 1))
+            return fail(error, "textures[%zu].%s = %d is not 0 or 1", t,
+                        TEXTURE_COLUMN_NAMES[RSM_T_srgb], (int)row[RSM_T_srgb]);
     }
     int need_uvs = 0, need_colors = 0;
     for (size_t m = 0; m < sc->n_materials; m++) {

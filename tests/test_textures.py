@@ -109,6 +109,17 @@ def test_linear_texture_is_bilinear_between_texel_centres(extension):
     np.testing.assert_allclose(albedo, expected, atol=2e-6)
 
 
+def test_srgb_texture_is_blended_then_decoded():
+    """An 8-bit sRGB texture: Cycles blends the stored (encoded) values and decodes after."""
+    tex = CHECKER.astype(np.float32)
+    linear = _plane_scene(tex, core.TEX_REPEAT, core.TEX_LINEAR)
+    encoded = _plane_scene(tex, core.TEX_REPEAT, core.TEX_LINEAR)
+    encoded["textures"] = core.texture_row(0, 3, 2, core.TEX_REPEAT, core.TEX_LINEAR, srgb=True)[None]
+    a = core.render(linear, SETTINGS, outputs=["albedo"])["albedo"]
+    b = core.render(encoded, SETTINGS, outputs=["albedo"])["albedo"]
+    np.testing.assert_allclose(b, srgb_to_linear(a), rtol=1e-5, atol=1e-6)
+
+
 def test_vertex_colours_multiply_the_albedo_and_texture():
     tex = np.ones((1, 1, 3), dtype=np.float32) * 0.5
     colors = np.array([(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1)], dtype=np.float32)
@@ -152,10 +163,12 @@ def test_textured_wall_bleeds_its_colour():
 
 @pytest.mark.parametrize("field, value, message", [
     ("mat_texture", [3], "mat_texture[0] = 3"),
-    ("textures", [[0, 4, 2, 0, 0]], "reaches past"),
-    ("textures", [[0, 3, 2, 5, 0]], "extension = 5"),
-    ("textures", [[0, 3, 2, 0, 2]], "interpolation = 2"),
-    ("textures", [[0, 0, 2, 0, 0]], "0 x 2"),
+    ("textures", [[0, 4, 2, 0, 0, 0]], "reaches past"),
+    ("textures", [[0, 3, 2, 5, 0, 0]], "extension = 5"),
+    ("textures", [[0, 3, 2, 0, 2, 0]], "interpolation = 2"),
+    ("textures", [[0, 0, 2, 0, 0, 0]], "0 x 2"),
+    ("textures", [[0, 3, 2, 0, 0, 2]], "srgb = 2"),
+    ("textures", [[-1, 3, 2, 0, 0, 0]], "from offset -1"),
     ("tex_pixels", np.full((6, 3), np.nan), "tex_pixels[0][0] = nan"),
     ("tex_pixels", np.full((6, 3), 1.5), "must be in [0, 1]"),
     ("uvs", np.full((4, 2), np.inf), "uvs[0] = (inf, inf) is not finite"),
@@ -200,3 +213,95 @@ def test_holdout_and_camera_hidden_materials():
     assert c[shadow_rows, ghost_col, :3].max() < 0.01 * lit
     assert c[shadow_rows, hole_col, :3].max() < 0.01 * lit
     assert c[35, 20, :3] == pytest.approx([lit] * 3, rel=1e-4)
+
+
+# ----------------------------------------------------------------------------- in Blender
+
+PLANES = [("Repeat", core.TEX_REPEAT, True), ("Clip", core.TEX_CLIP, True),
+          ("Extend", core.TEX_EXTEND, True), ("NonColor", core.TEX_REPEAT, False)]
+COLOR_FACES = np.array([(0.7, 0.2, 0.05), (0.1, 0.3, 0.9)])
+TEX_RES = 104  # 10 pixels per metre: a texel is 3 x 5 pixels
+
+
+def _texel_values(srgb):
+    # The 8-bit image Blender keeps: unit_float_to_uchar_clamp, (uchar)(v * 255.0f + 0.5f) in
+    # float32 (0.9 becomes 229, not 230).
+    f = np.float32
+    stored = np.floor(CHECKER.astype(f) * f(255.0) + f(0.5)).astype(np.float64) / 255.0
+    return srgb_to_linear(stored) if srgb else stored
+
+
+def _expected_textured(xy):
+    """Expected albedo (H, W, 3) and a mask of the pixels whose whole footprint sees one texel
+    (or one face colour) of one plane, from the pixel's world position."""
+    half = 0.05  # half a pixel, m
+    albedo = np.zeros(xy.shape[:2] + (3,))
+    mask = np.zeros(xy.shape[:2], dtype=bool)
+    x, y = xy[..., 0], xy[..., 1]
+    for k, (_, extension, srgb) in enumerate(PLANES):
+        x0 = 2.0 * k
+        texels = _texel_values(srgb)
+        keys = []
+        for dx in (-half, half):
+            for dy in (-half, half):
+                u = -0.5 + 2.0 * (x + dx - x0) / 1.9
+                v = -0.5 + 2.0 * (y + dy) / 1.9
+                inside = (x + dx >= x0) & (x + dx <= x0 + 1.9) & (y + dy >= 0) & (y + dy <= 1.9)
+                i, j = np.floor(u * 3).astype(int), np.floor(v * 2).astype(int)
+                if extension == core.TEX_CLIP:
+                    out = (u < 0) | (u > 1) | (v < 0) | (v > 1)
+                    i, j = np.where(out, -99, i), np.where(out, -99, j)
+                keys.append((inside, i, j))
+        same = np.all([ks[0] for ks in keys], axis=0)
+        for ks in keys[1:]:
+            same &= (ks[1] == keys[0][1]) & (ks[2] == keys[0][2])
+        i, j = keys[0][1], keys[0][2]
+        if extension == core.TEX_REPEAT:
+            value = texels[j % 2, i % 3]
+        elif extension == core.TEX_EXTEND:
+            value = texels[np.clip(j, 0, 1), np.clip(i, 0, 2)]
+        else:
+            value = np.where((i == -99)[..., None], 0.0, texels[np.clip(j, 0, 1), np.clip(i, 0, 2)])
+        albedo[same] = value[same]
+        mask |= same
+    # The colour attribute plane: triangle (0, 1, 2) below the diagonal x - 8 = y, the other
+    # above it.
+    sides = [(x + dx - 8.0) - (y + dy) for dx in (-half, half) for dy in (-half, half)]
+    inside = np.all([(x + dx >= 8.0) & (x + dx <= 9.9) & (y + dy >= 0) & (y + dy <= 1.9)
+                     for dx in (-half, half) for dy in (-half, half)], axis=0)
+    below, above = np.all([d > 0 for d in sides], axis=0), np.all([d < 0 for d in sides], axis=0)
+    albedo[inside & below] = COLOR_FACES[0]
+    albedo[inside & above] = COLOR_FACES[1]
+    mask |= inside & (below | above)
+    return albedo, mask
+
+
+def test_textured_planes_are_texel_over_pi_times_sun(blender):
+    passes, meta = fh.render(blender, "textured_planes", "RSM", TEX_RES,
+                             ("use_pass_diffuse_color",))
+    albedo, mask = _expected_textured(fh.pixel_world_xy(meta, TEX_RES))
+    image = passes["Combined"][..., :3].astype(np.float64)
+    err = np.abs(image[mask] - albedo[mask] * SUN / math.pi)
+    col_err = np.abs(passes["DiffCol"][mask] - albedo[mask])
+    bh.record("texture-planes-analytic", blender=blender, pixels=int(mask.sum()),
+              max_abs_err=float(err.max()), diffcol_max_err=float(col_err.max()))
+    assert mask.sum() > 600  # measured 1095 pixels lie wholly within one texel or face
+    # Every texel value appears (a flip or a wrong colour space would move them): float
+    # rounding only, measured 2.6e-7 (4.5 and 3.4).
+    assert err.max() < 1e-4 and col_err.max() < 1e-4
+    # The CLIP plane is black around its middle half, EXTEND is not.
+    assert (albedo[mask] == 0.0).all(axis=-1).sum() > 50
+
+
+def test_textured_room_against_cycles(blender):
+    """A textured wall (Linear, REPEAT) lighting a room with one bounce: mean and error."""
+    cycles, _ = fh.render(blender, "textured_room", "CYCLES", 64, samples=128, bounces=1)
+    rsm, _ = fh.render(blender, "textured_room", "RSM", 64)
+    ratio = bh.mean_ratio(rsm["Combined"], cycles["Combined"])
+    error = bh.rel_rmse(rsm["Combined"], cycles["Combined"])
+    bh.record("texture-room-vs-cycles", blender=blender, mean_ratio=ratio, rel_rmse=error)
+    # Measured (4.5 | 3.4): mean ratio 1.0056 | 1.0058, rel RMSE 4.2 % | 4.1 % (Cycles 128
+    # samples). Blending the 8-bit sRGB texels after decoding them instead of before, unlike
+    # Cycles, gave 1.067 and 15 %.
+    assert abs(ratio - 1.0) < 0.02
+    assert error < 0.06

@@ -31,9 +31,10 @@ Scene dict (arrays are converted to the dtypes below, C-contiguous):
                                   bounces light), or-ed
     textures      int32   (N, len(TEXTURE_COLUMNS)) offset (in texels into tex_pixels),
                                   width, height, extension (TEX_REPEAT, TEX_EXTEND, TEX_CLIP),
-                                  interpolation (TEX_LINEAR, TEX_CLOSEST); rows from texture_row
-    tex_pixels    float32 (P, 3)  linear RGB texels in [0, 1] of all textures, each image
-                                  row-major, row 0 at the bottom (Blender's image order)
+                                  interpolation (TEX_LINEAR, TEX_CLOSEST), srgb (0/1: the
+                                  texels are sRGB-encoded); rows from texture_row
+    tex_pixels    float32 (P, 3)  RGB texels in [0, 1] of all textures, each image row-major,
+                                  row 0 at the bottom (Blender's image order)
     camera        dict: to_world float (4, 4) camera-to-world matrix, ortho bool,
                   plane (left, right, bottom, top) of the image plane at distance 1 for a
                   perspective camera (shift and sensor fit included) or in metres for an
@@ -53,7 +54,7 @@ AREA_RECTANGLE, AREA_ELLIPSE = 0, 1
 TEX_REPEAT, TEX_EXTEND, TEX_CLIP = 0, 1, 2
 TEX_LINEAR, TEX_CLOSEST = 0, 1
 MAT_VERTEX_COLOR, MAT_HOLDOUT, MAT_CAMERA_HIDDEN = 1, 2, 4
-TEXTURE_COLUMNS = ("offset", "width", "height", "extension", "interpolation")
+TEXTURE_COLUMNS = ("offset", "width", "height", "extension", "interpolation", "srgb")
 assert len(TEXTURE_COLUMNS) == _core.TEXTURE_STRIDE
 
 # Column names of the lights array, in the C core's order (one source of truth: csrc/rsm.h).
@@ -113,9 +114,12 @@ def _as(array, dtype, shape_tail, name):
     return a
 
 
-def texture_row(offset, width, height, extension=TEX_REPEAT, interpolation=TEX_LINEAR):
-    """One row of the textures array."""
-    return np.array([offset, width, height, extension, interpolation], dtype=np.int32)
+def texture_row(offset, width, height, extension=TEX_REPEAT, interpolation=TEX_LINEAR,
+                srgb=False):
+    """One row of the textures array. srgb: the texels are sRGB-encoded (an 8-bit sRGB image),
+    decoded to linear after interpolation, as Cycles does."""
+    return np.array([offset, width, height, extension, interpolation, int(bool(srgb))],
+                    dtype=np.int32)
 
 
 def _optional(scene, name, dtype, shape_tail):

@@ -66,14 +66,8 @@ def export_scene(depsgraph, warn, camera=None, test_break=None):
                 lights.append(row)
                 light_names.append(ob.name)
         elif ob.type in MESH_TYPES:
-            if not getattr(ob, "visible_camera", True):  # Object > Visibility > Camera
-                # The core has no per-object ray visibility: leaving the object out is the
-                # closest to an unseen object, at the cost of its shadow and bounce.
-                warn(f"Object '{ob.name}' is invisible to the camera: RSM leaves it out, so it "
-                     "casts no shadow and bounces no light either")
-                continue
-            geometry.add(ob, instance.matrix_world)
-    positions, normals, tri_material = geometry.finish()
+            geometry.add(ob, instance.matrix_world, object_flags(ob, warn))
+    positions, normals, tri_material, uvs, colors = geometry.finish()
     mat_albedo, mat_emission = materials.arrays()
     return {
         "positions": positions,
@@ -82,6 +76,12 @@ def export_scene(depsgraph, warn, camera=None, test_break=None):
         "tri_material": tri_material,
         "mat_albedo": mat_albedo,
         "mat_emission": mat_emission,
+        "mat_texture": np.array(materials.texture, dtype=np.int32),
+        "mat_flags": np.array(materials.flags, dtype=np.int32),
+        "uvs": uvs,
+        "colors": colors,
+        "textures": materials.textures.rows(),
+        "tex_pixels": materials.textures.pixels(),
         "light_names": light_names,  # for the render report; the core ignores it
         "lights": (np.stack(lights) if lights
                    else np.zeros((0, len(core.LIGHT_COLUMNS)), dtype=np.float32)),
@@ -93,12 +93,57 @@ def export_scene(depsgraph, warn, camera=None, test_break=None):
 # ---------------------------------------------------------------------------------------------
 # Geometry
 
+def object_flags(ob, warn):
+    """The core's RSM_MAT_* bits an object adds to its materials: holdout (Object > Visibility >
+    Holdout) and camera ray visibility (Object > Visibility > Ray Visibility > Camera)."""
+    flags = 0
+    if getattr(ob, "is_holdout", False):
+        flags |= core.MAT_HOLDOUT
+    if not getattr(ob, "visible_camera", True):
+        flags |= core.MAT_CAMERA_HIDDEN
+    if not getattr(ob, "visible_shadow", True):
+        warn(f"Object '{ob.name}': shadow ray visibility off is not supported; it casts shadows")
+    return flags
+
+
+def _read_uvs(mesh, tri_loops):
+    """(3T, 2) float32 UVs of the active render UV map per triangle corner, or None."""
+    layer = next((layer for layer in mesh.uv_layers if layer.active_render), None)
+    if layer is None:
+        return None
+    uv = np.empty(len(mesh.loops) * 2, dtype=np.float32)
+    layer.data.foreach_get("uv", uv)
+    return uv.reshape(-1, 2)[tri_loops]
+
+
+def _read_colors(mesh, tri_vertices, tri_loops):
+    """{attribute name: (3T, 3) float32 linear colours per triangle corner} of every colour
+    attribute, with '' for the active render one (what a Color Attribute node with no name
+    reads)."""
+    attributes = getattr(mesh, "color_attributes", None)
+    if attributes is None or len(attributes) == 0:
+        return {}
+    out = {}
+    for attribute in attributes:
+        domain_size = len(mesh.vertices) if attribute.domain == 'POINT' else len(mesh.loops)
+        rgba = np.empty(domain_size * 4, dtype=np.float32)
+        attribute.data.foreach_get("color", rgba)
+        index = tri_vertices if attribute.domain == 'POINT' else tri_loops
+        out[attribute.name] = rgba.reshape(-1, 4)[index, :3]
+    render_index = getattr(attributes, "render_color_index", 0)
+    if 0 <= render_index < len(attributes):
+        out[""] = out[attributes[render_index].name]
+    return out
+
+
 def read_mesh(mesh):
     """Triangles of a mesh in object space with one vertex per triangle corner.
 
-    Returns (positions (3T, 3) float32, normals (3T, 3) float32, material_index (T,) int32) or
-    None for a mesh without faces. Normals are Blender's corner normals, which already are the
-    face normal on flat faces and honour sharp edges, auto smooth and custom normals.
+    Returns (positions (3T, 3) float32, normals (3T, 3) float32, material_index (T,) int32,
+    uvs (3T, 2) float32 or None, colors {name: (3T, 3) float32}) or None for a mesh without
+    faces. Normals are Blender's corner normals, which already are the face normal on flat
+    faces and honour sharp edges, auto smooth and custom normals. UVs are the active render UV
+    map's; colours every colour attribute's (see _read_colors).
     """
     mesh.calc_loop_triangles()
     n_tris = len(mesh.loop_triangles)
@@ -120,7 +165,8 @@ def read_mesh(mesh):
         mesh.loops.foreach_get("normal", corner_normals)
     positions = co.reshape(-1, 3)[tri_vertices]
     normals = corner_normals.reshape(-1, 3)[tri_loops]
-    return positions, normals, material_index
+    return (positions, normals, material_index, _read_uvs(mesh, tri_loops),
+            _read_colors(mesh, tri_vertices, tri_loops))
 
 
 def transform_points(matrices, points):
@@ -186,30 +232,60 @@ class _GeometryBuilder:
                 ob.to_mesh_clear()
         if mesh_data is None:
             return None
-        positions, normals, material_index = mesh_data
-        return positions, normals, material_index, np.unique(material_index)
+        positions, normals, material_index, uvs, colors = mesh_data
+        return positions, normals, material_index, np.unique(material_index), uvs, colors
 
-    def add(self, ob, matrix_world):
+    def add(self, ob, matrix_world, flags=0):
         key = self._mesh_key(ob)
         if key not in self.meshes:
             self.meshes[key] = self._triangulate(ob)
         mesh = self.meshes[key]
         if mesh is None:
             return
-        material_ids = self.materials.slot_ids(ob, mesh[3])
+        material_ids = self.materials.slot_ids(ob, mesh[3], flags)
         group = self.groups.setdefault((key, material_ids, ob.name), [])
         group.append(np.array(matrix_world, dtype=np.float64))
 
+    def _corner_attributes(self, key, material_ids, name, slot):
+        """(3T, 2) UVs and (3T, 3) colours of one mesh for the materials of its slots: the UVs
+        where a material has a texture, the colour attribute each material reads."""
+        _, _, material_index, _, uvs, colors = self.meshes[key]
+        n = 3 * len(material_index)
+        corner_uvs, corner_colors = np.zeros((n, 2), np.float32), np.ones((n, 3), np.float32)
+        for row in np.unique(np.asarray(material_ids)[slot]):
+            corners = np.repeat(np.asarray(material_ids)[slot] == row, 3)
+            if self.materials.texture[row] >= 0:
+                if uvs is None:
+                    self.warn(f"Object '{name}' has a texture but no UV map; the texture is read "
+                              "at UV (0, 0)")
+                else:
+                    corner_uvs[corners] = uvs[corners]
+            attribute = self.materials.vertex_color[row]
+            if attribute is not None:
+                if attribute in colors:
+                    corner_colors[corners] = colors[attribute]
+                else:
+                    # Cycles reads a missing attribute as black.
+                    self.warn(f"Object '{name}' has no colour attribute "
+                              f"'{attribute or '(active render)'}'; it reads black")
+                    corner_colors[corners] = 0.0
+        return corner_uvs, corner_colors
+
     def finish(self):
-        """-> positions (V, 3), normals (V, 3) float32, tri_material (V/3,) int32."""
+        """-> positions (V, 3), normals (V, 3) float32, tri_material (V/3,) int32, uvs (V, 2)
+        and colors (V, 3) float32 (None when no material uses them)."""
         n_corners = sum(len(self.meshes[key][0]) * len(matrices)
                         for (key, _, _), matrices in self.groups.items())
         positions = np.empty((n_corners, 3), dtype=np.float32)
         normals = np.empty((n_corners, 3), dtype=np.float32)
         tri_material = np.empty(n_corners // 3, dtype=np.int32)
+        want_uvs = any(t >= 0 for t in self.materials.texture)
+        want_colors = any(c is not None for c in self.materials.vertex_color)
+        uvs = np.zeros((n_corners, 2), dtype=np.float32) if want_uvs else None
+        colors = np.ones((n_corners, 3), dtype=np.float32) if want_colors else None
         start = 0
         for (key, material_ids, name), matrices in self.groups.items():
-            local_positions, local_normals, material_index, _ = self.meshes[key]
+            local_positions, local_normals, material_index = self.meshes[key][:3]
             matrices = np.stack(matrices)
             n_tris = len(material_index)
             end = start + len(matrices) * 3 * n_tris
@@ -227,51 +303,153 @@ class _GeometryBuilder:
             slot = np.clip(material_index, 0, len(material_ids) - 1)
             tri_material[start // 3:end // 3] = np.tile(np.asarray(material_ids)[slot],
                                                         len(matrices))
+            if want_uvs or want_colors:
+                corner_uvs, corner_colors = self._corner_attributes(key, material_ids, name, slot)
+                if want_uvs:
+                    uvs[start:end] = np.tile(corner_uvs, (len(matrices), 1))
+                if want_colors:
+                    colors[start:end] = np.clip(np.tile(corner_colors, (len(matrices), 1)),
+                                                0.0, 1.0)
             start = end
-        return positions, normals, tri_material
+        if uvs is not None and not np.isfinite(uvs).all():
+            self.warn("Some UV coordinates are not finite (NaN or infinite); they read UV (0, 0)")
+            uvs[~np.isfinite(uvs)] = 0.0
+        if colors is not None and not np.isfinite(colors).all():
+            self.warn("Some colour attribute values are not finite (NaN or infinite); they read "
+                      "black")
+            colors[~np.isfinite(colors)] = 0.0
+        return positions, normals, tri_material, uvs, colors
 
 
 # ---------------------------------------------------------------------------------------------
 # Materials
 
+class TextureTable:
+    """The images that materials read: one texture row per (image, extension, interpolation),
+    their texels converted once per image to linear RGB."""
+
+    def __init__(self, warn):
+        self.warn = warn
+        self.index = {}    # (image address, extension, interpolation) -> row
+        self.texels = {}   # image address -> (offset, width, height)
+        self._rows, self._pixels, self._count = [], [], 0
+
+    def texture_id(self, image, extension, interpolation, owner):
+        """Row of the texture table for an Image Texture node's image and settings."""
+        key = (image.as_pointer(), extension, interpolation)
+        if key in self.index:
+            return self.index[key]
+        if image.as_pointer() not in self.texels:
+            self.texels[image.as_pointer()] = self._add_image(image, owner)
+        offset, width, height, srgb = self.texels[image.as_pointer()]
+        self.index[key] = len(self._rows)
+        self._rows.append(core.texture_row(offset, width, height, _EXTENSIONS.get(extension, 0),
+                                           _INTERPOLATIONS.get(interpolation, 0), srgb))
+        if extension not in _EXTENSIONS:
+            self.warn(f"{owner}: image extension {extension} is not supported; it repeats")
+        if interpolation not in _INTERPOLATIONS:
+            self.warn(f"{owner}: image interpolation {interpolation} is not supported; it is "
+                      "linear")
+        return self.index[key]
+
+    def _add_image(self, image, owner):
+        width, height = (int(v) for v in image.size)
+        pixels = None
+        if width > 0 and height > 0:
+            flat = np.empty(width * height * image.channels, dtype=np.float32)
+            image.pixels.foreach_get(flat)
+            pixels = flat.reshape(height * width, image.channels)
+        if pixels is None or image.channels < 3:
+            if pixels is not None:  # grey (and grey + alpha) images
+                pixels = np.repeat(pixels[:, :1], 3, axis=1)
+            else:
+                # What Cycles shows for an image it cannot load: magenta.
+                self.warn(f"{owner}: image '{image.name}' has no pixels (missing file?); "
+                          "rendered magenta")
+                pixels, width, height = np.array([[1.0, 0.0, 1.0]], np.float32), 1, 1
+        rgb = np.ascontiguousarray(pixels[:, :3], dtype=np.float64)
+        space = image.colorspace_settings.name
+        # 8-bit sRGB images hold display values, which the core blends and then decodes, as
+        # Cycles does; float images are already scene linear.
+        srgb = not image.is_float and space == 'sRGB'
+        linear = image.is_float or space in _LINEAR_SPACES or space.startswith('Linear')
+        if not (srgb or linear):
+            self.warn(f"{owner}: image '{image.name}' in colour space '{space}' is read as "
+                      "linear")
+        if not np.isfinite(rgb).all():
+            self.warn(f"{owner}: image '{image.name}' has non-finite texels; they read black")
+            rgb[~np.isfinite(rgb)] = 0.0
+        offset = self._count
+        self._pixels.append(np.clip(rgb, 0.0, 1.0).astype(np.float32))
+        self._count += width * height
+        return offset, width, height, srgb
+
+    def rows(self):
+        return (np.stack(self._rows) if self._rows
+                else np.zeros((0, len(core.TEXTURE_COLUMNS)), dtype=np.int32))
+
+    def pixels(self):
+        return (np.concatenate(self._pixels) if self._pixels
+                else np.zeros((0, 3), dtype=np.float32))
+
+
+_EXTENSIONS = {'REPEAT': core.TEX_REPEAT, 'EXTEND': core.TEX_EXTEND, 'CLIP': core.TEX_CLIP}
+_INTERPOLATIONS = {'Linear': core.TEX_LINEAR, 'Closest': core.TEX_CLOSEST,
+                   'Cubic': core.TEX_LINEAR, 'Smart': core.TEX_LINEAR}
+_LINEAR_SPACES = frozenset({'Non-Color', 'Raw', 'Linear', 'Linear Rec.709', 'scene_linear'})
+
+
 class MaterialTable:
-    """Global material table: one row per distinct Blender material (plus the grey fallback)."""
+    """Global material table: one row per distinct Blender material and object flags (plus the
+    grey fallback)."""
 
     def __init__(self, warn):
         self.warn = warn
         self.albedo = []
         self.emission = []
-        self.index = {}   # material address (None: the grey fallback) -> row
+        self.texture = []       # per row: texture table row or -1
+        self.vertex_color = []  # per row: colour attribute name ('' the active render) or None
+        self.flags = []         # per row: core.MAT_* bits
+        self.index = {}   # (material address (None: the grey fallback), object flags) -> row
+        self.closures = {}  # material address -> its closure, read once
+        self.textures = TextureTable(warn)
 
-    def _row(self, key, albedo, emission):
+    def _row(self, key, closure, flags):
         self.index[key] = len(self.albedo)
-        self.albedo.append(albedo)
-        self.emission.append(emission)
+        self.albedo.append(closure.albedo)
+        self.emission.append(closure.emission)
+        self.texture.append(closure.texture)
+        self.vertex_color.append(closure.vertex_color)
+        self.flags.append(flags | (core.MAT_VERTEX_COLOR if closure.vertex_color is not None else 0)
+                          | (core.MAT_HOLDOUT if closure.holdout else 0))
         return self.index[key]
 
-    def material_id(self, material):
+    def material_id(self, material, flags=0):
         if material is None:
-            if None not in self.index:
-                self._row(None, GREY_ALBEDO, BLACK)
-            return self.index[None]
-        key = material.as_pointer()
+            if (None, flags) not in self.index:
+                self._row((None, flags), Closure(GREY_ALBEDO, BLACK), flags)
+            return self.index[(None, flags)]
+        key = (material.as_pointer(), flags)
         if key not in self.index:
-            self._row(key, *material_closure(material, self.warn))
+            if material.as_pointer() not in self.closures:
+                self.closures[material.as_pointer()] = material_closure(material, self.warn,
+                                                                        self.textures)
+            self._row(key, self.closures[material.as_pointer()], flags)
         return self.index[key]
 
-    def slot_ids(self, ob, used_slots):
+    def slot_ids(self, ob, used_slots, flags=0):
         """Material row per material slot of ob, as a tuple; only used slots are resolved."""
         slots = ob.material_slots
         if len(slots) == 0:
             self.warn(f"Object '{ob.name}' has no material; rendered grey diffuse")
-            return (self.material_id(None),)
+            return (self.material_id(None, flags),)
         ids = [0] * len(slots)
         for slot in np.unique(np.clip(used_slots, 0, len(slots) - 1)):
             material = slots[int(slot)].material
             if material is None:
                 self.warn(f"Object '{ob.name}': material slot {int(slot) + 1} is empty; "
                           "rendered grey diffuse")
-            ids[int(slot)] = self.material_id(material)
+            ids[int(slot)] = self.material_id(material, flags)
         return tuple(ids)
 
     def arrays(self):
@@ -281,12 +459,23 @@ class MaterialTable:
         return np.clip(albedo, 0.0, 1.0), np.maximum(emission, 0.0)
 
 
-def material_closure(material, warn):
-    """(albedo, emission) of a Blender material as RSM renders it.
+class Closure:
+    """What RSM renders of a material: albedo (x texture x vertex colour), emission, holdout."""
+
+    def __init__(self, albedo, emission, texture=-1, vertex_color=None, holdout=False):
+        self.albedo, self.emission = tuple(albedo), tuple(emission)
+        self.texture, self.vertex_color, self.holdout = texture, vertex_color, holdout
+
+
+def material_closure(material, warn, textures=None):
+    """The Closure of a Blender material as RSM renders it.
 
     Read from the node tree as Cycles sees it (the active output for target ALL or CYCLES);
     a material without nodes is a diffuse surface of its viewport colour, as in Cycles.
+    textures: the TextureTable that Image Texture nodes are added to (None: textures are read
+    as their node's socket value, with a warning).
     """
+    reader = None
     if not material.use_nodes or material.node_tree is None:
         albedo, emission = np.array(material.diffuse_color[:3], dtype=np.float64), np.zeros(3)
     else:
@@ -294,14 +483,17 @@ def material_closure(material, warn):
         if output is None:
             warn(f"Material '{material.name}' has no Material Output node for Cycles; "
                  "rendered grey diffuse")
-            return GREY_ALBEDO, BLACK
-        reader = _ShaderReader(f"Material '{material.name}'", warn, world=False)
+            return Closure(GREY_ALBEDO, BLACK)
+        reader = _ShaderReader(f"Material '{material.name}'", warn, world=False,
+                               textures=textures)
         albedo, emission = reader.closure(output.inputs['Surface'])
     if not (np.isfinite(albedo).all() and np.isfinite(emission).all()):
         warn(f"Material '{material.name}' has a non-finite (NaN or infinite) colour or "
              "strength; rendered grey diffuse")
-        return GREY_ALBEDO, BLACK
-    return tuple(albedo), tuple(emission)
+        return Closure(GREY_ALBEDO, BLACK)
+    if reader is None:
+        return Closure(albedo, emission)
+    return Closure(albedo, emission, reader.texture, reader.vertex_color, reader.holdout)
 
 
 def world_background(world, warn):
@@ -333,10 +525,17 @@ class _ShaderReader:
     than an RGB or Value node use the socket's own value, with a warning.
     """
 
-    def __init__(self, owner, warn, world):
+    def __init__(self, owner, warn, world, textures=None):
         self.owner = owner
         self.warn = warn
         self.world = world
+        self.textures = textures
+        # What the albedo is multiplied by: a texture row, a colour attribute ('' the active
+        # render one); one of each per material. holdout: a Holdout shader was reached.
+        self.texture = -1
+        self.vertex_color = None
+        self.holdout = False
+        self.n_closures = 0
         # An unknown shader: grey diffuse on a surface, nothing in the world.
         self.fallback = (np.zeros(3), np.zeros(3)) if world else (np.array(GREY_ALBEDO),
                                                                    np.zeros(3))
@@ -408,7 +607,60 @@ class _ShaderReader:
         except TypeError:  # a scalar socket
             return float(value)
 
-    def _color(self, node, name, groups):
+    def _albedo(self, node, name, groups):
+        """A base colour input: an RGB multiplier, recording an Image Texture or a colour
+        attribute that drives it (the returned constant is then 1)."""
+        output, _ = self._source(node.inputs[name], groups)
+        source = None if output is None else output.node
+        kind = None if source is None else source.bl_idname
+        if kind == 'ShaderNodeTexImage' and output.name == 'Color' and source.image is None:
+            self.warn(f"{self.owner}: image texture '{source.name}' has no image; rendered "
+                      "magenta, as Cycles")
+            return np.array([1.0, 0.0, 1.0])
+        if kind == 'ShaderNodeTexImage' and output.name == 'Color' and self.textures is not None:
+            texture = self._image_texture(source, groups)
+            if texture is not None:
+                if self.texture >= 0 and self.texture != texture:
+                    self.warn(f"{self.owner}: more than one image texture feeds the colour; RSM "
+                              f"uses the first, '{source.name}' gives its input's own value")
+                    return self._color(node, name, groups, quiet_link=True)
+                self.texture = texture
+                return np.ones(3)
+        if ((kind == 'ShaderNodeVertexColor' and output.name == 'Color') or
+                (kind == 'ShaderNodeAttribute' and output.name == 'Color'
+                 and source.attribute_type == 'GEOMETRY')):
+            attribute = source.layer_name if kind == 'ShaderNodeVertexColor' else \
+                source.attribute_name
+            if self.vertex_color is not None and self.vertex_color != attribute:
+                self.warn(f"{self.owner}: more than one colour attribute feeds the colour; RSM "
+                          f"uses the first, '{source.name}' gives its input's own value")
+                return self._color(node, name, groups, quiet_link=True)
+            self.vertex_color = attribute
+            return np.ones(3)
+        return self._color(node, name, groups)
+
+    def _image_texture(self, tex, groups):
+        """Texture table row of an Image Texture node, or None (its socket value applies)."""
+        label = f"{self.owner}: image texture '{tex.name}'"
+        if tex.projection != 'FLAT':
+            self.warn(f"{label}: {tex.projection.lower()} projection is not supported; it is "
+                      "mapped flat by the UV map")
+        if tex.image.source == 'TILED':
+            self.warn(f"{label}: UDIM tiles are not supported; the first tile is used")
+        vector, _ = self._source(tex.inputs['Vector'], groups)
+        if vector is not None:
+            node = vector.node
+            uv_map = ((node.bl_idname == 'ShaderNodeUVMap' and not node.uv_map) or
+                      (node.bl_idname == 'ShaderNodeTexCoord' and vector.name == 'UV'))
+            if not uv_map:
+                self.warn(f"{label}: its Vector input, driven by '{node.name}', is not "
+                          "evaluated; the texture is mapped by the active render UV map")
+        return self.textures.texture_id(tex.image, tex.extension, tex.interpolation, label)
+
+    def _color(self, node, name, groups, quiet_link=False):
+        if quiet_link:
+            value = node.inputs[name].default_value
+            return np.array(value[:3], dtype=np.float64)
         value = self._value(node.inputs[name], groups, node)
         return value if isinstance(value, np.ndarray) else np.full(3, value)
 
@@ -434,16 +686,29 @@ class _ShaderReader:
             emission = self._color(node, 'Color', groups) * self._float(node, 'Strength', groups)
             return np.zeros(3), emission
         if not self.world and kind == 'ShaderNodeBsdfDiffuse':
-            return self._color(node, 'Color', groups), np.zeros(3)
+            self._count_closure()
+            return self._albedo(node, 'Color', groups), np.zeros(3)
         if not self.world and kind == 'ShaderNodeBsdfPrincipled':
+            self._count_closure()
             return self._principled(node, groups)
+        if not self.world and kind == 'ShaderNodeHoldout':
+            self._count_closure()
+            self.holdout = True
+            return np.zeros(3), np.zeros(3)
         self.warn(f"{self.owner}: shader '{node.name}' ({node.bl_label}) is not supported; "
                   + ("it adds nothing to the background" if self.world
                      else "rendered grey diffuse"))
         return self.fallback[0].copy(), self.fallback[1].copy()
 
+    def _count_closure(self):
+        self.n_closures += 1
+        if self.n_closures == 2 and (self.texture >= 0 or self.vertex_color is not None
+                                     or self.holdout):
+            self.warn(f"{self.owner}: a textured, colour-attribute or holdout shader is mixed "
+                      "with another; RSM applies the texture, colour or holdout to the whole mix")
+
     def _principled(self, node, groups):
-        albedo = self._color(node, 'Base Color', groups)
+        albedo = self._albedo(node, 'Base Color', groups)
         emission = (self._color(node, _PRINCIPLED_EMISSION, groups)
                     * self._float(node, 'Emission Strength', groups))
         # Read only to say so; a texture on them (None) may make them non-zero too.
