@@ -212,7 +212,7 @@ def _geometry_nodes_object(red):
 
 
 # Where each object is, as (x, y) of its centre in the 10 m square the camera sees; each lies
-# within 0.5 m of its centre and at least 1 m from the others.
+# within 0.6 m of its centre, and more than 1.8 m from the others.
 GEOMETRY_OBJECTS = {"Curve": (-3.0, 3.0), "Text": (0.0, 3.0), "Metaball": (3.0, 3.0),
                     "GeoNodes": (-3.0, 0.0), "Instance A": (0.0, 0.0), "Instance B": (3.0, 0.0),
                     "Hidden": (-3.0, -3.0), "Holdout": (0.0, -3.0), "Unseen": (3.0, -3.0)}
@@ -235,13 +235,13 @@ def build_geometry_types(resolution):
     for p, (x, y) in zip(spline.points, [(-0.4, -0.4), (0.4, -0.4), (0.4, 0.4), (-0.4, 0.4)]):
         p.co = (x, y, 0.5, 1.0)
     spline.use_cyclic_u = True
-    curve.bevel_depth = 0.08
+    curve.bevel_depth = 0.15
     curve.materials.append(red)
     _link(bpy.data.objects.new("Curve", curve)).location = (*at["Curve"], 0.0)
 
     text = bpy.data.curves.new("Text", 'FONT')
     text.body = "H"
-    text.size = 1.2
+    text.size = 1.6
     text.align_x = 'CENTER'
     text.align_y = 'CENTER'
     text.extrude = 0.05
@@ -250,7 +250,7 @@ def build_geometry_types(resolution):
 
     meta = bpy.data.metaballs.new("Metaball")
     element = meta.elements.new()
-    element.radius = 0.45
+    element.radius = 0.7
     meta.materials.append(red)
     _link(bpy.data.objects.new("Metaball", meta)).location = (*at["Metaball"], 0.5)
 
