@@ -9,6 +9,11 @@ sample per pixel, 1e10 where nothing is hit; its Normal the world-space shading 
 averaged over the pixel's samples (0 on the background).
 """
 
+import os
+import shutil
+import subprocess
+import tempfile
+
 import numpy as np
 import pytest
 
@@ -116,3 +121,32 @@ def test_depth_matches_cycles(blender):
     assert median < 0.006
     assert p90 < 0.02
     assert bg_disagree < 0.03
+
+
+def test_material_preview():
+    """The Properties editor's material preview renders with RSM and shows the material.
+
+    Previews need Blender's window manager: the Blender 3.4 program under Xvfb (the bpy module
+    of 4.5 has no windows, and its preview_ensure() renders nothing headless)."""
+    program, xvfb = shutil.which("blender"), shutil.which("xvfb-run")
+    assert program and xvfb, "needs Debian's blender and xvfb-run (apt-get install xvfb)"
+    script = os.path.join(bh.TESTS, "blender", "render_preview.py")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "previews.npz")
+        proc = subprocess.run([xvfb, "-a", "-s", "-screen 0 1024x768x24", program,
+                               "--factory-startup", "--python", script, "--", out],
+                              capture_output=True, text=True, timeout=180, cwd=tmp)
+        assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
+        with np.load(out) as d:
+            images, names, renders = d["images"], list(d["names"]), d["renders"]
+    assert list(renders) == [True, True]  # the RSM engine rendered both, as previews
+    assert images.shape == (2, 128, 128, 4)
+    centre = {name: img[48:80, 48:80, :3].mean(axis=(0, 1)) for name, img in zip(names, images)}
+    bh.record("material-preview", red=str(centre["Red"].round(3)),
+              blue=str(centre["Blue"].round(3)))
+    # The sphere in the middle has the material's colour (display values): measured red
+    # (0.83, 0.34, 0.34), blue (0.34, 0.47, 0.83).
+    red, blue = centre["Red"], centre["Blue"]
+    assert red[0] > 1.8 * red[2] and blue[2] > 1.5 * blue[1] and blue[2] > 1.8 * blue[0]
+    output = proc.stdout + proc.stderr
+    assert "Error:" not in output and "RSM internal error" not in output, output[-3000:]

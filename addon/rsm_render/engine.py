@@ -117,8 +117,8 @@ def _crop_to_border(render, settings, camera):
 
 
 # A preview (material sphere, light, world thumbnails) is small and redrawn on every edit:
-# fewer camera samples and smaller maps. Measured on the material preview sphere (4.5): see
-# tests/test_passes.py::test_material_preview.
+# fewer camera samples and smaller maps (a 128 x 128 preview is rendered in Blender 3.4 by
+# tests/test_passes.py::test_material_preview).
 PREVIEW_SETTINGS = {"aa_samples": 4, "map_size": 64, "shadow_map_size": 512, "samples": 100}
 
 
@@ -166,7 +166,10 @@ class RSMRenderEngine(bpy.types.RenderEngine):
             traceback.print_exc()
             self._fail(f"RSM internal error: {type(error).__name__}: {error}")
         finally:
-            self._report_warnings(list(warnings))
+            # A preview's scene is Blender's, not the user's: what RSM renders differently there
+            # (its procedural checker floor, say) is no news to the user.
+            if not self.is_preview:
+                self._report_warnings(list(warnings))
 
     def _render(self, depsgraph, warn):
         scene = depsgraph.scene_eval
@@ -223,7 +226,8 @@ class RSMRenderEngine(bpy.types.RenderEngine):
         self.update_stats("", stats_line(export_time, result["stats"], handback_time)
                           + " | " + plan_summary(result["plan"]))
         # What the render plan skipped, and why: one line per light that had something skipped.
-        for name, entry in zip(scene_dict["light_names"], result["plan"]):
+        for name, entry in zip([] if self.is_preview else scene_dict["light_names"],
+                               result["plan"]):
             if entry["reason"]:
                 self.report({'INFO'}, f"RSM light '{name}': {entry['reason']}")
 
