@@ -11,15 +11,15 @@ from bpy.types import Panel
 ENGINE = 'RSM'
 
 # Generic panels (those for 'BLENDER_RENDER') that do not apply to RSM or that our own panels
-# replace: previews (no preview renders), Blender's light panels (ours draw what RSM uses; the
-# spot shape panel hangs below EEVEE's light panel) and the old falloff curve.
+# replace: texture previews (RSM renders material and light previews, not texture ones),
+# Blender's light panels (ours draw what RSM uses; the spot shape panel hangs below EEVEE's
+# light panel) and the old falloff curve.
 _EXCLUDED_PANELS = frozenset({
-    'DATA_PT_area', 'DATA_PT_falloff_curve', 'DATA_PT_light', 'DATA_PT_preview',
-    'DATA_PT_spot', 'MATERIAL_PT_preview', 'NODE_DATA_PT_light', 'NODE_DATA_PT_spot',
-    'TEXTURE_PT_preview',
+    'DATA_PT_area', 'DATA_PT_falloff_curve', 'DATA_PT_light', 'DATA_PT_spot',
+    'NODE_DATA_PT_light', 'NODE_DATA_PT_spot', 'TEXTURE_PT_preview',
 })
-# EEVEE panels that are engine-neutral: the material slot list.
-_EXTRA_PANELS = frozenset({'EEVEE_MATERIAL_PT_context_material'})
+# EEVEE panels that are engine-neutral: the material slot list and the material preview.
+_EXTRA_PANELS = frozenset({'EEVEE_MATERIAL_PT_context_material', 'MATERIAL_PT_preview'})
 
 
 class RSMButtonsPanel:
@@ -223,6 +223,47 @@ class RSM_WORLD_PT_surface(RSMButtonsPanel, Panel):
         _draw_node_surface(self.layout, context.world, "color")
 
 
+# View layer properties ------------------------------------------------------------------------
+
+class RSM_VIEWLAYER_PT_passes(RSMButtonsPanel, Panel):
+    """The passes RSM writes (engine.PASSES), under the view layer flags Cycles uses."""
+    bl_label = "Passes"
+    bl_context = "view_layer"
+
+    def draw(self, context):
+        pass
+
+
+class RSM_VIEWLAYER_PT_passes_data(RSMButtonsPanel, Panel):
+    bl_label = "Data"
+    bl_context = "view_layer"
+    bl_parent_id = "RSM_VIEWLAYER_PT_passes"
+
+    def draw(self, context):
+        col = _split(self.layout).column(heading="Include", align=True)
+        view_layer = context.view_layer
+        col.prop(view_layer, "use_pass_combined")
+        col.prop(view_layer, "use_pass_z")
+        col.prop(view_layer, "use_pass_normal")
+
+
+class RSM_VIEWLAYER_PT_passes_light(RSMButtonsPanel, Panel):
+    bl_label = "Light"
+    bl_context = "view_layer"
+    bl_parent_id = "RSM_VIEWLAYER_PT_passes"
+
+    def draw(self, context):
+        layout = _split(self.layout)
+        view_layer = context.view_layer
+        col = layout.column(heading="Diffuse", align=True)
+        col.prop(view_layer, "use_pass_diffuse_direct", text="Direct")
+        col.prop(view_layer, "use_pass_diffuse_indirect", text="Indirect")
+        col.prop(view_layer, "use_pass_diffuse_color", text="Color")
+        col = layout.column(heading="Other", align=True)
+        col.prop(view_layer, "use_pass_emit", text="Emission")
+        col.prop(view_layer, "use_pass_shadow")
+
+
 classes = (
     RSM_RENDER_PT_sampling,
     RSM_RENDER_PT_light_paths,
@@ -235,6 +276,9 @@ classes = (
     RSM_LIGHT_PT_spot,
     RSM_MATERIAL_PT_surface,
     RSM_WORLD_PT_surface,
+    RSM_VIEWLAYER_PT_passes,
+    RSM_VIEWLAYER_PT_passes_data,
+    RSM_VIEWLAYER_PT_passes_light,
 )
 
 # Blender panels we added ENGINE to, so that unregister removes it from exactly those.
