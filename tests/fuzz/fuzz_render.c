@@ -7,8 +7,9 @@
  * Build and run: tests/fuzz/run.sh [seconds]. Decoding (all reads past the end give 0):
  *   counts: n_vertices % 65, n_triangles % 65, n_materials % 5, n_lights % 5, a flag byte
  *   settings, camera, background, vertices, normals (if flagged), triangles, materials, lights,
- *   then force_all, prune_radiance (0 bytes: their defaults) and the light columns the decoder
- *   does not name (spot_cos and any added later; 0 bytes: 0)
+ *   then force_all, prune_radiance (0 bytes: their defaults), the light columns the decoder
+ *   does not name (spot_cos and any added later; 0 bytes: 0), and the surface data (UVs,
+ *   vertex colours, textures, per-material texture and flags; 0 bytes: none)
  * Most readers turn one byte into a value in the field's valid range and keep a few byte values
  * for an arbitrary float, so that inputs reach the whole pipeline yet every check is tried.
  * With FUZZ_RENDER_VERBOSE set in the environment each input's status and error are printed. */
@@ -86,7 +87,7 @@ static float small_int_float(reader *r, int modulo) /* 0 .. modulo - 1 */
     return OR_ANY(sel, r, (float)(sel % modulo));
 }
 
-enum { MAX_V = 64, MAX_T = 64, MAX_M = 4, MAX_L = 4, MAX_SIDE = 32, MAX_MAP = 64 };
+enum { MAX_V = 64, MAX_T = 64, MAX_M = 4, MAX_L = 4, MAX_SIDE = 32, MAX_MAP = 64, MAX_TEXELS = 48 };
 
 /* A map size column: 0 (the scene's setting) to 64, sometimes not whole or negative; a value
    that would be valid but large is brought down to 64, to keep each run short. */
@@ -338,6 +339,47 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         const uint8_t sel = u8(&r);
         lights[i] = OR_ANY(sel, &r, sel < 192 ? 0.0f : 1.0f);
     }
+
+    /* Surface data, read last (0 bytes: none): a mode byte (bit 0 uvs, 1 colors, 2 mat_texture,
+       3 mat_flags, bits 4-5 the number of textures, bit 6 drops tex_pixels), the texel count,
+       texels, texture rows, then the arrays the mode asks for. */
+    float uvs[MAX_V * 2], colors[MAX_V * 3], tex_pixels[MAX_TEXELS * 3];
+    int32_t mat_texture[MAX_M], mat_flags[MAX_M], textures[3 * RSM_TEXTURE_STRIDE];
+    const uint8_t smode = u8(&r);
+    const size_t n_tex = (smode >> 4) & 3, n_texels = u8(&r) % (MAX_TEXELS + 1);
+    for (size_t i = 0; i < n_texels * 3; i++) tex_pixels[i] = unit_float(&r);
+    for (size_t t = 0; t < n_tex; t++) {
+        int32_t *row = textures + (size_t)RSM_TEXTURE_STRIDE * t;
+        for (int c = 0; c < RSM_TEXTURE_STRIDE; c++) {
+            const uint8_t b = u8(&r);
+            if (b == 255) {
+                row[c] = (int32_t)u32(&r);
+                continue;
+            }
+            switch (c) {
+            case RSM_T_offset: row[c] = b % (MAX_TEXELS + 2); break;
+            case RSM_T_width: case RSM_T_height: row[c] = b % 9; break;
+            case RSM_T_extension: row[c] = b % 4; break;
+            default: row[c] = b % 3; break; /* interpolation, srgb: 2 is invalid */
+            }
+        }
+    }
+    for (size_t i = 0; i < nv * 2; i++) uvs[i] = any_float(&r);
+    for (size_t i = 0; i < nv * 3; i++) colors[i] = unit_float(&r);
+    for (size_t m = 0; m < nm; m++) {
+        const uint8_t b = u8(&r);
+        mat_texture[m] = b < 250 ? (int32_t)(b % (n_tex + 2)) - 1 : (int32_t)u32(&r);
+        const uint8_t f = u8(&r);
+        mat_flags[m] = f < 250 ? (int32_t)(f % 8) : (f == 250 ? 8 : (int32_t)u32(&r));
+    }
+    if (smode & 1) sc.uvs = uvs;
+    if (smode & 2) sc.colors = colors;
+    if (smode & 4) sc.mat_texture = mat_texture;
+    if (smode & 8) sc.mat_flags = mat_flags;
+    sc.textures = n_tex ? textures : NULL;
+    sc.n_textures = n_tex;
+    sc.tex_pixels = (smode & 64) || !n_texels ? NULL : tex_pixels;
+    sc.n_texels = n_texels;
 
     sc.positions = positions;
     sc.normals = normals;
