@@ -60,9 +60,11 @@ def test_geometry_types_and_visibility_match_cycles(blender):
     assert 0.2 < ratio < 0.3  # measured 0.246 (0.4 m box: 16 px of 64)
     # Hidden: nothing there, the floor lit.
     assert r["Hidden"]["covered"] < 0.5 and r["Hidden"]["dark"] == 0
-    # Holdout: a hole in the image where Cycles has one.
-    assert r["Holdout"]["hole"] >= 50
-    assert abs(r["Holdout"]["hole"] - c["Holdout"]["hole"]) <= 4
+    # Holdout, of the object or of its collection in the view layer: a hole in the image where
+    # Cycles has one (measured: 64 | 64 and 36 | 36 pixels).
+    for name in ("Holdout", "Holdout collection"):
+        assert r[name]["hole"] >= 30, name
+        assert abs(r[name]["hole"] - c[name]["hole"]) <= 4, name
     # Unseen by the camera: the floor shows, darkened by the box's own shadow, as in Cycles.
     assert r["Unseen"]["covered"] < 0.5 and r["Unseen"]["hole"] == 0
     assert r["Unseen"]["dark"] >= 40

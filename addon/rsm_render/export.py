@@ -66,7 +66,10 @@ def export_scene(depsgraph, warn, camera=None, test_break=None):
                 lights.append(row)
                 light_names.append(ob.name)
         elif ob.type in MESH_TYPES:
-            geometry.add(ob, instance.matrix_world, object_flags(ob, warn))
+            flags = object_flags(ob, warn)
+            if _holdout_in_view_layer(instance, depsgraph):
+                flags |= core.MAT_HOLDOUT
+            geometry.add(ob, instance.matrix_world, flags)
     positions, normals, tri_material, uvs, colors = geometry.finish()
     mat_albedo, mat_emission = materials.arrays()
     return {
@@ -104,6 +107,20 @@ def object_flags(ob, warn):
     if not getattr(ob, "visible_shadow", True):
         warn(f"Object '{ob.name}': shadow ray visibility off is not supported; it casts shadows")
     return flags
+
+
+def _holdout_in_view_layer(instance, depsgraph):
+    """Whether the view layer makes an object a holdout (its collection's Holdout checkbox), as
+    Cycles asks it: of the instancer for an instance, else of the object itself."""
+    owner = instance.parent if instance.is_instance and instance.parent is not None \
+        else instance.object
+    holdout_get = getattr(owner.original, "holdout_get", None)
+    if holdout_get is None:
+        return False
+    try:
+        return bool(holdout_get(view_layer=depsgraph.view_layer))
+    except (RuntimeError, TypeError):  # not in this view layer
+        return False
 
 
 def _read_uvs(mesh, tri_loops):

@@ -215,7 +215,8 @@ def _geometry_nodes_object(red):
 # within 0.6 m of its centre, and more than 1.8 m from the others.
 GEOMETRY_OBJECTS = {"Curve": (-3.0, 3.0), "Text": (0.0, 3.0), "Metaball": (3.0, 3.0),
                     "GeoNodes": (-3.0, 0.0), "Instance A": (0.0, 0.0), "Instance B": (3.0, 0.0),
-                    "Hidden": (-3.0, -3.0), "Holdout": (0.0, -3.0), "Unseen": (3.0, -3.0)}
+                    "Hidden": (-3.0, -3.0), "Holdout": (0.0, -3.0), "Unseen": (3.0, -3.0),
+                    "Holdout collection": (4.5, 1.5)}
 
 
 def build_geometry_types(resolution):
@@ -224,7 +225,8 @@ def build_geometry_types(resolution):
     Curve: a bevelled Bezier circle; Text: the letter 'H'; Metaball: a ball; GeoNodes: a
     cube made by geometry nodes; Instance A/B: two instances of a collection holding one cube,
     at their own matrices (B rotated and scaled 0.5); Hidden: hide_render; Holdout: is_holdout
-    (alpha 0 there, as Cycles); Unseen: visible_camera off (the floor shows, its shadow stays).
+    (alpha 0 there, as Cycles); Unseen: visible_camera off (the floor shows, its shadow stays);
+    Holdout collection: a 0.6 m box in a collection the view layer marks Holdout.
     """
     red = _geometry_stage(resolution)
     at = GEOMETRY_OBJECTS
@@ -276,6 +278,12 @@ def build_geometry_types(resolution):
             ob.is_holdout = True
         else:
             ob.visible_camera = False
+    collection = bpy.data.collections.new("Holdout collection")
+    bpy.context.scene.collection.children.link(collection)
+    ob = scenes.box("Holdout collection", at["Holdout collection"], (0.6, 0.6, 0.6), 0.0, red)
+    bpy.context.scene.collection.objects.unlink(ob)
+    collection.objects.link(ob)
+    bpy.context.view_layer.layer_collection.children[collection.name].holdout = True
     return {"objects": at, "ortho_scale": 10.0}
 
 
