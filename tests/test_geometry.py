@@ -6,9 +6,12 @@ same scene, object by object, in both Blenders.
 """
 
 import numpy as np
+import pytest
 
 import blender_harness as bh
 import feature_harness as fh
+
+pytestmark = pytest.mark.blender
 
 RES = 100  # 10 pixels per metre
 _cache = {}

@@ -20,6 +20,8 @@ import pytest
 import blender_harness as bh
 import feature_harness as fh
 
+pytestmark = pytest.mark.blender
+
 RES = 64
 ALL_PASSES = ("use_pass_diffuse_direct", "use_pass_diffuse_indirect", "use_pass_diffuse_color",
               "use_pass_emit", "use_pass_normal", "use_pass_z", "use_pass_shadow")
@@ -109,7 +111,8 @@ def test_depth_matches_cycles(blender):
     hit = (zc < 1e9) & (zr < 1e9)
     inner = _interior(hit)
     ratio = zr[inner] / zc[inner]
-    median, p90 = float(np.median(np.abs(ratio - 1.0))), float(np.percentile(np.abs(ratio - 1.0), 90))
+    off = np.abs(ratio - 1.0)
+    median, p90 = float(np.median(off)), float(np.percentile(off, 90))
     bg_disagree = float(np.mean((zc >= 1e9) != (zr >= 1e9)))
     bh.record("passes-depth-vs-cycles", blender=blender, median_rel=median, p90_rel=p90,
               background_disagree=bg_disagree)
@@ -139,14 +142,21 @@ def test_material_preview():
         assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
         with np.load(out) as d:
             images, names, renders = d["images"], list(d["names"]), d["renders"]
-    assert list(renders) == [True, True]  # the RSM engine rendered both, as previews
-    assert images.shape == (2, 128, 128, 4)
+    # The RSM engine rendered each (two materials, a light, a world), as previews.
+    assert names == ["Red", "Blue", "Preview Light", "Preview World"]
+    assert renders.all() and len(renders) >= 4
+    assert images.shape == (4, 128, 128, 4)
     centre = {name: img[48:80, 48:80, :3].mean(axis=(0, 1)) for name, img in zip(names, images)}
-    bh.record("material-preview", red=str(centre["Red"].round(3)),
-              blue=str(centre["Blue"].round(3)))
+    light_std = float(images[2][..., :3].std())
+    centre["World"] = centre["Preview World"]
+    bh.record("previews", red=str(centre["Red"].round(3)), blue=str(centre["Blue"].round(3)),
+              world=str(centre["World"].round(3)), light_std=light_std)
     # The sphere in the middle has the material's colour (display values): measured red
-    # (0.83, 0.34, 0.34), blue (0.34, 0.47, 0.83).
-    red, blue = centre["Red"], centre["Blue"]
+    # (0.83, 0.34, 0.34), blue (0.34, 0.47, 0.83); the world preview shows the world's blue.
+    red, blue, world = centre["Red"], centre["Blue"], centre["World"]
     assert red[0] > 1.8 * red[2] and blue[2] > 1.5 * blue[1] and blue[2] > 1.8 * blue[0]
+    assert world[2] > 1.5 * world[0]
+    # The light's preview is lit, not flat: measured standard deviation 0.147 at 5 W.
+    assert light_std > 0.02
     output = proc.stdout + proc.stderr
     assert "Error:" not in output and "RSM internal error" not in output, output[-3000:]

@@ -114,7 +114,8 @@ def test_srgb_texture_is_blended_then_decoded():
     tex = CHECKER.astype(np.float32)
     linear = _plane_scene(tex, core.TEX_REPEAT, core.TEX_LINEAR)
     encoded = _plane_scene(tex, core.TEX_REPEAT, core.TEX_LINEAR)
-    encoded["textures"] = core.texture_row(0, 3, 2, core.TEX_REPEAT, core.TEX_LINEAR, srgb=True)[None]
+    encoded["textures"] = core.texture_row(0, 3, 2, core.TEX_REPEAT, core.TEX_LINEAR,
+                                           srgb=True)[None]
     a = core.render(linear, SETTINGS, outputs=["albedo"])["albedo"]
     b = core.render(encoded, SETTINGS, outputs=["albedo"])["albedo"]
     np.testing.assert_allclose(b, srgb_to_linear(a), rtol=1e-5, atol=1e-6)
@@ -220,6 +221,7 @@ def test_holdout_and_camera_hidden_materials():
 PLANES = [("Repeat", core.TEX_REPEAT, True), ("Clip", core.TEX_CLIP, True),
           ("Extend", core.TEX_EXTEND, True), ("NonColor", core.TEX_REPEAT, False)]
 COLOR_FACES = np.array([(0.7, 0.2, 0.05), (0.1, 0.3, 0.9)])
+POINT_COLORS = [(0.9, 0.1, 0.1), (0.1, 0.9, 0.1), (0.1, 0.1, 0.9), (0.9, 0.9, 0.1)]
 TEX_RES = 104  # 10 pixels per metre: a texel is 3 x 5 pixels
 
 
@@ -273,19 +275,55 @@ def _expected_textured(xy):
     albedo[inside & below] = COLOR_FACES[0]
     albedo[inside & above] = COLOR_FACES[1]
     mask |= inside & (below | above)
-    return albedo, mask
+    # The Principled plane: the sRGB checker as on the first plane, 3 m up.
+    texels = _texel_values(True)
+    keys, inside = [], np.ones(x.shape, dtype=bool)
+    for dx in (-half, half):
+        for dy in (-half, half):
+            u, v = -0.5 + 2.0 * (x + dx) / 1.9, -0.5 + 2.0 * (y + dy - 3.0) / 1.9
+            inside &= (x + dx >= 0) & (x + dx <= 1.9) & (y + dy >= 3.0) & (y + dy <= 4.9)
+            keys.append((np.floor(u * 3).astype(int), np.floor(v * 2).astype(int)))
+    same = inside & np.all([(k[0] == keys[0][0]) & (k[1] == keys[0][1]) for k in keys], axis=0)
+    albedo[same] = texels[keys[0][1] % 2, keys[0][0] % 3][same]
+    mask |= same
+    # The Attribute plane: point colours interpolated over triangles (0, 1, 2) and (0, 2, 3);
+    # at a pixel centre (the samples' mean is within a hundredth of a pixel of it).
+    pc = np.array(POINT_COLORS)
+    s, t = (x - 2.0) / 1.9, (y - 3.0) / 1.9
+    inside = np.all([(x + dx >= 2.0) & (x + dx <= 3.9) & (y + dy >= 3.0) & (y + dy <= 4.9)
+                     for dx in (-half, half) for dy in (-half, half)], axis=0)
+    lower = np.all([(x + dx - 2.0) - (y + dy - 3.0) > 0 for dx in (-half, half)
+                    for dy in (-half, half)], axis=0)
+    upper = np.all([(x + dx - 2.0) - (y + dy - 3.0) < 0 for dx in (-half, half)
+                    for dy in (-half, half)], axis=0)
+    # lower: weights of corners 0, 1, 2 are 1 - s, s - t, t; upper: 0, 2, 3 get 1 - t, s, t - s
+    low = ((1 - s)[..., None] * pc[0] + (s - t)[..., None] * pc[1] + t[..., None] * pc[2])
+    up = ((1 - t)[..., None] * pc[0] + s[..., None] * pc[2] + (t - s)[..., None] * pc[3])
+    albedo[inside & lower] = low[inside & lower]
+    albedo[inside & upper] = up[inside & upper]
+    attribute = inside & (lower | upper)
+    return albedo, mask, attribute
 
 
+@pytest.mark.blender
 def test_textured_planes_are_texel_over_pi_times_sun(blender):
     passes, meta = fh.render(blender, "textured_planes", "RSM", TEX_RES,
                              ("use_pass_diffuse_color",))
-    albedo, mask = _expected_textured(fh.pixel_world_xy(meta, TEX_RES))
+    albedo, mask, attribute = _expected_textured(fh.pixel_world_xy(meta, TEX_RES))
     image = passes["Combined"][..., :3].astype(np.float64)
     err = np.abs(image[mask] - albedo[mask] * SUN / math.pi)
     col_err = np.abs(passes["DiffCol"][mask] - albedo[mask])
+    attr_err = np.abs(passes["DiffCol"][attribute] - albedo[attribute])
     bh.record("texture-planes-analytic", blender=blender, pixels=int(mask.sum()),
-              max_abs_err=float(err.max()), diffcol_max_err=float(col_err.max()))
-    assert mask.sum() > 600  # measured 1095 pixels lie wholly within one texel or face
+              max_abs_err=float(err.max()), diffcol_max_err=float(col_err.max()),
+              attribute_pixels=int(attribute.sum()), attribute_max_err=float(attr_err.max()),
+              attribute_mean_err=float(attr_err.mean()))
+    # Point colours, linear across each triangle, read at the pixel centre where the renders
+    # average 8 jittered samples (their mean off the centre by about a tenth of a pixel, over
+    # which the colour changes by 0.004): measured max 0.0050, mean 0.0015. Corners swapped or
+    # the wrong diagonal would be off by 0.1 to 0.8.
+    assert attribute.sum() > 250 and attr_err.max() < 0.01 and attr_err.mean() < 0.003
+    assert mask.sum() > 800  # measured 1275 pixels lie wholly within one texel or face
     # Every texel value appears (a flip or a wrong colour space would move them): float
     # rounding only, measured 2.6e-7 (4.5 and 3.4).
     assert err.max() < 1e-4 and col_err.max() < 1e-4
@@ -293,6 +331,7 @@ def test_textured_planes_are_texel_over_pi_times_sun(blender):
     assert (albedo[mask] == 0.0).all(axis=-1).sum() > 50
 
 
+@pytest.mark.blender
 def test_textured_room_against_cycles(blender):
     """A textured wall (Linear, REPEAT) lighting a room with one bounce: mean and error."""
     cycles, _ = fh.render(blender, "textured_room", "CYCLES", 64, samples=128, bounces=1)

@@ -53,8 +53,8 @@ def build_passes_room(resolution):
     scenes.quad("Floor", scenes._rect_z(0.0, -2.0, 2.0, -2.0, 2.0), white, (0, 0, 1))
     scenes.quad("Back", scenes._rect_y(2.0, -2.0, 1.0, 0.0, 3.0), red, (0, 0, 1))
     scenes.box("Box", (0.4, 0.3), (0.8, 0.6, 0.9), 25.0, green)
-    scenes.quad("Panel", scenes._rect_x(-1.9, 0.5, 1.5, 0.5, 1.2), emission("Glow", (1.0, 0.6, 0.2), 2.0),
-                (0, 0, 0.8))
+    glow = emission("Glow", (1.0, 0.6, 0.2), 2.0)
+    scenes.quad("Panel", scenes._rect_x(-1.9, 0.5, 1.5, 0.5, 1.2), glow, (0, 0, 0.8))
     scenes.light("POINT", (-0.6, -0.5, 2.4), energy=400.0, radius=0.0)
     scenes.camera((1.5, -4.5, 2.5), (0.0, 0.5, 0.6), angle_deg=50.0)
     return {}
@@ -80,7 +80,7 @@ def checker_image(name, colorspace):
     return image
 
 
-def textured(name, image, extension, interpolation="Closest"):
+def textured(name, image, extension, interpolation="Closest", principled=False):
     mat = bpy.data.materials.new(name)
     mat.use_nodes = True
     nodes = mat.node_tree.nodes
@@ -89,10 +89,15 @@ def textured(name, image, extension, interpolation="Closest"):
     tex.image = image
     tex.extension = extension
     tex.interpolation = interpolation
-    bsdf = nodes.new("ShaderNodeBsdfDiffuse")
-    bsdf.inputs["Roughness"].default_value = 0.0
+    if principled:
+        bsdf = nodes.new("ShaderNodeBsdfPrincipled")
+        color = bsdf.inputs["Base Color"]
+    else:
+        bsdf = nodes.new("ShaderNodeBsdfDiffuse")
+        bsdf.inputs["Roughness"].default_value = 0.0
+        color = bsdf.inputs["Color"]
     output = nodes.new("ShaderNodeOutputMaterial")
-    mat.node_tree.links.new(tex.outputs["Color"], bsdf.inputs["Color"])
+    mat.node_tree.links.new(tex.outputs["Color"], color)
     mat.node_tree.links.new(bsdf.outputs["BSDF"], output.inputs["Surface"])
     return mat
 
@@ -117,7 +122,9 @@ def build_textured_planes(resolution):
     Plane i spans x in [2i, 2i + 1.9], y in [0, 1.9] (z = 0); UV (u, v) = (-0.5, -0.5) at its
     (x0, y0) corner and (1.5, 1.5) at the opposite one. Closest interpolation: every pixel is
     albedo(texel) / pi * 3 exactly. A fifth plane at x in [8, 9.9] has per-corner colours
-    (Color Attribute node): face colours of COLOR_FACES.
+    (Color Attribute node): face colours of COLOR_FACES. Above them (y in [3, 4.9]): at
+    x in [0, 1.9] a Principled BSDF whose Base Color is the checker (sRGB, REPEAT, Closest, UVs
+    as above), at x in [2, 3.9] an Attribute node reading point colours POINT_COLORS.
     """
     _clear(resolution)
     images = {cs: checker_image(f"Checker {cs}", cs) for cs in ("sRGB", "Non-Color")}
@@ -127,6 +134,10 @@ def build_textured_planes(resolution):
         uv_quad(name, corners, [(-0.5, -0.5), (1.5, -0.5), (1.5, 1.5), (-0.5, 1.5)],
                 textured(name, images[cs], extension))
     _color_attribute_plane()
+    corners = [(0.0, 3.0, 0.0), (1.9, 3.0, 0.0), (1.9, 4.9, 0.0), (0.0, 4.9, 0.0)]
+    uv_quad("Principled", corners, [(-0.5, -0.5), (1.5, -0.5), (1.5, 1.5), (-0.5, 1.5)],
+            textured("Principled", images["sRGB"], "REPEAT", principled=True))
+    _point_attribute_plane()
     scenes.light("SUN", (0.0, 0.0, 5.0), target=(0.0, 0.0, 0.0), energy=SUN_STRENGTH)
     cam = scenes.camera((4.95, 0.95, 5.0), (4.95, 0.95, 0.0), ortho_scale=10.4)
     cam.data.clip_start = 0.1
@@ -156,6 +167,31 @@ def _color_attribute_plane():
     for poly, rgb in zip(obj.data.polygons, COLOR_FACES):
         for loop in poly.loop_indices:
             colors.data[loop].color = (*rgb, 1.0)
+    return obj
+
+
+# Linear colours of the Attribute plane's corners (x0, y0), (x1, y0), (x1, y1), (x0, y1).
+POINT_COLORS = [(0.9, 0.1, 0.1), (0.1, 0.9, 0.1), (0.1, 0.1, 0.9), (0.9, 0.9, 0.1)]
+
+
+def _point_attribute_plane():
+    mat = bpy.data.materials.new("Attribute")
+    mat.use_nodes = True
+    nodes = mat.node_tree.nodes
+    nodes.clear()
+    attr = nodes.new("ShaderNodeAttribute")
+    attr.attribute_type = 'GEOMETRY'
+    attr.attribute_name = "PointCol"
+    bsdf = nodes.new("ShaderNodeBsdfDiffuse")
+    bsdf.inputs["Roughness"].default_value = 0.0
+    output = nodes.new("ShaderNodeOutputMaterial")
+    mat.node_tree.links.new(attr.outputs["Color"], bsdf.inputs["Color"])
+    mat.node_tree.links.new(bsdf.outputs["BSDF"], output.inputs["Surface"])
+    verts = [(2.0, 3.0, 0.0), (3.9, 3.0, 0.0), (3.9, 4.9, 0.0), (2.0, 4.9, 0.0)]
+    obj = scenes.mesh_object("Attribute", verts, [(0, 1, 2), (0, 2, 3)], mat)
+    colors = obj.data.color_attributes.new("PointCol", 'FLOAT_COLOR', 'POINT')
+    for i, rgb in enumerate(POINT_COLORS):
+        colors.data[i].color = (*rgb, 1.0)
     return obj
 
 

@@ -5,11 +5,12 @@ Blender 3.4 program with a window (under Xvfb), not with -b, and not in the bpy 
 has no window there). Run:
     xvfb-run -a blender --factory-startup --python tests/blender/render_preview.py -- OUT.npz
 
-For each material of MATERIALS it asks for the preview (ed.lib_id_generate_preview, which
-renders the material's preview scene with the scene's engine), waits for it and saves the
-preview images (N, 128, 128, 4), display-referred floats, rows bottom to top, into OUT.npz,
-with how many times the RSM engine rendered a preview. Exits 0 when every preview came, 2 when
-one did not within the time limit (message after "RENDER FAILED:").
+For each material of MATERIALS, then an area light and a world, it asks for the preview
+(ed.lib_id_generate_preview, which renders the data-block's preview scene with the scene's
+engine), waits for it and saves the preview images (N, 128, 128, 4), display-referred floats,
+rows bottom to top, into OUT.npz, with their names and whether each RSM render was a preview.
+Exits 0 when every preview came, 2 when one did not within the time limit (message after
+"RENDER FAILED:").
 """
 
 import os
@@ -24,6 +25,8 @@ REPO = os.path.dirname(os.path.dirname(HERE))
 sys.path.insert(0, os.path.join(REPO, "addon"))
 
 MATERIALS = {"Red": (0.8, 0.05, 0.05), "Blue": (0.05, 0.1, 0.8)}
+LIGHT_ENERGY = 5.0                  # W, an area light's preview
+WORLD_COLOR = (0.1, 0.3, 0.8)       # a world's preview
 TIMEOUT = 60.0  # s for all previews
 
 
@@ -57,7 +60,13 @@ def main():
         output = nodes.new("ShaderNodeOutputMaterial")
         mat.node_tree.links.new(bsdf.outputs["BSDF"], output.inputs["Surface"])
         materials.append(mat)
-    state = {"next": 0, "start": time.time(), "asked": None, "images": []}
+    light = bpy.data.lights.new("Preview Light", "AREA")
+    light.energy = LIGHT_ENERGY
+    world = bpy.data.worlds.new("Preview World")
+    world.use_nodes = True
+    world.node_tree.nodes["Background"].inputs["Color"].default_value = (*WORLD_COLOR, 1.0)
+    materials += [light, world]
+    state = {"next": 0, "start": time.time(), "asked": None, "images": [], "last": None}
 
     def poll():
         if time.time() - state["start"] > TIMEOUT:
@@ -77,14 +86,20 @@ def main():
         w, h = preview.image_size if preview else (0, 0)
         if len(renders) == state["renders"] or w * h == 0:
             return 0.2
-        time.sleep(0.5)  # the job hands the image over after the render returns
+        # The job hands the image over after the render returns: take it once it is not empty
+        # and the same in two polls.
         pixels = np.empty(w * h * 4, dtype=np.float32)
         preview.image_pixels_float.foreach_get(pixels)
+        last, state["last"] = state["last"], pixels
+        if not pixels.any() or last is None or not np.array_equal(last, pixels):
+            return 0.3
+        state["last"] = None
         state["images"].append(pixels.reshape(h, w, 4))
         state["next"] += 1
         if state["next"] < len(materials):
             return 0.2
-        np.savez_compressed(out, images=np.stack(state["images"]), names=list(MATERIALS),
+        np.savez_compressed(out, images=np.stack(state["images"]),
+                            names=[m.name for m in materials],
                             renders=np.array(renders), version=bpy.app.version_string)
         print(f"PREVIEWS {len(materials)} in {time.time() - state['start']:.1f} s, "
               f"RSM renders {renders}")
