@@ -4,6 +4,9 @@ textured room against Cycles.
 """
 
 import math
+import os
+import shutil
+import tempfile
 
 import numpy as np
 import pytest
@@ -329,6 +332,30 @@ def test_textured_planes_are_texel_over_pi_times_sun(blender):
     assert err.max() < 1e-4 and col_err.max() < 1e-4
     # The CLIP plane is black around its middle half, EXTEND is not.
     assert (albedo[mask] == 0.0).all(axis=-1).sum() > 50
+
+
+@pytest.mark.blender
+def test_odd_textures_render_with_warnings(blender):
+    """A missing image file, a texture node without an image, an HDR image above 1, no UV map:
+    the render goes on, says what it did, and shows magenta where Cycles does."""
+    out_dir = tempfile.mkdtemp(prefix="odd_textures_")
+    try:
+        out = os.path.join(out_dir, "odd.exr")
+        run = fh.run(blender, ["--scene", "odd_textures", "--engine", "RSM", "--res", "104",
+                               "--passes", "use_pass_diffuse_color"], out)
+        passes, meta = fh._load(out)
+    finally:
+        shutil.rmtree(out_dir, ignore_errors=True)
+    for message in ("image 'Missing' has no pixels", "has no image; rendered magenta",
+                    "Object 'Bright' has a texture but no UV map"):
+        assert message in run.output, message
+    xy = fh.pixel_world_xy(meta, TEX_RES)
+    colour = passes["DiffCol"]
+    for i, expected in enumerate([(1, 0, 1), (1, 0, 1), (1.0, 0.5, 0.1)]):
+        # The middle of each plane; the bright image is clamped to an albedo of 1, read at UV 0.
+        centre = (np.abs(xy[..., 0] - (2.0 * i + 0.95)) < 0.5) & (np.abs(xy[..., 1] - 0.95) < 0.5)
+        np.testing.assert_allclose(colour[centre], np.broadcast_to(expected, colour[centre].shape),
+                                   atol=1e-6)
 
 
 @pytest.mark.blender

@@ -195,6 +195,34 @@ def _point_attribute_plane():
     return obj
 
 
+def build_odd_textures(resolution):
+    """Textures a real file can hold that RSM must survive: a missing image file, an Image
+    Texture node without an image (both magenta, as Cycles), a float image with values above 1,
+    a mesh without a UV map, Cubic interpolation; under the sun and camera of textured_planes,
+    in a row along x from 0, each 1.9 m wide, y in [0, 1.9]."""
+    info = build_textured_planes(resolution)
+    for ob in [ob for ob in bpy.data.objects if ob.type == 'MESH']:
+        bpy.data.objects.remove(ob, do_unlink=True)
+    missing = bpy.data.images.new("Missing", 4, 4)
+    missing.source = 'FILE'
+    missing.filepath = "//does/not/exist.png"
+    bright = bpy.data.images.new("Bright", 2, 2, float_buffer=True)
+    bright.pixels = [2.0, 0.5, 0.1, 1.0] * 4
+    no_image = textured("NoImage", missing, "CLIP")
+    no_image.node_tree.nodes["Image Texture"].image = None
+    materials = [textured("MissingFile", missing, "REPEAT"), no_image,
+                 textured("Bright", bright, "EXTEND", "Cubic")]
+    for i, mat in enumerate(materials):
+        x0 = 2.0 * i
+        corners = [(x0, 0.0, 0.0), (x0 + 1.9, 0.0, 0.0), (x0 + 1.9, 1.9, 0.0), (x0, 1.9, 0.0)]
+        if i < 2:
+            uv_quad(mat.name, corners, [(0, 0), (1, 0), (1, 1), (0, 1)], mat)
+        else:  # no UV map
+            scenes.mesh_object(mat.name, corners, [(0, 1, 2, 3)], mat)
+    info["planes"] = [m.name for m in materials]
+    return info
+
+
 def build_textured_room(resolution):
     """A room whose back wall has the checker texture (Linear, REPEAT, 4 x 4 tiles) and whose
     floor is white, lit by a point light: the wall's colours bleed onto the floor."""
