@@ -6,7 +6,9 @@ with constant albedos.
 The scene is the Cornell box with a point light (tests/core_scenes.cornell_box). The textured
 variant gives every material a 64 x 64 white texture (Linear, REPEAT) and the vertex-colour
 variant all-white vertex colours, so all three images are the same (printed: the largest
-difference); the three run alternately in one process and their medians and ratios are printed.
+difference); the three run alternately in one process, on one thread, and the medians of
+their CPU times (less disturbed by other work on a shared machine than wall time) and their
+ratios are printed.
 """
 
 import argparse
@@ -42,20 +44,20 @@ def main():
     ap.add_argument("--res", type=int, default=256)
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
-    settings = {"width": args.res, "height": args.res}
+    settings = {"width": args.res, "height": args.res, "threads": 1}
     scenes = variants()
     times = {name: [] for name in scenes}
     images = {}
     for _ in range(args.repeat):
         for name, scene in scenes.items():
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             images[name] = core.render(scene, settings, outputs=["combined"])["combined"]
-            times[name].append(time.perf_counter() - t0)
+            times[name].append(time.process_time() - t0)
     base = statistics.median(times["constant"])
     for name in scenes:
         median = statistics.median(times[name])
         diff = float(np.abs(images[name] - images["constant"]).max())
-        print(f"{name:14s} median {median:.3f} s  ratio {median / base:.3f}  "
+        print(f"{name:14s} median CPU {median:.3f} s  ratio {median / base:.3f}  "
               f"max |image - constant| {diff:.2e}")
 
 

@@ -13,11 +13,9 @@ static v3 texel(const rsm_scene *sc, const int32_t *tex, int i, int j)
 {
     const int w = tex[RSM_T_width], h = tex[RSM_T_height];
     switch (tex[RSM_T_extension]) {
-    case RSM_TEX_REPEAT:
-        i %= w;
-        if (i < 0) i += w;
-        j %= h;
-        if (j < 0) j += h;
+    case RSM_TEX_REPEAT: /* callers stay within one period: i in [-1, w], j in [-1, h] */
+        i = i < 0 ? i + w : (i >= w ? i - w : i);
+        j = j < 0 ? j + h : (j >= h ? j - h : j);
         break;
     case RSM_TEX_EXTEND:
         i = clampi(i, 0, w - 1);
@@ -31,11 +29,10 @@ static v3 texel(const rsm_scene *sc, const int32_t *tex, int i, int j)
 }
 
 /* floor() of a texture coordinate as an int, kept in a range where int arithmetic is safe
-   (REPEAT reduces it modulo the size, so any far coordinate maps to some texel). */
-static int floor_to_int(float x, int size, int repeat)
+   (a REPEAT coordinate was already brought into [0, size)). */
+static int floor_to_int(double x)
 {
-    double f = floor((double)x);
-    if (repeat) f = fmod(f, (double)size);
+    double f = floor(x);
     if (f > 1e9) f = 1e9;
     if (f < -1e9) f = -1e9;
     return (int)f;
@@ -70,9 +67,13 @@ static v3 sample_encoded(const rsm_scene *sc, int t, float u, float v)
     if (repeat) {
         x -= floor(x / w) * w;
         y -= floor(y / h) * h;
+        /* Rounding can leave x = w exactly (texel 0 of the next period), and far from the
+           origin, where a double cannot hold the fraction, anything: take the period's start. */
+        if (!(x >= 0.0 && x < w)) x = 0.0;
+        if (!(y >= 0.0 && y < h)) y = 0.0;
     }
     if (tex[RSM_T_interpolation] == RSM_TEX_CLOSEST) {
-        int i = floor_to_int((float)x, w, repeat), j = floor_to_int((float)y, h, repeat);
+        int i = floor_to_int(x), j = floor_to_int(y);
         /* u = 1 exactly is the last texel, not the one past it. */
         if (!repeat) {
             if (i == w) i = w - 1;
@@ -83,7 +84,7 @@ static v3 sample_encoded(const rsm_scene *sc, int t, float u, float v)
     const double xs = x - 0.5, ys = y - 0.5;
     const double fx0 = floor(xs), fy0 = floor(ys);
     const float fx = (float)(xs - fx0), fy = (float)(ys - fy0);
-    const int i0 = floor_to_int((float)fx0, w, repeat), j0 = floor_to_int((float)fy0, h, repeat);
+    const int i0 = floor_to_int(fx0), j0 = floor_to_int(fy0);
     const v3 a = texel(sc, tex, i0, j0), b = texel(sc, tex, i0 + 1, j0);
     const v3 c = texel(sc, tex, i0, j0 + 1), d = texel(sc, tex, i0 + 1, j0 + 1);
     const v3 bottom = v3_add(v3_mul(a, 1.0f - fx), v3_mul(b, fx));
