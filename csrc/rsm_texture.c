@@ -1,0 +1,134 @@
+/* rsm_texture.c: image textures and vertex colours where the albedo is read. Sampling follows
+ * Cycles' image textures: Closest takes the texel the point falls in, Linear blends the four
+ * nearest texel centres; REPEAT wraps, EXTEND repeats the edge texels, CLIP is black outside
+ * [0, 1] and blends with black beyond the edge texels. An 8-bit sRGB image is blended in sRGB
+ * and decoded after, as Cycles does (measured: a Linear 3 x 2 checker stretched over a wall
+ * came out 26 % brighter in Cycles' transitions when blended in linear). */
+#include "rsm_texture.h"
+
+#include <math.h>
+
+/* Texel (i, j) of texture row `tex`, or black when a CLIP texture is read outside. */
+static v3 texel(const rsm_scene *sc, const int32_t *tex, int i, int j)
+{
+    const int w = tex[RSM_T_width], h = tex[RSM_T_height];
+    switch (tex[RSM_T_extension]) {
+    case RSM_TEX_REPEAT: /* callers stay within one period: i in [-1, w], j in [-1, h] */
+        i = i < 0 ? i + w : (i >= w ? i - w : i);
+        j = j < 0 ? j + h : (j >= h ? j - h : j);
+        break;
+    case RSM_TEX_EXTEND:
+        i = clampi(i, 0, w - 1);
+        j = clampi(j, 0, h - 1);
+        break;
+    default: /* RSM_TEX_CLIP */
+        if (i < 0 || j < 0 || i >= w || j >= h) return v3_make(0, 0, 0);
+        break;
+    }
+    return v3_load(sc->tex_pixels + 3 * ((size_t)tex[RSM_T_offset] + (size_t)j * w + (size_t)i));
+}
+
+/* floor() of a texture coordinate as an int, kept in a range where int arithmetic is safe
+   (a REPEAT coordinate was already brought into [0, size)). */
+static int floor_to_int(double x)
+{
+    double f = floor(x);
+    if (f > 1e9) f = 1e9;
+    if (f < -1e9) f = -1e9;
+    return (int)f;
+}
+
+static float srgb_to_linear(float c)
+{
+    return c <= 0.04045f ? c * (1.0f / 12.92f) : powf((c + 0.055f) * (1.0f / 1.055f), 2.4f);
+}
+
+static v3 sample_encoded(const rsm_scene *sc, int t, float u, float v);
+
+v3 rsm_texture_sample(const rsm_scene *sc, int t, float u, float v)
+{
+    const v3 c = sample_encoded(sc, t, u, v);
+    if (!sc->textures[(size_t)RSM_TEXTURE_STRIDE * (size_t)t + RSM_T_srgb]) return c;
+    return v3_make(srgb_to_linear(c.x), srgb_to_linear(c.y), srgb_to_linear(c.z));
+}
+
+/* The texture's stored values at (u, v), interpolated as they are stored. */
+static v3 sample_encoded(const rsm_scene *sc, int t, float u, float v)
+{
+    const int32_t *tex = sc->textures + (size_t)RSM_TEXTURE_STRIDE * (size_t)t;
+    const int w = tex[RSM_T_width], h = tex[RSM_T_height];
+    const int ext = tex[RSM_T_extension];
+    if (!isfinite(u) || !isfinite(v)) return v3_make(0, 0, 0);
+    if (ext == RSM_TEX_CLIP && (u < 0.0f || v < 0.0f || u > 1.0f || v > 1.0f)) return v3_make(0, 0, 0);
+    const int repeat = ext == RSM_TEX_REPEAT;
+    /* Coordinates in texels; for REPEAT the whole periods are taken off first so that the
+       fraction keeps its precision far from the origin. */
+    double x = (double)u * w, y = (double)v * h;
+    if (repeat) {
+        x -= floor(x / w) * w;
+        y -= floor(y / h) * h;
+        /* Rounding can leave x = w exactly (texel 0 of the next period), and far from the
+           origin, where a double cannot hold the fraction, anything: take the period's start. */
+        if (!(x >= 0.0 && x < w)) x = 0.0;
+        if (!(y >= 0.0 && y < h)) y = 0.0;
+    }
+    if (tex[RSM_T_interpolation] == RSM_TEX_CLOSEST) {
+        int i = floor_to_int(x), j = floor_to_int(y);
+        /* u = 1 exactly is the last texel, not the one past it. */
+        if (!repeat) {
+            if (i == w) i = w - 1;
+            if (j == h) j = h - 1;
+        }
+        return texel(sc, tex, i, j);
+    }
+    const double xs = x - 0.5, ys = y - 0.5;
+    const double fx0 = floor(xs), fy0 = floor(ys);
+    const float fx = (float)(xs - fx0), fy = (float)(ys - fy0);
+    const int i0 = floor_to_int(fx0), j0 = floor_to_int(fy0);
+    const v3 a = texel(sc, tex, i0, j0), b = texel(sc, tex, i0 + 1, j0);
+    const v3 c = texel(sc, tex, i0, j0 + 1), d = texel(sc, tex, i0 + 1, j0 + 1);
+    const v3 bottom = v3_add(v3_mul(a, 1.0f - fx), v3_mul(b, fx));
+    const v3 top = v3_add(v3_mul(c, 1.0f - fx), v3_mul(d, fx));
+    return v3_add(v3_mul(bottom, 1.0f - fy), v3_mul(top, fy));
+}
+
+int rsm_scene_has_varying_albedo(const rsm_scene *sc)
+{
+    for (size_t m = 0; m < sc->n_materials; m++) {
+        if (sc->mat_texture && sc->mat_texture[m] >= 0) return 1;
+        if (sc->mat_flags && (sc->mat_flags[m] & RSM_MAT_VERTEX_COLOR)) return 1;
+    }
+    return 0;
+}
+
+float rsm_material_albedo_max(const rsm_scene *sc, size_t m)
+{
+    return v3_max3(v3_load(sc->mat_albedo + 3 * m));
+}
+
+v3 rsm_albedo_at(const rsm_scene *sc, int32_t tri, float b1, float b2)
+{
+    const size_t m = (size_t)sc->tri_material[tri];
+    v3 rho = v3_load(sc->mat_albedo + 3 * m);
+    const int t = sc->mat_texture ? sc->mat_texture[m] : -1;
+    const int vcol = sc->mat_flags && (sc->mat_flags[m] & RSM_MAT_VERTEX_COLOR);
+    if (t < 0 && !vcol) return rho;
+    const uint32_t *vi = sc->triangles + 3 * (size_t)tri;
+    const float b0 = 1.0f - b1 - b2;
+    if (t >= 0) {
+        const float *uv0 = sc->uvs + 2 * (size_t)vi[0], *uv1 = sc->uvs + 2 * (size_t)vi[1];
+        const float *uv2 = sc->uvs + 2 * (size_t)vi[2];
+        const float u = uv0[0] * b0 + uv1[0] * b1 + uv2[0] * b2;
+        const float v = uv0[1] * b0 + uv1[1] * b1 + uv2[1] * b2;
+        rho = v3_hadamard(rho, rsm_texture_sample(sc, t, u, v));
+    }
+    if (vcol) {
+        const v3 c0 = v3_load(sc->colors + 3 * (size_t)vi[0]);
+        const v3 c1 = v3_load(sc->colors + 3 * (size_t)vi[1]);
+        const v3 c2 = v3_load(sc->colors + 3 * (size_t)vi[2]);
+        const v3 c = v3_add(v3_mul(c0, b0), v3_add(v3_mul(c1, b1), v3_mul(c2, b2)));
+        /* Barycentric weights a hair outside [0, 1] must not push a colour out of range. */
+        rho = v3_hadamard(rho, v3_make(clampf(c.x, 0, 1), clampf(c.y, 0, 1), clampf(c.z, 0, 1)));
+    }
+    return rho;
+}
