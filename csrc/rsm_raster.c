@@ -333,36 +333,3 @@ done:
     return st;
 }
 
-v3 rsm_surface_position(const rsm_scene *scene, int32_t tri, float b1, float b2)
-{
-    const uint32_t *vi = scene->triangles + 3 * (size_t)tri;
-    const v3 p0 = v3_load(scene->positions + 3 * (size_t)vi[0]);
-    const v3 p1 = v3_load(scene->positions + 3 * (size_t)vi[1]);
-    const v3 p2 = v3_load(scene->positions + 3 * (size_t)vi[2]);
-    const float b0 = 1.0f - b1 - b2;
-    return v3_add(v3_mul(p0, b0), v3_add(v3_mul(p1, b1), v3_mul(p2, b2)));
-}
-
-rsm_surface rsm_surface_at(const rsm_scene *scene, const rsm_view *view, int32_t tri, float b1,
-                           float b2)
-{
-    rsm_surface s;
-    const uint32_t *vi = scene->triangles + 3 * (size_t)tri;
-    const v3 p0 = v3_load(scene->positions + 3 * (size_t)vi[0]);
-    const v3 p1 = v3_load(scene->positions + 3 * (size_t)vi[1]);
-    const v3 p2 = v3_load(scene->positions + 3 * (size_t)vi[2]);
-    const float b0 = 1.0f - b1 - b2;
-    s.p = v3_add(v3_mul(p0, b0), v3_add(v3_mul(p1, b1), v3_mul(p2, b2)));
-    s.ng = v3_normalize_or(v3_cross(v3_sub(p1, p0), v3_sub(p2, p0)), v3_make(0, 0, 1));
-    const v3 n0 = v3_load(scene->normals + 3 * (size_t)vi[0]);
-    const v3 n1 = v3_load(scene->normals + 3 * (size_t)vi[1]);
-    const v3 n2 = v3_load(scene->normals + 3 * (size_t)vi[2]);
-    s.n = v3_normalize_or(v3_add(v3_mul(n0, b0), v3_add(v3_mul(n1, b1), v3_mul(n2, b2))), s.ng);
-    const v3 toward = view->ortho ? view->frame.z : v3_sub(view->frame.origin, s.p);
-    if (v3_dot(s.ng, toward) < 0.0f) { /* seen from behind: shade the side that is seen */
-        s.ng = v3_neg(s.ng);
-        s.n = v3_neg(s.n);
-    }
-    s.material = scene->tri_material[tri];
-    return s;
-}
