@@ -11,7 +11,7 @@ import math
 import bpy
 import numpy as np
 
-from . import core
+from . import core, props
 
 
 class ExportError(Exception):
@@ -489,7 +489,7 @@ def light_row(ob, matrix, warn):
     if getattr(light, "use_temperature", False):
         color *= np.array(light.temperature_color[:3])
     power = color * light.energy * 2.0 ** getattr(light, "exposure", 0.0)
-    fields = {"use_shadow": float(light.use_shadow)}
+    fields = {"use_shadow": float(light.use_shadow), **props.light_fields(light)}
     if light.type in {'POINT', 'SPOT'}:
         fields["radius"] = light.shadow_soft_size
     if light.type == 'SPOT':

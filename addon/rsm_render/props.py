@@ -1,6 +1,10 @@
-"""The RSM settings a user sets (``scene.rsm``) and their mapping to the core's settings dict.
+"""The RSM settings a user sets (``scene.rsm``, ``light.rsm``) and their mapping to the core's
+settings dict.
 
 Defaults live in one place, the C core (``core.DEFAULT_SETTINGS``); this module only reads them.
+The quality presets live in ``presets.json`` (written by bench/accuracy_vs_time.py), read by
+``presets.py``: ``scene.rsm.preset`` is not stored, it is whichever preset the settings match
+(Custom when none), and choosing one sets its settings.
 """
 
 import math
@@ -9,7 +13,7 @@ import bpy
 import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
 
-from . import core
+from . import core, presets
 
 _DEFAULTS = core.DEFAULT_SETTINGS
 
@@ -18,7 +22,26 @@ WEIGHTING_VALUES = {'CONSISTENT': 0, 'PAPER': 1}
 _WEIGHTING_NAMES = {value: name for name, value in WEIGHTING_VALUES.items()}
 
 
+_PRESET_ITEMS = presets.enum_items()
+_PRESET_VALUE = {ident: value for ident, _name, _desc, value in _PRESET_ITEMS}
+_PRESET_IDENT = {value: ident for ident, value in _PRESET_VALUE.items()}
+
+
+def _get_preset(self):
+    return _PRESET_VALUE[presets.matching(self)]
+
+
+def _set_preset(self, value):
+    presets.apply(self, _PRESET_IDENT[value])
+
+
 class RSMSceneSettings(bpy.types.PropertyGroup):
+    preset: EnumProperty(
+        name="Quality",
+        description="Settings measured against Cycles (bench/accuracy_vs_time.py), each the "
+                    "fastest for its error. Sets samples, gather samples, map size, "
+                    "interpolation and radius; Custom once one of them is changed",
+        items=_PRESET_ITEMS, get=_get_preset, set=_set_preset, options=set())
     # Hard limits are the ranges the core accepts (csrc/rsm_validate.c), soft ones the useful.
     aa_samples: IntProperty(
         name="Samples",
@@ -61,14 +84,9 @@ class RSMSceneSettings(bpy.types.PropertyGroup):
         description="Spacing in pixels of the coarse interpolation grid. Larger is faster and "
                     "blurs more indirect detail",
         default=_DEFAULTS["interp_step"], min=1, max=64, soft_max=16, subtype='PIXEL')
-    threads: IntProperty(
-        name="Threads",
-        description="Render threads; 0 uses all cores. Fewer leave cores free for other work "
-                    "and render slower; the image is the same for any count",
-        default=_DEFAULTS["threads"], min=0, max=256, soft_max=64)
     weighting: EnumProperty(
         name="Weighting",
-        description="How the gather weights its samples",
+        description="How the gather weights its samples. Both cost the same",
         items=(
             ('CONSISTENT', "Consistent",
              "Weights that converge to the sum over all texels as samples grow (use this)", 0),
@@ -78,9 +96,38 @@ class RSMSceneSettings(bpy.types.PropertyGroup):
         default=_WEIGHTING_NAMES[_DEFAULTS["weighting"]])
 
 
+class RSMLightSettings(bpy.types.PropertyGroup):
+    use_rsm: BoolProperty(
+        name="Bounce Light",
+        description="Give this light a reflective shadow map, so that its light bounces once "
+                    "off the scene. Off: direct light only, and the time and memory of its "
+                    "map and its share of the gather go away",
+        default=True)
+    map_size: IntProperty(
+        name="Map Size",
+        description="Reflective shadow map texels per side for this light; 0 uses the scene's "
+                    "Map Size (Light Paths > Indirect). Memory and the time to render the map "
+                    "grow with its square",
+        default=0, min=0, max=8192, soft_max=1024)
+
+
 # scene.rsm attribute -> the core setting it fills (the same name for all of them).
 USER_SETTINGS = ("aa_samples", "indirect", "samples", "radius", "map_size", "shadow_map_size",
-                 "interpolation", "interp_step", "threads", "weighting")
+                 "interpolation", "interp_step", "weighting")
+
+
+def render_threads(render):
+    """The core's thread count from Blender's Performance > Threads (as Cycles reads it):
+    0, all cores, for Auto-Detect."""
+    return 0 if render.threads_mode == 'AUTO' else render.threads
+
+
+def light_fields(light):
+    """The core's per-light RSM columns for a light datablock (light.rsm)."""
+    settings = getattr(light, "rsm", None)
+    if settings is None:
+        return {}
+    return {"use_rsm": float(settings.use_rsm), "map_size": float(settings.map_size)}
 
 
 def render_size(render):
@@ -112,7 +159,8 @@ def settings_from_scene(scene):
     settings = dict(_DEFAULTS)
     width, height = render_size(scene.render)
     settings.update(width=width, height=height,
-                    film_transparent=int(scene.render.film_transparent))
+                    film_transparent=int(scene.render.film_transparent),
+                    threads=render_threads(scene.render))
     for name in USER_SETTINGS:
         value = getattr(rsm, name)
         if name == "weighting":
@@ -129,10 +177,15 @@ def settings_from_scene(scene):
 
 def register():
     bpy.utils.register_class(RSMSceneSettings)
+    bpy.utils.register_class(RSMLightSettings)
     bpy.types.Scene.rsm = PointerProperty(type=RSMSceneSettings, name="RSM Render",
                                           description="RSM Render settings")
+    bpy.types.Light.rsm = PointerProperty(type=RSMLightSettings, name="RSM Render",
+                                          description="RSM Render settings of this light")
 
 
 def unregister():
+    del bpy.types.Light.rsm
     del bpy.types.Scene.rsm
+    bpy.utils.unregister_class(RSMLightSettings)
     bpy.utils.unregister_class(RSMSceneSettings)

@@ -1,4 +1,4 @@
-"""Properties-editor panels for the RSM engine, laid out like Cycles'.
+"""Properties-editor panels for the RSM engine, laid out like Cycles' (4.5).
 
 Our own panels cover render settings, lights, material and world surfaces; Blender's generic
 panels (output, format, dimensions, object, physics, ...) are shown for RSM too by adding 'RSM'
@@ -7,6 +7,8 @@ to their COMPAT_ENGINES, which is undone on unregister.
 
 import bpy
 from bpy.types import Panel
+
+from . import presets
 
 ENGINE = 'RSM'
 
@@ -40,12 +42,25 @@ def _split(layout):
 
 
 # Render properties ---------------------------------------------------------------------------
+# Cycles' order and nesting: Sampling, Light Paths (> Indirect here, where Cycles has Max
+# Bounces), Film, Performance (> Threads); RSM adds Shadows, which Cycles has no use for.
 
 class RSM_RENDER_PT_sampling(RSMButtonsPanel, Panel):
     bl_label = "Sampling"
 
     def draw(self, context):
-        _split(self.layout).prop(context.scene.rsm, "aa_samples")
+        rsm = context.scene.rsm
+        layout = _split(self.layout)
+        col = layout.column()
+        col.prop(rsm, "preset")
+        if rsm.preset != presets.CUSTOM:
+            preset = presets.by_id(rsm.preset)
+            w, h = presets.DOC.get("resolution", ("?", "?"))
+            box = col.column(align=True)
+            box.label(text=f"{preset['time_s']:.2f} s, {100 * preset['rel_rmse']:.1f} % "
+                           "from Cycles", icon='INFO')
+            box.label(text=f"on the Cornell box at {w} x {h}")
+        layout.prop(rsm, "aa_samples")
 
 
 class RSM_RENDER_PT_light_paths(RSMButtonsPanel, Panel):
@@ -109,10 +124,25 @@ class RSM_RENDER_PT_performance(RSMButtonsPanel, Panel):
     bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context):
-        _split(self.layout).prop(context.scene.rsm, "threads")
+        pass
+
+
+class RSM_RENDER_PT_performance_threads(RSMButtonsPanel, Panel):
+    bl_label = "Threads"
+    bl_parent_id = "RSM_RENDER_PT_performance"
+
+    def draw(self, context):
+        render = context.scene.render
+        col = _split(self.layout).column()
+        col.prop(render, "threads_mode")
+        sub = col.column(align=True)
+        sub.enabled = render.threads_mode == 'FIXED'
+        sub.prop(render, "threads")
 
 
 # Light, material and world -------------------------------------------------------------------
+# Cycles 4.5's light panels: Light, its Beam Shape, and Settings (closed) with Cast Shadow,
+# where RSM puts its per-light reflective shadow map.
 
 class RSM_LIGHT_PT_light(RSMButtonsPanel, Panel):
     bl_label = "Light"
@@ -158,11 +188,10 @@ class RSM_LIGHT_PT_light(RSMButtonsPanel, Panel):
             else:
                 sub.prop(light, "size", text="Size X")
                 sub.prop(light, "size_y", text="Y")
-        layout.prop(light, "use_shadow", text="Cast Shadow")
 
 
-class RSM_LIGHT_PT_spot(RSMButtonsPanel, Panel):
-    bl_label = "Spot Shape"
+class RSM_LIGHT_PT_beam_shape(RSMButtonsPanel, Panel):
+    bl_label = "Beam Shape"
     bl_context = "data"
     bl_parent_id = "RSM_LIGHT_PT_light"
 
@@ -173,9 +202,30 @@ class RSM_LIGHT_PT_spot(RSMButtonsPanel, Panel):
     def draw(self, context):
         light = context.light
         col = _split(self.layout).column()
-        col.prop(light, "spot_size", text="Size")
+        col.prop(light, "spot_size", text="Spot Size")
         col.prop(light, "spot_blend", text="Blend", slider=True)
         col.prop(light, "show_cone")
+
+
+class RSM_LIGHT_PT_settings(RSMButtonsPanel, Panel):
+    bl_label = "Settings"
+    bl_context = "data"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    @classmethod
+    def poll(cls, context):
+        return context.light and super().poll(context)
+
+    def draw(self, context):
+        light = context.light
+        layout = _split(self.layout)
+        layout.prop(light, "use_shadow", text="Cast Shadow")
+        col = layout.column()
+        col.active = context.scene.rsm.indirect
+        col.prop(light.rsm, "use_rsm")
+        sub = col.column()
+        sub.active = light.rsm.use_rsm
+        sub.prop(light.rsm, "map_size")
 
 
 def _draw_node_surface(layout, id_data, fallback_property):
@@ -231,8 +281,10 @@ classes = (
     RSM_RENDER_PT_shadows,
     RSM_RENDER_PT_film,
     RSM_RENDER_PT_performance,
+    RSM_RENDER_PT_performance_threads,
     RSM_LIGHT_PT_light,
-    RSM_LIGHT_PT_spot,
+    RSM_LIGHT_PT_beam_shape,
+    RSM_LIGHT_PT_settings,
     RSM_MATERIAL_PT_surface,
     RSM_WORLD_PT_surface,
 )

@@ -1,0 +1,234 @@
+"""bench/accuracy_vs_time.py: its pieces on synthetic data, and a smoke run in both Blenders.
+
+The smoke run renders a tiny scene (32 x 32, a 2 x 16 spp reference, Cycles at 1 and 4 spp,
+two RSM settings, one run each) and checks what comes out: the CSV, the plot, the table, the
+presets and the printed comparison. No time is checked; the stage times of the engine's stats
+line are checked to be there (the benchmark reads them from Blender's render_stats handler).
+"""
+
+import csv
+import hashlib
+import importlib.util
+import json
+import math
+import os
+import subprocess
+
+import numpy as np
+import pytest
+
+import blender_harness as bh
+
+BENCH = os.path.join(bh.REPO, "bench", "accuracy_vs_time.py")
+_spec = importlib.util.spec_from_file_location("accuracy_vs_time", BENCH)
+av = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(av)
+
+from rsm_render import core  # noqa: E402  (no bpy needed)
+
+PRESETS_JSON = os.path.join(bh.REPO, "addon", "rsm_render", "presets.json")
+
+
+def _load_presets_module():
+    spec = importlib.util.spec_from_file_location(
+        "rsm_presets", os.path.join(bh.REPO, "addon", "rsm_render", "presets.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+# ----------------------------------------------------------------------------- pure pieces
+
+def test_pareto_front():
+    points = [(1.0, 0.5), (2.0, 0.3), (1.5, 0.6), (3.0, 0.3), (0.5, 0.9), (4.0, 0.1),
+              (2.5, 0.35), (0.5, 1.0)]
+    front = av.pareto_front(points)
+    assert front == [4, 0, 1, 5]  # by time; (3.0, 0.3) ties (2.0, 0.3) and is slower
+    for i, (t, e) in enumerate(points):
+        dominated = any(t2 <= t and e2 <= e and (t2, e2) != (t, e) for t2, e2 in points)
+        assert (i in front) == (not dominated), (i, points[i])
+
+
+def _synthetic_sweep(seed=1, n=200):
+    rng = np.random.default_rng(seed)
+    t = np.exp(rng.uniform(np.log(0.05), np.log(5.0), n))
+    e = 0.07 + 0.05 / np.sqrt(t) * rng.uniform(1.0, 3.0, n)  # a floor, and noise that falls
+    return [(float(a), float(b)) for a, b in zip(t, e)]
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_presets_are_picked_on_the_front(seed):
+    points = _synthetic_sweep(seed)
+    default = sorted(range(len(points)), key=lambda i: points[i][0])[len(points) // 2]
+    d_err = points[default][1]
+    picks = av.pick_presets(points, d_err)
+    front = av.pareto_front(points)
+    assert set(picks) <= {"DRAFT", "MEDIUM", "HIGH"} and "MEDIUM" in picks
+    assert all(i in front for i in picks.values()), "a preset off the Pareto front"
+    chosen = [picks[k] for k in ("DRAFT", "MEDIUM", "HIGH") if k in picks]
+    times = [points[i][0] for i in chosen]
+    errors = [points[i][1] for i in chosen]
+    assert times == sorted(times) and errors == sorted(errors, reverse=True)
+    # Medium: the fastest setting at least as accurate as the default settings.
+    assert points[picks["MEDIUM"]][1] <= d_err
+    assert all(not (p[1] <= d_err and p[0] < points[picks["MEDIUM"]][0]) for p in points)
+    # Draft: the fastest within 1.5x the default's error.
+    assert points[picks["DRAFT"]][1] <= 1.5 * d_err
+    assert all(not (p[1] <= 1.5 * d_err and p[0] < points[picks["DRAFT"]][0])
+               for p in points)
+    lowest = min(e for _, e in points)
+    target = d_err - av.HIGH_GAP_CLOSED * (d_err - lowest)
+    assert points[picks["HIGH"]][1] <= target + 1e-12
+
+
+def test_presets_skip_a_repeated_point():
+    points = [(1.0, 0.10), (2.0, 0.09)]  # the default is already the best there is
+    picks = av.pick_presets(points, 0.09)
+    assert picks == {"DRAFT": 0, "MEDIUM": 1}
+
+
+def test_cycles_curve_interpolation():
+    spp = [1, 2, 4, 8, 16, 32]
+    times = [0.02 * s for s in spp]
+    errors = [0.8 / math.sqrt(s) for s in spp]  # error ~ time^-1/2: a line in log-log
+    t, how = av.time_at_error(times, errors, 0.8 / math.sqrt(5.0))
+    assert how == "interpolated" and t == pytest.approx(0.1, rel=1e-9)
+    e, how = av.error_at_time(times, errors, 0.1)
+    assert how == "interpolated" and e == pytest.approx(0.8 / math.sqrt(5.0), rel=1e-9)
+    t, how = av.time_at_error(times, errors, 0.8 / math.sqrt(128.0))
+    assert how == "extrapolated" and t == pytest.approx(0.02 * 128, rel=1e-9)
+    t, how = av.time_at_error(times, errors, 2.0)
+    assert how == "at most" and t == times[0]
+    e, how = av.error_at_time(times, errors, 0.001)
+    assert how == "not reached" and e == errors[0]
+    # A noisy point above an earlier one does not make more samples look worse.
+    noisy = errors[:3] + [errors[2] * 1.1] + errors[4:]
+    e, _ = av.error_at_time(times, noisy, times[3])
+    assert e <= errors[2]
+
+
+def test_metrics():
+    rng = np.random.default_rng(0)
+    ref = rng.uniform(0.1, 0.5, (16, 16, 4))
+    assert av.rel_rmse(ref, ref) == 0.0
+    assert av.mean_bias(ref * 1.1, ref) == pytest.approx(0.1)
+    assert av.rel_rmse(ref * 1.1, ref) == pytest.approx(
+        np.sqrt(np.mean((0.1 * ref[..., :3]) ** 2)) / ref[..., :3].mean())
+    assert av.corrected(0.05, 0.03) == pytest.approx(0.04)
+    assert av.corrected(0.02, 0.03) == 0.0
+    assert av.flip_error(ref, ref) == pytest.approx(0.0, abs=1e-6)
+    assert 0.0 < av.flip_error(ref * 2.0, ref) < 1.0
+    assert av.srgb(np.array([0.0, 1.0, 2.0])).tolist() == pytest.approx([0.0, 1.0, 1.0])
+
+
+def test_stats_line_is_parsed():
+    line = ("Fra:1 Mem:11M | Time:00:00.36 | Export 0.01s | Raster 0.02s | Shadow 0.04s | "
+            "RSM 0.01s | Gather 0.01s | Interpolation 0.23s (79% interpolated) | Shade 0.04s | "
+            "Hand-back 0.00s | Lights: 1 direct, 1 shadowed, 1 bounce")
+    stages = av.parse_stats(line)
+    assert list(stages) == list(av.STAGES)
+    assert stages["Interpolation"] == 0.23 and stages["Hand-back"] == 0.0
+
+
+def test_the_sweep_covers_the_default_and_the_presets():
+    sweep = av.rsm_sweep(core.DEFAULT_SETTINGS)
+    keys = [tuple(p[k] for k in av.RSM_KEYS) for p in sweep]
+    assert len(keys) == len(set(keys))
+    assert sweep[0] == av.rsm_default(core.DEFAULT_SETTINGS)
+    presets = _load_presets_module()
+    assert tuple(presets.KEYS) == av.RSM_KEYS, "the presets set what the benchmark sweeps"
+    with open(PRESETS_JSON) as f:
+        doc = json.load(f)
+    assert doc["written_by"].startswith("bench/accuracy_vs_time.py")
+    picked = [p for p in doc["presets"]]
+    assert picked and {p["id"] for p in picked} <= {"DRAFT", "MEDIUM", "HIGH"}
+    for p in picked:
+        assert tuple(p["settings"][k] for k in av.RSM_KEYS) in keys, (
+            f"preset {p['id']} is not a setting the benchmark measures")
+    # Points of one Pareto front: slower ones are more accurate.
+    times = [p["time_s"] for p in picked]
+    errors = [p["rel_rmse"] for p in picked]
+    assert times == sorted(times) and errors == sorted(errors, reverse=True)
+
+
+def test_preset_matching_and_apply_without_blender():
+    presets = _load_presets_module()
+
+    class Settings:
+        pass
+
+    s = Settings()
+    for k, v in av.rsm_default(core.DEFAULT_SETTINGS).items():
+        setattr(s, k, v)
+    for p in presets.PRESETS:
+        presets.apply(s, p["id"])
+        assert presets.matching(s) == p["id"]
+        assert {k: getattr(s, k) for k in p["settings"]} == pytest.approx(p["settings"])
+    s.samples += 1
+    assert presets.matching(s) == presets.CUSTOM
+    items = presets.enum_items()
+    assert items[-1][0] == presets.CUSTOM
+    assert all(" s, " in desc and "% from Cycles" in desc for _, _, desc, _ in items[:-1])
+
+
+# ----------------------------------------------------------------------------- smoke run
+
+def _digest(path):
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+@pytest.mark.blender
+def test_smoke_run(blender, tmp_path):
+    published = [PRESETS_JSON, av.README, av.README_FIGURE]
+    before = {p: _digest(p) for p in published if os.path.exists(p)}
+    out = tmp_path / "bench"
+    if blender == "bpy":
+        cmd = [bh.BLENDERS["bpy"][0], BENCH, "--smoke", "--out", str(out)]
+    else:
+        cmd = [bh.BLENDERS[blender][0], "-b", "--factory-startup", "--python-exit-code", "3",
+               "--python", BENCH, "--", "--smoke", "--out", str(out)]
+    run = subprocess.run(cmd, capture_output=True, text=True, cwd=bh.REPO, timeout=600)
+    output = run.stdout + run.stderr
+    assert run.returncode == 0, output[-4000:]
+    assert {p: _digest(p) for p in before} == before, "a smoke run changed a committed file"
+
+    with open(out / "accuracy.csv") as f:
+        rows = list(csv.DictReader(f))
+    cycles = [r for r in rows if r["method"] == "cycles"]
+    rsm = [r for r in rows if r["method"] == "rsm"]
+    assert [int(r["cycles_spp"]) for r in cycles] == [1, 4]
+    assert len(rsm) == 2
+    for r in rows:
+        for column in ("time_s", "rel_rmse", "rel_rmse_measured", "ref_noise", "bias", "flip"):
+            assert math.isfinite(float(r[column])), (column, r)
+        assert float(r["rel_rmse"]) <= float(r["rel_rmse_measured"])
+    stage_columns = [c for c in av.CSV_COLUMNS if c.startswith("stage_")]
+    assert len(stage_columns) == 8  # export ... hand-back, from the stats line
+    for r in rsm:
+        for column in stage_columns:
+            assert r[column] != "" and math.isfinite(float(r[column])), (
+                f"{column} missing: the stats line lacks a stage")
+    assert sum(int(r["pareto"] or 0) for r in rsm) >= 1
+    assert sum(int(r["default"] or 0) for r in rsm) == 1
+
+    png = out / "accuracy_cornell_spot.png"
+    with open(png, "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    assert (out / "accuracy_cornell.png").exists()
+    table = (out / "accuracy_cornell_spot.md").read_text()
+    assert "| method | settings | time s | rel RMSE | bias | FLIP |" in table
+    assert "Cycles | 4 spp" in table
+
+    with open(out / "presets.json") as f:
+        doc = json.load(f)
+    front = [r for r in rsm if r["pareto"] == "1"]
+    for p in doc["presets"]:
+        match = [r for r in front
+                 if all(float(r[k]) == pytest.approx(float(v)) for k, v in p["settings"].items())]
+        assert match, f"preset {p['id']} is not a point of the measured front"
+        assert match[0]["preset"] == p["id"]
+
+    for phrase in ("RSM default (", "Cycles at RSM's error (", "Cycles / RSM time = ",
+                   "Cycles at RSM's time (", "Cycles / RSM error = "):
+        assert phrase in run.stdout, f"summary lacks {phrase!r}:\n{run.stdout[-3000:]}"
