@@ -422,17 +422,20 @@ def collect(args):
             # One warm-up render per engine (kernels, caches), not recorded.
             renderer.cycles(1, SWEEP_SEED, pixels=False)
             renderer.rsm(rsm_default(renderer.defaults), pixels=False)
-            jobs = [{"scene": name, "method": "cycles", "key": f"{name}/cycles/{spp}",
-                     "cycles_spp": spp, "times": []} for spp in args.cycles_spp]
             sweep = rsm_sweep(renderer.defaults, smoke=args.smoke)
-            jobs += [{"scene": name, "method": "rsm", "key": f"{name}/rsm/{i}",
-                      "settings": settings, "times": [], "stage_runs": []}
-                     for i, settings in enumerate(sweep)]
+            jobs = [{"scene": name, "method": "rsm", "key": f"{name}/rsm/{i}",
+                     "settings": settings, "times": [], "stage_runs": []}
+                    for i, settings in enumerate(sweep)]
+            jobs += [{"scene": name, "method": "cycles", "key": f"{name}/cycles/{spp}",
+                      "cycles_spp": spp, "times": []} for spp in args.cycles_spp]
             # Round robin: each round renders every job once, so that a burst of load from
             # elsewhere slows one run of many settings, not every run of one; the median of
-            # the rounds is kept.
+            # the rounds is kept. A round starts with an untimed RSM render: the first RSM
+            # render after a long Cycles render was measured up to 2x slower (0.8 s against
+            # 0.35 s for the defaults here), which would have been the default's time.
             t0 = time.perf_counter()
             for round_ in range(args.repeat):
+                renderer.rsm(rsm_default(renderer.defaults), pixels=False)
                 for job in jobs:
                     first = round_ == 0
                     if job["method"] == "cycles":
@@ -533,13 +536,18 @@ def analyse(out, presets_path, figure_path, readme_path):
             f"  Cycles at RSM's time ({how_e}): rel RMSE {_fmt_pct(e_eq)}, "
             f"Cycles / RSM error = {e_eq / default['rel_rmse']:.2f}x",
         ]
+        which = ("the addon's presets" if name == publish and presets_path
+                 else "presets picked on this scene (the addon's come from the Cornell box)")
+        lines.append(f"  {which}:")
         for ident, i in picks.items():
             r = rsm[i]
-            lines.append(f"  preset {ident.title():8} {describe(r)}: {r['time_s']:.3f} s, "
+            lines.append(f"    {ident.title():8} {describe(r)}: {r['time_s']:.3f} s, "
                          f"rel RMSE {_fmt_pct(r['rel_rmse'])}")
         summary.extend(lines)
         plot(name, meta, cyc, rsm, front, default, picks, noise,
-             os.path.join(out, f"accuracy_{name}.png"))
+             os.path.join(out, f"accuracy_{name}.png"),
+             "the addon's quality presets" if name == publish and presets_path
+             else "quality presets, picked on this front")
         table = markdown_table(name, meta, cyc, rsm, front, default, picks, noise,
                                t_eq, how_t, e_eq, how_e)
         with open(os.path.join(out, f"accuracy_{name}.md"), "w") as f:
@@ -645,7 +653,8 @@ def write_readme_table(path, table):
         f.write(text)
 
 
-def plot(name, meta, cyc, rsm, front, default, picks, noise, path):
+def plot(name, meta, cyc, rsm, front, default, picks, noise, path,
+         presets_label="quality presets, picked on this front"):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -666,9 +675,10 @@ def plot(name, meta, cyc, rsm, front, default, picks, noise, path):
     ax.plot([default["time_s"]], [100 * default["rel_rmse"]], "*", color="black", ms=15,
             label=f"RSM default ({_fmt_pct(default['rel_rmse'])}, {default['time_s']:.2f} s)",
             zorder=5)
-    for ident, i in picks.items():
+    for n, (ident, i) in enumerate(picks.items()):
         r = rsm[i]
-        ax.plot([r["time_s"]], [100 * r["rel_rmse"]], "D", color="#762a83", ms=8, zorder=4)
+        ax.plot([r["time_s"]], [100 * r["rel_rmse"]], "D", color="#762a83", ms=8, zorder=4,
+                label=None if n else presets_label)
         ax.annotate(ident.title(), (r["time_s"], 100 * r["rel_rmse"]),
                     textcoords="offset points", xytext=(-8, -15), fontsize=9,
                     color="#762a83", fontweight="bold")

@@ -81,8 +81,10 @@ class RSMSceneSettings(bpy.types.PropertyGroup):
         default=bool(_DEFAULTS["interpolation"]))
     interp_step: IntProperty(
         name="Step",
-        description="Spacing in pixels of the coarse interpolation grid. Larger is faster and "
-                    "blurs more indirect detail",
+        description="Spacing in pixels of the coarse interpolation grid. Larger gathers "
+                    "fewer grid points but leaves more pixels to gather on their own where "
+                    "neighbours disagree, so it is not always faster (the stats line shows the "
+                    "share interpolated); larger blurs more indirect detail",
         default=_DEFAULTS["interp_step"], min=1, max=64, soft_max=16, subtype='PIXEL')
     weighting: EnumProperty(
         name="Weighting",
