@@ -679,8 +679,10 @@ def plot(name, meta, cyc, rsm, front, default, picks, noise, path,
         r = rsm[i]
         ax.plot([r["time_s"]], [100 * r["rel_rmse"]], "D", color="#762a83", ms=8, zorder=4,
                 label=None if n else presets_label)
+        # Below, above, below: neighbouring presets' names do not overlap.
         ax.annotate(ident.title(), (r["time_s"], 100 * r["rel_rmse"]),
-                    textcoords="offset points", xytext=(-8, -15), fontsize=9,
+                    textcoords="offset points", xytext=(-8, -15) if n % 2 == 0 else (-30, 9),
+                    fontsize=9,
                     color="#762a83", fontweight="bold")
     ax.axhline(100 * noise, color="gray", ls="--", lw=1,
                label=f"reference noise {_fmt_pct(noise)} (taken out of every error)")

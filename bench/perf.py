@@ -140,8 +140,9 @@ def memory_bandwidth():
 
 
 def gather_throughput(args):
-    """Texel evaluations per second of the gather alone: the brute-force-free gather on every
-    pixel (interpolation off) minus the same render with 16 samples, per evaluation."""
+    """Texel evaluations per second of the gather alone: the sampled gather at every pixel
+    (interpolation off, one camera sample) with 1024 samples against 16, the difference in
+    evaluations over the difference in the time of that stage."""
     w = h = 256 if args.quick else 512
     sc = cornell()
     runs = {}
@@ -153,16 +154,17 @@ def gather_throughput(args):
     rate = evals / seconds
     threads = runs[1024]["threads"]
     bw = memory_bandwidth()
-    # One evaluation: reads 10 floats of the texel (position, normal, flux, r^2: 40 bytes, from
-    # ten planes, a cache line each when the sample jumps) and does about 30 flops (two dot
-    # products, d^2, the weight, one division, three multiply-adds).
-    bytes_per_eval, flops_per_eval = 40, 30
+    # One evaluation reads one 32-byte texel record (half a cache line, from anywhere in the
+    # map) and does about 40 operations of arithmetic (two dot products, d^2, the octahedral
+    # normal with its square root, the weight, one division, three products), 4 or 8 to a
+    # vector instruction.
+    bytes_per_eval, flops_per_eval = 32, 40
     print(f"\nGather ({w}x{h}, 1 camera sample, 1024 vs 16 samples, {threads} threads):")
     print(f"  {rate / 1e9:.3f}e9 evaluations/s in all, {rate / threads / 1e9:.3f}e9 per core "
           f"(target {TARGET_GATHER_RATE / 1e9:.0f}e9 on both cores)")
     print(f"  memory bandwidth (copy, one thread): {bw / 1e9:.1f} GB/s -> at {bytes_per_eval} "
           f"bytes/evaluation at most {bw / bytes_per_eval / 1e9:.2f}e9 evaluations/s from DRAM; "
-          f"in cache the bound is the ~{flops_per_eval} flops each")
+          f"from cache the bound is the ~{flops_per_eval} operations each")
     return {"rate": rate, "per_core": rate / threads, "bandwidth": bw}
 
 
