@@ -136,6 +136,7 @@ def contexts(scene):
                 engine="RSM", scene=scene, light=light,
                 material=(mat_nodes, mat_plain)[i % 2],
                 world=(world_nodes, world_plain)[i % 2],
+                view_layer=scene.view_layers[0],  # the View Layer > Passes panels
                 object=None, mesh=None), indirect
 
 
@@ -158,7 +159,7 @@ def check_panels(ui):
             fail(f"{name}: poll() never true, draw never checked")
     props = sum(1 for name, _ in calls if name == "prop")
     other = SimpleNamespace(engine="CYCLES", scene=scene, light=bpy.data.lights[0],
-                            material=None, world=scene.world)
+                            material=None, world=scene.world, view_layer=scene.view_layers[0])
     for cls in ui.classes:
         if cls.poll(other):
             fail(f"{cls.__name__} shows for Cycles")
