@@ -70,16 +70,8 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
             const float vx = x.x - tf[i], vy = x.y - tf[i + 1], vz = x.z - tf[i + 2]; /* x - x_p */
             const float d2 = vx * vx + vy * vy + vz * vz;
             const float cos_x = -(n.x * vx + n.y * vy + n.z * vz); /* x d */
-            /* The texel's normal (rsm_oct_decode, without branches). */
-            const int32_t e = ti[i + 7];
-            float u = (float)(int16_t)(e & 0xffff) * (1.0f / 32767.0f);
-            float v = (float)(e >> 16) * (1.0f / 32767.0f);
-            const float au = fabsf(u), av = fabsf(v), nz = 1.0f - au - av;
-            const float fu = copysignf(1.0f - av, u), fv = copysignf(1.0f - au, v);
-            u = nz < 0.0f ? fu : u;
-            v = nz < 0.0f ? fv : v;
-            const float inv = 1.0f / sqrtf(u * u + v * v + nz * nz);
-            const float cos_p = (u * vx + v * vy + nz * vz) * inv; /* x d */
+            const v3 np = rsm_oct_decode((uint32_t)ti[i + 7]); /* the texel's normal */
+            const float cos_p = np.x * vx + np.y * vy + np.z * vz; /* x d */
             const float g = cos_p * cos_x / (d2 * (d2 + tf[i + 3]));
             const int faces = (cos_p > 0.0f) & (cos_x > 0.0f) & (d2 > 1e-20f);
             const float gw = faces ? g * bw[j] : 0.0f;

@@ -59,12 +59,8 @@ static rsm_status coarse_row_task(void *user, int64_t gy, int thread)
     return RSM_OK;
 }
 
-/* Whether node surface (pj, nj) continues the surface (p, n): normals within ~25 degrees and pj
-   within `tol` of the plane through p. */
-static inline int surfaces_agree(v3 p, v3 n, v3 pj, v3 nj, float tol)
-{
-    return v3_dot(nj, n) >= 0.9f && fabsf(v3_dot(v3_sub(pj, p), n)) <= tol;
-}
+/* Node surfaces agree with a pixel's when their normals are within ~25 degrees. */
+#define NODE_COS_MIN 0.9f
 
 /* A small bilateral filter over the coarse grid (rsm.md: the per-pixel rotation trades banding
    for noise that such a filter takes): each node averages the 5 x 5 nodes around it whose
@@ -94,7 +90,8 @@ static rsm_status filter_row_task(void *user, int64_t gy, int thread)
                 if (x < 0 || x >= c->gw) continue;
                 const size_t j = (size_t)y * c->gw + x;
                 if (!c->valid[j]) continue;
-                if (!surfaces_agree(p, n, v3_load(c->p + 3 * j), v3_load(c->n + 3 * j), tol)) continue;
+                if (!rsm_surfaces_agree(p, n, v3_load(c->p + 3 * j), v3_load(c->n + 3 * j), NODE_COS_MIN, tol))
+                    continue;
                 const float w = gauss[dx < 0 ? -dx : dx] * gauss[dy < 0 ? -dy : dy];
                 sum = v3_madd(sum, v3_load(c->E_raw + 3 * j), w);
                 wsum += w;
@@ -188,7 +185,9 @@ int rsm_coarse_lookup(const rsm_coarse *c, const rsm_view *view, float px, float
     for (int i = 0; i < 4; i++) {
         const int j = nodes[i];
         if (!c->valid[j]) continue;
-        if (!surfaces_agree(p, n, v3_load(c->p + 3 * j), v3_load(c->n + 3 * j), plane_tol)) continue;
+        if (!rsm_surfaces_agree(p, n, v3_load(c->p + 3 * j), v3_load(c->n + 3 * j), NODE_COS_MIN,
+                                plane_tol))
+            continue;
         agree++;
         wsum += w[i];
         sum = v3_madd(sum, v3_load(c->E + 3 * j), w[i]);

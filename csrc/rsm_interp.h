@@ -24,6 +24,13 @@ typedef struct rsm_camera_surfaces {
     const rsm_vbuffer *vb;
 } rsm_camera_surfaces;
 
+/* Whether surface (pj, nj) continues the surface (p, n): normals at most acos(cos_min) apart and
+   pj within `tol` of the plane through p. */
+static inline int rsm_surfaces_agree(v3 p, v3 n, v3 pj, v3 nj, float cos_min, float tol)
+{
+    return v3_dot(nj, n) >= cos_min && fabsf(v3_dot(v3_sub(pj, p), n)) <= tol;
+}
+
 /* World size of a pixel at depth `depth`. */
 float rsm_pixel_world(const rsm_view *view, float depth);
 /* The hash that seeds pixel (x, y)'s randomness for a given purpose. */

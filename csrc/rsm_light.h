@@ -36,6 +36,18 @@ v3 rsm_light_irradiance(const rsm_light *light, v3 x, v3 n, v3 *wi, float *dist)
 /* Axis-aligned bounds. */
 typedef struct rsm_bounds { v3 lo, hi; int empty; } rsm_bounds;
 
+/* Grows b to hold p (an empty b becomes the point). */
+static inline void rsm_bounds_add(rsm_bounds *b, v3 p)
+{
+    if (b->empty) {
+        b->lo = b->hi = p;
+        b->empty = 0;
+        return;
+    }
+    b->lo = v3_make(minf(b->lo.x, p.x), minf(b->lo.y, p.y), minf(b->lo.z, p.z));
+    b->hi = v3_make(maxf(b->hi.x, p.x), maxf(b->hi.y, p.y), maxf(b->hi.z, p.z));
+}
+
 /* The faces a light's shadow map or RSM is made of. */
 enum { RSM_MAX_VIEWS = 6 };
 typedef struct rsm_light_views {

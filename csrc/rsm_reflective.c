@@ -190,27 +190,17 @@ double rsm_rsm_bounce_bound(const rsm_scene *scene, const rsm_light *L, rsm_boun
         const uint32_t *vi = scene->triangles + 3 * t;
         double c[3][3];
         rsm_bounds b;
+        b.empty = 1;
         for (int k = 0; k < 3; k++) {
             const float *q = scene->positions + 3 * (size_t)vi[k];
             for (int a = 0; a < 3; a++) c[k][a] = q[a];
-            const v3 qv = v3_load(q);
-            if (k == 0) {
-                b.lo = b.hi = qv;
-            } else {
-                b.lo = v3_make(fminf(b.lo.x, qv.x), fminf(b.lo.y, qv.y), fminf(b.lo.z, qv.z));
-                b.hi = v3_make(fmaxf(b.hi.x, qv.x), fmaxf(b.hi.y, qv.y), fmaxf(b.hi.z, qv.z));
-            }
+            rsm_bounds_add(&b, v3_load(q));
         }
-        b.empty = 0;
         int seen = 0;
         for (int v = 0; v < views.n && !seen; v++) seen = rsm_view_may_see(&views.view[v], b);
         if (!seen) continue;
-        if (reach.empty) {
-            reach = b;
-        } else {
-            reach.lo = v3_make(fminf(reach.lo.x, b.lo.x), fminf(reach.lo.y, b.lo.y), fminf(reach.lo.z, b.lo.z));
-            reach.hi = v3_make(fmaxf(reach.hi.x, b.hi.x), fmaxf(reach.hi.y, b.hi.y), fmaxf(reach.hi.z, b.hi.z));
-        }
+        rsm_bounds_add(&reach, b.lo);
+        rsm_bounds_add(&reach, b.hi);
         if (L->type == RSM_LIGHT_POINT || L->type == RSM_LIGHT_SPOT)
             dmin2 = fmin(dmin2, point_triangle_dist2(lp, c[0], c[1], c[2]));
     }

@@ -41,17 +41,15 @@ static inline uint32_t rsm_oct_encode(v3 n)
     return (uint32_t)(uint16_t)rsm_oct_quantize(u) | ((uint32_t)(uint16_t)rsm_oct_quantize(v) << 16);
 }
 
+/* Written without branches, so that the gather's loop over texels still vectorizes. */
 static inline v3 rsm_oct_decode(uint32_t e)
 {
     float u = (float)(int16_t)(uint16_t)(e & 0xffffu) * (1.0f / 32767.0f);
     float v = (float)(int16_t)(uint16_t)(e >> 16) * (1.0f / 32767.0f);
-    const float z = 1.0f - fabsf(u) - fabsf(v);
-    if (z < 0.0f) {
-        const float fu = (1.0f - fabsf(v)) * (u >= 0.0f ? 1.0f : -1.0f);
-        const float fv = (1.0f - fabsf(u)) * (v >= 0.0f ? 1.0f : -1.0f);
-        u = fu;
-        v = fv;
-    }
+    const float au = fabsf(u), av = fabsf(v), z = 1.0f - au - av;
+    const float fu = copysignf(1.0f - av, u), fv = copysignf(1.0f - au, v);
+    u = z < 0.0f ? fu : u;
+    v = z < 0.0f ? fv : v;
     const float inv = 1.0f / sqrtf(u * u + v * v + z * z);
     return v3_make(u * inv, v * inv, z * inv);
 }

@@ -46,17 +46,6 @@ typedef struct render_state {
     int own_indirect;           /* indirect is scratch of ours */
 } render_state;
 
-static void bounds_add(rsm_bounds *b, v3 p)
-{
-    if (b->empty) {
-        b->lo = b->hi = p;
-        b->empty = 0;
-        return;
-    }
-    b->lo = v3_make(minf(b->lo.x, p.x), minf(b->lo.y, p.y), minf(b->lo.z, p.z));
-    b->hi = v3_make(maxf(b->hi.x, p.x), maxf(b->hi.y, p.y), maxf(b->hi.z, p.z));
-}
-
 static rsm_status visible_row_task(void *user, int64_t y, int thread)
 {
     (void)thread;
@@ -67,7 +56,7 @@ static rsm_status visible_row_task(void *user, int64_t y, int thread)
     const int64_t e0 = y * rs->cam.width * rs->cam.spp, e1 = e0 + (int64_t)rs->cam.width * rs->cam.spp;
     for (int64_t e = e0; e < e1; e++) {
         if (rs->vb.tri[e] < 0) continue;
-        bounds_add(&b, rsm_surface_position(rs->scene, rs->vb.tri[e], rs->vb.b1[e], rs->vb.b2[e]));
+        rsm_bounds_add(&b, rsm_surface_position(rs->scene, rs->vb.tri[e], rs->vb.b1[e], rs->vb.b2[e]));
     }
     rs->row_bounds[y] = b;
     return RSM_OK;
@@ -135,9 +124,7 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
             const float tol = rsm_pixel_world(cam, rs->vb.depth[e]);
             v3 E_ind;
             int r = 0;
-            while (r < n_rep && !(v3_dot(rep_n[r], s.n) >= 0.98f &&
-                                  fabsf(v3_dot(v3_sub(s.p, rep_p[r]), rep_n[r])) <= tol))
-                r++;
+            while (r < n_rep && !rsm_surfaces_agree(rep_p[r], rep_n[r], s.p, s.n, 0.98f, tol)) r++;
             if (r < n_rep) {
                 E_ind = rep_E[r];
                 interp += rep_interp[r];
@@ -388,10 +375,10 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     visible.empty = world.empty = 1;
     for (int y = 0; y < H; y++) {
         if (rs.row_bounds[y].empty) continue;
-        bounds_add(&visible, rs.row_bounds[y].lo);
-        bounds_add(&visible, rs.row_bounds[y].hi);
+        rsm_bounds_add(&visible, rs.row_bounds[y].lo);
+        rsm_bounds_add(&visible, rs.row_bounds[y].hi);
     }
-    for (size_t i = 0; i < scene->n_vertices; i++) bounds_add(&world, v3_load(scene->positions + 3 * i));
+    for (size_t i = 0; i < scene->n_vertices; i++) rsm_bounds_add(&world, v3_load(scene->positions + 3 * i));
     /* The brightest albedo anywhere bounds how much of a bounce any receiver reflects; whether
        any surface emits decides whether emission is added at all. */
     float albedo_max = 0.0f;
