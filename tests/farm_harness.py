@@ -17,6 +17,7 @@ import zipfile
 from dataclasses import dataclass
 
 import numpy as np
+import pytest
 
 import blender_harness as bh
 
@@ -75,6 +76,22 @@ class Farm:
         assert run.returncode == 0, (f"{argv[:8]}... exited with {run.returncode}\n"
                                      f"{(run.stdout + run.stderr)[-4000:]}")
         return run
+
+
+def farms_fixture(frames, res=64):
+    """A module-scoped pytest fixture: farms(blender) -> the Farm of that Blender (make_farm
+    with `frames` frames at `res` pixels), made once per Blender for the module."""
+    @pytest.fixture(scope="module")
+    def farms(tmp_path_factory):
+        cache = {}
+
+        def get(blender):
+            if blender not in cache:
+                cache[blender] = make_farm(blender, str(tmp_path_factory.mktemp(blender)),
+                                           res=res, frames=frames)
+            return cache[blender]
+        return get
+    return farms
 
 
 def make_farm(blender, root, res=64, frames=50):

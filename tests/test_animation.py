@@ -40,16 +40,7 @@ MIB = 2.0 ** 20
 HEAP_GROWTH_LIMIT = 1.0 * MIB
 
 
-@pytest.fixture(scope="module")
-def farms(tmp_path_factory):
-    cache = {}
-
-    def get(blender):
-        if blender not in cache:
-            cache[blender] = fh.make_farm(blender, str(tmp_path_factory.mktemp(blender)),
-                                          res=64, frames=FRAMES)
-        return cache[blender]
-    return get
+farms = fh.farms_fixture(FRAMES)
 
 
 @pytest.fixture(scope="module")

@@ -120,16 +120,7 @@ def test_job_refuses(tmp_path, overrides, message):
 
 # ----------------------------------------------------------------------------- in Blender
 
-@pytest.fixture(scope="module")
-def farms(tmp_path_factory):
-    cache = {}
-
-    def get(blender):
-        if blender not in cache:
-            cache[blender] = fh.make_farm(blender, str(tmp_path_factory.mktemp(blender)),
-                                          res=64, frames=FRAMES)
-        return cache[blender]
-    return get
+farms = fh.farms_fixture(FRAMES)
 
 
 def _chunk_argvs(farm, tmp_path, output):
