@@ -361,8 +361,14 @@ DRAW_SCRIPT = textwrap.dedent('''
             self.stats.append(b)
         def tag_redraw(self):
             self.redraws += 1
-    drawn = []
+    drawn, made = [], []  # the frames drawn, and every frame the passes made
     viewport.draw_pixels = lambda engine, state, frame, scene, region: drawn.append(frame)
+
+    class Frame(viewport.Frame):
+        def __init__(self, *args):
+            super().__init__(*args)
+            made.append(self)
+    viewport.Frame = Frame
 
     engine, context = Engine(), Context()
     engine_module.RSMRenderEngine.view_update(engine, context, depsgraph)
@@ -381,7 +387,10 @@ DRAW_SCRIPT = textwrap.dedent('''
     np.savez(out, final=final.pixels, generation=final.generation, n_frames=len(drawn),
              redraws=engine.redraws, stats=np.array(engine.stats[-3:], dtype=str),
              generations=np.array([f.generation for f in drawn]),
-             shapes=np.array([f.pixels.shape[:2] for f in drawn]))
+             shapes=np.array([f.pixels.shape[:2] for f in drawn]),
+             made_shapes=np.array([f.pixels.shape[:2] for f in made]),
+             made_generations=np.array([f.generation for f in made]),
+             drawn_in_made=all(any(f is m for m in made) for f in drawn))
     sys.stdout.flush(); os._exit(0)
 ''') % {"res": RES}
 
@@ -390,7 +399,11 @@ DRAW_SCRIPT = textwrap.dedent('''
 def test_engine_view_update_and_draw(blender, tmp_path):
     """RSMRenderEngine.view_update / view_draw with a stand-in context (the GPU draw call
     recorded instead of made): the first image comes at a quarter of the resolution, redraws
-    are asked for while passes run, an orbit restarts the passes, the last image is final."""
+    are asked for while passes run, an orbit restarts the passes, the last image is final.
+
+    A draw shows the newest frame, so which passes get drawn depends on timing (on a loaded
+    machine the 16 x 16 and 32 x 32 passes can both finish between two draws): the order of
+    the passes is checked on the frames the passes made, the drawing on the frames drawn."""
     script = tmp_path / "draw.py"
     script.write_text(DRAW_SCRIPT)
     out = str(tmp_path / "draw.npz")
@@ -405,7 +418,12 @@ def test_engine_view_update_and_draw(blender, tmp_path):
     shapes, generations = d["shapes"], d["generations"]
     bh.record(f"viewport_engine[{blender}]", frames_drawn=int(d["n_frames"]),
               redraws=int(d["redraws"]), last_stats=str(d["stats"][-1]))
-    assert tuple(shapes[0]) == (RES // 4, RES // 4), shapes
+    made_shapes, made_generations = d["made_shapes"], d["made_generations"]
+    assert tuple(made_shapes[0]) == (RES // 4, RES // 4), made_shapes
+    first_of_second = int(np.argmax(made_generations == 2))
+    assert made_generations[first_of_second] == 2, made_generations  # restarted
+    assert tuple(made_shapes[first_of_second]) == (RES // 4, RES // 4), made_shapes
+    assert bool(d["drawn_in_made"])
     assert tuple(shapes[-1]) == (RES, RES)
     assert generations[0] == 1 and generations[-1] == 2, generations  # restarted once
     assert int(d["redraws"]) > 0, "no redraw was asked for while passes ran"
