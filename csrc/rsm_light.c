@@ -126,25 +126,15 @@ static float polygon_irradiance(const v3 *poly, int n, v3 x, v3 n_x)
 v3 rsm_light_irradiance(const rsm_light *L, v3 x, v3 n, v3 *wi, float *dist)
 {
     v3 zero = v3_make(0, 0, 0);
+    *wi = n;
+    *dist = 0.0f;
+    rsm_light_direction(L, x, wi, dist);
     if (L->type == RSM_LIGHT_SUN) {
-        *wi = v3_neg(L->dir);
-        *dist = FLT_MAX;
         float c = v3_dot(n, *wi);
         return c > 0.0f ? v3_mul(L->power, c) : zero;
     }
-    v3 d = v3_sub(L->pos, x);
-    float d2 = v3_len2(d);
-    if (!(d2 > 0.0f)) {
-        *wi = n;
-        *dist = 0.0f;
-        return zero;
-    }
-    /* A receiver closer than a micrometre to a point light: the 1/d^2 stays finite (power is
-       at most 1e20 W, so E stays below 1e31). */
-    d2 = fmaxf(d2, RSM_MIN_DIST2);
-    float dl = sqrtf(d2);
-    *wi = v3_mul(d, 1.0f / dl);
-    *dist = dl;
+    if (!(*dist > 0.0f)) return zero;
+    const float d2 = *dist * *dist;
     if (L->type == RSM_LIGHT_AREA) {
         /* One-sided: only points on the emitting side (along dir) see it. */
         if (v3_dot(v3_sub(x, L->pos), L->dir) <= 0.0f || !(L->area > 0.0f)) return zero;

@@ -2,6 +2,8 @@
 #ifndef RSM_LIGHT_H
 #define RSM_LIGHT_H
 
+#include <float.h>
+
 #include "rsm.h"
 #include "rsm_math.h"
 #include "rsm_raster.h"
@@ -32,6 +34,25 @@ v3 rsm_light_intensity(const rsm_light *light, v3 w);
 /* Unshadowed irradiance (W/m^2) at x on a surface with normal n, and the unit direction to the
    light and its distance (FLT_MAX for a sun) for the shadow test. */
 v3 rsm_light_irradiance(const rsm_light *light, v3 x, v3 n, v3 *wi, float *dist);
+
+/* The unit direction from x to the light and its distance (FLT_MAX for a sun); both are left
+   as they are at the light's own point, where there is no direction. */
+static inline void rsm_light_direction(const rsm_light *light, v3 x, v3 *wi, float *dist)
+{
+    if (light->type == RSM_LIGHT_SUN) {
+        *wi = v3_neg(light->dir);
+        *dist = FLT_MAX;
+        return;
+    }
+    const v3 d = v3_sub(light->pos, x);
+    const float d2 = v3_len2(d);
+    if (!(d2 > 0.0f)) return;
+    /* A receiver closer than a micrometre to a point light: the 1/d^2 stays finite (power is
+       at most 1e20 W, so E stays below 1e31). */
+    const float dl = sqrtf(fmaxf(d2, RSM_MIN_DIST2));
+    *wi = v3_mul(d, 1.0f / dl);
+    *dist = dl;
+}
 
 /* Axis-aligned bounds. */
 typedef struct rsm_bounds { v3 lo, hi; int empty; } rsm_bounds;

@@ -96,11 +96,78 @@ static int is_holdout(const rsm_scene *sc, int32_t tri)
     return sc->mat_flags && (sc->mat_flags[sc->tri_material[tri]] & RSM_MAT_HOLDOUT);
 }
 
+/* The camera samples of one pixel grouped by the triangle they hit: the pixel's fragments, as
+   in multisample anti-aliasing. What is smooth across a pixel (the surface's normal, the
+   unshadowed irradiance, the bounce, emission, a constant albedo) is evaluated once per
+   fragment, at the mean of its samples' barycentric weights, which is their mean position
+   (position is affine in them); what can change inside a pixel (coverage, a shadow's edge, a
+   texture) stays per sample. */
+typedef struct fragment {
+    int32_t tri;
+    int n;          /* samples */
+    int first;      /* its first sample's index in the pixel */
+    float b1, b2;   /* mean barycentric weights */
+    float depth;    /* mean depth */
+} fragment;
+
+enum { SAMPLE_BACKGROUND = -1, SAMPLE_HOLDOUT = -2 };
+
+/* Groups the samples of the pixel whose first entry is e0: the fragments in order of their
+   first sample, of[k] = sample k's fragment (or SAMPLE_BACKGROUND / SAMPLE_HOLDOUT). Returns
+   the number of fragments. */
+static int pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int16_t *of)
+{
+    const int spp = rs->cam.spp;
+    int n = 0;
+    for (int k = 0; k < spp; k++) {
+        const int32_t tri = rs->vb.tri[e0 + k];
+        if (tri < 0) { of[k] = SAMPLE_BACKGROUND; continue; }
+        if (is_holdout(rs->scene, tri)) { of[k] = SAMPLE_HOLDOUT; continue; }
+        int i = 0;
+        while (i < n && f[i].tri != tri) i++;
+        if (i == n) {
+            f[n].tri = tri;
+            f[n].n = 0;
+            f[n].first = k;
+            f[n].b1 = f[n].b2 = f[n].depth = 0.0f;
+            n++;
+        }
+        f[i].n++;
+        f[i].b1 += rs->vb.b1[e0 + k];
+        f[i].b2 += rs->vb.b2[e0 + k];
+        f[i].depth += rs->vb.depth[e0 + k];
+        of[k] = (int16_t)i;
+    }
+    for (int i = 0; i < n; i++) {
+        const float inv = 1.0f / (float)f[i].n;
+        f[i].b1 *= inv;
+        f[i].b2 *= inv;
+        f[i].depth *= inv;
+    }
+    return n;
+}
+
+/* Sum over the samples of fragment i of their albedo: per sample where the material has a
+   texture or vertex colours, else the material's albedo times their number. */
+static v3 fragment_albedo_sum(const render_state *rs, const fragment *f, int i, const int16_t *of,
+                              int64_t e0)
+{
+    const rsm_scene *sc = rs->scene;
+    const size_t m = (size_t)sc->tri_material[f[i].tri];
+    if (!rsm_material_has_varying_albedo(sc, m))
+        return v3_mul(v3_load(sc->mat_albedo + 3 * m), (float)f[i].n);
+    v3 sum = v3_make(0, 0, 0);
+    for (int k = f[i].first; k < rs->cam.spp; k++)
+        if (of[k] == i) sum = v3_add(sum, rsm_albedo_at(sc, f[i].tri, rs->vb.b1[e0 + k], rs->vb.b2[e0 + k]));
+    return sum;
+}
+
 /* Indirect light of one row: per pixel, the mean over its camera samples of rho E_ind / pi,
    interpolated from the coarse grid where the surfaces agree and gathered where they do not.
-   The samples of a pixel that continue the surface of an earlier one (normals within ~11
-   degrees, on its plane within a pixel) share its irradiance: it varies over far more than a
-   pixel, and the anti-aliasing samples are there for edges, not for the bounce. */
+   Each fragment's irradiance is looked up once; a fragment that continues the surface of an
+   earlier one (normals within ~11 degrees, on its plane within a pixel) shares its
+   irradiance: it varies over far more than a pixel, and the anti-aliasing samples are there
+   for edges, not for the bounce. */
 static rsm_status indirect_row_task(void *user, int64_t y, int thread)
 {
     render_state *rs = (render_state *)user;
@@ -109,46 +176,49 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
     const int W = cam->width, spp = cam->spp;
     const float scale = RSM_INV_PI / (float)spp;
     int64_t evals = 0, interp = 0, surfaces = 0;
+    fragment frag[RSM_MAX_AA];
+    int16_t of[RSM_MAX_AA];
     v3 rep_p[RSM_MAX_AA], rep_n[RSM_MAX_AA], rep_E[RSM_MAX_AA];
     int rep_interp[RSM_MAX_AA];
     for (int x = 0; x < W; x++) {
         if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
+        const int64_t e0 = ((int64_t)y * W + x) * spp;
+        const int n_frag = pixel_fragments(rs, e0, frag, of);
         float indirect[3] = {0, 0, 0};
         int n_rep = 0;
-        for (int k = 0; k < spp; k++) {
-            const int64_t e = ((int64_t)y * W + x) * spp + k;
-            const int32_t tri = rs->vb.tri[e];
-            if (tri < 0 || is_holdout(sc, tri)) continue;
-            surfaces++;
-            rsm_surface s = rsm_surface_at(sc, cam, tri, rs->vb.b1[e], rs->vb.b2[e]);
-            const float tol = rsm_pixel_world(cam, rs->vb.depth[e]);
+        for (int i = 0; i < n_frag; i++) {
+            const fragment *f = &frag[i];
+            surfaces += f->n;
+            const rsm_surface s = rsm_surface_at(sc, cam, f->tri, f->b1, f->b2);
+            const float tol = rsm_pixel_world(cam, f->depth);
             v3 E_ind;
             int r = 0;
             while (r < n_rep && !rsm_surfaces_agree(rep_p[r], rep_n[r], s.p, s.n, 0.98f, tol)) r++;
             if (r < n_rep) {
                 E_ind = rep_E[r];
-                interp += rep_interp[r];
+                interp += rep_interp[r] * f->n;
             } else {
                 int interpolated = 0;
                 float ox, oy;
-                rsm_view_sample_offset(cam, x, (int)y, k, &ox, &oy);
+                rsm_view_sample_offset(cam, x, (int)y, f->first, &ox, &oy);
                 if (rs->use_coarse &&
                     rsm_coarse_lookup(&rs->coarse, cam, (float)x + ox, (float)y + oy, s.p, s.n,
-                                      rs->vb.depth[e], &E_ind)) {
+                                      f->depth, &E_ind)) {
                     interpolated = 1;
                 } else {
                     E_ind = rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s.p, s.n,
-                                       rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, k, PURPOSE_SHADE_GATHER),
+                                       rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, f->first,
+                                                      PURPOSE_SHADE_GATHER),
                                        &evals);
                 }
-                interp += interpolated;
+                interp += interpolated * f->n;
                 rep_interp[n_rep] = interpolated;
                 rep_p[n_rep] = s.p;
                 rep_n[n_rep] = s.n;
                 rep_E[n_rep] = E_ind;
                 n_rep++;
             }
-            add3(indirect, v3_hadamard(rsm_albedo_at(sc, tri, rs->vb.b1[e], rs->vb.b2[e]), E_ind));
+            add3(indirect, v3_hadamard(fragment_albedo_sum(rs, frag, i, of, e0), E_ind));
         }
         float *dst = rs->indirect + 3 * ((size_t)y * W + x);
         for (int c = 0; c < 3; c++) dst[c] = indirect[c] * scale;
@@ -160,7 +230,10 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
 }
 
 /* Direct light and emission of one row, and every output plane (the indirect light of each
-   pixel comes from indirect_row_task, or is zero when nothing is gathered). */
+   pixel comes from indirect_row_task, or is zero when nothing is gathered). Per fragment the
+   unshadowed irradiance of each light part is computed once; the shadow test is made for each
+   of its samples, from the sample's own point toward the light, so that a shadow's edge is
+   anti-aliased as the silhouettes are. */
 static rsm_status shade_row_task(void *user, int64_t y, int thread)
 {
     render_state *rs = (render_state *)user;
@@ -170,61 +243,93 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
     const int W = cam->width, spp = cam->spp;
     const float inv_spp = 1.0f / (float)spp;
     const v3 background = v3_load(sc->background);
+    fragment frag[RSM_MAX_AA];
+    int16_t of[RSM_MAX_AA];
+    v3 E_sample[RSM_MAX_AA]; /* irradiance (shadows included) of each sample of a fragment */
 
     for (int x = 0; x < W; x++) {
         if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
+        const int64_t e0 = ((int64_t)y * W + x) * spp;
+        const int n_frag = pixel_fragments(rs, e0, frag, of);
         float combined[4] = {0, 0, 0, 0}, direct[3] = {0, 0, 0};
         float emission[3] = {0, 0, 0}, albedo_sum[3] = {0, 0, 0}, normal[3] = {0, 0, 0};
+        if (!rs->set->film_transparent) {
+            for (int k = 0; k < spp; k++) {
+                if (of[k] != SAMPLE_BACKGROUND) continue;
+                if (rs->has_background) add3(combined, background);
+                combined[3] += 1.0f;
+            }
+        }
         /* Z as Cycles writes it: the depth of the pixel's first camera sample (a jittered
            point in the pixel), never a blend of two surfaces at an edge. */
-        float depth = FLT_MAX;
+        const float depth = of[0] >= 0 ? rs->vb.depth[e0] : FLT_MAX;
         double lit = 0.0, unshadowed = 0.0;
-        for (int k = 0; k < spp; k++) {
-            const int64_t e = ((int64_t)y * W + x) * spp + k;
-            const int32_t tri = rs->vb.tri[e];
-            if (tri < 0) {
-                if (!rs->set->film_transparent) {
-                    if (rs->has_background) add3(combined, background);
-                    combined[3] += 1.0f;
-                }
-                continue;
-            }
-            if (is_holdout(sc, tri)) continue;
-            rsm_surface s = rsm_surface_at(sc, cam, tri, rs->vb.b1[e], rs->vb.b2[e]);
-            const v3 rho = rsm_albedo_at(sc, tri, rs->vb.b1[e], rs->vb.b2[e]);
-            const v3 Le = rs->has_emission ? v3_load(sc->mat_emission + 3 * (size_t)s.material)
-                                           : v3_make(0, 0, 0);
-            v3 E_direct = v3_make(0, 0, 0);
+        for (int i = 0; i < n_frag; i++) {
+            const fragment *f = &frag[i];
+            const float n = (float)f->n;
+            const rsm_surface s = rsm_surface_at(sc, cam, f->tri, f->b1, f->b2);
+            /* The fragment's samples, in order: sample[j] is the pixel's sample index. */
+            int sample[RSM_MAX_AA], n_s = 0;
+            for (int k = f->first; k < spp; k++)
+                if (of[k] == i) sample[n_s++] = k;
+            for (int j = 0; j < n_s; j++) E_sample[j] = v3_make(0, 0, 0);
             for (int l = 0; l < rs->n_lights; l++) {
                 if (!rs->light_direct[l]) continue;
                 for (int q = 0; q < rs->n_parts[l]; q++) {
-                    const int i = l * RSM_MAX_PARTS + q;
+                    const int pi = l * RSM_MAX_PARTS + q;
+                    const rsm_light *part = &rs->part[pi];
                     v3 wi;
                     float dist;
-                    v3 E = rsm_light_irradiance(&rs->part[i], s.p, s.n, &wi, &dist);
+                    const v3 E = rsm_light_irradiance(part, s.p, s.n, &wi, &dist);
                     if (E.x == 0.0f && E.y == 0.0f && E.z == 0.0f) continue;
-                    float lum = E.x + E.y + E.z;
-                    unshadowed += lum;
-                    if (rs->shadow[i].views.n > 0) {
-                        uint32_t h = rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, k,
-                                                    PURPOSE_SHADOW + 8u * (uint32_t)i);
-                        float vis = rsm_shadow_visibility(&rs->shadow[i], &rs->part[i], s.p, s.ng,
-                                                          tri, wi, dist, h);
-                        E = v3_mul(E, vis);
-                        lum *= vis;
+                    const double lum = (double)E.x + E.y + E.z;
+                    unshadowed += lum * n;
+                    if (rs->shadow[pi].views.n == 0) {
+                        for (int j = 0; j < n_s; j++) E_sample[j] = v3_add(E_sample[j], E);
+                        lit += lum * n;
+                        continue;
                     }
-                    lit += lum;
-                    E_direct = v3_add(E_direct, E);
+                    for (int j = 0; j < n_s; j++) {
+                        const int k = sample[j];
+                        const v3 p = rsm_surface_position(sc, f->tri, rs->vb.b1[e0 + k],
+                                                          rs->vb.b2[e0 + k]);
+                        v3 wk = wi;
+                        float dk = dist;
+                        rsm_light_direction(part, p, &wk, &dk);
+                        const uint32_t h = rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, k,
+                                                          PURPOSE_SHADOW + 8u * (uint32_t)pi);
+                        const float vis = rsm_shadow_visibility(&rs->shadow[pi], part, p, s.ng,
+                                                                f->tri, wk, dk, h);
+                        E_sample[j] = v3_add(E_sample[j], v3_mul(E, vis));
+                        lit += lum * vis;
+                    }
                 }
             }
-            const v3 L_direct = v3_mul(v3_hadamard(rho, E_direct), RSM_INV_PI);
+            const size_t m = (size_t)s.material;
+            v3 L_direct = v3_make(0, 0, 0), rho_sum;
+            if (rsm_material_has_varying_albedo(sc, m)) {
+                rho_sum = v3_make(0, 0, 0);
+                for (int j = 0; j < n_s; j++) {
+                    const int k = sample[j];
+                    const v3 rho = rsm_albedo_at(sc, f->tri, rs->vb.b1[e0 + k], rs->vb.b2[e0 + k]);
+                    rho_sum = v3_add(rho_sum, rho);
+                    L_direct = v3_add(L_direct, v3_hadamard(rho, E_sample[j]));
+                }
+            } else {
+                rho_sum = v3_mul(v3_load(sc->mat_albedo + 3 * m), n);
+                v3 E_sum = v3_make(0, 0, 0);
+                for (int j = 0; j < n_s; j++) E_sum = v3_add(E_sum, E_sample[j]);
+                L_direct = v3_hadamard(v3_load(sc->mat_albedo + 3 * m), E_sum);
+            }
+            L_direct = v3_mul(L_direct, RSM_INV_PI);
+            const v3 Le = rs->has_emission ? v3_mul(v3_load(sc->mat_emission + 3 * m), n)
+                                           : v3_make(0, 0, 0);
             add3(combined, v3_add(L_direct, Le));
-            combined[3] += 1.0f;
+            combined[3] += n;
             add3(direct, L_direct);
             add3(emission, Le);
-            add3(albedo_sum, rho);
-            add3(normal, s.n);
-            if (k == 0) depth = rs->vb.depth[e];
+            add3(albedo_sum, rho_sum);
+            add3(normal, v3_mul(s.n, n));
         }
         const size_t p = (size_t)y * W + x;
         const float *indirect = rs->indirect ? rs->indirect + 3 * p : NULL;

@@ -94,10 +94,8 @@ static v3 sample_encoded(const rsm_scene *sc, int t, float u, float v)
 
 int rsm_scene_has_varying_albedo(const rsm_scene *sc)
 {
-    for (size_t m = 0; m < sc->n_materials; m++) {
-        if (sc->mat_texture && sc->mat_texture[m] >= 0) return 1;
-        if (sc->mat_flags && (sc->mat_flags[m] & RSM_MAT_VERTEX_COLOR)) return 1;
-    }
+    for (size_t m = 0; m < sc->n_materials; m++)
+        if (rsm_material_has_varying_albedo(sc, m)) return 1;
     return 0;
 }
 

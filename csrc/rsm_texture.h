@@ -15,6 +15,13 @@ v3 rsm_texture_sample(const rsm_scene *scene, int t, float u, float v);
 /* Diffuse albedo of triangle `tri` at barycentric weights (b1, b2) of its 2nd and 3rd vertex. */
 v3 rsm_albedo_at(const rsm_scene *scene, int32_t tri, float b1, float b2);
 
+/* Whether material m reads a texture or the vertex colours (else its albedo is constant). */
+static inline int rsm_material_has_varying_albedo(const rsm_scene *scene, size_t m)
+{
+    return (scene->mat_texture && scene->mat_texture[m] >= 0) ||
+           (scene->mat_flags && (scene->mat_flags[m] & RSM_MAT_VERTEX_COLOR));
+}
+
 /* Whether any material reads a texture or the vertex colours (else the albedo is constant per
    material and rsm_albedo_at is just mat_albedo). */
 int rsm_scene_has_varying_albedo(const rsm_scene *scene);
