@@ -196,6 +196,58 @@ static rsm_status setup_task(void *user, int64_t chunk, int thread)
 
 static inline int top_left(double dx, double dy) { return dy < 0.0 || (dy == 0.0 && dx < 0.0); }
 
+/* Draws the samples of pixel (x, y) that triangle s covers and is nearest at. The edge
+   functions come in at the pixel's corner (computed in double from the triangle's setup, then
+   rounded: near an edge they are small, so float keeps their fraction of a pixel) and are
+   stepped to each sample in float. The loop over the samples has no branch: every sample is
+   tested and written back as it was or with the triangle's values, so the compiler vectorizes
+   it (gcc -fopt-info-vec) and the AVX2 clone of band_task does 8 samples at a time. */
+static inline void cover_pixel(const tri_setup *s, const rsm_view *view, const float *ox,
+                               const float *oy, const float w[3], const float a[3],
+                               const float b[3], const int tl[3], float inv_area,
+                               int32_t *restrict tri, float *restrict depth, float *restrict b1,
+                               float *restrict b2)
+{
+    /* Everything the loop reads besides the samples, in locals: the stores below cannot then
+       be taken for writes to it. */
+    const int spp = view->spp, ortho = view->ortho;
+    const float znear = view->znear, zfar = view->zfar;
+    const float w0c = w[0], w1c = w[1], w2c = w[2], a0 = a[0], a1 = a[1], a2 = a[2];
+    const float bb0 = b[0], bb1 = b[1], bb2 = b[2];
+    const int tl0 = tl[0], tl1 = tl[1], tl2 = tl[2];
+    const float iw0 = s->invw[0], iw1 = s->invw[1], iw2 = s->invw[2];
+    const float z0 = s->depth[0], z1 = s->depth[1], z2 = s->depth[2];
+    const float c01 = s->bw[0][1], c11 = s->bw[1][1], c21 = s->bw[2][1];
+    const float c02 = s->bw[0][2], c12 = s->bw[1][2], c22 = s->bw[2][2];
+    const int32_t t = s->tri;
+    for (int k = 0; k < spp; k++) {
+        const float w0 = w0c + a0 * ox[k] + bb0 * oy[k];
+        const float w1 = w1c + a1 * ox[k] + bb1 * oy[k];
+        const float w2 = w2c + a2 * ox[k] + bb2 * oy[k];
+        /* The top-left rule: a sample on an edge belongs to the triangle whose top or left
+           edge it is. */
+        const int covered = ((w0 > 0.0f) | ((w0 == 0.0f) & tl0)) &
+                            ((w1 > 0.0f) | ((w1 == 0.0f) & tl1)) &
+                            ((w2 > 0.0f) | ((w2 == 0.0f) & tl2));
+        const float l0 = w0 * inv_area, l1 = w1 * inv_area, l2 = w2 * inv_area;
+        /* Perspective: 1/depth is linear in screen space, the weights are made perspective-
+           correct with it. Orthographic: depth itself is linear. */
+        const float q0 = l0 * iw0, q1 = l1 * iw1, q2 = l2 * iw2;
+        const float inv_sum = 1.0f / (q0 + q1 + q2);
+        const float z = ortho ? l0 * z0 + l1 * z1 + l2 * z2 : inv_sum;
+        const float c = ortho ? 1.0f : inv_sum;
+        const float p0 = q0 * c, p1 = q1 * c, p2 = q2 * c;
+        const int wins = covered & (z >= znear) & (z <= zfar) & (z < depth[k]);
+        depth[k] = wins ? z : depth[k];
+        tri[k] = wins ? t : tri[k];
+        b1[k] = wins ? p0 * c01 + p1 * c11 + p2 * c21 : b1[k];
+        b2[k] = wins ? p0 * c02 + p1 * c12 + p2 * c22 : b2[k];
+    }
+}
+
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((target_clones("avx2", "default")))
+#endif
 static rsm_status band_task(void *user, int64_t band, int thread)
 {
     raster_job *job = (raster_job *)user;
@@ -210,25 +262,26 @@ static rsm_status band_task(void *user, int64_t band, int thread)
         vb->depth[e] = FLT_MAX;
         vb->b1[e] = vb->b2[e] = 0.0f;
     }
+    float ox[RSM_MAX_AA], oy[RSM_MAX_AA];
     for (int64_t li = job->band_start[band]; li < job->band_start[band + 1]; li++) {
         const tri_setup *s = &job->setups[job->band_list[li]];
         const double ax = s->px[0], ay = s->py[0], bx = s->px[1], by = s->py[1];
         const double cx = s->px[2], cy = s->py[2];
         const double area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax);
-        const double inv_area = 1.0 / area;
-        const int tl0 = top_left(cx - bx, cy - by); /* edge b->c, weight of a */
-        const int tl1 = top_left(ax - cx, ay - cy); /* edge c->a, weight of b */
-        const int tl2 = top_left(bx - ax, by - ay); /* edge a->b, weight of c */
+        const float inv_area = (float)(1.0 / area);
+        const int tl[3] = {top_left(cx - bx, cy - by),  /* edge b->c, weight of a */
+                           top_left(ax - cx, ay - cy),  /* edge c->a, weight of b */
+                           top_left(bx - ax, by - ay)}; /* edge a->b, weight of c */
         const int y0 = s->y0 > yb0 ? s->y0 : yb0, y1 = s->y1 < yb1 ? s->y1 : yb1;
         /* Edge functions as planes over the screen, w_i = A_i x + B_i y + C_i (w0: edge b->c,
            the weight of a; w1: c->a; w2: a->b), stepped by A_i from pixel to pixel. */
         const double A0 = -(cy - by), B0 = cx - bx, C0 = (cy - by) * bx - (cx - bx) * by;
         const double A1 = -(ay - cy), B1 = ax - cx, C1 = (ay - cy) * cx - (ax - cx) * cy;
         const double A2 = -(by - ay), B2 = bx - ax, C2 = (by - ay) * ax - (bx - ax) * ay;
-        /* How far each can fall and rise across a pixel from its corner. */
-        const double lo0 = fmin(A0, 0.0) + fmin(B0, 0.0), hi0 = fmax(A0, 0.0) + fmax(B0, 0.0);
-        const double lo1 = fmin(A1, 0.0) + fmin(B1, 0.0), hi1 = fmax(A1, 0.0) + fmax(B1, 0.0);
-        const double lo2 = fmin(A2, 0.0) + fmin(B2, 0.0), hi2 = fmax(A2, 0.0) + fmax(B2, 0.0);
+        const float a[3] = {(float)A0, (float)A1, (float)A2}, b[3] = {(float)B0, (float)B1, (float)B2};
+        /* How far each can rise across a pixel from its corner. */
+        const double hi0 = fmax(A0, 0.0) + fmax(B0, 0.0), hi1 = fmax(A1, 0.0) + fmax(B1, 0.0);
+        const double hi2 = fmax(A2, 0.0) + fmax(B2, 0.0);
         for (int y = y0; y < y1; y++) {
             if (rsm_poll(job->ctx, thread)) return RSM_ERR_CANCELLED;
             const double Y = (double)y;
@@ -236,45 +289,15 @@ static rsm_status band_task(void *user, int64_t band, int thread)
             double W1 = A1 * (double)s->x0 + B1 * Y + C1;
             double W2 = A2 * (double)s->x0 + B2 * Y + C2;
             for (int x = s->x0; x < s->x1; x++, W0 += A0, W1 += A1, W2 += A2) {
-                /* A pixel wholly outside one edge holds no sample of the triangle; one wholly
-                   inside all three needs no test per sample. */
+                /* A pixel wholly outside one edge holds no sample of the triangle. */
                 if (W0 + hi0 < 0.0 || W1 + hi1 < 0.0 || W2 + hi2 < 0.0) continue;
-                const int inside = W0 + lo0 > 0.0 && W1 + lo1 > 0.0 && W2 + lo2 > 0.0;
                 float u1, u2;
                 rsm_view_pixel_shift(view, x, y, &u1, &u2);
-                const int64_t e_pixel = ((int64_t)y * W + x) * spp;
-                for (int k = 0; k < spp; k++) {
-                    float ox, oy;
-                    rsm_view_shifted_offset(view, k, u1, u2, &ox, &oy);
-                    const double w0 = W0 + A0 * ox + B0 * oy;
-                    const double w1 = W1 + A1 * ox + B1 * oy;
-                    const double w2 = W2 + A2 * ox + B2 * oy;
-                    if (!inside) {
-                        if (w0 < 0.0 || (w0 == 0.0 && !tl0)) continue;
-                        if (w1 < 0.0 || (w1 == 0.0 && !tl1)) continue;
-                        if (w2 < 0.0 || (w2 == 0.0 && !tl2)) continue;
-                    }
-                    const float l0 = (float)(w0 * inv_area), l1 = (float)(w1 * inv_area);
-                    const float l2 = (float)(w2 * inv_area);
-                    float depth, q0, q1, q2;
-                    if (view->ortho) {
-                        depth = l0 * s->depth[0] + l1 * s->depth[1] + l2 * s->depth[2];
-                        q0 = l0; q1 = l1; q2 = l2;
-                    } else {
-                        /* 1/depth is linear in screen space: perspective-correct weights. */
-                        q0 = l0 * s->invw[0]; q1 = l1 * s->invw[1]; q2 = l2 * s->invw[2];
-                        const float sum = q0 + q1 + q2;
-                        depth = 1.0f / sum;
-                        q0 *= depth; q1 *= depth; q2 *= depth;
-                    }
-                    if (!(depth >= view->znear && depth <= view->zfar)) continue;
-                    const int64_t e = e_pixel + k;
-                    if (!(depth < vb->depth[e])) continue;
-                    vb->depth[e] = depth;
-                    vb->tri[e] = s->tri;
-                    vb->b1[e] = q0 * s->bw[0][1] + q1 * s->bw[1][1] + q2 * s->bw[2][1];
-                    vb->b2[e] = q0 * s->bw[0][2] + q1 * s->bw[1][2] + q2 * s->bw[2][2];
-                }
+                for (int k = 0; k < spp; k++) rsm_view_shifted_offset(view, k, u1, u2, &ox[k], &oy[k]);
+                const float w[3] = {(float)W0, (float)W1, (float)W2};
+                const int64_t e = ((int64_t)y * W + x) * spp;
+                cover_pixel(s, view, ox, oy, w, a, b, tl, inv_area, vb->tri + e, vb->depth + e,
+                            vb->b1 + e, vb->b2 + e);
             }
         }
     }

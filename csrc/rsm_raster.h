@@ -56,10 +56,11 @@ static inline void rsm_view_shifted_offset(const rsm_view *view, int k, float u1
         *ox = *oy = 0.5f;
         return;
     }
-    float fx = ((float)k + u1) / (float)view->spp;
-    float fy = (float)k * 0.61803398875f + u2;
-    *ox = fx - floorf(fx);
-    *oy = fy - floorf(fy);
+    /* Both are positive: truncation is floor (and it vectorizes without SSE4.1). */
+    const float fx = ((float)k + u1) * (1.0f / (float)view->spp);
+    const float fy = (float)k * 0.61803398875f + u2;
+    *ox = fx - (float)(int32_t)fx;
+    *oy = fy - (float)(int32_t)fy;
 }
 
 /* World point -> continuous pixel coordinates and depth; returns 0 when behind the near plane. */
