@@ -200,19 +200,21 @@ else:
     exported = export.export_scene(depsgraph, lambda m: None)
     out["export_s"] = time.perf_counter() - t
     out["triangles"] = int(len(exported["triangles"]))
-    from rsm_render import core, props
-    t = time.perf_counter()
-    core.render(exported, props.settings_from_scene(scene), outputs=["combined"])
-    out["core_s"] = time.perf_counter() - t
     del exported
+    from rsm_render import engine
 bpy.ops.render.render()  # warm-up: the first render also loads kernels and fills caches
-times = []
+runs = []
 for _ in range(spec["repeat"]):
     t = time.perf_counter()
     bpy.ops.render.render()
-    times.append(time.perf_counter() - t)
-times.sort()
-out["render_s"] = times[len(times) // 2]
+    runs.append((time.perf_counter() - t, dict(engine.last_timing) if spec["engine"] == "RSM"
+                 else {}))
+runs.sort(key=lambda r: r[0])
+out["render_s"], timing = runs[len(runs) // 2]
+if timing:  # the parts of that (the median) render, as the engine timed them
+    out["export_s"], out["core_s"], out["handback_s"] = (timing["export"], timing["core"],
+                                                         timing["handback"])
+    out["stats"] = timing["stats"]
 out["peak_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 print("PERF=" + json.dumps(out))
 """
@@ -238,10 +240,14 @@ def blender_targets(args):
                        "settings": rsm, "extra_triangles": 300_000})
     print(f"\nIn Blender {'(pip bpy)'}: 1920x1080, one spot, 400 samples, 512^2 map, "
           f"{big['triangles']} triangles:")
+    other = big['render_s'] - big['export_s'] - big['core_s'] - big['handback_s']
     print(f"  whole render {big['render_s']:.2f} s (target {TARGET_RENDER_S} s): export "
-          f"{big['export_s']:.2f} s, core {big['core_s']:.2f} s, hand-back and Blender's own "
-          f"work {big['render_s'] - big['export_s'] - big['core_s']:.2f} s; peak memory "
+          f"{big['export_s']:.2f} s, core {big['core_s']:.2f} s, hand-back "
+          f"{big['handback_s']:.2f} s, Blender's own work {other:.2f} s; peak memory "
           f"{big['peak_rss'] / 2**20:.0f} MiB")
+    st = big["stats"]
+    print("  core stages: " + ", ".join(f"{h} {st[k]:.2f} s" for k, h in zip(STAGES, HEAD)
+                                         if k != "time_total"))
     huge = blender_run({"scene": "cornell_spot", "engine": "RSM", "res": [640, 360], "repeat": 1,
                         "settings": rsm, "extra_triangles": 1_000_000})
     print(f"  export of {huge['triangles']} triangles: {huge['export_s']:.2f} s (target "

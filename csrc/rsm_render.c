@@ -245,7 +245,11 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
     const v3 background = v3_load(sc->background);
     fragment frag[RSM_MAX_AA];
     int16_t of[RSM_MAX_AA];
-    v3 E_sample[RSM_MAX_AA]; /* irradiance (shadows included) of each sample of a fragment */
+    /* Of each sample of a fragment: irradiance (shadows included), position, and toward the
+       light being shadow-tested: direction, distance, hash and visibility. */
+    v3 E_sample[RSM_MAX_AA], p_sample[RSM_MAX_AA], w_sample[RSM_MAX_AA];
+    float d_sample[RSM_MAX_AA], vis[RSM_MAX_AA];
+    uint32_t h_sample[RSM_MAX_AA];
 
     for (int x = 0; x < W; x++) {
         if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
@@ -272,7 +276,11 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
             int sample[RSM_MAX_AA], n_s = 0;
             for (int k = f->first; k < spp; k++)
                 if (of[k] == i) sample[n_s++] = k;
-            for (int j = 0; j < n_s; j++) E_sample[j] = v3_make(0, 0, 0);
+            for (int j = 0; j < n_s; j++) {
+                E_sample[j] = v3_make(0, 0, 0);
+                p_sample[j] = rsm_surface_position(sc, f->tri, rs->vb.b1[e0 + sample[j]],
+                                                   rs->vb.b2[e0 + sample[j]]);
+            }
             for (int l = 0; l < rs->n_lights; l++) {
                 if (!rs->light_direct[l]) continue;
                 for (int q = 0; q < rs->n_parts[l]; q++) {
@@ -290,18 +298,17 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                         continue;
                     }
                     for (int j = 0; j < n_s; j++) {
-                        const int k = sample[j];
-                        const v3 p = rsm_surface_position(sc, f->tri, rs->vb.b1[e0 + k],
-                                                          rs->vb.b2[e0 + k]);
-                        v3 wk = wi;
-                        float dk = dist;
-                        rsm_light_direction(part, p, &wk, &dk);
-                        const uint32_t h = rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, k,
-                                                          PURPOSE_SHADOW + 8u * (uint32_t)pi);
-                        const float vis = rsm_shadow_visibility(&rs->shadow[pi], part, p, s.ng,
-                                                                f->tri, wk, dk, h);
-                        E_sample[j] = v3_add(E_sample[j], v3_mul(E, vis));
-                        lit += lum * vis;
+                        w_sample[j] = wi;
+                        d_sample[j] = dist;
+                        rsm_light_direction(part, p_sample[j], &w_sample[j], &d_sample[j]);
+                        h_sample[j] = rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y,
+                                                     sample[j], PURPOSE_SHADOW + 8u * (uint32_t)pi);
+                    }
+                    rsm_shadow_visibility_n(&rs->shadow[pi], part, n_s, p_sample, w_sample,
+                                            d_sample, s.ng, f->tri, h_sample, vis);
+                    for (int j = 0; j < n_s; j++) {
+                        E_sample[j] = v3_add(E_sample[j], v3_mul(E, vis[j]));
+                        lit += lum * vis[j];
                     }
                 }
             }

@@ -5,6 +5,7 @@
 #include "rsm_shadow.h"
 
 #include <float.h>
+#include <stdint.h>
 #include <string.h>
 
 rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *light,
@@ -110,6 +111,46 @@ static int segment_hits(const rsm_scene *sc, int32_t t, v3 x, v3 d, float t_min,
     return h > t_min && h < t_max;
 }
 
+/* The distinct triangles other than own_tri that the map holds in texels [x0, x1] x [y0, y1]
+   (clipped to the map), at most `cap` of them; returns how many. */
+static int window_triangles(const int32_t *tri, int size, int x0, int x1, int y0, int y1,
+                            int32_t own_tri, int32_t *out, int cap)
+{
+    x0 = x0 < 0 ? 0 : x0;
+    y0 = y0 < 0 ? 0 : y0;
+    x1 = x1 > size - 1 ? size - 1 : x1;
+    y1 = y1 > size - 1 ? size - 1 : y1;
+    int n = 0;
+    for (int y = y0; y <= y1; y++) {
+        for (int x = x0; x <= x1; x++) {
+            const int32_t t = tri[(size_t)y * size + x];
+            if (t < 0 || t == own_tri) continue;
+            int dup = 0;
+            for (int i = 0; i < n; i++) dup |= out[i] == t;
+            if (!dup && n < cap) out[n++] = t;
+        }
+    }
+    return n;
+}
+
+/* Whether the segment from x along unit wi, for t in (t_min, t_max), crosses one of the
+   triangles. First each triangle's plane: where the ray crosses it (the neighbours of the
+   receiver's own surface, most of what the texels name, it crosses at 0; a degenerate
+   triangle nowhere), within bounds a little wider than those of the exact test, which
+   decides. */
+static int segment_blocked(const rsm_shadow_map *sm, const int32_t *cand, int n, v3 x, v3 wi,
+                           float t_min, float t_max)
+{
+    for (int i = 0; i < n; i++) {
+        const float *q = sm->tri_plane + 4 * (size_t)cand[i];
+        const float along = q[0] * wi.x + q[1] * wi.y + q[2] * wi.z;
+        const float h = (q[3] - (q[0] * x.x + q[1] * x.y + q[2] * x.z)) / along;
+        if (!(h > 0.5f * t_min && h < 1.001f * t_max)) continue;
+        if (segment_hits(sm->scene, cand[i], x, wi, t_min, t_max)) return 1;
+    }
+    return 0;
+}
+
 /* Hard shadow, exact: an occluder of the ray from x to the light covers x's projection, so it
    is among the triangles the map holds in the 3 x 3 texels around it (unless it is thinner than
    a texel and hidden there behind a nearer surface that does not cross the ray). The receiver's
@@ -119,24 +160,10 @@ static float hard_visibility(const rsm_shadow_map *sm, const int32_t *tri, int s
                              float py, float texel, v3 x, int32_t own_tri, v3 wi, float dist)
 {
     const int cx = (int)floorf(px), cy = (int)floorf(py);
-    int32_t seen[9];
-    int n_seen = 0;
-    const float t_min = 0.01f * texel;
+    int32_t cand[9];
+    const int n = window_triangles(tri, size, cx - 1, cx + 1, cy - 1, cy + 1, own_tri, cand, 9);
     const float t_max = dist < FLT_MAX ? dist * (1.0f - 1e-5f) : FLT_MAX;
-    for (int y = cy - 1; y <= cy + 1; y++) {
-        if (y < 0 || y >= size) continue;
-        for (int xx = cx - 1; xx <= cx + 1; xx++) {
-            if (xx < 0 || xx >= size) continue;
-            const int32_t t = tri[(size_t)y * size + xx];
-            if (t < 0 || t == own_tri) continue;
-            int dup = 0;
-            for (int i = 0; i < n_seen; i++) dup |= seen[i] == t;
-            if (dup) continue;
-            seen[n_seen++] = t;
-            if (segment_hits(sm->scene, t, x, wi, t_min, t_max)) return 0.0f;
-        }
-    }
-    return 1.0f;
+    return segment_blocked(sm, cand, n, x, wi, 0.01f * texel, t_max) ? 0.0f : 1.0f;
 }
 
 /* A 16-tap Poisson disk in the unit circle. */
@@ -219,6 +246,61 @@ float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, 
         sum += pcf_bilinear(depth, size, &rc, px + ox, py + oy);
     }
     return sum / (float)N_TAPS;
+}
+
+/* A fragment's samples lie within a pixel, which is most often within a texel or two of the
+   map: their 3 x 3 windows are gathered into one (at most WINDOW x WINDOW texels), whose
+   triangles are read once, and each sample's ray is tested against all of them. The union
+   holds every triangle a sample's own window would, so a sample is shadowed at least where
+   rsm_shadow_visibility says, and any more only by a triangle its ray truly crosses. */
+enum { WINDOW = 6, WINDOW_TRIANGLES = WINDOW * WINDOW };
+
+void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *L, int n, const v3 *x,
+                             const v3 *wi, const float *dist, v3 ng, int32_t own_tri,
+                             const uint32_t *rnd, float *vis)
+{
+    float px[RSM_MAX_AA], py[RSM_MAX_AA], texel[RSM_MAX_AA];
+    int vi = -1, ok = !(L->radius > 0.0f) && n <= RSM_MAX_AA;
+    if (ok) {
+        vi = rsm_light_view_for(&sm->views, L, x[0]);
+        ok = vi >= 0 && sm->depth[vi] != NULL;
+    }
+    int x0 = INT32_MAX, x1 = INT32_MIN, y0 = INT32_MAX, y1 = INT32_MIN;
+    for (int k = 0; ok && k < n; k++) {
+        const rsm_view *v = &sm->views.view[vi];
+        float d;
+        ok = rsm_light_view_for(&sm->views, L, x[k]) == vi &&
+             rsm_view_project(v, x[k], &px[k], &py[k], &d);
+        if (!ok) break;
+        const float plane_texel = (v->r - v->l) / (float)v->width;
+        texel[k] = v->ortho ? plane_texel : plane_texel * d;
+        if (px[k] < 0.0f || py[k] < 0.0f || px[k] > (float)v->width || py[k] > (float)v->width)
+            continue; /* outside the map: lit (as rsm_shadow_visibility says) */
+        const int cx = (int)floorf(px[k]), cy = (int)floorf(py[k]);
+        x0 = cx < x0 ? cx : x0;
+        x1 = cx > x1 ? cx : x1;
+        y0 = cy < y0 ? cy : y0;
+        y1 = cy > y1 ? cy : y1;
+    }
+    if (ok && x0 <= x1 && (x1 - x0 + 3 > WINDOW || y1 - y0 + 3 > WINDOW)) ok = 0;
+    if (!ok) { /* a soft shadow, or samples spread over faces or texels: one at a time */
+        for (int k = 0; k < n; k++)
+            vis[k] = rsm_shadow_visibility(sm, L, x[k], ng, own_tri, wi[k], dist[k], rnd[k]);
+        return;
+    }
+    int32_t cand[WINDOW_TRIANGLES];
+    const int size = sm->views.view[vi].width;
+    const int n_cand = x0 <= x1 ? window_triangles(sm->tri[vi], size, x0 - 1, x1 + 1, y0 - 1,
+                                                   y1 + 1, own_tri, cand, WINDOW_TRIANGLES)
+                                : 0;
+    for (int k = 0; k < n; k++) {
+        const int inside = !(px[k] < 0.0f || py[k] < 0.0f || px[k] > (float)size ||
+                             py[k] > (float)size);
+        const float t_max = dist[k] < FLT_MAX ? dist[k] * (1.0f - 1e-5f) : FLT_MAX;
+        vis[k] = inside && segment_blocked(sm, cand, n_cand, x[k], wi[k], 0.01f * texel[k], t_max)
+                     ? 0.0f
+                     : 1.0f;
+    }
 }
 
 void rsm_triangle_planes(const rsm_scene *scene, float *dst)

@@ -17,6 +17,11 @@ _CORE_STAGES = (("time_raster", "Raster"), ("time_shadow", "Shadow"), ("time_rsm
                 ("time_shade", "Shade"))
 
 
+# The wall times of the last F12 render's parts, for benchmarks (bench/perf.py): export, the
+# core's render call, hand-back, each in seconds, and the core's own stats.
+last_timing = {}
+
+
 def stats_line(export_time, stats, handback_time):
     """One line of stage times, e.g. 'Export 0.01s | Raster 0.05s | ... | Hand-back 0.00s'."""
     parts = [f"Export {export_time:.2f}s"]
@@ -193,7 +198,9 @@ class RSMRenderEngine(bpy.types.RenderEngine):
         outputs = ["combined"]
         for name, *_ in passes:
             outputs += [plane for plane in _PASS_PLANES[name] if plane not in outputs]
+        core_start = time.perf_counter()
         result = core.render(scene_dict, settings, progress=progress, outputs=outputs)
+        core_time = time.perf_counter() - core_start
         combined = result["combined"]
 
         start = time.perf_counter()
@@ -222,6 +229,9 @@ class RSMRenderEngine(bpy.types.RenderEngine):
             raise ValueError(f"Blender's render result has {mismatch} pixels where the image "
                              f"has {width}x{height}")
         handback_time = time.perf_counter() - start
+        last_timing.clear()
+        last_timing.update(export=export_time, core=core_time, handback=handback_time,
+                           stats=dict(result["stats"]))
         self.update_progress(1.0)
         self.update_stats("", stats_line(export_time, result["stats"], handback_time)
                           + " | " + plan_summary(result["plan"]))
