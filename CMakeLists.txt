@@ -18,7 +18,7 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 # The core never reads errno or the floating-point exception flags: without these, sqrtf keeps
 # its error path and selects stay branches, and the gather's loops stay scalar. Neither changes
 # a result (no reassociation, no fused multiply-add: every machine computes the same pixels).
-add_compile_options(-fno-math-errno -fno-trapping-math)
+add_compile_options(-fno-math-errno -fno-trapping-math -ffp-contract=off)
 if(CMAKE_BUILD_TYPE STREQUAL "Release")
   add_compile_options(-O3)
 endif()
@@ -26,6 +26,13 @@ if(RSM_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined
                       -fno-omit-frame-pointer -g)
   add_link_options(-fsanitize=address,undefined)
+endif()
+
+# gcc's generic tuning emulates the gather's texel loads (AVX2 vgatherdps) with one insert per
+# lane; tuned for recent Intel cores it uses the gather instruction. Tuning chooses among
+# instructions of the same ISA: the baseline clone still runs on any x86-64.
+if(CMAKE_C_COMPILER_ID STREQUAL "GNU" AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  set_source_files_properties(csrc/rsm_gather.c PROPERTIES COMPILE_OPTIONS "-mtune=intel")
 endif()
 
 find_package(Threads REQUIRED)

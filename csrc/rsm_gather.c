@@ -10,7 +10,13 @@
 
 #include <float.h>
 
-enum { GATHER_BLOCK = 64, TEXEL_FLOATS = (int)(sizeof(rsm_texel) / sizeof(float)) };
+enum { GATHER_BLOCK = 64, TEXEL_FLOATS = (int)(sizeof(rsm_texel) / sizeof(float)), LANES = 8 };
+
+/* The lanes of a sum added pairwise, always in this order. */
+static inline float lane_sum(const float a[LANES])
+{
+    return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+}
 
 static inline v3 texel_irradiance(const rsm_texel *t, v3 x, v3 n)
 {
@@ -39,7 +45,7 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
                          float s, float t, float R, float scale, int weighting, float u1,
                          float rot_s, float rot_c, v3 x, v3 n)
 {
-    float E[3] = {0.0f, 0.0f, 0.0f};
+    float acc_r[LANES] = {0}, acc_g[LANES] = {0}, acc_b[LANES] = {0};
     const float inv_n = 1.0f / (float)n_samples;
     /* The weight's extra xi1 of the paper's weighting, as 0 or 1: exact, and no branch. */
     const float paper = weighting ? 1.0f : 0.0f;
@@ -70,21 +76,35 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
             const float vx = x.x - tf[i], vy = x.y - tf[i + 1], vz = x.z - tf[i + 2]; /* x - x_p */
             const float d2 = vx * vx + vy * vy + vz * vz;
             const float cos_x = -(n.x * vx + n.y * vy + n.z * vz); /* x d */
-            const v3 np = rsm_oct_decode((uint32_t)ti[i + 7]); /* the texel's normal */
-            const float cos_p = np.x * vx + np.y * vy + np.z * vz; /* x d */
-            const float g = cos_p * cos_x / (d2 * (d2 + tf[i + 3]));
-            const int faces = (cos_p > 0.0f) & (cos_x > 0.0f) & (d2 > 1e-20f);
+            /* The texel's normal as decoded, before it is made unit length: its length goes
+               into the one division (cos_p = (u . v) / |u|). */
+            const v3 u = rsm_oct_unnormalized((uint32_t)ti[i + 7]);
+            const float u_dot_v = u.x * vx + u.y * vy + u.z * vz;
+            const float g = u_dot_v * cos_x /
+                            (sqrtf(u.x * u.x + u.y * u.y + u.z * u.z) * d2 * (d2 + tf[i + 3]));
+            const int faces = (u_dot_v > 0.0f) & (cos_x > 0.0f) & (d2 > 1e-20f);
             const float gw = faces ? g * bw[j] : 0.0f;
             br[j] = tf[i + 4] * gw;
             bgc[j] = tf[i + 5] * gw;
             bb[j] = tf[i + 6] * gw;
         }
-        for (int j = 0; j < m_n; j++) {
-            E[0] += br[j];
-            E[1] += bgc[j];
-            E[2] += bb[j];
+        /* Sample j adds to lane j % LANES of each sum: the lanes are independent chains the
+           compiler keeps in vector registers (one chain would make every add wait for the one
+           before it), and the order of the additions is fixed, so every clone and thread
+           count gives the same sum. */
+        for (int j0 = 0; j0 < m_n; j0 += LANES) {
+            const int m_l = m_n - j0 < LANES ? m_n - j0 : LANES;
+            for (int l = 0; l < m_l; l++) {
+                acc_r[l] += br[j0 + l];
+                acc_g[l] += bgc[j0 + l];
+                acc_b[l] += bb[j0 + l];
+            }
         }
     }
+    float E[3];
+    E[0] = lane_sum(acc_r);
+    E[1] = lane_sum(acc_g);
+    E[2] = lane_sum(acc_b);
     return v3_make(E[0], E[1], E[2]);
 }
 

@@ -41,8 +41,10 @@ static inline uint32_t rsm_oct_encode(v3 n)
     return (uint32_t)(uint16_t)rsm_oct_quantize(u) | ((uint32_t)(uint16_t)rsm_oct_quantize(v) << 16);
 }
 
-/* Written without branches, so that the gather's loop over texels still vectorizes. */
-static inline v3 rsm_oct_decode(uint32_t e)
+/* The octahedral point of e folded onto the sphere's octant (a direction of length between
+   1/sqrt(3) and 1), before it is made unit length. Written without branches, so that the
+   gather's loop over texels still vectorizes. */
+static inline __attribute__((always_inline)) v3 rsm_oct_unnormalized(uint32_t e)
 {
     float u = (float)(int16_t)(uint16_t)(e & 0xffffu) * (1.0f / 32767.0f);
     float v = (float)(int16_t)(uint16_t)(e >> 16) * (1.0f / 32767.0f);
@@ -50,8 +52,15 @@ static inline v3 rsm_oct_decode(uint32_t e)
     const float fu = copysignf(1.0f - av, u), fv = copysignf(1.0f - au, v);
     u = z < 0.0f ? fu : u;
     v = z < 0.0f ? fv : v;
-    const float inv = 1.0f / sqrtf(u * u + v * v + z * z);
-    return v3_make(u * inv, v * inv, z * inv);
+    return v3_make(u, v, z);
+}
+
+/* The unit normal encoded in e. */
+static inline __attribute__((always_inline)) v3 rsm_oct_decode(uint32_t e)
+{
+    const v3 u = rsm_oct_unnormalized(e);
+    const float inv = 1.0f / sqrtf(u.x * u.x + u.y * u.y + u.z * u.z);
+    return v3_make(u.x * inv, u.y * inv, u.z * inv);
 }
 
 typedef struct rsm_rsm {
