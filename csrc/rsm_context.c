@@ -1,5 +1,6 @@
 /* rsm_context.c: allocation, errors, timing and the deterministic parallel-for. */
 #define _POSIX_C_SOURCE 200809L
+#define _DEFAULT_SOURCE /* madvise */
 #include "rsm_context.h"
 
 #include <pthread.h>
@@ -9,6 +10,27 @@
 #include <string.h>
 #include <time.h>
 #include <unistd.h>
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
+
+/* Buffers this large (the camera's samples: 530 MB at 1920 x 1080 x 16) are asked to be
+   backed by 2 MB pages where the kernel leaves that to the program (transparent huge pages in
+   "madvise" mode, Debian's default): 512 times fewer page faults when they are first written. */
+enum { HUGE_BUFFER = 8 << 20, HUGE_PAGE = 2 << 20 };
+
+static void advise_huge_pages(void *p, size_t bytes)
+{
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    if (bytes < HUGE_BUFFER) return;
+    const uintptr_t lo = ((uintptr_t)p + HUGE_PAGE - 1) & ~(uintptr_t)(HUGE_PAGE - 1);
+    const uintptr_t hi = ((uintptr_t)p + bytes) & ~(uintptr_t)(HUGE_PAGE - 1);
+    if (hi > lo) (void)madvise((void *)lo, hi - lo, MADV_HUGEPAGE); /* advice: may be refused */
+#else
+    (void)p;
+    (void)bytes;
+#endif
+}
 
 void *rsm_alloc(rsm_ctx *ctx, size_t count, size_t size)
 {
@@ -20,6 +42,7 @@ void *rsm_alloc(rsm_ctx *ctx, size_t count, size_t size)
     void *p = ctx->cb && ctx->cb->alloc ? ctx->cb->alloc(ctx->cb->alloc_user, count * size)
                                         : malloc(count * size);
     if (!p) rsm_fail(ctx, RSM_ERR_NOMEM, "out of memory allocating %zu bytes", count * size);
+    else if (!(ctx->cb && ctx->cb->alloc)) advise_huge_pages(p, count * size);
     return p;
 }
 

@@ -118,6 +118,27 @@ enum { SAMPLE_BACKGROUND = -1, SAMPLE_HOLDOUT = -2 };
 static int pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int16_t *of)
 {
     const int spp = rs->cam.spp;
+    const int32_t *tri = rs->vb.tri + e0;
+    /* Most pixels lie inside one triangle: their sums are plain loops (vectorized). */
+    int same = 1;
+    for (int k = 1; k < spp; k++) same &= tri[k] == tri[0];
+    if (same && tri[0] >= 0 && !is_holdout(rs->scene, tri[0])) {
+        float b1 = 0.0f, b2 = 0.0f, depth = 0.0f;
+        for (int k = 0; k < spp; k++) {
+            b1 += rs->vb.b1[e0 + k];
+            b2 += rs->vb.b2[e0 + k];
+            depth += rs->vb.depth[e0 + k];
+            of[k] = 0;
+        }
+        const float inv = 1.0f / (float)spp;
+        f[0].tri = tri[0];
+        f[0].n = spp;
+        f[0].first = 0;
+        f[0].b1 = b1 * inv;
+        f[0].b2 = b2 * inv;
+        f[0].depth = depth * inv;
+        return 1;
+    }
     int n = 0;
     for (int k = 0; k < spp; k++) {
         const int32_t tri = rs->vb.tri[e0 + k];
