@@ -266,10 +266,10 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
     const v3 background = v3_load(sc->background);
     fragment frag[RSM_MAX_AA];
     int16_t of[RSM_MAX_AA];
-    /* Of each sample of a fragment: irradiance (shadows included), position, and toward the
-       light being shadow-tested: direction, distance, hash and visibility. */
-    v3 E_sample[RSM_MAX_AA], p_sample[RSM_MAX_AA], w_sample[RSM_MAX_AA];
-    float d_sample[RSM_MAX_AA], vis[RSM_MAX_AA];
+    /* Of each sample of a fragment: irradiance (shadows included), position, and for the
+       light being shadow-tested its hash and visibility. */
+    v3 E_sample[RSM_MAX_AA], p_sample[RSM_MAX_AA];
+    float vis[RSM_MAX_AA];
     uint32_t h_sample[RSM_MAX_AA];
 
     for (int x = 0; x < W; x++) {
@@ -318,15 +318,13 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                         lit += lum * n;
                         continue;
                     }
-                    for (int j = 0; j < n_s; j++) {
-                        w_sample[j] = wi;
-                        d_sample[j] = dist;
-                        rsm_light_direction(part, p_sample[j], &w_sample[j], &d_sample[j]);
-                        h_sample[j] = rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y,
-                                                     sample[j], PURPOSE_SHADOW + 8u * (uint32_t)pi);
-                    }
-                    rsm_shadow_visibility_n(&rs->shadow[pi], part, n_s, p_sample, w_sample,
-                                            d_sample, s.ng, f->tri, h_sample, vis);
+                    if (part->radius > 0.0f) /* a soft shadow's filter is rotated per sample */
+                        for (int j = 0; j < n_s; j++)
+                            h_sample[j] = rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y,
+                                                         sample[j],
+                                                         PURPOSE_SHADOW + 8u * (uint32_t)pi);
+                    rsm_shadow_visibility_n(&rs->shadow[pi], part, n_s, p_sample, s.ng, f->tri,
+                                            part->radius > 0.0f ? h_sample : NULL, vis);
                     for (int j = 0; j < n_s; j++) {
                         E_sample[j] = v3_add(E_sample[j], v3_mul(E, vis[j]));
                         lit += lum * vis[j];

@@ -255,9 +255,29 @@ float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, 
    rsm_shadow_visibility says, and any more only by a triangle its ray truly crosses. */
 enum { WINDOW = 6, WINDOW_TRIANGLES = WINDOW * WINDOW };
 
+/* Drops the candidates whose plane no sample's ray crosses beyond t_lo (the neighbours of the
+   receiver's own curved surface, most of what the texels name): for points x_k of the
+   receiver's plane (normal ng) within r of c, a candidate plane (unit q, q . p = q3) is at
+   |q3 - q . x_k| <= |q3 - q . c| + |q - (q . ng) ng| r, and the directions toward the light
+   differ from wc's by at most `spread`, so |h_k| <= D / A, and below t_lo the plane test of
+   segment_blocked would turn every sample's ray away. Returns the candidates kept. */
+static int drop_coplanar(const rsm_shadow_map *sm, int32_t *cand, int n_cand, v3 c, float r,
+                         v3 ng, v3 wc, float spread, float t_lo)
+{
+    int kept = 0;
+    for (int i = 0; i < n_cand; i++) {
+        const float *q = sm->tri_plane + 4 * (size_t)cand[i];
+        const v3 qn = v3_make(q[0], q[1], q[2]);
+        const v3 tangential = v3_sub(qn, v3_mul(ng, v3_dot(qn, ng)));
+        const float D = fabsf(q[3] - v3_dot(qn, c)) + sqrtf(v3_len2(tangential)) * r;
+        const float A = fabsf(v3_dot(qn, wc)) - spread;
+        if (!(A > 0.0f && D < t_lo * A)) cand[kept++] = cand[i];
+    }
+    return kept;
+}
+
 void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *L, int n, const v3 *x,
-                             const v3 *wi, const float *dist, v3 ng, int32_t own_tri,
-                             const uint32_t *rnd, float *vis)
+                             v3 ng, int32_t own_tri, const uint32_t *rnd, float *vis)
 {
     float px[RSM_MAX_AA], py[RSM_MAX_AA], texel[RSM_MAX_AA];
     int vi = -1, ok = !(L->radius > 0.0f) && n <= RSM_MAX_AA;
@@ -266,6 +286,8 @@ void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *L, int n
         ok = vi >= 0 && sm->depth[vi] != NULL;
     }
     int x0 = INT32_MAX, x1 = INT32_MIN, y0 = INT32_MAX, y1 = INT32_MIN;
+    float texel_min = FLT_MAX;
+    v3 c = v3_make(0, 0, 0);
     for (int k = 0; ok && k < n; k++) {
         const rsm_view *v = &sm->views.view[vi];
         float d;
@@ -274,6 +296,8 @@ void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *L, int n
         if (!ok) break;
         const float plane_texel = (v->r - v->l) / (float)v->width;
         texel[k] = v->ortho ? plane_texel : plane_texel * d;
+        texel_min = fminf(texel_min, texel[k]);
+        c = v3_add(c, x[k]);
         if (px[k] < 0.0f || py[k] < 0.0f || px[k] > (float)v->width || py[k] > (float)v->width)
             continue; /* outside the map: lit (as rsm_shadow_visibility says) */
         const int cx = (int)floorf(px[k]), cy = (int)floorf(py[k]);
@@ -284,22 +308,42 @@ void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *L, int n
     }
     if (ok && x0 <= x1 && (x1 - x0 + 3 > WINDOW || y1 - y0 + 3 > WINDOW)) ok = 0;
     if (!ok) { /* a soft shadow, or samples spread over faces or texels: one at a time */
-        for (int k = 0; k < n; k++)
-            vis[k] = rsm_shadow_visibility(sm, L, x[k], ng, own_tri, wi[k], dist[k], rnd[k]);
+        for (int k = 0; k < n; k++) {
+            v3 wi = ng;
+            float dist = 0.0f;
+            rsm_light_direction(L, x[k], &wi, &dist);
+            vis[k] = rsm_shadow_visibility(sm, L, x[k], ng, own_tri, wi, dist, rnd ? rnd[k] : 0u);
+        }
         return;
     }
+    for (int k = 0; k < n; k++) vis[k] = 1.0f;
+    if (x0 > x1) return; /* every sample outside the map */
     int32_t cand[WINDOW_TRIANGLES];
     const int size = sm->views.view[vi].width;
-    const int n_cand = x0 <= x1 ? window_triangles(sm->tri[vi], size, x0 - 1, x1 + 1, y0 - 1,
-                                                   y1 + 1, own_tri, cand, WINDOW_TRIANGLES)
-                                : 0;
+    int n_cand = window_triangles(sm->tri[vi], size, x0 - 1, x1 + 1, y0 - 1, y1 + 1, own_tri,
+                                  cand, WINDOW_TRIANGLES);
+    if (n_cand > 0) {
+        c = v3_mul(c, 1.0f / (float)n);
+        float r = 0.0f;
+        for (int k = 0; k < n; k++) r = fmaxf(r, sqrtf(v3_len2(v3_sub(x[k], c))));
+        v3 wc = ng;
+        float dc = 0.0f;
+        rsm_light_direction(L, c, &wc, &dc);
+        /* The directions from points within r of c to a point light differ from wc by at
+           most r / (dc - r); a sun's are all one. */
+        const float spread = L->type == RSM_LIGHT_SUN ? 0.0f
+                             : dc > 2.0f * r        ? 1.01f * r / (dc - r)
+                                                    : FLT_MAX;
+        n_cand = drop_coplanar(sm, cand, n_cand, c, r, ng, wc, spread, 0.5f * 0.01f * texel_min);
+    }
+    if (n_cand == 0) return;
     for (int k = 0; k < n; k++) {
-        const int inside = !(px[k] < 0.0f || py[k] < 0.0f || px[k] > (float)size ||
-                             py[k] > (float)size);
-        const float t_max = dist[k] < FLT_MAX ? dist[k] * (1.0f - 1e-5f) : FLT_MAX;
-        vis[k] = inside && segment_blocked(sm, cand, n_cand, x[k], wi[k], 0.01f * texel[k], t_max)
-                     ? 0.0f
-                     : 1.0f;
+        if (px[k] < 0.0f || py[k] < 0.0f || px[k] > (float)size || py[k] > (float)size) continue;
+        v3 wi = ng;
+        float dist = 0.0f;
+        rsm_light_direction(L, x[k], &wi, &dist);
+        const float t_max = dist < FLT_MAX ? dist * (1.0f - 1e-5f) : FLT_MAX;
+        if (segment_blocked(sm, cand, n_cand, x[k], wi, 0.01f * texel[k], t_max)) vis[k] = 0.0f;
     }
 }
 

@@ -36,12 +36,13 @@ void rsm_shadow_free(rsm_ctx *ctx, rsm_shadow_map *sm);
 float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *light, v3 x, v3 ng,
                             int32_t own_tri, v3 wi, float dist, uint32_t rnd);
 
-/* rsm_shadow_visibility of n points of triangle own_tri (a pixel's samples on it), each with
-   its own direction, distance and hash, into vis[0..n-1]. A hard shadow reads the map once for
-   all of them; a sample may then be shadowed by a triangle just outside its own 3 x 3 texels
-   that its ray crosses (exact, as the rest of the test). */
+/* rsm_shadow_visibility of n points of triangle own_tri (a pixel's samples on it) into
+   vis[0..n-1], each toward the light from its own point; rnd: the samples' hashes, read only
+   for a light with a radius (NULL otherwise). A hard shadow reads the map once for all of them;
+   a sample may then be shadowed by a triangle just outside its own 3 x 3 texels that its ray
+   crosses (exact, as the rest of the test). */
 void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *light, int n,
-                             const v3 *x, const v3 *wi, const float *dist, v3 ng,
-                             int32_t own_tri, const uint32_t *rnd, float *vis);
+                             const v3 *x, v3 ng, int32_t own_tri, const uint32_t *rnd,
+                             float *vis);
 
 #endif
