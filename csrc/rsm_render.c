@@ -1,7 +1,8 @@
 /* rsm_render.c: the pipeline. Validate, rasterize the camera view, make the render plan (what
  * each light gets and why), render the planned shadow maps and RSMs, gather on the coarse grid,
- * add the indirect light per pixel, then shade every camera sample and resolve the pixels (box
- * filter). Each stage is a parallel loop whose tasks own their output rows. */
+ * add the indirect light per pixel, then shade each pixel's fragments (its camera samples
+ * grouped by triangle, shadows tested per sample) and resolve the pixels (box filter). Each
+ * stage is a parallel loop whose tasks own their output rows. */
 #include <float.h>
 #include <stdarg.h>
 #include <stdio.h>
