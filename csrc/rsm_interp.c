@@ -50,7 +50,7 @@ static rsm_status coarse_row_task(void *user, int64_t gy, int thread)
         v3 E = rsm_gather(job->rsm, job->n_rsm, job->params, s.p, s.n,
                           rsm_pixel_hash(job->seed, x, y, 0, PURPOSE_GATHER), &evals);
         c->E_raw[3 * node] = E.x; c->E_raw[3 * node + 1] = E.y; c->E_raw[3 * node + 2] = E.z;
-        c->depth[node] = job->cam->vb->depth[e];
+        c->depth[node] = rsm_view_depth(view, s.p);
         c->p[3 * node] = s.p.x; c->p[3 * node + 1] = s.p.y; c->p[3 * node + 2] = s.p.z;
         c->n[3 * node] = s.n.x; c->n[3 * node + 1] = s.n.y; c->n[3 * node + 2] = s.n.z;
         c->valid[node] = 1;

@@ -28,16 +28,18 @@ typedef struct raster_job {
     int64_t *band_start;    /* n_bands + 1 */
     int32_t *band_list;     /* setup indices, ascending within a band */
     int n_bands;
+    float *band_depth;      /* without vb->depth: a band of depth per thread */
+    int64_t band_entries;   /* entries of one band */
 } raster_job;
 
-rsm_status rsm_vbuffer_alloc(rsm_ctx *ctx, rsm_vbuffer *vb, int64_t n)
+rsm_status rsm_vbuffer_alloc(rsm_ctx *ctx, rsm_vbuffer *vb, int64_t n, int keep_depth)
 {
     memset(vb, 0, sizeof *vb);
     vb->tri = rsm_alloc(ctx, (size_t)n, sizeof(int32_t));
     vb->b1 = rsm_alloc(ctx, (size_t)n, sizeof(float));
     vb->b2 = rsm_alloc(ctx, (size_t)n, sizeof(float));
-    vb->depth = rsm_alloc(ctx, (size_t)n, sizeof(float));
-    if (!vb->tri || !vb->b1 || !vb->b2 || !vb->depth) {
+    if (keep_depth) vb->depth = rsm_alloc(ctx, (size_t)n, sizeof(float));
+    if (!vb->tri || !vb->b1 || !vb->b2 || (keep_depth && !vb->depth)) {
         rsm_vbuffer_free(ctx, vb);
         return RSM_ERR_NOMEM;
     }
@@ -257,9 +259,11 @@ static rsm_status band_task(void *user, int64_t band, int thread)
     const int yb0 = (int)band * BAND_ROWS;
     const int yb1 = yb0 + BAND_ROWS < view->height ? yb0 + BAND_ROWS : view->height;
     const int64_t e0 = (int64_t)yb0 * W * spp, e1 = (int64_t)yb1 * W * spp;
+    /* The depth of entry e is depth[e - e0]: the kept plane, or this thread's scratch. */
+    float *depth = vb->depth ? vb->depth + e0 : job->band_depth + (int64_t)thread * job->band_entries;
     for (int64_t e = e0; e < e1; e++) {
         vb->tri[e] = -1;
-        vb->depth[e] = FLT_MAX;
+        depth[e - e0] = FLT_MAX;
         vb->b1[e] = vb->b2[e] = 0.0f;
     }
     float ox[RSM_MAX_AA], oy[RSM_MAX_AA];
@@ -296,7 +300,7 @@ static rsm_status band_task(void *user, int64_t band, int thread)
                 for (int k = 0; k < spp; k++) rsm_view_shifted_offset(view, k, u1, u2, &ox[k], &oy[k]);
                 const float w[3] = {(float)W0, (float)W1, (float)W2};
                 const int64_t e = ((int64_t)y * W + x) * spp;
-                cover_pixel(s, view, ox, oy, w, a, b, tl, inv_area, vb->tri + e, vb->depth + e,
+                cover_pixel(s, view, ox, oy, w, a, b, tl, inv_area, vb->tri + e, depth + (e - e0),
                             vb->b1 + e, vb->b2 + e);
             }
         }
@@ -320,6 +324,13 @@ rsm_status rsm_raster_view(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view 
     job.setups = rsm_alloc(ctx, (size_t)(n_setups ? n_setups : 1), sizeof(tri_setup));
     job.band_start = rsm_calloc(ctx, (size_t)job.n_bands + 1, sizeof(int64_t));
     if (!job.setups || !job.band_start) { st = RSM_ERR_NOMEM; goto done; }
+    if (!vb->depth) {
+        /* A thread's index is below both the thread count and the number of bands. */
+        const int slots = ctx->threads < job.n_bands ? ctx->threads : job.n_bands;
+        job.band_entries = (int64_t)BAND_ROWS * view->width * view->spp;
+        job.band_depth = rsm_alloc(ctx, (size_t)slots * (size_t)job.band_entries, sizeof(float));
+        if (!job.band_depth) { st = RSM_ERR_NOMEM; goto done; }
+    }
 
     st = rsm_parallel_for(ctx, ((int64_t)scene->n_triangles + SETUP_CHUNK - 1) / SETUP_CHUNK,
                           setup_task, &job);
@@ -351,6 +362,7 @@ rsm_status rsm_raster_view(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view 
     st = rsm_parallel_for(ctx, job.n_bands, band_task, &job);
 done:
     rsm_free(ctx, job.setups);
+    rsm_free(ctx, job.band_depth);
     rsm_free(ctx, job.band_start);
     rsm_free(ctx, job.band_list);
     return st;

@@ -23,7 +23,8 @@ typedef struct rsm_view {
 typedef struct rsm_vbuffer {
     int32_t *tri;   /* triangle index, -1 where nothing was hit */
     float *b1, *b2; /* barycentric weights of the triangle's 2nd and 3rd vertex */
-    float *depth;   /* distance along the view axis, m */
+    float *depth;   /* distance along the view axis, m; NULL when not kept (rsm_view_depth of
+                       the position gives it) */
 } rsm_vbuffer;
 
 /* The surface at one visibility-buffer entry, normals facing `toward` (a direction). */
@@ -34,7 +35,9 @@ typedef struct rsm_surface {
     int material;
 } rsm_surface;
 
-rsm_status rsm_vbuffer_alloc(rsm_ctx *ctx, rsm_vbuffer *vb, int64_t n_samples);
+/* keep_depth 0: no depth plane (the raster tests depth in scratch of its own, a quarter less
+   memory: 133 MB of the camera's 530 MB at 1920 x 1080 x 16). */
+rsm_status rsm_vbuffer_alloc(rsm_ctx *ctx, rsm_vbuffer *vb, int64_t n_samples, int keep_depth);
 void rsm_vbuffer_free(rsm_ctx *ctx, rsm_vbuffer *vb);
 
 /* Sample k of pixel (x, y): its offset in [0, 1)^2 within the pixel. */
@@ -61,6 +64,12 @@ static inline void rsm_view_shifted_offset(const rsm_view *view, int k, float u1
     const float fy = (float)k * 0.61803398875f + u2;
     *ox = fx - (float)(int32_t)fx;
     *oy = fy - (float)(int32_t)fy;
+}
+
+/* Distance of world point p along the view axis (the depth the raster writes). */
+static inline float rsm_view_depth(const rsm_view *view, v3 p)
+{
+    return -frame_to_local(&view->frame, p).z;
 }
 
 /* World point -> continuous pixel coordinates and depth; returns 0 when behind the near plane. */

@@ -98,7 +98,7 @@ rsm_status rsm_rsm_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *
         rsm_vbuffer vb;
         st = alloc_map(ctx, &rsm->map[v], size);
         if (st != RSM_OK) break;
-        st = rsm_vbuffer_alloc(ctx, &vb, (int64_t)size * size);
+        st = rsm_vbuffer_alloc(ctx, &vb, (int64_t)size * size, 0);
         if (st != RSM_OK) break;
         st = rsm_raster_view(ctx, scene, &rsm->views.view[v], &vb, NULL);
         if (st == RSM_OK) {

@@ -108,7 +108,6 @@ typedef struct fragment {
     int n;          /* samples */
     int first;      /* its first sample's index in the pixel */
     float b1, b2;   /* mean barycentric weights */
-    float depth;    /* mean depth */
 } fragment;
 
 enum { SAMPLE_BACKGROUND = -1, SAMPLE_HOLDOUT = -2 };
@@ -124,11 +123,10 @@ static int pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int1
     int same = 1;
     for (int k = 1; k < spp; k++) same &= tri[k] == tri[0];
     if (same && tri[0] >= 0 && !is_holdout(rs->scene, tri[0])) {
-        float b1 = 0.0f, b2 = 0.0f, depth = 0.0f;
+        float b1 = 0.0f, b2 = 0.0f;
         for (int k = 0; k < spp; k++) {
             b1 += rs->vb.b1[e0 + k];
             b2 += rs->vb.b2[e0 + k];
-            depth += rs->vb.depth[e0 + k];
             of[k] = 0;
         }
         const float inv = 1.0f / (float)spp;
@@ -137,7 +135,6 @@ static int pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int1
         f[0].first = 0;
         f[0].b1 = b1 * inv;
         f[0].b2 = b2 * inv;
-        f[0].depth = depth * inv;
         return 1;
     }
     int n = 0;
@@ -151,20 +148,18 @@ static int pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int1
             f[n].tri = tri;
             f[n].n = 0;
             f[n].first = k;
-            f[n].b1 = f[n].b2 = f[n].depth = 0.0f;
+            f[n].b1 = f[n].b2 = 0.0f;
             n++;
         }
         f[i].n++;
         f[i].b1 += rs->vb.b1[e0 + k];
         f[i].b2 += rs->vb.b2[e0 + k];
-        f[i].depth += rs->vb.depth[e0 + k];
         of[k] = (int16_t)i;
     }
     for (int i = 0; i < n; i++) {
         const float inv = 1.0f / (float)f[i].n;
         f[i].b1 *= inv;
         f[i].b2 *= inv;
-        f[i].depth *= inv;
     }
     return n;
 }
@@ -212,7 +207,8 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
             const fragment *f = &frag[i];
             surfaces += f->n;
             const rsm_surface s = rsm_surface_at(sc, cam, f->tri, f->b1, f->b2);
-            const float tol = rsm_pixel_world(cam, f->depth);
+            const float depth = rsm_view_depth(cam, s.p);
+            const float tol = rsm_pixel_world(cam, depth);
             v3 E_ind;
             int r = 0;
             while (r < n_rep && !rsm_surfaces_agree(rep_p[r], rep_n[r], s.p, s.n, 0.98f, tol)) r++;
@@ -225,7 +221,7 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
                 rsm_view_sample_offset(cam, x, (int)y, f->first, &ox, &oy);
                 if (rs->use_coarse &&
                     rsm_coarse_lookup(&rs->coarse, cam, (float)x + ox, (float)y + oy, s.p, s.n,
-                                      f->depth, &E_ind)) {
+                                      depth, &E_ind)) {
                     interpolated = 1;
                 } else {
                     E_ind = rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s.p, s.n,
@@ -288,7 +284,10 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
         }
         /* Z as Cycles writes it: the depth of the pixel's first camera sample (a jittered
            point in the pixel), never a blend of two surfaces at an edge. */
-        const float depth = of[0] >= 0 ? rs->vb.depth[e0] : FLT_MAX;
+        const float depth = of[0] >= 0 ? rsm_view_depth(cam, rsm_surface_position(sc, rs->vb.tri[e0],
+                                                                              rs->vb.b1[e0],
+                                                                              rs->vb.b2[e0]))
+                                       : FLT_MAX;
         double lit = 0.0, unshadowed = 0.0;
         for (int i = 0; i < n_frag; i++) {
             const fragment *f = &frag[i];
@@ -494,7 +493,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     /* 1. The camera's visibility buffer, and the bounds of what it sees. */
     double t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.0f, 0.1f);
-    st = rsm_vbuffer_alloc(&ctx, &rs.vb, (int64_t)set->width * H * set->aa_samples);
+    st = rsm_vbuffer_alloc(&ctx, &rs.vb, (int64_t)set->width * H * set->aa_samples, 0);
     if (st != RSM_OK) goto done;
     int64_t drawn = 0;
     st = rsm_raster_view(&ctx, scene, &rs.cam, &rs.vb, &drawn);

@@ -21,7 +21,7 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
     const int64_t n = (int64_t)size * size;
     for (int v = 0; v < sm->views.n; v++) {
         rsm_vbuffer vb;
-        rsm_status st = rsm_vbuffer_alloc(ctx, &vb, n);
+        rsm_status st = rsm_vbuffer_alloc(ctx, &vb, n, 1);
         if (st != RSM_OK) return st;
         st = rsm_raster_view(ctx, scene, &sm->views.view[v], &vb, NULL);
         if (st == RSM_OK) {

@@ -43,7 +43,8 @@ double rsm_memory_estimate(const rsm_settings *s, size_t n_vertices, size_t n_tr
     (void)n_vertices;
     const double px = (double)s->width * (double)s->height;
     const double samples = px * (double)s->aa_samples;
-    /* Camera visibility buffer: triangle id, two barycentrics and depth per sample. */
+    /* Camera visibility buffer: triangle id and two barycentrics per sample, and the raster's
+       depth scratch (16 rows per thread, at most one float per sample). */
     double bytes = samples * 16.0;
     /* Triangle setups, two slots of 128 bytes per triangle, plus band lists. */
     bytes += (double)n_triangles * (2.0 * 128.0 + 16.0 + 16.0); /* + the triangle planes */

@@ -47,7 +47,7 @@ static rsm_status raster(const rsm_scene *sc, const rsm_view *v, int threads, rs
     rsm_ctx ctx;
     char error[RSM_ERROR_LEN];
     ctx_init(&ctx, threads, error);
-    rsm_status st = rsm_vbuffer_alloc(&ctx, vb, n_entries(v));
+    rsm_status st = rsm_vbuffer_alloc(&ctx, vb, n_entries(v), 1);
     if (st != RSM_OK) return st;
     int64_t d = 0;
     st = rsm_raster_view(&ctx, sc, v, vb, &d);
