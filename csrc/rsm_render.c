@@ -217,11 +217,14 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
                 interp += rep_interp[r] * f->n;
             } else {
                 int interpolated = 0;
-                float ox, oy;
-                rsm_view_sample_offset(cam, x, (int)y, f->first, &ox, &oy);
+                /* Where the fragment's mean position lies in the image (inside the pixel). */
+                float px, py, d;
+                if (!rsm_view_project(cam, s.p, &px, &py, &d)) {
+                    px = (float)x + 0.5f;
+                    py = (float)y + 0.5f;
+                }
                 if (rs->use_coarse &&
-                    rsm_coarse_lookup(&rs->coarse, cam, (float)x + ox, (float)y + oy, s.p, s.n,
-                                      depth, &E_ind)) {
+                    rsm_coarse_lookup(&rs->coarse, cam, px, py, s.p, s.n, depth, &E_ind)) {
                     interpolated = 1;
                 } else {
                     E_ind = rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s.p, s.n,
