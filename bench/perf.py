@@ -215,7 +215,19 @@ if timing:  # the parts of that (the median) render, as the engine timed them
     out["export_s"], out["core_s"], out["handback_s"] = (timing["export"], timing["core"],
                                                          timing["handback"])
     out["stats"] = timing["stats"]
-out["peak_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+def peak_rss():
+    # VmHWM, the high-water mark of this process's own memory: getrusage's ru_maxrss is kept
+    # across the exec that started this worker, so it would report at least the resident size
+    # of the benchmark that spawned it.
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+out["peak_rss"] = peak_rss()
 print("PERF=" + json.dumps(out))
 """
 
