@@ -276,15 +276,78 @@ static int drop_coplanar(const rsm_shadow_map *sm, int32_t *cand, int n_cand, v3
     return kept;
 }
 
+/* The samples' distance from their centroid c, at most. */
+static float samples_radius(int n, const v3 *x, v3 c)
+{
+    float r2 = 0.0f;
+    for (int k = 0; k < n; k++) r2 = fmaxf(r2, v3_len2(v3_sub(x[k], c)));
+    return sqrtf(r2);
+}
+
+/* The hard shadow of n samples in a map of one view, without projecting each: their window is
+   bounded from their centroid's projection and their spread r. A point within r of c (view
+   space q, depth d) projects within r / (d - r) (1 + |q.x| / d) of c's image-plane x (the same
+   for y), in pixels that much times width / (r - l). Returns 0, having done nothing, when some
+   sample may fall outside the map or the window would be too large (the caller projects each
+   then). */
+static int hard_from_centroid(const rsm_shadow_map *sm, const rsm_light *L, int n, const v3 *x,
+                              v3 ng, int32_t own_tri, float *vis)
+{
+    const rsm_view *v = &sm->views.view[0];
+    v3 c = v3_make(0, 0, 0);
+    for (int k = 0; k < n; k++) c = v3_add(c, x[k]);
+    c = v3_mul(c, 1.0f / (float)n);
+    const float r = samples_radius(n, x, c) * 1.001f + 1e-7f;
+    const v3 q = frame_to_local(&v->frame, c);
+    const float d = -q.z;
+    if (!v->ortho && !(d > 2.0f * r)) return 0;
+    float pcx, pcy, dc;
+    if (!rsm_view_project(v, c, &pcx, &pcy, &dc)) return 0;
+    const float kx = (float)v->width / (v->r - v->l), ky = (float)v->height / (v->t - v->b);
+    const float sx = v->ortho ? r * kx : r / (d - r) * (1.0f + fabsf(q.x) / d) * kx;
+    const float sy = v->ortho ? r * ky : r / (d - r) * (1.0f + fabsf(q.y) / d) * ky;
+    const int size = v->width;
+    if (!(pcx - sx >= 0.0f && pcy - sy >= 0.0f && pcx + sx < (float)size &&
+          pcy + sy < (float)size))
+        return 0;
+    const int x0 = (int)floorf(pcx - sx), x1 = (int)floorf(pcx + sx);
+    const int y0 = (int)floorf(pcy - sy), y1 = (int)floorf(pcy + sy);
+    if (x1 - x0 + 3 > WINDOW || y1 - y0 + 3 > WINDOW) return 0;
+    for (int k = 0; k < n; k++) vis[k] = 1.0f;
+    int32_t cand[WINDOW_TRIANGLES];
+    int n_cand = window_triangles(sm->tri[0], size, x0 - 1, x1 + 1, y0 - 1, y1 + 1, own_tri, cand,
+                                  WINDOW_TRIANGLES);
+    if (n_cand == 0) return 1;
+    const float plane_texel = (v->r - v->l) / (float)v->width;
+    v3 wc = ng;
+    float dist_c = 0.0f;
+    rsm_light_direction(L, c, &wc, &dist_c);
+    const float spread = L->type == RSM_LIGHT_SUN ? 0.0f
+                         : dist_c > 2.0f * r      ? 1.01f * r / (dist_c - r)
+                                                  : FLT_MAX;
+    const float texel_lo = v->ortho ? plane_texel : plane_texel * (d - r);
+    n_cand = drop_coplanar(sm, cand, n_cand, c, r, ng, wc, spread, 0.5f * 0.01f * texel_lo);
+    for (int k = 0; k < n && n_cand > 0; k++) {
+        v3 wi = ng;
+        float dist = 0.0f;
+        rsm_light_direction(L, x[k], &wi, &dist);
+        const float texel = v->ortho ? plane_texel : plane_texel * rsm_view_depth(v, x[k]);
+        const float t_max = dist < FLT_MAX ? dist * (1.0f - 1e-5f) : FLT_MAX;
+        if (segment_blocked(sm, cand, n_cand, x[k], wi, 0.01f * texel, t_max)) vis[k] = 0.0f;
+    }
+    return 1;
+}
+
 void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *L, int n, const v3 *x,
                              v3 ng, int32_t own_tri, const uint32_t *rnd, float *vis)
 {
     float px[RSM_MAX_AA], py[RSM_MAX_AA], texel[RSM_MAX_AA];
-    int vi = -1, ok = !(L->radius > 0.0f) && n <= RSM_MAX_AA;
+    int vi = -1, ok = !(L->radius > 0.0f) && n <= RSM_MAX_AA && n > 0;
     if (ok) {
         vi = rsm_light_view_for(&sm->views, L, x[0]);
         ok = vi >= 0 && sm->depth[vi] != NULL;
     }
+    if (ok && !sm->views.cube && hard_from_centroid(sm, L, n, x, ng, own_tri, vis)) return;
     int x0 = INT32_MAX, x1 = INT32_MIN, y0 = INT32_MAX, y1 = INT32_MIN;
     float texel_min = FLT_MAX;
     v3 c = v3_make(0, 0, 0);
@@ -324,8 +387,7 @@ void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *L, int n
                                   cand, WINDOW_TRIANGLES);
     if (n_cand > 0) {
         c = v3_mul(c, 1.0f / (float)n);
-        float r = 0.0f;
-        for (int k = 0; k < n; k++) r = fmaxf(r, sqrtf(v3_len2(v3_sub(x[k], c))));
+        const float r = samples_radius(n, x, c);
         v3 wc = ng;
         float dc = 0.0f;
         rsm_light_direction(L, c, &wc, &dc);
