@@ -139,33 +139,60 @@ def memory_bandwidth():
     return 2 * a.nbytes / best
 
 
-def gather_throughput(args):
-    """Texel evaluations per second of the gather alone: the sampled gather at every pixel
-    (interpolation off, one camera sample) with 1024 samples against 16, the difference in
-    evaluations over the difference in the time of that stage."""
-    w = h = 256 if args.quick else 512
+def cpu_mhz():
+    """The clock /proc/cpuinfo states (a virtual machine states the nominal one), or None."""
+    try:
+        with open("/proc/cpuinfo") as info:
+            for line in info:
+                if line.startswith("cpu MHz"):
+                    return float(line.split(":")[1])
+    except (OSError, ValueError):
+        pass
+    return None
+
+
+def gather_rate(w, h, map_size, repeat):
+    """Texel evaluations per second of the gather alone, and the threads: the sampled gather at
+    every pixel (interpolation off, one camera sample) with 1024 samples against 16, the
+    difference in evaluations over the difference in the time of that stage."""
     sc = cornell()
     runs = {}
     for n in (16, 1024):
         runs[n] = core_render(sc, {"width": w, "height": h, "aa_samples": 1, "samples": n,
-                                   "interpolation": 0, "map_size": 512}, args.repeat)
+                                   "interpolation": 0, "map_size": map_size}, repeat)
     evals = runs[1024]["gather_samples"] - runs[16]["gather_samples"]
     seconds = runs[1024]["time_interp"] - runs[16]["time_interp"]
-    rate = evals / seconds
-    threads = runs[1024]["threads"]
+    return evals / seconds, runs[1024]["threads"]
+
+
+def gather_throughput(args):
+    """The gather's rate at the target's 512^2 map (8 MiB of texels, beyond the 2 MiB L2 of a
+    core) and at a 64^2 map (128 KiB, in L2), against the limits of the machine."""
+    w = h = 256 if args.quick else 512
+    rate, threads = gather_rate(w, h, 512, args.repeat)
+    small, _ = gather_rate(w, h, 64, args.repeat)
     bw = memory_bandwidth()
-    # One evaluation reads one 32-byte texel record (half a cache line, from anywhere in the
-    # map) and does about 40 operations of arithmetic (two dot products, d^2, the octahedral
-    # normal with its square root, the weight, one division, three products), 4 or 8 to a
-    # vector instruction.
-    bytes_per_eval, flops_per_eval = 32, 40
+    # One evaluation reads one 32-byte texel record (8 fields of 4 bytes, half a cache line,
+    # from anywhere in the map around the receiver) and does about 40 operations of arithmetic
+    # (two dot products, d^2, the octahedral normal, the weight with its square root and one
+    # division, three products), 8 to an AVX2 instruction. Its 8 fields are 8 load operations
+    # (a vgatherdps loads 8 lanes); a core issues at most 2 loads per cycle, so even with every
+    # load in L1 it evaluates at most clock * 2 / 8 texels per second.
+    bytes_per_eval, loads_per_eval = 32, 8
+    mhz = cpu_mhz()
     print(f"\nGather ({w}x{h}, 1 camera sample, 1024 vs 16 samples, {threads} threads):")
-    print(f"  {rate / 1e9:.3f}e9 evaluations/s in all, {rate / threads / 1e9:.3f}e9 per core "
-          f"(target {TARGET_GATHER_RATE / 1e9:.0f}e9 on both cores)")
+    print(f"  512^2 map: {rate / 1e9:.3f}e9 evaluations/s in all, {rate / threads / 1e9:.3f}e9 "
+          f"per core (target {TARGET_GATHER_RATE / 1e9:.0f}e9 on both cores)")
+    print(f"  64^2 map (in L2): {small / 1e9:.3f}e9 evaluations/s in all")
     print(f"  memory bandwidth (copy, one thread): {bw / 1e9:.1f} GB/s -> at {bytes_per_eval} "
-          f"bytes/evaluation at most {bw / bytes_per_eval / 1e9:.2f}e9 evaluations/s from DRAM; "
-          f"from cache the bound is the ~{flops_per_eval} operations each")
-    return {"rate": rate, "per_core": rate / threads, "bandwidth": bw}
+          f"bytes/evaluation at most {bw / bytes_per_eval / 1e9:.2f}e9 evaluations/s from DRAM")
+    if mhz:
+        bound = mhz * 1e6 * 2 / loads_per_eval * threads
+        print(f"  load ports: {loads_per_eval} loads/evaluation, 2 per cycle at {mhz:.0f} MHz "
+              f"-> at most {bound / 1e9:.2f}e9 evaluations/s on {threads} cores with every "
+              f"load in L1")
+    return {"rate": rate, "per_core": rate / threads, "rate_l2_map": small, "bandwidth": bw,
+            "mhz": mhz}
 
 
 # ----------------------------------------------------------------------------- Blender
