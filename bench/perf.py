@@ -1,6 +1,6 @@
 """Where the time goes, and how far it is from the targets of issue 8.
 
-    .venv/bin/python bench/perf.py            # everything (about 10 minutes on 2 cores)
+    .venv/bin/python bench/perf.py            # everything (about 7 minutes on 2 cores)
     .venv/bin/python bench/perf.py --quick    # the core sweeps at small sizes only
 
 Prints, measured side by side in one run:
