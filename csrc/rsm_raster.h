@@ -66,10 +66,12 @@ static inline void rsm_view_shifted_offset(const rsm_view *view, int k, float u1
     *oy = fy - (float)(int32_t)fy;
 }
 
-/* Distance of world point p along the view axis (the depth the raster writes). */
+/* Distance of world point p along the view axis, in the view's [znear, zfar] as the depth the
+   raster tests: a position made from the barycentric weights of a huge triangle can stray
+   outside that range by rounding (the fuzzer found one at -3.8 m). */
 static inline float rsm_view_depth(const rsm_view *view, v3 p)
 {
-    return -frame_to_local(&view->frame, p).z;
+    return clampf(-frame_to_local(&view->frame, p).z, view->znear, view->zfar);
 }
 
 /* World point -> continuous pixel coordinates and depth; returns 0 when behind the near plane. */
