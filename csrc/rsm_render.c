@@ -287,10 +287,10 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
         }
         /* Z as Cycles writes it: the depth of the pixel's first camera sample (a jittered
            point in the pixel), never a blend of two surfaces at an edge. */
-        const float depth = of[0] >= 0 ? rsm_view_depth(cam, rsm_surface_position(sc, rs->vb.tri[e0],
-                                                                              rs->vb.b1[e0],
-                                                                              rs->vb.b2[e0]))
-                                       : FLT_MAX;
+        float depth = FLT_MAX;
+        if (of[0] >= 0)
+            depth = rsm_view_depth(cam, rsm_surface_position(sc, rs->vb.tri[e0], rs->vb.b1[e0],
+                                                             rs->vb.b2[e0]));
         double lit = 0.0, unshadowed = 0.0;
         for (int i = 0; i < n_frag; i++) {
             const fragment *f = &frag[i];
