@@ -133,14 +133,20 @@ static int window_triangles(const int32_t *tri, int size, int x0, int x1, int y0
     return n;
 }
 
-/* Whether the segment from x along unit wi, for t in (t_min, t_max), crosses one of the
-   triangles. First each triangle's plane: where the ray crosses it (the neighbours of the
+/* Hits nearer than this share of a texel are the receiver's neighbours in its own surface. */
+static const float NEIGHBOUR_GAP = 0.01f;
+
+/* Whether x's view of the light, along unit wi at distance dist (FLT_MAX for a sun), is
+   crossed by one of the triangles, counting only hits beyond NEIGHBOUR_GAP texels (of size
+   `texel` at x). First each triangle's plane: where the ray crosses it (the neighbours of the
    receiver's own surface, most of what the texels name, it crosses at 0; a degenerate
    triangle nowhere), within bounds a little wider than those of the exact test, which
    decides. */
 static int segment_blocked(const rsm_shadow_map *sm, const int32_t *cand, int n, v3 x, v3 wi,
-                           float t_min, float t_max)
+                           float dist, float texel)
 {
+    const float t_min = NEIGHBOUR_GAP * texel;
+    const float t_max = dist < FLT_MAX ? dist * (1.0f - 1e-5f) : FLT_MAX;
     for (int i = 0; i < n; i++) {
         const float *q = sm->tri_plane + 4 * (size_t)cand[i];
         const float along = q[0] * wi.x + q[1] * wi.y + q[2] * wi.z;
@@ -162,8 +168,13 @@ static float hard_visibility(const rsm_shadow_map *sm, const int32_t *tri, int s
     const int cx = (int)floorf(px), cy = (int)floorf(py);
     int32_t cand[9];
     const int n = window_triangles(tri, size, cx - 1, cx + 1, cy - 1, cy + 1, own_tri, cand, 9);
-    const float t_max = dist < FLT_MAX ? dist * (1.0f - 1e-5f) : FLT_MAX;
-    return segment_blocked(sm, cand, n, x, wi, 0.01f * texel, t_max) ? 0.0f : 1.0f;
+    return segment_blocked(sm, cand, n, x, wi, dist, texel) ? 0.0f : 1.0f;
+}
+
+/* Whether continuous texel (px, py) lies outside a size x size map (where nothing shadows). */
+static inline int outside_map(float px, float py, int size)
+{
+    return px < 0.0f || py < 0.0f || px > (float)size || py > (float)size;
 }
 
 /* A 16-tap Poisson disk in the unit circle. */
@@ -192,14 +203,14 @@ float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, 
     const float plane_texel = (v->r - v->l) / (float)size;
     const float texel = v->ortho ? plane_texel : plane_texel * d;
     if (!(L->radius > 0.0f)) {
-        if (px < 0.0f || py < 0.0f || px > (float)size || py > (float)size) return 1.0f;
+        if (outside_map(px, py, size)) return 1.0f;
         return hard_visibility(sm, sm->tri[vi], size, px, py, texel, x, own_tri, wi, dist);
     }
     /* Normal offset: move the receiver a little off its surface, toward the light's side. */
     v3 n_l = v3_dot(ng, wi) >= 0.0f ? ng : v3_neg(ng);
     v3 xo = v3_add(x, v3_mul(n_l, 0.5f * texel));
     if (!rsm_view_project(v, xo, &px, &py, &d)) return 1.0f;
-    if (px < 0.0f || py < 0.0f || px > (float)size || py > (float)size) return 1.0f;
+    if (outside_map(px, py, size)) return 1.0f;
     /* The receiver's own surface is recognised by its triangles (lit_by), so the bias need not
        grow with the slope: half a texel, and light cannot leak through a seam wider than that. */
     receiver rc;
@@ -255,15 +266,25 @@ float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, 
    rsm_shadow_visibility says, and any more only by a triangle its ray truly crosses. */
 enum { WINDOW = 6, WINDOW_TRIANGLES = WINDOW * WINDOW };
 
-/* Drops the candidates whose plane no sample's ray crosses beyond t_lo (the neighbours of the
-   receiver's own curved surface, most of what the texels name): for points x_k of the
-   receiver's plane (normal ng) within r of c, a candidate plane (unit q, q . p = q3) is at
-   |q3 - q . x_k| <= |q3 - q . c| + |q - (q . ng) ng| r, and the directions toward the light
-   differ from wc's by at most `spread`, so |h_k| <= D / A, and below t_lo the plane test of
-   segment_blocked would turn every sample's ray away. Returns the candidates kept. */
-static int drop_coplanar(const rsm_shadow_map *sm, int32_t *cand, int n_cand, v3 c, float r,
-                         v3 ng, v3 wc, float spread, float t_lo)
+/* Drops the candidates whose plane no sample's ray crosses beyond half the NEIGHBOUR_GAP of
+   texels at least texel_lo wide (the neighbours of the receiver's own curved surface, most of
+   what the texels name): for points x_k of the receiver's plane (normal ng) within r of c, a
+   candidate plane (unit q, q . p = q3) is at |q3 - q . x_k| <= |q3 - q . c| + |q - (q . ng) ng| r,
+   and the directions toward the light differ from wc's (at c) by at most `spread`, so
+   |h_k| <= D / A, and below that gap the plane test of segment_blocked would turn every
+   sample's ray away. Returns the candidates kept. */
+static int drop_coplanar(const rsm_shadow_map *sm, const rsm_light *L, int32_t *cand, int n_cand,
+                         v3 c, float r, v3 ng, float texel_lo)
 {
+    v3 wc = ng;
+    float dc = 0.0f;
+    rsm_light_direction(L, c, &wc, &dc);
+    /* The directions from points within r of c to a point light differ from wc by at most
+       r / (dc - r); a sun's are all one. */
+    const float spread = L->type == RSM_LIGHT_SUN ? 0.0f
+                         : dc > 2.0f * r          ? 1.01f * r / (dc - r)
+                                                  : FLT_MAX;
+    const float t_lo = 0.5f * NEIGHBOUR_GAP * texel_lo;
     int kept = 0;
     for (int i = 0; i < n_cand; i++) {
         const float *q = sm->tri_plane + 4 * (size_t)cand[i];
@@ -274,6 +295,21 @@ static int drop_coplanar(const rsm_shadow_map *sm, int32_t *cand, int n_cand, v3
         if (!(A > 0.0f && D < t_lo * A)) cand[kept++] = cand[i];
     }
     return kept;
+}
+
+/* vis[k] = 0 for each sample (not flagged in `skip`) whose ray to the light crosses a
+   candidate; texel[k]: the size of a texel at sample k. The others keep their value. */
+static void test_samples(const rsm_shadow_map *sm, const rsm_light *L, const int32_t *cand,
+                         int n_cand, int n, const v3 *x, const float *texel,
+                         const unsigned char *skip, v3 ng, float *vis)
+{
+    for (int k = 0; k < n && n_cand > 0; k++) {
+        if (skip && skip[k]) continue;
+        v3 wi = ng;
+        float dist = 0.0f;
+        rsm_light_direction(L, x[k], &wi, &dist);
+        if (segment_blocked(sm, cand, n_cand, x[k], wi, dist, texel[k])) vis[k] = 0.0f;
+    }
 }
 
 /* The samples' distance from their centroid c, at most. */
@@ -319,22 +355,13 @@ static int hard_from_centroid(const rsm_shadow_map *sm, const rsm_light *L, int 
                                   WINDOW_TRIANGLES);
     if (n_cand == 0) return 1;
     const float plane_texel = (v->r - v->l) / (float)v->width;
-    v3 wc = ng;
-    float dist_c = 0.0f;
-    rsm_light_direction(L, c, &wc, &dist_c);
-    const float spread = L->type == RSM_LIGHT_SUN ? 0.0f
-                         : dist_c > 2.0f * r      ? 1.01f * r / (dist_c - r)
-                                                  : FLT_MAX;
-    const float texel_lo = v->ortho ? plane_texel : plane_texel * (d - r);
-    n_cand = drop_coplanar(sm, cand, n_cand, c, r, ng, wc, spread, 0.5f * 0.01f * texel_lo);
-    for (int k = 0; k < n && n_cand > 0; k++) {
-        v3 wi = ng;
-        float dist = 0.0f;
-        rsm_light_direction(L, x[k], &wi, &dist);
-        const float texel = v->ortho ? plane_texel : plane_texel * rsm_view_depth(v, x[k]);
-        const float t_max = dist < FLT_MAX ? dist * (1.0f - 1e-5f) : FLT_MAX;
-        if (segment_blocked(sm, cand, n_cand, x[k], wi, 0.01f * texel, t_max)) vis[k] = 0.0f;
-    }
+    n_cand = drop_coplanar(sm, L, cand, n_cand, c, r, ng,
+                           v->ortho ? plane_texel : plane_texel * (d - r));
+    if (n_cand == 0) return 1;
+    float texel[RSM_MAX_AA];
+    for (int k = 0; k < n; k++)
+        texel[k] = v->ortho ? plane_texel : plane_texel * rsm_view_depth(v, x[k]);
+    test_samples(sm, L, cand, n_cand, n, x, texel, NULL, ng, vis);
     return 1;
 }
 
@@ -342,6 +369,7 @@ void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *L, int n
                              v3 ng, int32_t own_tri, const uint32_t *rnd, float *vis)
 {
     float px[RSM_MAX_AA], py[RSM_MAX_AA], texel[RSM_MAX_AA];
+    unsigned char outside[RSM_MAX_AA];
     int vi = -1, ok = !(L->radius > 0.0f) && n <= RSM_MAX_AA && n > 0;
     if (ok) {
         vi = rsm_light_view_for(&sm->views, L, x[0]);
@@ -361,8 +389,8 @@ void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *L, int n
         texel[k] = v->ortho ? plane_texel : plane_texel * d;
         texel_min = fminf(texel_min, texel[k]);
         c = v3_add(c, x[k]);
-        if (px[k] < 0.0f || py[k] < 0.0f || px[k] > (float)v->width || py[k] > (float)v->width)
-            continue; /* outside the map: lit (as rsm_shadow_visibility says) */
+        outside[k] = (unsigned char)outside_map(px[k], py[k], v->width);
+        if (outside[k]) continue; /* lit, as rsm_shadow_visibility says */
         const int cx = (int)floorf(px[k]), cy = (int)floorf(py[k]);
         x0 = cx < x0 ? cx : x0;
         x1 = cx > x1 ? cx : x1;
@@ -387,26 +415,9 @@ void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *L, int n
                                   cand, WINDOW_TRIANGLES);
     if (n_cand > 0) {
         c = v3_mul(c, 1.0f / (float)n);
-        const float r = samples_radius(n, x, c);
-        v3 wc = ng;
-        float dc = 0.0f;
-        rsm_light_direction(L, c, &wc, &dc);
-        /* The directions from points within r of c to a point light differ from wc by at
-           most r / (dc - r); a sun's are all one. */
-        const float spread = L->type == RSM_LIGHT_SUN ? 0.0f
-                             : dc > 2.0f * r        ? 1.01f * r / (dc - r)
-                                                    : FLT_MAX;
-        n_cand = drop_coplanar(sm, cand, n_cand, c, r, ng, wc, spread, 0.5f * 0.01f * texel_min);
+        n_cand = drop_coplanar(sm, L, cand, n_cand, c, samples_radius(n, x, c), ng, texel_min);
     }
-    if (n_cand == 0) return;
-    for (int k = 0; k < n; k++) {
-        if (px[k] < 0.0f || py[k] < 0.0f || px[k] > (float)size || py[k] > (float)size) continue;
-        v3 wi = ng;
-        float dist = 0.0f;
-        rsm_light_direction(L, x[k], &wi, &dist);
-        const float t_max = dist < FLT_MAX ? dist * (1.0f - 1e-5f) : FLT_MAX;
-        if (segment_blocked(sm, cand, n_cand, x[k], wi, 0.01f * texel[k], t_max)) vis[k] = 0.0f;
-    }
+    test_samples(sm, L, cand, n_cand, n, x, texel, outside, ng, vis);
 }
 
 void rsm_triangle_planes(const rsm_scene *scene, float *dst)
