@@ -78,6 +78,17 @@ def _find_blenders():
 BLENDERS = _find_blenders()
 
 
+def script_command(blender, script, *args):
+    """The command that runs another script in one of BLENDERS, its arguments after '--' as
+    render_scene.py takes them (the script reads what follows sys.argv's '--')."""
+    if blender not in BLENDERS:
+        raise RuntimeError(f"Blender {blender!r} is not installed here (have {list(BLENDERS)})")
+    if blender == "bpy":
+        return [BLENDERS["bpy"][0], script, "--", *args]
+    return [BLENDERS[blender][0], "-b", "--factory-startup", "--python-exit-code", "3",
+            "--python", script, "--", *args]
+
+
 @functools.lru_cache(maxsize=None)
 def blender_version(blender):
     """The version string of a Blender, e.g. '4.5.17 LTS' (asked once per session)."""

@@ -183,11 +183,7 @@ def test_smoke_run(blender, tmp_path):
     published = [PRESETS_JSON, av.README, av.README_FIGURE]
     before = {p: _digest(p) for p in published if os.path.exists(p)}
     out = tmp_path / "bench"
-    if blender == "bpy":
-        cmd = [bh.BLENDERS["bpy"][0], BENCH, "--smoke", "--out", str(out)]
-    else:
-        cmd = [bh.BLENDERS[blender][0], "-b", "--factory-startup", "--python-exit-code", "3",
-               "--python", BENCH, "--", "--smoke", "--out", str(out)]
+    cmd = bh.script_command(blender, BENCH, "--smoke", "--out", str(out))
     run = subprocess.run(cmd, capture_output=True, text=True, cwd=bh.REPO, timeout=600)
     output = run.stdout + run.stderr
     assert run.returncode == 0, output[-4000:]

@@ -11,7 +11,6 @@ Blenders.
 """
 
 import subprocess
-import sys
 import textwrap
 
 import numpy as np
@@ -107,12 +106,8 @@ def test_mesh_export_matches_blender_per_element(blender, tmp_path):
     script = tmp_path / "export_check.py"
     script.write_text(SCRIPT)
     out = str(tmp_path / "export.npz")
-    if blender == "bpy":
-        cmd = [sys.executable, str(script), "--", bh.REPO, out]
-    else:
-        cmd = [bh.BLENDERS["blender3"][0], "-b", "--factory-startup", "--python-exit-code",
-               "3", "--python", str(script), "--", bh.REPO, out]
-    run = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=bh.REPO)
+    run = subprocess.run(bh.script_command(blender, str(script), bh.REPO, out),
+                         capture_output=True, text=True, timeout=300, cwd=bh.REPO)
     assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
     d = np.load(out)
     # 2 + 1 + 1 + 2 + 4 + 2 triangles per copy.

@@ -19,16 +19,8 @@ pytestmark = pytest.mark.blender
 SCRIPT = os.path.join(bh.TESTS, "blender", "ui_check.py")
 
 
-def blender_command(blender, script, *args):
-    """The command that runs a script in one of the Blenders of blender_harness."""
-    if blender == "bpy":
-        return [bh.BLENDERS["bpy"][0], script, *args]
-    return [bh.BLENDERS[blender][0], "-b", "--factory-startup", "--python-exit-code", "3",
-            "--python", script, "--", *args]
-
-
 def test_panels_draw_and_settings_apply(blender):
-    run = subprocess.run(blender_command(blender, SCRIPT), capture_output=True, text=True,
+    run = subprocess.run(bh.script_command(blender, SCRIPT), capture_output=True, text=True,
                          cwd=bh.REPO, timeout=300)
     output = run.stdout + run.stderr
     failures = [line for line in output.splitlines() if line.startswith("FAIL:")]

@@ -7,7 +7,6 @@ final render of the same view. The GPU upload needs a window: it was looked at u
 
 import os
 import subprocess
-import sys
 import textwrap
 import threading
 
@@ -245,21 +244,27 @@ def test_session_reports_errors():
 
 # ----------------------------------------------------------------------------- in Blender
 
-VIEW_SCRIPT = textwrap.dedent('''
-    import os, sys, json
+# How both scripts below start, in a Blender: the addon registered, the Cornell box with its
+# point light, the RSM engine on two threads; `repo` and `out` from the command line.
+SCENE_HEAD = textwrap.dedent('''
+    import os, sys
     import bpy
     import numpy as np
     repo, out = sys.argv[sys.argv.index("--") + 1:]
     sys.path[:0] = [os.path.join(repo, "addon"), os.path.join(repo, "tests", "blender")]
     if "--factory-startup" not in sys.argv:
         bpy.ops.wm.read_factory_settings(use_empty=False)
-    import rsm_render, scenes, render_scene
-    from rsm_render import export, viewport
+    import rsm_render, scenes
     rsm_render.register()
     scenes.build_cornell_point(%(res)d)
     scene = bpy.context.scene
     scene.render.engine = "RSM"
     scene.rsm.threads = 2
+''') % {"res": RES}
+
+VIEW_SCRIPT = SCENE_HEAD + textwrap.dedent('''
+    import render_scene
+    from rsm_render import export, viewport
     depsgraph = bpy.context.evaluated_depsgraph_get()
     cam = scene.camera.evaluated_get(depsgraph)
     # What RegionView3D holds when the view looks through this camera and the region is
@@ -298,12 +303,8 @@ def test_viewport_frame_from_a_depsgraph(blender, tmp_path):
     script = tmp_path / "view.py"
     script.write_text(VIEW_SCRIPT)
     out = str(tmp_path / "view.npz")
-    if blender == "bpy":
-        cmd = [sys.executable, str(script), "--", bh.REPO, out]
-    else:
-        cmd = [bh.BLENDERS["blender3"][0], "-b", "--factory-startup", "--python-exit-code",
-               "3", "--python", str(script), "--", bh.REPO, out]
-    run = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=bh.REPO)
+    run = subprocess.run(bh.script_command(blender, str(script), bh.REPO, out),
+                         capture_output=True, text=True, timeout=300, cwd=bh.REPO)
     assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
     d = np.load(out)
     np.testing.assert_allclose(d["view_plane"], d["export_plane"], rtol=1e-5, atol=1e-6)
@@ -326,21 +327,9 @@ def test_viewport_frame_from_a_depsgraph(blender, tmp_path):
     assert rel < 1e-4, f"viewport frame differs from the final render: rel RMSE {rel:.2e}"
 
 
-DRAW_SCRIPT = textwrap.dedent('''
-    import os, sys, time
-    import bpy
-    import numpy as np
-    repo, out = sys.argv[sys.argv.index("--") + 1:]
-    sys.path[:0] = [os.path.join(repo, "addon"), os.path.join(repo, "tests", "blender")]
-    if "--factory-startup" not in sys.argv:
-        bpy.ops.wm.read_factory_settings(use_empty=False)
-    import rsm_render, scenes
+DRAW_SCRIPT = SCENE_HEAD + textwrap.dedent('''
+    import time
     from rsm_render import engine as engine_module, viewport
-    rsm_render.register()
-    scenes.build_cornell_point(%(res)d)
-    scene = bpy.context.scene
-    scene.render.engine = "RSM"
-    scene.rsm.threads = 2
     # Small maps and few samples: eight full passes at 64 x 64 in about a second.
     scene.rsm.aa_samples, scene.rsm.samples = 2, 64
     scene.rsm.map_size, scene.rsm.shadow_map_size = 64, 256
@@ -407,12 +396,8 @@ def test_engine_view_update_and_draw(blender, tmp_path):
     script = tmp_path / "draw.py"
     script.write_text(DRAW_SCRIPT)
     out = str(tmp_path / "draw.npz")
-    if blender == "bpy":
-        cmd = [sys.executable, str(script), "--", bh.REPO, out]
-    else:
-        cmd = [bh.BLENDERS["blender3"][0], "-b", "--factory-startup", "--python-exit-code",
-               "3", "--python", str(script), "--", bh.REPO, out]
-    run = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=bh.REPO)
+    run = subprocess.run(bh.script_command(blender, str(script), bh.REPO, out),
+                         capture_output=True, text=True, timeout=300, cwd=bh.REPO)
     assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
     d = np.load(out)
     shapes, generations = d["shapes"], d["generations"]
