@@ -80,15 +80,14 @@ def checker_image(name, colorspace):
     return image
 
 
-def textured(name, image, extension, interpolation="Closest", principled=False):
+def _colored_by(name, node_type, principled=False):
+    """(material, node): a material whose Diffuse BSDF colour (or Principled base colour) is the
+    Color output of a new node of node_type."""
     mat = bpy.data.materials.new(name)
     mat.use_nodes = True
     nodes = mat.node_tree.nodes
     nodes.clear()
-    tex = nodes.new("ShaderNodeTexImage")
-    tex.image = image
-    tex.extension = extension
-    tex.interpolation = interpolation
+    source = nodes.new(node_type)
     if principled:
         bsdf = nodes.new("ShaderNodeBsdfPrincipled")
         color = bsdf.inputs["Base Color"]
@@ -97,8 +96,16 @@ def textured(name, image, extension, interpolation="Closest", principled=False):
         bsdf.inputs["Roughness"].default_value = 0.0
         color = bsdf.inputs["Color"]
     output = nodes.new("ShaderNodeOutputMaterial")
-    mat.node_tree.links.new(tex.outputs["Color"], color)
+    mat.node_tree.links.new(source.outputs["Color"], color)
     mat.node_tree.links.new(bsdf.outputs["BSDF"], output.inputs["Surface"])
+    return mat, source
+
+
+def textured(name, image, extension, interpolation="Closest", principled=False):
+    mat, tex = _colored_by(name, "ShaderNodeTexImage", principled)
+    tex.image = image
+    tex.extension = extension
+    tex.interpolation = interpolation
     return mat
 
 
@@ -149,17 +156,8 @@ COLOR_FACES = [(0.7, 0.2, 0.05), (0.1, 0.3, 0.9)]
 
 
 def _color_attribute_plane():
-    mat = bpy.data.materials.new("VertexColor")
-    mat.use_nodes = True
-    nodes = mat.node_tree.nodes
-    nodes.clear()
-    attr = nodes.new("ShaderNodeVertexColor")
+    mat, attr = _colored_by("VertexColor", "ShaderNodeVertexColor")
     attr.layer_name = "Col"
-    bsdf = nodes.new("ShaderNodeBsdfDiffuse")
-    bsdf.inputs["Roughness"].default_value = 0.0
-    output = nodes.new("ShaderNodeOutputMaterial")
-    mat.node_tree.links.new(attr.outputs["Color"], bsdf.inputs["Color"])
-    mat.node_tree.links.new(bsdf.outputs["BSDF"], output.inputs["Surface"])
     x0 = 8.0
     verts = [(x0, 0.0, 0.0), (x0 + 1.9, 0.0, 0.0), (x0 + 1.9, 1.9, 0.0), (x0, 1.9, 0.0)]
     obj = scenes.mesh_object("Colored", verts, [(0, 1, 2), (0, 2, 3)], mat)
@@ -175,18 +173,9 @@ POINT_COLORS = [(0.9, 0.1, 0.1), (0.1, 0.9, 0.1), (0.1, 0.1, 0.9), (0.9, 0.9, 0.
 
 
 def _point_attribute_plane():
-    mat = bpy.data.materials.new("Attribute")
-    mat.use_nodes = True
-    nodes = mat.node_tree.nodes
-    nodes.clear()
-    attr = nodes.new("ShaderNodeAttribute")
+    mat, attr = _colored_by("Attribute", "ShaderNodeAttribute")
     attr.attribute_type = 'GEOMETRY'
     attr.attribute_name = "PointCol"
-    bsdf = nodes.new("ShaderNodeBsdfDiffuse")
-    bsdf.inputs["Roughness"].default_value = 0.0
-    output = nodes.new("ShaderNodeOutputMaterial")
-    mat.node_tree.links.new(attr.outputs["Color"], bsdf.inputs["Color"])
-    mat.node_tree.links.new(bsdf.outputs["BSDF"], output.inputs["Surface"])
     verts = [(2.0, 3.0, 0.0), (3.9, 3.0, 0.0), (3.9, 4.9, 0.0), (2.0, 4.9, 0.0)]
     obj = scenes.mesh_object("Attribute", verts, [(0, 1, 2), (0, 2, 3)], mat)
     colors = obj.data.color_attributes.new("PointCol", 'FLOAT_COLOR', 'POINT')
