@@ -221,13 +221,6 @@ if spec["engine"] == "CYCLES":
     render_scene.setup_cycles(scene, spec["bounces"], spec["samples"], 0)
 else:
     render_scene.setup_rsm(scene, [f"{k}={v}" for k, v in spec.get("settings", {}).items()])
-    from rsm_render import export
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    t = time.perf_counter()
-    exported = export.export_scene(depsgraph, lambda m: None)
-    out["export_s"] = time.perf_counter() - t
-    out["triangles"] = int(len(exported["triangles"]))
-    del exported
     from rsm_render import engine
 bpy.ops.render.render()  # warm-up: the first render also loads kernels and fills caches
 runs = []
@@ -241,7 +234,7 @@ out["render_s"], timing = runs[len(runs) // 2]
 if timing:  # the parts of that (the median) render, as the engine timed them
     out["export_s"], out["core_s"], out["handback_s"] = (timing["export"], timing["core"],
                                                          timing["handback"])
-    out["stats"] = timing["stats"]
+    out["triangles"], out["stats"] = timing["triangles"], timing["stats"]
 def peak_rss():
     # VmHWM, the high-water mark of this process's own memory: getrusage's ru_maxrss is kept
     # across the exec that started this worker, so it would report at least the resident size

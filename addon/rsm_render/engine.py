@@ -18,7 +18,7 @@ _CORE_STAGES = (("time_raster", "Raster"), ("time_shadow", "Shadow"), ("time_rsm
 
 
 # The wall times of the last F12 render's parts, for benchmarks (bench/perf.py): export, the
-# core's render call, hand-back, each in seconds, and the core's own stats.
+# core's render call, hand-back, each in seconds, the triangles exported, and the core's stats.
 last_timing = {}
 
 
@@ -231,7 +231,7 @@ class RSMRenderEngine(bpy.types.RenderEngine):
         handback_time = time.perf_counter() - start
         last_timing.clear()
         last_timing.update(export=export_time, core=core_time, handback=handback_time,
-                           stats=dict(result["stats"]))
+                           triangles=len(scene_dict["triangles"]), stats=dict(result["stats"]))
         self.update_progress(1.0)
         self.update_stats("", stats_line(export_time, result["stats"], handback_time)
                           + " | " + plan_summary(result["plan"]))
