@@ -3,11 +3,20 @@ renders, as a legacy add-on in Blender 3.4 and 4.5 and as an extension in 4.5; t
 passes Blender's own validator; a core built for another Python is refused at register time
 with a message that says so, and nothing of the engine is left registered.
 
+The zip carries the shared libraries the core links that are not on every Linux system
+(libembree3.so.3 and libtbb.so.12, beside the core under their sonames). Which file of each
+soname a process loaded is read from its /proc/self/maps: one the process had loaded before the
+add-on is reused (Debian's Blender 3.4 links both; bpy 4.5 brings its own libtbb.so.12), any
+other must be the copy beside the installed core, even though the system has one too (the
+core's DT_RPATH $ORIGIN comes first). A plain Python process, which loads neither, maps both
+bundled copies and renders with them.
+
 Each install is one Blender process whose user config, scripts and resources are a temporary
 directory (BLENDER_USER_CONFIG/SCRIPTS/RESOURCES), so nothing of the checkout is on its path:
 the module that renders is the one the zip installed (checked by its file path).
 """
 
+import json
 import os
 import re
 import subprocess
@@ -23,14 +32,20 @@ import blender_harness as bh
 REPO = bh.REPO
 ADDON = os.path.join(REPO, "addon", "rsm_render")
 BUILD_ZIP = os.path.join(REPO, "tools", "build_zip.py")
+sys.path.insert(0, os.path.dirname(BUILD_ZIP))
+import build_zip  # noqa: E402  (its ELF reader)
+
+BUNDLED = ("libembree3.so.3", "libtbb.so.12")  # what the core links today, beside it in the zip
 BPY_SCRIPTS = None  # the bpy module's scripts folder, found below when bpy is installed
 RES = 64
 
 # Runs inside Blender: install the zip, enable it, render scenes.build_plane_point at 64x64
-# with the installed engine, save the pixels. Prints INSTALLED <module file> and exits 0, or
-# prints ENABLE FAILED: <message> and what is left registered, and exits 5.
+# with the installed engine, save the pixels. Prints INSTALLED <module file>, MAPPED_BEFORE and
+# MAPPED_AFTER <json list of the shared objects in /proc/self/maps> (before the install, after
+# the render), RAYS <seconds of the ray tracer's build> <visibility rays traced> and exits 0,
+# or prints ENABLE FAILED: <message> and what is left registered, and exits 5.
 INSTALL_SCRIPT = textwrap.dedent('''
-    import os, sys, traceback
+    import json, os, sys, traceback
     import bpy
     argv = sys.argv[sys.argv.index("--") + 1:]
     zip_path, mode, out, tests_blender = argv
@@ -38,6 +53,12 @@ INSTALL_SCRIPT = textwrap.dedent('''
 
     def leave(code):
         sys.stdout.flush(); sys.stderr.flush(); os._exit(code)
+
+    def mapped():
+        with open("/proc/self/maps") as maps:
+            fields = [line.split(None, 5) for line in maps]
+        paths = {f[5].strip() for f in fields if len(f) == 6}
+        return sorted(p for p in paths if p.startswith("/") and ".so" in os.path.basename(p))
 
     def left_registered():
         engines = [getattr(c, "bl_idname", "") for c in bpy.types.RenderEngine.__subclasses__()]
@@ -47,6 +68,7 @@ INSTALL_SCRIPT = textwrap.dedent('''
     try:
         if bpy.app.binary_path == "" or "--factory-startup" not in sys.argv:
             bpy.ops.wm.read_factory_settings(use_empty=False)
+        print("MAPPED_BEFORE " + json.dumps(mapped()))
         try:
             if mode == "legacy":
                 bpy.ops.preferences.addon_install(filepath=zip_path)
@@ -70,6 +92,9 @@ INSTALL_SCRIPT = textwrap.dedent('''
         exr = out + ".exr"
         render_scene.setup_output(scene, exr)
         bpy.ops.render.render(write_still=True)
+        print("MAPPED_AFTER " + json.dumps(mapped()))
+        timing = sys.modules[module.__name__ + ".engine"].last_timing
+        print("RAYS %%r %%d" %% (timing["stats"]["time_rays"], timing["stats"]["visibility_rays"]))
         image = render_scene.load_exr(exr, %(res)d, %(res)d)
         os.remove(exr)
         import numpy as np
@@ -131,6 +156,40 @@ def _line(run, prefix):
     return lines[-1] if lines else None
 
 
+def _by_soname(paths, sonames):
+    """{soname: [mapped files carrying it]} for the given sonames (read from each file's ELF
+    dynamic section: a file's name need not be its soname, e.g. libtbb.so.12.8)."""
+    out = {name: [] for name in sonames}
+    for path in paths:
+        try:
+            soname = build_zip.elf_dynamic(path)["soname"]
+        except (OSError, build_zip.BuildError):
+            continue
+        if soname in out:
+            out[soname].append(path)
+    return out
+
+
+def _check_loaded_libraries(before, after, core_dir):
+    """Each bundled soname is mapped from exactly one file after the render: the one mapped
+    before the add-on was installed if there was one (the loader reuses a loaded soname), else
+    the copy beside the installed core. Returns {soname: 'bundled' | 'process'}."""
+    before, after = _by_soname(before, BUNDLED), _by_soname(after, BUNDLED)
+    origin = {}
+    for name in BUNDLED:
+        assert len(after[name]) == 1, f"{name} is mapped from {after[name]}"
+        if before[name]:
+            assert after[name] == before[name], (
+                f"{name}: the process had {before[name]} loaded, yet {after[name]} is mapped")
+            origin[name] = "process"
+        else:
+            beside = os.path.join(core_dir, name)
+            assert os.path.realpath(after[name][0]) == os.path.realpath(beside), (
+                f"{name} was loaded from {after[name][0]}, not from beside the core ({beside})")
+            origin[name] = "bundled"
+    return origin
+
+
 # ----------------------------------------------------------------------------- no Blender
 
 def test_zip_contents(addon_zip):
@@ -144,6 +203,66 @@ def test_zip_contents(addon_zip):
                    "props.py", "ui.py", "viewport.py"):
         assert f"rsm_render/{needed}" in names, f"{needed} is not in the zip"
     assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
+
+
+def test_zip_carries_the_libraries_the_core_links(addon_zip, tmp_path):
+    """The libraries the core needs beyond the system's, and those they need, are beside the
+    core under their sonames, byte for byte the files the loader resolves here, with their
+    copyright files; nothing any of them needs is missing from the zip or the system."""
+    with zipfile.ZipFile(addon_zip) as z:
+        z.extractall(tmp_path)
+    folder = tmp_path / "rsm_render"
+    core = next(folder.glob("_core.*.so"))
+    libraries = sorted(p.name for p in folder.glob("lib*.so*"))
+    assert libraries == sorted(BUNDLED), libraries
+    system = build_zip.resolve_libraries(os.path.join(ADDON, core.name))
+    for name in BUNDLED:
+        dyn = build_zip.elf_dynamic(str(folder / name))
+        assert dyn["soname"] == name
+        with open(folder / name, "rb") as a, open(os.path.realpath(system[name]), "rb") as b:
+            assert a.read() == b.read(), f"{name} is not the file the loader finds here"
+        missing = [n for n in dyn["needed"]
+                   if n not in BUNDLED and not build_zip.is_system_library(n)]
+        assert not missing, f"{name} needs {missing}, neither bundled nor system"
+        assert (folder / "licenses" / f"{name}.copyright").stat().st_size > 0
+    dyn = build_zip.elf_dynamic(str(core))
+    assert "libembree3.so.3" in dyn["needed"] and dyn["rpath"] == "$ORIGIN", dyn
+
+
+def test_bundled_libraries_load_where_nothing_else_has(addon_zip, tmp_path):
+    """A plain Python process (no Blender: no Embree, no TBB of its own) imports the core from
+    the unpacked zip and renders a small scene with visibility rays: it maps the bundled
+    libembree3.so.3 and libtbb.so.12, not the system's (which are there too)."""
+    with zipfile.ZipFile(addon_zip) as z:
+        z.extractall(tmp_path)
+    code = textwrap.dedent('''
+        import json, os, sys
+        sys.path.insert(0, sys.argv[1]); sys.path.insert(1, sys.argv[2])
+        def mapped():
+            with open("/proc/self/maps") as maps:
+                fields = [line.split(None, 5) for line in maps]
+            return sorted({f[5].strip() for f in fields if len(f) == 6 and f[5].startswith("/")})
+        before = mapped()
+        from rsm_render import core
+        import core_scenes
+        result = core.render(core_scenes.cornell_box("spot"),
+                             {"width": 32, "height": 32, "samples": 16, "visibility": 1},
+                             outputs=["combined"])
+        print("RESULT " + json.dumps({"core": core.__file__, "before": before, "after": mapped(),
+                                      "rays": result["stats"]["visibility_rays"],
+                                      "mean": float(result["combined"][..., :3].mean())}))
+    ''')
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    env.pop("LD_LIBRARY_PATH", None)
+    run = subprocess.run([sys.executable, "-c", code, str(tmp_path), bh.TESTS],
+                         capture_output=True, text=True, timeout=120, env=env, cwd=str(tmp_path))
+    assert run.returncode == 0, run.stdout + run.stderr[-3000:]
+    out = json.loads(_line(run, "RESULT "))
+    assert out["core"].startswith(str(tmp_path)), out["core"]
+    origin = _check_loaded_libraries(out["before"], out["after"], str(tmp_path / "rsm_render"))
+    assert origin == {name: "bundled" for name in BUNDLED}, origin
+    assert out["rays"] > 0 and out["mean"] > 0.0, out
 
 
 def test_zip_is_reproducible(addon_zip, tmp_path):
@@ -216,9 +335,20 @@ def test_zip_installs_and_renders(blender, mode, addon_zip, tmp_path):
     assert installed and installed.startswith(user), (
         f"the engine that rendered is not the installed one: {installed}")
     assert _line(run, "LEFT ").startswith("engine=True scene_rsm=True")
+    # Which Embree and TBB the render ran on: Blender's own if it had loaded one (3.4 links
+    # both; 4.5's bpy brings libtbb.so.12), else the copy beside the installed core. 4.5 has no
+    # Embree 3 (it uses Embree 4): its libembree3.so.3 must be the bundled one.
+    origin = _check_loaded_libraries(json.loads(_line(run, "MAPPED_BEFORE ")),
+                                     json.loads(_line(run, "MAPPED_AFTER ")),
+                                     os.path.dirname(installed))
+    if blender == "bpy":
+        assert origin["libembree3.so.3"] == "bundled", origin
+    # The plane's bounce needs no ray (it cannot light itself), but the ray tracer was built.
+    build_s, rays = _line(run, "RAYS ").split()
+    assert float(build_s) > 0.0, "the render built no ray tracer: Embree did not run"
     reference = bh.render_result(blender, "plane_point", "RSM", res=RES)
     bh.record(f"zip_install[{blender},{mode}]", module=installed[len(user):],
-              mean=float(image[..., :3].mean()))
+              mean=float(image[..., :3].mean()), libraries=origin, rays_build_s=float(build_s))
     assert image[..., :3].mean() > 0.01, "the installed engine rendered black"
     assert np.array_equal(image, reference.image), (
         "the installed engine renders other pixels than the checkout's")
