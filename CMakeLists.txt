@@ -36,6 +36,8 @@ if(CMAKE_C_COMPILER_ID STREQUAL "GNU" AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64
 endif()
 
 find_package(Threads REQUIRED)
+# Embree 3 (Debian's libembree-dev), the ray tracer of the ray-query stage (csrc/rsm_rays.c).
+find_package(embree 3 REQUIRED)
 
 add_library(rsm_core STATIC
   csrc/rsm_context.c
@@ -47,17 +49,23 @@ add_library(rsm_core STATIC
   csrc/rsm_gather.c
   csrc/rsm_interp.c
   csrc/rsm_render.c
-  csrc/rsm_texture.c)
+  csrc/rsm_texture.c
+  csrc/rsm_rays.c)
 target_include_directories(rsm_core PUBLIC csrc)
-target_link_libraries(rsm_core PUBLIC Threads::Threads m)
+target_link_libraries(rsm_core PUBLIC embree Threads::Threads m)
 
 if(RSM_PYTHON)
   # Blender 4.x (pip bpy) and Debian's Blender 3.4 both run CPython 3.11.
   find_package(Python3 3.11 EXACT REQUIRED COMPONENTS Interpreter Development.Module)
   Python3_add_library(_core MODULE WITH_SOABI csrc/rsm_binding.c)
   target_link_libraries(_core PRIVATE rsm_core)
+  # The add-on zip carries the shared libraries the core links (Embree and TBB) beside it: the
+  # core looks in its own folder first. DT_RPATH rather than DT_RUNPATH, so that Embree's own
+  # dependency (TBB) is looked for there too.
   set_target_properties(_core PROPERTIES
-    LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/addon/rsm_render)
+    LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/addon/rsm_render
+    BUILD_RPATH "$ORIGIN")
+  target_link_options(_core PRIVATE "LINKER:--disable-new-dtags")
   # The installable add-on zip with this core inside, in dist/ (tools/build_zip.py).
   add_custom_target(addon_zip
     COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/tools/build_zip.py --no-build
