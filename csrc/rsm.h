@@ -148,8 +148,15 @@ typedef struct rsm_scene {
     X(int, shadow_map_size, 1024) /* shadow map texels per side */                          \
     X(int, interpolation, 1)      /* screen-space interpolation of indirect light */        \
     X(int, interp_step, 4)        /* coarse grid spacing, pixels */                         \
-    X(int, weighting, 0)          /* 0 consistent (weight ~ xi1), 1 the paper's xi1^2 */    \
+    X(int, weighting, 2)          /* 0 consistent (uniform in distance, weight ~ xi1), 1 the \
+                                     paper's xi1^2, 2 half uniform and half log-uniform in   \
+                                     distance, weighted as one mixture */                    \
     X(int, brute_force, 0)        /* gather every texel (exact for the RSM, slow) */        \
+    X(int, visibility, 1)         /* the bounce's visibility: 0 none (the paper: light      \
+                                     leaks through walls), 1 traced for visibility_rays of   \
+                                     the gather's samples, chosen by their contribution, 2   \
+                                     traced for every sample (the reference) */              \
+    X(int, visibility_rays, 32)   /* rays per gather with visibility 1 */                   \
     X(int, film_transparent, 0)   /* background alpha 0 */                                  \
     X(int, seed, 0)               /* varies the per-pixel hash */                           \
     X(float, prune_radiance, 3e-5f) /* skip a bounce that cannot add this much radiance: a    \
@@ -197,13 +204,15 @@ typedef struct rsm_light_plan {
 } rsm_light_plan;
 
 typedef struct rsm_stats {
-    /* Wall time of each stage, s: the camera raster, the render plan, shadow maps, RSMs, the
+    /* Wall time of each stage, s: the camera raster, the render plan, the ray tracer's
+       hierarchy, shadow maps, RSMs, the
        gather on the coarse grid, the indirect light per pixel (interpolated, or gathered where
        it cannot be), direct shading with every output plane, and the whole call. */
-    double time_raster, time_plan, time_shadow, time_rsm, time_gather, time_interp, time_shade,
-        time_total;
+    double time_raster, time_plan, time_rays, time_shadow, time_rsm, time_gather, time_interp,
+        time_shade, time_total;  /* time_rays: building the ray tracer's hierarchy */
     double interpolated_share;  /* fraction of camera samples whose indirect was interpolated */
     int64_t gather_samples;     /* texel evaluations made by the gather */
+    int64_t visibility_rays;    /* segments traced for the bounce's visibility */
     int64_t triangles_drawn;    /* camera-view triangles that reached the rasterizer */
     int threads;
     int plan_emission;          /* some material emits: emission is added */

@@ -225,6 +225,7 @@ static PyObject *stats_to_dict(const rsm_stats *st)
     if (!d) return NULL;
     if (put(d, "time_raster", PyFloat_FromDouble(st->time_raster)) < 0 ||
         put(d, "time_plan", PyFloat_FromDouble(st->time_plan)) < 0 ||
+        put(d, "time_rays", PyFloat_FromDouble(st->time_rays)) < 0 ||
         put(d, "time_shadow", PyFloat_FromDouble(st->time_shadow)) < 0 ||
         put(d, "time_rsm", PyFloat_FromDouble(st->time_rsm)) < 0 ||
         put(d, "time_gather", PyFloat_FromDouble(st->time_gather)) < 0 ||
@@ -233,6 +234,7 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "time_total", PyFloat_FromDouble(st->time_total)) < 0 ||
         put(d, "interpolated_share", PyFloat_FromDouble(st->interpolated_share)) < 0 ||
         put(d, "gather_samples", PyLong_FromLongLong(st->gather_samples)) < 0 ||
+        put(d, "visibility_rays", PyLong_FromLongLong(st->visibility_rays)) < 0 ||
         put(d, "triangles_drawn", PyLong_FromLongLong(st->triangles_drawn)) < 0 ||
         put(d, "threads", PyLong_FromLong(st->threads)) < 0 ||
         put(d, "faces_rendered", PyLong_FromLong(st->faces_rendered)) < 0 ||

@@ -10,6 +10,9 @@
 
 #include <float.h>
 
+/* Texels: the log-uniform density starts this far from the receiver's projection. */
+#define MIX_R0 0.5f
+
 enum { GATHER_BLOCK = 64, TEXEL_FLOATS = (int)(sizeof(rsm_texel) / sizeof(float)), LANES = 8 };
 
 /* The lanes of a sum added pairwise, always in this order. */
@@ -43,25 +46,45 @@ __attribute__((target_clones("avx2", "default")))
 #endif
 static v3 gather_samples(const rsm_texel *texel, int size, const float *directions, int n_samples,
                          float s, float t, float R, float scale, int weighting, float u1,
-                         float rot_s, float rot_c, v3 x, v3 n)
+                         float rot_s, float rot_c, v3 x, v3 n, float *out_c,
+                         const rsm_texel **out_t)
 {
     float acc_r[LANES] = {0}, acc_g[LANES] = {0}, acc_b[LANES] = {0};
     const float inv_n = 1.0f / (float)n_samples;
     /* The weight's extra xi1 of the paper's weighting, as 0 or 1: exact, and no branch. */
-    const float paper = weighting ? 1.0f : 0.0f;
+    const float paper = weighting == RSM_WEIGHTING_PAPER ? 1.0f : 0.0f;
     /* The texels as floats (rsm_texel: px, py, pz, r2, fr, fg, fb, n_oct), indexed by float. */
     const float *tf = (const float *)texel;
     const int32_t *ti = (const int32_t *)texel;
     int32_t bi[GATHER_BLOCK];
     float bw[GATHER_BLOCK], br[GATHER_BLOCK], bgc[GATHER_BLOCK], bb[GATHER_BLOCK];
+    float r_log[GATHER_BLOCK];
+    /* The mixture's two radial densities, each as p(r) 2 pi r: uniform in r, 1/R; uniform in
+       log r over [r0, R], 1/(r L). Each takes every other sample of the stratified sequence,
+       and a sample's weight is 1/(N p) under their half-half mixture (one-sample MIS with the
+       balance heuristic), so neither strategy's samples are weighted as if drawn alone. */
+    const int mix = weighting == RSM_WEIGHTING_MIXTURE;
+    const float r0 = mix ? fminf(MIX_R0, 0.5f * R) : 0.0f;
+    const float L = mix ? logf(R / r0) : 0.0f;
+    const float uniform_term = mix ? 0.5f / R : 1.0f / R;
+    /* r0 e^(L xi1) of the odd samples, xi1 = (k + u1) / N, by a running product. */
+    const float log_step = mix ? expf(2.0f * L * inv_n) : 1.0f;
+    float r_next = mix ? r0 * expf(L * (1.0f + u1) * inv_n) : 0.0f;
     for (int k0 = 0; k0 < n_samples; k0 += GATHER_BLOCK) {
         const int m_n = n_samples - k0 < GATHER_BLOCK ? n_samples - k0 : GATHER_BLOCK;
+        if (mix) {
+            for (int j = 1; j < m_n; j += 2) { /* k0 is even, so k = k0 + j is odd */
+                r_log[j] = r_next;
+                r_next *= log_step;
+            }
+        }
         for (int j = 0; j < m_n; j++) {
             const int k = k0 + j;
             const float xi1 = ((float)k + u1) * inv_n;
             const float bs = directions[2 * k], bc = directions[2 * k + 1];
             const float sin_a = bs * rot_c + bc * rot_s, cos_a = bc * rot_c - bs * rot_s;
-            const float r = R * xi1;
+            const int from_log = mix & k;
+            const float r = from_log ? r_log[j] : R * xi1;
             const float fx = s + r * sin_a, fy = t + r * cos_a;
             /* floor, written so that it vectorizes without SSE4.1 */
             int32_t tx = (int32_t)fx, ty = (int32_t)fy;
@@ -69,7 +92,10 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
             ty -= fy < (float)ty;
             const int inside = (tx >= 0) & (ty >= 0) & (tx < size) & (ty < size);
             bi[j] = (ty * size + tx) * inside * TEXEL_FLOATS;
-            bw[j] = inside ? scale * xi1 * (paper * xi1 + (1.0f - paper)) : 0.0f;
+            const float log_term = mix && r >= r0 ? 0.5f / (r * L) : 0.0f;
+            const float w = mix ? scale * r / (uniform_term + log_term)
+                                : scale * xi1 * (paper * xi1 + (1.0f - paper));
+            bw[j] = inside ? w : 0.0f;
         }
         for (int j = 0; j < m_n; j++) {
             const int32_t i = bi[j];
@@ -87,6 +113,16 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
             br[j] = tf[i + 4] * gw;
             bgc[j] = tf[i + 5] * gw;
             bb[j] = tf[i + 6] * gw;
+        }
+        /* For visibility: what each sample adds, and its texel. */
+        if (out_c) {
+            for (int j = 0; j < m_n; j++) {
+                float *c = out_c + 3 * (size_t)(k0 + j);
+                c[0] = br[j];
+                c[1] = bgc[j];
+                c[2] = bb[j];
+                out_t[k0 + j] = (const rsm_texel *)(tf + bi[j]);
+            }
         }
         /* Sample j adds to lane j % LANES of each sum: the lanes are independent chains the
            compiler keeps in vector registers (one chain would make every add wait for the one
@@ -108,14 +144,28 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
     return v3_make(E[0], E[1], E[2]);
 }
 
+/* The gather over one face of a map; with out_c, what each of its samples adds (3 floats) and
+   its texel go to out_c and out_t, and *n_out counts them. */
 static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gather_params *p,
-                      int n_samples, v3 x, v3 n, uint32_t rnd, int64_t *evals)
+                      int n_samples, v3 x, v3 n, uint32_t rnd, int64_t *evals, float *out_c,
+                      const rsm_texel **out_t, int *n_out)
 {
     const int size = m->size;
     if (p->brute_force) {
         v3 E = v3_make(0, 0, 0);
-        for (size_t i = 0; i < (size_t)size * size; i++) E = v3_add(E, texel_irradiance(&m->texel[i], x, n));
-        *evals += (int64_t)size * size;
+        const size_t n_texels = (size_t)size * size;
+        for (size_t i = 0; i < n_texels; i++) {
+            const v3 Ei = texel_irradiance(&m->texel[i], x, n);
+            E = v3_add(E, Ei);
+            if (out_c) {
+                out_c[3 * i] = Ei.x;
+                out_c[3 * i + 1] = Ei.y;
+                out_c[3 * i + 2] = Ei.z;
+                out_t[i] = &m->texel[i];
+            }
+        }
+        if (n_out) *n_out = (int)n_texels;
+        *evals += (int64_t)n_texels;
         return E;
     }
     float s, t, depth;
@@ -127,14 +177,16 @@ static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gat
         s = t = 0.5f * (float)size;
     }
     const float R = p->radius * (float)size;
-    const float scale = p->weighting ? 3.0f * RSM_PI * R * R / (float)n_samples
-                                     : 2.0f * RSM_PI * R * R / (float)n_samples;
+    const float scale = p->weighting == RSM_WEIGHTING_PAPER ? 3.0f * RSM_PI * R * R / (float)n_samples
+                      : p->weighting == RSM_WEIGHTING_MIXTURE ? 2.0f * RSM_PI / (float)n_samples
+                                                              : 2.0f * RSM_PI * R * R / (float)n_samples;
     const float u1 = rsm_u01(rnd), u2 = rsm_u01(rsm_hash(rnd));
     /* xi2 = frac(k phi + u2): the per-pixel u2 rotates every direction by the same angle. */
     const float rot_s = sinf(2.0f * RSM_PI * u2), rot_c = cosf(2.0f * RSM_PI * u2);
     *evals += n_samples;
+    if (n_out) *n_out = n_samples;
     return gather_samples(m->texel, size, p->directions, n_samples, s, t, R, scale, p->weighting,
-                          u1, rot_s, rot_c, x, n);
+                          u1, rot_s, rot_c, x, n, out_c, out_t);
 }
 
 void rsm_gather_directions(float *dst, int n)
@@ -148,19 +200,147 @@ void rsm_gather_directions(float *dst, int n)
     }
 }
 
-v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *params, v3 x, v3 n,
-              uint32_t rnd, int64_t *evals)
+/* A light's samples are shared among its faces (a point light's six). */
+static int samples_per_view(const rsm_rsm *r, const rsm_gather_params *params)
 {
-    v3 E = v3_make(0, 0, 0);
-    for (int l = 0; l < n_rsm; l++) {
-        const rsm_rsm *r = rsm[l];
-        /* A light's samples are shared among its faces (a point light's six). */
-        int per_view = params->samples / (r->views.n > 0 ? r->views.n : 1);
-        if (per_view < 1) per_view = 1;
-        for (int v = 0; v < r->views.n; v++) {
-            uint32_t h = rsm_hash3(rnd, (uint32_t)r->light_index, (uint32_t)v);
-            E = v3_add(E, gather_view(&r->views.view[v], &r->map[v], params, per_view, x, n, h, evals));
+    const int per_view = params->samples / (r->views.n > 0 ? r->views.n : 1);
+    return per_view < 1 ? 1 : per_view;
+}
+
+size_t rsm_gather_capacity(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *params)
+{
+    size_t cap = 0;
+    for (int l = 0; l < n_rsm; l++)
+        for (int v = 0; v < rsm[l]->views.n; v++)
+            cap += params->brute_force ? (size_t)rsm[l]->map[v].size * (size_t)rsm[l]->map[v].size
+                                       : (size_t)samples_per_view(rsm[l], params);
+    return cap;
+}
+
+rsm_status rsm_gather_scratch_alloc(rsm_ctx *ctx, int threads, size_t cap, rsm_gather_scratch *dst)
+{
+    if (cap < 1) cap = 1;
+    /* Per sample: 3 floats, a texel pointer, a pick and its weight, a segment, a flag. */
+    const size_t per = 3 * sizeof(float) + sizeof(rsm_texel *) + sizeof(int) + sizeof(float) +
+                       sizeof(rsm_segment) + 1;
+    char *block = rsm_alloc(ctx, (size_t)threads * cap, per);
+    if (!block) return RSM_ERR_NOMEM;
+    char *p = block;
+    for (int i = 0; i < threads; i++) {
+        rsm_gather_scratch *s = &dst[i];
+        s->cap = (int)cap;
+        /* The members in order of alignment, pointers and segments first. */
+        s->t = (const rsm_texel **)p;
+        p += cap * sizeof(rsm_texel *);
+        s->seg = (rsm_segment *)p;
+        p += cap * sizeof(rsm_segment);
+        s->c = (float *)p;
+        p += cap * 3 * sizeof(float);
+        s->pick_w = (float *)p;
+        p += cap * sizeof(float);
+        s->pick = (int *)p;
+        p += cap * sizeof(int);
+        s->occluded = (unsigned char *)p;
+        p += cap;
+    }
+    return RSM_OK;
+}
+
+void rsm_gather_scratch_free(rsm_ctx *ctx, rsm_gather_scratch *first)
+{
+    if (first && first->t) rsm_free(ctx, (void *)first->t);
+}
+
+/* sum_j c_j V_j over the m samples in scratch, V_j = 1 where the segment from x to sample j's
+   texel is free: every sample that adds light traced (vis_rays 0, or fewer such samples than
+   rays), or K = vis_rays of them drawn in proportion to what they add, by stratified
+   (systematic) resampling of their running sum with one offset from `rnd`. */
+static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m, v3 x, v3 n,
+                      uint32_t rnd, int64_t *rays_traced)
+{
+    double C = 0.0;
+    int nonzero = 0;
+    for (int j = 0; j < m; j++) {
+        const float lum = sc->c[3 * j] + sc->c[3 * j + 1] + sc->c[3 * j + 2];
+        C += lum;
+        nonzero += lum > 0.0f;
+    }
+    if (!(C > 0.0)) return v3_make(0, 0, 0);
+    int n_pick = 0;
+    const int K = p->vis_rays;
+    if (K <= 0 || nonzero <= K) {
+        for (int j = 0; j < m; j++) {
+            if (!(sc->c[3 * j] + sc->c[3 * j + 1] + sc->c[3 * j + 2] > 0.0f)) continue;
+            sc->pick[n_pick] = j;
+            sc->pick_w[n_pick] = 1.0f;
+            n_pick++;
+        }
+    } else {
+        /* Sample j is drawn once for each of the points (i + u) C / K, i < K, that fall in its
+           stretch of the running sum; a draw stands for C / K of light, so sample j adds
+           c_j (C / K) / lum_j per draw. */
+        const double step = C / (double)K;
+        double target = rsm_u01(rnd) * step, run = 0.0;
+        for (int j = 0; j < m && n_pick < K; j++) {
+            const float lum = sc->c[3 * j] + sc->c[3 * j + 1] + sc->c[3 * j + 2];
+            if (!(lum > 0.0f)) continue;
+            run += lum;
+            int draws = 0;
+            while (target < run && n_pick + draws < K) {
+                draws++;
+                target += step;
+            }
+            if (draws == 0) continue;
+            sc->pick[n_pick] = j;
+            sc->pick_w[n_pick] = (float)((double)draws * step / (double)lum);
+            n_pick++;
         }
     }
+    /* The drawn samples whose segments are traced are packed to the front; a sample whose ends
+       touch has nothing between them and is seen. */
+    double E[3] = {0.0, 0.0, 0.0};
+    int n_trace = 0;
+    for (int i = 0; i < n_pick; i++) {
+        const int j = sc->pick[i];
+        const float w = sc->pick_w[i];
+        const rsm_texel *t = sc->t[j];
+        if (rsm_rays_segment(p->rays, x, n, v3_make(t->px, t->py, t->pz), rsm_oct_decode(t->n_oct),
+                             &sc->seg[n_trace])) {
+            sc->pick[n_trace] = j;
+            sc->pick_w[n_trace] = w;
+            n_trace++;
+        } else {
+            for (int k = 0; k < 3; k++) E[k] += (double)sc->c[3 * j + k] * w;
+        }
+    }
+    rsm_rays_occluded(p->rays, n_trace, sc->seg, 0, sc->occluded);
+    *rays_traced += n_trace;
+    for (int i = 0; i < n_trace; i++) {
+        if (sc->occluded[i]) continue;
+        const float *c = sc->c + 3 * (size_t)sc->pick[i];
+        for (int k = 0; k < 3; k++) E[k] += (double)c[k] * sc->pick_w[i];
+    }
+    return v3_make((float)E[0], (float)E[1], (float)E[2]);
+}
+
+v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *params, v3 x, v3 n,
+              uint32_t rnd, rsm_gather_scratch *scratch, int64_t *evals, int64_t *rays_traced)
+{
+    v3 E = v3_make(0, 0, 0);
+    const int traced = params->rays != NULL;
+    int m = 0;
+    for (int l = 0; l < n_rsm; l++) {
+        const rsm_rsm *r = rsm[l];
+        const int per_view = samples_per_view(r, params);
+        for (int v = 0; v < r->views.n; v++) {
+            uint32_t h = rsm_hash3(rnd, (uint32_t)r->light_index, (uint32_t)v);
+            int got = 0;
+            E = v3_add(E, gather_view(&r->views.view[v], &r->map[v], params, per_view, x, n, h, evals,
+                                      traced ? scratch->c + 3 * (size_t)m : NULL,
+                                      traced ? scratch->t + m : NULL, traced ? &got : NULL));
+            m += got;
+        }
+    }
+    if (traced) E = visible_sum(params, scratch, m, x, n, rsm_hash(rnd ^ 0x5bd1e995u), rays_traced);
     return v3_mul(E, RSM_INV_PI);
 }

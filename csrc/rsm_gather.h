@@ -2,16 +2,41 @@
 #ifndef RSM_GATHER_H
 #define RSM_GATHER_H
 
+#include "rsm_rays.h"
 #include "rsm_reflective.h"
+
+/* The gather's weighting (rsm_settings.weighting). */
+enum { RSM_WEIGHTING_CONSISTENT = 0, RSM_WEIGHTING_PAPER = 1, RSM_WEIGHTING_MIXTURE = 2 };
 
 typedef struct rsm_gather_params {
     int samples;      /* per light */
     float radius;     /* fraction of the map side */
-    int weighting;    /* 0 consistent, 1 the paper's xi1^2 */
+    int weighting;    /* RSM_WEIGHTING_* */
     int brute_force;  /* every texel, weight 1 */
     const float *directions; /* `samples` pairs (sin, cos) of 2 pi frac(k phi): the pattern's
                                 angles before the per-pixel rotation (rsm_gather_directions) */
+    const rsm_rays *rays;    /* NULL: no visibility (every texel reaches every receiver) */
+    int vis_rays;            /* rays per gather; 0: one for every sample that adds light */
 } rsm_gather_params;
+
+/* Per-thread room for a gather with visibility: each sample's contribution and texel, and the
+   segments traced. */
+typedef struct rsm_gather_scratch {
+    int cap;                 /* samples it holds */
+    float *c;                /* 3 per sample: what it adds, before visibility */
+    const rsm_texel **t;     /* per sample: its texel */
+    int *pick;               /* the samples traced */
+    float *pick_w;           /* their weights */
+    rsm_segment *seg;
+    unsigned char *occluded;
+} rsm_gather_scratch;
+
+/* Samples one gather holds, for `n_rsm` maps: the sampled gather's, or every texel's. */
+size_t rsm_gather_capacity(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *params);
+/* Room for `threads` gathers of `cap` samples each, in one allocation (freed by
+   rsm_gather_scratch_free on the first). */
+rsm_status rsm_gather_scratch_alloc(rsm_ctx *ctx, int threads, size_t cap, rsm_gather_scratch *dst);
+void rsm_gather_scratch_free(rsm_ctx *ctx, rsm_gather_scratch *first);
 
 /* Fills dst (2 x n floats) with the sampling pattern's unrotated directions. */
 void rsm_gather_directions(float *dst, int n);
@@ -20,8 +45,14 @@ void rsm_gather_directions(float *dst, int n);
    `n_rsm` lights, at x with unit normal n. Each texel is taken as a disk of its own area, so
    the d^2 + r_p^2 (the exact on-axis irradiance of such a disk) never divides by zero and is
    bounded by Phi_p / (pi r_p^2), however close the receiver comes. `rnd` rotates the sampling
-   pattern per pixel. `evals` counts the texels visited. */
+   pattern per pixel. `evals` counts the texels visited.
+   With params->rays, a sample adds its light only where the segment from x to its texel is free.
+   Tracing each sample is the reference; with vis_rays = K, K samples are drawn by stratified
+   resampling in proportion to what they add (over all the lights' samples at once), and each
+   drawn sample stands for share C/K of the unoccluded sum C. That is unbiased against tracing
+   every sample, and it traces where the light comes from. `scratch` (the calling thread's) is
+   only read with rays. `rays_traced` counts the segments. */
 v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *params, v3 x, v3 n,
-              uint32_t rnd, int64_t *evals);
+              uint32_t rnd, rsm_gather_scratch *scratch, int64_t *evals, int64_t *rays_traced);
 
 #endif

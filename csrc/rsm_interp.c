@@ -22,6 +22,7 @@ typedef struct coarse_job {
     int n_rsm;
     const rsm_gather_params *params;
     uint32_t seed;
+    rsm_gather_scratch *scratch; /* one per thread */
     rsm_coarse *c;
 } coarse_job;
 
@@ -32,7 +33,7 @@ static rsm_status coarse_row_task(void *user, int64_t gy, int thread)
     coarse_job *job = (coarse_job *)user;
     rsm_coarse *c = job->c;
     const rsm_view *view = job->cam->view;
-    int64_t evals = 0;
+    int64_t evals = 0, rays = 0;
     for (int gx = 0; gx < c->gw; gx++) {
         if (rsm_poll(job->ctx, thread)) return RSM_ERR_CANCELLED;
         const size_t node = (size_t)gy * c->gw + gx;
@@ -48,7 +49,8 @@ static rsm_status coarse_row_task(void *user, int64_t gy, int thread)
         rsm_surface s = rsm_surface_at(job->cam->scene, view, tri, job->cam->vb->b1[e],
                                        job->cam->vb->b2[e]);
         v3 E = rsm_gather(job->rsm, job->n_rsm, job->params, s.p, s.n,
-                          rsm_pixel_hash(job->seed, x, y, 0, PURPOSE_GATHER), &evals);
+                          rsm_pixel_hash(job->seed, x, y, 0, PURPOSE_GATHER),
+                          &job->scratch[thread], &evals, &rays);
         c->E_raw[3 * node] = E.x; c->E_raw[3 * node + 1] = E.y; c->E_raw[3 * node + 2] = E.z;
         c->depth[node] = rsm_view_depth(view, s.p);
         c->p[3 * node] = s.p.x; c->p[3 * node + 1] = s.p.y; c->p[3 * node + 2] = s.p.z;
@@ -56,6 +58,7 @@ static rsm_status coarse_row_task(void *user, int64_t gy, int thread)
         c->valid[node] = 1;
     }
     c->row_evals[gy] = evals;
+    c->row_rays[gy] = rays;
     return RSM_OK;
 }
 
@@ -107,7 +110,7 @@ static rsm_status filter_row_task(void *user, int64_t gy, int thread)
 
 rsm_status rsm_coarse_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam, const rsm_rsm *const *rsm,
                             int n_rsm, const rsm_gather_params *params, int step, uint32_t seed,
-                            rsm_coarse *c)
+                            rsm_gather_scratch *scratch, rsm_coarse *c)
 {
     memset(c, 0, sizeof *c);
     const int W = cam->view->width, H = cam->view->height;
@@ -125,12 +128,13 @@ rsm_status rsm_coarse_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam, const 
     c->n = rsm_alloc(ctx, n * 3, sizeof(float));
     c->valid = rsm_alloc(ctx, n, 1);
     c->row_evals = rsm_calloc(ctx, (size_t)c->gh, sizeof(int64_t));
+    c->row_rays = rsm_calloc(ctx, (size_t)c->gh, sizeof(int64_t));
     if (!c->xs || !c->ys || !c->E || !c->E_raw || !c->depth || !c->p || !c->n || !c->valid ||
-        !c->row_evals)
+        !c->row_evals || !c->row_rays)
         return RSM_ERR_NOMEM;
     for (int i = 0; i < c->gw; i++) c->xs[i] = i * step < W - 1 ? i * step : W - 1;
     for (int i = 0; i < c->gh; i++) c->ys[i] = i * step < H - 1 ? i * step : H - 1;
-    coarse_job job = {ctx, cam, rsm, n_rsm, params, seed, c};
+    coarse_job job = {ctx, cam, rsm, n_rsm, params, seed, scratch, c};
     rsm_status st = rsm_parallel_for(ctx, c->gh, coarse_row_task, &job);
     if (st != RSM_OK) return st;
     return rsm_parallel_for(ctx, c->gh, filter_row_task, &job);
@@ -147,6 +151,7 @@ void rsm_coarse_free(rsm_ctx *ctx, rsm_coarse *c)
     rsm_free(ctx, c->n);
     rsm_free(ctx, c->valid);
     rsm_free(ctx, c->row_evals);
+    rsm_free(ctx, c->row_rays);
     memset(c, 0, sizeof *c);
 }
 
@@ -154,6 +159,13 @@ int64_t rsm_coarse_evals(const rsm_coarse *c)
 {
     int64_t s = 0;
     for (int i = 0; i < c->gh; i++) s += c->row_evals[i];
+    return s;
+}
+
+int64_t rsm_coarse_rays(const rsm_coarse *c)
+{
+    int64_t s = 0;
+    for (int i = 0; i < c->gh; i++) s += c->row_rays[i];
     return s;
 }
 

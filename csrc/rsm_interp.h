@@ -15,6 +15,7 @@ typedef struct rsm_coarse {
     float *p, *n;          /* 3 per node: surface position and normal */
     unsigned char *valid;  /* a surface was hit at the node */
     int64_t *row_evals;    /* texel evaluations per node row */
+    int64_t *row_rays;     /* visibility segments traced per node row */
 } rsm_coarse;
 
 /* Where the camera's surfaces come from: the camera view and its visibility buffer. */
@@ -38,9 +39,10 @@ uint32_t rsm_pixel_hash(uint32_t seed, int x, int y, int k, uint32_t purpose);
 
 rsm_status rsm_coarse_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam, const rsm_rsm *const *rsm,
                             int n_rsm, const rsm_gather_params *params, int step, uint32_t seed,
-                            rsm_coarse *coarse);
+                            rsm_gather_scratch *scratch, rsm_coarse *coarse);
 void rsm_coarse_free(rsm_ctx *ctx, rsm_coarse *coarse);
 int64_t rsm_coarse_evals(const rsm_coarse *coarse);
+int64_t rsm_coarse_rays(const rsm_coarse *coarse);
 
 /* Indirect irradiance for the camera sample at continuous pixel position (px, py) with surface
    (p, n) at `depth`, interpolated from at least 3 of its 4 surrounding nodes whose surfaces

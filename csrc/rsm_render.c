@@ -38,11 +38,13 @@ typedef struct render_state {
     rsm_gather_params gather;
     float *directions;          /* the gather pattern's directions, 2 x samples */
     float *tri_plane;           /* per triangle plane, for the shadow test (made on first use) */
+    rsm_rays rays;              /* the ray tracer over the scene (built when the plan needs it) */
+    rsm_gather_scratch *scratch;/* one per thread, for gathers with visibility */
     rsm_coarse coarse;
     int use_coarse;
     int has_emission, has_background;
     rsm_bounds *row_bounds;     /* visible bounds per camera row */
-    int64_t *row_evals, *row_interp, *row_surface;
+    int64_t *row_evals, *row_interp, *row_surface, *row_rays;
     float *indirect;            /* 3 per pixel: indirect radiance (the output plane, or scratch) */
     int own_indirect;           /* indirect is scratch of ours */
 } render_state;
@@ -192,7 +194,7 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
     const rsm_view *cam = &rs->cam;
     const int W = cam->width, spp = cam->spp;
     const float scale = RSM_INV_PI / (float)spp;
-    int64_t evals = 0, interp = 0, surfaces = 0;
+    int64_t evals = 0, interp = 0, surfaces = 0, rays = 0;
     fragment frag[RSM_MAX_AA];
     int16_t of[RSM_MAX_AA];
     v3 rep_p[RSM_MAX_AA], rep_n[RSM_MAX_AA], rep_E[RSM_MAX_AA];
@@ -230,7 +232,7 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
                     E_ind = rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s.p, s.n,
                                        rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, f->first,
                                                       PURPOSE_SHADE_GATHER),
-                                       &evals);
+                                       &rs->scratch[thread], &evals, &rays);
                 }
                 interp += interpolated * f->n;
                 rep_interp[n_rep] = interpolated;
@@ -245,6 +247,7 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
         for (int c = 0; c < 3; c++) dst[c] = indirect[c] * scale;
     }
     rs->row_evals[y] = evals;
+    rs->row_rays[y] = rays;
     rs->row_interp[y] = interp;
     rs->row_surface[y] = surfaces;
     return RSM_OK;
@@ -422,12 +425,16 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->rsm);
     rsm_free(ctx, (void *)rs->rsm_list);
     rsm_coarse_free(ctx, &rs->coarse);
+    rsm_gather_scratch_free(ctx, rs->scratch);
+    rsm_free(ctx, rs->scratch);
+    rsm_rays_free(&rs->rays);
     rsm_free(ctx, rs->directions);
     rsm_free(ctx, rs->tri_plane);
     rsm_free(ctx, rs->row_bounds);
     rsm_free(ctx, rs->row_evals);
     rsm_free(ctx, rs->row_interp);
     rsm_free(ctx, rs->row_surface);
+    rsm_free(ctx, rs->row_rays);
     if (rs->own_indirect) rsm_free(ctx, rs->indirect);
 }
 
@@ -478,6 +485,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     rs.row_evals = rsm_calloc(&ctx, (size_t)H, sizeof(int64_t));
     rs.row_interp = rsm_calloc(&ctx, (size_t)H, sizeof(int64_t));
     rs.row_surface = rsm_calloc(&ctx, (size_t)H, sizeof(int64_t));
+    rs.row_rays = rsm_calloc(&ctx, (size_t)H, sizeof(int64_t));
     rs.lights = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_light));
     rs.light_direct = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
     rs.light_shadow = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
@@ -487,7 +495,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     rs.shadow = rsm_calloc(&ctx, (size_t)rs.n_lights * RSM_MAX_PARTS, sizeof(rsm_shadow_map));
     rs.rsm = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_rsm));
     rs.rsm_list = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_rsm *));
-    if (!rs.row_bounds || !rs.row_evals || !rs.row_interp || !rs.row_surface || !rs.lights ||
+    if (!rs.row_bounds || !rs.row_evals || !rs.row_interp || !rs.row_surface || !rs.row_rays || !rs.lights ||
         !rs.light_direct || !rs.light_shadow || !rs.light_rsm || !rs.n_parts || !rs.part || !rs.shadow || !rs.rsm || !rs.rsm_list) {
         st = RSM_ERR_NOMEM;
         goto done;
@@ -579,6 +587,17 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     const double t_plan = rsm_now() - t0;
 
+    /* The ray tracer, where the plan needs it: the visibility of a gathered bounce. */
+    int n_gathered = 0;
+    for (int l = 0; l < rs.n_lights; l++) n_gathered += rs.light_rsm[l];
+    if (set->visibility > 0 && n_gathered > 0) {
+        t0 = rsm_now();
+        rsm_progress_stage(&ctx, 0.1f, 0.0f);
+        st = rsm_rays_build(&ctx, scene, &rs.rays);
+        if (st != RSM_OK) goto done;
+        if (stats) stats->time_rays = rsm_now() - t0;
+    }
+
     /* 3. The planned shadow maps and RSMs (a face that cannot hold a visible receiver is left
        out as its map is made). */
     t0 = rsm_now();
@@ -645,13 +664,26 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     rsm_gather_directions(rs.directions, set->samples);
     rs.gather.directions = rs.directions;
+    if (rs.rays.scene) {
+        rs.gather.rays = &rs.rays;
+        rs.gather.vis_rays = set->visibility == 1 ? set->visibility_rays : 0;
+        rs.scratch = rsm_calloc(&ctx, (size_t)ctx.threads, sizeof(rsm_gather_scratch));
+        if (!rs.scratch) {
+            st = RSM_ERR_NOMEM;
+            goto done;
+        }
+        st = rsm_gather_scratch_alloc(&ctx, ctx.threads,
+                                      rsm_gather_capacity(rs.rsm_list, rs.n_rsm, &rs.gather),
+                                      rs.scratch);
+        if (st != RSM_OK) goto done;
+    }
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.3f, 0.3f);
     rs.use_coarse = rs.n_rsm > 0 && set->interpolation && set->interp_step > 1;
     if (rs.use_coarse) {
         rsm_camera_surfaces cs = {scene, &rs.cam, &rs.vb};
         st = rsm_coarse_build(&ctx, &cs, rs.rsm_list, rs.n_rsm, &rs.gather, set->interp_step,
-                              (uint32_t)set->seed, &rs.coarse);
+                              (uint32_t)set->seed, rs.scratch, &rs.coarse);
         if (st != RSM_OK) goto done;
     }
     if (stats) stats->time_gather = rsm_now() - t0;
@@ -683,12 +715,15 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     if (stats) {
         stats->time_shade = rsm_now() - t0;
         int64_t evals = rs.use_coarse ? rsm_coarse_evals(&rs.coarse) : 0, interp = 0, surf = 0;
+        int64_t rays = rs.use_coarse ? rsm_coarse_rays(&rs.coarse) : 0;
         for (int y = 0; y < H; y++) {
             evals += rs.row_evals[y];
+            rays += rs.row_rays[y];
             interp += rs.row_interp[y];
             surf += rs.row_surface[y];
         }
         stats->gather_samples = evals;
+        stats->visibility_rays = rays;
         stats->interpolated_share = surf > 0 && rs.n_rsm > 0 ? (double)interp / (double)surf : 0.0;
         stats->threads = ctx.threads;
         stats->plan_emission = rs.has_emission;

@@ -8,6 +8,7 @@
 #include <string.h>
 
 #include "rsm_context.h"
+#include "rsm_rays.h"
 
 void rsm_settings_default(rsm_settings *s)
 {
@@ -40,7 +41,6 @@ static rsm_status fail(char *error, const char *fmt, ...)
 double rsm_memory_estimate(const rsm_settings *s, size_t n_vertices, size_t n_triangles,
                            size_t n_light_faces)
 {
-    (void)n_vertices;
     const double px = (double)s->width * (double)s->height;
     const double samples = px * (double)s->aa_samples;
     /* Camera visibility buffer: triangle id and two barycentrics per sample, and the raster's
@@ -56,6 +56,8 @@ double rsm_memory_estimate(const rsm_settings *s, size_t n_vertices, size_t n_tr
     if (s->indirect) per_face += rm * 40.0;
     bytes += (double)n_light_faces * per_face;
     bytes += (sm > rm ? sm : rm) * 16.0;
+    /* The ray tracer's hierarchy, built for the bounce's visibility. */
+    if (s->indirect && s->visibility > 0) bytes += rsm_rays_memory(n_vertices, n_triangles);
     /* Coarse interpolation grid. */
     bytes += px / ((double)s->interp_step * (double)s->interp_step) * 44.0 + 4096.0;
     return bytes;
@@ -75,8 +77,10 @@ rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_
     CHECK_RANGE(shadow_map_size, 1, RSM_MAX_MAP_SIZE);
     CHECK_RANGE(interpolation, 0, 1);
     CHECK_RANGE(interp_step, 1, 64);
-    CHECK_RANGE(weighting, 0, 1);
+    CHECK_RANGE(weighting, 0, 2);
     CHECK_RANGE(brute_force, 0, 1);
+    CHECK_RANGE(visibility, 0, 2);
+    CHECK_RANGE(visibility_rays, 1, 4096);
     CHECK_RANGE(film_transparent, 0, 1);
     CHECK_RANGE(prune_radiance, 0.0, 1e30);
     CHECK_RANGE(force_all, 0, 1);

@@ -35,14 +35,18 @@ def test_sun_rsm_flux_is_irradiance_times_covered_area():
     np.testing.assert_allclose(r["plan"][0]["rsm_flux"], 0.5 * 3.0 * 4.0, rtol=0.01)
 
 
+@pytest.mark.parametrize("weighting", [0, 2], ids=["uniform", "mixture"])
+@pytest.mark.parametrize("visibility", [0, 2], ids=["unoccluded", "every-sample-traced"])
 @pytest.mark.parametrize("light", ["spot", "sun"])
-def test_gather_converges_to_the_sum_over_all_texels(light):
+def test_gather_converges_to_the_sum_over_all_texels(light, visibility, weighting):
     # With the radius covering the whole map, the importance-sampled estimate approaches the
-    # brute-force sum over every texel as the sample count grows, error ~ 1/sqrt(N).
+    # brute-force sum over every texel as the sample count grows, error ~ 1/sqrt(N): without
+    # visibility, and with every sample's segment traced (the brute force then traces every
+    # texel's).
     sc = cs.cornell_box(light=light, ceiling=(light != "sun"))
     base = {"width": 24, "height": 24, "aa_samples": 1, "map_size": 32, "radius": 1.5,
-            "interpolation": 0}
-    ref = core.render(sc, dict(base, brute_force=1), outputs=["indirect"])["indirect"]
+            "interpolation": 0, "visibility": visibility, "weighting": weighting}
+    ref = core.render(sc, dict(base, brute_force=1, weighting=0), outputs=["indirect"])["indirect"]
     assert np.isfinite(ref).all() and ref.mean() > 0
     errors = []
     for n in (16, 64, 256, 1024):
@@ -94,8 +98,10 @@ def test_interpolation_matches_full_gather_closely():
     # The coarse grid is reused only where surfaces agree: the image stays close to the fully
     # gathered one. Measured: rel RMSE 0.040 between the two, 86 % interpolated, 17 % of the
     # full gather's texel evaluations.
+    # The uniform, unoccluded gather: the per-pixel gather's own noise (more with the mixture's
+    # or the sampled visibility's) would otherwise stand in the comparison.
     sc = cs.cornell_box()
-    s = {"width": 128, "height": 128, "aa_samples": 2}
+    s = {"width": 128, "height": 128, "aa_samples": 2, "weighting": 0, "visibility": 0}
     full = core.render(sc, dict(s, interpolation=0))
     interp = core.render(sc, dict(s, interpolation=1))
     assert interp["stats"]["interpolated_share"] > 0.8

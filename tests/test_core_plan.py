@@ -44,7 +44,9 @@ def test_the_plan_skips_what_cannot_matter():
 
 def test_pruning_changes_the_image_by_no_more_than_its_bound():
     sc = cs.many_lights_room()
-    exact = dict(SETTINGS, brute_force=1, map_size=32, interpolation=0, aa_samples=1)
+    # Exact: every texel gathered, and every texel's segment traced for its visibility.
+    exact = dict(SETTINGS, brute_force=1, map_size=32, interpolation=0, aa_samples=1,
+                 visibility=2)
     planned = core.render(sc, exact)
     forced = core.render(sc, dict(exact, force_all=1))
     # Counters of the work done, not timing: fewer faces rasterized and texels gathered.

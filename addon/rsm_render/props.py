@@ -18,8 +18,13 @@ from . import core, presets
 _DEFAULTS = core.DEFAULT_SETTINGS
 
 # Enum identifier <-> the core's integer value of the "weighting" setting.
-WEIGHTING_VALUES = {'CONSISTENT': 0, 'PAPER': 1}
+WEIGHTING_VALUES = {'CONSISTENT': 0, 'PAPER': 1, 'MIXTURE': 2}
 _WEIGHTING_NAMES = {value: name for name, value in WEIGHTING_VALUES.items()}
+# Enum identifier <-> the core's integer value of the "visibility" setting.
+VISIBILITY_VALUES = {'NONE': 0, 'SAMPLED': 1, 'ALL': 2}
+_VISIBILITY_NAMES = {value: name for name, value in VISIBILITY_VALUES.items()}
+# Enum properties of scene.rsm and their identifier -> core value maps.
+_ENUM_VALUES = {"weighting": WEIGHTING_VALUES, "visibility": VISIBILITY_VALUES}
 
 
 _PRESET_ITEMS = presets.enum_items()
@@ -91,11 +96,38 @@ class RSMSceneSettings(bpy.types.PropertyGroup):
         description="How the gather weights its samples. Both cost the same",
         items=(
             ('CONSISTENT', "Consistent",
-             "Weights that converge to the sum over all texels as samples grow (use this)", 0),
+             "Samples uniform in distance, with weights that converge to the sum over all "
+             "texels as samples grow", 0),
             ('PAPER', "Paper",
              "The original paper's squared weights: biased, for comparison with it", 1),
+            ('MIXTURE', "Near and Far",
+             "Half the samples uniform in distance, half denser near the shaded point, weighted "
+             "as one mixture: converges like Consistent, with less noise where lit surfaces "
+             "are close (corners, contact)", 2),
         ),
         default=_WEIGHTING_NAMES[_DEFAULTS["weighting"]])
+    visibility: EnumProperty(
+        name="Visibility",
+        description="Whether bounce light is blocked by what stands between the surface it "
+                    "leaves and the surface it reaches (ray-traced). Without it light leaks "
+                    "through walls and into corners",
+        items=(
+            ('NONE', "None",
+             "Every lit surface lights every surface facing it, as in the original paper: "
+             "fastest, but light leaks through walls", 0),
+            ('SAMPLED', "Sampled",
+             "Rays toward a share of the gather samples, chosen by how much light each brings "
+             "(Visibility Rays per shaded point)", 1),
+            ('ALL', "All Samples",
+             "A ray toward every gather sample: the reference, slowest", 2),
+        ),
+        default=_VISIBILITY_NAMES[_DEFAULTS["visibility"]])
+    visibility_rays: IntProperty(
+        name="Visibility Rays",
+        description="Rays traced per shaded point for the visibility of its bounce light. "
+                    "More rays give less noise where light is partly blocked; time grows in "
+                    "proportion",
+        default=_DEFAULTS["visibility_rays"], min=1, max=4096, soft_max=256)
 
 
 class RSMLightSettings(bpy.types.PropertyGroup):
@@ -115,7 +147,7 @@ class RSMLightSettings(bpy.types.PropertyGroup):
 
 # scene.rsm attribute -> the core setting it fills (the same name for all of them).
 USER_SETTINGS = ("aa_samples", "indirect", "samples", "radius", "map_size", "shadow_map_size",
-                 "interpolation", "interp_step", "weighting")
+                 "interpolation", "interp_step", "weighting", "visibility", "visibility_rays")
 
 
 def render_threads(render):
@@ -165,8 +197,8 @@ def settings_from_scene(scene):
                     threads=render_threads(scene.render))
     for name in USER_SETTINGS:
         value = getattr(rsm, name)
-        if name == "weighting":
-            value = WEIGHTING_VALUES[value]
+        if name in _ENUM_VALUES:
+            value = _ENUM_VALUES[name][value]
         elif isinstance(value, bool):
             value = int(value)  # the core's switches are ints
         elif isinstance(value, float) and not math.isfinite(value):

@@ -86,6 +86,11 @@ class RSM_RENDER_PT_indirect(RSMButtonsPanel, Panel):
         col.prop(rsm, "radius")
         layout.prop(rsm, "map_size")
         layout.prop(rsm, "weighting")
+        col = layout.column(align=True)
+        col.prop(rsm, "visibility")
+        sub = col.column(align=True)
+        sub.active = rsm.visibility == 'SAMPLED'
+        sub.prop(rsm, "visibility_rays", text="Rays")
 
 
 class RSM_RENDER_PT_interpolation(RSMButtonsPanel, Panel):
