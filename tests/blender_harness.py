@@ -60,6 +60,8 @@ CYCLES_SAMPLES = {
     ("cornell_area", 0): 128,
     ("cornell_spot", 1): 512,
     ("sun_room", 1): 512,
+    ("thin_wall_10cm", 1): 256,
+    ("thin_wall_1cm", 1): 256,
 }
 
 

@@ -434,5 +434,37 @@ def build_probe_sun(resolution):
     return info
 
 
+def _two_rooms(resolution, thickness):
+    """Two rooms, open to the (black) sky, side by side along x and parted by one wall of
+    ``thickness`` m: a spot lights the room at -x; no light reaches the room at +x in Cycles,
+    directly or after one bounce (every path over the wall would pass above the rooms' walls,
+    and nothing is up there to bounce from). An orthographic camera looks down on both.
+    """
+    clear_scene(resolution)
+    white = diffuse("White", WHITE)
+    h, half = 1.5, thickness / 2.0
+    walls = dict(floor=white, ceiling=None, left=white, right=white, back=white, front=white)
+    room(-2.0, -half, -1.0, 1.0, 0.0, h, walls, skip=("ceiling",))
+    room(half, 2.0, -1.0, 1.0, 0.0, h, walls, skip=("ceiling",))
+    quad("WallTop", _rect_z(h, -half, half, -1.0, 1.0), white, (0.0, 0.0, h + 1.0))
+    light("SPOT", (-0.6, 0.0, 1.3), target=(-0.6, 0.0, 0.0), energy=300.0, radius=0.0,
+          spot_size=math.radians(120.0), spot_blend=0.1)
+    # From above and in front: both floors and both back walls (which leaked light reaches).
+    camera((0.0, -3.2, 4.6), (0.0, 0.1, 0.4), angle_deg=62.0)
+    e = 0.05  # keep region patches off the seams
+    return {"regions": {"lit_floor": _rect_z(0.0, -2.0 + e, -half - e, -1.0 + e, 1.0 - e),
+                        "lit_back": _rect_y(1.0, -2.0 + e, -half - e, e, h - e),
+                        "unlit_floor": _rect_z(0.0, half + e, 2.0 - e, -1.0 + e, 1.0 - e),
+                        "unlit_back": _rect_y(1.0, half + e, 2.0 - e, e, h - e)}}
+
+
+def build_thin_wall_10cm(resolution):
+    return _two_rooms(resolution, 0.10)
+
+
+def build_thin_wall_1cm(resolution):
+    return _two_rooms(resolution, 0.01)
+
+
 BUILDERS = {name[len("build_"):]: fn for name, fn in globals().items()
             if name.startswith("build_") and callable(fn)}
