@@ -1,19 +1,24 @@
 """Where the time goes, and how far it is from the targets of issue 8.
 
     .venv/bin/python bench/perf.py            # everything (about 7 minutes on 2 cores)
-    .venv/bin/python bench/perf.py --quick    # the core sweeps at small sizes only
+    .venv/bin/python bench/perf.py --quick    # the core's parts only, sweeps at small sizes
+    .venv/bin/python bench/perf.py --only rays  # one part: core, gather, rays, blender, cycles
 
 Prints, measured side by side in one run:
   1. per-stage times of the core and their scaling with resolution (256^2 to 1920x1080),
      triangles (1k to 1M), lights (1 to 8), gather samples (16 to 1024) and threads (1, 2);
   2. gather throughput (texel evaluations per second per core) against the machine's limit,
      estimated from the bytes and flops one evaluation needs and the measured memory bandwidth;
-  3. in Blender (pip bpy, one process per render): the whole render, export and hand-back of a
+  3. the ray tracer (Embree) behind the bounce's visibility: its hierarchy's build time for
+     100k and 1M triangles (1M also on 1 thread), and what the visibility costs: the same 256x256 Cornell box render
+     with visibility none (0), sampled (1, the default, 32 rays a gather) and all samples (2),
+     with their ratios to none;
+  4. in Blender (pip bpy, one process per render): the whole render, export and hand-back of a
      1920x1080 spot-lit 300k-triangle scene, the export of 1M triangles, and peak memory;
-  4. the Cycles time to reach the RSM default's error at 1920x1080 on the Cornell box, over the
+  5. the Cycles time to reach the RSM default's error at 1920x1080 on the Cornell box, over the
      RSM time there.
-Core times are medians of --repeat runs; the machine may be shared, so each table's ratios are
-measured back to back in one run.
+Core times (each stage's and the wall time) are medians of --repeat runs; the machine may be
+shared, so each table's ratios are measured back to back in one run.
 """
 
 import argparse
@@ -32,9 +37,9 @@ sys.path[:0] = [os.path.join(REPO, "addon"), os.path.join(REPO, "tests")]
 
 import numpy as np  # noqa: E402
 
-STAGES = ("time_raster", "time_plan", "time_shadow", "time_rsm", "time_gather", "time_interp",
-          "time_shade", "time_total")
-HEAD = ("raster", "plan", "shadow", "RSM", "gather", "interp", "shade", "total")
+STAGES = ("time_raster", "time_plan", "time_rays", "time_shadow", "time_rsm", "time_gather",
+          "time_interp", "time_shade", "time_total")
+HEAD = ("raster", "plan", "rays", "shadow", "RSM", "gather", "interp", "shade", "total")
 
 # Targets of issue 8.
 TARGET_RENDER_S = 1.0         # 1920x1080, one spot, 400 samples, 512^2 map, 300k triangles
@@ -42,28 +47,36 @@ TARGET_GATHER_RATE = 1e9      # texel evaluations per second, both cores
 TARGET_EXPORT_S = 0.5         # export of 1M triangles
 TARGET_PEAK_BYTES = 1 << 30   # peak memory of that scene
 TARGET_CYCLES_RATIO = 20.0    # Cycles time at the RSM default's error / RSM time, 1920x1080
+TARGET_RAYS_BUILD_S = 0.3     # the ray tracer's hierarchy of 1M triangles (the visibility issue)
+VISIBILITY = ((0, "none"), (1, "sampled"), (2, "all samples"))  # the core's "visibility" values
 
 
 # ----------------------------------------------------------------------------- the core
 
 def core_render(scene, settings, repeat):
     from rsm_render import core
-    times, result = [], None
+    times, runs = [], []
     for _ in range(repeat):
         t = time.perf_counter()
         result = core.render(scene, settings, outputs=["combined"])
         times.append(time.perf_counter() - t)
-    stats = dict(result["stats"])
+        runs.append(result["stats"])
+    stats = dict(runs[-1])
+    for key in [k for k in stats if k.startswith("time_")]:
+        stats[key] = statistics.median(run[key] for run in runs)
+        stats[key + "_min"] = min(run[key] for run in runs)
     stats["wall"] = statistics.median(times)
     return stats
 
 
 def print_table(title, rows):
     print(f"\n{title}")
-    print(f"{'':>16} " + " ".join(f"{h:>7}" for h in HEAD) + f" {'wall':>7} {'Msamples':>9}")
+    print(f"{'':>16} " + " ".join(f"{h:>7}" for h in HEAD)
+          + f" {'wall':>7} {'Msamples':>9} {'Mrays':>7}")
     for label, st in rows:
         print(f"{label:>16} " + " ".join(f"{st[k]:7.3f}" for k in STAGES)
-              + f" {st['wall']:7.3f} {st['gather_samples'] / 1e6:9.1f}")
+              + f" {st['wall']:7.3f} {st['gather_samples'] / 1e6:9.1f}"
+              + f" {st['visibility_rays'] / 1e6:7.2f}")
 
 
 def cornell(triangles=None, lights=1):
@@ -193,6 +206,50 @@ def gather_throughput(args):
               f"load in L1")
     return {"rate": rate, "per_core": rate / threads, "rate_l2_map": small, "bandwidth": bw,
             "mhz": mhz}
+
+
+# ----------------------------------------------------------------------------- the rays
+
+def ray_costs(args):
+    """The ray tracer's build time (stats time_rays: Embree's hierarchy over every triangle,
+    made when the visibility is on and a light's bounce is gathered) for the Cornell box
+    subdivided to 100k and 1M triangles, at 256x256 so that little else runs; and the same
+    256x256 Cornell box render with each visibility setting, back to back, with the ratios of
+    its wall and gather+interp time to those of visibility none."""
+    from rsm_render import core
+    base = {"samples": 400, "map_size": 512, "width": 256, "height": 256}
+    rows = []
+    sc = cornell(triangles=100_000)
+    rows.append((f"{len(sc['triangles'])} tris", core_render(sc, base, args.repeat)))
+    sc = cornell(triangles=1_000_000)
+    tris = len(sc["triangles"])
+    one = core_render(sc, dict(base, threads=1), args.repeat)
+    rows.append((f"{tris} tris", core_render(sc, base, args.repeat)))
+    rows.append(("same, 1 thread", one))
+    del sc
+    print_table("Ray tracer build (Cornell box subdivided, 256x256, visibility sampled), s:",
+                rows)
+    st = rows[1][1]
+    build = st["time_rays"]
+    print(f"  hierarchy of {tris} triangles: {build:.3f} s (target {TARGET_RAYS_BUILD_S} s; "
+          f"fastest of {args.repeat}: {st['time_rays_min']:.3f} s), {tris / build / 1e6:.1f}M "
+          f"triangles/s on {st['threads']} threads; 1 thread {one['time_rays']:.3f} s "
+          f"({one['time_rays'] / build:.2f}x)")
+    sc = cornell()
+    vis = []
+    for value, name in VISIBILITY:
+        vis.append((f"{value} {name}",
+                    core_render(sc, dict(base, visibility=value), args.repeat)))
+    rays = core.DEFAULT_SETTINGS.get("visibility_rays")
+    print_table(f"Visibility (Cornell box, spot, 256x256, 400 samples, sampled = {rays} rays a "
+                f"gather), s:", vis)
+    none = vis[0][1]
+    gather = lambda st: st["time_gather"] + st["time_interp"]  # noqa: E731
+    for label, st in vis[1:]:
+        print(f"  {label:>13} / none: wall {st['wall'] / none['wall']:.2f}x, gather+interp "
+              f"{gather(st) / gather(none):.2f}x ({st['visibility_rays'] / 1e6:.2f}M rays, "
+              f"build {st['time_rays'] * 1e3:.1f} ms)")
+    return {"build": rows, "build_1m_s": build, "visibility": vis}
 
 
 # ----------------------------------------------------------------------------- Blender
@@ -330,14 +387,20 @@ def cycles_ratio(args):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--quick", action="store_true", help="core sweeps at small sizes only")
+    ap.add_argument("--quick", action="store_true",
+                    help="the core's parts only, the sweeps at small sizes")
+    parts = {"core": core_sweeps, "gather": gather_throughput, "rays": ray_costs,
+             "blender": blender_targets, "cycles": cycles_ratio}
+    ap.add_argument("--only", choices=list(parts), action="append",
+                    help="run this part only (may be given more than once)")
     args = ap.parse_args()
     print(f"rsm-render perf, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d %H:%M')}")
-    core_sweeps(args)
-    gather_throughput(args)
-    if not args.quick:
-        blender_targets(args)
-        cycles_ratio(args)
+    for name, part in parts.items():
+        if args.only and name not in args.only:
+            continue
+        if args.quick and not args.only and name in ("blender", "cycles"):
+            continue
+        part(args)
     print(f"\nthis process's peak memory: "
           f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
 
