@@ -47,9 +47,9 @@ __attribute__((target_clones("avx2", "default")))
 static v3 gather_samples(const rsm_texel *texel, int size, const float *directions, int n_samples,
                          float s, float t, float R, float scale, int weighting, float u1,
                          float rot_s, float rot_c, v3 x, v3 n, float *out_c,
-                         const rsm_texel **out_t)
+                         const rsm_texel **out_t, float *sum_sq)
 {
-    float acc_r[LANES] = {0}, acc_g[LANES] = {0}, acc_b[LANES] = {0};
+    float acc_r[LANES] = {0}, acc_g[LANES] = {0}, acc_b[LANES] = {0}, acc_q[LANES] = {0};
     const float inv_n = 1.0f / (float)n_samples;
     /* The weight's extra xi1 of the paper's weighting, as 0 or 1: exact, and no branch. */
     const float paper = weighting == RSM_WEIGHTING_PAPER ? 1.0f : 0.0f;
@@ -131,6 +131,8 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
         for (int j0 = 0; j0 < m_n; j0 += LANES) {
             const int m_l = m_n - j0 < LANES ? m_n - j0 : LANES;
             for (int l = 0; l < m_l; l++) {
+                const float lum = br[j0 + l] + bgc[j0 + l] + bb[j0 + l];
+                acc_q[l] += lum * lum;
                 acc_r[l] += br[j0 + l];
                 acc_g[l] += bgc[j0 + l];
                 acc_b[l] += bb[j0 + l];
@@ -141,6 +143,7 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
     E[0] = lane_sum(acc_r);
     E[1] = lane_sum(acc_g);
     E[2] = lane_sum(acc_b);
+    *sum_sq = lane_sum(acc_q);
     return v3_make(E[0], E[1], E[2]);
 }
 
@@ -148,7 +151,7 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
    its texel go to out_c and out_t, and *n_out counts them. */
 static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gather_params *p,
                       int n_samples, v3 x, v3 n, uint32_t rnd, int64_t *evals, float *out_c,
-                      const rsm_texel **out_t, int *n_out)
+                      const rsm_texel **out_t, int *n_out, float *var)
 {
     const int size = m->size;
     if (p->brute_force) {
@@ -166,6 +169,7 @@ static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gat
         }
         if (n_out) *n_out = (int)n_texels;
         *evals += (int64_t)n_texels;
+        *var = 0.0f; /* the sum itself: no sampling noise */
         return E;
     }
     float s, t, depth;
@@ -185,8 +189,16 @@ static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gat
     const float rot_s = sinf(2.0f * RSM_PI * u2), rot_c = cosf(2.0f * RSM_PI * u2);
     *evals += n_samples;
     if (n_out) *n_out = n_samples;
-    return gather_samples(m->texel, size, p->directions, n_samples, s, t, R, scale, p->weighting,
-                          u1, rot_s, rot_c, x, n, out_c, out_t);
+    float sum_sq;
+    const v3 E = gather_samples(m->texel, size, p->directions, n_samples, s, t, R, scale,
+                                p->weighting, u1, rot_s, rot_c, x, n, out_c, out_t, &sum_sq);
+    /* The variance of a sum of N samples taken as independent, N/(N-1) sum (c_k - mean)^2 from
+       the sum of their squares: an upper bound for the stratified pattern's. */
+    const float sum = E.x + E.y + E.z;
+    *var = n_samples > 1 ? fmaxf(sum_sq - sum * sum / (float)n_samples, 0.0f) *
+                               ((float)n_samples / (float)(n_samples - 1))
+                         : sum * sum;
+    return E;
 }
 
 void rsm_gather_directions(float *dst, int n)
@@ -324,9 +336,11 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
 }
 
 v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *params, v3 x, v3 n,
-              uint32_t rnd, rsm_gather_scratch *scratch, int64_t *evals, int64_t *rays_traced)
+              uint32_t rnd, rsm_gather_scratch *scratch, int64_t *evals, int64_t *rays_traced,
+              float *variance)
 {
     v3 E = v3_make(0, 0, 0);
+    float var = 0.0f;
     const int traced = params->rays != NULL;
     int m = 0;
     for (int l = 0; l < n_rsm; l++) {
@@ -335,12 +349,22 @@ v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *par
         for (int v = 0; v < r->views.n; v++) {
             uint32_t h = rsm_hash3(rnd, (uint32_t)r->light_index, (uint32_t)v);
             int got = 0;
+            float var_view;
             E = v3_add(E, gather_view(&r->views.view[v], &r->map[v], params, per_view, x, n, h, evals,
                                       traced ? scratch->c + 3 * (size_t)m : NULL,
-                                      traced ? scratch->t + m : NULL, traced ? &got : NULL));
+                                      traced ? scratch->t + m : NULL, traced ? &got : NULL,
+                                      &var_view));
+            var += var_view;
             m += got;
         }
     }
-    if (traced) E = visible_sum(params, scratch, m, x, n, rsm_hash(rnd ^ 0x5bd1e995u), rays_traced);
+    if (traced) {
+        /* Blocked light takes its share of the noise with it. */
+        const float unoccluded = E.x + E.y + E.z;
+        E = visible_sum(params, scratch, m, x, n, rsm_hash(rnd ^ 0x5bd1e995u), rays_traced);
+        const float seen = E.x + E.y + E.z;
+        var = unoccluded > 0.0f ? var * (seen / unoccluded) : 0.0f;
+    }
+    if (variance) *variance = var * (RSM_INV_PI * RSM_INV_PI);
     return v3_mul(E, RSM_INV_PI);
 }

@@ -51,8 +51,11 @@ void rsm_gather_directions(float *dst, int n);
    resampling in proportion to what they add (over all the lights' samples at once), and each
    drawn sample stands for share C/K of the unoccluded sum C. That is unbiased against tracing
    every sample, and it traces where the light comes from. `scratch` (the calling thread's) is
-   only read with rays. `rays_traced` counts the segments. */
+   only read with rays. `rays_traced` counts the segments. `variance` (may be NULL) gets an
+   estimate of the variance of E's luminance (r + g + b), (W/m^2)^2, from the spread of the
+   samples: what the bilateral filter over the coarse grid weighs differences against. */
 v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *params, v3 x, v3 n,
-              uint32_t rnd, rsm_gather_scratch *scratch, int64_t *evals, int64_t *rays_traced);
+              uint32_t rnd, rsm_gather_scratch *scratch, int64_t *evals, int64_t *rays_traced,
+              float *variance);
 
 #endif

@@ -42,6 +42,7 @@ static rsm_status coarse_row_task(void *user, int64_t gy, int thread)
         const int64_t e = ((int64_t)y * view->width + x) * view->spp;
         c->valid[node] = 0;
         c->depth[node] = 0.0f;
+        c->var[node] = 0.0f;
         for (int k = 0; k < 3; k++)
             c->E_raw[3 * node + k] = c->p[3 * node + k] = c->n[3 * node + k] = 0.0f;
         int32_t tri = job->cam->vb->tri[e];
@@ -50,7 +51,7 @@ static rsm_status coarse_row_task(void *user, int64_t gy, int thread)
                                        job->cam->vb->b2[e]);
         v3 E = rsm_gather(job->rsm, job->n_rsm, job->params, s.p, s.n,
                           rsm_pixel_hash(job->seed, x, y, 0, PURPOSE_GATHER),
-                          &job->scratch[thread], &evals, &rays);
+                          &job->scratch[thread], &evals, &rays, &c->var[node]);
         c->E_raw[3 * node] = E.x; c->E_raw[3 * node + 1] = E.y; c->E_raw[3 * node + 2] = E.z;
         c->depth[node] = rsm_view_depth(view, s.p);
         c->p[3 * node] = s.p.x; c->p[3 * node + 1] = s.p.y; c->p[3 * node + 2] = s.p.z;
@@ -70,6 +71,9 @@ static rsm_status coarse_row_task(void *user, int64_t gy, int thread)
    surfaces agree with its own (normals within ~25 degrees, on its plane within the node
    spacing), weighted by a Gaussian of their distance in nodes. */
 enum { FILTER_RADIUS = 2 };
+/* How many standard deviations of two nodes' noise a difference between them may be before the
+   filter stops averaging them (the variances are upper bounds, see rsm_gather). */
+#define FILTER_NOISE_SIGMAS 1.5f
 
 static rsm_status filter_row_task(void *user, int64_t gy, int thread)
 {
@@ -83,6 +87,7 @@ static rsm_status filter_row_task(void *user, int64_t gy, int thread)
         if (!c->valid[i]) continue;
         const v3 p = v3_load(c->p + 3 * i), n = v3_load(c->n + 3 * i);
         const float tol = (float)c->step * rsm_pixel_world(job->cam->view, c->depth[i]);
+        const float lum_i = c->E_raw[3 * i] + c->E_raw[3 * i + 1] + c->E_raw[3 * i + 2];
         v3 sum = v3_make(0, 0, 0);
         float wsum = 0.0f;
         for (int dy = -FILTER_RADIUS; dy <= FILTER_RADIUS; dy++) {
@@ -95,7 +100,15 @@ static rsm_status filter_row_task(void *user, int64_t gy, int thread)
                 if (!c->valid[j]) continue;
                 if (!rsm_surfaces_agree(p, n, v3_load(c->p + 3 * j), v3_load(c->n + 3 * j), NODE_COS_MIN, tol))
                     continue;
-                const float w = gauss[dx < 0 ? -dx : dx] * gauss[dy < 0 ? -dy : dy];
+                /* Range weight: a difference the two nodes' noise explains is averaged
+                   away; one well beyond it is a real change of the light (a corner, a
+                   contact) and is kept. */
+                const float lum_j = c->E_raw[3 * j] + c->E_raw[3 * j + 1] + c->E_raw[3 * j + 2];
+                const float diff = lum_i - lum_j;
+                const float noise = FILTER_NOISE_SIGMAS * FILTER_NOISE_SIGMAS * (c->var[i] + c->var[j]) +
+                                    1e-30f;
+                const float range = diff * diff < 16.0f * noise ? expf(-0.5f * diff * diff / noise) : 0.0f;
+                const float w = gauss[dx < 0 ? -dx : dx] * gauss[dy < 0 ? -dy : dy] * range;
                 sum = v3_madd(sum, v3_load(c->E_raw + 3 * j), w);
                 wsum += w;
             }
@@ -123,13 +136,14 @@ rsm_status rsm_coarse_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam, const 
     c->ys = rsm_alloc(ctx, (size_t)c->gh, sizeof(int));
     c->E = rsm_alloc(ctx, n * 3, sizeof(float));
     c->E_raw = rsm_alloc(ctx, n * 3, sizeof(float));
+    c->var = rsm_alloc(ctx, n, sizeof(float));
     c->depth = rsm_alloc(ctx, n, sizeof(float));
     c->p = rsm_alloc(ctx, n * 3, sizeof(float));
     c->n = rsm_alloc(ctx, n * 3, sizeof(float));
     c->valid = rsm_alloc(ctx, n, 1);
     c->row_evals = rsm_calloc(ctx, (size_t)c->gh, sizeof(int64_t));
     c->row_rays = rsm_calloc(ctx, (size_t)c->gh, sizeof(int64_t));
-    if (!c->xs || !c->ys || !c->E || !c->E_raw || !c->depth || !c->p || !c->n || !c->valid ||
+    if (!c->xs || !c->ys || !c->E || !c->E_raw || !c->var || !c->depth || !c->p || !c->n || !c->valid ||
         !c->row_evals || !c->row_rays)
         return RSM_ERR_NOMEM;
     for (int i = 0; i < c->gw; i++) c->xs[i] = i * step < W - 1 ? i * step : W - 1;
@@ -146,6 +160,7 @@ void rsm_coarse_free(rsm_ctx *ctx, rsm_coarse *c)
     rsm_free(ctx, c->ys);
     rsm_free(ctx, c->E);
     rsm_free(ctx, c->E_raw);
+    rsm_free(ctx, c->var);
     rsm_free(ctx, c->depth);
     rsm_free(ctx, c->p);
     rsm_free(ctx, c->n);

@@ -11,6 +11,7 @@ typedef struct rsm_coarse {
     int *xs, *ys;          /* node pixel coordinates */
     float *E;              /* 3 per node: irradiance, W/m^2 (after the bilateral filter) */
     float *E_raw;          /* 3 per node: as gathered */
+    float *var;            /* per node: variance estimate of E_raw's luminance (rsm_gather) */
     float *depth;          /* per node: camera depth of its surface */
     float *p, *n;          /* 3 per node: surface position and normal */
     unsigned char *valid;  /* a surface was hit at the node */
