@@ -587,16 +587,6 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     const double t_plan = rsm_now() - t0;
 
-    /* The ray tracer, where the plan needs it: the visibility of a gathered bounce. */
-    int n_gathered = 0;
-    for (int l = 0; l < rs.n_lights; l++) n_gathered += rs.light_rsm[l];
-    if (set->visibility > 0 && n_gathered > 0) {
-        t0 = rsm_now();
-        rsm_progress_stage(&ctx, 0.1f, 0.0f);
-        st = rsm_rays_build(&ctx, scene, &rs.rays);
-        if (st != RSM_OK) goto done;
-        if (stats) stats->time_rays = rsm_now() - t0;
-    }
 
     /* 3. The planned shadow maps and RSMs (a face that cannot hold a visible receiver is left
        out as its map is made). */
@@ -652,7 +642,19 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         stats->n_plan = rs.n_lights < RSM_MAX_LIGHTS_PLAN ? rs.n_lights : RSM_MAX_LIGHTS_PLAN;
     }
 
-    /* 4. The gather on the coarse grid. */
+    /* 4. The ray tracer, where the plan needs it: for the visibility of a gathered bounce, and
+       for hard shadows where a shadow map cannot see a thin occluder. */
+    int64_t n_thin = 0;
+    for (int i = 0; i < rs.n_lights * RSM_MAX_PARTS; i++) n_thin += rs.shadow[i].n_thin;
+    if ((set->visibility > 0 && rs.n_rsm > 0) || n_thin > 0) {
+        t0 = rsm_now();
+        st = rsm_rays_build(&ctx, scene, &rs.rays);
+        if (st != RSM_OK) goto done;
+        for (int i = 0; i < rs.n_lights * RSM_MAX_PARTS; i++) rs.shadow[i].rays = &rs.rays;
+        if (stats) stats->time_rays = rsm_now() - t0;
+    }
+
+    /* 5. The gather on the coarse grid. */
     rs.gather.samples = set->samples;
     rs.gather.radius = set->radius;
     rs.gather.weighting = set->weighting;
@@ -664,7 +666,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     rsm_gather_directions(rs.directions, set->samples);
     rs.gather.directions = rs.directions;
-    if (rs.rays.scene) {
+    if (rs.rays.scene && set->visibility > 0) {
         rs.gather.rays = &rs.rays;
         rs.gather.vis_rays = set->visibility == 1 ? set->visibility_rays : 0;
         rs.scratch = rsm_calloc(&ctx, (size_t)ctx.threads, sizeof(rsm_gather_scratch));
@@ -688,7 +690,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     if (stats) stats->time_gather = rsm_now() - t0;
 
-    /* 5. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
+    /* 6. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.6f, 0.25f);
     if (rs.n_rsm > 0) {
@@ -707,7 +709,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     if (stats) stats->time_interp = rsm_now() - t0;
 
-    /* 6. Direct light, emission and the pixels of every plane. */
+    /* 7. Direct light, emission and the pixels of every plane. */
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.85f, 0.15f);
     st = rsm_parallel_for(&ctx, H, shade_row_task, &rs);

@@ -8,6 +8,80 @@
 #include <stdint.h>
 #include <string.h>
 
+/* A triangle whose smallest height in the map is below this many texels can pass between
+   texel centres, named by none of the texels it crosses. */
+#define THIN_TEXELS 1.5f
+
+static int window_names(const int32_t *tri, int size, int cx, int cy, int32_t t)
+{
+    for (int y = cy - 1; y <= cy + 1; y++) {
+        if (y < 0 || y >= size) continue;
+        for (int x = cx - 1; x <= cx + 1; x++)
+            if (x >= 0 && x < size && tri[(size_t)y * size + x] == t) return 1;
+    }
+    return 0;
+}
+
+/* Marks in `thin` (size x size, zeroed) each texel that a thin triangle of the scene overlaps
+   (conservatively: any part of the texel's square) while no texel of its 3 x 3 window names
+   that triangle. Returns how many texels were marked. */
+static int64_t mark_thin(const rsm_scene *scene, const rsm_view *v, const int32_t *tri,
+                         unsigned char *thin)
+{
+    const int size = v->width;
+    int64_t marked = 0;
+    for (size_t t = 0; t < scene->n_triangles; t++) {
+        const uint32_t *vi = scene->triangles + 3 * t;
+        float px[3], py[3], d;
+        int behind = 0;
+        for (int k = 0; k < 3; k++)
+            behind |= !rsm_view_project(v, v3_load(scene->positions + 3 * (size_t)vi[k]), &px[k],
+                                        &py[k], &d);
+        if (behind) continue; /* it reaches the light's near plane: not thin as seen from it */
+        const float ex[3] = {px[1] - px[0], px[2] - px[1], px[0] - px[2]};
+        const float ey[3] = {py[1] - py[0], py[2] - py[1], py[0] - py[2]};
+        const float area2 = fabsf(ex[0] * ey[1] - ey[0] * ex[1]);
+        float longest2 = 0.0f;
+        for (int k = 0; k < 3; k++) longest2 = fmaxf(longest2, ex[k] * ex[k] + ey[k] * ey[k]);
+        /* A degenerate triangle blocks no ray; a wide one covers texel centres. */
+        if (!(area2 > 0.0f) || !(area2 * area2 < THIN_TEXELS * THIN_TEXELS * longest2)) continue;
+        const float ymin = fminf(py[0], fminf(py[1], py[2])), ymax = fmaxf(py[0], fmaxf(py[1], py[2]));
+        const int r0 = (int)floorf(fmaxf(ymin, 0.0f)), r1 = (int)floorf(fminf(ymax, (float)size - 0.5f));
+        for (int row = r0; row <= r1; row++) {
+            /* The triangle's x extent inside the band [row, row + 1]: its corners in the band
+               and its edges' crossings of the band's two lines. */
+            const float y0 = (float)row, y1 = (float)row + 1.0f;
+            float xmin = FLT_MAX, xmax = -FLT_MAX;
+            for (int k = 0; k < 3; k++) {
+                const int k1 = (k + 1) % 3;
+                if (py[k] >= y0 && py[k] <= y1) {
+                    xmin = fminf(xmin, px[k]);
+                    xmax = fmaxf(xmax, px[k]);
+                }
+                const float ya = py[k], yb = py[k1];
+                for (int e = 0; e < 2; e++) {
+                    const float yl = e ? y1 : y0;
+                    if ((ya - yl) * (yb - yl) < 0.0f) {
+                        const float xc = px[k] + (px[k1] - px[k]) * (yl - ya) / (yb - ya);
+                        xmin = fminf(xmin, xc);
+                        xmax = fmaxf(xmax, xc);
+                    }
+                }
+            }
+            if (xmin > xmax) continue;
+            const int c0 = (int)floorf(fmaxf(xmin, 0.0f));
+            const int c1 = (int)floorf(fminf(xmax, (float)size - 0.5f));
+            for (int col = c0; col <= c1; col++) {
+                unsigned char *m = &thin[(size_t)row * size + col];
+                if (*m || window_names(tri, size, col, row, (int32_t)t)) continue;
+                *m = 1;
+                marked++;
+            }
+        }
+    }
+    return marked;
+}
+
 rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *light,
                             int size, rsm_bounds scene_bounds, rsm_bounds visible, int cull,
                             const float *tri_plane, rsm_shadow_map *sm)
@@ -33,6 +107,17 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
         }
         rsm_vbuffer_free(ctx, &vb);
         if (st != RSM_OK) return st;
+        /* Hard shadows only: a soft shadow's filter already blurs over its texels. */
+        if (light->radius > 0.0f) continue;
+        sm->thin[v] = rsm_calloc(ctx, (size_t)n, 1);
+        if (!sm->thin[v]) return RSM_ERR_NOMEM;
+        const int64_t marked = mark_thin(scene, &sm->views.view[v], sm->tri[v], sm->thin[v]);
+        if (marked == 0) {
+            rsm_free(ctx, sm->thin[v]);
+            sm->thin[v] = NULL;
+        }
+        sm->n_thin += marked;
+        if (rsm_poll(ctx, 0)) return RSM_ERR_CANCELLED;
     }
     return RSM_OK;
 }
@@ -42,6 +127,7 @@ void rsm_shadow_free(rsm_ctx *ctx, rsm_shadow_map *sm)
     for (int v = 0; v < RSM_MAX_VIEWS; v++) {
         rsm_free(ctx, sm->depth[v]);
         rsm_free(ctx, sm->tri[v]);
+        rsm_free(ctx, sm->thin[v]);
     }
     memset(sm, 0, sizeof *sm);
 }
@@ -365,9 +451,51 @@ static int hard_from_centroid(const rsm_shadow_map *sm, const rsm_light *L, int 
     return 1;
 }
 
+/* Whether a sample near x (within a texel of its projection) may be shadowed by a triangle
+   the map cannot name. */
+static int near_thin(const rsm_shadow_map *sm, const rsm_light *L, v3 x)
+{
+    const int vi = rsm_light_view_for(&sm->views, L, x);
+    if (vi < 0 || !sm->thin[vi]) return 0;
+    const rsm_view *v = &sm->views.view[vi];
+    float px, py, d;
+    if (!rsm_view_project(v, x, &px, &py, &d)) return 0;
+    const int size = v->width, cx = (int)floorf(px), cy = (int)floorf(py);
+    for (int y = cy - 1; y <= cy + 1; y++) {
+        if (y < 0 || y >= size) continue;
+        for (int xx = cx - 1; xx <= cx + 1; xx++)
+            if (xx >= 0 && xx < size && sm->thin[vi][(size_t)y * size + xx]) return 1;
+    }
+    return 0;
+}
+
+/* The hard shadow of n points by rays through the whole scene. */
+static void visibility_by_ray(const rsm_shadow_map *sm, const rsm_light *L, int n, const v3 *x,
+                              v3 ng, float *vis)
+{
+    rsm_segment seg[RSM_MAX_AA];
+    unsigned char occluded[RSM_MAX_AA];
+    for (int k = 0; k < n; k++) {
+        v3 wi = ng;
+        float dist = 0.0f;
+        rsm_light_direction(L, x[k], &wi, &dist);
+        seg[k] = rsm_rays_toward(sm->rays, x[k], v3_dot(ng, wi) >= 0.0f ? ng : v3_neg(ng), wi, dist);
+    }
+    rsm_rays_occluded(sm->rays, n, seg, 1, occluded);
+    for (int k = 0; k < n; k++) vis[k] = occluded[k] ? 0.0f : 1.0f;
+}
+
 void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *L, int n, const v3 *x,
                              v3 ng, int32_t own_tri, const uint32_t *rnd, float *vis)
 {
+    if (sm->n_thin > 0 && sm->rays && !(L->radius > 0.0f) && n <= RSM_MAX_AA) {
+        int thin = 0;
+        for (int k = 0; k < n && !thin; k++) thin = near_thin(sm, L, x[k]);
+        if (thin) {
+            visibility_by_ray(sm, L, n, x, ng, vis);
+            return;
+        }
+    }
     float px[RSM_MAX_AA], py[RSM_MAX_AA], texel[RSM_MAX_AA];
     unsigned char outside[RSM_MAX_AA];
     int vi = -1, ok = !(L->radius > 0.0f) && n <= RSM_MAX_AA && n > 0;

@@ -3,6 +3,7 @@
 #define RSM_SHADOW_H
 
 #include "rsm_light.h"
+#include "rsm_rays.h"
 
 typedef struct rsm_shadow_map {
     rsm_light_views views;
@@ -10,6 +11,12 @@ typedef struct rsm_shadow_map {
     int32_t *tri[RSM_MAX_VIEWS]; /* the triangle seen in each texel, -1 where none */
     const float *tri_plane;      /* per scene triangle: unit normal and n . p (not owned) */
     const rsm_scene *scene;      /* the triangles the texels name (not owned) */
+    /* Per view, texels near which a triangle thinner than about a texel lies that no texel of
+       their 3 x 3 window names: the map cannot see it, so a hard shadow there is found by a
+       ray (NULL: no such texel). */
+    unsigned char *thin[RSM_MAX_VIEWS];
+    int64_t n_thin;              /* such texels over all views */
+    const rsm_rays *rays;        /* set before shading when n_thin > 0 (not owned) */
 } rsm_shadow_map;
 
 /* Texels of border each face keeps so that filter taps stay inside it. */
@@ -30,7 +37,9 @@ void rsm_shadow_free(rsm_ctx *ctx, rsm_shadow_map *sm);
    a sun); `rnd` a per-sample hash that rotates the filter taps.
    A light without radius casts a hard shadow, and the test is exact: the map only says which
    triangles lie around x's projection, and the ray from x to the light is intersected with
-   those triangles, so no bias, filter or texel size decides where a shadow ends.
+   those triangles, so no bias, filter or texel size decides where a shadow ends. Where the map
+   cannot name the triangle in the way (one thinner than a texel: a wire, a pole, a chair leg;
+   sm->thin), the ray is traced through the whole scene (sm->rays) instead.
    A light radius (or a sun's angle) widens a filter with the blocker distance (PCSS, Fernando
    2005): an approximation of the penumbra, not a sampled area light. */
 float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *light, v3 x, v3 ng,

@@ -52,12 +52,13 @@ double rsm_memory_estimate(const rsm_settings *s, size_t n_vertices, size_t n_tr
        the largest face's visibility buffer is alive while it renders. */
     const double sm = (double)s->shadow_map_size * (double)s->shadow_map_size;
     const double rm = (double)s->map_size * (double)s->map_size;
-    double per_face = sm * 8.0;
+    double per_face = sm * 9.0; /* depth, triangle and the thin-occluder flags */
     if (s->indirect) per_face += rm * 40.0;
     bytes += (double)n_light_faces * per_face;
     bytes += (sm > rm ? sm : rm) * 16.0;
-    /* The ray tracer's hierarchy, built for the bounce's visibility. */
-    if (s->indirect && s->visibility > 0) bytes += rsm_rays_memory(n_vertices, n_triangles);
+    /* The ray tracer's hierarchy, built for the bounce's visibility or for thin occluders'
+       hard shadows. */
+    bytes += rsm_rays_memory(n_vertices, n_triangles);
     /* Coarse interpolation grid. */
     bytes += px / ((double)s->interp_step * (double)s->interp_step) * 44.0 + 4096.0;
     return bytes;
