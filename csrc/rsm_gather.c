@@ -263,24 +263,18 @@ void rsm_gather_scratch_free(rsm_ctx *ctx, rsm_gather_scratch *first)
     if (first && first->t) rsm_free(ctx, (void *)first->t);
 }
 
-/* sum_j c_j V_j over the m samples in scratch, V_j = 1 where the segment from x to sample j's
-   texel is free: every sample that adds light traced (vis_rays 0, or fewer such samples than
-   rays), or K = vis_rays of them drawn in proportion to what they add, by stratified
-   (systematic) resampling of their running sum with one offset from `rnd`. */
+/* sum_j c_j V_j over the m samples in scratch (C = sum_j c_j, luminance), V_j = 1 where the
+   segment from x to sample j's texel is free: every sample that adds light traced (vis_rays
+   0), or K = vis_rays draws in proportion to what they add, by stratified (systematic)
+   resampling of their running sum with one offset from `rnd`; a sample drawn more than once
+   is traced once. */
 static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m, v3 x, v3 n,
-                      uint32_t rnd, int64_t *rays_traced)
+                      float C, uint32_t rnd, int64_t *rays_traced)
 {
-    double C = 0.0;
-    int nonzero = 0;
-    for (int j = 0; j < m; j++) {
-        const float lum = sc->c[3 * j] + sc->c[3 * j + 1] + sc->c[3 * j + 2];
-        C += lum;
-        nonzero += lum > 0.0f;
-    }
-    if (!(C > 0.0)) return v3_make(0, 0, 0);
+    if (!(C > 0.0f)) return v3_make(0, 0, 0);
     int n_pick = 0;
     const int K = p->vis_rays;
-    if (K <= 0 || nonzero <= K) {
+    if (K <= 0) {
         for (int j = 0; j < m; j++) {
             if (!(sc->c[3 * j] + sc->c[3 * j + 1] + sc->c[3 * j + 2] > 0.0f)) continue;
             sc->pick[n_pick] = j;
@@ -291,21 +285,35 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
         /* Sample j is drawn once for each of the points (i + u) C / K, i < K, that fall in its
            stretch of the running sum; a draw stands for C / K of light, so sample j adds
            c_j (C / K) / lum_j per draw. */
-        const double step = C / (double)K;
-        double target = rsm_u01(rnd) * step, run = 0.0;
-        for (int j = 0; j < m && n_pick < K; j++) {
+        const float step = C / (float)K;
+        float target = rsm_u01(rnd) * step, run = 0.0f;
+        int drawn = 0, last = -1;
+        for (int j = 0; j < m && drawn < K; j++) {
             const float lum = sc->c[3 * j] + sc->c[3 * j + 1] + sc->c[3 * j + 2];
             if (!(lum > 0.0f)) continue;
+            last = j;
             run += lum;
             int draws = 0;
-            while (target < run && n_pick + draws < K) {
+            while (drawn < K && target < run) {
                 draws++;
+                drawn++;
                 target += step;
             }
             if (draws == 0) continue;
             sc->pick[n_pick] = j;
-            sc->pick_w[n_pick] = (float)((double)draws * step / (double)lum);
+            sc->pick_w[n_pick] = (float)draws * step / lum;
             n_pick++;
+        }
+        /* The running sum may end a rounding short of C: the draws left over are the last
+           sample's. */
+        if (drawn < K && last >= 0) {
+            const float lum = sc->c[3 * last] + sc->c[3 * last + 1] + sc->c[3 * last + 2];
+            if (n_pick == 0 || sc->pick[n_pick - 1] != last) {
+                sc->pick[n_pick] = last;
+                sc->pick_w[n_pick] = 0.0f;
+                n_pick++;
+            }
+            sc->pick_w[n_pick - 1] += (float)(K - drawn) * step / lum;
         }
     }
     /* The drawn samples whose segments are traced are packed to the front; a sample whose ends
@@ -361,7 +369,8 @@ v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *par
     if (traced) {
         /* Blocked light takes its share of the noise with it. */
         const float unoccluded = E.x + E.y + E.z;
-        E = visible_sum(params, scratch, m, x, n, rsm_hash(rnd ^ 0x5bd1e995u), rays_traced);
+        E = visible_sum(params, scratch, m, x, n, unoccluded, rsm_hash(rnd ^ 0x5bd1e995u),
+                        rays_traced);
         const float seen = E.x + E.y + E.z;
         var = unoccluded > 0.0f ? var * (seen / unoccluded) : 0.0f;
     }
