@@ -59,7 +59,13 @@ README_END = "<!-- accuracy-table end -->"
 PRESET_SCENE = "cornell_box"
 
 # The RSM settings a point of the sweep sets (names of scene.rsm and of the core's settings).
-RSM_KEYS = ("aa_samples", "samples", "map_size", "interpolation", "interp_step", "radius")
+RSM_KEYS = ("aa_samples", "samples", "map_size", "interpolation", "interp_step", "radius",
+            "visibility", "visibility_rays")
+# The settings a quality preset sets (addon/rsm_render/presets.py KEYS): presets keep the
+# default visibility, since these scenes cannot show how far light leaks elsewhere without it.
+PRESET_KEYS = RSM_KEYS[:6]
+# scene.rsm enum identifiers of the core's integer settings.
+VISIBILITY_NAMES = {0: "NONE", 1: "SAMPLED", 2: "ALL"}
 # Stage labels of the engine's stats line (engine.stats_line), in order.
 STAGES = ("Export", "Raster", "Shadow", "RSM", "Gather", "Interpolation", "Shade", "Hand-back")
 _STAGE_RE = re.compile(r"(" + "|".join(re.escape(s) for s in STAGES) + r") ([0-9.]+)s")
@@ -241,6 +247,12 @@ def rsm_sweep(defaults, smoke=False):
         points.append(dict(d, radius=radius))
     for step in (2, 8):
         points.append(dict(d, interp_step=step))
+    # What visibility costs and buys: none (the paper's leaking bounce), fewer or more rays,
+    # and a ray for every sample.
+    for visibility in (0, 2):
+        points.append(dict(d, visibility=visibility))
+    for rays in (8, 16, 64):
+        points.append(dict(d, visibility_rays=rays))
     for map_size in (64, 128, 512):
         for samples in (100, 400, 1600):
             for aa in (2, 8):
@@ -257,8 +269,10 @@ def rsm_sweep(defaults, smoke=False):
 def describe(settings):
     """'aa 8, gather 400, map 256, interp 4 px, radius 1' for a table or a tooltip."""
     interp = f"interp {settings['interp_step']} px" if settings["interpolation"] else "no interp"
+    visibility = {0: "no visibility", 1: f"{settings['visibility_rays']} vis rays",
+                  2: "all vis rays"}[int(settings["visibility"])]
     return (f"aa {settings['aa_samples']}, gather {settings['samples']}, "
-            f"map {settings['map_size']}, {interp}, radius {settings['radius']:g}")
+            f"map {settings['map_size']}, {interp}, radius {settings['radius']:g}, {visibility}")
 
 
 # ============================================================================ rendering (bpy)
@@ -367,6 +381,8 @@ class Renderer:
         self.scene.render.engine = "RSM"
         for key, value in settings.items():
             current = getattr(self.scene.rsm, key)
+            if key == "visibility":
+                value = VISIBILITY_NAMES[int(value)]
             setattr(self.scene.rsm, key, type(current)(value))
         seconds, line = self._render()
         return (self._pixels() if pixels else None), seconds, parse_stats(line)
@@ -517,7 +533,11 @@ def analyse(out, presets_path, figure_path, readme_path):
             rsm[i]["pareto"] = 1
         default = next(r for r in rsm if all(r[k] == meta["defaults"][k] for k in RSM_KEYS))
         default["default"] = 1
-        picks = pick_presets(points, default["rel_rmse"])
+        # Presets come from the settings at the default visibility (PRESET_KEYS).
+        same_vis = [i for i, r in enumerate(rsm)
+                    if all(r[k] == default[k] for k in RSM_KEYS if k not in PRESET_KEYS)]
+        picks = {ident: same_vis[j] for ident, j in
+                 pick_presets([points[i] for i in same_vis], default["rel_rmse"]).items()}
         for ident, i in picks.items():
             rsm[i]["preset"] = ident
         times = [r["time_s"] for r in cyc]
@@ -582,7 +602,7 @@ def presets_document(name, meta, rsm, picks, noise):
         r = rsm[i]
         presets.append({
             "id": ident, "name": names[ident],
-            "settings": {k: r[k] for k in RSM_KEYS},
+            "settings": {k: r[k] for k in PRESET_KEYS},
             "time_s": round(r["time_s"], 4), "rel_rmse": round(r["rel_rmse"], 5),
             "bias": round(r["bias"], 5), "flip": round(r["flip"], 5),
         })

@@ -136,14 +136,18 @@ def test_the_sweep_covers_the_default_and_the_presets():
     assert len(keys) == len(set(keys))
     assert sweep[0] == av.rsm_default(core.DEFAULT_SETTINGS)
     presets = _load_presets_module()
-    assert tuple(presets.KEYS) == av.RSM_KEYS, "the presets set what the benchmark sweeps"
+    assert tuple(presets.KEYS) == av.PRESET_KEYS, "the presets set what the benchmark sweeps"
+    default = av.rsm_default(core.DEFAULT_SETTINGS)
+    at_default_visibility = {tuple(p[k] for k in av.PRESET_KEYS) for p in sweep
+                             if all(p[k] == default[k] for k in av.RSM_KEYS
+                                    if k not in av.PRESET_KEYS)}
     with open(PRESETS_JSON) as f:
         doc = json.load(f)
     assert doc["written_by"].startswith("bench/accuracy_vs_time.py")
     picked = [p for p in doc["presets"]]
     assert picked and {p["id"] for p in picked} <= {"DRAFT", "MEDIUM", "HIGH"}
     for p in picked:
-        assert tuple(p["settings"][k] for k in av.RSM_KEYS) in keys, (
+        assert tuple(p["settings"][k] for k in av.PRESET_KEYS) in at_default_visibility, (
             f"preset {p['id']} is not a setting the benchmark measures")
     # Points of one Pareto front: slower ones are more accurate.
     times = [p["time_s"] for p in picked]
