@@ -24,13 +24,14 @@ static int window_names(const int32_t *tri, int size, int cx, int cy, int32_t t)
 
 /* Marks in `thin` (size x size, zeroed) each texel that a thin triangle of the scene overlaps
    (conservatively: any part of the texel's square) while no texel of its 3 x 3 window names
-   that triangle. Returns how many texels were marked. */
-static int64_t mark_thin(const rsm_scene *scene, const rsm_view *v, const int32_t *tri,
-                         unsigned char *thin)
+   that triangle. Returns how many texels were marked (the caller checks for a cancel). */
+static int64_t mark_thin(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *v,
+                         const int32_t *tri, unsigned char *thin)
 {
     const int size = v->width;
     int64_t marked = 0;
     for (size_t t = 0; t < scene->n_triangles; t++) {
+        if ((t & 4095) == 0 && rsm_poll(ctx, 0)) return marked;
         const uint32_t *vi = scene->triangles + 3 * t;
         float px[3], py[3], d;
         int behind = 0;
@@ -111,7 +112,7 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
         if (light->radius > 0.0f) continue;
         sm->thin[v] = rsm_calloc(ctx, (size_t)n, 1);
         if (!sm->thin[v]) return RSM_ERR_NOMEM;
-        const int64_t marked = mark_thin(scene, &sm->views.view[v], sm->tri[v], sm->thin[v]);
+        const int64_t marked = mark_thin(ctx, scene, &sm->views.view[v], sm->tri[v], sm->thin[v]);
         if (marked == 0) {
             rsm_free(ctx, sm->thin[v]);
             sm->thin[v] = NULL;
