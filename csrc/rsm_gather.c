@@ -231,7 +231,10 @@ size_t rsm_gather_capacity(const rsm_rsm *const *rsm, int n_rsm, const rsm_gathe
 
 rsm_status rsm_gather_scratch_alloc(rsm_ctx *ctx, int threads, size_t cap, rsm_gather_scratch *dst)
 {
-    if (cap < 1) cap = 1;
+    /* A multiple of 8, so that each thread's block (whose last member is cap bytes of flags)
+       leaves the next one aligned for its pointers. */
+    cap = (cap + 7) & ~(size_t)7;
+    if (cap < 8) cap = 8;
     /* Per sample: 3 floats, a texel pointer, a pick and its weight, a segment, a flag. */
     const size_t per = 3 * sizeof(float) + sizeof(rsm_texel *) + sizeof(int) + sizeof(float) +
                        sizeof(rsm_segment) + 1;
