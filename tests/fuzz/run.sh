@@ -21,7 +21,7 @@ srcs=$(ls "$repo"/csrc/*.c | grep -v '/rsm_binding\.c$')
 # shellcheck disable=SC2086
 ${CC:-clang} -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
     -fno-omit-frame-pointer -I"$repo/csrc" $srcs "$repo/tests/fuzz/fuzz_render.c" \
-    -lm -lpthread -o "$bin"
+    -lembree3 -lm -lpthread -o "$bin"
 
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-halt_on_error=1:print_stacktrace=1}
