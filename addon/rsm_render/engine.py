@@ -13,7 +13,7 @@ MAX_REPORTED_WARNINGS = 20
 
 # Core stages in the order they run: (key in result['stats'], label in the stats line).
 _CORE_STAGES = (("time_raster", "Raster"), ("time_shadow", "Shadow"), ("time_rsm", "RSM"),
-                ("time_gather", "Gather"), ("time_interp", "Interpolation"),
+                ("time_rays", "Rays"), ("time_gather", "Gather"), ("time_interp", "Interpolation"),
                 ("time_shade", "Shade"))
 
 
