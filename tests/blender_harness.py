@@ -39,6 +39,9 @@ FIGURES = os.path.join(OUT_DIR, "figures.txt")
 
 RES = 256
 
+# A Blender's name in BLENDERS -> its id in test names and in tests/figures.json.
+BLENDER_IDS = {"bpy": "bpy-4.5", "blender3": "blender-3.4"}
+
 # Cycles samples per pixel for the references, by (scene, max_bounces). Measured 2026-12-14
 # with ``python tests/blender_harness.py noise`` (two seeds: rel RMSE between them / sqrt 2)
 # and the CPU seconds of one reference (user + system; the machine was shared, so wall times
@@ -297,6 +300,23 @@ def region_mean(img, mask):
     if not mask.any():
         raise ValueError("empty region mask")
     return _rgb(img)[mask].mean(axis=0)
+
+
+def bleed(img, regions, surface):
+    """Colour bleeding on a white surface of the Cornell box: (R/G by the red wall) / (R/G by
+    the green wall), over the reference's region masks; 1 without indirect light."""
+    def red_over_green(mask):
+        m = region_mean(img, mask)
+        return float(m[0] / m[1])
+    return (red_over_green(regions[f"{surface}_by_red"])
+            / red_over_green(regions[f"{surface}_by_green"]))
+
+
+def bleed_log_ratio(image, ref, surface):
+    """log(bleed of image) / log(bleed of the reference Result ref): 1 when the two bleed
+    alike, 0 when the image shows none."""
+    return math.log(bleed(image, ref.regions, surface)) / math.log(
+        bleed(ref.image, ref.regions, surface))
 
 
 def noise_estimate(a, b):

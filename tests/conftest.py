@@ -15,7 +15,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import blender_harness as bh  # noqa: E402
 
-BLENDER_IDS = {"bpy": "bpy-4.5", "blender3": "blender-3.4"}
+BLENDER_IDS = bh.BLENDER_IDS
 HOW = {"bpy": "pip install bpy==4.5.* into the test venv (Python 3.11)",
        "blender3": "apt-get install blender (Debian 12: Blender 3.4)"}
 
@@ -51,3 +51,22 @@ def rsm():
                                           regions=regions)
         return cache[key]
     return get
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """With RSM_RECORD_FIGURES=1: write what the tests measured into tests/figures.json and
+    regenerate README.md's figures block (tools/figures.py)."""
+    import figure_table  # noqa: PLC0415
+    if not figure_table.RECORD:
+        return
+    def version_of(blender_id):
+        names = {v: k for k, v in bh.BLENDER_IDS.items()}
+        return bh.blender_version(names[blender_id]) if blender_id in names else "core"
+    changes = figure_table.write_recorded(version_of)
+    for case, metric, blender_id, old, new in changes:
+        was = "new" if old is None else f"{old:.5g}"
+        print(f"\nrecorded {case} {metric} [{blender_id}]: {was} -> {new:.5g}", end="")
+    sys.path.insert(0, os.path.join(bh.REPO, "tools"))
+    import figures  # noqa: PLC0415
+    figures.write_readme()
+    print(f"\n{len(changes)} figures written to {figure_table.TABLE}; README.md regenerated")
