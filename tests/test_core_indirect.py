@@ -5,6 +5,7 @@ import pytest
 
 from rsm_render import core
 import core_scenes as cs
+import figure_table
 
 
 def rel_rmse(img, ref):
@@ -56,12 +57,20 @@ def test_gather_converges_to_the_sum_over_all_texels(light):
     assert errors[-1] < 0.05
 
 
-def test_paper_weighting_is_a_named_option_and_differs():
+def test_paper_weighting_against_the_brute_force_sum():
+    # The paper's xi1^2 weight (scaled to be exact for a constant integrand) weights a texel by
+    # 3/2 r/R of what it should, r its distance from the receiver's projection: near texels,
+    # which give most of the bounce, count less, so its mean falls short of the brute-force
+    # sum over all texels by the measured share (the consistent weight's is ~1).
     sc = cs.cornell_box()
     s = {"width": 24, "height": 24, "aa_samples": 1, "map_size": 32, "interpolation": 0}
-    a = core.render(sc, dict(s, weighting=0), outputs=["indirect"])["indirect"]
-    b = core.render(sc, dict(s, weighting=1), outputs=["indirect"])["indirect"]
-    assert np.isfinite(b).all() and not np.allclose(a, b)
+    ref = core.render(sc, dict(s, brute_force=1), outputs=["indirect"])["indirect"]
+    paper = core.render(sc, dict(s, weighting=1), outputs=["indirect"])["indirect"]
+    assert np.isfinite(paper).all()
+    ratio = float(paper.mean() / ref.mean())
+    print("paper weighting: mean / brute-force mean =", ratio)
+    msg = figure_table.check("core/paper_weighting", "mean_ratio", "core", ratio)
+    assert not msg, msg
 
 
 def test_receiver_touching_a_lit_surface_stays_finite_and_bounded():

@@ -6,6 +6,7 @@ import pytest
 
 from rsm_render import core
 import core_scenes as cs
+import figure_table
 
 COL = {name: i for i, name in enumerate(core.LIGHT_COLUMNS)}
 SMALL = {"width": 48, "height": 48, "aa_samples": 4}
@@ -193,14 +194,19 @@ def test_extreme_albedo(albedo):
     {"map_size": 8192, "shadow_map_size": 8192, "samples": 16, "width": 16, "height": 16,
      "aa_samples": 1},
 ], ids=["maps-1", "samples-1", "maps-max"])
-def test_extreme_settings_stay_finite_and_bounded(settings):
+def test_extreme_settings_stay_finite_and_bounded(settings, request):
     base = cs.cornell_box()
     ref = core.render(base, dict(SMALL, width=settings.get("width", 48),
                                  height=settings.get("height", 48)))
     r = core.render(base, dict(SMALL, **settings))
     assert all_finite(r)
-    # Whatever the maps and samples, the bounce stays within the same order as the converged one.
-    assert r["indirect"].mean() < 3 * ref["indirect"].mean()
+    # Whatever the maps and samples, the bounce's mean stays near the defaults' (tests/figures.json:
+    # both bounds, so that a bounce gone black fails as much as one that explodes).
+    ratio = float(r["indirect"].mean() / ref["indirect"].mean())
+    print(request.node.callspec.id, "indirect mean / defaults' =", ratio)
+    msg = figure_table.check(f"core/extreme_settings/{request.node.callspec.id}",
+                             "indirect_mean_ratio", "core", ratio)
+    assert not msg, msg
 
 
 @pytest.mark.parametrize("light", ["spot", "sun", "point"])
