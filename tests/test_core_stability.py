@@ -237,7 +237,8 @@ def test_moving_the_light_a_little_changes_the_image_a_little(light):
 
 def test_indirect_never_exceeds_the_flux_the_texels_hold():
     # With albedo <= 1, the power the visible floor receives by the bounce is at most the flux
-    # reflected by the RSM's texels (measured: 0.18 of it).
+    # reflected by the RSM's texels; the share it receives is the measured one
+    # (tests/figures.json), so a bounce scaled wrong fails too.
     b = cs.SceneBuilder()
     white = b.material((1.0, 1.0, 1.0))
     b.quad((-1, -1, 0), (2, 0, 0), (0, 2, 0), white)          # floor, seen from above
@@ -251,3 +252,5 @@ def test_indirect_never_exceeds_the_flux_the_texels_hold():
     received = E.sum() * (2.0 / 64) ** 2          # W over the 2 x 2 m floor
     held = r["plan"][0]["rsm_flux"][0]
     assert 0 < received <= held
+    msg = figure_table.check("core/flux_received", "received_over_held", "core", received / held)
+    assert not msg, msg
