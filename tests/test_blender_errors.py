@@ -83,10 +83,14 @@ def test_huge_resolution_refused(blender):
     _cleanup(run)
     bh.record(f"error_huge_resolution[{blender}]", returncode=run.returncode,
               wall_s=run.wall, max_rss_mb=run.max_rss_kb // 1024, message=run.message)
-    _assert_refused(run, r"resolution|size|large|memory|pixel|100000|100 000")
+    # The message names the size the engine was given and the limit it exceeds: the camera
+    # samples' 2^31 (hit first at 16 samples per pixel) or the memory it would need.
+    _assert_refused(run, r"65536 x 65536 (pixels x 16 samples is more than 2\^31 camera samples"
+                         r"|render .*needs about [0-9.]+ GiB)")
     assert "Unable to allocate" not in run.output, "it tried to allocate first"
-    # Measured 2026-12-14: refused in 0.9 s (4.5) / 1.7 s (3.4) of process time, peak
-    # 263 / 248 MB; Blender's start and the scene build are most of it.
+    # Blender's start and the scene build are most of the time and memory (recorded as
+    # error_huge_resolution in tests/out/figures.txt); the bounds are far above them, so that a
+    # loaded machine does not fail the test, and far below what allocating the image would take.
     assert run.wall < 30.0, f"took {run.wall:.1f} s"
     assert run.max_rss_kb < 3 * 2**20, f"peak memory {run.max_rss_kb // 1024} MB"
 
