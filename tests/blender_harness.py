@@ -42,20 +42,12 @@ RES = 256
 # A Blender's name in BLENDERS -> its id in test names and in tests/figures.json.
 BLENDER_IDS = {"bpy": "bpy-4.5", "blender3": "blender-3.4"}
 
-# Cycles samples per pixel for the references, by (scene, max_bounces). Measured 2026-12-14
-# with ``python tests/blender_harness.py noise`` (two seeds: rel RMSE between them / sqrt 2)
-# and the CPU seconds of one reference (user + system; the machine was shared, so wall times
-# varied from 1x to 2x those):
-#   scene, bounces, spp    noise 4.5 | 3.4     CPU s 4.5 | 3.4
-#   cornell_spot  0   64   0.64 %  | 0.70 %     8   |  8
-#   cornell_point 0   32   0.28 %  | 0.26 %     6   |  6
-#   sun_room      0  128   0.84 %  | 0.80 %    16   | 14
-#   cornell_area  0  128   0.52 %  | 0.51 %    20   | 17
-#   cornell_spot  1  512   1.24 %  | 1.18 %   100   | 79
-#   sun_room      1  512   1.74 %  | 1.65 %    92   | 68
-# The bounce-1 references miss the 1 % aim: it would take about 800 and 1500 samples, which
-# doubles the time of the whole suite. Their tests compare errors of 8-50 % and region means,
-# where 1-2 % of noise adds under 0.2 points (errors add in quadrature).
+# Cycles samples per pixel for the references, by (scene, max_bounces): enough for about 1 %
+# rel RMSE of noise in the direct-light references (each case's reference_noise in
+# tests/figures.json, measured with ``python tests/blender_harness.py noise``, which writes it
+# there). The bounce-1 references miss the 1 % aim: reaching it would take 1.5 to 3 times their
+# samples and double the time of the whole suite, and their tests compare errors several times
+# their noise (errors add in quadrature) and region means, where that noise averages out.
 CYCLES_SAMPLES = {
     ("cornell_spot", 0): 64,
     ("cornell_point", 0): 32,
@@ -339,7 +331,9 @@ def record(name, **figures):
 # ----------------------------------------------------------------------------- measurements
 
 def measure_noise(blenders, cases, seeds=(0, 1)):
-    """Render each Cycles reference at two seeds (not cached); print noise and time."""
+    """Render each Cycles reference at two seeds (not cached); print noise and time, and write
+    the noise into tests/figures.json as reference_noise of the cases that use the reference."""
+    import figure_table  # noqa: PLC0415
     for blender in blenders:
         for (scene, bounces), samples in cases:
             results = []
@@ -350,6 +344,13 @@ def measure_noise(blenders, cases, seeds=(0, 1)):
                 results.append(_load(run.out, run.wall, run.cpu))
                 os.remove(run.out)
             n = noise_estimate(results[0].image, results[1].image)
+            if samples == CYCLES_SAMPLES.get((scene, bounces)):
+                table = figure_table.load()
+                for case in table["cases"].values():
+                    if (case.get("scene"), case.get("cycles_bounces")) == (scene, bounces) \
+                            and "reference_noise" in case:
+                        case["reference_noise"][BLENDER_IDS[blender]] = round(n, 6)
+                figure_table.save(table)
             record("cycles-noise", blender=blender, version=results[0].version, scene=scene,
                    bounces=bounces, samples=samples, noise_rel_rmse=n,
                    render_s=results[0].seconds, wall_s=results[0].wall,
