@@ -130,12 +130,13 @@ typedef struct rsm_scene {
 } rsm_scene;
 
 /* Settings with their defaults in one place (rsm_settings_default). X(type, name, default).
-   aa_samples 16: against Cycles' direct light at 256 x 256 the sun room's rel RMSE, all of it at
-   edges, is 4.6 % (8 samples: 6.5 %, 32: 2.1 %); the bounce is shared by a pixel's samples on
-   one surface, so it costs only the raster and the direct shading twice.
-   The gather's defaults are measured against Cycles with one bounce at 256 x 256 (rel RMSE,
-   Cornell box | sun room): map_size 256 gives 7.7 % | 13.1 % (128: 7.8 % | 13.9 %, 64: 7.7 % |
-   15.3 %); samples 400 gives 7.7 % on the Cornell box (100: 8.1 %, 1600: 7.7 %). */
+   aa_samples, map_size and samples are chosen by measurement against the tests' Cycles
+   references at 256 x 256 (the "sweeps" of tests/figures.json, re-measured with
+   `python tools/figures.py sweep`). 16 camera samples: the direct light's remaining error is
+   at edges and falls with each doubling, and a pixel's samples on one surface share their
+   bounce, so more cost only the raster and the direct shading. 256 texels and 400 gather
+   samples: smaller maps and fewer samples lose clearly on the sun room, while four times the
+   samples gains little on either scene for four times the gather's cost. */
 #define RSM_SETTINGS(X)                                                                      \
     X(int, width, 256)            /* pixels */                                              \
     X(int, height, 256)                                                                     \

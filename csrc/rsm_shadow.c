@@ -225,8 +225,8 @@ float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, 
     float ca = cosf(angle), sa = sinf(angle);
 
     /* Filter radius in texels: half a texel for a hard shadow (with the bilinear taps the
-       edge spreads over about two texels; against Cycles on the sun room: rel RMSE 16.2 %
-       against 18.0 % with one texel), wider for a light with a radius. */
+       edge spreads over about two texels; on the sun room it came closer to Cycles than one
+       texel, measured when it was chosen in commit a110e50), wider for a light with a radius. */
     float filter = 0.5f;
     if (L->radius > 0.0f) {
         /* How big the light looks from the receiver, in texels at the receiver's depth. */

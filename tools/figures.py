@@ -6,6 +6,10 @@ the margins are set from.
                                                # may follow, e.g. -k cornell)
     python tools/figures.py readme [--check]   # rewrite README.md's figures block from the table
                                                # (--check: exit 1 if it is out of date)
+    python tools/figures.py sweep [--blender bpy|blender3]
+                                               # the settings sweeps behind the core's defaults
+                                               # (csrc/rsm.h): rel RMSE against the tests'
+                                               # Cycles references, into the table's "sweeps"
     python tools/figures.py spread [--blender bpy|blender3] [--case CASE]
                                                # re-render the Cycles references with seed 1
                                                # and write each figure's spread into the table
@@ -61,7 +65,7 @@ def readme_block(table):
              "rel RMSE without the bounce | pixels off by > 0.016 |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
     for key, case in cases.items():
-        if not key.startswith(("direct_vs_cycles/", "indirect_vs_cycles/")):
+        if not key.startswith(("direct_vs_cycles/", "indirect_vs_cycles/", "textured_room")):
             continue
         m = case["metrics"]
         err = _both(m["rel_rmse"], _pct)
@@ -113,7 +117,7 @@ def spread(blenders, only=None):
     for blender in blenders:
         bid = bh.BLENDER_IDS[blender]
         for key, case in table["cases"].items():
-            if "scene" not in case or (only and key not in only):
+            if "rsm" not in case or (only and key not in only):
                 continue
             scene, bounces = case["scene"], case["cycles_bounces"]
             values = {}
@@ -140,6 +144,39 @@ def case_metrics(key, image, ref):
     out = {"rel_rmse": bh.rel_rmse(image, ref.image), "mean_ratio": bh.mean_ratio(image, ref.image),
            "fail_share": render_report.fail_share(image, ref.image)[0]}
     return out
+
+
+# The defaults of csrc/rsm.h's RSM_SETTINGS that were chosen by measurement: each setting, the
+# values tried (the default among them) and the cases of the table it is measured on.
+SWEEPS = {
+    "aa_samples": ((8, 16, 32), ("direct_vs_cycles/sun_room", "direct_vs_cycles/cornell_spot")),
+    "map_size": ((64, 128, 256), ("indirect_vs_cycles/cornell_spot", "indirect_vs_cycles/sun_room")),
+    "samples": ((100, 400, 1600), ("indirect_vs_cycles/cornell_spot", "indirect_vs_cycles/sun_room")),
+}
+
+
+def sweep(blenders):
+    """Rel RMSE against the Cycles reference of each case, for each value of each setting in
+    SWEEPS (the other settings at their defaults), into the table's "sweeps"."""
+    import blender_harness as bh  # noqa: PLC0415 (only this command renders)
+
+    table = figure_table.load()
+    out = table.setdefault("sweeps", {})
+    for blender in blenders:
+        bid = bh.BLENDER_IDS[blender]
+        for setting, (values, keys) in SWEEPS.items():
+            for key in keys:
+                case = table["cases"][key]
+                ref = bh.render_result(blender, case["scene"], "CYCLES", bh.RES,
+                                       case["cycles_bounces"])
+                entry = out.setdefault(setting, {}).setdefault(key, {})
+                for v in values:
+                    img = bh.render_result(blender, case["scene"], "RSM", bh.RES,
+                                           settings=dict(case["rsm"], **{setting: v})).image
+                    err = bh.rel_rmse(img, ref.image)
+                    entry.setdefault(str(v), {})[bid] = round(err, 6)
+                    print(f"{setting}={v} {key} [{bid}]: rel RMSE {err:.4f}", flush=True)
+                figure_table.save(table)
 
 
 def test_files(table):
@@ -169,6 +206,8 @@ def main(argv=None):
     r.add_argument("--check", action="store_true")
     rec = sub.add_parser("record")
     rec.add_argument("pytest_args", nargs=argparse.REMAINDER)
+    sw = sub.add_parser("sweep")
+    sw.add_argument("--blender", action="append", choices=("bpy", "blender3"))
     s = sub.add_parser("spread")
     s.add_argument("--blender", action="append", choices=("bpy", "blender3"))
     s.add_argument("--case", action="append")
@@ -180,6 +219,9 @@ def main(argv=None):
         if not ok:
             print("README.md's figures block is out of date: python tools/figures.py readme")
             return 1
+        return 0
+    if a.cmd == "sweep":
+        sweep(a.blender or ["bpy"])
         return 0
     spread(a.blender or ["bpy", "blender3"], a.case)
     return 0
