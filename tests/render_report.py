@@ -69,7 +69,8 @@ def add(name, image, reference, figures, failures):
     """Add a row for one comparison; return the page's path with the row's anchor.
 
     figures: {label: value} shown beside the images; failures: the messages of the checks
-    that failed ([] when the comparison passed)."""
+    that failed ([] when the comparison passed), or None for a comparison whose test asserts
+    other figures than the images' (passes, region sizes): the row shows its images only."""
     slug = _slug(name)
     a8, b8 = display8(image), display8(reference)
     diff = np.clip(np.abs(a8.astype(np.float64) - b8) * AMPLIFY, 0, 255).astype(np.uint8)
@@ -82,7 +83,8 @@ def add(name, image, reference, figures, failures):
         for suffix, pixels in (("rsm", a8), ("cycles", b8), ("diff", diff)):
             _write_png(pixels, os.path.join(IMAGES, f"{slug}.{suffix}.png"))
         _rows[:] = [r for r in _rows if r["slug"] != slug]
-        _rows.append(dict(slug=slug, name=name, figures=dict(figures), failures=list(failures)))
+        _rows.append(dict(slug=slug, name=name, figures=dict(figures),
+                          failures=None if failures is None else list(failures)))
         _write_page()
     return f"{PAGE}#{slug}"
 
@@ -93,6 +95,8 @@ def _fmt(v):
 
 def _write_page():
     n_fail = sum(1 for r in _rows if r["failures"])
+    status_of = {True: "<span class='fail'>FAILED</span>", False: "<span class='ok'>passed</span>",
+                 None: "images only: the test asserts other figures"}
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'><title>rsm-render: RSM against "
         "Cycles</title><style>body{font-family:sans-serif;background:#222;color:#ddd}"
@@ -104,11 +108,10 @@ def _write_page():
         f"OpenImageIO comparison when a channel differs by more than {FAIL_DIFF} (display "
         "value); thresholds are in tests/figures.json.</p><table>"]
     for r in _rows:
-        status = ("<span class='fail'>FAILED</span>" if r["failures"]
-                  else "<span class='ok'>passed</span>")
+        status = status_of[None if r["failures"] is None else bool(r["failures"])]
         figs = "<br>".join(f"{html.escape(k)} = {html.escape(_fmt(v))}"
                            for k, v in r["figures"].items())
-        fails = "".join(f"<p class='fail'>{html.escape(m)}</p>" for m in r["failures"])
+        fails = "".join(f"<p class='fail'>{html.escape(m)}</p>" for m in r["failures"] or ())
         imgs = "".join(
             f"<figure style='display:inline-block;margin:0'><img src='report/{r['slug']}."
             f"{s}.png' alt='{s}'><figcaption>{label}</figcaption></figure>"

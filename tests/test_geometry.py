@@ -10,6 +10,7 @@ import pytest
 
 import blender_harness as bh
 import feature_harness as fh
+import render_report
 
 pytestmark = pytest.mark.blender
 
@@ -47,6 +48,8 @@ def test_geometry_types_and_visibility_match_cycles(blender):
     cycles, _ = _render(blender, "CYCLES")
     regions = _regions(meta)
     r, c = _figures(rsm, regions), _figures(cycles, regions)
+    render_report.add(f"geometry_types [{bh.BLENDER_IDS[blender]}]", rsm["Combined"],
+                      cycles["Combined"], {}, None)
     for name in r:
         bh.record("geometry-object", blender=blender, object=name,
                   **{f"rsm_{k}": v for k, v in r[name].items()},

@@ -19,6 +19,7 @@ import pytest
 
 import blender_harness as bh
 import feature_harness as fh
+import render_report
 
 pytestmark = pytest.mark.blender
 
@@ -85,6 +86,8 @@ def test_cycles_passes_recombine(blender):
 def test_normal_and_colour_passes_match_cycles(blender):
     r, _ = _render(blender, "RSM")
     c, _ = _render(blender, "CYCLES")
+    render_report.add(f"passes_room [{bh.BLENDER_IDS[blender]}]", r["Combined"], c["Combined"],
+                      {}, None)
     figures = {name: float(np.abs(r[name] - c[name]).mean())
                for name in ("Normal", "DiffCol", "Emit")}
     hit = (c["Depth"][..., 0] < 1e9) & (r["Depth"][..., 0] < 1e9)

@@ -14,6 +14,7 @@ import pytest
 import blender_harness as bh
 import core_scenes as cs
 import feature_harness as fh
+import render_report
 from rsm_render import core
 
 SUN = 3.0
@@ -363,11 +364,10 @@ def test_textured_room_against_cycles(blender):
     """A textured wall (Linear, REPEAT) lighting a room with one bounce: mean and error."""
     cycles, _ = fh.render(blender, "textured_room", "CYCLES", 64, samples=128, bounces=1)
     rsm, _ = fh.render(blender, "textured_room", "RSM", 64)
-    ratio = bh.mean_ratio(rsm["Combined"], cycles["Combined"])
-    error = bh.rel_rmse(rsm["Combined"], cycles["Combined"])
-    bh.record("texture-room-vs-cycles", blender=blender, mean_ratio=ratio, rel_rmse=error)
-    # Measured (4.5 | 3.4): mean ratio 1.0056 | 1.0058, rel RMSE 4.2 % | 4.1 % (Cycles 128
-    # samples). Blending the 8-bit sRGB texels after decoding them instead of before, unlike
-    # Cycles, gave 1.067 and 15 %.
-    assert abs(ratio - 1.0) < 0.02
-    assert error < 0.06
+    figures, failures = render_report.compare_with_cycles(
+        "textured_room_vs_cycles", bh.BLENDER_IDS[blender], rsm["Combined"], cycles["Combined"],
+        checks=("rel_rmse", "mean_ratio", "fail_share"))
+    bh.record("texture-room-vs-cycles", blender=blender, **figures)
+    # Blending the 8-bit sRGB texels after decoding them instead of before, unlike Cycles, made
+    # the image several times these margins too bright.
+    assert not failures, "\n".join(failures)
