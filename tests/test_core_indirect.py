@@ -14,14 +14,16 @@ def rel_rmse(img, ref):
 
 def test_spot_rsm_flux_equals_flux_into_the_cone_times_albedo():
     # A spot of power P sends I * 2 pi (1 - cos(size/2)) W into its cone (I = P / 4 pi); a large
-    # plane facing it reflects albedo times that. Measured: -0.005 % at 256^2 texels.
+    # plane facing it reflects albedo times that.
     P, albedo, size = 1000.0, 0.5, np.radians(90.0)
     sc = cs.plane_under_point(P, 1.0, albedo=albedo, size=100.0, light_type=core.LIGHT_SPOT,
                               spot_size=size, spot_blend=0.0)
     r = core.render(sc, {"width": 8, "height": 8, "map_size": 256})
     flux = np.array(r["plan"][0]["rsm_flux"])
     expect = albedo * P / (4 * np.pi) * 2 * np.pi * (1 - np.cos(size / 2))
-    np.testing.assert_allclose(flux, expect, rtol=0.01)
+    err = float(np.max(np.abs(flux / expect - 1.0)))
+    msg = figure_table.check("core/spot_flux", "max_rel_err", "core", err)
+    assert not msg, msg
 
 
 def test_sun_rsm_flux_is_irradiance_times_covered_area():
@@ -51,10 +53,10 @@ def test_gather_converges_to_the_sum_over_all_texels(light):
         errors.append(rel_rmse(img, ref))
     print(light, "rel RMSE vs brute force for N = 16, 64, 256, 1024:", errors)
     assert all(b < a for a, b in zip(errors, errors[1:]))
-    # 1/sqrt(N) predicts a factor 8 from 16 to 1024 samples; the stratified pattern does better:
-    # measured 0.667 -> 0.027 (x25) for the spot, 0.812 -> 0.045 (x18) for the sun.
-    assert errors[-1] < errors[0] / 5
-    assert errors[-1] < 0.05
+    # 1/sqrt(N) predicts a factor 8 from 16 to 1024 samples; the stratified pattern does better.
+    for metric, value in (("final_rel_rmse", errors[-1]), ("reduction", errors[0] / errors[-1])):
+        msg = figure_table.check(f"core/convergence/{light}", metric, "core", value)
+        assert not msg, msg
 
 
 def test_paper_weighting_against_the_brute_force_sum():
@@ -101,12 +103,15 @@ def test_indirect_off_builds_no_rsm_and_adds_nothing():
 
 def test_interpolation_matches_full_gather_closely():
     # The coarse grid is reused only where surfaces agree: the image stays close to the fully
-    # gathered one. Measured: rel RMSE 0.040 between the two, 86 % interpolated, 17 % of the
-    # full gather's texel evaluations.
+    # gathered one, for a fraction of its texel evaluations.
     sc = cs.cornell_box()
     s = {"width": 128, "height": 128, "aa_samples": 2}
     full = core.render(sc, dict(s, interpolation=0))
     interp = core.render(sc, dict(s, interpolation=1))
-    assert interp["stats"]["interpolated_share"] > 0.8
-    assert rel_rmse(interp["indirect"], full["indirect"]) < 0.06
-    assert interp["stats"]["gather_samples"] < 0.5 * full["stats"]["gather_samples"]
+    figures = {"rel_rmse": rel_rmse(interp["indirect"], full["indirect"]),
+               "interpolated_share": interp["stats"]["interpolated_share"],
+               "gather_share": interp["stats"]["gather_samples"] / full["stats"]["gather_samples"]}
+    print("interpolation:", figures)
+    failures = [m for m in (figure_table.check("core/interpolation", k, "core", v)
+                            for k, v in figures.items()) if m]
+    assert not failures, "\n".join(failures)
