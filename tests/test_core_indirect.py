@@ -88,9 +88,14 @@ def test_receiver_touching_a_lit_surface_stays_finite_and_bounded():
     for name in ("combined", "direct", "indirect"):
         assert np.isfinite(r[name]).all(), name
     # Each texel is bounded by Phi_p / (pi r_p^2): no firefly may exceed the brightest direct
-    # pixel (measured: max indirect 0.21 x max direct).
+    # pixel; and the bounce is there, as much of the image as measured (tests/figures.json).
     assert r["indirect"].max() < r["direct"].max()
     assert 0.0 < r["stats"]["interpolated_share"] <= 1.0
+    share = float(r["indirect"].mean() / r["direct"].mean())
+    print("contact: indirect max / direct max", r["indirect"].max() / r["direct"].max(),
+          "indirect mean / direct mean", share)
+    msg = figure_table.check("core/contact", "indirect_over_direct_mean", "core", share)
+    assert not msg, msg
 
 
 def test_indirect_off_builds_no_rsm_and_adds_nothing():

@@ -45,14 +45,16 @@ def scaled(scene, s, power_scale):
 
 @pytest.mark.parametrize("light", ["spot", "point", "area", "sun"])
 def test_scale_invariance(light):
-    # Lengths x s and point/spot/area power x s^2 (a sun keeps its irradiance): the same image.
-    # Measured: rel RMSE <= 0.0024 (point), means within 0.01 %.
+    # Lengths x s and point/spot/area power x s^2 (a sun keeps its irradiance): the same image
+    # but for float32 rounding, which moves samples a little (the figures print with -s); a
+    # length left unscaled somewhere would be off by a power of 1000.
     base = cs.cornell_box(light=light, ceiling=(light != "sun"))
     ref = core.render(base, SMALL)["combined"][..., :3]
     for s in (1e-3, 1e3):
         r = core.render(scaled(base, s, 1.0 if light == "sun" else s * s), SMALL)
         assert all_finite(r)
         img = r["combined"][..., :3]
+        print(light, s, "rel RMSE", rel_rmse(img, ref), "mean ratio", img.mean() / ref.mean())
         assert rel_rmse(img, ref) < 0.01, s
         assert img.mean() == pytest.approx(ref.mean(), rel=0.002), s
 
@@ -212,8 +214,7 @@ def test_extreme_settings_stay_finite_and_bounded(settings, request):
 @pytest.mark.parametrize("light", ["spot", "sun", "point"])
 def test_moving_the_light_a_little_changes_the_image_a_little(light):
     # No jumps from texel snapping or clamps: a 1 mm step (1 mrad for the sun) changes the image
-    # far less than a 10 cm one. Measured mean change: 0.23 % vs 7.1 % (spot), 0.27 % vs 16 %
-    # (sun), 0.22 % vs 9.5 % (point).
+    # far less than a 10 cm one (the figures print with -s).
     base = cs.cornell_box(light=light, ceiling=(light != "sun"))
     ref = core.render(base, SMALL)["combined"][..., :3]
 
@@ -231,6 +232,7 @@ def test_moving_the_light_a_little_changes_the_image_a_little(light):
         return float(np.mean(np.abs(img - ref)) / ref.mean())
 
     small, large = moved(1e-3), moved(1e-1)
+    print(light, "mean change for a small step", small, "for a large one", large)
     assert small < 0.01
     assert small < 0.1 * large
 
