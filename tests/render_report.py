@@ -23,7 +23,8 @@ import OpenImageIO as oiio
 import figure_table
 
 TESTS = os.path.dirname(os.path.abspath(__file__))
-OUT_DIR = os.path.join(TESTS, "out")
+# RSM_REPORT_DIR puts the page elsewhere (tools/figures.py wrong-engines: one per wrong engine).
+OUT_DIR = os.environ.get("RSM_REPORT_DIR") or os.path.join(TESTS, "out")
 PAGE = os.path.join(OUT_DIR, "report.html")
 IMAGES = os.path.join(OUT_DIR, "report")
 
@@ -76,7 +77,7 @@ def add(name, image, reference, figures, failures):
     diff = np.clip(np.abs(a8.astype(np.float64) - b8) * AMPLIFY, 0, 255).astype(np.uint8)
     with _lock:
         if not _rows:  # a new session: a new page and image folder
-            os.makedirs(IMAGES, exist_ok=True)
+            os.makedirs(IMAGES, exist_ok=True)  # and OUT_DIR
             for f in os.listdir(IMAGES):
                 if f.endswith(".png"):
                     os.remove(os.path.join(IMAGES, f))

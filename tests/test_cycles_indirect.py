@@ -61,7 +61,11 @@ def test_colour_bleeding(blender, surface, cycles_reference, rsm):
     msg = figure_table.check(f"colour_bleeding/{surface}", "log_bleed_ratio",
                              bh.BLENDER_IDS[blender], size,
                              note=f"bleed RSM {bleed_rsm:.4f}, Cycles {bleed_cycles:.4f}")
-    assert not msg, msg
+    where = render_report.add(
+        f"colour_bleeding/{surface} [{bh.BLENDER_IDS[blender]}]", r.image, ref.image,
+        {"rsm_bleed": bleed_rsm, "cycles_bleed": bleed_cycles, "log_bleed_ratio": size},
+        [msg] if msg else [])
+    assert not msg, f"{msg}; images: {where}"
 
 
 def test_box_on_floor(blender, rsm):

@@ -10,6 +10,11 @@ the margins are set from.
                                                # the settings sweeps behind the core's defaults
                                                # (csrc/rsm.h): rel RMSE against the tests'
                                                # Cycles references, into the table's "sweeps"
+    python tools/figures.py wrong-engines [NAME ...]
+                                               # build each deliberately wrong engine of
+                                               # WRONG_ENGINES in turn, run the table's tests,
+                                               # write which failed into the table; restores
+                                               # the sources and rebuilds at the end
     python tools/figures.py spread [--blender bpy|blender3] [--case CASE]
                                                # re-render the Cycles references with seed 1
                                                # and write each figure's spread into the table
@@ -85,6 +90,19 @@ def readme_block(table):
         lines += ["", textwrap.fill(
             "Colour bleeding in the Cornell box, log(RSM's bleed) / log(Cycles'), 1 when alike: "
             + ", ".join(f"{s} {_both(e, lambda v: f'{v:.2f}')}" for s, e in bleed) + ".", 95)]
+    wrong = table.get("wrong_engines", {})
+    if wrong:
+        lines += ["", textwrap.fill(
+            "Deliberately wrong engines (`python tools/figures.py wrong-engines` builds each, "
+            "runs the tests above and the core's direct-light tests on it, and restores the "
+            "source) and the tests that fail on them:", 95), ""]
+        for r in wrong.values():
+            tests = sorted({f.split("::")[0].replace("tests/", "") + "::" +
+                            f.split("::")[1].split("[")[0] for f in r["failed"]})
+            lines.append(textwrap.fill(
+                f"- {r['what']}: {len(r['failed'])} failed"
+                + (" (" + ", ".join(tests) + ")" if tests else " -- NOT CAUGHT"), 95,
+                subsequent_indent="  ", break_on_hyphens=False, break_long_words=False))
     lines += ["", END]
     return "\n".join(lines)
 
@@ -179,6 +197,82 @@ def sweep(blenders):
                 figure_table.save(table)
 
 
+# Deliberately wrong engines: (what is wrong, file, the text replaced, its wrong replacement).
+# Each must fail at least one of the table's tests.
+WRONG_ENGINES = {
+    "bounce_x0.8": ("the bounce scaled by 0.8", "csrc/rsm_gather.c",
+                    "    return v3_mul(E, RSM_INV_PI);", "    return v3_mul(E, 0.8f * RSM_INV_PI);"),
+    "bounce_x0.95": ("the bounce scaled by 0.95", "csrc/rsm_gather.c",
+                     "    return v3_mul(E, RSM_INV_PI);", "    return v3_mul(E, 0.95f * RSM_INV_PI);"),
+    "spot_cone_1.1": ("the spot cone 10 % wider", "csrc/rsm_light.c",
+                      "    float half = 0.5f * row[RSM_L_spot_size];",
+                      "    float half = 0.55f * row[RSM_L_spot_size];"),
+    "point_x1.01": ("point lights 1 % too bright", "csrc/rsm_light.c",
+                    "        return v3_mul(L->power, 0.25f * RSM_INV_PI);",
+                    "        return v3_mul(L->power, 1.01f * 0.25f * RSM_INV_PI);"),
+    "area_x1.02": ("area lights 2 % too bright", "csrc/rsm_light.c",
+                   "        return v3_mul(L->power, e / (4.0f * L->area));",
+                   "        return v3_mul(L->power, 1.02f * e / (4.0f * L->area));"),
+}
+
+
+# Run beside the table's tests on a wrong engine: the core's analytic direct-light tests.
+WRONG_ENGINE_EXTRA_TESTS = ("tests/test_core_direct.py",)
+
+
+def _build():
+    import subprocess  # noqa: PLC0415
+    subprocess.run(["cmake", "--build", os.path.join(REPO, "build"), "-j2"], check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+
+
+def wrong_engines(names, pytest_args=()):
+    """Build each wrong engine, run the table's tests on it and record the failing tests in the
+    table's "wrong_engines"; the sources are restored and the right engine rebuilt after."""
+    import subprocess  # noqa: PLC0415
+    python = os.path.join(REPO, ".venv", "bin", "python")
+    python = python if os.path.exists(python) else sys.executable
+    results = {}
+    unknown = [n for n in names if n not in WRONG_ENGINES]
+    if unknown:
+        raise SystemExit(f"unknown wrong engines {unknown}; have {list(WRONG_ENGINES)}")
+    for name in names or list(WRONG_ENGINES):
+        what, rel, old, new = WRONG_ENGINES[name]
+        path = os.path.join(REPO, rel)
+        with open(path) as f:
+            source = f.read()
+        if source.count(old) != 1:
+            raise SystemExit(f"{name}: {rel} does not hold {old!r} once; update WRONG_ENGINES")
+        try:
+            with open(path, "w") as f:
+                f.write(source.replace(old, new))
+            _build()
+            cmd = [python, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--tb=no",
+                   *test_files(figure_table.load()), *WRONG_ENGINE_EXTRA_TESTS, *pytest_args]
+            env = {k: v for k, v in os.environ.items() if k != "RSM_RECORD_FIGURES"}
+            env["RSM_REPORT_DIR"] = os.path.join(TESTS, "out", "wrong-engines", name)
+            out = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True).stdout
+        finally:
+            with open(path, "w") as f:
+                f.write(source)
+        failed = sorted(line.split()[1] for line in out.splitlines()
+                        if line.startswith("FAILED "))
+        summary = out.strip().splitlines()[-1] if out.strip() else "no output"
+        results[name] = {"what": what, "change": f"{rel}: {old.strip()} -> {new.strip()}",
+                         "failed": failed, "summary": summary}
+        print(f"  its render report: {env['RSM_REPORT_DIR']}/report.html")
+        print(f"{name} ({what}): {len(failed)} failed: " + ", ".join(failed), flush=True)
+    _build()
+    table = figure_table.load()
+    table.setdefault("wrong_engines", {}).update(results)
+    figure_table.save(table)
+    caught_none = [n for n, r in results.items() if not r["failed"]]
+    if caught_none:
+        print("NOT CAUGHT by any test: " + ", ".join(caught_none))
+        return 1
+    return 0
+
+
 def test_files(table):
     """The test files that assert the table's figures, in the table's order."""
     files = []
@@ -208,6 +302,8 @@ def main(argv=None):
     rec.add_argument("pytest_args", nargs=argparse.REMAINDER)
     sw = sub.add_parser("sweep")
     sw.add_argument("--blender", action="append", choices=("bpy", "blender3"))
+    we = sub.add_parser("wrong-engines")
+    we.add_argument("names", nargs="*", help="of WRONG_ENGINES: " + ", ".join(WRONG_ENGINES))
     s = sub.add_parser("spread")
     s.add_argument("--blender", action="append", choices=("bpy", "blender3"))
     s.add_argument("--case", action="append")
@@ -220,6 +316,8 @@ def main(argv=None):
             print("README.md's figures block is out of date: python tools/figures.py readme")
             return 1
         return 0
+    if a.cmd == "wrong-engines":
+        return wrong_engines(a.names)
     if a.cmd == "sweep":
         sweep(a.blender or ["bpy"])
         return 0
