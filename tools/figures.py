@@ -298,8 +298,7 @@ def main(argv=None):
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("readme")
     r.add_argument("--check", action="store_true")
-    rec = sub.add_parser("record")
-    rec.add_argument("pytest_args", nargs=argparse.REMAINDER)
+    sub.add_parser("record", help="the rest of the command line goes to pytest")
     sw = sub.add_parser("sweep")
     sw.add_argument("--blender", action="append", choices=("bpy", "blender3"))
     we = sub.add_parser("wrong-engines")
@@ -307,9 +306,10 @@ def main(argv=None):
     s = sub.add_parser("spread")
     s.add_argument("--blender", action="append", choices=("bpy", "blender3"))
     s.add_argument("--case", action="append")
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["record"]:  # the rest goes to pytest as it is
+        return record(argv[1:])
     a = p.parse_args(argv)
-    if a.cmd == "record":
-        return record(a.pytest_args)
     if a.cmd == "readme":
         ok = write_readme(check=a.check)
         if not ok:
