@@ -5,6 +5,7 @@ import pytest
 
 from rsm_render import core
 import core_scenes as cs
+import figure_table
 
 ALBEDO = 0.8
 
@@ -19,7 +20,9 @@ def test_point_light_foot_radiance_is_analytic():
     P, h = 1000.0, 2.0
     r = core.render(cs.plane_under_point(P, h), {"width": 64, "height": 64, "indirect": 0})
     expect = ALBEDO / np.pi * P / (4 * np.pi * h * h)
-    assert centre(r["combined"]) == pytest.approx(expect, rel=0.005)  # measured: -0.03 %
+    err = float(np.max(np.abs(np.asarray(centre(r["combined"])) / expect - 1.0)))
+    msg = figure_table.check("core/point_foot", "max_rel_err", "core", err)
+    assert not msg, msg
 
 
 @pytest.mark.parametrize("light_type", [core.LIGHT_POINT, core.LIGHT_SPOT])
@@ -114,9 +117,13 @@ def test_shadow_of_a_box_is_dark_and_penumbra_widens_with_radius():
     assert hard[0:4, 0:4].min() == 1.0      # lit
     sc["lights"][0, core.LIGHT_COLUMNS.index("radius")] = 0.3
     soft = core.render(sc, settings)["shadow"]
-    partial = lambda im: np.mean((im > 0.05) & (im < 0.95))  # noqa: E731
-    # measured: 0.047 of the pixels in the hard shadow's filtered edge, 0.16 in the soft one
+    partial = lambda im: float(np.mean((im > 0.05) & (im < 0.95)))  # noqa: E731
+    # The share of pixels in the penumbra, hard and soft, is the measured one.
+    print("penumbra share: hard", partial(hard), "soft", partial(soft))
     assert partial(soft) > 2 * partial(hard)
+    failures = [m for m in (figure_table.check("core/penumbra", f"partial_share_{k}", "core", v)
+                            for k, v in (("hard", partial(hard)), ("soft", partial(soft)))) if m]
+    assert not failures, "\n".join(failures)
 
 
 def test_same_pixels_for_any_thread_count():

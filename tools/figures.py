@@ -94,8 +94,8 @@ def readme_block(table):
     if wrong:
         lines += ["", textwrap.fill(
             "Deliberately wrong engines (`python tools/figures.py wrong-engines` builds each, "
-            "runs the tests above and the core's direct-light tests on it, and restores the "
-            "source) and the tests that fail on them:", 95), ""]
+            "runs the tests that assert the table on it, and restores the source) and the tests "
+            "that fail on them:", 95), ""]
         for r in wrong.values():
             tests = sorted({f.split("::")[0].replace("tests/", "") + "::" +
                             f.split("::")[1].split("[")[0] for f in r["failed"]})
@@ -216,10 +216,6 @@ WRONG_ENGINES = {
 }
 
 
-# Run beside the table's tests on a wrong engine: the core's analytic direct-light tests.
-WRONG_ENGINE_EXTRA_TESTS = ("tests/test_core_direct.py",)
-
-
 def _build():
     import subprocess  # noqa: PLC0415
     subprocess.run(["cmake", "--build", os.path.join(REPO, "build"), "-j2"], check=True,
@@ -227,8 +223,8 @@ def _build():
 
 
 def wrong_engines(names, pytest_args=()):
-    """Build each wrong engine, run the table's tests on it and record the failing tests in the
-    table's "wrong_engines"; the sources are restored and the right engine rebuilt after."""
+    """Build each wrong engine, run the table's tests (test_files) on it and record the failing
+    tests in the table's "wrong_engines"; the sources are restored and the engine rebuilt."""
     import subprocess  # noqa: PLC0415
     python = os.path.join(REPO, ".venv", "bin", "python")
     python = python if os.path.exists(python) else sys.executable
@@ -248,7 +244,7 @@ def wrong_engines(names, pytest_args=()):
                 f.write(source.replace(old, new))
             _build()
             cmd = [python, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--tb=no",
-                   *test_files(figure_table.load()), *WRONG_ENGINE_EXTRA_TESTS, *pytest_args]
+                   *test_files(figure_table.load()), *pytest_args]
             env = {k: v for k, v in os.environ.items() if k != "RSM_RECORD_FIGURES"}
             env["RSM_REPORT_DIR"] = os.path.join(TESTS, "out", "wrong-engines", name)
             out = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True).stdout
