@@ -118,7 +118,7 @@ def write_recorded(version_of=None):
     for (case, metric, blender_id), value in sorted(_recorded.items()):
         entry = table["cases"][case]["metrics"][metric]
         old = entry.setdefault("measured", {}).get(blender_id)
-        entry["measured"][blender_id] = round(value, 6)
+        entry["measured"][blender_id] = float(f"{value:.8g}")  # 8 digits: ratios near 1 keep theirs
         changes.append((case, metric, blender_id, old, value))
     if version_of:
         for blender_id in sorted({k[2] for k in _recorded}):

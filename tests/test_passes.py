@@ -19,6 +19,7 @@ import pytest
 
 import blender_harness as bh
 import feature_harness as fh
+import figure_table
 import render_report
 
 pytestmark = pytest.mark.blender
@@ -95,13 +96,16 @@ def test_normal_and_colour_passes_match_cycles(blender):
     normal_inner = float(np.abs(r["Normal"][inner] - c["Normal"][inner]).max())
     bh.record("passes-vs-cycles", blender=blender, normal_inner_max=normal_inner,
               **{f"{k}_mean_abs": v for k, v in figures.items()})
-    # Measured mean |RSM - Cycles| (4.5 | 3.4): Normal 0.0017 | 0.0017, DiffCol 0.0020 | 0.0021,
-    # Emit 0.00033 | 0.00034: all at silhouette pixels, whose samples fall differently.
-    assert figures["Normal"] < 0.005
-    assert figures["DiffCol"] < 0.006
-    assert figures["Emit"] < 0.001
-    # Away from silhouettes the normals are the same flat-face normals: measured 1.2e-7.
-    assert inner.sum() > RES * RES // 4 and normal_inner < 1e-4
+    # Mean |RSM - Cycles| is all at silhouette pixels, whose samples fall differently; away from
+    # them the normals are the same flat-face normals (tests/figures.json).
+    assert inner.sum() > RES * RES // 4
+    bid = bh.BLENDER_IDS[blender]
+    failures = [m for m in (figure_table.check("passes_room/vs_cycles", metric, bid, value)
+                            for metric, value in (("normal_mean_abs", figures["Normal"]),
+                                                  ("diffcol_mean_abs", figures["DiffCol"]),
+                                                  ("emit_mean_abs", figures["Emit"]),
+                                                  ("normal_inner_max", normal_inner))) if m]
+    assert not failures, "\n".join(failures)
     # A flipped or mirrored normal pass would differ by up to 2 here.
     assert np.abs(r["Normal"]).max() == pytest.approx(1.0, abs=1e-5)
 
@@ -120,13 +124,15 @@ def test_depth_matches_cycles(blender):
     bh.record("passes-depth-vs-cycles", blender=blender, median_rel=median, p90_rel=p90,
               background_disagree=bg_disagree)
     # Both are one jittered sample per pixel at different points of it, so they differ by the
-    # depth change across a pixel. Measured, the same in 4.5 and 3.4: median 0.36 %, 90th
-    # percentile 1.07 %, 1.6 % of pixels background in one and not the other (silhouettes).
-    # The minimum over the pixel's samples (what the core wrote before) gave a median of
-    # 0.88 %; the distance along the ray would be up to 20 % off at the corners.
-    assert median < 0.006
-    assert p90 < 0.02
-    assert bg_disagree < 0.03
+    # depth change across a pixel, and at silhouettes one sees background where the other does
+    # not. The minimum over the pixel's samples (what the core wrote before) gave a median more
+    # than twice today's; the distance along the ray would be up to 20 % off at the corners.
+    bid = bh.BLENDER_IDS[blender]
+    failures = [m for m in (figure_table.check("passes_room/vs_cycles", metric, bid, value)
+                            for metric, value in (("depth_median_rel", median),
+                                                  ("depth_p90_rel", p90),
+                                                  ("background_disagree", bg_disagree))) if m]
+    assert not failures, "\n".join(failures)
 
 
 def test_material_preview():
