@@ -55,19 +55,20 @@ def test_geometry_types_and_visibility_match_cycles(blender):
                   **{f"rsm_{k}": v for k, v in r[name].items()},
                   **{f"cycles_{k}": v for k, v in c[name].items()})
     # Every kind is drawn where Cycles draws it; pixel counts differ only at silhouettes,
-    # whose partly covered pixels the two sample differently (measured in 4.5: areas within
-    # 0.6 px, e.g. the curve 67.6 | 67.6 px, the text 42.9 | 43.4, the metaball 46.8 | 46.7).
+    # whose partly covered pixels the two sample differently (Cycles' 16 samples cover a pixel
+    # in steps of 1/16; each object's areas are recorded as geometry-object in
+    # tests/out/figures.txt).
     for name in ("Curve", "Text", "Metaball", "GeoNodes", "Instance A", "Instance B"):
         assert r[name]["covered"] >= 10, name
         assert abs(r[name]["covered"] - c[name]["covered"]) <= 0.05 * c[name]["covered"] + 1, name
         assert r[name]["hole"] == 0, name
     # The scaled instance (0.5) covers a quarter of the other one's pixels.
     ratio = r["Instance B"]["covered"] / r["Instance A"]["covered"]
-    assert 0.2 < ratio < 0.3  # measured 0.246 (0.4 m box: 16 px of 64)
+    assert 0.2 < ratio < 0.3  # a quarter, less what its silhouette's pixels lose (16 px of 64)
     # Hidden: nothing there, the floor lit.
     assert r["Hidden"]["covered"] < 0.5 and r["Hidden"]["dark"] == 0
     # Holdout, of the object or of its collection in the view layer: a hole in the image where
-    # Cycles has one (measured: 64 | 64 and 36 | 36 pixels).
+    # Cycles has one (of 64 and 36 pixels, the same in both engines today).
     for name in ("Holdout", "Holdout collection"):
         assert r[name]["hole"] >= 30, name
         assert abs(r[name]["hole"] - c[name]["hole"]) <= 4, name
