@@ -331,25 +331,22 @@ def record(name, **figures):
 # ----------------------------------------------------------------------------- measurements
 
 def measure_noise(blenders, cases, seeds=(0, 1)):
-    """Render each Cycles reference at two seeds (not cached); print noise and time, and write
-    the noise into tests/figures.json as reference_noise of the cases that use the reference."""
+    """Each Cycles reference at two seeds (through the cache: seed 0 is the tests' reference,
+    seed 1 the one tools/figures.py spread renders); print noise and time (wall and CPU are 0
+    for a cached render), and write the noise into tests/figures.json as reference_noise of
+    the cases that use the reference."""
     import figure_table  # noqa: PLC0415
     for blender in blenders:
         for (scene, bounces), samples in cases:
-            results = []
-            for seed in seeds:
-                run = run_render(blender, scene, "CYCLES", RES, bounces, samples, seed=seed)
-                if run.returncode != 0:
-                    raise RenderFailed(run)
-                results.append(_load(run.out, run.wall, run.cpu))
-                os.remove(run.out)
+            results = [render_result(blender, scene, "CYCLES", RES, bounces, samples, seed=seed)
+                       for seed in seeds]
             n = noise_estimate(results[0].image, results[1].image)
             if samples == CYCLES_SAMPLES.get((scene, bounces)):
                 table = figure_table.load()
                 for case in table["cases"].values():
                     if (case.get("scene"), case.get("cycles_bounces")) == (scene, bounces) \
                             and "reference_noise" in case:
-                        case["reference_noise"][BLENDER_IDS[blender]] = round(n, 6)
+                        case["reference_noise"][BLENDER_IDS[blender]] = float(f"{n:.4g}")
                 figure_table.save(table)
             record("cycles-noise", blender=blender, version=results[0].version, scene=scene,
                    bounces=bounces, samples=samples, noise_rel_rmse=n,
