@@ -29,6 +29,7 @@ RECORD = os.environ.get("RSM_RECORD_FIGURES", "") not in ("", "0")
 _lock = threading.Lock()
 _table = None
 _recorded = {}   # (case, metric, blender_id) -> value, this session
+_new = {}        # (case, metric) -> bound, of figures the table did not hold
 
 
 def load():
@@ -80,11 +81,29 @@ def _describe(case, metric, blender_id, value, lo_hi):
             f"{f['measured'][blender_id]:.5g}, margin {f['margin']:.3g}: {f['why']})")
 
 
-def check(case, metric, blender_id, value, note=""):
+def check(case, metric, blender_id, value, note="", bound="upper"):
     """Assert value against the table (or record it); return the message of a failure, or
-    '' when it passes. Callers assert on it: ``assert not msg, msg``."""
+    '' when it passes. Callers assert on it: ``assert not msg, msg``.
+
+    A case or metric the table does not hold (a new parametrization, say) fails; recording, it
+    is written with ``bound`` and no margin, and fails until a margin and its reason are set by
+    hand (test_figures.py fails on it as well)."""
     value = float(value)
-    figure(case, metric)  # a typo in a name fails here, recording or not
+    try:
+        entry = figure(case, metric)
+    except KeyError as missing:
+        if not RECORD:
+            return f"{missing.args[0]}; record it with RSM_RECORD_FIGURES=1, then set its margin"
+        with _lock:
+            _recorded[(case, metric, blender_id)] = value
+            _new[(case, metric)] = bound
+        return (f"{case} {metric} [{blender_id}] = {value:.5g} recorded as a new figure: set its "
+                f"margin and why in tests/figures.json")
+    if entry.get("margin") is None:
+        if RECORD:
+            with _lock:
+                _recorded[(case, metric, blender_id)] = value
+        return f"{case} {metric}: tests/figures.json has no margin for it yet: set it and why"
     if RECORD:
         with _lock:
             _recorded[(case, metric, blender_id)] = value
@@ -115,6 +134,10 @@ def write_recorded(version_of=None):
     with open(TABLE) as f:
         table = json.load(f)  # the file as it is now, not the copy loaded at the start
     changes = []
+    for (case, metric), bound in sorted(_new.items()):
+        c = table["cases"].setdefault(case, {"title": "TODO", "test": "TODO", "metrics": {}})
+        c["metrics"].setdefault(metric, {"bound": bound, "margin": None, "why": "",
+                                         "measured": {}})
     for (case, metric, blender_id), value in sorted(_recorded.items()):
         entry = table["cases"][case]["metrics"][metric]
         old = entry.setdefault("measured", {}).get(blender_id)

@@ -39,7 +39,7 @@ def test_sun_rsm_flux_is_irradiance_times_covered_area():
 
 
 @pytest.mark.parametrize("light", ["spot", "sun"])
-def test_gather_converges_to_the_sum_over_all_texels(light):
+def test_gather_converges_to_the_sum_over_all_texels(light, request):
     # With the radius covering the whole map, the importance-sampled estimate approaches the
     # brute-force sum over every texel as the sample count grows, error ~ 1/sqrt(N).
     sc = cs.cornell_box(light=light, ceiling=(light != "sun"))
@@ -55,7 +55,8 @@ def test_gather_converges_to_the_sum_over_all_texels(light):
     assert all(b < a for a, b in zip(errors, errors[1:]))
     # 1/sqrt(N) predicts a factor 8 from 16 to 1024 samples; the stratified pattern does better.
     for metric, value in (("final_rel_rmse", errors[-1]), ("reduction", errors[0] / errors[-1])):
-        msg = figure_table.check(f"core/convergence/{light}", metric, "core", value)
+        msg = figure_table.check(f"core/convergence/{request.node.callspec.id}", metric, "core",
+                                 value, bound="upper" if metric == "final_rel_rmse" else "lower")
         assert not msg, msg
 
 

@@ -45,3 +45,15 @@ def test_check_bounds_both_sides():
                                   lo - 1e-6)
         assert not figure_table.check("direct_vs_cycles/cornell_point", "mean_ratio",
                                       "bpy-4.5", m["measured"]["bpy-4.5"])
+
+
+def test_a_new_figure_is_recorded_without_a_margin(monkeypatch):
+    monkeypatch.setattr(figure_table, "_recorded", {})
+    monkeypatch.setattr(figure_table, "_new", {})
+    monkeypatch.setattr(figure_table, "RECORD", False)
+    assert "record it" in figure_table.check("core/no_such_case", "x", "core", 1.0)
+    monkeypatch.setattr(figure_table, "RECORD", True)
+    msg = figure_table.check("core/no_such_case", "x", "core", 1.0, bound="lower")
+    assert "set its margin" in msg
+    assert figure_table._new == {("core/no_such_case", "x"): "lower"}
+    assert figure_table._recorded == {("core/no_such_case", "x", "core"): 1.0}
