@@ -39,20 +39,15 @@ FIGURES = os.path.join(OUT_DIR, "figures.txt")
 
 RES = 256
 
-# Cycles samples per pixel for the references, by (scene, max_bounces). Measured 2026-12-14
-# with ``python tests/blender_harness.py noise`` (two seeds: rel RMSE between them / sqrt 2)
-# and the CPU seconds of one reference (user + system; the machine was shared, so wall times
-# varied from 1x to 2x those):
-#   scene, bounces, spp    noise 4.5 | 3.4     CPU s 4.5 | 3.4
-#   cornell_spot  0   64   0.64 %  | 0.70 %     8   |  8
-#   cornell_point 0   32   0.28 %  | 0.26 %     6   |  6
-#   sun_room      0  128   0.84 %  | 0.80 %    16   | 14
-#   cornell_area  0  128   0.52 %  | 0.51 %    20   | 17
-#   cornell_spot  1  512   1.24 %  | 1.18 %   100   | 79
-#   sun_room      1  512   1.74 %  | 1.65 %    92   | 68
-# The bounce-1 references miss the 1 % aim: it would take about 800 and 1500 samples, which
-# doubles the time of the whole suite. Their tests compare errors of 8-50 % and region means,
-# where 1-2 % of noise adds under 0.2 points (errors add in quadrature).
+# A Blender's name in BLENDERS -> its id in test names and in tests/figures.json.
+BLENDER_IDS = {"bpy": "bpy-4.5", "blender3": "blender-3.4"}
+
+# Cycles samples per pixel for the references, by (scene, max_bounces): enough for about 1 %
+# rel RMSE of noise in the direct-light references (each case's reference_noise in
+# tests/figures.json, measured with ``python tests/blender_harness.py noise``, which writes it
+# there). The bounce-1 references miss the 1 % aim: reaching it would take 1.5 to 3 times their
+# samples and double the time of the whole suite, and their tests compare errors several times
+# their noise (errors add in quadrature) and region means, where that noise averages out.
 CYCLES_SAMPLES = {
     ("cornell_spot", 0): 64,
     ("cornell_point", 0): 32,
@@ -301,6 +296,23 @@ def region_mean(img, mask):
     return _rgb(img)[mask].mean(axis=0)
 
 
+def bleed(img, regions, surface):
+    """Colour bleeding on a white surface of the Cornell box: (R/G by the red wall) / (R/G by
+    the green wall), over the reference's region masks; 1 without indirect light."""
+    def red_over_green(mask):
+        m = region_mean(img, mask)
+        return float(m[0] / m[1])
+    return (red_over_green(regions[f"{surface}_by_red"])
+            / red_over_green(regions[f"{surface}_by_green"]))
+
+
+def bleed_log_ratio(image, ref, surface):
+    """log(bleed of image) / log(bleed of the reference Result ref): 1 when the two bleed
+    alike, 0 when the image shows none."""
+    return math.log(bleed(image, ref.regions, surface)) / math.log(
+        bleed(ref.image, ref.regions, surface))
+
+
 def noise_estimate(a, b):
     """The noise of one render, from two renders that differ only in their seed."""
     return rel_rmse(a, b) / math.sqrt(2.0)
@@ -321,17 +333,23 @@ def record(name, **figures):
 # ----------------------------------------------------------------------------- measurements
 
 def measure_noise(blenders, cases, seeds=(0, 1)):
-    """Render each Cycles reference at two seeds (not cached); print noise and time."""
+    """Each Cycles reference at two seeds (through the cache: seed 0 is the tests' reference,
+    seed 1 the one tools/figures.py spread renders); print noise and time (wall and CPU are 0
+    for a cached render), and write the noise into tests/figures.json as reference_noise of
+    the cases that use the reference."""
+    import figure_table  # noqa: PLC0415
     for blender in blenders:
         for (scene, bounces), samples in cases:
-            results = []
-            for seed in seeds:
-                run = run_render(blender, scene, "CYCLES", RES, bounces, samples, seed=seed)
-                if run.returncode != 0:
-                    raise RenderFailed(run)
-                results.append(_load(run.out, run.wall, run.cpu))
-                os.remove(run.out)
+            results = [render_result(blender, scene, "CYCLES", RES, bounces, samples, seed=seed)
+                       for seed in seeds]
             n = noise_estimate(results[0].image, results[1].image)
+            if samples == CYCLES_SAMPLES.get((scene, bounces)):
+                table = figure_table.load()
+                for case in table["cases"].values():
+                    if (case.get("scene"), case.get("cycles_bounces")) == (scene, bounces) \
+                            and "reference_noise" in case:
+                        case["reference_noise"][BLENDER_IDS[blender]] = float(f"{n:.4g}")
+                figure_table.save(table)
             record("cycles-noise", blender=blender, version=results[0].version, scene=scene,
                    bounces=bounces, samples=samples, noise_rel_rmse=n,
                    render_s=results[0].seconds, wall_s=results[0].wall,

@@ -5,6 +5,7 @@ import pytest
 
 from rsm_render import core
 import core_scenes as cs
+import figure_table
 
 
 def rel_rmse(img, ref):
@@ -13,14 +14,16 @@ def rel_rmse(img, ref):
 
 def test_spot_rsm_flux_equals_flux_into_the_cone_times_albedo():
     # A spot of power P sends I * 2 pi (1 - cos(size/2)) W into its cone (I = P / 4 pi); a large
-    # plane facing it reflects albedo times that. Measured: -0.005 % at 256^2 texels.
+    # plane facing it reflects albedo times that.
     P, albedo, size = 1000.0, 0.5, np.radians(90.0)
     sc = cs.plane_under_point(P, 1.0, albedo=albedo, size=100.0, light_type=core.LIGHT_SPOT,
                               spot_size=size, spot_blend=0.0)
     r = core.render(sc, {"width": 8, "height": 8, "map_size": 256})
     flux = np.array(r["plan"][0]["rsm_flux"])
     expect = albedo * P / (4 * np.pi) * 2 * np.pi * (1 - np.cos(size / 2))
-    np.testing.assert_allclose(flux, expect, rtol=0.01)
+    err = float(np.max(np.abs(flux / expect - 1.0)))
+    msg = figure_table.check("core/spot_flux", "max_rel_err", "core", err)
+    assert not msg, msg
 
 
 def test_sun_rsm_flux_is_irradiance_times_covered_area():
@@ -38,7 +41,7 @@ def test_sun_rsm_flux_is_irradiance_times_covered_area():
 @pytest.mark.parametrize("weighting", [0, 2], ids=["uniform", "mixture"])
 @pytest.mark.parametrize("visibility", [0, 2], ids=["unoccluded", "every-sample-traced"])
 @pytest.mark.parametrize("light", ["spot", "sun"])
-def test_gather_converges_to_the_sum_over_all_texels(light, visibility, weighting):
+def test_gather_converges_to_the_sum_over_all_texels(light, visibility, weighting, request):
     # With the radius covering the whole map, the importance-sampled estimate approaches the
     # brute-force sum over every texel as the sample count grows, error ~ 1/sqrt(N): without
     # visibility, and with every sample's segment traced (the brute force then traces every
@@ -54,18 +57,27 @@ def test_gather_converges_to_the_sum_over_all_texels(light, visibility, weightin
         errors.append(rel_rmse(img, ref))
     print(light, "rel RMSE vs brute force for N = 16, 64, 256, 1024:", errors)
     assert all(b < a for a, b in zip(errors, errors[1:]))
-    # 1/sqrt(N) predicts a factor 8 from 16 to 1024 samples; the stratified pattern does better:
-    # measured 0.667 -> 0.027 (x25) for the spot, 0.812 -> 0.045 (x18) for the sun.
-    assert errors[-1] < errors[0] / 5
-    assert errors[-1] < 0.05
+    # 1/sqrt(N) predicts a factor 8 from 16 to 1024 samples; the stratified pattern does better.
+    for metric, value in (("final_rel_rmse", errors[-1]), ("reduction", errors[0] / errors[-1])):
+        msg = figure_table.check(f"core/convergence/{request.node.callspec.id}", metric, "core",
+                                 value, bound="upper" if metric == "final_rel_rmse" else "lower")
+        assert not msg, msg
 
 
-def test_paper_weighting_is_a_named_option_and_differs():
+def test_paper_weighting_against_the_brute_force_sum():
+    # The paper's xi1^2 weight (scaled to be exact for a constant integrand) weights a texel by
+    # 3/2 r/R of what it should, r its distance from the receiver's projection: near texels,
+    # which give most of the bounce, count less, so its mean falls short of the brute-force
+    # sum over all texels by the measured share (the consistent weight's is ~1).
     sc = cs.cornell_box()
     s = {"width": 24, "height": 24, "aa_samples": 1, "map_size": 32, "interpolation": 0}
-    a = core.render(sc, dict(s, weighting=0), outputs=["indirect"])["indirect"]
-    b = core.render(sc, dict(s, weighting=1), outputs=["indirect"])["indirect"]
-    assert np.isfinite(b).all() and not np.allclose(a, b)
+    ref = core.render(sc, dict(s, brute_force=1), outputs=["indirect"])["indirect"]
+    paper = core.render(sc, dict(s, weighting=1), outputs=["indirect"])["indirect"]
+    assert np.isfinite(paper).all()
+    ratio = float(paper.mean() / ref.mean())
+    print("paper weighting: mean / brute-force mean =", ratio)
+    msg = figure_table.check("core/paper_weighting", "mean_ratio", "core", ratio)
+    assert not msg, msg
 
 
 def test_receiver_touching_a_lit_surface_stays_finite_and_bounded():
@@ -81,9 +93,14 @@ def test_receiver_touching_a_lit_surface_stays_finite_and_bounded():
     for name in ("combined", "direct", "indirect"):
         assert np.isfinite(r[name]).all(), name
     # Each texel is bounded by Phi_p / (pi r_p^2): no firefly may exceed the brightest direct
-    # pixel (measured: max indirect 0.21 x max direct).
+    # pixel; and the bounce is there, as much of the image as measured (tests/figures.json).
     assert r["indirect"].max() < r["direct"].max()
     assert 0.0 < r["stats"]["interpolated_share"] <= 1.0
+    share = float(r["indirect"].mean() / r["direct"].mean())
+    print("contact: indirect max / direct max", r["indirect"].max() / r["direct"].max(),
+          "indirect mean / direct mean", share)
+    msg = figure_table.check("core/contact", "indirect_over_direct_mean", "core", share)
+    assert not msg, msg
 
 
 def test_indirect_off_builds_no_rsm_and_adds_nothing():
@@ -96,14 +113,17 @@ def test_indirect_off_builds_no_rsm_and_adds_nothing():
 
 def test_interpolation_matches_full_gather_closely():
     # The coarse grid is reused only where surfaces agree: the image stays close to the fully
-    # gathered one. Measured: rel RMSE 0.040 between the two, 86 % interpolated, 17 % of the
-    # full gather's texel evaluations.
-    # The uniform, unoccluded gather: the per-pixel gather's own noise (more with the mixture's
-    # or the sampled visibility's) would otherwise stand in the comparison.
+    # gathered one, for a fraction of its texel evaluations. The uniform, unoccluded gather: the
+    # per-pixel gather's own noise (more with the mixture's or the sampled visibility's) would
+    # otherwise stand in the comparison.
     sc = cs.cornell_box()
     s = {"width": 128, "height": 128, "aa_samples": 2, "weighting": 0, "visibility": 0}
     full = core.render(sc, dict(s, interpolation=0))
     interp = core.render(sc, dict(s, interpolation=1))
-    assert interp["stats"]["interpolated_share"] > 0.8
-    assert rel_rmse(interp["indirect"], full["indirect"]) < 0.06
-    assert interp["stats"]["gather_samples"] < 0.5 * full["stats"]["gather_samples"]
+    figures = {"rel_rmse": rel_rmse(interp["indirect"], full["indirect"]),
+               "interpolated_share": interp["stats"]["interpolated_share"],
+               "gather_share": interp["stats"]["gather_samples"] / full["stats"]["gather_samples"]}
+    print("interpolation:", figures)
+    failures = [m for m in (figure_table.check("core/interpolation", k, "core", v)
+                            for k, v in figures.items()) if m]
+    assert not failures, "\n".join(failures)

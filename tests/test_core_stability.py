@@ -6,6 +6,7 @@ import pytest
 
 from rsm_render import core
 import core_scenes as cs
+import figure_table
 
 COL = {name: i for i, name in enumerate(core.LIGHT_COLUMNS)}
 SMALL = {"width": 48, "height": 48, "aa_samples": 4}
@@ -44,14 +45,16 @@ def scaled(scene, s, power_scale):
 
 @pytest.mark.parametrize("light", ["spot", "point", "area", "sun"])
 def test_scale_invariance(light):
-    # Lengths x s and point/spot/area power x s^2 (a sun keeps its irradiance): the same image.
-    # Measured: rel RMSE <= 0.0024 (point), means within 0.01 %.
+    # Lengths x s and point/spot/area power x s^2 (a sun keeps its irradiance): the same image
+    # but for float32 rounding, which moves samples a little (the figures print with -s); a
+    # length left unscaled somewhere would be off by a power of 1000.
     base = cs.cornell_box(light=light, ceiling=(light != "sun"))
     ref = core.render(base, SMALL)["combined"][..., :3]
     for s in (1e-3, 1e3):
         r = core.render(scaled(base, s, 1.0 if light == "sun" else s * s), SMALL)
         assert all_finite(r)
         img = r["combined"][..., :3]
+        print(light, s, "rel RMSE", rel_rmse(img, ref), "mean ratio", img.mean() / ref.mean())
         assert rel_rmse(img, ref) < 0.01, s
         assert img.mean() == pytest.approx(ref.mean(), rel=0.002), s
 
@@ -193,21 +196,25 @@ def test_extreme_albedo(albedo):
     {"map_size": 8192, "shadow_map_size": 8192, "samples": 16, "width": 16, "height": 16,
      "aa_samples": 1},
 ], ids=["maps-1", "samples-1", "maps-max"])
-def test_extreme_settings_stay_finite_and_bounded(settings):
+def test_extreme_settings_stay_finite_and_bounded(settings, request):
     base = cs.cornell_box()
     ref = core.render(base, dict(SMALL, width=settings.get("width", 48),
                                  height=settings.get("height", 48)))
     r = core.render(base, dict(SMALL, **settings))
     assert all_finite(r)
-    # Whatever the maps and samples, the bounce stays within the same order as the converged one.
-    assert r["indirect"].mean() < 3 * ref["indirect"].mean()
+    # Whatever the maps and samples, the bounce's mean stays near the defaults' (tests/figures.json:
+    # both bounds, so that a bounce gone black fails as much as one that explodes).
+    ratio = float(r["indirect"].mean() / ref["indirect"].mean())
+    print(request.node.callspec.id, "indirect mean / defaults' =", ratio)
+    msg = figure_table.check(f"core/extreme_settings/{request.node.callspec.id}",
+                             "indirect_mean_ratio", "core", ratio)
+    assert not msg, msg
 
 
 @pytest.mark.parametrize("light", ["spot", "sun", "point"])
 def test_moving_the_light_a_little_changes_the_image_a_little(light):
     # No jumps from texel snapping or clamps: a 1 mm step (1 mrad for the sun) changes the image
-    # far less than a 10 cm one. Measured mean change: 0.23 % vs 7.1 % (spot), 0.27 % vs 16 %
-    # (sun), 0.22 % vs 9.5 % (point).
+    # far less than a 10 cm one (the figures print with -s).
     base = cs.cornell_box(light=light, ceiling=(light != "sun"))
     ref = core.render(base, SMALL)["combined"][..., :3]
 
@@ -225,13 +232,15 @@ def test_moving_the_light_a_little_changes_the_image_a_little(light):
         return float(np.mean(np.abs(img - ref)) / ref.mean())
 
     small, large = moved(1e-3), moved(1e-1)
+    print(light, "mean change for a small step", small, "for a large one", large)
     assert small < 0.01
     assert small < 0.1 * large
 
 
 def test_indirect_never_exceeds_the_flux_the_texels_hold():
     # With albedo <= 1, the power the visible floor receives by the bounce is at most the flux
-    # reflected by the RSM's texels (measured: 0.18 of it).
+    # reflected by the RSM's texels; the share it receives is the measured one
+    # (tests/figures.json), so a bounce scaled wrong fails too.
     b = cs.SceneBuilder()
     white = b.material((1.0, 1.0, 1.0))
     b.quad((-1, -1, 0), (2, 0, 0), (0, 2, 0), white)          # floor, seen from above
@@ -245,3 +254,5 @@ def test_indirect_never_exceeds_the_flux_the_texels_hold():
     received = E.sum() * (2.0 / 64) ** 2          # W over the 2 x 2 m floor
     held = r["plan"][0]["rsm_flux"][0]
     assert 0 < received <= held
+    msg = figure_table.check("core/flux_received", "received_over_held", "core", received / held)
+    assert not msg, msg
