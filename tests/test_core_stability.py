@@ -163,17 +163,29 @@ def test_triangles_crossing_the_camera_and_light_near_planes():
 def test_extreme_energies_scale_linearly(energy):
     # The numbers must scale; whether a microwatt's bounce is worth a gather is the plan's
     # business (tests/test_core_plan.py), so nothing is pruned here.
-    settings = dict(SMALL, prune_radiance=0.0)
+    # With every gather sample's visibility traced the image is a continuous function of the
+    # light's power and scales to float precision. The default visibility draws the samples it
+    # traces from a running sum of their contributions, and a draw that lands within float
+    # rounding of a boundary can go to the neighbouring sample when every contribution is
+    # rounded anew: a few pixels in 10^4 move by a share of their bounce, the rest scale.
     base = cs.cornell_box(power=1.0)
-    ref = core.render(base, settings)
     sc = dict(base)
     lights = np.array(base["lights"], dtype=np.float64)
     lights[:, COL["power_r"]:COL["power_r"] + 3] *= energy
     sc["lights"] = lights
-    r = core.render(sc, settings)
-    assert all_finite(r)
-    np.testing.assert_allclose(r["combined"][..., :3], ref["combined"][..., :3] * energy,
-                               rtol=1e-4, atol=1e-7 * energy * ref["combined"].max())
+    for visibility in (2, 1):
+        settings = dict(SMALL, prune_radiance=0.0, visibility=visibility)
+        ref = core.render(base, settings)["combined"][..., :3] * energy
+        r = core.render(sc, settings)
+        assert all_finite(r)
+        img = r["combined"][..., :3]
+        tol = 1e-4 * np.abs(ref) + 1e-7 * ref.max()
+        off = np.abs(img - ref) > tol
+        if visibility == 2:
+            assert not off.any(), f"{off.sum()} values do not scale"
+        else:
+            assert off.mean() <= 1e-3, f"{off.sum()} of {off.size} values do not scale"
+            assert abs(img.mean() / ref.mean() - 1.0) <= 1e-4
 
 
 @pytest.mark.parametrize("albedo", [0.0, 1.0])
