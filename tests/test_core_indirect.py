@@ -69,8 +69,10 @@ def test_paper_weighting_against_the_brute_force_sum():
     # 3/2 r/R of what it should, r its distance from the receiver's projection: near texels,
     # which give most of the bounce, count less, so its mean falls short of the brute-force
     # sum over all texels by the measured share (the consistent weight's is ~1).
+    # Without visibility: the figure is the weighting's, not the resampled visibility's noise.
     sc = cs.cornell_box()
-    s = {"width": 24, "height": 24, "aa_samples": 1, "map_size": 32, "interpolation": 0}
+    s = {"width": 24, "height": 24, "aa_samples": 1, "map_size": 32, "interpolation": 0,
+         "visibility": 0}
     ref = core.render(sc, dict(s, brute_force=1), outputs=["indirect"])["indirect"]
     paper = core.render(sc, dict(s, weighting=1), outputs=["indirect"])["indirect"]
     assert np.isfinite(paper).all()
