@@ -8,6 +8,23 @@
 
 #include "rsm.h"
 
+/* Hot loops get an AVX2 clone chosen at load time by an ifunc resolver. Sanitizer builds go
+   without: the resolver runs before the sanitizer's runtime is set up (TSan crashes in it), and
+   the clones hide nothing a sanitizer would find in the plain loop. */
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define RSM_SANITIZER_BUILD 1
+#endif
+#endif
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define RSM_SANITIZER_BUILD 1
+#endif
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(RSM_SANITIZER_BUILD)
+#define RSM_AVX2_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define RSM_AVX2_CLONES
+#endif
+
 typedef struct rsm_ctx {
     const rsm_callbacks *cb;
     int threads;

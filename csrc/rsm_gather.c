@@ -38,9 +38,7 @@ static inline v3 texel_irradiance(const rsm_texel *t, v3 x, v3 n)
    branch; a sample outside the map reads texel 0 with weight 0. The AVX2 clone (chosen at run
    time where the CPU has it) does the same operations in the same order, so every machine gets
    the same pixels. */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__SANITIZE_ADDRESS__)
-__attribute__((target_clones("avx2", "default")))
-#endif
+RSM_AVX2_CLONES
 static v3 gather_samples(const rsm_texel *texel, int size, const float *directions, int n_samples,
                          float s, float t, float R, float scale, int weighting, float u1,
                          float rot_s, float rot_c, v3 x, v3 n)

@@ -247,9 +247,7 @@ static inline void cover_pixel(const tri_setup *s, const rsm_view *view, const f
     }
 }
 
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__SANITIZE_ADDRESS__)
-__attribute__((target_clones("avx2", "default")))
-#endif
+RSM_AVX2_CLONES
 static rsm_status band_task(void *user, int64_t band, int thread)
 {
     raster_job *job = (raster_job *)user;
