@@ -92,15 +92,18 @@ rsm_status rsm_rsm_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *
     rsm_light_make_views(light, size, 0, scene_bounds, visible, grow, cull ? &scene_bounds : NULL,
                          &rsm->views);
     double *row_flux = rsm_alloc(ctx, (size_t)size * 3, sizeof(double));
-    if (!row_flux) return RSM_ERR_NOMEM;
-    rsm_status st = RSM_OK;
+    /* Which faces each triangle may fall in, found once for the light's faces together. */
+    uint8_t *mask = rsm_alloc(ctx, scene->n_triangles, 1);
+    rsm_status st = row_flux && mask ? RSM_OK : RSM_ERR_NOMEM;
+    if (st == RSM_OK) st = rsm_raster_classify(ctx, scene, rsm->views.view, rsm->views.n, mask);
     for (int v = 0; v < rsm->views.n && st == RSM_OK; v++) {
         rsm_vbuffer vb;
         st = alloc_map(ctx, &rsm->map[v], size);
         if (st != RSM_OK) break;
         st = rsm_vbuffer_alloc(ctx, &vb, (int64_t)size * size, 0);
         if (st != RSM_OK) break;
-        st = rsm_raster_view(ctx, scene, &rsm->views.view[v], &vb, NULL);
+        st = rsm_raster_view_masked(ctx, scene, &rsm->views.view[v], &vb, NULL, mask,
+                                    (uint8_t)(1u << v));
         if (st == RSM_OK) {
             rsm_job job = {scene, light, &rsm->views.view[v], &vb, &rsm->map[v], row_flux};
             st = rsm_parallel_for(ctx, size, rsm_row_task, &job);
@@ -111,6 +114,7 @@ rsm_status rsm_rsm_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *
                 for (int c = 0; c < 3; c++) rsm->flux[c] += row_flux[3 * y + c];
     }
     rsm_free(ctx, row_flux);
+    rsm_free(ctx, mask);
     return st;
 }
 
@@ -173,8 +177,47 @@ static double box_gap2(rsm_bounds a, rsm_bounds b)
     return d;
 }
 
-double rsm_rsm_bounce_bound(const rsm_scene *scene, const rsm_light *L, rsm_bounds scene_bounds,
-                            rsm_bounds visible, float grow, float albedo_max)
+rsm_bounds rsm_triangle_group_bounds(const rsm_scene *scene, size_t g)
+{
+    rsm_bounds b;
+    memset(&b, 0, sizeof b);
+    b.empty = 1;
+    const size_t t0 = g * RSM_GROUP_TRIANGLES;
+    size_t t1 = t0 + RSM_GROUP_TRIANGLES;
+    if (t1 > scene->n_triangles) t1 = scene->n_triangles;
+    for (size_t i = 3 * t0; i < 3 * t1; i++)
+        rsm_bounds_add(&b, v3_load(scene->positions + 3 * (size_t)scene->triangles[i]));
+    return b;
+}
+
+static int box_contains(rsm_bounds outer, rsm_bounds inner)
+{
+    return !outer.empty && !inner.empty && inner.lo.x >= outer.lo.x && inner.lo.y >= outer.lo.y &&
+           inner.lo.z >= outer.lo.z && inner.hi.x <= outer.hi.x && inner.hi.y <= outer.hi.y &&
+           inner.hi.z <= outer.hi.z;
+}
+
+/* Squared distance from p to box b, at most that to any point in it. */
+static double point_box_dist2(const double p[3], rsm_bounds b)
+{
+    const double lo[3] = {b.lo.x, b.lo.y, b.lo.z}, hi[3] = {b.hi.x, b.hi.y, b.hi.z};
+    double d = 0.0;
+    for (int k = 0; k < 3; k++) {
+        const double g = fmax(0.0, fmax(lo[k] - p[k], p[k] - hi[k]));
+        d += g * g;
+    }
+    return d;
+}
+
+static int any_view_may_see(const rsm_light_views *views, rsm_bounds b)
+{
+    for (int v = 0; v < views->n; v++)
+        if (rsm_view_may_see(&views->view[v], b)) return 1;
+    return 0;
+}
+
+double rsm_rsm_bounce_bound(const rsm_scene *scene, const rsm_bounds *groups, const rsm_light *L,
+                            rsm_bounds scene_bounds, rsm_bounds visible, float grow, float albedo_max)
 {
     const double P = v3_max3(L->power); /* W, or W/m^2 for a sun */
     if (!(P > 0.0) || !(albedo_max > 0.0f) || visible.empty) return 0.0;
@@ -182,27 +225,38 @@ double rsm_rsm_bounce_bound(const rsm_scene *scene, const rsm_light *L, rsm_boun
     rsm_light_views views;
     rsm_light_make_views(L, 1, 0, scene_bounds, visible, grow, &scene_bounds, &views);
     const double lp[3] = {L->pos.x, L->pos.y, L->pos.z};
+    const int nearest = L->type == RSM_LIGHT_POINT || L->type == RSM_LIGHT_SPOT;
     double dmin2 = HUGE_VAL;
     rsm_bounds reach;
     memset(&reach, 0, sizeof reach);
     reach.empty = 1;
-    for (size_t t = 0; t < scene->n_triangles; t++) {
-        const uint32_t *vi = scene->triangles + 3 * t;
-        double c[3][3];
-        rsm_bounds b;
-        b.empty = 1;
-        for (int k = 0; k < 3; k++) {
-            const float *q = scene->positions + 3 * (size_t)vi[k];
-            for (int a = 0; a < 3; a++) c[k][a] = q[a];
-            rsm_bounds_add(&b, v3_load(q));
+    const size_t n_groups = (scene->n_triangles + RSM_GROUP_TRIANGLES - 1) / RSM_GROUP_TRIANGLES;
+    for (size_t g = 0; g < n_groups; g++) {
+        if (groups) {
+            /* A triangle's box lies in its run's box: what cannot see the run cannot see it,
+               and a run inside the reach and no nearer than dmin2 changes neither. */
+            if (!any_view_may_see(&views, groups[g])) continue;
+            if (box_contains(reach, groups[g]) && (!nearest || point_box_dist2(lp, groups[g]) >= dmin2))
+                continue;
         }
-        int seen = 0;
-        for (int v = 0; v < views.n && !seen; v++) seen = rsm_view_may_see(&views.view[v], b);
-        if (!seen) continue;
-        rsm_bounds_add(&reach, b.lo);
-        rsm_bounds_add(&reach, b.hi);
-        if (L->type == RSM_LIGHT_POINT || L->type == RSM_LIGHT_SPOT)
-            dmin2 = fmin(dmin2, point_triangle_dist2(lp, c[0], c[1], c[2]));
+        const size_t t0 = g * RSM_GROUP_TRIANGLES;
+        size_t t1 = t0 + RSM_GROUP_TRIANGLES;
+        if (t1 > scene->n_triangles) t1 = scene->n_triangles;
+        for (size_t t = t0; t < t1; t++) {
+            const uint32_t *vi = scene->triangles + 3 * t;
+            double c[3][3];
+            rsm_bounds b;
+            b.empty = 1;
+            for (int k = 0; k < 3; k++) {
+                const float *q = scene->positions + 3 * (size_t)vi[k];
+                for (int a = 0; a < 3; a++) c[k][a] = q[a];
+                rsm_bounds_add(&b, v3_load(q));
+            }
+            if (!any_view_may_see(&views, b)) continue;
+            rsm_bounds_add(&reach, b.lo);
+            rsm_bounds_add(&reach, b.hi);
+            if (nearest) dmin2 = fmin(dmin2, point_triangle_dist2(lp, c[0], c[1], c[2]));
+        }
     }
     if (reach.empty) return 0.0;
     double E_max, phi_in;

@@ -45,6 +45,11 @@ typedef struct render_state {
     int64_t *row_evals, *row_interp, *row_surface;
     float *indirect;            /* 3 per pixel: indirect radiance (the output plane, or scratch) */
     int own_indirect;           /* indirect is scratch of ours */
+    rsm_bounds world, visible;  /* boxes of the scene and of what the camera sees */
+    float albedo_max;           /* the brightest albedo anywhere */
+    rsm_bounds *groups;         /* boxes of runs of triangles, for the plan's bounds */
+    size_t n_groups;
+    rsm_stats *stats;           /* may be NULL */
 } render_state;
 
 static rsm_status visible_row_task(void *user, int64_t y, int thread)
@@ -404,6 +409,79 @@ static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
     va_end(ap);
 }
 
+/* Runs of triangle groups one task boxes (rsm_triangle_group_bounds). */
+enum { GROUP_TASK = 256 };
+
+static rsm_status group_bounds_task(void *user, int64_t i, int thread)
+{
+    (void)thread;
+    render_state *rs = (render_state *)user;
+    const size_t g0 = (size_t)i * GROUP_TASK;
+    const size_t g1 = g0 + GROUP_TASK < rs->n_groups ? g0 + GROUP_TASK : rs->n_groups;
+    for (size_t g = g0; g < g1; g++) rs->groups[g] = rsm_triangle_group_bounds(rs->scene, g);
+    return RSM_OK;
+}
+
+/* The plan of light l: what it gets and why. A task per light, writing only light l's entries
+   (its bound over every triangle is the plan's one cost that grows with the scene). */
+static rsm_status plan_light_task(void *user, int64_t index, int thread)
+{
+    (void)thread;
+    render_state *rs = (render_state *)user;
+    const rsm_scene *scene = rs->scene;
+    const rsm_settings *set = rs->set;
+    rsm_stats *stats = rs->stats;
+    const int l = (int)index, force = set->force_all;
+    rsm_light *L = &rs->lights[l];
+    rsm_light_load(scene->lights + (size_t)RSM_LIGHT_STRIDE * l, L);
+    rs->n_parts[l] = rsm_light_parts(L, &rs->part[l * RSM_MAX_PARTS]);
+    rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
+    if (!(v3_max3(L->power) > 0.0f)) {
+        plan_reason(stats, l, "no power (colour or energy is zero): nothing rendered");
+        return RSM_OK;
+    }
+    if (L->type == RSM_LIGHT_AREA && !(L->area > 0.0f)) {
+        plan_reason(stats, l, "area light of zero size emits nothing: nothing rendered");
+        return RSM_OK;
+    }
+    if (rs->visible.empty && !force) {
+        plan_reason(stats, l, "the camera sees no surface: nothing rendered");
+        return RSM_OK;
+    }
+    if (force || rsm_light_reaches(L, rs->world, rs->visible)) {
+        rs->light_direct[l] = 1;
+        if (plan) plan->direct = 1;
+        if (L->use_shadow)
+            rs->light_shadow[l] = 1;
+        else
+            plan_reason(stats, l, "shadows off for this light: no shadow map");
+    } else {
+        plan_reason(stats, l, "reaches nothing the camera sees: no direct light, no shadow map");
+    }
+    if (!set->indirect) {
+        plan_reason(stats, l, "indirect light off: no RSM");
+        return RSM_OK;
+    }
+    if (!L->use_rsm) {
+        plan_reason(stats, l, "RSM off for this light");
+        return RSM_OK;
+    }
+    const double bound = rsm_rsm_bounce_bound(scene, rs->groups, L, rs->world, rs->visible,
+                                              SUN_RSM_GROW, rs->albedo_max);
+    if (plan) {
+        plan->map_size = L->map_size > 0 ? L->map_size : set->map_size;
+        plan->bounce_bound = bound;
+    }
+    if (!force && !(bound >= (double)set->prune_radiance)) {
+        plan_reason(stats, l, "its bounce adds at most %.3g to a pixel, below %.3g: no RSM",
+                    bound, (double)set->prune_radiance);
+        return RSM_OK;
+    }
+    rs->light_rsm[l] = 1;
+    if (plan) plan->gather = 1;
+    return RSM_OK;
+}
+
 static void free_state(rsm_ctx *ctx, render_state *rs)
 {
     rsm_vbuffer_free(ctx, &rs->vb);
@@ -424,6 +502,7 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_coarse_free(ctx, &rs->coarse);
     rsm_free(ctx, rs->directions);
     rsm_free(ctx, rs->tri_plane);
+    rsm_free(ctx, rs->groups);
     rsm_free(ctx, rs->row_bounds);
     rsm_free(ctx, rs->row_evals);
     rsm_free(ctx, rs->row_interp);
@@ -528,64 +607,34 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
 
     /* 2. The render plan: for each light, before any of its passes, what it gets and why. */
     t0 = rsm_now();
-    const int force = set->force_all;
-    for (int l = 0; l < rs.n_lights; l++) {
-        rsm_light *L = &rs.lights[l];
-        rsm_light_load(scene->lights + (size_t)RSM_LIGHT_STRIDE * l, L);
-        rs.n_parts[l] = rsm_light_parts(L, &rs.part[l * RSM_MAX_PARTS]);
-        rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
-        if (!(v3_max3(L->power) > 0.0f)) {
-            plan_reason(stats, l, "no power (colour or energy is zero): nothing rendered");
-            continue;
-        }
-        if (L->type == RSM_LIGHT_AREA && !(L->area > 0.0f)) {
-            plan_reason(stats, l, "area light of zero size emits nothing: nothing rendered");
-            continue;
-        }
-        if (visible.empty && !force) {
-            plan_reason(stats, l, "the camera sees no surface: nothing rendered");
-            continue;
-        }
-        if (force || rsm_light_reaches(L, world, visible)) {
-            rs.light_direct[l] = 1;
-            if (plan) plan->direct = 1;
-            if (L->use_shadow)
-                rs.light_shadow[l] = 1;
-            else
-                plan_reason(stats, l, "shadows off for this light: no shadow map");
-        } else {
-            plan_reason(stats, l, "reaches nothing the camera sees: no direct light, no shadow map");
-        }
-        if (!set->indirect) {
-            plan_reason(stats, l, "indirect light off: no RSM");
-            continue;
-        }
-        if (!L->use_rsm) {
-            plan_reason(stats, l, "RSM off for this light");
-            continue;
-        }
-        const double bound = rsm_rsm_bounce_bound(scene, L, world, visible, SUN_RSM_GROW, albedo_max);
-        if (plan) {
-            plan->map_size = L->map_size > 0 ? L->map_size : set->map_size;
-            plan->bounce_bound = bound;
-        }
-        if (!force && !(bound >= (double)set->prune_radiance)) {
-            plan_reason(stats, l, "its bounce adds at most %.3g to a pixel, below %.3g: no RSM",
-                        bound, (double)set->prune_radiance);
-            continue;
-        }
-        rs.light_rsm[l] = 1;
-        if (plan) plan->gather = 1;
+    rsm_progress_stage(&ctx, 0.1f, 0.02f);
+    rs.world = world;
+    rs.visible = visible;
+    rs.albedo_max = albedo_max;
+    rs.stats = stats;
+    rs.n_groups = (scene->n_triangles + RSM_GROUP_TRIANGLES - 1) / RSM_GROUP_TRIANGLES;
+    rs.groups = rsm_alloc(&ctx, rs.n_groups, sizeof(rsm_bounds));
+    if (!rs.groups) {
+        st = RSM_ERR_NOMEM;
+        goto done;
     }
+    st = rsm_parallel_for(&ctx, ((int64_t)rs.n_groups + GROUP_TASK - 1) / GROUP_TASK,
+                          group_bounds_task, &rs);
+    if (st != RSM_OK) goto done;
+    st = rsm_parallel_for(&ctx, rs.n_lights, plan_light_task, &rs);
+    if (st != RSM_OK) goto done;
     const double t_plan = rsm_now() - t0;
+    const int force = set->force_all;
 
     /* 3. The planned shadow maps and RSMs (a face that cannot hold a visible receiver is left
        out as its map is made). */
     t0 = rsm_now();
     double t_rsm = 0.0;
-    rsm_progress_stage(&ctx, 0.1f, 0.2f);
     for (int l = 0; l < rs.n_lights; l++) {
         const rsm_light *L = &rs.lights[l];
+        /* Each light's maps take their share of the stage's progress. */
+        rsm_progress_stage(&ctx, 0.12f + 0.18f * (float)l / (float)rs.n_lights,
+                           0.18f / (float)rs.n_lights);
         rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
         if (rs.light_shadow[l]) {
             if (!rs.tri_plane) {
