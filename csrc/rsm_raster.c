@@ -24,7 +24,11 @@ typedef struct raster_job {
     const rsm_scene *scene;
     const rsm_view *view;
     rsm_vbuffer *vb;
-    tri_setup *setups;      /* MAX_CLIPPED per triangle; tri = -1 for unused */
+    tri_setup *setups;      /* MAX_CLIPPED per drawn triangle; tri = -1 for unused */
+    const uint8_t *mask;    /* NULL, or only triangles with `bit` set in mask[t] are drawn */
+    uint8_t bit;
+    int64_t *chunk_first;   /* per chunk of SETUP_CHUNK triangles: its first drawn triangle's
+                               place among the drawn ones (setups 2 x that) */
     int64_t *band_start;    /* n_bands + 1 */
     int32_t *band_list;     /* setup indices, ascending within a band */
     int n_bands;
@@ -92,6 +96,16 @@ v3 rsm_view_ray(const rsm_view *view, float px, float py, v3 *origin)
 
 typedef struct clip_vert { v3 p; float bw[3]; } clip_vert;
 
+/* Whether [lo, hi] (screen, pixels) reaches some pixel centre k + 1/2, the one sample of a
+   pixel when spp is 1, with a margin well beyond the rounding of the edge functions that decide
+   coverage: a triangle whose box reaches none in x or in y covers no sample. Most triangles of
+   a dense mesh seen in a small light map are such. */
+static inline int holds_pixel_centre(double lo, double hi)
+{
+    const double margin = 0.01 + 1e-6 * fmax(fabs(lo), fabs(hi));
+    return floor(hi + margin - 0.5) >= ceil(lo - margin - 0.5);
+}
+
 /* Clips a view-space triangle to z <= -znear and projects what is left; returns how many
    setups (0..2) it filled. */
 static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_setup *out)
@@ -157,6 +171,8 @@ static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_
             ymin = fmin(ymin, sy[i]); ymax = fmax(ymax, sy[i]);
         }
         if (xmax < 0.0 || ymax < 0.0 || xmin > W || ymin > H) continue;
+        if (view->spp == 1 && (!holds_pixel_centre(xmin, xmax) || !holds_pixel_centre(ymin, ymax)))
+            continue; /* smaller than a texel and between the texels' samples */
         s->x0 = (int32_t)floor(fmax(xmin, 0.0));
         s->y0 = (int32_t)floor(fmax(ymin, 0.0));
         s->x1 = (int32_t)fmin(ceil(xmax) + 1.0, W);
@@ -177,23 +193,109 @@ static rsm_status setup_task(void *user, int64_t chunk, int thread)
     const rsm_scene *sc = job->scene;
     int64_t t0 = chunk * SETUP_CHUNK, t1 = t0 + SETUP_CHUNK;
     if (t1 > (int64_t)sc->n_triangles) t1 = (int64_t)sc->n_triangles;
+    tri_setup *s = &job->setups[MAX_CLIPPED * job->chunk_first[chunk]];
     for (int64_t t = t0; t < t1; t++) {
+        if (job->mask && !(job->mask[t] & job->bit)) continue; /* cannot cover this view */
         v3 q[3];
         for (int c = 0; c < 3; c++) {
             uint32_t vi = sc->triangles[3 * t + c];
             q[c] = frame_to_local(&job->view->frame, v3_load(sc->positions + 3 * (size_t)vi));
         }
-        tri_setup *s = &job->setups[MAX_CLIPPED * t];
-        s[0].tri = s[1].tri = -1;
+        tri_setup *st = s;
+        s += MAX_CLIPPED;
+        st[0].tri = st[1].tri = -1;
         if (job->view->skip_flags && sc->mat_flags &&
             (sc->mat_flags[sc->tri_material[t]] & job->view->skip_flags))
             continue; /* hidden from this view */
         /* Entirely beyond the far plane, or entirely behind the near plane: nothing to draw. */
         float zmax = fmaxf(q[0].z, fmaxf(q[1].z, q[2].z)), zmin = fminf(q[0].z, fminf(q[1].z, q[2].z));
         if (-zmax > job->view->zfar || -zmin < job->view->znear) continue;
-        setup_triangle(job->view, q, (int32_t)t, s);
+        setup_triangle(job->view, q, (int32_t)t, st);
     }
     return RSM_OK;
+}
+
+/* Outcode of view-space point q: a bit for each frustum plane it lies outside of (sides by a
+   relative margin that covers the rounding between this test and the setup's projection in
+   double, near and far exactly as setup_task tests them). A triangle whose three corners share
+   a bit lies wholly outside that plane, and so does all of it that clipping keeps: it covers
+   no sample of the view. */
+static inline unsigned outcode(const rsm_view *v, v3 q)
+{
+    const float d = -q.z, s = v->ortho ? 1.0f : d;
+    float e = 1e-5f * (fabsf(q.x) + fabsf(q.y) + fabsf(q.z));
+    if (v->ortho) e += 1e-5f * (fabsf(v->l) + fabsf(v->r) + fabsf(v->b) + fabsf(v->t));
+    unsigned m = 0;
+    if (q.x - v->l * s < -e) m |= 1;
+    if (v->r * s - q.x < -e) m |= 2;
+    if (q.y - v->b * s < -e) m |= 4;
+    if (v->t * s - q.y < -e) m |= 8;
+    if (d < v->znear) m |= 16;
+    if (d > v->zfar) m |= 32;
+    return m;
+}
+
+typedef struct classify_job {
+    const rsm_scene *scene;
+    const rsm_view *views;
+    int n_views;
+    uint8_t *codes;   /* n_views per vertex */
+    uint8_t *mask;
+} classify_job;
+
+enum { CLASSIFY_CHUNK = 8192 };
+
+static rsm_status vertex_codes_task(void *user, int64_t chunk, int thread)
+{
+    (void)thread;
+    classify_job *job = (classify_job *)user;
+    int64_t i0 = chunk * CLASSIFY_CHUNK, i1 = i0 + CLASSIFY_CHUNK;
+    if (i1 > (int64_t)job->scene->n_vertices) i1 = (int64_t)job->scene->n_vertices;
+    for (int64_t i = i0; i < i1; i++) {
+        const v3 p = v3_load(job->scene->positions + 3 * (size_t)i);
+        for (int v = 0; v < job->n_views; v++)
+            job->codes[(size_t)i * job->n_views + v] =
+                (uint8_t)outcode(&job->views[v], frame_to_local(&job->views[v].frame, p));
+    }
+    return RSM_OK;
+}
+
+static rsm_status triangle_mask_task(void *user, int64_t chunk, int thread)
+{
+    (void)thread;
+    classify_job *job = (classify_job *)user;
+    int64_t t0 = chunk * CLASSIFY_CHUNK, t1 = t0 + CLASSIFY_CHUNK;
+    if (t1 > (int64_t)job->scene->n_triangles) t1 = (int64_t)job->scene->n_triangles;
+    const int nv = job->n_views;
+    for (int64_t t = t0; t < t1; t++) {
+        const uint32_t *vi = job->scene->triangles + 3 * t;
+        const uint8_t *c0 = job->codes + (size_t)vi[0] * nv, *c1 = job->codes + (size_t)vi[1] * nv;
+        const uint8_t *c2 = job->codes + (size_t)vi[2] * nv;
+        unsigned m = 0;
+        for (int v = 0; v < nv; v++)
+            if ((c0[v] & c1[v] & c2[v]) == 0) m |= 1u << v;
+        job->mask[t] = (uint8_t)m;
+    }
+    return RSM_OK;
+}
+
+rsm_status rsm_raster_classify(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *views,
+                               int n_views, uint8_t *mask)
+{
+    classify_job job = {scene, views, n_views, NULL, mask};
+    if (n_views <= 0 || scene->n_triangles == 0) {
+        memset(mask, 0, scene->n_triangles);
+        return RSM_OK;
+    }
+    job.codes = rsm_alloc(ctx, scene->n_vertices ? scene->n_vertices : 1, (size_t)n_views);
+    if (!job.codes) return RSM_ERR_NOMEM;
+    rsm_status st = rsm_parallel_for(
+        ctx, ((int64_t)scene->n_vertices + CLASSIFY_CHUNK - 1) / CLASSIFY_CHUNK, vertex_codes_task, &job);
+    if (st == RSM_OK)
+        st = rsm_parallel_for(ctx, ((int64_t)scene->n_triangles + CLASSIFY_CHUNK - 1) / CLASSIFY_CHUNK,
+                              triangle_mask_task, &job);
+    rsm_free(ctx, job.codes);
+    return st;
 }
 
 static inline int top_left(double dx, double dy) { return dy < 0.0 || (dy == 0.0 && dx < 0.0); }
@@ -309,16 +411,42 @@ static rsm_status band_task(void *user, int64_t band, int thread)
 rsm_status rsm_raster_view(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *view,
                            rsm_vbuffer *vb, int64_t *triangles_drawn)
 {
+    return rsm_raster_view_masked(ctx, scene, view, vb, triangles_drawn, NULL, 0);
+}
+
+rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *view,
+                                  rsm_vbuffer *vb, int64_t *triangles_drawn, const uint8_t *mask,
+                                  uint8_t bit)
+{
     raster_job job;
     memset(&job, 0, sizeof job);
     job.ctx = ctx;
     job.scene = scene;
     job.view = view;
     job.vb = vb;
+    job.mask = mask;
+    job.bit = bit;
     job.n_bands = (view->height + BAND_ROWS - 1) / BAND_ROWS;
-    const int64_t n_setups = (int64_t)scene->n_triangles * MAX_CLIPPED;
+    const int64_t n_chunks = ((int64_t)scene->n_triangles + SETUP_CHUNK - 1) / SETUP_CHUNK;
     rsm_status st = RSM_OK;
 
+    /* Where each chunk's setups go: only the triangles the mask lets through get slots. */
+    job.chunk_first = rsm_alloc(ctx, (size_t)n_chunks + 1, sizeof(int64_t));
+    if (!job.chunk_first) { st = RSM_ERR_NOMEM; goto done; }
+    int64_t n_drawn = 0;
+    for (int64_t c = 0; c < n_chunks; c++) {
+        job.chunk_first[c] = n_drawn;
+        const int64_t t0 = c * SETUP_CHUNK;
+        const int64_t t1 = t0 + SETUP_CHUNK < (int64_t)scene->n_triangles ? t0 + SETUP_CHUNK
+                                                                         : (int64_t)scene->n_triangles;
+        if (!mask) {
+            n_drawn += t1 - t0;
+            continue;
+        }
+        for (int64_t t = t0; t < t1; t++) n_drawn += (mask[t] & bit) != 0;
+    }
+    job.chunk_first[n_chunks] = n_drawn;
+    const int64_t n_setups = n_drawn * MAX_CLIPPED;
     job.setups = rsm_alloc(ctx, (size_t)(n_setups ? n_setups : 1), sizeof(tri_setup));
     job.band_start = rsm_calloc(ctx, (size_t)job.n_bands + 1, sizeof(int64_t));
     if (!job.setups || !job.band_start) { st = RSM_ERR_NOMEM; goto done; }
@@ -330,8 +458,7 @@ rsm_status rsm_raster_view(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view 
         if (!job.band_depth) { st = RSM_ERR_NOMEM; goto done; }
     }
 
-    st = rsm_parallel_for(ctx, ((int64_t)scene->n_triangles + SETUP_CHUNK - 1) / SETUP_CHUNK,
-                          setup_task, &job);
+    st = rsm_parallel_for(ctx, n_chunks, setup_task, &job);
     if (st != RSM_OK) goto done;
 
     /* Bin the setups into row bands, in triangle order (a counting sort keeps it stable). */
@@ -363,6 +490,7 @@ done:
     rsm_free(ctx, job.band_depth);
     rsm_free(ctx, job.band_start);
     rsm_free(ctx, job.band_list);
+    rsm_free(ctx, job.chunk_first);
     return st;
 }
 

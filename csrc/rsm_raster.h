@@ -86,6 +86,20 @@ v3 rsm_view_ray(const rsm_view *view, float px, float py, v3 *origin);
 rsm_status rsm_raster_view(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *view,
                            rsm_vbuffer *vb, int64_t *triangles_drawn);
 
+/* The same, setting up only the triangles t with mask[t] & bit (the others must cover no sample
+   of the view: rsm_raster_classify says which may). The image is the one rsm_raster_view
+   draws. */
+rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *view,
+                                  rsm_vbuffer *vb, int64_t *triangles_drawn, const uint8_t *mask,
+                                  uint8_t bit);
+
+/* For the n_views (at most 8) views of one light, bit v of mask[t] (n_triangles bytes) is set
+   unless triangle t lies wholly outside one plane of view v's frustum. Each vertex is
+   transformed once per view, not once per triangle and view; a cube face then sets up only
+   the triangles that may fall in it, instead of every triangle of the scene. */
+rsm_status rsm_raster_classify(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *views,
+                               int n_views, uint8_t *mask);
+
 /* World position of the point (b1, b2) of triangle tri. Inline, as rsm_surface_at: every
    stage calls them once per camera sample. */
 static inline v3 rsm_surface_position(const rsm_scene *scene, int32_t tri, float b1, float b2)

@@ -19,11 +19,16 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
     rsm_light_make_views(light, size, RSM_SHADOW_MARGIN, scene_bounds, visible, 0.0f,
                          cull ? &visible : NULL, &sm->views);
     const int64_t n = (int64_t)size * size;
-    for (int v = 0; v < sm->views.n; v++) {
+    /* Which faces each triangle may fall in, found once for the light's faces together. */
+    uint8_t *mask = rsm_alloc(ctx, scene->n_triangles, 1);
+    if (!mask) return RSM_ERR_NOMEM;
+    rsm_status st = rsm_raster_classify(ctx, scene, sm->views.view, sm->views.n, mask);
+    for (int v = 0; v < sm->views.n && st == RSM_OK; v++) {
         rsm_vbuffer vb;
-        rsm_status st = rsm_vbuffer_alloc(ctx, &vb, n, 1);
-        if (st != RSM_OK) return st;
-        st = rsm_raster_view(ctx, scene, &sm->views.view[v], &vb, NULL);
+        st = rsm_vbuffer_alloc(ctx, &vb, n, 1);
+        if (st != RSM_OK) break;
+        st = rsm_raster_view_masked(ctx, scene, &sm->views.view[v], &vb, NULL, mask,
+                                    (uint8_t)(1u << v));
         if (st == RSM_OK) {
             /* Keep the depth and triangle planes, drop the barycentrics. */
             sm->depth[v] = vb.depth;
@@ -32,9 +37,9 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
             vb.tri = NULL;
         }
         rsm_vbuffer_free(ctx, &vb);
-        if (st != RSM_OK) return st;
     }
-    return RSM_OK;
+    rsm_free(ctx, mask);
+    return st;
 }
 
 void rsm_shadow_free(rsm_ctx *ctx, rsm_shadow_map *sm)
