@@ -24,11 +24,13 @@ typedef struct raster_job {
     const rsm_scene *scene;
     const rsm_view *view;
     rsm_vbuffer *vb;
-    tri_setup *setups;      /* MAX_CLIPPED per drawn triangle; tri = -1 for unused */
+    tri_setup *setups;      /* room for MAX_CLIPPED per triangle the mask lets through */
     const uint8_t *mask;    /* NULL, or only triangles with `bit` set in mask[t] are drawn */
     uint8_t bit;
     int64_t *chunk_first;   /* per chunk of SETUP_CHUNK triangles: its first drawn triangle's
-                               place among the drawn ones (setups 2 x that) */
+                               place among the drawn ones (its setups start at 2 x that) */
+    int32_t *chunk_setups;  /* per chunk: the setups it filled, packed from its start */
+    int32_t *chunk_drawn;   /* per chunk: its triangles that got at least one setup */
     int64_t *band_start;    /* n_bands + 1 */
     int32_t *band_list;     /* setup indices, ascending within a band */
     int n_bands;
@@ -193,25 +195,29 @@ static rsm_status setup_task(void *user, int64_t chunk, int thread)
     const rsm_scene *sc = job->scene;
     int64_t t0 = chunk * SETUP_CHUNK, t1 = t0 + SETUP_CHUNK;
     if (t1 > (int64_t)sc->n_triangles) t1 = (int64_t)sc->n_triangles;
-    tri_setup *s = &job->setups[MAX_CLIPPED * job->chunk_first[chunk]];
+    /* The chunk's setups are packed from its start, in triangle order: binning reads only
+       those. */
+    tri_setup *first = &job->setups[MAX_CLIPPED * job->chunk_first[chunk]], *s = first;
+    int32_t drawn = 0;
     for (int64_t t = t0; t < t1; t++) {
         if (job->mask && !(job->mask[t] & job->bit)) continue; /* cannot cover this view */
+        if (job->view->skip_flags && sc->mat_flags &&
+            (sc->mat_flags[sc->tri_material[t]] & job->view->skip_flags))
+            continue; /* hidden from this view */
         v3 q[3];
         for (int c = 0; c < 3; c++) {
             uint32_t vi = sc->triangles[3 * t + c];
             q[c] = frame_to_local(&job->view->frame, v3_load(sc->positions + 3 * (size_t)vi));
         }
-        tri_setup *st = s;
-        s += MAX_CLIPPED;
-        st[0].tri = st[1].tri = -1;
-        if (job->view->skip_flags && sc->mat_flags &&
-            (sc->mat_flags[sc->tri_material[t]] & job->view->skip_flags))
-            continue; /* hidden from this view */
         /* Entirely beyond the far plane, or entirely behind the near plane: nothing to draw. */
         float zmax = fmaxf(q[0].z, fmaxf(q[1].z, q[2].z)), zmin = fminf(q[0].z, fminf(q[1].z, q[2].z));
         if (-zmax > job->view->zfar || -zmin < job->view->znear) continue;
-        setup_triangle(job->view, q, (int32_t)t, st);
+        const int filled = setup_triangle(job->view, q, (int32_t)t, s);
+        s += filled;
+        drawn += filled > 0;
     }
+    job->chunk_setups[chunk] = (int32_t)(s - first);
+    job->chunk_drawn[chunk] = drawn;
     return RSM_OK;
 }
 
@@ -432,7 +438,9 @@ rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rs
 
     /* Where each chunk's setups go: only the triangles the mask lets through get slots. */
     job.chunk_first = rsm_alloc(ctx, (size_t)n_chunks + 1, sizeof(int64_t));
-    if (!job.chunk_first) { st = RSM_ERR_NOMEM; goto done; }
+    job.chunk_setups = rsm_alloc(ctx, (size_t)n_chunks + 1, sizeof(int32_t));
+    job.chunk_drawn = rsm_alloc(ctx, (size_t)n_chunks + 1, sizeof(int32_t));
+    if (!job.chunk_first || !job.chunk_setups || !job.chunk_drawn) { st = RSM_ERR_NOMEM; goto done; }
     int64_t n_drawn = 0;
     for (int64_t c = 0; c < n_chunks; c++) {
         job.chunk_first[c] = n_drawn;
@@ -463,11 +471,13 @@ rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rs
 
     /* Bin the setups into row bands, in triangle order (a counting sort keeps it stable). */
     int64_t drawn = 0;
-    for (int64_t i = 0; i < n_setups; i++) {
-        const tri_setup *s = &job.setups[i];
-        if (s->tri < 0) continue;
-        if (i % MAX_CLIPPED == 0) drawn++; /* setups fill their slots from the first */
-        for (int b = s->y0 / BAND_ROWS; b <= (s->y1 - 1) / BAND_ROWS; b++) job.band_start[b + 1]++;
+    for (int64_t c = 0; c < n_chunks; c++) {
+        drawn += job.chunk_drawn[c];
+        const int64_t i0 = MAX_CLIPPED * job.chunk_first[c], i1 = i0 + job.chunk_setups[c];
+        for (int64_t i = i0; i < i1; i++) {
+            const tri_setup *s = &job.setups[i];
+            for (int b = s->y0 / BAND_ROWS; b <= (s->y1 - 1) / BAND_ROWS; b++) job.band_start[b + 1]++;
+        }
     }
     for (int b = 0; b < job.n_bands; b++) job.band_start[b + 1] += job.band_start[b];
     const int64_t n_refs = job.band_start[job.n_bands];
@@ -475,11 +485,13 @@ rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rs
     int64_t *fill = rsm_alloc(ctx, (size_t)job.n_bands, sizeof(int64_t));
     if (!job.band_list || !fill) { rsm_free(ctx, fill); st = RSM_ERR_NOMEM; goto done; }
     memcpy(fill, job.band_start, sizeof(int64_t) * (size_t)job.n_bands);
-    for (int64_t i = 0; i < n_setups; i++) {
-        const tri_setup *s = &job.setups[i];
-        if (s->tri < 0) continue;
-        for (int b = s->y0 / BAND_ROWS; b <= (s->y1 - 1) / BAND_ROWS; b++)
-            job.band_list[fill[b]++] = (int32_t)i;
+    for (int64_t c = 0; c < n_chunks; c++) {
+        const int64_t i0 = MAX_CLIPPED * job.chunk_first[c], i1 = i0 + job.chunk_setups[c];
+        for (int64_t i = i0; i < i1; i++) {
+            const tri_setup *s = &job.setups[i];
+            for (int b = s->y0 / BAND_ROWS; b <= (s->y1 - 1) / BAND_ROWS; b++)
+                job.band_list[fill[b]++] = (int32_t)i;
+        }
     }
     rsm_free(ctx, fill);
     if (triangles_drawn) *triangles_drawn = drawn;
@@ -491,6 +503,8 @@ done:
     rsm_free(ctx, job.band_start);
     rsm_free(ctx, job.band_list);
     rsm_free(ctx, job.chunk_first);
+    rsm_free(ctx, job.chunk_setups);
+    rsm_free(ctx, job.chunk_drawn);
     return st;
 }
 
