@@ -56,8 +56,11 @@ if(RSM_PYTHON)
   find_package(Python3 3.11 EXACT REQUIRED COMPONENTS Interpreter Development.Module)
   Python3_add_library(_core MODULE WITH_SOABI csrc/rsm_binding.c)
   target_link_libraries(_core PRIVATE rsm_core)
-  set_target_properties(_core PROPERTIES
-    LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/addon/rsm_render)
+  # Where the extension is written: the addon, or elsewhere for a sanitizer build of it
+  # (tests/run_binding_fuzz.sh) that must not replace the addon's own.
+  set(RSM_EXTENSION_DIR ${CMAKE_CURRENT_SOURCE_DIR}/addon/rsm_render CACHE PATH
+      "Directory the CPython extension is written to")
+  set_target_properties(_core PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${RSM_EXTENSION_DIR})
   # The installable add-on zip with this core inside, in dist/ (tools/build_zip.py).
   add_custom_target(addon_zip
     COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/tools/build_zip.py --no-build

@@ -5,6 +5,8 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
+#include <float.h>
+#include <math.h>
 #include <string.h>
 
 #include "rsm.h"
@@ -13,8 +15,29 @@ static PyObject *Cancelled;
 
 typedef struct buffers {
     Py_buffer views[32];
+    const char *names[32]; /* the key each was taken from */
     int n;
 } buffers;
+
+/* The first buffer of b from index `first` on whose bytes meet those of another buffer of b
+   (-1 if none); *other gets that other one. The core reads its inputs while it writes its
+   outputs, so an output that shares memory with any array would be read half written. */
+static int overlapping(const buffers *b, int first, int *other)
+{
+    for (int i = first; i < b->n; i++) {
+        const char *lo = (const char *)b->views[i].buf, *hi = lo + b->views[i].len;
+        if (b->views[i].len == 0) continue;
+        for (int j = 0; j < b->n; j++) {
+            const char *lo2 = (const char *)b->views[j].buf, *hi2 = lo2 + b->views[j].len;
+            if (j == i || b->views[j].len == 0) continue;
+            if (lo < hi2 && lo2 < hi) {
+                *other = j;
+                return i;
+            }
+        }
+    }
+    return -1;
+}
 
 static void buffers_release(buffers *b)
 {
@@ -45,6 +68,7 @@ static int get_array(PyObject *dict, const char *key, const char *format, Py_ssi
                      format[0] == 'I' ? "uint32" : "int32", (PyObject *)Py_TYPE(obj));
         return -1;
     }
+    b->names[b->n] = key;
     b->n++;
     const char *f = view->format ? view->format : "B";
     if (f[0] == '=' || f[0] == '<' || f[0] == '@') f++;
@@ -109,6 +133,36 @@ static int get_float_seq(PyObject *dict, const char *key, float *dst, int n)
     return 0;
 }
 
+/* Stores finite d into an int, float or double setting. A value the type cannot hold is
+   refused before it is converted: out of range, a conversion to int or float is undefined
+   behaviour in C (samples = 1e200 or radius = 1e39 would be anything). */
+static int store_setting(const char *name, double d, PyObject *value, size_t size, int integer,
+                         void *dst)
+{
+    if (integer) {
+        if (!(d >= -2147483648.0 && d <= 2147483647.0)) {
+            PyErr_Format(PyExc_ValueError, "setting %s = %R is outside the range of a 32-bit "
+                         "integer", name, value);
+            return -1;
+        }
+        if (d != floor(d)) {
+            PyErr_Format(PyExc_ValueError, "setting %s = %R must be a whole number", name, value);
+            return -1;
+        }
+        *(int *)dst = (int)d;
+    } else if (size == sizeof(float)) {
+        if (!(fabs(d) <= (double)FLT_MAX)) {
+            PyErr_Format(PyExc_ValueError, "setting %s = %R is outside the range of a 32-bit "
+                         "float", name, value);
+            return -1;
+        }
+        *(float *)dst = (float)d;
+    } else {
+        *(double *)dst = d;
+    }
+    return 0;
+}
+
 /* settings dict -> rsm_settings, refusing unknown keys and values that are not numbers. */
 static int parse_settings(PyObject *dict, rsm_settings *s)
 {
@@ -143,11 +197,8 @@ static int parse_settings(PyObject *dict, rsm_settings *s)
                 PyErr_Format(PyExc_ValueError, "setting %s = %R is not finite", name, value); \
                 return -1;                                                                    \
             }                                                                                 \
-            if ((type)1 / 2 == 0 && (d != (double)(long long)d || d > 2147483647.0 || d < -2147483648.0)) { \
-                PyErr_Format(PyExc_ValueError, "setting %s = %R must be a whole number", name, value); \
+            if (store_setting(name, d, value, sizeof(type), (type)1 / 2 == 0, &s->field) < 0) \
                 return -1;                                                                    \
-            }                                                                                 \
-            s->field = (type)d;                                                               \
         }
         RSM_SETTINGS(RSM_X_PARSE)
 #undef RSM_X_PARSE
@@ -204,8 +255,17 @@ static int progress_cb(void *user, float fraction)
         PyErr_Fetch(&ps->exc_type, &ps->exc_value, &ps->exc_tb);
         cancel = 1;
     } else {
-        cancel = PyObject_IsTrue(r) == 1;
+        /* The truth test runs Python too (__bool__) and may raise: kept like the call's own
+           exception, it is raised when the render returns, not lost with the lock released. */
+        const int truth = PyObject_IsTrue(r);
         Py_DECREF(r);
+        if (truth < 0) {
+            ps->failed = 1;
+            PyErr_Fetch(&ps->exc_type, &ps->exc_value, &ps->exc_tb);
+            cancel = 1;
+        } else {
+            cancel = truth;
+        }
     }
     ps->saved = PyEval_SaveThread();
     return cancel;
@@ -357,6 +417,7 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     };
     const size_t n_pixels = (size_t)(s.width > 0 ? s.width : 0) * (size_t)(s.height > 0 ? s.height : 0);
     Py_ssize_t n_given = PyDict_Size(planes_d), n_known = 0;
+    const int first_plane = b.n;
     for (size_t i = 0; i < sizeof planes / sizeof planes[0]; i++) {
         if (!PyDict_GetItemString(planes_d, planes[i].name)) continue;
         n_known++;
@@ -372,6 +433,14 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     }
     if (n_known != n_given) {
         PyErr_SetString(PyExc_ValueError, "outputs has a plane the core does not know");
+        goto out;
+    }
+    int other;
+    const int alias = overlapping(&b, first_plane, &other);
+    if (alias >= 0) {
+        PyErr_Format(PyExc_ValueError, "output %s shares memory with %s %s: each output needs "
+                     "an array of its own", b.names[alias], other >= first_plane ? "output" :
+                     "scene array", b.names[other]);
         goto out;
     }
 

@@ -44,6 +44,9 @@ Scene dict (arrays are converted to the dtypes below, C-contiguous):
 Settings dict: any key of ``DEFAULT_SETTINGS``; unknown keys are refused.
 """
 
+import math
+import numbers
+
 import numpy as np
 
 from . import _core
@@ -104,7 +107,27 @@ def light_row(type, power, position=(0.0, 0.0, 0.0), matrix=None, **fields):
     return row
 
 
+def _integers(array, dtype, name):
+    """array as integers of dtype, refusing what the conversion would change: floats (a
+    material index 1.7 would become 1) and values outside dtype's range (a vertex index 2^32
+    would wrap to 0, a valid index)."""
+    a = np.asarray(array)
+    if a.size == 0:
+        return a.astype(dtype)
+    if a.dtype.kind not in "iu":
+        raise TypeError(f"scene[{name!r}] must hold integers, not {a.dtype}")
+    info = np.iinfo(dtype)
+    lo, hi = int(a.min()), int(a.max())
+    if lo < info.min or hi > info.max:
+        bad = lo if lo < info.min else hi
+        raise ValueError(f"scene[{name!r}] holds {bad}, outside the range of {np.dtype(dtype)} "
+                         f"[{info.min}, {info.max}]")
+    return a.astype(dtype, copy=False)
+
+
 def _as(array, dtype, shape_tail, name):
+    if np.issubdtype(dtype, np.integer):
+        array = _integers(array, dtype, name)
     a = np.ascontiguousarray(array, dtype=dtype)
     if a.size == 0:
         a = a.reshape((0,) + shape_tail)
@@ -127,6 +150,8 @@ def _optional(scene, name, dtype, shape_tail):
     if value is None:
         return None
     if not shape_tail:
+        if np.issubdtype(dtype, np.integer):
+            value = _integers(value, dtype, name)
         return np.ascontiguousarray(value, dtype=dtype).reshape(-1)
     return _as(value, dtype, shape_tail, name)
 
@@ -144,7 +169,8 @@ def pack_scene(scene):
         "positions": _as(scene["positions"], np.float32, (3,), "positions"),
         "normals": _as(scene["normals"], np.float32, (3,), "normals"),
         "triangles": _as(scene["triangles"], np.uint32, (3,), "triangles"),
-        "tri_material": np.ascontiguousarray(scene["tri_material"], dtype=np.int32).reshape(-1),
+        "tri_material": np.ascontiguousarray(_integers(scene["tri_material"], np.int32,
+                                                       "tri_material")).reshape(-1),
         "mat_albedo": _as(scene["mat_albedo"], np.float32, (3,), "mat_albedo"),
         "mat_emission": _as(scene["mat_emission"], np.float32, (3,), "mat_emission"),
         "lights": _as(scene.get("lights", np.zeros((0, len(LIGHT_COLUMNS)))), np.float32,
@@ -176,6 +202,11 @@ def render(scene, settings=None, progress=None, outputs=None):
         if key not in s:
             raise ValueError(f"unknown setting {key!r}")
         s[key] = value
+    for key in ("width", "height"):  # the image size shapes the planes made here
+        v = s[key]
+        if (isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v)
+                or v != math.floor(v) or not -2**31 <= v < 2**31):
+            raise ValueError(f"setting {key} = {v!r} must be a whole number of pixels")
     w, h = int(s["width"]), int(s["height"])
     names = list(_IMAGE_PLANES) if outputs is None else list(outputs)
     planes = {}
