@@ -156,7 +156,9 @@ typedef struct rsm_scene {
                                        tenth of the first 8-bit sRGB step above black (3e-4,  \
                                        linear) at exposure 0 */                                \
     X(int, force_all, 0)          /* 1: skip nothing the plan could skip (for comparison) */ \
-    X(double, memory_limit, 0.0)  /* bytes; 0 = 3/4 of physical memory */
+    X(double, memory_limit, 0.0)  /* bytes the render may use, the scene arrays included;  \
+                                     0 = rsm_available_memory() (3/4 of physical memory   \
+                                     where that is unknown) */
 
 /* Most camera samples per pixel (the range of aa_samples). */
 enum { RSM_MAX_AA = 256 };
@@ -237,6 +239,12 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *settings, rsm_
    of all lights, may be 0 when not yet known). */
 rsm_status rsm_check_settings(const rsm_settings *settings, size_t n_triangles, size_t n_light_faces,
                               char *error);
+
+/* What this process can still allocate, bytes: the least of MemAvailable (/proc/meminfo) and
+   the room (limit - usage) of its memory cgroups, v2 and v1, less an eighth of that and at
+   least 256 MiB for what others allocate meanwhile. 0 when unknown. memory_limit 0 means this,
+   read when the render starts. */
+double rsm_available_memory(void);
 
 /* Bytes the core will allocate for a render of this size (the output planes not included). */
 double rsm_memory_estimate(const rsm_settings *settings, size_t n_vertices, size_t n_triangles,

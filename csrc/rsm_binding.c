@@ -476,7 +476,17 @@ out:
     return result;
 }
 
+static PyObject *py_available_memory(PyObject *self, PyObject *args)
+{
+    (void)self;
+    (void)args;
+    return PyFloat_FromDouble(rsm_available_memory());
+}
+
 static PyMethodDef methods[] = {
+    {"available_memory", py_available_memory, METH_NOARGS,
+     "available_memory() -> bytes this process can still allocate (MemAvailable and its memory "
+     "cgroups' room, less a margin); 0 when unknown."},
     {"render", py_render, METH_VARARGS,
      "render(scene, settings, planes, progress) -> {'stats': dict, 'plan': list}\n"
      "Renders into the float32 arrays of `planes` (see rsm_render/core.py for the layout)."},

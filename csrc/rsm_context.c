@@ -93,6 +93,131 @@ double rsm_physical_memory(void)
     return (pages > 0 && page > 0) ? (double)pages * (double)page : 0.0;
 }
 
+/* MemAvailable of /proc/meminfo (what can be allocated without swapping, page cache that can
+   be dropped included), bytes; -1 when unknown. */
+static double meminfo_available(void)
+{
+    FILE *f = fopen("/proc/meminfo", "r");
+    if (!f) return -1.0;
+    char line[256];
+    double kb = -1.0;
+    while (fgets(line, sizeof line, f))
+        if (sscanf(line, "MemAvailable: %lf kB", &kb) == 1) break;
+    fclose(f);
+    return kb >= 0.0 ? kb * 1024.0 : -1.0;
+}
+
+/* A number from the first line of a file (limits of v1 and v2, usage); 0 if unreadable,
+   -1 for "max" (no limit). */
+static int read_number(const char *path, double *value)
+{
+    FILE *f = fopen(path, "r");
+    if (!f) return 0;
+    char buf[64] = "";
+    int ok = fgets(buf, sizeof buf, f) != NULL;
+    fclose(f);
+    if (!ok) return 0;
+    if (strncmp(buf, "max", 3) == 0) return -1;
+    char *end;
+    *value = strtod(buf, &end);
+    return end != buf;
+}
+
+/* The least room (limit - usage) of the cgroup at `dir` and of each parent up to `top`, whose
+   limits bind it too; -1 when none has a limit. v2: memory.max, memory.current; v1:
+   memory.limit_in_bytes, memory.usage_in_bytes (2^62 and more means none). */
+static double cgroup_dir_room(char *dir, size_t top, int v2)
+{
+    double room = -1.0;
+    for (;;) {
+        char path[4200];
+        double limit = 0.0, usage = 0.0;
+        snprintf(path, sizeof path, "%s/%s", dir, v2 ? "memory.max" : "memory.limit_in_bytes");
+        if (read_number(path, &limit) == 1 && limit < 4.0e18) {
+            snprintf(path, sizeof path, "%s/%s", dir, v2 ? "memory.current" : "memory.usage_in_bytes");
+            if (read_number(path, &usage) == 1) {
+                const double r = limit > usage ? limit - usage : 0.0;
+                room = room < 0.0 || r < room ? r : room;
+            }
+        }
+        char *slash = strrchr(dir, '/');
+        if (!slash || (size_t)(slash - dir) < top) break;
+        *slash = '\0';
+    }
+    return room;
+}
+
+/* The room left in this process's memory cgroups (v2, and v1 where mounted), bytes; -1 when
+   no cgroup limits it. Each hierarchy's mount comes from /proc/self/mountinfo and the process's
+   place in it from /proc/self/cgroup. */
+static double cgroup_room(void)
+{
+    char v2_path[2048] = "", v1_path[2048] = "", line[4096];
+    int have_v2 = 0, have_v1 = 0;
+    FILE *f = fopen("/proc/self/cgroup", "r");
+    if (!f) return -1.0;
+    while (fgets(line, sizeof line, f)) {
+        line[strcspn(line, "\n")] = '\0';
+        char *c1 = strchr(line, ':'), *c2 = c1 ? strchr(c1 + 1, ':') : NULL;
+        if (!c2) continue;
+        *c1 = *c2 = '\0';
+        const char *controllers = c1 + 1, *path = c2 + 1;
+        if (strcmp(line, "0") == 0 && controllers[0] == '\0') {
+            snprintf(v2_path, sizeof v2_path, "%s", path);
+            have_v2 = 1;
+        } else {
+            char list[1024];
+            snprintf(list, sizeof list, ",%s,", controllers);
+            if (strstr(list, ",memory,")) {
+                snprintf(v1_path, sizeof v1_path, "%s", path);
+                have_v1 = 1;
+            }
+        }
+    }
+    fclose(f);
+    double room = -1.0;
+    f = fopen("/proc/self/mountinfo", "r");
+    if (!f) return -1.0;
+    while (fgets(line, sizeof line, f)) {
+        /* id parent major:minor root mountpoint options ... - fstype source superoptions */
+        char root[1024], mount[1024], fstype[64], super[1024] = "";
+        const char *sep = strstr(line, " - ");
+        if (!sep || sscanf(line, "%*s %*s %*s %1023s %1023s", root, mount) != 2 ||
+            sscanf(sep + 3, "%63s %*s %1023s", fstype, super) < 1)
+            continue;
+        const int v2 = strcmp(fstype, "cgroup2") == 0;
+        char opts[1100];
+        snprintf(opts, sizeof opts, ",%s,", super);
+        const int v1 = strcmp(fstype, "cgroup") == 0 && strstr(opts, ",memory,") != NULL;
+        if (!((v2 && have_v2) || (v1 && have_v1))) continue;
+        const char *path = v2 ? v2_path : v1_path;
+        /* The mount shows the hierarchy from `root` down (a container sees its own part). */
+        const size_t lr = strcmp(root, "/") == 0 ? 0 : strlen(root);
+        if (lr && strncmp(path, root, lr) == 0) path += lr;
+        else if (lr) path = "";
+        char dir[4096];
+        snprintf(dir, sizeof dir, "%s%s", mount, path);
+        const size_t n = strlen(dir);
+        if (n > 1 && dir[n - 1] == '/') dir[n - 1] = '\0';
+        const double r = cgroup_dir_room(dir, strlen(mount), v2);
+        if (r >= 0.0 && (room < 0.0 || r < room)) room = r;
+    }
+    fclose(f);
+    return room;
+}
+
+double rsm_available_memory(void)
+{
+    double avail = meminfo_available();
+    const double room = cgroup_room();
+    if (room >= 0.0 && (avail < 0.0 || room < avail)) avail = room;
+    if (avail < 0.0) return 0.0;
+    /* Kept back for what Blender and the other programs allocate while the render runs. */
+    double margin = avail / 8.0;
+    if (margin < 256.0 * 1048576.0) margin = 256.0 * 1048576.0;
+    return avail > margin ? avail - margin : 1.0;
+}
+
 void rsm_progress_stage(rsm_ctx *ctx, float base, float span)
 {
     ctx->progress_base = base;

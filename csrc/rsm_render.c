@@ -532,7 +532,8 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         if (L.map_size > sized.map_size) sized.map_size = L.map_size;
         faces += (size_t)rsm_light_max_faces(&L) * (L.type == RSM_LIGHT_AREA ? 1 + RSM_MAX_PARTS : 1);
     }
-    st = rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles, faces, error);
+    st = rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles, scene->n_texels,
+                               faces, error);
     if (st != RSM_OK) return st;
 
     const double t_start = rsm_now();

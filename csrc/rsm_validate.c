@@ -37,32 +37,49 @@ static rsm_status fail(char *error, const char *fmt, ...)
                         (double)s->field, (double)(lo), (double)(hi));                         \
     } while (0)
 
-double rsm_memory_estimate(const rsm_settings *s, size_t n_vertices, size_t n_triangles,
-                           size_t n_light_faces)
+/* The bytes of a render by what they are for: the camera's samples and per-pixel planes, the
+   light maps, and the scene (the caller's arrays and the core's per-triangle scratch). */
+typedef struct memory_parts { double camera, maps, scene; } memory_parts;
+
+static memory_parts memory_estimate(const rsm_settings *s, size_t n_vertices, size_t n_triangles,
+                                    size_t n_texels, size_t n_light_faces)
 {
-    (void)n_vertices;
+    memory_parts m;
     const double px = (double)s->width * (double)s->height;
     const double samples = px * (double)s->aa_samples;
+    const double nv = (double)n_vertices, nt = (double)n_triangles;
     /* Camera visibility buffer: triangle id and two barycentrics per sample, and the raster's
        depth scratch (16 rows per thread, at most one float per sample). */
-    double bytes = samples * 16.0;
-    /* Triangle setups, two slots of 128 bytes per triangle, plus band lists. */
-    bytes += (double)n_triangles * (2.0 * 128.0 + 16.0 + 16.0); /* + the triangle planes */
-    /* Per light face: the shadow depth and triangle planes stay while the RSMs are made, and
-       the largest face's visibility buffer is alive while it renders. */
+    m.camera = samples * 16.0;
+    /* Per pixel: the output planes (21 floats), the indirect light's scratch (3), the
+       coarse interpolation grid and per-row sums. */
+    m.camera += px * (24.0 * 4.0) + px / ((double)s->interp_step * (double)s->interp_step) * 44.0 +
+                (double)s->height * 64.0 + (double)s->samples * 8.0 + 4096.0;
+    /* Per light face: the shadow depth and triangles stay while the RSMs are made (RSM texels
+       are 32 bytes), and the largest face's visibility buffer is alive while it renders. */
     const double sm = (double)s->shadow_map_size * (double)s->shadow_map_size;
     const double rm = (double)s->map_size * (double)s->map_size;
     double per_face = sm * 8.0;
-    if (s->indirect) per_face += rm * 40.0;
-    bytes += (double)n_light_faces * per_face;
-    bytes += (sm > rm ? sm : rm) * 16.0;
-    /* Coarse interpolation grid. */
-    bytes += px / ((double)s->interp_step * (double)s->interp_step) * 44.0 + 4096.0;
-    return bytes;
+    if (s->indirect) per_face += rm * 32.0;
+    m.maps = (double)n_light_faces * per_face + (sm > rm ? sm : rm) * 16.0;
+    /* The scene as the caller holds it (positions, normals, uvs and colours per vertex;
+       indices and material per triangle; texels), which the add-on's export made for this
+       render; then per triangle two 128-byte setups and their band lists, its plane, the
+       light maps' face mask and the plan's boxes; per vertex a face outcode per view. */
+    m.scene = nv * (12.0 + 12.0 + 8.0 + 12.0) + nt * 16.0 + (double)n_texels * 12.0;
+    m.scene += nt * (2.0 * 128.0 + 16.0 + 16.0 + 1.0 + 1.0) + nv * 6.0;
+    return m;
+}
+
+double rsm_memory_estimate(const rsm_settings *s, size_t n_vertices, size_t n_triangles,
+                           size_t n_light_faces)
+{
+    const memory_parts m = memory_estimate(s, n_vertices, n_triangles, 0, n_light_faces);
+    return m.camera + m.maps + m.scene - (double)s->width * (double)s->height * 84.0;
 }
 
 rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_t n_triangles,
-                                 size_t n_light_faces, char *error)
+                                 size_t n_texels, size_t n_light_faces, char *error)
 {
     CHECK_RANGE(width, 1, RSM_MAX_RESOLUTION);
     CHECK_RANGE(height, 1, RSM_MAX_RESOLUTION);
@@ -86,16 +103,21 @@ rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_
     if ((double)s->width * (double)s->height * (double)s->aa_samples > 2147483647.0)
         return fail(error, "%d x %d pixels x %d samples is more than 2^31 camera samples",
                     s->width, s->height, s->aa_samples);
-    double limit = s->memory_limit;
+    double limit = s->memory_limit, available = 0.0;
+    if (limit == 0.0) limit = available = rsm_available_memory();
     if (limit == 0.0) limit = 0.75 * rsm_physical_memory();
-    double need = rsm_memory_estimate(s, n_vertices, n_triangles, n_light_faces) +
-                  (double)s->width * (double)s->height * 4.0 * 22.0; /* the output planes */
+    const memory_parts m = memory_estimate(s, n_vertices, n_triangles, n_texels, n_light_faces);
+    const double need = m.camera + m.maps + m.scene, GiB = 1073741824.0;
     if (limit > 0.0 && need > limit) {
         if (error)
             snprintf(error, RSM_ERROR_LEN,
-                     "a %d x %d render with %d samples per pixel needs about %.1f GiB, more than "
-                     "the %.1f GiB allowed; lower the resolution, anti-aliasing samples or map sizes",
-                     s->width, s->height, s->aa_samples, need / 1073741824.0, limit / 1073741824.0);
+                     "a %d x %d render with %d samples per pixel needs about %.2f GiB (camera "
+                     "samples and image %.2f, light maps %.2f, scene %.2f), more than the %.2f "
+                     "GiB %s; lower the resolution, the samples per pixel or the map sizes",
+                     s->width, s->height, s->aa_samples, need / GiB, m.camera / GiB,
+                     m.maps / GiB, m.scene / GiB, limit / GiB,
+                     s->memory_limit > 0.0 ? "it may use" : available > 0.0 ? "this machine can still give"
+                                                                            : "allowed (3/4 of memory)");
         return RSM_ERR_NOMEM;
     }
     return RSM_OK;
@@ -104,7 +126,7 @@ rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_
 rsm_status rsm_check_settings(const rsm_settings *s, size_t n_triangles, size_t n_light_faces,
                               char *error)
 {
-    return rsm_validate_settings(s, 0, n_triangles, n_light_faces, error);
+    return rsm_validate_settings(s, 0, n_triangles, 0, n_light_faces, error);
 }
 
 static int finite3(const float *p) { return isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2]); }

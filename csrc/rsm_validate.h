@@ -12,6 +12,6 @@
 
 rsm_status rsm_validate_scene(const rsm_scene *scene, char *error);
 rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_t n_triangles,
-                                 size_t n_light_faces, char *error);
+                                 size_t n_texels, size_t n_light_faces, char *error);
 
 #endif

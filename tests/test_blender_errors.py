@@ -5,6 +5,7 @@ Each case is one Blender process; render_scene.py exits with 2 and prints the en
 error when the render failed, and a crash shows as a negative exit status (a signal).
 """
 
+import math
 import os
 import re
 
@@ -115,3 +116,37 @@ def test_nan_in_a_setting_is_refused(blender):
     bh.record(f"error_nan_setting[{blender}]", returncode=run.returncode, wall_s=run.wall,
               message=run.message)
     _assert_refused(run, r"radius.*nan")
+
+
+def test_render_beyond_available_memory_refused(blender):
+    """A render whose estimate exceeds what the machine can still give fails before it starts,
+    with how much it needs and what to lower, and Blender lives on: no address-space limit here,
+    so without the refusal Linux would let it allocate until the out-of-memory killer ends it.
+
+    The size is chosen from what this machine can give now: 16 samples per pixel at a square
+    resolution that needs about 1.5 times that (under the core's 2^31 camera samples), with
+    8192^2 light maps added where the camera's buffers alone cannot get there.
+    """
+    from rsm_render import core
+
+    available = core.available_memory()
+    assert available > 0, "the core cannot tell how much memory this machine has"
+    want = 1.5 * available
+    per_pixel = 16 * 16 + 96  # the core's estimate at 16 samples per pixel, bytes
+    side = min(int(math.ceil(math.sqrt(want / per_pixel))), int(math.sqrt(2**31 / 16)) - 1)
+    settings = {"aa_samples": 16}
+    if side * side * per_pixel < want:
+        settings.update(shadow_map_size=8192, map_size=8192)  # a point light: 6 faces of each
+        if side * side * per_pixel + 6 * 8192**2 * 40 < want:
+            pytest.skip(f"{available / 2**30:.0f} GiB available: more than a render under "
+                        "2^31 samples and 8192^2 maps needs")
+    run = bh.run_render(blender, "plane_point", "RSM", res=side, timeout=300, settings=settings)
+    _cleanup(run)
+    bh.record(f"error_beyond_available_memory[{blender}]", returncode=run.returncode,
+              wall_s=run.wall, max_rss_mb=run.max_rss_kb // 1024, res=side,
+              available_gib=round(available / 2**30, 2), message=run.message)
+    _assert_refused(run, r"needs about [\d.]+ GiB .*more than the [\d.]+ GiB .*lower the "
+                         r"resolution, the samples per pixel or the map sizes")
+    # Refused before anything large was allocated: Blender's own start and the scene build.
+    assert run.max_rss_kb < 3 * 2**20, f"peak memory {run.max_rss_kb // 1024} MB"
+    assert run.wall < 60.0, f"took {run.wall:.1f} s"

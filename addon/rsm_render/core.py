@@ -65,6 +65,20 @@ LIGHT_COLUMNS = tuple(_core.LIGHT_COLUMNS)
 DEFAULT_SETTINGS = dict(_core.DEFAULT_SETTINGS)
 Cancelled = _core.Cancelled
 
+
+def available_memory():
+    """Bytes this process can still allocate: the least of MemAvailable and the room left in
+    its memory cgroups (v2 and v1), less an eighth and at least 256 MiB; 0 when unknown. The
+    core's default memory_limit, read when a render starts."""
+    return _core.available_memory()
+
+
+def handback_bytes(width, height, pass_channels=()):
+    """What handing a render's pixels to Blender allocates beside the core: Blender's render
+    result (4 floats of Combined per pixel and each pass's channels) and the engine's
+    contiguous copy of each pass, with one temporary of it."""
+    return width * height * 4 * (2 * (4 + sum(pass_channels)) + 3 * len(pass_channels))
+
 _IMAGE_PLANES = {  # output name -> channels
     "combined": 4, "direct": 3, "indirect": 3, "emission": 3, "albedo": 3, "normal": 3,
     "depth": 1, "shadow": 1,
@@ -185,6 +199,28 @@ def pack_scene(scene):
     }
 
 
+def _settings(settings):
+    s = dict(DEFAULT_SETTINGS)
+    for key, value in (settings or {}).items():
+        if key not in s:
+            raise ValueError(f"unknown setting {key!r}")
+        s[key] = value
+    for key in ("width", "height"):  # the image size shapes the planes made here
+        v = s[key]
+        if (isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v)
+                or v != math.floor(v) or not -2**31 <= v < 2**31):
+            raise ValueError(f"setting {key} = {v!r} must be a whole number of pixels")
+    return s
+
+
+def check_settings(settings):
+    """Refuses settings out of range (ValueError) or a render whose image and maps alone would
+    not fit in memory (MemoryError, saying how much it needs and what to lower), before any
+    scene is exported."""
+    s = _settings(settings)
+    _core.check_size(int(s["width"]), int(s["height"]), s)
+
+
 def render(scene, settings=None, progress=None, outputs=None):
     """Render a scene dict with a settings dict; returns a dict of images, stats and plan.
 
@@ -197,16 +233,7 @@ def render(scene, settings=None, progress=None, outputs=None):
     Raises ValueError naming the field and value of bad input, MemoryError when the render
     would not fit in memory (checked before allocating), Cancelled when cancelled.
     """
-    s = dict(DEFAULT_SETTINGS)
-    for key, value in (settings or {}).items():
-        if key not in s:
-            raise ValueError(f"unknown setting {key!r}")
-        s[key] = value
-    for key in ("width", "height"):  # the image size shapes the planes made here
-        v = s[key]
-        if (isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v)
-                or v != math.floor(v) or not -2**31 <= v < 2**31):
-            raise ValueError(f"setting {key} = {v!r} must be a whole number of pixels")
+    s = _settings(settings)
     w, h = int(s["width"]), int(s["height"])
     names = list(_IMAGE_PLANES) if outputs is None else list(outputs)
     planes = {}

@@ -183,6 +183,19 @@ class RSMRenderEngine(bpy.types.RenderEngine):
         settings = props.settings_from_scene(scene)
         if self.is_preview:
             settings.update(preview_settings(settings))
+        view_layer = depsgraph.view_layer
+        passes = [] if self.is_preview else enabled_passes(view_layer)
+        # What this render may use is what the machine can still give, measured before the
+        # export allocates its arrays (the core's estimate counts them), less what the hand-back
+        # to Blender will take. Linux overcommits: a render that does not fit would be ended by
+        # the out-of-memory killer with Blender and the user's unsaved work, so it is refused
+        # here, before the export, and again by the core once the scene's size is known.
+        available = core.available_memory()
+        if available > 0:
+            handback = core.handback_bytes(settings["width"], settings["height"],
+                                           [row[1] for row in passes])
+            settings["memory_limit"] = max(available - handback, 1.0)
+        core.check_settings(settings)
         scene_dict = export.export_scene(depsgraph, warn, camera=self.camera_override,
                                          test_break=self.test_break)
         _crop_to_border(scene.render, settings, scene_dict["camera"])
@@ -193,8 +206,6 @@ class RSMRenderEngine(bpy.types.RenderEngine):
             self.update_progress(fraction)
             return self.test_break()
 
-        view_layer = depsgraph.view_layer
-        passes = [] if self.is_preview else enabled_passes(view_layer)
         outputs = ["combined"]
         for name, *_ in passes:
             outputs += [plane for plane in _PASS_PLANES[name] if plane not in outputs]

@@ -553,7 +553,8 @@ static void test_too_large_for_memory(void)
     set.height = 20000;
     set.memory_limit = 1024.0 * 1024.0 * 1024.0;
     expect_nomem(&set, &s, "20000 x 20000 in 1 GiB");
-    /* The default limit, 3/4 of physical memory: 46000^2 pixels need over 150 GiB. */
+    /* The default limit, what the machine can still give (at most its physical memory):
+       46000^2 pixels need over 150 GiB. */
     if (rsm_physical_memory() < 150.0 * 1073741824.0) {
         set.width = set.height = 46000;
         set.memory_limit = 0.0;
@@ -587,6 +588,14 @@ static void test_too_large_for_memory(void)
     CHECK(rsm_memory_estimate(&set, 100, 100000, 1) > e0);
     set.width *= 2;
     CHECK(rsm_memory_estimate(&set, 100, 100, 1) > e0);
+}
+
+/* The default limit is what the machine can still give: some memory, less than it has. */
+static void test_available_memory(void)
+{
+    const double available = rsm_available_memory(), physical = rsm_physical_memory();
+    CHECK_MSG(available > 0.0, "available memory unknown (%g)", available);
+    CHECK_MSG(available < physical, "%g bytes available of %g", available, physical);
 }
 
 /* With no triangles every pixel is the background (alpha 1, or 0 with film_transparent). */
@@ -647,6 +656,7 @@ int main(void)
     RUN(test_camera);
     RUN(test_settings);
     RUN(test_too_large_for_memory);
+    RUN(test_available_memory);
     RUN(test_empty_scene);
     TEST_FINISH();
 }
