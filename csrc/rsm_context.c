@@ -95,9 +95,11 @@ double rsm_physical_memory(void)
 
 /* MemAvailable of /proc/meminfo (what can be allocated without swapping, page cache that can
    be dropped included), bytes; -1 when unknown. */
-static double meminfo_available(void)
+static double meminfo_available(const char *root)
 {
-    FILE *f = fopen("/proc/meminfo", "r");
+    char name[1100];
+    snprintf(name, sizeof name, "%s/proc/meminfo", root);
+    FILE *f = fopen(name, "r");
     if (!f) return -1.0;
     char line[256];
     double kb = -1.0;
@@ -150,11 +152,12 @@ static double cgroup_dir_room(char *dir, size_t top, int v2)
 /* The room left in this process's memory cgroups (v2, and v1 where mounted), bytes; -1 when
    no cgroup limits it. Each hierarchy's mount comes from /proc/self/mountinfo and the process's
    place in it from /proc/self/cgroup. */
-static double cgroup_room(void)
+static double cgroup_room(const char *root_dir)
 {
-    char v2_path[2048] = "", v1_path[2048] = "", line[4096];
+    char v2_path[2048] = "", v1_path[2048] = "", line[4096], name[1100];
     int have_v2 = 0, have_v1 = 0;
-    FILE *f = fopen("/proc/self/cgroup", "r");
+    snprintf(name, sizeof name, "%s/proc/self/cgroup", root_dir);
+    FILE *f = fopen(name, "r");
     if (!f) return -1.0;
     while (fgets(line, sizeof line, f)) {
         line[strcspn(line, "\n")] = '\0';
@@ -176,7 +179,8 @@ static double cgroup_room(void)
     }
     fclose(f);
     double room = -1.0;
-    f = fopen("/proc/self/mountinfo", "r");
+    snprintf(name, sizeof name, "%s/proc/self/mountinfo", root_dir);
+    f = fopen(name, "r");
     if (!f) return -1.0;
     while (fgets(line, sizeof line, f)) {
         /* id parent major:minor root mountpoint options ... - fstype source superoptions */
@@ -196,20 +200,20 @@ static double cgroup_room(void)
         if (lr && strncmp(path, root, lr) == 0) path += lr;
         else if (lr) path = "";
         char dir[4096];
-        snprintf(dir, sizeof dir, "%s%s", mount, path);
+        snprintf(dir, sizeof dir, "%s%s%s", root_dir, mount, path);
         const size_t n = strlen(dir);
         if (n > 1 && dir[n - 1] == '/') dir[n - 1] = '\0';
-        const double r = cgroup_dir_room(dir, strlen(mount), v2);
+        const double r = cgroup_dir_room(dir, strlen(root_dir) + strlen(mount), v2);
         if (r >= 0.0 && (room < 0.0 || r < room)) room = r;
     }
     fclose(f);
     return room;
 }
 
-double rsm_available_memory(void)
+double rsm_available_memory_at(const char *root)
 {
-    double avail = meminfo_available();
-    const double room = cgroup_room();
+    double avail = meminfo_available(root);
+    const double room = cgroup_room(root);
     if (room >= 0.0 && (avail < 0.0 || room < avail)) avail = room;
     if (avail < 0.0) return 0.0;
     /* Kept back for what Blender and the other programs allocate while the render runs. */
@@ -217,6 +221,8 @@ double rsm_available_memory(void)
     if (margin < 256.0 * 1048576.0) margin = 256.0 * 1048576.0;
     return avail > margin ? avail - margin : 1.0;
 }
+
+double rsm_available_memory(void) { return rsm_available_memory_at(""); }
 
 void rsm_progress_stage(rsm_ctx *ctx, float base, float span)
 {

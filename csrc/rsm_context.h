@@ -68,5 +68,8 @@ void rsm_progress_stage(rsm_ctx *ctx, float base, float span);
 
 int rsm_cpu_count(void);
 double rsm_physical_memory(void); /* bytes, 0 when unknown */
+/* rsm_available_memory() with /proc and the cgroup mounts read under directory `root` ("" for
+   the machine's own; a test gives a tree of its own). */
+double rsm_available_memory_at(const char *root);
 
 #endif

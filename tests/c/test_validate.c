@@ -4,6 +4,8 @@
 
 #include <float.h>
 #include <stddef.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "rsm_context.h"
 #include "rsm_validate.h"
@@ -598,6 +600,76 @@ static void test_available_memory(void)
     CHECK_MSG(available < physical, "%g bytes available of %g", available, physical);
 }
 
+/* Writes text to root/path, making its directories. */
+static void put_file(const char *root, const char *path, const char *text)
+{
+    char full[1024];
+    snprintf(full, sizeof full, "%s%s", root, path);
+    for (char *c = full + 1; *c; c++)
+        if (*c == '/') {
+            *c = '\0';
+            mkdir(full, 0700);
+            *c = '/';
+        }
+    FILE *f = fopen(full, "w");
+    CHECK_MSG(f != NULL, "cannot write %s", full);
+    if (f) {
+        fputs(text, f);
+        fclose(f);
+    }
+}
+
+/* The cgroup limits over MemAvailable, in made-up /proc and cgroup trees: v2 with a parent
+   tighter than the process's own cgroup, v1 mounted at a container's own part of the
+   hierarchy, no limit, and nothing to read. */
+static void test_available_memory_in_cgroups(void)
+{
+    const double MiB = 1048576.0;
+    const char *meminfo = "MemTotal: 16777216 kB\nMemFree: 1000 kB\nMemAvailable: 8388608 kB\n";
+    char root[] = "/tmp/rsm-memtest-XXXXXX";
+    CHECK(mkdtemp(root) != NULL);
+    char v2[64], v1[64], none[64], empty[64];
+    snprintf(v2, sizeof v2, "%s/v2", root);
+    snprintf(v1, sizeof v1, "%s/v1", root);
+    snprintf(none, sizeof none, "%s/none", root);
+    snprintf(empty, sizeof empty, "%s/empty", root);
+
+    put_file(v2, "/proc/meminfo", meminfo);
+    put_file(v2, "/proc/self/cgroup", "0::/user.slice/app.scope\n");
+    put_file(v2, "/proc/self/mountinfo",
+             "25 1 0:22 / / rw - ext4 /dev/root rw\n"
+             "30 25 0:26 / /sys/fs/cgroup rw,nosuid - cgroup2 cgroup2 rw,nsdelegate\n");
+    put_file(v2, "/sys/fs/cgroup/user.slice/app.scope/memory.max", "2147483648\n");
+    put_file(v2, "/sys/fs/cgroup/user.slice/app.scope/memory.current", "536870912\n");
+    put_file(v2, "/sys/fs/cgroup/user.slice/memory.max", "3221225472\n");
+    put_file(v2, "/sys/fs/cgroup/user.slice/memory.current", "2147483648\n");
+    /* min(8 GiB, 1.5 GiB, 1 GiB) less max(256 MiB, 1/8). */
+    CHECK_NEAR(rsm_available_memory_at(v2) / MiB, 1024.0 - 256.0, 1e-6);
+    put_file(v2, "/sys/fs/cgroup/user.slice/memory.max", "max\n");
+    CHECK_NEAR(rsm_available_memory_at(v2) / MiB, 1536.0 - 256.0, 1e-6);
+
+    put_file(v1, "/proc/meminfo", meminfo);
+    put_file(v1, "/proc/self/cgroup", "5:cpu,cpuacct:/docker/abc\n4:memory:/docker/abc\n");
+    put_file(v1, "/proc/self/mountinfo",
+             "35 32 0:32 /docker/abc /sys/fs/cgroup/cpu rw - cgroup cgroup rw,cpu,cpuacct\n"
+             "36 32 0:33 /docker/abc /sys/fs/cgroup/memory rw - cgroup cgroup rw,memory\n");
+    put_file(v1, "/sys/fs/cgroup/memory/memory.limit_in_bytes", "4294967296\n");
+    put_file(v1, "/sys/fs/cgroup/memory/memory.usage_in_bytes", "1073741824\n");
+    CHECK_NEAR(rsm_available_memory_at(v1) / MiB, 3072.0 - 384.0, 1e-6);
+
+    put_file(none, "/proc/meminfo", meminfo);
+    put_file(none, "/proc/self/cgroup", "4:memory:/\n");
+    put_file(none, "/proc/self/mountinfo", "36 32 0:33 / /sys/fs/cgroup/memory rw - cgroup cgroup rw,memory\n");
+    put_file(none, "/sys/fs/cgroup/memory/memory.limit_in_bytes", "9223372036854771712\n");
+    put_file(none, "/sys/fs/cgroup/memory/memory.usage_in_bytes", "1073741824\n");
+    CHECK_NEAR(rsm_available_memory_at(none) / MiB, 8192.0 - 1024.0, 1e-6);
+
+    CHECK_NEAR(rsm_available_memory_at(empty), 0.0, 0.0);
+    char cmd[128];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", root);
+    CHECK(system(cmd) == 0);
+}
+
 /* With no triangles every pixel is the background (alpha 1, or 0 with film_transparent). */
 static void test_empty_scene(void)
 {
@@ -657,6 +729,7 @@ int main(void)
     RUN(test_settings);
     RUN(test_too_large_for_memory);
     RUN(test_available_memory);
+    RUN(test_available_memory_in_cgroups);
     RUN(test_empty_scene);
     TEST_FINISH();
 }
