@@ -177,17 +177,110 @@ static double box_gap2(rsm_bounds a, rsm_bounds b)
     return d;
 }
 
-rsm_bounds rsm_triangle_group_bounds(const rsm_scene *scene, size_t g)
+rsm_bounds rsm_triangle_group_bounds(const rsm_scene *scene, const uint32_t *order, size_t g)
 {
     rsm_bounds b;
     memset(&b, 0, sizeof b);
     b.empty = 1;
-    const size_t t0 = g * RSM_GROUP_TRIANGLES;
-    size_t t1 = t0 + RSM_GROUP_TRIANGLES;
-    if (t1 > scene->n_triangles) t1 = scene->n_triangles;
-    for (size_t i = 3 * t0; i < 3 * t1; i++)
-        rsm_bounds_add(&b, v3_load(scene->positions + 3 * (size_t)scene->triangles[i]));
+    const size_t i0 = g * RSM_GROUP_TRIANGLES;
+    size_t i1 = i0 + RSM_GROUP_TRIANGLES;
+    if (i1 > scene->n_triangles) i1 = scene->n_triangles;
+    for (size_t i = i0; i < i1; i++) {
+        const uint32_t *vi = scene->triangles + 3 * (size_t)(order ? order[i] : i);
+        for (int k = 0; k < 3; k++) rsm_bounds_add(&b, v3_load(scene->positions + 3 * (size_t)vi[k]));
+    }
     return b;
+}
+
+/* 10 bits of x spread to every third bit. */
+static uint32_t spread_bits(uint32_t x)
+{
+    x &= 0x3ffu;
+    x = (x | (x << 16)) & 0x030000ffu;
+    x = (x | (x << 8)) & 0x0300f00fu;
+    x = (x | (x << 4)) & 0x030c30c3u;
+    x = (x | (x << 2)) & 0x09249249u;
+    return x;
+}
+
+typedef struct morton_job {
+    const rsm_scene *scene;
+    rsm_bounds world;
+    uint32_t *code, *index;
+} morton_job;
+
+enum { MORTON_CHUNK = 16384 };
+
+static rsm_status morton_task(void *user, int64_t chunk, int thread)
+{
+    (void)thread;
+    morton_job *job = (morton_job *)user;
+    const rsm_scene *sc = job->scene;
+    const size_t t0 = (size_t)chunk * MORTON_CHUNK;
+    const size_t t1 = t0 + MORTON_CHUNK < sc->n_triangles ? t0 + MORTON_CHUNK : sc->n_triangles;
+    const v3 lo = job->world.lo, ext = v3_sub(job->world.hi, job->world.lo);
+    const float sx = ext.x > 0.0f ? 1023.0f / ext.x : 0.0f, sy = ext.y > 0.0f ? 1023.0f / ext.y : 0.0f;
+    const float sz = ext.z > 0.0f ? 1023.0f / ext.z : 0.0f;
+    for (size_t t = t0; t < t1; t++) {
+        const uint32_t *vi = sc->triangles + 3 * t;
+        v3 c = v3_make(0, 0, 0);
+        for (int k = 0; k < 3; k++) c = v3_add(c, v3_load(sc->positions + 3 * (size_t)vi[k]));
+        c = v3_mul(c, 1.0f / 3.0f);
+        const uint32_t qx = (uint32_t)clampf((c.x - lo.x) * sx, 0.0f, 1023.0f);
+        const uint32_t qy = (uint32_t)clampf((c.y - lo.y) * sy, 0.0f, 1023.0f);
+        const uint32_t qz = (uint32_t)clampf((c.z - lo.z) * sz, 0.0f, 1023.0f);
+        job->code[t] = spread_bits(qx) | (spread_bits(qy) << 1) | (spread_bits(qz) << 2);
+        job->index[t] = (uint32_t)t;
+    }
+    return RSM_OK;
+}
+
+rsm_status rsm_triangle_spatial_order(rsm_ctx *ctx, const rsm_scene *scene, rsm_bounds world,
+                                      uint32_t *order)
+{
+    const size_t n = scene->n_triangles;
+    if (n == 0) return RSM_OK;
+    morton_job job = {scene, world, rsm_alloc(ctx, n, sizeof(uint32_t)),
+                      rsm_alloc(ctx, n, sizeof(uint32_t))};
+    uint32_t *code2 = rsm_alloc(ctx, n, sizeof(uint32_t));
+    size_t *count = rsm_alloc(ctx, 1024, sizeof(size_t));
+    rsm_status st = job.code && job.index && code2 && count ? RSM_OK : RSM_ERR_NOMEM;
+    if (st == RSM_OK)
+        st = rsm_parallel_for(ctx, ((int64_t)n + MORTON_CHUNK - 1) / MORTON_CHUNK, morton_task, &job);
+    /* A stable radix sort on the 30-bit codes, 10 bits a pass: ties keep index order, so the
+       order depends on nothing but the scene. */
+    uint32_t *code_in = job.code, *index_in = job.index, *code_out = code2, *index_out = order;
+    for (int pass = 0; pass < 3 && st == RSM_OK; pass++) {
+        if (rsm_poll(ctx, 0)) {
+            st = rsm_fail(ctx, RSM_ERR_CANCELLED, "cancelled");
+            break;
+        }
+        const int shift = 10 * pass;
+        memset(count, 0, 1024 * sizeof(size_t));
+        for (size_t i = 0; i < n; i++) count[(code_in[i] >> shift) & 1023u]++;
+        size_t sum = 0;
+        for (int b = 0; b < 1024; b++) {
+            const size_t c = count[b];
+            count[b] = sum;
+            sum += c;
+        }
+        for (size_t i = 0; i < n; i++) {
+            const size_t at = count[(code_in[i] >> shift) & 1023u]++;
+            code_out[at] = code_in[i];
+            index_out[at] = index_in[i];
+        }
+        /* The next pass reads what this one wrote; the last one (pass 2) writes `order`. */
+        uint32_t *tc = code_in, *ti = index_in;
+        code_in = code_out;
+        index_in = index_out;
+        code_out = tc;
+        index_out = pass == 1 ? order : ti;
+    }
+    rsm_free(ctx, job.code);
+    rsm_free(ctx, job.index);
+    rsm_free(ctx, code2);
+    rsm_free(ctx, count);
+    return st;
 }
 
 static int box_contains(rsm_bounds outer, rsm_bounds inner)
@@ -216,8 +309,10 @@ static int any_view_may_see(const rsm_light_views *views, rsm_bounds b)
     return 0;
 }
 
-double rsm_rsm_bounce_bound(const rsm_scene *scene, const rsm_bounds *groups, const rsm_light *L,
-                            rsm_bounds scene_bounds, rsm_bounds visible, float grow, float albedo_max)
+double rsm_rsm_bounce_bound(rsm_ctx *ctx, int thread, const rsm_scene *scene,
+                            const rsm_bounds *groups, const uint32_t *order, const rsm_light *L,
+                            rsm_bounds scene_bounds, rsm_bounds visible, float grow,
+                            float albedo_max)
 {
     const double P = v3_max3(L->power); /* W, or W/m^2 for a sun */
     if (!(P > 0.0) || !(albedo_max > 0.0f) || visible.empty) return 0.0;
@@ -232,6 +327,7 @@ double rsm_rsm_bounce_bound(const rsm_scene *scene, const rsm_bounds *groups, co
     reach.empty = 1;
     const size_t n_groups = (scene->n_triangles + RSM_GROUP_TRIANGLES - 1) / RSM_GROUP_TRIANGLES;
     for (size_t g = 0; g < n_groups; g++) {
+        if (ctx && rsm_poll(ctx, thread)) return 0.0;
         if (groups) {
             /* A triangle's box lies in its run's box: what cannot see the run cannot see it,
                and a run inside the reach and no nearer than dmin2 changes neither. */
@@ -239,11 +335,11 @@ double rsm_rsm_bounce_bound(const rsm_scene *scene, const rsm_bounds *groups, co
             if (box_contains(reach, groups[g]) && (!nearest || point_box_dist2(lp, groups[g]) >= dmin2))
                 continue;
         }
-        const size_t t0 = g * RSM_GROUP_TRIANGLES;
-        size_t t1 = t0 + RSM_GROUP_TRIANGLES;
-        if (t1 > scene->n_triangles) t1 = scene->n_triangles;
-        for (size_t t = t0; t < t1; t++) {
-            const uint32_t *vi = scene->triangles + 3 * t;
+        const size_t i0 = g * RSM_GROUP_TRIANGLES;
+        size_t i1 = i0 + RSM_GROUP_TRIANGLES;
+        if (i1 > scene->n_triangles) i1 = scene->n_triangles;
+        for (size_t i = i0; i < i1; i++) {
+            const uint32_t *vi = scene->triangles + 3 * (size_t)(groups && order ? order[i] : i);
             double c[3][3];
             rsm_bounds b;
             b.empty = 1;

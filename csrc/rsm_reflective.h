@@ -95,17 +95,24 @@ rsm_status rsm_rsm_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *
    L <= albedo_max/pi * min(near, far). The far bound is rigorous; the near one holds as long as
    lit surfaces overlap no more than RSM_BOUNCE_LAYERS deep as seen from a visible point. */
 #define RSM_BOUNCE_LAYERS 2.0
-/* `groups`: the boxes of the scene's triangles in runs of RSM_GROUP_TRIANGLES
+/* `groups`: the boxes of the scene's triangles in runs of RSM_GROUP_TRIANGLES taken in `order`
    (rsm_triangle_group_bounds), or NULL. A run that no face can see, or one that can change
    neither the box of what is reached nor the nearest distance, is passed over whole: the bound
    is the same, found in a fraction of the per-triangle work. */
 enum { RSM_GROUP_TRIANGLES = 64 };
-double rsm_rsm_bounce_bound(const rsm_scene *scene, const rsm_bounds *groups,
-                            const rsm_light *light, rsm_bounds scene_bounds, rsm_bounds visible,
-                            float grow, float albedo_max);
-/* The box of triangles [g RSM_GROUP_TRIANGLES, (g + 1) RSM_GROUP_TRIANGLES) (clipped to the
-   scene's count). */
-rsm_bounds rsm_triangle_group_bounds(const rsm_scene *scene, size_t g);
+/* It polls ctx (rsm_poll, as the task on `thread`) between runs and returns 0 once the render
+   is cancelled: a scene whose runs cannot be passed over costs a pass over every triangle. */
+double rsm_rsm_bounce_bound(rsm_ctx *ctx, int thread, const rsm_scene *scene,
+                            const rsm_bounds *groups, const uint32_t *order, const rsm_light *light,
+                            rsm_bounds scene_bounds, rsm_bounds visible, float grow,
+                            float albedo_max);
+/* The box of the triangles order[g RSM_GROUP_TRIANGLES .. (g + 1) RSM_GROUP_TRIANGLES)
+   (clipped to the scene's count; order NULL: the triangles in index order). */
+rsm_bounds rsm_triangle_group_bounds(const rsm_scene *scene, const uint32_t *order, size_t g);
+/* order (n_triangles): the triangles along a Morton curve of their centroids in `world`, so that
+   consecutive ones lie close together whatever order the mesh lists them in. */
+rsm_status rsm_triangle_spatial_order(rsm_ctx *ctx, const rsm_scene *scene, rsm_bounds world,
+                                      uint32_t *order);
 void rsm_rsm_free(rsm_ctx *ctx, rsm_rsm *rsm);
 
 #endif

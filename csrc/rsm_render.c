@@ -48,6 +48,7 @@ typedef struct render_state {
     rsm_bounds world, visible;  /* boxes of the scene and of what the camera sees */
     float albedo_max;           /* the brightest albedo anywhere */
     rsm_bounds *groups;         /* boxes of runs of triangles, for the plan's bounds */
+    uint32_t *order;            /* the triangles in the runs' order (along a Morton curve) */
     size_t n_groups;
     rsm_stats *stats;           /* may be NULL */
 } render_state;
@@ -418,7 +419,8 @@ static rsm_status group_bounds_task(void *user, int64_t i, int thread)
     render_state *rs = (render_state *)user;
     const size_t g0 = (size_t)i * GROUP_TASK;
     const size_t g1 = g0 + GROUP_TASK < rs->n_groups ? g0 + GROUP_TASK : rs->n_groups;
-    for (size_t g = g0; g < g1; g++) rs->groups[g] = rsm_triangle_group_bounds(rs->scene, g);
+    for (size_t g = g0; g < g1; g++)
+        rs->groups[g] = rsm_triangle_group_bounds(rs->scene, rs->order, g);
     return RSM_OK;
 }
 
@@ -426,7 +428,6 @@ static rsm_status group_bounds_task(void *user, int64_t i, int thread)
    (its bound over every triangle is the plan's one cost that grows with the scene). */
 static rsm_status plan_light_task(void *user, int64_t index, int thread)
 {
-    (void)thread;
     render_state *rs = (render_state *)user;
     const rsm_scene *scene = rs->scene;
     const rsm_settings *set = rs->set;
@@ -466,8 +467,9 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
         plan_reason(stats, l, "RSM off for this light");
         return RSM_OK;
     }
-    const double bound = rsm_rsm_bounce_bound(scene, rs->groups, L, rs->world, rs->visible,
-                                              SUN_RSM_GROW, rs->albedo_max);
+    const double bound = rsm_rsm_bounce_bound(rs->ctx, thread, scene, rs->groups, rs->order, L,
+                                              rs->world, rs->visible, SUN_RSM_GROW, rs->albedo_max);
+    if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
     if (plan) {
         plan->map_size = L->map_size > 0 ? L->map_size : set->map_size;
         plan->bounce_bound = bound;
@@ -503,6 +505,7 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->directions);
     rsm_free(ctx, rs->tri_plane);
     rsm_free(ctx, rs->groups);
+    rsm_free(ctx, rs->order);
     rsm_free(ctx, rs->row_bounds);
     rsm_free(ctx, rs->row_evals);
     rsm_free(ctx, rs->row_interp);
@@ -615,10 +618,14 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     rs.stats = stats;
     rs.n_groups = (scene->n_triangles + RSM_GROUP_TRIANGLES - 1) / RSM_GROUP_TRIANGLES;
     rs.groups = rsm_alloc(&ctx, rs.n_groups, sizeof(rsm_bounds));
-    if (!rs.groups) {
+    rs.order = rsm_alloc(&ctx, scene->n_triangles, sizeof(uint32_t));
+    if (!rs.groups || !rs.order) {
         st = RSM_ERR_NOMEM;
         goto done;
     }
+    /* Runs of triangles near each other in space, whatever order the mesh lists them in. */
+    st = rsm_triangle_spatial_order(&ctx, scene, world, rs.order);
+    if (st != RSM_OK) goto done;
     st = rsm_parallel_for(&ctx, ((int64_t)rs.n_groups + GROUP_TASK - 1) / GROUP_TASK,
                           group_bounds_task, &rs);
     if (st != RSM_OK) goto done;

@@ -65,9 +65,10 @@ static memory_parts memory_estimate(const rsm_settings *s, size_t n_vertices, si
     /* The scene as the caller holds it (positions, normals, uvs and colours per vertex;
        indices and material per triangle; texels), which the add-on's export made for this
        render; then per triangle two 128-byte setups and their band lists, its plane, the
-       light maps' face mask and the plan's boxes; per vertex a face outcode per view. */
+       light maps' face mask, the plan's boxes and its spatial order (with the sort's scratch);
+       per vertex a face outcode per view. */
     m.scene = nv * (12.0 + 12.0 + 8.0 + 12.0) + nt * 16.0 + (double)n_texels * 12.0;
-    m.scene += nt * (2.0 * 128.0 + 16.0 + 16.0 + 1.0 + 1.0) + nv * 6.0;
+    m.scene += nt * (2.0 * 128.0 + 16.0 + 16.0 + 1.0 + 1.0 + 16.0) + nv * 6.0;
     return m;
 }
 

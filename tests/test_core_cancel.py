@@ -22,10 +22,16 @@ INSTANTS = 50
 SETTINGS = dict(width=32, height=32, aa_samples=1, samples=16, map_size=16, shadow_map_size=64)
 
 
-def many_lights_dense_room(n_points):
+def many_lights_dense_room(n_points, shuffled=False):
     """The Cornell box with walls of 199,716 triangles and 64 lights in two rings: n_points
-    point lights, the others spots pointing down."""
+    point lights, the others spots pointing down. shuffled: the triangles in random order, so
+    that no run of consecutive triangles is small in space (the plan's bound then passes over
+    none: its most work)."""
     sc = cs.cornell_box("point", power=40.0, subdivide=129)
+    if shuffled:
+        order = np.random.default_rng(3).permutation(len(sc["triangles"]))
+        sc["triangles"] = sc["triangles"][order]
+        sc["tri_material"] = np.asarray(sc["tri_material"])[order]
     rows = [sc["lights"][0]]
     for i in range(1, 64):
         a = 2.0 * math.pi * i / 63.0
@@ -40,7 +46,7 @@ def many_lights_dense_room(n_points):
 
 @pytest.fixture(scope="module")
 def point_lights():
-    return many_lights_dense_room(64)
+    return many_lights_dense_room(64, shuffled=True)
 
 
 @pytest.fixture(scope="module")
