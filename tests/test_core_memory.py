@@ -32,8 +32,8 @@ def test_available_memory_is_what_is_left_less_a_margin():
 
 # Renders measured in a fresh interpreter: the growth of its peak RSS from just before the
 # render (the scene arrays already built) against the core's estimate, read from the refusal of
-# the same render with a 1-byte limit. Measured 2026-12-16: 0.82 GiB estimated for 0.65 GiB
-# (1920 x 1080 x 16 samples), 2.31 GiB for 1.77 GiB (480k triangles, 4096^2 shadow maps).
+# the same render with a 1-byte limit; one render dominated by the camera's samples, one by the
+# light maps and the triangles.
 _MEASURE = textwrap.dedent("""
     import resource, sys
     import numpy as np
