@@ -30,8 +30,8 @@ def test_available_memory_is_what_is_left_less_a_margin():
     assert available <= max(before, after) - 256 * 2**20 + 2**20
 
 
-# Renders measured in a fresh interpreter: the growth of its peak RSS from just before the
-# render (the scene arrays already built) against the core's estimate, read from the refusal of
+# Renders measured in a fresh interpreter: the growth of its peak RSS over its resident memory
+# just before the render (the scene arrays already built) against the core's estimate, read from the refusal of
 # the same render with a 1-byte limit; one render dominated by the camera's samples, one by the
 # light maps and the triangles.
 _MEASURE = textwrap.dedent("""
@@ -52,7 +52,8 @@ _MEASURE = textwrap.dedent("""
     except MemoryError as e:
         print("ESTIMATE", e)
     del planes
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    with open("/proc/self/statm") as f:  # resident now (the peak so far may be higher)
+        base = int(f.read().split()[1]) * resource.getpagesize()
     core.render(scene, s)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     print("GROWTH", peak - base)
