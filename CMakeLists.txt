@@ -59,11 +59,15 @@ if(RSM_PYTHON)
   find_package(Python3 3.11 EXACT REQUIRED COMPONENTS Interpreter Development.Module)
   Python3_add_library(_core MODULE WITH_SOABI csrc/rsm_binding.c)
   target_link_libraries(_core PRIVATE rsm_core)
+  # Where the extension is written: the addon, or elsewhere for a sanitizer build of it
+  # (tests/run_binding_fuzz.sh) that must not replace the addon's own.
+  set(RSM_EXTENSION_DIR ${CMAKE_CURRENT_SOURCE_DIR}/addon/rsm_render CACHE PATH
+      "Directory the CPython extension is written to")
   # The add-on zip carries the shared libraries the core links (Embree and TBB) beside it: the
   # core looks in its own folder first. DT_RPATH rather than DT_RUNPATH, so that Embree's own
   # dependency (TBB) is looked for there too.
   set_target_properties(_core PROPERTIES
-    LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/addon/rsm_render
+    LIBRARY_OUTPUT_DIRECTORY ${RSM_EXTENSION_DIR}
     BUILD_RPATH "$ORIGIN")
   target_link_options(_core PRIVATE "LINKER:--disable-new-dtags")
   # The installable add-on zip with this core inside, in dist/ (tools/build_zip.py).

@@ -24,14 +24,16 @@ static int window_names(const int32_t *tri, int size, int cx, int cy, int32_t t)
 
 /* Marks in `thin` (size x size, zeroed) each texel that a thin triangle of the scene overlaps
    (conservatively: any part of the texel's square) while no texel of its 3 x 3 window names
-   that triangle. Returns how many texels were marked (the caller checks for a cancel). */
+   that triangle, among the triangles `mask` gives this face (`bit`). Returns how many texels
+   were marked (the caller checks for a cancel). */
 static int64_t mark_thin(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *v,
-                         const int32_t *tri, unsigned char *thin)
+                         const uint8_t *mask, uint8_t bit, const int32_t *tri, unsigned char *thin)
 {
     const int size = v->width;
     int64_t marked = 0;
     for (size_t t = 0; t < scene->n_triangles; t++) {
         if ((t & 4095) == 0 && rsm_poll(ctx, 0)) return marked;
+        if (!(mask[t] & bit)) continue; /* outside this face */
         const uint32_t *vi = scene->triangles + 3 * t;
         float px[3], py[3], d;
         int behind = 0;
@@ -94,11 +96,16 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
     rsm_light_make_views(light, size, RSM_SHADOW_MARGIN, scene_bounds, visible, 0.0f,
                          cull ? &visible : NULL, &sm->views);
     const int64_t n = (int64_t)size * size;
-    for (int v = 0; v < sm->views.n; v++) {
+    /* Which faces each triangle may fall in, found once for the light's faces together. */
+    uint8_t *mask = rsm_alloc(ctx, scene->n_triangles, 1);
+    if (!mask) return RSM_ERR_NOMEM;
+    rsm_status st = rsm_raster_classify(ctx, scene, sm->views.view, sm->views.n, mask);
+    for (int v = 0; v < sm->views.n && st == RSM_OK; v++) {
         rsm_vbuffer vb;
-        rsm_status st = rsm_vbuffer_alloc(ctx, &vb, n, 1);
-        if (st != RSM_OK) return st;
-        st = rsm_raster_view(ctx, scene, &sm->views.view[v], &vb, NULL);
+        st = rsm_vbuffer_alloc(ctx, &vb, n, 1);
+        if (st != RSM_OK) break;
+        st = rsm_raster_view_masked(ctx, scene, &sm->views.view[v], &vb, NULL, mask,
+                                    (uint8_t)(1u << v));
         if (st == RSM_OK) {
             /* Keep the depth and triangle planes, drop the barycentrics. */
             sm->depth[v] = vb.depth;
@@ -107,20 +114,25 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
             vb.tri = NULL;
         }
         rsm_vbuffer_free(ctx, &vb);
-        if (st != RSM_OK) return st;
+        if (st != RSM_OK) break;
         /* Hard shadows only: a soft shadow's filter already blurs over its texels. */
         if (light->radius > 0.0f) continue;
         sm->thin[v] = rsm_calloc(ctx, (size_t)n, 1);
-        if (!sm->thin[v]) return RSM_ERR_NOMEM;
-        const int64_t marked = mark_thin(ctx, scene, &sm->views.view[v], sm->tri[v], sm->thin[v]);
+        if (!sm->thin[v]) {
+            st = RSM_ERR_NOMEM;
+            break;
+        }
+        const int64_t marked = mark_thin(ctx, scene, &sm->views.view[v], mask, (uint8_t)(1u << v),
+                                         sm->tri[v], sm->thin[v]);
         if (marked == 0) {
             rsm_free(ctx, sm->thin[v]);
             sm->thin[v] = NULL;
         }
         sm->n_thin += marked;
-        if (rsm_poll(ctx, 0)) return RSM_ERR_CANCELLED;
+        if (rsm_poll(ctx, 0)) st = RSM_ERR_CANCELLED;
     }
-    return RSM_OK;
+    rsm_free(ctx, mask);
+    return st;
 }
 
 void rsm_shadow_free(rsm_ctx *ctx, rsm_shadow_map *sm)
