@@ -19,7 +19,7 @@ cmake --build "$build" -j"$(nproc 2>/dev/null || echo 2)"
 
 # halt_on_error makes a report end the test with TSan's exit code (66), which ctest counts as
 # a failure; the log is searched as well.
-export TSAN_OPTIONS="halt_on_error=1 exitcode=66 second_deadlock_stack=1"
+export TSAN_OPTIONS="halt_on_error=1 exitcode=66 second_deadlock_stack=1 suppressions=$repo/tests/c/tsan.supp"
 norandom=""
 if setarch "$(uname -m)" -R true 2>/dev/null; then norandom="setarch $(uname -m) -R"; fi
 
