@@ -12,6 +12,7 @@ from scipy.spatial import ConvexHull
 
 from rsm_render import core
 import core_scenes as cs
+import figure_table
 
 WIDTH = 0.002          # m, the bar's square cross-section
 LENGTH = 1.6           # m
@@ -22,9 +23,6 @@ ALBEDO, SUN = 0.8, 3.0
 ELEVATION, AZIMUTH = np.radians(50.0), np.radians(30.0)
 TO_SUN = np.array([np.cos(ELEVATION) * np.cos(AZIMUTH), np.cos(ELEVATION) * np.sin(AZIMUTH),
                    np.sin(ELEVATION)])
-# Issue 12: the shadow's area within 5 % of the exact one at every rotation. Before the rays, a
-# bar along the map's texel rows cast none of its shadow.
-AREA_TOLERANCE = 0.05
 
 
 def bar_corners(angle):
@@ -76,4 +74,8 @@ def test_thin_bar_casts_its_whole_shadow(degrees):
     exact = exact_area(angle)
     print(f"bar at {degrees:3d} deg: shadow {area * 1e4:.3f} cm^2, exact {exact * 1e4:.3f} cm^2, "
           f"ratio {area / exact:.4f}")
-    assert abs(area / exact - 1.0) <= AREA_TOLERANCE
+    # Against the table (tests/figures.json); without the rays, a bar along the map's texel rows
+    # cast none of its shadow.
+    msg = figure_table.check(f"core/thin_bar_shadow/{degrees}", "area_over_exact", "core",
+                             area / exact, bound="both")
+    assert not msg, msg
