@@ -218,17 +218,22 @@ static rsm_status morton_task(void *user, int64_t chunk, int thread)
     const rsm_scene *sc = job->scene;
     const size_t t0 = (size_t)chunk * MORTON_CHUNK;
     const size_t t1 = t0 + MORTON_CHUNK < sc->n_triangles ? t0 + MORTON_CHUNK : sc->n_triangles;
-    const v3 lo = job->world.lo, ext = v3_sub(job->world.hi, job->world.lo);
-    const float sx = ext.x > 0.0f ? 1023.0f / ext.x : 0.0f, sy = ext.y > 0.0f ? 1023.0f / ext.y : 0.0f;
-    const float sz = ext.z > 0.0f ? 1023.0f / ext.z : 0.0f;
+    /* In double: a scene spanning 1e38 m overflows a float extent or centroid (the fuzzer's
+       -nan), and a NaN cell would be undefined as an integer. */
+    const double lo[3] = {job->world.lo.x, job->world.lo.y, job->world.lo.z};
+    const double hi[3] = {job->world.hi.x, job->world.hi.y, job->world.hi.z};
+    double scale[3];
+    for (int a = 0; a < 3; a++) scale[a] = hi[a] > lo[a] ? 1023.0 / (hi[a] - lo[a]) : 0.0;
     for (size_t t = t0; t < t1; t++) {
         const uint32_t *vi = sc->triangles + 3 * t;
-        v3 c = v3_make(0, 0, 0);
-        for (int k = 0; k < 3; k++) c = v3_add(c, v3_load(sc->positions + 3 * (size_t)vi[k]));
-        c = v3_mul(c, 1.0f / 3.0f);
-        const uint32_t qx = (uint32_t)clampf((c.x - lo.x) * sx, 0.0f, 1023.0f);
-        const uint32_t qy = (uint32_t)clampf((c.y - lo.y) * sy, 0.0f, 1023.0f);
-        const uint32_t qz = (uint32_t)clampf((c.z - lo.z) * sz, 0.0f, 1023.0f);
+        uint32_t q[3];
+        for (int a = 0; a < 3; a++) {
+            double c = 0.0;
+            for (int k = 0; k < 3; k++) c += sc->positions[3 * (size_t)vi[k] + a];
+            const double cell = (c / 3.0 - lo[a]) * scale[a];
+            q[a] = cell > 0.0 ? (cell < 1023.0 ? (uint32_t)cell : 1023u) : 0u;
+        }
+        const uint32_t qx = q[0], qy = q[1], qz = q[2];
         job->code[t] = spread_bits(qx) | (spread_bits(qy) << 1) | (spread_bits(qz) << 2);
         job->index[t] = (uint32_t)t;
     }
