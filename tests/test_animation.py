@@ -30,13 +30,9 @@ MIB = 2.0 ** 20
 
 # Allowed growth of the bytes in use from frame 10 to frame 50 (frames 1-9 warm up caches:
 # Python imports, Blender's render pipeline, the allocator's arenas of the core's threads).
-# Measured 2026-12-14, 50 frames at 64 x 64 (record 'anim_memory' in tests/out/figures.txt):
-#   bpy 4.5 (glibc):      55.85 MiB at frame 10, 55.86 at 50: +8 KiB (0.5 KiB a frame);
-#                         resident 262.6 -> 263.1 MiB
-#   Blender 3.4 (jemalloc): 56.56 MiB at frame 10, 56.54 at 50: -15 KiB;
-#                         resident 251.1 -> 249.1 MiB
-# and with a leak of 256 KiB a frame added on purpose (a render_pre handler calling malloc,
-# bpy 4.5): +10251 KiB, so a leak of a quarter of this scene's smallest map fails the test.
+# The test records what it measures ('anim_memory' in tests/out/figures.txt): tens of KiB in
+# both Blenders, while a leak of 256 KiB a frame added on purpose (a render_pre handler calling
+# malloc) grew it by some 10 MiB, so a leak of a quarter of this scene's smallest map fails.
 HEAP_GROWTH_LIMIT = 1.0 * MIB
 
 

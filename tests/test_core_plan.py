@@ -57,7 +57,8 @@ def test_pruning_changes_the_image_by_no_more_than_its_bound():
     bound = _pruned_bound(planned["plan"])
     assert bound > 0
     diff = np.abs(planned["combined"][..., :3] - forced["combined"][..., :3])
-    # Measured: the faint light's bounce adds at most 4.8e-7 where its bound says 2.0e-6.
+    # The faint light's bounce stays under its bound (the test prints both).
+    print("pruned bounce: largest change", float(diff.max()), "bound", bound)
     assert diff.max() <= bound
     assert np.array_equal(planned["direct"], forced["direct"])
 

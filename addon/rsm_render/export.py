@@ -33,17 +33,16 @@ _FLOAT32_MAX = float(np.finfo(np.float32).max)
 # Blender API changes this module follows.
 _HAS_CORNER_NORMALS = bpy.app.version >= (4, 1, 0)   # mesh.corner_normals replaces split normals
 # From 4.0 a mesh's positions, face material indices and UV maps are generic attributes, and
-# mesh.loop_triangle_polygons gives each triangle's face: foreach_get copies them in one block
-# (measured on 1M triangles in 4.5: 2 ms for the positions against 16-30 ms through
-# vertices.co, 2 ms for the triangles' faces against 120 ms for loop_triangles' material_index,
-# 3 ms for a UV map against 80 ms through uv_layers).
+# mesh.loop_triangle_polygons gives each triangle's face: foreach_get copies them in one block,
+# many times faster than through vertices.co, loop_triangles' material_index and uv_layers
+# (the times are in the commit that made the switch, baead2c).
 _MESH_ATTRIBUTES = bpy.app.version >= (4, 0, 0)
 _PRINCIPLED_EMISSION = 'Emission Color' if bpy.app.version >= (4, 0, 0) else 'Emission'
 _PRINCIPLED_TRANSMISSION = ('Transmission Weight' if bpy.app.version >= (4, 0, 0)
                             else 'Transmission')
 _SPOT_COS = bpy.app.version < (4, 0, 0)  # Cycles' spot intensity had a cos factor before 4.0
 # An area light of power P has radiance P/(4A) in Cycles 3.x (the core's unit) and P/(pi A) in
-# 4.x: measured 62.4 and 79.6 W/m^2 under a 1000 W light 2 m away (P/(4d^2), P/(pi d^2)).
+# 4.x, as measured in both Cycles (tests/test_cycles_direct.py compares the area light).
 _AREA_POWER_TO_CORE = 4.0 / math.pi if bpy.app.version >= (4, 0, 0) else 1.0
 
 
@@ -187,7 +186,7 @@ def read_mesh(mesh):
     face normal on flat faces and honour sharp edges, auto smooth and custom normals. UVs are
     the active render UV map's; colours every colour attribute's (see _read_colors). Indices are
     read as uint32, the type Blender stores them in, which foreach_get copies in one block
-    (measured on 1M triangles: 2 ms in 4.5 and 36 ms in 3.4 against 100-170 ms as int32).
+    (as int32 it converts each one: the times are in commit baead2c).
     """
     mesh.calc_loop_triangles()
     n_tris = len(mesh.loop_triangles)

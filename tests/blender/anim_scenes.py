@@ -81,8 +81,8 @@ def save_anim_room(path, resolution, frames, addon_dir):
     scene = bpy.context.scene
     scene.render.engine = "RSM"
     scene.rsm.threads = 2  # the machine's cores; the image is the same for any count
-    # Maps sized for a 64 px image: every stage runs, at a fifth of the default's frame time
-    # (measured: 0.35 s a frame with 1024 / 256, the shadow map most of it).
+    # Maps sized for a 64 px image: every stage runs, at a fraction of the default's frame time
+    # (the default's 1024 shadow map is most of a frame at this size).
     scene.rsm.shadow_map_size = 256
     scene.rsm.map_size = 128
     render = scene.render
