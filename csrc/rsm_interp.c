@@ -51,7 +51,8 @@ static rsm_status coarse_row_task(void *user, int64_t gy, int thread)
                                        job->cam->vb->b2[e]);
         v3 E = rsm_gather(job->rsm, job->n_rsm, job->params, s.p, s.n,
                           rsm_pixel_hash(job->seed, x, y, 0, PURPOSE_GATHER),
-                          &job->scratch[thread], &evals, &rays, &c->var[node]);
+                          job->scratch ? &job->scratch[thread] : NULL, &evals, &rays,
+                          &c->var[node]);
         c->E_raw[3 * node] = E.x; c->E_raw[3 * node + 1] = E.y; c->E_raw[3 * node + 2] = E.z;
         c->depth[node] = rsm_view_depth(view, s.p);
         c->p[3 * node] = s.p.x; c->p[3 * node + 1] = s.p.y; c->p[3 * node + 2] = s.p.z;

@@ -238,7 +238,8 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
                     E_ind = rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s.p, s.n,
                                        rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, f->first,
                                                       PURPOSE_SHADE_GATHER),
-                                       &rs->scratch[thread], &evals, &rays, NULL);
+                                       rs->scratch ? &rs->scratch[thread] : NULL, &evals, &rays,
+                                       NULL);
                 }
                 interp += interpolated * f->n;
                 rep_interp[n_rep] = interpolated;
