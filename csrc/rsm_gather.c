@@ -264,6 +264,12 @@ void rsm_gather_scratch_free(rsm_ctx *ctx, rsm_gather_scratch *first)
     if (first && first->t) rsm_free(ctx, (void *)first->t);
 }
 
+/* What sample j of a gather adds before visibility, as luminance (r + g + b). */
+static inline float sample_lum(const rsm_gather_scratch *sc, int j)
+{
+    return sc->c[3 * j] + sc->c[3 * j + 1] + sc->c[3 * j + 2];
+}
+
 /* sum_j c_j V_j over the m samples in scratch (C = sum_j c_j, luminance), V_j = 1 where the
    segment from x to sample j's texel is free: every sample that adds light traced (vis_rays
    0), or K = vis_rays draws in proportion to what they add, by stratified (systematic)
@@ -277,7 +283,7 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
     const int K = p->vis_rays;
     if (K <= 0) {
         for (int j = 0; j < m; j++) {
-            if (!(sc->c[3 * j] + sc->c[3 * j + 1] + sc->c[3 * j + 2] > 0.0f)) continue;
+            if (!(sample_lum(sc, j) > 0.0f)) continue;
             sc->pick[n_pick] = j;
             sc->pick_w[n_pick] = 1.0f;
             n_pick++;
@@ -290,7 +296,7 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
         float target = rsm_u01(rnd) * step, run = 0.0f;
         int drawn = 0, last = -1;
         for (int j = 0; j < m && drawn < K; j++) {
-            const float lum = sc->c[3 * j] + sc->c[3 * j + 1] + sc->c[3 * j + 2];
+            const float lum = sample_lum(sc, j);
             if (!(lum > 0.0f)) continue;
             last = j;
             run += lum;
@@ -308,7 +314,7 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
         /* The running sum may end a rounding short of C: the draws left over are the last
            sample's. */
         if (drawn < K && last >= 0) {
-            const float lum = sc->c[3 * last] + sc->c[3 * last + 1] + sc->c[3 * last + 2];
+            const float lum = sample_lum(sc, last);
             if (n_pick == 0 || sc->pick[n_pick - 1] != last) {
                 sc->pick[n_pick] = last;
                 sc->pick_w[n_pick] = 0.0f;
