@@ -5,13 +5,28 @@
  * per unit map area is 1 / (2 pi r R) at distance r = R xi1, so the weight that makes the sum
  * converge to the sum over the texels in the disk is 2 pi R r / N = 2 pi R^2 xi1 / N (texel
  * area 1). The paper's xi1^2 weight is kept as an option, scaled by 3 pi R^2 / N so it is exact
- * for a constant integrand; it is biased otherwise. */
+ * for a constant integrand; it is biased otherwise.
+ *
+ * The near field: the (2 NEAR_K + 1)^2 texels around the projection are not sampled but each
+ * added once, and those the receiver is close to are integrated over their footprint (the
+ * texel's square of the map cast onto its surface) by Lambert's formula for a polygon, clipped
+ * to the receiver's horizon. A texel as a point (or as a disk seen on its axis) gives nothing
+ * to a wall where it meets a lit floor, since the floor's texels lie in the wall's plane as
+ * seen from there, while the floor fills a quarter of the wall's sky: the lit contact lines of
+ * a room would come out dark. The sampled rest never lands in the window. */
 #include "rsm_gather.h"
 
 #include <float.h>
 
-/* Texels: the log-uniform density starts this far from the receiver's projection. */
+/* Texels: the log-uniform density starts this far from the receiver's projection, when there
+   is no near-field window (a map of fewer than 2 NEAR_K + 1 texels a side); with one, it
+   starts at the window's edge. */
 #define MIX_R0 0.5f
+/* The near-field window's half-width, texels. */
+enum { NEAR_K = 3 };
+/* Squared distances, in texel radii^2 (r_p^2), below which a window texel is integrated over
+   its footprint: beyond 8 radii the disk's 1 / (d^2 + r_p^2) is within 1.6 % of it. */
+#define NEAR_EXACT_R2 64.0f
 
 enum { GATHER_BLOCK = 64, TEXEL_FLOATS = (int)(sizeof(rsm_texel) / sizeof(float)), LANES = 8 };
 
@@ -35,17 +50,174 @@ static inline v3 texel_irradiance(const rsm_texel *t, v3 x, v3 n)
     return v3_make(t->fr * g, t->fg * g, t->fb * g);
 }
 
+/* Where the ray of map point (u, v) (texel units) meets the plane through p with normal np. */
+static int map_point_on_plane(const rsm_view *view, int size, float u, float v, v3 p, v3 np, v3 *q)
+{
+    const float vu = view->l + (view->r - view->l) * u / (float)size;
+    const float vv = view->b + (view->t - view->b) * v / (float)size;
+    v3 o, d;
+    if (view->ortho) {
+        o = frame_to_world(&view->frame, v3_make(vu, vv, 0.0f));
+        d = v3_neg(view->frame.z);
+    } else {
+        o = view->frame.origin;
+        d = v3_add(v3_mul(view->frame.x, vu), v3_add(v3_mul(view->frame.y, vv), v3_neg(view->frame.z)));
+    }
+    const float denom = v3_dot(d, np);
+    if (!(fabsf(denom) > 1e-6f * v3_len(d))) return 0;
+    const float t = v3_dot(v3_sub(p, o), np) / denom;
+    if (!(t > 0.0f) || !isfinite(t)) return 0;
+    *q = v3_add(o, v3_mul(d, t));
+    return 1;
+}
+
+/* The integral of cos(theta) over the solid angle of polygon q[0..nq) (points relative to the
+   receiver, all on or above its horizon): Lambert's formula, half the sum over the edges of
+   the angle each subtends times the cosine of its plane's normal with n. */
+static float polygon_cosine_integral(const v3 *q, int nq, v3 n)
+{
+    float sum = 0.0f;
+    for (int i = 0; i < nq; i++) {
+        const v3 a = v3_normalize_or(q[i], n), b = v3_normalize_or(q[(i + 1) % nq], n);
+        const v3 c = v3_cross(a, b);
+        const float len = v3_len(c);
+        if (!(len > 1e-9f)) continue;
+        sum += atan2f(len, v3_dot(a, b)) * v3_dot(c, n) / len;
+    }
+    return 0.5f * fabsf(sum);
+}
+
+/* The texel's footprint integral at x: its radiance Phi_p / (pi A) times pi times the
+   cosine-weighted solid angle of its footprint clipped to x's horizon, as the factor of Phi_p;
+   -1 where the footprint cannot be made (a map ray parallel to the texel's plane). Heights
+   under eps count as the horizon (near_eps). */
+static float footprint_term(const rsm_view *view, int size, const rsm_texel *t, int tx, int ty,
+                            v3 x, v3 n, float eps)
+{
+    const v3 p = v3_make(t->px, t->py, t->pz), np = rsm_oct_decode(t->n_oct);
+    v3 c[4];
+    const float cu[4] = {0.0f, 1.0f, 1.0f, 0.0f}, cv[4] = {0.0f, 0.0f, 1.0f, 1.0f};
+    for (int i = 0; i < 4; i++)
+        if (!map_point_on_plane(view, size, (float)tx + cu[i], (float)ty + cv[i], p, np, &c[i]))
+            return -1.0f;
+    const float area = 0.5f * v3_len(v3_cross(v3_sub(c[2], c[0]), v3_sub(c[3], c[1])));
+    if (!(area > 0.0f) || !isfinite(area)) return -1.0f;
+    /* Clip the footprint, relative to x, to x's horizon (Sutherland-Hodgman on one plane). */
+    v3 q[5];
+    int nq = 0;
+    for (int i = 0; i < 4; i++) {
+        const v3 a = v3_sub(c[i], x), b = v3_sub(c[(i + 1) % 4], x);
+        const float ha = v3_dot(a, n) - eps, hb = v3_dot(b, n) - eps;
+        if (ha >= 0.0f) q[nq++] = a;
+        if ((ha >= 0.0f) != (hb >= 0.0f)) q[nq++] = v3_add(a, v3_mul(v3_sub(b, a), ha / (ha - hb)));
+    }
+    if (nq < 3) return 0.0f;
+    return polygon_cosine_integral(q, nq, n) / area;
+}
+
+/* The disk formula's factor of Phi_p for the texel at float offset i of a map (what
+   texel_irradiance computes), 0 where the texel and x do not face each other; *height gets
+   x's height over the texel's plane and *d2 its squared distance. Branch-free and inlined,
+   so that the loops calling it vectorize. */
+static inline __attribute__((always_inline)) float disk_term(const float *tf, const int32_t *ti,
+                                                             int32_t i, v3 x, v3 n, float *height,
+                                                             float *dist2)
+{
+    const float vx = x.x - tf[i], vy = x.y - tf[i + 1], vz = x.z - tf[i + 2]; /* x - x_p */
+    const float d2 = vx * vx + vy * vy + vz * vz;
+    const float cos_x = -(n.x * vx + n.y * vy + n.z * vz); /* x d */
+    /* The texel's normal as decoded, before it is made unit length: its length goes into the
+       one division (cos_p = (u . v) / |u|). */
+    const v3 u = rsm_oct_unnormalized((uint32_t)ti[i + 7]);
+    const float u_dot_v = u.x * vx + u.y * vy + u.z * vz;
+    const float len = sqrtf(u.x * u.x + u.y * u.y + u.z * u.z);
+    const float g = u_dot_v * cos_x / (len * d2 * (d2 + tf[i + 3]));
+    *height = u_dot_v / len;
+    *dist2 = d2;
+    return (u_dot_v > 0.0f) & (cos_x > 0.0f) & (d2 > 1e-20f) ? g : 0.0f;
+}
+
+/* Heights over a texel's plane under this are the rounding of positions on one plane (a
+   thousandth of the texel's radius, or float's step at x's coordinates): a receiver in the
+   texel's plane, its own texel say, must see none of it, and one just under its footprint
+   would see it fill the sky. */
+static inline float near_eps(float r2, v3 x)
+{
+    return 1e-3f * sqrtf(r2) + 4e-7f * fmaxf(fabsf(x.x), fmaxf(fabsf(x.y), fabsf(x.z)));
+}
+
+enum { NEAR_N = (2 * NEAR_K + 1) * (2 * NEAR_K + 1) };
+
+/* The window's texels, each added once (they bring no noise): the disk formula for all of them
+   in one vectorized pass, then the footprint integral for those that x is within
+   sqrt(NEAR_EXACT_R2) radii of. Returns their sum; with out_c, what each adds (3 floats) and
+   its texel, as the sampled gather's; *n_out counts them. */
+static v3 gather_window(const rsm_view *view, const rsm_rsm_view *m, const int win[4], v3 x, v3 n,
+                        float *out_c, const rsm_texel **out_t, int *n_out)
+{
+    const int size = m->size;
+    const float *tf = (const float *)m->texel;
+    const int32_t *ti = (const int32_t *)m->texel;
+    int32_t idx[NEAR_N];
+    int count = 0;
+    for (int ty = win[2]; ty <= win[3]; ty++)
+        for (int tx = win[0]; tx <= win[1]; tx++) idx[count++] = (ty * size + tx) * TEXEL_FLOATS;
+    float g[NEAR_N], h[NEAR_N], d2[NEAR_N];
+    for (int j = 0; j < count; j++) g[j] = disk_term(tf, ti, idx[j], x, n, &h[j], &d2[j]);
+    v3 E = v3_make(0, 0, 0);
+    for (int j = 0; j < count; j++) {
+        const rsm_texel *t = (const rsm_texel *)(tf + idx[j]);
+        const int lit = t->fr != 0.0f || t->fg != 0.0f || t->fb != 0.0f;
+        float gj = g[j];
+        if (lit && d2[j] <= NEAR_EXACT_R2 * t->r2) {
+            const float eps = near_eps(t->r2, x);
+            const int texel = idx[j] / TEXEL_FLOATS;
+            const float f = h[j] > eps ? footprint_term(view, size, t, texel % size, texel / size, x, n, eps)
+                                       : 0.0f; /* behind the texel's plane, or in it */
+            gj = f >= 0.0f ? f : gj;
+        }
+        const v3 Ei = v3_make(t->fr * gj, t->fg * gj, t->fb * gj);
+        E = v3_add(E, Ei);
+        if (out_c) {
+            out_c[3 * j] = Ei.x;
+            out_c[3 * j + 1] = Ei.y;
+            out_c[3 * j + 2] = Ei.z;
+            out_t[j] = t;
+        }
+    }
+    *n_out = count;
+    return E;
+}
+
+/* The window of near-field texels around map point (s, t), clipped to the map: [x0, x1] x
+   [y0, y1], inclusive; empty (x0 > x1) for a map too small to hold one. */
+static void near_window(int size, float s, float t, int w[4])
+{
+    if (size < 2 * NEAR_K + 1) {
+        w[0] = w[2] = 0;
+        w[1] = w[3] = -1;
+        return;
+    }
+    const int cs = clampi((int)floorf(s), 0, size - 1), ct = clampi((int)floorf(t), 0, size - 1);
+    w[0] = cs - NEAR_K > 0 ? cs - NEAR_K : 0;
+    w[1] = cs + NEAR_K < size - 1 ? cs + NEAR_K : size - 1;
+    w[2] = ct - NEAR_K > 0 ? ct - NEAR_K : 0;
+    w[3] = ct + NEAR_K < size - 1 ? ct + NEAR_K : size - 1;
+}
+
 /* The sampled gather over one map, in blocks of GATHER_BLOCK samples, as three loops the
    compiler vectorizes (gcc -fopt-info-vec lists them): where each sample lands, what its texel
    adds, and the sum. Nothing in them branches on the data, so no sample costs a mispredicted
    branch; a sample outside the map reads texel 0 with weight 0. The AVX2 clone (chosen at run
    time where the CPU has it) does the same operations in the same order, so every machine gets
-   the same pixels. */
+   the same pixels. A sample that lands in the near-field window [wx0, wx1] x [wy0, wy1] (the
+   window is passed as numbers: through a pointer, gcc no longer vectorizes the first loop)
+   has weight 0. */
 RSM_AVX2_CLONES
 static v3 gather_samples(const rsm_texel *texel, int size, const float *directions, int n_samples,
                          float s, float t, float R, float scale, int weighting, float u1,
-                         float rot_s, float rot_c, v3 x, v3 n, float *out_c,
-                         const rsm_texel **out_t, float *sum_sq)
+                         float rot_s, float rot_c, int wx0, int wx1, int wy0, int wy1, v3 x,
+                         v3 n, float *out_c, const rsm_texel **out_t, float *sum_sq)
 {
     float acc_r[LANES] = {0}, acc_g[LANES] = {0}, acc_b[LANES] = {0}, acc_q[LANES] = {0};
     const float inv_n = 1.0f / (float)n_samples;
@@ -62,7 +234,9 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
        and a sample's weight is 1/(N p) under their half-half mixture (one-sample MIS with the
        balance heuristic), so neither strategy's samples are weighted as if drawn alone. */
     const int mix = weighting == RSM_WEIGHTING_MIXTURE;
-    const float r0 = mix ? fminf(MIX_R0, 0.5f * R) : 0.0f;
+    /* Inside radius NEAR_K every sample would land in the window. */
+    const float r_start = wx0 <= wx1 ? (float)NEAR_K : MIX_R0;
+    const float r0 = mix ? fminf(r_start, 0.5f * R) : 0.0f;
     const float L = mix ? logf(R / r0) : 0.0f;
     const float uniform_term = mix ? 0.5f / R : 1.0f / R;
     /* r0 e^(L xi1) of the odd samples, xi1 = (k + u1) / N, by a running product. */
@@ -88,7 +262,8 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
             int32_t tx = (int32_t)fx, ty = (int32_t)fy;
             tx -= fx < (float)tx;
             ty -= fy < (float)ty;
-            const int inside = (tx >= 0) & (ty >= 0) & (tx < size) & (ty < size);
+            const int inside = (tx >= 0) & (ty >= 0) & (tx < size) & (ty < size) &
+                               ((tx < wx0) | (tx > wx1) | (ty < wy0) | (ty > wy1));
             bi[j] = (ty * size + tx) * inside * TEXEL_FLOATS;
             const float log_term = mix && r >= r0 ? 0.5f / (r * L) : 0.0f;
             const float w = mix ? scale * r / (uniform_term + log_term)
@@ -97,17 +272,8 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
         }
         for (int j = 0; j < m_n; j++) {
             const int32_t i = bi[j];
-            const float vx = x.x - tf[i], vy = x.y - tf[i + 1], vz = x.z - tf[i + 2]; /* x - x_p */
-            const float d2 = vx * vx + vy * vy + vz * vz;
-            const float cos_x = -(n.x * vx + n.y * vy + n.z * vz); /* x d */
-            /* The texel's normal as decoded, before it is made unit length: its length goes
-               into the one division (cos_p = (u . v) / |u|). */
-            const v3 u = rsm_oct_unnormalized((uint32_t)ti[i + 7]);
-            const float u_dot_v = u.x * vx + u.y * vy + u.z * vz;
-            const float g = u_dot_v * cos_x /
-                            (sqrtf(u.x * u.x + u.y * u.y + u.z * u.z) * d2 * (d2 + tf[i + 3]));
-            const int faces = (u_dot_v > 0.0f) & (cos_x > 0.0f) & (d2 > 1e-20f);
-            const float gw = faces ? g * bw[j] : 0.0f;
+            float height, d2;
+            const float gw = disk_term(tf, ti, i, x, n, &height, &d2) * bw[j];
             br[j] = tf[i + 4] * gw;
             bgc[j] = tf[i + 5] * gw;
             bb[j] = tf[i + 6] * gw;
@@ -152,24 +318,6 @@ static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gat
                       const rsm_texel **out_t, int *n_out, float *var)
 {
     const int size = m->size;
-    if (p->brute_force) {
-        v3 E = v3_make(0, 0, 0);
-        const size_t n_texels = (size_t)size * size;
-        for (size_t i = 0; i < n_texels; i++) {
-            const v3 Ei = texel_irradiance(&m->texel[i], x, n);
-            E = v3_add(E, Ei);
-            if (out_c) {
-                out_c[3 * i] = Ei.x;
-                out_c[3 * i + 1] = Ei.y;
-                out_c[3 * i + 2] = Ei.z;
-                out_t[i] = &m->texel[i];
-            }
-        }
-        if (n_out) *n_out = (int)n_texels;
-        *evals += (int64_t)n_texels;
-        *var = 0.0f; /* the sum itself: no sampling noise */
-        return E;
-    }
     float s, t, depth;
     if (rsm_view_project(view, x, &s, &t, &depth)) {
         s = clampf(s, 0.0f, (float)size);
@@ -178,6 +326,38 @@ static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gat
         /* Behind this face of a cube: start from its centre. */
         s = t = 0.5f * (float)size;
     }
+    int win[4];
+    near_window(size, s, t, win);
+    if (p->brute_force) {
+        /* Every texel outside the window by the disk formula, then the window's. */
+        v3 E = v3_make(0, 0, 0);
+        int k = 0;
+        for (int ty = 0; ty < size; ty++) {
+            for (int tx = 0; tx < size; tx++) {
+                if (tx >= win[0] && tx <= win[1] && ty >= win[2] && ty <= win[3]) continue;
+                const rsm_texel *tex = &m->texel[(size_t)ty * size + tx];
+                const v3 Ei = texel_irradiance(tex, x, n);
+                E = v3_add(E, Ei);
+                if (out_c) {
+                    out_c[3 * (size_t)k] = Ei.x;
+                    out_c[3 * (size_t)k + 1] = Ei.y;
+                    out_c[3 * (size_t)k + 2] = Ei.z;
+                    out_t[k] = tex;
+                }
+                k++;
+            }
+        }
+        int n_win = 0;
+        E = v3_add(E, gather_window(view, m, win, x, n, out_c ? out_c + 3 * (size_t)k : NULL,
+                                    out_t ? out_t + k : NULL, &n_win));
+        if (n_out) *n_out = k + n_win;
+        *evals += (int64_t)size * size;
+        *var = 0.0f; /* the sum itself: no sampling noise */
+        return E;
+    }
+    /* The window's texels, each once: no noise of their own. */
+    int n_near = 0;
+    const v3 E_near = gather_window(view, m, win, x, n, out_c, out_t, &n_near);
     const float R = p->radius * (float)size;
     const float scale = p->weighting == RSM_WEIGHTING_PAPER ? 3.0f * RSM_PI * R * R / (float)n_samples
                       : p->weighting == RSM_WEIGHTING_MIXTURE ? 2.0f * RSM_PI / (float)n_samples
@@ -185,18 +365,20 @@ static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gat
     const float u1 = rsm_u01(rnd), u2 = rsm_u01(rsm_hash(rnd));
     /* xi2 = frac(k phi + u2): the per-pixel u2 rotates every direction by the same angle. */
     const float rot_s = sinf(2.0f * RSM_PI * u2), rot_c = cosf(2.0f * RSM_PI * u2);
-    *evals += n_samples;
-    if (n_out) *n_out = n_samples;
+    *evals += n_samples + n_near;
+    if (n_out) *n_out = n_near + n_samples;
     float sum_sq;
     const v3 E = gather_samples(m->texel, size, p->directions, n_samples, s, t, R, scale,
-                                p->weighting, u1, rot_s, rot_c, x, n, out_c, out_t, &sum_sq);
+                                p->weighting, u1, rot_s, rot_c, win[0], win[1], win[2], win[3], x, n,
+                                out_c ? out_c + 3 * (size_t)n_near : NULL,
+                                out_t ? out_t + n_near : NULL, &sum_sq);
     /* The variance of a sum of N samples taken as independent, N/(N-1) sum (c_k - mean)^2 from
        the sum of their squares: an upper bound for the stratified pattern's. */
     const float sum = E.x + E.y + E.z;
     *var = n_samples > 1 ? fmaxf(sum_sq - sum * sum / (float)n_samples, 0.0f) *
                                ((float)n_samples / (float)(n_samples - 1))
                          : sum * sum;
-    return E;
+    return v3_add(E, E_near);
 }
 
 void rsm_gather_directions(float *dst, int n)
@@ -223,7 +405,8 @@ size_t rsm_gather_capacity(const rsm_rsm *const *rsm, int n_rsm, const rsm_gathe
     for (int l = 0; l < n_rsm; l++)
         for (int v = 0; v < rsm[l]->views.n; v++)
             cap += params->brute_force ? (size_t)rsm[l]->map[v].size * (size_t)rsm[l]->map[v].size
-                                       : (size_t)samples_per_view(rsm[l], params);
+                                       : (size_t)samples_per_view(rsm[l], params) +
+                                             (2 * NEAR_K + 1) * (2 * NEAR_K + 1);
     return cap;
 }
 

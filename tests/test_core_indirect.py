@@ -105,6 +105,68 @@ def test_receiver_touching_a_lit_surface_stays_finite_and_bounded():
     assert not msg, msg
 
 
+def _floor_form_factor(h, x0, half, depth, n=4000):
+    """The form factor from a point (x0, 0, h) of a wall (normal +y) to the floor rectangle
+    [-half, half] x [0, depth] at z = 0: (1/pi) int cos_w cos_f / r^2 dA with cos_w = y/r,
+    cos_f = h/r. The integral over x is in closed form (int du / (u^2 + a^2)^2), the one over y
+    by the trapezoid rule on a grid dense near the wall."""
+    y = np.concatenate([[0.0], np.geomspace(1e-7, depth, n)])
+    a2 = y ** 2 + h ** 2
+    a = np.sqrt(a2)
+
+    def primitive(u):
+        return u / (2 * a2 * (u ** 2 + a2)) + np.arctan(u / a) / (2 * a ** 3)
+
+    f = y * h * (primitive(half - x0) - primitive(-half - x0)) / np.pi
+    return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(y)))
+
+
+@pytest.mark.parametrize("gather", ["every-texel", "sampled"])
+def test_bounce_where_a_wall_meets_a_lit_floor(gather):
+    # A 4 x 4 m floor lit by a sun straight above, and a wall standing on its edge that the sun
+    # grazes (no direct light). The wall's irradiance is the floor's exitance times the form
+    # factor, which tends to 1/2 at the foot of the wall: the floor fills a quarter of its sky.
+    # A texel taken as a point or a disk gives nothing there (the floor's texels lie in the
+    # wall's horizon as seen from its foot); the near-field window integrates each texel's
+    # footprint. Heights from an eighth of a shadow-map texel (1.56 cm) to six texels.
+    E_sun, rho_f, rho_w, half, depth = 10.0, 0.8, 0.5, 2.0, 4.0
+    b = cs.SceneBuilder()
+    floor, wall = b.material((rho_f,) * 3), b.material((rho_w,) * 3)
+    b.quad((-half, 0, 0), (2 * half, 0, 0), (0, depth, 0), floor)
+    b.quad((-half, 0, 0), (0, 0, 2.0), (2 * half, 0, 0), wall)
+    b.light(core.LIGHT_SUN, (E_sun,) * 3, matrix=cs.look_at((0, 2, 10), (0, 2, 0), up=(0, 1, 0)))
+    W, hw = 64, 2.6
+    # An orthographic camera looking 45 degrees down at the wall, seeing the whole scene (so the
+    # sun's map covers the whole floor); moved so that its middle row of pixel centres meets the
+    # wall at height h.
+    forward = np.array((0.0, -1.0, -1.0)) / np.sqrt(2.0)
+    v_mid = -hw + (W // 2 + 0.5) * 2 * hw / W
+    settings = {"width": W, "height": W, "aa_samples": 1, "interpolation": 0, "visibility": 0}
+    if gather == "every-texel":
+        settings["brute_force"] = 1
+    else:
+        settings["samples"] = 1600
+    worst = 0.0
+    for h in (0.002, 0.005, 0.01, 0.02, 0.04, 0.1):
+        up = np.array((0.0, np.sqrt(0.5), -np.sqrt(0.5)))
+        up = -up if up[2] < 0 else up  # the camera's y axis, for up = +z
+        eye = np.array((0.0, 0.0, h)) - forward * 3.0 - up * v_mid
+        sc = b.scene(cs.orthographic(tuple(eye), tuple(eye + forward), hw, clip=(0.01, 20.0),
+                                     up=(0, 0, 1)))
+        row = core.render(sc, settings, outputs=["indirect"])["indirect"][W // 2]
+        columns = [i for i in range(W) if abs(-hw + (i + 0.5) * 2 * hw / W) < 1.0]
+        rsm = np.mean([row[i].mean() for i in columns])
+        exact = np.mean([rho_w / np.pi * rho_f * E_sun *
+                         _floor_form_factor(h, -hw + (i + 0.5) * 2 * hw / W, half, depth)
+                         for i in columns])
+        print(f"{gather}: wall at {100 * h:.1f} cm: bounce {rsm:.4f}, exact {exact:.4f}, "
+              f"ratio {rsm / exact:.4f}")
+        assert np.isfinite(row).all()
+        worst = max(worst, abs(rsm / exact - 1.0))
+    msg = figure_table.check(f"core/wall_meets_lit_floor/{gather}", "max_rel_err", "core", worst)
+    assert not msg, msg
+
+
 def test_indirect_off_builds_no_rsm_and_adds_nothing():
     sc = cs.cornell_box()
     r = core.render(sc, {"width": 32, "height": 32, "indirect": 0})
