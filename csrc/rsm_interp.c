@@ -1,6 +1,7 @@
 /* rsm_interp.c: the coarse gather grid and the agreement test that decides where to reuse it. */
 #include "rsm_interp.h"
 
+#include <float.h>
 #include <string.h>
 
 float rsm_pixel_world(const rsm_view *view, float depth)
@@ -185,6 +186,11 @@ int64_t rsm_coarse_rays(const rsm_coarse *c)
     return s;
 }
 
+/* Where the nodes around a pixel differ by more than this factor, and by more than this many
+   standard deviations of their noise, the pixel is gathered, not interpolated. */
+#define NODE_CONTRAST 1.5f
+#define NODE_CONTRAST_SIGMAS 2.0f
+
 /* Node index gi below continuous coordinate `pos` and the weight of node gi + 1. */
 static void locate(const int *coords, int count, int step, float pos, int *gi, float *frac)
 {
@@ -210,6 +216,7 @@ int rsm_coarse_lookup(const rsm_coarse *c, const rsm_view *view, float px, float
     float wsum = 0.0f;
     int agree = 0;
     v3 sum = v3_make(0, 0, 0);
+    float lo = FLT_MAX, hi = 0.0f, var_lo = 0.0f, var_hi = 0.0f;
     for (int i = 0; i < 4; i++) {
         const int j = nodes[i];
         if (!c->valid[j]) continue;
@@ -219,8 +226,18 @@ int rsm_coarse_lookup(const rsm_coarse *c, const rsm_view *view, float px, float
         agree++;
         wsum += w[i];
         sum = v3_madd(sum, v3_load(c->E + 3 * j), w[i]);
+        const float lum = c->E[3 * j] + c->E[3 * j + 1] + c->E[3 * j + 2];
+        if (lum < lo) { lo = lum; var_lo = c->var[j]; }
+        if (lum > hi) { hi = lum; var_hi = c->var[j]; }
     }
     if (agree < 3 || !(wsum > 1e-6f)) return 0;
+    /* Light that changes by more than a factor NODE_CONTRAST across the cell, and by more than
+       the nodes' noise explains, changes faster than the grid can follow (a contact line, the
+       edge of a lit patch's bounce): gathered in full. */
+    const float beyond = hi - lo;
+    if (hi > NODE_CONTRAST * lo &&
+        beyond * beyond > NODE_CONTRAST_SIGMAS * NODE_CONTRAST_SIGMAS * (var_lo + var_hi))
+        return 0;
     *E = v3_mul(sum, 1.0f / wsum);
     return 1;
 }
