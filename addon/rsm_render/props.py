@@ -53,6 +53,12 @@ class RSMSceneSettings(bpy.types.PropertyGroup):
         description="Anti-aliasing samples per pixel. Render time of every stage that shades "
                     "pixels grows in proportion",
         default=_DEFAULTS["aa_samples"], min=1, max=256, soft_max=64)
+    seed: IntProperty(
+        name="Seed",
+        description="Seed of the per-pixel sampling patterns (anti-aliasing and gather), as "
+                    "Cycles' Seed: another value gives another noise pattern, the same value "
+                    "the same pixels",
+        default=_DEFAULTS["seed"], min=0, max=2**31 - 1)
     indirect: BoolProperty(
         name="Indirect",
         description="One bounce of indirect diffuse light gathered from the reflective shadow "
@@ -146,8 +152,9 @@ class RSMLightSettings(bpy.types.PropertyGroup):
 
 
 # scene.rsm attribute -> the core setting it fills (the same name for all of them).
-USER_SETTINGS = ("aa_samples", "indirect", "samples", "radius", "map_size", "shadow_map_size",
-                 "interpolation", "interp_step", "weighting", "visibility", "visibility_rays")
+USER_SETTINGS = ("aa_samples", "seed", "indirect", "samples", "radius", "map_size",
+                 "shadow_map_size", "interpolation", "interp_step", "weighting", "visibility",
+                 "visibility_rays")
 
 
 def render_threads(render):

@@ -61,6 +61,7 @@ class RSM_RENDER_PT_sampling(RSMButtonsPanel, Panel):
                            "from Cycles", icon='INFO')
             box.label(text=f"on the Cornell box at {w} x {h}")
         layout.prop(rsm, "aa_samples")
+        layout.prop(rsm, "seed")
 
 
 class RSM_RENDER_PT_light_paths(RSMButtonsPanel, Panel):
