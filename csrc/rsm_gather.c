@@ -76,9 +76,11 @@ static int map_point_on_plane(const rsm_view *view, int size, float u, float v, 
    the angle each subtends times the cosine of its plane's normal with n. */
 static float polygon_cosine_integral(const v3 *q, int nq, v3 n)
 {
+    v3 u[5];
+    for (int i = 0; i < nq; i++) u[i] = v3_normalize_or(q[i], n);
     float sum = 0.0f;
     for (int i = 0; i < nq; i++) {
-        const v3 a = v3_normalize_or(q[i], n), b = v3_normalize_or(q[(i + 1) % nq], n);
+        const v3 a = u[i], b = u[i + 1 < nq ? i + 1 : 0];
         const v3 c = v3_cross(a, b);
         const float len = v3_len(c);
         if (!(len > 1e-9f)) continue;
