@@ -18,20 +18,6 @@ cmake --build "$build" -j"$(nproc 2>/dev/null || echo 2)"
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 
-log=$build/sanitized-ctest.log
-status=0
-rm -f "$build/Testing/Temporary/LastTestsFailed.log"
-ctest --test-dir "$build" --output-on-failure 2>&1 | tee "$log" || status=$?
-# tee hides ctest's status in a plain sh pipeline: ask ctest's own record of failures.
-if [ -s "$build/Testing/Temporary/LastTestsFailed.log" ]; then
-    status=1
-fi
-if grep -E -q "ERROR: (AddressSanitizer|LeakSanitizer)|runtime error:" "$log"; then
-    echo "run_sanitized.sh: sanitizer report in the test output" >&2
-    status=1
-fi
-if [ "$status" -ne 0 ]; then
-    echo "run_sanitized.sh: FAILED" >&2
-    exit 1
-fi
+. "$repo/tests/c/ctest_checked.sh"
+ctest_checked sanitized "$build" "ERROR: (AddressSanitizer|LeakSanitizer)|runtime error:"
 echo "run_sanitized.sh: all tests passed under ASan and UBSan"

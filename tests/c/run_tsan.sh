@@ -20,22 +20,10 @@ cmake --build "$build" -j"$(nproc 2>/dev/null || echo 2)"
 # halt_on_error makes a report end the test with TSan's exit code (66), which ctest counts as
 # a failure; the log is searched as well.
 export TSAN_OPTIONS="halt_on_error=1 exitcode=66 second_deadlock_stack=1 suppressions=$repo/tests/c/tsan.supp"
-norandom=""
-if setarch "$(uname -m)" -R true 2>/dev/null; then norandom="setarch $(uname -m) -R"; fi
-
-log=$build/tsan-ctest.log
-status=0
-rm -f "$build/Testing/Temporary/LastTestsFailed.log"
-$norandom ctest --test-dir "$build" --output-on-failure 2>&1 | tee "$log" || status=$?
-if [ -s "$build/Testing/Temporary/LastTestsFailed.log" ]; then
-    status=1
-fi
-if grep -E -q "WARNING: ThreadSanitizer|ERROR: ThreadSanitizer" "$log"; then
-    echo "run_tsan.sh: ThreadSanitizer report in the test output" >&2
-    status=1
-fi
-if [ "$status" -ne 0 ]; then
-    echo "run_tsan.sh: FAILED" >&2
-    exit 1
+. "$repo/tests/c/ctest_checked.sh"
+if setarch "$(uname -m)" -R true 2>/dev/null; then
+    ctest_checked tsan "$build" "WARNING: ThreadSanitizer|ERROR: ThreadSanitizer" setarch "$(uname -m)" -R
+else
+    ctest_checked tsan "$build" "WARNING: ThreadSanitizer|ERROR: ThreadSanitizer"
 fi
 echo "run_tsan.sh: all tests passed under ThreadSanitizer"
