@@ -90,6 +90,31 @@ def readme_block(table):
         lines += ["", textwrap.fill(
             "Colour bleeding in the Cornell box, log(RSM's bleed) / log(Cycles'), 1 when alike: "
             + ", ".join(f"{s} {_both(e, lambda v: f'{v:.2f}')}" for s, e in bleed) + ".", 95)]
+    leaks = [(k.split("/")[1].split("_")[-1].replace("cm", " cm"), c["metrics"])
+             for k, c in cases.items()
+             if k.startswith("thin_wall_leak/")]
+    if leaks:
+        lines += ["", textwrap.fill(
+            "Two rooms parted by a thin wall, one lit by a spot (Cycles puts no light in the "
+            "other): the unlit room's mean as a share of the lit room's, with the bounce's "
+            "visibility and without it: " + ", ".join(
+                f"{wall} wall {_both(m['unlit_share'], _pct)} and "
+                f"{_both(m['no_visibility_unlit_share'], _pct)}" for wall, m in leaks) + ".", 95)]
+    wall = [(k.split("/")[2], c["metrics"]["max_rel_err"]) for k, c in cases.items()
+            if k.startswith("core/wall_meets_lit_floor/")]
+    if wall:
+        lines += ["", textwrap.fill(
+            "A wall standing on a floor lit by a sun, 2 mm to 10 cm above it: its bounce within "
+            + " and ".join(f"{_pct(e['measured']['core'])} ({what.replace('-', ' ')})"
+                           for what, e in wall)
+            + " of the exact form factor.", 95)]
+    bars = [c["metrics"]["area_over_exact"] for k, c in cases.items()
+            if k.startswith("core/thin_bar_shadow/")]
+    if bars:
+        off = max(abs(v - 1.0) for e in bars for v in e["measured"].values())
+        lines += ["", textwrap.fill(
+            f"A 2 mm bar under a sun with 4 mm shadow-map texels, turned in steps of 15 degrees: "
+            f"its shadow's area within {_pct(off)} of the exact one at every rotation.", 95)]
     wrong = table.get("wrong_engines", {})
     if wrong:
         lines += ["", textwrap.fill(
