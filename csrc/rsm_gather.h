@@ -44,8 +44,11 @@ void rsm_gather_directions(float *dst, int n);
 /* E = 1/pi sum_p Phi_p cos(theta_p) cos(theta_x) / (d^2 + r_p^2), W/m^2, over the RSMs of
    `n_rsm` lights, at x with unit normal n. Each texel is taken as a disk of its own area, so
    the d^2 + r_p^2 (the exact on-axis irradiance of such a disk) never divides by zero and is
-   bounded by Phi_p / (pi r_p^2), however close the receiver comes. `rnd` rotates the sampling
-   pattern per pixel. `evals` counts the texels visited.
+   bounded by Phi_p / (pi r_p^2), however close the receiver comes; the 7 x 7 texels around x's
+   projection into a map are added once each rather than sampled, and those x is within 8 radii
+   of are integrated over their footprint instead (exact where a wall meets a lit floor, which
+   no point or disk formula is). `rnd` rotates the sampling pattern per pixel. `evals` counts
+   the texels visited.
    With params->rays, a sample adds its light only where the segment from x to its texel is free.
    Tracing each sample is the reference; with vis_rays = K, K samples are drawn by stratified
    resampling in proportion to what they add (over all the lights' samples at once), and each
