@@ -1,0 +1,117 @@
+"""This tree's render time against another commit's, side by side in one run.
+
+    .venv/bin/python bench/versus_commit.py a0b64ca            # Cornell box and sun room
+    .venv/bin/python bench/versus_commit.py a0b64ca --rounds 5 --renders 5 --scene sun_room
+
+Builds the commit's core and add-on in a temporary git worktree (removed afterwards), then
+renders each test scene (tests/blender/scenes.py of this tree, so both render the same scene)
+at 256 x 256 with each add-on's default settings in Blender 4.5 (the pip bpy), from export to
+pixels as bpy.ops.render.render takes it. Each round starts one Blender process per tree and
+scene, which renders once to warm up and then --renders times; the trees take turns, so a
+neighbour's load on a shared machine falls on both. Prints, per scene and tree, the median and
+the least wall time, the median CPU time of the process over the render (user + system, all
+threads: the work done, which another job's load changes less than the wall time), and each
+one's ratio to the other commit's.
+"""
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(HERE)
+PYTHON = os.path.join(REPO, ".venv", "bin", "python")
+
+# Runs in a Blender (the bpy module): argv = add-on folder, scenes folder, scene, renders.
+INNER = r'''
+import json, os, resource, sys, time
+addon, scenes_dir, name, renders = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+import bpy
+sys.path[:0] = [scenes_dir, addon]
+import scenes
+bpy.ops.wm.read_factory_settings(use_empty=False)
+scenes.BUILDERS[name](256)
+import rsm_render
+rsm_render.register()
+scene = bpy.context.scene
+scene.render.engine = "RSM"
+scene.render.use_compositing = False
+out = []
+for i in range(renders + 1):
+    r0, t0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+    bpy.ops.render.render(write_still=False)
+    t1, r1 = time.perf_counter(), resource.getrusage(resource.RUSAGE_SELF)
+    if i:
+        out.append((t1 - t0, r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime))
+print("TIMES " + json.dumps(out), flush=True)
+os._exit(0)
+'''
+
+
+def build(commit, where):
+    subprocess.run(["git", "-C", REPO, "worktree", "add", "-q", "--detach", where, commit],
+                   check=True)
+    subprocess.run(["cmake", "-S", where, "-B", os.path.join(where, "build"),
+                    "-DCMAKE_BUILD_TYPE=Release", "-DPython3_EXECUTABLE=/usr/bin/python3"],
+                   check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(["cmake", "--build", os.path.join(where, "build"), "-j2", "--target", "_core"],
+                   check=True, stdout=subprocess.DEVNULL)
+
+
+def times(addon, scene, renders):
+    proc = subprocess.run([PYTHON, "-c", INNER, addon, os.path.join(REPO, "tests", "blender"),
+                           scene, str(renders)], capture_output=True, text=True)
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("TIMES ")]
+    if proc.returncode != 0 or not lines:
+        raise RuntimeError(f"render of {scene} with {addon} failed:\n{proc.stderr[-3000:]}")
+    return json.loads(lines[0][len("TIMES "):])
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("commit", help="the commit to compare with (e.g. the one before a change)")
+    p.add_argument("--scene", action="append", help="of tests/blender/scenes.py (default: "
+                   "cornell_spot and sun_room)")
+    p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--renders", type=int, default=5, help="timed renders per process")
+    args = p.parse_args(argv)
+    scenes = args.scene or ["cornell_spot", "sun_room"]
+    tmp = tempfile.mkdtemp(prefix="rsm-versus-")
+    other = os.path.join(tmp, "tree")
+    try:
+        build(args.commit, other)
+        trees = {args.commit: os.path.join(other, "addon"), "this tree": os.path.join(REPO, "addon")}
+        got = {(t, s): [] for t in trees for s in scenes}
+        for r in range(args.rounds):
+            for s in scenes:
+                for t, addon in trees.items():
+                    got[(t, s)] += times(addon, s, args.renders)
+            print(f"round {r + 1} of {args.rounds} done", flush=True)
+    finally:
+        subprocess.run(["git", "-C", REPO, "worktree", "remove", "--force", other],
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(f"\n256 x 256, default settings, Blender 4.5: {args.rounds} rounds x {args.renders} "
+          "renders per tree and scene")
+    print(f"{'scene':14s} {'tree':12s} {'wall median':>12s} {'wall least':>11s} "
+          f"{'CPU median':>11s}   ratios to {args.commit} (wall median, least, CPU)")
+    for s in scenes:
+        base = got[(args.commit, s)]
+        b = (statistics.median(w for w, _ in base), min(w for w, _ in base),
+             statistics.median(c for _, c in base))
+        for t in trees:
+            v = got[(t, s)]
+            m = (statistics.median(w for w, _ in v), min(w for w, _ in v),
+                 statistics.median(c for _, c in v))
+            print(f"{s:14s} {t:12s} {m[0]:11.3f}s {m[1]:10.3f}s {m[2]:10.3f}s   "
+                  + ", ".join(f"{x / y:.2f}x" for x, y in zip(m, b)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
