@@ -48,6 +48,10 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(HERE)
 ADDON_DIR = os.path.join(REPO, "addon")
+if ADDON_DIR not in sys.path:
+    sys.path.insert(0, ADDON_DIR)
+
+from rsm_render import metrics  # noqa: E402 (needs the path above; no bpy)
 TESTS_BLENDER = os.path.join(REPO, "tests", "blender")
 EXAMPLE_BLEND = os.path.join(REPO, "examples", "cornell_box.blend")
 DEFAULT_OUT = os.path.join(HERE, "out")
@@ -89,37 +93,12 @@ HIGH_GAP_CLOSED = 0.8
 # ============================================================================ pure functions
 # (no Blender: the tests call these on synthetic data)
 
-def srgb(linear):
-    """Linear RGB -> sRGB-encoded values in [0, 1] (what the Standard view shows)."""
-    x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
-
-
-def rel_rmse(img, ref):
-    """RMSE over pixels and RGB channels over the reference's mean (as tests/blender_harness)."""
-    a = np.asarray(img, dtype=np.float64)[..., :3]
-    b = np.asarray(ref, dtype=np.float64)[..., :3]
-    return float(np.sqrt(np.mean((a - b) ** 2)) / np.mean(b))
-
-
-def mean_bias(img, ref):
-    """Mean of the image over the reference's, minus one (0.05: 5 % too bright)."""
-    a = np.asarray(img, dtype=np.float64)[..., :3]
-    b = np.asarray(ref, dtype=np.float64)[..., :3]
-    return float(np.mean(a) / np.mean(b) - 1.0)
-
-
-def flip_error(img, ref):
-    """Mean LDR-FLIP (0 identical, 1 most different) of the sRGB images, or NaN without
-    flip-evaluator."""
-    try:
-        import flip_evaluator
-    except ImportError:
-        return float("nan")
-    a = np.ascontiguousarray(srgb(np.asarray(img)[..., :3]), dtype=np.float32)
-    b = np.ascontiguousarray(srgb(np.asarray(ref)[..., :3]), dtype=np.float32)
-    _, mean, _ = flip_evaluator.evaluate(b, a, "LDR", inputsRGB=True, applyMagma=False)
-    return float(mean)
+# The figures (addon/rsm_render/metrics.py): one implementation with the tests and the
+# comparison command.
+srgb = metrics.srgb
+rel_rmse = metrics.rel_rmse
+mean_bias = metrics.mean_bias
+flip_error = metrics.flip_error
 
 
 def corrected(error, noise):

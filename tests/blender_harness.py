@@ -31,6 +31,10 @@ import numpy as np
 
 TESTS = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(TESTS)
+if os.path.join(REPO, "addon") not in sys.path:  # run as a script, or from bench/ and tools/
+    sys.path.insert(0, os.path.join(REPO, "addon"))
+
+from rsm_render import metrics  # noqa: E402 (needs the path above; no bpy)
 SCRIPT = os.path.join(TESTS, "blender", "render_scene.py")
 SCENES = os.path.join(TESTS, "blender", "scenes.py")
 CACHE_DIR = os.path.join(TESTS, ".cache")
@@ -273,19 +277,10 @@ def render(blender, scene, engine, res=RES, bounces=0, samples=None, settings=No
 
 # ----------------------------------------------------------------------------- metrics
 
-def _rgb(img):
-    return np.asarray(img, dtype=np.float64)[..., :3]
-
-
-def rel_rmse(img, ref):
-    """RMSE over all pixels and the three colour channels, divided by the reference's mean."""
-    a, b = _rgb(img), _rgb(ref)
-    return float(np.sqrt(np.mean((a - b) ** 2)) / np.mean(b))
-
-
-def mean_ratio(img, ref):
-    """Mean of the image's RGB over the reference's."""
-    return float(np.mean(_rgb(img)) / np.mean(_rgb(ref)))
+# One implementation of the figures for the tests, the benchmarks and the comparison command
+# (addon/rsm_render/metrics.py).
+rel_rmse = metrics.rel_rmse
+mean_ratio = metrics.mean_ratio
 
 
 def region_mean(img, mask):
@@ -293,7 +288,7 @@ def region_mean(img, mask):
     mask = np.asarray(mask, dtype=bool)
     if not mask.any():
         raise ValueError("empty region mask")
-    return _rgb(img)[mask].mean(axis=0)
+    return np.asarray(img, dtype=np.float64)[..., :3][mask].mean(axis=0)
 
 
 def bleed(img, regions, surface):

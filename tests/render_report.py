@@ -17,10 +17,8 @@ import os
 import re
 import threading
 
-import numpy as np
-import OpenImageIO as oiio
-
 import figure_table
+from rsm_render import metrics  # the add-on's figures (no bpy); on the path by setup.cfg
 
 TESTS = os.path.dirname(os.path.abspath(__file__))
 # RSM_REPORT_DIR puts the page elsewhere (tools/figures.py wrong-engines: one per wrong engine).
@@ -28,38 +26,19 @@ OUT_DIR = os.environ.get("RSM_REPORT_DIR") or os.path.join(TESTS, "out")
 PAGE = os.path.join(OUT_DIR, "report.html")
 IMAGES = os.path.join(OUT_DIR, "report")
 
-FAIL_DIFF = 0.016   # display value difference that makes a pixel fail (Blender's --fail)
-AMPLIFY = 16.0      # the difference image's gain
+FAIL_DIFF = metrics.FAIL_DIFF   # display value difference that makes a pixel fail
+AMPLIFY = metrics.AMPLIFY       # the difference image's gain
 
 _lock = threading.Lock()
 _rows = []           # this session's rows, in order
 
-
-def display8(image):
-    """Linear RGB(A) float (H, W, >=3), rows bottom to top -> uint8 (H, W, 3) sRGB display
-    values, rows top to bottom (as a PNG stores them)."""
-    rgb = np.clip(np.asarray(image, dtype=np.float64)[..., :3], 0.0, 1.0)
-    srgb = np.where(rgb <= 0.0031308, 12.92 * rgb, 1.055 * np.power(rgb, 1 / 2.4) - 0.055)
-    return np.round(srgb[::-1] * 255.0).astype(np.uint8)
-
-
-def _buf(pixels8):
-    return oiio.ImageBuf(np.ascontiguousarray(pixels8, dtype=np.float32) / 255.0)
+display8 = metrics.display8
 
 
 def fail_share(image, reference, fail=FAIL_DIFF):
     """(share of pixels that differ by more than ``fail`` in a display value, mean and max
     display difference), by ImageBufAlgo.compare on the 8-bit display images."""
-    a, b = _buf(display8(image)), _buf(display8(reference))
-    res = oiio.ImageBufAlgo.compare(a, b, fail, fail)  # res.error: some pixel failed
-    n = a.spec().width * a.spec().height
-    return res.nfail / n, float(res.meanerror), float(res.maxerror)
-
-
-def _write_png(pixels8, path):
-    buf = oiio.ImageBuf(np.ascontiguousarray(pixels8))
-    if not buf.write(path):
-        raise RuntimeError(f"could not write {path}: {buf.geterror()}")
+    return metrics.fail_share(image, reference, fail, use_oiio=True)
 
 
 def _slug(name):
@@ -74,7 +53,7 @@ def add(name, image, reference, figures, failures):
     other figures than the images' (passes, region sizes): the row shows its images only."""
     slug = _slug(name)
     a8, b8 = display8(image), display8(reference)
-    diff = np.clip(np.abs(a8.astype(np.float64) - b8) * AMPLIFY, 0, 255).astype(np.uint8)
+    diff = metrics.difference8(image, reference, AMPLIFY)
     with _lock:
         if not _rows:  # a new session: a new page and image folder
             os.makedirs(IMAGES, exist_ok=True)  # and OUT_DIR
@@ -82,7 +61,7 @@ def add(name, image, reference, figures, failures):
                 if f.endswith(".png"):
                     os.remove(os.path.join(IMAGES, f))
         for suffix, pixels in (("rsm", a8), ("cycles", b8), ("diff", diff)):
-            _write_png(pixels, os.path.join(IMAGES, f"{slug}.{suffix}.png"))
+            metrics.write_png(pixels, os.path.join(IMAGES, f"{slug}.{suffix}.png"))
         _rows[:] = [r for r in _rows if r["slug"] != slug]
         _rows.append(dict(slug=slug, name=name, figures=dict(figures),
                           failures=None if failures is None else list(failures)))
