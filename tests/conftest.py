@@ -15,6 +15,9 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import blender_harness as bh  # noqa: E402
 
+# The add-on's pytest plugin: the rsm_compare fixture (tests/test_compare.py uses it).
+pytest_plugins = ("rsm_render.testing",)
+
 BLENDER_IDS = bh.BLENDER_IDS
 HOW = {"bpy": "pip install bpy==4.5.* into the test venv (Python 3.11)",
        "blender3": "apt-get install blender (Debian 12: Blender 3.4)"}

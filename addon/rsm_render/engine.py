@@ -18,8 +18,11 @@ _CORE_STAGES = (("time_raster", "Raster"), ("time_shadow", "Shadow"), ("time_rsm
 
 
 # The wall times of the last F12 render's parts, for benchmarks (bench/perf.py): export, the
-# core's render call, hand-back, each in seconds, the triangles exported, and the core's stats.
+# core's render call, hand-back, each in seconds, the triangles exported, the core's stats, and
+# its render plan with each light's name (compare.py reports what was skipped).
 last_timing = {}
+# The distinct export warnings of the last render that was not a preview (compare.py).
+last_warnings = []
 
 
 def stats_line(export_time, stats, handback_time):
@@ -174,6 +177,7 @@ class RSMRenderEngine(bpy.types.RenderEngine):
             # A preview's scene is Blender's, not the user's: what RSM renders differently there
             # (its procedural checker floor, say) is no news to the user.
             if not self.is_preview:
+                last_warnings[:] = list(warnings)
                 self._report_warnings(list(warnings))
 
     def _render(self, depsgraph, warn):
@@ -242,7 +246,9 @@ class RSMRenderEngine(bpy.types.RenderEngine):
         handback_time = time.perf_counter() - start
         last_timing.clear()
         last_timing.update(export=export_time, core=core_time, handback=handback_time,
-                           triangles=len(scene_dict["triangles"]), stats=dict(result["stats"]))
+                           triangles=len(scene_dict["triangles"]), stats=dict(result["stats"]),
+                           plan=[dict(entry, light=name) for name, entry in
+                                 zip(scene_dict["light_names"], result["plan"])])
         self.update_progress(1.0)
         self.update_stats("", stats_line(export_time, result["stats"], handback_time)
                           + " | " + plan_summary(result["plan"]))

@@ -122,19 +122,20 @@ def compare(image, reference):
 
 
 def write_png(pixels8, path):
-    """Write uint8 (H, W, 3 or 4) pixels, rows top to bottom, as an 8-bit PNG (zlib only, so
+    """Write uint8 (H, W, 3) RGB pixels, rows top to bottom, as an 8-bit PNG (zlib only, so
     that any Python can write the report's images)."""
     pixels8 = np.ascontiguousarray(pixels8, dtype=np.uint8)
     height, width, channels = pixels8.shape
-    color_type = {3: 2, 4: 6}[channels]
+    if channels != 3:
+        raise ValueError(f"write_png: {channels} channels, expected RGB")
     rows = np.hstack([np.zeros((height, 1), dtype=np.uint8),
-                      pixels8.reshape(height, width * channels)])
+                      pixels8.reshape(height, width * 3)])
 
     def chunk(kind, data):
         body = kind + data
         return struct.pack(">I", len(data)) + body + struct.pack(">I", zlib.crc32(body))
 
-    header = struct.pack(">IIBBBBB", width, height, 8, color_type, 0, 0, 0)
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)  # 8-bit RGB
     with open(path, "wb") as f:
         f.write(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header)
                 + chunk(b"IDAT", zlib.compress(rows.tobytes(), 6)) + chunk(b"IEND", b""))

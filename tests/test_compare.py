@@ -1,0 +1,145 @@
+"""The comparison command and pytest plugin (addon/rsm_render/compare.py, testing.py), tried as
+a new user would: on a .blend the project did not make, built with Blender's own operators
+(primitives, an image texture, four lights) by examples/make_user_scene.py and saved with
+bpy.ops.wm.save_as_mainfile.
+
+The file is built once per Blender and kept in tests/.cache (a .blend differs byte for byte
+each time it is saved, and the references are cached by its content); the comparison's Cycles
+references are cached there too, so a run renders them only once.
+"""
+
+import hashlib
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import blender_harness as bh
+import figure_table
+import render_report
+from rsm_render import metrics, testing
+
+pytestmark = pytest.mark.blender
+
+MAKE_SCENE = os.path.join(bh.REPO, "examples", "make_user_scene.py")
+COMPARE_CACHE = os.path.join(bh.CACHE_DIR, "compare")
+RES = 96  # the scene's width in pixels (height 72): small, for the suite's time
+CASE = "compare/user_scene"
+# The figures of the image the table pins (tests/figures.json), by the names report.json uses,
+# and their bounds (not FLIP: Blender 3.4's Python has no flip-evaluator).
+PINNED = {"rel_rmse": "upper", "mean_ratio": "both", "fail_share": "upper"}
+
+
+def executable(blender):
+    """The executable rsm_render.testing runs for one of blender_harness.BLENDERS."""
+    return bh.BLENDERS[blender][0]
+
+
+def user_blend(blender):
+    """The new user's .blend for this Blender, built once per version of the builder script."""
+    with open(MAKE_SCENE, "rb") as f:
+        key = hashlib.sha256(f.read() + bh.blender_version(blender).encode()).hexdigest()[:16]
+    path = os.path.join(bh.CACHE_DIR, f"user_scene-{blender}-{key}", "user_scene.blend")
+    if not os.path.exists(path):
+        tmp = path + f".{os.getpid()}.tmp.blend"
+        cmd = bh.script_command(blender, MAKE_SCENE, tmp, "--res", str(RES))
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0 and os.path.exists(tmp), run.stdout + run.stderr
+        os.replace(tmp, path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def first_run(blender, tmp_path_factory):
+    """The command run once on the user's file: (blend, Comparison)."""
+    blend = user_blend(blender)
+    out = tmp_path_factory.mktemp(f"compare-{blender}")
+    return blend, testing.compare(blend, str(out), bounces=1, cache=COMPARE_CACHE,
+                                  blender=executable(blender))
+
+
+def test_report_figures_agree_with_the_tests_comparison_code(blender, first_run):
+    """report.json's figures are what the tests' code (blender_harness, render_report with
+    OpenImageIO, FLIP) computes from the images the command saved; the page shows them with
+    its images, the plan and the export's warning."""
+    _, result = first_run
+    with np.load(result.data["images"]) as d:
+        images = {k: d[k] for k in d.files}
+    assert images["rsm"].shape == (RES * 3 // 4, RES, 4)
+    for part, a, b in (("image", "rsm", "cycles"), ("direct", "rsm_direct", "cycles_direct"),
+                       ("indirect", "rsm_indirect", "cycles_indirect")):
+        figures = result.figures[part]
+        img, ref = images[a], images[b]
+        assert figures["rel_rmse"] == pytest.approx(bh.rel_rmse(img, ref), rel=1e-12), part
+        assert figures["mean_ratio"] == pytest.approx(bh.mean_ratio(img, ref), rel=1e-12), part
+        share, mean_diff, max_diff = render_report.fail_share(img, ref)  # OpenImageIO's
+        assert figures["fail_share"] == share, part
+        assert figures["display_mean_diff"] == pytest.approx(mean_diff, rel=1e-6), part
+        assert figures["display_max_diff"] == pytest.approx(max_diff, rel=1e-6), part
+        if blender == "blender3":  # Blender 3.4's Python has no flip-evaluator
+            assert figures["flip"] is None
+        else:
+            assert figures["flip"] == pytest.approx(metrics.flip_error(img, ref), rel=1e-9)
+    np.testing.assert_array_equal(images["rsm_indirect"], images["rsm"] - images["rsm_direct"])
+    times = result.times
+    assert times["ratio"] == pytest.approx(times["cycles"] / times["rsm"])
+    with open(result.report) as f:
+        page = f.read()
+    folder = os.path.dirname(result.report)
+    for name in ("rsm", "cycles", "rsm-diff", "rsm_direct", "rsm_indirect-diff"):
+        assert os.path.getsize(os.path.join(folder, f"{name}.png")) > 0, name
+        assert f"src='{name}.png'" in page, name
+    assert f"{100 * result.figures['image']['rel_rmse']:.2f}%" in page
+    assert "Glossy BSDF" in page and "Glossy BSDF" in result.data["warnings"][0]
+    assert [p["light"] for p in result.data["plan"]] == ["Light", "Spot", "Area", "Sun"]
+    assert "shadow faces see nothing visible" in page  # the plan's skipped cube faces
+    bh.record(f"compare_user_scene[{blender}]", version=result.data["blender"],
+              **{k: v for k, v in result.figures["image"].items() if v is not None},
+              rsm_s=times["rsm"], cycles_s=times["cycles"], ratio=times["ratio"])
+
+
+def test_rerun_renders_only_rsm_and_stays_within_the_table(blender, first_run, rsm_compare):
+    """Through the plugin's fixture: the references come from the cache, RSM's figures are the
+    first run's (its image is deterministic), and they are within tests/figures.json."""
+    blend, first = first_run
+    again = rsm_compare(blend, bounces=1, cache=COMPARE_CACHE, blender=executable(blender))
+    assert again.data["cycles"]["cached"] and again.data["cycles"]["rendered_now"] == []
+    assert again.figures == first.figures
+    image = again.figures["image"]
+    failures = [m for m in (figure_table.check(CASE, k, bh.BLENDER_IDS[blender], image[k],
+                                               bound=bound)
+                            for k, bound in PINNED.items()) if m]
+    assert not failures, "\n".join(failures) + f"\nreport: {again.report}"
+
+
+def test_plugin_fails_a_test_whose_threshold_the_scene_misses(blender, first_run, tmp_path):
+    """A pytest run of a user's test file with the plugin: the threshold the scene meets
+    passes, the one it misses fails with the figure, its limit and the report's path."""
+    blend, first = first_run
+    rel = first.figures["image"]["rel_rmse"]
+    (tmp_path / "pytest.ini").write_text("[pytest]\n")  # the user's project, not this one
+    (tmp_path / "test_shots.py").write_text(textwrap.dedent(f"""
+        BLEND = {blend!r}
+
+        def test_within(rsm_compare):
+            rsm_compare(BLEND, bounces=1).check(rel_rmse={2 * rel!r})
+
+        def test_over(rsm_compare):
+            rsm_compare(BLEND, bounces=1).check(rel_rmse={rel / 2!r}, bias=1.0)
+    """))
+    env = dict(os.environ, PYTHONPATH=os.path.join(bh.REPO, "addon"))
+    run = subprocess.run(
+        [sys.executable, "-m", "pytest", "-p", "rsm_render.testing", "-p", "no:cacheprovider",
+         "-q", "--rsm-compare-cache", COMPARE_CACHE, "--rsm-blender", executable(blender),
+         "--rsm-report-dir", str(tmp_path / "reports"), "test_shots.py"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
+    out = run.stdout + run.stderr
+    assert run.returncode == 1, out
+    assert "1 failed, 1 passed" in out, out
+    report = os.path.join(str(tmp_path / "reports"), "test_shots-test_over",
+                          "user_scene-0", "report.html")
+    assert f"rel_rmse = {rel:.4g}, over the limit {rel / 2:.4g}" in out, out
+    assert f"report: {report}" in out and os.path.exists(report), out
