@@ -51,7 +51,7 @@ ADDON_DIR = os.path.join(REPO, "addon")
 if ADDON_DIR not in sys.path:
     sys.path.insert(0, ADDON_DIR)
 
-from rsm_render import metrics  # noqa: E402 (needs the path above; no bpy)
+from rsm_render import compare, metrics  # noqa: E402 (needs the path above; no bpy)
 TESTS_BLENDER = os.path.join(REPO, "tests", "blender")
 EXAMPLE_BLEND = os.path.join(REPO, "examples", "cornell_box.blend")
 DEFAULT_OUT = os.path.join(HERE, "out")
@@ -707,13 +707,6 @@ def plot(name, meta, cyc, rsm, front, default, picks, noise, path,
 
 # ============================================================================ main
 
-def script_args():
-    argv = sys.argv
-    if "--" in argv:
-        return argv[argv.index("--") + 1:]
-    return argv[1:]
-
-
 def parse_args(argv):
     p = argparse.ArgumentParser(prog="accuracy_vs_time.py",
                                 description=__doc__.split("\n\n")[0])
@@ -764,7 +757,7 @@ def _analysis_available():
 
 
 def main():
-    args = parse_args(script_args())
+    args = parse_args(compare.script_args(sys.argv))
     if args.analyse:
         args.out = os.path.abspath(args.analyse)
         with open(os.path.join(args.out, "renders.json")) as f:

@@ -1,6 +1,6 @@
 """Build a scene the way a new user would, with Blender's own operators, and save it as .blend.
 
-    python examples/make_user_scene.py OUT.blend [--res N]            (the bpy module)
+    python examples/make_user_scene.py OUT.blend [--res N]             (the bpy module)
     blender -b --factory-startup --python examples/make_user_scene.py -- OUT.blend [--res N]
 
 Nothing of this project goes into the file: it starts from Blender's factory scene (its cube,
@@ -19,13 +19,6 @@ import sys
 
 import bpy
 import numpy as np
-
-
-def script_args():
-    argv = sys.argv
-    if "--" in argv:
-        return argv[argv.index("--") + 1:]
-    return argv[1:] if argv and argv[0].endswith(".py") else []
 
 
 def principled(name, color):
@@ -53,24 +46,17 @@ def checker_image(path, size=64, squares=8):
     return image
 
 
-def textured(name, image):
+def node_material(name, node_type, output, target):
+    """A Principled material with a node of ``node_type`` whose ``output`` feeds ``target``: a
+    Principled BSDF input, or 'Surface' (the node replaces the BSDF). Returns (material, node)."""
     material = bpy.data.materials.new(name)
     material.use_nodes = True
-    nodes, links = material.node_tree.nodes, material.node_tree.links
-    tex = nodes.new("ShaderNodeTexImage")
-    tex.image = image
-    links.new(tex.outputs["Color"], nodes["Principled BSDF"].inputs["Base Color"])
-    return material
-
-
-def glossy(name, color):
-    material = bpy.data.materials.new(name)
-    material.use_nodes = True
-    nodes, links = material.node_tree.nodes, material.node_tree.links
-    node = nodes.new("ShaderNodeBsdfGlossy")
-    node.inputs["Color"].default_value = (*color, 1.0)
-    links.new(node.outputs["BSDF"], nodes["Material Output"].inputs["Surface"])
-    return material
+    nodes = material.node_tree.nodes
+    node = nodes.new(node_type)
+    socket = (nodes["Material Output"].inputs["Surface"] if target == "Surface"
+              else nodes["Principled BSDF"].inputs[target])
+    material.node_tree.links.new(node.outputs[output], socket)
+    return material, node
 
 
 def assign(material):
@@ -92,7 +78,9 @@ def build(path, res):
 
     image = checker_image(os.path.join(os.path.dirname(path), "checker.png"))
     bpy.ops.mesh.primitive_plane_add(size=12, location=(0, 0, -1))
-    assign(textured("Checker floor", image))
+    floor, texture = node_material("Checker floor", "ShaderNodeTexImage", "Color", "Base Color")
+    texture.image = image
+    assign(floor)
     bpy.ops.mesh.primitive_plane_add(size=12, location=(0, 6, 5), rotation=(math.pi / 2, 0, 0))
     assign(principled("Back wall", (0.6, 0.7, 0.6)))
     bpy.ops.mesh.primitive_uv_sphere_add(radius=0.8, location=(2.3, 0.5, -0.2))
@@ -100,7 +88,9 @@ def build(path, res):
     assign(principled("Blue", (0.1, 0.2, 0.8)))
     bpy.ops.mesh.primitive_monkey_add(size=1.4, location=(-2.4, 0.3, -0.1))
     bpy.ops.object.shade_smooth()
-    assign(glossy("Chrome", (0.9, 0.9, 0.9)))
+    chrome, shader = node_material("Chrome", "ShaderNodeBsdfGlossy", "BSDF", "Surface")
+    shader.inputs["Color"].default_value = (0.9, 0.9, 0.9, 1.0)
+    assign(chrome)
     bpy.ops.mesh.primitive_cylinder_add(radius=0.4, depth=2.0, location=(0.3, 2.8, 0.0))
     assign(principled("White", (0.85, 0.85, 0.85)))
 
@@ -130,7 +120,8 @@ def main():
     p = argparse.ArgumentParser(prog="make_user_scene.py", description=__doc__.split("\n")[0])
     p.add_argument("out", help="the .blend to write")
     p.add_argument("--res", type=int, default=160, help="image width in pixels (height 3/4)")
-    args = p.parse_args(script_args())
+    argv = sys.argv  # under Blender the script's arguments follow '--'
+    args = p.parse_args(argv[argv.index("--") + 1:] if "--" in argv else argv[1:])
     path = os.path.abspath(args.out)
     os.makedirs(os.path.dirname(path), exist_ok=True)
     build(path, args.res)
