@@ -143,3 +143,26 @@ def test_plugin_fails_a_test_whose_threshold_the_scene_misses(blender, first_run
                           "user_scene-0", "report.html")
     assert f"rel_rmse = {rel:.4g}, over the limit {rel / 2:.4g}" in out, out
     assert f"report: {report}" in out and os.path.exists(report), out
+
+
+def test_denoise_adds_cycles_with_oidn_at_rsm_s_time(blender, first_run, tmp_path):
+    """--denoise: Cycles + OpenImageDenoise at the samples nearest RSM's time, with another seed
+    than the reference's, compared with the reference; Blender 3.4 (built without
+    OpenImageDenoise) says so instead."""
+    blend, first = first_run
+    result = testing.compare(blend, str(tmp_path / "out"), bounces=1, denoise=True,
+                             cache=COMPARE_CACHE, blender=executable(blender))
+    assert result.figures["image"] == first.figures["image"]
+    oidn = result.data["cycles_oidn"]
+    if blender == "blender3":
+        assert oidn is None and "cycles_oidn" not in result.figures
+        assert any("without OpenImageDenoise" in n for n in result.data["notes"])
+        return
+    assert oidn["settings"]["denoise"] and oidn["settings"]["denoiser"] == "OPENIMAGEDENOISE"
+    assert oidn["settings"]["seed"] != result.data["cycles"]["reference"]["seed"]
+    assert oidn["samples"] >= 1 and result.times["cycles_oidn"] == oidn["seconds"]
+    with np.load(result.data["images"]) as d:
+        assert result.figures["cycles_oidn"]["rel_rmse"] == pytest.approx(
+            bh.rel_rmse(d["cycles_oidn"], d["cycles"]), rel=1e-12)
+    with open(result.report) as f:
+        assert "src='cycles_oidn.png'" in f.read()

@@ -58,6 +58,7 @@ NOISE_TARGET = 0.01       # --converged: the reference's rel RMSE of noise to re
 MAX_SAMPLES = 4096        # --converged: stop quadrupling here
 # --denoise: a cached Cycles + OIDN render counts as "at RSM's time" within this factor.
 EQUAL_TIME_TOLERANCE = 1.3
+MAX_EQUAL_TIME_RENDERS = 5  # --denoise: at most this many Cycles renders to find that time
 
 
 class RenderError(Exception):
@@ -222,6 +223,8 @@ class Cycles:
         self.content = content
         self.notes = []
         self.rendered = []  # what was rendered now (not from the cache)
+        self.reference_seeds = []  # the Cycles seeds of the reference, once rendered
+        self.file_settings = cycles_settings(self.scene)  # before any render changes them
         self.has_oidn = has_oidn()
 
     def _set(self, samples=None, bounces=None, seed=None, denoise=None, adaptive=None):
@@ -274,10 +277,11 @@ class Cycles:
     def reference(self):
         """{'image', 'direct', 'seconds', 'direct_seconds', 'settings', 'cached', 'noise'}."""
         a = self.args
-        base = cycles_settings(self.scene)
+        base = self.file_settings
         samples = a.samples or base["samples"]
         bounces = base["max_bounces"] if a.bounces is None else a.bounces
         if not a.converged:
+            self.reference_seeds = [base["seed"]]
             settings = dict(base, samples=samples, max_bounces=bounces)
             image, seconds, used, cached = self._cached(
                 "reference", f"Cycles, the file's settings ({samples} samples)", settings,
@@ -287,6 +291,7 @@ class Cycles:
                 samples=samples, bounces=0)
             noise = None
         else:
+            self.reference_seeds = [1, 2]
             while True:
                 settings = dict(base, samples=samples, max_bounces=bounces, adaptive=False,
                                 denoise=False)
@@ -303,9 +308,10 @@ class Cycles:
                     break
                 samples *= 4
             if noise > a.noise:
-                self.notes.append(f"The converged reference stopped at --max-samples "
-                                  f"({samples}) with {100 * noise:.2f} % noise, above "
-                                  f"--noise ({100 * a.noise:.2f} %).")
+                self.notes.append(f"The converged reference stopped at {samples} samples "
+                                  f"with {100 * noise:.2f} % noise, above --noise "
+                                  f"({100 * a.noise:.2f} %): {4 * samples} samples would pass "
+                                  f"--max-samples ({a.max_samples}).")
             image = (seeds[0][0] + seeds[1][0]) * np.float32(0.5)
             seconds = seeds[0][1] + seeds[1][1]
             used = seeds[0][2]
@@ -319,14 +325,17 @@ class Cycles:
 
     def at_time(self, seconds):
         """Cycles + OIDN with the samples that take about ``seconds``, or None without OIDN:
-        (image, seconds, settings, cached). Starts from the samples a 1-sample render's time
-        allows and corrects once by the time measured."""
+        (image, seconds, settings, cached, samples). Each render's time is kept beside the
+        cache, so a rerun takes the render nearest RSM's time without rendering."""
         if not self.has_oidn:
             self.notes.append("--denoise: this Blender is built without OpenImageDenoise; "
                               "there is no Cycles + OIDN render.")
             return None
-        base = dict(cycles_settings(self.scene), adaptive=False, denoise=True,
-                    denoiser="OPENIMAGEDENOISE")
+        # Another seed than the reference's: renders that share their first samples would make
+        # the error look smaller than it is.
+        seed = max(self.reference_seeds) + 1
+        base = dict(self.file_settings, adaptive=False, denoise=True,
+                    denoiser="OPENIMAGEDENOISE", seed=seed)
         bounces = base["max_bounces"] if self.args.bounces is None else self.args.bounces
         index = os.path.join(self.cache_dir, f"oidn-times-{self._key('oidn-times', **base)}.json")
         times = {}
@@ -337,7 +346,7 @@ class Cycles:
         def render(samples):
             result = self._cached("oidn", f"Cycles + OIDN, {samples} samples",
                                   dict(base, samples=samples, max_bounces=bounces),
-                                  samples=samples, bounces=bounces, denoise=True,
+                                  samples=samples, bounces=bounces, seed=seed, denoise=True,
                                   adaptive=False)
             times[samples] = result[1]
             os.makedirs(self.cache_dir, exist_ok=True)
@@ -345,22 +354,33 @@ class Cycles:
                 json.dump(times, f)
             return result
 
-        near = [s for s, t in times.items()
-                if 1 / EQUAL_TIME_TOLERANCE <= t / seconds <= EQUAL_TIME_TOLERANCE]
+        def off(samples):  # how far a render's time is from RSM's, as a log ratio
+            return abs(math.log(times[samples] / seconds))
+
+        tolerance = math.log(EQUAL_TIME_TOLERANCE)
+        near = [s for s in times if off(s) <= tolerance]
         if near:
-            best = min(near, key=lambda s: abs(math.log(times[s] / seconds)))
+            best = min(near, key=off)
             return render(best) + (best,)
-        samples = 1
-        result = render(samples)
-        for _ in range(2):
-            if 1 / EQUAL_TIME_TOLERANCE <= result[1] / seconds <= EQUAL_TIME_TOLERANCE:
+        # Time is about fixed + per_sample x samples: one sample, a proportional guess, then
+        # the samples where the line through the last two renders meets RSM's time.
+        tried = [1]
+        render(1)
+        guess = max(2, int(round(seconds / times[1])))
+        for _ in range(MAX_EQUAL_TIME_RENDERS - 1):
+            if guess in tried:
                 break
-            guess = max(1, int(round(samples * seconds / max(result[1], 1e-6))))
-            if guess == samples:
+            tried.append(guess)
+            render(guess)
+            if off(guess) <= tolerance:
                 break
-            samples = guess
-            result = render(samples)
-        return result + (samples,)
+            (s0, s1) = tried[-2:]
+            per_sample = (times[s1] - times[s0]) / (s1 - s0)
+            if per_sample <= 0.0:
+                break
+            guess = max(1, int(round(s1 + (seconds - times[s1]) / per_sample)))
+        best = min(tried, key=off)
+        return render(best) + (best,)
 
 
 def render_rsm(bpy, renderer, indirect):
@@ -410,7 +430,6 @@ def run(args):
         renderer = Renderer(bpy, scene, tmp)
         try:
             cycles = Cycles(bpy, renderer, args, content)
-            file_cycles = cycles_settings(scene)
             reference = cycles.reference()
             rsm = render_rsm(bpy, renderer, True)
             rsm_direct = render_rsm(bpy, renderer, False)
@@ -460,7 +479,7 @@ def run(args):
         "figures": {k: {m: finite_or_none(v) for m, v in f.items()} for k, f in figures.items()},
         "times": times, "rsm_stages": rsm["timing"].get("stats", {}),
         "rsm_stats_line": rsm["stats_line"], "rsm_settings": rsm_settings(scene),
-        "cycles": {"file": file_cycles, "reference": reference["settings"],
+        "cycles": {"file": cycles.file_settings, "reference": reference["settings"],
                    "converged": bool(args.converged), "noise": reference["noise"],
                    "cached": reference["cached"], "rendered_now": cycles.rendered},
         "cycles_oidn": oidn_info,
@@ -526,6 +545,7 @@ def write_html(report, out):
         f"<title>RSM against Cycles: {e(os.path.basename(report['blend']))}</title><style>"
         "body{font-family:sans-serif;background:#222;color:#ddd;margin:16px}"
         "img{image-rendering:pixelated;width:320px;margin:2px}table{border-collapse:collapse}"
+        "td.images{white-space:nowrap}"
         "td,th{padding:4px 8px;border-bottom:1px solid #444;text-align:left;vertical-align:top}"
         "figure{display:inline-block;margin:0}.warn{color:#fc6}code{color:#9cf}"
         "</style></head><body>",
@@ -545,7 +565,8 @@ def write_html(report, out):
                        "</figcaption></figure>"
                        for src, cap in ((a, names[0]), (b, names[1]),
                                         (f"{a}-diff", f"|difference| x {metrics.AMPLIFY:g}")))
-        parts.append(f"<tr><td><b>{e(label)}</b><br>{figs}</td><td>{imgs}</td></tr>")
+        parts.append(f"<tr><td><b>{e(label)}</b><br>{figs}</td><td class='images'>{imgs}</td>"
+                     "</tr>")
     parts.append(f"</table><p>Display values: the Standard view (sRGB, clamped), 8 bits; the "
                  f"difference is of those values, amplified {metrics.AMPLIFY:g}x. Rel RMSE: "
                  "RMSE over pixels and RGB of the linear images over the Cycles image's mean; "
