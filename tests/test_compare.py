@@ -166,3 +166,17 @@ def test_denoise_adds_cycles_with_oidn_at_rsm_s_time(blender, first_run, tmp_pat
             bh.rel_rmse(d["cycles_oidn"], d["cycles"]), rel=1e-12)
     with open(result.report) as f:
         assert "src='cycles_oidn.png'" in f.read()
+
+
+def test_command_says_what_is_wrong(tmp_path):
+    """No bpy module: exit 3 and how to run it; a missing file or a bad option: exit 4 and
+    which (before any render)."""
+    env = dict(os.environ, PYTHONPATH=os.path.join(bh.REPO, "addon"))
+    missing = str(tmp_path / "missing.blend")
+    cases = (("/usr/bin/python3", [missing], 3, "needs Blender"),
+             (sys.executable, [missing], 4, f"{missing}: no such file"),
+             (sys.executable, [missing, "--samples", "0"], 4, "--samples 0: too small"))
+    for python, args, status, message in cases:
+        run = subprocess.run([python, "-m", "rsm_render.compare", *args], capture_output=True,
+                             text=True, timeout=120, env=env, cwd=tmp_path)
+        assert (run.returncode, message in run.stderr) == (status, True), run.stderr

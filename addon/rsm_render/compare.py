@@ -138,18 +138,6 @@ class Renderer:
             setattr(r.image_settings, key, value)
         self.size = (r.resolution_x * r.resolution_percentage // 100,
                      r.resolution_y * r.resolution_percentage // 100)
-        self.stats = []
-
-        @bpy.app.handlers.persistent
-        def on_stats(line, *_):
-            if isinstance(line, str):
-                self.stats.append(line)
-        self._handler = on_stats
-        bpy.app.handlers.render_stats.append(on_stats)
-
-    def close(self):
-        if self._handler in self.bpy.app.handlers.render_stats:
-            self.bpy.app.handlers.render_stats.remove(self._handler)
 
     def render(self, what):
         """One render with the scene's engine: (image float32 (H, W, 4), seconds)."""
@@ -383,15 +371,17 @@ class Cycles:
         return render(best) + (best,)
 
 
-def render_rsm(bpy, renderer, indirect):
+def render_rsm(renderer, indirect):
     from . import engine
     scene = renderer.scene
     scene.render.engine = "RSM"
     scene.rsm.indirect = indirect
     what = "RSM" if indirect else "RSM, direct light only"
     image, seconds = renderer.render(what)
-    stats = next((s for s in reversed(renderer.stats) if "Hand-back" in s), "")
-    return {"image": image, "seconds": seconds, "timing": dict(engine.last_timing),
+    timing = dict(engine.last_timing)
+    stats = (engine.stats_line(timing["export"], timing["stats"], timing["handback"]) + " | "
+             + engine.plan_summary(timing["plan"]))  # the engine's own stats line
+    return {"image": image, "seconds": seconds, "timing": timing,
             "warnings": list(engine.last_warnings), "stats_line": stats}
 
 
@@ -428,15 +418,11 @@ def run(args):
 
     with tempfile.TemporaryDirectory(prefix="rsm-compare-") as tmp:
         renderer = Renderer(bpy, scene, tmp)
-        try:
-            cycles = Cycles(bpy, renderer, args, content)
-            reference = cycles.reference()
-            rsm = render_rsm(bpy, renderer, True)
-            rsm_direct = render_rsm(bpy, renderer, False)
-            oidn = cycles.at_time(rsm["seconds"]) if args.denoise else None
-        finally:
-            renderer.close()
-            scene.rsm.indirect = indirect_setting
+        cycles = Cycles(bpy, renderer, args, content)
+        reference = cycles.reference()
+        rsm = render_rsm(renderer, True)
+        rsm_direct = render_rsm(renderer, False)
+        oidn = cycles.at_time(rsm["seconds"]) if args.denoise else None
 
     notes = renderer.notes + cycles.notes
     if not indirect_setting:
@@ -574,8 +560,7 @@ def write_html(report, out):
                  + ("" if report["flip_available"] else " (n/a: this Python has no "
                     "flip-evaluator; <code>pip install flip-evaluator</code>)") + ".</p>")
 
-    rows = [("RSM", t["rsm"], report["rsm_stats_line"].split("|", 2)[-1].strip()
-             if report["rsm_stats_line"] else ""),
+    rows = [("RSM", t["rsm"], report["rsm_stats_line"]),
             ("RSM, direct light only", t["rsm_direct"], ""),
             (f"Cycles ({cyc['samples']} samples, {cyc['max_bounces']} bounces"
              + (f", {cyc['denoiser']}" if cyc["denoise"] else "") + ")", t["cycles"],
