@@ -364,9 +364,10 @@ class Cycles:
                 break
             (s0, s1) = tried[-2:]
             per_sample = (times[s1] - times[s0]) / (s1 - s0)
-            if per_sample <= 0.0:
-                break
-            guess = max(1, int(round(s1 + (seconds - times[s1]) / per_sample)))
+            if per_sample > 0.0:
+                guess = max(1, int(round(s1 + (seconds - times[s1]) / per_sample)))
+            else:  # timing noise (the first denoised render sets OIDN up): proportional
+                guess = max(1, int(round(s1 * seconds / times[s1])))
         best = min(tried, key=off)
         return render(best) + (best,)
 
@@ -414,7 +415,7 @@ def run(args):
     content = file_hash(bpy, blend)
     file_engine = scene.render.engine
     view = scene.view_settings.view_transform
-    indirect_setting = bool(scene.rsm.indirect)
+    file_rsm = rsm_settings(scene)  # before the renders change scene.rsm.indirect
 
     with tempfile.TemporaryDirectory(prefix="rsm-compare-") as tmp:
         renderer = Renderer(bpy, scene, tmp)
@@ -425,7 +426,7 @@ def run(args):
         oidn = cycles.at_time(rsm["seconds"]) if args.denoise else None
 
     notes = renderer.notes + cycles.notes
-    if not indirect_setting:
+    if not file_rsm["indirect"]:
         notes.append("The file turns RSM's indirect light off; the comparison renders it on.")
     if view != "Standard":
         notes.append(f"The file's view transform is {view}; the display values compared are "
@@ -464,7 +465,7 @@ def run(args):
         "blender": bpy.app.version_string, "file_engine": file_engine,
         "figures": {k: {m: finite_or_none(v) for m, v in f.items()} for k, f in figures.items()},
         "times": times, "rsm_stages": rsm["timing"].get("stats", {}),
-        "rsm_stats_line": rsm["stats_line"], "rsm_settings": rsm_settings(scene),
+        "rsm_stats_line": rsm["stats_line"], "rsm_settings": file_rsm,
         "cycles": {"file": cycles.file_settings, "reference": reference["settings"],
                    "converged": bool(args.converged), "noise": reference["noise"],
                    "cached": reference["cached"], "rendered_now": cycles.rendered},
@@ -508,92 +509,117 @@ def format_figure(value, fmt):
     return "n/a" if value is None else fmt.format(value)
 
 
-def write_html(report, out):
-    e = html.escape
-    t = report["times"]
+STYLE = ("body{font-family:sans-serif;background:#222;color:#ddd;margin:16px}"
+         "img{image-rendering:pixelated;width:320px;margin:2px}table{border-collapse:collapse}"
+         "td.images{white-space:nowrap}"
+         "td,th{padding:4px 8px;border-bottom:1px solid #444;text-align:left;vertical-align:top}"
+         "figure{display:inline-block;margin:0}.warn{color:#fc6}code{color:#9cf}")
+
+
+def _fig(figures, metric):
+    fmt = next(f for m, _, f in FIGURE_LABELS if m == metric)
+    return format_figure(figures[metric], fmt)
+
+
+def _summary(report):
+    t, head, cycles = report["times"], report["figures"]["image"], report["cycles"]
+    ref = cycles["reference"]
+    how = "converged reference" if cycles["converged"] else "the file's Cycles settings"
+    return (f"<p>RSM is <b>{_fig(head, 'rel_rmse')}</b> from Cycles (rel RMSE), bias "
+            f"<b>{_fig(head, 'bias')}</b>, FLIP <b>{_fig(head, 'flip')}</b>, "
+            f"<b>{_fig(head, 'fail_share')}</b> of pixels off by more than {metrics.FAIL_DIFF} "
+            f"in display value. RSM took <b>{t['rsm']:.2f} s</b>, Cycles "
+            f"<b>{t['cycles']:.2f} s</b> ({ref['samples']} samples, {how}"
+            + (f", noise {cycles['noise']:.2%}" if cycles["noise"] is not None else "")
+            + (", from the cache" if cycles["cached"] else "")
+            + f"): <b>{t['ratio']:.1f}x</b> RSM's time.</p>")
+
+
+def _images(report):
     fig = report["figures"]
-    head = fig["image"]
-    cyc = report["cycles"]["reference"]
-    ref_how = ("converged reference" if report["cycles"]["converged"]
-               else "the file's Cycles settings")
-    noise = report["cycles"]["noise"]
-    summary = (f"RSM is <b>{format_figure(head['rel_rmse'], '{:.2%}')}</b> from Cycles (rel RMSE), "
-               f"bias <b>{format_figure(head['bias'], '{:+.2%}')}</b>, FLIP "
-               f"<b>{format_figure(head['flip'], '{:.3f}')}</b>, "
-               f"<b>{format_figure(head['fail_share'], '{:.2%}')}</b> of pixels off by more "
-               f"than {metrics.FAIL_DIFF} in display value. RSM took <b>{t['rsm']:.2f} s</b>, "
-               f"Cycles <b>{t['cycles']:.2f} s</b> ({cyc['samples']} samples, {ref_how}"
-               + (f", noise {noise:.2%}" if noise is not None else "")
-               + (", from the cache" if report["cycles"]["cached"] else "")
-               + f"): <b>{t['ratio']:.1f}x</b> RSM's time.")
-    parts = [
-        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
-        f"<title>RSM against Cycles: {e(os.path.basename(report['blend']))}</title><style>"
-        "body{font-family:sans-serif;background:#222;color:#ddd;margin:16px}"
-        "img{image-rendering:pixelated;width:320px;margin:2px}table{border-collapse:collapse}"
-        "td.images{white-space:nowrap}"
-        "td,th{padding:4px 8px;border-bottom:1px solid #444;text-align:left;vertical-align:top}"
-        "figure{display:inline-block;margin:0}.warn{color:#fc6}code{color:#9cf}"
-        "</style></head><body>",
-        f"<h1>RSM against Cycles: {e(os.path.basename(report['blend']))}</h1>",
-        f"<p>Scene '{e(report['scene'])}', frame {report['frame']}, "
-        f"{report['size'][0]} x {report['size'][1]} px, Blender {e(report['blender'])}. "
-        f"<code>{e(report['blend'])}</code></p>",
-        f"<p>{summary}</p>"]
-    parts.append("<h2>Images</h2><table>")
+    parts = ["<h2>Images</h2><table>"]
     for label, a, b, key in ROWS:
         if key not in fig:
             continue
         names = ("Cycles + OIDN", "Cycles reference") if key == "cycles_oidn" else ("RSM", "Cycles")
-        figs = "<br>".join(f"{lab} = {format_figure(fig[key][m], fmt)}"
-                           for m, lab, fmt in FIGURE_LABELS)
+        figs = "<br>".join(f"{lab} = {_fig(fig[key], m)}" for m, lab, _ in FIGURE_LABELS)
         imgs = "".join(f"<figure><img src='{src}.png' alt='{cap}'><figcaption>{cap}"
                        "</figcaption></figure>"
                        for src, cap in ((a, names[0]), (b, names[1]),
                                         (f"{a}-diff", f"|difference| x {metrics.AMPLIFY:g}")))
-        parts.append(f"<tr><td><b>{e(label)}</b><br>{figs}</td><td class='images'>{imgs}</td>"
-                     "</tr>")
+        parts.append(f"<tr><td><b>{html.escape(label)}</b><br>{figs}</td>"
+                     f"<td class='images'>{imgs}</td></tr>")
     parts.append(f"</table><p>Display values: the Standard view (sRGB, clamped), 8 bits; the "
                  f"difference is of those values, amplified {metrics.AMPLIFY:g}x. Rel RMSE: "
                  "RMSE over pixels and RGB of the linear images over the Cycles image's mean; "
                  "bias: the mean's ratio less one; FLIP: mean LDR-FLIP of the sRGB images"
                  + ("" if report["flip_available"] else " (n/a: this Python has no "
                     "flip-evaluator; <code>pip install flip-evaluator</code>)") + ".</p>")
+    return parts
 
+
+def _times(report):
+    t, cycles = report["times"], report["cycles"]
+    ref = cycles["reference"]
     rows = [("RSM", t["rsm"], report["rsm_stats_line"]),
             ("RSM, direct light only", t["rsm_direct"], ""),
-            (f"Cycles ({cyc['samples']} samples, {cyc['max_bounces']} bounces"
-             + (f", {cyc['denoiser']}" if cyc["denoise"] else "") + ")", t["cycles"],
-             "from the cache" if report["cycles"]["cached"] else "rendered now"),
+            (f"Cycles ({ref['samples']} samples, {ref['max_bounces']} bounces"
+             + (f", {ref['denoiser']}" if ref["denoise"] else "") + ")", t["cycles"],
+             "from the cache" if cycles["cached"] else "rendered now"),
             ("Cycles, direct light only", t["cycles_direct"], "")]
-    if report["cycles_oidn"]:
-        o = report["cycles_oidn"]
-        rows.append((f"Cycles + OIDN ({o['samples']} samples)", o["seconds"],
-                     "from the cache" if o["cached"] else "rendered now"))
-    parts.append("<h2>Times</h2><table><tr><th>render</th><th>seconds</th><th></th></tr>")
-    parts += [f"<tr><td>{e(a)}</td><td>{s:.3f}</td><td>{e(c)}</td></tr>" for a, s, c in rows]
-    parts.append(f"</table><p>Cycles / RSM: {t['ratio']:.2f}x (the wall time of "
-                 "<code>bpy.ops.render.render</code>, export to pixels, in one Blender).</p>")
+    oidn = report["cycles_oidn"]
+    if oidn:
+        rows.append((f"Cycles + OIDN ({oidn['samples']} samples)", oidn["seconds"],
+                     "from the cache" if oidn["cached"] else "rendered now"))
+    e = html.escape
+    return (["<h2>Times</h2><table><tr><th>render</th><th>seconds</th><th></th></tr>"]
+            + [f"<tr><td>{e(a)}</td><td>{s:.3f}</td><td>{e(c)}</td></tr>" for a, s, c in rows]
+            + [f"</table><p>Cycles / RSM: {t['ratio']:.2f}x (the wall time of "
+               "<code>bpy.ops.render.render</code>, export to pixels, in one Blender).</p>"])
 
-    parts.append("<h2>RSM's render plan</h2><table><tr><th>light</th><th>direct</th>"
-                 "<th>shadow views</th><th>bounce</th><th>skipped</th></tr>")
-    for p in report["plan"]:
-        parts.append(f"<tr><td>{e(str(p.get('light', '')))}</td><td>{'yes' if p['direct'] else 'no'}"
-                     f"</td><td>{p['shadow_views']}</td><td>{'yes' if p['gather'] else 'no'}"
-                     f"</td><td>{e(p['reason'] or '-')}</td></tr>")
-    parts.append("</table>")
-    parts.append("<h2>What RSM renders differently in this file</h2>")
+
+def _plan(report):
+    def yes(flag):
+        return "yes" if flag else "no"
+    return (["<h2>RSM's render plan</h2><table><tr><th>light</th><th>direct</th>"
+             "<th>shadow views</th><th>bounce</th><th>skipped</th></tr>"]
+            + [f"<tr><td>{html.escape(str(p['light']))}</td><td>{yes(p['direct'])}</td>"
+               f"<td>{p['shadow_views']}</td><td>{yes(p['gather'])}</td>"
+               f"<td>{html.escape(p['reason'] or '-')}</td></tr>" for p in report["plan"]]
+            + ["</table>"])
+
+
+def _differences(report):
     items = [("warn", w) for w in report["warnings"]] + [("", n) for n in report["notes"]]
-    parts.append("<ul>" + "".join(f"<li class='{c}'>{e(m)}</li>" for c, m in items) + "</ul>"
-                 if items else "<p>The export raised no warning.</p>")
-    parts.append("<h2>Settings</h2><table>")
-    parts.append(f"<tr><td>RSM (scene.rsm)</td><td><code>{e(json.dumps(report['rsm_settings']))}"
-                 "</code></td></tr>")
-    parts.append(f"<tr><td>Cycles reference</td><td><code>{e(json.dumps(cyc))}</code></td></tr>")
-    parts.append(f"<tr><td>Cycles in the file</td><td><code>"
-                 f"{e(json.dumps(report['cycles']['file']))}</code></td></tr></table>")
-    parts.append("<p>Figures: <code>report.json</code>; linear images: <code>images.npz</code>."
-                 "</p></body></html>\n")
+    body = ("<ul>" + "".join(f"<li class='{c}'>{html.escape(m)}</li>" for c, m in items)
+            + "</ul>" if items else "<p>The export raised no warning.</p>")
+    return ["<h2>What RSM renders differently in this file</h2>", body]
+
+
+def _settings(report):
+    rows = (("RSM (scene.rsm)", report["rsm_settings"]),
+            ("Cycles reference", report["cycles"]["reference"]),
+            ("Cycles in the file", report["cycles"]["file"]))
+    return (["<h2>Settings</h2><table>"]
+            + [f"<tr><td>{label}</td><td><code>{html.escape(json.dumps(values))}</code></td>"
+               "</tr>" for label, values in rows]
+            + ["</table><p>Figures: <code>report.json</code>; linear images: "
+               "<code>images.npz</code>.</p>"])
+
+
+def write_html(report, out):
+    """The report's page, report.html in ``out`` beside the PNGs write_pngs wrote."""
+    e = html.escape
+    name = e(os.path.basename(report["blend"]))
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>RSM against Cycles: "
+             f"{name}</title><style>{STYLE}</style></head><body>",
+             f"<h1>RSM against Cycles: {name}</h1>",
+             f"<p>Scene '{e(report['scene'])}', frame {report['frame']}, "
+             f"{report['size'][0]} x {report['size'][1]} px, Blender {e(report['blender'])}. "
+             f"<code>{e(report['blend'])}</code></p>", _summary(report)]
+    for section in (_images, _times, _plan, _differences, _settings):
+        parts += section(report)
+    parts.append("</body></html>\n")
     with open(os.path.join(out, "report.html"), "w") as f:
         f.write("".join(parts))
 
