@@ -10,6 +10,7 @@ references are cached there too, so a run renders them only once.
 
 import hashlib
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -115,33 +116,33 @@ def test_rerun_renders_only_rsm_and_stays_within_the_table(blender, first_run, r
     assert not failures, "\n".join(failures) + f"\nreport: {again.report}"
 
 
-def test_plugin_fails_a_test_whose_threshold_the_scene_misses(blender, first_run, tmp_path):
-    """A pytest run of a user's test file with the plugin: the threshold the scene meets
-    passes, the one it misses fails with the figure, its limit and the report's path."""
-    blend, first = first_run
-    rel = first.figures["image"]["rel_rmse"]
+def test_plugin_fails_a_test_whose_threshold_the_scene_misses(tmp_path):
+    """A pytest run of a user's test file with the plugin (in bpy 4.5; the command under both
+    Blenders is the tests above): the threshold the scene meets passes, the one it misses
+    fails with the figure, its limit and the report's path."""
+    blend = user_blend("bpy")
     (tmp_path / "pytest.ini").write_text("[pytest]\n")  # the user's project, not this one
     (tmp_path / "test_shots.py").write_text(textwrap.dedent(f"""
         BLEND = {blend!r}
 
         def test_within(rsm_compare):
-            rsm_compare(BLEND, bounces=1).check(rel_rmse={2 * rel!r})
+            rsm_compare(BLEND, bounces=1).check(rel_rmse=1.0, bias=0.5)
 
         def test_over(rsm_compare):
-            rsm_compare(BLEND, bounces=1).check(rel_rmse={rel / 2!r}, bias=1.0)
+            rsm_compare(BLEND, bounces=1).check(rel_rmse=0.01, bias=0.5)
     """))
     env = dict(os.environ, PYTHONPATH=os.path.join(bh.REPO, "addon"))
     run = subprocess.run(
         [sys.executable, "-m", "pytest", "-p", "rsm_render.testing", "-p", "no:cacheprovider",
-         "-q", "--rsm-compare-cache", COMPARE_CACHE, "--rsm-blender", executable(blender),
+         "-q", "--rsm-compare-cache", COMPARE_CACHE, "--rsm-blender", executable("bpy"),
          "--rsm-report-dir", str(tmp_path / "reports"), "test_shots.py"],
         cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
     out = run.stdout + run.stderr
     assert run.returncode == 1, out
     assert "1 failed, 1 passed" in out, out
-    report = os.path.join(str(tmp_path / "reports"), "test_shots-test_over",
-                          "user_scene-0", "report.html")
-    assert f"rel_rmse = {rel:.4g}, over the limit {rel / 2:.4g}" in out, out
+    assert re.search(r"rel_rmse = 0\.[0-9]+, over the limit 0\.01$", out, re.M), out
+    report = os.path.join(str(tmp_path / "reports"), "test_shots-test_over", "user_scene-0",
+                          "report.html")
     assert f"report: {report}" in out and os.path.exists(report), out
 
 
@@ -180,3 +181,22 @@ def test_command_says_what_is_wrong(tmp_path):
         run = subprocess.run([python, "-m", "rsm_render.compare", *args], capture_output=True,
                              text=True, timeout=120, env=env, cwd=tmp_path)
         assert (run.returncode, message in run.stderr) == (status, True), run.stderr
+
+
+def test_converged_reference_quadruples_samples_until_its_noise_is_low(blender, first_run,
+                                                                       tmp_path):
+    """--converged: two seeds without denoiser or adaptive sampling, their noise measured and
+    reported; a noise target not reached within --max-samples is said so. (Targets the
+    file's 32 samples meet or miss, to keep it quick.)"""
+    blend, _ = first_run
+    options = dict(bounces=1, converged=True, cache=COMPARE_CACHE, blender=executable(blender))
+    met = testing.compare(blend, str(tmp_path / "met"), noise=0.5, **options)
+    ref, noise = met.data["cycles"]["reference"], met.data["cycles"]["noise"]
+    assert (ref["samples"], ref["denoise"], ref["adaptive"], ref["seed"]) == (32, False, False, 1)
+    assert 0.0 < noise <= 0.5
+    assert not any("denoised" in n for n in met.data["notes"])
+    missed = testing.compare(blend, str(tmp_path / "missed"), noise=noise / 2, max_samples=64,
+                             **options)
+    assert missed.data["cycles"]["noise"] == noise  # the same two renders, from the cache
+    assert missed.data["cycles"]["rendered_now"] == []
+    assert any("128 samples would pass --max-samples (64)" in n for n in missed.data["notes"])

@@ -61,17 +61,18 @@ def command(blender, blend, options):
     return [blender, "-m", "rsm_render.compare", os.path.abspath(blend), *options]
 
 
-def compare(blend, out, frame=None, samples=None, bounces=None, converged=False, denoise=False,
-            cache=None, blender=None, timeout=3600):
+def compare(blend, out, frame=None, samples=None, bounces=None, converged=False, noise=None,
+            max_samples=None, denoise=False, cache=None, blender=None, timeout=3600):
     """Run the comparison command on a .blend into the folder ``out``; return its Comparison.
-    Raises CompareFailed when it wrote no report."""
+    The options are the command's (python -m rsm_render.compare --help). Raises CompareFailed
+    when it wrote no report."""
     blender = blender or default_blender()
     if not blender:
         raise CompareFailed("no Blender: install the bpy module (pip install bpy) or the "
                             "Blender program, or give --rsm-blender")
     options = ["-o", os.path.abspath(out)]
     for name, value in (("--frame", frame), ("--samples", samples), ("--bounces", bounces),
-                        ("--cache", cache)):
+                        ("--noise", noise), ("--max-samples", max_samples), ("--cache", cache)):
         if value is not None:
             options += [name, str(value)]
     options += (["--converged"] if converged else []) + (["--denoise"] if denoise else [])
@@ -151,8 +152,9 @@ def _slug(text):
 
 @pytest.fixture
 def rsm_compare(request, tmp_path):
-    """rsm_compare(blend, frame=None, samples=None, bounces=None, converged=False,
-    denoise=False, blender=None) -> Comparison, its report in the test's folder."""
+    """rsm_compare(blend, frame=None, samples=None, bounces=None, converged=False, noise=None,
+    max_samples=None, denoise=False, blender=None) -> Comparison, its report in the test's
+    folder."""
     config = request.config
     root = config.getoption("rsm_report_dir")
     calls = []
