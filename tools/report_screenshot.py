@@ -2,7 +2,8 @@
 would make the report: build examples/make_user_scene.py's file, run the comparison command on
 it, and photograph the page with a headless browser.
 
-    .venv/bin/python tools/report_screenshot.py [--res 320] [--out examples/compare_report.png]
+    .venv/bin/python tools/report_screenshot.py [--res 320] [--samples 256]
+        [--out examples/compare_report.png]
 
 Needs the bpy module in this Python and Chromium (``apt-get install chromium``; only this tool
 uses it). The file, the report and the reference cache go to examples/out/. The figures and
@@ -23,6 +24,8 @@ WINDOW = (1400, 2400)  # the browser window in CSS pixels: the page's width, and
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--res", type=int, default=320, help="the scene's width in pixels")
+    p.add_argument("--samples", type=int, default=256,
+                   help="the Cycles reference's samples (the file's are 32)")
     p.add_argument("--out", default=os.path.join(REPO, "examples", "compare_report.png"))
     a = p.parse_args()
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -34,8 +37,8 @@ def main():
                     "--res", str(a.res)], check=True)
     env = dict(os.environ, PYTHONPATH=os.path.join(REPO, "addon"))
     subprocess.run([sys.executable, "-m", "rsm_render.compare", blend, "--bounces", "1",
-                    "--denoise", "-o", report, "--cache", os.path.join(OUT_DIR, "cache")],
-                   check=True, env=env)
+                    "--samples", str(a.samples), "--denoise", "-o", report, "--cache",
+                    os.path.join(OUT_DIR, "cache")], check=True, env=env)
     page = os.path.join(report, "report.html")
     subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
                     f"--window-size={WINDOW[0]},{WINDOW[1]}", f"--screenshot={a.out}",

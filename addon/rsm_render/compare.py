@@ -326,7 +326,7 @@ class Cycles:
                     denoiser="OPENIMAGEDENOISE", seed=seed)
         bounces = base["max_bounces"] if self.args.bounces is None else self.args.bounces
         index = os.path.join(self.cache_dir, f"oidn-times-{self._key('oidn-times', **base)}.json")
-        times = {}
+        times, results = {}, {}
         if os.path.exists(index):
             with open(index) as f:
                 times = {int(k): v for k, v in json.load(f).items()}
@@ -337,10 +337,10 @@ class Cycles:
                                   samples=samples, bounces=bounces, seed=seed, denoise=True,
                                   adaptive=False)
             times[samples] = result[1]
+            results[samples] = result + (samples,)
             os.makedirs(self.cache_dir, exist_ok=True)
             with open(index, "w") as f:
                 json.dump(times, f)
-            return result
 
         def off(samples):  # how far a render's time is from RSM's, as a log ratio
             return abs(math.log(times[samples] / seconds))
@@ -349,7 +349,8 @@ class Cycles:
         near = [s for s in times if off(s) <= tolerance]
         if near:
             best = min(near, key=off)
-            return render(best) + (best,)
+            render(best)
+            return results[best]
         # Time is about fixed + per_sample x samples: one sample, a proportional guess, then
         # the samples where the line through the last two renders meets RSM's time.
         tried = [1]
@@ -368,8 +369,7 @@ class Cycles:
                 guess = max(1, int(round(s1 + (seconds - times[s1]) / per_sample)))
             else:  # timing noise (the first denoised render sets OIDN up): proportional
                 guess = max(1, int(round(s1 * seconds / times[s1])))
-        best = min(tried, key=off)
-        return render(best) + (best,)
+        return results[min(tried, key=off)]
 
 
 def render_rsm(renderer, indirect):
