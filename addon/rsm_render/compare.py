@@ -147,10 +147,11 @@ class Renderer:
         log(f"{what} ({self.size[0]} x {self.size[1]})")
         start = time.perf_counter()
         try:
-            bpy.ops.render.render(write_still=True)
+            bpy.ops.render.render()
         except RuntimeError as error:  # the engine's ERROR reports
             raise RenderError(f"{what}: {str(error).strip()}") from None
-        seconds = time.perf_counter() - start
+        seconds = time.perf_counter() - start  # as an artist waits for it, not the file write
+        bpy.data.images["Render Result"].save_render(self.exr, scene=self.scene)
         if not os.path.exists(self.exr):
             raise RenderError(f"{what}: Blender wrote no image")
         image = bpy.data.images.load(self.exr, check_existing=False)
@@ -575,7 +576,8 @@ def _times(report):
     return (["<h2>Times</h2><table><tr><th>render</th><th>seconds</th><th></th></tr>"]
             + [f"<tr><td>{e(a)}</td><td>{s:.3f}</td><td>{e(c)}</td></tr>" for a, s, c in rows]
             + [f"</table><p>Cycles / RSM: {t['ratio']:.2f}x (the wall time of "
-               "<code>bpy.ops.render.render</code>, export to pixels, in one Blender).</p>"])
+               "<code>bpy.ops.render.render</code>, export to pixels, without writing the image, in "
+               "one Blender).</p>"])
 
 
 def _plan(report):
