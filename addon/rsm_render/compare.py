@@ -576,8 +576,8 @@ def _times(report):
     return (["<h2>Times</h2><table><tr><th>render</th><th>seconds</th><th></th></tr>"]
             + [f"<tr><td>{e(a)}</td><td>{s:.3f}</td><td>{e(c)}</td></tr>" for a, s, c in rows]
             + [f"</table><p>Cycles / RSM: {t['ratio']:.2f}x (the wall time of "
-               "<code>bpy.ops.render.render</code>, export to pixels, without writing the image, in "
-               "one Blender).</p>"])
+               "<code>bpy.ops.render.render</code>, export to pixels, without writing the "
+               "image, in one Blender).</p>"])
 
 
 def _plan(report):
