@@ -553,7 +553,9 @@ def _images(report):
     parts.append(f"</table><p>Display values: the Standard view (sRGB, clamped), 8 bits; the "
                  f"difference is of those values, amplified {metrics.AMPLIFY:g}x. Rel RMSE: "
                  "RMSE over pixels and RGB of the linear images over the Cycles image's mean; "
-                 "bias: the mean's ratio less one; FLIP: mean LDR-FLIP of the sRGB images"
+                 "bias: the mean's ratio less one; FLIP: mean LDR-FLIP of the sRGB images. "
+                 "Direct light: RSM without its bounce, Cycles with no bounce; indirect light: "
+                 "each engine's image less its direct light"
                  + ("" if report["flip_available"] else " (n/a: this Python has no "
                     "flip-evaluator; <code>pip install flip-evaluator</code>)") + ".</p>")
     return parts
