@@ -2,7 +2,7 @@
 would make the report: build examples/make_user_scene.py's file, run the comparison command on
 it, and photograph the page with a headless browser.
 
-    .venv/bin/python tools/report_screenshot.py [--res 320] [--samples 256]
+    .venv/bin/python tools/report_screenshot.py [--res 320] [--samples 256] [--rebuild]
         [--out examples/compare_report.png]
 
 Needs the bpy module in this Python and Chromium (``apt-get install chromium``; only this tool
@@ -26,6 +26,8 @@ def main():
     p.add_argument("--res", type=int, default=320, help="the scene's width in pixels")
     p.add_argument("--samples", type=int, default=256,
                    help="the Cycles reference's samples (the file's are 32)")
+    p.add_argument("--rebuild", action="store_true",
+                   help="build the .blend again (a new file: its references are rendered again)")
     p.add_argument("--out", default=os.path.join(REPO, "examples", "compare_report.png"))
     a = p.parse_args()
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -33,8 +35,9 @@ def main():
         sys.exit("report_screenshot.py: needs Chromium (apt-get install chromium)")
     blend = os.path.join(OUT_DIR, "user_scene", "user_scene.blend")
     report = os.path.join(OUT_DIR, "user_scene-rsm-compare")
-    subprocess.run([sys.executable, os.path.join(REPO, "examples", "make_user_scene.py"), blend,
-                    "--res", str(a.res)], check=True)
+    if a.rebuild or not os.path.exists(blend):  # kept: the references are cached by its bytes
+        subprocess.run([sys.executable, os.path.join(REPO, "examples", "make_user_scene.py"),
+                        blend, "--res", str(a.res)], check=True)
     env = dict(os.environ, PYTHONPATH=os.path.join(REPO, "addon"))
     subprocess.run([sys.executable, "-m", "rsm_render.compare", blend, "--bounces", "1",
                     "--samples", str(a.samples), "--denoise", "-o", report, "--cache",
