@@ -169,18 +169,23 @@ class Renderer:
         return pixels.reshape(height, width, 4), seconds
 
 
+def _hash_file(h, path):
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):  # a shot's .blend can be gigabytes
+            h.update(block)
+
+
 def file_hash(bpy, blend):
     """SHA-256 of the .blend and of every image file it links (not packed), as hex."""
     h = hashlib.sha256()
-    with open(blend, "rb") as f:
-        h.update(f.read())
+    _hash_file(h, blend)
     for image in sorted(bpy.data.images, key=lambda i: i.name):
         if image.packed_file is not None or image.source not in ("FILE", "SEQUENCE", "TILED"):
             continue
         path = bpy.path.abspath(image.filepath)
         if os.path.isfile(path):
-            with open(path, "rb") as f:
-                h.update(image.name.encode() + f.read())
+            h.update(image.name.encode())
+            _hash_file(h, path)
     return h.hexdigest()
 
 
