@@ -194,7 +194,7 @@ def test_converged_reference_quadruples_samples_until_its_noise_is_low(blender, 
     ref, noise = met.data["cycles"]["reference"], met.data["cycles"]["noise"]
     assert (ref["samples"], ref["denoise"], ref["adaptive"], ref["seed"]) == (32, False, False, 1)
     assert 0.0 < noise <= 0.5
-    assert not any("denoised" in n for n in met.data["notes"])
+    assert not any("The Cycles reference is denoised" in n for n in met.data["notes"])
     missed = testing.compare(blend, str(tmp_path / "missed"), noise=noise / 2, max_samples=64,
                              **options)
     assert missed.data["cycles"]["noise"] == noise  # the same two renders, from the cache

@@ -220,6 +220,9 @@ class Cycles:
         self.reference_seeds = []  # the Cycles seeds of the reference, once rendered
         self.file_settings = cycles_settings(self.scene)  # before any render changes them
         self.has_oidn = has_oidn()
+        if self.file_settings["denoise"] and not self.has_oidn:
+            self.notes.append("Cycles' denoiser is on in the file, but this Blender is built "
+                              "without OpenImageDenoise: its Cycles renders are not denoised.")
 
     def _set(self, samples=None, bounces=None, seed=None, denoise=None, adaptive=None):
         scene = self.scene
@@ -238,22 +241,19 @@ class Cycles:
             c.use_denoising = denoise
             if denoise:
                 c.denoiser = "OPENIMAGEDENOISE"
-        if c.use_denoising and not self.has_oidn:
-            note = ("Cycles' denoiser is on in the file, but this Blender is built without "
-                    "OpenImageDenoise: its Cycles renders are not denoised.")
-            if note not in self.notes:
-                self.notes.append(note)
+        if c.use_denoising and not self.has_oidn:  # said once, in __init__
             c.use_denoising = False
 
-    def _key(self, kind, **settings):
-        parts = dict(kind=kind, content=self.content, settings=settings,
+    def _key(self, kind, settings, applied=None):
+        parts = dict(kind=kind, content=self.content, settings=settings, applied=applied,
                      frame=self.scene.frame_current, size=self.renderer.size,
                      blender=self.bpy.app.version_string, format=CACHE_FORMAT)
         return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:24]
 
     def _cached(self, kind, what, settings, **set_args):
-        """(image, seconds, cycles settings, from_cache) of one Cycles render."""
-        path = os.path.join(self.cache_dir, f"{kind}-{self._key(kind, **settings)}.npz")
+        """(image, seconds, cycles settings, from_cache) of one Cycles render: ``settings``
+        those of the file it starts from, ``set_args`` what _set changes of them."""
+        path = os.path.join(self.cache_dir, f"{kind}-{self._key(kind, settings, set_args)}.npz")
         if os.path.exists(path):
             with np.load(path, allow_pickle=False) as d:
                 log(f"{what}: from the cache ({path})")
@@ -331,7 +331,7 @@ class Cycles:
         base = dict(self.file_settings, adaptive=False, denoise=True,
                     denoiser="OPENIMAGEDENOISE", seed=seed)
         bounces = base["max_bounces"] if self.args.bounces is None else self.args.bounces
-        index = os.path.join(self.cache_dir, f"oidn-times-{self._key('oidn-times', **base)}.json")
+        index = os.path.join(self.cache_dir, f"oidn-times-{self._key('oidn-times', base)}.json")
         times, results = {}, {}
         if os.path.exists(index):
             with open(index) as f:
