@@ -48,6 +48,7 @@ add_library(rsm_core STATIC
   csrc/rsm_reflective.c
   csrc/rsm_gather.c
   csrc/rsm_interp.c
+  csrc/rsm_bounces.c
   csrc/rsm_render.c
   csrc/rsm_texture.c
   csrc/rsm_rays.c)

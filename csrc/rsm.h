@@ -144,7 +144,8 @@ typedef struct rsm_scene {
     X(int, threads, 0)            /* 0 = all cores */                                       \
     X(int, indirect, 1)           /* gather one bounce from the RSMs */                     \
     X(int, samples, 400)          /* gather samples per pixel and light */                  \
-    X(float, radius, 1.0f)        /* gather radius as a fraction of the map side */         \
+    X(float, radius, 1.5f)        /* gather radius as a fraction of the map side, at most  \
+                                     the farthest corner's distance                        */ \
     X(int, map_size, 256)         /* RSM texels per side */                                 \
     X(int, shadow_map_size, 1024) /* shadow map texels per side */                          \
     X(int, interpolation, 1)      /* screen-space interpolation of indirect light */        \
@@ -158,6 +159,10 @@ typedef struct rsm_scene {
                                      the gather's samples, chosen by their contribution, 2   \
                                      traced for every sample (the reference) */              \
     X(int, visibility_rays, 32)   /* rays per gather with visibility 1 */                   \
+    X(int, bounces, 1)            /* diffuse bounces at most (1: the RSMs' only); the plan   \
+                                     stops sooner where the next cannot change a pixel     \
+                                     (rsm_bounces.h); the add-on asks for 4, as Cycles     */ \
+    X(int, bounce_points, 1024)   /* points over the scene that carry bounces 2 and on      */ \
     X(int, film_transparent, 0)   /* background alpha 0 */                                  \
     X(int, seed, 0)               /* varies the per-pixel hash */                           \
     X(float, prune_radiance, 3e-5f) /* skip a bounce that cannot add this much radiance: a    \
@@ -216,6 +221,10 @@ typedef struct rsm_stats {
     double interpolated_share;  /* fraction of camera samples whose indirect was interpolated */
     int64_t gather_samples;     /* texel evaluations made by the gather */
     int64_t visibility_rays;    /* segments traced for the bounce's visibility */
+    double time_bounces;        /* the points of the further bounces and their light, s */
+    int bounces;                /* diffuse bounces in the image (0 without any bounce) */
+    int bounce_points;          /* point sides that carry the further bounces' light */
+    char bounce_reason[160];    /* how many bounces ran and why no more */
     int64_t triangles_drawn;    /* camera-view triangles that reached the rasterizer */
     int threads;
     int plan_emission;          /* some material emits: emission is added */

@@ -295,6 +295,10 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "interpolated_share", PyFloat_FromDouble(st->interpolated_share)) < 0 ||
         put(d, "gather_samples", PyLong_FromLongLong(st->gather_samples)) < 0 ||
         put(d, "visibility_rays", PyLong_FromLongLong(st->visibility_rays)) < 0 ||
+        put(d, "time_bounces", PyFloat_FromDouble(st->time_bounces)) < 0 ||
+        put(d, "bounces", PyLong_FromLong(st->bounces)) < 0 ||
+        put(d, "bounce_points", PyLong_FromLong(st->bounce_points)) < 0 ||
+        put(d, "bounce_reason", PyUnicode_DecodeUTF8(st->bounce_reason, (Py_ssize_t)strnlen(st->bounce_reason, sizeof st->bounce_reason), "replace")) < 0 ||
         put(d, "triangles_drawn", PyLong_FromLongLong(st->triangles_drawn)) < 0 ||
         put(d, "threads", PyLong_FromLong(st->threads)) < 0 ||
         put(d, "faces_rendered", PyLong_FromLong(st->faces_rendered)) < 0 ||

@@ -27,6 +27,10 @@ enum { NEAR_K = 3 };
 /* Squared distances, in texel radii^2 (r_p^2), below which a window texel is integrated over
    its footprint: beyond 8 radii the disk's 1 / (d^2 + r_p^2) is within 1.6 % of it. */
 #define NEAR_EXACT_R2 64.0f
+/* The same for the further bounces' points (rsm_bounces.h): within 4 of their radii. They are
+   few and large (a 2 m box's 1024 are 8.6 cm across), so 8 radii would take in a quarter of
+   them near a corner; 4 keeps the energy a closed box's walls pass on within 0.4 % of 8's. */
+#define NEAR_POINT_R2 16.0f
 
 enum { GATHER_BLOCK = 64, TEXEL_FLOATS = (int)(sizeof(rsm_texel) / sizeof(float)), LANES = 8 };
 
@@ -89,10 +93,26 @@ static float polygon_cosine_integral(const v3 *q, int nq, v3 n)
     return 0.5f * fabsf(sum);
 }
 
-/* The texel's footprint integral at x: its radiance Phi_p / (pi A) times pi times the
-   cosine-weighted solid angle of its footprint clipped to x's horizon, as the factor of Phi_p;
-   -1 where the footprint cannot be made (a map ray parallel to the texel's plane). Heights
-   under eps count as the horizon (near_eps). */
+/* The factor of Phi for a patch of area `area` whose corners are c[0..3] (in order around
+   it): its radiance Phi / (pi area) times pi times the cosine-weighted solid angle of the patch
+   clipped to x's horizon. Heights under eps count as the horizon (near_eps). */
+static float patch_term(const v3 c[4], float area, v3 x, v3 n, float eps)
+{
+    /* Clip the patch, relative to x, to x's horizon (Sutherland-Hodgman on one plane). */
+    v3 q[5];
+    int nq = 0;
+    for (int i = 0; i < 4; i++) {
+        const v3 a = v3_sub(c[i], x), b = v3_sub(c[(i + 1) % 4], x);
+        const float ha = v3_dot(a, n) - eps, hb = v3_dot(b, n) - eps;
+        if (ha >= 0.0f) q[nq++] = a;
+        if ((ha >= 0.0f) != (hb >= 0.0f)) q[nq++] = v3_add(a, v3_mul(v3_sub(b, a), ha / (ha - hb)));
+    }
+    if (nq < 3) return 0.0f;
+    return polygon_cosine_integral(q, nq, n) / area;
+}
+
+/* patch_term for a texel's footprint (its square of the map cast onto its plane); -1 where the
+   footprint cannot be made (a map ray parallel to the texel's plane). */
 static float footprint_term(const rsm_view *view, int size, const rsm_texel *t, int tx, int ty,
                             v3 x, v3 n, float eps)
 {
@@ -104,17 +124,23 @@ static float footprint_term(const rsm_view *view, int size, const rsm_texel *t, 
             return -1.0f;
     const float area = 0.5f * v3_len(v3_cross(v3_sub(c[2], c[0]), v3_sub(c[3], c[1])));
     if (!(area > 0.0f) || !isfinite(area)) return -1.0f;
-    /* Clip the footprint, relative to x, to x's horizon (Sutherland-Hodgman on one plane). */
-    v3 q[5];
-    int nq = 0;
-    for (int i = 0; i < 4; i++) {
-        const v3 a = v3_sub(c[i], x), b = v3_sub(c[(i + 1) % 4], x);
-        const float ha = v3_dot(a, n) - eps, hb = v3_dot(b, n) - eps;
-        if (ha >= 0.0f) q[nq++] = a;
-        if ((ha >= 0.0f) != (hb >= 0.0f)) q[nq++] = v3_add(a, v3_mul(v3_sub(b, a), ha / (ha - hb)));
-    }
-    if (nq < 3) return 0.0f;
-    return polygon_cosine_integral(q, nq, n) / area;
+    return patch_term(c, area, x, n, eps);
+}
+
+/* patch_term for a point of the further bounces, taken as the square of its area in its
+   plane (the disk it stands for, squared off along a frame made from its normal). */
+static float point_patch_term(const rsm_texel *t, v3 x, v3 n, float eps)
+{
+    const v3 p = v3_make(t->px, t->py, t->pz), np = rsm_oct_decode(t->n_oct);
+    /* An orthonormal frame from the normal alone (Duff et al. 2017, branchless). */
+    const float sign = copysignf(1.0f, np.z), a = -1.0f / (sign + np.z), b = np.x * np.y * a;
+    const v3 t1 = v3_make(1.0f + sign * np.x * np.x * a, sign * b, -sign * np.x);
+    const v3 t2 = v3_make(b, sign + np.y * np.y * a, -np.y);
+    const float area = RSM_PI * t->r2, h = 0.5f * sqrtf(area);
+    const v3 u = v3_mul(t1, h), v = v3_mul(t2, h);
+    const v3 c[4] = {v3_sub(v3_sub(p, u), v), v3_sub(v3_add(p, u), v), v3_add(v3_add(p, u), v),
+                     v3_add(v3_sub(p, u), v)};
+    return patch_term(c, area, x, n, eps);
 }
 
 /* The disk formula's factor of Phi_p for the texel at float offset i of a map (what
@@ -360,7 +386,11 @@ static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gat
     /* The window's texels, each once: no noise of their own. */
     int n_near = 0;
     const v3 E_near = gather_window(view, m, win, x, n, out_c, out_t, &n_near);
-    const float R = p->radius * (float)size;
+    /* The disk reaches as far as the map's farthest corner and no farther (radius 1.5, the
+       default, is past any corner's distance): no texel is out of reach from a projection near
+       a corner, and none of the samples fall past the map from one near the middle. */
+    const float fx = fmaxf(s, (float)size - s), fy = fmaxf(t, (float)size - t);
+    const float R = fminf(p->radius * (float)size, sqrtf(fx * fx + fy * fy));
     const float scale = p->weighting == RSM_WEIGHTING_PAPER ? 3.0f * RSM_PI * R * R / (float)n_samples
                       : p->weighting == RSM_WEIGHTING_MIXTURE ? 2.0f * RSM_PI / (float)n_samples
                                                               : 2.0f * RSM_PI * R * R / (float)n_samples;
@@ -409,7 +439,7 @@ size_t rsm_gather_capacity(const rsm_rsm *const *rsm, int n_rsm, const rsm_gathe
             cap += params->brute_force ? (size_t)rsm[l]->map[v].size * (size_t)rsm[l]->map[v].size
                                        : (size_t)samples_per_view(rsm[l], params) +
                                              (2 * NEAR_K + 1) * (2 * NEAR_K + 1);
-    return cap;
+    return cap + (size_t)(params->points ? params->n_points : 0);
 }
 
 rsm_status rsm_gather_scratch_alloc(rsm_ctx *ctx, int threads, size_t cap, rsm_gather_scratch *dst)
@@ -535,6 +565,60 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
     return v3_make((float)E[0], (float)E[1], (float)E[2]);
 }
 
+/* Every point's disk term at x, in blocks the compiler vectorizes; with out_c, what each adds
+   and its record. The sum runs in lanes in a fixed order (deterministic, as the samples'). */
+RSM_AVX2_CLONES
+static v3 gather_points(const rsm_texel *points, int n_points, v3 x, v3 n, float *out_c,
+                        const rsm_texel **out_t)
+{
+    const float *tf = (const float *)points;
+    const int32_t *ti = (const int32_t *)points;
+    float acc_r[LANES] = {0}, acc_g[LANES] = {0}, acc_b[LANES] = {0};
+    float br[GATHER_BLOCK], bgc[GATHER_BLOCK], bb[GATHER_BLOCK], bh[GATHER_BLOCK], bd2[GATHER_BLOCK];
+    for (int k0 = 0; k0 < n_points; k0 += GATHER_BLOCK) {
+        const int m_n = n_points - k0 < GATHER_BLOCK ? n_points - k0 : GATHER_BLOCK;
+        for (int j = 0; j < m_n; j++) {
+            const int32_t i = (k0 + j) * TEXEL_FLOATS;
+            const float g = disk_term(tf, ti, i, x, n, &bh[j], &bd2[j]);
+            br[j] = tf[i + 4] * g;
+            bgc[j] = tf[i + 5] * g;
+            bb[j] = tf[i + 6] * g;
+        }
+        /* Points x is near: their patch's exact integral instead of the disk formula (all
+           points have one size; a block with none near is passed over whole). */
+        const float near2 = NEAR_POINT_R2 * points[0].r2;
+        float nearest = FLT_MAX;
+        for (int j = 0; j < m_n; j++) nearest = fminf(nearest, bd2[j]);
+        for (int j = 0; j < m_n && nearest <= near2; j++) {
+            const rsm_texel *t = points + k0 + j;
+            if (!(bd2[j] <= near2)) continue;
+            const float eps = near_eps(t->r2, x);
+            const float g = bh[j] > eps ? point_patch_term(t, x, n, eps) : 0.0f;
+            br[j] = t->fr * g;
+            bgc[j] = t->fg * g;
+            bb[j] = t->fb * g;
+        }
+        if (out_c) {
+            for (int j = 0; j < m_n; j++) {
+                float *c = out_c + 3 * (size_t)(k0 + j);
+                c[0] = br[j];
+                c[1] = bgc[j];
+                c[2] = bb[j];
+                out_t[k0 + j] = points + k0 + j;
+            }
+        }
+        for (int j0 = 0; j0 < m_n; j0 += LANES) {
+            const int m_l = m_n - j0 < LANES ? m_n - j0 : LANES;
+            for (int l = 0; l < m_l; l++) {
+                acc_r[l] += br[j0 + l];
+                acc_g[l] += bgc[j0 + l];
+                acc_b[l] += bb[j0 + l];
+            }
+        }
+    }
+    return v3_make(lane_sum(acc_r), lane_sum(acc_g), lane_sum(acc_b));
+}
+
 v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *params, v3 x, v3 n,
               uint32_t rnd, rsm_gather_scratch *scratch, int64_t *evals, int64_t *rays_traced,
               float *variance)
@@ -557,6 +641,13 @@ v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *par
             var += var_view;
             m += got;
         }
+    }
+    if (params->points && params->n_points > 0) {
+        E = v3_add(E, gather_points(params->points, params->n_points, x, n,
+                                    traced ? scratch->c + 3 * (size_t)m : NULL,
+                                    traced ? scratch->t + m : NULL));
+        *evals += params->n_points;
+        m += traced ? params->n_points : 0;
     }
     if (traced) {
         /* Blocked light takes its share of the noise with it. */

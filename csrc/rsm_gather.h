@@ -17,6 +17,10 @@ typedef struct rsm_gather_params {
                                 angles before the per-pixel rotation (rsm_gather_directions) */
     const rsm_rays *rays;    /* NULL: no visibility (every texel reaches every receiver) */
     int vis_rays;            /* rays per gather; 0: one for every sample that adds light */
+    const rsm_texel *points; /* n_points records of light that has bounced more than once (the
+                                further bounces' points, rsm_bounces.h), each summed, not
+                                sampled; NULL: none */
+    int n_points;
 } rsm_gather_params;
 
 /* Per-thread room for a gather with visibility: each sample's contribution and texel, and the
@@ -31,7 +35,8 @@ typedef struct rsm_gather_scratch {
     unsigned char *occluded;
 } rsm_gather_scratch;
 
-/* Samples one gather holds, for `n_rsm` maps: the sampled gather's, or every texel's. */
+/* Samples one gather holds, for `n_rsm` maps: the sampled gather's, or every texel's, and the
+   points of params. */
 size_t rsm_gather_capacity(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *params);
 /* Room for `threads` gathers of `cap` samples each, in one allocation (freed by
    rsm_gather_scratch_free on the first). */
@@ -56,7 +61,9 @@ void rsm_gather_directions(float *dst, int n);
    every sample, and it traces where the light comes from. `scratch` (the calling thread's) is
    only read with rays. `rays_traced` counts the segments. `variance` (may be NULL) gets an
    estimate of the variance of E's luminance (r + g + b), (W/m^2)^2, from the spread of the
-   samples: what the bilateral filter over the coarse grid weighs differences against. */
+   samples: what the bilateral filter over the coarse grid weighs differences against.
+   params->points are added as texels are, each one (no sampling noise), by the disk formula,
+   and share the visibility rays with the maps' samples. */
 v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *params, v3 x, v3 n,
               uint32_t rnd, rsm_gather_scratch *scratch, int64_t *evals, int64_t *rays_traced,
               float *variance);

@@ -1,6 +1,7 @@
 /* rsm_render.c: the pipeline. Validate, rasterize the camera view, make the render plan (what
- * each light gets and why), render the planned shadow maps and RSMs, gather on the coarse grid,
- * add the indirect light per pixel, then shade each pixel's fragments (its camera samples
+ * each light gets and why), render the planned shadow maps and RSMs, build the ray tracer,
+ * carry the bounces after the first on points over the scene, gather on the coarse grid, add
+ * the indirect light per pixel, then shade each pixel's fragments (its camera samples
  * grouped by triangle, shadows tested per sample) and resolve the pixels (box filter). Each
  * stage is a parallel loop whose tasks own their output rows. */
 #include <float.h>
@@ -8,6 +9,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "rsm_bounces.h"
 #include "rsm_interp.h"
 #include "rsm_shadow.h"
 #include "rsm_texture.h"
@@ -29,6 +31,7 @@ typedef struct render_state {
     int n_lights;
     rsm_light *lights;
     int *light_direct, *light_shadow, *light_rsm; /* the plan: per light, what it gets */
+    double *light_bound;        /* per light: the plan's bound on the radiance its bounce adds */
     int *n_parts;               /* per light: the parts of its direct light (rsm_light_parts) */
     rsm_light *part;            /* RSM_MAX_PARTS per light */
     rsm_shadow_map *shadow;     /* RSM_MAX_PARTS per light, one per part; views.n == 0: none */
@@ -40,6 +43,7 @@ typedef struct render_state {
     float *tri_plane;           /* per triangle plane, for the shadow test (made on first use) */
     rsm_rays rays;              /* the ray tracer over the scene (built when the plan needs it) */
     rsm_gather_scratch *scratch;/* one per thread, for gathers with visibility */
+    rsm_bounces bounces;        /* the points that carry bounces 2 and on */
     rsm_coarse coarse;
     int use_coarse;
     int has_emission, has_background;
@@ -474,6 +478,7 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
     const double bound = rsm_rsm_bounce_bound(rs->ctx, thread, scene, rs->groups, rs->order, L,
                                               rs->world, rs->visible, SUN_RSM_GROW, rs->albedo_max);
     if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
+    rs->light_bound[l] = bound;
     if (plan) {
         plan->map_size = L->map_size > 0 ? L->map_size : set->map_size;
         plan->bounce_bound = bound;
@@ -500,6 +505,8 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->light_direct);
     rsm_free(ctx, rs->light_shadow);
     rsm_free(ctx, rs->light_rsm);
+    rsm_free(ctx, rs->light_bound);
+    rsm_bounces_free(ctx, &rs->bounces);
     rsm_free(ctx, rs->n_parts);
     rsm_free(ctx, rs->part);
     rsm_free(ctx, rs->shadow);
@@ -574,13 +581,14 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     rs.light_direct = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
     rs.light_shadow = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
     rs.light_rsm = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
+    rs.light_bound = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(double));
     rs.n_parts = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
     rs.part = rsm_calloc(&ctx, (size_t)rs.n_lights * RSM_MAX_PARTS, sizeof(rsm_light));
     rs.shadow = rsm_calloc(&ctx, (size_t)rs.n_lights * RSM_MAX_PARTS, sizeof(rsm_shadow_map));
     rs.rsm = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_rsm));
     rs.rsm_list = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_rsm *));
     if (!rs.row_bounds || !rs.row_evals || !rs.row_interp || !rs.row_surface || !rs.row_rays || !rs.lights ||
-        !rs.light_direct || !rs.light_shadow || !rs.light_rsm || !rs.n_parts || !rs.part || !rs.shadow || !rs.rsm || !rs.rsm_list) {
+        !rs.light_direct || !rs.light_shadow || !rs.light_rsm || !rs.light_bound || !rs.n_parts || !rs.part || !rs.shadow || !rs.rsm || !rs.rsm_list) {
         st = RSM_ERR_NOMEM;
         goto done;
     }
@@ -712,7 +720,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         if (stats) stats->time_rays = rsm_now() - t0;
     }
 
-    /* 5. The gather on the coarse grid. */
+    /* 5. The gather's pattern, and each thread's room for its samples with visibility. */
     rs.gather.samples = set->samples;
     rs.gather.radius = set->radius;
     rs.gather.weighting = set->weighting;
@@ -724,6 +732,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     rsm_gather_directions(rs.directions, set->samples);
     rs.gather.directions = rs.directions;
+    const int further = rs.n_rsm > 0 && set->bounces > 1;
     if (rs.rays.scene && set->visibility > 0) {
         rs.gather.rays = &rs.rays;
         rs.gather.vis_rays = set->visibility == 1 ? set->visibility_rays : 0;
@@ -732,13 +741,37 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             st = RSM_ERR_NOMEM;
             goto done;
         }
+        /* The further bounces' points, both sides of each, may all carry light. */
+        const size_t points = further ? 2 * (size_t)set->bounce_points : 0;
         st = rsm_gather_scratch_alloc(&ctx, ctx.threads,
-                                      rsm_gather_capacity(rs.rsm_list, rs.n_rsm, &rs.gather),
+                                      rsm_gather_capacity(rs.rsm_list, rs.n_rsm, &rs.gather) + points,
                                       rs.scratch);
         if (st != RSM_OK) goto done;
     }
+
+    /* 6. The further bounces: points over the scene carry light bounced twice and more. */
     t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.3f, 0.3f);
+    rsm_progress_stage(&ctx, 0.3f, 0.1f);
+    double first_bound = 0.0;
+    for (int l = 0; l < rs.n_lights; l++)
+        if (rs.light_rsm[l]) first_bound += rs.light_bound[l];
+    st = rsm_bounces_build(&ctx, scene, rs.rsm_list, rs.n_rsm, &rs.gather, rs.scratch,
+                           further ? set->bounces : 1, set->bounce_points, (uint32_t)set->seed,
+                           albedo_max, force ? INFINITY : first_bound, force ? 0.0 : set->prune_radiance,
+                           &rs.bounces);
+    if (st != RSM_OK) goto done;
+    rs.gather.points = rs.bounces.point;
+    rs.gather.n_points = rs.bounces.n;
+    if (stats) {
+        stats->time_bounces = rsm_now() - t0;
+        stats->bounces = rs.bounces.ran;
+        stats->bounce_points = rs.bounces.n;
+        snprintf(stats->bounce_reason, sizeof stats->bounce_reason, "%s", rs.bounces.why);
+    }
+
+    /* 7. The gather on the coarse grid. */
+    t0 = rsm_now();
+    rsm_progress_stage(&ctx, 0.4f, 0.2f);
     rs.use_coarse = rs.n_rsm > 0 && set->interpolation && set->interp_step > 1;
     if (rs.use_coarse) {
         rsm_camera_surfaces cs = {scene, &rs.cam, &rs.vb};
@@ -748,7 +781,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     if (stats) stats->time_gather = rsm_now() - t0;
 
-    /* 6. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
+    /* 8. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.6f, 0.25f);
     if (rs.n_rsm > 0) {
@@ -767,7 +800,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     if (stats) stats->time_interp = rsm_now() - t0;
 
-    /* 7. Direct light, emission and the pixels of every plane. */
+    /* 9. Direct light, emission and the pixels of every plane. */
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.85f, 0.15f);
     st = rsm_parallel_for(&ctx, H, shade_row_task, &rs);

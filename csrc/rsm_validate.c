@@ -63,6 +63,11 @@ static memory_parts memory_estimate(const rsm_settings *s, size_t n_vertices, si
     double per_face = sm * 9.0; /* depth, triangle and the thin-occluder flags */
     if (s->indirect) per_face += rm * 32.0;
     m.maps = (double)n_light_faces * per_face + (sm > rm ? sm : rm) * 16.0;
+    /* The further bounces' points, both sides of each (rsm_bounces.c): the side, two fluxes,
+       two gather records, and room for it in each thread's gather scratch (45 bytes a sample;
+       counted for 16 threads). */
+    if (s->indirect && s->bounces > 1)
+        m.maps += (double)s->bounce_points * 2.0 * (36.0 + 24.0 + 64.0 + 16.0 * 45.0);
     /* The scene as the caller holds it (positions, normals, uvs and colours per vertex;
        indices and material per triangle; texels), which the add-on's export made for this
        render; then per triangle two 128-byte setups and their band lists, its plane, the
@@ -101,6 +106,8 @@ rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_
     CHECK_RANGE(brute_force, 0, 1);
     CHECK_RANGE(visibility, 0, 2);
     CHECK_RANGE(visibility_rays, 1, 4096);
+    CHECK_RANGE(bounces, 1, 16);
+    CHECK_RANGE(bounce_points, 1, 1 << 20);
     CHECK_RANGE(film_transparent, 0, 1);
     CHECK_RANGE(prune_radiance, 0.0, 1e30);
     CHECK_RANGE(force_all, 0, 1);

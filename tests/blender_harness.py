@@ -59,6 +59,10 @@ CYCLES_SAMPLES = {
     ("cornell_area", 0): 128,
     ("cornell_spot", 1): 512,
     ("sun_room", 1): 512,
+    ("cornell_spot", 2): 512,
+    ("cornell_spot", 4): 512,
+    ("sun_room", 2): 512,
+    ("sun_room", 4): 512,
     ("thin_wall_10cm", 1): 256,
     ("thin_wall_1cm", 1): 256,
 }
@@ -237,8 +241,12 @@ def render_result(blender, scene, engine, res=RES, bounces=0, samples=None, sett
     """Render and return a Result; raise RenderFailed if no image came out.
 
     CYCLES renders are references: cached in memory and in tests/.cache, always with their
-    region masks. samples=None takes CYCLES_SAMPLES for the scene.
+    region masks. samples=None takes CYCLES_SAMPLES for the scene. RSM renders one bounce
+    unless settings ask for more (the add-on's default is 4): most comparisons are with
+    Cycles at one bounce.
     """
+    if engine == "RSM":
+        settings = dict({"bounces": 1}, **(settings or {}))
     if samples is None:
         samples = CYCLES_SAMPLES.get((scene, bounces), 64)
     if engine == "CYCLES":

@@ -204,8 +204,8 @@ def test_smoke_run(blender, tmp_path):
             assert math.isfinite(float(r[column])), (column, r)
         assert float(r["rel_rmse"]) <= float(r["rel_rmse_measured"])
     stage_columns = [c for c in av.CSV_COLUMNS if c.startswith("stage_")]
-    assert len(stage_columns) == 9  # export, raster, shadow, RSM, rays, gather, interpolation,
-    # shade, hand-back: from the stats line
+    assert len(stage_columns) == 10  # export, raster, shadow, RSM, rays, bounces, gather,
+    # interpolation, shade, hand-back: from the stats line
     for r in rsm:
         for column in stage_columns:
             assert r[column] != "" and math.isfinite(float(r[column])), (

@@ -39,6 +39,25 @@ def test_indirect_vs_cycles(blender, scene, cycles_reference, rsm):
     assert not failures, "\n".join(failures)
 
 
+@pytest.mark.parametrize("bounces", [2, 4])
+@pytest.mark.parametrize("scene", ["cornell_spot", "sun_room"])
+def test_bounces_vs_cycles(blender, scene, bounces, cycles_reference, rsm):
+    """Two and four diffuse bounces against Cycles with as many: mean, relative RMSE and the
+    share of pixels off by more than 0.016; the one-bounce render's error beside them shows
+    what the further bounces bring."""
+    ref = cycles_reference(blender, scene, bounces=bounces)
+    r = rsm(blender, scene, indirect=True, bounces=bounces)
+    one = rsm(blender, scene, **WITH_INDIRECT)
+    extra = {"rel_rmse_one_bounce": bh.rel_rmse(one.image, ref.image)}
+    figures, failures = render_report.compare_with_cycles(
+        f"bounces_vs_cycles/{scene}_{bounces}", bh.BLENDER_IDS[blender], r.image, ref.image,
+        checks=("rel_rmse", "mean_ratio", "fail_share"), extra=extra)
+    bh.record(f"bounces_vs_cycles[{blender}-{scene}-{bounces}]", version=r.version, **figures,
+              rsm_s=r.seconds, one_bounce_s=one.seconds, cycles_s=ref.seconds,
+              cycles_samples=bh.CYCLES_SAMPLES[(scene, bounces)])
+    assert not failures, "\n".join(failures)
+
+
 @pytest.mark.parametrize("surface", ["floor", "back"])
 def test_colour_bleeding(blender, surface, cycles_reference, rsm):
     """White surfaces by the red wall are redder than by the green wall, as in Cycles.

@@ -83,7 +83,7 @@ def parse_args(args):
     p.add_argument("--frame", type=int, help="the frame (default: the file's current frame)")
     p.add_argument("--samples", type=int, help="Cycles samples (default: the file's)")
     p.add_argument("--bounces", type=int,
-                   help="Cycles' max bounces (default: the file's; RSM renders one bounce)")
+                   help="Cycles' max bounces and RSM's Bounces (default: the file's)")
     p.add_argument("--converged", action="store_true",
                    help="a converged reference: two seeds, samples x4 until the noise is under "
                         "--noise, no denoiser, no adaptive sampling")
@@ -421,6 +421,8 @@ def run(args):
     content = file_hash(bpy, blend)
     file_engine = scene.render.engine
     view = scene.view_settings.view_transform
+    if args.bounces is not None:  # like with like: RSM's diffuse bounces as Cycles' max
+        scene.rsm.bounces = max(1, min(args.bounces, 16))
     file_rsm = rsm_settings(scene)  # before the renders change scene.rsm.indirect
 
     with tempfile.TemporaryDirectory(prefix="rsm-compare-") as tmp:
@@ -437,11 +439,10 @@ def run(args):
     if view != "Standard":
         notes.append(f"The file's view transform is {view}; the display values compared are "
                      "the Standard view's (sRGB), as in the project's tests.")
-    bounces = reference["settings"]["max_bounces"]
-    if bounces > 1:
-        notes.append(f"Cycles renders up to {bounces} bounces, RSM one diffuse bounce: light "
-                     "after the first bounce is in the reference only (--bounces 1 compares "
-                     "like with like).")
+    bounces = min(reference["settings"]["max_bounces"], reference["settings"]["diffuse_bounces"])
+    if bounces != file_rsm["bounces"]:
+        notes.append(f"Cycles renders up to {bounces} diffuse bounces, RSM up to "
+                     f"{file_rsm['bounces']} (its Bounces setting; --bounces N sets both).")
     if reference["settings"]["denoise"]:
         notes.append("The Cycles reference is denoised (the file's setting): the denoiser's "
                      "errors are in the reference.")

@@ -13,8 +13,8 @@ MAX_REPORTED_WARNINGS = 20
 
 # Core stages in the order they run: (key in result['stats'], label in the stats line).
 _CORE_STAGES = (("time_raster", "Raster"), ("time_shadow", "Shadow"), ("time_rsm", "RSM"),
-                ("time_rays", "Rays"), ("time_gather", "Gather"), ("time_interp", "Interpolation"),
-                ("time_shade", "Shade"))
+                ("time_rays", "Rays"), ("time_bounces", "Bounces"), ("time_gather", "Gather"),
+                ("time_interp", "Interpolation"), ("time_shade", "Shade"))
 
 
 # The wall times of the last F12 render's parts, for benchmarks (bench/perf.py): export, the
@@ -33,6 +33,8 @@ def stats_line(export_time, stats, handback_time):
             part = f"{label} {stats[key]:.2f}s"
             if key == "time_interp" and "interpolated_share" in stats:
                 part += f" ({100.0 * stats['interpolated_share']:.0f}% interpolated)"
+            if key == "time_bounces" and stats.get("bounces", 0) > 0:
+                part += f" ({stats['bounces']} ran)"
             parts.append(part)
     parts.append(f"Hand-back {handback_time:.2f}s")
     return " | ".join(parts)
@@ -257,6 +259,8 @@ class RSMRenderEngine(bpy.types.RenderEngine):
                                result["plan"]):
             if entry["reason"]:
                 self.report({'INFO'}, f"RSM light '{name}': {entry['reason']}")
+        if not self.is_preview and result["stats"].get("bounce_reason"):
+            self.report({'INFO'}, f"RSM bounces: {result['stats']['bounce_reason']}")
 
     def view_update(self, context, depsgraph):
         viewport.view_update(self, context, depsgraph)

@@ -71,8 +71,9 @@ class RSMSceneSettings(bpy.types.PropertyGroup):
         default=_DEFAULTS["samples"], min=1, max=65536, soft_max=2000)
     radius: FloatProperty(
         name="Radius",
-        description="Gather radius as a fraction of the reflective shadow map's width. Larger "
-                    "reaches light from farther away at the same cost, with more noise",
+        description="Gather radius as a fraction of the reflective shadow map's width, never "
+                    "past the map's farthest corner (1.5 reaches every texel from anywhere). "
+                    "Smaller leaves out light from farther away, with less noise",
         default=_DEFAULTS["radius"], min=0.001, max=1.5, subtype='FACTOR')
     map_size: IntProperty(
         name="Map Size",
@@ -128,6 +129,20 @@ class RSMSceneSettings(bpy.types.PropertyGroup):
              "A ray toward every gather sample: the reference, slowest", 2),
         ),
         default=_VISIBILITY_NAMES[_DEFAULTS["visibility"]])
+    bounces: IntProperty(
+        name="Bounces",
+        description="Diffuse bounces at most, as Cycles' Light Paths > Max Bounces > Diffuse: "
+                    "light that has bounced once lights the scene again from points spread "
+                    "over every surface. The render stops sooner where a further bounce "
+                    "cannot change a displayed pixel (a scene open to the sky, dark "
+                    "materials); the stats line says how many ran",
+        default=4, min=1, max=16, soft_max=8)
+    bounce_points: IntProperty(
+        name="Bounce Points",
+        description="Points spread over every surface that carry the light of the bounces "
+                    "after the first. More follow it into smaller corners; the gather's time "
+                    "grows in proportion",
+        default=_DEFAULTS["bounce_points"], min=1, max=1 << 20, soft_min=64, soft_max=8192)
     visibility_rays: IntProperty(
         name="Visibility Rays",
         description="Rays traced per shaded point for the visibility of its bounce light. "
@@ -154,7 +169,7 @@ class RSMLightSettings(bpy.types.PropertyGroup):
 # scene.rsm attribute -> the core setting it fills (the same name for all of them).
 USER_SETTINGS = ("aa_samples", "seed", "indirect", "samples", "radius", "map_size",
                  "shadow_map_size", "interpolation", "interp_step", "weighting", "visibility",
-                 "visibility_rays")
+                 "visibility_rays", "bounces", "bounce_points")
 
 
 def render_threads(render):

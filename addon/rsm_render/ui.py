@@ -83,6 +83,11 @@ class RSM_RENDER_PT_indirect(RSMButtonsPanel, Panel):
         layout = _split(self.layout)
         layout.active = rsm.indirect
         col = layout.column(align=True)
+        col.prop(rsm, "bounces")
+        sub = col.column(align=True)
+        sub.active = rsm.bounces > 1
+        sub.prop(rsm, "bounce_points", text="Points")
+        col = layout.column(align=True)
         col.prop(rsm, "samples")
         col.prop(rsm, "radius")
         layout.prop(rsm, "map_size")
