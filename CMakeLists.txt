@@ -50,7 +50,8 @@ add_library(rsm_core STATIC
   csrc/rsm_interp.c
   csrc/rsm_render.c
   csrc/rsm_texture.c
-  csrc/rsm_rays.c)
+  csrc/rsm_rays.c
+  csrc/rsm_world.c)
 target_include_directories(rsm_core PUBLIC csrc)
 target_link_libraries(rsm_core PUBLIC embree Threads::Threads m)
 

@@ -2,8 +2,9 @@
  *
  * One call, rsm_render(), turns a scene held in caller-owned flat arrays into caller-owned
  * image planes: direct light from point, spot, sun and area lights in Cycles' units, with
- * shadow maps, plus one bounce of diffuse indirect light gathered from Reflective Shadow Maps
- * (Dachsbacher and Stamminger 2005; see shared/reference/rsm.md).
+ * shadow maps, and from a constant world, shadowed by traced rays; plus one bounce of diffuse
+ * indirect light gathered from the lights' Reflective Shadow Maps (Dachsbacher and Stamminger
+ * 2005; see shared/reference/rsm.md).
  *
  * Units and spaces
  *   - World space in metres, right-handed, Z up. A camera or light looks down its local -Z.
@@ -127,6 +128,10 @@ typedef struct rsm_scene {
     size_t n_lights;
     rsm_camera camera;
     float background[3];          /* radiance seen where no geometry is */
+    float world[3];               /* radiance the world lights surfaces with, W/(m^2 sr), the
+                                     same from every direction (a constant world colour x its
+                                     strength; 0 where the world lights nothing): shadowed by
+                                     the scene, it goes to the direct light */
 } rsm_scene;
 
 /* Settings with their defaults in one place (rsm_settings_default). X(type, name, default).
@@ -158,6 +163,8 @@ typedef struct rsm_scene {
                                      the gather's samples, chosen by their contribution, 2   \
                                      traced for every sample (the reference) */              \
     X(int, visibility_rays, 32)   /* rays per gather with visibility 1 */                   \
+    X(int, world_samples, 128)    /* rays toward the world per grid node (and per pixel where \
+                                     the grid cannot be used) */                              \
     X(int, film_transparent, 0)   /* background alpha 0 */                                  \
     X(int, seed, 0)               /* varies the per-pixel hash */                           \
     X(float, prune_radiance, 3e-5f) /* skip a bounce that cannot add this much radiance: a    \
@@ -213,14 +220,18 @@ typedef struct rsm_stats {
        it cannot be), direct shading with every output plane, and the whole call. */
     double time_raster, time_plan, time_rays, time_shadow, time_rsm, time_gather, time_interp,
         time_shade, time_total;  /* time_rays: building the ray tracer's hierarchy */
+    double time_world;          /* the world's light: its grid and the pixels off the grid */
     double interpolated_share;  /* fraction of camera samples whose indirect was interpolated */
     int64_t gather_samples;     /* texel evaluations made by the gather */
     int64_t visibility_rays;    /* segments traced for the bounce's visibility */
+    int64_t world_rays;         /* rays traced toward the world */
     int64_t triangles_drawn;    /* camera-view triangles that reached the rasterizer */
     int threads;
     int plan_emission;          /* some material emits: emission is added */
     int plan_background;        /* the camera sees the non-black world somewhere */
     int plan_interpolation;     /* the coarse grid was gathered */
+    int plan_world;             /* the world's light was evaluated */
+    char world_reason[160];     /* why it was not, or what of it was left out; empty if none */
     int faces_rendered;         /* light-view faces rasterized (shadow maps and RSMs) */
     int n_plan;                 /* entries in plan (min(n_lights, RSM_MAX_LIGHTS_PLAN)) */
     rsm_light_plan plan[RSM_MAX_LIGHTS_PLAN];

@@ -291,16 +291,20 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "time_gather", PyFloat_FromDouble(st->time_gather)) < 0 ||
         put(d, "time_interp", PyFloat_FromDouble(st->time_interp)) < 0 ||
         put(d, "time_shade", PyFloat_FromDouble(st->time_shade)) < 0 ||
+        put(d, "time_world", PyFloat_FromDouble(st->time_world)) < 0 ||
         put(d, "time_total", PyFloat_FromDouble(st->time_total)) < 0 ||
         put(d, "interpolated_share", PyFloat_FromDouble(st->interpolated_share)) < 0 ||
         put(d, "gather_samples", PyLong_FromLongLong(st->gather_samples)) < 0 ||
         put(d, "visibility_rays", PyLong_FromLongLong(st->visibility_rays)) < 0 ||
+        put(d, "world_rays", PyLong_FromLongLong(st->world_rays)) < 0 ||
         put(d, "triangles_drawn", PyLong_FromLongLong(st->triangles_drawn)) < 0 ||
         put(d, "threads", PyLong_FromLong(st->threads)) < 0 ||
         put(d, "faces_rendered", PyLong_FromLong(st->faces_rendered)) < 0 ||
         put(d, "plan_emission", PyBool_FromLong(st->plan_emission)) < 0 ||
         put(d, "plan_background", PyBool_FromLong(st->plan_background)) < 0 ||
-        put(d, "plan_interpolation", PyBool_FromLong(st->plan_interpolation)) < 0) {
+        put(d, "plan_interpolation", PyBool_FromLong(st->plan_interpolation)) < 0 ||
+        put(d, "plan_world", PyBool_FromLong(st->plan_world)) < 0 ||
+        put(d, "world_reason", PyUnicode_FromString(st->world_reason)) < 0) {
         Py_DECREF(d);
         return NULL;
     }
@@ -406,6 +410,8 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     sc.camera.clip_start = clip[0];
     sc.camera.clip_end = clip[1];
     if (get_float_seq(scene_d, "background", sc.background, 3) < 0) goto out;
+    if (PyDict_GetItemString(scene_d, "world") &&
+        get_float_seq(scene_d, "world", sc.world, 3) < 0) goto out;
     PyObject *ortho = PyDict_GetItemString(scene_d, "cam_ortho");
     sc.camera.ortho = ortho ? PyObject_IsTrue(ortho) : 0;
     if (sc.camera.ortho < 0) goto out;

@@ -122,19 +122,28 @@ static rsm_status filter_row_task(void *user, int64_t gy, int thread)
     return RSM_OK;
 }
 
-rsm_status rsm_coarse_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam, const rsm_rsm *const *rsm,
-                            int n_rsm, const rsm_gather_params *params, int step, uint32_t seed,
-                            rsm_gather_scratch *scratch, rsm_coarse *c)
+rsm_status rsm_coarse_nodes(rsm_ctx *ctx, int W, int H, int step, rsm_coarse *c)
 {
     memset(c, 0, sizeof *c);
-    const int W = cam->view->width, H = cam->view->height;
     c->step = step;
     /* Nodes every `step` pixels, and one on the last row and column so every pixel is inside. */
     c->gw = (W - 1 + step - 1) / step + 1;
     c->gh = (H - 1 + step - 1) / step + 1;
-    const size_t n = (size_t)c->gw * c->gh;
     c->xs = rsm_alloc(ctx, (size_t)c->gw, sizeof(int));
     c->ys = rsm_alloc(ctx, (size_t)c->gh, sizeof(int));
+    if (!c->xs || !c->ys) return RSM_ERR_NOMEM;
+    for (int i = 0; i < c->gw; i++) c->xs[i] = i * step < W - 1 ? i * step : W - 1;
+    for (int i = 0; i < c->gh; i++) c->ys[i] = i * step < H - 1 ? i * step : H - 1;
+    return RSM_OK;
+}
+
+rsm_status rsm_coarse_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam, const rsm_rsm *const *rsm,
+                            int n_rsm, const rsm_gather_params *params, int step, uint32_t seed,
+                            rsm_gather_scratch *scratch, rsm_coarse *c)
+{
+    rsm_status st = rsm_coarse_nodes(ctx, cam->view->width, cam->view->height, step, c);
+    if (st != RSM_OK) return st;
+    const size_t n = (size_t)c->gw * c->gh;
     c->E = rsm_alloc(ctx, n * 3, sizeof(float));
     c->E_raw = rsm_alloc(ctx, n * 3, sizeof(float));
     c->var = rsm_alloc(ctx, n, sizeof(float));
@@ -144,13 +153,11 @@ rsm_status rsm_coarse_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam, const 
     c->valid = rsm_alloc(ctx, n, 1);
     c->row_evals = rsm_calloc(ctx, (size_t)c->gh, sizeof(int64_t));
     c->row_rays = rsm_calloc(ctx, (size_t)c->gh, sizeof(int64_t));
-    if (!c->xs || !c->ys || !c->E || !c->E_raw || !c->var || !c->depth || !c->p || !c->n || !c->valid ||
+    if (!c->E || !c->E_raw || !c->var || !c->depth || !c->p || !c->n || !c->valid ||
         !c->row_evals || !c->row_rays)
         return RSM_ERR_NOMEM;
-    for (int i = 0; i < c->gw; i++) c->xs[i] = i * step < W - 1 ? i * step : W - 1;
-    for (int i = 0; i < c->gh; i++) c->ys[i] = i * step < H - 1 ? i * step : H - 1;
     coarse_job job = {ctx, cam, rsm, n_rsm, params, seed, scratch, c};
-    rsm_status st = rsm_parallel_for(ctx, c->gh, coarse_row_task, &job);
+    st = rsm_parallel_for(ctx, c->gh, coarse_row_task, &job);
     if (st != RSM_OK) return st;
     return rsm_parallel_for(ctx, c->gh, filter_row_task, &job);
 }

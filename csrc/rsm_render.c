@@ -1,8 +1,9 @@
 /* rsm_render.c: the pipeline. Validate, rasterize the camera view, make the render plan (what
- * each light gets and why), render the planned shadow maps and RSMs, gather on the coarse grid,
- * add the indirect light per pixel, then shade each pixel's fragments (its camera samples
- * grouped by triangle, shadows tested per sample) and resolve the pixels (box filter). Each
- * stage is a parallel loop whose tasks own their output rows. */
+ * each light and the world get and why), render the planned shadow maps and RSMs, gather on the
+ * coarse grid, add the indirect light per pixel, add the world's light (rsm_world.c), then
+ * shade each pixel's fragments (its camera samples grouped by triangle, shadows tested per
+ * sample) and resolve the pixels (box filter). Each stage is a parallel loop whose tasks own
+ * their output rows. */
 #include <float.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -12,12 +13,14 @@
 #include "rsm_shadow.h"
 #include "rsm_texture.h"
 #include "rsm_validate.h"
+#include "rsm_world.h"
 
 /* Sun RSMs cover what the camera sees grown by this share of its extent on each side: bounce
    light comes from surfaces near the visible ones. */
 #define SUN_RSM_GROW 0.5f
 
-enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2 };
+/* Purposes of the pixel hash; a shadow's are 1 + 8 x its part (never 5 or 6 mod 8). */
+enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2, PURPOSE_WORLD_PIXEL = 6 };
 
 typedef struct render_state {
     rsm_ctx *ctx;
@@ -47,6 +50,11 @@ typedef struct render_state {
     int64_t *row_evals, *row_interp, *row_surface, *row_rays;
     float *indirect;            /* 3 per pixel: indirect radiance (the output plane, or scratch) */
     int own_indirect;           /* indirect is scratch of ours */
+    int use_world;              /* the plan: the world's light is evaluated */
+    rsm_world_light world_light;
+    rsm_coarse world_grid;      /* its irradiance at the grid's nodes */
+    float *world_direct;        /* 3 per pixel: its diffuse radiance (shadowed), or NULL */
+    int64_t *world_rows;        /* 4 per camera row: the world pass's counters */
     rsm_bounds world, visible;  /* boxes of the scene and of what the camera sees */
     float albedo_max;           /* the brightest albedo anywhere */
     rsm_bounds *groups;         /* boxes of runs of triangles, for the plan's bounds */
@@ -187,15 +195,45 @@ static v3 fragment_albedo_sum(const render_state *rs, const fragment *f, int i, 
     return sum;
 }
 
-/* Indirect light of one row: per pixel, the mean over its camera samples of rho E_ind / pi,
-   interpolated from the coarse grid where the surfaces agree and gathered where they do not.
-   Each fragment's irradiance is looked up once; a fragment that continues the surface of an
-   earlier one (normals within ~11 degrees, on its plane within a pixel) shares its
-   irradiance: it varies over far more than a pixel, and the anti-aliasing samples are there
-   for edges, not for the bounce. */
-static rsm_status indirect_row_task(void *user, int64_t y, int thread)
+/* A light that the render evaluates per camera surface as irradiance E (W/m^2) and hands the
+   pixels as rho E / pi: the RSMs' bounce, and the world's light. Each is read from a coarse
+   grid where the surfaces agree, and evaluated in full (`full`) where they do not. */
+typedef struct irradiance_pass {
+    render_state *rs;
+    const rsm_coarse *grid;     /* NULL: every surface in full */
+    v3 (*full)(const render_state *rs, v3 p, v3 n, v3 ng, uint32_t hash, int thread,
+               int64_t *evals, int64_t *rays);
+    uint32_t purpose;           /* of the pixel hash for `full` */
+    float *plane;               /* 3 per pixel: the mean of rho E / pi over its samples */
+    int64_t *row_evals, *row_interp, *row_surface, *row_rays; /* per camera row */
+} irradiance_pass;
+
+static v3 bounce_full(const render_state *rs, v3 p, v3 n, v3 ng, uint32_t hash, int thread,
+                      int64_t *evals, int64_t *rays)
 {
-    render_state *rs = (render_state *)user;
+    (void)ng;
+    return rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, p, n, hash,
+                      rs->scratch ? &rs->scratch[thread] : NULL, evals, rays, NULL);
+}
+
+static v3 world_full(const render_state *rs, v3 p, v3 n, v3 ng, uint32_t hash, int thread,
+                     int64_t *evals, int64_t *rays)
+{
+    (void)thread;
+    (void)evals;
+    return rsm_world_irradiance(&rs->world_light, p, n, ng, hash, rays);
+}
+
+/* One row of an irradiance pass: per pixel, the mean over its camera samples of rho E / pi,
+   interpolated from the grid where the surfaces agree and evaluated in full where they do
+   not. Each fragment's irradiance is looked up once; a fragment that continues the surface of
+   an earlier one (normals within ~11 degrees, on its plane within a pixel) shares its
+   irradiance: it varies over far more than a pixel, and the anti-aliasing samples are there
+   for edges, not for this light. */
+static rsm_status irradiance_row_task(void *user, int64_t y, int thread)
+{
+    const irradiance_pass *pass = (const irradiance_pass *)user;
+    render_state *rs = pass->rs;
     const rsm_scene *sc = rs->scene;
     const rsm_view *cam = &rs->cam;
     const int W = cam->width, spp = cam->spp;
@@ -209,7 +247,7 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
         if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
         const int64_t e0 = ((int64_t)y * W + x) * spp;
         const int n_frag = pixel_fragments(rs, e0, frag, of);
-        float indirect[3] = {0, 0, 0};
+        float sum[3] = {0, 0, 0};
         int n_rep = 0;
         for (int i = 0; i < n_frag; i++) {
             const fragment *f = &frag[i];
@@ -217,11 +255,11 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
             const rsm_surface s = rsm_surface_at(sc, cam, f->tri, f->b1, f->b2);
             const float depth = rsm_view_depth(cam, s.p);
             const float tol = rsm_pixel_world(cam, depth);
-            v3 E_ind;
+            v3 E;
             int r = 0;
             while (r < n_rep && !rsm_surfaces_agree(rep_p[r], rep_n[r], s.p, s.n, 0.98f, tol)) r++;
             if (r < n_rep) {
-                E_ind = rep_E[r];
+                E = rep_E[r];
                 interp += rep_interp[r] * f->n;
             } else {
                 int interpolated = 0;
@@ -231,32 +269,30 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
                     px = (float)x + 0.5f;
                     py = (float)y + 0.5f;
                 }
-                if (rs->use_coarse &&
-                    rsm_coarse_lookup(&rs->coarse, cam, px, py, s.p, s.n, depth, &E_ind)) {
+                if (pass->grid && rsm_coarse_lookup(pass->grid, cam, px, py, s.p, s.n, depth, &E)) {
                     interpolated = 1;
                 } else {
-                    E_ind = rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s.p, s.n,
-                                       rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, f->first,
-                                                      PURPOSE_SHADE_GATHER),
-                                       rs->scratch ? &rs->scratch[thread] : NULL, &evals, &rays,
-                                       NULL);
+                    E = pass->full(rs, s.p, s.n, s.ng,
+                                   rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, f->first,
+                                                  pass->purpose),
+                                   thread, &evals, &rays);
                 }
                 interp += interpolated * f->n;
                 rep_interp[n_rep] = interpolated;
                 rep_p[n_rep] = s.p;
                 rep_n[n_rep] = s.n;
-                rep_E[n_rep] = E_ind;
+                rep_E[n_rep] = E;
                 n_rep++;
             }
-            add3(indirect, v3_hadamard(fragment_albedo_sum(rs, frag, i, of, e0), E_ind));
+            add3(sum, v3_hadamard(fragment_albedo_sum(rs, frag, i, of, e0), E));
         }
-        float *dst = rs->indirect + 3 * ((size_t)y * W + x);
-        for (int c = 0; c < 3; c++) dst[c] = indirect[c] * scale;
+        float *dst = pass->plane + 3 * ((size_t)y * W + x);
+        for (int c = 0; c < 3; c++) dst[c] = sum[c] * scale;
     }
-    rs->row_evals[y] = evals;
-    rs->row_rays[y] = rays;
-    rs->row_interp[y] = interp;
-    rs->row_surface[y] = surfaces;
+    pass->row_evals[y] = evals;
+    pass->row_rays[y] = rays;
+    pass->row_interp[y] = interp;
+    pass->row_surface[y] = surfaces;
     return RSM_OK;
 }
 
@@ -372,13 +408,16 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
         }
         const size_t p = (size_t)y * W + x;
         const float *indirect = rs->indirect ? rs->indirect + 3 * p : NULL;
+        const float *world = rs->world_direct ? rs->world_direct + 3 * p : NULL;
         if (out->combined) {
             for (int c = 0; c < 4; c++) out->combined[4 * p + c] = combined[c] * inv_spp;
             if (indirect)
                 for (int c = 0; c < 3; c++) out->combined[4 * p + c] += indirect[c];
+            if (world)
+                for (int c = 0; c < 3; c++) out->combined[4 * p + c] += world[c];
         }
         for (int c = 0; c < 3; c++) {
-            if (out->direct) out->direct[3 * p + c] = direct[c] * inv_spp;
+            if (out->direct) out->direct[3 * p + c] = direct[c] * inv_spp + (world ? world[c] : 0.0f);
             if (out->indirect && out->indirect != rs->indirect)
                 out->indirect[3 * p + c] = indirect ? indirect[c] : 0.0f;
             if (out->emission) out->emission[3 * p + c] = emission[c] * inv_spp;
@@ -392,6 +431,18 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
     return RSM_OK;
 }
 
+/* Appends a sentence to a plan's reason (cap chars), after "; " when it holds one already. */
+static void append_reason(char *r, size_t cap, const char *fmt, va_list ap)
+{
+    size_t used = strlen(r);
+    if (used > 0 && used + 2 < cap) {
+        memcpy(r + used, "; ", 3);
+        used += 2;
+    }
+    if (used + 1 >= cap) return;
+    vsnprintf(r + used, cap - used, fmt, ap);
+}
+
 /* Adds a sentence to light l's plan: what was skipped and why. */
 static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
 #if defined(__GNUC__)
@@ -401,16 +452,24 @@ static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
 static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
 {
     if (!stats || l >= RSM_MAX_LIGHTS_PLAN) return;
-    char *r = stats->plan[l].reason;
-    size_t used = strlen(r), cap = sizeof stats->plan[l].reason;
-    if (used > 0 && used + 2 < cap) {
-        memcpy(r + used, "; ", 3);
-        used += 2;
-    }
-    if (used + 1 >= cap) return;
     va_list ap;
     va_start(ap, fmt);
-    vsnprintf(r + used, cap - used, fmt, ap);
+    append_reason(stats->plan[l].reason, sizeof stats->plan[l].reason, fmt, ap);
+    va_end(ap);
+}
+
+/* Adds a sentence to the world's plan. */
+static void world_reason(rsm_stats *stats, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+static void world_reason(rsm_stats *stats, const char *fmt, ...)
+{
+    if (!stats) return;
+    va_list ap;
+    va_start(ap, fmt);
+    append_reason(stats->world_reason, sizeof stats->world_reason, fmt, ap);
     va_end(ap);
 }
 
@@ -488,6 +547,33 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
     return RSM_OK;
 }
 
+/* The plan of the world's light: left out for a black world, when the camera sees no surface,
+   and when it cannot change a pixel by prune_radiance (a surface of albedo rho under a world
+   of radiance L reflects at most rho L). */
+static void plan_world(render_state *rs)
+{
+    const rsm_settings *set = rs->set;
+    const v3 L = v3_load(rs->scene->world);
+    const int force = set->force_all;
+    if (!(v3_max3(L) > 0.0f)) {
+        world_reason(rs->stats, "the world is black (or of strength 0): no world light");
+        return;
+    }
+    if (rs->visible.empty && !force) {
+        world_reason(rs->stats, "the camera sees no surface: no world light");
+        return;
+    }
+    const double bound = (double)rs->albedo_max * (double)v3_max3(L);
+    if (!force && !(bound >= (double)set->prune_radiance)) {
+        world_reason(rs->stats, "the world adds at most %.3g to a pixel, below %.3g: no world light",
+                     bound, (double)set->prune_radiance);
+        return;
+    }
+    rs->use_world = 1;
+    rs->world_light.radiance = L;
+    rs->world_light.samples = set->world_samples;
+}
+
 static void free_state(rsm_ctx *ctx, render_state *rs)
 {
     rsm_vbuffer_free(ctx, &rs->vb);
@@ -519,6 +605,51 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->row_surface);
     rsm_free(ctx, rs->row_rays);
     if (rs->own_indirect) rsm_free(ctx, rs->indirect);
+    rsm_coarse_free(ctx, &rs->world_grid);
+    rsm_free(ctx, rs->world_direct);
+    rsm_free(ctx, rs->world_rows);
+}
+
+/* The world's stage: its grid (unless interpolation is off), then its pass over the pixels.
+   When no node of the grid sees the world (a closed room seen from inside), the pixels are
+   left out: what the grid's nodes cannot see, the surfaces between them hardly can. */
+static rsm_status world_stage(render_state *rs)
+{
+    rsm_ctx *ctx = rs->ctx;
+    const rsm_settings *set = rs->set;
+    const int H = set->height;
+    rs->world_light.rays = &rs->rays;
+    const int use_grid = set->interpolation && set->interp_step > 1;
+    if (use_grid) {
+        rsm_camera_surfaces cs = {rs->scene, &rs->cam, &rs->vb};
+        rsm_status st = rsm_world_grid_build(ctx, &cs, &rs->world_light, set->interp_step,
+                                             (uint32_t)set->seed, &rs->world_grid);
+        if (st != RSM_OK) return st;
+        const size_t n = (size_t)rs->world_grid.gw * rs->world_grid.gh;
+        int lit = 0, nodes = 0;
+        for (size_t i = 0; i < n; i++) {
+            nodes += rs->world_grid.valid[i];
+            lit |= rs->world_grid.valid[i] && v3_max3(v3_load(rs->world_grid.E + 3 * i)) > 0.0f;
+        }
+        if (rs->stats) rs->stats->world_rays += rsm_coarse_rays(&rs->world_grid);
+        if (!lit && !set->force_all) {
+            world_reason(rs->stats, "none of the %d grid nodes on a surface sees the world (a closed "
+                         "room): no world light on the pixels", nodes);
+            rs->use_world = 0;
+            return RSM_OK;
+        }
+    }
+    rs->world_direct = rsm_alloc(ctx, (size_t)set->width * H, 3 * sizeof(float));
+    rs->world_rows = rsm_calloc(ctx, (size_t)H * 4, sizeof(int64_t));
+    if (!rs->world_direct || !rs->world_rows) return RSM_ERR_NOMEM;
+    irradiance_pass pass = {rs, use_grid ? &rs->world_grid : NULL, world_full, PURPOSE_WORLD_PIXEL,
+                            rs->world_direct, rs->world_rows, rs->world_rows + H,
+                            rs->world_rows + 2 * H, rs->world_rows + 3 * H};
+    rsm_status st = rsm_parallel_for(ctx, H, irradiance_row_task, &pass);
+    if (st != RSM_OK) return st;
+    if (rs->stats)
+        for (int y = 0; y < H; y++) rs->stats->world_rays += pass.row_rays[y];
+    return RSM_OK;
 }
 
 rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_output *out,
@@ -640,6 +771,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     if (st != RSM_OK) goto done;
     st = rsm_parallel_for(&ctx, rs.n_lights, plan_light_task, &rs);
     if (st != RSM_OK) goto done;
+    plan_world(&rs);
     const double t_plan = rsm_now() - t0;
     const int force = set->force_all;
 
@@ -701,10 +833,11 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
 
     /* 4. The ray tracer, where the plan needs it: for the visibility of a gathered bounce, and
-       for hard shadows where a shadow map cannot see a thin occluder. */
+       for hard shadows where a shadow map cannot see a thin occluder, and for the world's
+       shadows. */
     int64_t n_thin = 0;
     for (int i = 0; i < rs.n_lights * RSM_MAX_PARTS; i++) n_thin += rs.shadow[i].n_thin;
-    if ((set->visibility > 0 && rs.n_rsm > 0) || n_thin > 0) {
+    if ((set->visibility > 0 && rs.n_rsm > 0) || n_thin > 0 || rs.use_world) {
         t0 = rsm_now();
         st = rsm_rays_build(&ctx, scene, &rs.rays);
         if (st != RSM_OK) goto done;
@@ -750,7 +883,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
 
     /* 6. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
     t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.6f, 0.25f);
+    rsm_progress_stage(&ctx, 0.6f, 0.15f);
     if (rs.n_rsm > 0) {
         if (out->indirect) {
             rs.indirect = out->indirect;
@@ -762,12 +895,24 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             }
             rs.own_indirect = 1;
         }
-        st = rsm_parallel_for(&ctx, H, indirect_row_task, &rs);
+        irradiance_pass bounce = {&rs, rs.use_coarse ? &rs.coarse : NULL, bounce_full,
+                                  PURPOSE_SHADE_GATHER, rs.indirect, rs.row_evals, rs.row_interp,
+                                  rs.row_surface, rs.row_rays};
+        st = rsm_parallel_for(&ctx, H, irradiance_row_task, &bounce);
         if (st != RSM_OK) goto done;
     }
     if (stats) stats->time_interp = rsm_now() - t0;
 
-    /* 7. Direct light, emission and the pixels of every plane. */
+    /* 7. The world's light: at the grid's nodes, then per pixel from them (in full off them). */
+    t0 = rsm_now();
+    rsm_progress_stage(&ctx, 0.75f, 0.1f);
+    if (rs.use_world) {
+        st = world_stage(&rs);
+        if (st != RSM_OK) goto done;
+    }
+    if (stats) stats->time_world = rsm_now() - t0;
+
+    /* 8. Direct light, emission and the pixels of every plane. */
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.85f, 0.15f);
     st = rsm_parallel_for(&ctx, H, shade_row_task, &rs);
@@ -789,6 +934,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         stats->plan_emission = rs.has_emission;
         stats->plan_background = rs.has_background;
         stats->plan_interpolation = rs.use_coarse;
+        stats->plan_world = rs.use_world;
         stats->time_total = rsm_now() - t_start;
     }
     if (callbacks && callbacks->progress) callbacks->progress(callbacks->progress_user, 1.0f);

@@ -9,6 +9,7 @@
 
 #include "rsm_context.h"
 #include "rsm_rays.h"
+#include "rsm_world.h"
 
 void rsm_settings_default(rsm_settings *s)
 {
@@ -56,6 +57,10 @@ static memory_parts memory_estimate(const rsm_settings *s, size_t n_vertices, si
        coarse interpolation grid and per-row sums. */
     m.camera += px * (24.0 * 4.0) + px / ((double)s->interp_step * (double)s->interp_step) * 44.0 +
                 (double)s->height * 64.0 + (double)s->samples * 8.0 + 4096.0;
+    /* The world's light (counted whether the world lights the scene or not): its plane (3
+       floats per pixel), its grid and its per-row counters. */
+    m.camera += px * 12.0 + px / ((double)s->interp_step * (double)s->interp_step) * 41.0 +
+                (double)s->height * 40.0;
     /* Per light face: the shadow depth and triangles stay while the RSMs are made (RSM texels
        are 32 bytes), and the largest face's visibility buffer is alive while it renders. */
     const double sm = (double)s->shadow_map_size * (double)s->shadow_map_size;
@@ -101,6 +106,7 @@ rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_
     CHECK_RANGE(brute_force, 0, 1);
     CHECK_RANGE(visibility, 0, 2);
     CHECK_RANGE(visibility_rays, 1, 4096);
+    CHECK_RANGE(world_samples, 1, RSM_WORLD_MAX_SAMPLES);
     CHECK_RANGE(film_transparent, 0, 1);
     CHECK_RANGE(prune_radiance, 0.0, 1e30);
     CHECK_RANGE(force_all, 0, 1);
@@ -345,5 +351,8 @@ rsm_status rsm_validate_scene(const rsm_scene *sc, char *error)
     for (int c = 0; c < 3; c++)
         if (!(sc->background[c] >= 0.0f && sc->background[c] <= 1e20f))
             return fail(error, "background[%d] = %g must be in [0, 1e20]", c, sc->background[c]);
+    for (int c = 0; c < 3; c++)
+        if (!(sc->world[c] >= 0.0f && sc->world[c] <= 1e20f))
+            return fail(error, "world[%d] = %g must be in [0, 1e20]", c, sc->world[c]);
     return RSM_OK;
 }

@@ -104,6 +104,7 @@ SETTING_VALUES = {
     "map_size": st.sampled_from([1, 4, 8, 0, 1e9, -3]),
     "shadow_map_size": st.sampled_from([1, 8, 32, 0, 1e12]),
     "interp_step": st.sampled_from([1, 2, 4, 0, 65]),
+    "world_samples": st.sampled_from([1, 16, 4096, 0, 4097, -3]),
     "indirect": st.sampled_from([0, 1, 2, True]),
     "threads": st.sampled_from([0, 1, 2, 300, -1]),
     "prune_radiance": st.sampled_from([0.0, 3e-5, 1e31, -1.0]),
@@ -143,7 +144,7 @@ def scenes(draw):
         field = draw(st.sampled_from(["positions", "normals", "triangles", "tri_material",
                                       "mat_albedo", "mat_emission", "lights", "uvs", "colors",
                                       "mat_texture", "mat_flags", "textures", "tex_pixels",
-                                      "background"]))
+                                      "background", "world"]))
         if field in ("positions", "normals"):
             sc[field] = draw(arrays(draw(st.sampled_from([nv, nv - 1, 0, 3])), 3, coords))
         elif field == "triangles":
@@ -169,7 +170,7 @@ def scenes(draw):
                 col = draw(st.integers(0, lights.shape[1] - 1))
                 lights[0, col] = draw(st.one_of(FLOATS, st.integers(-3, 3).map(float)))
             sc[field] = lights.astype(draw(st.sampled_from([np.float32, np.float64])))
-        elif field == "background":
+        elif field in ("background", "world"):
             sc[field] = draw(st.lists(FLOATS, min_size=3, max_size=3))
     return sc
 

@@ -40,6 +40,8 @@ Scene dict (arrays are converted to the dtypes below, C-contiguous):
                   perspective camera (shift and sensor fit included) or in metres for an
                   orthographic one, clip (start, end) in metres
     background    3 floats, the radiance the camera sees where there is no geometry
+    world         3 floats (optional, default black), the radiance of a constant world that
+                  lights the surfaces, W/(m^2 sr): shadowed by the scene, into Diffuse Direct
 
 Settings dict: any key of ``DEFAULT_SETTINGS``; unknown keys are refused.
 """
@@ -196,6 +198,8 @@ def pack_scene(scene):
                                          dtype=np.float32).reshape(2),
         "background": np.ascontiguousarray(scene.get("background", (0.0, 0.0, 0.0)),
                                            dtype=np.float32).reshape(3),
+        "world": np.ascontiguousarray(scene.get("world", (0.0, 0.0, 0.0)),
+                                      dtype=np.float32).reshape(3),
     }
 
 

@@ -83,6 +83,10 @@ static void build(tu_scene *s)
     s->camera.plane[3] = 0.4f;
     s->camera.clip_start = 0.1f;
     s->camera.clip_end = 50.0f;
+    /* A sky, so that the world's grid and its plane are allocated too. */
+    s->world[0] = 0.2f;
+    s->world[1] = 0.3f;
+    s->world[2] = 0.4f;
 }
 
 static void run_until_success(int threads, int interpolation)

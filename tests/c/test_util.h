@@ -138,6 +138,7 @@ typedef struct tu_scene {
     size_t nv, nt, nm, nl;
     rsm_camera camera;
     float background[3];
+    float world[3];
 } tu_scene;
 
 static inline void tu_abort(const char *what)
@@ -277,6 +278,7 @@ static inline rsm_scene tu_scene_view(const tu_scene *s)
     sc.n_lights = s->nl;
     sc.camera = s->camera;
     memcpy(sc.background, s->background, sizeof sc.background);
+    memcpy(sc.world, s->world, sizeof sc.world);
     return sc;
 }
 

@@ -401,6 +401,10 @@ static void test_camera(void)
             char field[32];
             snprintf(field, sizeof field, "background[%d]", c);
             EXPECT_BAD(&s, &set, field, "bad background");
+            build_good(&s);
+            s.world[c] = bad_bg[b];
+            snprintf(field, sizeof field, "world[%d]", c);
+            EXPECT_BAD(&s, &set, field, "bad world");
         }
 }
 
@@ -431,6 +435,7 @@ static const setting_case SETTING_CASES[] = {
     CASE(brute_force, -1, 2),
     CASE(visibility, -1, 3),
     CASE(visibility_rays, 0, 4097),
+    CASE(world_samples, 0, -1, 4097),
     CASE(film_transparent, -1, 2),
     CASE(prune_radiance, -1e-9, NAN, INFINITY, 1e31),
     CASE(force_all, -1, 2),

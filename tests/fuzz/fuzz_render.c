@@ -6,7 +6,7 @@
  *
  * Build and run: tests/fuzz/run.sh [seconds]. Decoding (all reads past the end give 0):
  *   counts: n_vertices % 65, n_triangles % 65, n_materials % 5, n_lights % 5, a flag byte
- *   settings, camera, background, vertices, normals (if flagged), triangles, materials, lights,
+ *   settings, camera, background, world, vertices, normals (if flagged), triangles, materials, lights,
  *   then force_all, prune_radiance (0 bytes: their defaults), the light columns the decoder
  *   does not name (spot_cos and any added later; 0 bytes: 0), and the surface data (UVs,
  *   vertex colours, textures, per-material texture and flags; 0 bytes: none)
@@ -267,6 +267,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     memset(&sc, 0, sizeof sc);
     decode_camera(&r, &sc.camera);
     for (int c = 0; c < 3; c++) sc.background[c] = unit_float(&r);
+    for (int c = 0; c < 3; c++) sc.world[c] = unit_float(&r);
 
     float positions[MAX_V * 3], normals[MAX_V * 3];
     uint32_t triangles[MAX_T * 3];
