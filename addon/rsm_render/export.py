@@ -95,7 +95,7 @@ def export_scene(depsgraph, warn, camera=None, test_break=None):
         "lights": (np.stack(lights) if lights
                    else np.zeros((0, len(core.LIGHT_COLUMNS)), dtype=np.float32)),
         "camera": camera_dict,
-        "background": world_background(scene.world, warn),
+        **world_radiance(scene.world, warn),
     }
 
 
@@ -506,6 +506,9 @@ class MaterialTable:
             if material.as_pointer() not in self.closures:
                 self.closures[material.as_pointer()] = material_closure(material, self.warn,
                                                                         self.textures)
+                if max(self.closures[material.as_pointer()].emission) > 0.0:
+                    self.warn(f"Material '{material.name}' emits light: the camera sees it, but "
+                              "RSM does not yet light other surfaces with it")
             self._row(key, self.closures[material.as_pointer()], flags)
         return self.index[key]
 
@@ -566,6 +569,18 @@ def material_closure(material, warn, textures=None):
     if reader is None:
         return Closure(albedo, emission)
     return Closure(albedo, emission, reader.texture, reader.vertex_color, reader.holdout)
+
+
+def world_radiance(world, warn):
+    """The scene dict's "background" (what the camera sees where there is no geometry) and
+    "world" (the constant radiance that lights the surfaces, shadowed by the scene, into
+    Diffuse Direct): both the world's Background shader, each turned off by the world's ray
+    visibility in Cycles (World > Settings > Ray Visibility: Camera, Diffuse)."""
+    radiance = world_background(world, warn)
+    visibility = getattr(world, "cycles_visibility", None) if world is not None else None
+    seen = bool(getattr(visibility, "camera", True))
+    lights = bool(getattr(visibility, "diffuse", True))
+    return {"background": radiance if seen else BLACK, "world": radiance if lights else BLACK}
 
 
 def world_background(world, warn):

@@ -128,6 +128,13 @@ class RSMSceneSettings(bpy.types.PropertyGroup):
                     "More rays give less noise where light is partly blocked; time grows in "
                     "proportion",
         default=_DEFAULTS["visibility_rays"], min=1, max=4096, soft_max=256)
+    world_samples: IntProperty(
+        name="World Rays",
+        description="Rays toward the world per point where its light is evaluated (the "
+                    "interpolation grid's nodes, and pixels between nodes that disagree), for "
+                    "the world's shadows. More rays give less noise where the sky is partly "
+                    "hidden; time grows in proportion",
+        default=_DEFAULTS["world_samples"], min=1, max=4096, soft_max=1024)
 
 
 class RSMLightSettings(bpy.types.PropertyGroup):
@@ -147,7 +154,8 @@ class RSMLightSettings(bpy.types.PropertyGroup):
 
 # scene.rsm attribute -> the core setting it fills (the same name for all of them).
 USER_SETTINGS = ("aa_samples", "indirect", "samples", "radius", "map_size", "shadow_map_size",
-                 "interpolation", "interp_step", "weighting", "visibility", "visibility_rays")
+                 "interpolation", "interp_step", "weighting", "visibility", "visibility_rays",
+                 "world_samples")
 
 
 def render_threads(render):

@@ -278,6 +278,21 @@ class RSM_WORLD_PT_surface(RSMButtonsPanel, Panel):
         _draw_node_surface(self.layout, context.world, "color")
 
 
+class RSM_WORLD_PT_settings(RSMButtonsPanel, Panel):
+    """The world's light on the scene: how many rays find its shadows (scene.rsm, as Cycles
+    keeps its world sampling settings in this panel)."""
+    bl_label = "Settings"
+    bl_context = "world"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    @classmethod
+    def poll(cls, context):
+        return context.world is not None and super().poll(context)
+
+    def draw(self, context):
+        _split(self.layout).prop(context.scene.rsm, "world_samples")
+
+
 # View layer properties ------------------------------------------------------------------------
 
 class RSM_VIEWLAYER_PT_passes(RSMButtonsPanel, Panel):
@@ -333,6 +348,7 @@ classes = (
     RSM_LIGHT_PT_settings,
     RSM_MATERIAL_PT_surface,
     RSM_WORLD_PT_surface,
+    RSM_WORLD_PT_settings,
     RSM_VIEWLAYER_PT_passes,
     RSM_VIEWLAYER_PT_passes_data,
     RSM_VIEWLAYER_PT_passes_light,
