@@ -33,6 +33,10 @@ TESTS = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(TESTS)
 SCRIPT = os.path.join(TESTS, "blender", "render_scene.py")
 SCENES = os.path.join(TESTS, "blender", "scenes.py")
+# The world-lit scenes: a file and a script of their own, so that adding one leaves the cache
+# keys of scenes.py's references (which hash scenes.py and render_scene.py) as they are.
+WORLD_SCRIPT = os.path.join(TESTS, "blender", "render_world_scene.py")
+WORLD_SCENES = os.path.join(TESTS, "blender", "world_scenes.py")
 CACHE_DIR = os.path.join(TESTS, ".cache")
 OUT_DIR = os.path.join(TESTS, "out")
 FIGURES = os.path.join(OUT_DIR, "figures.txt")
@@ -57,7 +61,16 @@ CYCLES_SAMPLES = {
     ("sun_room", 1): 512,
     ("thin_wall_10cm", 1): 256,
     ("thin_wall_1cm", 1): 256,
+    ("world_suzanne", 0): 512,
 }
+
+
+@functools.lru_cache(maxsize=None)
+def world_scene_names():
+    """The scenes world_scenes.py builds (its build_<name> functions), read without bpy."""
+    import re  # noqa: PLC0415
+    with open(WORLD_SCENES) as f:
+        return frozenset(re.findall(r"^def build_(\w+)\(", f.read(), re.M))
 
 
 def _find_blenders():
@@ -159,7 +172,8 @@ def run_render(blender, scene, engine, res=RES, bounces=0, samples=64, settings=
         if isinstance(value, bool):
             value = "true" if value else "false"
         args += ["--set", f"{key}={value}"]
-    cmd = BLENDERS[blender] + args
+    cmd = (script_command(blender, WORLD_SCRIPT, *args) if scene in world_scene_names()
+           else BLENDERS[blender] + args)
 
     def limit():
         if memory_limit_gb:
@@ -222,6 +236,8 @@ def cache_key(blender, scene, res, bounces, samples, seed):
     parts = dict(scene=scene, res=res, bounces=bounces, samples=samples, seed=seed,
                  blender=blender_version(blender), scenes=_file_hash(SCENES),
                  script=_file_hash(SCRIPT))
+    if scene in world_scene_names():  # its builder and script too (scenes.py's stay unkeyed)
+        parts.update(world_scenes=_file_hash(WORLD_SCENES), world_script=_file_hash(WORLD_SCRIPT))
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:24]
 
 

@@ -70,7 +70,8 @@ def readme_block(table):
              "rel RMSE without the bounce | pixels off by > 0.016 |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
     for key, case in cases.items():
-        if not key.startswith(("direct_vs_cycles/", "indirect_vs_cycles/", "textured_room")):
+        if not key.startswith(("direct_vs_cycles/", "indirect_vs_cycles/", "textured_room",
+                               "world_vs_cycles/")):
             continue
         m = case["metrics"]
         err = _both(m["rel_rmse"], _pct)

@@ -1,0 +1,43 @@
+"""Light from the world against Cycles: Suzanne on a plane under a constant white world,
+direct light only (Cycles with max_bounces 0), the world's shadows traced.
+
+Figures go to stdout (pytest -s) and tests/out/figures.txt; the thresholds are the measured
+figures of tests/figures.json plus their margins; each comparison is a row of
+tests/out/report.html. The issue's target (|bias| <= 1 %, relative RMSE <= 5 % with the
+reference's noise taken out) is asserted beside them.
+"""
+
+import math
+
+import pytest
+
+import blender_harness as bh
+import figure_table
+import render_report
+
+pytestmark = pytest.mark.blender
+
+DIRECT_ONLY = {"indirect": False}
+TARGET_BIAS, TARGET_REL_RMSE = 0.01, 0.05  # issue 15's "done when"
+
+
+@pytest.mark.parametrize("scene", ["world_suzanne"])
+def test_world_vs_cycles(blender, scene, cycles_reference, rsm):
+    """The world's light (shadowed) against Cycles with max_bounces 0: mean, relative RMSE and
+    the share of pixels off by more than 0.016 in display value."""
+    ref = cycles_reference(blender, scene, bounces=0)
+    r = rsm(blender, scene, **DIRECT_ONLY)
+    case = f"world_vs_cycles/{scene}"
+    blender_id = bh.BLENDER_IDS[blender]
+    figures, failures = render_report.compare_with_cycles(
+        case, blender_id, r.image, ref.image, checks=("rel_rmse", "mean_ratio", "fail_share"))
+    noise = figure_table.load()["cases"][case]["reference_noise"].get(blender_id, 0.0)
+    rel_rmse_denoised = math.sqrt(max(figures["rel_rmse"] ** 2 - noise ** 2, 0.0))
+    bias = figures["mean_ratio"] - 1.0
+    bh.record(f"world_vs_cycles[{blender}-{scene}]", version=r.version, **figures,
+              reference_noise=noise, rel_rmse_noise_out=rel_rmse_denoised, rsm_s=r.seconds,
+              cycles_s=ref.seconds, cycles_samples=bh.CYCLES_SAMPLES[(scene, 0)])
+    assert not failures, "\n".join(failures)
+    assert abs(bias) <= TARGET_BIAS, f"bias {bias:+.4f} beyond the issue's target"
+    assert rel_rmse_denoised <= TARGET_REL_RMSE, (
+        f"relative RMSE {rel_rmse_denoised:.4f} (noise out) beyond the issue's target")
