@@ -131,7 +131,17 @@ typedef struct rsm_scene {
     float world[3];               /* radiance the world lights surfaces with, W/(m^2 sr), the
                                      same from every direction (a constant world colour x its
                                      strength; 0 where the world lights nothing): shadowed by
-                                     the scene, it goes to the direct light */
+                                     the scene, it goes to the direct light. With a world map,
+                                     the map's multiplier instead */
+    /* Optional (NULL: none): an equirectangular world map, as Blender's Environment Texture
+       maps it: a direction d (after world_map_rotation) looks up u = 0.5 - atan2(d.y, d.x) /
+       (2 pi), v = 0.5 + asin(d.z) / pi, row 0 at the bottom (v = 0, straight down); linear
+       interpolation, repeating in u. The camera sees background[c] x map(d) where there is no
+       geometry, and surfaces are lit by world[c] x map(d). */
+    const float *world_map;       /* world_map_width x world_map_height x 3 RGB, >= 0, linear */
+    int world_map_width, world_map_height;
+    float world_map_rotation[9];  /* row-major 3 x 3: the lookup direction is this x the
+                                     world direction (the Mapping node); finite */
 } rsm_scene;
 
 /* Settings with their defaults in one place (rsm_settings_default). X(type, name, default).

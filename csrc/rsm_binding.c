@@ -412,6 +412,23 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     if (get_float_seq(scene_d, "background", sc.background, 3) < 0) goto out;
     if (PyDict_GetItemString(scene_d, "world") &&
         get_float_seq(scene_d, "world", sc.world, 3) < 0) goto out;
+    size_t n_world_texels = 0;
+    if (get_optional_array(scene_d, "world_map", "f", 4, 3, &b, &p, &n_world_texels) < 0) goto out;
+    sc.world_map = p;
+    if (sc.world_map) {
+        float size[2];
+        if (get_float_seq(scene_d, "world_map_size", size, 2) < 0 ||
+            get_float_seq(scene_d, "world_map_rotation", sc.world_map_rotation, 9) < 0) goto out;
+        if (!(size[0] >= 1.0f && size[1] >= 1.0f && size[0] <= 65536.0f && size[1] <= 65536.0f) ||
+            size[0] != floorf(size[0]) || size[1] != floorf(size[1]) ||
+            (double)size[0] * (double)size[1] != (double)n_world_texels) {
+            PyErr_Format(PyExc_ValueError, "world_map has %zu texels, world_map_size says %g x %g",
+                         n_world_texels, (double)size[0], (double)size[1]);
+            goto out;
+        }
+        sc.world_map_width = (int)size[0];
+        sc.world_map_height = (int)size[1];
+    }
     PyObject *ortho = PyDict_GetItemString(scene_d, "cam_ortho");
     sc.camera.ortho = ortho ? PyObject_IsTrue(ortho) : 0;
     if (sc.camera.ortho < 0) goto out;

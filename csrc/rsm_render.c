@@ -296,6 +296,24 @@ static rsm_status irradiance_row_task(void *user, int64_t y, int thread)
     return RSM_OK;
 }
 
+/* What the camera sees of a world map through the centre of pixel (x, y): its background
+   multiplier times the map (one direction per pixel: the map is smooth across a pixel). */
+static v3 pixel_background(const render_state *rs, int x, int y)
+{
+    const rsm_view *cam = &rs->cam;
+    v3 dir;
+    if (cam->ortho) {
+        dir = v3_neg(cam->frame.z);
+    } else {
+        const float lx = cam->l + (cam->r - cam->l) * ((float)x + 0.5f) / (float)cam->width;
+        const float ly = cam->b + (cam->t - cam->b) * ((float)y + 0.5f) / (float)cam->height;
+        dir = v3_normalize_or(v3_add(v3_add(v3_mul(cam->frame.x, lx), v3_mul(cam->frame.y, ly)),
+                                     v3_neg(cam->frame.z)),
+                              v3_neg(cam->frame.z));
+    }
+    return v3_hadamard(v3_load(rs->scene->background), rsm_world_map_at(rs->scene, dir));
+}
+
 /* Direct light and emission of one row, and every output plane (the indirect light of each
    pixel comes from indirect_row_task, or is zero when nothing is gathered). Per fragment the
    unshadowed irradiance of each light part is computed once; the shadow test is made for each
@@ -325,9 +343,16 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
         float combined[4] = {0, 0, 0, 0}, direct[3] = {0, 0, 0};
         float emission[3] = {0, 0, 0}, albedo_sum[3] = {0, 0, 0}, normal[3] = {0, 0, 0};
         if (!rs->set->film_transparent) {
+            v3 seen = background;
+            if (sc->world_map && rs->has_background)
+                for (int k = 0; k < spp; k++)
+                    if (of[k] == SAMPLE_BACKGROUND) {
+                        seen = pixel_background(rs, x, (int)y);
+                        break;
+                    }
             for (int k = 0; k < spp; k++) {
                 if (of[k] != SAMPLE_BACKGROUND) continue;
-                if (rs->has_background) add3(combined, background);
+                if (rs->has_background) add3(combined, seen);
                 combined[3] += 1.0f;
             }
         }
@@ -547,31 +572,42 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
     return RSM_OK;
 }
 
+/* The brightest radiance the world sends from any direction: its colour, or its map's
+   multiplier times the map's brightest texel. */
+static float world_max_radiance(const rsm_scene *sc)
+{
+    const float L = v3_max3(v3_load(sc->world));
+    if (!sc->world_map) return L;
+    float texel_max = 0.0f;
+    const size_t n = (size_t)sc->world_map_width * (size_t)sc->world_map_height * 3;
+    for (size_t i = 0; i < n; i++) texel_max = fmaxf(texel_max, sc->world_map[i]);
+    return L * texel_max;
+}
+
 /* The plan of the world's light: left out for a black world, when the camera sees no surface,
    and when it cannot change a pixel by prune_radiance (a surface of albedo rho under a world
-   of radiance L reflects at most rho L). */
-static void plan_world(render_state *rs)
+   no brighter than L reflects at most rho L). */
+static rsm_status plan_world(render_state *rs)
 {
     const rsm_settings *set = rs->set;
-    const v3 L = v3_load(rs->scene->world);
+    const float L_max = world_max_radiance(rs->scene);
     const int force = set->force_all;
-    if (!(v3_max3(L) > 0.0f)) {
+    if (!(L_max > 0.0f)) {
         world_reason(rs->stats, "the world is black (or of strength 0): no world light");
-        return;
+        return RSM_OK;
     }
     if (rs->visible.empty && !force) {
         world_reason(rs->stats, "the camera sees no surface: no world light");
-        return;
+        return RSM_OK;
     }
-    const double bound = (double)rs->albedo_max * (double)v3_max3(L);
+    const double bound = (double)rs->albedo_max * (double)L_max;
     if (!force && !(bound >= (double)set->prune_radiance)) {
         world_reason(rs->stats, "the world adds at most %.3g to a pixel, below %.3g: no world light",
                      bound, (double)set->prune_radiance);
-        return;
+        return RSM_OK;
     }
     rs->use_world = 1;
-    rs->world_light.radiance = L;
-    rs->world_light.samples = set->world_samples;
+    return rsm_world_prepare(rs->ctx, rs->scene, set->world_samples, &rs->world_light);
 }
 
 static void free_state(rsm_ctx *ctx, render_state *rs)
@@ -606,6 +642,7 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->row_rays);
     if (rs->own_indirect) rsm_free(ctx, rs->indirect);
     rsm_coarse_free(ctx, &rs->world_grid);
+    rsm_world_free(ctx, &rs->world_light);
     rsm_free(ctx, rs->world_direct);
     rsm_free(ctx, rs->world_rows);
 }
@@ -674,8 +711,11 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         if (L.map_size > sized.map_size) sized.map_size = L.map_size;
         faces += (size_t)rsm_light_max_faces(&L) * (L.type == RSM_LIGHT_AREA ? 1 + RSM_MAX_PARTS : 1);
     }
-    st = rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles, scene->n_texels,
-                               faces, error);
+    /* A world map's texels count twice: the map, and its sampling distribution beside it. */
+    const size_t world_texels =
+        scene->world_map ? 2 * (size_t)scene->world_map_width * (size_t)scene->world_map_height : 0;
+    st = rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles,
+                               scene->n_texels + world_texels, faces, error);
     if (st != RSM_OK) return st;
 
     const double t_start = rsm_now();
@@ -771,7 +811,8 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     if (st != RSM_OK) goto done;
     st = rsm_parallel_for(&ctx, rs.n_lights, plan_light_task, &rs);
     if (st != RSM_OK) goto done;
-    plan_world(&rs);
+    st = plan_world(&rs);
+    if (st != RSM_OK) goto done;
     const double t_plan = rsm_now() - t0;
     const int force = set->force_all;
 

@@ -354,5 +354,29 @@ rsm_status rsm_validate_scene(const rsm_scene *sc, char *error)
     for (int c = 0; c < 3; c++)
         if (!(sc->world[c] >= 0.0f && sc->world[c] <= 1e20f))
             return fail(error, "world[%d] = %g must be in [0, 1e20]", c, sc->world[c]);
+    if (sc->world_map) {
+        if (!(sc->world_map_width >= 1 && sc->world_map_height >= 1 &&
+              sc->world_map_width <= RSM_MAX_RESOLUTION && sc->world_map_height <= RSM_MAX_RESOLUTION))
+            return fail(error, "world map of %d x %d texels: each side must be in [1, %d]",
+                        sc->world_map_width, sc->world_map_height, RSM_MAX_RESOLUTION);
+        const size_t n = (size_t)sc->world_map_width * (size_t)sc->world_map_height * 3;
+        for (size_t i = 0; i < n; i++)
+            if (!(sc->world_map[i] >= 0.0f && sc->world_map[i] <= 1e20f))
+                return fail(error, "world_map[%zu][%d] = %g must be in [0, 1e20]", i / 3,
+                            (int)(i % 3), sc->world_map[i]);
+        for (int k = 0; k < 9; k++)
+            if (!isfinite(sc->world_map_rotation[k]))
+                return fail(error, "world_map_rotation[%d] = %g must be finite", k,
+                            sc->world_map_rotation[k]);
+        /* A rotation: its rows orthonormal (sampling maps directions back by its transpose). */
+        const float *R = sc->world_map_rotation;
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) {
+                const float d = R[3 * i] * R[3 * j] + R[3 * i + 1] * R[3 * j + 1] + R[3 * i + 2] * R[3 * j + 2];
+                if (!(fabsf(d - (i == j ? 1.0f : 0.0f)) <= 1e-3f))
+                    return fail(error, "world_map_rotation is not a rotation (rows %d and %d: dot "
+                                "product %g)", i, j, d);
+            }
+    }
     return RSM_OK;
 }

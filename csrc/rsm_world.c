@@ -10,37 +10,219 @@
 /* Rays traced together (a stack buffer); an evaluation with more samples takes several runs. */
 enum { WORLD_RUN = 256 };
 
+static v3 mat3_apply(const float *m, v3 d)
+{
+    return v3_make(m[0] * d.x + m[1] * d.y + m[2] * d.z, m[3] * d.x + m[4] * d.y + m[5] * d.z,
+                   m[6] * d.x + m[7] * d.y + m[8] * d.z);
+}
+
+static v3 mat3_apply_transposed(const float *m, v3 d)
+{
+    return v3_make(m[0] * d.x + m[3] * d.y + m[6] * d.z, m[1] * d.x + m[4] * d.y + m[7] * d.z,
+                   m[2] * d.x + m[5] * d.y + m[8] * d.z);
+}
+
+static v3 texel(const rsm_scene *sc, int x, int y)
+{
+    return v3_load(sc->world_map + 3 * ((size_t)y * (size_t)sc->world_map_width + (size_t)x));
+}
+
+/* Map coordinates (u, v) in [0, 1] of a direction in the map's frame. */
+static void map_uv(v3 d, float *u, float *v)
+{
+    *u = 0.5f - atan2f(d.y, d.x) * (0.5f * RSM_INV_PI);
+    *v = 0.5f + asinf(clampf(d.z, -1.0f, 1.0f)) * RSM_INV_PI;
+}
+
+v3 rsm_world_map_at(const rsm_scene *sc, v3 d)
+{
+    const int W = sc->world_map_width, H = sc->world_map_height;
+    float u, v;
+    map_uv(mat3_apply(sc->world_map_rotation, d), &u, &v);
+    /* Texel centres at (i + 0.5) / W: repeat across u, clamp at the poles. */
+    const float x = u * (float)W - 0.5f, y = clampf(v * (float)H - 0.5f, 0.0f, (float)(H - 1));
+    const float xf = floorf(x), yf = floorf(y);
+    const float fx = x - xf, fy = y - yf;
+    int x0 = (int)xf % W;
+    if (x0 < 0) x0 += W;
+    const int x1 = x0 + 1 < W ? x0 + 1 : 0;
+    const int y0 = clampi((int)yf, 0, H - 1), y1 = y0 + 1 < H ? y0 + 1 : H - 1;
+    const v3 a = v3_add(v3_mul(texel(sc, x0, y0), 1.0f - fx), v3_mul(texel(sc, x1, y0), fx));
+    const v3 b = v3_add(v3_mul(texel(sc, x0, y1), 1.0f - fx), v3_mul(texel(sc, x1, y1), fx));
+    return v3_add(v3_mul(a, 1.0f - fy), v3_mul(b, fy));
+}
+
+/* Cosine of the latitude of row y's centre: the solid angle of its texels, relative. */
+static float row_cos(int y, int H) { return cosf(((float)y + 0.5f) / (float)H * RSM_PI - 0.5f * RSM_PI); }
+
+rsm_status rsm_world_prepare(rsm_ctx *ctx, const rsm_scene *sc, int samples, rsm_world_light *w)
+{
+    memset(w, 0, sizeof *w);
+    w->radiance = v3_load(sc->world);
+    w->samples = samples;
+    if (!sc->world_map) return RSM_OK;
+    w->scene = sc;
+    const int W = sc->world_map_width, H = sc->world_map_height;
+    w->row_cdf = rsm_alloc(ctx, (size_t)H + 1, sizeof(float));
+    w->texel_cdf = rsm_alloc(ctx, (size_t)H * ((size_t)W + 1), sizeof(float));
+    if (!w->row_cdf || !w->texel_cdf) return RSM_ERR_NOMEM;
+    /* Each texel's weight: the brightest luminance (under the multiplier) of it and its eight
+       neighbours, times its solid angle. The neighbours because the map is interpolated: a
+       bright texel lights half a texel around it, and a texel there that the distribution
+       left dark would only be found by the cosine-weighted rays (rarely: fireflies). Sums in
+       double, in a fixed order. */
+    const v3 m = w->radiance;
+    double total = 0.0;
+    w->row_cdf[0] = 0.0f;
+    double *row_sum = rsm_alloc(ctx, (size_t)H, sizeof(double));
+    if (!row_sum) return RSM_ERR_NOMEM;
+    for (int y = 0; y < H; y++) {
+        float *cdf = w->texel_cdf + (size_t)y * ((size_t)W + 1);
+        const double c = (double)row_cos(y, H);
+        double sum = 0.0;
+        cdf[0] = 0.0f;
+        for (int x = 0; x < W; x++) {
+            double lum = 0.0;
+            for (int dy = -1; dy <= 1; dy++)
+                for (int dx = -1; dx <= 1; dx++) {
+                    const v3 t = texel(sc, (x + dx + W) % W, clampi(y + dy, 0, H - 1));
+                    lum = fmax(lum, (double)m.x * t.x * 0.2126 + (double)m.y * t.y * 0.7152 +
+                                        (double)m.z * t.z * 0.0722);
+                }
+            sum += c * lum;
+            cdf[x + 1] = (float)sum;
+        }
+        /* A black row: uniform within it (it is never chosen, its cdf must still rise). */
+        for (int x = 1; x <= W; x++) cdf[x] = sum > 0.0 ? (float)(cdf[x] / sum) : (float)x / (float)W;
+        cdf[W] = 1.0f;
+        row_sum[y] = sum;
+        total += sum;
+    }
+    double acc = 0.0;
+    for (int y = 0; y < H; y++) {
+        acc += row_sum[y];
+        w->row_cdf[y + 1] = total > 0.0 ? (float)(acc / total) : (float)(y + 1) / (float)H;
+    }
+    w->row_cdf[H] = 1.0f;
+    rsm_free(ctx, row_sum);
+    if (!(total > 0.0)) w->radiance = v3_make(0, 0, 0); /* a black map lights nothing */
+    return RSM_OK;
+}
+
+void rsm_world_free(rsm_ctx *ctx, rsm_world_light *w)
+{
+    rsm_free(ctx, w->row_cdf);
+    rsm_free(ctx, w->texel_cdf);
+    w->row_cdf = w->texel_cdf = NULL;
+}
+
+/* The interval i of a cumulative distribution cdf[0..n] (cdf[0] = 0, cdf[n] = 1) that holds
+   xi, and where in it xi lies, in [0, 1). */
+static int invert_cdf(const float *cdf, int n, float xi, float *frac)
+{
+    int lo = 0, hi = n; /* cdf[lo] <= xi < cdf[hi] */
+    while (hi - lo > 1) {
+        const int mid = (lo + hi) / 2;
+        if (cdf[mid] <= xi) lo = mid; else hi = mid;
+    }
+    const float width = cdf[lo + 1] - cdf[lo];
+    *frac = width > 0.0f ? clampf((xi - cdf[lo]) / width, 0.0f, 0.99999994f) : 0.5f;
+    return lo;
+}
+
+/* Density per steradian of the map's sampling at world direction d. */
+static float map_pdf(const rsm_world_light *w, v3 d)
+{
+    const rsm_scene *sc = w->scene;
+    const int W = sc->world_map_width, H = sc->world_map_height;
+    const v3 dm = mat3_apply(sc->world_map_rotation, d);
+    float u, v;
+    map_uv(dm, &u, &v);
+    const int x = clampi((int)(u * (float)W), 0, W - 1), y = clampi((int)(v * (float)H), 0, H - 1);
+    const float *cdf = w->texel_cdf + (size_t)y * ((size_t)W + 1);
+    const float p_texel = (w->row_cdf[y + 1] - w->row_cdf[y]) * (cdf[x + 1] - cdf[x]);
+    const float cos_lat = sqrtf(fmaxf(0.0f, 1.0f - dm.z * dm.z));
+    if (!(cos_lat > 1e-6f)) return 0.0f;
+    /* Uniform in (u, v) within the texel: dw = 2 pi^2 cos(lat) du dv. */
+    return p_texel * (float)W * (float)H / (2.0f * RSM_PI * RSM_PI * cos_lat);
+}
+
+/* A direction drawn from the map's distribution by the point (xi1, xi2) of [0, 1)^2. */
+static v3 map_sample(const rsm_world_light *w, float xi1, float xi2)
+{
+    const rsm_scene *sc = w->scene;
+    const int W = sc->world_map_width, H = sc->world_map_height;
+    float fy, fx;
+    const int y = invert_cdf(w->row_cdf, H, xi1, &fy);
+    const int x = invert_cdf(w->texel_cdf + (size_t)y * ((size_t)W + 1), W, xi2, &fx);
+    const float u = ((float)x + fx) / (float)W, v = ((float)y + fy) / (float)H;
+    const float phi = (0.5f - u) * 2.0f * RSM_PI, lat = (v - 0.5f) * RSM_PI;
+    const v3 dm = v3_make(cosf(lat) * cosf(phi), cosf(lat) * sinf(phi), sinf(lat));
+    return mat3_apply_transposed(sc->world_map_rotation, dm);
+}
+
+/* Point i of n of a rotated Fibonacci lattice on [0, 1)^2. */
+static void lattice(int i, int n, float shift_a, float shift_b, float *a, float *b)
+{
+    *a = ((float)i + shift_a) / (float)n;
+    float t = (float)i * FIBONACCI_STEP + shift_b;
+    *b = t - floorf(t);
+}
+
 v3 rsm_world_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t hash, int64_t *rays)
 {
-    /* A frame about the shading normal; the lattice is rotated and shifted per point. */
+    /* A frame about the shading normal; the lattices are rotated and shifted per point. */
     const frame3 f = frame_looking(v3_make(0, 0, 0), v3_neg(n), v3_make(0, 0, 1));
-    const float shift_r = rsm_u01(rsm_hash(hash)), shift_phi = rsm_u01(rsm_hash(hash ^ 0x68e31da4u));
+    const float s1 = rsm_u01(rsm_hash(hash)), s2 = rsm_u01(rsm_hash(hash ^ 0x68e31da4u));
+    const float s3 = rsm_u01(rsm_hash(hash ^ 0x1b873593u)), s4 = rsm_u01(rsm_hash(hash ^ 0x85ebca6bu));
     const int N = w->samples;
+    const int use_map = w->scene != NULL;
+    /* With a map, half the rays (the first) are cosine-weighted and half follow the map. */
+    const int n_cos = use_map ? (N + 1) / 2 : N, n_map = N - n_cos;
     rsm_segment seg[WORLD_RUN];
     unsigned char occluded[WORLD_RUN];
+    v3 weight[WORLD_RUN];     /* with a map: L(w) cos / (n_cos p_cos + n_map p_map) */
     int unblocked = 0;
+    v3 sum = v3_make(0, 0, 0);
     int64_t traced = 0;
     for (int i0 = 0; i0 < N; i0 += WORLD_RUN) {
         const int m = N - i0 < WORLD_RUN ? N - i0 : WORLD_RUN;
         int n_seg = 0;
         for (int j = 0; j < m; j++) {
             const int i = i0 + j;
-            /* Cosine-weighted: uniform on the unit disk, lifted onto the hemisphere. */
-            float u = ((float)i + shift_r) / (float)N;
-            float v = (float)i * FIBONACCI_STEP + shift_phi;
-            v -= floorf(v);
-            const float r = sqrtf(u), phi = 2.0f * RSM_PI * v;
-            const v3 local = v3_make(r * cosf(phi), r * sinf(phi), sqrtf(fmaxf(0.0f, 1.0f - u)));
-            const v3 dir = v3_normalize_or(
-                v3_add(v3_add(v3_mul(f.x, local.x), v3_mul(f.y, local.y)), v3_mul(f.z, local.z)), n);
+            v3 dir;
+            float a, b;
+            if (i < n_cos) {
+                /* Cosine-weighted: uniform on the unit disk, lifted onto the hemisphere. */
+                lattice(i, n_cos, s1, s2, &a, &b);
+                const float r = sqrtf(a), phi = 2.0f * RSM_PI * b;
+                const v3 local = v3_make(r * cosf(phi), r * sinf(phi), sqrtf(fmaxf(0.0f, 1.0f - a)));
+                dir = v3_normalize_or(
+                    v3_add(v3_add(v3_mul(f.x, local.x), v3_mul(f.y, local.y)), v3_mul(f.z, local.z)), n);
+            } else {
+                lattice(i - n_cos, n_map, s3, s4, &a, &b);
+                dir = map_sample(w, a, b);
+            }
             if (v3_dot(dir, ng) <= 0.0f) continue; /* into the surface itself */
+            if (use_map) {
+                const float cos_n = v3_dot(dir, n);
+                if (!(cos_n > 0.0f)) continue;
+                const float pdf = (float)n_cos * cos_n * RSM_INV_PI + (float)n_map * map_pdf(w, dir);
+                if (!(pdf > 0.0f)) continue;
+                weight[n_seg] = v3_mul(rsm_world_map_at(w->scene, dir), cos_n / pdf);
+            }
             seg[n_seg++] = rsm_rays_toward(w->rays, p, ng, dir, FLT_MAX);
         }
         rsm_rays_occluded(w->rays, n_seg, seg, 0, occluded);
-        for (int j = 0; j < n_seg; j++) unblocked += !occluded[j];
+        for (int j = 0; j < n_seg; j++) {
+            if (occluded[j]) continue;
+            unblocked++;
+            if (use_map) sum = v3_add(sum, weight[j]);
+        }
         traced += n_seg;
     }
     *rays += traced;
+    if (use_map) return v3_hadamard(w->radiance, sum);
     return v3_mul(w->radiance, RSM_PI * (float)unblocked / (float)N);
 }
 

@@ -42,6 +42,10 @@ Scene dict (arrays are converted to the dtypes below, C-contiguous):
     background    3 floats, the radiance the camera sees where there is no geometry
     world         3 floats (optional, default black), the radiance of a constant world that
                   lights the surfaces, W/(m^2 sr): shadowed by the scene, into Diffuse Direct
+    world_map     optional float (H, W, 3) equirectangular world map (Blender's Environment
+                  Texture layout, row 0 at the bottom): then the camera sees background x map
+                  and the surfaces are lit by world x map
+    world_map_rotation  optional (3, 3): lookup direction = this @ world direction (a rotation)
 
 Settings dict: any key of ``DEFAULT_SETTINGS``; unknown keys are refused.
 """
@@ -200,7 +204,23 @@ def pack_scene(scene):
                                            dtype=np.float32).reshape(3),
         "world": np.ascontiguousarray(scene.get("world", (0.0, 0.0, 0.0)),
                                       dtype=np.float32).reshape(3),
+        **_world_map(scene),
     }
+
+
+def _world_map(scene):
+    """The world map's arrays for the binding: (H, W, 3) texels, row 0 at the bottom, and its
+    rotation (identity when not given); nothing when the scene has no map."""
+    m = scene.get("world_map")
+    if m is None:
+        return {}
+    m = np.asarray(m)
+    if m.ndim != 3 or m.shape[2] != 3:
+        raise ValueError(f"world_map must be (height, width, 3), got shape {m.shape}")
+    return {"world_map": np.ascontiguousarray(m, dtype=np.float32).reshape(-1, 3),
+            "world_map_size": np.array([m.shape[1], m.shape[0]], dtype=np.float32),
+            "world_map_rotation": np.ascontiguousarray(
+                scene.get("world_map_rotation", np.eye(3)), dtype=np.float32).reshape(9)}
 
 
 def _settings(settings):

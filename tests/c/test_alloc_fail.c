@@ -94,6 +94,15 @@ static void run_until_success(int threads, int interpolation)
     tu_scene s;
     build(&s);
     rsm_scene sc = tu_scene_view(&s);
+    /* A world map too, so that its sampling distribution is allocated: 8 x 4 texels, a bright
+       one among a dim sky. */
+    static float world_map[8 * 4 * 3];
+    for (int i = 0; i < 8 * 4 * 3; i++) world_map[i] = i == 3 * 21 ? 50.0f : 0.3f;
+    sc.world_map = world_map;
+    sc.world_map_width = 8;
+    sc.world_map_height = 4;
+    const float identity[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    memcpy(sc.world_map_rotation, identity, sizeof identity);
     rsm_settings set;
     tu_settings(&set, 20, 17);
     set.threads = threads;
