@@ -20,7 +20,7 @@
 #define SUN_RSM_GROW 0.5f
 
 /* Purposes of the pixel hash; a shadow's are 1 + 8 x its part (never 5 or 6 mod 8). */
-enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2, PURPOSE_WORLD_PIXEL = 6 };
+enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2, PURPOSE_WORLD_PIXEL = 6, PURPOSE_WORLD_SUN = 7 };
 
 typedef struct render_state {
     rsm_ctx *ctx;
@@ -54,7 +54,8 @@ typedef struct render_state {
     rsm_world_light world_light;
     rsm_coarse world_grid;      /* its irradiance at the grid's nodes */
     float *world_direct;        /* 3 per pixel: its diffuse radiance (shadowed), or NULL */
-    int64_t *world_rows;        /* 4 per camera row: the world pass's counters */
+    float *world_sun;           /* 3 per pixel: that of a world map's sun, or NULL */
+    int64_t *world_rows;        /* 4 per camera row: the world passes' counters */
     rsm_bounds world, visible;  /* boxes of the scene and of what the camera sees */
     float albedo_max;           /* the brightest albedo anywhere */
     rsm_bounds *groups;         /* boxes of runs of triangles, for the plan's bounds */
@@ -222,6 +223,14 @@ static v3 world_full(const render_state *rs, v3 p, v3 n, v3 ng, uint32_t hash, i
     (void)thread;
     (void)evals;
     return rsm_world_irradiance(&rs->world_light, p, n, ng, hash, rays);
+}
+
+static v3 world_sun_full(const render_state *rs, v3 p, v3 n, v3 ng, uint32_t hash, int thread,
+                         int64_t *evals, int64_t *rays)
+{
+    (void)thread;
+    (void)evals;
+    return rsm_world_sun_irradiance(&rs->world_light, p, n, ng, hash, rays);
 }
 
 /* One row of an irradiance pass: per pixel, the mean over its camera samples of rho E / pi,
@@ -433,7 +442,13 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
         }
         const size_t p = (size_t)y * W + x;
         const float *indirect = rs->indirect ? rs->indirect + 3 * p : NULL;
-        const float *world = rs->world_direct ? rs->world_direct + 3 * p : NULL;
+        float world_sum[3] = {0, 0, 0};
+        const float *world = NULL;
+        if (rs->world_direct) {
+            for (int c = 0; c < 3; c++)
+                world_sum[c] = rs->world_direct[3 * p + c] + (rs->world_sun ? rs->world_sun[3 * p + c] : 0.0f);
+            world = world_sum;
+        }
         if (out->combined) {
             for (int c = 0; c < 4; c++) out->combined[4 * p + c] = combined[c] * inv_spp;
             if (indirect)
@@ -644,6 +659,7 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_coarse_free(ctx, &rs->world_grid);
     rsm_world_free(ctx, &rs->world_light);
     rsm_free(ctx, rs->world_direct);
+    rsm_free(ctx, rs->world_sun);
     rsm_free(ctx, rs->world_rows);
 }
 
@@ -686,6 +702,18 @@ static rsm_status world_stage(render_state *rs)
     if (st != RSM_OK) return st;
     if (rs->stats)
         for (int y = 0; y < H; y++) rs->stats->world_rays += pass.row_rays[y];
+    /* A map's sun: sharp, so at every pixel (its rays toward the sun only). */
+    if (!rs->world_light.sun) return RSM_OK;
+    rs->world_sun = rsm_alloc(ctx, (size_t)set->width * H, 3 * sizeof(float));
+    if (!rs->world_sun) return RSM_ERR_NOMEM;
+    memset(rs->world_rows, 0, (size_t)H * 4 * sizeof(int64_t));
+    irradiance_pass sun = {rs, NULL, world_sun_full, PURPOSE_WORLD_SUN, rs->world_sun,
+                           rs->world_rows, rs->world_rows + H, rs->world_rows + 2 * H,
+                           rs->world_rows + 3 * H};
+    st = rsm_parallel_for(ctx, H, irradiance_row_task, &sun);
+    if (st != RSM_OK) return st;
+    if (rs->stats)
+        for (int y = 0; y < H; y++) rs->stats->world_rays += sun.row_rays[y];
     return RSM_OK;
 }
 

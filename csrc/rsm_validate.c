@@ -57,9 +57,9 @@ static memory_parts memory_estimate(const rsm_settings *s, size_t n_vertices, si
        coarse interpolation grid and per-row sums. */
     m.camera += px * (24.0 * 4.0) + px / ((double)s->interp_step * (double)s->interp_step) * 44.0 +
                 (double)s->height * 64.0 + (double)s->samples * 8.0 + 4096.0;
-    /* The world's light (counted whether the world lights the scene or not): its plane (3
-       floats per pixel), its grid and its per-row counters. */
-    m.camera += px * 12.0 + px / ((double)s->interp_step * (double)s->interp_step) * 41.0 +
+    /* The world's light (counted whether the world lights the scene or not): its planes (3
+       floats per pixel for the sky, 3 for a map's sun), its grid and its per-row counters. */
+    m.camera += px * 24.0 + px / ((double)s->interp_step * (double)s->interp_step) * 41.0 +
                 (double)s->height * 40.0;
     /* Per light face: the shadow depth and triangles stay while the RSMs are made (RSM texels
        are 32 bytes), and the largest face's visibility buffer is alive while it renders. */

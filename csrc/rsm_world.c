@@ -22,10 +22,17 @@ static v3 mat3_apply_transposed(const float *m, v3 d)
                    m[2] * d.x + m[5] * d.y + m[8] * d.z);
 }
 
-static v3 texel(const rsm_scene *sc, int x, int y)
+/* Which texels of a map a lookup reads: all of them, or one side of the sun's mask. */
+enum { PART_ALL = -1, PART_SKY = 0, PART_SUN = 1 };
+
+static v3 texel(const rsm_scene *sc, const unsigned char *sun, int part, int x, int y)
 {
-    return v3_load(sc->world_map + 3 * ((size_t)y * (size_t)sc->world_map_width + (size_t)x));
+    const size_t i = (size_t)y * (size_t)sc->world_map_width + (size_t)x;
+    if (part != PART_ALL && (sun ? sun[i] : 0) != part) return v3_make(0, 0, 0);
+    return v3_load(sc->world_map + 3 * i);
 }
+
+static float luminance(v3 c) { return 0.2126f * c.x + 0.7152f * c.y + 0.0722f * c.z; }
 
 /* Map coordinates (u, v) in [0, 1] of a direction in the map's frame. */
 static void map_uv(v3 d, float *u, float *v)
@@ -34,7 +41,9 @@ static void map_uv(v3 d, float *u, float *v)
     *v = 0.5f + asinf(clampf(d.z, -1.0f, 1.0f)) * RSM_INV_PI;
 }
 
-v3 rsm_world_map_at(const rsm_scene *sc, v3 d)
+/* One part of the map at world direction d, linearly interpolated. The parts add up to the
+   whole map (the interpolation is linear in the texels). */
+static v3 map_part_at(const rsm_scene *sc, const unsigned char *sun, int part, v3 d)
 {
     const int W = sc->world_map_width, H = sc->world_map_height;
     float u, v;
@@ -47,49 +56,59 @@ v3 rsm_world_map_at(const rsm_scene *sc, v3 d)
     if (x0 < 0) x0 += W;
     const int x1 = x0 + 1 < W ? x0 + 1 : 0;
     const int y0 = clampi((int)yf, 0, H - 1), y1 = y0 + 1 < H ? y0 + 1 : H - 1;
-    const v3 a = v3_add(v3_mul(texel(sc, x0, y0), 1.0f - fx), v3_mul(texel(sc, x1, y0), fx));
-    const v3 b = v3_add(v3_mul(texel(sc, x0, y1), 1.0f - fx), v3_mul(texel(sc, x1, y1), fx));
+    const v3 a = v3_add(v3_mul(texel(sc, sun, part, x0, y0), 1.0f - fx),
+                        v3_mul(texel(sc, sun, part, x1, y0), fx));
+    const v3 b = v3_add(v3_mul(texel(sc, sun, part, x0, y1), 1.0f - fx),
+                        v3_mul(texel(sc, sun, part, x1, y1), fx));
     return v3_add(v3_mul(a, 1.0f - fy), v3_mul(b, fy));
+}
+
+v3 rsm_world_map_at(const rsm_scene *sc, v3 d) { return map_part_at(sc, NULL, PART_ALL, d); }
+
+/* The texel of one part of the map that world direction d falls in (no interpolation). */
+static v3 map_part_texel(const rsm_scene *sc, const unsigned char *sun, int part, v3 d)
+{
+    const int W = sc->world_map_width, H = sc->world_map_height;
+    float u, v;
+    map_uv(mat3_apply(sc->world_map_rotation, d), &u, &v);
+    return texel(sc, sun, part, clampi((int)(u * (float)W), 0, W - 1), clampi((int)(v * (float)H), 0, H - 1));
 }
 
 /* Cosine of the latitude of row y's centre: the solid angle of its texels, relative. */
 static float row_cos(int y, int H) { return cosf(((float)y + 0.5f) / (float)H * RSM_PI - 0.5f * RSM_PI); }
 
-rsm_status rsm_world_prepare(rsm_ctx *ctx, const rsm_scene *sc, int samples, rsm_world_light *w)
+/* The distribution over one part of the map: each texel weighted by its luminance (under the
+   multiplier m) times its solid angle; with `dilate`, by the brightest luminance of it and its
+   eight neighbours in that part. The neighbours because the map is interpolated: a bright
+   texel lights half a texel around it, and a texel there that the distribution left dark
+   would only be found by the cosine-weighted rays (rarely: fireflies). Sums in double, in a
+   fixed order. Returns the sum of the weights (0: the part is black, the distribution
+   uniform). */
+static double build_distribution(rsm_ctx *ctx, const rsm_scene *sc, v3 m, const unsigned char *sun,
+                                 int part, int dilate, rsm_world_distribution *dist, rsm_status *st)
 {
-    memset(w, 0, sizeof *w);
-    w->radiance = v3_load(sc->world);
-    w->samples = samples;
-    if (!sc->world_map) return RSM_OK;
-    w->scene = sc;
     const int W = sc->world_map_width, H = sc->world_map_height;
-    w->row_cdf = rsm_alloc(ctx, (size_t)H + 1, sizeof(float));
-    w->texel_cdf = rsm_alloc(ctx, (size_t)H * ((size_t)W + 1), sizeof(float));
-    if (!w->row_cdf || !w->texel_cdf) return RSM_ERR_NOMEM;
-    /* Each texel's weight: the brightest luminance (under the multiplier) of it and its eight
-       neighbours, times its solid angle. The neighbours because the map is interpolated: a
-       bright texel lights half a texel around it, and a texel there that the distribution
-       left dark would only be found by the cosine-weighted rays (rarely: fireflies). Sums in
-       double, in a fixed order. */
-    const v3 m = w->radiance;
-    double total = 0.0;
-    w->row_cdf[0] = 0.0f;
+    dist->row_cdf = rsm_alloc(ctx, (size_t)H + 1, sizeof(float));
+    dist->texel_cdf = rsm_alloc(ctx, (size_t)H * ((size_t)W + 1), sizeof(float));
     double *row_sum = rsm_alloc(ctx, (size_t)H, sizeof(double));
-    if (!row_sum) return RSM_ERR_NOMEM;
+    if (!dist->row_cdf || !dist->texel_cdf || !row_sum) {
+        rsm_free(ctx, row_sum);
+        *st = RSM_ERR_NOMEM;
+        return 0.0;
+    }
+    double total = 0.0;
     for (int y = 0; y < H; y++) {
-        float *cdf = w->texel_cdf + (size_t)y * ((size_t)W + 1);
+        float *cdf = dist->texel_cdf + (size_t)y * ((size_t)W + 1);
         const double c = (double)row_cos(y, H);
         double sum = 0.0;
         cdf[0] = 0.0f;
         for (int x = 0; x < W; x++) {
-            double lum = 0.0;
-            for (int dy = -1; dy <= 1; dy++)
-                for (int dx = -1; dx <= 1; dx++) {
-                    const v3 t = texel(sc, (x + dx + W) % W, clampi(y + dy, 0, H - 1));
-                    lum = fmax(lum, (double)m.x * t.x * 0.2126 + (double)m.y * t.y * 0.7152 +
-                                        (double)m.z * t.z * 0.0722);
-                }
-            sum += c * lum;
+            float lum = 0.0f;
+            for (int dy = -dilate; dy <= dilate; dy++)
+                for (int dx = -dilate; dx <= dilate; dx++)
+                    lum = fmaxf(lum, luminance(v3_hadamard(
+                                         m, texel(sc, sun, part, (x + dx + W) % W, clampi(y + dy, 0, H - 1)))));
+            sum += c * (double)lum;
             cdf[x + 1] = (float)sum;
         }
         /* A black row: uniform within it (it is never chosen, its cdf must still rise). */
@@ -99,21 +118,73 @@ rsm_status rsm_world_prepare(rsm_ctx *ctx, const rsm_scene *sc, int samples, rsm
         total += sum;
     }
     double acc = 0.0;
+    dist->row_cdf[0] = 0.0f;
     for (int y = 0; y < H; y++) {
         acc += row_sum[y];
-        w->row_cdf[y + 1] = total > 0.0 ? (float)(acc / total) : (float)(y + 1) / (float)H;
+        dist->row_cdf[y + 1] = total > 0.0 ? (float)(acc / total) : (float)(y + 1) / (float)H;
     }
-    w->row_cdf[H] = 1.0f;
+    dist->row_cdf[H] = 1.0f;
     rsm_free(ctx, row_sum);
-    if (!(total > 0.0)) w->radiance = v3_make(0, 0, 0); /* a black map lights nothing */
+    *st = RSM_OK;
+    return total;
+}
+
+/* Marks the map's sun, if it has one (see RSM_WORLD_SUN_CONTRAST); leaves w->sun NULL if not. */
+static rsm_status find_sun(rsm_ctx *ctx, const rsm_scene *sc, rsm_world_light *w)
+{
+    const int W = sc->world_map_width, H = sc->world_map_height;
+    double weighted = 0.0, solid = 0.0;
+    for (int y = 0; y < H; y++) {
+        const double c = (double)row_cos(y, H);
+        for (int x = 0; x < W; x++) weighted += c * (double)luminance(texel(sc, NULL, PART_ALL, x, y));
+        solid += c * (double)W;
+    }
+    const double threshold = RSM_WORLD_SUN_CONTRAST * weighted / solid;
+    if (!(threshold > 0.0)) return RSM_OK;
+    double sun_solid = 0.0;
+    for (int y = 0; y < H; y++)
+        for (int x = 0; x < W; x++)
+            if ((double)luminance(texel(sc, NULL, PART_ALL, x, y)) > threshold) sun_solid += (double)row_cos(y, H);
+    if (sun_solid == 0.0 || sun_solid > RSM_WORLD_SUN_MAX_SHARE * solid) return RSM_OK;
+    w->sun = rsm_alloc(ctx, (size_t)W * (size_t)H, 1);
+    if (!w->sun) return RSM_ERR_NOMEM;
+    for (int y = 0; y < H; y++)
+        for (int x = 0; x < W; x++)
+            w->sun[(size_t)y * W + x] = (double)luminance(texel(sc, NULL, PART_ALL, x, y)) > threshold;
+    return RSM_OK;
+}
+
+rsm_status rsm_world_prepare(rsm_ctx *ctx, const rsm_scene *sc, int samples, rsm_world_light *w)
+{
+    memset(w, 0, sizeof *w);
+    w->radiance = v3_load(sc->world);
+    w->samples = samples;
+    w->sun_samples = samples / 8 > 1 ? samples / 8 : 1;
+    if (!sc->world_map) return RSM_OK;
+    w->scene = sc;
+    rsm_status st = find_sun(ctx, sc, w);
+    if (st != RSM_OK) return st;
+    const double sky = build_distribution(ctx, sc, w->radiance, w->sun, PART_SKY, 1, &w->sky_dist, &st);
+    if (st != RSM_OK) return st;
+    double sun = 0.0;
+    if (w->sun) {
+        /* The sun is read per texel (below): no dilation, and the estimate of a sun that is
+           not hidden has no noise. */
+        sun = build_distribution(ctx, sc, w->radiance, w->sun, PART_SUN, 0, &w->sun_dist, &st);
+        if (st != RSM_OK) return st;
+    }
+    if (!(sky + sun > 0.0)) w->radiance = v3_make(0, 0, 0); /* a black map lights nothing */
     return RSM_OK;
 }
 
 void rsm_world_free(rsm_ctx *ctx, rsm_world_light *w)
 {
-    rsm_free(ctx, w->row_cdf);
-    rsm_free(ctx, w->texel_cdf);
-    w->row_cdf = w->texel_cdf = NULL;
+    rsm_free(ctx, w->sun);
+    rsm_free(ctx, w->sky_dist.row_cdf);
+    rsm_free(ctx, w->sky_dist.texel_cdf);
+    rsm_free(ctx, w->sun_dist.row_cdf);
+    rsm_free(ctx, w->sun_dist.texel_cdf);
+    memset(w, 0, sizeof *w);
 }
 
 /* The interval i of a cumulative distribution cdf[0..n] (cdf[0] = 0, cdf[n] = 1) that holds
@@ -130,31 +201,29 @@ static int invert_cdf(const float *cdf, int n, float xi, float *frac)
     return lo;
 }
 
-/* Density per steradian of the map's sampling at world direction d. */
-static float map_pdf(const rsm_world_light *w, v3 d)
+/* Density per steradian of a distribution over the map at world direction d. */
+static float map_pdf(const rsm_scene *sc, const rsm_world_distribution *dist, v3 d)
 {
-    const rsm_scene *sc = w->scene;
     const int W = sc->world_map_width, H = sc->world_map_height;
     const v3 dm = mat3_apply(sc->world_map_rotation, d);
     float u, v;
     map_uv(dm, &u, &v);
     const int x = clampi((int)(u * (float)W), 0, W - 1), y = clampi((int)(v * (float)H), 0, H - 1);
-    const float *cdf = w->texel_cdf + (size_t)y * ((size_t)W + 1);
-    const float p_texel = (w->row_cdf[y + 1] - w->row_cdf[y]) * (cdf[x + 1] - cdf[x]);
+    const float *cdf = dist->texel_cdf + (size_t)y * ((size_t)W + 1);
+    const float p_texel = (dist->row_cdf[y + 1] - dist->row_cdf[y]) * (cdf[x + 1] - cdf[x]);
     const float cos_lat = sqrtf(fmaxf(0.0f, 1.0f - dm.z * dm.z));
     if (!(cos_lat > 1e-6f)) return 0.0f;
     /* Uniform in (u, v) within the texel: dw = 2 pi^2 cos(lat) du dv. */
     return p_texel * (float)W * (float)H / (2.0f * RSM_PI * RSM_PI * cos_lat);
 }
 
-/* A direction drawn from the map's distribution by the point (xi1, xi2) of [0, 1)^2. */
-static v3 map_sample(const rsm_world_light *w, float xi1, float xi2)
+/* A direction drawn from a distribution over the map by the point (xi1, xi2) of [0, 1)^2. */
+static v3 map_sample(const rsm_scene *sc, const rsm_world_distribution *dist, float xi1, float xi2)
 {
-    const rsm_scene *sc = w->scene;
     const int W = sc->world_map_width, H = sc->world_map_height;
     float fy, fx;
-    const int y = invert_cdf(w->row_cdf, H, xi1, &fy);
-    const int x = invert_cdf(w->texel_cdf + (size_t)y * ((size_t)W + 1), W, xi2, &fx);
+    const int y = invert_cdf(dist->row_cdf, H, xi1, &fy);
+    const int x = invert_cdf(dist->texel_cdf + (size_t)y * ((size_t)W + 1), W, xi2, &fx);
     const float u = ((float)x + fx) / (float)W, v = ((float)y + fy) / (float)H;
     const float phi = (0.5f - u) * 2.0f * RSM_PI, lat = (v - 0.5f) * RSM_PI;
     const v3 dm = v3_make(cosf(lat) * cosf(phi), cosf(lat) * sinf(phi), sinf(lat));
@@ -201,15 +270,16 @@ v3 rsm_world_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t ha
                     v3_add(v3_add(v3_mul(f.x, local.x), v3_mul(f.y, local.y)), v3_mul(f.z, local.z)), n);
             } else {
                 lattice(i - n_cos, n_map, s3, s4, &a, &b);
-                dir = map_sample(w, a, b);
+                dir = map_sample(w->scene, &w->sky_dist, a, b);
             }
             if (v3_dot(dir, ng) <= 0.0f) continue; /* into the surface itself */
             if (use_map) {
                 const float cos_n = v3_dot(dir, n);
                 if (!(cos_n > 0.0f)) continue;
-                const float pdf = (float)n_cos * cos_n * RSM_INV_PI + (float)n_map * map_pdf(w, dir);
+                const float pdf =
+                    (float)n_cos * cos_n * RSM_INV_PI + (float)n_map * map_pdf(w->scene, &w->sky_dist, dir);
                 if (!(pdf > 0.0f)) continue;
-                weight[n_seg] = v3_mul(rsm_world_map_at(w->scene, dir), cos_n / pdf);
+                weight[n_seg] = v3_mul(map_part_at(w->scene, w->sun, PART_SKY, dir), cos_n / pdf);
             }
             seg[n_seg++] = rsm_rays_toward(w->rays, p, ng, dir, FLT_MAX);
         }
@@ -224,6 +294,40 @@ v3 rsm_world_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t ha
     *rays += traced;
     if (use_map) return v3_hadamard(w->radiance, sum);
     return v3_mul(w->radiance, RSM_PI * (float)unblocked / (float)N);
+}
+
+v3 rsm_world_sun_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t hash,
+                            int64_t *rays)
+{
+    if (!w->sun) return v3_make(0, 0, 0);
+    const float s1 = rsm_u01(rsm_hash(hash ^ 0xcc9e2d51u)), s2 = rsm_u01(rsm_hash(hash ^ 0xe6546b64u));
+    const int N = w->sun_samples;
+    rsm_segment seg[WORLD_RUN];
+    unsigned char occluded[WORLD_RUN];
+    v3 weight[WORLD_RUN]; /* L_sun(w) cos / (N p_sun) */
+    v3 sum = v3_make(0, 0, 0);
+    int64_t traced = 0;
+    for (int i0 = 0; i0 < N; i0 += WORLD_RUN) {
+        const int m = N - i0 < WORLD_RUN ? N - i0 : WORLD_RUN;
+        int n_seg = 0;
+        for (int j = 0; j < m; j++) {
+            float a, b;
+            lattice(i0 + j, N, s1, s2, &a, &b);
+            const v3 dir = map_sample(w->scene, &w->sun_dist, a, b);
+            const float cos_n = v3_dot(dir, n);
+            if (v3_dot(dir, ng) <= 0.0f || !(cos_n > 0.0f)) continue;
+            const float pdf = (float)N * map_pdf(w->scene, &w->sun_dist, dir);
+            if (!(pdf > 0.0f)) continue;
+            weight[n_seg] = v3_mul(map_part_texel(w->scene, w->sun, PART_SUN, dir), cos_n / pdf);
+            seg[n_seg++] = rsm_rays_toward(w->rays, p, ng, dir, FLT_MAX);
+        }
+        rsm_rays_occluded(w->rays, n_seg, seg, 0, occluded);
+        for (int j = 0; j < n_seg; j++)
+            if (!occluded[j]) sum = v3_add(sum, weight[j]);
+        traced += n_seg;
+    }
+    *rays += traced;
+    return v3_hadamard(w->radiance, sum);
 }
 
 typedef struct world_job {

@@ -7,7 +7,8 @@
  * directions w of L(w) max(0, n.w) dw. A constant world gives pi L times the cosine-weighted
  * share of unblocked directions, estimated with cosine-weighted directions (a rotated
  * Fibonacci lattice on the disk, so that a point that sees the whole sky gets exactly pi L).
- * A map is sampled both ways, half the rays cosine-weighted and half by the map's brightness
+ * A map's sun, when it has one, is split off and evaluated per pixel (RSM_WORLD_SUN_CONTRAST).
+ * The rest of a map is sampled both ways, half the rays cosine-weighted and half by the map's brightness
  * (a piecewise-constant distribution over its texels, each weighted by its luminance and its
  * solid angle), combined by the balance heuristic (multiple importance sampling): a small
  * bright sun in the map gets its share of the rays, a dim wide sky keeps the cosine's. The
@@ -21,28 +22,49 @@
 /* Most rays one evaluation traces (the range of the world_samples setting). */
 enum { RSM_WORLD_MAX_SAMPLES = 4096 };
 
-typedef struct rsm_world_light {
-    v3 radiance;          /* W/(m^2 sr): the constant world's, or the map's multiplier */
-    int samples;          /* directions per evaluation, [1, RSM_WORLD_MAX_SAMPLES] */
-    const rsm_rays *rays; /* the scene's ray tracer */
-    /* The map (NULL: a constant world) and its sampling distribution (rsm_world_prepare). */
-    const rsm_scene *scene;
+/* A sun in a map: texels this many times brighter than the map's mean radiance (weighted by
+   solid angle), covering at most RSM_WORLD_SUN_MAX_SHARE of the sphere. Its light is sharp (a
+   shadow's edge a few pixels wide): it is evaluated at every pixel, by rays toward it only,
+   while the rest of the map (the sky) is evaluated at the grid's nodes. */
+#define RSM_WORLD_SUN_CONTRAST 64.0
+#define RSM_WORLD_SUN_MAX_SHARE 0.01
+
+/* A sampling distribution over a map's texels: rows, then texels within a row. */
+typedef struct rsm_world_distribution {
     float *row_cdf;       /* world_map_height + 1: the rows' cumulative probability */
     float *texel_cdf;     /* world_map_height x (world_map_width + 1): within each row */
+} rsm_world_distribution;
+
+typedef struct rsm_world_light {
+    v3 radiance;          /* W/(m^2 sr): the constant world's, or the map's multiplier */
+    int samples;          /* directions per sky evaluation, [1, RSM_WORLD_MAX_SAMPLES] */
+    int sun_samples;      /* directions per sun evaluation (an eighth of samples, >= 1) */
+    const rsm_rays *rays; /* the scene's ray tracer */
+    /* The map (NULL: a constant world) and its sampling distributions (rsm_world_prepare). */
+    const rsm_scene *scene;
+    unsigned char *sun;   /* per texel, 1 where the sun is; NULL: no sun in the map */
+    rsm_world_distribution sky_dist, sun_dist;
 } rsm_world_light;
 
-/* Readies w for the scene's world: its constant radiance, or its map's multiplier and the
-   map's sampling distribution (allocated; free with rsm_world_free). */
+/* Readies w for the scene's world: its constant radiance, or its map's multiplier, its sun
+   (if any) and the sampling distributions (allocated; free with rsm_world_free). */
 rsm_status rsm_world_prepare(rsm_ctx *ctx, const rsm_scene *scene, int samples,
                              rsm_world_light *w);
 void rsm_world_free(rsm_ctx *ctx, rsm_world_light *w);
+
+/* Irradiance, W/m^2, from the map's sun alone (0 without one), as rsm_world_irradiance: by
+   sun_samples rays drawn from the sun's texels, each texel read as it is (not interpolated
+   with its neighbours: the sun's light is the same, and its estimate has no noise where it is
+   not hidden). */
+v3 rsm_world_sun_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t hash,
+                            int64_t *rays);
 
 /* The scene's world map at world direction d (unit), linearly interpolated, without its
    multiplier; the scene must have a map. */
 v3 rsm_world_map_at(const rsm_scene *scene, v3 d);
 
-/* Irradiance, W/m^2, from the world at surface point p with shading normal n and geometric
-   normal ng (both on the side being lit). A direction below the geometric surface is blocked
+/* Irradiance, W/m^2, from the world (without the map's sun, if one was split off) at surface
+   point p with shading normal n and geometric normal ng (both on the side being lit). A direction below the geometric surface is blocked
    by the surface itself. `hash` rotates the directions; *rays grows by the rays traced. */
 v3 rsm_world_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t hash, int64_t *rays);
 

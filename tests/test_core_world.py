@@ -242,3 +242,25 @@ def test_bad_world_maps_are_refused():
             (dict(world_map=np.zeros((4, 4))), "world_map")):
         with pytest.raises(ValueError, match=words):
             core.render(dict(sc, **bad), SMALL)
+
+
+def test_map_sun_in_full_sight_is_noise_free():
+    """A map whose only light is a small sun (split off and sampled at every pixel, per texel):
+    an open floor gets the sun texels' irradiance, L x the integral of cos over each texel, at
+    every pixel with little noise: what is left is the receiver's cosine across the sun's 4
+    rows of texels (+-5 %), which its distribution does not hold, over 16 stratified rays."""
+    W, H = 128, 64
+    m = _map(width=W, height=H, sky=0.0, ground=0.0, sun=(0.3, 0.75, 2, 500.0))
+    m[H // 2:] += 0.01  # a faint sky, so that the sun is a sun and not the whole map
+    sun = m[..., 0] > 1.0
+    lat0 = (np.arange(H) / H - 0.5) * np.pi
+    lat1 = ((np.arange(H) + 1) / H - 0.5) * np.pi
+    per_texel = (2 * np.pi / W) * 0.5 * (np.sin(lat1) ** 2 - np.sin(lat0) ** 2)  # cos = sin(lat)
+    E_sun = float((m[..., 0] * sun * per_texel[:, None]).sum())
+    E_sky = np.pi * 0.01
+    r = core.render(_with_map(_floor(albedo=0.5), m), SMALL)
+    d = r["direct"][..., 0]
+    print(f"sun in sight: mean {d.mean():.5f} expected {0.5 / np.pi * (E_sun + E_sky):.5f}, "
+          f"std {d.std() / d.mean():.2e}")
+    assert float(d.mean()) == pytest.approx(0.5 / np.pi * (E_sun + E_sky), rel=2e-3)
+    assert d.std() / d.mean() < 0.01
