@@ -62,6 +62,7 @@ CYCLES_SAMPLES = {
     ("thin_wall_10cm", 1): 256,
     ("thin_wall_1cm", 1): 256,
     ("world_suzanne", 0): 512,
+    ("world_hdri", 0): 512,
 }
 
 

@@ -1,5 +1,6 @@
-"""Light from the world against Cycles: Suzanne on a plane under a constant white world,
-direct light only (Cycles with max_bounces 0), the world's shadows traced.
+"""Light from the world against Cycles, direct light only (Cycles with max_bounces 0), the
+world's shadows traced: Suzanne on a plane under a constant white world, and under a sky map
+with a bright sun in it (tests/blender/world_scenes.py makes the map).
 
 Figures go to stdout (pytest -s) and tests/out/figures.txt; the thresholds are the measured
 figures of tests/figures.json plus their margins; each comparison is a row of
@@ -21,7 +22,7 @@ DIRECT_ONLY = {"indirect": False}
 TARGET_BIAS, TARGET_REL_RMSE = 0.01, 0.05  # issue 15's "done when"
 
 
-@pytest.mark.parametrize("scene", ["world_suzanne"])
+@pytest.mark.parametrize("scene", ["world_suzanne", "world_hdri"])
 def test_world_vs_cycles(blender, scene, cycles_reference, rsm):
     """The world's light (shadowed) against Cycles with max_bounces 0: mean, relative RMSE and
     the share of pixels off by more than 0.016 in display value."""

@@ -10,6 +10,7 @@ import math
 from typing import NamedTuple
 
 import bpy
+import mathutils
 import numpy as np
 
 from . import core, props
@@ -573,14 +574,112 @@ def material_closure(material, warn, textures=None):
 
 def world_radiance(world, warn):
     """The scene dict's "background" (what the camera sees where there is no geometry) and
-    "world" (the constant radiance that lights the surfaces, shadowed by the scene, into
-    Diffuse Direct): both the world's Background shader, each turned off by the world's ray
-    visibility in Cycles (World > Settings > Ray Visibility: Camera, Diffuse)."""
-    radiance = world_background(world, warn)
+    "world" (the radiance that lights the surfaces, shadowed by the scene, into Diffuse
+    Direct): both the world's Background shader, each turned off by the world's ray
+    visibility in Cycles (World > Settings > Ray Visibility: Camera, Diffuse). A Background
+    whose colour is an Environment Texture (equirectangular, optionally through a Mapping
+    node's rotation) gives "world_map" and "world_map_rotation", and the two become the map's
+    multipliers (the Strength)."""
+    environment = world_environment(world, warn)
+    if environment is not None:
+        strength, pixels, rotation = environment
+        radiance = (strength,) * 3
+    else:
+        radiance = world_background(world, warn)
     visibility = getattr(world, "cycles_visibility", None) if world is not None else None
     seen = bool(getattr(visibility, "camera", True))
     lights = bool(getattr(visibility, "diffuse", True))
-    return {"background": radiance if seen else BLACK, "world": radiance if lights else BLACK}
+    out = {"background": radiance if seen else BLACK, "world": radiance if lights else BLACK}
+    if environment is not None:
+        out.update(world_map=pixels, world_map_rotation=rotation)
+    return out
+
+
+def _linked_node(socket):
+    """The node feeding an input socket (reroutes and muted nodes are not followed), or None."""
+    if not socket.is_linked:
+        return None, None
+    link = socket.links[0]
+    return link.from_node, link.from_socket
+
+
+def world_environment(world, warn):
+    """(strength, pixels (H, W, 3) linear float32, rotation (3, 3)) of a world whose output is a
+    Background shader lit by an equirectangular Environment Texture, or None for any other
+    world (read as a constant colour by world_background)."""
+    if world is None or not world.use_nodes or world.node_tree is None:
+        return None
+    output = world.node_tree.get_output_node('CYCLES')
+    if output is None:
+        return None
+    background, _ = _linked_node(output.inputs['Surface'])
+    if background is None or background.bl_idname != 'ShaderNodeBackground' or background.mute:
+        return None
+    env, socket = _linked_node(background.inputs['Color'])
+    if env is None or env.bl_idname != 'ShaderNodeTexEnvironment' or socket.name != 'Color':
+        return None
+    label = f"World '{world.name}': environment texture '{env.name}'"
+    if env.image is None:
+        return None  # Cycles shows magenta; world_background warns about the unread input
+    if env.projection != 'EQUIRECTANGULAR':
+        warn(f"{label}: {env.projection.lower()} projection is not supported; it is read as "
+             "equirectangular")
+    if background.inputs['Strength'].is_linked:
+        warn(f"{label}: the Strength input is driven by a node; its own value is used")
+    strength = float(background.inputs['Strength'].default_value)
+    rotation = _environment_rotation(env, label, warn)
+    image = env.image
+    width, height = (int(v) for v in image.size)
+    if width <= 0 or height <= 0 or image.channels < 3:
+        warn(f"{label}: image '{image.name}' has no RGB pixels (missing file?); the world is "
+             "black")
+        return 0.0, np.zeros((1, 1, 3), np.float32), rotation
+    flat = np.empty(width * height * image.channels, dtype=np.float32)
+    image.pixels.foreach_get(flat)
+    rgb = flat.reshape(height, width, image.channels)[..., :3].astype(np.float64)
+    space = image.colorspace_settings.name
+    if not image.is_float and space == 'sRGB':  # 8-bit display values: decode to linear
+        rgb = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    elif not (image.is_float or space in _LINEAR_SPACES or space.startswith('Linear')):
+        warn(f"{label}: image '{image.name}' in colour space '{space}' is read as linear")
+    if not (np.isfinite(rgb).all() and math.isfinite(strength)):
+        warn(f"{label}: non-finite texels or strength; they read black")
+        rgb[~np.isfinite(rgb)] = 0.0
+        strength = strength if math.isfinite(strength) else 0.0
+    return max(strength, 0.0), np.maximum(rgb, 0.0).astype(np.float32), rotation
+
+
+def _environment_rotation(env, label, warn):
+    """The lookup rotation of an Environment Texture's Vector input: identity, or the rotation
+    of a Mapping node (its location and scale are not read) fed by nothing or by the
+    Generated coordinates."""
+    mapping, _ = _linked_node(env.inputs['Vector'])
+    if mapping is None:
+        return np.eye(3)
+    if mapping.bl_idname != 'ShaderNodeMapping':
+        warn(f"{label}: its Vector input, driven by '{mapping.name}', is not evaluated; the "
+             "map is not turned")
+        return np.eye(3)
+    source, socket = _linked_node(mapping.inputs['Vector'])
+    if source is not None and not (source.bl_idname == 'ShaderNodeTexCoord'
+                                   and socket.name == 'Generated'):
+        warn(f"{label}: the Mapping node's Vector input, driven by '{source.name}', is read as "
+             "the view direction")
+    inputs = mapping.inputs
+    if any(inputs[name].is_linked for name in ('Rotation', 'Scale', 'Location')
+           if name in inputs):
+        warn(f"{label}: the Mapping node's inputs driven by nodes use their own values")
+    if 'Scale' in inputs and not np.allclose(inputs['Scale'].default_value[:], 1.0):
+        warn(f"{label}: the Mapping node's scale is not supported; only its rotation turns the "
+             "map")
+    if mapping.vector_type in ('POINT', 'TEXTURE') and \
+            not np.allclose(inputs['Location'].default_value[:], 0.0):
+        warn(f"{label}: the Mapping node's location is not supported; only its rotation turns "
+             "the map")
+    euler = mathutils.Euler(tuple(inputs['Rotation'].default_value), 'XYZ')
+    r = np.array(euler.to_matrix(), dtype=np.float64)
+    # Texture mapping moves the texture, not the vector: the inverse rotation.
+    return r.T if mapping.vector_type == 'TEXTURE' else r
 
 
 def world_background(world, warn):

@@ -50,5 +50,65 @@ def build_world_suzanne(resolution):
             "world": (1.0, 1.0, 1.0)}
 
 
+# The sky map of world_hdri: its size, and its sun (direction in the map's own frame, angular
+# radius and radiance) over a blue sky and a dim ground.
+HDRI = {"size": (512, 256), "sun_elevation_deg": 40.0, "sun_azimuth_deg": -70.0,
+        "sun_radius_deg": 1.5, "sun_radiance": 2000.0, "mapping_z_deg": 30.0}
+
+
+def sky_image(name):
+    """A float equirectangular image in Blender's layout (u = 0.5 - atan2(y, x) / 2 pi,
+    v = 0.5 + asin(z) / pi, row 0 at the bottom): a sky brightening toward the horizon, a dim
+    ground, and a small sun disk bright enough to cast sharp shadows."""
+    import numpy as np  # noqa: PLC0415 (bpy's own numpy, as scenes need it only here)
+    w, h = HDRI["size"]
+    u = (np.arange(w) + 0.5) / w
+    v = (np.arange(h) + 0.5) / h
+    phi = (0.5 - u)[None, :] * 2.0 * math.pi
+    lat = (v - 0.5)[:, None] * math.pi
+    d = np.stack(np.broadcast_arrays(np.cos(lat) * np.cos(phi), np.cos(lat) * np.sin(phi),
+                                     np.sin(lat)), axis=-1)
+    up = np.clip(d[..., 2], 0.0, 1.0)[..., None]
+    sky = np.array([0.25, 0.45, 0.9]) * (0.35 + 0.65 * (1.0 - up) ** 2) + 0.05
+    ground = np.array([0.09, 0.07, 0.05])
+    rgb = np.where(d[..., 2:3] > 0.0, sky, ground)
+    el, az = math.radians(HDRI["sun_elevation_deg"]), math.radians(HDRI["sun_azimuth_deg"])
+    sun = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    in_sun = d @ sun >= math.cos(math.radians(HDRI["sun_radius_deg"]))
+    rgb[in_sun] = HDRI["sun_radiance"] * np.array([1.0, 0.93, 0.82])
+    pixels = np.concatenate([rgb, np.ones((h, w, 1))], axis=-1).astype(np.float32)
+    image = bpy.data.images.new(name, w, h, alpha=False, float_buffer=True)
+    image.pixels.foreach_set(pixels.ravel())  # in memory: both renderers read it from there
+    return image
+
+
+def world_environment(image, strength, rotation_z_deg):
+    """The world as a Background shader lit by an Environment Texture, turned about z by a
+    Mapping node (Vector type) fed by the Generated coordinates."""
+    world = bpy.context.scene.world
+    nodes, links = world.node_tree.nodes, world.node_tree.links
+    background = next(n for n in nodes if n.bl_idname == "ShaderNodeBackground")
+    background.inputs["Strength"].default_value = strength
+    env = nodes.new("ShaderNodeTexEnvironment")
+    env.image = image
+    mapping = nodes.new("ShaderNodeMapping")
+    mapping.vector_type = "VECTOR"
+    mapping.inputs["Rotation"].default_value = (0.0, 0.0, math.radians(rotation_z_deg))
+    coords = nodes.new("ShaderNodeTexCoord")
+    links.new(coords.outputs["Generated"], mapping.inputs["Vector"])
+    links.new(mapping.outputs["Vector"], env.inputs["Vector"])
+    links.new(env.outputs["Color"], background.inputs["Color"])
+    return world
+
+
+def build_world_hdri(resolution):
+    """world_suzanne's Suzanne and plane under a sky map with a bright sun in it (its own,
+    made here), the map turned 30 degrees by a Mapping node: a sharp sun shadow beside the
+    sky's soft one."""
+    info = build_world_suzanne(resolution)
+    world_environment(sky_image("Sky"), 1.0, HDRI["mapping_z_deg"])
+    return dict(info, world=None, hdri=HDRI)
+
+
 BUILDERS = {name[len("build_"):]: fn for name, fn in globals().items()
             if name.startswith("build_") and callable(fn)}
