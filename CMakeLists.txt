@@ -51,7 +51,9 @@ add_library(rsm_core STATIC
   csrc/rsm_render.c
   csrc/rsm_texture.c
   csrc/rsm_rays.c
-  csrc/rsm_world.c)
+  csrc/rsm_world.c
+  csrc/rsm_light_grid.c
+  csrc/rsm_emission.c)
 target_include_directories(rsm_core PUBLIC csrc)
 target_link_libraries(rsm_core PUBLIC embree Threads::Threads m)
 

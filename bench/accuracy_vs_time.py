@@ -68,7 +68,7 @@ PRESET_KEYS = RSM_KEYS[:6]
 VISIBILITY_NAMES = {0: "NONE", 1: "SAMPLED", 2: "ALL"}
 # Stage labels of the engine's stats line (engine.stats_line), in order.
 STAGES = ("Export", "Raster", "Shadow", "RSM", "Rays", "Gather", "Interpolation", "World",
-          "Shade", "Hand-back")
+          "Emitters", "Shade", "Hand-back")
 _STAGE_RE = re.compile(r"(" + "|".join(re.escape(s) for s in STAGES) + r") ([0-9.]+)s")
 
 CYCLES_SPP = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512)

@@ -38,8 +38,9 @@ sys.path[:0] = [os.path.join(REPO, "addon"), os.path.join(REPO, "tests")]
 import numpy as np  # noqa: E402
 
 STAGES = ("time_raster", "time_plan", "time_rays", "time_shadow", "time_rsm", "time_gather",
-          "time_interp", "time_world", "time_shade", "time_total")
-HEAD = ("raster", "plan", "rays", "shadow", "RSM", "gather", "interp", "world", "shade", "total")
+          "time_interp", "time_world", "time_emitters", "time_shade", "time_total")
+HEAD = ("raster", "plan", "rays", "shadow", "RSM", "gather", "interp", "world", "emitters",
+        "shade", "total")
 
 # Targets of issue 8.
 TARGET_RENDER_S = 1.0         # 1920x1080, one spot, 400 samples, 512^2 map, 300k triangles

@@ -2,7 +2,7 @@
  *
  * One call, rsm_render(), turns a scene held in caller-owned flat arrays into caller-owned
  * image planes: direct light from point, spot, sun and area lights in Cycles' units, with
- * shadow maps, and from a constant world, shadowed by traced rays; plus one bounce of diffuse
+ * shadow maps, and from the world and from emissive surfaces, shadowed by traced rays; plus one bounce of diffuse
  * indirect light gathered from the lights' Reflective Shadow Maps (Dachsbacher and Stamminger
  * 2005; see shared/reference/rsm.md).
  *
@@ -175,6 +175,8 @@ typedef struct rsm_scene {
     X(int, visibility_rays, 32)   /* rays per gather with visibility 1 */                   \
     X(int, world_samples, 128)    /* rays toward the world per grid node (and per pixel where \
                                      the grid cannot be used) */                              \
+    X(int, emitter_samples, 16)   /* points on emissive surfaces per pixel (per surface in  \
+                                     it), for their light on other surfaces and its shadows */ \
     X(int, film_transparent, 0)   /* background alpha 0 */                                  \
     X(int, seed, 0)               /* varies the per-pixel hash */                           \
     X(float, prune_radiance, 3e-5f) /* skip a bounce that cannot add this much radiance: a    \
@@ -231,10 +233,12 @@ typedef struct rsm_stats {
     double time_raster, time_plan, time_rays, time_shadow, time_rsm, time_gather, time_interp,
         time_shade, time_total;  /* time_rays: building the ray tracer's hierarchy */
     double time_world;          /* the world's light: its grid and the pixels off the grid */
+    double time_emitters;       /* the emissive surfaces' light on others, likewise */
     double interpolated_share;  /* fraction of camera samples whose indirect was interpolated */
     int64_t gather_samples;     /* texel evaluations made by the gather */
     int64_t visibility_rays;    /* segments traced for the bounce's visibility */
     int64_t world_rays;         /* rays traced toward the world */
+    int64_t emitter_rays;       /* rays traced toward emissive surfaces */
     int64_t triangles_drawn;    /* camera-view triangles that reached the rasterizer */
     int threads;
     int plan_emission;          /* some material emits: emission is added */
@@ -242,6 +246,8 @@ typedef struct rsm_stats {
     int plan_interpolation;     /* the coarse grid was gathered */
     int plan_world;             /* the world's light was evaluated */
     char world_reason[160];     /* why it was not, or what of it was left out; empty if none */
+    int plan_emitters;          /* emissive surfaces lit the others */
+    char emit_reason[160];      /* why they did not; empty if they did */
     int faces_rendered;         /* light-view faces rasterized (shadow maps and RSMs) */
     int n_plan;                 /* entries in plan (min(n_lights, RSM_MAX_LIGHTS_PLAN)) */
     rsm_light_plan plan[RSM_MAX_LIGHTS_PLAN];

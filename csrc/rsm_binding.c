@@ -292,11 +292,13 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "time_interp", PyFloat_FromDouble(st->time_interp)) < 0 ||
         put(d, "time_shade", PyFloat_FromDouble(st->time_shade)) < 0 ||
         put(d, "time_world", PyFloat_FromDouble(st->time_world)) < 0 ||
+        put(d, "time_emitters", PyFloat_FromDouble(st->time_emitters)) < 0 ||
         put(d, "time_total", PyFloat_FromDouble(st->time_total)) < 0 ||
         put(d, "interpolated_share", PyFloat_FromDouble(st->interpolated_share)) < 0 ||
         put(d, "gather_samples", PyLong_FromLongLong(st->gather_samples)) < 0 ||
         put(d, "visibility_rays", PyLong_FromLongLong(st->visibility_rays)) < 0 ||
         put(d, "world_rays", PyLong_FromLongLong(st->world_rays)) < 0 ||
+        put(d, "emitter_rays", PyLong_FromLongLong(st->emitter_rays)) < 0 ||
         put(d, "triangles_drawn", PyLong_FromLongLong(st->triangles_drawn)) < 0 ||
         put(d, "threads", PyLong_FromLong(st->threads)) < 0 ||
         put(d, "faces_rendered", PyLong_FromLong(st->faces_rendered)) < 0 ||
@@ -304,7 +306,9 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "plan_background", PyBool_FromLong(st->plan_background)) < 0 ||
         put(d, "plan_interpolation", PyBool_FromLong(st->plan_interpolation)) < 0 ||
         put(d, "plan_world", PyBool_FromLong(st->plan_world)) < 0 ||
-        put(d, "world_reason", PyUnicode_FromString(st->world_reason)) < 0) {
+        put(d, "world_reason", PyUnicode_FromString(st->world_reason)) < 0 ||
+        put(d, "plan_emitters", PyBool_FromLong(st->plan_emitters)) < 0 ||
+        put(d, "emit_reason", PyUnicode_FromString(st->emit_reason)) < 0) {
         Py_DECREF(d);
         return NULL;
     }

@@ -97,4 +97,13 @@ static inline uint32_t rsm_hash3(uint32_t a, uint32_t b, uint32_t c)
 /* Uniform float in [0, 1) from the top 24 bits. */
 static inline float rsm_u01(uint32_t h) { return (float)(h >> 8) * (1.0f / 16777216.0f); }
 
+/* Point i of n of a Fibonacci lattice on [0, 1)^2, shifted by (shift_a, shift_b) (a rotation
+   per point, from its hash): consecutive points fall in the largest gap (the golden ratio). */
+static inline void rsm_lattice(int i, int n, float shift_a, float shift_b, float *a, float *b)
+{
+    *a = ((float)i + shift_a) / (float)n;
+    const float t = (float)i * 0.61803398874989485f + shift_b;
+    *b = t - floorf(t);
+}
+
 #endif

@@ -178,3 +178,30 @@ void rsm_rays_occluded(const rsm_rays *rays, int n, const rsm_segment *seg, int 
         for (int j = 0; j < m; j++) occluded[i0 + j] = ray[j].tfar < 0.0f;
     }
 }
+
+/* Segments one run of rsm_rays_free_sum holds (on the stack). */
+enum { FREE_SUM_RUN = 256 };
+
+v3 rsm_rays_free_sum(const rsm_rays *rays, int n, rsm_ray_sample_fn sample, const void *user,
+                     int64_t *traced, int *n_free)
+{
+    rsm_segment seg[FREE_SUM_RUN];
+    v3 weight[FREE_SUM_RUN];
+    unsigned char occluded[FREE_SUM_RUN];
+    v3 sum = v3_make(0, 0, 0);
+    int free_count = 0;
+    for (int i0 = 0; i0 < n; i0 += FREE_SUM_RUN) {
+        const int m = n - i0 < FREE_SUM_RUN ? n - i0 : FREE_SUM_RUN;
+        int k = 0;
+        for (int j = 0; j < m; j++) k += sample(user, i0 + j, &seg[k], &weight[k]) != 0;
+        rsm_rays_occluded(rays, k, seg, 0, occluded);
+        for (int j = 0; j < k; j++) {
+            if (occluded[j]) continue;
+            sum = v3_add(sum, weight[j]);
+            free_count++;
+        }
+        *traced += k;
+    }
+    if (n_free) *n_free = free_count;
+    return sum;
+}

@@ -56,6 +56,16 @@ rsm_segment rsm_rays_toward(const rsm_rays *rays, v3 a, v3 na, v3 dir, float dis
 void rsm_rays_occluded(const rsm_rays *rays, int n, const rsm_segment *seg, int coherent,
                        unsigned char *occluded);
 
+/* Makes sample i of a sum over rays: its segment and its weight; returns 0 when the sample
+   adds nothing (no ray is traced for it). */
+typedef int (*rsm_ray_sample_fn)(const void *user, int i, rsm_segment *seg, v3 *weight);
+
+/* The sum of the weights of the samples i in [0, n) whose segment is free, in the samples'
+   order; *traced grows by the segments traced and *n_free (may be NULL) is set to how many
+   were free. The segments are traced in runs of a fixed size, as scattered rays. */
+v3 rsm_rays_free_sum(const rsm_rays *rays, int n, rsm_ray_sample_fn sample, const void *user,
+                     int64_t *traced, int *n_free);
+
 /* Bytes the ray tracer takes for n triangles (its hierarchy and its copy of the vertices). */
 double rsm_rays_memory(size_t n_vertices, size_t n_triangles);
 

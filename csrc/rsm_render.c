@@ -13,6 +13,8 @@
 #include "rsm_shadow.h"
 #include "rsm_texture.h"
 #include "rsm_validate.h"
+#include "rsm_emission.h"
+#include "rsm_light_grid.h"
 #include "rsm_world.h"
 
 /* Sun RSMs cover what the camera sees grown by this share of its extent on each side: bounce
@@ -20,7 +22,8 @@
 #define SUN_RSM_GROW 0.5f
 
 /* Purposes of the pixel hash; a shadow's are 1 + 8 x its part (never 5 or 6 mod 8). */
-enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2, PURPOSE_WORLD_PIXEL = 6, PURPOSE_WORLD_SUN = 7 };
+enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2, PURPOSE_WORLD_PIXEL = 6, PURPOSE_WORLD_SUN = 7,
+       PURPOSE_EMIT_PIXEL = 12 };
 
 typedef struct render_state {
     rsm_ctx *ctx;
@@ -56,6 +59,10 @@ typedef struct render_state {
     float *world_direct;        /* 3 per pixel: its diffuse radiance (shadowed), or NULL */
     float *world_sun;           /* 3 per pixel: that of a world map's sun, or NULL */
     int64_t *world_rows;        /* 4 per camera row: the world passes' counters */
+    int use_emitters;           /* the plan: emissive surfaces light the scene */
+    rsm_emitters emitters;
+    float *emit_direct;         /* 3 per pixel: their diffuse radiance (shadowed), or NULL */
+    int64_t *emit_rows;         /* 4 per camera row: the emitters' pass's counters */
     rsm_bounds world, visible;  /* boxes of the scene and of what the camera sees */
     float albedo_max;           /* the brightest albedo anywhere */
     rsm_bounds *groups;         /* boxes of runs of triangles, for the plan's bounds */
@@ -202,35 +209,51 @@ static v3 fragment_albedo_sum(const render_state *rs, const fragment *f, int i, 
 typedef struct irradiance_pass {
     render_state *rs;
     const rsm_coarse *grid;     /* NULL: every surface in full */
-    v3 (*full)(const render_state *rs, v3 p, v3 n, v3 ng, uint32_t hash, int thread,
-               int64_t *evals, int64_t *rays);
+    v3 (*full)(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
+               int thread, int64_t *evals, int64_t *rays);
     uint32_t purpose;           /* of the pixel hash for `full` */
     float *plane;               /* 3 per pixel: the mean of rho E / pi over its samples */
     int64_t *row_evals, *row_interp, *row_surface, *row_rays; /* per camera row */
 } irradiance_pass;
 
-static v3 bounce_full(const render_state *rs, v3 p, v3 n, v3 ng, uint32_t hash, int thread,
-                      int64_t *evals, int64_t *rays)
+static v3 bounce_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
+                      int thread, int64_t *evals, int64_t *rays)
 {
-    (void)ng;
-    return rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, p, n, hash,
+    (void)tri;
+    return rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s->p, s->n, hash,
                       rs->scratch ? &rs->scratch[thread] : NULL, evals, rays, NULL);
 }
 
-static v3 world_full(const render_state *rs, v3 p, v3 n, v3 ng, uint32_t hash, int thread,
-                     int64_t *evals, int64_t *rays)
+/* The world's light at a grid node (rsm_grid_irradiance_fn) and at a pixel; the emitters'. */
+static v3 world_node(const void *user, const rsm_surface *s, int32_t tri, uint32_t hash, int64_t *rays)
 {
-    (void)thread;
-    (void)evals;
-    return rsm_world_irradiance(&rs->world_light, p, n, ng, hash, rays);
+    (void)tri;
+    return rsm_world_irradiance((const rsm_world_light *)user, s->p, s->n, s->ng, hash, rays);
 }
 
-static v3 world_sun_full(const render_state *rs, v3 p, v3 n, v3 ng, uint32_t hash, int thread,
-                         int64_t *evals, int64_t *rays)
+static v3 world_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
+                     int thread, int64_t *evals, int64_t *rays)
 {
     (void)thread;
     (void)evals;
-    return rsm_world_sun_irradiance(&rs->world_light, p, n, ng, hash, rays);
+    return world_node(&rs->world_light, s, tri, hash, rays);
+}
+
+static v3 world_sun_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
+                         int thread, int64_t *evals, int64_t *rays)
+{
+    (void)thread;
+    (void)evals;
+    (void)tri;
+    return rsm_world_sun_irradiance(&rs->world_light, s->p, s->n, s->ng, hash, rays);
+}
+
+static v3 emit_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
+                    int thread, int64_t *evals, int64_t *rays)
+{
+    (void)thread;
+    (void)evals;
+    return rsm_emitters_irradiance(&rs->emitters, s->p, s->n, s->ng, tri, hash, rays);
 }
 
 /* One row of an irradiance pass: per pixel, the mean over its camera samples of rho E / pi,
@@ -281,7 +304,7 @@ static rsm_status irradiance_row_task(void *user, int64_t y, int thread)
                 if (pass->grid && rsm_coarse_lookup(pass->grid, cam, px, py, s.p, s.n, depth, &E)) {
                     interpolated = 1;
                 } else {
-                    E = pass->full(rs, s.p, s.n, s.ng,
+                    E = pass->full(rs, &s, f->tri,
                                    rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, f->first,
                                                   pass->purpose),
                                    thread, &evals, &rays);
@@ -442,11 +465,14 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
         }
         const size_t p = (size_t)y * W + x;
         const float *indirect = rs->indirect ? rs->indirect + 3 * p : NULL;
+        /* The world's and the emitters' light, shadowed: direct light. */
         float world_sum[3] = {0, 0, 0};
         const float *world = NULL;
-        if (rs->world_direct) {
+        if (rs->world_direct || rs->emit_direct) {
             for (int c = 0; c < 3; c++)
-                world_sum[c] = rs->world_direct[3 * p + c] + (rs->world_sun ? rs->world_sun[3 * p + c] : 0.0f);
+                world_sum[c] = (rs->world_direct ? rs->world_direct[3 * p + c] : 0.0f) +
+                               (rs->world_sun ? rs->world_sun[3 * p + c] : 0.0f) +
+                               (rs->emit_direct ? rs->emit_direct[3 * p + c] : 0.0f);
             world = world_sum;
         }
         if (out->combined) {
@@ -498,20 +524,22 @@ static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
     va_end(ap);
 }
 
-/* Adds a sentence to the world's plan. */
-static void world_reason(rsm_stats *stats, const char *fmt, ...)
+/* Adds a sentence to the world's or the emitters' reason (NULL: no stats), as plan_reason. */
+static void stage_reason(char *reason, const char *fmt, ...)
 #if defined(__GNUC__)
     __attribute__((format(printf, 2, 3)))
 #endif
     ;
-static void world_reason(rsm_stats *stats, const char *fmt, ...)
+static void stage_reason(char *reason, const char *fmt, ...)
 {
-    if (!stats) return;
+    if (!reason) return;
     va_list ap;
     va_start(ap, fmt);
-    append_reason(stats->world_reason, sizeof stats->world_reason, fmt, ap);
+    append_reason(reason, sizeof ((rsm_stats *)0)->world_reason, fmt, ap);
     va_end(ap);
 }
+_Static_assert(sizeof ((rsm_stats *)0)->world_reason == sizeof ((rsm_stats *)0)->emit_reason,
+               "stage_reason writes either");
 
 /* Runs of triangle groups one task boxes (rsm_triangle_group_bounds). */
 enum { GROUP_TASK = 256 };
@@ -608,21 +636,51 @@ static rsm_status plan_world(render_state *rs)
     const float L_max = world_max_radiance(rs->scene);
     const int force = set->force_all;
     if (!(L_max > 0.0f)) {
-        world_reason(rs->stats, "the world is black (or of strength 0): no world light");
+        stage_reason(rs->stats ? rs->stats->world_reason : NULL, "the world is black (or of strength 0): no world light");
         return RSM_OK;
     }
     if (rs->visible.empty && !force) {
-        world_reason(rs->stats, "the camera sees no surface: no world light");
+        stage_reason(rs->stats ? rs->stats->world_reason : NULL, "the camera sees no surface: no world light");
         return RSM_OK;
     }
     const double bound = (double)rs->albedo_max * (double)L_max;
     if (!force && !(bound >= (double)set->prune_radiance)) {
-        world_reason(rs->stats, "the world adds at most %.3g to a pixel, below %.3g: no world light",
+        stage_reason(rs->stats ? rs->stats->world_reason : NULL, "the world adds at most %.3g to a pixel, below %.3g: no world light",
                      bound, (double)set->prune_radiance);
         return RSM_OK;
     }
     rs->use_world = 1;
     return rsm_world_prepare(rs->ctx, rs->scene, set->world_samples, &rs->world_light);
+}
+
+/* The plan of the emissive surfaces' light on others: left out when nothing emits, when the
+   camera sees no surface, and when it cannot change a pixel by prune_radiance (a surface of
+   albedo rho lit by emitters no brighter than L_e reflects at most rho L_e). */
+static rsm_status plan_emitters(render_state *rs)
+{
+    const rsm_settings *set = rs->set;
+    if (!rs->has_emission) {
+        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "no surface emits: no emitter light");
+        return RSM_OK;
+    }
+    if (rs->visible.empty && !set->force_all) {
+        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "the camera sees no surface: no emitter light");
+        return RSM_OK;
+    }
+    rsm_status st = rsm_emitters_build(rs->ctx, rs->scene, set->emitter_samples, &rs->emitters);
+    if (st != RSM_OK) return st;
+    if (rs->emitters.n == 0) {
+        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "the emitting triangles have no area: no emitter light");
+        return RSM_OK;
+    }
+    const double bound = (double)rs->albedo_max * (double)rs->emitters.radiance_max;
+    if (!set->force_all && !(bound >= (double)set->prune_radiance)) {
+        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "the emitters add at most %.3g to a pixel, below %.3g: no "
+                    "emitter light", bound, (double)set->prune_radiance);
+        return RSM_OK;
+    }
+    rs->use_emitters = 1;
+    return RSM_OK;
 }
 
 static void free_state(rsm_ctx *ctx, render_state *rs)
@@ -660,7 +718,32 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_world_free(ctx, &rs->world_light);
     rsm_free(ctx, rs->world_direct);
     rsm_free(ctx, rs->world_sun);
+    rsm_emitters_free(ctx, &rs->emitters);
+    rsm_free(ctx, rs->emit_direct);
+    rsm_free(ctx, rs->emit_rows);
     rsm_free(ctx, rs->world_rows);
+}
+
+/* An irradiance pass over every pixel into a plane of its own (*plane, 3 floats per pixel, made
+   here), with the per-row counters *rows (4 per row, made on first use, reset here); the rays
+   it traced are added to *rays_stat (may be NULL). */
+static rsm_status run_pass(render_state *rs, const rsm_coarse *grid,
+                           v3 (*full)(const render_state *, const rsm_surface *, int32_t, uint32_t,
+                                      int, int64_t *, int64_t *),
+                           uint32_t purpose, float **plane, int64_t **rows, int64_t *rays_stat)
+{
+    const int W = rs->set->width, H = rs->set->height;
+    *plane = rsm_alloc(rs->ctx, (size_t)W * H, 3 * sizeof(float));
+    if (!*rows) *rows = rsm_alloc(rs->ctx, (size_t)H * 4, sizeof(int64_t));
+    if (!*plane || !*rows) return RSM_ERR_NOMEM;
+    int64_t *r = *rows;
+    memset(r, 0, (size_t)H * 4 * sizeof(int64_t));
+    irradiance_pass pass = {rs, grid, full, purpose, *plane, r, r + H, r + 2 * H, r + 3 * H};
+    rsm_status st = rsm_parallel_for(rs->ctx, H, irradiance_row_task, &pass);
+    if (st != RSM_OK) return st;
+    if (rays_stat)
+        for (int y = 0; y < H; y++) *rays_stat += pass.row_rays[y];
+    return RSM_OK;
 }
 
 /* The world's stage: its grid (unless interpolation is off), then its pass over the pixels.
@@ -670,12 +753,12 @@ static rsm_status world_stage(render_state *rs)
 {
     rsm_ctx *ctx = rs->ctx;
     const rsm_settings *set = rs->set;
-    const int H = set->height;
     rs->world_light.rays = &rs->rays;
     const int use_grid = set->interpolation && set->interp_step > 1;
     if (use_grid) {
         rsm_camera_surfaces cs = {rs->scene, &rs->cam, &rs->vb};
-        rsm_status st = rsm_world_grid_build(ctx, &cs, &rs->world_light, set->interp_step,
+        rsm_status st = rsm_light_grid_build(ctx, &cs, world_node, &rs->world_light,
+                                             RSM_WORLD_PURPOSE_NODE, set->interp_step,
                                              (uint32_t)set->seed, &rs->world_grid);
         if (st != RSM_OK) return st;
         const size_t n = (size_t)rs->world_grid.gw * rs->world_grid.gh;
@@ -686,35 +769,31 @@ static rsm_status world_stage(render_state *rs)
         }
         if (rs->stats) rs->stats->world_rays += rsm_coarse_rays(&rs->world_grid);
         if (!lit && !set->force_all) {
-            world_reason(rs->stats, "none of the %d grid nodes on a surface sees the world (a closed "
+            stage_reason(rs->stats ? rs->stats->world_reason : NULL, "none of the %d grid nodes on a surface sees the world (a closed "
                          "room): no world light on the pixels", nodes);
             rs->use_world = 0;
             return RSM_OK;
         }
     }
-    rs->world_direct = rsm_alloc(ctx, (size_t)set->width * H, 3 * sizeof(float));
-    rs->world_rows = rsm_calloc(ctx, (size_t)H * 4, sizeof(int64_t));
-    if (!rs->world_direct || !rs->world_rows) return RSM_ERR_NOMEM;
-    irradiance_pass pass = {rs, use_grid ? &rs->world_grid : NULL, world_full, PURPOSE_WORLD_PIXEL,
-                            rs->world_direct, rs->world_rows, rs->world_rows + H,
-                            rs->world_rows + 2 * H, rs->world_rows + 3 * H};
-    rsm_status st = rsm_parallel_for(ctx, H, irradiance_row_task, &pass);
-    if (st != RSM_OK) return st;
-    if (rs->stats)
-        for (int y = 0; y < H; y++) rs->stats->world_rays += pass.row_rays[y];
+    rsm_status st = run_pass(rs, use_grid ? &rs->world_grid : NULL, world_full, PURPOSE_WORLD_PIXEL,
+                             &rs->world_direct, &rs->world_rows,
+                             rs->stats ? &rs->stats->world_rays : NULL);
+    if (st != RSM_OK || !rs->world_light.sun) return st;
     /* A map's sun: sharp, so at every pixel (its rays toward the sun only). */
-    if (!rs->world_light.sun) return RSM_OK;
-    rs->world_sun = rsm_alloc(ctx, (size_t)set->width * H, 3 * sizeof(float));
-    if (!rs->world_sun) return RSM_ERR_NOMEM;
-    memset(rs->world_rows, 0, (size_t)H * 4 * sizeof(int64_t));
-    irradiance_pass sun = {rs, NULL, world_sun_full, PURPOSE_WORLD_SUN, rs->world_sun,
-                           rs->world_rows, rs->world_rows + H, rs->world_rows + 2 * H,
-                           rs->world_rows + 3 * H};
-    st = rsm_parallel_for(ctx, H, irradiance_row_task, &sun);
-    if (st != RSM_OK) return st;
-    if (rs->stats)
-        for (int y = 0; y < H; y++) rs->stats->world_rays += sun.row_rays[y];
-    return RSM_OK;
+    return run_pass(rs, NULL, world_sun_full, PURPOSE_WORLD_SUN, &rs->world_sun, &rs->world_rows,
+                    rs->stats ? &rs->stats->world_rays : NULL);
+}
+
+/* The emitters' stage: their light at every pixel. Not on the grid: near an emitter its light
+   changes over less than the grid's spacing (the glow on a ceiling around a lamp), and its
+   shadows are sharper than the sky's: on the Cornell box lit by its ceiling quad the grid's
+   error against Cycles, away from the lamp, was nine times the per-pixel one (measured when
+   the stage was written; the test's figures are in tests/figures.json). */
+static rsm_status emitters_stage(render_state *rs)
+{
+    rs->emitters.rays = &rs->rays;
+    return run_pass(rs, NULL, emit_full, PURPOSE_EMIT_PIXEL, &rs->emit_direct, &rs->emit_rows,
+                    rs->stats ? &rs->stats->emitter_rays : NULL);
 }
 
 rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_output *out,
@@ -841,6 +920,8 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     if (st != RSM_OK) goto done;
     st = plan_world(&rs);
     if (st != RSM_OK) goto done;
+    st = plan_emitters(&rs);
+    if (st != RSM_OK) goto done;
     const double t_plan = rsm_now() - t0;
     const int force = set->force_all;
 
@@ -902,11 +983,11 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
 
     /* 4. The ray tracer, where the plan needs it: for the visibility of a gathered bounce, and
-       for hard shadows where a shadow map cannot see a thin occluder, and for the world's
-       shadows. */
+       for hard shadows where a shadow map cannot see a thin occluder, and for the shadows of
+       the world's and the emitters' light. */
     int64_t n_thin = 0;
     for (int i = 0; i < rs.n_lights * RSM_MAX_PARTS; i++) n_thin += rs.shadow[i].n_thin;
-    if ((set->visibility > 0 && rs.n_rsm > 0) || n_thin > 0 || rs.use_world) {
+    if ((set->visibility > 0 && rs.n_rsm > 0) || n_thin > 0 || rs.use_world || rs.use_emitters) {
         t0 = rsm_now();
         st = rsm_rays_build(&ctx, scene, &rs.rays);
         if (st != RSM_OK) goto done;
@@ -974,14 +1055,23 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
 
     /* 7. The world's light: at the grid's nodes, then per pixel from them (in full off them). */
     t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.75f, 0.1f);
+    rsm_progress_stage(&ctx, 0.75f, 0.05f);
     if (rs.use_world) {
         st = world_stage(&rs);
         if (st != RSM_OK) goto done;
     }
     if (stats) stats->time_world = rsm_now() - t0;
 
-    /* 8. Direct light, emission and the pixels of every plane. */
+    /* 8. The emitters' light, at every pixel. */
+    t0 = rsm_now();
+    rsm_progress_stage(&ctx, 0.8f, 0.05f);
+    if (rs.use_emitters) {
+        st = emitters_stage(&rs);
+        if (st != RSM_OK) goto done;
+    }
+    if (stats) stats->time_emitters = rsm_now() - t0;
+
+    /* 9. Direct light, emission and the pixels of every plane. */
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.85f, 0.15f);
     st = rsm_parallel_for(&ctx, H, shade_row_task, &rs);
@@ -1004,6 +1094,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         stats->plan_background = rs.has_background;
         stats->plan_interpolation = rs.use_coarse;
         stats->plan_world = rs.use_world;
+        stats->plan_emitters = rs.use_emitters;
         stats->time_total = rsm_now() - t_start;
     }
     if (callbacks && callbacks->progress) callbacks->progress(callbacks->progress_user, 1.0f);

@@ -58,9 +58,10 @@ static memory_parts memory_estimate(const rsm_settings *s, size_t n_vertices, si
     m.camera += px * (24.0 * 4.0) + px / ((double)s->interp_step * (double)s->interp_step) * 44.0 +
                 (double)s->height * 64.0 + (double)s->samples * 8.0 + 4096.0;
     /* The world's light (counted whether the world lights the scene or not): its planes (3
-       floats per pixel for the sky, 3 for a map's sun), its grid and its per-row counters. */
-    m.camera += px * 24.0 + px / ((double)s->interp_step * (double)s->interp_step) * 41.0 +
-                (double)s->height * 40.0;
+       floats per pixel for the sky, 3 for a map's sun), its grid and its per-row counters; the
+       emitters' light: a plane and per-row counters. */
+    m.camera += px * 36.0 + px / ((double)s->interp_step * (double)s->interp_step) * 41.0 +
+                2.0 * (double)s->height * 40.0;
     /* Per light face: the shadow depth and triangles stay while the RSMs are made (RSM texels
        are 32 bytes), and the largest face's visibility buffer is alive while it renders. */
     const double sm = (double)s->shadow_map_size * (double)s->shadow_map_size;
@@ -107,6 +108,7 @@ rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_
     CHECK_RANGE(visibility, 0, 2);
     CHECK_RANGE(visibility_rays, 1, 4096);
     CHECK_RANGE(world_samples, 1, RSM_WORLD_MAX_SAMPLES);
+    CHECK_RANGE(emitter_samples, 1, RSM_WORLD_MAX_SAMPLES);
     CHECK_RANGE(film_transparent, 0, 1);
     CHECK_RANGE(prune_radiance, 0.0, 1e30);
     CHECK_RANGE(force_all, 0, 1);

@@ -4,12 +4,6 @@
 #include <float.h>
 #include <string.h>
 
-/* The golden ratio's fractional part: consecutive lattice points fall in the largest gap. */
-#define FIBONACCI_STEP 0.61803398874989485f
-
-/* Rays traced together (a stack buffer); an evaluation with more samples takes several runs. */
-enum { WORLD_RUN = 256 };
-
 static v3 mat3_apply(const float *m, v3 d)
 {
     return v3_make(m[0] * d.x + m[1] * d.y + m[2] * d.z, m[3] * d.x + m[4] * d.y + m[5] * d.z,
@@ -230,160 +224,98 @@ static v3 map_sample(const rsm_scene *sc, const rsm_world_distribution *dist, fl
     return mat3_apply_transposed(sc->world_map_rotation, dm);
 }
 
-/* Point i of n of a rotated Fibonacci lattice on [0, 1)^2. */
-static void lattice(int i, int n, float shift_a, float shift_b, float *a, float *b)
+/* One evaluation of the world's light at a point: what its samples need. */
+typedef struct world_eval {
+    const rsm_world_light *w;
+    frame3 f;            /* about the shading normal */
+    v3 p, n, ng;
+    float s1, s2, s3, s4; /* the lattices' shifts */
+    int n_cos, n_map;    /* with a map, the first n_cos rays are cosine-weighted, the rest follow it */
+} world_eval;
+
+/* Sample i of the sky: a cosine-weighted direction or one drawn from the map, weighted (with
+   a map) by L(w) cos / (n_cos p_cos + n_map p_map), the balance heuristic's estimate. */
+static int sky_sample(const void *user, int i, rsm_segment *seg, v3 *weight)
 {
-    *a = ((float)i + shift_a) / (float)n;
-    float t = (float)i * FIBONACCI_STEP + shift_b;
-    *b = t - floorf(t);
+    const world_eval *e = (const world_eval *)user;
+    const rsm_world_light *w = e->w;
+    v3 dir;
+    float a, b;
+    if (i < e->n_cos) {
+        /* Cosine-weighted: uniform on the unit disk, lifted onto the hemisphere. */
+        rsm_lattice(i, e->n_cos, e->s1, e->s2, &a, &b);
+        const float r = sqrtf(a), phi = 2.0f * RSM_PI * b;
+        const v3 local = v3_make(r * cosf(phi), r * sinf(phi), sqrtf(fmaxf(0.0f, 1.0f - a)));
+        dir = v3_normalize_or(
+            v3_add(v3_add(v3_mul(e->f.x, local.x), v3_mul(e->f.y, local.y)), v3_mul(e->f.z, local.z)), e->n);
+    } else {
+        rsm_lattice(i - e->n_cos, e->n_map, e->s3, e->s4, &a, &b);
+        dir = map_sample(w->scene, &w->sky_dist, a, b);
+    }
+    if (v3_dot(dir, e->ng) <= 0.0f) return 0; /* into the surface itself */
+    *weight = v3_make(1.0f, 1.0f, 1.0f);
+    if (w->scene) {
+        const float cos_n = v3_dot(dir, e->n);
+        if (!(cos_n > 0.0f)) return 0;
+        const float pdf = (float)e->n_cos * cos_n * RSM_INV_PI +
+                          (float)e->n_map * map_pdf(w->scene, &w->sky_dist, dir);
+        if (!(pdf > 0.0f)) return 0;
+        *weight = v3_mul(map_part_at(w->scene, w->sun, PART_SKY, dir), cos_n / pdf);
+    }
+    *seg = rsm_rays_toward(w->rays, e->p, e->ng, dir, FLT_MAX);
+    return 1;
 }
 
 v3 rsm_world_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t hash, int64_t *rays)
 {
-    /* A frame about the shading normal; the lattices are rotated and shifted per point. */
-    const frame3 f = frame_looking(v3_make(0, 0, 0), v3_neg(n), v3_make(0, 0, 1));
-    const float s1 = rsm_u01(rsm_hash(hash)), s2 = rsm_u01(rsm_hash(hash ^ 0x68e31da4u));
-    const float s3 = rsm_u01(rsm_hash(hash ^ 0x1b873593u)), s4 = rsm_u01(rsm_hash(hash ^ 0x85ebca6bu));
+    world_eval e;
+    e.w = w;
+    e.f = frame_looking(v3_make(0, 0, 0), v3_neg(n), v3_make(0, 0, 1));
+    e.p = p;
+    e.n = n;
+    e.ng = ng;
+    e.s1 = rsm_u01(rsm_hash(hash));
+    e.s2 = rsm_u01(rsm_hash(hash ^ 0x68e31da4u));
+    e.s3 = rsm_u01(rsm_hash(hash ^ 0x1b873593u));
+    e.s4 = rsm_u01(rsm_hash(hash ^ 0x85ebca6bu));
     const int N = w->samples;
-    const int use_map = w->scene != NULL;
-    /* With a map, half the rays (the first) are cosine-weighted and half follow the map. */
-    const int n_cos = use_map ? (N + 1) / 2 : N, n_map = N - n_cos;
-    rsm_segment seg[WORLD_RUN];
-    unsigned char occluded[WORLD_RUN];
-    v3 weight[WORLD_RUN];     /* with a map: L(w) cos / (n_cos p_cos + n_map p_map) */
-    int unblocked = 0;
-    v3 sum = v3_make(0, 0, 0);
-    int64_t traced = 0;
-    for (int i0 = 0; i0 < N; i0 += WORLD_RUN) {
-        const int m = N - i0 < WORLD_RUN ? N - i0 : WORLD_RUN;
-        int n_seg = 0;
-        for (int j = 0; j < m; j++) {
-            const int i = i0 + j;
-            v3 dir;
-            float a, b;
-            if (i < n_cos) {
-                /* Cosine-weighted: uniform on the unit disk, lifted onto the hemisphere. */
-                lattice(i, n_cos, s1, s2, &a, &b);
-                const float r = sqrtf(a), phi = 2.0f * RSM_PI * b;
-                const v3 local = v3_make(r * cosf(phi), r * sinf(phi), sqrtf(fmaxf(0.0f, 1.0f - a)));
-                dir = v3_normalize_or(
-                    v3_add(v3_add(v3_mul(f.x, local.x), v3_mul(f.y, local.y)), v3_mul(f.z, local.z)), n);
-            } else {
-                lattice(i - n_cos, n_map, s3, s4, &a, &b);
-                dir = map_sample(w->scene, &w->sky_dist, a, b);
-            }
-            if (v3_dot(dir, ng) <= 0.0f) continue; /* into the surface itself */
-            if (use_map) {
-                const float cos_n = v3_dot(dir, n);
-                if (!(cos_n > 0.0f)) continue;
-                const float pdf =
-                    (float)n_cos * cos_n * RSM_INV_PI + (float)n_map * map_pdf(w->scene, &w->sky_dist, dir);
-                if (!(pdf > 0.0f)) continue;
-                weight[n_seg] = v3_mul(map_part_at(w->scene, w->sun, PART_SKY, dir), cos_n / pdf);
-            }
-            seg[n_seg++] = rsm_rays_toward(w->rays, p, ng, dir, FLT_MAX);
-        }
-        rsm_rays_occluded(w->rays, n_seg, seg, 0, occluded);
-        for (int j = 0; j < n_seg; j++) {
-            if (occluded[j]) continue;
-            unblocked++;
-            if (use_map) sum = v3_add(sum, weight[j]);
-        }
-        traced += n_seg;
-    }
-    *rays += traced;
-    if (use_map) return v3_hadamard(w->radiance, sum);
-    return v3_mul(w->radiance, RSM_PI * (float)unblocked / (float)N);
+    e.n_cos = w->scene ? (N + 1) / 2 : N;
+    e.n_map = N - e.n_cos;
+    int n_free = 0;
+    const v3 sum = rsm_rays_free_sum(w->rays, N, sky_sample, &e, rays, &n_free);
+    if (w->scene) return v3_hadamard(w->radiance, sum);
+    return v3_mul(w->radiance, RSM_PI * (float)n_free / (float)N);
+}
+
+/* Sample i of the sun: a direction drawn from its texels, weighted by L_sun(w) cos / (N p). */
+static int sun_sample(const void *user, int i, rsm_segment *seg, v3 *weight)
+{
+    const world_eval *e = (const world_eval *)user;
+    const rsm_world_light *w = e->w;
+    float a, b;
+    rsm_lattice(i, w->sun_samples, e->s1, e->s2, &a, &b);
+    const v3 dir = map_sample(w->scene, &w->sun_dist, a, b);
+    const float cos_n = v3_dot(dir, e->n);
+    if (v3_dot(dir, e->ng) <= 0.0f || !(cos_n > 0.0f)) return 0;
+    const float pdf = (float)w->sun_samples * map_pdf(w->scene, &w->sun_dist, dir);
+    if (!(pdf > 0.0f)) return 0;
+    *weight = v3_mul(map_part_texel(w->scene, w->sun, PART_SUN, dir), cos_n / pdf);
+    *seg = rsm_rays_toward(w->rays, e->p, e->ng, dir, FLT_MAX);
+    return 1;
 }
 
 v3 rsm_world_sun_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t hash,
                             int64_t *rays)
 {
     if (!w->sun) return v3_make(0, 0, 0);
-    const float s1 = rsm_u01(rsm_hash(hash ^ 0xcc9e2d51u)), s2 = rsm_u01(rsm_hash(hash ^ 0xe6546b64u));
-    const int N = w->sun_samples;
-    rsm_segment seg[WORLD_RUN];
-    unsigned char occluded[WORLD_RUN];
-    v3 weight[WORLD_RUN]; /* L_sun(w) cos / (N p_sun) */
-    v3 sum = v3_make(0, 0, 0);
-    int64_t traced = 0;
-    for (int i0 = 0; i0 < N; i0 += WORLD_RUN) {
-        const int m = N - i0 < WORLD_RUN ? N - i0 : WORLD_RUN;
-        int n_seg = 0;
-        for (int j = 0; j < m; j++) {
-            float a, b;
-            lattice(i0 + j, N, s1, s2, &a, &b);
-            const v3 dir = map_sample(w->scene, &w->sun_dist, a, b);
-            const float cos_n = v3_dot(dir, n);
-            if (v3_dot(dir, ng) <= 0.0f || !(cos_n > 0.0f)) continue;
-            const float pdf = (float)N * map_pdf(w->scene, &w->sun_dist, dir);
-            if (!(pdf > 0.0f)) continue;
-            weight[n_seg] = v3_mul(map_part_texel(w->scene, w->sun, PART_SUN, dir), cos_n / pdf);
-            seg[n_seg++] = rsm_rays_toward(w->rays, p, ng, dir, FLT_MAX);
-        }
-        rsm_rays_occluded(w->rays, n_seg, seg, 0, occluded);
-        for (int j = 0; j < n_seg; j++)
-            if (!occluded[j]) sum = v3_add(sum, weight[j]);
-        traced += n_seg;
-    }
-    *rays += traced;
+    world_eval e;
+    memset(&e, 0, sizeof e);
+    e.w = w;
+    e.p = p;
+    e.n = n;
+    e.ng = ng;
+    e.s1 = rsm_u01(rsm_hash(hash ^ 0xcc9e2d51u));
+    e.s2 = rsm_u01(rsm_hash(hash ^ 0xe6546b64u));
+    const v3 sum = rsm_rays_free_sum(w->rays, w->sun_samples, sun_sample, &e, rays, NULL);
     return v3_hadamard(w->radiance, sum);
-}
-
-typedef struct world_job {
-    rsm_ctx *ctx;
-    const rsm_camera_surfaces *cam;
-    const rsm_world_light *w;
-    uint32_t seed;
-    rsm_coarse *c;
-} world_job;
-
-static rsm_status world_row_task(void *user, int64_t gy, int thread)
-{
-    world_job *job = (world_job *)user;
-    rsm_coarse *c = job->c;
-    const rsm_view *view = job->cam->view;
-    int64_t rays = 0;
-    for (int gx = 0; gx < c->gw; gx++) {
-        if (rsm_poll(job->ctx, thread)) return RSM_ERR_CANCELLED;
-        const size_t node = (size_t)gy * c->gw + gx;
-        const int x = c->xs[gx], y = c->ys[gy];
-        const int64_t e = ((int64_t)y * view->width + x) * view->spp;
-        memset(c->E + 3 * node, 0, 3 * sizeof(float));
-        memset(c->p + 3 * node, 0, 3 * sizeof(float));
-        memset(c->n + 3 * node, 0, 3 * sizeof(float));
-        c->depth[node] = 0.0f;
-        c->valid[node] = 0;
-        const int32_t tri = job->cam->vb->tri[e];
-        if (tri < 0) continue;
-        const rsm_surface s = rsm_surface_at(job->cam->scene, view, tri, job->cam->vb->b1[e],
-                                             job->cam->vb->b2[e]);
-        const v3 E = rsm_world_irradiance(job->w, s.p, s.n, s.ng,
-                                          rsm_pixel_hash(job->seed, x, y, 0, RSM_WORLD_PURPOSE_NODE),
-                                          &rays);
-        c->E[3 * node] = E.x; c->E[3 * node + 1] = E.y; c->E[3 * node + 2] = E.z;
-        c->p[3 * node] = s.p.x; c->p[3 * node + 1] = s.p.y; c->p[3 * node + 2] = s.p.z;
-        c->n[3 * node] = s.n.x; c->n[3 * node + 1] = s.n.y; c->n[3 * node + 2] = s.n.z;
-        c->depth[node] = rsm_view_depth(view, s.p);
-        c->valid[node] = 1;
-    }
-    c->row_rays[gy] = rays;
-    return RSM_OK;
-}
-
-rsm_status rsm_world_grid_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam,
-                                const rsm_world_light *w, int step, uint32_t seed, rsm_coarse *c)
-{
-    rsm_status st = rsm_coarse_nodes(ctx, cam->view->width, cam->view->height, step, c);
-    if (st != RSM_OK) return st;
-    const size_t n = (size_t)c->gw * c->gh;
-    c->E = rsm_alloc(ctx, n * 3, sizeof(float));
-    c->depth = rsm_alloc(ctx, n, sizeof(float));
-    c->p = rsm_alloc(ctx, n * 3, sizeof(float));
-    c->n = rsm_alloc(ctx, n * 3, sizeof(float));
-    c->valid = rsm_alloc(ctx, n, 1);
-    c->row_rays = rsm_calloc(ctx, (size_t)c->gh, sizeof(int64_t));
-    if (!c->E || !c->depth || !c->p || !c->n || !c->valid || !c->row_rays) return RSM_ERR_NOMEM;
-    world_job job = {ctx, cam, w, seed, c};
-    return rsm_parallel_for(ctx, c->gh, world_row_task, &job);
 }

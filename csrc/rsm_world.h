@@ -68,15 +68,7 @@ v3 rsm_world_map_at(const rsm_scene *scene, v3 d);
    by the surface itself. `hash` rotates the directions; *rays grows by the rays traced. */
 v3 rsm_world_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t hash, int64_t *rays);
 
-/* The world's irradiance at the nodes of a grid with `step` pixels between nodes, laid out as
-   rsm_coarse_build's (so rsm_coarse_lookup reads it), each node taking the surface of its
-   pixel's first camera sample. `grid` is zeroed first; free it with rsm_coarse_free. The rays
-   traced are rsm_coarse_rays(grid). */
-rsm_status rsm_world_grid_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam,
-                                const rsm_world_light *w, int step, uint32_t seed,
-                                rsm_coarse *grid);
-
-/* The hash purpose of a node's directions (pixels use their own, see rsm_render.c). */
+/* The hash purpose of a grid node's directions (pixels use their own, see rsm_render.c). */
 enum { RSM_WORLD_PURPOSE_NODE = 5 };
 
 #endif

@@ -124,7 +124,7 @@ def test_metrics():
 def test_stats_line_is_parsed():
     line = ("Fra:1 Mem:11M | Time:00:00.36 | Export 0.01s | Raster 0.02s | Shadow 0.04s | "
             "RSM 0.01s | Rays 0.00s | Gather 0.01s | Interpolation 0.23s (79% interpolated) | "
-            "World 0.00s | Shade 0.04s | "
+            "World 0.00s | Emitters 0.00s | Shade 0.04s | "
             "Hand-back 0.00s | Lights: 1 direct, 1 shadowed, 1 bounce")
     stages = av.parse_stats(line)
     assert list(stages) == list(av.STAGES)
@@ -205,8 +205,8 @@ def test_smoke_run(blender, tmp_path):
             assert math.isfinite(float(r[column])), (column, r)
         assert float(r["rel_rmse"]) <= float(r["rel_rmse_measured"])
     stage_columns = [c for c in av.CSV_COLUMNS if c.startswith("stage_")]
-    assert len(stage_columns) == 10  # export, raster, shadow, RSM, rays, gather, interpolation,
-    # world, shade, hand-back: from the stats line
+    assert len(stage_columns) == 11  # export, raster, shadow, RSM, rays, gather, interpolation,
+    # world, emitters, shade, hand-back: from the stats line
     for r in rsm:
         for column in stage_columns:
             assert r[column] != "" and math.isfinite(float(r[column])), (

@@ -14,7 +14,7 @@ MAX_REPORTED_WARNINGS = 20
 # Core stages in the order they run: (key in result['stats'], label in the stats line).
 _CORE_STAGES = (("time_raster", "Raster"), ("time_shadow", "Shadow"), ("time_rsm", "RSM"),
                 ("time_rays", "Rays"), ("time_gather", "Gather"), ("time_interp", "Interpolation"),
-                ("time_world", "World"), ("time_shade", "Shade"))
+                ("time_world", "World"), ("time_emitters", "Emitters"), ("time_shade", "Shade"))
 
 
 # The wall times of the last F12 render's parts, for benchmarks (bench/perf.py): export, the
@@ -254,6 +254,9 @@ class RSMRenderEngine(bpy.types.RenderEngine):
         # The world's light: what of it the plan left out (a black world, a closed room).
         if not self.is_preview and result["stats"].get("world_reason"):
             self.report({'INFO'}, f"RSM world: {result['stats']['world_reason']}")
+        if not self.is_preview and result["stats"].get("plan_emitters") is False and \
+                result["stats"].get("plan_emission"):
+            self.report({'INFO'}, f"RSM emitters: {result['stats']['emit_reason']}")
 
     def view_update(self, context, depsgraph):
         viewport.view_update(self, context, depsgraph)

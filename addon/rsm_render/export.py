@@ -507,9 +507,6 @@ class MaterialTable:
             if material.as_pointer() not in self.closures:
                 self.closures[material.as_pointer()] = material_closure(material, self.warn,
                                                                         self.textures)
-                if max(self.closures[material.as_pointer()].emission) > 0.0:
-                    self.warn(f"Material '{material.name}' emits light: the camera sees it, but "
-                              "RSM does not yet light other surfaces with it")
             self._row(key, self.closures[material.as_pointer()], flags)
         return self.index[key]
 

@@ -135,6 +135,13 @@ class RSMSceneSettings(bpy.types.PropertyGroup):
                     "the world's shadows. More rays give less noise where the sky is partly "
                     "hidden; time grows in proportion",
         default=_DEFAULTS["world_samples"], min=1, max=4096, soft_max=1024)
+    emitter_samples: IntProperty(
+        name="Emitter Samples",
+        description="Points on emissive surfaces (meshes whose material emits) per point where "
+                    "their light on other surfaces is evaluated (the interpolation grid's nodes, "
+                    "and pixels between nodes that disagree), for their soft shadows. More give "
+                    "less noise; time grows in proportion",
+        default=_DEFAULTS["emitter_samples"], min=1, max=4096, soft_max=1024)
 
 
 class RSMLightSettings(bpy.types.PropertyGroup):
@@ -155,7 +162,7 @@ class RSMLightSettings(bpy.types.PropertyGroup):
 # scene.rsm attribute -> the core setting it fills (the same name for all of them).
 USER_SETTINGS = ("aa_samples", "indirect", "samples", "radius", "map_size", "shadow_map_size",
                  "interpolation", "interp_step", "weighting", "visibility", "visibility_rays",
-                 "world_samples")
+                 "world_samples", "emitter_samples")
 
 
 def render_threads(render):

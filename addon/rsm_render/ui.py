@@ -67,7 +67,8 @@ class RSM_RENDER_PT_light_paths(RSMButtonsPanel, Panel):
     bl_label = "Light Paths"
 
     def draw(self, context):
-        pass
+        # Emissive meshes light the scene as lights do: their samples sit with the paths.
+        _split(self.layout).prop(context.scene.rsm, "emitter_samples")
 
 
 class RSM_RENDER_PT_indirect(RSMButtonsPanel, Panel):
