@@ -63,6 +63,7 @@ CYCLES_SAMPLES = {
     ("thin_wall_1cm", 1): 256,
     ("world_suzanne", 0): 512,
     ("world_hdri", 0): 512,
+    ("cornell_emitter", 0): 512,
 }
 
 

@@ -1,6 +1,7 @@
-"""Light from the world against Cycles, direct light only (Cycles with max_bounces 0), the
-world's shadows traced: Suzanne on a plane under a constant white world, and under a sky map
-with a bright sun in it (tests/blender/world_scenes.py makes the map).
+"""Light from the world and from emissive surfaces against Cycles, direct light only (Cycles
+with max_bounces 0), their shadows traced: Suzanne on a plane under a constant white world, and
+under a sky map with a bright sun in it (tests/blender/world_scenes.py makes the map); the
+Cornell box lit only by an emissive quad under its ceiling.
 
 Figures go to stdout (pytest -s) and tests/out/figures.txt; the thresholds are the measured
 figures of tests/figures.json plus their margins; each comparison is a row of
@@ -22,23 +23,39 @@ DIRECT_ONLY = {"indirect": False}
 TARGET_BIAS, TARGET_REL_RMSE = 0.01, 0.05  # issue 15's "done when"
 
 
-@pytest.mark.parametrize("scene", ["world_suzanne", "world_hdri"])
-def test_world_vs_cycles(blender, scene, cycles_reference, rsm):
-    """The world's light (shadowed) against Cycles with max_bounces 0: mean, relative RMSE and
-    the share of pixels off by more than 0.016 in display value."""
+# The Cornell box's lamp is seen by the camera, 40 times brighter than the image's mean: with
+# 16 camera samples the coverage of its edge pixels alone makes most of the error, so this
+# case renders with 64 (the light it casts is what is measured).
+EMITTER_SETTINGS = {"indirect": False, "aa_samples": 64}
+
+
+def _compare(case, blender, scene, settings, cycles_reference, rsm):
     ref = cycles_reference(blender, scene, bounces=0)
-    r = rsm(blender, scene, **DIRECT_ONLY)
-    case = f"world_vs_cycles/{scene}"
+    r = rsm(blender, scene, **settings)
     blender_id = bh.BLENDER_IDS[blender]
     figures, failures = render_report.compare_with_cycles(
         case, blender_id, r.image, ref.image, checks=("rel_rmse", "mean_ratio", "fail_share"))
     noise = figure_table.load()["cases"][case]["reference_noise"].get(blender_id, 0.0)
     rel_rmse_denoised = math.sqrt(max(figures["rel_rmse"] ** 2 - noise ** 2, 0.0))
     bias = figures["mean_ratio"] - 1.0
-    bh.record(f"world_vs_cycles[{blender}-{scene}]", version=r.version, **figures,
+    bh.record(f"{case.split('/')[0]}[{blender}-{scene}]", version=r.version, **figures,
               reference_noise=noise, rel_rmse_noise_out=rel_rmse_denoised, rsm_s=r.seconds,
               cycles_s=ref.seconds, cycles_samples=bh.CYCLES_SAMPLES[(scene, 0)])
     assert not failures, "\n".join(failures)
     assert abs(bias) <= TARGET_BIAS, f"bias {bias:+.4f} beyond the issue's target"
     assert rel_rmse_denoised <= TARGET_REL_RMSE, (
         f"relative RMSE {rel_rmse_denoised:.4f} (noise out) beyond the issue's target")
+
+
+@pytest.mark.parametrize("scene", ["world_suzanne", "world_hdri"])
+def test_world_vs_cycles(blender, scene, cycles_reference, rsm):
+    """The world's light (shadowed) against Cycles with max_bounces 0: mean, relative RMSE and
+    the share of pixels off by more than 0.016 in display value."""
+    _compare(f"world_vs_cycles/{scene}", blender, scene, DIRECT_ONLY, cycles_reference, rsm)
+
+
+def test_emitter_vs_cycles(blender, cycles_reference, rsm):
+    """The Cornell box lit only by its emissive ceiling quad, against Cycles with max_bounces
+    0: the quad's light on the room, with its shadows, and the quad itself as seen."""
+    _compare("emitter_vs_cycles/cornell_emitter", blender, "cornell_emitter", EMITTER_SETTINGS,
+             cycles_reference, rsm)

@@ -1,4 +1,5 @@
-"""Test scenes lit by the world (built with bpy alone, Blender 3.4 and 4.5, factory startup).
+"""Test scenes lit by the world or by emissive surfaces (built with bpy alone, Blender 3.4 and
+4.5, factory startup).
 
 Kept apart from scenes.py: the Cycles references are cached under a hash of the file that
 builds their scene, and a scene added here leaves the references of scenes.py's scenes as they
@@ -11,6 +12,7 @@ import math
 import bpy
 
 import scenes
+from feature_scenes import emission
 
 
 def world_colour(color, strength):
@@ -108,6 +110,19 @@ def build_world_hdri(resolution):
     info = build_world_suzanne(resolution)
     world_environment(sky_image("Sky"), 1.0, HDRI["mapping_z_deg"])
     return dict(info, world=None, hdri=HDRI)
+
+
+def build_cornell_emitter(resolution):
+    """The Cornell room (scenes.py's) lit only by an emissive quad just under its ceiling,
+    0.5 x 0.5 m, facing down, turned a little: the original Cornell box's light."""
+    info = scenes._cornell(resolution)
+    lamp = emission("Lamp", (1.0, 0.85, 0.6), 12.0)
+    c, h, a = (0.1, 0.15), 0.25, math.radians(12.0)
+    ca, sa = math.cos(a) * h, math.sin(a) * h
+    corners = [(c[0] + dx * ca - dy * sa, c[1] + dx * sa + dy * ca, 1.98)
+               for dx, dy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    scenes.quad("Lamp", corners, lamp, (0, 0, -1))
+    return dict(info, emitter_radiance=(12.0, 10.2, 7.2))
 
 
 BUILDERS = {name[len("build_"):]: fn for name, fn in globals().items()
