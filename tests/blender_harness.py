@@ -64,6 +64,7 @@ CYCLES_SAMPLES = {
     ("world_suzanne", 0): 512,
     ("world_hdri", 0): 512,
     ("cornell_emitter", 0): 512,
+    ("sky_room", 0): 2048,
 }
 
 

@@ -1,7 +1,8 @@
 """Light from the world and from emissive surfaces against Cycles, direct light only (Cycles
 with max_bounces 0), their shadows traced: Suzanne on a plane under a constant white world, and
 under a sky map with a bright sun in it (tests/blender/world_scenes.py makes the map); the
-Cornell box lit only by an emissive quad under its ceiling.
+Cornell box lit only by an emissive quad under its ceiling; a room lit only by the sky through
+its window.
 
 Figures go to stdout (pytest -s) and tests/out/figures.txt; the thresholds are the measured
 figures of tests/figures.json plus their margins; each comparison is a row of
@@ -19,19 +20,22 @@ import render_report
 
 pytestmark = pytest.mark.blender
 
-DIRECT_ONLY = {"indirect": False}
 TARGET_BIAS, TARGET_REL_RMSE = 0.01, 0.05  # issue 15's "done when"
 
 
-# The Cornell box's lamp is seen by the camera, 40 times brighter than the image's mean: with
-# 16 camera samples the coverage of its edge pixels alone makes most of the error, so this
-# case renders with 64 (the light it casts is what is measured).
-EMITTER_SETTINGS = {"indirect": False, "aa_samples": 64}
+# Each case renders with the settings of its tests/figures.json entry ("rsm"): direct light
+# only, and where a default would hide what is measured, more samples, each said why here:
+# - cornell_emitter, 64 camera samples: the lamp is in view, 40 times brighter than the image's
+#   mean; with 16 the coverage of its edge pixels alone makes most of the error (the light it
+#   casts is what is measured);
+# - sky_room, 512 world rays: indoors a point sees the sky through the window only, a small
+#   share of its cosine-weighted rays (Cycles' own reference takes 2048 samples: its noise is in
+#   tests/figures.json).
 
 
-def _compare(case, blender, scene, settings, cycles_reference, rsm):
+def _compare(case, blender, scene, cycles_reference, rsm):
     ref = cycles_reference(blender, scene, bounces=0)
-    r = rsm(blender, scene, **settings)
+    r = rsm(blender, scene, **figure_table.load()["cases"][case]["rsm"])
     blender_id = bh.BLENDER_IDS[blender]
     figures, failures = render_report.compare_with_cycles(
         case, blender_id, r.image, ref.image, checks=("rel_rmse", "mean_ratio", "fail_share"))
@@ -47,15 +51,15 @@ def _compare(case, blender, scene, settings, cycles_reference, rsm):
         f"relative RMSE {rel_rmse_denoised:.4f} (noise out) beyond the issue's target")
 
 
-@pytest.mark.parametrize("scene", ["world_suzanne", "world_hdri"])
+@pytest.mark.parametrize("scene", ["world_suzanne", "world_hdri", "sky_room"])
 def test_world_vs_cycles(blender, scene, cycles_reference, rsm):
     """The world's light (shadowed) against Cycles with max_bounces 0: mean, relative RMSE and
     the share of pixels off by more than 0.016 in display value."""
-    _compare(f"world_vs_cycles/{scene}", blender, scene, DIRECT_ONLY, cycles_reference, rsm)
+    _compare(f"world_vs_cycles/{scene}", blender, scene, cycles_reference, rsm)
 
 
 def test_emitter_vs_cycles(blender, cycles_reference, rsm):
     """The Cornell box lit only by its emissive ceiling quad, against Cycles with max_bounces
     0: the quad's light on the room, with its shadows, and the quad itself as seen."""
-    _compare("emitter_vs_cycles/cornell_emitter", blender, "cornell_emitter", EMITTER_SETTINGS,
-             cycles_reference, rsm)
+    _compare("emitter_vs_cycles/cornell_emitter", blender, "cornell_emitter", cycles_reference,
+             rsm)

@@ -251,8 +251,10 @@ class RSMRenderEngine(bpy.types.RenderEngine):
                                result["plan"]):
             if entry["reason"]:
                 self.report({'INFO'}, f"RSM light '{name}': {entry['reason']}")
-        # The world's light: what of it the plan left out (a black world, a closed room).
-        if not self.is_preview and result["stats"].get("world_reason"):
+        # The world's light: what of it the plan left out (a closed room, too faint), for a
+        # world that is not black (a black one is left out without a word).
+        if not self.is_preview and result["stats"].get("world_reason") and \
+                max(scene_dict.get("world", (0.0,))) > 0.0:
             self.report({'INFO'}, f"RSM world: {result['stats']['world_reason']}")
         if not self.is_preview and result["stats"].get("plan_emitters") is False and \
                 result["stats"].get("plan_emission"):

@@ -125,5 +125,15 @@ def build_cornell_emitter(resolution):
     return dict(info, emitter_radiance=(12.0, 10.2, 7.2))
 
 
+def build_sky_room(resolution):
+    """scenes.py's sun room without its sun: lit only by a constant white world through its
+    window (the light of an overcast sky indoors: most directions from a surface see walls)."""
+    info = scenes.build_sun_room(resolution)
+    for ob in [o for o in bpy.data.objects if o.type == "LIGHT"]:
+        bpy.data.objects.remove(ob, do_unlink=True)
+    world_colour((1.0, 1.0, 1.0), 1.0)
+    return dict(info, world=(1.0, 1.0, 1.0))
+
+
 BUILDERS = {name[len("build_"):]: fn for name, fn in globals().items()
             if name.startswith("build_") and callable(fn)}
