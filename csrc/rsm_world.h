@@ -16,7 +16,6 @@
 #ifndef RSM_WORLD_H
 #define RSM_WORLD_H
 
-#include "rsm_interp.h"
 #include "rsm_rays.h"
 
 /* Most rays one evaluation traces (the range of the world_samples setting). */
@@ -64,8 +63,8 @@ v3 rsm_world_sun_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_
 v3 rsm_world_map_at(const rsm_scene *scene, v3 d);
 
 /* Irradiance, W/m^2, from the world (without the map's sun, if one was split off) at surface
-   point p with shading normal n and geometric normal ng (both on the side being lit). A direction below the geometric surface is blocked
-   by the surface itself. `hash` rotates the directions; *rays grows by the rays traced. */
+   point p with shading normal n and geometric normal ng (both on the side being lit). A
+   direction below the geometric surface is blocked by the surface itself. `hash` rotates the directions; *rays grows by the rays traced. */
 v3 rsm_world_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t hash, int64_t *rays);
 
 /* The hash purpose of a grid node's directions (pixels use their own, see rsm_render.c). */
