@@ -1,7 +1,8 @@
 """The world's export (addon/rsm_render/export.py, world_radiance) in both Blenders: a constant
 Background's colour x strength, Cycles' world ray visibility (Camera, Diffuse), and an
 Environment Texture's map, its Mapping rotation (Vector and Texture types) and an 8-bit sRGB
-image decoded to linear."""
+image decoded to linear; and a Principled BSDF's Emission Color x Strength, which makes its
+mesh an emitter."""
 
 import json
 import math
@@ -64,6 +65,14 @@ SCRIPT = textwrap.dedent('''
     mapping.vector_type = "TEXTURE"
     read("environment_texture_type")
     results["srgb_values"] = np.asarray(image.pixels[:]).reshape(2, 4, 4)[..., 0].tolist()
+    # A Principled BSDF that emits: an emitter of Emission Color x Emission Strength.
+    mat = bpy.data.materials.new("Glow")
+    mat.use_nodes = True
+    principled = mat.node_tree.nodes["Principled BSDF"]
+    color = "Emission Color" if bpy.app.version >= (4, 0, 0) else "Emission"
+    principled.inputs[color].default_value = (1.0, 0.5, 0.25, 1.0)
+    principled.inputs["Emission Strength"].default_value = 4.0
+    results["principled_emission"] = list(export.material_closure(mat, warnings.append).emission)
     results["warnings"] = warnings
     with open(out, "w") as f:
         json.dump(results, f)
@@ -105,5 +114,6 @@ def test_world_export(blender, tmp_path):
     np.testing.assert_allclose(e["world_map_rotation"], quarter, atol=1e-6)
     np.testing.assert_allclose(r["environment_texture_type"]["world_map_rotation"], quarter.T,
                                atol=1e-6)
+    np.testing.assert_allclose(r["principled_emission"], [4.0, 2.0, 1.0], rtol=1e-6)
     assert not r["warnings"], r["warnings"]
     assert math.isfinite(float(np.sum(m)))
