@@ -11,7 +11,8 @@ typedef struct rsm_coarse {
     int *xs, *ys;          /* node pixel coordinates */
     float *E;              /* 3 per node: irradiance, W/m^2 (after the bilateral filter) */
     float *E_raw;          /* 3 per node: as gathered */
-    float *var;            /* per node: variance estimate of E_raw's luminance (rsm_gather) */
+    float *var;            /* per node: variance estimate of E_raw's luminance (rsm_gather);
+                              NULL on a light's grid (rsm_light_grid.c) */
     float *depth;          /* per node: camera depth of its surface */
     float *p, *n;          /* 3 per node: surface position and normal */
     unsigned char *valid;  /* a surface was hit at the node */
@@ -38,6 +39,10 @@ float rsm_pixel_world(const rsm_view *view, float depth);
 /* The hash that seeds pixel (x, y)'s randomness for a given purpose. */
 uint32_t rsm_pixel_hash(uint32_t seed, int x, int y, int k, uint32_t purpose);
 
+/* Lays out the grid's nodes for a W x H image (gw, gh, step, xs, ys; every other field zeroed):
+   every `step` pixels, and on the last row and column. Free with rsm_coarse_free. */
+rsm_status rsm_coarse_nodes(rsm_ctx *ctx, int W, int H, int step, rsm_coarse *coarse);
+
 rsm_status rsm_coarse_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam, const rsm_rsm *const *rsm,
                             int n_rsm, const rsm_gather_params *params, int step, uint32_t seed,
                             rsm_gather_scratch *scratch, rsm_coarse *coarse);
@@ -48,9 +53,9 @@ int64_t rsm_coarse_rays(const rsm_coarse *coarse);
 /* Indirect irradiance for the camera sample at continuous pixel position (px, py) with surface
    (p, n) at `depth`, interpolated from at least 3 of its 4 surrounding nodes whose surfaces
    agree (normals within ~25 degrees, on the pixel's plane within half the node spacing).
-   Returns 0, leaving E untouched, where they do not, or where the light changes across the
-   nodes faster than they can follow (by more than a factor 1.5, beyond their noise): the
-   caller gathers in full there. */
+   Returns 0, leaving E untouched, where they do not, or, on a grid that knows its nodes'
+   noise (var, the bounce's), where the light changes across the nodes faster than they can
+   follow (by more than a factor 1.5, beyond their noise): the caller gathers in full there. */
 int rsm_coarse_lookup(const rsm_coarse *coarse, const rsm_view *view, float px, float py, v3 p,
                       v3 n, float depth, v3 *E);
 

@@ -9,6 +9,7 @@
 
 #include "rsm_context.h"
 #include "rsm_rays.h"
+#include "rsm_world.h"
 
 void rsm_settings_default(rsm_settings *s)
 {
@@ -56,6 +57,11 @@ static memory_parts memory_estimate(const rsm_settings *s, size_t n_vertices, si
        coarse interpolation grid and per-row sums. */
     m.camera += px * (24.0 * 4.0) + px / ((double)s->interp_step * (double)s->interp_step) * 44.0 +
                 (double)s->height * 64.0 + (double)s->samples * 8.0 + 4096.0;
+    /* The world's light (counted whether the world lights the scene or not): its planes (3
+       floats per pixel for the sky, 3 for a map's sun), its grid and its per-row counters; the
+       emitters' light: a plane and per-row counters. */
+    m.camera += px * 36.0 + px / ((double)s->interp_step * (double)s->interp_step) * 41.0 +
+                2.0 * (double)s->height * 40.0;
     /* Per light face: the shadow depth and triangles stay while the RSMs are made (RSM texels
        are 32 bytes), and the largest face's visibility buffer is alive while it renders. */
     const double sm = (double)s->shadow_map_size * (double)s->shadow_map_size;
@@ -101,6 +107,8 @@ rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_
     CHECK_RANGE(brute_force, 0, 1);
     CHECK_RANGE(visibility, 0, 2);
     CHECK_RANGE(visibility_rays, 1, 4096);
+    CHECK_RANGE(world_samples, 1, RSM_WORLD_MAX_SAMPLES);
+    CHECK_RANGE(emitter_samples, 1, RSM_WORLD_MAX_SAMPLES);
     CHECK_RANGE(film_transparent, 0, 1);
     CHECK_RANGE(prune_radiance, 0.0, 1e30);
     CHECK_RANGE(force_all, 0, 1);
@@ -345,5 +353,32 @@ rsm_status rsm_validate_scene(const rsm_scene *sc, char *error)
     for (int c = 0; c < 3; c++)
         if (!(sc->background[c] >= 0.0f && sc->background[c] <= 1e20f))
             return fail(error, "background[%d] = %g must be in [0, 1e20]", c, sc->background[c]);
+    for (int c = 0; c < 3; c++)
+        if (!(sc->world[c] >= 0.0f && sc->world[c] <= 1e20f))
+            return fail(error, "world[%d] = %g must be in [0, 1e20]", c, sc->world[c]);
+    if (sc->world_map) {
+        if (!(sc->world_map_width >= 1 && sc->world_map_height >= 1 &&
+              sc->world_map_width <= RSM_MAX_RESOLUTION && sc->world_map_height <= RSM_MAX_RESOLUTION))
+            return fail(error, "world map of %d x %d texels: each side must be in [1, %d]",
+                        sc->world_map_width, sc->world_map_height, RSM_MAX_RESOLUTION);
+        const size_t n = (size_t)sc->world_map_width * (size_t)sc->world_map_height * 3;
+        for (size_t i = 0; i < n; i++)
+            if (!(sc->world_map[i] >= 0.0f && sc->world_map[i] <= 1e20f))
+                return fail(error, "world_map[%zu][%d] = %g must be in [0, 1e20]", i / 3,
+                            (int)(i % 3), sc->world_map[i]);
+        for (int k = 0; k < 9; k++)
+            if (!isfinite(sc->world_map_rotation[k]))
+                return fail(error, "world_map_rotation[%d] = %g must be finite", k,
+                            sc->world_map_rotation[k]);
+        /* A rotation: its rows orthonormal (sampling maps directions back by its transpose). */
+        const float *R = sc->world_map_rotation;
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) {
+                const float d = R[3 * i] * R[3 * j] + R[3 * i + 1] * R[3 * j + 1] + R[3 * i + 2] * R[3 * j + 2];
+                if (!(fabsf(d - (i == j ? 1.0f : 0.0f)) <= 1e-3f))
+                    return fail(error, "world_map_rotation is not a rotation (rows %d and %d: dot "
+                                "product %g)", i, j, d);
+            }
+    }
     return RSM_OK;
 }
