@@ -291,6 +291,8 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "time_gather", PyFloat_FromDouble(st->time_gather)) < 0 ||
         put(d, "time_interp", PyFloat_FromDouble(st->time_interp)) < 0 ||
         put(d, "time_shade", PyFloat_FromDouble(st->time_shade)) < 0 ||
+        put(d, "time_world", PyFloat_FromDouble(st->time_world)) < 0 ||
+        put(d, "time_emitters", PyFloat_FromDouble(st->time_emitters)) < 0 ||
         put(d, "time_total", PyFloat_FromDouble(st->time_total)) < 0 ||
         put(d, "interpolated_share", PyFloat_FromDouble(st->interpolated_share)) < 0 ||
         put(d, "gather_samples", PyLong_FromLongLong(st->gather_samples)) < 0 ||
@@ -299,12 +301,18 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "bounces", PyLong_FromLong(st->bounces)) < 0 ||
         put(d, "bounce_points", PyLong_FromLong(st->bounce_points)) < 0 ||
         put(d, "bounce_reason", PyUnicode_DecodeUTF8(st->bounce_reason, (Py_ssize_t)strnlen(st->bounce_reason, sizeof st->bounce_reason), "replace")) < 0 ||
+        put(d, "world_rays", PyLong_FromLongLong(st->world_rays)) < 0 ||
+        put(d, "emitter_rays", PyLong_FromLongLong(st->emitter_rays)) < 0 ||
         put(d, "triangles_drawn", PyLong_FromLongLong(st->triangles_drawn)) < 0 ||
         put(d, "threads", PyLong_FromLong(st->threads)) < 0 ||
         put(d, "faces_rendered", PyLong_FromLong(st->faces_rendered)) < 0 ||
         put(d, "plan_emission", PyBool_FromLong(st->plan_emission)) < 0 ||
         put(d, "plan_background", PyBool_FromLong(st->plan_background)) < 0 ||
-        put(d, "plan_interpolation", PyBool_FromLong(st->plan_interpolation)) < 0) {
+        put(d, "plan_interpolation", PyBool_FromLong(st->plan_interpolation)) < 0 ||
+        put(d, "plan_world", PyBool_FromLong(st->plan_world)) < 0 ||
+        put(d, "world_reason", PyUnicode_FromString(st->world_reason)) < 0 ||
+        put(d, "plan_emitters", PyBool_FromLong(st->plan_emitters)) < 0 ||
+        put(d, "emit_reason", PyUnicode_FromString(st->emit_reason)) < 0) {
         Py_DECREF(d);
         return NULL;
     }
@@ -410,6 +418,25 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     sc.camera.clip_start = clip[0];
     sc.camera.clip_end = clip[1];
     if (get_float_seq(scene_d, "background", sc.background, 3) < 0) goto out;
+    if (PyDict_GetItemString(scene_d, "world") &&
+        get_float_seq(scene_d, "world", sc.world, 3) < 0) goto out;
+    size_t n_world_texels = 0;
+    if (get_optional_array(scene_d, "world_map", "f", 4, 3, &b, &p, &n_world_texels) < 0) goto out;
+    sc.world_map = p;
+    if (sc.world_map) {
+        float size[2];
+        if (get_float_seq(scene_d, "world_map_size", size, 2) < 0 ||
+            get_float_seq(scene_d, "world_map_rotation", sc.world_map_rotation, 9) < 0) goto out;
+        if (!(size[0] >= 1.0f && size[1] >= 1.0f && size[0] <= 65536.0f && size[1] <= 65536.0f) ||
+            size[0] != floorf(size[0]) || size[1] != floorf(size[1]) ||
+            (double)size[0] * (double)size[1] != (double)n_world_texels) {
+            PyErr_Format(PyExc_ValueError, "world_map has %zu texels, world_map_size says %g x %g",
+                         n_world_texels, (double)size[0], (double)size[1]);
+            goto out;
+        }
+        sc.world_map_width = (int)size[0];
+        sc.world_map_height = (int)size[1];
+    }
     PyObject *ortho = PyDict_GetItemString(scene_d, "cam_ortho");
     sc.camera.ortho = ortho ? PyObject_IsTrue(ortho) : 0;
     if (sc.camera.ortho < 0) goto out;

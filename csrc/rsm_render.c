@@ -1,9 +1,10 @@
 /* rsm_render.c: the pipeline. Validate, rasterize the camera view, make the render plan (what
- * each light gets and why), render the planned shadow maps and RSMs, build the ray tracer,
- * carry the bounces after the first on points over the scene, gather on the coarse grid, add
- * the indirect light per pixel, then shade each pixel's fragments (its camera samples
- * grouped by triangle, shadows tested per sample) and resolve the pixels (box filter). Each
- * stage is a parallel loop whose tasks own their output rows. */
+ * each light and the world get and why), render the planned shadow maps and RSMs, build the
+ * ray tracer, carry the bounces after the first on points over the scene, gather on the coarse
+ * grid, add the indirect light per pixel, add the world's light (rsm_world.c) and the
+ * emitters', then shade each pixel's fragments (its camera samples grouped by triangle, shadows
+ * tested per sample) and resolve the pixels (box filter). Each stage is a parallel loop whose
+ * tasks own their output rows. */
 #include <float.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -14,12 +15,17 @@
 #include "rsm_shadow.h"
 #include "rsm_texture.h"
 #include "rsm_validate.h"
+#include "rsm_emission.h"
+#include "rsm_light_grid.h"
+#include "rsm_world.h"
 
 /* Sun RSMs cover what the camera sees grown by this share of its extent on each side: bounce
    light comes from surfaces near the visible ones. */
 #define SUN_RSM_GROW 0.5f
 
-enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2 };
+/* Purposes of the pixel hash; a shadow's are 1 + 8 x its part (never 5 or 6 mod 8). */
+enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2, PURPOSE_WORLD_PIXEL = 6, PURPOSE_WORLD_SUN = 7,
+       PURPOSE_EMIT_PIXEL = 12 };
 
 typedef struct render_state {
     rsm_ctx *ctx;
@@ -51,6 +57,16 @@ typedef struct render_state {
     int64_t *row_evals, *row_interp, *row_surface, *row_rays;
     float *indirect;            /* 3 per pixel: indirect radiance (the output plane, or scratch) */
     int own_indirect;           /* indirect is scratch of ours */
+    int use_world;              /* the plan: the world's light is evaluated */
+    rsm_world_light world_light;
+    rsm_coarse world_grid;      /* its irradiance at the grid's nodes */
+    float *world_direct;        /* 3 per pixel: its diffuse radiance (shadowed), or NULL */
+    float *world_sun;           /* 3 per pixel: that of a world map's sun, or NULL */
+    int64_t *world_rows;        /* 4 per camera row: the world passes' counters */
+    int use_emitters;           /* the plan: emissive surfaces light the scene */
+    rsm_emitters emitters;
+    float *emit_direct;         /* 3 per pixel: their diffuse radiance (shadowed), or NULL */
+    int64_t *emit_rows;         /* 4 per camera row: the emitters' pass's counters */
     rsm_bounds world, visible;  /* boxes of the scene and of what the camera sees */
     float albedo_max;           /* the brightest albedo anywhere */
     rsm_bounds *groups;         /* boxes of runs of triangles, for the plan's bounds */
@@ -191,15 +207,69 @@ static v3 fragment_albedo_sum(const render_state *rs, const fragment *f, int i, 
     return sum;
 }
 
-/* Indirect light of one row: per pixel, the mean over its camera samples of rho E_ind / pi,
-   interpolated from the coarse grid where the surfaces agree and gathered where they do not.
-   Each fragment's irradiance is looked up once; a fragment that continues the surface of an
-   earlier one (normals within ~11 degrees, on its plane within a pixel) shares its
-   irradiance: it varies over far more than a pixel, and the anti-aliasing samples are there
-   for edges, not for the bounce. */
-static rsm_status indirect_row_task(void *user, int64_t y, int thread)
+/* A light that the render evaluates per camera surface as irradiance E (W/m^2) and hands the
+   pixels as rho E / pi: the RSMs' bounce, and the world's light. Each is read from a coarse
+   grid where the surfaces agree, and evaluated in full (`full`) where they do not. */
+typedef struct irradiance_pass {
+    render_state *rs;
+    const rsm_coarse *grid;     /* NULL: every surface in full */
+    v3 (*full)(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
+               int thread, int64_t *evals, int64_t *rays);
+    uint32_t purpose;           /* of the pixel hash for `full` */
+    float *plane;               /* 3 per pixel: the mean of rho E / pi over its samples */
+    int64_t *row_evals, *row_interp, *row_surface, *row_rays; /* per camera row */
+} irradiance_pass;
+
+static v3 bounce_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
+                      int thread, int64_t *evals, int64_t *rays)
 {
-    render_state *rs = (render_state *)user;
+    (void)tri;
+    return rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s->p, s->n, hash,
+                      rs->scratch ? &rs->scratch[thread] : NULL, evals, rays, NULL);
+}
+
+/* The world's light at a grid node (rsm_grid_irradiance_fn) and at a pixel; the emitters'. */
+static v3 world_node(const void *user, const rsm_surface *s, int32_t tri, uint32_t hash, int64_t *rays)
+{
+    (void)tri;
+    return rsm_world_irradiance((const rsm_world_light *)user, s->p, s->n, s->ng, hash, rays);
+}
+
+static v3 world_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
+                     int thread, int64_t *evals, int64_t *rays)
+{
+    (void)thread;
+    (void)evals;
+    return world_node(&rs->world_light, s, tri, hash, rays);
+}
+
+static v3 world_sun_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
+                         int thread, int64_t *evals, int64_t *rays)
+{
+    (void)thread;
+    (void)evals;
+    (void)tri;
+    return rsm_world_sun_irradiance(&rs->world_light, s->p, s->n, s->ng, hash, rays);
+}
+
+static v3 emit_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
+                    int thread, int64_t *evals, int64_t *rays)
+{
+    (void)thread;
+    (void)evals;
+    return rsm_emitters_irradiance(&rs->emitters, s->p, s->n, s->ng, tri, hash, rays);
+}
+
+/* One row of an irradiance pass: per pixel, the mean over its camera samples of rho E / pi,
+   interpolated from the grid where the surfaces agree and evaluated in full where they do
+   not. Each fragment's irradiance is looked up once; a fragment that continues the surface of
+   an earlier one (normals within ~11 degrees, on its plane within a pixel) shares its
+   irradiance: it varies over far more than a pixel, and the anti-aliasing samples are there
+   for edges, not for this light. */
+static rsm_status irradiance_row_task(void *user, int64_t y, int thread)
+{
+    const irradiance_pass *pass = (const irradiance_pass *)user;
+    render_state *rs = pass->rs;
     const rsm_scene *sc = rs->scene;
     const rsm_view *cam = &rs->cam;
     const int W = cam->width, spp = cam->spp;
@@ -213,7 +283,7 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
         if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
         const int64_t e0 = ((int64_t)y * W + x) * spp;
         const int n_frag = pixel_fragments(rs, e0, frag, of);
-        float indirect[3] = {0, 0, 0};
+        float sum[3] = {0, 0, 0};
         int n_rep = 0;
         for (int i = 0; i < n_frag; i++) {
             const fragment *f = &frag[i];
@@ -221,11 +291,11 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
             const rsm_surface s = rsm_surface_at(sc, cam, f->tri, f->b1, f->b2);
             const float depth = rsm_view_depth(cam, s.p);
             const float tol = rsm_pixel_world(cam, depth);
-            v3 E_ind;
+            v3 E;
             int r = 0;
             while (r < n_rep && !rsm_surfaces_agree(rep_p[r], rep_n[r], s.p, s.n, 0.98f, tol)) r++;
             if (r < n_rep) {
-                E_ind = rep_E[r];
+                E = rep_E[r];
                 interp += rep_interp[r] * f->n;
             } else {
                 int interpolated = 0;
@@ -235,33 +305,49 @@ static rsm_status indirect_row_task(void *user, int64_t y, int thread)
                     px = (float)x + 0.5f;
                     py = (float)y + 0.5f;
                 }
-                if (rs->use_coarse &&
-                    rsm_coarse_lookup(&rs->coarse, cam, px, py, s.p, s.n, depth, &E_ind)) {
+                if (pass->grid && rsm_coarse_lookup(pass->grid, cam, px, py, s.p, s.n, depth, &E)) {
                     interpolated = 1;
                 } else {
-                    E_ind = rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s.p, s.n,
-                                       rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, f->first,
-                                                      PURPOSE_SHADE_GATHER),
-                                       rs->scratch ? &rs->scratch[thread] : NULL, &evals, &rays,
-                                       NULL);
+                    E = pass->full(rs, &s, f->tri,
+                                   rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, f->first,
+                                                  pass->purpose),
+                                   thread, &evals, &rays);
                 }
                 interp += interpolated * f->n;
                 rep_interp[n_rep] = interpolated;
                 rep_p[n_rep] = s.p;
                 rep_n[n_rep] = s.n;
-                rep_E[n_rep] = E_ind;
+                rep_E[n_rep] = E;
                 n_rep++;
             }
-            add3(indirect, v3_hadamard(fragment_albedo_sum(rs, frag, i, of, e0), E_ind));
+            add3(sum, v3_hadamard(fragment_albedo_sum(rs, frag, i, of, e0), E));
         }
-        float *dst = rs->indirect + 3 * ((size_t)y * W + x);
-        for (int c = 0; c < 3; c++) dst[c] = indirect[c] * scale;
+        float *dst = pass->plane + 3 * ((size_t)y * W + x);
+        for (int c = 0; c < 3; c++) dst[c] = sum[c] * scale;
     }
-    rs->row_evals[y] = evals;
-    rs->row_rays[y] = rays;
-    rs->row_interp[y] = interp;
-    rs->row_surface[y] = surfaces;
+    pass->row_evals[y] = evals;
+    pass->row_rays[y] = rays;
+    pass->row_interp[y] = interp;
+    pass->row_surface[y] = surfaces;
     return RSM_OK;
+}
+
+/* What the camera sees of a world map through the centre of pixel (x, y): its background
+   multiplier times the map (one direction per pixel: the map is smooth across a pixel). */
+static v3 pixel_background(const render_state *rs, int x, int y)
+{
+    const rsm_view *cam = &rs->cam;
+    v3 dir;
+    if (cam->ortho) {
+        dir = v3_neg(cam->frame.z);
+    } else {
+        const float lx = cam->l + (cam->r - cam->l) * ((float)x + 0.5f) / (float)cam->width;
+        const float ly = cam->b + (cam->t - cam->b) * ((float)y + 0.5f) / (float)cam->height;
+        dir = v3_normalize_or(v3_add(v3_add(v3_mul(cam->frame.x, lx), v3_mul(cam->frame.y, ly)),
+                                     v3_neg(cam->frame.z)),
+                              v3_neg(cam->frame.z));
+    }
+    return v3_hadamard(v3_load(rs->scene->background), rsm_world_map_at(rs->scene, dir));
 }
 
 /* Direct light and emission of one row, and every output plane (the indirect light of each
@@ -293,9 +379,16 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
         float combined[4] = {0, 0, 0, 0}, direct[3] = {0, 0, 0};
         float emission[3] = {0, 0, 0}, albedo_sum[3] = {0, 0, 0}, normal[3] = {0, 0, 0};
         if (!rs->set->film_transparent) {
+            v3 seen = background;
+            if (sc->world_map && rs->has_background)
+                for (int k = 0; k < spp; k++)
+                    if (of[k] == SAMPLE_BACKGROUND) {
+                        seen = pixel_background(rs, x, (int)y);
+                        break;
+                    }
             for (int k = 0; k < spp; k++) {
                 if (of[k] != SAMPLE_BACKGROUND) continue;
-                if (rs->has_background) add3(combined, background);
+                if (rs->has_background) add3(combined, seen);
                 combined[3] += 1.0f;
             }
         }
@@ -376,13 +469,25 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
         }
         const size_t p = (size_t)y * W + x;
         const float *indirect = rs->indirect ? rs->indirect + 3 * p : NULL;
+        /* The world's and the emitters' light, shadowed: direct light. */
+        float world_sum[3] = {0, 0, 0};
+        const float *world = NULL;
+        if (rs->world_direct || rs->emit_direct) {
+            for (int c = 0; c < 3; c++)
+                world_sum[c] = (rs->world_direct ? rs->world_direct[3 * p + c] : 0.0f) +
+                               (rs->world_sun ? rs->world_sun[3 * p + c] : 0.0f) +
+                               (rs->emit_direct ? rs->emit_direct[3 * p + c] : 0.0f);
+            world = world_sum;
+        }
         if (out->combined) {
             for (int c = 0; c < 4; c++) out->combined[4 * p + c] = combined[c] * inv_spp;
             if (indirect)
                 for (int c = 0; c < 3; c++) out->combined[4 * p + c] += indirect[c];
+            if (world)
+                for (int c = 0; c < 3; c++) out->combined[4 * p + c] += world[c];
         }
         for (int c = 0; c < 3; c++) {
-            if (out->direct) out->direct[3 * p + c] = direct[c] * inv_spp;
+            if (out->direct) out->direct[3 * p + c] = direct[c] * inv_spp + (world ? world[c] : 0.0f);
             if (out->indirect && out->indirect != rs->indirect)
                 out->indirect[3 * p + c] = indirect ? indirect[c] : 0.0f;
             if (out->emission) out->emission[3 * p + c] = emission[c] * inv_spp;
@@ -396,6 +501,18 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
     return RSM_OK;
 }
 
+/* Appends a sentence to a plan's reason (cap chars), after "; " when it holds one already. */
+static void append_reason(char *r, size_t cap, const char *fmt, va_list ap)
+{
+    size_t used = strlen(r);
+    if (used > 0 && used + 2 < cap) {
+        memcpy(r + used, "; ", 3);
+        used += 2;
+    }
+    if (used + 1 >= cap) return;
+    vsnprintf(r + used, cap - used, fmt, ap);
+}
+
 /* Adds a sentence to light l's plan: what was skipped and why. */
 static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
 #if defined(__GNUC__)
@@ -405,18 +522,28 @@ static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
 static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
 {
     if (!stats || l >= RSM_MAX_LIGHTS_PLAN) return;
-    char *r = stats->plan[l].reason;
-    size_t used = strlen(r), cap = sizeof stats->plan[l].reason;
-    if (used > 0 && used + 2 < cap) {
-        memcpy(r + used, "; ", 3);
-        used += 2;
-    }
-    if (used + 1 >= cap) return;
     va_list ap;
     va_start(ap, fmt);
-    vsnprintf(r + used, cap - used, fmt, ap);
+    append_reason(stats->plan[l].reason, sizeof stats->plan[l].reason, fmt, ap);
     va_end(ap);
 }
+
+/* Adds a sentence to the world's or the emitters' reason (NULL: no stats), as plan_reason. */
+static void stage_reason(char *reason, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+static void stage_reason(char *reason, const char *fmt, ...)
+{
+    if (!reason) return;
+    va_list ap;
+    va_start(ap, fmt);
+    append_reason(reason, sizeof ((rsm_stats *)0)->world_reason, fmt, ap);
+    va_end(ap);
+}
+_Static_assert(sizeof ((rsm_stats *)0)->world_reason == sizeof ((rsm_stats *)0)->emit_reason,
+               "stage_reason writes either");
 
 /* Runs of triangle groups one task boxes (rsm_triangle_group_bounds). */
 enum { GROUP_TASK = 256 };
@@ -493,6 +620,74 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
     return RSM_OK;
 }
 
+/* The brightest radiance the world sends from any direction: its colour, or its map's
+   multiplier times the map's brightest texel. */
+static float world_max_radiance(const rsm_scene *sc)
+{
+    const float L = v3_max3(v3_load(sc->world));
+    if (!sc->world_map) return L;
+    float texel_max = 0.0f;
+    const size_t n = (size_t)sc->world_map_width * (size_t)sc->world_map_height * 3;
+    for (size_t i = 0; i < n; i++) texel_max = fmaxf(texel_max, sc->world_map[i]);
+    return L * texel_max;
+}
+
+/* The plan of the world's light: left out for a black world, when the camera sees no surface,
+   and when it cannot change a pixel by prune_radiance (a surface of albedo rho under a world
+   no brighter than L reflects at most rho L). */
+static rsm_status plan_world(render_state *rs)
+{
+    const rsm_settings *set = rs->set;
+    const float L_max = world_max_radiance(rs->scene);
+    const int force = set->force_all;
+    if (!(L_max > 0.0f)) {
+        stage_reason(rs->stats ? rs->stats->world_reason : NULL, "the world is black (or of strength 0): no world light");
+        return RSM_OK;
+    }
+    if (rs->visible.empty && !force) {
+        stage_reason(rs->stats ? rs->stats->world_reason : NULL, "the camera sees no surface: no world light");
+        return RSM_OK;
+    }
+    const double bound = (double)rs->albedo_max * (double)L_max;
+    if (!force && !(bound >= (double)set->prune_radiance)) {
+        stage_reason(rs->stats ? rs->stats->world_reason : NULL, "the world adds at most %.3g to a pixel, below %.3g: no world light",
+                     bound, (double)set->prune_radiance);
+        return RSM_OK;
+    }
+    rs->use_world = 1;
+    return rsm_world_prepare(rs->ctx, rs->scene, set->world_samples, &rs->world_light);
+}
+
+/* The plan of the emissive surfaces' light on others: left out when nothing emits, when the
+   camera sees no surface, and when it cannot change a pixel by prune_radiance (a surface of
+   albedo rho lit by emitters no brighter than L_e reflects at most rho L_e). */
+static rsm_status plan_emitters(render_state *rs)
+{
+    const rsm_settings *set = rs->set;
+    if (!rs->has_emission) {
+        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "no surface emits: no emitter light");
+        return RSM_OK;
+    }
+    if (rs->visible.empty && !set->force_all) {
+        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "the camera sees no surface: no emitter light");
+        return RSM_OK;
+    }
+    rsm_status st = rsm_emitters_build(rs->ctx, rs->scene, set->emitter_samples, &rs->emitters);
+    if (st != RSM_OK) return st;
+    if (rs->emitters.n == 0) {
+        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "the emitting triangles have no area: no emitter light");
+        return RSM_OK;
+    }
+    const double bound = (double)rs->albedo_max * (double)rs->emitters.radiance_max;
+    if (!set->force_all && !(bound >= (double)set->prune_radiance)) {
+        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "the emitters add at most %.3g to a pixel, below %.3g: no "
+                    "emitter light", bound, (double)set->prune_radiance);
+        return RSM_OK;
+    }
+    rs->use_emitters = 1;
+    return RSM_OK;
+}
+
 static void free_state(rsm_ctx *ctx, render_state *rs)
 {
     rsm_vbuffer_free(ctx, &rs->vb);
@@ -526,6 +721,86 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->row_surface);
     rsm_free(ctx, rs->row_rays);
     if (rs->own_indirect) rsm_free(ctx, rs->indirect);
+    rsm_coarse_free(ctx, &rs->world_grid);
+    rsm_world_free(ctx, &rs->world_light);
+    rsm_free(ctx, rs->world_direct);
+    rsm_free(ctx, rs->world_sun);
+    rsm_emitters_free(ctx, &rs->emitters);
+    rsm_free(ctx, rs->emit_direct);
+    rsm_free(ctx, rs->emit_rows);
+    rsm_free(ctx, rs->world_rows);
+}
+
+/* An irradiance pass over every pixel into a plane of its own (*plane, 3 floats per pixel, made
+   here), with the per-row counters *rows (4 per row, made on first use, reset here); the rays
+   it traced are added to *rays_stat (may be NULL). */
+static rsm_status run_pass(render_state *rs, const rsm_coarse *grid,
+                           v3 (*full)(const render_state *, const rsm_surface *, int32_t, uint32_t,
+                                      int, int64_t *, int64_t *),
+                           uint32_t purpose, float **plane, int64_t **rows, int64_t *rays_stat)
+{
+    const int W = rs->set->width, H = rs->set->height;
+    *plane = rsm_alloc(rs->ctx, (size_t)W * H, 3 * sizeof(float));
+    if (!*rows) *rows = rsm_alloc(rs->ctx, (size_t)H * 4, sizeof(int64_t));
+    if (!*plane || !*rows) return RSM_ERR_NOMEM;
+    int64_t *r = *rows;
+    memset(r, 0, (size_t)H * 4 * sizeof(int64_t));
+    irradiance_pass pass = {rs, grid, full, purpose, *plane, r, r + H, r + 2 * H, r + 3 * H};
+    rsm_status st = rsm_parallel_for(rs->ctx, H, irradiance_row_task, &pass);
+    if (st != RSM_OK) return st;
+    if (rays_stat)
+        for (int y = 0; y < H; y++) *rays_stat += pass.row_rays[y];
+    return RSM_OK;
+}
+
+/* The world's stage: its grid (unless interpolation is off), then its pass over the pixels.
+   When no node of the grid sees the world (a closed room seen from inside), the pixels are
+   left out: what the grid's nodes cannot see, the surfaces between them hardly can. */
+static rsm_status world_stage(render_state *rs)
+{
+    rsm_ctx *ctx = rs->ctx;
+    const rsm_settings *set = rs->set;
+    rs->world_light.rays = &rs->rays;
+    const int use_grid = set->interpolation && set->interp_step > 1;
+    if (use_grid) {
+        rsm_camera_surfaces cs = {rs->scene, &rs->cam, &rs->vb};
+        rsm_status st = rsm_light_grid_build(ctx, &cs, world_node, &rs->world_light,
+                                             RSM_WORLD_PURPOSE_NODE, set->interp_step,
+                                             (uint32_t)set->seed, &rs->world_grid);
+        if (st != RSM_OK) return st;
+        const size_t n = (size_t)rs->world_grid.gw * rs->world_grid.gh;
+        int lit = 0, nodes = 0;
+        for (size_t i = 0; i < n; i++) {
+            nodes += rs->world_grid.valid[i];
+            lit |= rs->world_grid.valid[i] && v3_max3(v3_load(rs->world_grid.E + 3 * i)) > 0.0f;
+        }
+        if (rs->stats) rs->stats->world_rays += rsm_coarse_rays(&rs->world_grid);
+        if (!lit && !set->force_all) {
+            stage_reason(rs->stats ? rs->stats->world_reason : NULL, "none of the %d grid nodes on a surface sees the world (a closed "
+                         "room): no world light on the pixels", nodes);
+            rs->use_world = 0;
+            return RSM_OK;
+        }
+    }
+    rsm_status st = run_pass(rs, use_grid ? &rs->world_grid : NULL, world_full, PURPOSE_WORLD_PIXEL,
+                             &rs->world_direct, &rs->world_rows,
+                             rs->stats ? &rs->stats->world_rays : NULL);
+    if (st != RSM_OK || !rs->world_light.sun) return st;
+    /* A map's sun: sharp, so at every pixel (its rays toward the sun only). */
+    return run_pass(rs, NULL, world_sun_full, PURPOSE_WORLD_SUN, &rs->world_sun, &rs->world_rows,
+                    rs->stats ? &rs->stats->world_rays : NULL);
+}
+
+/* The emitters' stage: their light at every pixel. Not on the grid: near an emitter its light
+   changes over less than the grid's spacing (the glow on a ceiling around a lamp), and its
+   shadows are sharper than the sky's: on the Cornell box lit by its ceiling quad the grid's
+   error against Cycles, away from the lamp, was nine times the per-pixel one (measured when
+   the stage was written; the test's figures are in tests/figures.json). */
+static rsm_status emitters_stage(render_state *rs)
+{
+    rs->emitters.rays = &rs->rays;
+    return run_pass(rs, NULL, emit_full, PURPOSE_EMIT_PIXEL, &rs->emit_direct, &rs->emit_rows,
+                    rs->stats ? &rs->stats->emitter_rays : NULL);
 }
 
 rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_output *out,
@@ -550,8 +825,11 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         if (L.map_size > sized.map_size) sized.map_size = L.map_size;
         faces += (size_t)rsm_light_max_faces(&L) * (L.type == RSM_LIGHT_AREA ? 1 + RSM_MAX_PARTS : 1);
     }
-    st = rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles, scene->n_texels,
-                               faces, error);
+    /* A world map's texels count twice: the map, and its sampling distribution beside it. */
+    const size_t world_texels =
+        scene->world_map ? 2 * (size_t)scene->world_map_width * (size_t)scene->world_map_height : 0;
+    st = rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles,
+                               scene->n_texels + world_texels, faces, error);
     if (st != RSM_OK) return st;
 
     const double t_start = rsm_now();
@@ -648,6 +926,10 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     if (st != RSM_OK) goto done;
     st = rsm_parallel_for(&ctx, rs.n_lights, plan_light_task, &rs);
     if (st != RSM_OK) goto done;
+    st = plan_world(&rs);
+    if (st != RSM_OK) goto done;
+    st = plan_emitters(&rs);
+    if (st != RSM_OK) goto done;
     const double t_plan = rsm_now() - t0;
     const int force = set->force_all;
 
@@ -709,10 +991,11 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
 
     /* 4. The ray tracer, where the plan needs it: for the visibility of a gathered bounce, and
-       for hard shadows where a shadow map cannot see a thin occluder. */
+       for hard shadows where a shadow map cannot see a thin occluder, and for the shadows of
+       the world's and the emitters' light. */
     int64_t n_thin = 0;
     for (int i = 0; i < rs.n_lights * RSM_MAX_PARTS; i++) n_thin += rs.shadow[i].n_thin;
-    if ((set->visibility > 0 && rs.n_rsm > 0) || n_thin > 0) {
+    if ((set->visibility > 0 && rs.n_rsm > 0) || n_thin > 0 || rs.use_world || rs.use_emitters) {
         t0 = rsm_now();
         st = rsm_rays_build(&ctx, scene, &rs.rays);
         if (st != RSM_OK) goto done;
@@ -783,7 +1066,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
 
     /* 8. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
     t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.6f, 0.25f);
+    rsm_progress_stage(&ctx, 0.6f, 0.15f);
     if (rs.n_rsm > 0) {
         if (out->indirect) {
             rs.indirect = out->indirect;
@@ -795,12 +1078,33 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             }
             rs.own_indirect = 1;
         }
-        st = rsm_parallel_for(&ctx, H, indirect_row_task, &rs);
+        irradiance_pass bounce = {&rs, rs.use_coarse ? &rs.coarse : NULL, bounce_full,
+                                  PURPOSE_SHADE_GATHER, rs.indirect, rs.row_evals, rs.row_interp,
+                                  rs.row_surface, rs.row_rays};
+        st = rsm_parallel_for(&ctx, H, irradiance_row_task, &bounce);
         if (st != RSM_OK) goto done;
     }
     if (stats) stats->time_interp = rsm_now() - t0;
 
-    /* 9. Direct light, emission and the pixels of every plane. */
+    /* 9. The world's light: at the grid's nodes, then per pixel from them (in full off them). */
+    t0 = rsm_now();
+    rsm_progress_stage(&ctx, 0.75f, 0.05f);
+    if (rs.use_world) {
+        st = world_stage(&rs);
+        if (st != RSM_OK) goto done;
+    }
+    if (stats) stats->time_world = rsm_now() - t0;
+
+    /* 10. The emitters' light, at every pixel. */
+    t0 = rsm_now();
+    rsm_progress_stage(&ctx, 0.8f, 0.05f);
+    if (rs.use_emitters) {
+        st = emitters_stage(&rs);
+        if (st != RSM_OK) goto done;
+    }
+    if (stats) stats->time_emitters = rsm_now() - t0;
+
+    /* 11. Direct light, emission and the pixels of every plane. */
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.85f, 0.15f);
     st = rsm_parallel_for(&ctx, H, shade_row_task, &rs);
@@ -822,6 +1126,8 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         stats->plan_emission = rs.has_emission;
         stats->plan_background = rs.has_background;
         stats->plan_interpolation = rs.use_coarse;
+        stats->plan_world = rs.use_world;
+        stats->plan_emitters = rs.use_emitters;
         stats->time_total = rsm_now() - t_start;
     }
     if (callbacks && callbacks->progress) callbacks->progress(callbacks->progress_user, 1.0f);
