@@ -159,8 +159,7 @@ typedef struct rsm_scene {
     X(int, threads, 0)            /* 0 = all cores */                                       \
     X(int, indirect, 1)           /* gather one bounce from the RSMs */                     \
     X(int, samples, 400)          /* gather samples per pixel and light */                  \
-    X(float, radius, 1.5f)        /* gather radius as a fraction of the map side, at most  \
-                                     the farthest corner's distance                        */ \
+    X(float, radius, 1.0f)        /* gather radius as a fraction of the map side */         \
     X(int, map_size, 256)         /* RSM texels per side */                                 \
     X(int, shadow_map_size, 1024) /* shadow map texels per side */                          \
     X(int, interpolation, 1)      /* screen-space interpolation of indirect light */        \

@@ -233,6 +233,18 @@ static void near_window(int size, float s, float t, int w[4])
     w[3] = ct + NEAR_K < size - 1 ? ct + NEAR_K : size - 1;
 }
 
+/* What the m_n samples of a block add (r, g, b each), interleaved as the visibility's scratch
+   holds them. */
+static inline __attribute__((always_inline)) void store_block(float *dst, int m_n, const float *r,
+                                                              const float *g, const float *b)
+{
+    for (int j = 0; j < m_n; j++) {
+        dst[3 * j] = r[j];
+        dst[3 * j + 1] = g[j];
+        dst[3 * j + 2] = b[j];
+    }
+}
+
 /* The sampled gather over one map, in blocks of GATHER_BLOCK samples, as three loops the
    compiler vectorizes (gcc -fopt-info-vec lists them): where each sample lands, what its texel
    adds, and the sum. Nothing in them branches on the data, so no sample costs a mispredicted
@@ -308,13 +320,8 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
         }
         /* For visibility: what each sample adds, and its texel. */
         if (out_c) {
-            for (int j = 0; j < m_n; j++) {
-                float *c = out_c + 3 * (size_t)(k0 + j);
-                c[0] = br[j];
-                c[1] = bgc[j];
-                c[2] = bb[j];
-                out_t[k0 + j] = (const rsm_texel *)(tf + bi[j]);
-            }
+            store_block(out_c + 3 * (size_t)k0, m_n, br, bgc, bb);
+            for (int j = 0; j < m_n; j++) out_t[k0 + j] = (const rsm_texel *)(tf + bi[j]);
         }
         /* Sample j adds to lane j % LANES of each sum: the lanes are independent chains the
            compiler keeps in vector registers (one chain would make every add wait for the one
@@ -386,11 +393,7 @@ static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gat
     /* The window's texels, each once: no noise of their own. */
     int n_near = 0;
     const v3 E_near = gather_window(view, m, win, x, n, out_c, out_t, &n_near);
-    /* The disk reaches as far as the map's farthest corner and no farther (radius 1.5, the
-       default, is past any corner's distance): no texel is out of reach from a projection near
-       a corner, and none of the samples fall past the map from one near the middle. */
-    const float fx = fmaxf(s, (float)size - s), fy = fmaxf(t, (float)size - t);
-    const float R = fminf(p->radius * (float)size, sqrtf(fx * fx + fy * fy));
+    const float R = p->radius * (float)size;
     const float scale = p->weighting == RSM_WEIGHTING_PAPER ? 3.0f * RSM_PI * R * R / (float)n_samples
                       : p->weighting == RSM_WEIGHTING_MIXTURE ? 2.0f * RSM_PI / (float)n_samples
                                                               : 2.0f * RSM_PI * R * R / (float)n_samples;
@@ -599,13 +602,8 @@ static v3 gather_points(const rsm_texel *points, int n_points, v3 x, v3 n, float
             bb[j] = t->fb * g;
         }
         if (out_c) {
-            for (int j = 0; j < m_n; j++) {
-                float *c = out_c + 3 * (size_t)(k0 + j);
-                c[0] = br[j];
-                c[1] = bgc[j];
-                c[2] = bb[j];
-                out_t[k0 + j] = points + k0 + j;
-            }
+            store_block(out_c + 3 * (size_t)k0, m_n, br, bgc, bb);
+            for (int j = 0; j < m_n; j++) out_t[k0 + j] = points + k0 + j;
         }
         for (int j0 = 0; j0 < m_n; j0 += LANES) {
             const int m_l = m_n - j0 < LANES ? m_n - j0 : LANES;

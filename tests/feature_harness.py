@@ -96,7 +96,10 @@ def run(blender, args, out):
 
 
 def render(blender, scene, engine, res=64, passes_on=(), samples=16, bounces=0, settings=None):
-    """(passes {name: (H, W, C)}, meta dict) of one render; Cycles renders are cached."""
+    """(passes {name: (H, W, C)}, meta dict) of one render; Cycles renders are cached. RSM
+    renders one bounce unless settings ask for more, as blender_harness.render_result."""
+    if engine == "RSM":
+        settings = dict({"bounces": 1}, **(settings or {}))
     args = ["--scene", scene, "--engine", engine, "--res", str(res), "--samples", str(samples),
             "--bounces", str(bounces), "--passes", ",".join(passes_on)]
     for key, value in (settings or {}).items():

@@ -71,9 +71,8 @@ class RSMSceneSettings(bpy.types.PropertyGroup):
         default=_DEFAULTS["samples"], min=1, max=65536, soft_max=2000)
     radius: FloatProperty(
         name="Radius",
-        description="Gather radius as a fraction of the reflective shadow map's width, never "
-                    "past the map's farthest corner (1.5 reaches every texel from anywhere). "
-                    "Smaller leaves out light from farther away, with less noise",
+        description="Gather radius as a fraction of the reflective shadow map's width. Larger "
+                    "reaches light from farther away at the same cost, with more noise",
         default=_DEFAULTS["radius"], min=0.001, max=1.5, subtype='FACTOR')
     map_size: IntProperty(
         name="Map Size",
