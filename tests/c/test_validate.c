@@ -436,6 +436,8 @@ static const setting_case SETTING_CASES[] = {
     CASE(visibility, -1, 3),
     CASE(visibility_rays, 0, 4097),
     CASE(world_samples, 0, -1, 4097),
+    CASE(bounces, 0, -1, 17),
+    CASE(bounce_points, 0, -1, (1 << 20) + 1),
     CASE(emitter_samples, 0, -1, 4097),
     CASE(film_transparent, -1, 2),
     CASE(prune_radiance, -1e-9, NAN, INFINITY, 1e31),
