@@ -163,6 +163,10 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
     float area;
     st = place(ctx, scene, n_points, seed, sides, &area);
     if (st != RSM_OK) goto done;
+    if (!(area > 0.0f) || !isfinite(area)) { /* every triangle degenerate: nothing to bounce off */
+        snprintf(out->why, sizeof out->why, "1 bounce: the surfaces have no area to bounce from");
+        goto done;
+    }
     out->placed = n_points;
     const float r2 = fmaxf(area * RSM_INV_PI, RSM_MIN_DIST2);
 
