@@ -101,4 +101,3 @@ def test_dark_walls_stop_after_one_bounce():
     assert "bounce 2 could add at most" in four["stats"]["bounce_reason"]
     assert "display step" in four["stats"]["bounce_reason"]
     np.testing.assert_array_equal(four["combined"], one["combined"])
-
