@@ -39,12 +39,14 @@ def test_indirect_vs_cycles(blender, scene, cycles_reference, rsm):
     assert not failures, "\n".join(failures)
 
 
-@pytest.mark.parametrize("bounces", [2, 4])
+# Four bounces, Cycles' default; two were measured as well (the closing note of issue 14) and
+# are left out here for the suite's time: their references are half a minute each, cold.
+@pytest.mark.parametrize("bounces", [4])
 @pytest.mark.parametrize("scene", ["cornell_spot", "sun_room"])
 def test_bounces_vs_cycles(blender, scene, bounces, cycles_reference, rsm):
-    """Two and four diffuse bounces against Cycles with as many: mean, relative RMSE and the
-    share of pixels off by more than 0.016; the one-bounce render's error beside them shows
-    what the further bounces bring."""
+    """Four diffuse bounces against Cycles with as many: mean, relative RMSE and the share of
+    pixels off by more than 0.016; the one-bounce render's error beside them shows what the
+    further bounces bring."""
     ref = cycles_reference(blender, scene, bounces=bounces)
     r = rsm(blender, scene, indirect=True, bounces=bounces)
     one = rsm(blender, scene, **WITH_INDIRECT)
