@@ -27,10 +27,13 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(HERE)
 PYTHON = os.path.join(REPO, ".venv", "bin", "python")
 
-# Runs in a Blender (the bpy module): argv = add-on folder, scenes folder, scene, renders.
+# Runs in a Blender (the bpy module): argv = add-on folder, scenes folder, scene, renders, and
+# the scene.rsm settings to change from the add-on's defaults (JSON). Prints the wall and CPU
+# time of each render after the first, and the last render's bounce count and its reason.
 INNER = r'''
 import json, os, resource, sys, time
 addon, scenes_dir, name, renders = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+settings = json.loads(sys.argv[5])
 import bpy
 sys.path[:0] = [scenes_dir, addon]
 import scenes
@@ -41,6 +44,8 @@ rsm_render.register()
 scene = bpy.context.scene
 scene.render.engine = "RSM"
 scene.render.use_compositing = False
+for key, value in settings.items():
+    setattr(scene.rsm, key, value)
 out = []
 for i in range(renders + 1):
     r0, t0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
@@ -49,6 +54,8 @@ for i in range(renders + 1):
     if i:
         out.append((t1 - t0, r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime))
 print("TIMES " + json.dumps(out), flush=True)
+stats = getattr(sys.modules.get("rsm_render.engine"), "last_timing", {}).get("stats", {})
+print("BOUNCES " + json.dumps([stats.get("bounces"), stats.get("bounce_reason")]), flush=True)
 os._exit(0)
 '''
 
@@ -63,13 +70,23 @@ def build(commit, where):
                    check=True, stdout=subprocess.DEVNULL)
 
 
-def times(addon, scene, renders):
+def renders_of(addon, scene, renders, settings=None):
+    """(wall, CPU) seconds of each timed render, and the last one's (bounces, reason)."""
     proc = subprocess.run([PYTHON, "-c", INNER, addon, os.path.join(REPO, "tests", "blender"),
-                           scene, str(renders)], capture_output=True, text=True)
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("TIMES ")]
-    if proc.returncode != 0 or not lines:
+                           scene, str(renders), json.dumps(settings or {})],
+                          capture_output=True, text=True)
+    found = {}
+    for ln in proc.stdout.splitlines():
+        key, _, rest = ln.partition(" ")
+        if key in ("TIMES", "BOUNCES"):
+            found[key] = json.loads(rest)
+    if proc.returncode != 0 or "TIMES" not in found:
         raise RuntimeError(f"render of {scene} with {addon} failed:\n{proc.stderr[-3000:]}")
-    return json.loads(lines[0][len("TIMES "):])
+    return found["TIMES"], found.get("BOUNCES")
+
+
+def times(addon, scene, renders):
+    return renders_of(addon, scene, renders)[0]
 
 
 def main(argv=None):
