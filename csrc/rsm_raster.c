@@ -355,6 +355,25 @@ static inline void cover_pixel(const tri_setup *s, const rsm_view *view, const f
     }
 }
 
+/* Narrows [*xs, *xe) to the pixels x of a row where an edge's A x + c >= 0 may hold (c: the
+   rest of its edge function on the row, and how far it rises across a pixel); 0 when none
+   does. The bound is found in double and widened by a pixel each way against its rounding:
+   the test per pixel still decides, this only spares the pixels of the triangle's box that
+   lie wholly outside it (half the box, for a right triangle). */
+static inline int row_span(double A, double c, int *xs, int *xe)
+{
+    if (A == 0.0) return c >= 0.0;
+    const double at = -c / A; /* where A x + c = 0 */
+    if (A > 0.0) {
+        if (at > (double)*xe + 1.0) return 0;
+        if (at > (double)*xs + 1.0) *xs = (int)floor(at) - 1;
+    } else {
+        if (at < (double)*xs - 1.0) return 0;
+        if (at < (double)*xe - 2.0) *xe = (int)floor(at) + 2;
+    }
+    return *xs < *xe;
+}
+
 RSM_AVX2_CLONES
 static rsm_status band_task(void *user, int64_t band, int thread)
 {
@@ -373,6 +392,7 @@ static rsm_status band_task(void *user, int64_t band, int thread)
         vb->b1[e] = vb->b2[e] = 0.0f;
     }
     float ox[RSM_MAX_AA], oy[RSM_MAX_AA];
+    if (spp <= 1) rsm_view_shifted_offset(view, 0, 0.0f, 0.0f, &ox[0], &oy[0]); /* the centre */
     for (int64_t li = job->band_start[band]; li < job->band_start[band + 1]; li++) {
         const tri_setup *s = &job->setups[job->band_list[li]];
         const double ax = s->px[0], ay = s->py[0], bx = s->px[1], by = s->py[1];
@@ -395,15 +415,21 @@ static rsm_status band_task(void *user, int64_t band, int thread)
         for (int y = y0; y < y1; y++) {
             if (rsm_poll(job->ctx, thread)) return RSM_ERR_CANCELLED;
             const double Y = (double)y;
-            double W0 = A0 * (double)s->x0 + B0 * Y + C0;
-            double W1 = A1 * (double)s->x0 + B1 * Y + C1;
-            double W2 = A2 * (double)s->x0 + B2 * Y + C2;
-            for (int x = s->x0; x < s->x1; x++, W0 += A0, W1 += A1, W2 += A2) {
+            int xs = s->x0, xe = s->x1;
+            if (!row_span(A0, B0 * Y + C0 + hi0, &xs, &xe) || !row_span(A1, B1 * Y + C1 + hi1, &xs, &xe) ||
+                !row_span(A2, B2 * Y + C2 + hi2, &xs, &xe))
+                continue;
+            double W0 = A0 * (double)xs + B0 * Y + C0;
+            double W1 = A1 * (double)xs + B1 * Y + C1;
+            double W2 = A2 * (double)xs + B2 * Y + C2;
+            for (int x = xs; x < xe; x++, W0 += A0, W1 += A1, W2 += A2) {
                 /* A pixel wholly outside one edge holds no sample of the triangle. */
                 if (W0 + hi0 < 0.0 || W1 + hi1 < 0.0 || W2 + hi2 < 0.0) continue;
-                float u1, u2;
-                rsm_view_pixel_shift(view, x, y, &u1, &u2);
-                for (int k = 0; k < spp; k++) rsm_view_shifted_offset(view, k, u1, u2, &ox[k], &oy[k]);
+                if (spp > 1) {
+                    float u1, u2;
+                    rsm_view_pixel_shift(view, x, y, &u1, &u2);
+                    for (int k = 0; k < spp; k++) rsm_view_shifted_offset(view, k, u1, u2, &ox[k], &oy[k]);
+                }
                 const float w[3] = {(float)W0, (float)W1, (float)W2};
                 const int64_t e = ((int64_t)y * W + x) * spp;
                 cover_pixel(s, view, ox, oy, w, a, b, tl, inv_area, vb->tri + e, depth + (e - e0),
