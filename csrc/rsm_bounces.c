@@ -159,6 +159,8 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
         goto done;
     }
     rsm_texel *lit = (rsm_texel *)(((uintptr_t)lit_block + 31u) & ~(uintptr_t)31u);
+    rsm_points lit_points;
+    memset(&lit_points, 0, sizeof lit_points);
     out->point = (rsm_texel *)(((uintptr_t)out->block + 31u) & ~(uintptr_t)31u);
     float area;
     st = place(ctx, scene, n_points, seed, sides, &area);
@@ -179,7 +181,6 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
     job.n_rsm = n_rsm;
     job.params = *gather;
     job.params.points = NULL;
-    job.params.n_points = 0;
     job.scratch = gather->rays ? scratch : NULL;
     job.sides = sides;
     job.n_sides = n_sides;
@@ -203,24 +204,28 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
             break;
         }
         /* The next pass gathers from the points this bounce lit, and from no map. */
-        const int n_lit = pack(sides, n_sides, flux, r2, lit);
+        rsm_points_free(ctx, &lit_points);
+        st = rsm_points_make(ctx, lit, pack(sides, n_sides, flux, r2, lit), &lit_points);
+        if (st != RSM_OK) goto done;
         job.n_rsm = 0;
         job.rsm = NULL;
-        job.params.points = lit;
-        job.params.n_points = n_lit;
+        job.params.points = &lit_points;
     }
     out->n = pack(sides, n_sides, total, r2, out->point);
+    st = rsm_points_make(ctx, out->point, out->n, &out->points);
 done:
     rsm_free(ctx, sides);
     rsm_free(ctx, flux);
     rsm_free(ctx, total);
     rsm_free(ctx, lit_block);
+    rsm_points_free(ctx, &lit_points);
     if (st != RSM_OK) rsm_bounces_free(ctx, out);
     return st;
 }
 
 void rsm_bounces_free(rsm_ctx *ctx, rsm_bounces *b)
 {
+    rsm_points_free(ctx, &b->points);
     rsm_free(ctx, b->block);
     memset(b, 0, sizeof *b);
 }

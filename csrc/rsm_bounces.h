@@ -24,6 +24,7 @@ typedef struct rsm_bounces {
                           normal), 32-byte aligned: what the receivers' gather sums */
     void *block;
     int n;
+    rsm_points points; /* the same n, as the gather reads them */
     int placed;        /* points placed over the surfaces (each has two sides) */
     int ran;           /* diffuse bounces in the image, the RSMs' first included */
     double next_bound; /* radiance the first bounce left out could add to a pixel (0: none) */

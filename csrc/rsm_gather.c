@@ -17,6 +17,7 @@
 #include "rsm_gather.h"
 
 #include <float.h>
+#include <string.h>
 
 /* Texels: the log-uniform density starts this far from the receiver's projection, when there
    is no near-field window (a map of fewer than 2 NEAR_K + 1 texels a side); with one, it
@@ -442,7 +443,7 @@ size_t rsm_gather_capacity(const rsm_rsm *const *rsm, int n_rsm, const rsm_gathe
             cap += params->brute_force ? (size_t)rsm[l]->map[v].size * (size_t)rsm[l]->map[v].size
                                        : (size_t)samples_per_view(rsm[l], params) +
                                              (2 * NEAR_K + 1) * (2 * NEAR_K + 1);
-    return cap + (size_t)(params->points ? params->n_points : 0);
+    return cap + (size_t)(params->points ? params->points->n : 0);
 }
 
 rsm_status rsm_gather_scratch_alloc(rsm_ctx *ctx, int threads, size_t cap, rsm_gather_scratch *dst)
@@ -571,31 +572,37 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
 /* Every point's disk term at x, in blocks the compiler vectorizes; with out_c, what each adds
    and its record. The sum runs in lanes in a fixed order (deterministic, as the samples'). */
 RSM_AVX2_CLONES
-static v3 gather_points(const rsm_texel *points, int n_points, v3 x, v3 n, float *out_c,
-                        const rsm_texel **out_t)
+static v3 gather_points(const rsm_points *pt, v3 x, v3 n, float *out_c, const rsm_texel **out_t)
 {
-    const float *tf = (const float *)points;
-    const int32_t *ti = (const int32_t *)points;
     float acc_r[LANES] = {0}, acc_g[LANES] = {0}, acc_b[LANES] = {0};
     float br[GATHER_BLOCK], bgc[GATHER_BLOCK], bb[GATHER_BLOCK], bh[GATHER_BLOCK], bd2[GATHER_BLOCK];
-    for (int k0 = 0; k0 < n_points; k0 += GATHER_BLOCK) {
-        const int m_n = n_points - k0 < GATHER_BLOCK ? n_points - k0 : GATHER_BLOCK;
+    const float r2 = pt->r2, near2 = NEAR_POINT_R2 * pt->r2;
+    for (int k0 = 0; k0 < pt->n; k0 += GATHER_BLOCK) {
+        const int m_n = pt->n - k0 < GATHER_BLOCK ? pt->n - k0 : GATHER_BLOCK;
+        const float *px = pt->x + k0, *py = pt->y + k0, *pz = pt->z + k0;
+        const float *qx = pt->nx + k0, *qy = pt->ny + k0, *qz = pt->nz + k0;
+        int any_near = 0;
+        /* disk_term's formula, with the normal already of unit length. */
         for (int j = 0; j < m_n; j++) {
-            const int32_t i = (k0 + j) * TEXEL_FLOATS;
-            const float g = disk_term(tf, ti, i, x, n, &bh[j], &bd2[j]);
-            br[j] = tf[i + 4] * g;
-            bgc[j] = tf[i + 5] * g;
-            bb[j] = tf[i + 6] * g;
+            const float vx = x.x - px[j], vy = x.y - py[j], vz = x.z - pz[j];
+            const float d2 = vx * vx + vy * vy + vz * vz;
+            const float cos_x = -(n.x * vx + n.y * vy + n.z * vz);
+            const float h = qx[j] * vx + qy[j] * vy + qz[j] * vz;
+            const float g0 = h * cos_x / (d2 * (d2 + r2));
+            const float g = (h > 0.0f) & (cos_x > 0.0f) & (d2 > 1e-20f) ? g0 : 0.0f;
+            br[j] = pt->fr[k0 + j] * g;
+            bgc[j] = pt->fg[k0 + j] * g;
+            bb[j] = pt->fb[k0 + j] * g;
+            bh[j] = h;
+            bd2[j] = d2;
+            any_near |= d2 <= near2;
         }
-        /* Points x is near: their patch's exact integral instead of the disk formula (all
-           points have one size; a block with none near is passed over whole). */
-        const float near2 = NEAR_POINT_R2 * points[0].r2;
-        float nearest = FLT_MAX;
-        for (int j = 0; j < m_n; j++) nearest = fminf(nearest, bd2[j]);
-        for (int j = 0; j < m_n && nearest <= near2; j++) {
-            const rsm_texel *t = points + k0 + j;
+        /* Points x is near: their patch's exact integral instead of the disk formula (a block
+           with none near is passed over whole). */
+        for (int j = 0; j < m_n && any_near; j++) {
             if (!(bd2[j] <= near2)) continue;
-            const float eps = near_eps(t->r2, x);
+            const rsm_texel *t = pt->record + k0 + j;
+            const float eps = near_eps(r2, x);
             const float g = bh[j] > eps ? point_patch_term(t, x, n, eps) : 0.0f;
             br[j] = t->fr * g;
             bgc[j] = t->fg * g;
@@ -603,7 +610,7 @@ static v3 gather_points(const rsm_texel *points, int n_points, v3 x, v3 n, float
         }
         if (out_c) {
             store_block(out_c + 3 * (size_t)k0, m_n, br, bgc, bb);
-            for (int j = 0; j < m_n; j++) out_t[k0 + j] = points + k0 + j;
+            for (int j = 0; j < m_n; j++) out_t[k0 + j] = pt->record + k0 + j;
         }
         for (int j0 = 0; j0 < m_n; j0 += LANES) {
             const int m_l = m_n - j0 < LANES ? m_n - j0 : LANES;
@@ -615,6 +622,42 @@ static v3 gather_points(const rsm_texel *points, int n_points, v3 x, v3 n, float
         }
     }
     return v3_make(lane_sum(acc_r), lane_sum(acc_g), lane_sum(acc_b));
+}
+
+rsm_status rsm_points_make(rsm_ctx *ctx, const rsm_texel *record, int n, rsm_points *out)
+{
+    memset(out, 0, sizeof *out);
+    if (n <= 0) return RSM_OK;
+    /* Each of the 9 arrays rounded up to 8 floats, so each starts 32-byte aligned. */
+    const size_t stride = ((size_t)n + 7u) & ~(size_t)7u;
+    out->block = rsm_alloc(ctx, 9 * stride + 8, sizeof(float));
+    if (!out->block) return RSM_ERR_NOMEM;
+    float *a = (float *)(((uintptr_t)out->block + 31u) & ~(uintptr_t)31u);
+    float **arr[9] = {&out->x, &out->y, &out->z, &out->nx, &out->ny, &out->nz, &out->fr, &out->fg, &out->fb};
+    for (int k = 0; k < 9; k++) *arr[k] = a + (size_t)k * stride;
+    for (int i = 0; i < n; i++) {
+        const rsm_texel *t = &record[i];
+        const v3 nn = rsm_oct_decode(t->n_oct);
+        out->x[i] = t->px;
+        out->y[i] = t->py;
+        out->z[i] = t->pz;
+        out->nx[i] = nn.x;
+        out->ny[i] = nn.y;
+        out->nz[i] = nn.z;
+        out->fr[i] = t->fr;
+        out->fg[i] = t->fg;
+        out->fb[i] = t->fb;
+    }
+    out->record = record;
+    out->r2 = record[0].r2;
+    out->n = n;
+    return RSM_OK;
+}
+
+void rsm_points_free(rsm_ctx *ctx, rsm_points *p)
+{
+    rsm_free(ctx, p->block);
+    memset(p, 0, sizeof *p);
 }
 
 v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *params, v3 x, v3 n,
@@ -640,12 +683,11 @@ v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *par
             m += got;
         }
     }
-    if (params->points && params->n_points > 0) {
-        E = v3_add(E, gather_points(params->points, params->n_points, x, n,
-                                    traced ? scratch->c + 3 * (size_t)m : NULL,
+    if (params->points && params->points->n > 0) {
+        E = v3_add(E, gather_points(params->points, x, n, traced ? scratch->c + 3 * (size_t)m : NULL,
                                     traced ? scratch->t + m : NULL));
-        *evals += params->n_points;
-        m += traced ? params->n_points : 0;
+        *evals += params->points->n;
+        m += traced ? params->points->n : 0;
     }
     if (traced) {
         /* Blocked light takes its share of the noise with it. */

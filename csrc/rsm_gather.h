@@ -17,11 +17,29 @@ typedef struct rsm_gather_params {
                                 angles before the per-pixel rotation (rsm_gather_directions) */
     const rsm_rays *rays;    /* NULL: no visibility (every texel reaches every receiver) */
     int vis_rays;            /* rays per gather; 0: one for every sample that adds light */
-    const rsm_texel *points; /* n_points records of light that has bounced more than once (the
-                                further bounces' points, rsm_bounces.h), each summed, not
-                                sampled; NULL: none */
-    int n_points;
+    const struct rsm_points *points; /* light that has bounced more than once (the further
+                                        bounces' points, rsm_bounces.h), each summed, not
+                                        sampled; NULL: none */
 } rsm_gather_params;
+
+/* Points of the further bounces as the gather reads them: one array per coordinate, each
+   32-byte aligned, so that its loop over them loads each in step without decoding anything
+   (the maps' texels are records with packed normals: a map is read a few texels at a time,
+   the points all at once). */
+typedef struct rsm_points {
+    float *x, *y, *z;        /* position, m */
+    float *nx, *ny, *nz;     /* unit normal */
+    float *fr, *fg, *fb;     /* flux, W */
+    const rsm_texel *record; /* the same points as records (not owned): the visibility rays'
+                                ends, and the near field's squares */
+    float r2;                /* area / pi, m^2, the same for every point */
+    int n;
+    void *block;             /* the allocation the arrays live in */
+} rsm_points;
+
+/* The gather's arrays for n records of one size (record[0].r2); `record` must outlive them. */
+rsm_status rsm_points_make(rsm_ctx *ctx, const rsm_texel *record, int n, rsm_points *out);
+void rsm_points_free(rsm_ctx *ctx, rsm_points *p);
 
 /* Per-thread room for a gather with visibility: each sample's contribution and texel, and the
    segments traced. */

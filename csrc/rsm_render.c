@@ -1043,8 +1043,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
                            albedo_max, force ? INFINITY : first_bound, force ? 0.0 : set->prune_radiance,
                            &rs.bounces);
     if (st != RSM_OK) goto done;
-    rs.gather.points = rs.bounces.point;
-    rs.gather.n_points = rs.bounces.n;
+    rs.gather.points = rs.bounces.n > 0 ? &rs.bounces.points : NULL;
     if (stats) {
         stats->time_bounces = rsm_now() - t0;
         stats->bounces = rs.bounces.ran;
