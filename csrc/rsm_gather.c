@@ -452,8 +452,9 @@ rsm_status rsm_gather_scratch_alloc(rsm_ctx *ctx, int threads, size_t cap, rsm_g
        leaves the next one aligned for its pointers. */
     cap = (cap + 7) & ~(size_t)7;
     if (cap < 8) cap = 8;
-    /* Per sample: 3 floats, a texel pointer, a pick and its weight, a segment, a flag. */
-    const size_t per = 3 * sizeof(float) + sizeof(rsm_texel *) + sizeof(int) + sizeof(float) +
+    /* Per sample: 3 floats, a texel pointer, a pick and its weight, a segment, a flag; and
+       (more than) a block's sum. */
+    const size_t per = 3 * sizeof(float) + sizeof(rsm_texel *) + sizeof(int) + 2 * sizeof(float) +
                        sizeof(rsm_segment) + 1;
     char *block = rsm_alloc(ctx, (size_t)threads * cap, per);
     if (!block) return RSM_ERR_NOMEM;
@@ -469,6 +470,8 @@ rsm_status rsm_gather_scratch_alloc(rsm_ctx *ctx, int threads, size_t cap, rsm_g
         s->c = (float *)p;
         p += cap * 3 * sizeof(float);
         s->pick_w = (float *)p;
+        p += cap * sizeof(float);
+        s->block_lum = (float *)p;
         p += cap * sizeof(float);
         s->pick = (int *)p;
         p += cap * sizeof(int);
@@ -487,6 +490,26 @@ void rsm_gather_scratch_free(rsm_ctx *ctx, rsm_gather_scratch *first)
 static inline float sample_lum(const rsm_gather_scratch *sc, int j)
 {
     return sc->c[3 * j] + sc->c[3 * j + 1] + sc->c[3 * j + 2];
+}
+
+/* sc->block_lum[b]: the luminance that samples b B to b B + B - 1 add (B = RSM_RESAMPLE_BLOCK),
+   each full block's in a loop the compiler vectorizes; returns the number of blocks. */
+RSM_AVX2_CLONES
+static int block_lums(rsm_gather_scratch *sc, int m)
+{
+    const int full = m / RSM_RESAMPLE_BLOCK;
+    for (int b = 0; b < full; b++) {
+        const float *c = sc->c + 3 * RSM_RESAMPLE_BLOCK * (size_t)b;
+        float lanes[LANES] = {0};
+        for (int k0 = 0; k0 < 3 * RSM_RESAMPLE_BLOCK; k0 += LANES)
+            for (int l = 0; l < LANES; l++) lanes[l] += c[k0 + l];
+        sc->block_lum[b] = lane_sum(lanes);
+    }
+    if (full * RSM_RESAMPLE_BLOCK == m) return full;
+    float tail = 0.0f;
+    for (int j = full * RSM_RESAMPLE_BLOCK; j < m; j++) tail += sample_lum(sc, j);
+    sc->block_lum[full] = tail;
+    return full + 1;
 }
 
 /* sum_j c_j V_j over the m samples in scratch (C = sum_j c_j, luminance), V_j = 1 where the
@@ -510,28 +533,46 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
     } else {
         /* Sample j is drawn once for each of the points (i + u) C / K, i < K, that fall in its
            stretch of the running sum; a draw stands for C / K of light, so sample j adds
-           c_j (C / K) / lum_j per draw. */
+           c_j (C / K) / lum_j per draw. The sum is walked a block of samples at a time, and a
+           block that no point falls in is passed over by its total: with the further bounces'
+           thousand points the walk then costs about K blocks, not all m samples. */
         const float step = C / (float)K;
         float target = rsm_u01(rnd) * step, run = 0.0f;
         int drawn = 0, last = -1;
-        for (int j = 0; j < m && drawn < K; j++) {
-            const float lum = sample_lum(sc, j);
-            if (!(lum > 0.0f)) continue;
-            last = j;
-            run += lum;
-            int draws = 0;
-            while (drawn < K && target < run) {
-                draws++;
-                drawn++;
-                target += step;
+        const int n_blocks = block_lums(sc, m);
+        for (int b = 0; b < n_blocks && drawn < K; b++) {
+            const float block = sc->block_lum[b];
+            if (!(target < run + block)) {
+                run += block;
+                continue;
             }
-            if (draws == 0) continue;
-            sc->pick[n_pick] = j;
-            sc->pick_w[n_pick] = (float)draws * step / lum;
-            n_pick++;
+            const int j1 = m - b * RSM_RESAMPLE_BLOCK < RSM_RESAMPLE_BLOCK ? m : (b + 1) * RSM_RESAMPLE_BLOCK;
+            for (int j = b * RSM_RESAMPLE_BLOCK; j < j1 && drawn < K; j++) {
+                const float lum = sample_lum(sc, j);
+                if (!(lum > 0.0f)) continue;
+                last = j;
+                run += lum;
+                int draws = 0;
+                while (drawn < K && target < run) {
+                    draws++;
+                    drawn++;
+                    target += step;
+                }
+                if (draws == 0) continue;
+                sc->pick[n_pick] = j;
+                sc->pick_w[n_pick] = (float)draws * step / lum;
+                n_pick++;
+            }
         }
         /* The running sum may end a rounding short of C: the draws left over are the last
-           sample's. */
+           sample's that adds light. */
+        if (drawn < K) {
+            for (int j = m - 1; j > last; j--)
+                if (sample_lum(sc, j) > 0.0f) {
+                    last = j;
+                    break;
+                }
+        }
         if (drawn < K && last >= 0) {
             const float lum = sample_lum(sc, last);
             if (n_pick == 0 || sc->pick[n_pick - 1] != last) {

@@ -41,6 +41,8 @@ typedef struct rsm_points {
 rsm_status rsm_points_make(rsm_ctx *ctx, const rsm_texel *record, int n, rsm_points *out);
 void rsm_points_free(rsm_ctx *ctx, rsm_points *p);
 
+enum { RSM_RESAMPLE_BLOCK = 16 };
+
 /* Per-thread room for a gather with visibility: each sample's contribution and texel, and the
    segments traced. */
 typedef struct rsm_gather_scratch {
@@ -49,6 +51,7 @@ typedef struct rsm_gather_scratch {
     const rsm_texel **t;     /* per sample: its texel */
     int *pick;               /* the samples traced */
     float *pick_w;           /* their weights */
+    float *block_lum;        /* what each run of RSM_RESAMPLE_BLOCK samples adds, luminance */
     rsm_segment *seg;
     unsigned char *occluded;
 } rsm_gather_scratch;
