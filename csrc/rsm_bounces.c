@@ -6,6 +6,11 @@
 #include <string.h>
 
 enum { POINT_CHUNK = 32 };
+/* Visibility rays per point's gather, at most (0, every sample traced, stays so): a receiver
+   sums a thousand points, so the noise of each point's visibility averages out there, and the
+   receivers' own count bought the bounce figures against Cycles nothing at four times the rays
+   (the closing note of issue 14 has the measurement). */
+enum { POINT_VIS_RAYS = 8 };
 
 /* A point's side: where it is, which way it faces, what it reflects and the area it stands for. */
 typedef struct side {
@@ -180,6 +185,7 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
     job.rsm = rsm;
     job.n_rsm = n_rsm;
     job.params = *gather;
+    if (job.params.vis_rays > POINT_VIS_RAYS) job.params.vis_rays = POINT_VIS_RAYS;
     job.params.points = NULL;
     job.scratch = gather->rays ? scratch : NULL;
     job.sides = sides;
