@@ -516,9 +516,10 @@ static int block_lums(rsm_gather_scratch *sc, int m)
    segment from x to sample j's texel is free: every sample that adds light traced (vis_rays
    0), or K = vis_rays draws in proportion to what they add, by stratified (systematic)
    resampling of their running sum with one offset from `rnd`; a sample drawn more than once
-   is traced once. */
-static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m, v3 x, v3 n,
-                      float C, uint32_t rnd, int64_t *rays_traced)
+   is traced once. Samples from m_maps on are the points of p, in order (their records are not
+   copied into sc->t). */
+static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m, int m_maps, v3 x,
+                      v3 n, float C, uint32_t rnd, int64_t *rays_traced)
 {
     if (!(C > 0.0f)) return v3_make(0, 0, 0);
     int n_pick = 0;
@@ -590,7 +591,7 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
     for (int i = 0; i < n_pick; i++) {
         const int j = sc->pick[i];
         const float w = sc->pick_w[i];
-        const rsm_texel *t = sc->t[j];
+        const rsm_texel *t = j < m_maps ? sc->t[j] : p->points->record + (j - m_maps);
         if (rsm_rays_segment(p->rays, x, n, v3_make(t->px, t->py, t->pz), rsm_oct_decode(t->n_oct),
                              &sc->seg[n_trace])) {
             sc->pick[n_trace] = j;
@@ -610,10 +611,10 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
     return v3_make((float)E[0], (float)E[1], (float)E[2]);
 }
 
-/* Every point's disk term at x, in blocks the compiler vectorizes; with out_c, what each adds
-   and its record. The sum runs in lanes in a fixed order (deterministic, as the samples'). */
+/* Every point's disk term at x, in blocks the compiler vectorizes; with out_c, what each adds.
+   The sum runs in lanes in a fixed order (deterministic, as the samples'). */
 RSM_AVX2_CLONES
-static v3 gather_points(const rsm_points *pt, v3 x, v3 n, float *out_c, const rsm_texel **out_t)
+static v3 gather_points(const rsm_points *pt, v3 x, v3 n, float *out_c)
 {
     float acc_r[LANES] = {0}, acc_g[LANES] = {0}, acc_b[LANES] = {0};
     float br[GATHER_BLOCK], bgc[GATHER_BLOCK], bb[GATHER_BLOCK], bh[GATHER_BLOCK], bd2[GATHER_BLOCK];
@@ -649,10 +650,7 @@ static v3 gather_points(const rsm_points *pt, v3 x, v3 n, float *out_c, const rs
             bgc[j] = t->fg * g;
             bb[j] = t->fb * g;
         }
-        if (out_c) {
-            store_block(out_c + 3 * (size_t)k0, m_n, br, bgc, bb);
-            for (int j = 0; j < m_n; j++) out_t[k0 + j] = pt->record + k0 + j;
-        }
+        if (out_c) store_block(out_c + 3 * (size_t)k0, m_n, br, bgc, bb);
         for (int j0 = 0; j0 < m_n; j0 += LANES) {
             const int m_l = m_n - j0 < LANES ? m_n - j0 : LANES;
             for (int l = 0; l < m_l; l++) {
@@ -724,16 +722,16 @@ v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *par
             m += got;
         }
     }
+    const int m_maps = m;
     if (params->points && params->points->n > 0) {
-        E = v3_add(E, gather_points(params->points, x, n, traced ? scratch->c + 3 * (size_t)m : NULL,
-                                    traced ? scratch->t + m : NULL));
+        E = v3_add(E, gather_points(params->points, x, n, traced ? scratch->c + 3 * (size_t)m : NULL));
         *evals += params->points->n;
         m += traced ? params->points->n : 0;
     }
     if (traced) {
         /* Blocked light takes its share of the noise with it. */
         const float unoccluded = E.x + E.y + E.z;
-        E = visible_sum(params, scratch, m, x, n, unoccluded, rsm_hash(rnd ^ 0x5bd1e995u),
+        E = visible_sum(params, scratch, m, m_maps, x, n, unoccluded, rsm_hash(rnd ^ 0x5bd1e995u),
                         rays_traced);
         const float seen = E.x + E.y + E.z;
         var = unoccluded > 0.0f ? var * (seen / unoccluded) : 0.0f;

@@ -48,7 +48,7 @@ enum { RSM_RESAMPLE_BLOCK = 16 };
 typedef struct rsm_gather_scratch {
     int cap;                 /* samples it holds */
     float *c;                /* 3 per sample: what it adds, before visibility */
-    const rsm_texel **t;     /* per sample: its texel */
+    const rsm_texel **t;     /* per sample of the maps: its texel (a point's is its record) */
     int *pick;               /* the samples traced */
     float *pick_w;           /* their weights */
     float *block_lum;        /* what each run of RSM_RESAMPLE_BLOCK samples adds, luminance */
