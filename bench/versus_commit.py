@@ -2,10 +2,11 @@
 
     .venv/bin/python bench/versus_commit.py a0b64ca            # Cornell box and sun room
     .venv/bin/python bench/versus_commit.py a0b64ca --rounds 5 --renders 5 --scene sun_room
+    .venv/bin/python bench/versus_commit.py a0b64ca --set bounces=1   # this tree at one bounce
 
 Builds the commit's core and add-on in a temporary git worktree (removed afterwards), then
 renders each test scene (tests/blender/scenes.py of this tree, so both render the same scene)
-at 256 x 256 with each add-on's default settings in Blender 4.5 (the pip bpy), from export to
+at 256 x 256 with each add-on's default settings (this tree's changed by --set) in Blender 4.5 (the pip bpy), from export to
 pixels as bpy.ops.render.render takes it. Each round starts one Blender process per tree and
 scene, which renders once to warm up and then --renders times; the trees take turns, so a
 neighbour's load on a shared machine falls on both. Prints, per scene and tree, the median and
@@ -85,10 +86,6 @@ def renders_of(addon, scene, renders, settings=None):
     return found["TIMES"], found.get("BOUNCES")
 
 
-def times(addon, scene, renders):
-    return renders_of(addon, scene, renders)[0]
-
-
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("commit", help="the commit to compare with (e.g. the one before a change)")
@@ -96,25 +93,32 @@ def main(argv=None):
                    "cornell_spot and sun_room)")
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--renders", type=int, default=5, help="timed renders per process")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a scene.rsm setting of this tree's renders (a number), e.g. bounces=1")
     args = p.parse_args(argv)
+    this_settings = {}
+    for item in args.set:
+        name, _, value = item.partition("=")
+        this_settings[name] = float(value) if "." in value else int(value)
     scenes = args.scene or ["cornell_spot", "sun_room"]
     tmp = tempfile.mkdtemp(prefix="rsm-versus-")
     other = os.path.join(tmp, "tree")
     try:
         build(args.commit, other)
         trees = {args.commit: os.path.join(other, "addon"), "this tree": os.path.join(REPO, "addon")}
+        settings = {args.commit: {}, "this tree": this_settings}
         got = {(t, s): [] for t in trees for s in scenes}
         for r in range(args.rounds):
             for s in scenes:
                 for t, addon in trees.items():
-                    got[(t, s)] += times(addon, s, args.renders)
+                    got[(t, s)] += renders_of(addon, s, args.renders, settings[t])[0]
             print(f"round {r + 1} of {args.rounds} done", flush=True)
     finally:
         subprocess.run(["git", "-C", REPO, "worktree", "remove", "--force", other],
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         shutil.rmtree(tmp, ignore_errors=True)
-    print(f"\n256 x 256, default settings, Blender 4.5: {args.rounds} rounds x {args.renders} "
-          "renders per tree and scene")
+    print(f"\n256 x 256, default settings{' but ' + ', '.join(args.set) + ' in this tree' if args.set else ''}, "
+          f"Blender 4.5: {args.rounds} rounds x {args.renders} renders per tree and scene")
     print(f"{'scene':14s} {'tree':12s} {'wall median':>12s} {'wall least':>11s} "
           f"{'CPU median':>11s}   ratios to {args.commit} (wall median, least, CPU)")
     for s in scenes:
