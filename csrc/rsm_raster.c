@@ -355,6 +355,47 @@ static inline void cover_pixel(const tri_setup *s, const rsm_view *view, const f
     }
 }
 
+/* cover_pixel for a one-sample view (a shadow map, an RSM: the sample at each pixel's centre)
+   over pixels xs to xe - 1 of row y at once: the loop runs along the row, so it vectorizes
+   across pixels where cover_pixel's runs across a pixel's samples (of which there is one).
+   Each pixel's edge functions are what band_task hands cover_pixel, computed the same way. */
+static inline void cover_row_one(const tri_setup *s, const rsm_view *view, int xs, int xe,
+                                 const double A[3], const double BYC[3], const float a[3],
+                                 const float b[3], const int tl[3], float inv_area,
+                                 int32_t *restrict tri, float *restrict depth, float *restrict b1,
+                                 float *restrict b2)
+{
+    const int ortho = view->ortho;
+    const float znear = view->znear, zfar = view->zfar;
+    const double A0 = A[0], A1 = A[1], A2 = A[2], C0 = BYC[0], C1 = BYC[1], C2 = BYC[2];
+    const float a0 = a[0], a1 = a[1], a2 = a[2], bb0 = b[0], bb1 = b[1], bb2 = b[2];
+    const int tl0 = tl[0], tl1 = tl[1], tl2 = tl[2];
+    const float iw0 = s->invw[0], iw1 = s->invw[1], iw2 = s->invw[2];
+    const float z0 = s->depth[0], z1 = s->depth[1], z2 = s->depth[2];
+    const float c01 = s->bw[0][1], c11 = s->bw[1][1], c21 = s->bw[2][1];
+    const float c02 = s->bw[0][2], c12 = s->bw[1][2], c22 = s->bw[2][2];
+    const int32_t t = s->tri;
+    for (int x = xs; x < xe; x++) {
+        const float w0 = (float)(A0 * (double)x + C0) + a0 * 0.5f + bb0 * 0.5f;
+        const float w1 = (float)(A1 * (double)x + C1) + a1 * 0.5f + bb1 * 0.5f;
+        const float w2 = (float)(A2 * (double)x + C2) + a2 * 0.5f + bb2 * 0.5f;
+        const int covered = ((w0 > 0.0f) | ((w0 == 0.0f) & tl0)) &
+                            ((w1 > 0.0f) | ((w1 == 0.0f) & tl1)) &
+                            ((w2 > 0.0f) | ((w2 == 0.0f) & tl2));
+        const float l0 = w0 * inv_area, l1 = w1 * inv_area, l2 = w2 * inv_area;
+        const float q0 = l0 * iw0, q1 = l1 * iw1, q2 = l2 * iw2;
+        const float inv_sum = 1.0f / (q0 + q1 + q2);
+        const float z = ortho ? l0 * z0 + l1 * z1 + l2 * z2 : inv_sum;
+        const float c = ortho ? 1.0f : inv_sum;
+        const float p0 = q0 * c, p1 = q1 * c, p2 = q2 * c;
+        const int wins = covered & (z >= znear) & (z <= zfar) & (z < depth[x]);
+        depth[x] = wins ? z : depth[x];
+        tri[x] = wins ? t : tri[x];
+        b1[x] = wins ? p0 * c01 + p1 * c11 + p2 * c21 : b1[x];
+        b2[x] = wins ? p0 * c02 + p1 * c12 + p2 * c22 : b2[x];
+    }
+}
+
 /* Narrows [*xs, *xe) to the pixels x of a row where an edge's A x + c >= 0 may hold (c: the
    rest of its edge function on the row, and how far it rises across a pixel); 0 when none
    does. The bound is found in double and widened by a pixel each way against its rounding:
@@ -419,6 +460,13 @@ static rsm_status band_task(void *user, int64_t band, int thread)
             if (!row_span(A0, B0 * Y + C0 + hi0, &xs, &xe) || !row_span(A1, B1 * Y + C1 + hi1, &xs, &xe) ||
                 !row_span(A2, B2 * Y + C2 + hi2, &xs, &xe))
                 continue;
+            if (spp == 1) {
+                const double A[3] = {A0, A1, A2}, BYC[3] = {B0 * Y + C0, B1 * Y + C1, B2 * Y + C2};
+                const int64_t e = (int64_t)y * W;
+                cover_row_one(s, view, xs, xe, A, BYC, a, b, tl, inv_area, vb->tri + e,
+                              depth + (e - e0), vb->b1 + e, vb->b2 + e);
+                continue;
+            }
             double W0 = A0 * (double)xs + B0 * Y + C0;
             double W1 = A1 * (double)xs + B1 * Y + C1;
             double W2 = A2 * (double)xs + B2 * Y + C2;
