@@ -55,7 +55,10 @@ _MEASURE = textwrap.dedent("""
     with open("/proc/self/statm") as f:  # resident now (the peak so far may be higher)
         base = int(f.read().split()[1]) * resource.getpagesize()
     core.render(scene, s)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    # The peak of this process's own memory (VmHWM starts anew at exec; ru_maxrss would carry
+    # the peak of the pytest process that forked it).
+    with open("/proc/self/status") as f:
+        peak = next(int(line.split()[1]) * 1024 for line in f if line.startswith("VmHWM:"))
     print("GROWTH", peak - base)
 """)
 
