@@ -210,7 +210,7 @@ static void locate(const int *coords, int count, int step, float pos, int *gi, f
 }
 
 int rsm_coarse_lookup(const rsm_coarse *c, const rsm_view *view, float px, float py, v3 p, v3 n,
-                      float depth, v3 *E)
+                      float depth, int min_agree, v3 *E)
 {
     int gx, gy;
     float fx, fy;
@@ -237,7 +237,7 @@ int rsm_coarse_lookup(const rsm_coarse *c, const rsm_view *view, float px, float
         if (lum < lo) { lo = lum; var_lo = c->var ? c->var[j] : 0.0f; }
         if (lum > hi) { hi = lum; var_hi = c->var ? c->var[j] : 0.0f; }
     }
-    if (agree < 3 || !(wsum > 1e-6f)) return 0;
+    if (agree < min_agree || !(wsum > 1e-6f)) return 0;
     /* Light that changes by more than a factor NODE_CONTRAST across the cell, and by more than
        the nodes' noise explains, changes faster than the grid can follow (a contact line, the
        edge of a lit patch's bounce): gathered in full. */

@@ -51,12 +51,13 @@ int64_t rsm_coarse_evals(const rsm_coarse *coarse);
 int64_t rsm_coarse_rays(const rsm_coarse *coarse);
 
 /* Indirect irradiance for the camera sample at continuous pixel position (px, py) with surface
-   (p, n) at `depth`, interpolated from at least 3 of its 4 surrounding nodes whose surfaces
-   agree (normals within ~25 degrees, on the pixel's plane within half the node spacing).
+   (p, n) at `depth`, interpolated from at least `min_agree` (1 to 4) of its 4 surrounding nodes
+   whose surfaces agree (normals within ~25 degrees, on the pixel's plane within half the node
+   spacing).
    Returns 0, leaving E untouched, where they do not, or, on a grid that knows its nodes'
    noise (var, the bounce's), where the light changes across the nodes faster than they can
    follow (by more than a factor 1.5, beyond their noise): the caller gathers in full there. */
 int rsm_coarse_lookup(const rsm_coarse *coarse, const rsm_view *view, float px, float py, v3 p,
-                      v3 n, float depth, v3 *E);
+                      v3 n, float depth, int min_agree, v3 *E);
 
 #endif

@@ -25,7 +25,13 @@
 
 /* Purposes of the pixel hash; a shadow's are 1 + 8 x its part (never 5 or 6 mod 8). */
 enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2, PURPOSE_WORLD_PIXEL = 6, PURPOSE_WORLD_SUN = 7,
-       PURPOSE_EMIT_PIXEL = 12 };
+       PURPOSE_EMIT_PIXEL = 12, PURPOSE_FURTHER_PIXEL = 13 };
+
+/* The maps' bounce and the world's light are read from the grid where 3 of a pixel's 4 nodes
+   agree with its surface; the further bounces' light, where one does (see further_stage). */
+enum { NODES_AGREE = 3, FURTHER_NODES_AGREE = 1 };
+/* The further bounces' grid has nodes up to this many times farther apart than the maps'. */
+enum { FURTHER_STEP_SCALE = 2 };
 
 typedef struct render_state {
     rsm_ctx *ctx;
@@ -50,6 +56,10 @@ typedef struct render_state {
     rsm_rays rays;              /* the ray tracer over the scene (built when the plan needs it) */
     rsm_gather_scratch *scratch;/* one per thread, for gathers with visibility */
     rsm_bounces bounces;        /* the points that carry bounces 2 and on */
+    rsm_gather_params further;  /* their gather: the points alone, no map */
+    rsm_coarse further_grid;    /* its irradiance at nodes FURTHER_STEP_SCALE x the grid's step apart */
+    float *further_plane;       /* 3 per pixel: the further bounces' radiance */
+    int64_t *further_rows;      /* 4 per camera row: their pass's counters */
     rsm_coarse coarse;
     int use_coarse;
     int has_emission, has_background;
@@ -213,6 +223,7 @@ static v3 fragment_albedo_sum(const render_state *rs, const fragment *f, int i, 
 typedef struct irradiance_pass {
     render_state *rs;
     const rsm_coarse *grid;     /* NULL: every surface in full */
+    int min_agree;              /* nodes that must agree with a surface to read it from the grid */
     v3 (*full)(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
                int thread, int64_t *evals, int64_t *rays);
     uint32_t purpose;           /* of the pixel hash for `full` */
@@ -225,6 +236,14 @@ static v3 bounce_full(const render_state *rs, const rsm_surface *s, int32_t tri,
 {
     (void)tri;
     return rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s->p, s->n, hash,
+                      rs->scratch ? &rs->scratch[thread] : NULL, evals, rays, NULL);
+}
+
+static v3 further_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
+                       int thread, int64_t *evals, int64_t *rays)
+{
+    (void)tri;
+    return rsm_gather(NULL, 0, &rs->further, s->p, s->n, hash,
                       rs->scratch ? &rs->scratch[thread] : NULL, evals, rays, NULL);
 }
 
@@ -305,7 +324,8 @@ static rsm_status irradiance_row_task(void *user, int64_t y, int thread)
                     px = (float)x + 0.5f;
                     py = (float)y + 0.5f;
                 }
-                if (pass->grid && rsm_coarse_lookup(pass->grid, cam, px, py, s.p, s.n, depth, &E)) {
+                if (pass->grid &&
+                    rsm_coarse_lookup(pass->grid, cam, px, py, s.p, s.n, depth, pass->min_agree, &E)) {
                     interpolated = 1;
                 } else {
                     E = pass->full(rs, &s, f->tri,
@@ -708,6 +728,9 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->rsm);
     rsm_free(ctx, (void *)rs->rsm_list);
     rsm_coarse_free(ctx, &rs->coarse);
+    rsm_coarse_free(ctx, &rs->further_grid);
+    rsm_free(ctx, rs->further_plane);
+    rsm_free(ctx, rs->further_rows);
     rsm_gather_scratch_free(ctx, rs->scratch);
     rsm_free(ctx, rs->scratch);
     rsm_rays_free(&rs->rays);
@@ -734,7 +757,7 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
 /* An irradiance pass over every pixel into a plane of its own (*plane, 3 floats per pixel, made
    here), with the per-row counters *rows (4 per row, made on first use, reset here); the rays
    it traced are added to *rays_stat (may be NULL). */
-static rsm_status run_pass(render_state *rs, const rsm_coarse *grid,
+static rsm_status run_pass(render_state *rs, const rsm_coarse *grid, int min_agree,
                            v3 (*full)(const render_state *, const rsm_surface *, int32_t, uint32_t,
                                       int, int64_t *, int64_t *),
                            uint32_t purpose, float **plane, int64_t **rows, int64_t *rays_stat)
@@ -745,11 +768,51 @@ static rsm_status run_pass(render_state *rs, const rsm_coarse *grid,
     if (!*plane || !*rows) return RSM_ERR_NOMEM;
     int64_t *r = *rows;
     memset(r, 0, (size_t)H * 4 * sizeof(int64_t));
-    irradiance_pass pass = {rs, grid, full, purpose, *plane, r, r + H, r + 2 * H, r + 3 * H};
+    irradiance_pass pass = {rs, grid, min_agree, full, purpose, *plane, r, r + H, r + 2 * H, r + 3 * H};
     rsm_status st = rsm_parallel_for(rs->ctx, H, irradiance_row_task, &pass);
     if (st != RSM_OK) return st;
     if (rays_stat)
         for (int y = 0; y < H; y++) *rays_stat += pass.row_rays[y];
+    return RSM_OK;
+}
+
+/* The further bounces' stage (rsm_bounces.h): the points' light, added to the indirect plane.
+   It is a pass of its own, apart from the maps' bounce, because it is smoother: a thousand
+   points over the whole scene, each a surface's worth of light, where a map's texels carry the
+   sharp edges of a light's pool. So its grid is coarser, and a pixel reads it where one of its
+   nodes continues its surface (the maps' bounce needs three): every pixel then costs a lookup
+   but the grid's nodes and the few pixels no node agrees with, and not the points' sum that
+   the maps' gather would add at each pixel it gathers in full (the corners, the silhouettes).
+   Its nodes carry no sampling noise (the points are summed), so the grid has no filter. */
+static rsm_status further_stage(render_state *rs)
+{
+    rsm_ctx *ctx = rs->ctx;
+    const rsm_settings *set = rs->set;
+    rs->further = rs->gather;
+    rs->further.points = &rs->bounces.points;
+    const int use_grid = set->interpolation && set->interp_step > 1;
+    if (use_grid) {
+        /* The points' light changes over their spacing, sqrt(area each), at the fastest (their
+           squares' exact near field): nodes at most half that apart, as the camera sees the
+           middle of what it sees, and never closer than the maps' grid's. */
+        const float spacing = sqrtf(RSM_PI * rs->bounces.points.r2);
+        const v3 mid = v3_mul(v3_add(rs->visible.lo, rs->visible.hi), 0.5f);
+        const float depth = rsm_view_depth(&rs->cam, mid);
+        int step = (int)(0.5f * spacing / rsm_pixel_world(&rs->cam, depth));
+        step = clampi(step, set->interp_step, FURTHER_STEP_SCALE * set->interp_step);
+        rsm_camera_surfaces cs = {rs->scene, &rs->cam, &rs->vb};
+        rsm_status st = rsm_coarse_build(ctx, &cs, NULL, 0, &rs->further, step,
+                                         (uint32_t)set->seed, rs->scratch, &rs->further_grid);
+        if (st != RSM_OK) return st;
+        /* No contrast test either: that is for the maps' sampled light (rsm_coarse_lookup). */
+        rsm_free(ctx, rs->further_grid.var);
+        rs->further_grid.var = NULL;
+    }
+    rsm_status st = run_pass(rs, use_grid ? &rs->further_grid : NULL, FURTHER_NODES_AGREE, further_full,
+                             PURPOSE_FURTHER_PIXEL, &rs->further_plane, &rs->further_rows, NULL);
+    if (st != RSM_OK) return st;
+    const size_t n = 3 * (size_t)set->width * (size_t)set->height;
+    for (size_t i = 0; i < n; i++) rs->indirect[i] += rs->further_plane[i];
     return RSM_OK;
 }
 
@@ -782,12 +845,12 @@ static rsm_status world_stage(render_state *rs)
             return RSM_OK;
         }
     }
-    rsm_status st = run_pass(rs, use_grid ? &rs->world_grid : NULL, world_full, PURPOSE_WORLD_PIXEL,
+    rsm_status st = run_pass(rs, use_grid ? &rs->world_grid : NULL, NODES_AGREE, world_full, PURPOSE_WORLD_PIXEL,
                              &rs->world_direct, &rs->world_rows,
                              rs->stats ? &rs->stats->world_rays : NULL);
     if (st != RSM_OK || !rs->world_light.sun) return st;
     /* A map's sun: sharp, so at every pixel (its rays toward the sun only). */
-    return run_pass(rs, NULL, world_sun_full, PURPOSE_WORLD_SUN, &rs->world_sun, &rs->world_rows,
+    return run_pass(rs, NULL, NODES_AGREE, world_sun_full, PURPOSE_WORLD_SUN, &rs->world_sun, &rs->world_rows,
                     rs->stats ? &rs->stats->world_rays : NULL);
 }
 
@@ -799,7 +862,7 @@ static rsm_status world_stage(render_state *rs)
 static rsm_status emitters_stage(render_state *rs)
 {
     rs->emitters.rays = &rs->rays;
-    return run_pass(rs, NULL, emit_full, PURPOSE_EMIT_PIXEL, &rs->emit_direct, &rs->emit_rows,
+    return run_pass(rs, NULL, NODES_AGREE, emit_full, PURPOSE_EMIT_PIXEL, &rs->emit_direct, &rs->emit_rows,
                     rs->stats ? &rs->stats->emitter_rays : NULL);
 }
 
@@ -1043,7 +1106,6 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
                            albedo_max, force ? INFINITY : first_bound, force ? 0.0 : set->prune_radiance,
                            &rs.bounces);
     if (st != RSM_OK) goto done;
-    rs.gather.points = rs.bounces.n > 0 ? &rs.bounces.points : NULL;
     if (stats) {
         stats->time_bounces = rsm_now() - t0;
         stats->bounces = rs.bounces.ran;
@@ -1077,13 +1139,21 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             }
             rs.own_indirect = 1;
         }
-        irradiance_pass bounce = {&rs, rs.use_coarse ? &rs.coarse : NULL, bounce_full,
+        irradiance_pass bounce = {&rs, rs.use_coarse ? &rs.coarse : NULL, NODES_AGREE, bounce_full,
                                   PURPOSE_SHADE_GATHER, rs.indirect, rs.row_evals, rs.row_interp,
                                   rs.row_surface, rs.row_rays};
         st = rsm_parallel_for(&ctx, H, irradiance_row_task, &bounce);
         if (st != RSM_OK) goto done;
     }
     if (stats) stats->time_interp = rsm_now() - t0;
+
+    /* 8b. The further bounces' light: at the coarser grid's nodes, then per pixel from them. */
+    t0 = rsm_now();
+    if (rs.n_rsm > 0 && rs.bounces.n > 0) {
+        st = further_stage(&rs);
+        if (st != RSM_OK) goto done;
+    }
+    if (stats) stats->time_bounces += rsm_now() - t0;
 
     /* 9. The world's light: at the grid's nodes, then per pixel from them (in full off them). */
     t0 = rsm_now();
@@ -1117,6 +1187,14 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             rays += rs.row_rays[y];
             interp += rs.row_interp[y];
             surf += rs.row_surface[y];
+        }
+        if (rs.further_rows) { /* the further bounces' pass (its counters: rows of 4, see run_pass) */
+            evals += rsm_coarse_evals(&rs.further_grid); /* 0 without a grid (no rows) */
+            rays += rsm_coarse_rays(&rs.further_grid);
+            for (int y = 0; y < H; y++) {
+                evals += rs.further_rows[y];
+                rays += rs.further_rows[3 * H + y];
+            }
         }
         stats->gather_samples = evals;
         stats->visibility_rays = rays;

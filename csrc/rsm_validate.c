@@ -70,10 +70,14 @@ static memory_parts memory_estimate(const rsm_settings *s, size_t n_vertices, si
     if (s->indirect) per_face += rm * 32.0;
     m.maps = (double)n_light_faces * per_face + (sm > rm ? sm : rm) * 16.0;
     /* The further bounces' points, both sides of each (rsm_bounces.c): the side, two fluxes,
-       two gather records, and room for it in each thread's gather scratch (45 bytes a sample;
-       counted for 16 threads). */
-    if (s->indirect && s->bounces > 1)
-        m.maps += (double)s->bounce_points * 2.0 * (36.0 + 24.0 + 64.0 + 16.0 * 45.0);
+       two gather records and their arrays (rsm_points), and room for it in each thread's
+       gather scratch (49 bytes a sample; counted for 16 threads); their light's pass: a plane,
+       per-row counters and its grid (rsm_render.c's further_stage). */
+    if (s->indirect && s->bounces > 1) {
+        m.maps += (double)s->bounce_points * 2.0 * (36.0 + 24.0 + 64.0 + 72.0 + 16.0 * 49.0);
+        m.camera += px * 12.0 + (double)s->height * 32.0 +
+                    px / ((double)s->interp_step * (double)s->interp_step) * 44.0;
+    }
     /* The scene as the caller holds it (positions, normals, uvs and colours per vertex;
        indices and material per triangle; texels), which the add-on's export made for this
        render; then per triangle two 128-byte setups and their band lists, its plane, the
