@@ -5,9 +5,9 @@
  * (whether a light sees it or not: a ceiling lit only by the floor), each on both sides. Each
  * point gathers the first bounce from the RSMs, with visibility, and reflects it: flux
  * Phi_1 = albedo x E_1 x (its area). The points then gather from each other (Phi_1 lights
- * them again, Phi_2 = albedo x E_2 x area), and so on. A receiver's gather sums the points as
- * it would texels of a map, with the flux Phi_1 + Phi_2 + ... each carries, so one gather
- * gives it every bounce after the first.
+ * them again, Phi_2 = albedo x E_2 x area), and so on. A receiver sums the points as it
+ * would texels of a map, with the flux Phi_1 + Phi_2 + ... each carries, so one sum gives it
+ * every bounce after the first (the render's further-bounces pass, on a grid of its own).
  *
  * The plan stops at the first bounce that cannot add `prune` radiance to any pixel: a surface
  * whose points leave at most exitance M = max Phi_b / area lights a receiver with at most
