@@ -2,9 +2,11 @@
  *
  * One call, rsm_render(), turns a scene held in caller-owned flat arrays into caller-owned
  * image planes: direct light from point, spot, sun and area lights in Cycles' units, with
- * shadow maps, and from the world and from emissive surfaces, shadowed by traced rays; plus one bounce of diffuse
- * indirect light gathered from the lights' Reflective Shadow Maps (Dachsbacher and Stamminger
- * 2005; see shared/reference/rsm.md).
+ * shadow maps, and from the world and from emissive surfaces, shadowed by traced rays; plus diffuse
+ * indirect light: the lights' first bounce gathered from their Reflective Shadow Maps
+ * (Dachsbacher and Stamminger 2005; see shared/reference/rsm.md), and further bounces, and
+ * every bounce of the world's and the emitters' light, carried by points over the scene
+ * (rsm_bounces.h).
  *
  * Units and spaces
  *   - World space in metres, right-handed, Z up. A camera or light looks down its local -Z.
@@ -244,7 +246,12 @@ typedef struct rsm_stats {
     double time_bounces;        /* the points of the further bounces and their light, s */
     int bounces;                /* diffuse bounces in the image (0 without any bounce) */
     int bounce_points;          /* point sides that carry the further bounces' light */
-    char bounce_reason[160];    /* how many bounces ran and why no more */
+    char bounce_reason[160];    /* how many bounces ran, why no more, and whose light bounced */
+    int bounce_lights;          /* lights whose light bounced (their RSMs were gathered) */
+    int bounce_world;           /* the world's light bounced (it seeded the bounce points) */
+    int bounce_emitters;        /* the emitters' light bounced, likewise */
+    int64_t bounce_rays;        /* rays traced for the world's and the emitters' light at the
+                                   bounce points */
     int64_t world_rays;         /* rays traced toward the world */
     int64_t emitter_rays;       /* rays traced toward emissive surfaces */
     int64_t triangles_drawn;    /* camera-view triangles that reached the rasterizer */

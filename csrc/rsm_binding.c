@@ -301,6 +301,10 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "bounces", PyLong_FromLong(st->bounces)) < 0 ||
         put(d, "bounce_points", PyLong_FromLong(st->bounce_points)) < 0 ||
         put(d, "bounce_reason", PyUnicode_DecodeUTF8(st->bounce_reason, (Py_ssize_t)strnlen(st->bounce_reason, sizeof st->bounce_reason), "replace")) < 0 ||
+        put(d, "bounce_lights", PyLong_FromLong(st->bounce_lights)) < 0 ||
+        put(d, "bounce_world", PyBool_FromLong(st->bounce_world)) < 0 ||
+        put(d, "bounce_emitters", PyBool_FromLong(st->bounce_emitters)) < 0 ||
+        put(d, "bounce_rays", PyLong_FromLongLong(st->bounce_rays)) < 0 ||
         put(d, "world_rays", PyLong_FromLongLong(st->world_rays)) < 0 ||
         put(d, "emitter_rays", PyLong_FromLongLong(st->emitter_rays)) < 0 ||
         put(d, "triangles_drawn", PyLong_FromLongLong(st->triangles_drawn)) < 0 ||

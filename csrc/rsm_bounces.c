@@ -10,6 +10,7 @@ enum { POINT_CHUNK = 32 };
 /* A point's side: where it is, which way it faces, what it reflects and the area it stands for. */
 typedef struct side {
     v3 p, n, albedo;
+    int32_t tri;
 } side;
 
 typedef struct bounce_job {
@@ -24,7 +25,30 @@ typedef struct bounce_job {
     uint32_t seed;
     int bounce;
     float *flux;              /* 3 per side: what this bounce leaves it with, W */
+    const rsm_bounce_seed *direct; /* pass 0's light */
+    int64_t *chunk_rays;      /* per chunk: the rays pass 0 traced */
 } bounce_job;
+
+/* Pass 0: each side's flux from the world's and the emitters' light, F_0 = albedo x E_0 x area. */
+static rsm_status seed_task(void *user, int64_t chunk, int thread)
+{
+    bounce_job *job = (bounce_job *)user;
+    const int i0 = (int)chunk * POINT_CHUNK;
+    const int i1 = i0 + POINT_CHUNK < job->n_sides ? i0 + POINT_CHUNK : job->n_sides;
+    if (rsm_poll(job->ctx, thread)) return RSM_ERR_CANCELLED;
+    int64_t rays = 0;
+    for (int i = i0; i < i1; i++) {
+        const side *s = &job->sides[i];
+        const uint32_t rnd = rsm_hash3((uint32_t)i, 0u, job->seed * 0x9E3779B9u + 7u);
+        const v3 E = job->direct->irradiance(job->direct->user, s->p, s->n, s->tri, rnd, &rays);
+        const v3 phi = v3_mul(v3_hadamard(s->albedo, E), job->area);
+        job->flux[3 * i] = phi.x;
+        job->flux[3 * i + 1] = phi.y;
+        job->flux[3 * i + 2] = phi.z;
+    }
+    job->chunk_rays[chunk] = rays;
+    return RSM_OK;
+}
 
 static rsm_status bounce_task(void *user, int64_t chunk, int thread)
 {
@@ -113,8 +137,8 @@ static rsm_status place(rsm_ctx *ctx, const rsm_scene *sc, int n_points, uint32_
         const v3 p = v3_add(a, v3_add(v3_mul(v3_sub(b, a), b1), v3_mul(v3_sub(c, a), b2)));
         const v3 n = v3_normalize_or(v3_cross(v3_sub(b, a), v3_sub(c, a)), v3_make(0, 0, 1));
         const v3 albedo = rsm_albedo_at(sc, (int32_t)t, b1, b2);
-        sides[2 * k] = (side){p, n, albedo};
-        sides[2 * k + 1] = (side){p, v3_neg(n), albedo};
+        sides[2 * k] = (side){p, n, albedo, (int32_t)t};
+        sides[2 * k + 1] = (side){p, v3_neg(n), albedo, (int32_t)t};
     }
     rsm_free(ctx, cdf);
     return RSM_OK;
@@ -129,22 +153,50 @@ static void stop(rsm_bounces *out, int bounce, double bound, double prune)
              "(%.2g)", out->ran, out->ran == 1 ? "" : "s", bounce, bound, prune);
 }
 
+/* Appends whose light bounced to out->why. */
+static void say_what_bounced(rsm_bounces *out, int n_rsm, const rsm_bounce_seed *direct)
+{
+    if (out->ran == 0) return;
+    const size_t used = strlen(out->why);
+    const char *lamps = n_rsm > 0 ? "the lights'" : "";
+    const char *seeded = out->seeded ? direct->what : "";
+    snprintf(out->why + used, sizeof out->why - used, "; bounced: %s%s%s light", lamps,
+             n_rsm > 0 && out->seeded ? " and " : "", seeded);
+}
+
 rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm *const *rsm,
                              int n_rsm, const rsm_gather_params *gather,
-                             rsm_gather_scratch *scratch, int max_bounces, int n_points,
-                             uint32_t seed, float albedo_max, double first_bound, double prune,
-                             rsm_bounces *out)
+                             rsm_gather_scratch *scratch, const rsm_bounce_seed *direct,
+                             int max_bounces, int n_points, uint32_t seed, float albedo_max,
+                             double first_bound, double prune, rsm_bounces *out)
 {
     memset(out, 0, sizeof *out);
     out->ran = n_rsm > 0 ? 1 : 0;
-    if (n_rsm == 0 || max_bounces <= 1 || n_points <= 0 || scene->n_triangles == 0) {
+    if (direct && !direct->irradiance) direct = NULL;
+    /* Bounds of what the points could add at most: the RSMs' second bounce, pass 0's bounce. */
+    const double second = n_rsm > 0 && max_bounces > 1
+                              ? (double)albedo_max * RSM_BOUNCE_LAYERS * first_bound : 0.0;
+    const double seeded_bound =
+        direct ? (double)albedo_max * RSM_BOUNCE_LAYERS * direct->direct_bound : 0.0;
+    const int want_seed = direct && seeded_bound >= prune;
+    if ((n_rsm == 0 && !direct) || (max_bounces <= 1 && !direct) || n_points <= 0 ||
+        scene->n_triangles == 0) {
         snprintf(out->why, sizeof out->why, "%d bounce%s: %s", out->ran, out->ran == 1 ? "" : "s",
-                 n_rsm == 0 ? "no light bounces" : "no further bounce asked for");
+                 n_rsm == 0 && !direct ? "no light bounces" : "no further bounce asked for");
+        say_what_bounced(out, n_rsm, direct);
         return RSM_OK;
     }
-    const double second = (double)albedo_max * RSM_BOUNCE_LAYERS * first_bound;
-    if (second < prune) {
-        stop(out, 2, second, prune);
+    if (!want_seed && second < prune) {
+        if (n_rsm > 0 && max_bounces > 1) {
+            stop(out, 2, second, prune);
+        } else {
+            out->next_bound = seeded_bound;
+            snprintf(out->why, sizeof out->why,
+                     "%d bounce%s: the bounce of %s light could add at most %.2g W/(m^2 sr), "
+                     "under the display step (%.2g)", out->ran, out->ran == 1 ? "" : "s",
+                     direct ? direct->what : "the", seeded_bound, prune);
+        }
+        say_what_bounced(out, n_rsm, direct);
         return RSM_OK;
     }
     const int n_sides = 2 * n_points;
@@ -152,9 +204,11 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
     float *flux = rsm_alloc(ctx, (size_t)n_sides * 3, sizeof(float));
     float *total = rsm_calloc(ctx, (size_t)n_sides * 3, sizeof(float));
     void *lit_block = rsm_alloc(ctx, (size_t)n_sides + 1, sizeof(rsm_texel));
+    const int64_t n_chunks = (n_sides + POINT_CHUNK - 1) / POINT_CHUNK;
+    int64_t *chunk_rays = rsm_calloc(ctx, (size_t)n_chunks, sizeof(int64_t));
     out->block = rsm_alloc(ctx, (size_t)n_sides + 1, sizeof(rsm_texel));
     rsm_status st = RSM_OK;
-    if (!sides || !flux || !total || !lit_block || !out->block) {
+    if (!sides || !flux || !total || !lit_block || !chunk_rays || !out->block) {
         st = RSM_ERR_NOMEM;
         goto done;
     }
@@ -164,14 +218,13 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
     st = place(ctx, scene, n_points, seed, sides, &area);
     if (st != RSM_OK) goto done;
     if (!(area > 0.0f) || !isfinite(area)) { /* every triangle degenerate: nothing to bounce off */
-        snprintf(out->why, sizeof out->why, "1 bounce: the surfaces have no area to bounce from");
+        snprintf(out->why, sizeof out->why, "%d bounce%s: the surfaces have no area to bounce from",
+                 out->ran, out->ran == 1 ? "" : "s");
         goto done;
     }
     out->placed = n_points;
     const float r2 = fmaxf(area * RSM_INV_PI, RSM_MIN_DIST2);
 
-    /* Bounce b (from 1) leaves each side with flux[]: the first from the maps, each next from
-       the points lit by the one before. */
     bounce_job job;
     memset(&job, 0, sizeof job);
     job.ctx = ctx;
@@ -186,9 +239,45 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
     job.area = area;
     job.seed = seed;
     job.flux = flux;
+    job.direct = direct;
+    job.chunk_rays = chunk_rays;
+
+    /* Pass 0: the world's and the emitters' light at the points. Kept when what it sends the
+       receivers (its bounce, counted as the first) can reach the display step; then pass 1
+       gathers from its points beside the maps. */
+    if (want_seed) {
+        st = rsm_parallel_for(ctx, n_chunks, seed_task, &job);
+        if (st != RSM_OK) goto done;
+        for (int64_t c = 0; c < n_chunks; c++) out->rays += chunk_rays[c];
+        const double bound = next_bound(flux, n_sides, area, albedo_max);
+        if (bound >= prune) {
+            out->seeded = 1;
+            out->ran = 1;
+            for (int i = 0; i < 3 * n_sides; i++) total[i] += flux[i];
+            const int n_lit = pack(sides, n_sides, flux, r2, lit);
+            job.params.points = lit;
+            job.params.n_points = n_lit;
+        } else if (n_rsm == 0 || max_bounces <= 1) {
+            out->next_bound = bound;
+            snprintf(out->why, sizeof out->why,
+                     "%d bounce%s: the bounce of %s light could add at most %.2g W/(m^2 sr), "
+                     "under the display step (%.2g)", out->ran, out->ran == 1 ? "" : "s",
+                     direct->what, bound, prune);
+        }
+    }
+    if (max_bounces <= 1 && out->seeded)
+        snprintf(out->why, sizeof out->why, "1 bounce, the most asked for");
+
+    /* Pass b (from 1) leaves each side with flux[]: the first from the maps and the points of
+       pass 0, each next from the points lit by the one before. */
     for (int b = 1; b < max_bounces; b++) {
+        if (job.n_rsm == 0 && job.params.n_points == 0) { /* nothing left to gather from */
+            snprintf(out->why, sizeof out->why, "%d bounce%s: no light left to bounce", out->ran,
+                     out->ran == 1 ? "" : "s");
+            break;
+        }
         job.bounce = b;
-        st = rsm_parallel_for(ctx, (n_sides + POINT_CHUNK - 1) / POINT_CHUNK, bounce_task, &job);
+        st = rsm_parallel_for(ctx, n_chunks, bounce_task, &job);
         if (st != RSM_OK) goto done;
         /* The bounce after this one, b + 1, is what this flux adds at the receivers. */
         const double bound = next_bound(flux, n_sides, area, albedo_max);
@@ -215,8 +304,13 @@ done:
     rsm_free(ctx, flux);
     rsm_free(ctx, total);
     rsm_free(ctx, lit_block);
-    if (st != RSM_OK) rsm_bounces_free(ctx, out);
-    return st;
+    rsm_free(ctx, chunk_rays);
+    if (st != RSM_OK) {
+        rsm_bounces_free(ctx, out);
+        return st;
+    }
+    say_what_bounced(out, n_rsm, direct);
+    return RSM_OK;
 }
 
 void rsm_bounces_free(rsm_ctx *ctx, rsm_bounces *b)

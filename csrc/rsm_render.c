@@ -1,10 +1,11 @@
 /* rsm_render.c: the pipeline. Validate, rasterize the camera view, make the render plan (what
  * each light and the world get and why), render the planned shadow maps and RSMs, build the
- * ray tracer, carry the bounces after the first on points over the scene, gather on the coarse
- * grid, add the indirect light per pixel, add the world's light (rsm_world.c) and the
- * emitters', then shade each pixel's fragments (its camera samples grouped by triangle, shadows
- * tested per sample) and resolve the pixels (box filter). Each stage is a parallel loop whose
- * tasks own their output rows. */
+ * ray tracer, add the world's light (rsm_world.c) and the emitters', carry the bounces on
+ * points over the scene (the lamps' after the first, every one of the world's and the
+ * emitters'), gather on the coarse grid, add the indirect light per pixel, then shade each
+ * pixel's fragments (its camera samples grouped by triangle, shadows tested per sample) and
+ * resolve the pixels (box filter). Each stage is a parallel loop whose tasks own their output
+ * rows. */
 #include <float.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -67,6 +68,10 @@ typedef struct render_state {
     rsm_emitters emitters;
     float *emit_direct;         /* 3 per pixel: their diffuse radiance (shadowed), or NULL */
     int64_t *emit_rows;         /* 4 per camera row: the emitters' pass's counters */
+    double world_bound, emit_bound; /* the plan: the most radiance the world's, the emitters'
+                                   light adds to a pixel directly (albedo_max x their brightest
+                                   radiance) */
+    int seed_world, seed_emitters; /* their light bounces: it seeds the bounce points */
     rsm_bounds world, visible;  /* boxes of the scene and of what the camera sees */
     float albedo_max;           /* the brightest albedo anywhere */
     rsm_bounds *groups;         /* boxes of runs of triangles, for the plan's bounds */
@@ -258,6 +263,21 @@ static v3 emit_full(const render_state *rs, const rsm_surface *s, int32_t tri, u
     (void)thread;
     (void)evals;
     return rsm_emitters_irradiance(&rs->emitters, s->p, s->n, s->ng, tri, hash, rays);
+}
+
+/* Pass 0 of the bounce points (rsm_bounces.h): the world's light (its sky and its sun) and the
+   emitters', shadowed, at a point on either side of a surface (whose normal is its geometric
+   one); the hashes are the points', apart from the pixels'. */
+static v3 seed_irradiance(const void *user, v3 p, v3 n, int32_t tri, uint32_t hash, int64_t *rays)
+{
+    const render_state *rs = (const render_state *)user;
+    v3 E = v3_make(0, 0, 0);
+    if (rs->seed_world)
+        E = v3_add(rsm_world_irradiance(&rs->world_light, p, n, n, hash, rays),
+                   rsm_world_sun_irradiance(&rs->world_light, p, n, n, hash, rays));
+    if (rs->seed_emitters)
+        E = v3_add(E, rsm_emitters_irradiance(&rs->emitters, p, n, n, tri, hash, rays));
+    return E;
 }
 
 /* One row of an irradiance pass: per pixel, the mean over its camera samples of rho E / pi,
@@ -633,8 +653,9 @@ static float world_max_radiance(const rsm_scene *sc)
 }
 
 /* The plan of the world's light: left out for a black world, when the camera sees no surface,
-   and when it cannot change a pixel by prune_radiance (a surface of albedo rho under a world
-   no brighter than L reflects at most rho L). */
+   and when it cannot change a pixel by prune_radiance, neither directly (a surface of albedo
+   rho under a world no brighter than L reflects at most rho L) nor by its bounce (with the
+   indirect light on: at most albedo_max x RSM_BOUNCE_LAYERS x that, rsm_bounces.h). */
 static rsm_status plan_world(render_state *rs)
 {
     const rsm_settings *set = rs->set;
@@ -649,9 +670,11 @@ static rsm_status plan_world(render_state *rs)
         return RSM_OK;
     }
     const double bound = (double)rs->albedo_max * (double)L_max;
-    if (!force && !(bound >= (double)set->prune_radiance)) {
-        stage_reason(rs->stats ? rs->stats->world_reason : NULL, "the world adds at most %.3g to a pixel, below %.3g: no world light",
-                     bound, (double)set->prune_radiance);
+    rs->world_bound = bound;
+    const double bounce = set->indirect ? (double)rs->albedo_max * RSM_BOUNCE_LAYERS * bound : 0.0;
+    if (!force && !(bound >= (double)set->prune_radiance) && !(bounce >= (double)set->prune_radiance)) {
+        stage_reason(rs->stats ? rs->stats->world_reason : NULL, "the world adds at most %.3g to a pixel (%.3g by its bounce), below %.3g: no world light",
+                     bound, bounce, (double)set->prune_radiance);
         return RSM_OK;
     }
     rs->use_world = 1;
@@ -659,8 +682,9 @@ static rsm_status plan_world(render_state *rs)
 }
 
 /* The plan of the emissive surfaces' light on others: left out when nothing emits, when the
-   camera sees no surface, and when it cannot change a pixel by prune_radiance (a surface of
-   albedo rho lit by emitters no brighter than L_e reflects at most rho L_e). */
+   camera sees no surface, and when it cannot change a pixel by prune_radiance, neither
+   directly (a surface of albedo rho lit by emitters no brighter than L_e reflects at most
+   rho L_e) nor by its bounce (as the world's, plan_world). */
 static rsm_status plan_emitters(render_state *rs)
 {
     const rsm_settings *set = rs->set;
@@ -679,9 +703,12 @@ static rsm_status plan_emitters(render_state *rs)
         return RSM_OK;
     }
     const double bound = (double)rs->albedo_max * (double)rs->emitters.radiance_max;
-    if (!set->force_all && !(bound >= (double)set->prune_radiance)) {
-        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "the emitters add at most %.3g to a pixel, below %.3g: no "
-                    "emitter light", bound, (double)set->prune_radiance);
+    rs->emit_bound = bound;
+    const double bounce = set->indirect ? (double)rs->albedo_max * RSM_BOUNCE_LAYERS * bound : 0.0;
+    if (!set->force_all && !(bound >= (double)set->prune_radiance) &&
+        !(bounce >= (double)set->prune_radiance)) {
+        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "the emitters add at most %.3g to a pixel (%.3g by their "
+                    "bounce), below %.3g: no emitter light", bound, bounce, (double)set->prune_radiance);
         return RSM_OK;
     }
     rs->use_emitters = 1;
@@ -1003,7 +1030,26 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         if (stats) stats->time_rays = rsm_now() - t0;
     }
 
-    /* 5. The gather's pattern, and each thread's room for its samples with visibility. */
+    /* 5. The world's light: at the grid's nodes, then per pixel from them (in full off them).
+       Before the bounces: a closed room's world is left out here, and bounces nothing. */
+    t0 = rsm_now();
+    rsm_progress_stage(&ctx, 0.3f, 0.05f);
+    if (rs.use_world) {
+        st = world_stage(&rs);
+        if (st != RSM_OK) goto done;
+    }
+    if (stats) stats->time_world = rsm_now() - t0;
+
+    /* 6. The emitters' light, at every pixel. */
+    t0 = rsm_now();
+    rsm_progress_stage(&ctx, 0.35f, 0.05f);
+    if (rs.use_emitters) {
+        st = emitters_stage(&rs);
+        if (st != RSM_OK) goto done;
+    }
+    if (stats) stats->time_emitters = rsm_now() - t0;
+
+    /* 7. The gather's pattern, and each thread's room for its samples with visibility. */
     rs.gather.samples = set->samples;
     rs.gather.radius = set->radius;
     rs.gather.weighting = set->weighting;
@@ -1015,7 +1061,19 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     rsm_gather_directions(rs.directions, set->samples);
     rs.gather.directions = rs.directions;
-    const int further = rs.n_rsm > 0 && set->bounces > 1;
+    /* The world's and the emitters' light seeds the bounce points (pass 0, rsm_bounces.h),
+       which leave it out where the plan's bound says its bounce cannot change a pixel. */
+    const double prune = force ? 0.0 : (double)set->prune_radiance;
+    rs.seed_world = set->indirect && rs.use_world;
+    rs.seed_emitters = set->indirect && rs.use_emitters;
+    const rsm_bounce_seed seed = {
+        rs.seed_world || rs.seed_emitters ? seed_irradiance : NULL, &rs,
+        force ? INFINITY
+              : (rs.seed_world ? rs.world_bound : 0.0) + (rs.seed_emitters ? rs.emit_bound : 0.0),
+        rs.seed_world && rs.seed_emitters ? "the world's and the emitters'"
+                                          : rs.seed_world ? "the world's" : "the emitters'"};
+    const int seeded = seed.irradiance != NULL && set->bounce_points > 0;
+    const int further = (rs.n_rsm > 0 && set->bounces > 1) || seeded;
     if (rs.rays.scene && set->visibility > 0) {
         rs.gather.rays = &rs.rays;
         rs.gather.vis_rays = set->visibility == 1 ? set->visibility_rays : 0;
@@ -1032,16 +1090,17 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         if (st != RSM_OK) goto done;
     }
 
-    /* 6. The further bounces: points over the scene carry light bounced twice and more. */
+    /* 8. The further bounces: points over the scene carry the lamps' light bounced twice and
+       more, and every bounce of the world's and the emitters'. */
     t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.3f, 0.1f);
+    rsm_progress_stage(&ctx, 0.4f, 0.1f);
     double first_bound = 0.0;
     for (int l = 0; l < rs.n_lights; l++)
         if (rs.light_rsm[l]) first_bound += rs.light_bound[l];
     st = rsm_bounces_build(&ctx, scene, rs.rsm_list, rs.n_rsm, &rs.gather, rs.scratch,
-                           further ? set->bounces : 1, set->bounce_points, (uint32_t)set->seed,
-                           albedo_max, force ? INFINITY : first_bound, force ? 0.0 : set->prune_radiance,
-                           &rs.bounces);
+                           seeded ? &seed : NULL, further ? set->bounces : 1, set->bounce_points,
+                           (uint32_t)set->seed, albedo_max, force ? INFINITY : first_bound,
+                           prune, &rs.bounces);
     if (st != RSM_OK) goto done;
     rs.gather.points = rs.bounces.point;
     rs.gather.n_points = rs.bounces.n;
@@ -1049,13 +1108,18 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         stats->time_bounces = rsm_now() - t0;
         stats->bounces = rs.bounces.ran;
         stats->bounce_points = rs.bounces.n;
+        stats->bounce_lights = rs.n_rsm;
+        stats->bounce_world = rs.bounces.seeded && rs.seed_world;
+        stats->bounce_emitters = rs.bounces.seeded && rs.seed_emitters;
+        stats->bounce_rays = rs.bounces.rays;
         snprintf(stats->bounce_reason, sizeof stats->bounce_reason, "%s", rs.bounces.why);
     }
 
-    /* 7. The gather on the coarse grid. */
+    /* 9. The gather on the coarse grid (the RSMs and the points). */
     t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.4f, 0.2f);
-    rs.use_coarse = rs.n_rsm > 0 && set->interpolation && set->interp_step > 1;
+    rsm_progress_stage(&ctx, 0.5f, 0.15f);
+    const int gathered = rs.n_rsm > 0 || rs.bounces.n > 0;
+    rs.use_coarse = gathered && set->interpolation && set->interp_step > 1;
     if (rs.use_coarse) {
         rsm_camera_surfaces cs = {scene, &rs.cam, &rs.vb};
         st = rsm_coarse_build(&ctx, &cs, rs.rsm_list, rs.n_rsm, &rs.gather, set->interp_step,
@@ -1064,10 +1128,10 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     if (stats) stats->time_gather = rsm_now() - t0;
 
-    /* 8. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
+    /* 10. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
     t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.6f, 0.15f);
-    if (rs.n_rsm > 0) {
+    rsm_progress_stage(&ctx, 0.65f, 0.2f);
+    if (gathered) {
         if (out->indirect) {
             rs.indirect = out->indirect;
         } else {
@@ -1086,24 +1150,6 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     if (stats) stats->time_interp = rsm_now() - t0;
 
-    /* 9. The world's light: at the grid's nodes, then per pixel from them (in full off them). */
-    t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.75f, 0.05f);
-    if (rs.use_world) {
-        st = world_stage(&rs);
-        if (st != RSM_OK) goto done;
-    }
-    if (stats) stats->time_world = rsm_now() - t0;
-
-    /* 10. The emitters' light, at every pixel. */
-    t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.8f, 0.05f);
-    if (rs.use_emitters) {
-        st = emitters_stage(&rs);
-        if (st != RSM_OK) goto done;
-    }
-    if (stats) stats->time_emitters = rsm_now() - t0;
-
     /* 11. Direct light, emission and the pixels of every plane. */
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.85f, 0.15f);
@@ -1121,7 +1167,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         }
         stats->gather_samples = evals;
         stats->visibility_rays = rays;
-        stats->interpolated_share = surf > 0 && rs.n_rsm > 0 ? (double)interp / (double)surf : 0.0;
+        stats->interpolated_share = surf > 0 && gathered ? (double)interp / (double)surf : 0.0;
         stats->threads = ctx.threads;
         stats->plan_emission = rs.has_emission;
         stats->plan_background = rs.has_background;

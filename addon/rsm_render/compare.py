@@ -478,6 +478,7 @@ def run(args):
                    "cached": reference["cached"], "rendered_now": cycles.rendered},
         "cycles_oidn": oidn_info,
         "plan": rsm["timing"].get("plan", []), "warnings": rsm["warnings"], "notes": notes,
+        "plan_notes": plan_notes(rsm["timing"].get("stats", {})),
         "flip_available": metrics.flip_available(),
         "report": os.path.join(out, "report.html"), "images": os.path.join(out, "images.npz"),
     }
@@ -588,6 +589,14 @@ def _times(report):
                "image, in one Blender).</p>"])
 
 
+def plan_notes(stats):
+    """What the plan said of the bounces, the world and the emitters (the core's reasons)."""
+    return [f"{label}: {stats[key]}" for label, key in (("Bounces", "bounce_reason"),
+                                                       ("World", "world_reason"),
+                                                       ("Emitters", "emit_reason"))
+            if stats.get(key)]
+
+
 def _plan(report):
     def yes(flag):
         return "yes" if flag else "no"
@@ -596,7 +605,8 @@ def _plan(report):
             + [f"<tr><td>{html.escape(str(p['light']))}</td><td>{yes(p['direct'])}</td>"
                f"<td>{p['shadow_views']}</td><td>{yes(p['gather'])}</td>"
                f"<td>{html.escape(p['reason'] or '-')}</td></tr>" for p in report["plan"]]
-            + ["</table>"])
+            + ["</table>"]
+            + [f"<p>{html.escape(n)}</p>" for n in report.get("plan_notes", [])])
 
 
 def _differences(report):

@@ -11,7 +11,8 @@ from . import core, export, props, viewport
 # At most this many distinct export warnings are reported one by one; the rest are counted.
 MAX_REPORTED_WARNINGS = 20
 
-# Core stages in the order they run: (key in result['stats'], label in the stats line).
+# Core stages as the stats line lists them (key in result['stats'], label in the stats line);
+# the world's and the emitters' run before the bounces, which their light seeds.
 _CORE_STAGES = (("time_raster", "Raster"), ("time_shadow", "Shadow"), ("time_rsm", "RSM"),
                 ("time_rays", "Rays"), ("time_bounces", "Bounces"), ("time_gather", "Gather"),
                 ("time_interp", "Interpolation"), ("time_world", "World"),
@@ -26,6 +27,14 @@ last_timing = {}
 last_warnings = []
 
 
+def bounced(stats):
+    """Whose light the bounces carried, for the stats line: ': lights, world, emitters'."""
+    who = [name for name, present in (("lights", stats.get("bounce_lights")),
+                                      ("world", stats.get("bounce_world")),
+                                      ("emitters", stats.get("bounce_emitters"))) if present]
+    return ": " + ", ".join(who) if who else ""
+
+
 def stats_line(export_time, stats, handback_time):
     """One line of stage times, e.g. 'Export 0.01s | Raster 0.05s | ... | Hand-back 0.00s'."""
     parts = [f"Export {export_time:.2f}s"]
@@ -35,7 +44,7 @@ def stats_line(export_time, stats, handback_time):
             if key == "time_interp" and "interpolated_share" in stats:
                 part += f" ({100.0 * stats['interpolated_share']:.0f}% interpolated)"
             if key == "time_bounces" and stats.get("bounces", 0) > 0:
-                part += f" ({stats['bounces']} ran)"
+                part += f" ({stats['bounces']} ran{bounced(stats)})"
             parts.append(part)
     parts.append(f"Hand-back {handback_time:.2f}s")
     return " | ".join(parts)
