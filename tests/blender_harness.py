@@ -47,6 +47,19 @@ FIGURES = os.path.join(OUT_DIR, "figures.txt")
 
 RES = 256
 
+# The scenes Blender 3.4 renders at 128 x 128 (Blender 4.5, the primary, at RES), both engines:
+# the world-lit ones, whose Cycles references at 0 and 1 bounce are among the suite's slowest; a
+# quarter of the pixels at the same samples keeps each pixel's noise, and the errors measured
+# are the same ones, for a third to a quarter of the time. Not the Cornell box lit by its
+# emissive quad: its error is mostly the lamp's edge pixels, twice the image's share at half
+# the resolution (5.2 % at 128 x 128, over the issue's 5 %, against 2.0 % at 256).
+SCENE_RES = {("blender3", scene): 128 for scene in ("world_suzanne", "world_hdri", "sky_room")}
+
+
+def res_for(blender, scene):
+    """The resolution a scene's comparisons render at in one Blender (SCENE_RES, else RES)."""
+    return SCENE_RES.get((blender, scene), RES)
+
 # A Blender's name in BLENDERS -> its id in test names and in tests/figures.json.
 BLENDER_IDS = {"bpy": "bpy-4.5", "blender3": "blender-3.4"}
 
@@ -68,9 +81,16 @@ CYCLES_SAMPLES = {
     ("thin_wall_10cm", 1): 256,
     ("thin_wall_1cm", 1): 256,
     ("world_suzanne", 0): 512,
-    ("world_hdri", 0): 512,
-    ("cornell_emitter", 0): 512,
-    ("sky_room", 0): 2048,
+    ("world_hdri", 0): 256,
+    ("cornell_emitter", 0): 256,
+    ("sky_room", 0): 1024,
+    # The world's and the emitters' bounce: their noise (tests/figures.json) is taken out of the
+    # error in quadrature, as the issue's target asks. The sky room's bounce reaches a wall
+    # through the window, a small share of a path's directions: 4.6 % noise at 1024 samples.
+    ("world_suzanne", 1): 256,
+    ("world_hdri", 1): 256,
+    ("cornell_emitter", 1): 256,
+    ("sky_room", 1): 1024,
 }
 
 
@@ -360,7 +380,8 @@ def measure_noise(blenders, cases, seeds=(0, 1)):
     import figure_table  # noqa: PLC0415
     for blender in blenders:
         for (scene, bounces), samples in cases:
-            results = [render_result(blender, scene, "CYCLES", RES, bounces, samples, seed=seed)
+            results = [render_result(blender, scene, "CYCLES", res_for(blender, scene), bounces,
+                                     samples, seed=seed)
                        for seed in seeds]
             n = noise_estimate(results[0].image, results[1].image)
             if samples == CYCLES_SAMPLES.get((scene, bounces)):

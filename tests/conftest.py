@@ -35,22 +35,22 @@ def blender(request):
 
 @pytest.fixture(scope="session")
 def cycles_reference():
-    """cycles_reference(blender, scene, bounces) -> blender_harness.Result, cached."""
-    def get(blender, scene, bounces=0):
-        return bh.render_result(blender, scene, "CYCLES", bh.RES, bounces)
+    """cycles_reference(blender, scene, bounces, res=RES) -> blender_harness.Result, cached."""
+    def get(blender, scene, bounces=0, res=bh.RES):
+        return bh.render_result(blender, scene, "CYCLES", res, bounces)
     return get
 
 
 @pytest.fixture(scope="session")
 def rsm():
-    """rsm(blender, scene, regions=False, **settings) -> blender_harness.Result, cached for
-    the session (the engine does not change during a run)."""
+    """rsm(blender, scene, regions=False, res=RES, **settings) -> blender_harness.Result,
+    cached for the session (the engine does not change during a run)."""
     cache = {}
 
-    def get(blender, scene, regions=False, **settings):
-        key = (blender, scene, regions, tuple(sorted(settings.items())))
+    def get(blender, scene, regions=False, res=bh.RES, **settings):
+        key = (blender, scene, regions, res, tuple(sorted(settings.items())))
         if key not in cache:
-            cache[key] = bh.render_result(blender, scene, "RSM", bh.RES, settings=settings,
+            cache[key] = bh.render_result(blender, scene, "RSM", res, settings=settings,
                                           regions=regions)
         return cache[key]
     return get

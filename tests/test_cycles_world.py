@@ -1,8 +1,12 @@
-"""Light from the world and from emissive surfaces against Cycles, direct light only (Cycles
-with max_bounces 0), their shadows traced: Suzanne on a plane under a constant white world, and
-under a sky map with a bright sun in it (tests/blender/world_scenes.py makes the map); the
-Cornell box lit only by an emissive quad under its ceiling; a room lit only by the sky through
-its window.
+"""Light from the world and from emissive surfaces against Cycles: direct light only (Cycles
+with max_bounces 0), their shadows traced, and with their bounce (Cycles with max_bounces 1,
+RSM with its bounce points seeded by that light, csrc/rsm_bounces.h): Suzanne on a plane under
+a constant white world, and under a sky map with a bright sun in it (tests/blender/
+world_scenes.py makes the map); the Cornell box lit only by an emissive quad under its
+ceiling; a room lit only by the sky through its window.
+
+Blender 4.5 renders them at 256 x 256, Blender 3.4 at 128 x 128 (blender_harness.SCENE_RES:
+their Cycles references are the suite's slowest).
 
 Figures go to stdout (pytest -s) and tests/out/figures.txt; the thresholds are the measured
 figures of tests/figures.json plus their margins; each comparison is a row of
@@ -23,28 +27,37 @@ pytestmark = pytest.mark.blender
 TARGET_BIAS, TARGET_REL_RMSE = 0.01, 0.05  # issue 15's "done when"
 
 
-# Each case renders with the settings of its tests/figures.json entry ("rsm"): direct light
-# only, and where a default would hide what is measured, more samples, each said why here:
+# Each case renders with the settings of its tests/figures.json entry ("rsm"): the direct
+# light alone (0 bounces) or with one bounce, and where a default would hide what is measured,
+# more samples, each said why here:
 # - cornell_emitter, 64 camera samples: the lamp is in view, 40 times brighter than the image's
 #   mean; with 16 the coverage of its edge pixels alone makes most of the error (the light it
 #   casts is what is measured);
 # - sky_room, 512 world rays: indoors a point sees the sky through the window only, a small
-#   share of its cosine-weighted rays (Cycles' own reference takes 2048 samples: its noise is in
+#   share of its cosine-weighted rays (Cycles' own reference takes 1024 samples: its noise is in
 #   tests/figures.json).
 
 
 def _compare(case, blender, scene, cycles_reference, rsm):
-    ref = cycles_reference(blender, scene, bounces=0)
-    r = rsm(blender, scene, **figure_table.load()["cases"][case]["rsm"])
+    entry = figure_table.load()["cases"][case]
+    bounces, res = entry["cycles_bounces"], bh.res_for(blender, scene)
+    ref = cycles_reference(blender, scene, bounces=bounces, res=res)
+    r = rsm(blender, scene, res=res, **entry["rsm"])
     blender_id = bh.BLENDER_IDS[blender]
+    extra = {}
+    if bounces > 0:  # the error of the same render without its bounce, for scale
+        direct = rsm(blender, scene, res=res, **dict(entry["rsm"], indirect=False))
+        extra["rel_rmse_direct_only"] = bh.rel_rmse(direct.image, ref.image)
     figures, failures = render_report.compare_with_cycles(
-        case, blender_id, r.image, ref.image, checks=("rel_rmse", "mean_ratio", "fail_share"))
-    noise = figure_table.load()["cases"][case]["reference_noise"].get(blender_id, 0.0)
+        case, blender_id, r.image, ref.image, checks=("rel_rmse", "mean_ratio", "fail_share"),
+        extra=extra)
+    noise = entry["reference_noise"].get(blender_id, 0.0)
     rel_rmse_denoised = math.sqrt(max(figures["rel_rmse"] ** 2 - noise ** 2, 0.0))
     bias = figures["mean_ratio"] - 1.0
-    bh.record(f"{case.split('/')[0]}[{blender}-{scene}]", version=r.version, **figures,
-              reference_noise=noise, rel_rmse_noise_out=rel_rmse_denoised, rsm_s=r.seconds,
-              cycles_s=ref.seconds, cycles_samples=bh.CYCLES_SAMPLES[(scene, 0)])
+    bh.record(f"{case.split('/')[0]}[{blender}-{scene}-{bounces}]", version=r.version, res=res,
+              **figures, reference_noise=noise, rel_rmse_noise_out=rel_rmse_denoised,
+              rsm_s=r.seconds, cycles_s=ref.seconds,
+              cycles_samples=bh.CYCLES_SAMPLES[(scene, bounces)])
     assert not failures, "\n".join(failures)
     assert abs(bias) <= TARGET_BIAS, f"bias {bias:+.4f} beyond the issue's target"
     assert rel_rmse_denoised <= TARGET_REL_RMSE, (
@@ -62,4 +75,19 @@ def test_emitter_vs_cycles(blender, cycles_reference, rsm):
     """The Cornell box lit only by its emissive ceiling quad, against Cycles with max_bounces
     0: the quad's light on the room, with its shadows, and the quad itself as seen."""
     _compare("emitter_vs_cycles/cornell_emitter", blender, "cornell_emitter", cycles_reference,
+             rsm)
+
+
+@pytest.mark.parametrize("scene", ["world_suzanne", "world_hdri", "sky_room"])
+def test_world_bounce_vs_cycles(blender, scene, cycles_reference, rsm):
+    """The world's light and its bounce against Cycles with max_bounces 1: Suzanne lit from
+    below by the plane, the plane by her, the sky room by its walls; the error without the
+    bounce beside it."""
+    _compare(f"world_vs_cycles/{scene}_1", blender, scene, cycles_reference, rsm)
+
+
+def test_emitter_bounce_vs_cycles(blender, cycles_reference, rsm):
+    """The Cornell box lit by its ceiling quad and that light's bounce (the walls' colour on
+    each other) against Cycles with max_bounces 1."""
+    _compare("emitter_vs_cycles/cornell_emitter_1", blender, "cornell_emitter", cycles_reference,
              rsm)

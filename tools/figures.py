@@ -109,6 +109,12 @@ def readme_block(table):
             + " and ".join(f"{_pct(e['measured']['core'])} ({what.replace('-', ' ')})"
                            for what, e in wall)
             + " of the exact form factor.", 95)]
+    roof = cases.get("core/world_bounce_roof")
+    if roof:
+        v = roof["metrics"]["indirect_over_exact"]["measured"]["core"]
+        lines += ["", textwrap.fill(
+            "A roof over a floor under a white sky: the world's bounce off the floor onto its "
+            f"underside within {_pct(abs(v - 1.0))} of the exact integral.", 95)]
     bars = [c["metrics"]["area_over_exact"] for k, c in cases.items()
             if k.startswith("core/thin_bar_shadow/")]
     if bars:
@@ -165,9 +171,10 @@ def spread(blenders, only=None):
                 continue
             scene, bounces = case["scene"], case["cycles_bounces"]
             values = {}
-            img = bh.render_result(blender, scene, "RSM", bh.RES, settings=case["rsm"]).image
+            res = bh.res_for(blender, scene)
+            img = bh.render_result(blender, scene, "RSM", res, settings=case["rsm"]).image
             for ref_seed in (0, 1):
-                ref = bh.render_result(blender, scene, "CYCLES", bh.RES, bounces, seed=ref_seed)
+                ref = bh.render_result(blender, scene, "CYCLES", res, bounces, seed=ref_seed)
                 for metric, v in case_metrics(key, img, ref).items():
                     values.setdefault(metric, []).append(v)
             for metric, (v0, v1) in values.items():
