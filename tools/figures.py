@@ -246,6 +246,14 @@ WRONG_ENGINES = {
     "area_x1.02": ("area lights 2 % too bright", "csrc/rsm_light.c",
                    "        return v3_mul(L->power, e / (4.0f * L->area));",
                    "        return v3_mul(L->power, 1.02f * e / (4.0f * L->area));"),
+    "no_world_bounce": ("the world's light not bounced", "csrc/rsm_render.c",
+                        "    rs.seed_world = set->indirect && rs.use_world;",
+                        "    rs.seed_world = 0;"),
+    "seed_x0.9": ("the world's and the emitters' bounce 10 % too dim", "csrc/rsm_bounces.c",
+                  "        const v3 E = job->direct->irradiance(job->direct->user, s->p, s->n, "
+                  "s->tri, rnd, &rays);",
+                  "        const v3 E = v3_mul(job->direct->irradiance(job->direct->user, s->p, "
+                  "s->n, s->tri, rnd, &rays), 0.9f);"),
 }
 
 
