@@ -11,74 +11,13 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "rsm_bounces.h"
-#include "rsm_interp.h"
-#include "rsm_shadow.h"
+#include "rsm_pipeline.h"
 #include "rsm_texture.h"
 #include "rsm_validate.h"
-#include "rsm_emission.h"
-#include "rsm_light_grid.h"
-#include "rsm_world.h"
 
 /* Sun RSMs cover what the camera sees grown by this share of its extent on each side: bounce
    light comes from surfaces near the visible ones. */
 #define SUN_RSM_GROW 0.5f
-
-/* Purposes of the pixel hash; a shadow's are 1 + 8 x its part (never 5 or 6 mod 8). */
-enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2, PURPOSE_WORLD_PIXEL = 6, PURPOSE_WORLD_SUN = 7,
-       PURPOSE_EMIT_PIXEL = 12 };
-
-typedef struct render_state {
-    rsm_ctx *ctx;
-    const rsm_scene *scene;
-    const rsm_settings *set;
-    rsm_output *out;
-    rsm_view cam;
-    rsm_vbuffer vb;
-    int n_lights;
-    rsm_light *lights;
-    int *light_direct, *light_shadow, *light_rsm; /* the plan: per light, what it gets */
-    double *light_bound;        /* per light: the plan's bound on the radiance its bounce adds */
-    int *n_parts;               /* per light: the parts of its direct light (rsm_light_parts) */
-    rsm_light *part;            /* RSM_MAX_PARTS per light */
-    rsm_shadow_map *shadow;     /* RSM_MAX_PARTS per light, one per part; views.n == 0: none */
-    rsm_rsm *rsm;               /* one per light */
-    const rsm_rsm **rsm_list;   /* the lights that are gathered */
-    int n_rsm;
-    rsm_gather_params gather;
-    float *directions;          /* the gather pattern's directions, 2 x samples */
-    float *tri_plane;           /* per triangle plane, for the shadow test (made on first use) */
-    rsm_rays rays;              /* the ray tracer over the scene (built when the plan needs it) */
-    rsm_gather_scratch *scratch;/* one per thread, for gathers with visibility */
-    rsm_bounces bounces;        /* the points that carry bounces 2 and on */
-    rsm_coarse coarse;
-    int use_coarse;
-    int has_emission, has_background;
-    rsm_bounds *row_bounds;     /* visible bounds per camera row */
-    int64_t *row_evals, *row_interp, *row_surface, *row_rays;
-    float *indirect;            /* 3 per pixel: indirect radiance (the output plane, or scratch) */
-    int own_indirect;           /* indirect is scratch of ours */
-    int use_world;              /* the plan: the world's light is evaluated */
-    rsm_world_light world_light;
-    rsm_coarse world_grid;      /* its irradiance at the grid's nodes */
-    float *world_direct;        /* 3 per pixel: its diffuse radiance (shadowed), or NULL */
-    float *world_sun;           /* 3 per pixel: that of a world map's sun, or NULL */
-    int64_t *world_rows;        /* 4 per camera row: the world passes' counters */
-    int use_emitters;           /* the plan: emissive surfaces light the scene */
-    rsm_emitters emitters;
-    float *emit_direct;         /* 3 per pixel: their diffuse radiance (shadowed), or NULL */
-    int64_t *emit_rows;         /* 4 per camera row: the emitters' pass's counters */
-    double world_bound, emit_bound; /* the plan: the most radiance the world's, the emitters'
-                                   light adds to a pixel directly (albedo_max x their brightest
-                                   radiance) */
-    int seed_world, seed_emitters; /* their light bounces: it seeds the bounce points */
-    rsm_bounds world, visible;  /* boxes of the scene and of what the camera sees */
-    float albedo_max;           /* the brightest albedo anywhere */
-    rsm_bounds *groups;         /* boxes of runs of triangles, for the plan's bounds */
-    uint32_t *order;            /* the triangles in the runs' order (along a Morton curve) */
-    size_t n_groups;
-    rsm_stats *stats;           /* may be NULL */
-} render_state;
 
 static rsm_status visible_row_task(void *user, int64_t y, int thread)
 {
@@ -218,8 +157,7 @@ static v3 fragment_albedo_sum(const render_state *rs, const fragment *f, int i, 
 typedef struct irradiance_pass {
     render_state *rs;
     const rsm_coarse *grid;     /* NULL: every surface in full */
-    v3 (*full)(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
-               int thread, int64_t *evals, int64_t *rays);
+    rsm_pass_fn full;
     uint32_t purpose;           /* of the pixel hash for `full` */
     float *plane;               /* 3 per pixel: the mean of rho E / pi over its samples */
     int64_t *row_evals, *row_interp, *row_surface, *row_rays; /* per camera row */
@@ -231,38 +169,6 @@ static v3 bounce_full(const render_state *rs, const rsm_surface *s, int32_t tri,
     (void)tri;
     return rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s->p, s->n, hash,
                       rs->scratch ? &rs->scratch[thread] : NULL, evals, rays, NULL);
-}
-
-/* The world's light at a grid node (rsm_grid_irradiance_fn) and at a pixel; the emitters'. */
-static v3 world_node(const void *user, const rsm_surface *s, int32_t tri, uint32_t hash, int64_t *rays)
-{
-    (void)tri;
-    return rsm_world_irradiance((const rsm_world_light *)user, s->p, s->n, s->ng, hash, rays);
-}
-
-static v3 world_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
-                     int thread, int64_t *evals, int64_t *rays)
-{
-    (void)thread;
-    (void)evals;
-    return world_node(&rs->world_light, s, tri, hash, rays);
-}
-
-static v3 world_sun_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
-                         int thread, int64_t *evals, int64_t *rays)
-{
-    (void)thread;
-    (void)evals;
-    (void)tri;
-    return rsm_world_sun_irradiance(&rs->world_light, s->p, s->n, s->ng, hash, rays);
-}
-
-static v3 emit_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
-                    int thread, int64_t *evals, int64_t *rays)
-{
-    (void)thread;
-    (void)evals;
-    return rsm_emitters_irradiance(&rs->emitters, s->p, s->n, s->ng, tri, hash, rays);
 }
 
 /* Pass 0 of the bounce points (rsm_bounces.h): the world's light (its sky and its sun) and the
@@ -548,13 +454,7 @@ static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
     va_end(ap);
 }
 
-/* Adds a sentence to the world's or the emitters' reason (NULL: no stats), as plan_reason. */
-static void stage_reason(char *reason, const char *fmt, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 2, 3)))
-#endif
-    ;
-static void stage_reason(char *reason, const char *fmt, ...)
+void rsm_stage_reason(char *reason, const char *fmt, ...)
 {
     if (!reason) return;
     va_list ap;
@@ -563,7 +463,7 @@ static void stage_reason(char *reason, const char *fmt, ...)
     va_end(ap);
 }
 _Static_assert(sizeof ((rsm_stats *)0)->world_reason == sizeof ((rsm_stats *)0)->emit_reason,
-               "stage_reason writes either");
+               "rsm_stage_reason writes either");
 
 /* Runs of triangle groups one task boxes (rsm_triangle_group_bounds). */
 enum { GROUP_TASK = 256 };
@@ -640,81 +540,6 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
     return RSM_OK;
 }
 
-/* The brightest radiance the world sends from any direction: its colour, or its map's
-   multiplier times the map's brightest texel. */
-static float world_max_radiance(const rsm_scene *sc)
-{
-    const float L = v3_max3(v3_load(sc->world));
-    if (!sc->world_map) return L;
-    float texel_max = 0.0f;
-    const size_t n = (size_t)sc->world_map_width * (size_t)sc->world_map_height * 3;
-    for (size_t i = 0; i < n; i++) texel_max = fmaxf(texel_max, sc->world_map[i]);
-    return L * texel_max;
-}
-
-/* The plan of the world's light: left out for a black world, when the camera sees no surface,
-   and when it cannot change a pixel by prune_radiance, neither directly (a surface of albedo
-   rho under a world no brighter than L reflects at most rho L) nor by its bounce (with the
-   indirect light on: at most albedo_max x RSM_BOUNCE_LAYERS x that, rsm_bounces.h). */
-static rsm_status plan_world(render_state *rs)
-{
-    const rsm_settings *set = rs->set;
-    const float L_max = world_max_radiance(rs->scene);
-    const int force = set->force_all;
-    if (!(L_max > 0.0f)) {
-        stage_reason(rs->stats ? rs->stats->world_reason : NULL, "the world is black (or of strength 0): no world light");
-        return RSM_OK;
-    }
-    if (rs->visible.empty && !force) {
-        stage_reason(rs->stats ? rs->stats->world_reason : NULL, "the camera sees no surface: no world light");
-        return RSM_OK;
-    }
-    const double bound = (double)rs->albedo_max * (double)L_max;
-    rs->world_bound = bound;
-    const double bounce = set->indirect ? (double)rs->albedo_max * RSM_BOUNCE_LAYERS * bound : 0.0;
-    if (!force && !(bound >= (double)set->prune_radiance) && !(bounce >= (double)set->prune_radiance)) {
-        stage_reason(rs->stats ? rs->stats->world_reason : NULL, "the world adds at most %.3g to a pixel (%.3g by its bounce), below %.3g: no world light",
-                     bound, bounce, (double)set->prune_radiance);
-        return RSM_OK;
-    }
-    rs->use_world = 1;
-    return rsm_world_prepare(rs->ctx, rs->scene, set->world_samples, &rs->world_light);
-}
-
-/* The plan of the emissive surfaces' light on others: left out when nothing emits, when the
-   camera sees no surface, and when it cannot change a pixel by prune_radiance, neither
-   directly (a surface of albedo rho lit by emitters no brighter than L_e reflects at most
-   rho L_e) nor by its bounce (as the world's, plan_world). */
-static rsm_status plan_emitters(render_state *rs)
-{
-    const rsm_settings *set = rs->set;
-    if (!rs->has_emission) {
-        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "no surface emits: no emitter light");
-        return RSM_OK;
-    }
-    if (rs->visible.empty && !set->force_all) {
-        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "the camera sees no surface: no emitter light");
-        return RSM_OK;
-    }
-    rsm_status st = rsm_emitters_build(rs->ctx, rs->scene, set->emitter_samples, &rs->emitters);
-    if (st != RSM_OK) return st;
-    if (rs->emitters.n == 0) {
-        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "the emitting triangles have no area: no emitter light");
-        return RSM_OK;
-    }
-    const double bound = (double)rs->albedo_max * (double)rs->emitters.radiance_max;
-    rs->emit_bound = bound;
-    const double bounce = set->indirect ? (double)rs->albedo_max * RSM_BOUNCE_LAYERS * bound : 0.0;
-    if (!set->force_all && !(bound >= (double)set->prune_radiance) &&
-        !(bounce >= (double)set->prune_radiance)) {
-        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "the emitters add at most %.3g to a pixel (%.3g by their "
-                    "bounce), below %.3g: no emitter light", bound, bounce, (double)set->prune_radiance);
-        return RSM_OK;
-    }
-    rs->use_emitters = 1;
-    return RSM_OK;
-}
-
 static void free_state(rsm_ctx *ctx, render_state *rs)
 {
     rsm_vbuffer_free(ctx, &rs->vb);
@@ -758,13 +583,8 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->world_rows);
 }
 
-/* An irradiance pass over every pixel into a plane of its own (*plane, 3 floats per pixel, made
-   here), with the per-row counters *rows (4 per row, made on first use, reset here); the rays
-   it traced are added to *rays_stat (may be NULL). */
-static rsm_status run_pass(render_state *rs, const rsm_coarse *grid,
-                           v3 (*full)(const render_state *, const rsm_surface *, int32_t, uint32_t,
-                                      int, int64_t *, int64_t *),
-                           uint32_t purpose, float **plane, int64_t **rows, int64_t *rays_stat)
+rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, rsm_pass_fn full,
+                             uint32_t purpose, float **plane, int64_t **rows, int64_t *rays_stat)
 {
     const int W = rs->set->width, H = rs->set->height;
     *plane = rsm_alloc(rs->ctx, (size_t)W * H, 3 * sizeof(float));
@@ -778,56 +598,6 @@ static rsm_status run_pass(render_state *rs, const rsm_coarse *grid,
     if (rays_stat)
         for (int y = 0; y < H; y++) *rays_stat += pass.row_rays[y];
     return RSM_OK;
-}
-
-/* The world's stage: its grid (unless interpolation is off), then its pass over the pixels.
-   When no node of the grid sees the world (a closed room seen from inside), the pixels are
-   left out: what the grid's nodes cannot see, the surfaces between them hardly can. */
-static rsm_status world_stage(render_state *rs)
-{
-    rsm_ctx *ctx = rs->ctx;
-    const rsm_settings *set = rs->set;
-    rs->world_light.rays = &rs->rays;
-    const int use_grid = set->interpolation && set->interp_step > 1;
-    if (use_grid) {
-        rsm_camera_surfaces cs = {rs->scene, &rs->cam, &rs->vb};
-        rsm_status st = rsm_light_grid_build(ctx, &cs, world_node, &rs->world_light,
-                                             RSM_WORLD_PURPOSE_NODE, set->interp_step,
-                                             (uint32_t)set->seed, &rs->world_grid);
-        if (st != RSM_OK) return st;
-        const size_t n = (size_t)rs->world_grid.gw * rs->world_grid.gh;
-        int lit = 0, nodes = 0;
-        for (size_t i = 0; i < n; i++) {
-            nodes += rs->world_grid.valid[i];
-            lit |= rs->world_grid.valid[i] && v3_max3(v3_load(rs->world_grid.E + 3 * i)) > 0.0f;
-        }
-        if (rs->stats) rs->stats->world_rays += rsm_coarse_rays(&rs->world_grid);
-        if (!lit && !set->force_all) {
-            stage_reason(rs->stats ? rs->stats->world_reason : NULL, "none of the %d grid nodes on a surface sees the world (a closed "
-                         "room): no world light on the pixels", nodes);
-            rs->use_world = 0;
-            return RSM_OK;
-        }
-    }
-    rsm_status st = run_pass(rs, use_grid ? &rs->world_grid : NULL, world_full, PURPOSE_WORLD_PIXEL,
-                             &rs->world_direct, &rs->world_rows,
-                             rs->stats ? &rs->stats->world_rays : NULL);
-    if (st != RSM_OK || !rs->world_light.sun) return st;
-    /* A map's sun: sharp, so at every pixel (its rays toward the sun only). */
-    return run_pass(rs, NULL, world_sun_full, PURPOSE_WORLD_SUN, &rs->world_sun, &rs->world_rows,
-                    rs->stats ? &rs->stats->world_rays : NULL);
-}
-
-/* The emitters' stage: their light at every pixel. Not on the grid: near an emitter its light
-   changes over less than the grid's spacing (the glow on a ceiling around a lamp), and its
-   shadows are sharper than the sky's: on the Cornell box lit by its ceiling quad the grid's
-   error against Cycles, away from the lamp, was nine times the per-pixel one (measured when
-   the stage was written; the test's figures are in tests/figures.json). */
-static rsm_status emitters_stage(render_state *rs)
-{
-    rs->emitters.rays = &rs->rays;
-    return run_pass(rs, NULL, emit_full, PURPOSE_EMIT_PIXEL, &rs->emit_direct, &rs->emit_rows,
-                    rs->stats ? &rs->stats->emitter_rays : NULL);
 }
 
 rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_output *out,
@@ -953,9 +723,9 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     if (st != RSM_OK) goto done;
     st = rsm_parallel_for(&ctx, rs.n_lights, plan_light_task, &rs);
     if (st != RSM_OK) goto done;
-    st = plan_world(&rs);
+    st = rsm_world_plan(&rs);
     if (st != RSM_OK) goto done;
-    st = plan_emitters(&rs);
+    st = rsm_emitters_plan(&rs);
     if (st != RSM_OK) goto done;
     const double t_plan = rsm_now() - t0;
     const int force = set->force_all;
@@ -1035,7 +805,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.3f, 0.05f);
     if (rs.use_world) {
-        st = world_stage(&rs);
+        st = rsm_world_stage(&rs);
         if (st != RSM_OK) goto done;
     }
     if (stats) stats->time_world = rsm_now() - t0;
@@ -1044,7 +814,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.35f, 0.05f);
     if (rs.use_emitters) {
-        st = emitters_stage(&rs);
+        st = rsm_emitters_stage(&rs);
         if (st != RSM_OK) goto done;
     }
     if (stats) stats->time_emitters = rsm_now() - t0;

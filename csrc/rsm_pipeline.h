@@ -1,0 +1,102 @@
+/* rsm_pipeline.h: what the pipeline's stages share (rsm_render.c runs them): the render's
+ * state, the per-pixel irradiance pass that the bounce, the world and the emitters hand the
+ * pixels through, and the plan's reasons. Internal to the core. */
+#ifndef RSM_PIPELINE_H
+#define RSM_PIPELINE_H
+
+#include "rsm_bounces.h"
+#include "rsm_emission.h"
+#include "rsm_interp.h"
+#include "rsm_shadow.h"
+#include "rsm_world.h"
+
+/* Purposes of the pixel hash; a shadow's are 1 + 8 x its part (never 5 or 6 mod 8). */
+enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2, PURPOSE_WORLD_PIXEL = 6, PURPOSE_WORLD_SUN = 7,
+       PURPOSE_EMIT_PIXEL = 12 };
+
+typedef struct render_state {
+    rsm_ctx *ctx;
+    const rsm_scene *scene;
+    const rsm_settings *set;
+    rsm_output *out;
+    rsm_view cam;
+    rsm_vbuffer vb;
+    int n_lights;
+    rsm_light *lights;
+    int *light_direct, *light_shadow, *light_rsm; /* the plan: per light, what it gets */
+    double *light_bound;        /* per light: the plan's bound on the radiance its bounce adds */
+    int *n_parts;               /* per light: the parts of its direct light (rsm_light_parts) */
+    rsm_light *part;            /* RSM_MAX_PARTS per light */
+    rsm_shadow_map *shadow;     /* RSM_MAX_PARTS per light, one per part; views.n == 0: none */
+    rsm_rsm *rsm;               /* one per light */
+    const rsm_rsm **rsm_list;   /* the lights that are gathered */
+    int n_rsm;
+    rsm_gather_params gather;
+    float *directions;          /* the gather pattern's directions, 2 x samples */
+    float *tri_plane;           /* per triangle plane, for the shadow test (made on first use) */
+    rsm_rays rays;              /* the ray tracer over the scene (built when the plan needs it) */
+    rsm_gather_scratch *scratch;/* one per thread, for gathers with visibility */
+    rsm_bounces bounces;        /* the points that carry bounces 2 and on */
+    rsm_coarse coarse;
+    int use_coarse;
+    int has_emission, has_background;
+    rsm_bounds *row_bounds;     /* visible bounds per camera row */
+    int64_t *row_evals, *row_interp, *row_surface, *row_rays;
+    float *indirect;            /* 3 per pixel: indirect radiance (the output plane, or scratch) */
+    int own_indirect;           /* indirect is scratch of ours */
+    int use_world;              /* the plan: the world's light is evaluated */
+    rsm_world_light world_light;
+    rsm_coarse world_grid;      /* its irradiance at the grid's nodes */
+    float *world_direct;        /* 3 per pixel: its diffuse radiance (shadowed), or NULL */
+    float *world_sun;           /* 3 per pixel: that of a world map's sun, or NULL */
+    int64_t *world_rows;        /* 4 per camera row: the world passes' counters */
+    int use_emitters;           /* the plan: emissive surfaces light the scene */
+    rsm_emitters emitters;
+    float *emit_direct;         /* 3 per pixel: their diffuse radiance (shadowed), or NULL */
+    int64_t *emit_rows;         /* 4 per camera row: the emitters' pass's counters */
+    double world_bound, emit_bound; /* the plan: the most radiance the world's, the emitters'
+                                   light adds to a pixel directly (albedo_max x their brightest
+                                   radiance) */
+    int seed_world, seed_emitters; /* their light bounces: it seeds the bounce points */
+    rsm_bounds world, visible;  /* boxes of the scene and of what the camera sees */
+    float albedo_max;           /* the brightest albedo anywhere */
+    rsm_bounds *groups;         /* boxes of runs of triangles, for the plan's bounds */
+    uint32_t *order;            /* the triangles in the runs' order (along a Morton curve) */
+    size_t n_groups;
+    rsm_stats *stats;           /* may be NULL */
+} render_state;
+
+/* A light's irradiance, W/m^2, at camera surface s of triangle tri, evaluated in full (not
+   read from a grid); `hash` seeds it; *evals and *rays grow by the gather's evaluations and the
+   rays it traced. */
+typedef v3 (*rsm_pass_fn)(const render_state *rs, const rsm_surface *s, int32_t tri,
+                          uint32_t hash, int thread, int64_t *evals, int64_t *rays);
+
+/* An irradiance pass over every pixel into a plane of its own (*plane, 3 floats per pixel, made
+   here): rho E / pi, read from `grid` where the surfaces agree with its nodes (NULL: none) and
+   from `full` where they do not; with the per-row counters *rows (4 per row, made on first use,
+   reset here); the rays it traced are added to *rays_stat (may be NULL). */
+rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, rsm_pass_fn full,
+                             uint32_t purpose, float **plane, int64_t **rows, int64_t *rays_stat);
+
+/* Adds a sentence to the world's or the emitters' reason (NULL: no stats), after "; " when it
+   holds one already. */
+void rsm_stage_reason(char *reason, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+
+/* The world's stage (rsm_world_stage.c): its plan (left out for a black world, when the camera
+   sees no surface, and when it cannot change a pixel, directly or by its bounce), and its light
+   on the pixels (rs->world_direct, rs->world_sun), leaving it out of the render when no node of
+   the grid sees the world. */
+rsm_status rsm_world_plan(render_state *rs);
+rsm_status rsm_world_stage(render_state *rs);
+
+/* The emitters' stage (rsm_emission_stage.c): its plan, and their light on the pixels
+   (rs->emit_direct). */
+rsm_status rsm_emitters_plan(render_state *rs);
+rsm_status rsm_emitters_stage(render_state *rs);
+
+#endif
