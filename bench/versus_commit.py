@@ -2,10 +2,11 @@
 
     .venv/bin/python bench/versus_commit.py a0b64ca            # Cornell box and sun room
     .venv/bin/python bench/versus_commit.py a0b64ca --rounds 5 --renders 5 --scene sun_room
+    .venv/bin/python bench/versus_commit.py a0b64ca --set bounces=1   # this tree at one bounce
 
 Builds the commit's core and add-on in a temporary git worktree (removed afterwards), then
 renders each test scene (tests/blender/scenes.py of this tree, so both render the same scene)
-at 256 x 256 with each add-on's default settings in Blender 4.5 (the pip bpy), from export to
+at 256 x 256 with each add-on's default settings (this tree's changed by --set) in Blender 4.5 (the pip bpy), from export to
 pixels as bpy.ops.render.render takes it. Each round starts one Blender process per tree and
 scene, which renders once to warm up and then --renders times; the trees take turns, so a
 neighbour's load on a shared machine falls on both. Prints, per scene and tree, the median and
@@ -27,10 +28,13 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(HERE)
 PYTHON = os.path.join(REPO, ".venv", "bin", "python")
 
-# Runs in a Blender (the bpy module): argv = add-on folder, scenes folder, scene, renders.
+# Runs in a Blender (the bpy module): argv = add-on folder, scenes folder, scene, renders, and
+# the scene.rsm settings to change from the add-on's defaults (JSON). Prints the wall and CPU
+# time of each render after the first, and the last render's bounce count and its reason.
 INNER = r'''
 import json, os, resource, sys, time
 addon, scenes_dir, name, renders = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+settings = json.loads(sys.argv[5])
 import bpy
 sys.path[:0] = [scenes_dir, addon]
 import scenes
@@ -41,6 +45,8 @@ rsm_render.register()
 scene = bpy.context.scene
 scene.render.engine = "RSM"
 scene.render.use_compositing = False
+for key, value in settings.items():
+    setattr(scene.rsm, key, value)
 out = []
 for i in range(renders + 1):
     r0, t0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
@@ -49,6 +55,8 @@ for i in range(renders + 1):
     if i:
         out.append((t1 - t0, r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime))
 print("TIMES " + json.dumps(out), flush=True)
+stats = getattr(sys.modules.get("rsm_render.engine"), "last_timing", {}).get("stats", {})
+print("BOUNCES " + json.dumps([stats.get("bounces"), stats.get("bounce_reason")]), flush=True)
 os._exit(0)
 '''
 
@@ -63,13 +71,19 @@ def build(commit, where):
                    check=True, stdout=subprocess.DEVNULL)
 
 
-def times(addon, scene, renders):
+def renders_of(addon, scene, renders, settings=None):
+    """(wall, CPU) seconds of each timed render, and the last one's (bounces, reason)."""
     proc = subprocess.run([PYTHON, "-c", INNER, addon, os.path.join(REPO, "tests", "blender"),
-                           scene, str(renders)], capture_output=True, text=True)
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("TIMES ")]
-    if proc.returncode != 0 or not lines:
+                           scene, str(renders), json.dumps(settings or {})],
+                          capture_output=True, text=True)
+    found = {}
+    for ln in proc.stdout.splitlines():
+        key, _, rest = ln.partition(" ")
+        if key in ("TIMES", "BOUNCES"):
+            found[key] = json.loads(rest)
+    if proc.returncode != 0 or "TIMES" not in found:
         raise RuntimeError(f"render of {scene} with {addon} failed:\n{proc.stderr[-3000:]}")
-    return json.loads(lines[0][len("TIMES "):])
+    return found["TIMES"], found.get("BOUNCES")
 
 
 def main(argv=None):
@@ -79,25 +93,32 @@ def main(argv=None):
                    "cornell_spot and sun_room)")
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--renders", type=int, default=5, help="timed renders per process")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a scene.rsm setting of this tree's renders (a number), e.g. bounces=1")
     args = p.parse_args(argv)
+    this_settings = {}
+    for item in args.set:
+        name, _, value = item.partition("=")
+        this_settings[name] = float(value) if "." in value else int(value)
     scenes = args.scene or ["cornell_spot", "sun_room"]
     tmp = tempfile.mkdtemp(prefix="rsm-versus-")
     other = os.path.join(tmp, "tree")
     try:
         build(args.commit, other)
         trees = {args.commit: os.path.join(other, "addon"), "this tree": os.path.join(REPO, "addon")}
+        settings = {args.commit: {}, "this tree": this_settings}
         got = {(t, s): [] for t in trees for s in scenes}
         for r in range(args.rounds):
             for s in scenes:
                 for t, addon in trees.items():
-                    got[(t, s)] += times(addon, s, args.renders)
+                    got[(t, s)] += renders_of(addon, s, args.renders, settings[t])[0]
             print(f"round {r + 1} of {args.rounds} done", flush=True)
     finally:
         subprocess.run(["git", "-C", REPO, "worktree", "remove", "--force", other],
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         shutil.rmtree(tmp, ignore_errors=True)
-    print(f"\n256 x 256, default settings, Blender 4.5: {args.rounds} rounds x {args.renders} "
-          "renders per tree and scene")
+    print(f"\n256 x 256, default settings{' but ' + ', '.join(args.set) + ' in this tree' if args.set else ''}, "
+          f"Blender 4.5: {args.rounds} rounds x {args.renders} renders per tree and scene")
     print(f"{'scene':14s} {'tree':12s} {'wall median':>12s} {'wall least':>11s} "
           f"{'CPU median':>11s}   ratios to {args.commit} (wall median, least, CPU)")
     for s in scenes:

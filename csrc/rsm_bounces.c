@@ -6,6 +6,11 @@
 #include <string.h>
 
 enum { POINT_CHUNK = 32 };
+/* Visibility rays per point's gather, at most (0, every sample traced, stays so): a receiver
+   sums a thousand points, so the noise of each point's visibility averages out there, and the
+   receivers' own count bought the bounce figures against Cycles nothing at four times the rays
+   (the closing note of issue 14 has the measurement). */
+enum { POINT_VIS_RAYS = 8 };
 
 /* A point's side: where it is, which way it faces, what it reflects and the area it stands for. */
 typedef struct side {
@@ -213,6 +218,8 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
         goto done;
     }
     rsm_texel *lit = (rsm_texel *)(((uintptr_t)lit_block + 31u) & ~(uintptr_t)31u);
+    rsm_points lit_points;
+    memset(&lit_points, 0, sizeof lit_points);
     out->point = (rsm_texel *)(((uintptr_t)out->block + 31u) & ~(uintptr_t)31u);
     float area;
     st = place(ctx, scene, n_points, seed, sides, &area);
@@ -231,8 +238,8 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
     job.rsm = rsm;
     job.n_rsm = n_rsm;
     job.params = *gather;
+    if (job.params.vis_rays > POINT_VIS_RAYS) job.params.vis_rays = POINT_VIS_RAYS;
     job.params.points = NULL;
-    job.params.n_points = 0;
     job.scratch = gather->rays ? scratch : NULL;
     job.sides = sides;
     job.n_sides = n_sides;
@@ -254,9 +261,9 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
             out->seeded = 1;
             out->ran = 1;
             for (int i = 0; i < 3 * n_sides; i++) total[i] += flux[i];
-            const int n_lit = pack(sides, n_sides, flux, r2, lit);
-            job.params.points = lit;
-            job.params.n_points = n_lit;
+            st = rsm_points_make(ctx, lit, pack(sides, n_sides, flux, r2, lit), &lit_points);
+            if (st != RSM_OK) goto done;
+            job.params.points = &lit_points;
         } else if (n_rsm == 0 || max_bounces <= 1) {
             out->next_bound = bound;
             snprintf(out->why, sizeof out->why,
@@ -271,7 +278,8 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
     /* Pass b (from 1) leaves each side with flux[]: the first from the maps and the points of
        pass 0, each next from the points lit by the one before. */
     for (int b = 1; b < max_bounces; b++) {
-        if (job.n_rsm == 0 && job.params.n_points == 0) { /* nothing left to gather from */
+        if (job.n_rsm == 0 && (!job.params.points || job.params.points->n == 0)) {
+            /* nothing left to gather from */
             snprintf(out->why, sizeof out->why, "%d bounce%s: no light left to bounce", out->ran,
                      out->ran == 1 ? "" : "s");
             break;
@@ -292,19 +300,22 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
             break;
         }
         /* The next pass gathers from the points this bounce lit, and from no map. */
-        const int n_lit = pack(sides, n_sides, flux, r2, lit);
+        rsm_points_free(ctx, &lit_points);
+        st = rsm_points_make(ctx, lit, pack(sides, n_sides, flux, r2, lit), &lit_points);
+        if (st != RSM_OK) goto done;
         job.n_rsm = 0;
         job.rsm = NULL;
-        job.params.points = lit;
-        job.params.n_points = n_lit;
+        job.params.points = &lit_points;
     }
     out->n = pack(sides, n_sides, total, r2, out->point);
+    st = rsm_points_make(ctx, out->point, out->n, &out->points);
 done:
     rsm_free(ctx, sides);
     rsm_free(ctx, flux);
     rsm_free(ctx, total);
     rsm_free(ctx, lit_block);
     rsm_free(ctx, chunk_rays);
+    rsm_points_free(ctx, &lit_points);
     if (st != RSM_OK) {
         rsm_bounces_free(ctx, out);
         return st;
@@ -315,6 +326,7 @@ done:
 
 void rsm_bounces_free(rsm_ctx *ctx, rsm_bounces *b)
 {
+    rsm_points_free(ctx, &b->points);
     rsm_free(ctx, b->block);
     memset(b, 0, sizeof *b);
 }

@@ -10,8 +10,9 @@
  *   pass 1: the first bounce gathered from the RSMs, with visibility, plus what the points of
  *           pass 0 send: F_1 = albedo x E_1 x area;
  *   pass k: what the points of pass k - 1 send: F_k = albedo x E_k x area.
- * A receiver's gather sums the RSMs' texels and the points, each carrying F_0 + ... + F_{B-1}
- * for B diffuse bounces (Cycles' max diffuse bounces), so one gather gives it every bounce:
+ * A receiver sums the points as it would texels of a map (the render's further-bounces pass, on
+ * a grid of its own), each carrying F_0 + ... + F_{B-1} for B diffuse bounces (Cycles' max
+ * diffuse bounces), so one sum gives it every bounce but the lamps' first (the RSMs' gather):
  * the world's and the emitters' light arrives through points of passes 0 to B - 1 (bounces 1
  * to B), the lamps' through their RSMs (bounce 1) and points of passes 1 to B - 1 (bounces 2
  * to B). With B = 1 and a world or emitters the points carry F_0 alone and gather nothing.
@@ -46,6 +47,7 @@ typedef struct rsm_bounces {
                           normal), 32-byte aligned: what the receivers' gather sums */
     void *block;
     int n;
+    rsm_points points; /* the same n, as the gather reads them */
     int placed;        /* points placed over the surfaces (each has two sides) */
     int ran;           /* diffuse bounces in the image, the RSMs' first included */
     int seeded;        /* pass 0 ran and its light is in the points: the world's or the

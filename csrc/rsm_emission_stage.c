@@ -53,6 +53,6 @@ rsm_status rsm_emitters_plan(render_state *rs)
 rsm_status rsm_emitters_stage(render_state *rs)
 {
     rs->emitters.rays = &rs->rays;
-    return rsm_pipeline_pass(rs, NULL, emit_full, PURPOSE_EMIT_PIXEL, &rs->emit_direct, &rs->emit_rows,
+    return rsm_pipeline_pass(rs, NULL, NODES_AGREE, emit_full, PURPOSE_EMIT_PIXEL, &rs->emit_direct, &rs->emit_rows,
                     rs->stats ? &rs->stats->emitter_rays : NULL);
 }

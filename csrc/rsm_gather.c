@@ -17,6 +17,7 @@
 #include "rsm_gather.h"
 
 #include <float.h>
+#include <string.h>
 
 /* Texels: the log-uniform density starts this far from the receiver's projection, when there
    is no near-field window (a map of fewer than 2 NEAR_K + 1 texels a side); with one, it
@@ -442,7 +443,7 @@ size_t rsm_gather_capacity(const rsm_rsm *const *rsm, int n_rsm, const rsm_gathe
             cap += params->brute_force ? (size_t)rsm[l]->map[v].size * (size_t)rsm[l]->map[v].size
                                        : (size_t)samples_per_view(rsm[l], params) +
                                              (2 * NEAR_K + 1) * (2 * NEAR_K + 1);
-    return cap + (size_t)(params->points ? params->n_points : 0);
+    return cap + (size_t)(params->points ? params->points->n : 0);
 }
 
 rsm_status rsm_gather_scratch_alloc(rsm_ctx *ctx, int threads, size_t cap, rsm_gather_scratch *dst)
@@ -451,8 +452,9 @@ rsm_status rsm_gather_scratch_alloc(rsm_ctx *ctx, int threads, size_t cap, rsm_g
        leaves the next one aligned for its pointers. */
     cap = (cap + 7) & ~(size_t)7;
     if (cap < 8) cap = 8;
-    /* Per sample: 3 floats, a texel pointer, a pick and its weight, a segment, a flag. */
-    const size_t per = 3 * sizeof(float) + sizeof(rsm_texel *) + sizeof(int) + sizeof(float) +
+    /* Per sample: 3 floats, a texel pointer, a pick and its weight, a segment, a flag; and
+       (more than) a block's sum. */
+    const size_t per = 3 * sizeof(float) + sizeof(rsm_texel *) + sizeof(int) + 2 * sizeof(float) +
                        sizeof(rsm_segment) + 1;
     char *block = rsm_alloc(ctx, (size_t)threads * cap, per);
     if (!block) return RSM_ERR_NOMEM;
@@ -468,6 +470,8 @@ rsm_status rsm_gather_scratch_alloc(rsm_ctx *ctx, int threads, size_t cap, rsm_g
         s->c = (float *)p;
         p += cap * 3 * sizeof(float);
         s->pick_w = (float *)p;
+        p += cap * sizeof(float);
+        s->block_lum = (float *)p;
         p += cap * sizeof(float);
         s->pick = (int *)p;
         p += cap * sizeof(int);
@@ -488,13 +492,34 @@ static inline float sample_lum(const rsm_gather_scratch *sc, int j)
     return sc->c[3 * j] + sc->c[3 * j + 1] + sc->c[3 * j + 2];
 }
 
+/* sc->block_lum[b]: the luminance that samples b B to b B + B - 1 add (B = RSM_RESAMPLE_BLOCK),
+   each full block's in a loop the compiler vectorizes; returns the number of blocks. */
+RSM_AVX2_CLONES
+static int block_lums(rsm_gather_scratch *sc, int m)
+{
+    const int full = m / RSM_RESAMPLE_BLOCK;
+    for (int b = 0; b < full; b++) {
+        const float *c = sc->c + 3 * RSM_RESAMPLE_BLOCK * (size_t)b;
+        float lanes[LANES] = {0};
+        for (int k0 = 0; k0 < 3 * RSM_RESAMPLE_BLOCK; k0 += LANES)
+            for (int l = 0; l < LANES; l++) lanes[l] += c[k0 + l];
+        sc->block_lum[b] = lane_sum(lanes);
+    }
+    if (full * RSM_RESAMPLE_BLOCK == m) return full;
+    float tail = 0.0f;
+    for (int j = full * RSM_RESAMPLE_BLOCK; j < m; j++) tail += sample_lum(sc, j);
+    sc->block_lum[full] = tail;
+    return full + 1;
+}
+
 /* sum_j c_j V_j over the m samples in scratch (C = sum_j c_j, luminance), V_j = 1 where the
    segment from x to sample j's texel is free: every sample that adds light traced (vis_rays
    0), or K = vis_rays draws in proportion to what they add, by stratified (systematic)
    resampling of their running sum with one offset from `rnd`; a sample drawn more than once
-   is traced once. */
-static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m, v3 x, v3 n,
-                      float C, uint32_t rnd, int64_t *rays_traced)
+   is traced once. Samples from m_maps on are the points of p, in order (their records are not
+   copied into sc->t). */
+static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m, int m_maps, v3 x,
+                      v3 n, float C, uint32_t rnd, int64_t *rays_traced)
 {
     if (!(C > 0.0f)) return v3_make(0, 0, 0);
     int n_pick = 0;
@@ -509,28 +534,46 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
     } else {
         /* Sample j is drawn once for each of the points (i + u) C / K, i < K, that fall in its
            stretch of the running sum; a draw stands for C / K of light, so sample j adds
-           c_j (C / K) / lum_j per draw. */
+           c_j (C / K) / lum_j per draw. The sum is walked a block of samples at a time, and a
+           block that no point falls in is passed over by its total: with the further bounces'
+           thousand points the walk then costs about K blocks, not all m samples. */
         const float step = C / (float)K;
         float target = rsm_u01(rnd) * step, run = 0.0f;
         int drawn = 0, last = -1;
-        for (int j = 0; j < m && drawn < K; j++) {
-            const float lum = sample_lum(sc, j);
-            if (!(lum > 0.0f)) continue;
-            last = j;
-            run += lum;
-            int draws = 0;
-            while (drawn < K && target < run) {
-                draws++;
-                drawn++;
-                target += step;
+        const int n_blocks = block_lums(sc, m);
+        for (int b = 0; b < n_blocks && drawn < K; b++) {
+            const float block = sc->block_lum[b];
+            if (!(target < run + block)) {
+                run += block;
+                continue;
             }
-            if (draws == 0) continue;
-            sc->pick[n_pick] = j;
-            sc->pick_w[n_pick] = (float)draws * step / lum;
-            n_pick++;
+            const int j1 = m - b * RSM_RESAMPLE_BLOCK < RSM_RESAMPLE_BLOCK ? m : (b + 1) * RSM_RESAMPLE_BLOCK;
+            for (int j = b * RSM_RESAMPLE_BLOCK; j < j1 && drawn < K; j++) {
+                const float lum = sample_lum(sc, j);
+                if (!(lum > 0.0f)) continue;
+                last = j;
+                run += lum;
+                int draws = 0;
+                while (drawn < K && target < run) {
+                    draws++;
+                    drawn++;
+                    target += step;
+                }
+                if (draws == 0) continue;
+                sc->pick[n_pick] = j;
+                sc->pick_w[n_pick] = (float)draws * step / lum;
+                n_pick++;
+            }
         }
         /* The running sum may end a rounding short of C: the draws left over are the last
-           sample's. */
+           sample's that adds light. */
+        if (drawn < K) {
+            for (int j = m - 1; j > last; j--)
+                if (sample_lum(sc, j) > 0.0f) {
+                    last = j;
+                    break;
+                }
+        }
         if (drawn < K && last >= 0) {
             const float lum = sample_lum(sc, last);
             if (n_pick == 0 || sc->pick[n_pick - 1] != last) {
@@ -548,7 +591,7 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
     for (int i = 0; i < n_pick; i++) {
         const int j = sc->pick[i];
         const float w = sc->pick_w[i];
-        const rsm_texel *t = sc->t[j];
+        const rsm_texel *t = j < m_maps ? sc->t[j] : p->points->record + (j - m_maps);
         if (rsm_rays_segment(p->rays, x, n, v3_make(t->px, t->py, t->pz), rsm_oct_decode(t->n_oct),
                              &sc->seg[n_trace])) {
             sc->pick[n_trace] = j;
@@ -568,43 +611,46 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
     return v3_make((float)E[0], (float)E[1], (float)E[2]);
 }
 
-/* Every point's disk term at x, in blocks the compiler vectorizes; with out_c, what each adds
-   and its record. The sum runs in lanes in a fixed order (deterministic, as the samples'). */
+/* Every point's disk term at x, in blocks the compiler vectorizes; with out_c, what each adds.
+   The sum runs in lanes in a fixed order (deterministic, as the samples'). */
 RSM_AVX2_CLONES
-static v3 gather_points(const rsm_texel *points, int n_points, v3 x, v3 n, float *out_c,
-                        const rsm_texel **out_t)
+static v3 gather_points(const rsm_points *pt, v3 x, v3 n, float *out_c)
 {
-    const float *tf = (const float *)points;
-    const int32_t *ti = (const int32_t *)points;
     float acc_r[LANES] = {0}, acc_g[LANES] = {0}, acc_b[LANES] = {0};
     float br[GATHER_BLOCK], bgc[GATHER_BLOCK], bb[GATHER_BLOCK], bh[GATHER_BLOCK], bd2[GATHER_BLOCK];
-    for (int k0 = 0; k0 < n_points; k0 += GATHER_BLOCK) {
-        const int m_n = n_points - k0 < GATHER_BLOCK ? n_points - k0 : GATHER_BLOCK;
+    const float r2 = pt->r2, near2 = NEAR_POINT_R2 * pt->r2;
+    for (int k0 = 0; k0 < pt->n; k0 += GATHER_BLOCK) {
+        const int m_n = pt->n - k0 < GATHER_BLOCK ? pt->n - k0 : GATHER_BLOCK;
+        const float *px = pt->x + k0, *py = pt->y + k0, *pz = pt->z + k0;
+        const float *qx = pt->nx + k0, *qy = pt->ny + k0, *qz = pt->nz + k0;
+        int any_near = 0;
+        /* disk_term's formula, with the normal already of unit length. */
         for (int j = 0; j < m_n; j++) {
-            const int32_t i = (k0 + j) * TEXEL_FLOATS;
-            const float g = disk_term(tf, ti, i, x, n, &bh[j], &bd2[j]);
-            br[j] = tf[i + 4] * g;
-            bgc[j] = tf[i + 5] * g;
-            bb[j] = tf[i + 6] * g;
+            const float vx = x.x - px[j], vy = x.y - py[j], vz = x.z - pz[j];
+            const float d2 = vx * vx + vy * vy + vz * vz;
+            const float cos_x = -(n.x * vx + n.y * vy + n.z * vz);
+            const float h = qx[j] * vx + qy[j] * vy + qz[j] * vz;
+            const float g0 = h * cos_x / (d2 * (d2 + r2));
+            const float g = (h > 0.0f) & (cos_x > 0.0f) & (d2 > 1e-20f) ? g0 : 0.0f;
+            br[j] = pt->fr[k0 + j] * g;
+            bgc[j] = pt->fg[k0 + j] * g;
+            bb[j] = pt->fb[k0 + j] * g;
+            bh[j] = h;
+            bd2[j] = d2;
+            any_near |= d2 <= near2;
         }
-        /* Points x is near: their patch's exact integral instead of the disk formula (all
-           points have one size; a block with none near is passed over whole). */
-        const float near2 = NEAR_POINT_R2 * points[0].r2;
-        float nearest = FLT_MAX;
-        for (int j = 0; j < m_n; j++) nearest = fminf(nearest, bd2[j]);
-        for (int j = 0; j < m_n && nearest <= near2; j++) {
-            const rsm_texel *t = points + k0 + j;
+        /* Points x is near: their patch's exact integral instead of the disk formula (a block
+           with none near is passed over whole). */
+        for (int j = 0; j < m_n && any_near; j++) {
             if (!(bd2[j] <= near2)) continue;
-            const float eps = near_eps(t->r2, x);
+            const rsm_texel *t = pt->record + k0 + j;
+            const float eps = near_eps(r2, x);
             const float g = bh[j] > eps ? point_patch_term(t, x, n, eps) : 0.0f;
             br[j] = t->fr * g;
             bgc[j] = t->fg * g;
             bb[j] = t->fb * g;
         }
-        if (out_c) {
-            store_block(out_c + 3 * (size_t)k0, m_n, br, bgc, bb);
-            for (int j = 0; j < m_n; j++) out_t[k0 + j] = points + k0 + j;
-        }
+        if (out_c) store_block(out_c + 3 * (size_t)k0, m_n, br, bgc, bb);
         for (int j0 = 0; j0 < m_n; j0 += LANES) {
             const int m_l = m_n - j0 < LANES ? m_n - j0 : LANES;
             for (int l = 0; l < m_l; l++) {
@@ -615,6 +661,42 @@ static v3 gather_points(const rsm_texel *points, int n_points, v3 x, v3 n, float
         }
     }
     return v3_make(lane_sum(acc_r), lane_sum(acc_g), lane_sum(acc_b));
+}
+
+rsm_status rsm_points_make(rsm_ctx *ctx, const rsm_texel *record, int n, rsm_points *out)
+{
+    memset(out, 0, sizeof *out);
+    if (n <= 0) return RSM_OK;
+    /* Each of the 9 arrays rounded up to 8 floats, so each starts 32-byte aligned. */
+    const size_t stride = ((size_t)n + 7u) & ~(size_t)7u;
+    out->block = rsm_alloc(ctx, 9 * stride + 8, sizeof(float));
+    if (!out->block) return RSM_ERR_NOMEM;
+    float *a = (float *)(((uintptr_t)out->block + 31u) & ~(uintptr_t)31u);
+    float **arr[9] = {&out->x, &out->y, &out->z, &out->nx, &out->ny, &out->nz, &out->fr, &out->fg, &out->fb};
+    for (int k = 0; k < 9; k++) *arr[k] = a + (size_t)k * stride;
+    for (int i = 0; i < n; i++) {
+        const rsm_texel *t = &record[i];
+        const v3 nn = rsm_oct_decode(t->n_oct);
+        out->x[i] = t->px;
+        out->y[i] = t->py;
+        out->z[i] = t->pz;
+        out->nx[i] = nn.x;
+        out->ny[i] = nn.y;
+        out->nz[i] = nn.z;
+        out->fr[i] = t->fr;
+        out->fg[i] = t->fg;
+        out->fb[i] = t->fb;
+    }
+    out->record = record;
+    out->r2 = record[0].r2;
+    out->n = n;
+    return RSM_OK;
+}
+
+void rsm_points_free(rsm_ctx *ctx, rsm_points *p)
+{
+    rsm_free(ctx, p->block);
+    memset(p, 0, sizeof *p);
 }
 
 v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *params, v3 x, v3 n,
@@ -640,17 +722,16 @@ v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *par
             m += got;
         }
     }
-    if (params->points && params->n_points > 0) {
-        E = v3_add(E, gather_points(params->points, params->n_points, x, n,
-                                    traced ? scratch->c + 3 * (size_t)m : NULL,
-                                    traced ? scratch->t + m : NULL));
-        *evals += params->n_points;
-        m += traced ? params->n_points : 0;
+    const int m_maps = m;
+    if (params->points && params->points->n > 0) {
+        E = v3_add(E, gather_points(params->points, x, n, traced ? scratch->c + 3 * (size_t)m : NULL));
+        *evals += params->points->n;
+        m += traced ? params->points->n : 0;
     }
     if (traced) {
         /* Blocked light takes its share of the noise with it. */
         const float unoccluded = E.x + E.y + E.z;
-        E = visible_sum(params, scratch, m, x, n, unoccluded, rsm_hash(rnd ^ 0x5bd1e995u),
+        E = visible_sum(params, scratch, m, m_maps, x, n, unoccluded, rsm_hash(rnd ^ 0x5bd1e995u),
                         rays_traced);
         const float seen = E.x + E.y + E.z;
         var = unoccluded > 0.0f ? var * (seen / unoccluded) : 0.0f;

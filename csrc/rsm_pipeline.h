@@ -12,7 +12,13 @@
 
 /* Purposes of the pixel hash; a shadow's are 1 + 8 x its part (never 5 or 6 mod 8). */
 enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2, PURPOSE_WORLD_PIXEL = 6, PURPOSE_WORLD_SUN = 7,
-       PURPOSE_EMIT_PIXEL = 12 };
+       PURPOSE_EMIT_PIXEL = 12, PURPOSE_FURTHER_PIXEL = 13 };
+
+/* The maps' bounce and the world's light are read from the grid where 3 of a pixel's 4 nodes
+   agree with its surface; the further bounces' light, where one does (see further_stage). */
+enum { NODES_AGREE = 3, FURTHER_NODES_AGREE = 1 };
+/* The further bounces' grid has nodes up to this many times farther apart than the maps'. */
+enum { FURTHER_STEP_SCALE = 2 };
 
 typedef struct render_state {
     rsm_ctx *ctx;
@@ -37,6 +43,10 @@ typedef struct render_state {
     rsm_rays rays;              /* the ray tracer over the scene (built when the plan needs it) */
     rsm_gather_scratch *scratch;/* one per thread, for gathers with visibility */
     rsm_bounces bounces;        /* the points that carry bounces 2 and on */
+    rsm_gather_params further;  /* their gather: the points alone, no map */
+    rsm_coarse further_grid;    /* its irradiance at nodes FURTHER_STEP_SCALE x the grid's step apart */
+    float *further_plane;       /* 3 per pixel: the further bounces' radiance */
+    int64_t *further_rows;      /* 4 per camera row: their pass's counters */
     rsm_coarse coarse;
     int use_coarse;
     int has_emission, has_background;
@@ -73,11 +83,13 @@ typedef v3 (*rsm_pass_fn)(const render_state *rs, const rsm_surface *s, int32_t 
                           uint32_t hash, int thread, int64_t *evals, int64_t *rays);
 
 /* An irradiance pass over every pixel into a plane of its own (*plane, 3 floats per pixel, made
-   here): rho E / pi, read from `grid` where the surfaces agree with its nodes (NULL: none) and
+   here): rho E / pi, read from `grid` where `min_agree` of a pixel's 4 nodes agree with its
+   surface (NULL: no grid) and
    from `full` where they do not; with the per-row counters *rows (4 per row, made on first use,
    reset here); the rays it traced are added to *rays_stat (may be NULL). */
-rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, rsm_pass_fn full,
-                             uint32_t purpose, float **plane, int64_t **rows, int64_t *rays_stat);
+rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, int min_agree,
+                             rsm_pass_fn full, uint32_t purpose, float **plane, int64_t **rows,
+                             int64_t *rays_stat);
 
 /* Adds a sentence to the world's or the emitters' reason (NULL: no stats), after "; " when it
    holds one already. */

@@ -157,6 +157,7 @@ static v3 fragment_albedo_sum(const render_state *rs, const fragment *f, int i, 
 typedef struct irradiance_pass {
     render_state *rs;
     const rsm_coarse *grid;     /* NULL: every surface in full */
+    int min_agree;              /* nodes that must agree with a surface to read it from the grid */
     rsm_pass_fn full;
     uint32_t purpose;           /* of the pixel hash for `full` */
     float *plane;               /* 3 per pixel: the mean of rho E / pi over its samples */
@@ -168,6 +169,14 @@ static v3 bounce_full(const render_state *rs, const rsm_surface *s, int32_t tri,
 {
     (void)tri;
     return rsm_gather(rs->rsm_list, rs->n_rsm, &rs->gather, s->p, s->n, hash,
+                      rs->scratch ? &rs->scratch[thread] : NULL, evals, rays, NULL);
+}
+
+static v3 further_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
+                       int thread, int64_t *evals, int64_t *rays)
+{
+    (void)tri;
+    return rsm_gather(NULL, 0, &rs->further, s->p, s->n, hash,
                       rs->scratch ? &rs->scratch[thread] : NULL, evals, rays, NULL);
 }
 
@@ -231,7 +240,8 @@ static rsm_status irradiance_row_task(void *user, int64_t y, int thread)
                     px = (float)x + 0.5f;
                     py = (float)y + 0.5f;
                 }
-                if (pass->grid && rsm_coarse_lookup(pass->grid, cam, px, py, s.p, s.n, depth, &E)) {
+                if (pass->grid &&
+                    rsm_coarse_lookup(pass->grid, cam, px, py, s.p, s.n, depth, pass->min_agree, &E)) {
                     interpolated = 1;
                 } else {
                     E = pass->full(rs, &s, f->tri,
@@ -560,6 +570,9 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->rsm);
     rsm_free(ctx, (void *)rs->rsm_list);
     rsm_coarse_free(ctx, &rs->coarse);
+    rsm_coarse_free(ctx, &rs->further_grid);
+    rsm_free(ctx, rs->further_plane);
+    rsm_free(ctx, rs->further_rows);
     rsm_gather_scratch_free(ctx, rs->scratch);
     rsm_free(ctx, rs->scratch);
     rsm_rays_free(&rs->rays);
@@ -583,8 +596,9 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->world_rows);
 }
 
-rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, rsm_pass_fn full,
-                             uint32_t purpose, float **plane, int64_t **rows, int64_t *rays_stat)
+rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, int min_agree,
+                             rsm_pass_fn full, uint32_t purpose, float **plane, int64_t **rows,
+                             int64_t *rays_stat)
 {
     const int W = rs->set->width, H = rs->set->height;
     *plane = rsm_alloc(rs->ctx, (size_t)W * H, 3 * sizeof(float));
@@ -592,11 +606,51 @@ rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, rsm_pass_
     if (!*plane || !*rows) return RSM_ERR_NOMEM;
     int64_t *r = *rows;
     memset(r, 0, (size_t)H * 4 * sizeof(int64_t));
-    irradiance_pass pass = {rs, grid, full, purpose, *plane, r, r + H, r + 2 * H, r + 3 * H};
+    irradiance_pass pass = {rs, grid, min_agree, full, purpose, *plane, r, r + H, r + 2 * H, r + 3 * H};
     rsm_status st = rsm_parallel_for(rs->ctx, H, irradiance_row_task, &pass);
     if (st != RSM_OK) return st;
     if (rays_stat)
         for (int y = 0; y < H; y++) *rays_stat += pass.row_rays[y];
+    return RSM_OK;
+}
+
+/* The further bounces' stage (rsm_bounces.h): the points' light, added to the indirect plane.
+   It is a pass of its own, apart from the maps' bounce, because it is smoother: a thousand
+   points over the whole scene, each a surface's worth of light, where a map's texels carry the
+   sharp edges of a light's pool. So its grid is coarser, and a pixel reads it where one of its
+   nodes continues its surface (the maps' bounce needs three): every pixel then costs a lookup
+   but the grid's nodes and the few pixels no node agrees with, and not the points' sum that
+   the maps' gather would add at each pixel it gathers in full (the corners, the silhouettes).
+   Its nodes carry no sampling noise (the points are summed), so the grid has no filter. */
+static rsm_status further_stage(render_state *rs)
+{
+    rsm_ctx *ctx = rs->ctx;
+    const rsm_settings *set = rs->set;
+    rs->further = rs->gather;
+    rs->further.points = &rs->bounces.points;
+    const int use_grid = set->interpolation && set->interp_step > 1;
+    if (use_grid) {
+        /* The points' light changes over their spacing, sqrt(area each), at the fastest (their
+           squares' exact near field): nodes at most half that apart, as the camera sees the
+           middle of what it sees, and never closer than the maps' grid's. */
+        const float spacing = sqrtf(RSM_PI * rs->bounces.points.r2);
+        const v3 mid = v3_mul(v3_add(rs->visible.lo, rs->visible.hi), 0.5f);
+        const float depth = rsm_view_depth(&rs->cam, mid);
+        int step = (int)(0.5f * spacing / rsm_pixel_world(&rs->cam, depth));
+        step = clampi(step, set->interp_step, FURTHER_STEP_SCALE * set->interp_step);
+        rsm_camera_surfaces cs = {rs->scene, &rs->cam, &rs->vb};
+        rsm_status st = rsm_coarse_build(ctx, &cs, NULL, 0, &rs->further, step,
+                                         (uint32_t)set->seed, rs->scratch, &rs->further_grid);
+        if (st != RSM_OK) return st;
+        /* No contrast test either: that is for the maps' sampled light (rsm_coarse_lookup). */
+        rsm_free(ctx, rs->further_grid.var);
+        rs->further_grid.var = NULL;
+    }
+    rsm_status st = rsm_pipeline_pass(rs, use_grid ? &rs->further_grid : NULL, FURTHER_NODES_AGREE,
+                                      further_full, PURPOSE_FURTHER_PIXEL, &rs->further_plane, &rs->further_rows, NULL);
+    if (st != RSM_OK) return st;
+    const size_t n = 3 * (size_t)set->width * (size_t)set->height;
+    for (size_t i = 0; i < n; i++) rs->indirect[i] += rs->further_plane[i];
     return RSM_OK;
 }
 
@@ -872,8 +926,6 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
                            (uint32_t)set->seed, albedo_max, force ? INFINITY : first_bound,
                            prune, &rs.bounces);
     if (st != RSM_OK) goto done;
-    rs.gather.points = rs.bounces.point;
-    rs.gather.n_points = rs.bounces.n;
     if (stats) {
         stats->time_bounces = rsm_now() - t0;
         stats->bounces = rs.bounces.ran;
@@ -885,11 +937,10 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         snprintf(stats->bounce_reason, sizeof stats->bounce_reason, "%s", rs.bounces.why);
     }
 
-    /* 9. The gather on the coarse grid (the RSMs and the points). */
+    /* 9. The maps' gather on the coarse grid. */
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.5f, 0.15f);
-    const int gathered = rs.n_rsm > 0 || rs.bounces.n > 0;
-    rs.use_coarse = gathered && set->interpolation && set->interp_step > 1;
+    rs.use_coarse = rs.n_rsm > 0 && set->interpolation && set->interp_step > 1;
     if (rs.use_coarse) {
         rsm_camera_surfaces cs = {scene, &rs.cam, &rs.vb};
         st = rsm_coarse_build(&ctx, &cs, rs.rsm_list, rs.n_rsm, &rs.gather, set->interp_step,
@@ -901,7 +952,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     /* 10. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.65f, 0.2f);
-    if (gathered) {
+    if (rs.n_rsm > 0 || rs.bounces.n > 0) {
         if (out->indirect) {
             rs.indirect = out->indirect;
         } else {
@@ -912,13 +963,27 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             }
             rs.own_indirect = 1;
         }
-        irradiance_pass bounce = {&rs, rs.use_coarse ? &rs.coarse : NULL, bounce_full,
+        if (rs.n_rsm == 0) /* the points' light alone (the world's, the emitters'): from zero */
+            memset(rs.indirect, 0, (size_t)set->width * H * 3 * sizeof(float));
+    }
+    if (rs.n_rsm > 0) {
+        irradiance_pass bounce = {&rs, rs.use_coarse ? &rs.coarse : NULL, NODES_AGREE, bounce_full,
                                   PURPOSE_SHADE_GATHER, rs.indirect, rs.row_evals, rs.row_interp,
                                   rs.row_surface, rs.row_rays};
         st = rsm_parallel_for(&ctx, H, irradiance_row_task, &bounce);
         if (st != RSM_OK) goto done;
     }
     if (stats) stats->time_interp = rsm_now() - t0;
+
+    /* 10b. The further bounces' light (the points: the lamps' bounces after the first, every
+       bounce of the world's and the emitters' light): at the coarser grid's nodes, then per
+       pixel from them. */
+    t0 = rsm_now();
+    if (rs.bounces.n > 0) {
+        st = further_stage(&rs);
+        if (st != RSM_OK) goto done;
+    }
+    if (stats) stats->time_bounces += rsm_now() - t0;
 
     /* 11. Direct light, emission and the pixels of every plane. */
     t0 = rsm_now();
@@ -935,9 +1000,17 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             interp += rs.row_interp[y];
             surf += rs.row_surface[y];
         }
+        if (rs.further_rows) { /* the further bounces' pass (its counters: rows of 4, see run_pass) */
+            evals += rsm_coarse_evals(&rs.further_grid); /* 0 without a grid (no rows) */
+            rays += rsm_coarse_rays(&rs.further_grid);
+            for (int y = 0; y < H; y++) {
+                evals += rs.further_rows[y];
+                rays += rs.further_rows[3 * H + y];
+            }
+        }
         stats->gather_samples = evals;
         stats->visibility_rays = rays;
-        stats->interpolated_share = surf > 0 && gathered ? (double)interp / (double)surf : 0.0;
+        stats->interpolated_share = surf > 0 && rs.n_rsm > 0 ? (double)interp / (double)surf : 0.0;
         stats->threads = ctx.threads;
         stats->plan_emission = rs.has_emission;
         stats->plan_background = rs.has_background;

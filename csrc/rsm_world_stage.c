@@ -101,11 +101,11 @@ rsm_status rsm_world_stage(render_state *rs)
             return RSM_OK;
         }
     }
-    rsm_status st = rsm_pipeline_pass(rs, use_grid ? &rs->world_grid : NULL, world_full, PURPOSE_WORLD_PIXEL,
+    rsm_status st = rsm_pipeline_pass(rs, use_grid ? &rs->world_grid : NULL, NODES_AGREE, world_full, PURPOSE_WORLD_PIXEL,
                              &rs->world_direct, &rs->world_rows,
                              rs->stats ? &rs->stats->world_rays : NULL);
     if (st != RSM_OK || !rs->world_light.sun) return st;
     /* A map's sun: sharp, so at every pixel (its rays toward the sun only). */
-    return rsm_pipeline_pass(rs, NULL, world_sun_full, PURPOSE_WORLD_SUN, &rs->world_sun, &rs->world_rows,
+    return rsm_pipeline_pass(rs, NULL, NODES_AGREE, world_sun_full, PURPOSE_WORLD_SUN, &rs->world_sun, &rs->world_rows,
                     rs->stats ? &rs->stats->world_rays : NULL);
 }
