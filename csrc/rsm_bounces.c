@@ -204,6 +204,9 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
         say_what_bounced(out, n_rsm, direct);
         return RSM_OK;
     }
+    /* Zeroed before any path to `done`, which frees it. */
+    rsm_points lit_points;
+    memset(&lit_points, 0, sizeof lit_points);
     const int n_sides = 2 * n_points;
     side *sides = rsm_alloc(ctx, (size_t)n_sides, sizeof(side));
     float *flux = rsm_alloc(ctx, (size_t)n_sides * 3, sizeof(float));
@@ -218,8 +221,6 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
         goto done;
     }
     rsm_texel *lit = (rsm_texel *)(((uintptr_t)lit_block + 31u) & ~(uintptr_t)31u);
-    rsm_points lit_points;
-    memset(&lit_points, 0, sizeof lit_points);
     out->point = (rsm_texel *)(((uintptr_t)out->block + 31u) & ~(uintptr_t)31u);
     float area;
     st = place(ctx, scene, n_points, seed, sides, &area);
