@@ -1,89 +1,23 @@
 /* rsm_render.c: the pipeline. Validate, rasterize the camera view, make the render plan (what
  * each light and the world get and why), render the planned shadow maps and RSMs, build the
- * ray tracer, carry the bounces after the first on points over the scene, gather on the coarse
- * grid, add the indirect light per pixel, add the world's light (rsm_world.c) and the
- * emitters', then shade each pixel's fragments (its camera samples grouped by triangle, shadows
- * tested per sample) and resolve the pixels (box filter). Each stage is a parallel loop whose
- * tasks own their output rows. */
+ * ray tracer, add the world's light (rsm_world.c) and the emitters', carry the bounces on
+ * points over the scene (the lamps' after the first, every one of the world's and the
+ * emitters'), gather on the coarse grid, add the indirect light per pixel, then shade each
+ * pixel's fragments (its camera samples grouped by triangle, shadows tested per sample) and
+ * resolve the pixels (box filter). Each stage is a parallel loop whose tasks own their output
+ * rows. */
 #include <float.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 
-#include "rsm_bounces.h"
-#include "rsm_interp.h"
-#include "rsm_shadow.h"
+#include "rsm_pipeline.h"
 #include "rsm_texture.h"
 #include "rsm_validate.h"
-#include "rsm_emission.h"
-#include "rsm_light_grid.h"
-#include "rsm_world.h"
 
 /* Sun RSMs cover what the camera sees grown by this share of its extent on each side: bounce
    light comes from surfaces near the visible ones. */
 #define SUN_RSM_GROW 0.5f
-
-/* Purposes of the pixel hash; a shadow's are 1 + 8 x its part (never 5 or 6 mod 8). */
-enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2, PURPOSE_WORLD_PIXEL = 6, PURPOSE_WORLD_SUN = 7,
-       PURPOSE_EMIT_PIXEL = 12, PURPOSE_FURTHER_PIXEL = 13 };
-
-/* The maps' bounce and the world's light are read from the grid where 3 of a pixel's 4 nodes
-   agree with its surface; the further bounces' light, where one does (see further_stage). */
-enum { NODES_AGREE = 3, FURTHER_NODES_AGREE = 1 };
-/* The further bounces' grid has nodes up to this many times farther apart than the maps'. */
-enum { FURTHER_STEP_SCALE = 2 };
-
-typedef struct render_state {
-    rsm_ctx *ctx;
-    const rsm_scene *scene;
-    const rsm_settings *set;
-    rsm_output *out;
-    rsm_view cam;
-    rsm_vbuffer vb;
-    int n_lights;
-    rsm_light *lights;
-    int *light_direct, *light_shadow, *light_rsm; /* the plan: per light, what it gets */
-    double *light_bound;        /* per light: the plan's bound on the radiance its bounce adds */
-    int *n_parts;               /* per light: the parts of its direct light (rsm_light_parts) */
-    rsm_light *part;            /* RSM_MAX_PARTS per light */
-    rsm_shadow_map *shadow;     /* RSM_MAX_PARTS per light, one per part; views.n == 0: none */
-    rsm_rsm *rsm;               /* one per light */
-    const rsm_rsm **rsm_list;   /* the lights that are gathered */
-    int n_rsm;
-    rsm_gather_params gather;
-    float *directions;          /* the gather pattern's directions, 2 x samples */
-    float *tri_plane;           /* per triangle plane, for the shadow test (made on first use) */
-    rsm_rays rays;              /* the ray tracer over the scene (built when the plan needs it) */
-    rsm_gather_scratch *scratch;/* one per thread, for gathers with visibility */
-    rsm_bounces bounces;        /* the points that carry bounces 2 and on */
-    rsm_gather_params further;  /* their gather: the points alone, no map */
-    rsm_coarse further_grid;    /* its irradiance at nodes FURTHER_STEP_SCALE x the grid's step apart */
-    float *further_plane;       /* 3 per pixel: the further bounces' radiance */
-    int64_t *further_rows;      /* 4 per camera row: their pass's counters */
-    rsm_coarse coarse;
-    int use_coarse;
-    int has_emission, has_background;
-    rsm_bounds *row_bounds;     /* visible bounds per camera row */
-    int64_t *row_evals, *row_interp, *row_surface, *row_rays;
-    float *indirect;            /* 3 per pixel: indirect radiance (the output plane, or scratch) */
-    int own_indirect;           /* indirect is scratch of ours */
-    int use_world;              /* the plan: the world's light is evaluated */
-    rsm_world_light world_light;
-    rsm_coarse world_grid;      /* its irradiance at the grid's nodes */
-    float *world_direct;        /* 3 per pixel: its diffuse radiance (shadowed), or NULL */
-    float *world_sun;           /* 3 per pixel: that of a world map's sun, or NULL */
-    int64_t *world_rows;        /* 4 per camera row: the world passes' counters */
-    int use_emitters;           /* the plan: emissive surfaces light the scene */
-    rsm_emitters emitters;
-    float *emit_direct;         /* 3 per pixel: their diffuse radiance (shadowed), or NULL */
-    int64_t *emit_rows;         /* 4 per camera row: the emitters' pass's counters */
-    rsm_bounds world, visible;  /* boxes of the scene and of what the camera sees */
-    float albedo_max;           /* the brightest albedo anywhere */
-    rsm_bounds *groups;         /* boxes of runs of triangles, for the plan's bounds */
-    uint32_t *order;            /* the triangles in the runs' order (along a Morton curve) */
-    size_t n_groups;
-    rsm_stats *stats;           /* may be NULL */
-} render_state;
 
 static rsm_status visible_row_task(void *user, int64_t y, int thread)
 {
@@ -224,8 +158,7 @@ typedef struct irradiance_pass {
     render_state *rs;
     const rsm_coarse *grid;     /* NULL: every surface in full */
     int min_agree;              /* nodes that must agree with a surface to read it from the grid */
-    v3 (*full)(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
-               int thread, int64_t *evals, int64_t *rays);
+    rsm_pass_fn full;
     uint32_t purpose;           /* of the pixel hash for `full` */
     float *plane;               /* 3 per pixel: the mean of rho E / pi over its samples */
     int64_t *row_evals, *row_interp, *row_surface, *row_rays; /* per camera row */
@@ -247,36 +180,19 @@ static v3 further_full(const render_state *rs, const rsm_surface *s, int32_t tri
                       rs->scratch ? &rs->scratch[thread] : NULL, evals, rays, NULL);
 }
 
-/* The world's light at a grid node (rsm_grid_irradiance_fn) and at a pixel; the emitters'. */
-static v3 world_node(const void *user, const rsm_surface *s, int32_t tri, uint32_t hash, int64_t *rays)
+/* Pass 0 of the bounce points (rsm_bounces.h): the world's light (its sky and its sun) and the
+   emitters', shadowed, at a point on either side of a surface (whose normal is its geometric
+   one); the hashes are the points', apart from the pixels'. */
+static v3 seed_irradiance(const void *user, v3 p, v3 n, int32_t tri, uint32_t hash, int64_t *rays)
 {
-    (void)tri;
-    return rsm_world_irradiance((const rsm_world_light *)user, s->p, s->n, s->ng, hash, rays);
-}
-
-static v3 world_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
-                     int thread, int64_t *evals, int64_t *rays)
-{
-    (void)thread;
-    (void)evals;
-    return world_node(&rs->world_light, s, tri, hash, rays);
-}
-
-static v3 world_sun_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
-                         int thread, int64_t *evals, int64_t *rays)
-{
-    (void)thread;
-    (void)evals;
-    (void)tri;
-    return rsm_world_sun_irradiance(&rs->world_light, s->p, s->n, s->ng, hash, rays);
-}
-
-static v3 emit_full(const render_state *rs, const rsm_surface *s, int32_t tri, uint32_t hash,
-                    int thread, int64_t *evals, int64_t *rays)
-{
-    (void)thread;
-    (void)evals;
-    return rsm_emitters_irradiance(&rs->emitters, s->p, s->n, s->ng, tri, hash, rays);
+    const render_state *rs = (const render_state *)user;
+    v3 E = v3_make(0, 0, 0);
+    if (rs->seed_world)
+        E = v3_add(rsm_world_irradiance(&rs->world_light, p, n, n, hash, rays),
+                   rsm_world_sun_irradiance(&rs->world_light, p, n, n, hash, rays));
+    if (rs->seed_emitters)
+        E = v3_add(E, rsm_emitters_irradiance(&rs->emitters, p, n, n, tri, hash, rays));
+    return E;
 }
 
 /* One row of an irradiance pass: per pixel, the mean over its camera samples of rho E / pi,
@@ -548,13 +464,7 @@ static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
     va_end(ap);
 }
 
-/* Adds a sentence to the world's or the emitters' reason (NULL: no stats), as plan_reason. */
-static void stage_reason(char *reason, const char *fmt, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 2, 3)))
-#endif
-    ;
-static void stage_reason(char *reason, const char *fmt, ...)
+void rsm_stage_reason(char *reason, const char *fmt, ...)
 {
     if (!reason) return;
     va_list ap;
@@ -563,7 +473,7 @@ static void stage_reason(char *reason, const char *fmt, ...)
     va_end(ap);
 }
 _Static_assert(sizeof ((rsm_stats *)0)->world_reason == sizeof ((rsm_stats *)0)->emit_reason,
-               "stage_reason writes either");
+               "rsm_stage_reason writes either");
 
 /* Runs of triangle groups one task boxes (rsm_triangle_group_bounds). */
 enum { GROUP_TASK = 256 };
@@ -640,74 +550,6 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
     return RSM_OK;
 }
 
-/* The brightest radiance the world sends from any direction: its colour, or its map's
-   multiplier times the map's brightest texel. */
-static float world_max_radiance(const rsm_scene *sc)
-{
-    const float L = v3_max3(v3_load(sc->world));
-    if (!sc->world_map) return L;
-    float texel_max = 0.0f;
-    const size_t n = (size_t)sc->world_map_width * (size_t)sc->world_map_height * 3;
-    for (size_t i = 0; i < n; i++) texel_max = fmaxf(texel_max, sc->world_map[i]);
-    return L * texel_max;
-}
-
-/* The plan of the world's light: left out for a black world, when the camera sees no surface,
-   and when it cannot change a pixel by prune_radiance (a surface of albedo rho under a world
-   no brighter than L reflects at most rho L). */
-static rsm_status plan_world(render_state *rs)
-{
-    const rsm_settings *set = rs->set;
-    const float L_max = world_max_radiance(rs->scene);
-    const int force = set->force_all;
-    if (!(L_max > 0.0f)) {
-        stage_reason(rs->stats ? rs->stats->world_reason : NULL, "the world is black (or of strength 0): no world light");
-        return RSM_OK;
-    }
-    if (rs->visible.empty && !force) {
-        stage_reason(rs->stats ? rs->stats->world_reason : NULL, "the camera sees no surface: no world light");
-        return RSM_OK;
-    }
-    const double bound = (double)rs->albedo_max * (double)L_max;
-    if (!force && !(bound >= (double)set->prune_radiance)) {
-        stage_reason(rs->stats ? rs->stats->world_reason : NULL, "the world adds at most %.3g to a pixel, below %.3g: no world light",
-                     bound, (double)set->prune_radiance);
-        return RSM_OK;
-    }
-    rs->use_world = 1;
-    return rsm_world_prepare(rs->ctx, rs->scene, set->world_samples, &rs->world_light);
-}
-
-/* The plan of the emissive surfaces' light on others: left out when nothing emits, when the
-   camera sees no surface, and when it cannot change a pixel by prune_radiance (a surface of
-   albedo rho lit by emitters no brighter than L_e reflects at most rho L_e). */
-static rsm_status plan_emitters(render_state *rs)
-{
-    const rsm_settings *set = rs->set;
-    if (!rs->has_emission) {
-        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "no surface emits: no emitter light");
-        return RSM_OK;
-    }
-    if (rs->visible.empty && !set->force_all) {
-        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "the camera sees no surface: no emitter light");
-        return RSM_OK;
-    }
-    rsm_status st = rsm_emitters_build(rs->ctx, rs->scene, set->emitter_samples, &rs->emitters);
-    if (st != RSM_OK) return st;
-    if (rs->emitters.n == 0) {
-        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "the emitting triangles have no area: no emitter light");
-        return RSM_OK;
-    }
-    const double bound = (double)rs->albedo_max * (double)rs->emitters.radiance_max;
-    if (!set->force_all && !(bound >= (double)set->prune_radiance)) {
-        stage_reason(rs->stats ? rs->stats->emit_reason : NULL, "the emitters add at most %.3g to a pixel, below %.3g: no "
-                    "emitter light", bound, (double)set->prune_radiance);
-        return RSM_OK;
-    }
-    rs->use_emitters = 1;
-    return RSM_OK;
-}
-
 static void free_state(rsm_ctx *ctx, render_state *rs)
 {
     rsm_vbuffer_free(ctx, &rs->vb);
@@ -754,13 +596,9 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->world_rows);
 }
 
-/* An irradiance pass over every pixel into a plane of its own (*plane, 3 floats per pixel, made
-   here), with the per-row counters *rows (4 per row, made on first use, reset here); the rays
-   it traced are added to *rays_stat (may be NULL). */
-static rsm_status run_pass(render_state *rs, const rsm_coarse *grid, int min_agree,
-                           v3 (*full)(const render_state *, const rsm_surface *, int32_t, uint32_t,
-                                      int, int64_t *, int64_t *),
-                           uint32_t purpose, float **plane, int64_t **rows, int64_t *rays_stat)
+rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, int min_agree,
+                             rsm_pass_fn full, uint32_t purpose, float **plane, int64_t **rows,
+                             int64_t *rays_stat)
 {
     const int W = rs->set->width, H = rs->set->height;
     *plane = rsm_alloc(rs->ctx, (size_t)W * H, 3 * sizeof(float));
@@ -808,62 +646,12 @@ static rsm_status further_stage(render_state *rs)
         rsm_free(ctx, rs->further_grid.var);
         rs->further_grid.var = NULL;
     }
-    rsm_status st = run_pass(rs, use_grid ? &rs->further_grid : NULL, FURTHER_NODES_AGREE, further_full,
-                             PURPOSE_FURTHER_PIXEL, &rs->further_plane, &rs->further_rows, NULL);
+    rsm_status st = rsm_pipeline_pass(rs, use_grid ? &rs->further_grid : NULL, FURTHER_NODES_AGREE,
+                                      further_full, PURPOSE_FURTHER_PIXEL, &rs->further_plane, &rs->further_rows, NULL);
     if (st != RSM_OK) return st;
     const size_t n = 3 * (size_t)set->width * (size_t)set->height;
     for (size_t i = 0; i < n; i++) rs->indirect[i] += rs->further_plane[i];
     return RSM_OK;
-}
-
-/* The world's stage: its grid (unless interpolation is off), then its pass over the pixels.
-   When no node of the grid sees the world (a closed room seen from inside), the pixels are
-   left out: what the grid's nodes cannot see, the surfaces between them hardly can. */
-static rsm_status world_stage(render_state *rs)
-{
-    rsm_ctx *ctx = rs->ctx;
-    const rsm_settings *set = rs->set;
-    rs->world_light.rays = &rs->rays;
-    const int use_grid = set->interpolation && set->interp_step > 1;
-    if (use_grid) {
-        rsm_camera_surfaces cs = {rs->scene, &rs->cam, &rs->vb};
-        rsm_status st = rsm_light_grid_build(ctx, &cs, world_node, &rs->world_light,
-                                             RSM_WORLD_PURPOSE_NODE, set->interp_step,
-                                             (uint32_t)set->seed, &rs->world_grid);
-        if (st != RSM_OK) return st;
-        const size_t n = (size_t)rs->world_grid.gw * rs->world_grid.gh;
-        int lit = 0, nodes = 0;
-        for (size_t i = 0; i < n; i++) {
-            nodes += rs->world_grid.valid[i];
-            lit |= rs->world_grid.valid[i] && v3_max3(v3_load(rs->world_grid.E + 3 * i)) > 0.0f;
-        }
-        if (rs->stats) rs->stats->world_rays += rsm_coarse_rays(&rs->world_grid);
-        if (!lit && !set->force_all) {
-            stage_reason(rs->stats ? rs->stats->world_reason : NULL, "none of the %d grid nodes on a surface sees the world (a closed "
-                         "room): no world light on the pixels", nodes);
-            rs->use_world = 0;
-            return RSM_OK;
-        }
-    }
-    rsm_status st = run_pass(rs, use_grid ? &rs->world_grid : NULL, NODES_AGREE, world_full, PURPOSE_WORLD_PIXEL,
-                             &rs->world_direct, &rs->world_rows,
-                             rs->stats ? &rs->stats->world_rays : NULL);
-    if (st != RSM_OK || !rs->world_light.sun) return st;
-    /* A map's sun: sharp, so at every pixel (its rays toward the sun only). */
-    return run_pass(rs, NULL, NODES_AGREE, world_sun_full, PURPOSE_WORLD_SUN, &rs->world_sun, &rs->world_rows,
-                    rs->stats ? &rs->stats->world_rays : NULL);
-}
-
-/* The emitters' stage: their light at every pixel. Not on the grid: near an emitter its light
-   changes over less than the grid's spacing (the glow on a ceiling around a lamp), and its
-   shadows are sharper than the sky's: on the Cornell box lit by its ceiling quad the grid's
-   error against Cycles, away from the lamp, was nine times the per-pixel one (measured when
-   the stage was written; the test's figures are in tests/figures.json). */
-static rsm_status emitters_stage(render_state *rs)
-{
-    rs->emitters.rays = &rs->rays;
-    return run_pass(rs, NULL, NODES_AGREE, emit_full, PURPOSE_EMIT_PIXEL, &rs->emit_direct, &rs->emit_rows,
-                    rs->stats ? &rs->stats->emitter_rays : NULL);
 }
 
 rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_output *out,
@@ -989,9 +777,9 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     if (st != RSM_OK) goto done;
     st = rsm_parallel_for(&ctx, rs.n_lights, plan_light_task, &rs);
     if (st != RSM_OK) goto done;
-    st = plan_world(&rs);
+    st = rsm_world_plan(&rs);
     if (st != RSM_OK) goto done;
-    st = plan_emitters(&rs);
+    st = rsm_emitters_plan(&rs);
     if (st != RSM_OK) goto done;
     const double t_plan = rsm_now() - t0;
     const int force = set->force_all;
@@ -1066,7 +854,26 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         if (stats) stats->time_rays = rsm_now() - t0;
     }
 
-    /* 5. The gather's pattern, and each thread's room for its samples with visibility. */
+    /* 5. The world's light: at the grid's nodes, then per pixel from them (in full off them).
+       Before the bounces: a closed room's world is left out here, and bounces nothing. */
+    t0 = rsm_now();
+    rsm_progress_stage(&ctx, 0.3f, 0.05f);
+    if (rs.use_world) {
+        st = rsm_world_stage(&rs);
+        if (st != RSM_OK) goto done;
+    }
+    if (stats) stats->time_world = rsm_now() - t0;
+
+    /* 6. The emitters' light, at every pixel. */
+    t0 = rsm_now();
+    rsm_progress_stage(&ctx, 0.35f, 0.05f);
+    if (rs.use_emitters) {
+        st = rsm_emitters_stage(&rs);
+        if (st != RSM_OK) goto done;
+    }
+    if (stats) stats->time_emitters = rsm_now() - t0;
+
+    /* 7. The gather's pattern, and each thread's room for its samples with visibility. */
     rs.gather.samples = set->samples;
     rs.gather.radius = set->radius;
     rs.gather.weighting = set->weighting;
@@ -1078,7 +885,19 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     rsm_gather_directions(rs.directions, set->samples);
     rs.gather.directions = rs.directions;
-    const int further = rs.n_rsm > 0 && set->bounces > 1;
+    /* The world's and the emitters' light seeds the bounce points (pass 0, rsm_bounces.h),
+       which leave it out where the plan's bound says its bounce cannot change a pixel. */
+    const double prune = force ? 0.0 : (double)set->prune_radiance;
+    rs.seed_world = set->indirect && rs.use_world;
+    rs.seed_emitters = set->indirect && rs.use_emitters;
+    const rsm_bounce_seed seed = {
+        rs.seed_world || rs.seed_emitters ? seed_irradiance : NULL, &rs,
+        force ? INFINITY
+              : (rs.seed_world ? rs.world_bound : 0.0) + (rs.seed_emitters ? rs.emit_bound : 0.0),
+        rs.seed_world && rs.seed_emitters ? "the world's and the emitters'"
+                                          : rs.seed_world ? "the world's" : "the emitters'"};
+    const int seeded = seed.irradiance != NULL && set->bounce_points > 0;
+    const int further = (rs.n_rsm > 0 && set->bounces > 1) || seeded;
     if (rs.rays.scene && set->visibility > 0) {
         rs.gather.rays = &rs.rays;
         rs.gather.vis_rays = set->visibility == 1 ? set->visibility_rays : 0;
@@ -1095,27 +914,32 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         if (st != RSM_OK) goto done;
     }
 
-    /* 6. The further bounces: points over the scene carry light bounced twice and more. */
+    /* 8. The further bounces: points over the scene carry the lamps' light bounced twice and
+       more, and every bounce of the world's and the emitters'. */
     t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.3f, 0.1f);
+    rsm_progress_stage(&ctx, 0.4f, 0.1f);
     double first_bound = 0.0;
     for (int l = 0; l < rs.n_lights; l++)
         if (rs.light_rsm[l]) first_bound += rs.light_bound[l];
     st = rsm_bounces_build(&ctx, scene, rs.rsm_list, rs.n_rsm, &rs.gather, rs.scratch,
-                           further ? set->bounces : 1, set->bounce_points, (uint32_t)set->seed,
-                           albedo_max, force ? INFINITY : first_bound, force ? 0.0 : set->prune_radiance,
-                           &rs.bounces);
+                           seeded ? &seed : NULL, further ? set->bounces : 1, set->bounce_points,
+                           (uint32_t)set->seed, albedo_max, force ? INFINITY : first_bound,
+                           prune, &rs.bounces);
     if (st != RSM_OK) goto done;
     if (stats) {
         stats->time_bounces = rsm_now() - t0;
         stats->bounces = rs.bounces.ran;
         stats->bounce_points = rs.bounces.n;
+        stats->bounce_lights = rs.n_rsm;
+        stats->bounce_world = rs.bounces.seeded && rs.seed_world;
+        stats->bounce_emitters = rs.bounces.seeded && rs.seed_emitters;
+        stats->bounce_rays = rs.bounces.rays;
         snprintf(stats->bounce_reason, sizeof stats->bounce_reason, "%s", rs.bounces.why);
     }
 
-    /* 7. The gather on the coarse grid. */
+    /* 9. The maps' gather on the coarse grid. */
     t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.4f, 0.2f);
+    rsm_progress_stage(&ctx, 0.5f, 0.15f);
     rs.use_coarse = rs.n_rsm > 0 && set->interpolation && set->interp_step > 1;
     if (rs.use_coarse) {
         rsm_camera_surfaces cs = {scene, &rs.cam, &rs.vb};
@@ -1125,10 +949,10 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     if (stats) stats->time_gather = rsm_now() - t0;
 
-    /* 8. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
+    /* 10. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
     t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.6f, 0.15f);
-    if (rs.n_rsm > 0) {
+    rsm_progress_stage(&ctx, 0.65f, 0.2f);
+    if (rs.n_rsm > 0 || rs.bounces.n > 0) {
         if (out->indirect) {
             rs.indirect = out->indirect;
         } else {
@@ -1139,6 +963,10 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             }
             rs.own_indirect = 1;
         }
+        if (rs.n_rsm == 0) /* the points' light alone (the world's, the emitters'): from zero */
+            memset(rs.indirect, 0, (size_t)set->width * H * 3 * sizeof(float));
+    }
+    if (rs.n_rsm > 0) {
         irradiance_pass bounce = {&rs, rs.use_coarse ? &rs.coarse : NULL, NODES_AGREE, bounce_full,
                                   PURPOSE_SHADE_GATHER, rs.indirect, rs.row_evals, rs.row_interp,
                                   rs.row_surface, rs.row_rays};
@@ -1147,31 +975,15 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     if (stats) stats->time_interp = rsm_now() - t0;
 
-    /* 8b. The further bounces' light: at the coarser grid's nodes, then per pixel from them. */
+    /* 10b. The further bounces' light (the points: the lamps' bounces after the first, every
+       bounce of the world's and the emitters' light): at the coarser grid's nodes, then per
+       pixel from them. */
     t0 = rsm_now();
-    if (rs.n_rsm > 0 && rs.bounces.n > 0) {
+    if (rs.bounces.n > 0) {
         st = further_stage(&rs);
         if (st != RSM_OK) goto done;
     }
     if (stats) stats->time_bounces += rsm_now() - t0;
-
-    /* 9. The world's light: at the grid's nodes, then per pixel from them (in full off them). */
-    t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.75f, 0.05f);
-    if (rs.use_world) {
-        st = world_stage(&rs);
-        if (st != RSM_OK) goto done;
-    }
-    if (stats) stats->time_world = rsm_now() - t0;
-
-    /* 10. The emitters' light, at every pixel. */
-    t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.8f, 0.05f);
-    if (rs.use_emitters) {
-        st = emitters_stage(&rs);
-        if (st != RSM_OK) goto done;
-    }
-    if (stats) stats->time_emitters = rsm_now() - t0;
 
     /* 11. Direct light, emission and the pixels of every plane. */
     t0 = rsm_now();
