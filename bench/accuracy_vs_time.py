@@ -1,32 +1,55 @@
-"""Accuracy against time: RSM settings and Cycles sample counts against a Cycles reference.
+"""Accuracy against time: RSM settings and its peers against a Cycles reference.
 
     .venv/bin/python bench/accuracy_vs_time.py                       (the bpy module)
     blender -b --factory-startup --python bench/accuracy_vs_time.py -- [options]
 
-For each scene (the bundled example ``cornell_box`` from examples/cornell_box.blend, and
-``sun_room`` from tests/blender/scenes.py; any scene of that file can be named) it renders a
-Cycles reference with one diffuse bounce (two seeds of many samples, averaged; cached in
-bench/out/cache with the settings in the file name), then sweeps RSM settings (camera samples,
-gather samples, map size, interpolation on/off and its step, radius) and Cycles sample counts.
+At 256 x 256 (--res) it measures three kinds of case, each against a Cycles reference of its
+own (two seeds of many samples, averaged; cached in bench/out/cache with the settings in the
+file name), with as many diffuse bounces in the reference as the case renders:
+
+- **sweep** (``cornell_box``, the bundled examples/cornell_box.blend, and ``sun_room`` from
+  tests/blender/scenes.py), one diffuse bounce: a sweep of RSM settings (camera samples, gather
+  samples, map size, interpolation on/off and its step, radius, visibility), raw Cycles at
+  each sample count, Cycles with OpenImageDenoise at each sample count in two qualities (Fast:
+  denoising_quality FAST, prefilter FAST; High: HIGH, prefilter ACCURATE) and EEVEE Next with
+  ray-traced GI (Blender 4.2+; its image only: here it renders in software GL, so its time is
+  no measure of EEVEE on a GPU). The presets and the README figure come from these.
+- **bounces** (issue 14: ``cornell_spot`` and ``sun_room`` of tests/blender/scenes.py at 1, 2
+  and 4 bounces): RSM's default settings with scene.rsm.bounces = N against Cycles with N
+  diffuse bounces, raw Cycles at N bounces as the peer. A bounce count that a sweep case
+  already renders (the sun room at 1) is taken from it. To keep the full study under 40
+  minutes on this 2-core machine these cases measure RSM at its defaults only, raw Cycles up
+  to 128 spp, against references of 2 x 1024 spp (their noise is taken out as everywhere).
+- **light** (issue 15: ``world_hdri``, Suzanne under a sky map with a sun, and
+  ``cornell_emitter``, the Cornell box lit only by its ceiling quad, from
+  tests/blender/world_scenes.py) at --light-bounces diffuse bounces (default 0: the bounce of
+  the world's and the emitters' light is not built yet; 1 measures it once it is): RSM at its
+  defaults and a few camera and world/emitter sample counts, raw and denoised Cycles, EEVEE.
+
 Every render is timed in this one Blender process as an artist waits for it (the time of
-``bpy.ops.render.render``: export to pixels, median of --repeat runs after one warm-up render),
-and compared with the reference: relative RMSE, mean bias and FLIP (flip-evaluator, LDR on the
-sRGB image as shown with the Standard view).
+``bpy.ops.render.render``: export to pixels, median of --repeat runs after one warm-up render;
+EEVEE renders once) and compared with the reference: relative RMSE, mean bias, and display
+errors on the sRGB image as shown with the Standard view: sRGB RMSE, FLIP (flip-evaluator,
+LDR) and the share of pixels whose 8-bit display value is off by more than 0.016 in a channel
+(Blender's render tests' measure), all from addon/rsm_render/metrics.py.
 
 The reference has noise of its own, measured from its two seeds. It adds to every measured
-error in quadrature, so the errors plotted and compared are corrected for it,
-sqrt(measured^2 - noise^2); the CSV has both.
+relative RMSE in quadrature, so the relative RMSEs plotted and compared are corrected for it,
+sqrt(measured^2 - noise^2); the CSV has both. The display errors are as measured (the CSV has
+the same figures between the reference's two seeds, as a floor).
 
-Writes into --out (bench/out): accuracy.csv, accuracy_<scene>.png and accuracy_<scene>.md;
-prints a summary: RSM at its default against Cycles at equal error and at equal time. With the
-cornell_box scene it also writes the quality presets the addon offers
+Writes into --out (bench/out): accuracy.csv, accuracy_<case>.png and accuracy_<case>.md,
+accuracy_summary.md (per case RSM's default against the fastest denoised Cycles at equal
+error, by relative RMSE and by FLIP; the bounce axis) and summary.txt, and prints the summary.
+With the cornell_box case it also writes the quality presets the addon offers
 (addon/rsm_render/presets.json, picked from the Pareto front of the RSM settings), the README
-figure (bench/accuracy_cornell.png) and the README table between its markers; --smoke writes
-those into --out instead.
+figure (bench/accuracy_cornell.png) and the README table between its markers (the summary and
+the Cornell box's table); --smoke writes those into --out instead.
 
 The renders need Blender; the analysis needs numpy, flip-evaluator and matplotlib (the
 venv's). Under Blender 3.4, whose Python lacks the last two, the renders are saved in --out
-and the analysis runs in .venv/bin/python (``--analyse DIR`` does only that part).
+and the analysis runs in .venv/bin/python (``--analyse DIR`` does only that part). Debian's
+3.4 has no OpenImageDenoise and no EEVEE Next: there those peers are left out, and said so.
 """
 
 import argparse
@@ -76,10 +99,28 @@ STAGES = ("Export", "Raster", "Shadow", "RSM", "Rays", "Bounces", "Gather", "Int
 _STAGE_RE = re.compile(r"(" + "|".join(re.escape(s) for s in STAGES) + r") ([0-9.]+)s")
 
 CYCLES_SPP = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512)
+# Denoised Cycles: from 128 spp on it is far below every RSM setting's error on these scenes,
+# and each count costs as much as raw Cycles' does.
+DENOISE_SPP = (1, 2, 4, 8, 16, 32, 64, 128)
+# (name, denoising_quality, denoising_prefilter): the two ends Blender 4.1+ offers (BALANCED
+# lies between). Blender 4.0 has the prefilter only; Debian's 3.4 has no OpenImageDenoise.
+DENOISERS = (("fast", "FAST", "FAST"), ("high", "HIGH", "ACCURATE"))
+DENOISER_LABELS = {"fast": "Cycles + OIDN Fast", "high": "Cycles + OIDN High"}
+EEVEE_ENGINE = "BLENDER_EEVEE_NEXT"  # 4.2 to 4.5 (EEVEE Next); none in 3.4
+EEVEE_SAMPLES = 16
 REF_SAMPLES = 2048
+AXIS_REF_SAMPLES = 1024  # the bounce and light cases' references (2 seeds each)
 REF_SEEDS = (1, 2)     # never the sweep's seed: a reference sharing its sample sequence with a
 SWEEP_SEED = 0         # sweep render would make that render's error look smaller
 SCENES = ("cornell_box", "sun_room")
+BOUNCE_SCENES = ("cornell_spot", "sun_room")
+BOUNCE_COUNTS = (1, 2, 4)
+BOUNCE_SPP = (1, 2, 4, 8, 16, 32, 64, 128)
+LIGHT_SCENES = ("world_hdri", "cornell_emitter")
+LIGHT_BOUNCES = 0  # the world's and the emitters' bounce is not built yet (issue 15)
+AXES = ("sweep", "bounces", "light")
+# RSM settings the light cases vary besides the camera samples (names of scene.rsm).
+LIGHT_KEYS = ("world_samples", "emitter_samples")
 
 # Preset picking on the Pareto front (see pick_presets).
 PRESET_RULES = (
@@ -99,6 +140,20 @@ srgb = metrics.srgb
 rel_rmse = metrics.rel_rmse
 mean_bias = metrics.mean_bias
 flip_error = metrics.flip_error
+
+
+def srgb_rmse(image, reference):
+    """RMSE of the sRGB display values (0..1, the Standard view, clamped) over the pixels and
+    the three channels: an error as the eye is shown it, where dark regions count as much as
+    bright ones."""
+    a = srgb(np.asarray(image, dtype=np.float64)[..., :3])
+    b = srgb(np.asarray(reference, dtype=np.float64)[..., :3])
+    return float(np.sqrt(np.mean((a - b) ** 2)))
+
+
+def display_share(image, reference):
+    """Share of pixels off by more than metrics.FAIL_DIFF in 8-bit display value."""
+    return metrics.fail_share(image, reference)[0]
 
 
 def corrected(error, noise):
@@ -147,11 +202,13 @@ def pick_presets(points, default_error, rules=PRESET_RULES, high_gap=HIGH_GAP_CL
 
 def _monotone(times, errors):
     """Cycles' curve by sample count as (time, best error so far): more samples never do
-    worse than fewer (a noisy point above an earlier one is replaced by the earlier error)."""
+    worse than fewer (a noisy point above an earlier one is replaced by the earlier error).
+    An error of 0 (below the reference's noise, which is taken out) counts as 1e-12, so that
+    the curve has a logarithm."""
     pts = sorted(zip(times, errors))
     out, best = [], math.inf
     for t, e in pts:
-        best = min(best, e)
+        best = min(best, max(e, 1e-12))
         out.append((t, best))
     return out
 
@@ -246,13 +303,80 @@ def rsm_sweep(defaults, smoke=False):
     return unique
 
 
+def light_sweep(defaults, scene, smoke=False):
+    """The RSM settings of a world- or emitter-lit case: the defaults, camera samples and the
+    samples of the light the scene has (world rays, or emitter samples) one at a time, and
+    both raised together."""
+    key = "emitter_samples" if "emitter" in scene else "world_samples"
+    d = dict(rsm_default(defaults), **{key: defaults[key]})
+    if smoke:
+        return [d]
+    points = [d]
+    for aa in (4, 8, 32, 64):
+        points.append(dict(d, aa_samples=aa))
+    for factor in (0.25, 4.0):
+        points.append(dict(d, **{key: int(d[key] * factor)}))
+    points.append(dict(d, aa_samples=64, **{key: 4 * d[key]}))
+    return points
+
+
+def plan_cases(defaults, res, smoke=False, axes=AXES, scenes=SCENES,
+               bounce_scenes=BOUNCE_SCENES, bounce_counts=BOUNCE_COUNTS,
+               light_scenes=LIGHT_SCENES, light_bounces=LIGHT_BOUNCES, cycles_spp=CYCLES_SPP,
+               denoise_spp=DENOISE_SPP, bounce_spp=BOUNCE_SPP, ref_samples=REF_SAMPLES,
+               axis_ref_samples=AXIS_REF_SAMPLES, eevee_samples=EEVEE_SAMPLES):
+    """The cases to render, in order: dicts with id, scene, bounces, axis, ref_samples,
+    cycles_spp, denoise_spp (Cycles + OIDN sample counts, () for none), eevee (samples, 0 for
+    none) and rsm (settings; the first is the default). A bounce count that a sweep case of the
+    same scene renders is not a case of its own (the bounce axis reads the sweep's)."""
+    cases = []
+    if "sweep" in axes:
+        for scene in scenes:
+            cases.append({"id": scene, "scene": scene, "bounces": 1, "axis": "sweep",
+                          "ref_samples": ref_samples, "cycles_spp": list(cycles_spp),
+                          "denoise_spp": list(denoise_spp), "eevee": eevee_samples,
+                          "rsm": rsm_sweep(defaults, smoke)})
+    if "bounces" in axes:
+        for scene in bounce_scenes:
+            for b in bounce_counts:
+                if any(c["scene"] == scene and c["bounces"] == b for c in cases):
+                    continue
+                cases.append({"id": f"{scene}_b{b}", "scene": scene, "bounces": b,
+                              "axis": "bounces", "ref_samples": axis_ref_samples,
+                              "cycles_spp": list(bounce_spp), "denoise_spp": [], "eevee": 0,
+                              "rsm": [rsm_default(defaults)]})
+    if "light" in axes:
+        for scene in light_scenes:
+            # A smoke run's light case has no denoised Cycles: the sweep case's tests that.
+            cases.append({"id": f"{scene}_b{light_bounces}", "scene": scene,
+                          "bounces": light_bounces, "axis": "light",
+                          "ref_samples": axis_ref_samples,
+                          "cycles_spp": list(bounce_spp if smoke else cycles_spp),
+                          "denoise_spp": [] if smoke else list(denoise_spp),
+                          "eevee": eevee_samples, "rsm": light_sweep(defaults, scene, smoke)})
+    for c in cases:
+        c["res"] = res
+    return cases
+
+
+def fastest_at(rows, metric, target):
+    """The fastest of ``rows`` whose ``metric`` is at most ``target``, or None."""
+    fits = [r for r in rows if r[metric] <= target * (1 + 1e-12)]
+    return min(fits, key=lambda r: r["time_s"]) if fits else None
+
+
 def describe(settings):
     """'aa 8, gather 400, map 256, interp 4 px, radius 1' for a table or a tooltip."""
     interp = f"interp {settings['interp_step']} px" if settings["interpolation"] else "no interp"
     visibility = {0: "no visibility", 1: f"{settings['visibility_rays']} vis rays",
                   2: "all vis rays"}[int(settings["visibility"])]
-    return (f"aa {settings['aa_samples']}, gather {settings['samples']}, "
+    text = (f"aa {settings['aa_samples']}, gather {settings['samples']}, "
             f"map {settings['map_size']}, {interp}, radius {settings['radius']:g}, {visibility}")
+    names = {"world_samples": "world rays", "emitter_samples": "emitter samples"}
+    for key in LIGHT_KEYS:
+        if key in settings:
+            text += f", {settings[key]} {names[key]}"
+    return text
 
 
 # ============================================================================ rendering (bpy)
@@ -265,7 +389,8 @@ def _blender_modules():
         sys.path.insert(0, ADDON_DIR)
     import render_scene  # the harness's Cycles and output settings, reused as they are
     import scenes
-    return bpy, render_scene, scenes
+    import world_scenes
+    return bpy, render_scene, scenes, world_scenes
 
 
 def _file_hash(*paths):
@@ -280,7 +405,7 @@ class Renderer:
     """Builds a scene in this Blender and renders it with either engine, timed."""
 
     def __init__(self, out_dir, repeat):
-        self.bpy, self.render_scene, self.scenes = _blender_modules()
+        self.bpy, self.render_scene, self.scenes, self.world_scenes = _blender_modules()
         import rsm_render
         rsm_render.register()
         self.defaults = dict(rsm_render.core.DEFAULT_SETTINGS)
@@ -295,6 +420,9 @@ class Renderer:
         self.bpy.app.handlers.render_stats.append(on_stats)
         self.rsm_render = rsm_render
         self.version = self.bpy.app.version_string
+        self.has_oidn = compare.has_oidn()
+        engines = self.bpy.types.RenderSettings.bl_rna.properties["engine"].enum_items
+        self.has_eevee_next = EEVEE_ENGINE in engines.keys()
 
     def build(self, name, res):
         bpy = self.bpy
@@ -303,9 +431,13 @@ class Renderer:
         if name == "cornell_box":
             bpy.ops.wm.open_mainfile(filepath=EXAMPLE_BLEND)
             source = _file_hash(EXAMPLE_BLEND)
-        else:
+        elif name in self.scenes.BUILDERS:
             self.scenes.BUILDERS[name](res)
             source = _file_hash(self.scenes.__file__)
+        else:  # world_scenes.py builds on scenes.py and feature_scenes.py's helpers
+            self.world_scenes.BUILDERS[name](res)
+            source = _file_hash(self.world_scenes.__file__, self.scenes.__file__,
+                                os.path.join(TESTS_BLENDER, "feature_scenes.py"))
         self.rsm_render.register()  # again: loading factory settings may have removed it
         scene = bpy.context.scene
         r = scene.render
@@ -349,17 +481,32 @@ class Renderer:
         lines = [s for s in self.stats_lines if s and s != "None"] + printed
         return seconds, next((s for s in reversed(lines) if "Hand-back" in s), "")
 
-    def cycles(self, samples, seed, pixels=True):
-        """One timed Cycles render: (image or None, seconds, {})."""
+    def cycles(self, samples, seed, bounces, denoiser=None, pixels=True):
+        """One timed Cycles render with ``bounces`` diffuse bounces (and as many in all),
+        denoised by OpenImageDenoise with ``denoiser`` (an entry of DENOISERS) unless None:
+        (image or None, seconds, {})."""
         self.scene.render.engine = "CYCLES"
-        self.render_scene.setup_cycles(self.scene, 1, samples, seed)
+        self.render_scene.setup_cycles(self.scene, bounces, samples, seed)
+        if denoiser is not None:
+            _, quality, prefilter = denoiser
+            c = self.scene.cycles
+            c.use_denoising = True
+            c.denoiser = "OPENIMAGEDENOISE"
+            c.denoising_input_passes = "RGB_ALBEDO_NORMAL"
+            c.denoising_prefilter = prefilter
+            if hasattr(c, "denoising_quality"):  # 4.1 and later
+                c.denoising_quality = quality
+            if hasattr(c, "denoising_use_gpu"):  # the CPU, as every other render here
+                c.denoising_use_gpu = False
         seconds, _ = self._render()
         return (self._pixels() if pixels else None), seconds, {}
 
-    def rsm(self, settings, pixels=True):
-        """One timed RSM render: (image or None, seconds, {stage: seconds})."""
+    def rsm(self, settings, bounces, pixels=True):
+        """One timed RSM render with ``bounces`` diffuse bounces (0: direct light only):
+        (image or None, seconds, {stage: seconds})."""
         self.scene.render.engine = "RSM"
-        self.scene.rsm.bounces = 1  # against Cycles with one diffuse bounce
+        self.scene.rsm.indirect = bounces > 0
+        self.scene.rsm.bounces = max(bounces, 1)  # as many as Cycles renders
         for key, value in settings.items():
             current = getattr(self.scene.rsm, key)
             if key == "visibility":
@@ -368,13 +515,29 @@ class Renderer:
         seconds, line = self._render()
         return (self._pixels() if pixels else None), seconds, parse_stats(line)
 
-    def reference(self, name, samples, cache_dir):
-        """The two reference renders (seeds REF_SEEDS), cached with their settings in the
-        file name."""
+    def eevee(self, samples):
+        """One EEVEE Next render with ray-traced global illumination (screen-space rays for
+        every surface, full resolution; no light probes baked): (image, seconds). Software
+        GL here: its time is no measure of EEVEE."""
+        scene = self.scene
+        scene.render.engine = EEVEE_ENGINE
+        e = scene.eevee
+        e.taa_render_samples = samples
+        e.use_raytracing = True
+        e.ray_tracing_method = "SCREEN"
+        e.ray_tracing_options.trace_max_roughness = 1.0  # diffuse surfaces traced too
+        e.ray_tracing_options.resolution_scale = "1"
+        scene.render.filter_size = 1.0  # Cycles renders with a 1-pixel box filter here
+        seconds, _ = self._render()
+        return self._pixels(), seconds
+
+    def reference(self, name, samples, bounces, cache_dir):
+        """The two reference renders (seeds REF_SEEDS) with ``bounces`` diffuse bounces,
+        cached with their settings in the file name."""
         os.makedirs(cache_dir, exist_ok=True)
         images, seconds = [], []
         for seed in REF_SEEDS:
-            tag = (f"ref-{name}-{self.res}px-bounces1-{samples}spp-seed{seed}-"
+            tag = (f"ref-{name}-{self.res}px-bounces{bounces}-{samples}spp-seed{seed}-"
                    f"blender{self.version.split()[0]}-{self.source}.npz")
             path = os.path.join(cache_dir, tag)
             if os.path.exists(path):
@@ -383,7 +546,7 @@ class Renderer:
                     seconds.append(float(d["seconds"]))
                 print(f"  reference {tag} (cached)", flush=True)
                 continue
-            image, took, _ = self.cycles(samples, seed)
+            image, took, _ = self.cycles(samples, seed, bounces)
             np.savez_compressed(path + ".tmp.npz", image=image, seconds=took)
             os.replace(path + ".tmp.npz", path)
             images.append(image)
@@ -396,35 +559,71 @@ class Renderer:
             os.remove(self.exr)
 
 
+def _jobs(case, denoisers):
+    """The timed renders of a case (each rendered once per round)."""
+    cid = case["id"]
+    jobs = [{"case": cid, "method": "rsm", "key": f"{cid}/rsm/{i}", "settings": settings,
+             "default": i == 0, "times": [], "stage_runs": []}
+            for i, settings in enumerate(case["rsm"])]
+    jobs += [{"case": cid, "method": "cycles", "key": f"{cid}/cycles/{spp}",
+              "cycles_spp": spp, "times": []} for spp in case["cycles_spp"]]
+    for denoiser in denoisers:
+        jobs += [{"case": cid, "method": f"cycles_oidn_{denoiser[0]}", "denoiser": denoiser[0],
+                  "key": f"{cid}/oidn_{denoiser[0]}/{spp}", "cycles_spp": spp, "times": [],
+                  "_denoiser": denoiser} for spp in case["denoise_spp"]]
+    return jobs
+
+
 def collect(args):
     """Render everything; save renders.json (records) and renders.npz (images) in args.out."""
     os.makedirs(args.out, exist_ok=True)
     renderer = Renderer(args.out, args.repeat)
+    cases = plan_cases(renderer.defaults, args.res, smoke=args.smoke, axes=args.axes,
+                       scenes=args.scene, bounce_scenes=args.bounce_scene,
+                       bounce_counts=args.bounce_counts, light_scenes=args.light_scene,
+                       light_bounces=args.light_bounces, cycles_spp=args.cycles_spp,
+                       denoise_spp=args.denoise_spp, bounce_spp=args.bounce_spp,
+                       ref_samples=args.ref_samples, axis_ref_samples=args.axis_ref_samples,
+                       eevee_samples=args.eevee_samples)
+    notes = []
+    denoisers = DENOISERS if renderer.has_oidn else ()
+    if not renderer.has_oidn:
+        notes.append(f"Blender {renderer.version} is built without OpenImageDenoise: no "
+                     "denoised Cycles.")
+    if not renderer.has_eevee_next and any(c["eevee"] for c in cases):
+        notes.append(f"Blender {renderer.version} has no EEVEE Next: no EEVEE renders.")
     records, images = [], {}
     meta = {"blender": renderer.version, "res": args.res, "repeat": args.repeat,
-            "ref_samples": args.ref_samples, "ref_seeds": list(REF_SEEDS),
-            "cycles_spp": list(args.cycles_spp), "scenes": list(args.scene),
-            "defaults": rsm_default(renderer.defaults), "smoke": args.smoke,
-            "cpus": os.cpu_count(), "load_before": os.getloadavg()[0],
-            "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+            "ref_seeds": list(REF_SEEDS), "cases": [{k: v for k, v in c.items() if k != "rsm"}
+                                                   for c in cases],
+            "defaults": dict(rsm_default(renderer.defaults),
+                             **{k: renderer.defaults[k] for k in LIGHT_KEYS}),
+            "smoke": args.smoke, "notes": notes, "cpus": os.cpu_count(),
+            "load_before": os.getloadavg()[0], "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+            "denoisers": [list(d) for d in denoisers]}
     t_start = time.perf_counter()
+    ref_seconds_now = 0.0
     try:
-        for name in args.scene:
-            print(f"{name} at {args.res}x{args.res}:", flush=True)
-            renderer.build(name, args.res)
-            refs, ref_seconds = renderer.reference(name, args.ref_samples,
+        for case in cases:
+            cid, bounces = case["id"], case["bounces"]
+            print(f"{cid}: {case['scene']} at {args.res}x{args.res}, {bounces} diffuse bounce(s)",
+                  flush=True)
+            renderer.build(case["scene"], args.res)
+            t_ref = time.perf_counter()
+            refs, ref_seconds = renderer.reference(case["scene"], case["ref_samples"], bounces,
                                                    os.path.join(args.out, "cache"))
-            images[f"{name}/ref0"], images[f"{name}/ref1"] = refs
-            meta[f"{name}/ref_seconds"] = ref_seconds
-            # One warm-up render per engine (kernels, caches), not recorded.
-            renderer.cycles(1, SWEEP_SEED, pixels=False)
-            renderer.rsm(rsm_default(renderer.defaults), pixels=False)
-            sweep = rsm_sweep(renderer.defaults, smoke=args.smoke)
-            jobs = [{"scene": name, "method": "rsm", "key": f"{name}/rsm/{i}",
-                     "settings": settings, "times": [], "stage_runs": []}
-                    for i, settings in enumerate(sweep)]
-            jobs += [{"scene": name, "method": "cycles", "key": f"{name}/cycles/{spp}",
-                      "cycles_spp": spp, "times": []} for spp in args.cycles_spp]
+            ref_seconds_now += time.perf_counter() - t_ref
+            images[f"{cid}/ref0"], images[f"{cid}/ref1"] = refs
+            meta[f"{cid}/ref_seconds"] = ref_seconds
+            case_denoisers = denoisers if case["denoise_spp"] else ()
+            # One warm-up render per engine (kernels, caches, OpenImageDenoise's set-up), not
+            # recorded; not in a smoke run, whose times are no measure.
+            if not args.smoke:
+                renderer.cycles(1, SWEEP_SEED, bounces, pixels=False)
+                renderer.rsm(case["rsm"][0], bounces, pixels=False)
+                for denoiser in case_denoisers:
+                    renderer.cycles(1, SWEEP_SEED, bounces, denoiser, pixels=False)
+            jobs = _jobs(case, case_denoisers)
             # Round robin: each round renders every job once, so that a burst of load from
             # elsewhere slows one run of many settings, not every run of one; the median of
             # the rounds is kept. A round starts with an untimed RSM render: the first RSM
@@ -432,22 +631,35 @@ def collect(args):
             # 0.35 s for the defaults here), which would have been the default's time.
             t0 = time.perf_counter()
             for round_ in range(args.repeat):
-                renderer.rsm(rsm_default(renderer.defaults), pixels=False)
+                if not args.smoke:
+                    renderer.rsm(case["rsm"][0], bounces, pixels=False)
                 for job in jobs:
                     first = round_ == 0
-                    if job["method"] == "cycles":
-                        image, seconds, _ = renderer.cycles(job["cycles_spp"], SWEEP_SEED,
-                                                            pixels=first)
-                    else:
-                        image, seconds, stages = renderer.rsm(job["settings"], pixels=first)
+                    if job["method"] == "rsm":
+                        image, seconds, stages = renderer.rsm(job["settings"], bounces,
+                                                              pixels=first)
                         job["stage_runs"].append(stages)
+                    else:
+                        image, seconds, _ = renderer.cycles(
+                            job["cycles_spp"], SWEEP_SEED, bounces, job.get("_denoiser"),
+                            pixels=first)
                     job["times"].append(seconds)
                     if first:
                         images[job["key"]] = image
-                print(f"  round {round_ + 1}/{args.repeat}: {len(args.cycles_spp)} Cycles "
-                      f"sample counts, {len(sweep)} RSM settings, "
+                print(f"  round {round_ + 1}/{args.repeat}: {len(jobs)} renders, "
                       f"{time.perf_counter() - t0:.0f} s", flush=True)
+            if case["eevee"] and renderer.has_eevee_next:
+                # Once, after the timed rounds: its time (software GL, shaders compiled in the
+                # first render) is recorded but is no measure.
+                image, seconds = renderer.eevee(case["eevee"])
+                key = f"{cid}/eevee"
+                images[key] = image
+                jobs.append({"case": cid, "method": "eevee", "key": key,
+                             "eevee_samples": case["eevee"], "times": [seconds]})
+                print(f"  EEVEE Next, {case['eevee']} samples: {seconds:.1f} s (software GL)",
+                      flush=True)
             for job in jobs:
+                job.pop("_denoiser", None)
                 runs = job.pop("stage_runs", None)
                 if runs is not None:
                     job["stages"] = {st: statistics.median(r.get(st, math.nan) for r in runs)
@@ -456,6 +668,7 @@ def collect(args):
     finally:
         renderer.close()
     meta["render_seconds"] = time.perf_counter() - t_start
+    meta["reference_seconds"] = ref_seconds_now
     meta["load_after"] = os.getloadavg()[0]
     with open(os.path.join(args.out, "renders.json"), "w") as f:
         json.dump({"meta": meta, "records": records}, f, indent=1)
@@ -468,52 +681,69 @@ def _fmt_pct(x):
     return f"{100 * x:.2f} %" if abs(x) < 0.1 else f"{100 * x:.1f} %"
 
 
-def analyse(out, presets_path, figure_path, readme_path):
-    """Metrics, CSV, plots, tables, presets and the printed summary from out/renders.*."""
-    with open(os.path.join(out, "renders.json")) as f:
-        data = json.load(f)
-    meta, records = data["meta"], data["records"]
-    with np.load(os.path.join(out, "renders.npz")) as d:
-        images = {k: d[k] for k in d.files}
-    summary, rows = [], []
-    all_presets = None
-    # The scene whose figures are published: the Cornell box (a smoke run: its only scene).
-    publish = PRESET_SCENE if PRESET_SCENE in meta["scenes"] else meta["scenes"][0]
-    for name in meta["scenes"]:
-        ref0, ref1 = images[f"{name}/ref0"], images[f"{name}/ref1"]
-        ref = 0.5 * (ref0.astype(np.float64) + ref1)
-        noise_one = rel_rmse(ref0, ref1) / math.sqrt(2.0)  # one seed
-        noise = noise_one / math.sqrt(2.0)                  # their mean
-        scene_rows = []
-        for rec in records:
-            if rec["scene"] != name:
-                continue
-            img = images[rec["key"]]
-            raw = rel_rmse(img, ref)
-            row = {"scene": name, "method": rec["method"],
-                   "time_s": statistics.median(rec["times"]),
-                   "time_min_s": min(rec["times"]), "time_max_s": max(rec["times"]),
-                   "runs": len(rec["times"]), "rel_rmse": corrected(raw, noise),
-                   "rel_rmse_measured": raw, "ref_noise": noise,
-                   "bias": mean_bias(img, ref), "flip": flip_error(img, ref)}
-            if rec["method"] == "cycles":
-                row["cycles_spp"] = rec["cycles_spp"]
-                row["label"] = f"Cycles {rec['cycles_spp']} spp"
-            else:
-                row.update(rec["settings"])
-                row["label"] = describe(rec["settings"])
-                for stage in STAGES:
-                    row[f"stage_{stage.lower().replace('-', '')}_s"] = rec["stages"].get(stage)
-            scene_rows.append(row)
-        cyc = sorted((r for r in scene_rows if r["method"] == "cycles"),
-                     key=lambda r: r["cycles_spp"])
-        rsm = [r for r in scene_rows if r["method"] == "rsm"]
-        points = [(r["time_s"], r["rel_rmse"]) for r in rsm]
-        front = pareto_front(points)
-        for i in front:
-            rsm[i]["pareto"] = 1
-        default = next(r for r in rsm if all(r[k] == meta["defaults"][k] for k in RSM_KEYS))
-        default["default"] = 1
+def _fmt_ratio(x):
+    return f"{x:.2f}x" if x < 10 else f"{x:.1f}x"
+
+
+OIDN_METHODS = tuple(f"cycles_oidn_{name}" for name, _, _ in DENOISERS)
+
+
+def analyse_case(case, meta, records, images):
+    """The figures of one case: {rows, rsm, cycles, oidn: {method: rows}, eevee, default,
+    front, noise, ref_display, t_eq, how_t, e_eq, how_e, oidn_at: {metric: (row, ratio)}}."""
+    cid = case["id"]
+    ref0, ref1 = images[f"{cid}/ref0"], images[f"{cid}/ref1"]
+    ref = 0.5 * (ref0.astype(np.float64) + ref1)
+    noise_one = rel_rmse(ref0, ref1) / math.sqrt(2.0)  # one seed
+    noise = noise_one / math.sqrt(2.0)                  # their mean
+    # The display errors between the two seeds: what one seed's noise alone measures.
+    ref_display = {"srgb_rmse": srgb_rmse(ref0, ref1), "flip": flip_error(ref0, ref1),
+                   "fail_share": display_share(ref0, ref1)}
+    rows = []
+    for rec in records:
+        if rec["case"] != cid:
+            continue
+        img = images[rec["key"]]
+        raw = rel_rmse(img, ref)
+        row = {"case": cid, "scene": case["scene"], "bounces": case["bounces"],
+               "axis": case["axis"], "method": rec["method"],
+               "time_s": statistics.median(rec["times"]),
+               "time_min_s": min(rec["times"]), "time_max_s": max(rec["times"]),
+               "runs": len(rec["times"]), "rel_rmse": corrected(raw, noise),
+               "rel_rmse_measured": raw, "ref_noise": noise,
+               "bias": mean_bias(img, ref), "flip": flip_error(img, ref),
+               "srgb_rmse": srgb_rmse(img, ref), "fail_share": display_share(img, ref),
+               "ref_srgb_rmse": ref_display["srgb_rmse"], "ref_flip": ref_display["flip"],
+               "ref_fail_share": ref_display["fail_share"]}
+        if rec["method"].startswith("cycles"):
+            row["cycles_spp"] = rec["cycles_spp"]
+            row["denoiser"] = rec.get("denoiser", "")
+            name = DENOISER_LABELS.get(row["denoiser"], "Cycles")
+            row["label"] = f"{name} {rec['cycles_spp']} spp"
+        elif rec["method"] == "eevee":
+            row["eevee_samples"] = rec["eevee_samples"]
+            row["label"] = (f"EEVEE Next, ray-traced GI, {rec['eevee_samples']} samples "
+                            "(time: software GL)")
+        else:
+            row.update(rec["settings"])
+            row["label"] = describe(rec["settings"])
+            row["default"] = 1 if rec.get("default") else None
+            for stage in STAGES:
+                row[f"stage_{stage.lower().replace('-', '')}_s"] = rec["stages"].get(stage)
+        rows.append(row)
+    cyc = sorted((r for r in rows if r["method"] == "cycles"), key=lambda r: r["cycles_spp"])
+    oidn = {m: sorted((r for r in rows if r["method"] == m), key=lambda r: r["cycles_spp"])
+            for m in OIDN_METHODS}
+    oidn = {m: v for m, v in oidn.items() if v}
+    eevee = next((r for r in rows if r["method"] == "eevee"), None)
+    rsm = [r for r in rows if r["method"] == "rsm"]
+    points = [(r["time_s"], r["rel_rmse"]) for r in rsm]
+    front = pareto_front(points)
+    for i in front:
+        rsm[i]["pareto"] = 1
+    default = next(r for r in rsm if r.get("default"))
+    picks = {}
+    if case["axis"] == "sweep":
         # Presets come from the settings at the default visibility (PRESET_KEYS).
         same_vis = [i for i, r in enumerate(rsm)
                     if all(r[k] == default[k] for k in RSM_KEYS if k not in PRESET_KEYS)]
@@ -521,85 +751,259 @@ def analyse(out, presets_path, figure_path, readme_path):
                  pick_presets([points[i] for i in same_vis], default["rel_rmse"]).items()}
         for ident, i in picks.items():
             rsm[i]["preset"] = ident
-        times = [r["time_s"] for r in cyc]
-        errors = [r["rel_rmse"] for r in cyc]
-        t_eq, how_t = time_at_error(times, errors, default["rel_rmse"])
-        e_eq, how_e = error_at_time(times, errors, default["time_s"])
-        lines = [
-            f"{name}, {meta['res']}x{meta['res']}, Blender {meta['blender']}; reference: Cycles "
-            f"1 diffuse bounce, {len(meta['ref_seeds'])} seeds x {meta['ref_samples']} spp, "
-            f"noise {_fmt_pct(noise)} (errors below are corrected for it)",
-            f"  RSM default ({describe(default)}): {default['time_s']:.3f} s, rel RMSE "
-            f"{_fmt_pct(default['rel_rmse'])}, bias {100 * default['bias']:+.1f} %, "
-            f"FLIP {default['flip']:.3f}",
-            f"  Cycles at RSM's error ({how_t}): {t_eq:.3f} s, "
-            f"Cycles / RSM time = {t_eq / default['time_s']:.2f}x",
-            f"  Cycles at RSM's time ({how_e}): rel RMSE {_fmt_pct(e_eq)}, "
-            f"Cycles / RSM error = {e_eq / default['rel_rmse']:.2f}x",
-        ]
-        which = ("the addon's presets" if name == publish and presets_path
-                 else "presets picked on this scene (the addon's come from the Cornell box)")
-        lines.append(f"  {which}:")
-        for ident, i in picks.items():
-            r = rsm[i]
+    times = [r["time_s"] for r in cyc]
+    errors = [r["rel_rmse"] for r in cyc]
+    t_eq, how_t = time_at_error(times, errors, default["rel_rmse"])
+    e_eq, how_e = error_at_time(times, errors, default["time_s"])
+    # The headline: the fastest denoised render (of every quality and sample count measured)
+    # at most as far from the reference as RSM's default, by each measure; None when no
+    # denoised render reaches it.
+    denoised = [r for v in oidn.values() for r in v]
+    oidn_at = {}
+    if denoised:
+        for metric in ("rel_rmse", "flip"):
+            best = fastest_at(denoised, metric, default[metric])
+            oidn_at[metric] = (best, best["time_s"] / default["time_s"] if best else None)
+    return {"case": case, "rows": rows, "rsm": rsm, "cycles": cyc, "oidn": oidn,
+            "eevee": eevee, "default": default, "front": front, "picks": picks,
+            "noise": noise, "ref_display": ref_display, "t_eq": t_eq, "how_t": how_t,
+            "e_eq": e_eq, "how_e": how_e, "oidn_at": oidn_at, "denoised": denoised}
+
+
+def _case_title(case, meta):
+    return (f"{case['id']}: {case['scene']} with {case['bounces']} diffuse "
+            f"bounce{'' if case['bounces'] == 1 else 's'}, {meta['res']} x {meta['res']} px")
+
+
+def _reference_text(res, meta):
+    case = res["case"]
+    return (f"Cycles with {case['bounces']} diffuse bounce{'' if case['bounces'] == 1 else 's'}"
+            f" ({len(meta['ref_seeds'])} x {case['ref_samples']} spp, its noise of "
+            f"{_fmt_pct(res['noise'])} taken out of the rel RMSE)")
+
+
+def _oidn_text(res, metric):
+    """'Cycles + OIDN Fast 4 spp: 0.29 s (rel RMSE 5.40 %), Cycles + OIDN / RSM time =
+    1.16x', or what the denoised renders reached when none reaches RSM's error."""
+    fmt = _fmt_pct if metric == "rel_rmse" else (lambda v: f"{v:.3f}")
+    name = "rel RMSE" if metric == "rel_rmse" else "FLIP"
+    best, ratio = res["oidn_at"][metric]
+    if best is not None:
+        return (f"{best['label']}: {best['time_s']:.3f} s ({name} {fmt(best[metric])}), "
+                f"Cycles + OIDN / RSM time = {_fmt_ratio(ratio)}")
+    lowest = min(res["denoised"], key=lambda r: r[metric])
+    slowest = max(r["time_s"] for r in res["denoised"])
+    return (f"none of the denoised renders reaches it (lowest: {lowest['label']}, "
+            f"{name} {fmt(lowest[metric])}); Cycles + OIDN / RSM time > "
+            f"{_fmt_ratio(slowest / res['default']['time_s'])}")
+
+
+def summary_lines(res, meta, presets_note):
+    case, d = res["case"], res["default"]
+    rd = res["ref_display"]
+    lines = [
+        f"{_case_title(case, meta)}, Blender {meta['blender']}; reference: "
+        f"{_reference_text(res, meta)}; between its two seeds: sRGB RMSE "
+        f"{rd['srgb_rmse']:.4f}, FLIP {rd['flip']:.3f}, "
+        f"{_fmt_pct(rd['fail_share'])} of pixels off by > {metrics.FAIL_DIFF}",
+        f"  RSM default ({describe(d)}): {d['time_s']:.3f} s, rel RMSE "
+        f"{_fmt_pct(d['rel_rmse'])}, bias {100 * d['bias']:+.1f} %, FLIP {d['flip']:.3f}, "
+        f"sRGB RMSE {d['srgb_rmse']:.4f}, {_fmt_pct(d['fail_share'])} of pixels off by > "
+        f"{metrics.FAIL_DIFF}",
+        f"  Cycles at RSM's error ({res['how_t']}): {res['t_eq']:.3f} s, "
+        f"Cycles / RSM time = {_fmt_ratio(res['t_eq'] / d['time_s'])}",
+        f"  Cycles at RSM's time ({res['how_e']}): rel RMSE {_fmt_pct(res['e_eq'])}, "
+        f"Cycles / RSM error = {res['e_eq'] / d['rel_rmse']:.2f}x",
+    ]
+    if res["oidn_at"]:
+        lines.append(f"  fastest Cycles + OIDN at RSM's rel RMSE: {_oidn_text(res, 'rel_rmse')}")
+        lines.append(f"  fastest Cycles + OIDN at RSM's FLIP: {_oidn_text(res, 'flip')}")
+    e = res["eevee"]
+    if e is not None:
+        lines.append(f"  EEVEE Next, ray-traced GI, {e['eevee_samples']} samples: rel RMSE "
+                     f"{_fmt_pct(e['rel_rmse'])}, bias {100 * e['bias']:+.1f} %, FLIP "
+                     f"{e['flip']:.3f}, sRGB RMSE {e['srgb_rmse']:.4f} (its {e['time_s']:.1f} s "
+                     "are software GL: no measure)")
+    if res["picks"]:
+        lines.append(f"  {presets_note}:")
+        for ident, i in res["picks"].items():
+            r = res["rsm"][i]
             lines.append(f"    {ident.title():8} {describe(r)}: {r['time_s']:.3f} s, "
                          f"rel RMSE {_fmt_pct(r['rel_rmse'])}")
-        summary.extend(lines)
-        plot(name, meta, cyc, rsm, front, default, picks, noise,
-             os.path.join(out, f"accuracy_{name}.png"),
-             "the addon's quality presets" if name == publish and presets_path
-             else "quality presets, picked on this front")
-        table = markdown_table(name, meta, cyc, rsm, front, default, picks, noise,
-                               t_eq, how_t, e_eq, how_e)
+    return lines
+
+
+def headline_table(results, meta):
+    """Markdown: per case with denoised Cycles, RSM's default against the fastest denoised
+    configuration at equal error, by relative RMSE and by FLIP."""
+    out = ["| case | RSM default | fastest Cycles + OIDN at RSM's rel RMSE | time ratio | "
+           "fastest Cycles + OIDN at RSM's FLIP | time ratio | raw Cycles at RSM's rel RMSE "
+           "| EEVEE Next (error only) |",
+           "| --- | --- | --- | ---: | --- | ---: | --- | --- |"]
+    for res in results:
+        if not res["oidn_at"]:
+            continue
+        d = res["default"]
+        cells = [f"{res['case']['scene']}, {res['case']['bounces']} b",
+                 f"{d['time_s']:.3f} s, {_fmt_pct(d['rel_rmse'])}, FLIP {d['flip']:.3f}"]
+        for metric in ("rel_rmse", "flip"):
+            best, ratio = res["oidn_at"][metric]
+            if best is None:
+                slowest = max(r["time_s"] for r in res["denoised"])
+                lowest = min(r[metric] for r in res["denoised"])
+                shown = _fmt_pct(lowest) if metric == "rel_rmse" else f"{lowest:.3f}"
+                cells += [f"none (lowest {shown})",
+                          f"> {_fmt_ratio(slowest / d['time_s'])}"]
+            else:
+                shown = (_fmt_pct(best[metric]) if metric == "rel_rmse"
+                         else f"{best[metric]:.3f}")
+                cells += [f"{best['label'].replace('Cycles + OIDN ', '')}: "
+                          f"{best['time_s']:.3f} s, {shown}", _fmt_ratio(ratio)]
+        cells.append(f"{res['t_eq']:.3f} s, {_fmt_ratio(res['t_eq'] / d['time_s'])} "
+                     f"({res['how_t']})")
+        e = res["eevee"]
+        cells.append(f"{_fmt_pct(e['rel_rmse'])} (bias {100 * e['bias']:+.0f} %), FLIP "
+                     f"{e['flip']:.3f}" if e else "-")
+        out.append("| " + " | ".join(cells) + " |")
+    return out if len(out) > 2 else []
+
+
+def bounce_table(results, bounce_scenes, bounce_counts):
+    """Markdown: the bounce axis, RSM's default at each bounce count against Cycles with as
+    many diffuse bounces."""
+    out = ["| scene | bounces | RSM time s | rel RMSE | bias | FLIP | sRGB RMSE | reference "
+           "noise | raw Cycles at RSM's rel RMSE |",
+           "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
+    for scene in bounce_scenes:
+        for b in bounce_counts:
+            res = next((r for r in results if r["case"]["scene"] == scene
+                        and r["case"]["bounces"] == b and r["case"]["axis"] != "light"), None)
+            if res is None:
+                continue
+            d = res["default"]
+            out.append(f"| {scene} | {b} | {d['time_s']:.3f} | {_fmt_pct(d['rel_rmse'])} | "
+                       f"{100 * d['bias']:+.1f} % | {d['flip']:.3f} | {d['srgb_rmse']:.4f} | "
+                       f"{_fmt_pct(res['noise'])} | {res['t_eq']:.3f} s, "
+                       f"{_fmt_ratio(res['t_eq'] / d['time_s'])} ({res['how_t']}) |")
+    return out if len(out) > 2 else []
+
+
+def analyse(out, presets_path, figure_path, readme_path):
+    """Metrics, CSV, plots, tables, presets and the printed summary from out/renders.*."""
+    with open(os.path.join(out, "renders.json")) as f:
+        data = json.load(f)
+    meta, records = data["meta"], data["records"]
+    with np.load(os.path.join(out, "renders.npz")) as d:
+        images = {k: d[k] for k in d.files}
+    cases = meta["cases"]
+    # The case whose figures are published: the Cornell box (a smoke run: its sweep case).
+    sweep_ids = [c["id"] for c in cases if c["axis"] == "sweep"]
+    publish = PRESET_SCENE if PRESET_SCENE in sweep_ids else (sweep_ids or [None])[0]
+    summary, rows, results = [f"note: {n}" for n in meta.get("notes", [])], [], []
+    all_presets, published_table = None, None
+    for case in cases:
+        res = analyse_case(case, meta, records, images)
+        results.append(res)
+        rows.extend(res["rows"])
+        name = case["id"]
+        ours = name == publish and presets_path
+        summary.extend(summary_lines(
+            res, meta, "the addon's presets" if ours
+            else "presets picked on this case (the addon's come from the Cornell box)"))
+        if name == publish or not meta["smoke"]:  # a smoke run plots one case (0.5 s each)
+            plot(res, meta, os.path.join(out, f"accuracy_{name}.png"),
+                 "the addon's quality presets" if ours
+                 else "quality presets, picked on this front")
+        table = markdown_table(res, meta)
         with open(os.path.join(out, f"accuracy_{name}.md"), "w") as f:
             f.write(table)
         if name == publish:
-            all_presets = presets_document(name, meta, rsm, picks, noise)
+            published_table = table
+            all_presets = presets_document(res, meta)
             if figure_path:
                 shutil.copyfile(os.path.join(out, f"accuracy_{name}.png"), figure_path)
-            if readme_path:
-                write_readme_table(readme_path, table)
-        rows.extend(scene_rows)
+    bounce_scenes = list(dict.fromkeys(c["scene"] for c in cases if c["axis"] == "bounces"))
+    bounce_counts = sorted({c["bounces"] for c in cases if c["axis"] == "bounces"} |
+                           {c["bounces"] for c in cases if c["axis"] == "sweep"
+                            and c["scene"] in bounce_scenes})
+    head = headline_table(results, meta)
+    bounces = bounce_table(results, bounce_scenes, bounce_counts)
+    minutes = meta.get("render_seconds", 0.0) / 60.0
+    took = (f"renders took {minutes:.1f} min ({meta.get('reference_seconds', 0.0) / 60.0:.1f} "
+            f"of it for references not cached) on {meta['cpus']} CPUs (load average "
+            f"{meta['load_before']:.1f} before, {meta['load_after']:.1f} after)")
+    doc = [f"{meta['res']} x {meta['res']} px, Blender {meta['blender']}, {meta['cpus']} CPUs, "
+           f"{meta['started']}; times: median of {meta['repeat']} renders, export to pixels; "
+           f"{took}."]
+    doc += [f"Note: {n}" for n in meta.get("notes", [])]
+    if head:
+        doc += ["", "RSM's default against the fastest Cycles + OpenImageDenoise render (Fast: "
+                "quality and prefilter Fast; High: quality High, prefilter Accurate; "
+                f"{', '.join(str(s) for s in _denoise_spp(cases))} spp) at most as far from "
+                "the reference, by relative RMSE and by FLIP; time ratio = that render's time "
+                "/ RSM's (under 1: RSM is slower):", ""] + head
+    if bounces:
+        doc += ["", "Bounces: RSM's default settings with Bounces = N against Cycles with N "
+                "diffuse bounces:", ""] + bounces
+    summary_md = "\n".join(doc) + "\n"
+    with open(os.path.join(out, "accuracy_summary.md"), "w") as f:
+        f.write(summary_md)
+    if readme_path and published_table is not None:
+        write_readme_table(readme_path, summary_md + "\n" + published_table)
     write_csv(os.path.join(out, "accuracy.csv"), rows)
     if presets_path and all_presets is not None:
         with open(presets_path, "w") as f:
             json.dump(all_presets, f, indent=2)
             f.write("\n")
-    minutes = meta.get("render_seconds", 0.0) / 60.0
-    summary.append(f"renders took {minutes:.1f} min on {meta['cpus']} CPUs (load average "
-                   f"{meta['load_before']:.1f} before, {meta['load_after']:.1f} after); "
-                   f"outputs in {out}")
+    if head:
+        summary += ["headline, RSM default against the fastest Cycles + OIDN at equal error:"]
+        for res in results:
+            if res["oidn_at"]:
+                summary.append(f"  {res['case']['id']}: by rel RMSE "
+                               f"{_oidn_text(res, 'rel_rmse')}; by FLIP "
+                               f"{_oidn_text(res, 'flip')}")
+    if bounces:
+        summary += ["bounce axis (RSM default against Cycles with as many diffuse bounces):"]
+        summary += ["  " + line for line in bounces]
+    summary.append(f"{took}; outputs in {out}")
     print("\n".join(summary))
     with open(os.path.join(out, "summary.txt"), "w") as f:
         f.write("\n".join(summary) + "\n")
     return rows
 
 
-def presets_document(name, meta, rsm, picks, noise):
+def _denoise_spp(cases):
+    return sorted({s for c in cases for s in c["denoise_spp"]})
+
+
+def presets_document(res, meta):
     """The addon's presets file: settings of each preset, and what it measured."""
     names = {ident: label for ident, label, _ in PRESET_RULES}
     presets = []
-    for ident, i in picks.items():
-        r = rsm[i]
+    for ident, i in res["picks"].items():
+        r = res["rsm"][i]
         presets.append({
             "id": ident, "name": names[ident],
             "settings": {k: r[k] for k in PRESET_KEYS},
             "time_s": round(r["time_s"], 4), "rel_rmse": round(r["rel_rmse"], 5),
             "bias": round(r["bias"], 5), "flip": round(r["flip"], 5),
         })
+    case = res["case"]
     return {
         "written_by": "bench/accuracy_vs_time.py (do not edit by hand: re-run it)",
-        "scene": name, "resolution": [meta["res"], meta["res"]], "blender": meta["blender"],
-        "cpus": meta["cpus"], "measured": meta["started"],
-        "reference": f"Cycles, 1 diffuse bounce, {len(meta['ref_seeds'])} x "
-                     f"{meta['ref_samples']} spp (noise {100 * noise:.2f} %)",
+        "scene": case["scene"], "resolution": [meta["res"], meta["res"]],
+        "blender": meta["blender"], "cpus": meta["cpus"], "measured": meta["started"],
+        "reference": f"Cycles, {case['bounces']} diffuse bounce, {len(meta['ref_seeds'])} x "
+                     f"{case['ref_samples']} spp (noise {100 * res['noise']:.2f} %)",
         "presets": presets,
     }
 
 
-CSV_COLUMNS = ("scene", "method", "label", "cycles_spp") + RSM_KEYS + (
+CSV_COLUMNS = ("case", "scene", "bounces", "axis", "method", "denoiser", "label",
+               "cycles_spp", "eevee_samples") + RSM_KEYS + LIGHT_KEYS + (
     "time_s", "time_min_s", "time_max_s", "runs", "rel_rmse", "rel_rmse_measured", "ref_noise",
-    "bias", "flip", "pareto", "default", "preset") + tuple(
+    "bias", "flip", "srgb_rmse", "fail_share", "ref_srgb_rmse", "ref_flip", "ref_fail_share",
+    "pareto", "default", "preset") + tuple(
     f"stage_{s.lower().replace('-', '')}_s" for s in STAGES)
 
 
@@ -613,30 +1017,45 @@ def write_csv(path, rows):
                         for k in CSV_COLUMNS})
 
 
-def markdown_table(name, meta, cyc, rsm, front, default, picks, noise, t_eq, how_t, e_eq,
-                   how_e):
-    preset_of = {i: ident.title() for ident, i in picks.items()}
-    out = [f"{name}, {meta['res']} x {meta['res']} px, Blender {meta['blender']}, "
-           f"{meta['cpus']} CPUs; error against Cycles with one diffuse bounce "
-           f"({len(meta['ref_seeds'])} x {meta['ref_samples']} spp, its noise of "
-           f"{_fmt_pct(noise)} taken out); time: median of {meta['repeat']} renders.", "",
-           f"RSM's default renders in {default['time_s']:.3f} s with {_fmt_pct(default['rel_rmse'])}"
-           f" error; Cycles needs {t_eq:.3f} s for that error ({how_t}), "
-           f"{t_eq / default['time_s']:.2f}x RSM's time, and reaches {_fmt_pct(e_eq)} in "
-           f"RSM's time ({how_e}).", "",
-           "| method | settings | time s | rel RMSE | bias | FLIP |",
-           "| --- | --- | ---: | ---: | ---: | ---: |"]
+TABLE_HEADER = ("| method | settings | time s | rel RMSE | bias | FLIP | sRGB RMSE | "
+                f"> {metrics.FAIL_DIFF} |")
 
-    def line(method, label, r):
-        out.append(f"| {method} | {label} | {r['time_s']:.3f} | {_fmt_pct(r['rel_rmse'])} | "
-                   f"{100 * r['bias']:+.1f} % | {r['flip']:.3f} |")
-    shown = sorted(set(front) | {rsm.index(default)}, key=lambda i: rsm[i]["time_s"])
-    for i in shown:
+
+def markdown_table(res, meta):
+    case, rsm, front, default = res["case"], res["rsm"], res["front"], res["default"]
+    preset_of = {i: ident.title() for ident, i in res["picks"].items()}
+    t_eq, e_eq = res["t_eq"], res["e_eq"]
+    out = [f"{_case_title(case, meta)}, Blender {meta['blender']}, {meta['cpus']} CPUs; error "
+           f"against {_reference_text(res, meta)}; time: median of {meta['repeat']} renders.",
+           "",
+           f"RSM's default renders in {default['time_s']:.3f} s with "
+           f"{_fmt_pct(default['rel_rmse'])} error; Cycles needs {t_eq:.3f} s for that error "
+           f"({res['how_t']}), {_fmt_ratio(t_eq / default['time_s'])} RSM's time, and reaches "
+           f"{_fmt_pct(e_eq)} in RSM's time ({res['how_e']}).", ""]
+    if res["oidn_at"]:
+        out += [f"Fastest Cycles + OIDN at RSM's rel RMSE: {_oidn_text(res, 'rel_rmse')}; at "
+                f"RSM's FLIP: {_oidn_text(res, 'flip')}.", ""]
+    out += [TABLE_HEADER, "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+
+    def line(method, label, r, seconds=None):
+        out.append(f"| {method} | {label} | {seconds or format(r['time_s'], '.3f')} | "
+                   f"{_fmt_pct(r['rel_rmse'])} | {100 * r['bias']:+.1f} % | {r['flip']:.3f} | "
+                   f"{r['srgb_rmse']:.4f} | {_fmt_pct(r['fail_share'])} |")
+    # A sweep shows its front and default; a case of few settings shows them all.
+    shown = (set(front) | {rsm.index(default)}) if case["axis"] == "sweep" else range(len(rsm))
+    for i in sorted(shown, key=lambda i: rsm[i]["time_s"]):
         tags = [t for t in (preset_of.get(i), "default" if rsm[i] is default else None,
                             "front" if i in front else None) if t]
         line("RSM " + ", ".join(tags), describe(rsm[i]), rsm[i])
-    for r in cyc:
+    for r in res["cycles"]:
         line("Cycles", f"{r['cycles_spp']} spp", r)
+    for method, curve in res["oidn"].items():
+        for r in curve:
+            line(DENOISER_LABELS[r["denoiser"]], f"{r['cycles_spp']} spp", r)
+    e = res["eevee"]
+    if e is not None:
+        line("EEVEE Next", f"ray-traced GI, {e['eevee_samples']} samples", e,
+             seconds=f"({e['time_s']:.1f}, software GL)")
     return "\n".join(out) + "\n"
 
 
@@ -654,54 +1073,91 @@ def write_readme_table(path, table):
         f.write(text)
 
 
-def plot(name, meta, cyc, rsm, front, default, picks, noise, path,
-         presets_label="quality presets, picked on this front"):
+OIDN_STYLE = {"cycles_oidn_fast": ("-^", "#4393c3"), "cycles_oidn_high": ("-v", "#053061")}
+
+
+def plot(res, meta, path, presets_label="quality presets, picked on this front"):
+    """Error against time, relative RMSE (left) and FLIP (right): RSM's settings and their
+    Pareto front, raw and denoised Cycles by sample count, EEVEE Next's error as a line."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.ticker import FuncFormatter
 
-    fig, ax = plt.subplots(figsize=(8.0, 5.6), dpi=110)
-    ax.scatter([r["time_s"] for r in rsm], [100 * r["rel_rmse"] for r in rsm], s=14,
-               color="#f4a582", alpha=0.8, label="RSM, each setting measured", zorder=2)
-    fr = [rsm[i] for i in front]
-    ax.plot([r["time_s"] for r in fr], [100 * r["rel_rmse"] for r in fr], "-o",
-            color="#d6604d", lw=2, ms=5, label="RSM, Pareto front of its settings", zorder=3)
-    ax.plot([r["time_s"] for r in cyc], [100 * r["rel_rmse"] for r in cyc], "-s",
-            color="#2166ac", lw=2, ms=5, label="Cycles, 1 bounce, samples per pixel",
-            zorder=3)
-    for r in cyc:
-        ax.annotate(f"{r['cycles_spp']}", (r["time_s"], 100 * r["rel_rmse"]),
-                    textcoords="offset points", xytext=(5, 4), fontsize=8, color="#2166ac")
-    ax.plot([default["time_s"]], [100 * default["rel_rmse"]], "*", color="black", ms=15,
-            label=f"RSM default ({_fmt_pct(default['rel_rmse'])}, {default['time_s']:.2f} s)",
-            zorder=5)
-    for n, (ident, i) in enumerate(picks.items()):
-        r = rsm[i]
-        ax.plot([r["time_s"]], [100 * r["rel_rmse"]], "D", color="#762a83", ms=8, zorder=4,
-                label=None if n else presets_label)
-        # Below, above, below: neighbouring presets' names do not overlap.
-        ax.annotate(ident.title(), (r["time_s"], 100 * r["rel_rmse"]),
-                    textcoords="offset points", xytext=(-8, -15) if n % 2 == 0 else (-30, 9),
-                    fontsize=9,
-                    color="#762a83", fontweight="bold")
-    ax.axhline(100 * noise, color="gray", ls="--", lw=1,
-               label=f"reference noise {_fmt_pct(noise)} (taken out of every error)")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("render time, s (median; export to pixels)")
-    ax.set_ylabel("relative RMSE against the Cycles reference")
-    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g} %"))
-    ax.yaxis.set_minor_formatter(FuncFormatter(
-        lambda v, _: f"{v:g} %" if f"{v:g}"[0] in "25" else ""))
-    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-    ax.xaxis.set_minor_formatter(FuncFormatter(
-        lambda v, _: f"{v:g}" if f"{v:g}".lstrip("0.")[:1] in "25" else ""))
-    ax.grid(True, which="both", alpha=0.25)
-    ax.set_title(f"{name.replace('_', ' ')}, {meta['res']}x{meta['res']}: error against time "
-                 f"(Blender {meta['blender'].split()[0]}, {meta['cpus']} CPUs)", fontsize=11)
-    ax.legend(fontsize=8, loc="upper right")
-    fig.tight_layout()
+    case, rsm, cyc, default = res["case"], res["rsm"], res["cycles"], res["default"]
+    fig, axes = plt.subplots(1, 2, figsize=(13.0, 5.6), dpi=100)
+    for ax, metric in zip(axes, ("rel_rmse", "flip")):
+        scale = 100.0 if metric == "rel_rmse" else 1.0
+        ax.set_xscale("log")  # before the formatters, which setting a scale replaces
+        ax.set_yscale("log")
+
+        def y(r):
+            return scale * r[metric]
+        ax.scatter([r["time_s"] for r in rsm], [y(r) for r in rsm], s=14, color="#f4a582",
+                   alpha=0.8, label="RSM, each setting measured", zorder=2)
+        front = pareto_front([(r["time_s"], r[metric]) for r in rsm])
+        fr = [rsm[i] for i in front]
+        ax.plot([r["time_s"] for r in fr], [y(r) for r in fr], "-o", color="#d6604d", lw=2,
+                ms=5, label="RSM, Pareto front of its settings", zorder=3)
+        b = case["bounces"]
+        ax.plot([r["time_s"] for r in cyc], [y(r) for r in cyc], "-s", color="#2166ac", lw=2,
+                ms=5, label=f"Cycles, {b} bounce{'' if b == 1 else 's'}, samples per pixel",
+                zorder=3)
+        for r in cyc:
+            ax.annotate(f"{r['cycles_spp']}", (r["time_s"], y(r)), textcoords="offset points",
+                        xytext=(5, 4), fontsize=8, color="#2166ac")
+        for method, curve in res["oidn"].items():
+            style, colour = OIDN_STYLE[method]
+            ax.plot([r["time_s"] for r in curve], [y(r) for r in curve], style, color=colour,
+                    lw=1.5, ms=5, label=f"{DENOISER_LABELS[curve[0]['denoiser']]}, samples "
+                                        "per pixel", zorder=3)
+            for r in curve:
+                ax.annotate(f"{r['cycles_spp']}", (r["time_s"], y(r)),
+                            textcoords="offset points", xytext=(-4, -11), fontsize=7,
+                            color=colour)
+        ax.plot([default["time_s"]], [y(default)], "*", color="black", ms=15,
+                label=f"RSM default ({default['time_s']:.2f} s)", zorder=5)
+        for n, (ident, i) in enumerate(res["picks"].items()):
+            r = rsm[i]
+            ax.plot([r["time_s"]], [y(r)], "D", color="#762a83", ms=8, zorder=4,
+                    label=None if n else presets_label)
+            # Below, above, below: neighbouring presets' names do not overlap.
+            ax.annotate(ident.title(), (r["time_s"], y(r)), textcoords="offset points",
+                        xytext=(-8, -15) if n % 2 == 0 else (-30, 9), fontsize=9,
+                        color="#762a83", fontweight="bold")
+        e = res["eevee"]
+        if e is not None:
+            ax.axhline(y(e), color="#1b7837", ls=":", lw=1.5,
+                       label=f"EEVEE Next, ray-traced GI, {e['eevee_samples']} samples "
+                             "(error only: software GL here)")
+        if metric == "rel_rmse":
+            ax.axhline(100 * res["noise"], color="gray", ls="--", lw=1,
+                       label=f"reference noise {_fmt_pct(res['noise'])} (taken out of every "
+                             "error)")
+            ax.set_ylabel("relative RMSE against the Cycles reference")
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g} %"))
+            ax.yaxis.set_minor_formatter(FuncFormatter(
+                lambda v, _: f"{v:g} %" if f"{v:g}"[0] in "25" else ""))
+        else:
+            ax.axhline(res["ref_display"]["flip"], color="gray", ls="--", lw=1,
+                       label="FLIP between the reference's two seeds")
+            ax.set_ylabel("FLIP against the Cycles reference (sRGB, LDR)")
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.yaxis.set_minor_formatter(FuncFormatter(
+                lambda v, _: f"{v:g}" if f"{v:g}".lstrip("0.")[:1] in "235" else ""))
+        ax.set_xlabel("render time, s (median; export to pixels)")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.xaxis.set_minor_formatter(FuncFormatter(
+            lambda v, _: f"{v:g}" if f"{v:g}".lstrip("0.")[:1] in "25" else ""))
+        ax.grid(True, which="both", alpha=0.25)
+    axes[0].legend(fontsize=7, loc="upper right")  # the same series in both panels
+    axes[1].legend(handles=[h for h, l in zip(*axes[1].get_legend_handles_labels())
+                            if l.startswith("FLIP between")], fontsize=7, loc="upper right")
+    fig.suptitle(f"{case['scene'].replace('_', ' ')}, {case['bounces']} diffuse "
+                 f"bounce{'' if case['bounces'] == 1 else 's'}, {meta['res']}x{meta['res']}: "
+                 f"error against time (Blender {meta['blender'].split()[0]}, {meta['cpus']} "
+                 "CPUs)", fontsize=11)
+    fig.subplots_adjust(left=0.07, right=0.99, bottom=0.09, top=0.93, wspace=0.2)
     fig.savefig(path)
     plt.close(fig)
 
@@ -711,39 +1167,73 @@ def plot(name, meta, cyc, rsm, front, default, picks, noise, path,
 def parse_args(argv):
     p = argparse.ArgumentParser(prog="accuracy_vs_time.py",
                                 description=__doc__.split("\n\n")[0])
-    p.add_argument("--scene", action="append", help=f"scene name (default: {', '.join(SCENES)})")
-    p.add_argument("--res", type=int, help="pixels per side (default 128; --smoke: 32)")
+    p.add_argument("--axis", dest="axes", action="append", choices=AXES,
+                   help=f"which cases (default all: {', '.join(AXES)})")
+    p.add_argument("--scene", action="append",
+                   help=f"a sweep case's scene (default: {', '.join(SCENES)})")
+    p.add_argument("--bounce-scene", action="append",
+                   help=f"a bounce case's scene (default: {', '.join(BOUNCE_SCENES)})")
+    p.add_argument("--bounce-counts", type=int, nargs="+", default=list(BOUNCE_COUNTS))
+    p.add_argument("--light-scene", action="append",
+                   help=f"a world- or emitter-lit scene (default: {', '.join(LIGHT_SCENES)})")
+    p.add_argument("--light-bounces", type=int, default=LIGHT_BOUNCES,
+                   help="diffuse bounces of the light cases (default 0: direct light)")
+    p.add_argument("--res", type=int, help="pixels per side (default 256; --smoke: 32)")
     p.add_argument("--repeat", type=int,
                    help="timed renders per setting, of which the median (default 3; --smoke: 1)")
-    p.add_argument("--ref-samples", type=int, default=REF_SAMPLES)
+    p.add_argument("--ref-samples", type=int, default=REF_SAMPLES,
+                   help="samples of each of a sweep case's two reference renders")
+    p.add_argument("--axis-ref-samples", type=int, default=AXIS_REF_SAMPLES,
+                   help="the same for the bounce and light cases")
     p.add_argument("--cycles-spp", type=int, nargs="+", default=list(CYCLES_SPP))
+    p.add_argument("--denoise-spp", type=int, nargs="*", default=list(DENOISE_SPP),
+                   help="Cycles + OIDN sample counts (none: no denoised Cycles)")
+    p.add_argument("--bounce-spp", type=int, nargs="+", default=list(BOUNCE_SPP))
+    p.add_argument("--eevee-samples", type=int, default=EEVEE_SAMPLES,
+                   help="EEVEE Next's samples (0: no EEVEE)")
     p.add_argument("--out", default=DEFAULT_OUT)
     p.add_argument("--smoke", action="store_true",
-                   help="two RSM settings, two Cycles sample counts, tiny reference; "
-                        "writes presets, figure and table into --out only")
+                   help="32 x 32, one case of each axis: two RSM settings (one outside the "
+                        "sweep), Cycles at 1 and 4 spp, denoised at 1, tiny references, no "
+                        "EEVEE; writes presets, figure and table into --out only")
     p.add_argument("--analyse", metavar="DIR", help="only analyse the renders saved in DIR")
     a = p.parse_args(argv)
     if a.smoke:
         a.res = a.res or 32
         a.repeat = a.repeat or 1
         a.scene = a.scene or ["cornell_spot"]
+        a.bounce_scene = a.bounce_scene or ["cornell_spot"]
+        if a.bounce_counts == list(BOUNCE_COUNTS):
+            a.bounce_counts = [1, 2]
+        a.light_scene = a.light_scene or ["cornell_emitter"]
         if a.cycles_spp == list(CYCLES_SPP):
             a.cycles_spp = [1, 4]
+        if a.bounce_spp == list(BOUNCE_SPP):
+            a.bounce_spp = [1]
+        if a.denoise_spp == list(DENOISE_SPP):
+            a.denoise_spp = [1]
         if a.ref_samples == REF_SAMPLES:
             a.ref_samples = 16
-    a.res = a.res or 128
+        if a.axis_ref_samples == AXIS_REF_SAMPLES:
+            a.axis_ref_samples = 4
+        if a.eevee_samples == EEVEE_SAMPLES:
+            a.eevee_samples = 0  # its first render compiles shaders for seconds
+    a.res = a.res or 256
     a.repeat = a.repeat or 3
+    a.axes = a.axes or list(AXES)
     a.scene = a.scene or list(SCENES)
+    a.bounce_scene = a.bounce_scene or list(BOUNCE_SCENES)
+    a.light_scene = a.light_scene or list(LIGHT_SCENES)
     a.out = os.path.abspath(a.out)
     return a
 
 
-def published_paths(args):
+def published_paths(smoke, out, case_ids):
     """Where the presets, the README figure and the README table go."""
-    if args.smoke:
-        return os.path.join(args.out, "presets.json"), os.path.join(
-            args.out, "accuracy_cornell.png"), None
-    if PRESET_SCENE not in args.scene:
+    if smoke:
+        return os.path.join(out, "presets.json"), os.path.join(
+            out, "accuracy_cornell.png"), None
+    if PRESET_SCENE not in case_ids:
         return None, None, None
     return PRESETS_JSON, README_FIGURE, README
 
@@ -758,17 +1248,24 @@ def _analysis_available():
 
 
 def main():
+    # FLIP's OpenMP threads spin while they wait: on this shared 2-core machine one 32 x 32
+    # evaluation took 0.086 s with them and 0.001 s on one thread (256 x 256: 0.17 s and
+    # 0.09 s). Nothing else here uses OpenMP (the core and Cycles have their own threads). Set
+    # before flip-evaluator loads libgomp, and inherited by the --analyse process.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
     args = parse_args(compare.script_args(sys.argv))
     if args.analyse:
         args.out = os.path.abspath(args.analyse)
         with open(os.path.join(args.out, "renders.json")) as f:
             meta = json.load(f)["meta"]
-        args.smoke, args.scene = meta["smoke"], meta["scenes"]
-        analyse(args.out, *published_paths(args))
+        ids = [c["id"] for c in meta["cases"]]
+        analyse(args.out, *published_paths(meta["smoke"], args.out, ids))
         return 0
     collect(args)
     if _analysis_available():
-        analyse(args.out, *published_paths(args))
+        with open(os.path.join(args.out, "renders.json")) as f:
+            ids = [c["id"] for c in json.load(f)["meta"]["cases"]]
+        analyse(args.out, *published_paths(args.smoke, args.out, ids))
         return 0
     venv_python = os.path.join(REPO, ".venv", "bin", "python")
     cmd = [venv_python, os.path.abspath(__file__), "--analyse", args.out]

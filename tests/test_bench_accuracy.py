@@ -1,9 +1,14 @@
 """bench/accuracy_vs_time.py: its pieces on synthetic data, and a smoke run in both Blenders.
 
-The smoke run renders a tiny scene (32 x 32, a 2 x 16 spp reference, Cycles at 1 and 4 spp,
-two RSM settings, one run each) and checks what comes out: the CSV, the plot, the table, the
-presets and the printed comparison. No time is checked; the stage times of the engine's stats
-line are checked to be there (the benchmark reads them from Blender's render_stats handler).
+The smoke run renders one case of each axis at 32 x 32, one run each: the Cornell box with a
+spot at one bounce (a 2 x 16 spp reference, two RSM settings, Cycles at 1 and 4 spp, Cycles +
+OIDN Fast and High at 1 spp where the Blender has OpenImageDenoise), the same at two bounces
+(RSM's default, Cycles at 1 spp) and the Cornell box lit by its emissive quad at 0 bounces
+(likewise), and checks what comes out: the CSV, the plot, the tables, the presets and the
+printed comparison, and that the settings reached the renders (two bounces brighter than one,
+the denoised render closer to the reference than the raw one of its samples). No time is
+checked; the stage times of the engine's stats line are checked to be there (the benchmark
+reads them from Blender's render_stats handler).
 """
 
 import csv
@@ -121,6 +126,66 @@ def test_metrics():
     assert av.srgb(np.array([0.0, 1.0, 2.0])).tolist() == pytest.approx([0.0, 1.0, 1.0])
 
 
+def test_plan_cases():
+    cases = av.plan_cases(core.DEFAULT_SETTINGS, 256)
+    ids = [c["id"] for c in cases]
+    assert ids == ["cornell_box", "sun_room", "cornell_spot_b1", "cornell_spot_b2",
+                   "cornell_spot_b4", "sun_room_b2", "sun_room_b4", "world_hdri_b0",
+                   "cornell_emitter_b0"], "the sun room at 1 bounce is the sweep's"
+    default = av.rsm_default(core.DEFAULT_SETTINGS)
+    by_id = {c["id"]: c for c in cases}
+    for c in cases:
+        assert all(c["rsm"][0][k] == default[k] for k in av.RSM_KEYS), c["id"]
+        assert c["res"] == 256
+    for cid in ("cornell_box", "sun_room"):
+        assert by_id[cid]["bounces"] == 1 and by_id[cid]["denoise_spp"] == list(av.DENOISE_SPP)
+        assert by_id[cid]["eevee"] == av.EEVEE_SAMPLES
+        assert by_id[cid]["rsm"] == av.rsm_sweep(core.DEFAULT_SETTINGS)
+    for cid in ("cornell_spot_b2", "sun_room_b4"):
+        c = by_id[cid]
+        assert c["axis"] == "bounces" and c["rsm"] == [default] and not c["denoise_spp"]
+        assert c["ref_samples"] == av.AXIS_REF_SAMPLES and c["cycles_spp"] == list(av.BOUNCE_SPP)
+    assert by_id["cornell_spot_b4"]["bounces"] == 4
+    light = av.plan_cases(core.DEFAULT_SETTINGS, 64, axes=("light",), light_bounces=1)
+    assert [(c["id"], c["bounces"]) for c in light] == [("world_hdri_b1", 1),
+                                                        ("cornell_emitter_b1", 1)]
+    assert all(c["denoise_spp"] and c["eevee"] for c in light)
+
+
+def test_light_sweep_varies_the_scene_s_own_light():
+    d = core.DEFAULT_SETTINGS
+    emitter = av.light_sweep(d, "cornell_emitter")
+    world = av.light_sweep(d, "world_hdri")
+    assert all("emitter_samples" in p and "world_samples" not in p for p in emitter)
+    assert all("world_samples" in p and "emitter_samples" not in p for p in world)
+    assert {p["emitter_samples"] for p in emitter} == {d["emitter_samples"] // 4,
+                                                       d["emitter_samples"],
+                                                       4 * d["emitter_samples"]}
+    assert emitter[0]["emitter_samples"] == d["emitter_samples"]
+    keys = [tuple(sorted(p.items())) for p in world]
+    assert len(keys) == len(set(keys))
+    assert "128 world rays" in av.describe(world[0])
+
+
+def test_display_errors_and_the_fastest_at_equal_error():
+    ref = np.full((4, 4, 4), 0.25)
+    img = ref.copy()
+    img[0, 0, :3] = 1.0  # one pixel of 16 in all three channels
+    d = av.srgb(np.array([1.0]))[0] - av.srgb(np.array([0.25]))[0]
+    assert av.srgb_rmse(img, ref) == pytest.approx(d / 4.0)
+    assert av.display_share(img, ref) == pytest.approx(1 / 16)
+    rows = [{"time_s": 1.0, "e": 0.3}, {"time_s": 0.5, "e": 0.2}, {"time_s": 2.0, "e": 0.1}]
+    assert av.fastest_at(rows, "e", 0.2) is rows[1]
+    assert av.fastest_at(rows, "e", 0.15) is rows[2]
+    assert av.fastest_at(rows, "e", 0.05) is None
+
+
+def test_a_zero_error_keeps_the_curve_finite():
+    # Below the reference's noise the corrected error is 0: the curve must still interpolate.
+    t, how = av.time_at_error([0.1, 0.2, 0.4], [0.2, 0.1, 0.0], 0.05)
+    assert how == "interpolated" and 0.2 < t < 0.4
+
+
 def test_stats_line_is_parsed():
     line = ("Fra:1 Mem:11M | Time:00:00.36 | Export 0.01s | Raster 0.02s | Shadow 0.04s | "
             "RSM 0.01s | Rays 0.00s | Bounces 0.03s (4 ran) | Gather 0.01s | "
@@ -198,31 +263,71 @@ def test_smoke_run(blender, tmp_path):
 
     with open(out / "accuracy.csv") as f:
         rows = list(csv.DictReader(f))
-    cycles = [r for r in rows if r["method"] == "cycles"]
-    rsm = [r for r in rows if r["method"] == "rsm"]
+    by_case = {}
+    for r in rows:
+        by_case.setdefault(r["case"], []).append(r)
+    assert list(by_case) == ["cornell_spot", "cornell_spot_b2", "cornell_emitter_b0"]
+    sweep = by_case["cornell_spot"]
+    cycles = [r for r in sweep if r["method"] == "cycles"]
+    rsm = [r for r in sweep if r["method"] == "rsm"]
     assert [int(r["cycles_spp"]) for r in cycles] == [1, 4]
     assert len(rsm) == 2
     for r in rows:
-        for column in ("time_s", "rel_rmse", "rel_rmse_measured", "ref_noise", "bias", "flip"):
+        for column in ("time_s", "rel_rmse", "rel_rmse_measured", "ref_noise", "bias", "flip",
+                       "srgb_rmse", "fail_share", "ref_srgb_rmse"):
             assert math.isfinite(float(r[column])), (column, r)
         assert float(r["rel_rmse"]) <= float(r["rel_rmse_measured"])
+        assert 0.0 <= float(r["fail_share"]) <= 1.0
     stage_columns = [c for c in av.CSV_COLUMNS if c.startswith("stage_")]
     assert len(stage_columns) == 12  # export, raster, shadow, RSM, rays, bounces, gather,
     # interpolation, world, emitters, shade, hand-back: from the stats line
-    for r in rsm:
+    for r in (r for r in rows if r["method"] == "rsm"):
         for column in stage_columns:
             assert r[column] != "" and math.isfinite(float(r[column])), (
                 f"{column} missing: the stats line lacks a stage")
     assert sum(int(r["pareto"] or 0) for r in rsm) >= 1
     assert sum(int(r["default"] or 0) for r in rsm) == 1
 
+    # The denoised peer (Blender 4.5's Cycles has OpenImageDenoise, Debian's 3.4 has not).
+    oidn = {r["denoiser"]: r for r in sweep if r["method"].startswith("cycles_oidn_")}
+    if blender == "bpy":
+        assert set(oidn) == {"fast", "high"} and all(r["cycles_spp"] == "1"
+                                                     for r in oidn.values())
+        raw1 = float(cycles[0]["rel_rmse_measured"])
+        for r in oidn.values():
+            assert float(r["rel_rmse_measured"]) < 0.8 * raw1, (
+                "a denoised render as far from the reference as the raw one: not denoised?")
+        for phrase in ("fastest Cycles + OIDN at RSM's rel RMSE: ",
+                       "fastest Cycles + OIDN at RSM's FLIP: "):
+            assert phrase in run.stdout, f"summary lacks {phrase!r}:\n{run.stdout[-3000:]}"
+    else:
+        assert not oidn and "without OpenImageDenoise" in run.stdout
+    with np.load(out / "renders.npz") as images:
+        if blender == "bpy":
+            fast, high = images["cornell_spot/oidn_fast/1"], images["cornell_spot/oidn_high/1"]
+            assert not np.array_equal(fast, high), "Fast and High denoised alike"
+        # The bounce count reached both renderers: two bounces are brighter than one.
+        for one, two in (("cornell_spot/rsm/0", "cornell_spot_b2/rsm/0"),
+                         ("cornell_spot/ref0", "cornell_spot_b2/ref0")):
+            assert images[two][..., :3].mean() > 1.03 * images[one][..., :3].mean(), (one, two)
+
+    bounce = by_case["cornell_spot_b2"]
+    assert {r["bounces"] for r in bounce} == {"2"}
+    assert [r["method"] for r in bounce] == ["rsm", "cycles"] and bounce[0]["default"] == "1"
+    light = by_case["cornell_emitter_b0"]
+    assert {r["bounces"] for r in light} == {"0"} and light[0]["emitter_samples"] == str(
+        core.DEFAULT_SETTINGS["emitter_samples"])
+
     png = out / "accuracy_cornell_spot.png"
     with open(png, "rb") as f:
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"
     assert (out / "accuracy_cornell.png").exists()
     table = (out / "accuracy_cornell_spot.md").read_text()
-    assert "| method | settings | time s | rel RMSE | bias | FLIP |" in table
+    assert av.TABLE_HEADER in table
     assert "Cycles | 4 spp" in table
+    summary = (out / "accuracy_summary.md").read_text()
+    assert "| cornell_spot | 1 |" in summary and "| cornell_spot | 2 |" in summary
+    assert ("fastest Cycles + OIDN at RSM's rel RMSE" in summary) == (blender == "bpy")
 
     with open(out / "presets.json") as f:
         doc = json.load(f)
@@ -234,5 +339,6 @@ def test_smoke_run(blender, tmp_path):
         assert match[0]["preset"] == p["id"]
 
     for phrase in ("RSM default (", "Cycles at RSM's error (", "Cycles / RSM time = ",
-                   "Cycles at RSM's time (", "Cycles / RSM error = "):
+                   "Cycles at RSM's time (", "Cycles / RSM error = ",
+                   "bounce axis (RSM default against Cycles with as many diffuse bounces):"):
         assert phrase in run.stdout, f"summary lacks {phrase!r}:\n{run.stdout[-3000:]}"
