@@ -19,7 +19,8 @@ file name), with as many diffuse bounces in the reference as the case renders:
   diffuse bounces, raw Cycles at N bounces as the peer. A bounce count that a sweep case
   already renders (the sun room at 1) is taken from it. To keep the full study under 40
   minutes on this 2-core machine these cases measure RSM at its defaults only, raw Cycles up
-  to 128 spp, against references of 2 x 1024 spp (their noise is taken out as everywhere).
+  to 128 spp, against references of 2 x 512 spp (their noise is taken out as everywhere; the
+  sweep's are 2 x 2048).
 - **light** (issue 15: ``world_hdri``, Suzanne under a sky map with a sun, and
   ``cornell_emitter``, the Cornell box lit only by its ceiling quad, from
   tests/blender/world_scenes.py) at --light-bounces diffuse bounces (default 0: the bounce of
@@ -109,7 +110,11 @@ DENOISER_LABELS = {"fast": "Cycles + OIDN Fast", "high": "Cycles + OIDN High"}
 EEVEE_ENGINE = "BLENDER_EEVEE_NEXT"  # 4.2 to 4.5 (EEVEE Next); none in 3.4
 EEVEE_SAMPLES = 16
 REF_SAMPLES = 2048
-AXIS_REF_SAMPLES = 1024  # the bounce and light cases' references (2 seeds each)
+# The bounce and light cases' references (2 seeds each). The sweep's 2048-spp references took
+# 190-220 s each here (one bounce, the machine busy): at 2 x 1024 the bounce axis's five
+# references would take about 25 minutes; at 512 their noise (2-3 % at 4 bounces, taken out
+# like every reference's) stays under RSM's error.
+AXIS_REF_SAMPLES = 512
 REF_SEEDS = (1, 2)     # never the sweep's seed: a reference sharing its sample sequence with a
 SWEEP_SEED = 0         # sweep render would make that render's error look smaller
 SCENES = ("cornell_box", "sun_room")
@@ -844,7 +849,8 @@ def headline_table(results, meta):
         if not res["oidn_at"]:
             continue
         d = res["default"]
-        cells = [f"{res['case']['scene']}, {res['case']['bounces']} b",
+        b = res["case"]["bounces"]
+        cells = [f"{res['case']['scene']}, {b} bounce{'' if b == 1 else 's'}",
                  f"{d['time_s']:.3f} s, {_fmt_pct(d['rel_rmse'])}, FLIP {d['flip']:.3f}"]
         for metric in ("rel_rmse", "flip"):
             best, ratio = res["oidn_at"][metric]
@@ -1046,7 +1052,7 @@ def markdown_table(res, meta):
     for i in sorted(shown, key=lambda i: rsm[i]["time_s"]):
         tags = [t for t in (preset_of.get(i), "default" if rsm[i] is default else None,
                             "front" if i in front else None) if t]
-        line("RSM " + ", ".join(tags), describe(rsm[i]), rsm[i])
+        line(" ".join(["RSM"] + ([", ".join(tags)] if tags else [])), describe(rsm[i]), rsm[i])
     for r in res["cycles"]:
         line("Cycles", f"{r['cycles_spp']} spp", r)
     for method, curve in res["oidn"].items():
