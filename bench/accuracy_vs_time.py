@@ -157,8 +157,9 @@ def srgb_rmse(image, reference):
 
 
 def display_share(image, reference):
-    """Share of pixels off by more than metrics.FAIL_DIFF in 8-bit display value."""
-    return metrics.fail_share(image, reference)[0]
+    """Share of pixels off by more than metrics.FAIL_DIFF in 8-bit display value (by numpy:
+    the count OpenImageIO's compare makes, tests/test_metrics.py; without its import)."""
+    return metrics.fail_share(image, reference, use_oiio=False)[0]
 
 
 def corrected(error, noise):
@@ -414,6 +415,7 @@ class Renderer:
         import rsm_render
         rsm_render.register()
         self.defaults = dict(rsm_render.core.DEFAULT_SETTINGS)
+        self.swept_defaults = {k: self.defaults[k] for k in RSM_KEYS + LIGHT_KEYS}
         self.repeat = repeat
         self.out_dir = out_dir
         self.stats_lines = []
@@ -430,6 +432,10 @@ class Renderer:
         self.has_eevee_next = EEVEE_ENGINE in engines.keys()
 
     def build(self, name, res):
+        """Build scene ``name`` at ``res`` pixels, unless it is the one built last (each
+        render sets every setting it depends on)."""
+        if getattr(self, "built", None) == (name, res):
+            return
         bpy = self.bpy
         if "--factory-startup" not in sys.argv or name == "cornell_box":
             bpy.ops.wm.read_factory_settings(use_empty=False)
@@ -455,6 +461,7 @@ class Renderer:
         self.render_scene.setup_output(scene, self.exr)
         self.scene, self.res = scene, res
         self.source = source + _file_hash(self.render_scene.__file__)
+        self.built = (name, res)
 
     def _pixels(self):
         image = self.bpy.data.images["Render Result"]
@@ -512,7 +519,9 @@ class Renderer:
         self.scene.render.engine = "RSM"
         self.scene.rsm.indirect = bounces > 0
         self.scene.rsm.bounces = max(bounces, 1)  # as many as Cycles renders
-        for key, value in settings.items():
+        # Every swept setting, at the core's default where ``settings`` has none of it (an
+        # earlier case on the same scene may have set it).
+        for key, value in dict(self.swept_defaults, **settings).items():
             current = getattr(self.scene.rsm, key)
             if key == "visibility":
                 value = VISIBILITY_NAMES[int(value)]
@@ -532,9 +541,13 @@ class Renderer:
         e.ray_tracing_method = "SCREEN"
         e.ray_tracing_options.trace_max_roughness = 1.0  # diffuse surfaces traced too
         e.ray_tracing_options.resolution_scale = "1"
+        filter_size = scene.render.filter_size
         scene.render.filter_size = 1.0  # Cycles renders with a 1-pixel box filter here
-        seconds, _ = self._render()
-        return self._pixels(), seconds
+        try:
+            seconds, _ = self._render()
+            return self._pixels(), seconds
+        finally:
+            scene.render.filter_size = filter_size
 
     def reference(self, name, samples, bounces, cache_dir):
         """The two reference renders (seeds REF_SEEDS) with ``bounces`` diffuse bounces,

@@ -250,15 +250,59 @@ def _digest(path):
         return hashlib.sha256(f.read()).hexdigest()
 
 
+PUBLISHED = (PRESETS_JSON, av.README, av.README_FIGURE)
+
+
+@pytest.fixture(scope="session")
+def smoke_runs(request, tmp_path_factory):
+    """smoke_runs(blender) -> (returncode, stdout, stderr, out dir, digests before) of the
+    smoke run in that Blender.
+
+    The first test that asks starts the smoke run of every Blender whose test_smoke_run is
+    selected, all at once (each is mostly one thread of Python: imports, scene set-up,
+    matplotlib), and each test waits for its own: on this 2-core machine the two runs then take
+    about as long as one. Output goes to files, so that a run never waits on a full pipe."""
+    blenders = []
+    for item in request.session.items:
+        callspec = getattr(item, "callspec", None)
+        if getattr(item, "originalname", "") == "test_smoke_run" and callspec is not None:
+            name = callspec.params.get("blender")
+            if name in bh.BLENDERS and name not in blenders:
+                blenders.append(name)
+    before = {p: _digest(p) for p in PUBLISHED if os.path.exists(p)}
+    runs = {}
+    for name in blenders:
+        base = tmp_path_factory.mktemp(f"smoke-{name}")
+        cmd = bh.script_command(name, BENCH, "--smoke", "--out", str(base / "bench"))
+        logs = [open(base / "stdout.txt", "w+"), open(base / "stderr.txt", "w+")]
+        runs[name] = (subprocess.Popen(cmd, stdout=logs[0], stderr=logs[1], text=True,
+                                       cwd=bh.REPO), logs, base / "bench")
+    results = {}
+
+    def get(name):
+        if name not in results:
+            proc, logs, out = runs[name]
+            proc.wait(timeout=600)
+            texts = []
+            for log in logs:
+                log.seek(0)
+                texts.append(log.read())
+                log.close()
+            results[name] = (proc.returncode, texts[0], texts[1], out, before)
+        return results[name]
+    yield get
+    for proc, logs, _ in runs.values():
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for log in logs:
+            log.close()
+
+
 @pytest.mark.blender
-def test_smoke_run(blender, tmp_path):
-    published = [PRESETS_JSON, av.README, av.README_FIGURE]
-    before = {p: _digest(p) for p in published if os.path.exists(p)}
-    out = tmp_path / "bench"
-    cmd = bh.script_command(blender, BENCH, "--smoke", "--out", str(out))
-    run = subprocess.run(cmd, capture_output=True, text=True, cwd=bh.REPO, timeout=600)
-    output = run.stdout + run.stderr
-    assert run.returncode == 0, output[-4000:]
+def test_smoke_run(blender, smoke_runs):
+    returncode, stdout, stderr, out, before = smoke_runs(blender)
+    assert returncode == 0, (stdout + stderr)[-4000:]
     assert {p: _digest(p) for p in before} == before, "a smoke run changed a committed file"
 
     with open(out / "accuracy.csv") as f:
@@ -299,9 +343,9 @@ def test_smoke_run(blender, tmp_path):
                 "a denoised render as far from the reference as the raw one: not denoised?")
         for phrase in ("fastest Cycles + OIDN at RSM's rel RMSE: ",
                        "fastest Cycles + OIDN at RSM's FLIP: "):
-            assert phrase in run.stdout, f"summary lacks {phrase!r}:\n{run.stdout[-3000:]}"
+            assert phrase in stdout, f"summary lacks {phrase!r}:\n{stdout[-3000:]}"
     else:
-        assert not oidn and "without OpenImageDenoise" in run.stdout
+        assert not oidn and "without OpenImageDenoise" in stdout
     with np.load(out / "renders.npz") as images:
         if blender == "bpy":
             fast, high = images["cornell_spot/oidn_fast/1"], images["cornell_spot/oidn_high/1"]
@@ -341,4 +385,4 @@ def test_smoke_run(blender, tmp_path):
     for phrase in ("RSM default (", "Cycles at RSM's error (", "Cycles / RSM time = ",
                    "Cycles at RSM's time (", "Cycles / RSM error = ",
                    "bounce axis (RSM default against Cycles with as many diffuse bounces):"):
-        assert phrase in run.stdout, f"summary lacks {phrase!r}:\n{run.stdout[-3000:]}"
+        assert phrase in stdout, f"summary lacks {phrase!r}:\n{stdout[-3000:]}"
