@@ -17,10 +17,11 @@ file name), with as many diffuse bounces in the reference as the case renders:
 - **bounces** (issue 14: ``cornell_spot`` and ``sun_room`` of tests/blender/scenes.py at 1, 2
   and 4 bounces): RSM's default settings with scene.rsm.bounces = N against Cycles with N
   diffuse bounces, raw Cycles at N bounces as the peer. A bounce count that a sweep case
-  already renders (the sun room at 1) is taken from it. To keep the full study under 40
-  minutes on this 2-core machine these cases measure RSM at its defaults only, raw Cycles up
-  to 128 spp, against references of 2 x 512 spp (their noise is taken out as everywhere; the
-  sweep's are 2 x 2048).
+  already renders (the sun room at 1) is taken from it. To keep the study's time down on this
+  2-core machine (the summary's first line says how long a run took, and how much of it went
+  to references) these cases measure RSM at its defaults only, raw Cycles up to 128 spp,
+  against references of 2 x 512 spp (their noise is taken out as everywhere; the sweep's are
+  2 x 2048).
 - **light** (issue 15: ``world_hdri``, Suzanne under a sky map with a sun, and
   ``cornell_emitter``, the Cornell box lit only by its ceiling quad, from
   tests/blender/world_scenes.py) at --light-bounces diffuse bounces (default 0: the bounce of
