@@ -306,57 +306,71 @@ rsm_status rsm_raster_classify(rsm_ctx *ctx, const rsm_scene *scene, const rsm_v
 
 static inline int top_left(double dx, double dy) { return dy < 0.0 || (dy == 0.0 && dx < 0.0); }
 
+/* What a sample's test and interpolation read of a triangle and a view, in locals: the stores
+   of the loops below cannot then be taken for writes to it. */
+typedef struct sample_consts {
+    int ortho, tl0, tl1, tl2;
+    int32_t t;
+    float znear, zfar, inv_area, iw0, iw1, iw2, z0, z1, z2, c01, c11, c21, c02, c12, c22;
+} sample_consts;
+
+static inline sample_consts sample_consts_of(const tri_setup *s, const rsm_view *view,
+                                             const int tl[3], float inv_area)
+{
+    return (sample_consts){view->ortho, tl[0], tl[1], tl[2], s->tri, view->znear, view->zfar,
+                           inv_area, s->invw[0], s->invw[1], s->invw[2], s->depth[0],
+                           s->depth[1], s->depth[2], s->bw[0][1], s->bw[1][1], s->bw[2][1],
+                           s->bw[0][2], s->bw[1][2], s->bw[2][2]};
+}
+
+/* One sample with edge functions (w0, w1, w2): covered by the top-left rule and nearer than
+   what *depth holds, it takes the triangle and its barycentrics; otherwise all stay. No branch,
+   so the loops calling it vectorize (gcc -fopt-info-vec). */
+static inline __attribute__((always_inline)) void cover_sample(const sample_consts k, float w0,
+                                                               float w1, float w2, int32_t *tri,
+                                                               float *depth, float *b1, float *b2)
+{
+    /* The top-left rule: a sample on an edge belongs to the triangle whose top or left edge it
+       is. */
+    const int covered = ((w0 > 0.0f) | ((w0 == 0.0f) & k.tl0)) &
+                        ((w1 > 0.0f) | ((w1 == 0.0f) & k.tl1)) &
+                        ((w2 > 0.0f) | ((w2 == 0.0f) & k.tl2));
+    const float l0 = w0 * k.inv_area, l1 = w1 * k.inv_area, l2 = w2 * k.inv_area;
+    /* Perspective: 1/depth is linear in screen space, the weights are made perspective-correct
+       with it. Orthographic: depth itself is linear. */
+    const float q0 = l0 * k.iw0, q1 = l1 * k.iw1, q2 = l2 * k.iw2;
+    const float inv_sum = 1.0f / (q0 + q1 + q2);
+    const float z = k.ortho ? l0 * k.z0 + l1 * k.z1 + l2 * k.z2 : inv_sum;
+    const float c = k.ortho ? 1.0f : inv_sum;
+    const float p0 = q0 * c, p1 = q1 * c, p2 = q2 * c;
+    const int wins = covered & (z >= k.znear) & (z <= k.zfar) & (z < *depth);
+    *depth = wins ? z : *depth;
+    *tri = wins ? k.t : *tri;
+    *b1 = wins ? p0 * k.c01 + p1 * k.c11 + p2 * k.c21 : *b1;
+    *b2 = wins ? p0 * k.c02 + p1 * k.c12 + p2 * k.c22 : *b2;
+}
+
 /* Draws the samples of pixel (x, y) that triangle s covers and is nearest at. The edge
    functions come in at the pixel's corner (computed in double from the triangle's setup, then
    rounded: near an edge they are small, so float keeps their fraction of a pixel) and are
-   stepped to each sample in float. The loop over the samples has no branch: every sample is
-   tested and written back as it was or with the triangle's values, so the compiler vectorizes
-   it (gcc -fopt-info-vec) and the AVX2 clone of band_task does 8 samples at a time. */
+   stepped to each sample in float; the AVX2 clone of band_task does 8 samples at a time. */
 static inline void cover_pixel(const tri_setup *s, const rsm_view *view, const float *ox,
                                const float *oy, const float w[3], const float a[3],
                                const float b[3], const int tl[3], float inv_area,
                                int32_t *restrict tri, float *restrict depth, float *restrict b1,
                                float *restrict b2)
 {
-    /* Everything the loop reads besides the samples, in locals: the stores below cannot then
-       be taken for writes to it. */
-    const int spp = view->spp, ortho = view->ortho;
-    const float znear = view->znear, zfar = view->zfar;
+    const sample_consts k = sample_consts_of(s, view, tl, inv_area);
+    const int spp = view->spp;
     const float w0c = w[0], w1c = w[1], w2c = w[2], a0 = a[0], a1 = a[1], a2 = a[2];
     const float bb0 = b[0], bb1 = b[1], bb2 = b[2];
-    const int tl0 = tl[0], tl1 = tl[1], tl2 = tl[2];
-    const float iw0 = s->invw[0], iw1 = s->invw[1], iw2 = s->invw[2];
-    const float z0 = s->depth[0], z1 = s->depth[1], z2 = s->depth[2];
-    const float c01 = s->bw[0][1], c11 = s->bw[1][1], c21 = s->bw[2][1];
-    const float c02 = s->bw[0][2], c12 = s->bw[1][2], c22 = s->bw[2][2];
-    const int32_t t = s->tri;
-    for (int k = 0; k < spp; k++) {
-        const float w0 = w0c + a0 * ox[k] + bb0 * oy[k];
-        const float w1 = w1c + a1 * ox[k] + bb1 * oy[k];
-        const float w2 = w2c + a2 * ox[k] + bb2 * oy[k];
-        /* The top-left rule: a sample on an edge belongs to the triangle whose top or left
-           edge it is. */
-        const int covered = ((w0 > 0.0f) | ((w0 == 0.0f) & tl0)) &
-                            ((w1 > 0.0f) | ((w1 == 0.0f) & tl1)) &
-                            ((w2 > 0.0f) | ((w2 == 0.0f) & tl2));
-        const float l0 = w0 * inv_area, l1 = w1 * inv_area, l2 = w2 * inv_area;
-        /* Perspective: 1/depth is linear in screen space, the weights are made perspective-
-           correct with it. Orthographic: depth itself is linear. */
-        const float q0 = l0 * iw0, q1 = l1 * iw1, q2 = l2 * iw2;
-        const float inv_sum = 1.0f / (q0 + q1 + q2);
-        const float z = ortho ? l0 * z0 + l1 * z1 + l2 * z2 : inv_sum;
-        const float c = ortho ? 1.0f : inv_sum;
-        const float p0 = q0 * c, p1 = q1 * c, p2 = q2 * c;
-        const int wins = covered & (z >= znear) & (z <= zfar) & (z < depth[k]);
-        depth[k] = wins ? z : depth[k];
-        tri[k] = wins ? t : tri[k];
-        b1[k] = wins ? p0 * c01 + p1 * c11 + p2 * c21 : b1[k];
-        b2[k] = wins ? p0 * c02 + p1 * c12 + p2 * c22 : b2[k];
-    }
+    for (int j = 0; j < spp; j++)
+        cover_sample(k, w0c + a0 * ox[j] + bb0 * oy[j], w1c + a1 * ox[j] + bb1 * oy[j],
+                     w2c + a2 * ox[j] + bb2 * oy[j], tri + j, depth + j, b1 + j, b2 + j);
 }
 
 /* cover_pixel for a one-sample view (a shadow map, an RSM: the sample at each pixel's centre)
-   over pixels xs to xe - 1 of row y at once: the loop runs along the row, so it vectorizes
+   over pixels xs to xe - 1 of a row at once: the loop runs along the row, so it vectorizes
    across pixels where cover_pixel's runs across a pixel's samples (of which there is one).
    Each pixel's edge functions are what band_task hands cover_pixel, computed the same way. */
 static inline void cover_row_one(const tri_setup *s, const rsm_view *view, int xs, int xe,
@@ -365,35 +379,15 @@ static inline void cover_row_one(const tri_setup *s, const rsm_view *view, int x
                                  int32_t *restrict tri, float *restrict depth, float *restrict b1,
                                  float *restrict b2)
 {
-    const int ortho = view->ortho;
-    const float znear = view->znear, zfar = view->zfar;
+    const sample_consts k = sample_consts_of(s, view, tl, inv_area);
     const double A0 = A[0], A1 = A[1], A2 = A[2], C0 = BYC[0], C1 = BYC[1], C2 = BYC[2];
-    const float a0 = a[0], a1 = a[1], a2 = a[2], bb0 = b[0], bb1 = b[1], bb2 = b[2];
-    const int tl0 = tl[0], tl1 = tl[1], tl2 = tl[2];
-    const float iw0 = s->invw[0], iw1 = s->invw[1], iw2 = s->invw[2];
-    const float z0 = s->depth[0], z1 = s->depth[1], z2 = s->depth[2];
-    const float c01 = s->bw[0][1], c11 = s->bw[1][1], c21 = s->bw[2][1];
-    const float c02 = s->bw[0][2], c12 = s->bw[1][2], c22 = s->bw[2][2];
-    const int32_t t = s->tri;
-    for (int x = xs; x < xe; x++) {
-        const float w0 = (float)(A0 * (double)x + C0) + a0 * 0.5f + bb0 * 0.5f;
-        const float w1 = (float)(A1 * (double)x + C1) + a1 * 0.5f + bb1 * 0.5f;
-        const float w2 = (float)(A2 * (double)x + C2) + a2 * 0.5f + bb2 * 0.5f;
-        const int covered = ((w0 > 0.0f) | ((w0 == 0.0f) & tl0)) &
-                            ((w1 > 0.0f) | ((w1 == 0.0f) & tl1)) &
-                            ((w2 > 0.0f) | ((w2 == 0.0f) & tl2));
-        const float l0 = w0 * inv_area, l1 = w1 * inv_area, l2 = w2 * inv_area;
-        const float q0 = l0 * iw0, q1 = l1 * iw1, q2 = l2 * iw2;
-        const float inv_sum = 1.0f / (q0 + q1 + q2);
-        const float z = ortho ? l0 * z0 + l1 * z1 + l2 * z2 : inv_sum;
-        const float c = ortho ? 1.0f : inv_sum;
-        const float p0 = q0 * c, p1 = q1 * c, p2 = q2 * c;
-        const int wins = covered & (z >= znear) & (z <= zfar) & (z < depth[x]);
-        depth[x] = wins ? z : depth[x];
-        tri[x] = wins ? t : tri[x];
-        b1[x] = wins ? p0 * c01 + p1 * c11 + p2 * c21 : b1[x];
-        b2[x] = wins ? p0 * c02 + p1 * c12 + p2 * c22 : b2[x];
-    }
+    /* The pixel's centre: half a pixel along each axis from its corner. */
+    const float ha0 = a[0] * 0.5f, ha1 = a[1] * 0.5f, ha2 = a[2] * 0.5f;
+    const float hb0 = b[0] * 0.5f, hb1 = b[1] * 0.5f, hb2 = b[2] * 0.5f;
+    for (int x = xs; x < xe; x++)
+        cover_sample(k, (float)(A0 * (double)x + C0) + ha0 + hb0,
+                     (float)(A1 * (double)x + C1) + ha1 + hb1,
+                     (float)(A2 * (double)x + C2) + ha2 + hb2, tri + x, depth + x, b1 + x, b2 + x);
 }
 
 /* Narrows [*xs, *xe) to the pixels x of a row where an edge's A x + c >= 0 may hold (c: the
