@@ -636,8 +636,9 @@ static rsm_status further_stage(render_state *rs)
         const float spacing = sqrtf(RSM_PI * rs->bounces.points.r2);
         const v3 mid = v3_mul(v3_add(rs->visible.lo, rs->visible.hi), 0.5f);
         const float depth = rsm_view_depth(&rs->cam, mid);
-        int step = (int)(0.5f * spacing / rsm_pixel_world(&rs->cam, depth));
-        step = clampi(step, set->interp_step, FURTHER_STEP_SCALE * set->interp_step);
+        const float most = (float)(FURTHER_STEP_SCALE * set->interp_step);
+        const float fit = fminf(0.5f * spacing / rsm_pixel_world(&rs->cam, depth), most);
+        const int step = fit >= (float)set->interp_step ? (int)fit : set->interp_step; /* NaN too */
         rsm_camera_surfaces cs = {rs->scene, &rs->cam, &rs->vb};
         rsm_status st = rsm_coarse_build(ctx, &cs, NULL, 0, &rs->further, step,
                                          (uint32_t)set->seed, rs->scratch, &rs->further_grid);
