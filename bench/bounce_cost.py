@@ -14,7 +14,6 @@ ratios to the one-bounce render, and how many bounces the plan ran and why.
 
 import argparse
 import os
-import statistics
 import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -28,34 +27,20 @@ SETTINGS = {"one bounce": {"bounces": 1}, "default": {}}
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--scene", action="append", help="of tests/blender/scenes.py (default: "
-                   "cornell_spot and sun_room)")
-    p.add_argument("--rounds", type=int, default=3)
-    p.add_argument("--renders", type=int, default=5, help="timed renders per process")
+    versus_commit.add_run_arguments(p)
     args = p.parse_args(argv)
     scenes = args.scene or ["cornell_spot", "sun_room"]
-    got = {(k, s): [] for k in SETTINGS for s in scenes}
-    ran = {}
-    for r in range(args.rounds):
-        for s in scenes:
-            for k, settings in SETTINGS.items():
-                t, ran[(k, s)] = versus_commit.renders_of(ADDON, s, args.renders, settings)
-                got[(k, s)] += t
-        print(f"round {r + 1} of {args.rounds} done", flush=True)
+    got, ran = versus_commit.take_turns({k: (ADDON, v) for k, v in SETTINGS.items()}, scenes,
+                                        args.rounds, args.renders)
     print(f"\n256 x 256, Blender 4.5: {args.rounds} rounds x {args.renders} renders per "
           "setting and scene")
-    print(f"{'scene':14s} {'setting':11s} {'wall median':>12s} {'wall least':>11s} "
+    print(f"{'scene':14s} {'setting':12s} {'wall median':>12s} {'wall least':>11s} "
           f"{'CPU median':>11s}   ratios to one bounce (wall median, least, CPU)   bounces")
     for s in scenes:
-        rows = {}
+        base = versus_commit.summary(got[("one bounce", s)])
         for k in SETTINGS:
-            v = got[(k, s)]
-            rows[k] = (statistics.median(w for w, _ in v), min(w for w, _ in v),
-                       statistics.median(c for _, c in v))
-        for k, m in rows.items():
             bounces, why = ran[(k, s)] or (None, None)
-            print(f"{s:14s} {k:11s} {m[0]:11.3f}s {m[1]:10.3f}s {m[2]:10.3f}s   "
-                  + ", ".join(f"{x / y:.2f}x" for x, y in zip(m, rows["one bounce"]))
+            print(versus_commit.row(s, k, versus_commit.summary(got[(k, s)]), base)
                   + f"   {bounces}: {why}")
     return 0
 

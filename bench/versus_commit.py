@@ -86,13 +86,45 @@ def renders_of(addon, scene, renders, settings=None):
     return found["TIMES"], found.get("BOUNCES")
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("commit", help="the commit to compare with (e.g. the one before a change)")
+def add_run_arguments(p):
+    """The options both benchmarks take: which scenes, how many rounds and renders."""
     p.add_argument("--scene", action="append", help="of tests/blender/scenes.py (default: "
                    "cornell_spot and sun_room)")
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--renders", type=int, default=5, help="timed renders per process")
+
+
+def take_turns(runs, scenes, rounds, renders):
+    """Renders each scene with each run {name: (add-on folder, settings)} in turns, `rounds`
+    times; returns {(name, scene): [(wall, CPU), ...]} and {(name, scene): (bounces, reason)}
+    of the last render."""
+    got = {(k, s): [] for k in runs for s in scenes}
+    ran = {}
+    for r in range(rounds):
+        for s in scenes:
+            for k, (addon, settings) in runs.items():
+                times, ran[(k, s)] = renders_of(addon, s, renders, settings)
+                got[(k, s)] += times
+        print(f"round {r + 1} of {rounds} done", flush=True)
+    return got, ran
+
+
+def summary(times):
+    """(median wall, least wall, median CPU) of (wall, CPU) pairs."""
+    return (statistics.median(w for w, _ in times), min(w for w, _ in times),
+            statistics.median(c for _, c in times))
+
+
+def row(scene, name, m, base):
+    """One printed line: a summary and its ratios to the base's."""
+    return (f"{scene:14s} {name:12s} {m[0]:11.3f}s {m[1]:10.3f}s {m[2]:10.3f}s   "
+            + ", ".join(f"{x / y:.2f}x" for x, y in zip(m, base)))
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("commit", help="the commit to compare with (e.g. the one before a change)")
+    add_run_arguments(p)
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="a scene.rsm setting of this tree's renders (a number), e.g. bounces=1")
     args = p.parse_args(argv)
@@ -105,14 +137,9 @@ def main(argv=None):
     other = os.path.join(tmp, "tree")
     try:
         build(args.commit, other)
-        trees = {args.commit: os.path.join(other, "addon"), "this tree": os.path.join(REPO, "addon")}
-        settings = {args.commit: {}, "this tree": this_settings}
-        got = {(t, s): [] for t in trees for s in scenes}
-        for r in range(args.rounds):
-            for s in scenes:
-                for t, addon in trees.items():
-                    got[(t, s)] += renders_of(addon, s, args.renders, settings[t])[0]
-            print(f"round {r + 1} of {args.rounds} done", flush=True)
+        trees = {args.commit: (os.path.join(other, "addon"), {}),
+                 "this tree": (os.path.join(REPO, "addon"), this_settings)}
+        got, _ = take_turns(trees, scenes, args.rounds, args.renders)
     finally:
         subprocess.run(["git", "-C", REPO, "worktree", "remove", "--force", other],
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -122,15 +149,9 @@ def main(argv=None):
     print(f"{'scene':14s} {'tree':12s} {'wall median':>12s} {'wall least':>11s} "
           f"{'CPU median':>11s}   ratios to {args.commit} (wall median, least, CPU)")
     for s in scenes:
-        base = got[(args.commit, s)]
-        b = (statistics.median(w for w, _ in base), min(w for w, _ in base),
-             statistics.median(c for _, c in base))
+        base = summary(got[(args.commit, s)])
         for t in trees:
-            v = got[(t, s)]
-            m = (statistics.median(w for w, _ in v), min(w for w, _ in v),
-                 statistics.median(c for _, c in v))
-            print(f"{s:14s} {t:12s} {m[0]:11.3f}s {m[1]:10.3f}s {m[2]:10.3f}s   "
-                  + ", ".join(f"{x / y:.2f}x" for x, y in zip(m, b)))
+            print(row(s, t, summary(got[(t, s)]), base))
     return 0
 
 
