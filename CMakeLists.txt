@@ -51,6 +51,7 @@ add_library(rsm_core STATIC
   csrc/rsm_bounces.c
   csrc/rsm_render.c
   csrc/rsm_texture.c
+  csrc/rsm_bsdf.c
   csrc/rsm_rays.c
   csrc/rsm_world.c
   csrc/rsm_light_grid.c

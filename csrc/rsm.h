@@ -96,6 +96,21 @@ enum rsm_material_flag {
 };
 #define RSM_MAT_ALL_FLAGS 7
 
+/* Columns of one mat_bsdf row (floats): the material's diffuse lobe (enum rsm_diffuse_model,
+   rsm_bsdf.h gives their formulas) and its roughness in [0, 1] (what the lobe reads of it). */
+#define RSM_BSDF_COLUMNS(X) X(model) X(roughness)
+
+enum rsm_bsdf_column {
+#define RSM_X_ENUM(name) RSM_B_##name,
+    RSM_BSDF_COLUMNS(RSM_X_ENUM)
+#undef RSM_X_ENUM
+    RSM_BSDF_STRIDE
+};
+
+/* Diffuse lobes: Lambert's (the Diffuse BSDF, Blender 4.x's Principled BSDF), and Burley's, as
+   Blender 3.x's Principled BSDF has it (brighter at grazing angles as the roughness grows). */
+enum rsm_diffuse_model { RSM_DIFFUSE_LAMBERT = 0, RSM_DIFFUSE_BURLEY = 1 };
+
 typedef struct rsm_camera {
     float to_world[16]; /* camera-to-world, row-major 4x4; its rotation part may carry scale */
     int ortho;          /* 0 perspective, 1 orthographic */
@@ -120,6 +135,8 @@ typedef struct rsm_scene {
     const int32_t *mat_texture;   /* n_materials texture indices, -1 for none: the albedo is
                                      mat_albedo x the texture at the point's UV */
     const int32_t *mat_flags;     /* n_materials RSM_MAT_* bits */
+    const float *mat_bsdf;        /* n_materials x RSM_BSDF_STRIDE: each material's diffuse
+                                     lobe (NULL: Lambert's everywhere) */
     const int32_t *textures;      /* n_textures x RSM_TEXTURE_STRIDE */
     size_t n_textures;
     const float *tex_pixels;      /* n_texels x 3 RGB in [0, 1] of all textures (linear, or

@@ -397,7 +397,7 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     sc.n_triangles = nt;
     sc.n_materials = nm_alb;
     sc.n_lights = nl;
-    size_t n_uv, n_col, n_mtex, n_mflag;
+    size_t n_uv, n_col, n_mtex, n_mflag, n_mbsdf;
     if (get_optional_array(scene_d, "uvs", "f", 4, 2, &b, &p, &n_uv) < 0 ||
         check_rows("uvs", n_uv, "vertices", nv_pos) < 0) goto out;
     sc.uvs = p;
@@ -410,6 +410,9 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     if (get_optional_array(scene_d, "mat_flags", "i", 4, 1, &b, &p, &n_mflag) < 0 ||
         check_rows("mat_flags", n_mflag, "materials", nm_alb) < 0) goto out;
     sc.mat_flags = p;
+    if (get_optional_array(scene_d, "mat_bsdf", "f", 4, RSM_BSDF_STRIDE, &b, &p, &n_mbsdf) < 0 ||
+        check_rows("mat_bsdf", n_mbsdf, "materials", nm_alb) < 0) goto out;
+    sc.mat_bsdf = p;
     if (get_optional_array(scene_d, "textures", "i", 4, RSM_TEXTURE_STRIDE, &b, &p,
                            &sc.n_textures) < 0) goto out;
     sc.textures = p;
@@ -566,6 +569,7 @@ PyMODINIT_FUNC PyInit__core(void)
     if (PyModule_AddObject(m, "DEFAULT_SETTINGS", defaults) < 0) goto fail;
     if (PyModule_AddIntConstant(m, "LIGHT_STRIDE", RSM_LIGHT_STRIDE) < 0) goto fail;
     if (PyModule_AddIntConstant(m, "TEXTURE_STRIDE", RSM_TEXTURE_STRIDE) < 0) goto fail;
+    if (PyModule_AddIntConstant(m, "BSDF_STRIDE", RSM_BSDF_STRIDE) < 0) goto fail;
     return m;
 fail:
     Py_DECREF(m);

@@ -2,6 +2,7 @@
  * off the axis subtends Omega_p = a cos^3(theta) (a = its area on the plane at distance 1) and
  * receives I(w) Omega_p; an orthographic texel of area A receives E_sun A. */
 #include "rsm_reflective.h"
+#include "rsm_bsdf.h"
 #include "rsm_texture.h"
 
 #include <float.h>
@@ -55,6 +56,11 @@ static rsm_status rsm_row_task(void *user, int64_t y, int thread)
             area_perp = omega * dist * dist;
         }
         v3 phi = v3_hadamard(albedo, flux);
+        /* A lobe other than Lambert's reflects a(light's direction) of it (rsm_bsdf.h). */
+        const int model = rsm_material_model(job->scene, (size_t)s.material);
+        if (model != RSM_DIFFUSE_LAMBERT)
+            phi = v3_mul(phi, rsm_diffuse_albedo(model, rsm_material_roughness(job->scene, (size_t)s.material),
+                                                 fabsf(v3_dot(s.n, w))));
         /* The texel's area on the surface grows as 1/cos at grazing light; capped at 20x. */
         float cos_s = fmaxf(fabsf(v3_dot(s.ng, w)), 0.05f);
         tx->px = s.p.x; tx->py = s.p.y; tx->pz = s.p.z;

@@ -12,6 +12,7 @@
 #include <string.h>
 
 #include "rsm_pipeline.h"
+#include "rsm_bsdf.h"
 #include "rsm_texture.h"
 #include "rsm_validate.h"
 
@@ -67,6 +68,22 @@ static void add3(float *dst, v3 a) { dst[0] += a.x; dst[1] += a.y; dst[2] += a.z
 static int is_holdout(const rsm_scene *sc, int32_t tri)
 {
     return sc->mat_flags && (sc->mat_flags[sc->tri_material[tri]] & RSM_MAT_HOLDOUT);
+}
+
+/* The unit direction from a surface point toward the camera (what a lobe's V is). */
+static v3 toward_camera(const rsm_view *cam, v3 p)
+{
+    return cam->ortho ? cam->frame.z : v3_normalize_or(v3_sub(cam->frame.origin, p), cam->frame.z);
+}
+
+/* What the lobe of the surface s seen by the camera makes of light arriving from every
+   direction alike: a(V) of rsm_bsdf.h (1 for Lambert's). */
+static float camera_lobe_albedo(const rsm_scene *sc, const rsm_view *cam, const rsm_surface *s)
+{
+    const int model = rsm_material_model(sc, (size_t)s->material);
+    if (model == RSM_DIFFUSE_LAMBERT) return 1.0f;
+    return rsm_diffuse_albedo(model, rsm_material_roughness(sc, (size_t)s->material),
+                              v3_dot(s->n, toward_camera(cam, s->p)));
 }
 
 /* The camera samples of one pixel grouped by the triangle they hit: the pixel's fragments, as
@@ -152,7 +169,8 @@ static v3 fragment_albedo_sum(const render_state *rs, const fragment *f, int i, 
 }
 
 /* A light that the render evaluates per camera surface as irradiance E (W/m^2) and hands the
-   pixels as rho E / pi: the RSMs' bounce, and the world's light. Each is read from a coarse
+   pixels as rho a(V) E / pi (a(V), the lobe's response to light from every direction alike,
+   rsm_bsdf.h): the RSMs' bounce, and the world's light. Each is read from a coarse
    grid where the surfaces agree, and evaluated in full (`full`) where they do not. */
 typedef struct irradiance_pass {
     render_state *rs;
@@ -195,7 +213,7 @@ static v3 seed_irradiance(const void *user, v3 p, v3 n, int32_t tri, uint32_t ha
     return E;
 }
 
-/* One row of an irradiance pass: per pixel, the mean over its camera samples of rho E / pi,
+/* One row of an irradiance pass: per pixel, the mean over its camera samples of rho a E / pi,
    interpolated from the grid where the surfaces agree and evaluated in full where they do
    not. Each fragment's irradiance is looked up once; a fragment that continues the surface of
    an earlier one (normals within ~11 degrees, on its plane within a pixel) shares its
@@ -256,7 +274,9 @@ static rsm_status irradiance_row_task(void *user, int64_t y, int thread)
                 rep_E[n_rep] = E;
                 n_rep++;
             }
-            add3(sum, v3_hadamard(fragment_albedo_sum(rs, frag, i, of, e0), E));
+            const v3 rho_E = v3_hadamard(fragment_albedo_sum(rs, frag, i, of, e0), E);
+            const float lobe = camera_lobe_albedo(sc, cam, &s);
+            add3(sum, lobe == 1.0f ? rho_E : v3_mul(rho_E, lobe));
         }
         float *dst = pass->plane + 3 * ((size_t)y * W + x);
         for (int c = 0; c < 3; c++) dst[c] = sum[c] * scale;
@@ -348,6 +368,13 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                 p_sample[j] = rsm_surface_position(sc, f->tri, rs->vb.b1[e0 + sample[j]],
                                                    rs->vb.b2[e0 + sample[j]]);
             }
+            /* A lobe other than Lambert's weighs each light by g(L, V) (rsm_bsdf.h); the
+               shadow pass's fractions stay those of the irradiance. */
+            const size_t m = (size_t)s.material;
+            const int model = rsm_material_model(sc, m);
+            const float roughness = rsm_material_roughness(sc, m);
+            const v3 V = toward_camera(cam, s.p);
+            const float cos_v = v3_dot(s.n, V);
             for (int l = 0; l < rs->n_lights; l++) {
                 if (!rs->light_direct[l]) continue;
                 for (int q = 0; q < rs->n_parts[l]; q++) {
@@ -355,9 +382,14 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                     const rsm_light *part = &rs->part[pi];
                     v3 wi;
                     float dist;
-                    const v3 E = rsm_light_irradiance(part, s.p, s.n, &wi, &dist);
-                    if (E.x == 0.0f && E.y == 0.0f && E.z == 0.0f) continue;
-                    const double lum = (double)E.x + E.y + E.z;
+                    const v3 E_in = rsm_light_irradiance(part, s.p, s.n, &wi, &dist);
+                    if (E_in.x == 0.0f && E_in.y == 0.0f && E_in.z == 0.0f) continue;
+                    const double lum = (double)E_in.x + E_in.y + E_in.z;
+                    const v3 E = model == RSM_DIFFUSE_LAMBERT
+                                     ? E_in
+                                     : v3_mul(E_in, rsm_diffuse_lobe(model, roughness,
+                                                                     v3_dot(s.n, wi), cos_v,
+                                                                     v3_dot(wi, V)));
                     unshadowed += lum * n;
                     if (rs->shadow[pi].views.n == 0) {
                         for (int j = 0; j < n_s; j++) E_sample[j] = v3_add(E_sample[j], E);
@@ -377,7 +409,6 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                     }
                 }
             }
-            const size_t m = (size_t)s.material;
             v3 L_direct = v3_make(0, 0, 0), rho_sum;
             if (rsm_material_has_varying_albedo(sc, m)) {
                 rho_sum = v3_make(0, 0, 0);

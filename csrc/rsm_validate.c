@@ -268,6 +268,15 @@ static rsm_status validate_surface_data(const rsm_scene *sc, char *error)
                             "(holdout) and 4 (hidden from the camera)", m, (int)f);
             if (f & RSM_MAT_VERTEX_COLOR) need_colors = 1;
         }
+        if (sc->mat_bsdf) {
+            const float *b = sc->mat_bsdf + (size_t)RSM_BSDF_STRIDE * m;
+            if (!(b[RSM_B_model] == RSM_DIFFUSE_LAMBERT || b[RSM_B_model] == RSM_DIFFUSE_BURLEY))
+                return fail(error, "mat_bsdf[%zu].model = %g is not 0 (Lambert) or 1 (Burley)", m,
+                            b[RSM_B_model]);
+            if (!(b[RSM_B_roughness] >= 0.0f && b[RSM_B_roughness] <= 1.0f))
+                return fail(error, "mat_bsdf[%zu].roughness = %g must be in [0, 1]", m,
+                            b[RSM_B_roughness]);
+        }
     }
     if (need_uvs && sc->n_vertices && !sc->uvs)
         return fail(error, "a material has a texture but the scene has no uvs");

@@ -41,6 +41,9 @@ SCENES = os.path.join(TESTS, "blender", "scenes.py")
 # keys of scenes.py's references (which hash scenes.py and render_scene.py) as they are.
 WORLD_SCRIPT = os.path.join(TESTS, "blender", "render_world_scene.py")
 WORLD_SCENES = os.path.join(TESTS, "blender", "world_scenes.py")
+# The Principled BSDF scenes, likewise.
+MATERIAL_SCRIPT = os.path.join(TESTS, "blender", "render_material_scene.py")
+MATERIAL_SCENES = os.path.join(TESTS, "blender", "material_scenes.py")
 CACHE_DIR = os.path.join(TESTS, ".cache")
 OUT_DIR = os.path.join(TESTS, "out")
 FIGURES = os.path.join(OUT_DIR, "figures.txt")
@@ -91,15 +94,26 @@ CYCLES_SAMPLES = {
     ("world_hdri", 1): 256,
     ("cornell_emitter", 1): 256,
     ("sky_room", 1): 1024,
+    ("cornell_principled", 1): 512,
 }
 
 
 @functools.lru_cache(maxsize=None)
-def world_scene_names():
-    """The scenes world_scenes.py builds (its build_<name> functions), read without bpy."""
+def _scene_names(path):
+    """The scenes a builder file builds (its build_<name> functions), read without bpy."""
     import re  # noqa: PLC0415
-    with open(WORLD_SCENES) as f:
+    with open(path) as f:
         return frozenset(re.findall(r"^def build_(\w+)\(", f.read(), re.M))
+
+
+def world_scene_names():
+    """The scenes world_scenes.py builds."""
+    return _scene_names(WORLD_SCENES)
+
+
+def material_scene_names():
+    """The scenes material_scenes.py builds."""
+    return _scene_names(MATERIAL_SCENES)
 
 
 def _find_blenders():
@@ -201,8 +215,12 @@ def run_render(blender, scene, engine, res=RES, bounces=0, samples=64, settings=
         if isinstance(value, bool):
             value = "true" if value else "false"
         args += ["--set", f"{key}={value}"]
-    cmd = (script_command(blender, WORLD_SCRIPT, *args) if scene in world_scene_names()
-           else BLENDERS[blender] + args)
+    if scene in world_scene_names():
+        cmd = script_command(blender, WORLD_SCRIPT, *args)
+    elif scene in material_scene_names():
+        cmd = script_command(blender, MATERIAL_SCRIPT, *args)
+    else:
+        cmd = BLENDERS[blender] + args
 
     def limit():
         if memory_limit_gb:
@@ -267,6 +285,9 @@ def cache_key(blender, scene, res, bounces, samples, seed):
                  script=_file_hash(SCRIPT))
     if scene in world_scene_names():  # its builder and script too (scenes.py's stay unkeyed)
         parts.update(world_scenes=_file_hash(WORLD_SCENES), world_script=_file_hash(WORLD_SCRIPT))
+    if scene in material_scene_names():  # likewise
+        parts.update(material_scenes=_file_hash(MATERIAL_SCENES),
+                     material_script=_file_hash(MATERIAL_SCRIPT))
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:24]
 
 

@@ -144,7 +144,7 @@ def scenes(draw):
         field = draw(st.sampled_from(["positions", "normals", "triangles", "tri_material",
                                       "mat_albedo", "mat_emission", "lights", "uvs", "colors",
                                       "mat_texture", "mat_flags", "textures", "tex_pixels",
-                                      "background", "world"]))
+                                      "mat_bsdf", "background", "world"]))
         if field in ("positions", "normals"):
             sc[field] = draw(arrays(draw(st.sampled_from([nv, nv - 1, 0, 3])), 3, coords))
         elif field == "triangles":
@@ -159,6 +159,10 @@ def scenes(draw):
             sc[field] = draw(arrays(nv, 2, coords))
         elif field in ("mat_texture", "mat_flags"):
             sc[field] = draw(arrays(3, 1, st.one_of(st.integers(-1, 7), INTS))).reshape(-1)
+        elif field == "mat_bsdf":
+            sc[field] = draw(arrays(draw(st.sampled_from([3, 2])), 2,
+                                    st.one_of(st.integers(0, 1).map(float),
+                                              st.floats(0, 1, width=32), FLOATS)))
         elif field == "textures":
             sc[field] = draw(arrays(1, 6, st.one_of(st.integers(0, 4), INTS)))
         elif field == "tex_pixels":

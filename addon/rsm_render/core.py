@@ -29,6 +29,9 @@ Scene dict (arrays are converted to the dtypes below, C-contiguous):
                                   MAT_HOLDOUT (a hole in the image, alpha 0, as Cycles'),
                                   MAT_CAMERA_HIDDEN (unseen by the camera; still shadows and
                                   bounces light), or-ed
+    mat_bsdf      float32 (M, len(BSDF_COLUMNS)) per material its diffuse lobe: model
+                                  (DIFFUSE_LAMBERT, or DIFFUSE_BURLEY: Blender 3.x's Principled
+                                  diffuse) and roughness in [0, 1]; rows from bsdf_row
     textures      int32   (N, len(TEXTURE_COLUMNS)) offset (in texels into tex_pixels),
                                   width, height, extension (TEX_REPEAT, TEX_EXTEND, TEX_CLIP),
                                   interpolation (TEX_LINEAR, TEX_CLOSEST), srgb (0/1: the
@@ -65,6 +68,9 @@ TEX_LINEAR, TEX_CLOSEST = 0, 1
 MAT_VERTEX_COLOR, MAT_HOLDOUT, MAT_CAMERA_HIDDEN = 1, 2, 4
 TEXTURE_COLUMNS = ("offset", "width", "height", "extension", "interpolation", "srgb")
 assert len(TEXTURE_COLUMNS) == _core.TEXTURE_STRIDE
+DIFFUSE_LAMBERT, DIFFUSE_BURLEY = 0, 1
+BSDF_COLUMNS = ("model", "roughness")
+assert len(BSDF_COLUMNS) == _core.BSDF_STRIDE
 
 # Column names of the lights array, in the C core's order (one source of truth: csrc/rsm.h).
 LIGHT_COLUMNS = tuple(_core.LIGHT_COLUMNS)
@@ -184,6 +190,7 @@ def pack_scene(scene):
         "colors": _optional(scene, "colors", np.float32, (3,)),
         "mat_texture": _optional(scene, "mat_texture", np.int32, ()),
         "mat_flags": _optional(scene, "mat_flags", np.int32, ()),
+        "mat_bsdf": _optional(scene, "mat_bsdf", np.float32, (len(BSDF_COLUMNS),)),
         "textures": _optional(scene, "textures", np.int32, (len(TEXTURE_COLUMNS),)),
         "tex_pixels": _optional(scene, "tex_pixels", np.float32, (3,)),
         "positions": _as(scene["positions"], np.float32, (3,), "positions"),

@@ -41,6 +41,10 @@ _MESH_ATTRIBUTES = bpy.app.version >= (4, 0, 0)
 _PRINCIPLED_EMISSION = 'Emission Color' if bpy.app.version >= (4, 0, 0) else 'Emission'
 _PRINCIPLED_TRANSMISSION = ('Transmission Weight' if bpy.app.version >= (4, 0, 0)
                             else 'Transmission')
+# The Principled BSDF's diffuse: Burley's "Disney" diffuse, with its roughness-dependent
+# retro-reflection, before 4.0; Lambert's (under the specular layer) from 4.0 on.
+_PRINCIPLED_BURLEY = bpy.app.version < (4, 0, 0)
+LAMBERT_LOBE = (core.DIFFUSE_LAMBERT, 0.0)
 _SPOT_COS = bpy.app.version < (4, 0, 0)  # Cycles' spot intensity had a cos factor before 4.0
 # An area light of power P has radiance P/(4A) in Cycles 3.x (the core's unit) and P/(pi A) in
 # 4.x, as measured in both Cycles (tests/test_cycles_direct.py compares the area light).
@@ -88,6 +92,7 @@ def export_scene(depsgraph, warn, camera=None, test_break=None):
         "mat_emission": mat_emission,
         "mat_texture": np.array(materials.texture, dtype=np.int32),
         "mat_flags": np.array(materials.flags, dtype=np.int32),
+        "mat_bsdf": materials.bsdf(),
         "uvs": uvs,
         "colors": colors,
         "textures": materials.textures.rows(),
@@ -483,6 +488,7 @@ class MaterialTable:
         self.texture = []       # per row: texture table row or -1
         self.vertex_color = []  # per row: colour attribute name ('' the active render) or None
         self.flags = []         # per row: core.MAT_* bits
+        self.lobe = []          # per row: (core.DIFFUSE_* model, roughness)
         self.index = {}   # (material address (None: the grey fallback), object flags) -> row
         self.closures = {}  # material address -> its closure, read once
         self.textures = TextureTable(warn)
@@ -492,6 +498,7 @@ class MaterialTable:
         self.albedo.append(closure.albedo)
         self.emission.append(closure.emission)
         self.texture.append(closure.texture)
+        self.lobe.append(closure.lobe)
         self.vertex_color.append(closure.vertex_color)
         self.flags.append(flags | (core.MAT_VERTEX_COLOR if closure.vertex_color is not None else 0)
                           | (core.MAT_HOLDOUT if closure.holdout else 0))
@@ -531,13 +538,23 @@ class MaterialTable:
         emission = np.array(self.emission, dtype=np.float32).reshape(-1, 3)
         return np.clip(albedo, 0.0, 1.0), np.maximum(emission, 0.0)
 
+    def bsdf(self):
+        """-> mat_bsdf (M, len(core.BSDF_COLUMNS)) float32: each row's diffuse lobe, its
+        roughness clamped to [0, 1] as Cycles clamps the Principled BSDF's."""
+        rows = np.array(self.lobe, dtype=np.float32).reshape(-1, len(core.BSDF_COLUMNS))
+        rows[:, 1] = np.clip(rows[:, 1], 0.0, 1.0)
+        return rows
+
 
 class Closure:
-    """What RSM renders of a material: albedo (x texture x vertex colour), emission, holdout."""
+    """What RSM renders of a material: albedo (x texture x vertex colour), emission, holdout,
+    and the diffuse lobe (core.DIFFUSE_* model, roughness)."""
 
-    def __init__(self, albedo, emission, texture=-1, vertex_color=None, holdout=False):
+    def __init__(self, albedo, emission, texture=-1, vertex_color=None, holdout=False,
+                 lobe=LAMBERT_LOBE):
         self.albedo, self.emission = tuple(albedo), tuple(emission)
         self.texture, self.vertex_color, self.holdout = texture, vertex_color, holdout
+        self.lobe = lobe
 
 
 def material_closure(material, warn, textures=None):
@@ -566,7 +583,8 @@ def material_closure(material, warn, textures=None):
         return Closure(GREY_ALBEDO, BLACK)
     if reader is None:
         return Closure(albedo, emission)
-    return Closure(albedo, emission, reader.texture, reader.vertex_color, reader.holdout)
+    return Closure(albedo, emission, reader.texture, reader.vertex_color, reader.holdout,
+                   reader.lobe())
 
 
 def world_radiance(world, warn):
@@ -719,6 +737,8 @@ class _ShaderReader:
         self.vertex_color = None
         self.holdout = False
         self.n_closures = 0
+        # The diffuse lobes reached: [(albedo luminance x the mixes' weights on the way, lobe)].
+        self.lobes = []
         # An unknown shader: grey diffuse on a surface, nothing in the world.
         self.fallback = (np.zeros(3), np.zeros(3)) if world else (np.array(GREY_ALBEDO),
                                                                    np.zeros(3))
@@ -851,29 +871,48 @@ class _ShaderReader:
         value = self._value(node.inputs[name], groups, node, quiet)
         return float(_LUMA @ value) if isinstance(value, np.ndarray) else value
 
-    def closure(self, socket, groups=()):
-        """(albedo RGB, emission RGB) of whatever shader feeds this shader socket."""
+    def lobe(self):
+        """The material's diffuse lobe: the one of the largest share of its albedo (a mix of
+        lobes is not one lobe; the others are rendered with it, with a warning)."""
+        lit = [(weight, lobe) for weight, lobe in self.lobes if weight > 0.0]
+        if not lit:
+            return LAMBERT_LOBE
+        weight, lobe = max(lit, key=lambda item: item[0])
+        if any(other != lobe for _, other in lit):
+            self.warn(f"{self.owner}: mixes diffuse lobes of different kinds or roughness; RSM "
+                      "renders all of them as the one with the most albedo")
+        return lobe
+
+    def closure(self, socket, groups=(), share=1.0):
+        """(albedo RGB, emission RGB) of whatever shader feeds this shader socket; share is
+        the product of the mix weights above it (what its lobe counts for)."""
         output, groups = self._source(socket, groups)
         if output is None:  # an unconnected shader socket renders black, as in Cycles
             return np.zeros(3), np.zeros(3)
         node = output.node
         kind = node.bl_idname
         if kind == 'ShaderNodeAddShader':
-            a, b = self.closure(node.inputs[0], groups), self.closure(node.inputs[1], groups)
+            a = self.closure(node.inputs[0], groups, share)
+            b = self.closure(node.inputs[1], groups, share)
             return a[0] + b[0], a[1] + b[1]
         if kind == 'ShaderNodeMixShader':
             fac = min(max(self._float(node, 'Fac', groups), 0.0), 1.0)
-            a, b = self.closure(node.inputs[1], groups), self.closure(node.inputs[2], groups)
+            a = self.closure(node.inputs[1], groups, share * (1.0 - fac))
+            b = self.closure(node.inputs[2], groups, share * fac)
             return (1.0 - fac) * a[0] + fac * b[0], (1.0 - fac) * a[1] + fac * b[1]
         if kind == 'ShaderNodeEmission' or (self.world and kind == 'ShaderNodeBackground'):
             emission = self._color(node, 'Color', groups) * self._float(node, 'Strength', groups)
             return np.zeros(3), emission
         if not self.world and kind == 'ShaderNodeBsdfDiffuse':
             self._count_closure()
-            return self._albedo(node, 'Color', groups), np.zeros(3)
+            albedo = self._albedo(node, 'Color', groups)
+            self.lobes.append((share * float(_LUMA @ albedo), LAMBERT_LOBE))
+            return albedo, np.zeros(3)
         if not self.world and kind == 'ShaderNodeBsdfPrincipled':
             self._count_closure()
-            return self._principled(node, groups)
+            albedo, emission, lobe = self._principled(node, groups)
+            self.lobes.append((share * float(_LUMA @ albedo), lobe))
+            return albedo, emission
         if not self.world and kind == 'ShaderNodeHoldout':
             self._count_closure()
             self.holdout = True
@@ -902,7 +941,12 @@ class _ShaderReader:
             self.warn(f"{self.owner}: Principled BSDF '{node.name}' has a non-zero or "
                       f"textured {' and '.join(lobes)}; RSM renders it fully diffuse with its "
                       "Base Color")
-        return albedo, emission
+        lobe = LAMBERT_LOBE
+        if _PRINCIPLED_BURLEY:
+            roughness = self._float(node, 'Roughness', groups)
+            # A NaN roughness (a driver's) would pass no clamp: the node's default then.
+            lobe = (core.DIFFUSE_BURLEY, roughness if math.isfinite(roughness) else 0.5)
+        return albedo, emission, lobe
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,91 @@
+"""The materials' diffuse lobes as the add-on exports them (addon/rsm_render/export.py) in both
+Blenders: the Principled BSDF's is Burley's with its Roughness in Blender 3.x and Lambert's in
+4.x; the Diffuse BSDF's is Lambert's; a mix of lobes takes the one of the most albedo, with a
+warning; the roughness is clamped to [0, 1] as Cycles clamps it."""
+
+import json
+import subprocess
+import textwrap
+
+import pytest
+
+import blender_harness as bh
+
+pytestmark = pytest.mark.blender
+
+SCRIPT = textwrap.dedent('''
+    import json, os, sys
+    import bpy
+    repo, out = sys.argv[sys.argv.index("--") + 1:]
+    sys.path[:0] = [os.path.join(repo, "addon")]
+    if "--factory-startup" not in sys.argv:
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+    import rsm_render
+    from rsm_render import export
+    rsm_render.register()
+    warnings = []
+
+    def material(name, kind, roughness=0.5):
+        mat = bpy.data.materials.new(name)
+        mat.use_nodes = True
+        nodes = mat.node_tree.nodes
+        nodes.clear()
+        bsdf = nodes.new(kind)
+        bsdf.inputs["Roughness"].default_value = roughness
+        out = nodes.new("ShaderNodeOutputMaterial")
+        mat.node_tree.links.new(bsdf.outputs[0], out.inputs["Surface"])
+        return mat, bsdf
+
+    table = export.MaterialTable(warnings.append)
+    rows = {}
+    mat, _ = material("Principled", "ShaderNodeBsdfPrincipled", 0.3)
+    rows["principled"] = table.material_id(mat)
+    mat, bsdf = material("Rough", "ShaderNodeBsdfPrincipled", 0.3)
+    value = mat.node_tree.nodes.new("ShaderNodeValue")  # a Value node is not held to [0, 1]
+    value.outputs[0].default_value = 1.7
+    mat.node_tree.links.new(value.outputs[0], bsdf.inputs["Roughness"])
+    rows["clamped"] = table.material_id(mat)
+    mat, _ = material("Diffuse", "ShaderNodeBsdfDiffuse", 0.0)
+    rows["diffuse"] = table.material_id(mat)
+    # Mostly Principled, some Diffuse.
+    mat, principled = material("Mix", "ShaderNodeBsdfPrincipled", 0.6)
+    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    diffuse = nodes.new("ShaderNodeBsdfDiffuse")
+    mix = nodes.new("ShaderNodeMixShader")
+    mix.inputs["Fac"].default_value = 0.2
+    links.new(principled.outputs[0], mix.inputs[1])
+    links.new(diffuse.outputs[0], mix.inputs[2])
+    links.new(mix.outputs[0], nodes["Material Output"].inputs["Surface"])
+    rows["mix"] = table.material_id(mat)
+    bsdf_rows = table.bsdf().tolist()
+    with open(out, "w") as f:
+        json.dump({"rows": {k: bsdf_rows[v] for k, v in rows.items()},
+                   "version": list(bpy.app.version), "warnings": warnings}, f)
+    sys.stdout.flush()
+    os._exit(0)
+''')
+
+LAMBERT, BURLEY = 0.0, 1.0
+
+
+def test_material_lobes(blender, tmp_path):
+    script = tmp_path / "lobes.py"
+    script.write_text(SCRIPT)
+    out = tmp_path / "lobes.json"
+    run = subprocess.run(bh.script_command(blender, str(script), bh.REPO, str(out)),
+                         capture_output=True, text=True, timeout=300, cwd=bh.REPO)
+    assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
+    r = json.loads(out.read_text())
+    rows = r["rows"]
+    assert rows["diffuse"] == [LAMBERT, 0.0]
+    mixed = [w for w in r["warnings"] if "mixes diffuse lobes" in w]
+    if tuple(r["version"]) >= (4, 0, 0):
+        assert rows["principled"] == [LAMBERT, 0.0]
+        assert rows["clamped"] == [LAMBERT, 0.0]
+        assert rows["mix"] == [LAMBERT, 0.0]
+        assert not mixed, r["warnings"]
+    else:
+        assert rows["principled"] == pytest.approx([BURLEY, 0.3])
+        assert rows["clamped"] == [BURLEY, 1.0]
+        assert rows["mix"] == pytest.approx([BURLEY, 0.6])
+        assert len(mixed) == 1 and "'Mix'" in mixed[0], r["warnings"]
