@@ -96,9 +96,25 @@ enum rsm_material_flag {
 };
 #define RSM_MAT_ALL_FLAGS 7
 
-/* Columns of one mat_bsdf row (floats): the material's diffuse lobe (enum rsm_diffuse_model,
-   rsm_bsdf.h gives their formulas) and its roughness in [0, 1] (what the lobe reads of it). */
-#define RSM_BSDF_COLUMNS(X) X(model) X(roughness)
+/* Columns of one mat_bsdf row (floats): what a material reflects besides its diffuse colour,
+   each in the terms of the Blender version whose shader it comes from (rsm_bsdf.h gives the
+   formulas). mat_albedo is its diffuse colour (the Principled BSDF's Base Color, which is
+   also the metal's colour); the specular lobe reflects the lights' light (not the other
+   surfaces', nor the bounce: see README).
+     model         enum rsm_diffuse_model: the diffuse lobe
+     roughness     [0, 1]: the Principled BSDF's or Glossy BSDF's Roughness (Burley's too)
+     spec_model    enum rsm_spec_model: the specular lobe, none for a diffuse-only material
+     spec_weight   [0, 1]: its share of the material (a Mix shader's factor)
+     metallic      [0, 1]: Principled's Metallic (its diffuse is x (1 - metallic))
+     specular      [0, 1]: Principled's Specular (3.x) or Specular IOR Level (4.x)
+     ior           [1, 100]: Principled's IOR (4.x; 3.x derives it from Specular)
+     tint_r/g/b    [0, 1]: Principled's Specular Tint (4.x: a colour; 3.x: a factor, in all
+                   three), or the Glossy BSDF's Color
+     multiscatter  0 or 1: the Multiscatter GGX distribution (4.x: Cycles' energy
+                   compensation; 3.x's stochastic one gets the same compensation) */
+#define RSM_BSDF_COLUMNS(X)                                                                    \
+    X(model) X(roughness) X(spec_model) X(spec_weight) X(metallic) X(specular) X(ior)          \
+    X(tint_r) X(tint_g) X(tint_b) X(multiscatter)
 
 enum rsm_bsdf_column {
 #define RSM_X_ENUM(name) RSM_B_##name,
@@ -110,6 +126,16 @@ enum rsm_bsdf_column {
 /* Diffuse lobes: Lambert's (the Diffuse BSDF, Blender 4.x's Principled BSDF), and Burley's, as
    Blender 3.x's Principled BSDF has it (brighter at grazing angles as the roughness grows). */
 enum rsm_diffuse_model { RSM_DIFFUSE_LAMBERT = 0, RSM_DIFFUSE_BURLEY = 1 };
+
+/* Specular lobes, GGX microfacets as Cycles of each version evaluates them. */
+enum rsm_spec_model {
+    RSM_SPEC_NONE = 0,
+    RSM_SPEC_PRINCIPLED_3 = 1, /* Blender 3.x's Principled BSDF */
+    RSM_SPEC_PRINCIPLED_4 = 2, /* Blender 4.x's: metal and dielectric layer over the diffuse */
+    RSM_SPEC_GLOSSY_3 = 3,     /* the Glossy BSDF, 3.x */
+    RSM_SPEC_GLOSSY_4 = 4,     /* the Glossy BSDF, 4.x */
+};
+#define RSM_SPEC_LAST 4
 
 typedef struct rsm_camera {
     float to_world[16]; /* camera-to-world, row-major 4x4; its rotation part may carry scale */
@@ -232,6 +258,10 @@ typedef struct rsm_output {
     float *depth;     /* 1: distance along the camera axis, m, of the pixel's first camera
                          sample, as Cycles' Z; 1e10 where that sample sees nothing */
     float *shadow;    /* 1: fraction of unshadowed direct light (1 where nothing is lit) */
+    float *glossy_direct; /* 3: specular light from the lights, radiance (its colour included,
+                             as direct's is) */
+    float *glossy_color;  /* 3: the specular lobe's colour at the view direction, as Cycles'
+                             Glossy Color (what its reflectance is toward the camera) */
 } rsm_output;
 
 enum { RSM_MAX_LIGHTS_PLAN = 64 };
@@ -279,6 +309,9 @@ typedef struct rsm_stats {
     int plan_world;             /* the world's light was evaluated */
     char world_reason[160];     /* why it was not, or what of it was left out; empty if none */
     int plan_emitters;          /* emissive surfaces lit the others */
+    int plan_specular;          /* materials whose specular lobe the lights were shaded with
+                                   (0: no specular work; rough-1, specular-0 and diffuse-only
+                                   materials have none) */
     char emit_reason[160];      /* why they did not; empty if they did */
     int faces_rendered;         /* light-view faces rasterized (shadow maps and RSMs) */
     int n_plan;                 /* entries in plan (min(n_lights, RSM_MAX_LIGHTS_PLAN)) */

@@ -316,6 +316,7 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "plan_world", PyBool_FromLong(st->plan_world)) < 0 ||
         put(d, "world_reason", PyUnicode_FromString(st->world_reason)) < 0 ||
         put(d, "plan_emitters", PyBool_FromLong(st->plan_emitters)) < 0 ||
+        put(d, "plan_specular", PyLong_FromLong(st->plan_specular)) < 0 ||
         put(d, "emit_reason", PyUnicode_FromString(st->emit_reason)) < 0) {
         Py_DECREF(d);
         return NULL;
@@ -454,6 +455,7 @@ static PyObject *py_render(PyObject *self, PyObject *args)
         {"combined", &o.combined, 4}, {"direct", &o.direct, 3}, {"indirect", &o.indirect, 3},
         {"emission", &o.emission, 3}, {"albedo", &o.albedo, 3}, {"normal", &o.normal, 3},
         {"depth", &o.depth, 1},       {"shadow", &o.shadow, 1},
+        {"glossy_direct", &o.glossy_direct, 3}, {"glossy_color", &o.glossy_color, 3},
     };
     const size_t n_pixels = (size_t)(s.width > 0 ? s.width : 0) * (size_t)(s.height > 0 ? s.height : 0);
     Py_ssize_t n_given = PyDict_Size(planes_d), n_known = 0;

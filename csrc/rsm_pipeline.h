@@ -5,6 +5,7 @@
 #define RSM_PIPELINE_H
 
 #include "rsm_bounces.h"
+#include "rsm_bsdf.h"
 #include "rsm_emission.h"
 #include "rsm_interp.h"
 #include "rsm_shadow.h"
@@ -69,7 +70,9 @@ typedef struct render_state {
                                    radiance) */
     int seed_world, seed_emitters; /* their light bounces: it seeds the bounce points */
     rsm_bounds world, visible;  /* boxes of the scene and of what the camera sees */
-    float albedo_max;           /* the brightest albedo anywhere */
+    float albedo_max;           /* the brightest albedo anywhere (x the most its lobe reflects) */
+    rsm_lobe *lobes;            /* per material its lobes (rsm_bsdf.h), NULL: Lambert's all */
+    int has_specular;           /* materials with a specular lobe the lights can show */
     rsm_bounds *groups;         /* boxes of runs of triangles, for the plan's bounds */
     uint32_t *order;            /* the triangles in the runs' order (along a Morton curve) */
     size_t n_groups;

@@ -2,7 +2,6 @@
  * off the axis subtends Omega_p = a cos^3(theta) (a = its area on the plane at distance 1) and
  * receives I(w) Omega_p; an orthographic texel of area A receives E_sun A. */
 #include "rsm_reflective.h"
-#include "rsm_bsdf.h"
 #include "rsm_texture.h"
 
 #include <float.h>
@@ -11,6 +10,7 @@
 
 typedef struct rsm_job {
     const rsm_scene *scene;
+    const rsm_lobe *lobes;     /* per material, or NULL: Lambert's everywhere */
     const rsm_light *light;
     const rsm_view *view;
     const rsm_vbuffer *vb;
@@ -56,11 +56,10 @@ static rsm_status rsm_row_task(void *user, int64_t y, int thread)
             area_perp = omega * dist * dist;
         }
         v3 phi = v3_hadamard(albedo, flux);
-        /* A lobe other than Lambert's reflects a(light's direction) of it (rsm_bsdf.h). */
-        const int model = rsm_material_model(job->scene, (size_t)s.material);
-        if (model != RSM_DIFFUSE_LAMBERT)
-            phi = v3_mul(phi, rsm_diffuse_albedo(model, rsm_material_roughness(job->scene, (size_t)s.material),
-                                                 fabsf(v3_dot(s.n, w))));
+        /* A lobe other than Lambert's reflects what it reflects of the light from the light's
+           direction toward all others (rsm_bsdf.h). */
+        if (job->lobes)
+            phi = v3_mul(phi, rsm_lobe_diffuse_out(&job->lobes[s.material], fabsf(v3_dot(s.n, w))));
         /* The texel's area on the surface grows as 1/cos at grazing light; capped at 20x. */
         float cos_s = fmaxf(fabsf(v3_dot(s.ng, w)), 0.05f);
         tx->px = s.p.x; tx->py = s.p.y; tx->pz = s.p.z;
@@ -90,7 +89,8 @@ static void free_map(rsm_ctx *ctx, rsm_rsm_view *m)
     memset(m, 0, sizeof *m);
 }
 
-rsm_status rsm_rsm_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *light, int size,
+rsm_status rsm_rsm_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_lobe *lobes,
+                         const rsm_light *light, int size,
                          rsm_bounds scene_bounds, rsm_bounds visible, float grow, int cull,
                          rsm_rsm *rsm)
 {
@@ -111,7 +111,7 @@ rsm_status rsm_rsm_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *
         st = rsm_raster_view_masked(ctx, scene, &rsm->views.view[v], &vb, NULL, mask,
                                     (uint8_t)(1u << v));
         if (st == RSM_OK) {
-            rsm_job job = {scene, light, &rsm->views.view[v], &vb, &rsm->map[v], row_flux};
+            rsm_job job = {scene, lobes, light, &rsm->views.view[v], &vb, &rsm->map[v], row_flux};
             st = rsm_parallel_for(ctx, size, rsm_row_task, &job);
         }
         rsm_vbuffer_free(ctx, &vb);

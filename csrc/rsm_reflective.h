@@ -3,6 +3,7 @@
 #ifndef RSM_REFLECTIVE_H
 #define RSM_REFLECTIVE_H
 
+#include "rsm_bsdf.h"
 #include "rsm_light.h"
 
 /* One texel, 32 bytes: the gather reads texels at scattered places, so each is one aligned
@@ -73,8 +74,10 @@ typedef struct rsm_rsm {
 
 /* Renders the light's RSM faces at `size` texels (with `cull`, only faces that see some of the
    scene). A sun's map covers what the camera sees grown by `grow` of its extent (the region
-   whose bounce can reach the view), clipped to the scene. */
-rsm_status rsm_rsm_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *light, int size,
+   whose bounce can reach the view), clipped to the scene. `lobes`: the materials' lobes
+   (rsm_lobes_prepare), NULL for Lambert's everywhere. */
+rsm_status rsm_rsm_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_lobe *lobes,
+                         const rsm_light *light, int size,
                          rsm_bounds scene_bounds, rsm_bounds visible, float grow, int cull,
                          rsm_rsm *rsm);
 

@@ -12,7 +12,6 @@
 #include <string.h>
 
 #include "rsm_pipeline.h"
-#include "rsm_bsdf.h"
 #include "rsm_texture.h"
 #include "rsm_validate.h"
 
@@ -76,14 +75,12 @@ static v3 toward_camera(const rsm_view *cam, v3 p)
     return cam->ortho ? cam->frame.z : v3_normalize_or(v3_sub(cam->frame.origin, p), cam->frame.z);
 }
 
-/* What the lobe of the surface s seen by the camera makes of light arriving from every
-   direction alike: a(V) of rsm_bsdf.h (1 for Lambert's). */
-static float camera_lobe_albedo(const rsm_scene *sc, const rsm_view *cam, const rsm_surface *s)
+/* What the diffuse of the surface s seen by the camera makes of light arriving from every
+   direction alike (rsm_lobe_diffuse_view; 1 for Lambert's). */
+static float camera_lobe_albedo(const render_state *rs, const rsm_surface *s)
 {
-    const int model = rsm_material_model(sc, (size_t)s->material);
-    if (model == RSM_DIFFUSE_LAMBERT) return 1.0f;
-    return rsm_diffuse_albedo(model, rsm_material_roughness(sc, (size_t)s->material),
-                              v3_dot(s->n, toward_camera(cam, s->p)));
+    if (!rs->lobes) return 1.0f;
+    return rsm_lobe_diffuse_view(&rs->lobes[s->material], v3_dot(s->n, toward_camera(&rs->cam, s->p)));
 }
 
 /* The camera samples of one pixel grouped by the triangle they hit: the pixel's fragments, as
@@ -275,7 +272,7 @@ static rsm_status irradiance_row_task(void *user, int64_t y, int thread)
                 n_rep++;
             }
             const v3 rho_E = v3_hadamard(fragment_albedo_sum(rs, frag, i, of, e0), E);
-            const float lobe = camera_lobe_albedo(sc, cam, &s);
+            const float lobe = camera_lobe_albedo(rs, &s);
             add3(sum, lobe == 1.0f ? rho_E : v3_mul(rho_E, lobe));
         }
         float *dst = pass->plane + 3 * ((size_t)y * W + x);
@@ -306,6 +303,67 @@ static v3 pixel_background(const render_state *rs, int x, int y)
     return v3_hadamard(v3_load(rs->scene->background), rsm_world_map_at(rs->scene, dir));
 }
 
+/* A highlight narrower than the camera samples' spacing is integrated over the pixel on a
+   denser grid: G x G points, G from the lobe's width (alpha, in normal angle) against how
+   much the normal turns across a pixel (the triangle's corner normals' largest difference
+   over its size on screen), so that about 20 points fall across one alpha of it (measured:
+   16 camera samples leave 31 % relative RMSE against Cycles on a roughness-0.2 metal sphere
+   70 pixels wide, 256 leave 3 %). Each point belongs to the fragment whose triangle holds it
+   (or, between the fragments' triangles, comes nearest to holding it: a triangle no sample hit
+   is continued by its neighbours' normals), and the pixel's covered samples are shared among
+   the fragments by their points: a highlight across a triangle's edge is split by area. */
+enum { DENSE_MAX = 16 };
+
+typedef struct dense_tri {
+    float px[3], py[3], w[3], area; /* its corners on screen, perspective weights, signed area */
+    int ok;                         /* it projects (all corners before the camera) */
+} dense_tri;
+
+static void dense_project(const render_state *rs, int32_t tri, dense_tri *t)
+{
+    const rsm_scene *sc = rs->scene;
+    const uint32_t *vi = sc->triangles + 3 * (size_t)tri;
+    t->ok = 0;
+    for (int i = 0; i < 3; i++) {
+        float d;
+        if (!rsm_view_project(&rs->cam, v3_load(sc->positions + 3 * (size_t)vi[i]), &t->px[i],
+                              &t->py[i], &d) || !(d > 0.0f))
+            return;
+        t->w[i] = rs->cam.ortho ? 1.0f : 1.0f / d;
+    }
+    t->area = (t->px[1] - t->px[0]) * (t->py[2] - t->py[0]) - (t->px[2] - t->px[0]) * (t->py[1] - t->py[0]);
+    t->ok = fabsf(t->area) > 1e-12f;
+}
+
+/* Screen-space barycentric weights of (qx, qy); returns the least of them (>= 0: inside). */
+static float dense_weights(const dense_tri *t, float qx, float qy, float l[3])
+{
+    l[1] = ((qx - t->px[0]) * (t->py[2] - t->py[0]) - (t->px[2] - t->px[0]) * (qy - t->py[0])) / t->area;
+    l[2] = ((t->px[1] - t->px[0]) * (qy - t->py[0]) - (qx - t->px[0]) * (t->py[1] - t->py[0])) / t->area;
+    l[0] = 1.0f - l[1] - l[2];
+    return fminf(l[0], fminf(l[1], l[2]));
+}
+
+/* G for a fragment of a specular lobe on triangle tri (0: its samples suffice). */
+static int dense_size(const render_state *rs, const rsm_lobe *lobe, int32_t tri, const dense_tri *t)
+{
+    if (!t->ok) return 0;
+    const rsm_surface c0 = rsm_surface_at(rs->scene, &rs->cam, tri, 0.0f, 0.0f);
+    const rsm_surface c1 = rsm_surface_at(rs->scene, &rs->cam, tri, 1.0f, 0.0f);
+    const rsm_surface c2 = rsm_surface_at(rs->scene, &rs->cam, tri, 0.0f, 1.0f);
+    const float turn = fmaxf(v3_len(v3_sub(c0.n, c1.n)),
+                             fmaxf(v3_len(v3_sub(c1.n, c2.n)), v3_len(v3_sub(c2.n, c0.n))));
+    const float gf = ceilf(20.0f * turn / sqrtf(fabsf(t->area)) / sqrtf(lobe->alpha2));
+    if (!(gf > 4.0f)) return 0;
+    return gf >= (float)DENSE_MAX ? DENSE_MAX : (int)gf;
+}
+
+static v3 dense_point(int x, int y, int g, int q)
+{
+    return v3_make((float)x + ((float)(q % g) + 0.5f) / (float)g,
+                   (float)y + ((float)(q / g) + 0.5f) / (float)g, 0.0f);
+}
+
 /* Direct light and emission of one row, and every output plane (the indirect light of each
    pixel comes from indirect_row_task, or is zero when nothing is gathered). Per fragment the
    unshadowed irradiance of each light part is computed once; the shadow test is made for each
@@ -325,6 +383,10 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
     /* Of each sample of a fragment: irradiance (shadows included), position, and for the
        light being shadow-tested its hash and visibility. */
     v3 E_sample[RSM_MAX_AA], p_sample[RSM_MAX_AA];
+    v3 S_sample[RSM_MAX_AA], Es_sample[RSM_MAX_AA], n_sample[RSM_MAX_AA], V_sample[RSM_MAX_AA];
+    v3 n_dense_pt[DENSE_MAX * DENSE_MAX], V_dense_pt[DENSE_MAX * DENSE_MAX], P_dense_pt[DENSE_MAX * DENSE_MAX];
+    int16_t dense_owner[DENSE_MAX * DENSE_MAX];
+    dense_tri dtri[RSM_MAX_AA];
     float vis[RSM_MAX_AA];
     uint32_t h_sample[RSM_MAX_AA];
 
@@ -334,6 +396,7 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
         const int n_frag = pixel_fragments(rs, e0, frag, of);
         float combined[4] = {0, 0, 0, 0}, direct[3] = {0, 0, 0};
         float emission[3] = {0, 0, 0}, albedo_sum[3] = {0, 0, 0}, normal[3] = {0, 0, 0};
+        float glossy[3] = {0, 0, 0}, glossy_color[3] = {0, 0, 0};
         if (!rs->set->film_transparent) {
             v3 seen = background;
             if (sc->world_map && rs->has_background)
@@ -355,6 +418,37 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
             depth = rsm_view_depth(cam, rsm_surface_position(sc, rs->vb.tri[e0], rs->vb.b1[e0],
                                                              rs->vb.b2[e0]));
         double lit = 0.0, unshadowed = 0.0;
+        /* The dense grid of the pixel's specular fragments (dense_size): its size, each
+           point's fragment, each fragment's points, and the samples they share. */
+        int g_dense = 0, dense_in[RSM_MAX_AA], dense_total = 0, dense_samples = 0;
+        if (rs->has_specular) {
+            for (int i = 0; i < n_frag; i++) {
+                dense_project(rs, frag[i].tri, &dtri[i]);
+                const rsm_lobe *lb = &rs->lobes[sc->tri_material[frag[i].tri]];
+                if (lb->spec != RSM_SPEC_NONE) {
+                    const int gi = dense_size(rs, lb, frag[i].tri, &dtri[i]);
+                    if (gi > g_dense) g_dense = gi;
+                }
+            }
+            for (int i = 0; i < n_frag; i++) dense_in[i] = 0;
+            for (int q = 0; q < g_dense * g_dense; q++) {
+                const v3 pq = dense_point(x, (int)y, g_dense, q);
+                int best = -1;
+                float best_l = -0.25f; /* farther outside every triangle: no one's */
+                for (int i = 0; i < n_frag; i++) {
+                    float l[3];
+                    if (!dtri[i].ok) continue;
+                    const float lm = dense_weights(&dtri[i], pq.x, pq.y, l);
+                    if (lm > best_l) best_l = lm, best = i;
+                }
+                dense_owner[q] = (int16_t)best;
+                if (best >= 0) {
+                    dense_in[best]++;
+                    dense_total++;
+                }
+            }
+            for (int i = 0; i < n_frag; i++) dense_samples += frag[i].n;
+        }
         for (int i = 0; i < n_frag; i++) {
             const fragment *f = &frag[i];
             const float n = (float)f->n;
@@ -368,13 +462,43 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                 p_sample[j] = rsm_surface_position(sc, f->tri, rs->vb.b1[e0 + sample[j]],
                                                    rs->vb.b2[e0 + sample[j]]);
             }
-            /* A lobe other than Lambert's weighs each light by g(L, V) (rsm_bsdf.h); the
-               shadow pass's fractions stay those of the irradiance. */
+            /* A lobe other than Lambert's weighs each light by what it reflects of it toward
+               the camera (rsm_bsdf.h); a specular lobe adds its own, per sample as shadowed
+               (at the base colour of the fragment's mean point). The shadow pass's fractions
+               stay those of the irradiance. */
             const size_t m = (size_t)s.material;
-            const int model = rsm_material_model(sc, m);
-            const float roughness = rsm_material_roughness(sc, m);
+            const rsm_lobe *lobe = rs->lobes ? &rs->lobes[m] : NULL;
+            const int specular = lobe && lobe->spec != RSM_SPEC_NONE;
             const v3 V = toward_camera(cam, s.p);
             const float cos_v = v3_dot(s.n, V);
+            const v3 base = specular ? rsm_albedo_at(sc, f->tri, f->b1, f->b2) : v3_make(0, 0, 0);
+            /* A highlight can be narrower than a pixel: the specular lobe is evaluated at
+               each sample's own normal and view direction. */
+            if (specular)
+                for (int j = 0; j < n_s; j++) {
+                    const int k = sample[j];
+                    const rsm_surface sk = rsm_surface_at(sc, cam, f->tri, rs->vb.b1[e0 + k],
+                                                          rs->vb.b2[e0 + k]);
+                    S_sample[j] = v3_make(0, 0, 0);
+                    n_sample[j] = sk.n;
+                    V_sample[j] = toward_camera(cam, sk.p);
+                }
+            int n_dense = 0;
+            if (specular && g_dense && dense_in[i]) /* this fragment's points of the grid */
+                for (int q = 0; q < g_dense * g_dense; q++) {
+                    if (dense_owner[q] != i) continue;
+                    const v3 pq = dense_point(x, (int)y, g_dense, q);
+                    float l[3];
+                    dense_weights(&dtri[i], pq.x, pq.y, l);
+                    const float *w = dtri[i].w;
+                    const float s0 = l[0] * w[0], s1 = l[1] * w[1], s2 = l[2] * w[2];
+                    const float sum = s0 + s1 + s2;
+                    const rsm_surface sq = rsm_surface_at(sc, cam, f->tri, s1 / sum, s2 / sum);
+                    n_dense_pt[n_dense] = sq.n;
+                    V_dense_pt[n_dense] = toward_camera(cam, sq.p);
+                    P_dense_pt[n_dense] = sq.p;
+                    n_dense++;
+                }
             for (int l = 0; l < rs->n_lights; l++) {
                 if (!rs->light_direct[l]) continue;
                 for (int q = 0; q < rs->n_parts[l]; q++) {
@@ -385,14 +509,31 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                     const v3 E_in = rsm_light_irradiance(part, s.p, s.n, &wi, &dist);
                     if (E_in.x == 0.0f && E_in.y == 0.0f && E_in.z == 0.0f) continue;
                     const double lum = (double)E_in.x + E_in.y + E_in.z;
-                    const v3 E = model == RSM_DIFFUSE_LAMBERT
-                                     ? E_in
-                                     : v3_mul(E_in, rsm_diffuse_lobe(model, roughness,
-                                                                     v3_dot(s.n, wi), cos_v,
-                                                                     v3_dot(wi, V)));
+                    const v3 E = !lobe ? E_in
+                                       : v3_mul(E_in, rsm_lobe_diffuse(lobe, v3_dot(s.n, wi), cos_v,
+                                                                       v3_dot(wi, V)));
+                    if (n_dense) { /* the dense grid's mean, the same at every sample */
+                        v3 fsum = v3_make(0, 0, 0);
+                        /* A point or spot light's direction from each point (a sun's, an
+                           area part's is the fragment's). */
+                        const int local = part->type == RSM_LIGHT_POINT || part->type == RSM_LIGHT_SPOT;
+                        for (int q = 0; q < n_dense; q++) {
+                            const v3 wq = local ? v3_normalize_or(v3_sub(part->pos, P_dense_pt[q]), wi) : wi;
+                            fsum = v3_add(fsum, rsm_lobe_specular(lobe, base, n_dense_pt[q], wq, V_dense_pt[q]));
+                        }
+                        const float share = (float)dense_samples / (float)(dense_total * n_s);
+                        const v3 Es = v3_hadamard(E_in, v3_mul(fsum, share));
+                        for (int j = 0; j < n_s; j++) Es_sample[j] = Es;
+                    } else if (specular) { /* unshadowed for now; the shadow test's weights follow */
+                        for (int j = 0; j < n_s; j++)
+                            Es_sample[j] = v3_hadamard(E_in, rsm_lobe_specular(lobe, base, n_sample[j],
+                                                                               wi, V_sample[j]));
+                    }
                     unshadowed += lum * n;
                     if (rs->shadow[pi].views.n == 0) {
                         for (int j = 0; j < n_s; j++) E_sample[j] = v3_add(E_sample[j], E);
+                        if (specular)
+                            for (int j = 0; j < n_s; j++) S_sample[j] = v3_add(S_sample[j], Es_sample[j]);
                         lit += lum * n;
                         continue;
                     }
@@ -407,6 +548,9 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                         E_sample[j] = v3_add(E_sample[j], v3_mul(E, vis[j]));
                         lit += lum * vis[j];
                     }
+                    if (specular)
+                        for (int j = 0; j < n_s; j++)
+                            S_sample[j] = v3_add(S_sample[j], v3_mul(Es_sample[j], vis[j]));
                 }
             }
             v3 L_direct = v3_make(0, 0, 0), rho_sum;
@@ -431,7 +575,15 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
             combined[3] += n;
             add3(direct, L_direct);
             add3(emission, Le);
+            if (lobe) rho_sum = v3_mul(rho_sum, rsm_lobe_diffuse_color(lobe, cos_v));
             add3(albedo_sum, rho_sum);
+            if (specular) {
+                v3 L_gloss = v3_make(0, 0, 0);
+                for (int j = 0; j < n_s; j++) L_gloss = v3_add(L_gloss, S_sample[j]);
+                add3(combined, L_gloss);
+                add3(glossy, L_gloss);
+                add3(glossy_color, v3_mul(rsm_lobe_glossy_color(lobe, base, cos_v), n));
+            }
             add3(normal, v3_mul(s.n, n));
         }
         const size_t p = (size_t)y * W + x;
@@ -460,6 +612,8 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
             if (out->emission) out->emission[3 * p + c] = emission[c] * inv_spp;
             if (out->albedo) out->albedo[3 * p + c] = albedo_sum[c] * inv_spp;
             if (out->normal) out->normal[3 * p + c] = normal[c] * inv_spp;
+            if (out->glossy_direct) out->glossy_direct[3 * p + c] = glossy[c] * inv_spp;
+            if (out->glossy_color) out->glossy_color[3 * p + c] = glossy_color[c] * inv_spp;
         }
         /* Blender's Z pass holds 1e10 where nothing was hit. */
         if (out->depth) out->depth[p] = depth == FLT_MAX ? 1e10f : depth;
@@ -590,6 +744,7 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
         if (rs->rsm) rsm_rsm_free(ctx, &rs->rsm[l]);
     }
     rsm_free(ctx, rs->lights);
+    rsm_free(ctx, rs->lobes);
     rsm_free(ctx, rs->light_direct);
     rsm_free(ctx, rs->light_shadow);
     rsm_free(ctx, rs->light_rsm);
@@ -711,8 +866,11 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     /* A world map's texels count twice: the map, and its sampling distribution beside it. */
     const size_t world_texels =
         scene->world_map ? 2 * (size_t)scene->world_map_width * (size_t)scene->world_map_height : 0;
+    /* The materials' lobes (rsm_bsdf.h), counted as the 12-byte texels they would fill. */
+    const size_t lobe_texels =
+        scene->mat_bsdf ? (scene->n_materials * sizeof(rsm_lobe) + 11) / 12 : 0;
     st = rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles,
-                               scene->n_texels + world_texels, faces, error);
+                               scene->n_texels + world_texels + lobe_texels, faces, error);
     if (st != RSM_OK) return st;
 
     const double t_start = rsm_now();
@@ -774,11 +932,16 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         rsm_bounds_add(&visible, rs.row_bounds[y].hi);
     }
     for (size_t i = 0; i < scene->n_vertices; i++) rsm_bounds_add(&world, v3_load(scene->positions + 3 * i));
-    /* The brightest albedo anywhere bounds how much of a bounce any receiver reflects; whether
-       any surface emits decides whether emission is added at all. */
+    /* The brightest albedo anywhere (times the most its lobe reflects of light from every
+       direction) bounds how much of a bounce any receiver reflects; whether any surface emits
+       decides whether emission is added at all. */
+    st = rsm_lobes_prepare(&ctx, scene, &rs.lobes);
+    if (st != RSM_OK) goto done;
     float albedo_max = 0.0f;
     for (size_t m = 0; m < scene->n_materials; m++) {
-        albedo_max = fmaxf(albedo_max, rsm_material_albedo_max(scene, m));
+        albedo_max = fmaxf(albedo_max, rsm_material_albedo_max(scene, m) *
+                                           (rs.lobes ? rsm_lobe_diffuse_max(&rs.lobes[m]) : 1.0f));
+        if (rs.lobes && rs.lobes[m].spec != RSM_SPEC_NONE) rs.has_specular++;
         if (v3_max3(v3_load(scene->mat_emission + 3 * m)) > 0.0f) rs.has_emission = 1;
     }
     rs.has_background = v3_max3(v3_load(scene->background)) > 0.0f && !set->film_transparent;
@@ -854,7 +1017,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         if (rs.light_rsm[l]) {
             double tr = rsm_now();
             const int size = L->map_size > 0 ? L->map_size : set->map_size;
-            st = rsm_rsm_build(&ctx, scene, L, size, world, visible, SUN_RSM_GROW, !force, &rs.rsm[l]);
+            st = rsm_rsm_build(&ctx, scene, rs.lobes, L, size, world, visible, SUN_RSM_GROW, !force, &rs.rsm[l]);
             t_rsm += rsm_now() - tr;
             if (st != RSM_OK) goto done;
             if (stats) stats->faces_rendered += rs.rsm[l].views.n;
@@ -1049,6 +1212,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         stats->plan_interpolation = rs.use_coarse;
         stats->plan_world = rs.use_world;
         stats->plan_emitters = rs.use_emitters;
+        stats->plan_specular = rs.has_specular;
         stats->time_total = rsm_now() - t_start;
     }
     if (callbacks && callbacks->progress) callbacks->progress(callbacks->progress_user, 1.0f);

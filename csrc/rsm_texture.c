@@ -5,7 +5,6 @@
  * and decoded after, as Cycles does (measured: a Linear 3 x 2 checker stretched over a wall
  * came out 26 % brighter in Cycles' transitions when blended in linear). */
 #include "rsm_texture.h"
-#include "rsm_bsdf.h"
 
 #include <math.h>
 
@@ -102,11 +101,7 @@ int rsm_scene_has_varying_albedo(const rsm_scene *sc)
 
 float rsm_material_albedo_max(const rsm_scene *sc, size_t m)
 {
-    const float rho = v3_max3(v3_load(sc->mat_albedo + 3 * m));
-    const int model = rsm_material_model(sc, m);
-    return model == RSM_DIFFUSE_LAMBERT
-               ? rho
-               : rho * rsm_diffuse_albedo_max(model, rsm_material_roughness(sc, m));
+    return v3_max3(v3_load(sc->mat_albedo + 3 * m));
 }
 
 v3 rsm_albedo_at(const rsm_scene *sc, int32_t tri, float b1, float b2)

@@ -27,9 +27,7 @@ static inline int rsm_material_has_varying_albedo(const rsm_scene *scene, size_t
 int rsm_scene_has_varying_albedo(const rsm_scene *scene);
 
 /* Largest value any channel of rsm_albedo_at can take for material m (texture and vertex
-   colours are in [0, 1], so at most the material's albedo), times the most its lobe reflects
-   of light from every direction alike (rsm_diffuse_albedo_max): an upper bound of what the
-   material reflects of the bounce and of the world's light. */
+   colours are in [0, 1], so at most the material's albedo; an upper bound of the bounce). */
 float rsm_material_albedo_max(const rsm_scene *scene, size_t m);
 
 #endif

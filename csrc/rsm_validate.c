@@ -270,12 +270,22 @@ static rsm_status validate_surface_data(const rsm_scene *sc, char *error)
         }
         if (sc->mat_bsdf) {
             const float *b = sc->mat_bsdf + (size_t)RSM_BSDF_STRIDE * m;
-            if (!(b[RSM_B_model] == RSM_DIFFUSE_LAMBERT || b[RSM_B_model] == RSM_DIFFUSE_BURLEY))
-                return fail(error, "mat_bsdf[%zu].model = %g is not 0 (Lambert) or 1 (Burley)", m,
-                            b[RSM_B_model]);
-            if (!(b[RSM_B_roughness] >= 0.0f && b[RSM_B_roughness] <= 1.0f))
-                return fail(error, "mat_bsdf[%zu].roughness = %g must be in [0, 1]", m,
-                            b[RSM_B_roughness]);
+            static const char *const names[] = {
+#define RSM_X_STR(name) #name,
+                RSM_BSDF_COLUMNS(RSM_X_STR)
+#undef RSM_X_STR
+            };
+            /* Each column's range: the enums, the two flags, the IOR; the rest in [0, 1]. */
+            for (int c = 0; c < RSM_BSDF_STRIDE; c++) {
+                const float v = b[c];
+                float lo = 0.0f, hi = 1.0f;
+                if (c == RSM_B_spec_model) hi = RSM_SPEC_LAST;
+                if (c == RSM_B_ior) lo = 1.0f, hi = 100.0f;
+                const int whole = c == RSM_B_model || c == RSM_B_spec_model || c == RSM_B_multiscatter;
+                if (!(v >= lo && v <= hi) || (whole && v != floorf(v)))
+                    return fail(error, "mat_bsdf[%zu].%s = %g must be %s in [%g, %g]", m, names[c], v,
+                                whole ? "a whole number" : "a number", lo, hi);
+            }
         }
     }
     if (need_uvs && sc->n_vertices && !sc->uvs)

@@ -95,6 +95,8 @@ CYCLES_SAMPLES = {
     ("cornell_emitter", 1): 256,
     ("sky_room", 1): 1024,
     ("cornell_principled", 1): 512,
+    ("spheres_spot", 0): 1024,
+    ("spheres_sun", 0): 1024,
 }
 
 

@@ -160,7 +160,7 @@ def scenes(draw):
         elif field in ("mat_texture", "mat_flags"):
             sc[field] = draw(arrays(3, 1, st.one_of(st.integers(-1, 7), INTS))).reshape(-1)
         elif field == "mat_bsdf":
-            sc[field] = draw(arrays(draw(st.sampled_from([3, 2])), 2,
+            sc[field] = draw(arrays(draw(st.sampled_from([3, 2])), 11,
                                     st.one_of(st.integers(0, 1).map(float),
                                               st.floats(0, 1, width=32), FLOATS)))
         elif field == "textures":

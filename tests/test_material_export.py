@@ -1,7 +1,8 @@
 """The materials' diffuse lobes as the add-on exports them (addon/rsm_render/export.py) in both
 Blenders: the Principled BSDF's is Burley's with its Roughness in Blender 3.x and Lambert's in
 4.x; the Diffuse BSDF's is Lambert's; a mix of lobes takes the one of the most albedo, with a
-warning; the roughness is clamped to [0, 1] as Cycles clamps it."""
+warning; the roughness is clamped to [0, 1] as Cycles clamps it; the specular lobes carry
+each version's inputs."""
 
 import json
 import subprocess
@@ -57,6 +58,9 @@ SCRIPT = textwrap.dedent('''
     links.new(diffuse.outputs[0], mix.inputs[2])
     links.new(mix.outputs[0], nodes["Material Output"].inputs["Surface"])
     rows["mix"] = table.material_id(mat)
+    mat, glossy = material("Glossy", "ShaderNodeBsdfGlossy", 0.4)
+    glossy.inputs["Color"].default_value = (0.9, 0.5, 0.1, 1.0)
+    rows["glossy"] = table.material_id(mat)
     bsdf_rows = table.bsdf().tolist()
     with open(out, "w") as f:
         json.dump({"rows": {k: bsdf_rows[v] for k, v in rows.items()},
@@ -65,10 +69,19 @@ SCRIPT = textwrap.dedent('''
     os._exit(0)
 ''')
 
+COLUMNS = ("model", "roughness", "spec_model", "spec_weight", "metallic", "specular", "ior",
+           "tint_r", "tint_g", "tint_b", "multiscatter")  # csrc/rsm.h's RSM_BSDF_COLUMNS
 LAMBERT, BURLEY = 0.0, 1.0
 
 
+def _row(values):
+    return dict(zip(COLUMNS, values))
+
+
 def test_material_lobes(blender, tmp_path):
+    """Each version's Principled and Glossy BSDF, with its node defaults: 3.x's Specular 0.5,
+    Specular Tint 0 and GGX; 4.x's Specular IOR Level 0.5, IOR 1.5, white tint and
+    Multiscatter GGX."""
     script = tmp_path / "lobes.py"
     script.write_text(SCRIPT)
     out = tmp_path / "lobes.json"
@@ -76,16 +89,29 @@ def test_material_lobes(blender, tmp_path):
                          capture_output=True, text=True, timeout=300, cwd=bh.REPO)
     assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
     r = json.loads(out.read_text())
-    rows = r["rows"]
-    assert rows["diffuse"] == [LAMBERT, 0.0]
+    rows = {k: _row(v) for k, v in r["rows"].items()}
+    assert rows["diffuse"] == _row([LAMBERT, 0.0, 0, 1.0, 0.0, 0.5, 1.5, 1.0, 1.0, 1.0, 0])
     mixed = [w for w in r["warnings"] if "mixes diffuse lobes" in w]
+    glossy_warned = [w for w in r["warnings"] if "not its reflections of other surfaces" in w]
+    assert len(glossy_warned) == 1 and "'Glossy'" in glossy_warned[0], r["warnings"]
     if tuple(r["version"]) >= (4, 0, 0):
-        assert rows["principled"] == [LAMBERT, 0.0]
-        assert rows["clamped"] == [LAMBERT, 0.0]
-        assert rows["mix"] == [LAMBERT, 0.0]
+        spec = dict(spec_model=2, spec_weight=1.0, metallic=0.0, specular=0.5, ior=1.5,
+                    tint_r=1.0, tint_g=1.0, tint_b=1.0, multiscatter=1)
+        assert rows["principled"] == pytest.approx(dict(model=LAMBERT, roughness=0.3, **spec))
+        assert rows["clamped"] == pytest.approx(dict(model=LAMBERT, roughness=1.0, **spec))
+        assert rows["mix"] == pytest.approx(dict(model=LAMBERT, roughness=0.6,
+                                                 **dict(spec, spec_weight=0.8)))
+        assert rows["glossy"]["spec_model"] == 4 and rows["glossy"]["multiscatter"] == 1
         assert not mixed, r["warnings"]
     else:
-        assert rows["principled"] == pytest.approx([BURLEY, 0.3])
-        assert rows["clamped"] == [BURLEY, 1.0]
-        assert rows["mix"] == pytest.approx([BURLEY, 0.6])
+        spec = dict(spec_model=1, spec_weight=1.0, metallic=0.0, specular=0.5, ior=1.45,
+                    tint_r=0.0, tint_g=0.0, tint_b=0.0, multiscatter=0)
+        assert rows["principled"] == pytest.approx(dict(model=BURLEY, roughness=0.3, **spec))
+        assert rows["clamped"] == pytest.approx(dict(model=BURLEY, roughness=1.0, **spec))
+        assert rows["mix"] == pytest.approx(dict(model=BURLEY, roughness=0.6,
+                                                 **dict(spec, spec_weight=0.8)))
+        assert rows["glossy"]["spec_model"] == 3 and rows["glossy"]["multiscatter"] == 0
         assert len(mixed) == 1 and "'Mix'" in mixed[0], r["warnings"]
+    g = rows["glossy"]
+    assert (g["model"], g["roughness"], g["spec_weight"]) == (LAMBERT, pytest.approx(0.4), 1.0)
+    assert (g["tint_r"], g["tint_g"], g["tint_b"]) == pytest.approx((0.9, 0.5, 0.1))

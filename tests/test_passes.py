@@ -2,7 +2,8 @@
 what Cycles holds there, and the passes recombine into Combined as Cycles' do.
 
 Cycles' convention (measured here, both Blenders, on passes_room): the light passes have the
-surface colour divided out, Combined = DiffCol * (DiffDir + DiffInd) + Emit to 5e-7. Its Z is
+surface colour divided out, Combined = DiffCol * (DiffDir + DiffInd) + GlossCol * GlossDir + Emit
+to 5e-7 (the room is diffuse: its glossy passes are black in both engines). Its Z is
 the distance along the camera axis (pixels at the image corners, 33 degrees off the axis,
 agree with ours to 1.000, where the distance along the ray would be 1.2 times larger) of one
 sample per pixel, 1e10 where nothing is hit; its Normal the world-space shading normal
@@ -26,9 +27,10 @@ pytestmark = pytest.mark.blender
 
 RES = 64
 ALL_PASSES = ("use_pass_diffuse_direct", "use_pass_diffuse_indirect", "use_pass_diffuse_color",
+              "use_pass_glossy_direct", "use_pass_glossy_color",
               "use_pass_emit", "use_pass_normal", "use_pass_z", "use_pass_shadow")
-CHANNELS = {"Combined": 4, "DiffDir": 3, "DiffInd": 3, "DiffCol": 3, "Emit": 3, "Normal": 3,
-            "Depth": 1, "Shadow": 3}
+CHANNELS = {"Combined": 4, "DiffDir": 3, "DiffInd": 3, "DiffCol": 3, "GlossDir": 3, "GlossCol": 3,
+            "Emit": 3, "Normal": 3, "Depth": 1, "Shadow": 3}
 _cache = {}
 
 
@@ -60,7 +62,8 @@ def test_every_pass_present_and_recombines(blender):
     passes, _ = _render(blender, "RSM")
     assert {name: p.shape[-1] for name, p in passes.items()} == CHANNELS
     combined = passes["Combined"][..., :3]
-    recombined = passes["DiffCol"] * (passes["DiffDir"] + passes["DiffInd"]) + passes["Emit"]
+    recombined = (passes["DiffCol"] * (passes["DiffDir"] + passes["DiffInd"])
+                  + passes["GlossCol"] * passes["GlossDir"] + passes["Emit"])
     err = float(np.abs(recombined - combined).max())
     bh.record("passes-recombine", blender=blender, max_abs_err=err,
               combined_max=float(combined.max()))
@@ -78,7 +81,8 @@ def test_every_pass_present_and_recombines(blender):
 def test_cycles_passes_recombine(blender):
     """The convention the RSM passes follow, checked on Cycles itself."""
     c, _ = _render(blender, "CYCLES")
-    recombined = c["DiffCol"] * (c["DiffDir"] + c["DiffInd"]) + c["Emit"]
+    recombined = (c["DiffCol"] * (c["DiffDir"] + c["DiffInd"]) + c["GlossCol"] * c["GlossDir"]
+                  + c["Emit"])
     err = float(np.abs(recombined - c["Combined"][..., :3]).max())
     bh.record("passes-cycles-recombine", blender=blender, max_abs_err=err)
     assert err < 1e-5  # measured 3.6e-7 (4.5) and 4.8e-7 (3.4)

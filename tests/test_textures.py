@@ -290,6 +290,7 @@ def _expected_textured(xy):
     same = inside & np.all([(k[0] == keys[0][0]) & (k[1] == keys[0][1]) for k in keys], axis=0)
     albedo[same] = texels[keys[0][1] % 2, keys[0][0] % 3][same]
     mask |= same
+    principled = same
     # The Attribute plane: point colours interpolated over triangles (0, 1, 2) and (0, 2, 3);
     # at a pixel centre (the samples' mean is within a hundredth of a pixel of it).
     pc = np.array(POINT_COLORS)
@@ -306,22 +307,29 @@ def _expected_textured(xy):
     albedo[inside & lower] = low[inside & lower]
     albedo[inside & upper] = up[inside & upper]
     attribute = inside & (lower | upper)
-    return albedo, mask, attribute
+    return albedo, mask, attribute, principled
 
 
 @pytest.mark.blender
 def test_textured_planes_are_texel_over_pi_times_sun(blender):
     passes, meta = fh.render(blender, "textured_planes", "RSM", TEX_RES,
                              ("use_pass_diffuse_color",))
-    albedo, mask, attribute = _expected_textured(fh.pixel_world_xy(meta, TEX_RES))
+    albedo, mask, attribute, principled = _expected_textured(fh.pixel_world_xy(meta, TEX_RES))
     image = passes["Combined"][..., :3].astype(np.float64)
-    err = np.abs(image[mask] - albedo[mask] * SUN / math.pi)
-    col_err = np.abs(passes["DiffCol"][mask] - albedo[mask])
+    # The Principled plane has its specular highlight of the sun, and in 4.x its diffuse under
+    # the specular layer (tests/test_core_bsdf.py): here its Diffuse Color is the texel times
+    # one factor over the whole plane, the texture mapped as on the Diffuse planes.
+    lambert = mask & ~principled
+    err = np.abs(image[lambert] - albedo[lambert] * SUN / math.pi)
+    col_err = np.abs(passes["DiffCol"][lambert] - albedo[lambert])
     attr_err = np.abs(passes["DiffCol"][attribute] - albedo[attribute])
+    lit = principled & (albedo.sum(axis=-1) > 0.1)
+    layer = passes["DiffCol"][lit].sum(axis=-1) / albedo[lit].sum(axis=-1)
     bh.record("texture-planes-analytic", blender=blender, pixels=int(mask.sum()),
               max_abs_err=float(err.max()), diffcol_max_err=float(col_err.max()),
               attribute_pixels=int(attribute.sum()), attribute_max_err=float(attr_err.max()),
-              attribute_mean_err=float(attr_err.mean()))
+              attribute_mean_err=float(attr_err.mean()), principled_pixels=int(lit.sum()),
+              principled_layer=float(layer.mean()), principled_layer_spread=float(np.ptp(layer)))
     # Point colours, linear across each triangle, read at the pixel centre where the renders
     # average 8 jittered samples (their mean off the centre by about a tenth of a pixel, over
     # which the colour changes by 0.004): measured max 0.0050, mean 0.0015. Corners swapped or
@@ -331,6 +339,9 @@ def test_textured_planes_are_texel_over_pi_times_sun(blender):
     # Every texel value appears (a flip or a wrong colour space would move them): float
     # rounding only, measured 2.6e-7 (4.5 and 3.4).
     assert err.max() < 1e-4 and col_err.max() < 1e-4
+    # The layering's factor depends on the view direction only, the same over the plane seen
+    # by the orthographic camera: float rounding (a wrong texel would move it by 0.1 or more).
+    assert lit.sum() > 100 and np.ptp(layer) < 1e-4 and 0.9 < layer.mean() <= 1.0 + 1e-6
     # The CLIP plane is black around its middle half, EXTEND is not.
     assert (albedo[mask] == 0.0).all(axis=-1).sum() > 50
 

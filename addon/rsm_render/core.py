@@ -29,9 +29,11 @@ Scene dict (arrays are converted to the dtypes below, C-contiguous):
                                   MAT_HOLDOUT (a hole in the image, alpha 0, as Cycles'),
                                   MAT_CAMERA_HIDDEN (unseen by the camera; still shadows and
                                   bounces light), or-ed
-    mat_bsdf      float32 (M, len(BSDF_COLUMNS)) per material its diffuse lobe: model
-                                  (DIFFUSE_LAMBERT, or DIFFUSE_BURLEY: Blender 3.x's Principled
-                                  diffuse) and roughness in [0, 1]; rows from bsdf_row
+    mat_bsdf      float32 (M, len(BSDF_COLUMNS)) per material what it reflects besides its
+                                  diffuse colour (csrc/rsm.h's RSM_BSDF_COLUMNS): the diffuse
+                                  lobe (DIFFUSE_LAMBERT, DIFFUSE_BURLEY: Blender 3.x's
+                                  Principled diffuse), the roughness, a specular lobe (SPEC_*)
+                                  and its inputs; rows from bsdf_row
     textures      int32   (N, len(TEXTURE_COLUMNS)) offset (in texels into tex_pixels),
                                   width, height, extension (TEX_REPEAT, TEX_EXTEND, TEX_CLIP),
                                   interpolation (TEX_LINEAR, TEX_CLOSEST), srgb (0/1: the
@@ -69,7 +71,9 @@ MAT_VERTEX_COLOR, MAT_HOLDOUT, MAT_CAMERA_HIDDEN = 1, 2, 4
 TEXTURE_COLUMNS = ("offset", "width", "height", "extension", "interpolation", "srgb")
 assert len(TEXTURE_COLUMNS) == _core.TEXTURE_STRIDE
 DIFFUSE_LAMBERT, DIFFUSE_BURLEY = 0, 1
-BSDF_COLUMNS = ("model", "roughness")
+SPEC_NONE, SPEC_PRINCIPLED_3, SPEC_PRINCIPLED_4, SPEC_GLOSSY_3, SPEC_GLOSSY_4 = 0, 1, 2, 3, 4
+BSDF_COLUMNS = ("model", "roughness", "spec_model", "spec_weight", "metallic", "specular", "ior",
+                "tint_r", "tint_g", "tint_b", "multiscatter")
 assert len(BSDF_COLUMNS) == _core.BSDF_STRIDE
 
 # Column names of the lights array, in the C core's order (one source of truth: csrc/rsm.h).
@@ -93,7 +97,7 @@ def handback_bytes(width, height, pass_channels=()):
 
 _IMAGE_PLANES = {  # output name -> channels
     "combined": 4, "direct": 3, "indirect": 3, "emission": 3, "albedo": 3, "normal": 3,
-    "depth": 1, "shadow": 1,
+    "depth": 1, "shadow": 1, "glossy_direct": 3, "glossy_color": 3,
 }
 
 
@@ -169,6 +173,13 @@ def texture_row(offset, width, height, extension=TEX_REPEAT, interpolation=TEX_L
     decoded to linear after interpolation, as Cycles does."""
     return np.array([offset, width, height, extension, interpolation, int(bool(srgb))],
                     dtype=np.int32)
+
+
+def bsdf_row(model=DIFFUSE_LAMBERT, roughness=0.5, spec_model=SPEC_NONE, spec_weight=1.0,
+             metallic=0.0, specular=0.5, ior=1.5, tint=(1.0, 1.0, 1.0), multiscatter=False):
+    """One row of the mat_bsdf array (the columns of csrc/rsm.h's RSM_BSDF_COLUMNS)."""
+    return np.array([model, roughness, spec_model, spec_weight, metallic, specular, ior,
+                     *tint, int(bool(multiscatter))], dtype=np.float32)
 
 
 def _optional(scene, name, dtype, shape_tail):

@@ -68,13 +68,16 @@ def _set_rect(rect, pixels):
 # Render passes beside Combined, as Cycles names them and lays them out:
 # (pass name, channels, channel ids, type, the view layer's flag that turns it on).
 # Cycles' light passes hold the light with the surface colour divided out, so that
-# Combined = DiffCol * (DiffDir + DiffInd) + Emit (+ the background, which no pass holds).
+# Combined = DiffCol * (DiffDir + DiffInd) + GlossCol * GlossDir + Emit (+ the background,
+# which no pass holds; RSM has no Glossy Indirect: it renders no reflections of surfaces).
 # Cycles has no Shadow pass since 3.0; the view layer's use_pass_shadow flag is EEVEE's, whose
 # Shadow pass (RGB) is what is written here: the unshadowed fraction of the direct light.
 PASSES = (
     ("DiffDir", 3, "RGB", 'COLOR', "use_pass_diffuse_direct"),
     ("DiffInd", 3, "RGB", 'COLOR', "use_pass_diffuse_indirect"),
     ("DiffCol", 3, "RGB", 'COLOR', "use_pass_diffuse_color"),
+    ("GlossDir", 3, "RGB", 'COLOR', "use_pass_glossy_direct"),
+    ("GlossCol", 3, "RGB", 'COLOR', "use_pass_glossy_color"),
     ("Emit", 3, "RGB", 'COLOR', "use_pass_emit"),
     ("Normal", 3, "XYZ", 'VECTOR', "use_pass_normal"),
     ("Depth", 1, "Z", 'VALUE', "use_pass_z"),
@@ -83,7 +86,8 @@ PASSES = (
 
 # The core's output planes each pass is made of.
 _PASS_PLANES = {"DiffDir": ("direct", "albedo"), "DiffInd": ("indirect", "albedo"),
-                "DiffCol": ("albedo",), "Emit": ("emission",), "Normal": ("normal",),
+                "DiffCol": ("albedo",), "GlossDir": ("glossy_direct", "glossy_color"),
+                "GlossCol": ("glossy_color",), "Emit": ("emission",), "Normal": ("normal",),
                 "Depth": ("depth",), "Shadow": ("shadow",)}
 
 
@@ -107,6 +111,10 @@ def pass_pixels(name, planes):
         data = _divide_color(planes["indirect"], planes["albedo"])
     elif name == "DiffCol":
         data = planes["albedo"]
+    elif name == "GlossDir":
+        data = _divide_color(planes["glossy_direct"], planes["glossy_color"])
+    elif name == "GlossCol":
+        data = planes["glossy_color"]
     elif name == "Emit":
         data = planes["emission"]
     elif name == "Normal":

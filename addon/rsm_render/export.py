@@ -45,6 +45,16 @@ _PRINCIPLED_TRANSMISSION = ('Transmission Weight' if bpy.app.version >= (4, 0, 0
 # retro-reflection, before 4.0; Lambert's (under the specular layer) from 4.0 on.
 _PRINCIPLED_BURLEY = bpy.app.version < (4, 0, 0)
 LAMBERT_LOBE = (core.DIFFUSE_LAMBERT, 0.0)
+# The specular lobes of the Principled and Glossy BSDFs, as each version's Cycles has them.
+_SPEC_PRINCIPLED = core.SPEC_PRINCIPLED_4 if bpy.app.version >= (4, 0, 0) else core.SPEC_PRINCIPLED_3
+_SPEC_GLOSSY = core.SPEC_GLOSSY_4 if bpy.app.version >= (4, 0, 0) else core.SPEC_GLOSSY_3
+_PRINCIPLED_SPECULAR = 'Specular IOR Level' if bpy.app.version >= (4, 0, 0) else 'Specular'
+# Lobes the core does not render, by their weight input: (socket, what it is).
+_PRINCIPLED_UNRENDERED = (('Coat Weight', 'coat'), ('Sheen Weight', 'sheen'),
+                          ('Subsurface Weight', 'subsurface'), ('Anisotropic', 'anisotropy'))
+if bpy.app.version < (4, 0, 0):
+    _PRINCIPLED_UNRENDERED = (('Clearcoat', 'clearcoat'), ('Sheen', 'sheen'),
+                              ('Subsurface', 'subsurface'), ('Anisotropic', 'anisotropy'))
 _SPOT_COS = bpy.app.version < (4, 0, 0)  # Cycles' spot intensity had a cos factor before 4.0
 # An area light of power P has radiance P/(4A) in Cycles 3.x (the core's unit) and P/(pi A) in
 # 4.x, as measured in both Cycles (tests/test_cycles_direct.py compares the area light).
@@ -489,6 +499,7 @@ class MaterialTable:
         self.vertex_color = []  # per row: colour attribute name ('' the active render) or None
         self.flags = []         # per row: core.MAT_* bits
         self.lobe = []          # per row: (core.DIFFUSE_* model, roughness)
+        self.spec = []          # per row: Specular (or None)
         self.index = {}   # (material address (None: the grey fallback), object flags) -> row
         self.closures = {}  # material address -> its closure, read once
         self.textures = TextureTable(warn)
@@ -499,6 +510,7 @@ class MaterialTable:
         self.emission.append(closure.emission)
         self.texture.append(closure.texture)
         self.lobe.append(closure.lobe)
+        self.spec.append(closure.spec)
         self.vertex_color.append(closure.vertex_color)
         self.flags.append(flags | (core.MAT_VERTEX_COLOR if closure.vertex_color is not None else 0)
                           | (core.MAT_HOLDOUT if closure.holdout else 0))
@@ -539,22 +551,49 @@ class MaterialTable:
         return np.clip(albedo, 0.0, 1.0), np.maximum(emission, 0.0)
 
     def bsdf(self):
-        """-> mat_bsdf (M, len(core.BSDF_COLUMNS)) float32: each row's diffuse lobe, its
-        roughness clamped to [0, 1] as Cycles clamps the Principled BSDF's."""
-        rows = np.array(self.lobe, dtype=np.float32).reshape(-1, len(core.BSDF_COLUMNS))
-        rows[:, 1] = np.clip(rows[:, 1], 0.0, 1.0)
-        return rows
+        """-> mat_bsdf (M, len(core.BSDF_COLUMNS)) float32: each row's diffuse lobe and
+        specular lobe, clamped to the ranges Cycles clamps them to (roughness, metallic,
+        specular, tint to [0, 1], the IOR to [1, 100])."""
+        rows = []
+        for (model, roughness), spec in zip(self.lobe, self.spec):
+            if spec is None:
+                rows.append(core.bsdf_row(model, _unit(roughness)))
+                continue
+            rows.append(core.bsdf_row(
+                model, _unit(spec.roughness if model == core.DIFFUSE_LAMBERT else roughness),
+                spec.model, _unit(spec.weight), _unit(spec.metallic), _unit(spec.specular),
+                min(max(spec.ior, 1.0), 100.0), tuple(_unit(t) for t in spec.tint),
+                spec.multiscatter))
+        return np.array(rows, dtype=np.float32).reshape(-1, len(core.BSDF_COLUMNS))
+
+
+def _unit(value):
+    return min(max(float(value), 0.0), 1.0)
+
+
+class Specular(NamedTuple):
+    """A material's specular lobe: core.SPEC_* model, its share of the material (a Mix
+    shader's factor), and its inputs (csrc/rsm.h's RSM_BSDF_COLUMNS)."""
+    model: int
+    weight: float
+    roughness: float
+    metallic: float = 0.0
+    specular: float = 0.5
+    ior: float = 1.5
+    tint: tuple = (1.0, 1.0, 1.0)
+    multiscatter: bool = False
 
 
 class Closure:
     """What RSM renders of a material: albedo (x texture x vertex colour), emission, holdout,
-    and the diffuse lobe (core.DIFFUSE_* model, roughness)."""
+    the diffuse lobe (core.DIFFUSE_* model, roughness) and the specular one (Specular or
+    None)."""
 
     def __init__(self, albedo, emission, texture=-1, vertex_color=None, holdout=False,
-                 lobe=LAMBERT_LOBE):
+                 lobe=LAMBERT_LOBE, spec=None):
         self.albedo, self.emission = tuple(albedo), tuple(emission)
         self.texture, self.vertex_color, self.holdout = texture, vertex_color, holdout
-        self.lobe = lobe
+        self.lobe, self.spec = lobe, spec
 
 
 def material_closure(material, warn, textures=None):
@@ -584,7 +623,7 @@ def material_closure(material, warn, textures=None):
     if reader is None:
         return Closure(albedo, emission)
     return Closure(albedo, emission, reader.texture, reader.vertex_color, reader.holdout,
-                   reader.lobe())
+                   reader.lobe(), reader.specular())
 
 
 def world_radiance(world, warn):
@@ -739,6 +778,7 @@ class _ShaderReader:
         self.n_closures = 0
         # The diffuse lobes reached: [(albedo luminance x the mixes' weights on the way, lobe)].
         self.lobes = []
+        self.specs = []  # the specular lobes reached: [Specular], its weight the mixes' share
         # An unknown shader: grey diffuse on a surface, nothing in the world.
         self.fallback = (np.zeros(3), np.zeros(3)) if world else (np.array(GREY_ALBEDO),
                                                                    np.zeros(3))
@@ -883,6 +923,30 @@ class _ShaderReader:
                       "renders all of them as the one with the most albedo")
         return lobe
 
+    def specular(self):
+        """The material's specular lobe: the one of the largest share (others are left out,
+        with a warning), or None."""
+        lit = [spec for spec in self.specs if spec.weight > 0.0]
+        if not lit:
+            return None
+        if len(lit) > 1:
+            self.warn(f"{self.owner}: mixes {len(lit)} specular lobes; RSM renders the one with "
+                      "the largest share")
+        return max(lit, key=lambda spec: spec.weight)
+
+    def _distribution(self, node):
+        """Whether the node's distribution is Multiscatter GGX (GGX's others are rendered as
+        GGX, with a warning)."""
+        if node.distribution not in {'GGX', 'MULTI_GGX'}:
+            self.warn(f"{self.owner}: '{node.name}' has the {node.distribution.title()} "
+                      "distribution; RSM renders it as GGX")
+        return node.distribution == 'MULTI_GGX'
+
+    def _roughness(self, node, groups):
+        roughness = self._float(node, 'Roughness', groups)
+        # A NaN roughness (a driver's) would pass no clamp: the node's default then.
+        return roughness if math.isfinite(roughness) else 0.5
+
     def closure(self, socket, groups=(), share=1.0):
         """(albedo RGB, emission RGB) of whatever shader feeds this shader socket; share is
         the product of the mix weights above it (what its lobe counts for)."""
@@ -910,9 +974,20 @@ class _ShaderReader:
             return albedo, np.zeros(3)
         if not self.world and kind == 'ShaderNodeBsdfPrincipled':
             self._count_closure()
-            albedo, emission, lobe = self._principled(node, groups)
+            albedo, emission, lobe, spec = self._principled(node, groups)
             self.lobes.append((share * float(_LUMA @ albedo), lobe))
+            self.specs.append(spec._replace(weight=share))
             return albedo, emission
+        # Blender 4.0 merged the Glossy and Anisotropic BSDFs into the node of the latter's name.
+        if not self.world and kind in {'ShaderNodeBsdfGlossy', 'ShaderNodeBsdfAnisotropic'}:
+            self._count_closure()
+            color = self._color(node, 'Color', groups)
+            self.warn(f"{self.owner}: Glossy BSDF '{node.name}': RSM renders its highlights of "
+                      "the lights, not its reflections of other surfaces")
+            self.specs.append(Specular(_SPEC_GLOSSY, share, self._roughness(node, groups),
+                                       tint=tuple(float(c) for c in color),
+                                       multiscatter=self._distribution(node)))
+            return np.zeros(3), np.zeros(3)
         if not self.world and kind == 'ShaderNodeHoldout':
             self._count_closure()
             self.holdout = True
@@ -933,20 +1008,29 @@ class _ShaderReader:
         albedo = self._albedo(node, 'Base Color', groups)
         emission = (self._color(node, _PRINCIPLED_EMISSION, groups)
                     * self._float(node, 'Emission Strength', groups))
-        # Read only to say so; a texture on them (None) may make them non-zero too.
-        weights = {name: self._float(node, name, groups, quiet=True)
-                   for name in ('Metallic', _PRINCIPLED_TRANSMISSION) if name in node.inputs}
-        lobes = [name for name, weight in weights.items() if weight is None or weight > 0.0]
-        if lobes:
-            self.warn(f"{self.owner}: Principled BSDF '{node.name}' has a non-zero or "
-                      f"textured {' and '.join(lobes)}; RSM renders it fully diffuse with its "
-                      "Base Color")
-        lobe = LAMBERT_LOBE
-        if _PRINCIPLED_BURLEY:
-            roughness = self._float(node, 'Roughness', groups)
-            # A NaN roughness (a driver's) would pass no clamp: the node's default then.
-            lobe = (core.DIFFUSE_BURLEY, roughness if math.isfinite(roughness) else 0.5)
-        return albedo, emission, lobe
+        # Read only to say so; a texture on it (None) may make it non-zero too.
+        transmission = (self._float(node, _PRINCIPLED_TRANSMISSION, groups, quiet=True)
+                        if _PRINCIPLED_TRANSMISSION in node.inputs else 0.0)
+        if transmission is None or transmission > 0.0:
+            self.warn(f"{self.owner}: Principled BSDF '{node.name}' has a non-zero or textured "
+                      f"{_PRINCIPLED_TRANSMISSION}; RSM renders it opaque")
+        for name, what in _PRINCIPLED_UNRENDERED:
+            if name in node.inputs:
+                weight = self._float(node, name, groups, quiet=True)
+                if weight is None or weight > 0.0:
+                    self.warn(f"{self.owner}: Principled BSDF '{node.name}': its {what} is not "
+                              "rendered")
+        roughness = self._roughness(node, groups)
+        lobe = (core.DIFFUSE_BURLEY, roughness) if _PRINCIPLED_BURLEY else LAMBERT_LOBE
+        tint = self._value(node.inputs['Specular Tint'], groups, node)
+        tint = tuple(float(t) for t in tint) if isinstance(tint, np.ndarray) else (float(tint),) * 3
+        values = [self._float(node, name, groups) for name in ('Metallic', _PRINCIPLED_SPECULAR,
+                                                               'IOR')]
+        metallic, specular, ior = [v if math.isfinite(v) else d
+                                   for v, d in zip(values, (0.0, 0.5, 1.5))]
+        spec = Specular(_SPEC_PRINCIPLED, 1.0, roughness, metallic, specular, ior, tint,
+                        self._distribution(node))
+        return albedo, emission, lobe, spec
 
 
 # ---------------------------------------------------------------------------------------------

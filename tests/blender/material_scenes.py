@@ -51,5 +51,48 @@ def build_cornell_principled(resolution):
     return info
 
 
+# The spheres' grid: roughness by column, metallic by row (top row metal), each sphere in its
+# own cell of the image (3 x 2 cells), so that a test can cut the image into them.
+SPHERE_ROUGHNESS = (0.2, 0.5, 0.8)
+SPHERE_METALLIC = (1.0, 0.0)  # top row, bottom row
+SPHERE_COLOR = (0.8, 0.45, 0.2)
+SPHERE_RADIUS = 0.9
+SPHERE_STEP = 2.2
+LIGHT_FROM = (-3.0, -6.0, 5.0)
+
+
+def _spheres(resolution):
+    """Six smooth Principled spheres (each version's default Specular, IOR and distribution)
+    in front of a black world, seen by an orthographic camera along +y."""
+    scenes.clear_scene(resolution)
+    for row, metallic in enumerate(SPHERE_METALLIC):
+        for col, roughness in enumerate(SPHERE_ROUGHNESS):
+            mat = principled(f"R{roughness}M{metallic}", SPHERE_COLOR, roughness=roughness,
+                             metallic=metallic)
+            bpy.ops.mesh.primitive_uv_sphere_add(
+                segments=96, ring_count=48, radius=SPHERE_RADIUS,
+                location=((col - 1) * SPHERE_STEP, 0.0, (0.5 - row) * SPHERE_STEP))
+            bpy.ops.object.shade_smooth()
+            obj = bpy.context.active_object
+            obj.data.materials.append(mat)
+    scenes.camera((0.0, -10.0, 0.0), (0.0, 0.0, 0.0), ortho_scale=3 * SPHERE_STEP)
+    return {"regions": {}, "cells": [3, 2]}
+
+
+def build_spheres_spot(resolution):
+    """The spheres under a spot from the upper left, in front (hard: radius 0)."""
+    info = _spheres(resolution)
+    scenes.light("SPOT", LIGHT_FROM, target=(0.0, 0.0, 0.0), energy=2500.0, radius=0.0,
+                 spot_size=1.2, spot_blend=0.1)
+    return info
+
+
+def build_spheres_sun(resolution):
+    """The spheres under a sun from the same direction (angle 0), 3 W/m^2."""
+    info = _spheres(resolution)
+    scenes.light("SUN", LIGHT_FROM, target=(0.0, 0.0, 0.0), energy=3.0, radius=0.0)
+    return info
+
+
 BUILDERS = {name[len("build_"):]: fn for name, fn in globals().items()
             if name.startswith("build_") and callable(fn)}
