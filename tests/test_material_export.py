@@ -94,24 +94,19 @@ def test_material_lobes(blender, tmp_path):
     mixed = [w for w in r["warnings"] if "mixes diffuse lobes" in w]
     glossy_warned = [w for w in r["warnings"] if "not its reflections of other surfaces" in w]
     assert len(glossy_warned) == 1 and "'Glossy'" in glossy_warned[0], r["warnings"]
-    if tuple(r["version"]) >= (4, 0, 0):
-        spec = dict(spec_model=2, spec_weight=1.0, metallic=0.0, specular=0.5, ior=1.5,
-                    tint_r=1.0, tint_g=1.0, tint_b=1.0, multiscatter=1)
-        assert rows["principled"] == pytest.approx(dict(model=LAMBERT, roughness=0.3, **spec))
-        assert rows["clamped"] == pytest.approx(dict(model=LAMBERT, roughness=1.0, **spec))
-        assert rows["mix"] == pytest.approx(dict(model=LAMBERT, roughness=0.6,
-                                                 **dict(spec, spec_weight=0.8)))
-        assert rows["glossy"]["spec_model"] == 4 and rows["glossy"]["multiscatter"] == 1
-        assert not mixed, r["warnings"]
-    else:
-        spec = dict(spec_model=1, spec_weight=1.0, metallic=0.0, specular=0.5, ior=1.45,
-                    tint_r=0.0, tint_g=0.0, tint_b=0.0, multiscatter=0)
-        assert rows["principled"] == pytest.approx(dict(model=BURLEY, roughness=0.3, **spec))
-        assert rows["clamped"] == pytest.approx(dict(model=BURLEY, roughness=1.0, **spec))
-        assert rows["mix"] == pytest.approx(dict(model=BURLEY, roughness=0.6,
-                                                 **dict(spec, spec_weight=0.8)))
-        assert rows["glossy"]["spec_model"] == 3 and rows["glossy"]["multiscatter"] == 0
-        assert len(mixed) == 1 and "'Mix'" in mixed[0], r["warnings"]
+    v4 = tuple(r["version"]) >= (4, 0, 0)
+    # Each version's diffuse lobe, Principled and Glossy models and node defaults.
+    model, principled, glossy, ms = ((LAMBERT, 2, 4, 1) if v4 else (BURLEY, 1, 3, 0))
+    tint = 1.0 if v4 else 0.0
+    spec = dict(spec_model=principled, spec_weight=1.0, metallic=0.0, specular=0.5,
+                ior=1.5 if v4 else 1.45, tint_r=tint, tint_g=tint, tint_b=tint, multiscatter=ms)
+    assert rows["principled"] == pytest.approx(dict(model=model, roughness=0.3, **spec))
+    assert rows["clamped"] == pytest.approx(dict(model=model, roughness=1.0, **spec))
+    assert rows["mix"] == pytest.approx(dict(model=model, roughness=0.6,
+                                             **dict(spec, spec_weight=0.8)))
+    assert (rows["glossy"]["spec_model"], rows["glossy"]["multiscatter"]) == (glossy, ms)
+    # 4.x's lobes are all Lambert's: a mix of them is no mix of lobes.
+    assert len(mixed) == (0 if v4 else 1) and all("'Mix'" in w for w in mixed), r["warnings"]
     g = rows["glossy"]
     assert (g["model"], g["roughness"], g["spec_weight"]) == (LAMBERT, pytest.approx(0.4), 1.0)
     assert (g["tint_r"], g["tint_g"], g["tint_b"]) == pytest.approx((0.9, 0.5, 0.1))
