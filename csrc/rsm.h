@@ -253,6 +253,8 @@ typedef struct rsm_stats {
     int64_t bounce_rays;        /* rays traced for the world's and the emitters' light at the
                                    bounce points */
     int64_t world_rays;         /* rays traced toward the world */
+    int world_guided;           /* half the world's rays followed the pilot's guide (rsm_world.h) */
+    float world_free_share;     /* the share of the pilot's rays that reached the world */
     int64_t emitter_rays;       /* rays traced toward emissive surfaces */
     int64_t triangles_drawn;    /* camera-view triangles that reached the rasterizer */
     int threads;

@@ -306,6 +306,8 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "bounce_emitters", PyBool_FromLong(st->bounce_emitters)) < 0 ||
         put(d, "bounce_rays", PyLong_FromLongLong(st->bounce_rays)) < 0 ||
         put(d, "world_rays", PyLong_FromLongLong(st->world_rays)) < 0 ||
+        put(d, "world_guided", PyBool_FromLong(st->world_guided)) < 0 ||
+        put(d, "world_free_share", PyFloat_FromDouble((double)st->world_free_share)) < 0 ||
         put(d, "emitter_rays", PyLong_FromLongLong(st->emitter_rays)) < 0 ||
         put(d, "triangles_drawn", PyLong_FromLongLong(st->triangles_drawn)) < 0 ||
         put(d, "threads", PyLong_FromLong(st->threads)) < 0 ||

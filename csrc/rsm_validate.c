@@ -62,6 +62,10 @@ static memory_parts memory_estimate(const rsm_settings *s, size_t n_vertices, si
        emitters' light: a plane and per-row counters. */
     m.camera += px * 36.0 + px / ((double)s->interp_step * (double)s->interp_step) * 41.0 +
                 2.0 * (double)s->height * 40.0;
+    /* Its pilot: a row of the guide's cells (doubles) and two counters per row of it, and the
+       guide's distribution. */
+    m.camera += (double)rsm_world_pilot_rows(s->width, s->height) * (RSM_WORLD_GUIDE_CELLS * 8.0 + 16.0) +
+                (RSM_WORLD_GUIDE_CELLS + 7.0 * RSM_WORLD_GUIDE_G + 1.0) * 4.0;
     /* Per light face: the shadow depth and triangles stay while the RSMs are made (RSM texels
        are 32 bytes), and the largest face's visibility buffer is alive while it renders. */
     const double sm = (double)s->shadow_map_size * (double)s->shadow_map_size;

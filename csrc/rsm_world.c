@@ -71,17 +71,15 @@ static v3 map_part_texel(const rsm_scene *sc, const unsigned char *sun, int part
 /* Cosine of the latitude of row y's centre: the solid angle of its texels, relative. */
 static float row_cos(int y, int H) { return cosf(((float)y + 0.5f) / (float)H * RSM_PI - 0.5f * RSM_PI); }
 
-/* The distribution over one part of the map: each texel weighted by its luminance (under the
-   multiplier m) times its solid angle; with `dilate`, by the brightest luminance of it and its
-   eight neighbours in that part. The neighbours because the map is interpolated: a bright
-   texel lights half a texel around it, and a texel there that the distribution left dark
-   would only be found by the cosine-weighted rays (rarely: fireflies). Sums in double, in a
-   fixed order. Returns the sum of the weights (0: the part is black, the distribution
-   uniform). */
-static double build_distribution(rsm_ctx *ctx, const rsm_scene *sc, v3 m, const unsigned char *sun,
-                                 int part, int dilate, rsm_world_distribution *dist, rsm_status *st)
+/* Fills a sampling distribution over a W x H latitude-longitude grid from the weight of each
+   cell, weight(user, x, y) >= 0 (its share of the light times its solid angle): rows, then
+   cells within a row. Sums in double, in a fixed order. Returns the sum of the weights (0: all
+   black, the distribution uniform). */
+typedef double (*cell_weight_fn)(const void *user, int x, int y);
+
+static double build_cdf(rsm_ctx *ctx, int W, int H, cell_weight_fn weight, const void *user,
+                        rsm_world_distribution *dist, rsm_status *st)
 {
-    const int W = sc->world_map_width, H = sc->world_map_height;
     dist->row_cdf = rsm_alloc(ctx, (size_t)H + 1, sizeof(float));
     dist->texel_cdf = rsm_alloc(ctx, (size_t)H * ((size_t)W + 1), sizeof(float));
     double *row_sum = rsm_alloc(ctx, (size_t)H, sizeof(double));
@@ -93,16 +91,10 @@ static double build_distribution(rsm_ctx *ctx, const rsm_scene *sc, v3 m, const 
     double total = 0.0;
     for (int y = 0; y < H; y++) {
         float *cdf = dist->texel_cdf + (size_t)y * ((size_t)W + 1);
-        const double c = (double)row_cos(y, H);
         double sum = 0.0;
         cdf[0] = 0.0f;
         for (int x = 0; x < W; x++) {
-            float lum = 0.0f;
-            for (int dy = -dilate; dy <= dilate; dy++)
-                for (int dx = -dilate; dx <= dilate; dx++)
-                    lum = fmaxf(lum, luminance(v3_hadamard(
-                                         m, texel(sc, sun, part, (x + dx + W) % W, clampi(y + dy, 0, H - 1)))));
-            sum += c * (double)lum;
+            sum += weight(user, x, y);
             cdf[x + 1] = (float)sum;
         }
         /* A black row: uniform within it (it is never chosen, its cdf must still rise). */
@@ -121,6 +113,39 @@ static double build_distribution(rsm_ctx *ctx, const rsm_scene *sc, v3 m, const 
     rsm_free(ctx, row_sum);
     *st = RSM_OK;
     return total;
+}
+
+/* One part of a map, as build_distribution weighs its texels. */
+typedef struct map_part_weight {
+    const rsm_scene *sc;
+    v3 m;
+    const unsigned char *sun;
+    int part, dilate;
+} map_part_weight;
+
+static double map_texel_weight(const void *user, int x, int y)
+{
+    const map_part_weight *mw = (const map_part_weight *)user;
+    const int W = mw->sc->world_map_width, H = mw->sc->world_map_height;
+    float lum = 0.0f;
+    for (int dy = -mw->dilate; dy <= mw->dilate; dy++)
+        for (int dx = -mw->dilate; dx <= mw->dilate; dx++)
+            lum = fmaxf(lum, luminance(v3_hadamard(
+                                 mw->m, texel(mw->sc, mw->sun, mw->part, (x + dx + W) % W, clampi(y + dy, 0, H - 1)))));
+    return (double)row_cos(y, H) * (double)lum;
+}
+
+/* The distribution over one part of the map: each texel weighted by its luminance (under the
+   multiplier m) times its solid angle; with `dilate`, by the brightest luminance of it and its
+   eight neighbours in that part. The neighbours because the map is interpolated: a bright
+   texel lights half a texel around it, and a texel there that the distribution left dark
+   would only be found by the cosine-weighted rays (rarely: fireflies). Returns the sum of the
+   weights (0: the part is black, the distribution uniform). */
+static double build_distribution(rsm_ctx *ctx, const rsm_scene *sc, v3 m, const unsigned char *sun,
+                                 int part, int dilate, rsm_world_distribution *dist, rsm_status *st)
+{
+    const map_part_weight mw = {sc, m, sun, part, dilate};
+    return build_cdf(ctx, sc->world_map_width, sc->world_map_height, map_texel_weight, &mw, dist, st);
 }
 
 /* Marks the map's sun, if it has one (see RSM_WORLD_SUN_CONTRAST); leaves w->sun NULL if not. */
@@ -178,6 +203,8 @@ void rsm_world_free(rsm_ctx *ctx, rsm_world_light *w)
     rsm_free(ctx, w->sky_dist.texel_cdf);
     rsm_free(ctx, w->sun_dist.row_cdf);
     rsm_free(ctx, w->sun_dist.texel_cdf);
+    rsm_free(ctx, w->guide_dist.row_cdf);
+    rsm_free(ctx, w->guide_dist.texel_cdf);
     memset(w, 0, sizeof *w);
 }
 
@@ -224,23 +251,115 @@ static v3 map_sample(const rsm_scene *sc, const rsm_world_distribution *dist, fl
     return mat3_apply_transposed(sc->world_map_rotation, dm);
 }
 
+/* The guide's cells: each face of the world's box (lo, hi) divided into G x G, numbered as
+   the rows of a distribution G wide: row face * G + j, column i (face 2 a + 1 is the +a side
+   of axis a, its cells across the next two axes in turn). */
+enum { GUIDE_G = RSM_WORLD_GUIDE_G, GUIDE_ROWS = 6 * RSM_WORLD_GUIDE_G };
+
+/* Distance along d from x to the box's face across one axis (FLT_MAX along the face). */
+static inline float face_distance(float x, float d, float lo, float hi)
+{
+    return d > 0.0f ? (hi - x) / d : d < 0.0f ? (lo - x) / d : FLT_MAX;
+}
+
+/* Where the ray from x (inside the box) along d (unit) leaves it: distance *t, the cell's row
+   (*cr) and column (*ci), and the cosine between d and the face's normal (*cos_face). */
+static void guide_exit(const rsm_world_light *w, v3 x, v3 d, float *t, int *ci, int *cr,
+                       float *cos_face)
+{
+    const v3 lo = w->guide_lo, hi = w->guide_hi;
+    const float tx = face_distance(x.x, d.x, lo.x, hi.x), ty = face_distance(x.y, d.y, lo.y, hi.y),
+                tz = face_distance(x.z, d.z, lo.z, hi.z);
+    /* The nearest face: across axis a, the point's place along the next two axes in turn
+       (ub, uc), as fractions of the box. */
+    int a;
+    float tb, ub, uc, da;
+    if (tx <= ty && tx <= tz) {
+        a = 0, tb = fmaxf(tx, 0.0f), da = d.x;
+        ub = (x.y + tb * d.y - lo.y) * w->guide_inv.y;
+        uc = (x.z + tb * d.z - lo.z) * w->guide_inv.z;
+    } else if (ty <= tz) {
+        a = 1, tb = fmaxf(ty, 0.0f), da = d.y;
+        ub = (x.z + tb * d.z - lo.z) * w->guide_inv.z;
+        uc = (x.x + tb * d.x - lo.x) * w->guide_inv.x;
+    } else {
+        a = 2, tb = fmaxf(tz, 0.0f), da = d.z;
+        ub = (x.x + tb * d.x - lo.x) * w->guide_inv.x;
+        uc = (x.y + tb * d.y - lo.y) * w->guide_inv.y;
+    }
+    *t = tb;
+    *cos_face = fabsf(da);
+    *ci = clampi((int)(ub * (float)GUIDE_G), 0, GUIDE_G - 1);
+    *cr = (2 * a + (da > 0.0f)) * GUIDE_G + clampi((int)(uc * (float)GUIDE_G), 0, GUIDE_G - 1);
+}
+
+/* Density per steradian of the guide toward a point of cell (cr, ci) at distance t, seen at
+   cos_face to the face's normal: the cell's probability over its area, times distance^2 over
+   the cosine (the solid angle of a small area). */
+static float guide_density(const rsm_world_light *w, int ci, int cr, float t, float cos_face)
+{
+    const rsm_world_distribution *g = &w->guide_dist;
+    const float *cdf = g->texel_cdf + (size_t)cr * (GUIDE_G + 1);
+    const float p_cell = (g->row_cdf[cr + 1] - g->row_cdf[cr]) * (cdf[ci + 1] - cdf[ci]);
+    if (!(cos_face > 1e-6f) || !(p_cell > 0.0f)) return 0.0f;
+    return p_cell * w->guide_inv_area[cr / GUIDE_G / 2] * t * t / cos_face;
+}
+
+/* The guide's density at x toward d (unit). */
+static float guide_pdf(const rsm_world_light *w, v3 x, v3 d)
+{
+    float t, cos_face;
+    int ci, cr;
+    guide_exit(w, x, d, &t, &ci, &cr, &cos_face);
+    return guide_density(w, ci, cr, t, cos_face);
+}
+
+/* A direction from x toward a point of the guide's cells drawn by (xi1, xi2), and the guide's
+   density for it (*pdf). */
+static v3 guide_sample(const rsm_world_light *w, v3 x, float xi1, float xi2, float *pdf)
+{
+    float fr, fc;
+    const int row = invert_cdf(w->guide_dist.row_cdf, GUIDE_ROWS, xi1, &fr);
+    const int col = invert_cdf(w->guide_dist.texel_cdf + (size_t)row * (GUIDE_G + 1), GUIDE_G, xi2, &fc);
+    const int face = row / GUIDE_G, axis = face / 2;
+    const float lo[3] = {w->guide_lo.x, w->guide_lo.y, w->guide_lo.z};
+    const float hi[3] = {w->guide_hi.x, w->guide_hi.y, w->guide_hi.z};
+    const float xs[3] = {x.x, x.y, x.z};
+    float q[3];
+    q[axis] = face & 1 ? hi[axis] : lo[axis];
+    const int b = (axis + 1) % 3, c = (axis + 2) % 3;
+    q[b] = lo[b] + ((float)col + fc) / (float)GUIDE_G * (hi[b] - lo[b]);
+    q[c] = lo[c] + ((float)(row % GUIDE_G) + fr) / (float)GUIDE_G * (hi[c] - lo[c]);
+    const v3 v = v3_make(q[0] - xs[0], q[1] - xs[1], q[2] - xs[2]);
+    const float t = sqrtf(v3_dot(v, v));
+    *pdf = 0.0f;
+    if (!(t > 0.0f)) return v3_make(0, 0, 1);
+    const float cos_face = fabsf(axis == 0 ? v.x : axis == 1 ? v.y : v.z) / t;
+    *pdf = guide_density(w, col, row, t, cos_face);
+    return v3_mul(v, 1.0f / t);
+}
+
 /* One evaluation of the world's light at a point: what its samples need. */
 typedef struct world_eval {
     const rsm_world_light *w;
     frame3 f;            /* about the shading normal */
     v3 p, n, ng;
-    float s1, s2, s3, s4; /* the lattices' shifts */
-    int n_cos, n_map;    /* with a map, the first n_cos rays are cosine-weighted, the rest follow it */
+    float s1, s2, s3, s4, s5, s6; /* the lattices' shifts */
+    /* The first n_cos rays are cosine-weighted, the next n_map follow the map (with one), the
+       last n_guide the guide (when the world is guided). */
+    int n_cos, n_map, n_guide;
 } world_eval;
 
-/* Sample i of the sky: a cosine-weighted direction or one drawn from the map, weighted (with
-   a map) by L(w) cos / (n_cos p_cos + n_map p_map), the balance heuristic's estimate. */
+/* Sample i of the sky: a cosine-weighted direction, one drawn from the map or one drawn from
+   the guide, weighted (with a map or a guide) by L(w) cos / (n_cos p_cos + n_map p_map +
+   n_guide p_guide), the balance heuristic's estimate (L(w) = 1 for a constant world, whose
+   radiance multiplies the sum). */
 static int sky_sample(const void *user, int i, rsm_segment *seg, v3 *weight)
 {
     const world_eval *e = (const world_eval *)user;
     const rsm_world_light *w = e->w;
     v3 dir;
-    float a, b;
+    float a, b, p_guide = -1.0f; /* the guide's density, when the guide drew dir */
     if (i < e->n_cos) {
         /* Cosine-weighted: uniform on the unit disk, lifted onto the hemisphere. */
         rsm_lattice(i, e->n_cos, e->s1, e->s2, &a, &b);
@@ -248,25 +367,33 @@ static int sky_sample(const void *user, int i, rsm_segment *seg, v3 *weight)
         const v3 local = v3_make(r * cosf(phi), r * sinf(phi), sqrtf(fmaxf(0.0f, 1.0f - a)));
         dir = v3_normalize_or(
             v3_add(v3_add(v3_mul(e->f.x, local.x), v3_mul(e->f.y, local.y)), v3_mul(e->f.z, local.z)), e->n);
-    } else {
+    } else if (i < e->n_cos + e->n_map) {
         rsm_lattice(i - e->n_cos, e->n_map, e->s3, e->s4, &a, &b);
         dir = map_sample(w->scene, &w->sky_dist, a, b);
+    } else {
+        rsm_lattice(i - e->n_cos - e->n_map, e->n_guide, e->s5, e->s6, &a, &b);
+        dir = guide_sample(w, e->p, a, b, &p_guide);
     }
     if (v3_dot(dir, e->ng) <= 0.0f) return 0; /* into the surface itself */
     *weight = v3_make(1.0f, 1.0f, 1.0f);
-    if (w->scene) {
+    if (w->scene || e->n_guide > 0) {
         const float cos_n = v3_dot(dir, e->n);
         if (!(cos_n > 0.0f)) return 0;
-        const float pdf = (float)e->n_cos * cos_n * RSM_INV_PI +
-                          (float)e->n_map * map_pdf(w->scene, &w->sky_dist, dir);
+        float pdf = (float)e->n_cos * cos_n * RSM_INV_PI;
+        if (e->n_map > 0) pdf += (float)e->n_map * map_pdf(w->scene, &w->sky_dist, dir);
+        if (e->n_guide > 0) pdf += (float)e->n_guide * (p_guide >= 0.0f ? p_guide : guide_pdf(w, e->p, dir));
         if (!(pdf > 0.0f)) return 0;
-        *weight = v3_mul(map_part_at(w->scene, w->sun, PART_SKY, dir), cos_n / pdf);
+        const v3 L = w->scene ? map_part_at(w->scene, w->sun, PART_SKY, dir) : v3_make(1.0f, 1.0f, 1.0f);
+        *weight = v3_mul(L, cos_n / pdf);
     }
     *seg = rsm_rays_toward(w->rays, e->p, e->ng, dir, FLT_MAX);
     return 1;
 }
 
-v3 rsm_world_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t hash, int64_t *rays)
+/* The evaluation of the world's light at p by n_cos cosine-weighted, n_map map and n_guide
+   guided rays. */
+static world_eval world_eval_at(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t hash,
+                                int n_cos, int n_map, int n_guide)
 {
     world_eval e;
     e.w = w;
@@ -278,13 +405,109 @@ v3 rsm_world_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t ha
     e.s2 = rsm_u01(rsm_hash(hash ^ 0x68e31da4u));
     e.s3 = rsm_u01(rsm_hash(hash ^ 0x1b873593u));
     e.s4 = rsm_u01(rsm_hash(hash ^ 0x85ebca6bu));
+    e.s5 = rsm_u01(rsm_hash(hash ^ 0x2c1b3c6du));
+    e.s6 = rsm_u01(rsm_hash(hash ^ 0x297a2d39u));
+    e.n_cos = n_cos;
+    e.n_map = n_map;
+    e.n_guide = n_guide;
+    return e;
+}
+
+v3 rsm_world_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t hash, int64_t *rays)
+{
     const int N = w->samples;
-    e.n_cos = w->scene ? (N + 1) / 2 : N;
-    e.n_map = N - e.n_cos;
+    /* Guided: half the rays toward where the world was seen, the rest as unguided. */
+    const int n_guide = w->guided ? N / 2 : 0, rest = N - n_guide;
+    const int n_cos = w->scene ? (rest + 1) / 2 : rest;
+    world_eval e = world_eval_at(w, p, n, ng, hash, n_cos, rest - n_cos, n_guide);
     int n_free = 0;
     const v3 sum = rsm_rays_free_sum(w->rays, N, sky_sample, &e, rays, &n_free);
-    if (w->scene) return v3_hadamard(w->radiance, sum);
+    if (w->scene || n_guide > 0) return v3_hadamard(w->radiance, sum);
     return v3_mul(w->radiance, RSM_PI * (float)n_free / (float)N);
+}
+
+/* Segments one pilot evaluation casts at a time. */
+enum { PILOT_RUN = 64 };
+
+void rsm_world_pilot(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t hash, int n_rays,
+                     double *cells, int64_t *rays, int64_t *n_free)
+{
+    const world_eval e = world_eval_at(w, p, n, ng, hash, n_rays, 0, 0);
+    rsm_segment seg[PILOT_RUN];
+    v3 weight[PILOT_RUN];
+    unsigned char occluded[PILOT_RUN];
+    for (int i0 = 0; i0 < n_rays; i0 += PILOT_RUN) {
+        const int m = n_rays - i0 < PILOT_RUN ? n_rays - i0 : PILOT_RUN;
+        int k = 0;
+        for (int j = 0; j < m; j++) k += sky_sample(&e, i0 + j, &seg[k], &weight[k]) != 0;
+        rsm_rays_occluded(w->rays, k, seg, 0, occluded);
+        *rays += k;
+        for (int j = 0; j < k; j++) {
+            if (occluded[j]) continue;
+            float t, cos_face;
+            int ci, cr;
+            guide_exit(w, p, seg[j].dir, &t, &ci, &cr, &cos_face);
+            cells[cr * GUIDE_G + ci] += (double)luminance(weight[j]);
+            (*n_free)++;
+        }
+    }
+}
+
+void rsm_world_guide_box(rsm_world_light *w, v3 lo, v3 hi)
+{
+    /* Every surface point lies strictly inside, and no side is flat. */
+    const v3 e = v3_sub(hi, lo);
+    const float pad = 1e-3f * fmaxf(e.x, fmaxf(e.y, e.z)) + 1e-4f;
+    w->guide_lo = v3_sub(lo, v3_make(pad, pad, pad));
+    w->guide_hi = v3_add(hi, v3_make(pad, pad, pad));
+    const v3 size = v3_sub(w->guide_hi, w->guide_lo);
+    w->guide_inv = v3_make(1.0f / size.x, 1.0f / size.y, 1.0f / size.z);
+    const float cells = (float)(GUIDE_G * GUIDE_G);
+    w->guide_inv_area[0] = cells / (size.y * size.z);
+    w->guide_inv_area[1] = cells / (size.z * size.x);
+    w->guide_inv_area[2] = cells / (size.x * size.y);
+}
+
+int rsm_world_pilot_step(int W, int H)
+{
+    const int step = (int)ceil(sqrt((double)W * (double)H / RSM_WORLD_PILOT_POINTS));
+    return step > RSM_WORLD_PILOT_MIN_STEP ? step : RSM_WORLD_PILOT_MIN_STEP;
+}
+
+int rsm_world_pilot_rows(int W, int H)
+{
+    const int step = rsm_world_pilot_step(W, H);
+    return H > step / 2 ? (H - step / 2 - 1) / step + 1 : 0;
+}
+
+/* The guide's weight of a cell: the most light the pilot saw leave through it or its eight
+   neighbours on its face, so that the guide also covers the cells next to where the pilot's
+   rays got out. */
+static double guide_cell_weight(const void *user, int x, int y)
+{
+    const double *cells = (const double *)user;
+    const int face = y / GUIDE_G, j = y % GUIDE_G;
+    double most = 0.0;
+    for (int dj = -1; dj <= 1; dj++)
+        for (int di = -1; di <= 1; di++) {
+            const int jj = j + dj, ii = x + di;
+            if (jj < 0 || jj >= GUIDE_G || ii < 0 || ii >= GUIDE_G) continue;
+            most = fmax(most, cells[(face * GUIDE_G + jj) * GUIDE_G + ii]);
+        }
+    return most;
+}
+
+rsm_status rsm_world_guide(rsm_ctx *ctx, rsm_world_light *w, const double *cells, int64_t cast,
+                           int64_t n_free)
+{
+    w->free_share = cast > 0 ? (float)((double)n_free / (double)cast) : 0.0f;
+    if (n_free == 0 || !(w->free_share <= RSM_WORLD_GUIDE_MAX_FREE) || w->samples < 2) return RSM_OK;
+    rsm_status st = RSM_OK;
+    const double total = build_cdf(ctx, GUIDE_G, GUIDE_ROWS, guide_cell_weight,
+                                   cells, &w->guide_dist, &st);
+    if (st != RSM_OK) return st;
+    w->guided = total > 0.0;
+    return RSM_OK;
 }
 
 /* Sample i of the sun: a direction drawn from its texels, weighted by L_sun(w) cos / (N p). */

@@ -12,7 +12,16 @@
  * (a piecewise-constant distribution over its texels, each weighted by its luminance and its
  * solid angle), combined by the balance heuristic (multiple importance sampling): a small
  * bright sun in the map gets its share of the rays, a dim wide sky keeps the cosine's. The
- * world is at infinity: a direction is blocked when any triangle lies along it. */
+ * world is at infinity: a direction is blocked when any triangle lies along it.
+ *
+ * Where the camera's surfaces see little of the world (a room lit through its windows), most
+ * of those rays end on the walls. A pilot then learns where the world's light comes in (a
+ * portal, found rather than drawn): a few hundred of the camera's surfaces cast
+ * cosine-weighted rays, and where those that got through leave the scene's box (a grid of
+ * cells on each of its faces, each cell's weight the light that left through it or its
+ * neighbours) becomes the guide: from any point inside the box, half the rays aim at a point
+ * drawn from those cells, in the balance heuristic with the others. It changes the noise, not
+ * the mean: every direction the cosine's rays can take keeps its density. */
 #ifndef RSM_WORLD_H
 #define RSM_WORLD_H
 
@@ -34,6 +43,12 @@ typedef struct rsm_world_distribution {
     float *texel_cdf;     /* world_map_height x (world_map_width + 1): within each row */
 } rsm_world_distribution;
 
+/* The guide's cells on each face of the box (G x G), and the largest share of the pilot's rays
+   that may get through for the world to be guided: above it, the cosine-weighted rays find
+   the world often enough. */
+enum { RSM_WORLD_GUIDE_G = 32, RSM_WORLD_GUIDE_CELLS = 6 * RSM_WORLD_GUIDE_G * RSM_WORLD_GUIDE_G };
+#define RSM_WORLD_GUIDE_MAX_FREE 0.25f
+
 typedef struct rsm_world_light {
     v3 radiance;          /* W/(m^2 sr): the constant world's, or the map's multiplier */
     int samples;          /* directions per sky evaluation, [1, RSM_WORLD_MAX_SAMPLES] */
@@ -43,6 +58,13 @@ typedef struct rsm_world_light {
     const rsm_scene *scene;
     unsigned char *sun;   /* per texel, 1 where the sun is; NULL: no sun in the map */
     rsm_world_distribution sky_dist, sun_dist;
+    /* The guide (rsm_world_guide): on when `guided`; the pilot's share of rays that got through. */
+    int guided;
+    float free_share;
+    v3 guide_lo, guide_hi;                 /* the box (rsm_world_guide_box) */
+    v3 guide_inv;                          /* 1 / its size on each axis */
+    float guide_inv_area[3];               /* 1 / a cell's area on the faces across each axis */
+    rsm_world_distribution guide_dist;     /* over its cells */
 } rsm_world_light;
 
 /* Readies w for the scene's world: its constant radiance, or its map's multiplier, its sun
@@ -67,7 +89,29 @@ v3 rsm_world_map_at(const rsm_scene *scene, v3 d);
    direction below the geometric surface is blocked by the surface itself. `hash` rotates the directions; *rays grows by the rays traced. */
 v3 rsm_world_irradiance(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t hash, int64_t *rays);
 
-/* The hash purpose of a grid node's directions (pixels use their own, see rsm_render.c). */
-enum { RSM_WORLD_PURPOSE_NODE = 5 };
+/* Sets the guide's box: the bounds (lo, hi) of every surface, padded a little. */
+void rsm_world_guide_box(rsm_world_light *w, v3 lo, v3 hi);
+
+/* The pilot at surface point p (as rsm_world_irradiance): n_rays cosine-weighted rays; each
+   that gets through adds the luminance of its estimate to the cell of `cells`
+   (RSM_WORLD_GUIDE_CELLS) where it leaves the box, and 1 to *n_free; *rays grows by the rays
+   traced. Call after rsm_world_guide_box and before rsm_world_guide. */
+void rsm_world_pilot(const rsm_world_light *w, v3 p, v3 n, v3 ng, uint32_t hash, int n_rays,
+                     double *cells, int64_t *rays, int64_t *n_free);
+
+/* The pilot's surfaces are the pixels (step / 2 + i step, step / 2 + j step) of a W x H image,
+   about RSM_WORLD_PILOT_POINTS of them whatever its size; rows: the j that are in it. */
+enum { RSM_WORLD_PILOT_POINTS = 512, RSM_WORLD_PILOT_MIN_STEP = 4 };
+int rsm_world_pilot_step(int W, int H);
+int rsm_world_pilot_rows(int W, int H);
+
+/* Turns the pilot's cells into w's guide when the share of its `cast` rays that got through
+   (n_free) is at most RSM_WORLD_GUIDE_MAX_FREE and above 0; leaves w unguided otherwise. */
+rsm_status rsm_world_guide(rsm_ctx *ctx, rsm_world_light *w, const double *cells, int64_t cast,
+                           int64_t n_free);
+
+/* The hash purposes of a grid node's directions and of the pilot's (pixels use their own, see
+   rsm_render.c). */
+enum { RSM_WORLD_PURPOSE_NODE = 5, RSM_WORLD_PURPOSE_PILOT = 14 };
 
 #endif

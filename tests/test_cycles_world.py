@@ -32,10 +32,9 @@ TARGET_BIAS, TARGET_REL_RMSE = 0.01, 0.05  # issue 15's "done when"
 # more samples, each said why here:
 # - cornell_emitter, 64 camera samples: the lamp is in view, 40 times brighter than the image's
 #   mean; with 16 the coverage of its edge pixels alone makes most of the error (the light it
-#   casts is what is measured);
-# - sky_room, 512 world rays: indoors a point sees the sky through the window only, a small
-#   share of its cosine-weighted rays (Cycles' own reference takes 1024 samples: its noise is in
-#   tests/figures.json).
+#   casts is what is measured).
+# The sky room takes the default world rays: indoors a point sees the sky through the window
+# only, and the world's guide (csrc/rsm_world.h) aims half of them there.
 
 
 def _compare(case, blender, scene, cycles_reference, rsm):
