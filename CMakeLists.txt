@@ -54,6 +54,7 @@ add_library(rsm_core STATIC
   csrc/rsm_rays.c
   csrc/rsm_world.c
   csrc/rsm_light_grid.c
+  csrc/rsm_coverage.c
   csrc/rsm_emission.c
   csrc/rsm_world_stage.c
   csrc/rsm_emission_stage.c)

@@ -63,6 +63,7 @@ typedef struct render_state {
     int use_emitters;           /* the plan: emissive surfaces light the scene */
     rsm_emitters emitters;
     float *emit_direct;         /* 3 per pixel: their diffuse radiance (shadowed), or NULL */
+    unsigned char *edge_classes; /* per pixel, with an emitter: rsm_coverage_classes; or NULL */
     int64_t *emit_rows;         /* 4 per camera row: the emitters' pass's counters */
     double world_bound, emit_bound; /* the plan: the most radiance the world's, the emitters'
                                    light adds to a pixel directly (albedo_max x their brightest

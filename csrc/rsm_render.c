@@ -12,6 +12,7 @@
 #include <string.h>
 
 #include "rsm_pipeline.h"
+#include "rsm_coverage.h"
 #include "rsm_texture.h"
 #include "rsm_validate.h"
 
@@ -286,6 +287,41 @@ static v3 pixel_background(const render_state *rs, int x, int y)
     return v3_hadamard(v3_load(rs->scene->background), rsm_world_map_at(rs->scene, dir));
 }
 
+/* The fragments' shares of pixel (x, y) measured finer (rsm_coverage.h), its candidate
+   triangles those of its camera samples and its eight neighbours'. */
+static void edge_coverage(const render_state *rs, int x, int y, const fragment *frag, int n_frag,
+                          float *weight, float *rest_weight)
+{
+    const rsm_scene *sc = rs->scene;
+    const int W = rs->cam.width, H = rs->cam.height, spp = rs->cam.spp;
+    int32_t tri[RSM_COVERAGE_MAX];
+    int of[RSM_COVERAGE_MAX], count[RSM_MAX_AA], n_tri = 0;
+    for (int i = 0; i < n_frag; i++) {
+        tri[n_tri] = frag[i].tri;
+        of[n_tri++] = i;
+        count[i] = frag[i].n;
+    }
+    for (int dy = -1; dy <= 1; dy++)
+        for (int dx = -1; dx <= 1; dx++) {
+            const int px = x + dx, py = y + dy;
+            if ((dx == 0 && dy == 0) || px < 0 || py < 0 || px >= W || py >= H) continue;
+            const int32_t *t = rs->vb.tri + ((int64_t)py * W + px) * spp;
+            for (int k = 0; k < spp && n_tri < RSM_COVERAGE_MAX; k++) {
+                if (t[k] < 0 || is_holdout(sc, t[k])) continue;
+                int seen = 0;
+                for (int j = 0; j < n_tri && !seen; j++) seen = tri[j] == t[k];
+                if (seen) continue;
+                /* Counted for the pixel's fragment of the same material, if it has one. */
+                int to = -1;
+                for (int i = 0; i < n_frag && to < 0; i++)
+                    if (sc->tri_material[frag[i].tri] == sc->tri_material[t[k]]) to = i;
+                tri[n_tri] = t[k];
+                of[n_tri++] = to;
+            }
+        }
+    rsm_pixel_coverage(sc, &rs->cam, x, y, tri, of, n_tri, count, n_frag, spp, weight, rest_weight);
+}
+
 /* Direct light and emission of one row, and every output plane (the indirect light of each
    pixel comes from indirect_row_task, or is zero when nothing is gathered). Per fragment the
    unshadowed irradiance of each light part is computed once; the shadow test is made for each
@@ -312,6 +348,18 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
         if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
         const int64_t e0 = ((int64_t)y * W + x) * spp;
         const int n_frag = pixel_fragments(rs, e0, frag, of);
+        /* Each fragment's weight in camera samples, and the rest's (the background's): their
+           counts, or at an emitter's edge their shares of the pixel measured finer. */
+        float weight[RSM_MAX_AA], rest_weight = (float)spp, rest_scale = 1.0f;
+        for (int i = 0; i < n_frag; i++) {
+            weight[i] = (float)frag[i].n;
+            rest_weight -= weight[i];
+        }
+        if (rs->edge_classes && rsm_coverage_at_edge(rs->edge_classes, W, cam->height, x, (int)y)) {
+            const float rest_count = rest_weight;
+            edge_coverage(rs, x, (int)y, frag, n_frag, weight, &rest_weight);
+            rest_scale = rest_count > 0.0f ? rest_weight / rest_count : 0.0f;
+        }
         float combined[4] = {0, 0, 0, 0}, direct[3] = {0, 0, 0};
         float emission[3] = {0, 0, 0}, albedo_sum[3] = {0, 0, 0}, normal[3] = {0, 0, 0};
         if (!rs->set->film_transparent) {
@@ -324,8 +372,8 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                     }
             for (int k = 0; k < spp; k++) {
                 if (of[k] != SAMPLE_BACKGROUND) continue;
-                if (rs->has_background) add3(combined, seen);
-                combined[3] += 1.0f;
+                if (rs->has_background) add3(combined, v3_mul(seen, rest_scale));
+                combined[3] += rest_scale;
             }
         }
         /* Z as Cycles writes it: the depth of the pixel's first camera sample (a jittered
@@ -393,15 +441,18 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                 for (int j = 0; j < n_s; j++) E_sum = v3_add(E_sum, E_sample[j]);
                 L_direct = v3_hadamard(v3_load(sc->mat_albedo + 3 * m), E_sum);
             }
-            L_direct = v3_mul(L_direct, RSM_INV_PI);
-            const v3 Le = rs->has_emission ? v3_mul(v3_load(sc->mat_emission + 3 * m), n)
+            /* Sums over the fragment's samples, to its weight. */
+            const float share = weight[i], scale = share / n;
+            L_direct = v3_mul(L_direct, RSM_INV_PI * scale);
+            rho_sum = v3_mul(rho_sum, scale);
+            const v3 Le = rs->has_emission ? v3_mul(v3_load(sc->mat_emission + 3 * m), share)
                                            : v3_make(0, 0, 0);
             add3(combined, v3_add(L_direct, Le));
-            combined[3] += n;
+            combined[3] += share;
             add3(direct, L_direct);
             add3(emission, Le);
             add3(albedo_sum, rho_sum);
-            add3(normal, v3_mul(s.n, n));
+            add3(normal, v3_mul(s.n, share));
         }
         const size_t p = (size_t)y * W + x;
         const float *indirect = rs->indirect ? rs->indirect + 3 * p : NULL;
@@ -593,6 +644,7 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_emitters_free(ctx, &rs->emitters);
     rsm_free(ctx, rs->emit_direct);
     rsm_free(ctx, rs->emit_rows);
+    rsm_free(ctx, rs->edge_classes);
     rsm_free(ctx, rs->world_rows);
 }
 
@@ -986,9 +1038,19 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     if (stats) stats->time_bounces += rsm_now() - t0;
 
-    /* 11. Direct light, emission and the pixels of every plane. */
+    /* 11. Direct light, emission and the pixels of every plane (at an emitter's edge in view,
+       each surface's share of the pixel measured finer: rsm_coverage.h). */
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.85f, 0.15f);
+    if (rs.has_emission) {
+        rs.edge_classes = rsm_alloc(&ctx, (size_t)set->width * H, 1);
+        if (!rs.edge_classes) {
+            st = RSM_ERR_NOMEM;
+            goto done;
+        }
+        st = rsm_coverage_classes(&ctx, scene, &rs.cam, &rs.vb, rs.edge_classes);
+        if (st != RSM_OK) goto done;
+    }
     st = rsm_parallel_for(&ctx, H, shade_row_task, &rs);
     if (st != RSM_OK) goto done;
     if (stats) {

@@ -53,9 +53,9 @@ static memory_parts memory_estimate(const rsm_settings *s, size_t n_vertices, si
     /* Camera visibility buffer: triangle id and two barycentrics per sample, and the raster's
        depth scratch (16 rows per thread, at most one float per sample). */
     m.camera = samples * 16.0;
-    /* Per pixel: the output planes (21 floats), the indirect light's scratch (3), the
-       coarse interpolation grid and per-row sums. */
-    m.camera += px * (24.0 * 4.0) + px / ((double)s->interp_step * (double)s->interp_step) * 44.0 +
+    /* Per pixel: the output planes (21 floats), the indirect light's scratch (3), an
+       emitter's edge classes (a byte), the coarse interpolation grid and per-row sums. */
+    m.camera += px * (24.0 * 4.0 + 1.0) + px / ((double)s->interp_step * (double)s->interp_step) * 44.0 +
                 (double)s->height * 64.0 + (double)s->samples * 8.0 + 4096.0;
     /* The world's light (counted whether the world lights the scene or not): its planes (3
        floats per pixel for the sky, 3 for a map's sun), its grid and its per-row counters; the

@@ -28,13 +28,11 @@ TARGET_BIAS, TARGET_REL_RMSE = 0.01, 0.05  # issue 15's "done when"
 
 
 # Each case renders with the settings of its tests/figures.json entry ("rsm"): the direct
-# light alone (0 bounces) or with one bounce, and where a default would hide what is measured,
-# more samples, each said why here:
-# - cornell_emitter, 64 camera samples: the lamp is in view, 40 times brighter than the image's
-#   mean; with 16 the coverage of its edge pixels alone makes most of the error (the light it
-#   casts is what is measured).
-# The sky room takes the default world rays: indoors a point sees the sky through the window
-# only, and the world's guide (csrc/rsm_world.h) aims half of them there.
+# light alone (0 bounces) or with one bounce, at the default samples. The Cornell box's lamp
+# is in view, 40 times brighter than the image's mean: its edge pixels take their share of it
+# measured finer than the camera samples (csrc/rsm_coverage.h). Indoors, a point of the sky
+# room sees the sky through the window only, and the world's guide (csrc/rsm_world.h) aims
+# half its rays there.
 
 
 def _compare(case, blender, scene, cycles_reference, rsm):
