@@ -258,11 +258,12 @@ def ray_costs(args):
 WORKER = r"""
 import json, math, os, resource, sys, time
 sys.path[:0] = [os.path.join(REPO, "addon"), os.path.join(REPO, "tests", "blender")]
+import importlib
 import bpy
 import scenes
 spec = json.loads(SPEC)
 scenes.clear_scene(64)
-info = getattr(scenes, "build_" + spec["scene"])(64)
+info = getattr(importlib.import_module(spec.get("module", "scenes")), "build_" + spec["scene"])(64)
 scene = bpy.context.scene
 scene.render.resolution_x, scene.render.resolution_y = spec["res"]
 if spec.get("extra_triangles"):
