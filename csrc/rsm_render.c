@@ -7,17 +7,13 @@
  * resolve the pixels (box filter). Each stage is a parallel loop whose tasks own their output
  * rows. */
 #include <float.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 
 #include "rsm_pipeline.h"
+#include "rsm_plan.h"
 #include "rsm_texture.h"
 #include "rsm_validate.h"
-
-/* Sun RSMs cover what the camera sees grown by this share of its extent on each side: bounce
-   light comes from surfaces near the visible ones. */
-#define SUN_RSM_GROW 0.5f
 
 static rsm_status visible_row_task(void *user, int64_t y, int thread)
 {
@@ -437,119 +433,6 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
     return RSM_OK;
 }
 
-/* Appends a sentence to a plan's reason (cap chars), after "; " when it holds one already. */
-static void append_reason(char *r, size_t cap, const char *fmt, va_list ap)
-{
-    size_t used = strlen(r);
-    if (used > 0 && used + 2 < cap) {
-        memcpy(r + used, "; ", 3);
-        used += 2;
-    }
-    if (used + 1 >= cap) return;
-    vsnprintf(r + used, cap - used, fmt, ap);
-}
-
-/* Adds a sentence to light l's plan: what was skipped and why. */
-static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 3, 4)))
-#endif
-    ;
-static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
-{
-    if (!stats || l >= RSM_MAX_LIGHTS_PLAN) return;
-    va_list ap;
-    va_start(ap, fmt);
-    append_reason(stats->plan[l].reason, sizeof stats->plan[l].reason, fmt, ap);
-    va_end(ap);
-}
-
-void rsm_stage_reason(char *reason, const char *fmt, ...)
-{
-    if (!reason) return;
-    va_list ap;
-    va_start(ap, fmt);
-    append_reason(reason, sizeof ((rsm_stats *)0)->world_reason, fmt, ap);
-    va_end(ap);
-}
-_Static_assert(sizeof ((rsm_stats *)0)->world_reason == sizeof ((rsm_stats *)0)->emit_reason,
-               "rsm_stage_reason writes either");
-
-/* Runs of triangle groups one task boxes (rsm_triangle_group_bounds). */
-enum { GROUP_TASK = 256 };
-
-static rsm_status group_bounds_task(void *user, int64_t i, int thread)
-{
-    (void)thread;
-    render_state *rs = (render_state *)user;
-    const size_t g0 = (size_t)i * GROUP_TASK;
-    const size_t g1 = g0 + GROUP_TASK < rs->n_groups ? g0 + GROUP_TASK : rs->n_groups;
-    for (size_t g = g0; g < g1; g++)
-        rs->groups[g] = rsm_triangle_group_bounds(rs->scene, rs->order, g);
-    return RSM_OK;
-}
-
-/* The plan of light l: what it gets and why. A task per light, writing only light l's entries
-   (its bound over every triangle is the plan's one cost that grows with the scene). */
-static rsm_status plan_light_task(void *user, int64_t index, int thread)
-{
-    render_state *rs = (render_state *)user;
-    const rsm_scene *scene = rs->scene;
-    const rsm_settings *set = rs->set;
-    rsm_stats *stats = rs->stats;
-    const int l = (int)index, force = set->force_all;
-    rsm_light *L = &rs->lights[l];
-    rsm_light_load(scene->lights + (size_t)RSM_LIGHT_STRIDE * l, L);
-    rs->n_parts[l] = rsm_light_parts(L, &rs->part[l * RSM_MAX_PARTS]);
-    rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
-    if (!(v3_max3(L->power) > 0.0f)) {
-        plan_reason(stats, l, "no power (colour or energy is zero): nothing rendered");
-        return RSM_OK;
-    }
-    if (L->type == RSM_LIGHT_AREA && !(L->area > 0.0f)) {
-        plan_reason(stats, l, "area light of zero size emits nothing: nothing rendered");
-        return RSM_OK;
-    }
-    if (rs->visible.empty && !force) {
-        plan_reason(stats, l, "the camera sees no surface: nothing rendered");
-        return RSM_OK;
-    }
-    if (force || rsm_light_reaches(L, rs->world, rs->visible)) {
-        rs->light_direct[l] = 1;
-        if (plan) plan->direct = 1;
-        if (L->use_shadow)
-            rs->light_shadow[l] = 1;
-        else
-            plan_reason(stats, l, "shadows off for this light: no shadow map");
-    } else {
-        plan_reason(stats, l, "reaches nothing the camera sees: no direct light, no shadow map");
-    }
-    if (!set->indirect) {
-        plan_reason(stats, l, "indirect light off: no RSM");
-        return RSM_OK;
-    }
-    if (!L->use_rsm) {
-        plan_reason(stats, l, "RSM off for this light");
-        return RSM_OK;
-    }
-    const double bound = rsm_rsm_bounce_bound(rs->ctx, thread, scene, rs->groups, rs->order, L,
-                                              rs->world, rs->visible, SUN_RSM_GROW, rs->albedo_max);
-    if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
-    rs->light_bound[l] = bound;
-    if (plan) {
-        plan->map_size = L->map_size > 0 ? L->map_size : set->map_size;
-        plan->bounce_bound = bound;
-    }
-    if (!force && !(bound >= (double)set->prune_radiance)) {
-        plan_reason(stats, l, "its bounce adds at most %.3g to a pixel, below %.3g: no RSM",
-                    bound, (double)set->prune_radiance);
-        return RSM_OK;
-    }
-    rs->light_rsm[l] = 1;
-    if (plan) plan->gather = 1;
-    return RSM_OK;
-}
-
 static void free_state(rsm_ctx *ctx, render_state *rs)
 {
     rsm_vbuffer_free(ctx, &rs->vb);
@@ -763,24 +646,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     rs.visible = visible;
     rs.albedo_max = albedo_max;
     rs.stats = stats;
-    rs.n_groups = (scene->n_triangles + RSM_GROUP_TRIANGLES - 1) / RSM_GROUP_TRIANGLES;
-    rs.groups = rsm_alloc(&ctx, rs.n_groups, sizeof(rsm_bounds));
-    rs.order = rsm_alloc(&ctx, scene->n_triangles, sizeof(uint32_t));
-    if (!rs.groups || !rs.order) {
-        st = RSM_ERR_NOMEM;
-        goto done;
-    }
-    /* Runs of triangles near each other in space, whatever order the mesh lists them in. */
-    st = rsm_triangle_spatial_order(&ctx, scene, world, rs.order);
-    if (st != RSM_OK) goto done;
-    st = rsm_parallel_for(&ctx, ((int64_t)rs.n_groups + GROUP_TASK - 1) / GROUP_TASK,
-                          group_bounds_task, &rs);
-    if (st != RSM_OK) goto done;
-    st = rsm_parallel_for(&ctx, rs.n_lights, plan_light_task, &rs);
-    if (st != RSM_OK) goto done;
-    st = rsm_world_plan(&rs);
-    if (st != RSM_OK) goto done;
-    st = rsm_emitters_plan(&rs);
+    st = rsm_plan_render(&rs);
     if (st != RSM_OK) goto done;
     const double t_plan = rsm_now() - t0;
     const int force = set->force_all;
@@ -817,13 +683,13 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             if (plan) plan->shadow_views = faces;
             if (stats) stats->faces_rendered += faces;
             if (faces < cube_faces)
-                plan_reason(stats, l, "%d of %d shadow faces see nothing visible: not rendered",
+                rsm_plan_reason(stats, l, "%d of %d shadow faces see nothing visible: not rendered",
                             cube_faces - faces, cube_faces);
         }
         if (rs.light_rsm[l]) {
             double tr = rsm_now();
             const int size = L->map_size > 0 ? L->map_size : set->map_size;
-            st = rsm_rsm_build(&ctx, scene, L, size, world, visible, SUN_RSM_GROW, !force, &rs.rsm[l]);
+            st = rsm_rsm_build(&ctx, scene, L, size, world, visible, RSM_SUN_RSM_GROW, !force, &rs.rsm[l]);
             t_rsm += rsm_now() - tr;
             if (st != RSM_OK) goto done;
             if (stats) stats->faces_rendered += rs.rsm[l].views.n;

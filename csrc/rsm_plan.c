@@ -1,0 +1,137 @@
+/* rsm_plan.c: the render plan (rsm_plan.h). Per light, in order: nothing without power or
+ * size, or when the camera sees no surface; direct light and a shadow map when it reaches what
+ * the camera sees (its faces' frusta); an RSM and its gather when its bounce can add the display
+ * step to a pixel (rsm_rsm_bounce_bound). */
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "rsm_plan.h"
+
+/* Appends a sentence to a plan's reason (cap chars), after "; " when it holds one already. */
+static void append_reason(char *r, size_t cap, const char *fmt, va_list ap)
+{
+    size_t used = strlen(r);
+    if (used > 0 && used + 2 < cap) {
+        memcpy(r + used, "; ", 3);
+        used += 2;
+    }
+    if (used + 1 >= cap) return;
+    vsnprintf(r + used, cap - used, fmt, ap);
+}
+
+void rsm_plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
+{
+    if (!stats || l >= RSM_MAX_LIGHTS_PLAN) return;
+    va_list ap;
+    va_start(ap, fmt);
+    append_reason(stats->plan[l].reason, sizeof stats->plan[l].reason, fmt, ap);
+    va_end(ap);
+}
+
+void rsm_stage_reason(char *reason, const char *fmt, ...)
+{
+    if (!reason) return;
+    va_list ap;
+    va_start(ap, fmt);
+    append_reason(reason, sizeof ((rsm_stats *)0)->world_reason, fmt, ap);
+    va_end(ap);
+}
+_Static_assert(sizeof ((rsm_stats *)0)->world_reason == sizeof ((rsm_stats *)0)->emit_reason,
+               "rsm_stage_reason writes either");
+
+/* Runs of triangle groups one task boxes (rsm_triangle_group_bounds). */
+enum { GROUP_TASK = 256 };
+
+static rsm_status group_bounds_task(void *user, int64_t i, int thread)
+{
+    (void)thread;
+    render_state *rs = (render_state *)user;
+    const size_t g0 = (size_t)i * GROUP_TASK;
+    const size_t g1 = g0 + GROUP_TASK < rs->n_groups ? g0 + GROUP_TASK : rs->n_groups;
+    for (size_t g = g0; g < g1; g++)
+        rs->groups[g] = rsm_triangle_group_bounds(rs->scene, rs->order, g);
+    return RSM_OK;
+}
+
+/* The plan of light l: what it gets and why. A task per light, writing only light l's entries
+   (its bound over every triangle is the plan's one cost that grows with the scene). */
+static rsm_status plan_light_task(void *user, int64_t index, int thread)
+{
+    render_state *rs = (render_state *)user;
+    const rsm_scene *scene = rs->scene;
+    const rsm_settings *set = rs->set;
+    rsm_stats *stats = rs->stats;
+    const int l = (int)index, force = set->force_all;
+    rsm_light *L = &rs->lights[l];
+    rsm_light_load(scene->lights + (size_t)RSM_LIGHT_STRIDE * l, L);
+    rs->n_parts[l] = rsm_light_parts(L, &rs->part[l * RSM_MAX_PARTS]);
+    rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
+    if (!(v3_max3(L->power) > 0.0f)) {
+        rsm_plan_reason(stats, l, "no power (colour or energy is zero): nothing rendered");
+        return RSM_OK;
+    }
+    if (L->type == RSM_LIGHT_AREA && !(L->area > 0.0f)) {
+        rsm_plan_reason(stats, l, "area light of zero size emits nothing: nothing rendered");
+        return RSM_OK;
+    }
+    if (rs->visible.empty && !force) {
+        rsm_plan_reason(stats, l, "the camera sees no surface: nothing rendered");
+        return RSM_OK;
+    }
+    if (force || rsm_light_reaches(L, rs->world, rs->visible)) {
+        rs->light_direct[l] = 1;
+        if (plan) plan->direct = 1;
+        if (L->use_shadow)
+            rs->light_shadow[l] = 1;
+        else
+            rsm_plan_reason(stats, l, "shadows off for this light: no shadow map");
+    } else {
+        rsm_plan_reason(stats, l, "reaches nothing the camera sees: no direct light, no shadow map");
+    }
+    if (!set->indirect) {
+        rsm_plan_reason(stats, l, "indirect light off: no RSM");
+        return RSM_OK;
+    }
+    if (!L->use_rsm) {
+        rsm_plan_reason(stats, l, "RSM off for this light");
+        return RSM_OK;
+    }
+    const double bound = rsm_rsm_bounce_bound(rs->ctx, thread, scene, rs->groups, rs->order, L,
+                                              rs->world, rs->visible, RSM_SUN_RSM_GROW, rs->albedo_max);
+    if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
+    rs->light_bound[l] = bound;
+    if (plan) {
+        plan->map_size = L->map_size > 0 ? L->map_size : set->map_size;
+        plan->bounce_bound = bound;
+    }
+    if (!force && !(bound >= (double)set->prune_radiance)) {
+        rsm_plan_reason(stats, l, "its bounce adds at most %.3g to a pixel, below %.3g: no RSM",
+                    bound, (double)set->prune_radiance);
+        return RSM_OK;
+    }
+    rs->light_rsm[l] = 1;
+    if (plan) plan->gather = 1;
+    return RSM_OK;
+}
+
+rsm_status rsm_plan_render(render_state *rs)
+{
+    rsm_ctx *ctx = rs->ctx;
+    const rsm_scene *scene = rs->scene;
+    rs->n_groups = (scene->n_triangles + RSM_GROUP_TRIANGLES - 1) / RSM_GROUP_TRIANGLES;
+    rs->groups = rsm_alloc(ctx, rs->n_groups, sizeof(rsm_bounds));
+    rs->order = rsm_alloc(ctx, scene->n_triangles, sizeof(uint32_t));
+    if (!rs->groups || !rs->order) return RSM_ERR_NOMEM;
+    /* Runs of triangles near each other in space, whatever order the mesh lists them in. */
+    rsm_status st = rsm_triangle_spatial_order(ctx, scene, rs->world, rs->order);
+    if (st != RSM_OK) return st;
+    st = rsm_parallel_for(ctx, ((int64_t)rs->n_groups + GROUP_TASK - 1) / GROUP_TASK,
+                          group_bounds_task, rs);
+    if (st != RSM_OK) return st;
+    st = rsm_parallel_for(ctx, rs->n_lights, plan_light_task, rs);
+    if (st != RSM_OK) return st;
+    st = rsm_world_plan(rs);
+    if (st != RSM_OK) return st;
+    return rsm_emitters_plan(rs);
+}

@@ -1,0 +1,28 @@
+/* rsm_plan.h: the render plan (stage 2 of rsm_render.c): before any light's pass, what each
+ * light gets (direct light, a shadow map, an RSM and its gather) and why, then the world's and
+ * the emitters' plans. The reasons go into rsm_stats' plan entries, which the add-on shows.
+ * Internal to the core. */
+#ifndef RSM_PLAN_H
+#define RSM_PLAN_H
+
+#include "rsm_pipeline.h"
+
+/* Sun RSMs cover what the camera sees grown by this share of its extent on each side: bounce
+   light comes from surfaces near the visible ones. */
+#define RSM_SUN_RSM_GROW 0.5f
+
+/* Makes the plan: rs->light_direct, light_shadow, light_rsm, light_bound, lights, parts and
+   n_parts for every light, then rsm_world_plan and rsm_emitters_plan. Reads rs->world,
+   rs->visible, rs->albedo_max, rs->vb and rs->cam; writes the plan entries of rs->stats (may be
+   NULL). */
+rsm_status rsm_plan_render(render_state *rs);
+
+/* Adds a sentence to light l's plan (after "; " when it holds one already): what was skipped
+   and why. Nothing without stats, or past RSM_MAX_LIGHTS_PLAN. */
+void rsm_plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+
+#endif
