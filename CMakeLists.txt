@@ -51,6 +51,7 @@ add_library(rsm_core STATIC
   csrc/rsm_bounces.c
   csrc/rsm_render.c
   csrc/rsm_plan.c
+  csrc/rsm_occluders.c
   csrc/rsm_texture.c
   csrc/rsm_rays.c
   csrc/rsm_world.c

@@ -7,6 +7,7 @@
 #include "rsm_bounces.h"
 #include "rsm_emission.h"
 #include "rsm_interp.h"
+#include "rsm_occluders.h"
 #include "rsm_shadow.h"
 #include "rsm_world.h"
 
@@ -73,6 +74,7 @@ typedef struct render_state {
     rsm_bounds *groups;         /* boxes of runs of triangles, for the plan's bounds */
     uint32_t *order;            /* the triangles in the runs' order (along a Morton curve) */
     size_t n_groups;
+    rsm_occluders occluders;    /* the plan's proof that closed surfaces hide a light */
     rsm_stats *stats;           /* may be NULL */
 } render_state;
 

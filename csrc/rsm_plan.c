@@ -1,7 +1,8 @@
 /* rsm_plan.c: the render plan (rsm_plan.h). Per light, in order: nothing without power or
  * size, or when the camera sees no surface; direct light and a shadow map when it reaches what
- * the camera sees (its faces' frusta); an RSM and its gather when its bounce can add the display
- * step to a pixel (rsm_rsm_bounce_bound). */
+ * the camera sees (its faces' frusta) and no closed surface hides it (rsm_occluders.h); an RSM
+ * and its gather when its bounce can add the display step to a pixel (rsm_rsm_bounce_bound) and
+ * can get into the closed region around the view. */
 #include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
@@ -79,7 +80,16 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
         rsm_plan_reason(stats, l, "the camera sees no surface: nothing rendered");
         return RSM_OK;
     }
-    if (force || rsm_light_reaches(L, rs->world, rs->visible)) {
+    const int reaches = force || rsm_light_reaches(L, rs->world, rs->visible);
+    /* Closed surfaces between it and every visible point (rsm_occluders.h): its light reaches
+       none of them, so leaving it out changes no pixel. */
+    int planes = 0;
+    const int hidden = !force && rsm_occluders_block(&rs->occluders, L, &planes);
+    if (reaches && hidden) {
+        rsm_plan_reason(stats, l,
+                        "hidden by closed surfaces (%d plane%s): no direct light, no shadow map",
+                        planes, planes == 1 ? "" : "s");
+    } else if (reaches) {
         rs->light_direct[l] = 1;
         if (plan) plan->direct = 1;
         if (L->use_shadow)
@@ -96,6 +106,18 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
     if (!L->use_rsm) {
         rsm_plan_reason(stats, l, "RSM off for this light");
         return RSM_OK;
+    }
+    if (hidden) {
+        /* What it lights lies outside the closed region around what the camera sees; its
+           bounce, of any order, gets in only through a face of that region. */
+        if (set->visibility == 0) {
+            rsm_plan_reason(stats, l, "bounce visibility off (it leaks through walls): RSM kept");
+        } else if (rs->occluders.sealed) {
+            rsm_plan_reason(stats, l, "the view's closed room keeps out its bounce: no RSM, no gather");
+            return RSM_OK;
+        } else {
+            rsm_plan_reason(stats, l, "the view's room is not closed on every side: RSM kept");
+        }
     }
     const double bound = rsm_rsm_bounce_bound(rs->ctx, thread, scene, rs->groups, rs->order, L,
                                               rs->world, rs->visible, RSM_SUN_RSM_GROW, rs->albedo_max);
@@ -129,6 +151,11 @@ rsm_status rsm_plan_render(render_state *rs)
     st = rsm_parallel_for(ctx, ((int64_t)rs->n_groups + GROUP_TASK - 1) / GROUP_TASK,
                           group_bounds_task, rs);
     if (st != RSM_OK) return st;
+    /* The closed surfaces around what the camera sees, when a light could be hidden by them. */
+    if (rs->n_lights > 0 && !rs->set->force_all) {
+        st = rsm_occluders_build(ctx, scene, &rs->cam, rs->visible, rs->world, &rs->occluders);
+        if (st != RSM_OK) return st;
+    }
     st = rsm_parallel_for(ctx, rs->n_lights, plan_light_task, rs);
     if (st != RSM_OK) return st;
     st = rsm_world_plan(rs);
