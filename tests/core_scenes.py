@@ -101,17 +101,25 @@ def plane_under_point(power=1000.0, height=2.0, albedo=0.8, size=20.0, light_typ
     return b.scene(orthographic((0, 0, 5), (0, 0, 0), 1.0, clip=(0.1, 10.0)))
 
 
-def cornell_box(light="spot", power=300.0, boxes=True, subdivide=1, ceiling=True):
+def cornell_box(light="spot", power=300.0, boxes=True, subdivide=1, ceiling=True,
+                ceiling_cells=None):
     """A closed 2 m room: white floor, ceiling and back wall, red left wall, green right wall,
     two white boxes on the floor, a camera inside near the front wall. Without the ceiling a
-    sun shines in from above."""
+    sun shines in from above. ceiling_cells=(k, hole): the ceiling as k x k quads sharing their
+    edges, with cell hole = (i, j) left out (hole None: closed)."""
     b = SceneBuilder()
     white = b.material((0.8, 0.8, 0.8))
     red = b.material((0.8, 0.1, 0.1))
     green = b.material((0.1, 0.8, 0.1))
     S = subdivide
     b.quad((-1, -1, 0), (2, 0, 0), (0, 2, 0), white, S)        # floor
-    if ceiling:
+    if ceiling_cells is not None:
+        k, hole = ceiling_cells
+        for i in range(k):
+            for j in range(k):
+                if (i, j) != hole:
+                    b.quad((-1 + 2 * i / k, -1 + 2 * j / k, 2), (0, 2 / k, 0), (2 / k, 0, 0), white)
+    elif ceiling:
         b.quad((-1, -1, 2), (0, 2, 0), (2, 0, 0), white, S)    # ceiling
     b.quad((-1, 1, 0), (2, 0, 0), (0, 0, 2), white, S)         # back
     b.quad((-1, -1, 0), (0, 2, 0), (0, 0, 2), red, S)          # left, x = -1
@@ -131,6 +139,26 @@ def cornell_box(light="spot", power=300.0, boxes=True, subdivide=1, ceiling=True
         m = look_at((0.3, -0.2, 3.0), (0, 0, 0))
         b.light(core.LIGHT_SUN, (3.0,) * 3, matrix=m, radius=0.0)
     return b.scene(perspective((0.0, -0.95, 1.0), (0.0, 1.0, 1.0), fov_deg=80.0))
+
+
+def with_lights(sc, *rows):
+    """The scene with the light rows added after its own."""
+    sc = dict(sc)
+    sc["lights"] = np.concatenate([sc["lights"], np.stack(rows)]).astype(np.float32)
+    return sc
+
+
+def with_box(sc, lo, hi, material=0):
+    """The scene with a closed box (outward normals) of one of its materials added."""
+    b = SceneBuilder()
+    b.box(lo, hi, material)
+    sc = dict(sc)
+    base = len(sc["positions"])
+    sc["positions"] = np.concatenate([sc["positions"], np.concatenate(b.positions)])
+    sc["normals"] = np.concatenate([sc["normals"], np.concatenate(b.normals)])
+    sc["triangles"] = np.concatenate([sc["triangles"], base + np.concatenate(b.tris)])
+    sc["tri_material"] = np.concatenate([sc["tri_material"], np.concatenate(b.mats)])
+    return sc
 
 
 def many_lights_room():
