@@ -66,22 +66,23 @@ static int compare_groups(const void *pa, const void *pb)
     return a->first - b->first;
 }
 
-/* A directed edge of a plane's triangle, keyed by its ends' exact coordinates (the smaller
-   first) so that the same edge of two triangles meets in the sort; `dir` is +1 when it runs from
-   the smaller end, -1 otherwise. */
+/* An edge of a plane's triangles of one layer, found through a hash table: keyed by its ends'
+   exact coordinates (the smaller end first), with the sum of the directions it was met in (+1
+   from the smaller end, -1 the other way): 0 when two triangles share it as neighbours do. */
 typedef struct edge_rec {
     uint32_t key[6];
-    int dir;
-    p2 a, b; /* its ends in the plane, as the triangle runs it */
+    int32_t net;
+    uint32_t layer;
 } edge_rec;
 
-static int compare_edges(const void *pa, const void *pb)
-{
-    const edge_rec *a = (const edge_rec *)pa, *b = (const edge_rec *)pb;
-    for (int k = 0; k < 6; k++)
-        if (a->key[k] != b->key[k]) return a->key[k] < b->key[k] ? -1 : 1;
-    return 0;
-}
+/* The table: each slot 0 (empty) or a 32-bit tag of the key's hash over 1 + the edge's index
+   in the list, so that a probe reads a record only when the tags agree. */
+typedef struct edge_table {
+    uint64_t *slot;
+    size_t mask;   /* slots - 1, a power of two less one; never more than half full */
+    edge_rec *edge;
+    int n;
+} edge_table;
 
 static void point_bits(const float *p, uint32_t *dst)
 {
@@ -96,6 +97,47 @@ static int bits_less(const uint32_t *a, const uint32_t *b)
     for (int k = 0; k < 3; k++)
         if (a[k] != b[k]) return a[k] < b[k];
     return 0;
+}
+
+/* Adds the edge from f0 to f1 of a triangle of the layer to the table. */
+static void add_edge(edge_table *t, const float *f0, const float *f1, uint32_t layer)
+{
+    uint32_t a[3], b[3], key[6];
+    point_bits(f0, a);
+    point_bits(f1, b);
+    const int fwd = bits_less(a, b);
+    memcpy(key, fwd ? a : b, sizeof a);
+    memcpy(key + 3, fwd ? b : a, sizeof b);
+    uint32_t h = 0x811c9dc5u + layer;
+    for (int k = 0; k < 6; k++) h = rsm_hash(h ^ key[k]);
+    const uint64_t tag = (uint64_t)(h | 1u) << 32;
+    for (size_t i = (h >> 7) & t->mask;; i = (i + 1) & t->mask) {
+        const uint64_t sl = t->slot[i];
+        if (!sl) {
+            edge_rec *e = &t->edge[t->n++];
+            t->slot[i] = tag | (uint64_t)t->n;
+            memcpy(e->key, key, sizeof key);
+            e->net = fwd ? 1 : -1;
+            e->layer = layer;
+            return;
+        }
+        if ((sl & 0xffffffff00000000u) != tag) continue;
+        edge_rec *e = &t->edge[(sl & 0xffffffffu) - 1];
+        if (e->layer == layer && !memcmp(e->key, key, sizeof key)) {
+            e->net += fwd ? 1 : -1;
+            return;
+        }
+    }
+}
+
+/* The end (0 or 1) of edge e, in plane pl's basis. */
+static p2 edge_end(const rsm_occluder_plane *pl, const edge_rec *e, int end)
+{
+    float f[3];
+    memcpy(f, e->key + 3 * end, sizeof f);
+    double p[3];
+    load3(f, p);
+    return project(pl, p);
 }
 
 /* Clips polygon p (n vertices) to a + b x + c y <= 0 (Sutherland and Hodgman); returns the
@@ -296,6 +338,15 @@ static void seal(rsm_occluders *occ)
     }
 }
 
+int rsm_occluders_may_block(const rsm_light *L, rsm_bounds visible)
+{
+    if (!(v3_max3(L->power) > 0.0f) || visible.empty) return 0;
+    if (L->type == RSM_LIGHT_SUN) return 1;
+    const v3 p = L->pos;
+    return !(p.x >= visible.lo.x && p.x <= visible.hi.x && p.y >= visible.lo.y &&
+             p.y <= visible.hi.y && p.z >= visible.lo.z && p.z <= visible.hi.z);
+}
+
 void rsm_occluders_free(rsm_ctx *ctx, rsm_occluders *occ)
 {
     rsm_free(ctx, occ->plane);
@@ -386,7 +437,8 @@ rsm_status rsm_occluders_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_v
     }
     rsm_status st = RSM_OK;
     group *groups = NULL;
-    edge_rec *edges = NULL;
+    edge_table table = {NULL, 0, NULL, 0};
+    double *other = NULL; /* a plane's triangles of layer 1, until those of layer 0 are out */
     if (n_cand == 0) goto done;
     qsort(cand, n_cand, sizeof(candidate), compare_candidates);
 
@@ -408,13 +460,20 @@ rsm_status rsm_occluders_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_v
     }
     qsort(groups, (size_t)n_groups, sizeof(group), compare_groups);
     if (n_groups > RSM_OCCLUDER_PLANES) n_groups = RSM_OCCLUDER_PLANES;
-    size_t n_tri = 0;
-    for (int g = 0; g < n_groups; g++) n_tri += (size_t)groups[g].n;
+    size_t n_tri = 0, most = 0;
+    for (int g = 0; g < n_groups; g++) {
+        n_tri += (size_t)groups[g].n;
+        most = (size_t)groups[g].n > most ? (size_t)groups[g].n : most;
+    }
+    size_t slots = 8;
+    while (slots < 6 * most) slots *= 2; /* at most half full: 3 edges per triangle */
     occ->plane = rsm_calloc(ctx, (size_t)n_groups, sizeof(rsm_occluder_plane));
     occ->tri = rsm_alloc(ctx, n_tri, 6 * sizeof(double));
-    edges = rsm_alloc(ctx, 3 * n_tri, sizeof(edge_rec));
+    table.slot = rsm_alloc(ctx, slots, sizeof(uint64_t));
+    table.edge = rsm_alloc(ctx, 3 * most, sizeof(edge_rec));
+    other = rsm_alloc(ctx, most, 6 * sizeof(double));
     occ->edge = rsm_alloc(ctx, 3 * n_tri, 4 * sizeof(double));
-    if (!occ->plane || !occ->tri || !edges || !occ->edge) {
+    if (!occ->plane || !occ->tri || !table.slot || !table.edge || !other || !occ->edge) {
         st = RSM_ERR_NOMEM;
         goto done;
     }
@@ -429,60 +488,56 @@ rsm_status rsm_occluders_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_v
         pl->d = c0->d;
         pl->gap = groups[g].gap;
         plane_basis(pl->n, pl->u, pl->v);
-        for (int layer = 0; layer < 2; layer++) {
-            pl->first_tri[layer] = tri_at;
-            pl->first_edge[layer] = edge_at;
-            int n_e = 0;
-            for (int i = 0; i < groups[g].n; i++) {
-                const uint32_t *vi = scene->triangles + 3 * (size_t)cand[groups[g].first + i].tri;
-                const float *f[3];
-                p2 q[3];
-                for (int k = 0; k < 3; k++) {
-                    f[k] = scene->positions + 3 * (size_t)vi[k];
-                    double p[3];
-                    load3(f[k], p);
-                    q[k] = project(pl, p);
-                }
-                const double area2 = cross2(q[0], q[1], q[2]);
-                /* Degenerate: covers nothing, and its neighbours' edges stay open. */
-                if (area2 == 0.0 || (area2 < 0.0) != layer) continue;
-                if (area2 < 0.0) { /* counter-clockwise in the plane */
-                    const p2 sq = q[1];
-                    q[1] = q[2];
-                    q[2] = sq;
-                    const float *sf = f[1];
-                    f[1] = f[2];
-                    f[2] = sf;
-                }
-                double *dst = occ->tri + 6 * (size_t)tri_at++;
-                for (int k = 0; k < 3; k++) {
-                    dst[2 * k] = q[k].x;
-                    dst[2 * k + 1] = q[k].y;
-                    edge_rec *e = &edges[n_e++];
-                    uint32_t a[3], b[3];
-                    point_bits(f[k], a);
-                    point_bits(f[(k + 1) % 3], b);
-                    const int fwd = bits_less(a, b);
-                    memcpy(e->key, fwd ? a : b, sizeof a);
-                    memcpy(e->key + 3, fwd ? b : a, sizeof b);
-                    e->dir = fwd ? 1 : -1;
-                    e->a = q[k];
-                    e->b = q[(k + 1) % 3];
-                }
+        table.mask = 7;
+        while (table.mask + 1 < 6 * (size_t)groups[g].n) table.mask = 2 * table.mask + 1;
+        memset(table.slot, 0, (table.mask + 1) * sizeof(uint64_t));
+        table.n = 0;
+        pl->first_tri[0] = tri_at;
+        int n_other = 0;
+        for (int i = 0; i < groups[g].n; i++) {
+            const uint32_t *vi = scene->triangles + 3 * (size_t)cand[groups[g].first + i].tri;
+            const float *f[3];
+            p2 q[3];
+            for (int k = 0; k < 3; k++) {
+                f[k] = scene->positions + 3 * (size_t)vi[k];
+                double p[3];
+                load3(f[k], p);
+                q[k] = project(pl, p);
             }
-            pl->n_tri[layer] = tri_at - pl->first_tri[layer];
-            qsort(edges, (size_t)n_e, sizeof(edge_rec), compare_edges);
-            for (int i = 0; i < n_e;) {
-                int j = i, net = 0;
-                while (j < n_e && !compare_edges(&edges[i], &edges[j])) net += edges[j++].dir;
-                if (net != 0) {
-                    double *dst = occ->edge + 4 * (size_t)edge_at++;
-                    dst[0] = edges[i].a.x;
-                    dst[1] = edges[i].a.y;
-                    dst[2] = edges[i].b.x;
-                    dst[3] = edges[i].b.y;
-                }
-                i = j;
+            const double area2 = cross2(q[0], q[1], q[2]);
+            if (area2 == 0.0) continue; /* covers nothing; its neighbours' edges stay open */
+            const uint32_t layer = area2 < 0.0;
+            if (layer) { /* counter-clockwise in the plane */
+                const p2 sq = q[1];
+                q[1] = q[2];
+                q[2] = sq;
+                const float *sf = f[1];
+                f[1] = f[2];
+                f[2] = sf;
+            }
+            double *dst = layer ? other + 6 * (size_t)n_other++ : occ->tri + 6 * (size_t)tri_at++;
+            for (int k = 0; k < 3; k++) {
+                dst[2 * k] = q[k].x;
+                dst[2 * k + 1] = q[k].y;
+                add_edge(&table, f[k], f[(k + 1) % 3], layer);
+            }
+        }
+        pl->n_tri[0] = tri_at - pl->first_tri[0];
+        pl->first_tri[1] = tri_at;
+        pl->n_tri[1] = n_other;
+        memcpy(occ->tri + 6 * (size_t)tri_at, other, (size_t)n_other * 6 * sizeof(double));
+        tri_at += n_other;
+        for (uint32_t layer = 0; layer < 2; layer++) {
+            pl->first_edge[layer] = edge_at;
+            for (int i = 0; i < table.n; i++) {
+                const edge_rec *e = &table.edge[i];
+                if (e->net == 0 || e->layer != layer) continue;
+                const p2 a = edge_end(pl, e, 0), b = edge_end(pl, e, 1);
+                double *dst = occ->edge + 4 * (size_t)edge_at++;
+                dst[0] = a.x;
+                dst[1] = a.y;
+                dst[2] = b.x;
+                dst[3] = b.y;
             }
             pl->n_edge[layer] = edge_at - pl->first_edge[layer];
         }
@@ -494,7 +549,9 @@ rsm_status rsm_occluders_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_v
 done:
     rsm_free(ctx, cand);
     rsm_free(ctx, groups);
-    rsm_free(ctx, edges);
+    rsm_free(ctx, table.slot);
+    rsm_free(ctx, table.edge);
+    rsm_free(ctx, other);
     if (st != RSM_OK) rsm_occluders_free(ctx, occ);
     return st;
 }

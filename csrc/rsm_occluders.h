@@ -64,6 +64,10 @@ rsm_status rsm_occluders_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_v
    the proof used. Cost: the planes' clipping and their open edges, per light. */
 int rsm_occluders_block(const rsm_occluders *occ, const rsm_light *light, int *planes);
 
+/* 0 when the proof cannot hold for the light whatever the scene: no power, or its centre inside
+   V's box (so inside R); the plan makes the occluders only when some light passes this. */
+int rsm_occluders_may_block(const rsm_light *light, rsm_bounds visible);
+
 void rsm_occluders_free(rsm_ctx *ctx, rsm_occluders *occ);
 
 #endif

@@ -151,8 +151,15 @@ rsm_status rsm_plan_render(render_state *rs)
     st = rsm_parallel_for(ctx, ((int64_t)rs->n_groups + GROUP_TASK - 1) / GROUP_TASK,
                           group_bounds_task, rs);
     if (st != RSM_OK) return st;
-    /* The closed surfaces around what the camera sees, when a light could be hidden by them. */
-    if (rs->n_lights > 0 && !rs->set->force_all) {
+    /* The closed surfaces around what the camera sees, when a light could be hidden by them
+       (a light inside the box of what it sees never is). */
+    int may_hide = 0;
+    for (int l = 0; l < rs->n_lights && !rs->set->force_all && !may_hide; l++) {
+        rsm_light L;
+        rsm_light_load(scene->lights + (size_t)RSM_LIGHT_STRIDE * l, &L);
+        may_hide = rsm_occluders_may_block(&L, rs->visible);
+    }
+    if (may_hide) {
         st = rsm_occluders_build(ctx, scene, &rs->cam, rs->visible, rs->world, &rs->occluders);
         if (st != RSM_OK) return st;
     }
