@@ -613,6 +613,71 @@ static void test_progress_monotonic(void)
     tu_image_free(&im);
 }
 
+/* A closed room with a spot inside, and the same with a second spot above its ceiling: the
+   plan proves the second hidden (rsm_occluders.h), renders none of its maps, and every plane is
+   byte-identical with the room without it. */
+static void closed_room(tu_scene *s, int lamp_above)
+{
+    tu_scene_init(s);
+    int white = tu_material(s, 0.8f, 0.8f, 0.8f, 0, 0, 0);
+    const float c0[3] = {-1, -1, 0}, c1[3] = {-1, -1, 2};
+    const float x[3] = {2, 0, 0}, y[3] = {0, 2, 0}, z[3] = {0, 0, 2};
+    const float front[3] = {-1, -1, 0}, back[3] = {-1, 1, 0}, right[3] = {1, -1, 0};
+    tu_quad(s, c0, x, y, white);    /* floor */
+    tu_quad(s, c1, y, x, white);    /* ceiling */
+    tu_quad(s, back, x, z, white);
+    tu_quad(s, front, z, x, white);
+    tu_quad(s, c0, z, y, white);    /* left */
+    tu_quad(s, right, y, z, white);
+    float *l = tu_light(s, RSM_LIGHT_SPOT, 200.0f);
+    tu_light_pos(l, 0.0f, 0.0f, 1.9f);
+    tu_light_dir(l, 0.0f, 0.0f, -1.0f);
+    l[RSM_L_spot_size] = 1.8f;
+    if (lamp_above) {
+        l = tu_light(s, RSM_LIGHT_SPOT, 500.0f);
+        tu_light_pos(l, 0.2f, 0.1f, 2.6f);
+        tu_light_dir(l, 0.0f, 0.0f, -1.0f);
+        l[RSM_L_spot_size] = 1.8f;
+    }
+    const float eye[3] = {0.0f, -0.9f, 1.0f}, target[3] = {0.0f, 1.0f, 1.0f}, up[3] = {0, 0, 1};
+    tu_camera_look_at(&s->camera, 0, eye, target, up);
+    s->camera.plane[0] = s->camera.plane[2] = -0.8f;
+    s->camera.plane[1] = s->camera.plane[3] = 0.8f;
+    s->camera.clip_start = 0.01f;
+    s->camera.clip_end = 20.0f;
+}
+
+static void test_hidden_light_changes_nothing(void)
+{
+    for (int bounces = 1; bounces <= 3; bounces += 2) {
+        static tu_scene a, b;
+        closed_room(&a, 0);
+        closed_room(&b, 1);
+        rsm_settings set;
+        tu_settings(&set, 24, 24);
+        set.aa_samples = 2;
+        set.samples = 32;
+        set.map_size = 32;
+        set.shadow_map_size = 64;
+        set.bounces = bounces;
+        set.bounce_points = 128;
+        tu_image ia, ib;
+        rsm_stats sa, sb;
+        if (render(&a, &set, &ia, &sa) == RSM_OK && render(&b, &set, &ib, &sb) == RSM_OK) {
+            CHECK(!sb.plan[1].direct && sb.plan[1].shadow_views == 0 && sb.plan[1].rsm_views == 0);
+            CHECK_MSG(strstr(sb.plan[1].reason, "hidden by closed surfaces") != NULL, "reason: %s",
+                      sb.plan[1].reason);
+            CHECK_INT_EQ(sb.faces_rendered, sa.faces_rendered);
+            for (int p = 0; p < TU_N_PLANES; p++)
+                CHECK_MSG(memcmp(ia.plane[p], ib.plane[p], tu_plane_len(&ia, p) * sizeof(float)) == 0,
+                          "bounces %d: plane %s differs with the hidden light", bounces,
+                          TU_PLANE_NAMES[p]);
+        }
+        tu_image_free(&ia);
+        tu_image_free(&ib);
+    }
+}
+
 int main(void)
 {
     RUN(test_point_light_on_plane);
@@ -628,5 +693,6 @@ int main(void)
     RUN(test_null_planes);
     RUN(test_cancel);
     RUN(test_progress_monotonic);
+    RUN(test_hidden_light_changes_nothing);
     TEST_FINISH();
 }
