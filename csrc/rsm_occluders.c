@@ -5,8 +5,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* Vertices a clipped polygon can hold: a hull of at most 64 crossings, plus one per plane. */
-enum { MAX_POLY = 64 + RSM_OCCLUDER_PLANES + 8, MAX_LIGHT_POINTS = 32 };
+/* A light is at most 8 points (or a sun 4 directions), so a section is the hull of at most
+   8 x 8 crossings; clipping it to the region adds at most one vertex per plane, and shrinking
+   it by its own edges at most one per edge: MAX_POLY holds every polygon made. */
+enum { MAX_LIGHT_POINTS = 8, MAX_CROSS = 8 * MAX_LIGHT_POINTS,
+       MAX_POLY = 2 * (MAX_CROSS + RSM_OCCLUDER_PLANES) + 8 };
 
 typedef struct p2 { double x, y; } p2;
 
@@ -229,7 +232,7 @@ static int in_triangles(const rsm_occluders *occ, const rsm_occluder_plane *pl, 
 static int covers_layer(const rsm_occluders *occ, const rsm_occluder_plane *pl, int k_layer,
                         const p2 *poly, int n)
 {
-    /* The shrunk polygon: each edge's line moved inward by tol (a polygon of fewer than 3
+    /* The shrunk polygon: each edge's line moved inward by 2 tol (a polygon of fewer than 3
        vertices, a segment or a point, shrinks to nothing). */
     double line[MAX_POLY][3]; /* a + b x + c y <= 0 inside the shrunk polygon */
     int n_line = 0;
@@ -242,7 +245,6 @@ static int covers_layer(const rsm_occluders *occ, const rsm_occluder_plane *pl, 
             const p2 a = poly[i], b = poly[(i + 1) % n];
             const double len = hypot(b.x - a.x, b.y - a.y);
             if (!(len > 0.0)) continue;
-            /* Inside: cross(b - a, q - a) / len >= tol. */
             /* Inside: cross(b - a, q - a) / len >= 2 tol, as a + b x + c y <= 0. */
             const double lb = (b.y - a.y) / len, lc = -(b.x - a.x) / len;
             const double la = 2.0 * occ->tol - (lb * a.x + lc * a.y);
@@ -582,11 +584,11 @@ static int block_with(const rsm_occluders *occ, const unsigned char *in, const d
     for (int g = 0; g < occ->n; g++) {
         if (!facing[g]) continue;
         const rsm_occluder_plane *pl = &occ->plane[g];
-        p2 cross[64], poly[MAX_POLY];
+        p2 cross[MAX_CROSS], poly[MAX_POLY];
         int n_cross = 0;
         for (int b = 0; b < 8; b++) {
             const double hb = fmin(dot3(pl->n, occ->box[b]) - pl->d, 0.0);
-            for (int i = 0; i < n_pts && n_cross < 64; i++) {
+            for (int i = 0; i < n_pts; i++) {
                 double q[3];
                 if (sun) {
                     const double s = -hb / dot3(pl->n, pts[i]);
@@ -627,25 +629,32 @@ int rsm_occluders_block(const rsm_occluders *occ, const rsm_light *L, int *plane
             for (int k = 0; k < 3; k++)
                 pts[i][k] = w[k] + ((i & 1) ? t : -t) * fx[k] + ((i & 2) ? t : -t) * fy[k];
     } else {
-        double corner[4][3];
-        int n_corner = 1;
+        /* The corners of a box that holds the light: its point, or an area light's rectangle
+           (or ellipse), grown by its radius. */
         const double p[3] = {L->pos.x, L->pos.y, L->pos.z};
-        memcpy(corner[0], p, sizeof p);
+        double lo[3], hi[3];
+        memcpy(lo, p, sizeof p);
+        memcpy(hi, p, sizeof p);
         if (L->type == RSM_LIGHT_AREA) {
             const double hx = 0.5 * (double)L->size_x, hy = 0.5 * (double)L->size_y;
             const double fx[3] = {L->frame.x.x, L->frame.x.y, L->frame.x.z};
             const double fy[3] = {L->frame.y.x, L->frame.y.y, L->frame.y.z};
-            n_corner = 4;
             for (int i = 0; i < 4; i++)
-                for (int k = 0; k < 3; k++)
-                    corner[i][k] = p[k] + ((i & 1) ? hx : -hx) * fx[k] + ((i & 2) ? hy : -hy) * fy[k];
+                for (int k = 0; k < 3; k++) {
+                    const double c = p[k] + ((i & 1) ? hx : -hx) * fx[k] + ((i & 2) ? hy : -hy) * fy[k];
+                    lo[k] = fmin(lo[k], c);
+                    hi[k] = fmax(hi[k], c);
+                }
         }
         const double r = L->radius > 0.0f ? (double)L->radius : 0.0;
-        for (int i = 0; i < n_corner; i++)
-            for (int j = 0; j < (r > 0.0 ? 8 : 1); j++) {
-                for (int k = 0; k < 3; k++) pts[n_pts][k] = corner[i][k] + (r > 0.0 ? ((j >> k) & 1 ? r : -r) : 0.0);
-                n_pts++;
-            }
+        for (int k = 0; k < 3; k++) {
+            lo[k] -= r;
+            hi[k] += r;
+        }
+        const int flat = lo[0] == hi[0] && lo[1] == hi[1] && lo[2] == hi[2];
+        n_pts = flat ? 1 : 8;
+        for (int i = 0; i < n_pts; i++)
+            for (int k = 0; k < 3; k++) pts[i][k] = ((i >> k) & 1) ? hi[k] : lo[k];
     }
     for (int i = 0; i < n_pts; i++)
         for (int k = 0; k < 3; k++)
