@@ -82,9 +82,10 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
     }
     const int reaches = force || rsm_light_reaches(L, rs->world, rs->visible);
     /* Closed surfaces between it and every visible point (rsm_occluders.h): its light reaches
-       none of them, so leaving it out changes no pixel. */
+       none of them, so leaving it out changes no pixel. Not for a light with shadows off,
+       whose light passes through surfaces (Blender's Cast Shadow off). */
     int planes = 0;
-    const int hidden = !force && rsm_occluders_block(&rs->occluders, L, &planes);
+    const int hidden = !force && L->use_shadow && rsm_occluders_block(&rs->occluders, L, &planes);
     if (reaches && hidden) {
         rsm_plan_reason(stats, l,
                         "hidden by closed surfaces (%d plane%s): no direct light, no shadow map",

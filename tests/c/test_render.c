@@ -654,11 +654,7 @@ static void test_hidden_light_changes_nothing(void)
         closed_room(&a, 0);
         closed_room(&b, 1);
         rsm_settings set;
-        tu_settings(&set, 24, 24);
-        set.aa_samples = 2;
-        set.samples = 32;
-        set.map_size = 32;
-        set.shadow_map_size = 64;
+        cornell_settings(&set);
         set.bounces = bounces;
         set.bounce_points = 128;
         tu_image ia, ib;
