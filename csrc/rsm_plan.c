@@ -56,7 +56,8 @@ static rsm_status group_bounds_task(void *user, int64_t i, int thread)
 }
 
 /* The plan of light l: what it gets and why. A task per light, writing only light l's entries
-   (its bound over every triangle is the plan's one cost that grows with the scene). */
+   (its bound over every triangle is its one cost that grows with the scene; the occluders'
+   proof costs it the planes' clipping and their open edges). */
 static rsm_status plan_light_task(void *user, int64_t index, int thread)
 {
     render_state *rs = (render_state *)user;
@@ -130,7 +131,7 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
     }
     if (!force && !(bound >= (double)set->prune_radiance)) {
         rsm_plan_reason(stats, l, "its bounce adds at most %.3g to a pixel, below %.3g: no RSM",
-                    bound, (double)set->prune_radiance);
+                        bound, (double)set->prune_radiance);
         return RSM_OK;
     }
     rs->light_rsm[l] = 1;

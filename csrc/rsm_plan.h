@@ -12,9 +12,9 @@
 #define RSM_SUN_RSM_GROW 0.5f
 
 /* Makes the plan: rs->light_direct, light_shadow, light_rsm, light_bound, lights, parts and
-   n_parts for every light, then rsm_world_plan and rsm_emitters_plan. Reads rs->world,
-   rs->visible, rs->albedo_max, rs->vb and rs->cam; writes the plan entries of rs->stats (may be
-   NULL). */
+   n_parts for every light (making rs->occluders when a light could be hidden), then
+   rsm_world_plan and rsm_emitters_plan. Reads rs->world, rs->visible, rs->albedo_max and
+   rs->cam; writes the plan entries of rs->stats (may be NULL). */
 rsm_status rsm_plan_render(render_state *rs);
 
 /* Adds a sentence to light l's plan (after "; " when it holds one already): what was skipped
