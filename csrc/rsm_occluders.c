@@ -416,7 +416,7 @@ rsm_status rsm_occluders_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_v
     for (size_t t = 0; t < scene->n_triangles; t++) {
         if ((t & 65535) == 0 && rsm_poll(ctx, 0)) {
             rsm_free(ctx, cand);
-            return RSM_ERR_CANCELLED;
+            return rsm_fail(ctx, RSM_ERR_CANCELLED, "cancelled");
         }
         const uint32_t *vi = scene->triangles + 3 * t;
         double p[3][3];
