@@ -143,6 +143,22 @@ def test_a_light_with_shadows_off_shines_through_the_ceiling():
     assert r["combined"][..., :3].mean() > render(box)["combined"][..., :3].mean()
 
 
+def test_seen_from_outside_the_closed_box_its_own_light_is_hidden():
+    # The camera outside, in front of the closed box: the spot inside lights none of the outer
+    # faces it sees, so it gets no direct light; the region around the view (in front of the
+    # box) is open toward the camera, so its bounce is kept. A lamp on the camera's side lights
+    # the front wall.
+    box = cs.cornell_box()
+    box["camera"] = cs.perspective((0.3, -3.5, 1.2), (0.0, 0.0, 1.0), fov_deg=40.0)
+    entry = render(box)["plan"][0]
+    assert_skipped(entry, bounce=False)
+    assert entry["gather"] and "not closed on every side: RSM kept" in entry["reason"]
+    outside = core.light_row(core.LIGHT_POINT, (300.0,) * 3, position=(0.0, -2.0, 1.0))
+    r = render(cs.with_lights(box, outside))
+    assert r["plan"][1]["direct"] and "hidden" not in r["plan"][1]["reason"]
+    assert r["direct"].max() > 0
+
+
 def test_force_all_renders_the_hidden_light():
     r = render(cs.with_lights(cs.cornell_box(), spot_above()), force_all=1)
     entry = r["plan"][1]
