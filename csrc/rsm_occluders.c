@@ -287,36 +287,47 @@ static int covers_layer(const rsm_occluders *occ, const rsm_occluder_plane *pl, 
     return 1;
 }
 
+static void plane_triangles(rsm_occluders *occ, int g);
+
 /* Whether one layer of the plane's triangles covers the polygon: those wound one way round the
    plane's normal, or the other. A surface's triangles are wound alike, and a box standing on a
    floor overlaps the floor with its bottom, wound the other way: each layer's edges are then
-   those of one surface. */
-static int covers(const rsm_occluders *occ, const rsm_occluder_plane *pl, const p2 *poly, int n)
+   those of one surface. A polygon reaching out of the box of the plane's triangles (by more
+   than the border's band) is not covered, which is decided before the edges are found. */
+static int covers(rsm_occluders *occ, int g, const p2 *poly, int n)
 {
     if (n == 0) return 1;
+    rsm_occluder_plane *pl = &occ->plane[g];
+    const double band = 2.0 * occ->tol;
+    for (int i = 0; i < n; i++)
+        if (poly[i].x < pl->lo[0] - band || poly[i].x > pl->hi[0] + band ||
+            poly[i].y < pl->lo[1] - band || poly[i].y > pl->hi[1] + band)
+            return 0;
+    plane_triangles(occ, g);
     return covers_layer(occ, pl, 0, poly, n) || covers_layer(occ, pl, 1, poly, n);
 }
 
 /* The plane's face of the region (`in` marks its planes): 1 when bounded and covered, 0 when
    bounded but not covered, -1 when unbounded (a square that holds the scene, clipped to the
    region, reaches the square's border). */
-static int face_state(const rsm_occluders *occ, int g, const unsigned char *in)
+static int face_state(rsm_occluders *occ, int g, const unsigned char *in)
 {
-    const rsm_occluder_plane *pl = &occ->plane[g];
     const double E = occ->extent;
     p2 poly[MAX_POLY] = {{-E, -E}, {E, -E}, {E, E}, {-E, E}};
     const int n = clip_to_region(occ, g, in, poly, 4);
     for (int i = 0; i < n; i++)
         if (fabs(poly[i].x) >= 0.999 * E || fabs(poly[i].y) >= 0.999 * E) return -1;
-    return covers(occ, pl, poly, n);
+    return covers(occ, g, poly, n);
 }
 
 /* The region that closes: planes whose bounded face is not covered (the face of a box in the
    room, say, that cuts the region short) are dropped one round at a time, which widens the
    others' faces, until every plane left has a covered or an unbounded face. Sealed when all
    are covered. */
-static void seal(rsm_occluders *occ)
+int rsm_occluders_seal(rsm_occluders *occ)
 {
+    if (occ->seal_done) return occ->sealed;
+    occ->seal_done = 1;
     for (int g = 0; g < occ->n; g++) occ->in[g] = 1;
     unsigned char state[RSM_OCCLUDER_PLANES];
     for (int round = 0; round < occ->n; round++) {
@@ -335,9 +346,10 @@ static void seal(rsm_occluders *occ)
             int any = 0;
             for (int g = 0; g < occ->n; g++) any |= occ->in[g];
             occ->sealed = any && !open;
-            return;
+            return occ->sealed;
         }
     }
+    return 0;
 }
 
 int rsm_occluders_may_block(const rsm_light *L, rsm_bounds visible)
@@ -354,6 +366,10 @@ void rsm_occluders_free(rsm_ctx *ctx, rsm_occluders *occ)
     rsm_free(ctx, occ->plane);
     rsm_free(ctx, occ->tri);
     rsm_free(ctx, occ->edge);
+    rsm_free(ctx, occ->cand);
+    rsm_free(ctx, occ->table_slot);
+    rsm_free(ctx, occ->table_edge);
+    rsm_free(ctx, occ->other);
     memset(occ, 0, sizeof *occ);
 }
 
@@ -439,8 +455,8 @@ rsm_status rsm_occluders_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_v
     }
     rsm_status st = RSM_OK;
     group *groups = NULL;
-    edge_table table = {NULL, 0, NULL, 0};
-    double *other = NULL; /* a plane's triangles of layer 1, until those of layer 0 are out */
+    occ->cand = cand;
+    occ->scene = scene;
     if (n_cand == 0) goto done;
     qsort(cand, n_cand, sizeof(candidate), compare_candidates);
 
@@ -471,18 +487,19 @@ rsm_status rsm_occluders_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_v
     while (slots < 6 * most) slots *= 2; /* at most half full: 3 edges per triangle */
     occ->plane = rsm_calloc(ctx, (size_t)n_groups, sizeof(rsm_occluder_plane));
     occ->tri = rsm_alloc(ctx, n_tri, 6 * sizeof(double));
-    table.slot = rsm_alloc(ctx, slots, sizeof(uint64_t));
-    table.edge = rsm_alloc(ctx, 3 * most, sizeof(edge_rec));
-    other = rsm_alloc(ctx, most, 6 * sizeof(double));
     occ->edge = rsm_alloc(ctx, 3 * n_tri, 4 * sizeof(double));
-    if (!occ->plane || !occ->tri || !table.slot || !table.edge || !other || !occ->edge) {
+    occ->table_slot = rsm_alloc(ctx, slots, sizeof(uint64_t));
+    occ->table_edge = rsm_alloc(ctx, 3 * most, sizeof(edge_rec));
+    occ->other = rsm_alloc(ctx, most, 6 * sizeof(double));
+    if (!occ->plane || !occ->tri || !occ->edge || !occ->table_slot || !occ->table_edge ||
+        !occ->other) {
         st = RSM_ERR_NOMEM;
         goto done;
     }
 
-    /* 3. Each plane's triangles in its basis, counter-clockwise, and its open edges: those
-       whose two directions do not cancel over its triangles. */
-    int tri_at = 0, edge_at = 0;
+    /* 3. Each plane's equation, its candidates, where its triangles and open edges will go
+       (found when a proof first needs them: plane_triangles), and the box of its triangles. */
+    size_t at = 0;
     for (int g = 0; g < n_groups; g++) {
         rsm_occluder_plane *pl = &occ->plane[g];
         const candidate *c0 = &cand[groups[g].first];
@@ -490,85 +507,106 @@ rsm_status rsm_occluders_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_v
         pl->d = c0->d;
         pl->gap = groups[g].gap;
         plane_basis(pl->n, pl->u, pl->v);
-        table.mask = 7;
-        while (table.mask + 1 < 6 * (size_t)groups[g].n) table.mask = 2 * table.mask + 1;
-        memset(table.slot, 0, (table.mask + 1) * sizeof(uint64_t));
-        table.n = 0;
-        pl->first_tri[0] = tri_at;
-        int n_other = 0;
-        for (int i = 0; i < groups[g].n; i++) {
-            const uint32_t *vi = scene->triangles + 3 * (size_t)cand[groups[g].first + i].tri;
-            const float *f[3];
-            p2 q[3];
+        pl->first_cand = groups[g].first;
+        pl->n_cand = groups[g].n;
+        pl->first_tri[0] = (int)at;
+        pl->first_edge[0] = (int)(3 * at);
+        at += (size_t)groups[g].n;
+        pl->lo[0] = pl->lo[1] = HUGE_VAL;
+        pl->hi[0] = pl->hi[1] = -HUGE_VAL;
+        for (int i = 0; i < pl->n_cand; i++) {
+            const uint32_t *vi = scene->triangles + 3 * (size_t)cand[pl->first_cand + i].tri;
             for (int k = 0; k < 3; k++) {
-                f[k] = scene->positions + 3 * (size_t)vi[k];
                 double p[3];
-                load3(f[k], p);
-                q[k] = project(pl, p);
+                load3(scene->positions + 3 * (size_t)vi[k], p);
+                const p2 q = project(pl, p);
+                pl->lo[0] = fmin(pl->lo[0], q.x);
+                pl->lo[1] = fmin(pl->lo[1], q.y);
+                pl->hi[0] = fmax(pl->hi[0], q.x);
+                pl->hi[1] = fmax(pl->hi[1], q.y);
             }
-            const double area2 = cross2(q[0], q[1], q[2]);
-            if (area2 == 0.0) continue; /* covers nothing; its neighbours' edges stay open */
-            const uint32_t layer = area2 < 0.0;
-            if (layer) { /* counter-clockwise in the plane */
-                const p2 sq = q[1];
-                q[1] = q[2];
-                q[2] = sq;
-                const float *sf = f[1];
-                f[1] = f[2];
-                f[2] = sf;
-            }
-            double *dst = layer ? other + 6 * (size_t)n_other++ : occ->tri + 6 * (size_t)tri_at++;
-            for (int k = 0; k < 3; k++) {
-                dst[2 * k] = q[k].x;
-                dst[2 * k + 1] = q[k].y;
-                add_edge(&table, f[k], f[(k + 1) % 3], layer);
-            }
-        }
-        pl->n_tri[0] = tri_at - pl->first_tri[0];
-        pl->first_tri[1] = tri_at;
-        pl->n_tri[1] = n_other;
-        memcpy(occ->tri + 6 * (size_t)tri_at, other, (size_t)n_other * 6 * sizeof(double));
-        tri_at += n_other;
-        for (uint32_t layer = 0; layer < 2; layer++) {
-            pl->first_edge[layer] = edge_at;
-            for (int i = 0; i < table.n; i++) {
-                const edge_rec *e = &table.edge[i];
-                if (e->net == 0 || e->layer != layer) continue;
-                const p2 a = edge_end(pl, e, 0), b = edge_end(pl, e, 1);
-                double *dst = occ->edge + 4 * (size_t)edge_at++;
-                dst[0] = a.x;
-                dst[1] = a.y;
-                dst[2] = b.x;
-                dst[3] = b.y;
-            }
-            pl->n_edge[layer] = edge_at - pl->first_edge[layer];
         }
     }
     occ->n = n_groups;
-
-    /* 4. The region that closes, if one does. */
-    seal(occ);
 done:
-    rsm_free(ctx, cand);
     rsm_free(ctx, groups);
-    rsm_free(ctx, table.slot);
-    rsm_free(ctx, table.edge);
-    rsm_free(ctx, other);
     if (st != RSM_OK) rsm_occluders_free(ctx, occ);
     return st;
 }
 
-/* The proof for the light's points pts (a sun's directions), with the region of the planes
-   `in` marks (NULL: all). */
-static int block_with(const rsm_occluders *occ, const unsigned char *in, const double (*pts)[3],
-                      int n_pts, int sun, int *planes)
+/* Plane g's triangles in its basis, counter-clockwise, by layer, and its open edges: those
+   whose two directions do not cancel over a layer's triangles. Made once, into the room the
+   build set aside. */
+static void plane_triangles(rsm_occluders *occ, int g)
 {
+    rsm_occluder_plane *pl = &occ->plane[g];
+    if (pl->ready) return;
+    pl->ready = 1;
+    const rsm_scene *scene = occ->scene;
+    const candidate *cand = (const candidate *)occ->cand;
+    edge_table table = {occ->table_slot, 7, occ->table_edge, 0};
+    while (table.mask + 1 < 6 * (size_t)pl->n_cand) table.mask = 2 * table.mask + 1;
+    memset(table.slot, 0, (table.mask + 1) * sizeof(uint64_t));
+    int tri_at = pl->first_tri[0], edge_at = pl->first_edge[0], n_other = 0;
+    for (int i = 0; i < pl->n_cand; i++) {
+        const uint32_t *vi = scene->triangles + 3 * (size_t)cand[pl->first_cand + i].tri;
+        const float *f[3];
+        p2 q[3];
+        for (int k = 0; k < 3; k++) {
+            f[k] = scene->positions + 3 * (size_t)vi[k];
+            double p[3];
+            load3(f[k], p);
+            q[k] = project(pl, p);
+        }
+        const double area2 = cross2(q[0], q[1], q[2]);
+        if (area2 == 0.0) continue; /* covers nothing; its neighbours' edges stay open */
+        const uint32_t layer = area2 < 0.0;
+        if (layer) { /* counter-clockwise in the plane */
+            const p2 sq = q[1];
+            q[1] = q[2];
+            q[2] = sq;
+            const float *sf = f[1];
+            f[1] = f[2];
+            f[2] = sf;
+        }
+        double *dst = layer ? occ->other + 6 * (size_t)n_other++ : occ->tri + 6 * (size_t)tri_at++;
+        for (int k = 0; k < 3; k++) {
+            dst[2 * k] = q[k].x;
+            dst[2 * k + 1] = q[k].y;
+            add_edge(&table, f[k], f[(k + 1) % 3], layer);
+        }
+    }
+    pl->n_tri[0] = tri_at - pl->first_tri[0];
+    pl->first_tri[1] = tri_at;
+    pl->n_tri[1] = n_other;
+    memcpy(occ->tri + 6 * (size_t)tri_at, occ->other, (size_t)n_other * 6 * sizeof(double));
+    for (uint32_t layer = 0; layer < 2; layer++) {
+        pl->first_edge[layer] = edge_at;
+        for (int i = 0; i < table.n; i++) {
+            const edge_rec *e = &table.edge[i];
+            if (e->net == 0 || e->layer != layer) continue;
+            const p2 a = edge_end(pl, e, 0), b = edge_end(pl, e, 1);
+            double *dst = occ->edge + 4 * (size_t)edge_at++;
+            dst[0] = a.x;
+            dst[1] = a.y;
+            dst[2] = b.x;
+            dst[3] = b.y;
+        }
+        pl->n_edge[layer] = edge_at - pl->first_edge[layer];
+    }
+}
+
+/* The proof for the light's points pts (a sun's directions). The region starts with every
+   plane; a plane the light is outside of whose section is not covered (a box's side in the room,
+   that cuts the region short) is dropped, which widens the others' sections, until every one
+   left is covered (proved) or none is left. */
+static int block_with(rsm_occluders *occ, const double (*pts)[3], int n_pts, int sun, int *planes)
+{
+    unsigned char in[RSM_OCCLUDER_PLANES], facing[RSM_OCCLUDER_PLANES];
     /* The planes the light is outside of: all of it, or none of it. */
-    unsigned char facing[RSM_OCCLUDER_PLANES];
     int n_facing = 0;
     for (int g = 0; g < occ->n; g++) {
-        facing[g] = 0;
-        if (in && !in[g]) continue;
+        in[g] = 1;
         const rsm_occluder_plane *pl = &occ->plane[g];
         int out = 0;
         for (int i = 0; i < n_pts; i++)
@@ -577,38 +615,46 @@ static int block_with(const rsm_occluders *occ, const unsigned char *in, const d
         facing[g] = out == n_pts;
         n_facing += facing[g];
     }
-    if (n_facing == 0) return 0; /* the light is inside the region: it sees V */
-
-    /* On each of them, the section the segments (a sun's rays) cross, clipped to the region,
-       must be covered. */
-    for (int g = 0; g < occ->n; g++) {
-        if (!facing[g]) continue;
-        const rsm_occluder_plane *pl = &occ->plane[g];
-        p2 cross[MAX_CROSS], poly[MAX_POLY];
-        int n_cross = 0;
-        for (int b = 0; b < 8; b++) {
-            const double hb = fmin(dot3(pl->n, occ->box[b]) - pl->d, 0.0);
-            for (int i = 0; i < n_pts; i++) {
-                double q[3];
-                if (sun) {
-                    const double s = -hb / dot3(pl->n, pts[i]);
-                    for (int k = 0; k < 3; k++) q[k] = occ->box[b][k] + pts[i][k] * s;
-                } else {
-                    const double ha = dot3(pl->n, pts[i]) - pl->d, s = ha / (ha - hb);
-                    for (int k = 0; k < 3; k++) q[k] = pts[i][k] + (occ->box[b][k] - pts[i][k]) * s;
+    while (n_facing > 0) { /* 0: the light is inside the region, it sees V */
+        /* On each plane it is outside of, the section the segments (a sun's rays) cross,
+           clipped to the region, must be covered. */
+        int dropped = 0;
+        for (int g = 0; g < occ->n; g++) {
+            if (!in[g] || !facing[g]) continue;
+            const rsm_occluder_plane *pl = &occ->plane[g];
+            p2 cross[MAX_CROSS], poly[MAX_POLY];
+            int n_cross = 0;
+            for (int b = 0; b < 8; b++) {
+                const double hb = fmin(dot3(pl->n, occ->box[b]) - pl->d, 0.0);
+                for (int i = 0; i < n_pts; i++) {
+                    double q[3];
+                    if (sun) {
+                        const double t = -hb / dot3(pl->n, pts[i]);
+                        for (int k = 0; k < 3; k++) q[k] = occ->box[b][k] + pts[i][k] * t;
+                    } else {
+                        const double ha = dot3(pl->n, pts[i]) - pl->d, t = ha / (ha - hb);
+                        for (int k = 0; k < 3; k++) q[k] = pts[i][k] + (occ->box[b][k] - pts[i][k]) * t;
+                    }
+                    cross[n_cross++] = project(pl, q);
                 }
-                cross[n_cross++] = project(pl, q);
+            }
+            int n = hull(cross, n_cross, poly);
+            n = clip_to_region(occ, g, in, poly, n);
+            if (!covers(occ, g, poly, n)) {
+                in[g] = 0;
+                n_facing--;
+                dropped = 1;
             }
         }
-        int n = hull(cross, n_cross, poly);
-        n = clip_to_region(occ, g, in, poly, n);
-        if (!covers(occ, pl, poly, n)) return 0;
+        if (!dropped) {
+            *planes = n_facing;
+            return 1;
+        }
     }
-    *planes = n_facing;
-    return 1;
+    return 0;
 }
 
-int rsm_occluders_block(const rsm_occluders *occ, const rsm_light *L, int *planes)
+int rsm_occluders_block(rsm_occluders *occ, const rsm_light *L, int *planes)
 {
     *planes = 0;
     if (occ->n == 0) return 0;
@@ -660,6 +706,5 @@ int rsm_occluders_block(const rsm_occluders *occ, const rsm_light *L, int *plane
         for (int k = 0; k < 3; k++)
             if (!isfinite(pts[i][k])) return 0;
 
-    return block_with(occ, NULL, (const double(*)[3])pts, n_pts, sun, planes) ||
-           block_with(occ, occ->in, (const double(*)[3])pts, n_pts, sun, planes);
+    return block_with(occ, (const double(*)[3])pts, n_pts, sun, planes);
 }

@@ -16,9 +16,9 @@
  * rim, a gap between triangles, an overlap or a T-junction all leave such an edge, and the light
  * is then not skipped). The triangles wound one way round the plane's normal and those wound
  * the other are tried apart (a floor, and the bottom of a box standing on it). When the faces of R on every plane are covered and R is bounded, R is
- * sealed: no light from outside it enters at all, after any number of bounces. Planes whose face
- * is not covered (a box's side in the room, which cuts R short) are dropped until R closes, or
- * until no plane with a bounded, uncovered face is left; the light is tested on either region.
+ * sealed: no light from outside it enters at all, after any number of bounces. Planes whose
+ * face (for a light: section) is not covered, a box's side in the room that cuts R short, are
+ * dropped from R until the rest are covered or none is left.
  *
  * Tolerance: heights under tol = 1e-6 of the scene's largest coordinate count as on a plane,
  * the region's planes are grown by tol, and an edge must come 2 tol inside a section to open
@@ -40,6 +40,9 @@ typedef struct rsm_occluder_plane {
     int first_tri[2], n_tri[2];
     int first_edge[2], n_edge[2];
     double gap;           /* V's distance from the plane (0 where V touches it) */
+    int first_cand, n_cand; /* its triangles among the build's candidates */
+    double lo[2], hi[2];  /* the box of its triangles in its basis */
+    int ready;            /* its triangles and open edges are made */
 } rsm_occluder_plane;
 
 typedef struct rsm_occluders {
@@ -50,19 +53,32 @@ typedef struct rsm_occluders {
     double tol;                    /* heights under this count as on a plane, m */
     double extent;                 /* half the side of a square that holds any face of R */
     unsigned char in[RSM_OCCLUDER_PLANES]; /* the planes of the region that closes */
-    int sealed;                    /* that region is bounded and its every face covered */
+    int seal_done, sealed;         /* rsm_occluders_seal ran; its answer */
+    /* Room for the planes' triangles and edges, made when a proof first needs them. */
+    const rsm_scene *scene;
+    void *cand;                    /* the qualifying triangles, grouped by plane */
+    uint64_t *table_slot;
+    void *table_edge;
+    double *other;
 } rsm_occluders;
 
-/* The planes of the scene's triangles that bound V (`visible`, not empty) and their open
-   edges; `cam` decides which side of a plane V's points on it are seen from. `world` bounds
-   the scene. Cost: one pass over the triangles and a sort of the qualifying ones. */
+/* The planes of the scene's triangles that bound V (`visible`, not empty); `cam` decides which
+   side of a plane V's points on it are seen from. `world` bounds the scene. Cost: one pass over
+   the triangles, a sort of the qualifying ones and the boxes of each plane's; a plane's open
+   edges (a pass over its triangles) are found when a proof first needs them. Not thread-safe:
+   the proofs below fill them in. */
 rsm_status rsm_occluders_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *cam,
                                rsm_bounds visible, rsm_bounds world, rsm_occluders *occ);
 
 /* 1 when the proof holds for every point of the light (its radius, an area light's extent, a
    sun's cone of directions): no segment from it reaches V. *planes gets how many covered faces
-   the proof used. Cost: the planes' clipping and their open edges, per light. */
-int rsm_occluders_block(const rsm_occluders *occ, const rsm_light *light, int *planes);
+   the proof used. Cost: the planes' clipping, and the open edges of those the light lies
+   outside of and whose box holds their section. */
+int rsm_occluders_block(rsm_occluders *occ, const rsm_light *light, int *planes);
+
+/* 1 when the region around V closes (rsm_occluders.h): made once, on first call (every plane's
+   open edges). */
+int rsm_occluders_seal(rsm_occluders *occ);
 
 /* 0 when the proof cannot hold for the light whatever the scene: no power, or its centre inside
    V's box (so inside R); the plan makes the occluders only when some light passes this. */

@@ -75,6 +75,8 @@ typedef struct render_state {
     uint32_t *order;            /* the triangles in the runs' order (along a Morton curve) */
     size_t n_groups;
     rsm_occluders occluders;    /* the plan's proof that closed surfaces hide a light */
+    int *light_hidden;          /* the plan: per light, the planes that prove it hidden, or 0 */
+    int occluders_sealed;       /* the plan: the region around the view closes */
     rsm_stats *stats;           /* may be NULL */
 } render_state;
 

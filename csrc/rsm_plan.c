@@ -82,11 +82,9 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
         return RSM_OK;
     }
     const int reaches = force || rsm_light_reaches(L, rs->world, rs->visible);
-    /* Closed surfaces between it and every visible point (rsm_occluders.h): its light reaches
-       none of them, so leaving it out changes no pixel. Not for a light with shadows off,
-       whose light passes through surfaces (Blender's Cast Shadow off). */
-    int planes = 0;
-    const int hidden = !force && L->use_shadow && rsm_occluders_block(&rs->occluders, L, &planes);
+    /* Closed surfaces between it and every visible point (proved before the tasks): its light
+       reaches none of them, so leaving it out changes no pixel. */
+    const int planes = rs->light_hidden ? rs->light_hidden[l] : 0, hidden = planes > 0;
     if (reaches && hidden) {
         rsm_plan_reason(stats, l,
                         "hidden by closed surfaces (%d plane%s): no direct light, no shadow map",
@@ -114,7 +112,7 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
            bounce, of any order, gets in only through a face of that region. */
         if (set->visibility == 0) {
             rsm_plan_reason(stats, l, "bounce visibility off (it leaks through walls): RSM kept");
-        } else if (rs->occluders.sealed) {
+        } else if (rs->occluders_sealed) {
             rsm_plan_reason(stats, l, "the view's closed room keeps out its bounce: no RSM, no gather");
             return RSM_OK;
         } else {
@@ -136,6 +134,33 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
     }
     rs->light_rsm[l] = 1;
     if (plan) plan->gather = 1;
+    return RSM_OK;
+}
+
+/* rs->light_hidden: per light, the planes of the proof that closed surfaces hide it from the
+   view (rsm_occluders.h), 0 when not proved; and rs->occluders_sealed, when a hidden light's
+   bounce could be asked about. Made one light after another (the proofs fill in the planes'
+   edges as they need them). Not for a light with shadows off, whose light passes through
+   surfaces (Blender's Cast Shadow off), nor with force_all. */
+static rsm_status hidden_lights(render_state *rs)
+{
+    const rsm_settings *set = rs->set;
+    rs->light_hidden = rsm_calloc(rs->ctx, (size_t)rs->n_lights, sizeof(int));
+    if (!rs->light_hidden) return RSM_ERR_NOMEM;
+    int any = 0;
+    for (int l = 0; l < rs->n_lights; l++) {
+        if (rsm_poll(rs->ctx, 0)) return rsm_fail(rs->ctx, RSM_ERR_CANCELLED, "cancelled");
+        rsm_light L;
+        rsm_light_load(rs->scene->lights + (size_t)RSM_LIGHT_STRIDE * l, &L);
+        if (!L.use_shadow || !rsm_occluders_may_block(&L, rs->visible)) continue;
+        int planes = 0;
+        if (rsm_occluders_block(&rs->occluders, &L, &planes)) {
+            rs->light_hidden[l] = planes;
+            any |= L.use_rsm;
+        }
+    }
+    if (any && set->indirect && set->visibility != 0)
+        rs->occluders_sealed = rsm_occluders_seal(&rs->occluders);
     return RSM_OK;
 }
 
@@ -164,8 +189,14 @@ rsm_status rsm_plan_render(render_state *rs)
     if (may_hide) {
         st = rsm_occluders_build(ctx, scene, &rs->cam, rs->visible, rs->world, &rs->occluders);
         if (st != RSM_OK) return st;
+        st = hidden_lights(rs);
+        if (st != RSM_OK) return st;
     }
     st = rsm_parallel_for(ctx, rs->n_lights, plan_light_task, rs);
+    /* The proof's planes are not needed after the plan. */
+    rsm_occluders_free(ctx, &rs->occluders);
+    rsm_free(ctx, rs->light_hidden);
+    rs->light_hidden = NULL;
     if (st != RSM_OK) return st;
     st = rsm_world_plan(rs);
     if (st != RSM_OK) return st;

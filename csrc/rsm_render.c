@@ -464,6 +464,7 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->groups);
     rsm_free(ctx, rs->order);
     rsm_occluders_free(ctx, &rs->occluders);
+    rsm_free(ctx, rs->light_hidden);
     rsm_free(ctx, rs->row_bounds);
     rsm_free(ctx, rs->row_evals);
     rsm_free(ctx, rs->row_interp);
