@@ -53,6 +53,7 @@ add_library(rsm_core STATIC
   csrc/rsm_texture.c
   csrc/rsm_rays.c
   csrc/rsm_world.c
+  csrc/rsm_sky.c
   csrc/rsm_light_grid.c
   csrc/rsm_emission.c
   csrc/rsm_world_stage.c

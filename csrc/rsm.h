@@ -302,6 +302,37 @@ double rsm_available_memory(void);
 double rsm_memory_estimate(const rsm_settings *settings, size_t n_vertices, size_t n_triangles,
                            size_t n_light_faces);
 
+/* The Sky Texture node's Nishita sky (Blender 2.90 to 4.5, Cycles' model) as an
+   equirectangular world map for rsm_scene.world_map (identity world_map_rotation): what Cycles
+   shows in each direction, sky and sun disc, linear RGB, before the Background's strength.
+   Angles in radians, as the node's properties. The disc is far smaller than a texel: a texel
+   near it holds its mean radiance over the texel, which keeps the sun's power (rsm_sky.c). */
+typedef struct rsm_sky {
+    float sun_elevation;  /* [-pi/2, pi/2] */
+    float sun_rotation;   /* the node's: the sun turned about +z from +y toward +x */
+    float sun_size;       /* angular diameter, [0, pi/2] (Cycles draws at least 0.0005) */
+    float sun_intensity;  /* the disc's multiplier, >= 0 */
+    int sun_disc;         /* 0: no disc */
+    float altitude;       /* m, clamped to [1, 59999] as Cycles */
+    float air_density, dust_density, ozone_density; /* [0, 1000], 1 = Earth's */
+} rsm_sky;
+
+/* What rsm_sky_map says of the sun: its direction (unit, world) and the irradiance its disc
+   gives a surface facing it, W/m^2 (0 without a disc), before the Background's strength. */
+typedef struct rsm_sky_sun {
+    float direction[3];
+    float irradiance[3];
+} rsm_sky_sun;
+
+enum { RSM_SKY_MAX_WIDTH = 16384 };
+
+/* Fills rgb (height x width x 3 floats, row 0 at the bottom) with the sky; width in
+   [2, RSM_SKY_MAX_WIDTH], height in [1, RSM_SKY_MAX_WIDTH / 2]; threads 0 = all cores. `sun`
+   may be NULL. Refuses non-finite or out-of-range parameters (RSM_ERR_INVALID, `error` names
+   the field). */
+rsm_status rsm_sky_map(const rsm_sky *sky, int width, int height, int threads, float *rgb,
+                       rsm_sky_sun *sun, char *error);
+
 #ifdef __cplusplus
 }
 #endif

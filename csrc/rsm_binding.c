@@ -520,6 +520,81 @@ static PyObject *py_available_memory(PyObject *self, PyObject *args)
     return PyFloat_FromDouble(rsm_available_memory());
 }
 
+/* sky_map(params, out, width, height, threads): rsm_sky_map into `out`, a writable
+   C-contiguous float32 array of height x width x 3. params: a dict of rsm_sky's fields, every
+   one of them (numbers; sun_disc true or false). Returns {'sun_direction', 'sun_irradiance'}. */
+static PyObject *py_sky_map(PyObject *self, PyObject *args)
+{
+    (void)self;
+    PyObject *params, *out_obj;
+    int width, height, threads;
+    if (!PyArg_ParseTuple(args, "OOiii", &params, &out_obj, &width, &height, &threads)) return NULL;
+    if (!PyDict_Check(params)) {
+        PyErr_SetString(PyExc_TypeError, "sky parameters must be a dict");
+        return NULL;
+    }
+    rsm_sky sky;
+    memset(&sky, 0, sizeof sky);
+    static const char *names[] = {"sun_elevation", "sun_rotation", "sun_size", "sun_intensity",
+                                  "altitude", "air_density", "dust_density", "ozone_density",
+                                  "sun_disc"};
+    float *fields[] = {&sky.sun_elevation, &sky.sun_rotation, &sky.sun_size, &sky.sun_intensity,
+                       &sky.altitude, &sky.air_density, &sky.dust_density, &sky.ozone_density};
+    if (PyDict_Size(params) != (Py_ssize_t)(sizeof names / sizeof names[0])) {
+        PyErr_SetString(PyExc_ValueError, "sky parameters must be exactly sun_elevation, "
+                        "sun_rotation, sun_size, sun_intensity, altitude, air_density, "
+                        "dust_density, ozone_density and sun_disc");
+        return NULL;
+    }
+    for (size_t i = 0; i < sizeof names / sizeof names[0]; i++) {
+        PyObject *v = PyDict_GetItemString(params, names[i]);
+        if (!v || !PyNumber_Check(v) || PyComplex_Check(v)) {
+            PyErr_Format(PyExc_ValueError, "sky parameter %s must be given as a number", names[i]);
+            return NULL;
+        }
+        double d = PyFloat_AsDouble(v);
+        if (d == -1.0 && PyErr_Occurred()) return NULL;
+        if (!(fabs(d) <= (double)FLT_MAX)) { /* NaN, infinite or beyond a float */
+            PyErr_Format(PyExc_ValueError, "sky parameter %s = %R is not a finite float", names[i], v);
+            return NULL;
+        }
+        if (i < sizeof fields / sizeof fields[0]) *fields[i] = (float)d;
+        else sky.sun_disc = d != 0.0;
+    }
+    PyObject *holder = PyDict_New();
+    if (!holder) return NULL;
+    if (PyDict_SetItemString(holder, "sky map", out_obj) < 0) {
+        Py_DECREF(holder);
+        return NULL;
+    }
+    buffers b = {0};
+    void *ptr;
+    size_t count;
+    int fail = get_array(holder, "sky map", "f", 4, 3, 1, &b, &ptr, &count) < 0;
+    Py_DECREF(holder);
+    if (fail) {
+        buffers_release(&b);
+        return NULL;
+    }
+    if (width < 1 || height < 1 || count != (size_t)width * (size_t)height) {
+        buffers_release(&b);
+        PyErr_Format(PyExc_ValueError, "the sky map holds %zu RGB texels, not %d x %d", count,
+                     width, height);
+        return NULL;
+    }
+    char error[RSM_ERROR_LEN] = "";
+    rsm_sky_sun sun;
+    rsm_status st;
+    Py_BEGIN_ALLOW_THREADS
+    st = rsm_sky_map(&sky, width, height, threads, (float *)ptr, &sun, error);
+    Py_END_ALLOW_THREADS
+    buffers_release(&b);
+    if (st != RSM_OK) return raise_status(st, error);
+    return Py_BuildValue("{s:(fff),s:(fff)}", "sun_direction", sun.direction[0],
+                         sun.direction[1], sun.direction[2], "sun_irradiance", sun.irradiance[0],
+                         sun.irradiance[1], sun.irradiance[2]);
+}
+
 static PyMethodDef methods[] = {
     {"available_memory", py_available_memory, METH_NOARGS,
      "available_memory() -> bytes this process can still allocate (MemAvailable and its memory "
@@ -529,6 +604,9 @@ static PyMethodDef methods[] = {
      "Renders into the float32 arrays of `planes` (see rsm_render/core.py for the layout)."},
     {"check_size", py_check_size, METH_VARARGS,
      "check_size(width, height, settings): raise MemoryError if the render would not fit."},
+    {"sky_map", py_sky_map, METH_VARARGS,
+     "sky_map(params, out, width, height, threads) -> {'sun_direction', 'sun_irradiance'}\n"
+     "Fills out (float32, height x width x 3) with the Nishita sky (csrc/rsm.h, rsm_sky_map)."},
     {NULL, NULL, 0, NULL},
 };
 

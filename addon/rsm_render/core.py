@@ -79,6 +79,22 @@ def available_memory():
     return _core.available_memory()
 
 
+SKY_PARAMETERS = ("sun_elevation", "sun_rotation", "sun_size", "sun_intensity", "altitude",
+                  "air_density", "dust_density", "ozone_density", "sun_disc")
+
+
+def sky_map(params, width, height, threads=0):
+    """The Sky Texture node's Nishita sky as an equirectangular world map (csrc/rsm.h,
+    rsm_sky_map): (pixels float32 (height, width, 3), row 0 at the bottom, linear RGB before the
+    Background's strength; {"sun_direction": unit world vector, "sun_irradiance": RGB W/m^2 of
+    its disc on a surface facing it}). params: every name of SKY_PARAMETERS (angles in
+    radians, as the node's properties). Raises ValueError naming a refused parameter."""
+    pixels = np.zeros((int(height), int(width), 3), dtype=np.float32)
+    info = _core.sky_map({name: params[name] for name in SKY_PARAMETERS}, pixels, int(width),
+                         int(height), int(threads))
+    return pixels, info
+
+
 def handback_bytes(width, height, pass_channels=()):
     """What handing a render's pixels to Blender allocates beside the core: Blender's render
     result (4 floats of Combined per pixel and each pass's channels) and the engine's
