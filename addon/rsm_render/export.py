@@ -575,9 +575,11 @@ def world_radiance(world, warn):
     Direct): both the world's Background shader, each turned off by the world's ray
     visibility in Cycles (World > Settings > Ray Visibility: Camera, Diffuse). A Background
     whose colour is an Environment Texture (equirectangular, optionally through a Mapping
-    node's rotation) gives "world_map" and "world_map_rotation", and the two become the map's
-    multipliers (the Strength)."""
+    node's rotation) or a Nishita Sky Texture gives "world_map" and "world_map_rotation", and
+    the two become the map's multipliers (the Strength)."""
     environment = world_environment(world, warn)
+    if environment is None:
+        environment = world_sky(world, warn)
     if environment is not None:
         strength, pixels, rotation = environment
         radiance = (strength,) * 3
@@ -600,20 +602,36 @@ def _linked_node(socket):
     return link.from_node, link.from_socket
 
 
+def _background_texture(world, kind):
+    """(Background node, texture node) of a world whose output is a Background shader whose
+    Color is the Color output of a node of type `kind`, else (None, None)."""
+    if world is None or not world.use_nodes or world.node_tree is None:
+        return None, None
+    output = world.node_tree.get_output_node('CYCLES')
+    if output is None:
+        return None, None
+    background, _ = _linked_node(output.inputs['Surface'])
+    if background is None or background.bl_idname != 'ShaderNodeBackground' or background.mute:
+        return None, None
+    node, socket = _linked_node(background.inputs['Color'])
+    if node is None or node.bl_idname != kind or socket.name != 'Color' or node.mute:
+        return None, None
+    return background, node
+
+
+def _background_strength(background, label, warn):
+    """The Background's Strength (its own value; a node driving it is not evaluated)."""
+    if background.inputs['Strength'].is_linked:
+        warn(f"{label}: the Strength input is driven by a node; its own value is used")
+    return float(background.inputs['Strength'].default_value)
+
+
 def world_environment(world, warn):
     """(strength, pixels (H, W, 3) linear float32, rotation (3, 3)) of a world whose output is a
     Background shader lit by an equirectangular Environment Texture, or None for any other
     world (read as a constant colour by world_background)."""
-    if world is None or not world.use_nodes or world.node_tree is None:
-        return None
-    output = world.node_tree.get_output_node('CYCLES')
-    if output is None:
-        return None
-    background, _ = _linked_node(output.inputs['Surface'])
-    if background is None or background.bl_idname != 'ShaderNodeBackground' or background.mute:
-        return None
-    env, socket = _linked_node(background.inputs['Color'])
-    if env is None or env.bl_idname != 'ShaderNodeTexEnvironment' or socket.name != 'Color':
+    background, env = _background_texture(world, 'ShaderNodeTexEnvironment')
+    if env is None:
         return None
     label = f"World '{world.name}': environment texture '{env.name}'"
     if env.image is None:
@@ -621,9 +639,7 @@ def world_environment(world, warn):
     if env.projection != 'EQUIRECTANGULAR':
         warn(f"{label}: {env.projection.lower()} projection is not supported; it is read as "
              "equirectangular")
-    if background.inputs['Strength'].is_linked:
-        warn(f"{label}: the Strength input is driven by a node; its own value is used")
-    strength = float(background.inputs['Strength'].default_value)
+    strength = _background_strength(background, label, warn)
     rotation = _environment_rotation(env, label, warn)
     image = env.image
     width, height = (int(v) for v in image.size)
@@ -646,11 +662,61 @@ def world_environment(world, warn):
     return max(strength, 0.0), np.maximum(rgb, 0.0).astype(np.float32), rotation
 
 
+# The Nishita sky's map: 2048 x 1024 texels (0.18 degrees each). Chosen by measurement on
+# tests/blender/sky_scenes.py's scenes (the sweep in tests/figures.json, "sky_map_size"): the
+# light is as accurate at 1024 x 512, but the camera sees the sky's map, and at 256 x 256 over
+# a 45 degree view a texel of 1024 x 512 spans two pixels.
+SKY_MAP_SIZE = (1024, 512)
+
+
+def world_sky(world, warn):
+    """(strength, pixels (H, W, 3) linear float32, rotation (3, 3)) of a world whose output is a
+    Background shader lit by a Sky Texture: the Nishita sky computed by the core as Cycles
+    shows it (csrc/rsm_sky.c), its sun disc in the map; None for any other world. The
+    Preetham and Hosek-Wilkie skies are not read (world_background warns and uses the
+    Background's own colour)."""
+    background, sky = _background_texture(world, 'ShaderNodeTexSky')
+    if sky is None:
+        return None
+    label = f"World '{world.name}': sky texture '{sky.name}'"
+    if sky.sky_type != 'NISHITA':
+        warn(f"{label}: the {sky.sky_type.replace('_', '-').title()} sky is not supported "
+             "(only Nishita is); the Background's own colour is used instead")
+        return None
+    strength = _background_strength(background, label, warn)
+    rotation = _environment_rotation(sky, label, warn)
+    _sky_texture_mapping_unread(sky, label, warn)
+    params = {name: float(getattr(sky, name)) for name in core.SKY_PARAMETERS}
+    if not all(math.isfinite(v) for v in params.values()) or not math.isfinite(strength):
+        warn(f"{label}: a non-finite (NaN or infinite) setting or strength; the world is black")
+        return 0.0, np.zeros((1, 1, 3), np.float32), rotation
+    width, height = SKY_MAP_SIZE
+    try:
+        pixels, _ = core.sky_map(params, width, height)
+    except ValueError as error:
+        warn(f"{label}: {error}; the world is black")
+        return 0.0, np.zeros((1, 1, 3), np.float32), rotation
+    return max(strength, 0.0), pixels, rotation
+
+
+def _sky_texture_mapping_unread(sky, label, warn):
+    """Warn when a Sky Texture's own texture mapping (the node's Properties > Texture Mapping,
+    identity by default) would move the sky: it is not read."""
+    mapping = sky.texture_mapping
+    if not (np.allclose(mapping.scale[:], 1.0) and np.allclose(mapping.rotation[:], 0.0)
+            and np.allclose(mapping.translation[:], 0.0)):
+        warn(f"{label}: its own texture mapping (node properties) is not supported; the sky is "
+             "read unmoved by it")
+
+
 def _environment_rotation(env, label, warn):
-    """The lookup rotation of an Environment Texture's Vector input: identity, or the rotation
-    of a Mapping node (its location and scale are not read) fed by nothing or by the
-    Generated coordinates."""
-    mapping, _ = _linked_node(env.inputs['Vector'])
+    """The lookup rotation of an Environment or Sky Texture's Vector input: identity, or the
+    rotation of a Mapping node (its location and scale are not read) fed by nothing or by the
+    Generated coordinates. A Vector input the node has turned off (a Nishita sky with its sun
+    disc has none: Blender hides it, and Cycles reads the view direction) is identity."""
+    vector = next((s for s in env.inputs if s.identifier == 'Vector'
+                   and getattr(s, 'enabled', True)), None)
+    mapping, _ = (None, None) if vector is None else _linked_node(vector)
     if mapping is None:
         return np.eye(3)
     if mapping.bl_idname != 'ShaderNodeMapping':
