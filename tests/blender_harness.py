@@ -41,6 +41,9 @@ SCENES = os.path.join(TESTS, "blender", "scenes.py")
 # keys of scenes.py's references (which hash scenes.py and render_scene.py) as they are.
 WORLD_SCRIPT = os.path.join(TESTS, "blender", "render_world_scene.py")
 WORLD_SCENES = os.path.join(TESTS, "blender", "world_scenes.py")
+# The scenes under a Sky Texture, likewise (they use world_scenes.py's Suzanne: keyed by both).
+SKY_SCRIPT = os.path.join(TESTS, "blender", "render_sky_scene.py")
+SKY_SCENES = os.path.join(TESTS, "blender", "sky_scenes.py")
 CACHE_DIR = os.path.join(TESTS, ".cache")
 OUT_DIR = os.path.join(TESTS, "out")
 FIGURES = os.path.join(OUT_DIR, "figures.txt")
@@ -53,7 +56,8 @@ RES = 256
 # are the same ones, for a third to a quarter of the time. Not the Cornell box lit by its
 # emissive quad: its error is mostly the lamp's edge pixels, twice the image's share at half
 # the resolution (5.2 % at 128 x 128, over the issue's 5 %, against 2.0 % at 256).
-SCENE_RES = {("blender3", scene): 128 for scene in ("world_suzanne", "world_hdri", "sky_room")}
+SCENE_RES = {("blender3", scene): 128 for scene in ("world_suzanne", "world_hdri", "sky_room",
+                                                   "sky_suzanne", "sky_suzanne_no_sun")}
 
 
 def res_for(blender, scene):
@@ -91,15 +95,24 @@ CYCLES_SAMPLES = {
     ("world_hdri", 1): 256,
     ("cornell_emitter", 1): 256,
     ("sky_room", 1): 1024,
+    # The Nishita sky: its sun's shadow and the sky's light, as world_hdri's.
+    ("sky_suzanne", 0): 256,
+    ("sky_suzanne", 1): 256,
+    ("sky_suzanne_no_sun", 0): 256,
 }
 
 
 @functools.lru_cache(maxsize=None)
-def world_scene_names():
-    """The scenes world_scenes.py builds (its build_<name> functions), read without bpy."""
+def scene_names(path):
+    """The scenes a scene file builds (its build_<name> functions), read without bpy."""
     import re  # noqa: PLC0415
-    with open(WORLD_SCENES) as f:
+    with open(path) as f:
         return frozenset(re.findall(r"^def build_(\w+)\(", f.read(), re.M))
+
+
+def world_scene_names():
+    """The scenes world_scenes.py builds."""
+    return scene_names(WORLD_SCENES)
 
 
 def _find_blenders():
@@ -202,6 +215,7 @@ def run_render(blender, scene, engine, res=RES, bounces=0, samples=64, settings=
             value = "true" if value else "false"
         args += ["--set", f"{key}={value}"]
     cmd = (script_command(blender, WORLD_SCRIPT, *args) if scene in world_scene_names()
+           else script_command(blender, SKY_SCRIPT, *args) if scene in scene_names(SKY_SCENES)
            else BLENDERS[blender] + args)
 
     def limit():
@@ -267,6 +281,9 @@ def cache_key(blender, scene, res, bounces, samples, seed):
                  script=_file_hash(SCRIPT))
     if scene in world_scene_names():  # its builder and script too (scenes.py's stay unkeyed)
         parts.update(world_scenes=_file_hash(WORLD_SCENES), world_script=_file_hash(WORLD_SCRIPT))
+    if scene in scene_names(SKY_SCENES):
+        parts.update(world_scenes=_file_hash(WORLD_SCENES), sky_scenes=_file_hash(SKY_SCENES),
+                     sky_script=_file_hash(SKY_SCRIPT))
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:24]
 
 
