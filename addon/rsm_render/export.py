@@ -687,8 +687,11 @@ def world_sky(world, warn):
     rotation = _environment_rotation(sky, label, warn)
     _sky_texture_mapping_unread(sky, label, warn)
     params = {name: float(getattr(sky, name)) for name in core.SKY_PARAMETERS}
-    if not all(math.isfinite(v) for v in params.values()) or not math.isfinite(strength):
-        warn(f"{label}: a non-finite (NaN or infinite) setting or strength; the world is black")
+    # Blender stores a NaN or infinite Strength as the largest float; the core takes a world
+    # up to 1e20 (csrc/rsm_validate.c).
+    if not all(math.isfinite(v) for v in params.values()) or not abs(strength) <= 1e20:
+        warn(f"{label}: a non-finite (NaN or infinite) setting, or a strength beyond 1e20; "
+             "the world is black")
         return 0.0, np.zeros((1, 1, 3), np.float32), rotation
     width, height = SKY_MAP_SIZE
     try:
