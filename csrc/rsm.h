@@ -308,7 +308,7 @@ double rsm_memory_estimate(const rsm_settings *settings, size_t n_vertices, size
    Angles in radians, as the node's properties. The disc is far smaller than a texel: a texel
    near it holds its mean radiance over the texel, which keeps the sun's power (rsm_sky.c). */
 typedef struct rsm_sky {
-    float sun_elevation;  /* [-pi/2, pi/2] */
+    float sun_elevation;  /* any finite angle, as Cycles wraps it */
     float sun_rotation;   /* the node's: the sun turned about +z from +y toward +x */
     float sun_size;       /* angular diameter, [0, pi/2] (Cycles draws at least 0.0005) */
     float sun_intensity;  /* the disc's multiplier, >= 0 */
@@ -332,6 +332,11 @@ enum { RSM_SKY_MAX_WIDTH = 16384 };
    the field). */
 rsm_status rsm_sky_map(const rsm_sky *sky, int width, int height, int threads, float *rgb,
                        rsm_sky_sun *sun, char *error);
+
+/* The Sky Texture node's Preetham sky, likewise (no sun disc): the sun toward sun_direction
+   (the node's, finite, any length but 0), turbidity finite in [0, 1000]. */
+rsm_status rsm_sky_preetham_map(const float sun_direction[3], float turbidity, int width,
+                                int height, int threads, float *rgb, char *error);
 
 #ifdef __cplusplus
 }

@@ -520,6 +520,32 @@ static PyObject *py_available_memory(PyObject *self, PyObject *args)
     return PyFloat_FromDouble(rsm_available_memory());
 }
 
+/* Borrows `out` as the writable float32 output of a sky map of width x height RGB texels
+   (released with b); NULL with the exception set if it is not one. */
+static float *borrow_sky_map(PyObject *out, int width, int height, buffers *b)
+{
+    PyObject *holder = PyDict_New();
+    if (!holder) return NULL;
+    if (PyDict_SetItemString(holder, "sky map", out) < 0) {
+        Py_DECREF(holder);
+        return NULL;
+    }
+    void *ptr;
+    size_t count;
+    int fail = get_array(holder, "sky map", "f", 4, 3, 1, b, &ptr, &count) < 0;
+    Py_DECREF(holder);
+    if (!fail && (width < 1 || height < 1 || count != (size_t)width * (size_t)height)) {
+        PyErr_Format(PyExc_ValueError, "the sky map holds %zu RGB texels, not %d x %d", count,
+                     width, height);
+        fail = 1;
+    }
+    if (fail) {
+        buffers_release(b);
+        return NULL;
+    }
+    return (float *)ptr;
+}
+
 /* sky_map(params, out, width, height, threads): rsm_sky_map into `out`, a writable
    C-contiguous float32 array of height x width x 3. params: a dict of rsm_sky's fields, every
    one of them (numbers; sun_disc true or false). Returns {'sun_direction', 'sun_irradiance'}. */
@@ -561,38 +587,44 @@ static PyObject *py_sky_map(PyObject *self, PyObject *args)
         if (i < sizeof fields / sizeof fields[0]) *fields[i] = (float)d;
         else sky.sun_disc = d != 0.0;
     }
-    PyObject *holder = PyDict_New();
-    if (!holder) return NULL;
-    if (PyDict_SetItemString(holder, "sky map", out_obj) < 0) {
-        Py_DECREF(holder);
-        return NULL;
-    }
     buffers b = {0};
-    void *ptr;
-    size_t count;
-    int fail = get_array(holder, "sky map", "f", 4, 3, 1, &b, &ptr, &count) < 0;
-    Py_DECREF(holder);
-    if (fail) {
-        buffers_release(&b);
-        return NULL;
-    }
-    if (width < 1 || height < 1 || count != (size_t)width * (size_t)height) {
-        buffers_release(&b);
-        PyErr_Format(PyExc_ValueError, "the sky map holds %zu RGB texels, not %d x %d", count,
-                     width, height);
-        return NULL;
-    }
+    float *pixels = borrow_sky_map(out_obj, width, height, &b);
+    if (!pixels) return NULL;
     char error[RSM_ERROR_LEN] = "";
     rsm_sky_sun sun;
     rsm_status st;
     Py_BEGIN_ALLOW_THREADS
-    st = rsm_sky_map(&sky, width, height, threads, (float *)ptr, &sun, error);
+    st = rsm_sky_map(&sky, width, height, threads, pixels, &sun, error);
     Py_END_ALLOW_THREADS
     buffers_release(&b);
     if (st != RSM_OK) return raise_status(st, error);
     return Py_BuildValue("{s:(fff),s:(fff)}", "sun_direction", sun.direction[0],
                          sun.direction[1], sun.direction[2], "sun_irradiance", sun.irradiance[0],
                          sun.irradiance[1], sun.irradiance[2]);
+}
+
+/* sky_preetham_map(sun_direction, turbidity, out, width, height, threads): the Preetham sky
+   (rsm_sky_preetham_map) into `out`, as sky_map. */
+static PyObject *py_sky_preetham_map(PyObject *self, PyObject *args)
+{
+    (void)self;
+    float d[3], turbidity;
+    PyObject *out_obj;
+    int width, height, threads;
+    if (!PyArg_ParseTuple(args, "(fff)fOiii", &d[0], &d[1], &d[2], &turbidity, &out_obj, &width,
+                          &height, &threads))
+        return NULL;
+    buffers b = {0};
+    float *pixels = borrow_sky_map(out_obj, width, height, &b);
+    if (!pixels) return NULL;
+    char error[RSM_ERROR_LEN] = "";
+    rsm_status st;
+    Py_BEGIN_ALLOW_THREADS
+    st = rsm_sky_preetham_map(d, turbidity, width, height, threads, pixels, error);
+    Py_END_ALLOW_THREADS
+    buffers_release(&b);
+    if (st != RSM_OK) return raise_status(st, error);
+    Py_RETURN_NONE;
 }
 
 static PyMethodDef methods[] = {
@@ -607,6 +639,9 @@ static PyMethodDef methods[] = {
     {"sky_map", py_sky_map, METH_VARARGS,
      "sky_map(params, out, width, height, threads) -> {'sun_direction', 'sun_irradiance'}\n"
      "Fills out (float32, height x width x 3) with the Nishita sky (csrc/rsm.h, rsm_sky_map)."},
+    {"sky_preetham_map", py_sky_preetham_map, METH_VARARGS,
+     "sky_preetham_map(sun_direction, turbidity, out, width, height, threads)\n"
+     "Fills out (float32, height x width x 3) with the Preetham sky (rsm_sky_preetham_map)."},
     {NULL, NULL, 0, NULL},
 };
 

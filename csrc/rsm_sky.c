@@ -364,7 +364,7 @@ rsm_status rsm_sky_map(const rsm_sky *sky, int width, int height, int threads, f
     if (!finite_in(sky->field, lo, hi))                                                              \
         return rsm_fail(&ctx, RSM_ERR_INVALID, "sky map: " #field " %g is not a finite value in [%g, %g]", \
                         (double)sky->field, (double)(lo), (double)(hi));
-    CHECK(sun_elevation, -0.5f * RSM_PI, 0.5f * RSM_PI)
+    CHECK(sun_elevation, -1e6f, 1e6f)
     CHECK(sun_rotation, -1e6f, 1e6f)
     CHECK(sun_size, 0.0f, 0.5f * RSM_PI)
     CHECK(sun_intensity, 0.0f, 1e30f)
@@ -377,6 +377,15 @@ rsm_status rsm_sky_map(const rsm_sky *sky, int width, int height, int threads, f
     sky_job job;
     memset(&job, 0, sizeof job);
     job.p = *sky;
+    /* Any elevation, as Cycles takes it (an animated sun may go round): wrapped into
+       [-pi, pi], and past a pole onto the other side, the rotation then half a turn on. */
+    float elevation = fmodf(sky->sun_elevation, 2.0f * RSM_PI), rotation = sky->sun_rotation;
+    if (fabsf(elevation) >= RSM_PI) elevation -= copysignf(2.0f * RSM_PI, elevation);
+    if (elevation >= 0.5f * RSM_PI || elevation <= -0.5f * RSM_PI) {
+        elevation = copysignf(RSM_PI, elevation) - elevation;
+        rotation += RSM_PI;
+    }
+    job.p.sun_elevation = elevation;
     /* Cycles' limits: below 1 m the model's numbers break down, above 60 km is space; a disc
        narrower than 0.0005 rad is drawn at that size. */
     job.p.altitude = clampf(sky->altitude, 1.0f, 59999.0f);
@@ -387,9 +396,9 @@ rsm_status rsm_sky_map(const rsm_sky *sky, int width, int height, int threads, f
     /* Cycles turns the node's rotation the other way before its shader reads it (measured
        against Cycles' panoramas: the sky matches with the angle negated). The sun is then at
        that elevation, turned about z from +y toward +x by the node's rotation. */
-    job.p.sun_rotation = -sky->sun_rotation;
+    job.p.sun_rotation = -rotation;
     const float ce = cosf(job.p.sun_elevation);
-    job.sun_dir = v3_make(ce * sinf(sky->sun_rotation), ce * cosf(sky->sun_rotation), sinf(job.p.sun_elevation));
+    job.sun_dir = v3_make(ce * sinf(rotation), ce * cosf(rotation), sinf(job.p.sun_elevation));
     job.half_angle = sky->sun_disc ? 0.5f * job.p.sun_size : -1.0f;
     const float half = 0.5f * job.p.sun_size;
     const float solid_angle = 2.0f * RSM_PI * (1.0f - cosf(half));
@@ -440,4 +449,103 @@ rsm_status rsm_sky_map(const rsm_sky *sky, int width, int height, int threads, f
         }
     }
     return RSM_OK;
+}
+
+/* ---------------------------------------------------------------------------------------
+ * The Preetham sky ("A Practical Analytic Model for Daylight", Preetham, Shirley and Smits
+ * 1999) as Cycles evaluates it: the Perez function of the view's zenith angle and its angle to
+ * the sun, for the luminance Y and the chromaticities x and y, each normalised by its value at
+ * the zenith and scaled by the zenith's value; Y scaled by 0.06; the view's zenith angle held
+ * just above the horizon (the ground shows the horizon's colour). No sun disc. */
+
+typedef struct preetham_job {
+    float theta_sun, phi_sun;        /* the sun's zenith angle and azimuth (atan2(y, x)) */
+    float zenith[3];                 /* Y, x, y at the zenith, over the Perez function there */
+    float perez[3][5];               /* Y, x, y coefficients */
+    float *rgb;
+    int width, height;
+} preetham_job;
+
+static float perez(const float *c, float theta, float gamma)
+{
+    const float cg = cosf(gamma);
+    return (1.0f + c[0] * expf(c[1] / cosf(theta))) * (1.0f + c[2] * expf(c[3] * gamma) + c[4] * cg * cg);
+}
+
+static rsm_status preetham_row_task(void *user, int64_t y, int thread)
+{
+    (void)thread;
+    const preetham_job *job = (const preetham_job *)user;
+    float *row = job->rgb + (size_t)y * (size_t)job->width * 3;
+    const float v = ((float)y + 0.5f) / (float)job->height;
+    for (int x = 0; x < job->width; x++) {
+        const v3 d = map_direction(((float)x + 0.5f) / (float)job->width, v);
+        float theta = acosf(clampf(d.z, -1.0f, 1.0f));
+        const float phi = atan2f(d.y, d.x);
+        const float cos_gamma = sinf(theta) * sinf(job->theta_sun) * cosf(job->phi_sun - phi) +
+                                cosf(theta) * cosf(job->theta_sun);
+        const float gamma = acosf(clampf(cos_gamma, -1.0f, 1.0f));
+        theta = fminf(theta, 0.5f * RSM_PI - 0.001f);
+        const float Y = job->zenith[0] * perez(job->perez[0], theta, gamma);
+        const float cx = job->zenith[1] * perez(job->perez[1], theta, gamma);
+        const float cy = job->zenith[2] * perez(job->perez[2], theta, gamma);
+        const float X = cy != 0.0f ? cx / cy * Y : 0.0f;
+        const float Z = cy != 0.0f && Y != 0.0f ? (1.0f - cx - cy) / cy * Y : 0.0f;
+        for (int k = 0; k < 3; k++)
+            row[3 * x + k] = fmaxf(0.0f, XYZ_TO_RGB[k][0] * X + XYZ_TO_RGB[k][1] * Y + XYZ_TO_RGB[k][2] * Z);
+    }
+    return RSM_OK;
+}
+
+rsm_status rsm_sky_preetham_map(const float sun_direction[3], float turbidity, int width,
+                                int height, int threads, float *rgb, char *error)
+{
+    rsm_ctx ctx;
+    memset(&ctx, 0, sizeof ctx);
+    ctx.threads = threads > 0 ? threads : rsm_cpu_count();
+    atomic_init(&ctx.cancelled, 0);
+    ctx.error = error;
+    if (error) error[0] = '\0';
+    if (!sun_direction || !rgb)
+        return rsm_fail(&ctx, RSM_ERR_INVALID, "sky map: the sun direction and the output are required");
+    if (width < 2 || width > RSM_SKY_MAX_WIDTH || height < 1 || height > RSM_SKY_MAX_WIDTH / 2)
+        return rsm_fail(&ctx, RSM_ERR_INVALID, "sky map: size %d x %d is outside 2..%d x 1..%d", width, height,
+                        RSM_SKY_MAX_WIDTH, RSM_SKY_MAX_WIDTH / 2);
+    if (!finite_in(turbidity, 0.0f, 1e3f))
+        return rsm_fail(&ctx, RSM_ERR_INVALID, "sky map: turbidity %g is not a finite value in [0, 1000]",
+                        (double)turbidity);
+    for (int k = 0; k < 3; k++)
+        if (!finite_in(sun_direction[k], -1e6f, 1e6f))
+            return rsm_fail(&ctx, RSM_ERR_INVALID, "sky map: sun_direction[%d] = %g is not finite", k,
+                            (double)sun_direction[k]);
+    const v3 sun = v3_normalize_or(v3_load(sun_direction), v3_make(0, 0, 0));
+    if (v3_len2(sun) == 0.0f)
+        return rsm_fail(&ctx, RSM_ERR_INVALID, "sky map: sun_direction has no length");
+
+    preetham_job job;
+    memset(&job, 0, sizeof job);
+    job.rgb = rgb;
+    job.width = width;
+    job.height = height;
+    const float theta = acosf(clampf(sun.z, -1.0f, 1.0f)), T = turbidity;
+    job.theta_sun = theta;
+    job.phi_sun = atan2f(sun.y, sun.x);
+    const float t2 = theta * theta, t3 = t2 * theta, T2 = T * T;
+    const float chi = (4.0f / 9.0f - T / 120.0f) * (RSM_PI - 2.0f * theta);
+    job.zenith[0] = 0.06f * ((4.0453f * T - 4.9710f) * tanf(chi) - 0.2155f * T + 2.4192f);
+    job.zenith[1] = (0.00166f * t3 - 0.00375f * t2 + 0.00209f * theta) * T2 +
+                    (-0.02903f * t3 + 0.06377f * t2 - 0.03202f * theta + 0.00394f) * T +
+                    (0.11693f * t3 - 0.21196f * t2 + 0.06052f * theta + 0.25886f);
+    job.zenith[2] = (0.00275f * t3 - 0.00610f * t2 + 0.00317f * theta) * T2 +
+                    (-0.04214f * t3 + 0.08970f * t2 - 0.04153f * theta + 0.00516f) * T +
+                    (0.15346f * t3 - 0.26756f * t2 + 0.06670f * theta + 0.26688f);
+    static const float A[3][5][2] = { /* each coefficient = a T + b, for Y, x and y */
+        {{0.1787f, -1.4630f}, {-0.3554f, 0.4275f}, {-0.0227f, 5.3251f}, {0.1206f, -2.5771f}, {-0.0670f, 0.3703f}},
+        {{-0.0193f, -0.2592f}, {-0.0665f, 0.0008f}, {-0.0004f, 0.2125f}, {-0.0641f, -0.8989f}, {-0.0033f, 0.0452f}},
+        {{-0.0167f, -0.2608f}, {-0.0950f, 0.0092f}, {-0.0079f, 0.2102f}, {-0.0441f, -1.6537f}, {-0.0109f, 0.0529f}}};
+    for (int c = 0; c < 3; c++) {
+        for (int i = 0; i < 5; i++) job.perez[c][i] = A[c][i][0] * T + A[c][i][1];
+        job.zenith[c] /= perez(job.perez[c], 0.0f, theta);
+    }
+    return rsm_parallel_for(&ctx, height, preetham_row_task, &job);
 }

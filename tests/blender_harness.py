@@ -57,7 +57,8 @@ RES = 256
 # emissive quad: its error is mostly the lamp's edge pixels, twice the image's share at half
 # the resolution (5.2 % at 128 x 128, over the 5 %, against 2.0 % at 256).
 SCENE_RES = {("blender3", scene): 128 for scene in ("world_suzanne", "world_hdri", "sky_room",
-                                                   "sky_suzanne", "sky_suzanne_no_sun")}
+                                                   "sky_suzanne", "sky_suzanne_no_sun",
+                                                   "sky_suzanne_preetham")}
 
 
 def res_for(blender, scene):
@@ -99,6 +100,7 @@ CYCLES_SAMPLES = {
     ("sky_suzanne", 0): 256,
     ("sky_suzanne", 1): 256,
     ("sky_suzanne_no_sun", 0): 256,
+    ("sky_suzanne_preetham", 0): 256,
 }
 
 

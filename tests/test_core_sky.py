@@ -1,7 +1,8 @@
-"""The Nishita sky's map (csrc/rsm_sky.c through core.sky_map), without Blender: its sun's power
-kept whatever the map's size, the disc symmetric about its sun and darker at its limb, the
-parameters each moving the sky the way the model says, the same texels for any thread count,
-and every refused input named. (Its agreement with Cycles' own sky, texel by texel, and with
+"""The Nishita and Preetham skies' maps (csrc/rsm_sky.c through core.sky_map and
+core.sky_preetham_map), without Blender: the Nishita sun's power kept whatever the map's size,
+its disc darker at its limb, the parameters each moving the sky the way the model says, an
+elevation past the pole wrapped as Cycles wraps it, the Preetham sky's symmetry and sun, the
+same texels for any thread count, and every refused input named. (Its agreement with Cycles' own sky, texel by texel, and with
 Cycles' renders under it are tests/test_cycles_sky.py's; see the README's figures.)"""
 
 import math
@@ -106,14 +107,51 @@ def test_parameters_move_the_sky():
     np.testing.assert_allclose(sym, sym[:, (127 - np.arange(256)) % 256], rtol=1e-4, atol=1e-6)
 
 
+def test_elevation_wraps_over_the_pole():
+    """An elevation past 90 degrees is the sun on the other side (Cycles wraps it so that an
+    animated sun can go round): elevation 180 - e at rotation r + 180 is elevation e at r."""
+    over = dict(DEFAULT, sun_elevation=math.pi - DEFAULT["sun_elevation"],
+                sun_rotation=DEFAULT["sun_rotation"] + math.pi)
+    a, info_a = core.sky_map(DEFAULT, 256, 128)
+    b, info_b = core.sky_map(over, 256, 128)
+    np.testing.assert_allclose(info_b["sun_direction"], info_a["sun_direction"], atol=1e-5)
+    np.testing.assert_allclose(b, a, rtol=2e-3, atol=1e-4)
+    c, _ = core.sky_map(dict(DEFAULT, sun_elevation=DEFAULT["sun_elevation"] + 4 * math.pi),
+                        256, 128)
+    np.testing.assert_allclose(c, a, rtol=2e-3, atol=1e-4)
+
+
+def test_preetham_sky():
+    """The Preetham sky: brightest toward its sun, mirror-symmetric about the sun's azimuth,
+    the ground lit, the direction's length not mattering; refused values named."""
+    sun = (0.0, 0.8, 0.6)  # toward +y: u = 0.25
+    m = core.sky_preetham_map(sun, 3.0, 256, 128)
+    assert np.all(np.isfinite(m)) and float(m.min()) >= 0.0
+    d, _ = _directions(256, 128)
+    assert d.reshape(-1, 3)[np.argmax(m[..., 1])] @ np.array(sun) > 0.97
+    np.testing.assert_allclose(m, m[:, (127 - np.arange(256)) % 256], rtol=1e-4, atol=1e-6)
+    # Below the horizon the zenith angle is held at the horizon's (the angle to the sun is not):
+    # no fade to black there, unlike Nishita's.
+    assert m[10].mean() > 0.5 * m[63].mean()
+    np.testing.assert_array_equal(core.sky_preetham_map((0.0, 4.0, 3.0), 3.0, 256, 128), m)
+    for direction, turbidity, name in (((0.0, 0.0, 0.0), 3.0, "no length"),
+                                       ((0.0, float("nan"), 1.0), 3.0, "sun_direction"),
+                                       ((0.0, 0.0, 1.0), float("inf"), "turbidity"),
+                                       ((0.0, 0.0, 1.0), -1.0, "turbidity")):
+        with pytest.raises(ValueError, match=name):
+            core.sky_preetham_map(direction, turbidity, 16, 8)
+
+
 def test_thread_count_does_not_change_the_texels():
     a, _ = core.sky_map(DEFAULT, 512, 256, threads=1)
     b, _ = core.sky_map(DEFAULT, 512, 256, threads=3)
     assert np.array_equal(a, b)
+    p = core.sky_preetham_map((0.3, -0.6, 0.5), 3.0, 512, 256, threads=1)
+    assert np.array_equal(p, core.sky_preetham_map((0.3, -0.6, 0.5), 3.0, 512, 256, threads=3))
 
 
 @pytest.mark.parametrize("name,value", [
-    ("sun_elevation", float("nan")), ("sun_elevation", 2.0), ("sun_size", -0.1),
+    ("sun_elevation", float("nan")), ("sun_elevation", 1e7), ("sun_size", -0.1),
     ("sun_size", 2.0), ("sun_intensity", float("inf")), ("sun_intensity", -1.0),
     ("altitude", float("nan")), ("air_density", -1.0), ("dust_density", 1e4),
     ("ozone_density", float("-inf")), ("sun_rotation", float("nan")),

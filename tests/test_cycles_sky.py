@@ -1,6 +1,6 @@
 """The Sky Texture node's Nishita sky against Cycles (tests/blender/sky_scenes.py): Suzanne on a
 plane under the sky and its sun, direct light only (Cycles with max_bounces 0) and with one
-bounce, and under the sky without its sun disc. The sky is the core's map of it
+bounce, under the sky without its sun disc, and under a Preetham sky. The sky is the core's map of it
 (csrc/rsm_sky.c), its sun found in the map and traced per pixel (csrc/rsm_world.h), the rest
 importance-sampled; the camera sees the map.
 
@@ -17,7 +17,7 @@ from test_cycles_world import _compare
 pytestmark = pytest.mark.blender
 
 
-@pytest.mark.parametrize("scene", ["sky_suzanne", "sky_suzanne_no_sun"])
+@pytest.mark.parametrize("scene", ["sky_suzanne", "sky_suzanne_no_sun", "sky_suzanne_preetham"])
 def test_sky_vs_cycles(blender, scene, cycles_reference, rsm):
     """The sky's light (and its sun's, shadowed) against Cycles with max_bounces 0."""
     _compare(f"sky_vs_cycles/{scene}", blender, scene, cycles_reference, rsm)

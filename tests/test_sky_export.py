@@ -2,7 +2,8 @@
 both Blenders: every Nishita input read (the map is the core's sky of the node's values), the
 Background's strength its multiplier, a Mapping node's rotation on a sky without its disc (and
 none where Blender turns the Vector input off, as Cycles then reads the view direction), the
-unsupported sky types and inputs warned about, and a non-finite strength read as a black world
+Preetham sky read (its sun direction and turbidity), Hosek-Wilkie and the
+unsupported inputs warned about, and a non-finite strength read as a black world
 with a warning."""
 
 import json
@@ -79,9 +80,17 @@ SCRIPT = textwrap.dedent('''
         background.inputs["Strength"].default_value = value
         read(name)
     background.inputs["Strength"].default_value = 1.0
-    for kind in ("PREETHAM", "HOSEK_WILKIE"):
-        sky.sky_type = kind
-        read(kind)
+    sky.sky_type = "PREETHAM"
+    sky.sun_direction = (0.3, -0.6, 0.5)
+    sky.turbidity = 3.5
+    d = read("PREETHAM")
+    expected = core.sky_preetham_map(tuple(sky.sun_direction), sky.turbidity,
+                                     *export.SKY_MAP_SIZE)
+    results["PREETHAM"]["map_equal"] = bool(np.array_equal(d["world_map"], expected))
+    sky.sun_direction = (0.0, 0.0, 0.0)
+    read("preetham_no_direction")
+    sky.sky_type = "HOSEK_WILKIE"
+    read("HOSEK_WILKIE")
     with open(out, "w") as f:
         json.dump(results, f)
     sys.stdout.flush()
@@ -127,7 +136,14 @@ def test_sky_export(blender, tmp_path):
         assert s["has_map"] and any("non-finite" in w for w in s["warnings"]), s
         np.testing.assert_allclose(s["world"], 0.0)
         np.testing.assert_allclose(s["background"], 0.0)
-    for kind, label in (("PREETHAM", "Preetham"), ("HOSEK_WILKIE", "Hosek-Wilkie")):
-        s = r[kind]
-        assert not s["has_map"]
-        assert any(label in w and "not supported" in w for w in s["warnings"]), s["warnings"]
+    # Preetham: the core's sky of the node's sun direction and turbidity; a direction of no
+    # length refused by the core, named in a warning, the world black.
+    p = r["PREETHAM"]
+    assert p["has_map"] and p["map_equal"] and not p["warnings"], p
+    np.testing.assert_allclose(p["world"], [1.0] * 3)
+    z = r["preetham_no_direction"]
+    assert any("sun_direction" in w for w in z["warnings"]), z["warnings"]
+    np.testing.assert_allclose(z["world"], 0.0)
+    h = r["HOSEK_WILKIE"]
+    assert not h["has_map"]
+    assert any("Hosek-Wilkie" in w and "not supported" in w for w in h["warnings"]), h["warnings"]

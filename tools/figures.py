@@ -110,6 +110,16 @@ def readme_block(table):
             + " and ".join(f"{_pct(e['measured']['core'])} ({what.replace('-', ' ')})"
                            for what, e in wall)
             + " of the exact form factor.", 95)]
+    sky = {k.split("/")[1]: c["metrics"] for k, c in cases.items() if k.startswith("sky_model/")}
+    if sky:
+        lines += ["", textwrap.fill(
+            "The core's Sky Texture maps against Cycles' own panoramas of the sky, direction by "
+            "direction (rel RMSE): Nishita at the node's defaults "
+            + _both(sky["nishita"]["rel_rmse"], _pct) + ", with every setting moved "
+            + _both(sky["nishita_settings"]["rel_rmse"], _pct) + ", Preetham "
+            + _both(sky["preetham"]["rel_rmse"], _pct) + "; the Nishita sun disc's irradiance, "
+            "Cycles' over the core's: "
+            + _both(sky["nishita_disc"]["irradiance_ratio"], lambda v: f"{v:.3f}") + ".", 95)]
     roof = cases.get("core/world_bounce_roof")
     if roof:
         v = roof["metrics"]["indirect_over_exact"]["measured"]["core"]

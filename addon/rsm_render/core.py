@@ -95,6 +95,16 @@ def sky_map(params, width, height, threads=0):
     return pixels, info
 
 
+def sky_preetham_map(sun_direction, turbidity, width, height, threads=0):
+    """The Sky Texture node's Preetham sky as an equirectangular world map, as sky_map's (no
+    sun disc): pixels float32 (height, width, 3). sun_direction: the node's (any length but
+    0); turbidity: the node's. Raises ValueError naming a refused value."""
+    pixels = np.zeros((int(height), int(width), 3), dtype=np.float32)
+    _core.sky_preetham_map(tuple(float(c) for c in sun_direction), float(turbidity), pixels,
+                           int(width), int(height), int(threads))
+    return pixels
+
+
 def handback_bytes(width, height, pass_channels=()):
     """What handing a render's pixels to Blender allocates beside the core: Blender's render
     result (4 floats of Combined per pixel and each pass's channels) and the engine's

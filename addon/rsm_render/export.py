@@ -662,40 +662,49 @@ def world_environment(world, warn):
     return max(strength, 0.0), np.maximum(rgb, 0.0).astype(np.float32), rotation
 
 
-# The Nishita sky's map: 2048 x 1024 texels (0.18 degrees each). Chosen by measurement on
-# tests/blender/sky_scenes.py's scenes (the sweep in tests/figures.json, "sky_map_size"): the
-# light is as accurate at 1024 x 512, but the camera sees the sky's map, and at 256 x 256 over
-# a 45 degree view a texel of 1024 x 512 spans two pixels.
+# The Sky Texture's map: 1024 x 512 texels (0.35 degrees each), chosen by measurement on
+# tests/blender/sky_scenes.py's scenes (README, "Sky Texture"): larger maps light the scene no
+# better and the sky is smooth enough for the camera at this size; only the sun disc, when in
+# view, is the map's texels rather than Cycles' sharp disc.
 SKY_MAP_SIZE = (1024, 512)
 
 
 def world_sky(world, warn):
     """(strength, pixels (H, W, 3) linear float32, rotation (3, 3)) of a world whose output is a
-    Background shader lit by a Sky Texture: the Nishita sky computed by the core as Cycles
-    shows it (csrc/rsm_sky.c), its sun disc in the map; None for any other world. The
-    Preetham and Hosek-Wilkie skies are not read (world_background warns and uses the
-    Background's own colour)."""
+    Background shader lit by a Sky Texture: the Nishita sky (with its sun disc) or the
+    Preetham sky, computed by the core as Cycles shows it (csrc/rsm_sky.c); None for any other
+    world. The Hosek-Wilkie sky is not read (world_background warns and uses the Background's
+    own colour): its model is tables of fitted coefficients, not a formula."""
     background, sky = _background_texture(world, 'ShaderNodeTexSky')
     if sky is None:
         return None
     label = f"World '{world.name}': sky texture '{sky.name}'"
-    if sky.sky_type != 'NISHITA':
+    if sky.sky_type not in ('NISHITA', 'PREETHAM'):
         warn(f"{label}: the {sky.sky_type.replace('_', '-').title()} sky is not supported "
-             "(only Nishita is); the Background's own colour is used instead")
+             "(Nishita and Preetham are); the Background's own colour is used instead")
         return None
     strength = _background_strength(background, label, warn)
     rotation = _environment_rotation(sky, label, warn)
     _sky_texture_mapping_unread(sky, label, warn)
-    params = {name: float(getattr(sky, name)) for name in core.SKY_PARAMETERS}
+    if sky.sky_type == 'NISHITA':
+        params = {name: float(getattr(sky, name)) for name in core.SKY_PARAMETERS}
+    else:
+        params = {"sun_direction": tuple(float(c) for c in sky.sun_direction),
+                  "turbidity": float(sky.turbidity)}
+    values = [v for p in params.values() for v in (p if isinstance(p, tuple) else (p,))]
     # Blender stores a NaN or infinite Strength as the largest float; the core takes a world
     # up to 1e20 (csrc/rsm_validate.c).
-    if not all(math.isfinite(v) for v in params.values()) or not abs(strength) <= 1e20:
+    if not all(math.isfinite(v) for v in values) or not abs(strength) <= 1e20:
         warn(f"{label}: a non-finite (NaN or infinite) setting, or a strength beyond 1e20; "
              "the world is black")
         return 0.0, np.zeros((1, 1, 3), np.float32), rotation
     width, height = SKY_MAP_SIZE
     try:
-        pixels, _ = core.sky_map(params, width, height)
+        if sky.sky_type == 'NISHITA':
+            pixels, _ = core.sky_map(params, width, height)
+        else:
+            pixels = core.sky_preetham_map(params["sun_direction"], params["turbidity"],
+                                           width, height)
     except ValueError as error:
         warn(f"{label}: {error}; the world is black")
         return 0.0, np.zeros((1, 1, 3), np.float32), rotation

@@ -1,4 +1,4 @@
-"""Test scenes under the Sky Texture node's Nishita sky (built with bpy alone, Blender 3.4 and
+"""Test scenes under the Sky Texture node's Nishita and Preetham skies (built with bpy alone, Blender 3.4 and
 4.5, factory startup).
 
 A file of its own, like world_scenes.py (whose Suzanne it uses): the Cycles references are
@@ -63,6 +63,20 @@ def build_sky_suzanne_no_sun(resolution):
     toward the sun, dim toward the zenith)."""
     info = _suzanne_on_plane(resolution)
     world_sky(False, SKY["strength_no_sun"])
+    return dict(info, sky=SKY)
+
+
+def build_sky_suzanne_preetham(resolution):
+    """The same under a Preetham sky (turbidity 3) with the sun where SKY's is: a soft sky,
+    brighter toward the sun, lit below the horizon too, and no disc."""
+    info = _suzanne_on_plane(resolution)
+    world_sky(False, 1.0)
+    sky = next(n for n in bpy.context.scene.world.node_tree.nodes
+               if n.bl_idname == "ShaderNodeTexSky")
+    sky.sky_type = "PREETHAM"
+    e, r = math.radians(SKY["sun_elevation_deg"]), math.radians(SKY["sun_rotation_deg"])
+    sky.sun_direction = (math.cos(e) * math.sin(r), math.cos(e) * math.cos(r), math.sin(e))
+    sky.turbidity = 3.0
     return dict(info, sky=SKY)
 
 
