@@ -8,7 +8,7 @@ The scene is a 10 m floor with two boxes on it seen from 4 m (tests/core_scenes.
 direct light and one bounce, the add-on's map size (export.SKY_MAP_SIZE, 1024 x 512); the sky
 is sky_scenes.py's (sun 30 degrees up, default densities, strength 0.05). The variants run in
 turns in one process, and the medians of their wall times on all cores (the core's own
-stats.time_total) and their ratios are printed.
+stats.time_total) and CPU times (all threads) and their ratios are printed.
 """
 
 import argparse
@@ -50,12 +50,15 @@ def scene():
 
 
 def timed(fn, repeat):
-    times = []
+    """Medians of the wall and the CPU time (all threads) of fn: on a shared machine the CPU
+    time is the steadier."""
+    wall, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def main():
@@ -67,7 +70,8 @@ def main():
         t = timed(lambda: core.sky_map(SKY, w, w // 2), args.repeat)
         tp = timed(lambda: core.sky_preetham_map((0.75, -0.43, 0.5), 3.0, w, w // 2),
                    args.repeat)
-        print(f"map {w} x {w // 2}: Nishita {t:.3f} s, Preetham {tp:.3f} s", flush=True)
+        print(f"map {w} x {w // 2}: Nishita {t[0]:.3f} s wall ({t[1]:.3f} s CPU), "
+              f"Preetham {tp[0]:.3f} s wall ({tp[1]:.3f} s CPU)", flush=True)
     sun_map, _ = core.sky_map(SKY, *MAP_SIZE)
     sky_map, _ = core.sky_map(dict(SKY, sun_disc=False), *MAP_SIZE)
     base = scene()
@@ -81,13 +85,15 @@ def main():
     times = {name: [] for name in variants}
     for _ in range(args.repeat):
         for name, sc in variants.items():
+            c0 = time.process_time()
             result = core.render(sc, settings, outputs=["combined"])
-            times[name].append(result["stats"]["time_total"])
-    medians = {name: statistics.median(t) for name, t in times.items()}
-    for name, m in medians.items():
+            times[name].append((result["stats"]["time_total"], time.process_time() - c0))
+    medians = {name: tuple(statistics.median(x) for x in zip(*t)) for name, t in times.items()}
+    for name, (wall, cpu) in medians.items():
         other = (f"constant = mean of {name}" if not name.startswith("constant") else None)
-        ratio = f"  {m / medians[other]:.2f} x its constant world" if other else ""
-        print(f"{name:32s} median {m:.3f} s{ratio}", flush=True)
+        ratio = (f"  {wall / medians[other][0]:.2f} x its constant world's wall, "
+                 f"{cpu / medians[other][1]:.2f} x its CPU" if other else "")
+        print(f"{name:32s} median {wall:.3f} s wall, {cpu:.3f} s CPU{ratio}", flush=True)
 
 
 if __name__ == "__main__":

@@ -302,7 +302,7 @@ double rsm_available_memory(void);
 double rsm_memory_estimate(const rsm_settings *settings, size_t n_vertices, size_t n_triangles,
                            size_t n_light_faces);
 
-/* The Sky Texture node's Nishita sky (Blender 2.90 to 4.5, Cycles' model) as an
+/* The Sky Texture node's Nishita sky (Cycles' model, as in Blender 3.4 and 4.5) as an
    equirectangular world map for rsm_scene.world_map (identity world_map_rotation): what Cycles
    shows in each direction, sky and sun disc, linear RGB, before the Background's strength.
    Angles in radians, as the node's properties. The disc is far smaller than a texel: a texel

@@ -1,7 +1,7 @@
-/* rsm_sky.c: the Sky Texture node's Nishita sky as an equirectangular world map (see rsm.h,
- * rsm_sky_map).
+/* rsm_sky.c: the Sky Texture node's Nishita and Preetham skies as equirectangular world maps
+ * (see rsm.h, rsm_sky_map and rsm_sky_preetham_map; Preetham at the end of the file).
  *
- * The model is Cycles' (Blender 2.90 to 4.5): single scattering of sunlight by air (Rayleigh)
+ * The Nishita model is Cycles' (as in Blender 3.4 and 4.5): single scattering of sunlight by air (Rayleigh)
  * and dust (Mie), with ozone absorption, integrated along the view ray in 32 segments over 21
  * wavelengths (380 to 780 nm) and turned into CIE XYZ by the colour matching functions; the
  * light reaching each segment is attenuated along the ray toward the sun, its optical depth
@@ -347,19 +347,28 @@ static rsm_status map_row_task(void *user, int64_t y, int thread)
 
 static int finite_in(float v, float lo, float hi) { return isfinite(v) && v >= lo && v <= hi; }
 
+/* Readies the context of a sky map's computation and checks its size and output. */
+static rsm_status sky_begin(rsm_ctx *ctx, int width, int height, int threads, const void *input,
+                            const float *rgb, char *error)
+{
+    memset(ctx, 0, sizeof *ctx);
+    ctx->threads = threads > 0 ? threads : rsm_cpu_count();
+    atomic_init(&ctx->cancelled, 0);
+    ctx->error = error;
+    if (error) error[0] = '\0';
+    if (!input || !rgb) return rsm_fail(ctx, RSM_ERR_INVALID, "sky map: the sky and the output are required");
+    if (width < 2 || width > RSM_SKY_MAX_WIDTH || height < 1 || height > RSM_SKY_MAX_WIDTH / 2)
+        return rsm_fail(ctx, RSM_ERR_INVALID, "sky map: size %d x %d is outside 2..%d x 1..%d", width, height,
+                        RSM_SKY_MAX_WIDTH, RSM_SKY_MAX_WIDTH / 2);
+    return RSM_OK;
+}
+
 rsm_status rsm_sky_map(const rsm_sky *sky, int width, int height, int threads, float *rgb,
                        rsm_sky_sun *sun, char *error)
 {
     rsm_ctx ctx;
-    memset(&ctx, 0, sizeof ctx);
-    ctx.threads = threads > 0 ? threads : rsm_cpu_count();
-    atomic_init(&ctx.cancelled, 0);
-    ctx.error = error;
-    if (error) error[0] = '\0';
-    if (!sky || !rgb) return rsm_fail(&ctx, RSM_ERR_INVALID, "sky map: the sky and the output are required");
-    if (width < 2 || width > RSM_SKY_MAX_WIDTH || height < 1 || height > RSM_SKY_MAX_WIDTH / 2)
-        return rsm_fail(&ctx, RSM_ERR_INVALID, "sky map: size %d x %d is outside 2..%d x 1..%d", width, height,
-                        RSM_SKY_MAX_WIDTH, RSM_SKY_MAX_WIDTH / 2);
+    const rsm_status begun = sky_begin(&ctx, width, height, threads, sky, rgb, error);
+    if (begun != RSM_OK) return begun;
 #define CHECK(field, lo, hi)                                                                         \
     if (!finite_in(sky->field, lo, hi))                                                              \
         return rsm_fail(&ctx, RSM_ERR_INVALID, "sky map: " #field " %g is not a finite value in [%g, %g]", \
@@ -501,16 +510,8 @@ rsm_status rsm_sky_preetham_map(const float sun_direction[3], float turbidity, i
                                 int height, int threads, float *rgb, char *error)
 {
     rsm_ctx ctx;
-    memset(&ctx, 0, sizeof ctx);
-    ctx.threads = threads > 0 ? threads : rsm_cpu_count();
-    atomic_init(&ctx.cancelled, 0);
-    ctx.error = error;
-    if (error) error[0] = '\0';
-    if (!sun_direction || !rgb)
-        return rsm_fail(&ctx, RSM_ERR_INVALID, "sky map: the sun direction and the output are required");
-    if (width < 2 || width > RSM_SKY_MAX_WIDTH || height < 1 || height > RSM_SKY_MAX_WIDTH / 2)
-        return rsm_fail(&ctx, RSM_ERR_INVALID, "sky map: size %d x %d is outside 2..%d x 1..%d", width, height,
-                        RSM_SKY_MAX_WIDTH, RSM_SKY_MAX_WIDTH / 2);
+    const rsm_status begun = sky_begin(&ctx, width, height, threads, sun_direction, rgb, error);
+    if (begun != RSM_OK) return begun;
     if (!finite_in(turbidity, 0.0f, 1e3f))
         return rsm_fail(&ctx, RSM_ERR_INVALID, "sky map: turbidity %g is not a finite value in [0, 1000]",
                         (double)turbidity);

@@ -173,6 +173,12 @@ def test_refused_sizes_and_arrays():
         _core.sky_map(DEFAULT, np.zeros((4, 8, 3), np.float64), 8, 4, 0)
     with pytest.raises(ValueError, match="exactly"):
         _core.sky_map(dict(DEFAULT, extra=1.0), np.zeros((4, 8, 3), np.float32), 8, 4, 0)
+    with pytest.raises(ValueError, match="sun_size"):
+        _core.sky_map(dict(DEFAULT, sun_size="wide"), np.zeros((4, 8, 3), np.float32), 8, 4, 0)
+    with pytest.raises(ValueError, match="altitude"):  # beyond a float: not converted
+        _core.sky_map(dict(DEFAULT, altitude=1e39), np.zeros((4, 8, 3), np.float32), 8, 4, 0)
+    with pytest.raises(TypeError):
+        _core.sky_preetham_map((0.0, 1.0), 3.0, np.zeros((4, 8, 3), np.float32), 8, 4, 0)
     read_only = np.zeros((4, 8, 3), np.float32)
     read_only.flags.writeable = False
     with pytest.raises(ValueError, match="writable"):

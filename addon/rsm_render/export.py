@@ -575,8 +575,8 @@ def world_radiance(world, warn):
     Direct): both the world's Background shader, each turned off by the world's ray
     visibility in Cycles (World > Settings > Ray Visibility: Camera, Diffuse). A Background
     whose colour is an Environment Texture (equirectangular, optionally through a Mapping
-    node's rotation) or a Nishita Sky Texture gives "world_map" and "world_map_rotation", and
-    the two become the map's multipliers (the Strength)."""
+    node's rotation) or a Nishita or Preetham Sky Texture (world_sky) gives "world_map" and
+    "world_map_rotation", and the two become the map's multipliers (the Strength)."""
     environment = world_environment(world, warn)
     if environment is None:
         environment = world_sky(world, warn)
@@ -698,17 +698,28 @@ def world_sky(world, warn):
         warn(f"{label}: a non-finite (NaN or infinite) setting, or a strength beyond 1e20; "
              "the world is black")
         return 0.0, np.zeros((1, 1, 3), np.float32), rotation
-    width, height = SKY_MAP_SIZE
-    try:
-        if sky.sky_type == 'NISHITA':
-            pixels, _ = core.sky_map(params, width, height)
-        else:
-            pixels = core.sky_preetham_map(params["sun_direction"], params["turbidity"],
-                                           width, height)
-    except ValueError as error:
-        warn(f"{label}: {error}; the world is black")
-        return 0.0, np.zeros((1, 1, 3), np.float32), rotation
+    key = (sky.sky_type, tuple(sorted(params.items())), SKY_MAP_SIZE)
+    pixels = _SKY_CACHE.get(key)
+    if pixels is None:
+        width, height = SKY_MAP_SIZE
+        try:
+            if sky.sky_type == 'NISHITA':
+                pixels, _ = core.sky_map(params, width, height)
+            else:
+                pixels = core.sky_preetham_map(params["sun_direction"], params["turbidity"],
+                                               width, height)
+        except ValueError as error:
+            warn(f"{label}: {error}; the world is black")
+            return 0.0, np.zeros((1, 1, 3), np.float32), rotation
+        pixels.flags.writeable = False  # shared by the renders that reuse it
+        _SKY_CACHE.clear()
+        _SKY_CACHE[key] = pixels
     return max(strength, 0.0), pixels, rotation
+
+
+# The last sky computed, by its settings: the viewport and an animation whose sky does not
+# change render again without computing it again (a tenth to a third of a second).
+_SKY_CACHE = {}
 
 
 def _sky_texture_mapping_unread(sky, label, warn):

@@ -90,27 +90,19 @@ static void expect_refused(rsm_sky s, const char *field)
 
 static void test_validation(void)
 {
-    rsm_sky s = default_sky();
-    s.sun_elevation = NAN;
-    expect_refused(s, "sun_elevation");
-    s = default_sky();
-    s.sun_size = -1.0f;
-    expect_refused(s, "sun_size");
-    s = default_sky();
-    s.sun_intensity = INFINITY;
-    expect_refused(s, "sun_intensity");
-    s = default_sky();
-    s.altitude = NAN;
-    expect_refused(s, "altitude");
-    s = default_sky();
-    s.air_density = -0.5f;
-    expect_refused(s, "air_density");
-    s = default_sky();
-    s.dust_density = 1e9f;
-    expect_refused(s, "dust_density");
-    s = default_sky();
-    s.ozone_density = NAN;
-    expect_refused(s, "ozone_density");
+    rsm_sky s;
+#define REFUSED(field, value)                                                               \
+    s = default_sky();                                                                       \
+    s.field = value;                                                                         \
+    expect_refused(s, #field);
+    REFUSED(sun_elevation, NAN)
+    REFUSED(sun_size, -1.0f)
+    REFUSED(sun_intensity, INFINITY)
+    REFUSED(altitude, NAN)
+    REFUSED(air_density, -0.5f)
+    REFUSED(dust_density, 1e9f)
+    REFUSED(ozone_density, NAN)
+#undef REFUSED
     s = default_sky();
     float out[8 * 4 * 3];
     char error[RSM_ERROR_LEN] = "";
