@@ -19,7 +19,8 @@ import numpy as np
 
 W, H = 512, 256
 # name -> (samples, the Sky Texture's settings). The disc needs many samples: it covers one or
-# two pixels, whose box filter Cycles estimates by the share of samples that hit it.
+# two pixels, whose box filter Cycles estimates by the share of samples that hit it; only the
+# pixels within SUN_BORDER of the sun's are rendered for it (the others are black).
 SKIES = {
     "nishita": (16, dict(sky_type="NISHITA", sun_disc=False, sun_elevation=0.5236,
                          sun_rotation=1.0)),
@@ -31,6 +32,23 @@ SKIES = {
     "preetham": (16, dict(sky_type="PREETHAM", sun_direction=(0.3, -0.6, 0.5),
                           turbidity=3.0)),
 }
+
+
+SUN_BORDER = 10  # pixels (0.7 degrees each)
+
+
+def sun_border(scene, directions, settings):
+    """Limit the render to the pixels around a Nishita sun's direction."""
+    e, r = settings["sun_elevation"], settings["sun_rotation"]
+    sun = np.array([math.cos(e) * math.sin(r), math.cos(e) * math.cos(r), math.sin(e)])
+    d = directions / np.linalg.norm(directions, axis=-1, keepdims=True)
+    y, x = np.unravel_index(np.argmax(d @ sun), d.shape[:2])  # row 0 at the bottom
+    scene.render.use_border = True
+    scene.render.use_crop_to_border = False
+    scene.render.border_min_x = max(x - SUN_BORDER, 0) / W
+    scene.render.border_max_x = min(x + SUN_BORDER + 1, W) / W
+    scene.render.border_min_y = max(y - SUN_BORDER, 0) / H
+    scene.render.border_max_y = min(y + SUN_BORDER + 1, H) / H
 
 
 def setup():
@@ -94,7 +112,10 @@ def main():
         for key, value in settings.items():
             setattr(sky, key, value)
         tree.links.new(sky.outputs["Color"], background.inputs["Color"])
+        if settings.get("sun_disc"):
+            sun_border(scene, results["directions"], settings)
         results[name] = render(scene, samples, tmp)
+        scene.render.use_border = False
         tree.nodes.remove(sky)
     np.savez(out, skies=json.dumps({k: v[1] for k, v in SKIES.items()}), **results)
     sys.stdout.flush()
