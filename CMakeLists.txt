@@ -55,6 +55,7 @@ add_library(rsm_core STATIC
   csrc/rsm_world.c
   csrc/rsm_sky.c
   csrc/rsm_light_grid.c
+  csrc/rsm_coverage.c
   csrc/rsm_emission.c
   csrc/rsm_world_stage.c
   csrc/rsm_emission_stage.c)

@@ -53,15 +53,19 @@ static memory_parts memory_estimate(const rsm_settings *s, size_t n_vertices, si
     /* Camera visibility buffer: triangle id and two barycentrics per sample, and the raster's
        depth scratch (16 rows per thread, at most one float per sample). */
     m.camera = samples * 16.0;
-    /* Per pixel: the output planes (21 floats), the indirect light's scratch (3), the
-       coarse interpolation grid and per-row sums. */
-    m.camera += px * (24.0 * 4.0) + px / ((double)s->interp_step * (double)s->interp_step) * 44.0 +
+    /* Per pixel: the output planes (21 floats), the indirect light's scratch (3), an
+       emitter's edge classes (a byte), the coarse interpolation grid and per-row sums. */
+    m.camera += px * (24.0 * 4.0 + 1.0) + px / ((double)s->interp_step * (double)s->interp_step) * 44.0 +
                 (double)s->height * 64.0 + (double)s->samples * 8.0 + 4096.0;
     /* The world's light (counted whether the world lights the scene or not): its planes (3
        floats per pixel for the sky, 3 for a map's sun), its grid and its per-row counters; the
        emitters' light: a plane and per-row counters. */
     m.camera += px * 36.0 + px / ((double)s->interp_step * (double)s->interp_step) * 41.0 +
                 2.0 * (double)s->height * 40.0;
+    /* Its pilot: a row of the guide's cells (doubles) and two counters per row of it, and the
+       guide's distribution. */
+    m.camera += (double)rsm_world_pilot_rows(s->width, s->height) * (RSM_WORLD_GUIDE_CELLS * 8.0 + 16.0) +
+                (RSM_WORLD_GUIDE_CELLS + 7.0 * RSM_WORLD_GUIDE_G + 1.0) * 4.0;
     /* Per light face: the shadow depth and triangles stay while the RSMs are made (RSM texels
        are 32 bytes), and the largest face's visibility buffer is alive while it renders. */
     const double sm = (double)s->shadow_map_size * (double)s->shadow_map_size;
