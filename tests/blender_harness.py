@@ -96,7 +96,8 @@ CYCLES_SAMPLES = {
     ("world_hdri", 1): 256,
     ("cornell_emitter", 1): 256,
     ("sky_room", 1): 1024,
-    # The Sky Texture (sky_scenes.py): the Nishita sun's shadow and the skies' light, as world_hdri's.
+    # The Sky Texture (sky_scenes.py): the Nishita sun's shadow and the skies' light, as
+    # world_hdri's.
     ("sky_suzanne", 0): 256,
     ("sky_suzanne", 1): 256,
     ("sky_suzanne_no_sun", 0): 256,

@@ -2,8 +2,9 @@
 core.sky_preetham_map), without Blender: the Nishita sun's power kept whatever the map's size,
 its disc darker at its limb, the parameters each moving the sky the way the model says, an
 elevation past the pole wrapped as Cycles wraps it, the Preetham sky's symmetry and sun, the
-same texels for any thread count, and every refused input named. (Its agreement with Cycles' own sky, texel by texel, and with
-Cycles' renders under it are tests/test_cycles_sky.py's; see the README's figures.)"""
+same texels for any thread count, and every refused input named. (The maps' agreement with
+Cycles' own skies, direction by direction, is tests/test_sky_model.py's, and with Cycles'
+renders under them tests/test_cycles_sky.py's; see the README's figures.)"""
 
 import math
 
@@ -80,8 +81,9 @@ def test_disc_limb_darkening_and_intensity():
 
 def test_parameters_move_the_sky():
     """Each parameter as the model has it: a lower sun reddens its light, more air dims the
-    sun, brightens the sky overhead and reddens the horizon, no air and no dust leave a black sky and the sun's full light, the
-    sky is black far below the horizon and mirror-symmetric about the sun's azimuth."""
+    sun, brightens the sky overhead and reddens the horizon, no air and no dust leave a black
+    sky and the sun's full light, the sky is black far below the horizon and mirror-symmetric
+    about the sun's azimuth."""
     base, info = core.sky_map(DEFAULT, 256, 128)
     low = core.sky_map(dict(DEFAULT, sun_elevation=math.radians(3.0)), 8, 4)[1]
     s, lo = np.array(info["sun_irradiance"]), np.array(low["sun_irradiance"])

@@ -1,14 +1,13 @@
-"""The Sky Texture node's Nishita sky against Cycles (tests/blender/sky_scenes.py): Suzanne on a
-plane under the sky and its sun, direct light only (Cycles with max_bounces 0) and with one
-bounce, under the sky without its sun disc, and under a Preetham sky. The sky is the core's map of it
-(csrc/rsm_sky.c), its sun found in the map and traced per pixel (csrc/rsm_world.h), the rest
-importance-sampled; the camera sees the map.
+"""The Sky Texture node's Nishita sky against Cycles (tests/blender/sky_scenes.py): Suzanne on
+a plane under the sky and its sun, direct light only (Cycles with max_bounces 0) and with one
+bounce, under the sky without its sun disc, and under a Preetham sky. The sky is the core's map
+of it (csrc/rsm_sky.c), its sun found in the map and traced per pixel (csrc/rsm_world.h), the
+rest importance-sampled; the camera sees the map.
 
 Blender 4.5 renders them at 256 x 256, Blender 3.4 at 128 x 128, as the other world-lit scenes
 (blender_harness.SCENE_RES). The thresholds are the measured figures of tests/figures.json plus
-their margins, and the issue's target (|bias| <= 1 %, relative RMSE <= 5 % with the
-reference's noise taken out) is asserted beside them (test_cycles_world._compare).
-"""
+their margins, and the issue's target (|bias| <= 1 %, relative RMSE <= 5 % with the reference's
+noise taken out) is asserted beside them (test_cycles_world._compare)."""
 
 import pytest
 
