@@ -50,11 +50,15 @@ add_library(rsm_core STATIC
   csrc/rsm_interp.c
   csrc/rsm_bounces.c
   csrc/rsm_render.c
+  csrc/rsm_plan.c
+  csrc/rsm_occluders.c
   csrc/rsm_texture.c
   csrc/rsm_bsdf.c
   csrc/rsm_rays.c
   csrc/rsm_world.c
+  csrc/rsm_sky.c
   csrc/rsm_light_grid.c
+  csrc/rsm_coverage.c
   csrc/rsm_emission.c
   csrc/rsm_world_stage.c
   csrc/rsm_emission_stage.c)

@@ -306,6 +306,8 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "bounce_emitters", PyBool_FromLong(st->bounce_emitters)) < 0 ||
         put(d, "bounce_rays", PyLong_FromLongLong(st->bounce_rays)) < 0 ||
         put(d, "world_rays", PyLong_FromLongLong(st->world_rays)) < 0 ||
+        put(d, "world_guided", PyBool_FromLong(st->world_guided)) < 0 ||
+        put(d, "world_free_share", PyFloat_FromDouble((double)st->world_free_share)) < 0 ||
         put(d, "emitter_rays", PyLong_FromLongLong(st->emitter_rays)) < 0 ||
         put(d, "triangles_drawn", PyLong_FromLongLong(st->triangles_drawn)) < 0 ||
         put(d, "threads", PyLong_FromLong(st->threads)) < 0 ||
@@ -525,6 +527,113 @@ static PyObject *py_available_memory(PyObject *self, PyObject *args)
     return PyFloat_FromDouble(rsm_available_memory());
 }
 
+/* Borrows `out` as the writable float32 output of a sky map of width x height RGB texels
+   (released with b); NULL with the exception set if it is not one. */
+static float *borrow_sky_map(PyObject *out, int width, int height, buffers *b)
+{
+    PyObject *holder = PyDict_New();
+    if (!holder) return NULL;
+    if (PyDict_SetItemString(holder, "sky map", out) < 0) {
+        Py_DECREF(holder);
+        return NULL;
+    }
+    void *ptr;
+    size_t count;
+    int fail = get_array(holder, "sky map", "f", 4, 3, 1, b, &ptr, &count) < 0;
+    Py_DECREF(holder);
+    if (!fail && (width < 1 || height < 1 || count != (size_t)width * (size_t)height)) {
+        PyErr_Format(PyExc_ValueError, "the sky map holds %zu RGB texels, not %d x %d", count,
+                     width, height);
+        fail = 1;
+    }
+    if (fail) {
+        buffers_release(b);
+        return NULL;
+    }
+    return (float *)ptr;
+}
+
+/* sky_map(params, out, width, height, threads): rsm_sky_map into `out`, a writable
+   C-contiguous float32 array of height x width x 3. params: a dict of rsm_sky's fields, every
+   one of them (numbers; sun_disc true or false). Returns {'sun_direction', 'sun_irradiance'}. */
+static PyObject *py_sky_map(PyObject *self, PyObject *args)
+{
+    (void)self;
+    PyObject *params, *out_obj;
+    int width, height, threads;
+    if (!PyArg_ParseTuple(args, "OOiii", &params, &out_obj, &width, &height, &threads)) return NULL;
+    if (!PyDict_Check(params)) {
+        PyErr_SetString(PyExc_TypeError, "sky parameters must be a dict");
+        return NULL;
+    }
+    rsm_sky sky;
+    memset(&sky, 0, sizeof sky);
+    static const char *names[] = {"sun_elevation", "sun_rotation", "sun_size", "sun_intensity",
+                                  "altitude", "air_density", "dust_density", "ozone_density",
+                                  "sun_disc"};
+    float *fields[] = {&sky.sun_elevation, &sky.sun_rotation, &sky.sun_size, &sky.sun_intensity,
+                       &sky.altitude, &sky.air_density, &sky.dust_density, &sky.ozone_density};
+    if (PyDict_Size(params) != (Py_ssize_t)(sizeof names / sizeof names[0])) {
+        PyErr_SetString(PyExc_ValueError, "sky parameters must be exactly sun_elevation, "
+                        "sun_rotation, sun_size, sun_intensity, altitude, air_density, "
+                        "dust_density, ozone_density and sun_disc");
+        return NULL;
+    }
+    for (size_t i = 0; i < sizeof names / sizeof names[0]; i++) {
+        PyObject *v = PyDict_GetItemString(params, names[i]);
+        if (!v || !PyNumber_Check(v) || PyComplex_Check(v)) {
+            PyErr_Format(PyExc_ValueError, "sky parameter %s must be given as a number", names[i]);
+            return NULL;
+        }
+        double d = PyFloat_AsDouble(v);
+        if (d == -1.0 && PyErr_Occurred()) return NULL;
+        if (!(fabs(d) <= (double)FLT_MAX)) { /* NaN, infinite or beyond a float */
+            PyErr_Format(PyExc_ValueError, "sky parameter %s = %R is not a finite float", names[i], v);
+            return NULL;
+        }
+        if (i < sizeof fields / sizeof fields[0]) *fields[i] = (float)d;
+        else sky.sun_disc = d != 0.0;
+    }
+    buffers b = {0};
+    float *pixels = borrow_sky_map(out_obj, width, height, &b);
+    if (!pixels) return NULL;
+    char error[RSM_ERROR_LEN] = "";
+    rsm_sky_sun sun;
+    rsm_status st;
+    Py_BEGIN_ALLOW_THREADS
+    st = rsm_sky_map(&sky, width, height, threads, pixels, &sun, error);
+    Py_END_ALLOW_THREADS
+    buffers_release(&b);
+    if (st != RSM_OK) return raise_status(st, error);
+    return Py_BuildValue("{s:(fff),s:(fff)}", "sun_direction", sun.direction[0],
+                         sun.direction[1], sun.direction[2], "sun_irradiance", sun.irradiance[0],
+                         sun.irradiance[1], sun.irradiance[2]);
+}
+
+/* sky_preetham_map(sun_direction, turbidity, out, width, height, threads): the Preetham sky
+   (rsm_sky_preetham_map) into `out`, as sky_map. */
+static PyObject *py_sky_preetham_map(PyObject *self, PyObject *args)
+{
+    (void)self;
+    float d[3], turbidity;
+    PyObject *out_obj;
+    int width, height, threads;
+    if (!PyArg_ParseTuple(args, "(fff)fOiii", &d[0], &d[1], &d[2], &turbidity, &out_obj, &width,
+                          &height, &threads))
+        return NULL;
+    buffers b = {0};
+    float *pixels = borrow_sky_map(out_obj, width, height, &b);
+    if (!pixels) return NULL;
+    char error[RSM_ERROR_LEN] = "";
+    rsm_status st;
+    Py_BEGIN_ALLOW_THREADS
+    st = rsm_sky_preetham_map(d, turbidity, width, height, threads, pixels, error);
+    Py_END_ALLOW_THREADS
+    buffers_release(&b);
+    if (st != RSM_OK) return raise_status(st, error);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"available_memory", py_available_memory, METH_NOARGS,
      "available_memory() -> bytes this process can still allocate (MemAvailable and its memory "
@@ -534,6 +643,12 @@ static PyMethodDef methods[] = {
      "Renders into the float32 arrays of `planes` (see rsm_render/core.py for the layout)."},
     {"check_size", py_check_size, METH_VARARGS,
      "check_size(width, height, settings): raise MemoryError if the render would not fit."},
+    {"sky_map", py_sky_map, METH_VARARGS,
+     "sky_map(params, out, width, height, threads) -> {'sun_direction', 'sun_irradiance'}\n"
+     "Fills out (float32, height x width x 3) with the Nishita sky (csrc/rsm.h, rsm_sky_map)."},
+    {"sky_preetham_map", py_sky_preetham_map, METH_VARARGS,
+     "sky_preetham_map(sun_direction, turbidity, out, width, height, threads)\n"
+     "Fills out (float32, height x width x 3) with the Preetham sky (rsm_sky_preetham_map)."},
     {NULL, NULL, 0, NULL},
 };
 

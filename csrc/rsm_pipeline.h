@@ -8,6 +8,7 @@
 #include "rsm_bsdf.h"
 #include "rsm_emission.h"
 #include "rsm_interp.h"
+#include "rsm_occluders.h"
 #include "rsm_shadow.h"
 #include "rsm_world.h"
 
@@ -64,6 +65,7 @@ typedef struct render_state {
     int use_emitters;           /* the plan: emissive surfaces light the scene */
     rsm_emitters emitters;
     float *emit_direct;         /* 3 per pixel: their diffuse radiance (shadowed), or NULL */
+    unsigned char *edge_classes; /* per pixel, with an emitter: rsm_coverage_classes; or NULL */
     int64_t *emit_rows;         /* 4 per camera row: the emitters' pass's counters */
     double world_bound, emit_bound; /* the plan: the most radiance the world's, the emitters'
                                    light adds to a pixel directly (albedo_max x their brightest
@@ -76,6 +78,9 @@ typedef struct render_state {
     rsm_bounds *groups;         /* boxes of runs of triangles, for the plan's bounds */
     uint32_t *order;            /* the triangles in the runs' order (along a Morton curve) */
     size_t n_groups;
+    rsm_occluders occluders;    /* the plan's proof that closed surfaces hide a light */
+    int *light_hidden;          /* the plan: per light, the planes that prove it hidden, or 0 */
+    int occluders_sealed;       /* the plan: the region around the view closes */
     rsm_stats *stats;           /* may be NULL */
 } render_state;
 

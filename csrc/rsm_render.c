@@ -7,17 +7,14 @@
  * resolve the pixels (box filter). Each stage is a parallel loop whose tasks own their output
  * rows. */
 #include <float.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 
 #include "rsm_pipeline.h"
+#include "rsm_coverage.h"
+#include "rsm_plan.h"
 #include "rsm_texture.h"
 #include "rsm_validate.h"
-
-/* Sun RSMs cover what the camera sees grown by this share of its extent on each side: bounce
-   light comes from surfaces near the visible ones. */
-#define SUN_RSM_GROW 0.5f
 
 static rsm_status visible_row_task(void *user, int64_t y, int thread)
 {
@@ -364,6 +361,41 @@ static v3 dense_point(int x, int y, int g, int q)
                    (float)y + ((float)(q / g) + 0.5f) / (float)g, 0.0f);
 }
 
+/* The fragments' shares of pixel (x, y) measured finer (rsm_coverage.h), its candidate
+   triangles those of its camera samples and its eight neighbours'. */
+static void edge_coverage(const render_state *rs, int x, int y, const fragment *frag, int n_frag,
+                          float *weight, float *rest_weight)
+{
+    const rsm_scene *sc = rs->scene;
+    const int W = rs->cam.width, H = rs->cam.height, spp = rs->cam.spp;
+    int32_t tri[RSM_COVERAGE_MAX];
+    int of[RSM_COVERAGE_MAX], count[RSM_MAX_AA], n_tri = 0;
+    for (int i = 0; i < n_frag; i++) {
+        tri[n_tri] = frag[i].tri;
+        of[n_tri++] = i;
+        count[i] = frag[i].n;
+    }
+    for (int dy = -1; dy <= 1; dy++)
+        for (int dx = -1; dx <= 1; dx++) {
+            const int px = x + dx, py = y + dy;
+            if ((dx == 0 && dy == 0) || px < 0 || py < 0 || px >= W || py >= H) continue;
+            const int32_t *t = rs->vb.tri + ((int64_t)py * W + px) * spp;
+            for (int k = 0; k < spp && n_tri < RSM_COVERAGE_MAX; k++) {
+                if (t[k] < 0 || is_holdout(sc, t[k])) continue;
+                int seen = 0;
+                for (int j = 0; j < n_tri && !seen; j++) seen = tri[j] == t[k];
+                if (seen) continue;
+                /* Counted for the pixel's fragment of the same material, if it has one. */
+                int to = -1;
+                for (int i = 0; i < n_frag && to < 0; i++)
+                    if (sc->tri_material[frag[i].tri] == sc->tri_material[t[k]]) to = i;
+                tri[n_tri] = t[k];
+                of[n_tri++] = to;
+            }
+        }
+    rsm_pixel_coverage(sc, &rs->cam, x, y, tri, of, n_tri, count, n_frag, spp, weight, rest_weight);
+}
+
 /* Direct light and emission of one row, and every output plane (the indirect light of each
    pixel comes from indirect_row_task, or is zero when nothing is gathered). Per fragment the
    unshadowed irradiance of each light part is computed once; the shadow test is made for each
@@ -394,6 +426,18 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
         if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
         const int64_t e0 = ((int64_t)y * W + x) * spp;
         const int n_frag = pixel_fragments(rs, e0, frag, of);
+        /* Each fragment's weight in camera samples, and the rest's (the background's): their
+           counts, or at an emitter's edge their shares of the pixel measured finer. */
+        float weight[RSM_MAX_AA], rest_weight = (float)spp, rest_scale = 1.0f;
+        for (int i = 0; i < n_frag; i++) {
+            weight[i] = (float)frag[i].n;
+            rest_weight -= weight[i];
+        }
+        if (rs->edge_classes && rsm_coverage_at_edge(rs->edge_classes, W, cam->height, x, (int)y)) {
+            const float rest_count = rest_weight;
+            edge_coverage(rs, x, (int)y, frag, n_frag, weight, &rest_weight);
+            rest_scale = rest_count > 0.0f ? rest_weight / rest_count : 0.0f;
+        }
         float combined[4] = {0, 0, 0, 0}, direct[3] = {0, 0, 0};
         float emission[3] = {0, 0, 0}, albedo_sum[3] = {0, 0, 0}, normal[3] = {0, 0, 0};
         float glossy[3] = {0, 0, 0}, glossy_color[3] = {0, 0, 0};
@@ -407,8 +451,8 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                     }
             for (int k = 0; k < spp; k++) {
                 if (of[k] != SAMPLE_BACKGROUND) continue;
-                if (rs->has_background) add3(combined, seen);
-                combined[3] += 1.0f;
+                if (rs->has_background) add3(combined, v3_mul(seen, rest_scale));
+                combined[3] += rest_scale;
             }
         }
         /* Z as Cycles writes it: the depth of the pixel's first camera sample (a jittered
@@ -568,11 +612,14 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                 for (int j = 0; j < n_s; j++) E_sum = v3_add(E_sum, E_sample[j]);
                 L_direct = v3_hadamard(v3_load(sc->mat_albedo + 3 * m), E_sum);
             }
-            L_direct = v3_mul(L_direct, RSM_INV_PI);
-            const v3 Le = rs->has_emission ? v3_mul(v3_load(sc->mat_emission + 3 * m), n)
+            /* Sums over the fragment's samples, to its weight. */
+            const float share = weight[i], scale = share / n;
+            L_direct = v3_mul(L_direct, RSM_INV_PI * scale);
+            rho_sum = v3_mul(rho_sum, scale);
+            const v3 Le = rs->has_emission ? v3_mul(v3_load(sc->mat_emission + 3 * m), share)
                                            : v3_make(0, 0, 0);
             add3(combined, v3_add(L_direct, Le));
-            combined[3] += n;
+            combined[3] += share;
             add3(direct, L_direct);
             add3(emission, Le);
             if (lobe) rho_sum = v3_mul(rho_sum, rsm_lobe_diffuse_color(lobe, cos_v));
@@ -580,11 +627,12 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
             if (specular) {
                 v3 L_gloss = v3_make(0, 0, 0);
                 for (int j = 0; j < n_s; j++) L_gloss = v3_add(L_gloss, S_sample[j]);
+                L_gloss = v3_mul(L_gloss, scale);
                 add3(combined, L_gloss);
                 add3(glossy, L_gloss);
-                add3(glossy_color, v3_mul(rsm_lobe_glossy_color(lobe, base, cos_v), n));
+                add3(glossy_color, v3_mul(rsm_lobe_glossy_color(lobe, base, cos_v), share));
             }
-            add3(normal, v3_mul(s.n, n));
+            add3(normal, v3_mul(s.n, share));
         }
         const size_t p = (size_t)y * W + x;
         const float *indirect = rs->indirect ? rs->indirect + 3 * p : NULL;
@@ -622,119 +670,6 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
     return RSM_OK;
 }
 
-/* Appends a sentence to a plan's reason (cap chars), after "; " when it holds one already. */
-static void append_reason(char *r, size_t cap, const char *fmt, va_list ap)
-{
-    size_t used = strlen(r);
-    if (used > 0 && used + 2 < cap) {
-        memcpy(r + used, "; ", 3);
-        used += 2;
-    }
-    if (used + 1 >= cap) return;
-    vsnprintf(r + used, cap - used, fmt, ap);
-}
-
-/* Adds a sentence to light l's plan: what was skipped and why. */
-static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 3, 4)))
-#endif
-    ;
-static void plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
-{
-    if (!stats || l >= RSM_MAX_LIGHTS_PLAN) return;
-    va_list ap;
-    va_start(ap, fmt);
-    append_reason(stats->plan[l].reason, sizeof stats->plan[l].reason, fmt, ap);
-    va_end(ap);
-}
-
-void rsm_stage_reason(char *reason, const char *fmt, ...)
-{
-    if (!reason) return;
-    va_list ap;
-    va_start(ap, fmt);
-    append_reason(reason, sizeof ((rsm_stats *)0)->world_reason, fmt, ap);
-    va_end(ap);
-}
-_Static_assert(sizeof ((rsm_stats *)0)->world_reason == sizeof ((rsm_stats *)0)->emit_reason,
-               "rsm_stage_reason writes either");
-
-/* Runs of triangle groups one task boxes (rsm_triangle_group_bounds). */
-enum { GROUP_TASK = 256 };
-
-static rsm_status group_bounds_task(void *user, int64_t i, int thread)
-{
-    (void)thread;
-    render_state *rs = (render_state *)user;
-    const size_t g0 = (size_t)i * GROUP_TASK;
-    const size_t g1 = g0 + GROUP_TASK < rs->n_groups ? g0 + GROUP_TASK : rs->n_groups;
-    for (size_t g = g0; g < g1; g++)
-        rs->groups[g] = rsm_triangle_group_bounds(rs->scene, rs->order, g);
-    return RSM_OK;
-}
-
-/* The plan of light l: what it gets and why. A task per light, writing only light l's entries
-   (its bound over every triangle is the plan's one cost that grows with the scene). */
-static rsm_status plan_light_task(void *user, int64_t index, int thread)
-{
-    render_state *rs = (render_state *)user;
-    const rsm_scene *scene = rs->scene;
-    const rsm_settings *set = rs->set;
-    rsm_stats *stats = rs->stats;
-    const int l = (int)index, force = set->force_all;
-    rsm_light *L = &rs->lights[l];
-    rsm_light_load(scene->lights + (size_t)RSM_LIGHT_STRIDE * l, L);
-    rs->n_parts[l] = rsm_light_parts(L, &rs->part[l * RSM_MAX_PARTS]);
-    rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
-    if (!(v3_max3(L->power) > 0.0f)) {
-        plan_reason(stats, l, "no power (colour or energy is zero): nothing rendered");
-        return RSM_OK;
-    }
-    if (L->type == RSM_LIGHT_AREA && !(L->area > 0.0f)) {
-        plan_reason(stats, l, "area light of zero size emits nothing: nothing rendered");
-        return RSM_OK;
-    }
-    if (rs->visible.empty && !force) {
-        plan_reason(stats, l, "the camera sees no surface: nothing rendered");
-        return RSM_OK;
-    }
-    if (force || rsm_light_reaches(L, rs->world, rs->visible)) {
-        rs->light_direct[l] = 1;
-        if (plan) plan->direct = 1;
-        if (L->use_shadow)
-            rs->light_shadow[l] = 1;
-        else
-            plan_reason(stats, l, "shadows off for this light: no shadow map");
-    } else {
-        plan_reason(stats, l, "reaches nothing the camera sees: no direct light, no shadow map");
-    }
-    if (!set->indirect) {
-        plan_reason(stats, l, "indirect light off: no RSM");
-        return RSM_OK;
-    }
-    if (!L->use_rsm) {
-        plan_reason(stats, l, "RSM off for this light");
-        return RSM_OK;
-    }
-    const double bound = rsm_rsm_bounce_bound(rs->ctx, thread, scene, rs->groups, rs->order, L,
-                                              rs->world, rs->visible, SUN_RSM_GROW, rs->albedo_max);
-    if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
-    rs->light_bound[l] = bound;
-    if (plan) {
-        plan->map_size = L->map_size > 0 ? L->map_size : set->map_size;
-        plan->bounce_bound = bound;
-    }
-    if (!force && !(bound >= (double)set->prune_radiance)) {
-        plan_reason(stats, l, "its bounce adds at most %.3g to a pixel, below %.3g: no RSM",
-                    bound, (double)set->prune_radiance);
-        return RSM_OK;
-    }
-    rs->light_rsm[l] = 1;
-    if (plan) plan->gather = 1;
-    return RSM_OK;
-}
-
 static void free_state(rsm_ctx *ctx, render_state *rs)
 {
     rsm_vbuffer_free(ctx, &rs->vb);
@@ -766,6 +701,8 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->tri_plane);
     rsm_free(ctx, rs->groups);
     rsm_free(ctx, rs->order);
+    rsm_occluders_free(ctx, &rs->occluders);
+    rsm_free(ctx, rs->light_hidden);
     rsm_free(ctx, rs->row_bounds);
     rsm_free(ctx, rs->row_evals);
     rsm_free(ctx, rs->row_interp);
@@ -779,6 +716,7 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_emitters_free(ctx, &rs->emitters);
     rsm_free(ctx, rs->emit_direct);
     rsm_free(ctx, rs->emit_rows);
+    rsm_free(ctx, rs->edge_classes);
     rsm_free(ctx, rs->world_rows);
 }
 
@@ -957,24 +895,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     rs.visible = visible;
     rs.albedo_max = albedo_max;
     rs.stats = stats;
-    rs.n_groups = (scene->n_triangles + RSM_GROUP_TRIANGLES - 1) / RSM_GROUP_TRIANGLES;
-    rs.groups = rsm_alloc(&ctx, rs.n_groups, sizeof(rsm_bounds));
-    rs.order = rsm_alloc(&ctx, scene->n_triangles, sizeof(uint32_t));
-    if (!rs.groups || !rs.order) {
-        st = RSM_ERR_NOMEM;
-        goto done;
-    }
-    /* Runs of triangles near each other in space, whatever order the mesh lists them in. */
-    st = rsm_triangle_spatial_order(&ctx, scene, world, rs.order);
-    if (st != RSM_OK) goto done;
-    st = rsm_parallel_for(&ctx, ((int64_t)rs.n_groups + GROUP_TASK - 1) / GROUP_TASK,
-                          group_bounds_task, &rs);
-    if (st != RSM_OK) goto done;
-    st = rsm_parallel_for(&ctx, rs.n_lights, plan_light_task, &rs);
-    if (st != RSM_OK) goto done;
-    st = rsm_world_plan(&rs);
-    if (st != RSM_OK) goto done;
-    st = rsm_emitters_plan(&rs);
+    st = rsm_plan_render(&rs);
     if (st != RSM_OK) goto done;
     const double t_plan = rsm_now() - t0;
     const int force = set->force_all;
@@ -1011,13 +932,13 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             if (plan) plan->shadow_views = faces;
             if (stats) stats->faces_rendered += faces;
             if (faces < cube_faces)
-                plan_reason(stats, l, "%d of %d shadow faces see nothing visible: not rendered",
+                rsm_plan_reason(stats, l, "%d of %d shadow faces see nothing visible: not rendered",
                             cube_faces - faces, cube_faces);
         }
         if (rs.light_rsm[l]) {
             double tr = rsm_now();
             const int size = L->map_size > 0 ? L->map_size : set->map_size;
-            st = rsm_rsm_build(&ctx, scene, rs.lobes, L, size, world, visible, SUN_RSM_GROW, !force, &rs.rsm[l]);
+            st = rsm_rsm_build(&ctx, scene, rs.lobes, L, size, world, visible, RSM_SUN_RSM_GROW, !force, &rs.rsm[l]);
             t_rsm += rsm_now() - tr;
             if (st != RSM_OK) goto done;
             if (stats) stats->faces_rendered += rs.rsm[l].views.n;
@@ -1180,9 +1101,19 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     }
     if (stats) stats->time_bounces += rsm_now() - t0;
 
-    /* 11. Direct light, emission and the pixels of every plane. */
+    /* 11. Direct light, emission and the pixels of every plane (at an emitter's edge in view,
+       each surface's share of the pixel measured finer: rsm_coverage.h). */
     t0 = rsm_now();
     rsm_progress_stage(&ctx, 0.85f, 0.15f);
+    if (rs.has_emission) {
+        rs.edge_classes = rsm_alloc(&ctx, (size_t)set->width * H, 1);
+        if (!rs.edge_classes) {
+            st = RSM_ERR_NOMEM;
+            goto done;
+        }
+        st = rsm_coverage_classes(&ctx, scene, &rs.cam, &rs.vb, rs.edge_classes);
+        if (st != RSM_OK) goto done;
+    }
     st = rsm_parallel_for(&ctx, H, shade_row_task, &rs);
     if (st != RSM_OK) goto done;
     if (stats) {
