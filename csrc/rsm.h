@@ -161,8 +161,9 @@ typedef struct rsm_scene {
     const int32_t *mat_texture;   /* n_materials texture indices, -1 for none: the albedo is
                                      mat_albedo x the texture at the point's UV */
     const int32_t *mat_flags;     /* n_materials RSM_MAT_* bits */
-    const float *mat_bsdf;        /* n_materials x RSM_BSDF_STRIDE: each material's diffuse
-                                     lobe (NULL: Lambert's everywhere) */
+    const float *mat_bsdf;        /* n_materials x RSM_BSDF_STRIDE: what each material
+                                     reflects besides its diffuse colour (RSM_BSDF_COLUMNS;
+                                     NULL: Lambert's diffuse everywhere, no specular) */
     const int32_t *textures;      /* n_textures x RSM_TEXTURE_STRIDE */
     size_t n_textures;
     const float *tex_pixels;      /* n_texels x 3 RGB in [0, 1] of all textures (linear, or

@@ -107,8 +107,8 @@ static double next_bound(const float *flux, int n_sides, float area, float albed
    along the running sum of areas (systematic sampling, so a triangle of a tenth of the area
    gets a tenth of the points, give or take one), and inside its triangle at the k-th point of
    the R2 sequence (Roberts 2018), folded into the triangle. Each gets both sides. */
-static rsm_status place(rsm_ctx *ctx, const rsm_scene *sc, int n_points, uint32_t seed,
-                        side *sides, float *area_each)
+static rsm_status place(rsm_ctx *ctx, const rsm_scene *sc, const rsm_lobe *lobes, int n_points,
+                        uint32_t seed, side *sides, float *area_each)
 {
     const size_t nt = sc->n_triangles;
     double *cdf = rsm_alloc(ctx, nt + 1, sizeof(double));
@@ -141,7 +141,10 @@ static rsm_status place(rsm_ctx *ctx, const rsm_scene *sc, int n_points, uint32_
         const v3 c = v3_load(sc->positions + 3 * (size_t)tri[2]);
         const v3 p = v3_add(a, v3_add(v3_mul(v3_sub(b, a), b1), v3_mul(v3_sub(c, a), b2)));
         const v3 n = v3_normalize_or(v3_cross(v3_sub(b, a), v3_sub(c, a)), v3_make(0, 0, 1));
-        const v3 albedo = rsm_albedo_at(sc, (int32_t)t, b1, b2);
+        v3 albedo = rsm_albedo_at(sc, (int32_t)t, b1, b2);
+        /* What a lobe other than Lambert's reflects of light from every direction, toward
+           every direction (rsm_lobe_diffuse_mean). */
+        if (lobes) albedo = v3_mul(albedo, rsm_lobe_diffuse_mean(&lobes[sc->tri_material[t]]));
         sides[2 * k] = (side){p, n, albedo, (int32_t)t};
         sides[2 * k + 1] = (side){p, v3_neg(n), albedo, (int32_t)t};
     }
@@ -169,7 +172,8 @@ static void say_what_bounced(rsm_bounces *out, int n_rsm, const rsm_bounce_seed 
              n_rsm > 0 && out->seeded ? " and " : "", seeded);
 }
 
-rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm *const *rsm,
+rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_lobe *lobes,
+                             const rsm_rsm *const *rsm,
                              int n_rsm, const rsm_gather_params *gather,
                              rsm_gather_scratch *scratch, const rsm_bounce_seed *direct,
                              int max_bounces, int n_points, uint32_t seed, float albedo_max,
@@ -223,7 +227,7 @@ rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm
     rsm_texel *lit = (rsm_texel *)(((uintptr_t)lit_block + 31u) & ~(uintptr_t)31u);
     out->point = (rsm_texel *)(((uintptr_t)out->block + 31u) & ~(uintptr_t)31u);
     float area;
-    st = place(ctx, scene, n_points, seed, sides, &area);
+    st = place(ctx, scene, lobes, n_points, seed, sides, &area);
     if (st != RSM_OK) goto done;
     if (!(area > 0.0f) || !isfinite(area)) { /* every triangle degenerate: nothing to bounce off */
         snprintf(out->why, sizeof out->why, "%d bounce%s: the surfaces have no area to bounce from",

@@ -25,6 +25,7 @@
 #ifndef RSM_BOUNCES_H
 #define RSM_BOUNCES_H
 
+#include "rsm_bsdf.h"
 #include "rsm_gather.h"
 
 /* The light of pass 0: the irradiance, W/m^2, at point p with normal n (the side being lit;
@@ -65,8 +66,9 @@ typedef struct rsm_bounces {
    second bounce nor pass 0's can reach `prune` by these bounds, no point is placed at all.
    `gather` holds the maps' gather (its rays give the visibility; its points are not read);
    `scratch` one per thread, each holding rsm_gather_capacity(rsm, n_rsm, gather) + 2 n_points
-   samples. */
-rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_rsm *const *rsm,
+   samples. `lobes`: the materials' lobes (rsm_lobes_prepare), NULL for Lambert's everywhere. */
+rsm_status rsm_bounces_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_lobe *lobes,
+                             const rsm_rsm *const *rsm,
                              int n_rsm, const rsm_gather_params *gather,
                              rsm_gather_scratch *scratch, const rsm_bounce_seed *direct,
                              int max_bounces, int n_points, uint32_t seed, float albedo_max,

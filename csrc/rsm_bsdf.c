@@ -1,4 +1,4 @@
-/* rsm_bsdf.c: the diffuse lobes (rsm_bsdf.h). */
+/* rsm_bsdf.c: the materials' lobes, diffuse and specular (rsm_bsdf.h). */
 #include "rsm_bsdf.h"
 
 #include <math.h>
@@ -244,6 +244,11 @@ float rsm_lobe_diffuse_color(const rsm_lobe *lb, float cos_v)
     return lb->diffuse_scale * table_at(lb->layer, cos_v);
 }
 
+float rsm_lobe_diffuse_mean(const rsm_lobe *lb)
+{
+    return lb->albedo_mean * lb->diffuse_scale * lb->layer_mean;
+}
+
 float rsm_lobe_diffuse_max(const rsm_lobe *lb)
 {
     return rsm_diffuse_albedo_max(lb->model, lb->roughness) * lb->diffuse_scale;
@@ -352,6 +357,14 @@ static void prepare_lobe(const float *row, rsm_lobe *lb)
         lb->f0 = tint;
         reflects = v3_max3(tint) > 0.0f;
     }
+    /* a(V)'s cosine-weighted mean, 2 x the integral of a mu (the midpoint rule over 64
+       cosines: a is a polynomial of degree 7 in mu, smooth). */
+    double mean = 0.0;
+    for (int i = 0; i < 64; i++) {
+        const float mu = ((float)i + 0.5f) / 64.0f;
+        mean += (double)rsm_diffuse_albedo(lb->model, lb->roughness, mu) * mu;
+    }
+    lb->albedo_mean = lb->model == RSM_DIFFUSE_LAMBERT ? 1.0f : (float)(2.0 * mean / 64.0);
     lb->F0_eta = f0_from_ior(lb->eta);
     if (spec == RSM_SPEC_NONE || !(lb->weight > 0.0f) || !reflects) return;
     integrate_tables(lb);

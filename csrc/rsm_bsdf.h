@@ -76,6 +76,7 @@ typedef struct rsm_lobe {
     float s[RSM_LOBE_MU]; /* PRINCIPLED_4: the dielectric's lobe-averaged s at each view cosine */
     float layer[RSM_LOBE_MU]; /* what the diffuse keeps under the dielectric (PRINCIPLED_4; else 1) */
     float layer_mean;     /* its cosine-weighted mean over the view directions */
+    float albedo_mean;    /* the diffuse lobe's a(V), likewise */
 } rsm_lobe;
 
 /* Every material's lobes (n_materials of them, from the caller's allocator), or *out = NULL
@@ -89,6 +90,9 @@ float rsm_lobe_diffuse(const rsm_lobe *lobe, float cos_l, float cos_v, float cos
 float rsm_lobe_diffuse_view(const rsm_lobe *lobe, float cos_v);
 /* ... of the light from L, toward every direction (an RSM texel). */
 float rsm_lobe_diffuse_out(const rsm_lobe *lobe, float cos_l);
+/* ... of light from every direction alike, toward every direction (its cosine-weighted mean
+   over both: a bounce point's reflectance). */
+float rsm_lobe_diffuse_mean(const rsm_lobe *lobe);
 /* The largest of these over every direction. */
 float rsm_lobe_diffuse_max(const rsm_lobe *lobe);
 /* What the diffuse colour is multiplied by toward V: Cycles' Diffuse Color is the base

@@ -1037,7 +1037,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     double first_bound = 0.0;
     for (int l = 0; l < rs.n_lights; l++)
         if (rs.light_rsm[l]) first_bound += rs.light_bound[l];
-    st = rsm_bounces_build(&ctx, scene, rs.rsm_list, rs.n_rsm, &rs.gather, rs.scratch,
+    st = rsm_bounces_build(&ctx, scene, rs.lobes, rs.rsm_list, rs.n_rsm, &rs.gather, rs.scratch,
                            seeded ? &seed : NULL, further ? set->bounces : 1, set->bounce_points,
                            (uint32_t)set->seed, albedo_max, force ? INFINITY : first_bound,
                            prune, &rs.bounces);

@@ -306,3 +306,17 @@ def test_diffuse_only_materials_skip_the_specular_work():
     assert r["glossy_direct"].max() == 0.0 and r["glossy_color"].max() == 0.0
     rows[0] = core.bsdf_row(roughness=0.5, spec_model=core.SPEC_PRINCIPLED_4)
     assert core.render(dict(sc, mat_bsdf=rows), settings)["stats"]["plan_specular"] == 1
+
+
+def test_metal_bounces_nothing():
+    """A room all of metal (4.x's Principled, Metallic 1): no diffuse, so neither the RSMs'
+    bounce nor the further bounces' points carry any light (specular in the bounce is not
+    rendered); its direct light is the highlights alone."""
+    sc = cs.cornell_box("spot")
+    rows = np.stack([core.bsdf_row(roughness=0.4, spec_model=core.SPEC_PRINCIPLED_4,
+                                   metallic=1.0)] * 3)
+    r = core.render(dict(sc, mat_bsdf=rows), {"width": 48, "height": 48, "indirect": 1,
+                                               "samples": 64, "bounces": 4, "force_all": 1})
+    assert r["indirect"].max() == 0.0 and r["direct"].max() == 0.0 and r["albedo"].max() == 0.0
+    assert r["glossy_direct"].max() > 0.0
+    assert np.array_equal(r["combined"][..., :3], r["glossy_direct"] + r["emission"])
