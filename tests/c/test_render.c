@@ -519,6 +519,70 @@ static void test_null_planes(void)
     tu_image_free(&ref);
 }
 
+/* Every lobe of mat_bsdf in the Cornell box (its four materials: 4.x's Principled metal and
+   dielectric with Multiscatter GGX, 3.x's Principled over Burley's diffuse, the Glossy BSDF, the
+   lamp diffuse), four bounces: every plane finite and non-negative (the glossy ones too), some
+   specular light, and a NaN roughness refused by name. */
+static void test_specular_lobes(void)
+{
+    tu_scene s;
+    cornell(&s);
+    rsm_settings set;
+    cornell_settings(&set);
+    set.bounces = 4;
+    float rows[4][RSM_BSDF_STRIDE];
+    memset(rows, 0, sizeof rows);
+    for (int m = 0; m < 4; m++) {
+        rows[m][RSM_B_spec_weight] = 1.0f;
+        rows[m][RSM_B_specular] = 0.5f;
+        rows[m][RSM_B_ior] = 1.5f;
+        rows[m][RSM_B_tint_r] = rows[m][RSM_B_tint_g] = rows[m][RSM_B_tint_b] = 1.0f;
+    }
+    rows[0][RSM_B_spec_model] = RSM_SPEC_PRINCIPLED_4;
+    rows[0][RSM_B_roughness] = 0.3f;
+    rows[0][RSM_B_metallic] = 0.5f;
+    rows[0][RSM_B_multiscatter] = 1.0f;
+    rows[1][RSM_B_model] = RSM_DIFFUSE_BURLEY;
+    rows[1][RSM_B_spec_model] = RSM_SPEC_PRINCIPLED_3;
+    rows[1][RSM_B_roughness] = 0.6f;
+    rows[2][RSM_B_spec_model] = RSM_SPEC_GLOSSY_4;
+    rows[2][RSM_B_roughness] = 0.1f;
+    rsm_scene sc = tu_scene_view(&s);
+    CHECK_INT_EQ((int)sc.n_materials, 4);
+    sc.mat_bsdf = &rows[0][0];
+    tu_image im;
+    tu_image_alloc(&im, set.width, set.height);
+    const size_t n = (size_t)set.width * set.height * 3;
+    float *gd = malloc(n * sizeof(float)), *gc = malloc(n * sizeof(float));
+    if (!gd || !gc) tu_abort("out of memory for the glossy planes");
+    im.out.glossy_direct = gd;
+    im.out.glossy_color = gc;
+    char error[RSM_ERROR_LEN];
+    rsm_stats stats;
+    rsm_status st = rsm_render(&sc, &set, &im.out, &stats, NULL, error);
+    CHECK_STATUS(st, RSM_OK, error);
+    if (st == RSM_OK) {
+        double glossy = 0.0;
+        int bad = 0;
+        for (size_t i = 0; i < n; i++) {
+            bad += !(gd[i] >= 0.0f && gd[i] < 1e30f) || !(gc[i] >= 0.0f && gc[i] <= 1.0f + 1e-6f);
+            glossy += gd[i];
+        }
+        for (int p = 0; p < TU_N_PLANES; p++)
+            for (size_t i = 0; i < tu_plane_len(&im, p); i++) bad += !isfinite(im.plane[p][i]);
+        CHECK_INT_EQ(bad, 0);
+        CHECK_MSG(glossy > 0.0, "no specular light");
+        CHECK_INT_EQ(stats.plan_specular, 3);
+    }
+    rows[2][RSM_B_roughness] = NAN;
+    st = rsm_render(&sc, &set, &im.out, NULL, NULL, error);
+    CHECK_STATUS(st, RSM_ERR_INVALID, error);
+    if (st == RSM_ERR_INVALID) CHECK_HAS(error, "mat_bsdf[2].roughness");
+    free(gd);
+    free(gc);
+    tu_image_free(&im);
+}
+
 /* Cancelling from the progress callback: RSM_ERR_CANCELLED soon after, the callback on the
    calling thread with fractions in [0, 1] that never go back. */
 typedef struct progress_log {
@@ -687,6 +751,7 @@ int main(void)
     RUN(test_gather_converges_to_brute_force);
     RUN(test_spot_rsm_flux);
     RUN(test_null_planes);
+    RUN(test_specular_lobes);
     RUN(test_cancel);
     RUN(test_progress_monotonic);
     RUN(test_hidden_light_changes_nothing);
