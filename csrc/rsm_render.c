@@ -303,12 +303,13 @@ static v3 pixel_background(const render_state *rs, int x, int y)
 /* A highlight narrower than the camera samples' spacing is integrated over the pixel on a
    denser grid: G x G points, G from the lobe's width (alpha, in normal angle) against how
    much the normal turns across a pixel (the triangle's corner normals' largest difference
-   over its size on screen), so that about 20 points fall across one alpha of it (measured:
-   16 camera samples leave 31 % relative RMSE against Cycles on a roughness-0.2 metal sphere
-   70 pixels wide, 256 leave 3 %). Each point belongs to the fragment whose triangle holds it
+   over its size on screen), so that about 20 points fall across one alpha of it (measured on
+   a roughness-0.2 metal sphere 70 pixels wide: the 16 camera samples alone leave 31 % relative
+   RMSE against Cycles, 256 leave 3 %, the grid at 16 samples 2 %). Each point belongs to the fragment whose triangle holds it
    (or, between the fragments' triangles, comes nearest to holding it: a triangle no sample hit
    is continued by its neighbours' normals), and the pixel's covered samples are shared among
-   the fragments by their points: a highlight across a triangle's edge is split by area. */
+   the fragments by their points: a highlight across a triangle's edge is split by area, and a
+   fragment that owns no point adds no specular (its area went to the owners). */
 enum { DENSE_MAX = 16 };
 
 typedef struct dense_tri {
@@ -568,6 +569,8 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                         const float share = (float)dense_samples / (float)(dense_total * n_s);
                         const v3 Es = v3_hadamard(E_in, v3_mul(fsum, share));
                         for (int j = 0; j < n_s; j++) Es_sample[j] = Es;
+                    } else if (specular && g_dense) { /* its share went to the points' owners */
+                        for (int j = 0; j < n_s; j++) Es_sample[j] = v3_make(0, 0, 0);
                     } else if (specular) { /* unshadowed for now; the shadow test's weights follow */
                         for (int j = 0; j < n_s; j++)
                             Es_sample[j] = v3_hadamard(E_in, rsm_lobe_specular(lobe, base, n_sample[j],

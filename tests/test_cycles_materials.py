@@ -52,10 +52,9 @@ SPHERE_REL_RMSE_TARGET = 0.05
 SPHERE_ROUGHNESS = (0.2, 0.5, 0.8)
 SPHERE_METALLIC = (1.0, 0.0)
 SPHERE_STEP, SPHERE_RADIUS = 2.2, 0.9
-# Camera samples: at the default 16, a roughness-0.2 metal's highlight (about 2 pixels wide)
-# under the sun is 9.2 % off in relative RMSE (its brightest pixels carry the figure; spot
-# 3.8 %); 64 bring every sphere within the target (tests/figures.json).
-SPHERE_SETTINGS = {"indirect": False, "aa_samples": 64}
+# The add-on's default camera samples (16): a roughness-0.2 metal's highlight, about two
+# pixels wide, is integrated on the shading's denser grid (csrc/rsm_render.c, dense_tri).
+SPHERE_SETTINGS = {"indirect": False}
 
 
 def sphere_masks(shape, shrink=1.5):
