@@ -129,7 +129,7 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
             sm->thin[v] = NULL;
         }
         sm->n_thin += marked;
-        if (rsm_poll(ctx, 0)) st = RSM_ERR_CANCELLED;
+        if (rsm_poll(ctx, 0)) st = rsm_fail(ctx, RSM_ERR_CANCELLED, "cancelled");
     }
     rsm_free(ctx, mask);
     return st;
