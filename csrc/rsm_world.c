@@ -35,19 +35,45 @@ static void map_uv(v3 d, float *u, float *v)
     *v = 0.5f + asinf(clampf(d.z, -1.0f, 1.0f)) * RSM_INV_PI;
 }
 
-/* One part of the map at world direction d, linearly interpolated. The parts add up to the
-   whole map (the interpolation is linear in the texels). */
-static v3 map_part_at(const rsm_scene *sc, const unsigned char *sun, int part, v3 d)
+/* A world direction located on the map: its direction in the map's frame and its (u, v).
+   Computed once per direction and shared by the lookups (the density, the radiance) that
+   need it. */
+typedef struct map_point {
+    v3 dm;
+    float u, v;
+} map_point;
+
+static map_point map_locate(const rsm_scene *sc, v3 d)
+{
+    map_point q;
+    q.dm = mat3_apply(sc->world_map_rotation, d);
+    map_uv(q.dm, &q.u, &q.v);
+    return q;
+}
+
+/* The texel (*x, *y) that a map point falls in. */
+static void map_point_texel(const rsm_scene *sc, const map_point *q, int *x, int *y)
 {
     const int W = sc->world_map_width, H = sc->world_map_height;
-    float u, v;
-    map_uv(mat3_apply(sc->world_map_rotation, d), &u, &v);
+    *x = clampi((int)(q->u * (float)W), 0, W - 1);
+    *y = clampi((int)(q->v * (float)H), 0, H - 1);
+}
+
+/* One part of the map at a map point, linearly interpolated. The parts add up to the whole
+   map (the interpolation is linear in the texels). */
+static v3 map_part_at(const rsm_scene *sc, const unsigned char *sun, int part, const map_point *q)
+{
+    const int W = sc->world_map_width, H = sc->world_map_height;
     /* Texel centres at (i + 0.5) / W: repeat across u, clamp at the poles. */
-    const float x = u * (float)W - 0.5f, y = clampf(v * (float)H - 0.5f, 0.0f, (float)(H - 1));
+    const float x = q->u * (float)W - 0.5f, y = clampf(q->v * (float)H - 0.5f, 0.0f, (float)(H - 1));
     const float xf = floorf(x), yf = floorf(y);
     const float fx = x - xf, fy = y - yf;
-    int x0 = (int)xf % W;
-    if (x0 < 0) x0 += W;
+    /* u is in [0, 1]: the floor is in [-1, W] and rarely outside [0, W) (a division). */
+    int x0 = (int)xf;
+    if (x0 < 0 || x0 >= W) {
+        x0 %= W;
+        if (x0 < 0) x0 += W;
+    }
     const int x1 = x0 + 1 < W ? x0 + 1 : 0;
     const int y0 = clampi((int)yf, 0, H - 1), y1 = y0 + 1 < H ? y0 + 1 : H - 1;
     const v3 a = v3_add(v3_mul(texel(sc, sun, part, x0, y0), 1.0f - fx),
@@ -57,52 +83,115 @@ static v3 map_part_at(const rsm_scene *sc, const unsigned char *sun, int part, v
     return v3_add(v3_mul(a, 1.0f - fy), v3_mul(b, fy));
 }
 
-v3 rsm_world_map_at(const rsm_scene *sc, v3 d) { return map_part_at(sc, NULL, PART_ALL, d); }
-
-/* The texel of one part of the map that world direction d falls in (no interpolation). */
-static v3 map_part_texel(const rsm_scene *sc, const unsigned char *sun, int part, v3 d)
+v3 rsm_world_map_at(const rsm_scene *sc, v3 d)
 {
-    const int W = sc->world_map_width, H = sc->world_map_height;
-    float u, v;
-    map_uv(mat3_apply(sc->world_map_rotation, d), &u, &v);
-    return texel(sc, sun, part, clampi((int)(u * (float)W), 0, W - 1), clampi((int)(v * (float)H), 0, H - 1));
+    const map_point q = map_locate(sc, d);
+    return map_part_at(sc, NULL, PART_ALL, &q);
 }
 
 /* Cosine of the latitude of row y's centre: the solid angle of its texels, relative. */
 static float row_cos(int y, int H) { return cosf(((float)y + 0.5f) / (float)H * RSM_PI - 0.5f * RSM_PI); }
 
+/* The larger of two numbers that are not NaN (inlined, where fmaxf is a call). */
+static inline float max2f(float a, float b) { return a > b ? a : b; }
+
+/* The start table of a cumulative distribution cdf[0..n] (non-decreasing, cdf[0] = 0, cdf[n]
+   = 1) in `buckets` buckets: start[k] (k = 0 .. buckets) is the last interval i < n with
+   cdf[i] <= k / buckets, so that the interval holding a xi of bucket k lies in
+   [start[k], start[k + 1]] (invert_cdf). */
+static void fill_start(const float *cdf, int n, int buckets, int *start)
+{
+    int i = 0;
+    for (int k = 0; k <= buckets; k++) {
+        const float t = (float)k / (float)buckets;
+        while (i + 1 < n && cdf[i + 1] <= t) i++;
+        start[k] = i;
+    }
+}
+
+/* The interval i of a cumulative distribution cdf[0..n] (its start table in `buckets`
+   buckets) that holds xi in [0, 1), and where in it xi lies, in [0, 1). The table narrows the
+   binary search to the few intervals of xi's bucket; the search's bounds are checked (a xi
+   at a bucket's edge, rounded), so the interval is the one the search over all of them finds:
+   the last i < n with cdf[i] <= xi. */
+static int invert_cdf(const float *cdf, int n, const int *start, int buckets, float xi, float *frac)
+{
+    const int k = clampi((int)(xi * (float)buckets), 0, buckets - 1);
+    int lo = start[k], hi = start[k + 1] + 1; /* cdf[lo] <= xi < cdf[hi], or hi = n */
+    if (cdf[lo] > xi) lo = 0;
+    if (hi >= n || cdf[hi] <= xi) hi = n;
+    while (hi - lo > 1) {
+        const int mid = (lo + hi) / 2;
+        if (cdf[mid] <= xi) lo = mid; else hi = mid;
+    }
+    const float width = cdf[lo + 1] - cdf[lo];
+    *frac = width > 0.0f ? clampf((xi - cdf[lo]) / width, 0.0f, 0.99999994f) : 0.5f;
+    return lo;
+}
+
+/* Buckets of the start table of a row of W cells: one per two cells (W + 1 ints a row beside
+   its W + 1 floats would double the distribution's memory, for a search one step shorter). */
+static int texel_buckets(int W) { return W > 1 ? W / 2 : 1; }
+
 /* Fills a sampling distribution over a W x H latitude-longitude grid from the weight of each
    cell, weight(user, x, y) >= 0 (its share of the light times its solid angle): rows, then
-   cells within a row. Sums in double, in a fixed order. Returns the sum of the weights (0: all
+   cells within a row, with their start tables. Sums in double, in a fixed order (each row's
+   alone, the rows' in turn), its rows in parallel. Returns the sum of the weights (0: all
    black, the distribution uniform). */
 typedef double (*cell_weight_fn)(const void *user, int x, int y);
+
+typedef struct cdf_job {
+    int W;
+    cell_weight_fn weight;
+    const void *user;
+    rsm_world_distribution *dist;
+    double *row_sum;
+} cdf_job;
+
+static rsm_status cdf_row_task(void *user, int64_t row, int thread)
+{
+    (void)thread;
+    const cdf_job *job = (const cdf_job *)user;
+    const int W = job->W, y = (int)row;
+    rsm_world_distribution *dist = job->dist;
+    float *cdf = dist->texel_cdf + (size_t)y * ((size_t)W + 1);
+    double sum = 0.0;
+    cdf[0] = 0.0f;
+    for (int x = 0; x < W; x++) {
+        sum += job->weight(job->user, x, y);
+        cdf[x + 1] = (float)sum;
+    }
+    /* A black row: uniform within it (it is never chosen, its cdf must still rise). */
+    for (int x = 1; x <= W; x++) cdf[x] = sum > 0.0 ? (float)(cdf[x] / sum) : (float)x / (float)W;
+    cdf[W] = 1.0f;
+    job->row_sum[y] = sum;
+    const int kb = dist->texel_buckets;
+    fill_start(cdf, W, kb, dist->texel_start + (size_t)y * ((size_t)kb + 1));
+    return RSM_OK;
+}
 
 static double build_cdf(rsm_ctx *ctx, int W, int H, cell_weight_fn weight, const void *user,
                         rsm_world_distribution *dist, rsm_status *st)
 {
+    dist->texel_buckets = texel_buckets(W);
     dist->row_cdf = rsm_alloc(ctx, (size_t)H + 1, sizeof(float));
     dist->texel_cdf = rsm_alloc(ctx, (size_t)H * ((size_t)W + 1), sizeof(float));
+    dist->row_start = rsm_alloc(ctx, (size_t)H + 1, sizeof(int));
+    dist->texel_start = rsm_alloc(ctx, (size_t)H * ((size_t)dist->texel_buckets + 1), sizeof(int));
     double *row_sum = rsm_alloc(ctx, (size_t)H, sizeof(double));
-    if (!dist->row_cdf || !dist->texel_cdf || !row_sum) {
+    if (!dist->row_cdf || !dist->texel_cdf || !dist->row_start || !dist->texel_start || !row_sum) {
         rsm_free(ctx, row_sum);
         *st = RSM_ERR_NOMEM;
         return 0.0;
     }
-    double total = 0.0;
-    for (int y = 0; y < H; y++) {
-        float *cdf = dist->texel_cdf + (size_t)y * ((size_t)W + 1);
-        double sum = 0.0;
-        cdf[0] = 0.0f;
-        for (int x = 0; x < W; x++) {
-            sum += weight(user, x, y);
-            cdf[x + 1] = (float)sum;
-        }
-        /* A black row: uniform within it (it is never chosen, its cdf must still rise). */
-        for (int x = 1; x <= W; x++) cdf[x] = sum > 0.0 ? (float)(cdf[x] / sum) : (float)x / (float)W;
-        cdf[W] = 1.0f;
-        row_sum[y] = sum;
-        total += sum;
+    cdf_job job = {W, weight, user, dist, row_sum};
+    *st = rsm_parallel_for(ctx, H, cdf_row_task, &job);
+    if (*st != RSM_OK) {
+        rsm_free(ctx, row_sum);
+        return 0.0;
     }
+    double total = 0.0;
+    for (int y = 0; y < H; y++) total += row_sum[y];
     double acc = 0.0;
     dist->row_cdf[0] = 0.0f;
     for (int y = 0; y < H; y++) {
@@ -110,66 +199,153 @@ static double build_cdf(rsm_ctx *ctx, int W, int H, cell_weight_fn weight, const
         dist->row_cdf[y + 1] = total > 0.0 ? (float)(acc / total) : (float)(y + 1) / (float)H;
     }
     dist->row_cdf[H] = 1.0f;
+    fill_start(dist->row_cdf, H, H, dist->row_start);
     rsm_free(ctx, row_sum);
-    *st = RSM_OK;
     return total;
 }
 
-/* One part of a map, as build_distribution weighs its texels. */
-typedef struct map_part_weight {
+static void free_distribution(rsm_ctx *ctx, rsm_world_distribution *dist)
+{
+    rsm_free(ctx, dist->row_cdf);
+    rsm_free(ctx, dist->texel_cdf);
+    rsm_free(ctx, dist->row_start);
+    rsm_free(ctx, dist->texel_start);
+    memset(dist, 0, sizeof *dist);
+}
+
+/* A map's luminance, per texel, as the distributions weigh it (rows in parallel). */
+typedef struct lum_job {
     const rsm_scene *sc;
+    const unsigned char *sun; /* with a part: the sun's mask */
+    int part;                 /* PART_ALL: the map as it is; a part: under multiplier m */
     v3 m;
-    const unsigned char *sun;
-    int part, dilate;
+    const float *in;          /* dilate_row_task: the luminance it dilates */
+    float *out;               /* W x H */
+} lum_job;
+
+static rsm_status luminance_row_task(void *user, int64_t row, int thread)
+{
+    (void)thread;
+    const lum_job *job = (const lum_job *)user;
+    const int W = job->sc->world_map_width, y = (int)row;
+    float *out = job->out + (size_t)y * (size_t)W;
+    if (job->part == PART_ALL)
+        for (int x = 0; x < W; x++) out[x] = luminance(texel(job->sc, NULL, PART_ALL, x, y));
+    else
+        for (int x = 0; x < W; x++) out[x] = luminance(v3_hadamard(job->m, texel(job->sc, job->sun, job->part, x, y)));
+    return RSM_OK;
+}
+
+/* Row y of the brightest of each texel and its eight neighbours (across u the map repeats, at
+   the poles it stops): the rows' maxima, then along the row. */
+static rsm_status dilate_row_task(void *user, int64_t row, int thread)
+{
+    (void)thread;
+    const lum_job *job = (const lum_job *)user;
+    const int W = job->sc->world_map_width, H = job->sc->world_map_height, y = (int)row;
+    const float *a = job->in + (size_t)(y > 0 ? y - 1 : 0) * (size_t)W, *b = job->in + (size_t)y * (size_t)W,
+                *c = job->in + (size_t)(y + 1 < H ? y + 1 : H - 1) * (size_t)W;
+    float *out = job->out + (size_t)y * (size_t)W;
+    for (int x = 0; x < W; x++) out[x] = max2f(a[x], max2f(b[x], c[x]));
+    const float first = out[0];
+    float prev = out[W - 1];
+    for (int x = 0; x < W; x++) {
+        const float cur = out[x];
+        out[x] = max2f(0.0f, max2f(prev, max2f(cur, x + 1 < W ? out[x + 1] : first)));
+        prev = cur;
+    }
+    return RSM_OK;
+}
+
+/* A texel's weight in build_distribution: its (dilated) luminance times its row's solid
+   angle. */
+typedef struct map_part_weight {
+    int W;
+    const float *lum;
+    const double *row_c;
 } map_part_weight;
 
 static double map_texel_weight(const void *user, int x, int y)
 {
     const map_part_weight *mw = (const map_part_weight *)user;
-    const int W = mw->sc->world_map_width, H = mw->sc->world_map_height;
-    float lum = 0.0f;
-    for (int dy = -mw->dilate; dy <= mw->dilate; dy++)
-        for (int dx = -mw->dilate; dx <= mw->dilate; dx++)
-            lum = fmaxf(lum, luminance(v3_hadamard(
-                                 mw->m, texel(mw->sc, mw->sun, mw->part, (x + dx + W) % W, clampi(y + dy, 0, H - 1)))));
-    return (double)row_cos(y, H) * (double)lum;
+    return mw->row_c[y] * (double)mw->lum[(size_t)y * (size_t)mw->W + (size_t)x];
 }
 
 /* The distribution over one part of the map: each texel weighted by its luminance (under the
    multiplier m) times its solid angle; with `dilate`, by the brightest luminance of it and its
    eight neighbours in that part. The neighbours because the map is interpolated: a bright
    texel lights half a texel around it, and a texel there that the distribution left dark
-   would only be found by the cosine-weighted rays (rarely: fireflies). Returns the sum of the
-   weights (0: the part is black, the distribution uniform). */
+   would only be found by the cosine-weighted rays (rarely: fireflies). `lum` and `dilated`
+   are scratch of W x H floats, row_c the rows' row_cos. Returns the sum of the weights (0: the
+   part is black, the distribution uniform). */
 static double build_distribution(rsm_ctx *ctx, const rsm_scene *sc, v3 m, const unsigned char *sun,
-                                 int part, int dilate, rsm_world_distribution *dist, rsm_status *st)
+                                 int part, int dilate, float *lum, float *dilated, const double *row_c,
+                                 rsm_world_distribution *dist, rsm_status *st)
 {
-    const map_part_weight mw = {sc, m, sun, part, dilate};
-    return build_cdf(ctx, sc->world_map_width, sc->world_map_height, map_texel_weight, &mw, dist, st);
+    const int W = sc->world_map_width, H = sc->world_map_height;
+    lum_job job = {sc, sun, part, m, NULL, lum};
+    *st = rsm_parallel_for(ctx, H, luminance_row_task, &job);
+    if (*st != RSM_OK) return 0.0;
+    if (dilate) {
+        job.in = lum;
+        job.out = dilated;
+        *st = rsm_parallel_for(ctx, H, dilate_row_task, &job);
+        if (*st != RSM_OK) return 0.0;
+    }
+    const map_part_weight mw = {W, dilate ? dilated : lum, row_c};
+    return build_cdf(ctx, W, H, map_texel_weight, &mw, dist, st);
 }
 
-/* Marks the map's sun, if it has one (see RSM_WORLD_SUN_CONTRAST); leaves w->sun NULL if not. */
-static rsm_status find_sun(rsm_ctx *ctx, const rsm_scene *sc, rsm_world_light *w)
+/* Marks the map's sun, if it has one (see RSM_WORLD_SUN_CONTRAST); leaves w->sun NULL if not.
+   lum: the map's luminance per texel, row_c the rows' row_cos. */
+static rsm_status find_sun(rsm_ctx *ctx, const rsm_scene *sc, const float *lum, const double *row_c,
+                           rsm_world_light *w)
 {
     const int W = sc->world_map_width, H = sc->world_map_height;
     double weighted = 0.0, solid = 0.0;
     for (int y = 0; y < H; y++) {
-        const double c = (double)row_cos(y, H);
-        for (int x = 0; x < W; x++) weighted += c * (double)luminance(texel(sc, NULL, PART_ALL, x, y));
+        const double c = row_c[y];
+        const float *row = lum + (size_t)y * (size_t)W;
+        for (int x = 0; x < W; x++) weighted += c * (double)row[x];
         solid += c * (double)W;
     }
     const double threshold = RSM_WORLD_SUN_CONTRAST * weighted / solid;
     if (!(threshold > 0.0)) return RSM_OK;
     double sun_solid = 0.0;
-    for (int y = 0; y < H; y++)
-        for (int x = 0; x < W; x++)
-            if ((double)luminance(texel(sc, NULL, PART_ALL, x, y)) > threshold) sun_solid += (double)row_cos(y, H);
+    const size_t n = (size_t)W * (size_t)H;
+    for (size_t i = 0; i < n; i++)
+        if ((double)lum[i] > threshold) sun_solid += row_c[i / (size_t)W];
     if (sun_solid == 0.0 || sun_solid > RSM_WORLD_SUN_MAX_SHARE * solid) return RSM_OK;
-    w->sun = rsm_alloc(ctx, (size_t)W * (size_t)H, 1);
+    w->sun = rsm_alloc(ctx, n, 1);
     if (!w->sun) return RSM_ERR_NOMEM;
-    for (int y = 0; y < H; y++)
-        for (int x = 0; x < W; x++)
-            w->sun[(size_t)y * W + x] = (double)luminance(texel(sc, NULL, PART_ALL, x, y)) > threshold;
+    for (size_t i = 0; i < n; i++) w->sun[i] = (double)lum[i] > threshold;
+    return RSM_OK;
+}
+
+/* The sun, and the distributions of the sky and of the sun, with their scratch. */
+static rsm_status prepare_map(rsm_ctx *ctx, const rsm_scene *sc, rsm_world_light *w, float *lum,
+                              float *dilated, double *row_c)
+{
+    const int W = sc->world_map_width, H = sc->world_map_height;
+    for (int y = 0; y < H; y++) row_c[y] = (double)row_cos(y, H);
+    lum_job job = {sc, NULL, PART_ALL, v3_make(1, 1, 1), NULL, lum};
+    rsm_status st = rsm_parallel_for(ctx, H, luminance_row_task, &job);
+    if (st != RSM_OK) return st;
+    st = find_sun(ctx, sc, lum, row_c, w);
+    if (st != RSM_OK) return st;
+    const double sky = build_distribution(ctx, sc, w->radiance, w->sun, PART_SKY, 1, lum, dilated, row_c,
+                                          &w->sky_dist, &st);
+    if (st != RSM_OK) return st;
+    double sun = 0.0;
+    if (w->sun) {
+        /* The sun is read per texel (below): no dilation, and the estimate of a sun that is
+           not hidden has no noise. */
+        sun = build_distribution(ctx, sc, w->radiance, w->sun, PART_SUN, 0, lum, dilated, row_c,
+                                 &w->sun_dist, &st);
+        if (st != RSM_OK) return st;
+    }
+    (void)W;
+    if (!(sky + sun > 0.0)) w->radiance = v3_make(0, 0, 0); /* a black map lights nothing */
     return RSM_OK;
 }
 
@@ -181,58 +357,34 @@ rsm_status rsm_world_prepare(rsm_ctx *ctx, const rsm_scene *sc, int samples, rsm
     w->sun_samples = samples / 8 > 1 ? samples / 8 : 1;
     if (!sc->world_map) return RSM_OK;
     w->scene = sc;
-    rsm_status st = find_sun(ctx, sc, w);
-    if (st != RSM_OK) return st;
-    const double sky = build_distribution(ctx, sc, w->radiance, w->sun, PART_SKY, 1, &w->sky_dist, &st);
-    if (st != RSM_OK) return st;
-    double sun = 0.0;
-    if (w->sun) {
-        /* The sun is read per texel (below): no dilation, and the estimate of a sun that is
-           not hidden has no noise. */
-        sun = build_distribution(ctx, sc, w->radiance, w->sun, PART_SUN, 0, &w->sun_dist, &st);
-        if (st != RSM_OK) return st;
-    }
-    if (!(sky + sun > 0.0)) w->radiance = v3_make(0, 0, 0); /* a black map lights nothing */
-    return RSM_OK;
+    const size_t n = (size_t)sc->world_map_width * (size_t)sc->world_map_height;
+    float *lum = rsm_alloc(ctx, n, sizeof(float)), *dilated = rsm_alloc(ctx, n, sizeof(float));
+    double *row_c = rsm_alloc(ctx, (size_t)sc->world_map_height, sizeof(double));
+    const rsm_status st = !lum || !dilated || !row_c ? RSM_ERR_NOMEM : prepare_map(ctx, sc, w, lum, dilated, row_c);
+    rsm_free(ctx, lum);
+    rsm_free(ctx, dilated);
+    rsm_free(ctx, row_c);
+    return st;
 }
 
 void rsm_world_free(rsm_ctx *ctx, rsm_world_light *w)
 {
     rsm_free(ctx, w->sun);
-    rsm_free(ctx, w->sky_dist.row_cdf);
-    rsm_free(ctx, w->sky_dist.texel_cdf);
-    rsm_free(ctx, w->sun_dist.row_cdf);
-    rsm_free(ctx, w->sun_dist.texel_cdf);
-    rsm_free(ctx, w->guide_dist.row_cdf);
-    rsm_free(ctx, w->guide_dist.texel_cdf);
+    free_distribution(ctx, &w->sky_dist);
+    free_distribution(ctx, &w->sun_dist);
+    free_distribution(ctx, &w->guide_dist);
     memset(w, 0, sizeof *w);
 }
 
-/* The interval i of a cumulative distribution cdf[0..n] (cdf[0] = 0, cdf[n] = 1) that holds
-   xi, and where in it xi lies, in [0, 1). */
-static int invert_cdf(const float *cdf, int n, float xi, float *frac)
-{
-    int lo = 0, hi = n; /* cdf[lo] <= xi < cdf[hi] */
-    while (hi - lo > 1) {
-        const int mid = (lo + hi) / 2;
-        if (cdf[mid] <= xi) lo = mid; else hi = mid;
-    }
-    const float width = cdf[lo + 1] - cdf[lo];
-    *frac = width > 0.0f ? clampf((xi - cdf[lo]) / width, 0.0f, 0.99999994f) : 0.5f;
-    return lo;
-}
-
-/* Density per steradian of a distribution over the map at world direction d. */
-static float map_pdf(const rsm_scene *sc, const rsm_world_distribution *dist, v3 d)
+/* Density per steradian of a distribution over the map at a map point. */
+static float map_pdf(const rsm_scene *sc, const rsm_world_distribution *dist, const map_point *q)
 {
     const int W = sc->world_map_width, H = sc->world_map_height;
-    const v3 dm = mat3_apply(sc->world_map_rotation, d);
-    float u, v;
-    map_uv(dm, &u, &v);
-    const int x = clampi((int)(u * (float)W), 0, W - 1), y = clampi((int)(v * (float)H), 0, H - 1);
+    int x, y;
+    map_point_texel(sc, q, &x, &y);
     const float *cdf = dist->texel_cdf + (size_t)y * ((size_t)W + 1);
     const float p_texel = (dist->row_cdf[y + 1] - dist->row_cdf[y]) * (cdf[x + 1] - cdf[x]);
-    const float cos_lat = sqrtf(fmaxf(0.0f, 1.0f - dm.z * dm.z));
+    const float cos_lat = sqrtf(fmaxf(0.0f, 1.0f - q->dm.z * q->dm.z));
     if (!(cos_lat > 1e-6f)) return 0.0f;
     /* Uniform in (u, v) within the texel: dw = 2 pi^2 cos(lat) du dv. */
     return p_texel * (float)W * (float)H / (2.0f * RSM_PI * RSM_PI * cos_lat);
@@ -243,8 +395,10 @@ static v3 map_sample(const rsm_scene *sc, const rsm_world_distribution *dist, fl
 {
     const int W = sc->world_map_width, H = sc->world_map_height;
     float fy, fx;
-    const int y = invert_cdf(dist->row_cdf, H, xi1, &fy);
-    const int x = invert_cdf(dist->texel_cdf + (size_t)y * ((size_t)W + 1), W, xi2, &fx);
+    const int kb = dist->texel_buckets;
+    const int y = invert_cdf(dist->row_cdf, H, dist->row_start, H, xi1, &fy);
+    const int x = invert_cdf(dist->texel_cdf + (size_t)y * ((size_t)W + 1), W,
+                             dist->texel_start + (size_t)y * ((size_t)kb + 1), kb, xi2, &fx);
     const float u = ((float)x + fx) / (float)W, v = ((float)y + fy) / (float)H;
     const float phi = (0.5f - u) * 2.0f * RSM_PI, lat = (v - 0.5f) * RSM_PI;
     const v3 dm = v3_make(cosf(lat) * cosf(phi), cosf(lat) * sinf(phi), sinf(lat));
@@ -319,8 +473,11 @@ static float guide_pdf(const rsm_world_light *w, v3 x, v3 d)
 static v3 guide_sample(const rsm_world_light *w, v3 x, float xi1, float xi2, float *pdf)
 {
     float fr, fc;
-    const int row = invert_cdf(w->guide_dist.row_cdf, GUIDE_ROWS, xi1, &fr);
-    const int col = invert_cdf(w->guide_dist.texel_cdf + (size_t)row * (GUIDE_G + 1), GUIDE_G, xi2, &fc);
+    const rsm_world_distribution *g = &w->guide_dist;
+    const int kb = g->texel_buckets;
+    const int row = invert_cdf(g->row_cdf, GUIDE_ROWS, g->row_start, GUIDE_ROWS, xi1, &fr);
+    const int col = invert_cdf(g->texel_cdf + (size_t)row * (GUIDE_G + 1), GUIDE_G,
+                               g->texel_start + (size_t)row * ((size_t)kb + 1), kb, xi2, &fc);
     const int face = row / GUIDE_G, axis = face / 2;
     const float lo[3] = {w->guide_lo.x, w->guide_lo.y, w->guide_lo.z};
     const float hi[3] = {w->guide_hi.x, w->guide_hi.y, w->guide_hi.z};
@@ -379,11 +536,12 @@ static int sky_sample(const void *user, int i, rsm_segment *seg, v3 *weight)
     if (w->scene || e->n_guide > 0) {
         const float cos_n = v3_dot(dir, e->n);
         if (!(cos_n > 0.0f)) return 0;
+        const map_point q = w->scene ? map_locate(w->scene, dir) : (map_point){v3_make(0, 0, 0), 0.0f, 0.0f};
         float pdf = (float)e->n_cos * cos_n * RSM_INV_PI;
-        if (e->n_map > 0) pdf += (float)e->n_map * map_pdf(w->scene, &w->sky_dist, dir);
+        if (e->n_map > 0) pdf += (float)e->n_map * map_pdf(w->scene, &w->sky_dist, &q);
         if (e->n_guide > 0) pdf += (float)e->n_guide * (p_guide >= 0.0f ? p_guide : guide_pdf(w, e->p, dir));
         if (!(pdf > 0.0f)) return 0;
-        const v3 L = w->scene ? map_part_at(w->scene, w->sun, PART_SKY, dir) : v3_make(1.0f, 1.0f, 1.0f);
+        const v3 L = w->scene ? map_part_at(w->scene, w->sun, PART_SKY, &q) : v3_make(1.0f, 1.0f, 1.0f);
         *weight = v3_mul(L, cos_n / pdf);
     }
     *seg = rsm_rays_toward(w->rays, e->p, e->ng, dir, FLT_MAX);
@@ -520,9 +678,13 @@ static int sun_sample(const void *user, int i, rsm_segment *seg, v3 *weight)
     const v3 dir = map_sample(w->scene, &w->sun_dist, a, b);
     const float cos_n = v3_dot(dir, e->n);
     if (v3_dot(dir, e->ng) <= 0.0f || !(cos_n > 0.0f)) return 0;
-    const float pdf = (float)w->sun_samples * map_pdf(w->scene, &w->sun_dist, dir);
+    const map_point q = map_locate(w->scene, dir);
+    const float pdf = (float)w->sun_samples * map_pdf(w->scene, &w->sun_dist, &q);
     if (!(pdf > 0.0f)) return 0;
-    *weight = v3_mul(map_part_texel(w->scene, w->sun, PART_SUN, dir), cos_n / pdf);
+    /* The sun's texel as it is (see rsm_world_sun_irradiance). */
+    int x, y;
+    map_point_texel(w->scene, &q, &x, &y);
+    *weight = v3_mul(texel(w->scene, w->sun, PART_SUN, x, y), cos_n / pdf);
     *seg = rsm_rays_toward(w->rays, e->p, e->ng, dir, FLT_MAX);
     return 1;
 }

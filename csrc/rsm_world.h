@@ -37,10 +37,15 @@ enum { RSM_WORLD_MAX_SAMPLES = 4096 };
 #define RSM_WORLD_SUN_CONTRAST 64.0
 #define RSM_WORLD_SUN_MAX_SHARE 0.01
 
-/* A sampling distribution over a map's texels: rows, then texels within a row. */
+/* A sampling distribution over a map's texels: rows, then texels within a row (H rows of W
+   cells). Where to start inverting each cdf: its start table, entry k the last interval that
+   starts at or below k / buckets (the rows' in H buckets, each row's in texel_buckets). */
 typedef struct rsm_world_distribution {
-    float *row_cdf;       /* world_map_height + 1: the rows' cumulative probability */
-    float *texel_cdf;     /* world_map_height x (world_map_width + 1): within each row */
+    float *row_cdf;       /* H + 1: the rows' cumulative probability */
+    float *texel_cdf;     /* H x (W + 1): within each row */
+    int *row_start;       /* H + 1 */
+    int *texel_start;     /* H x (texel_buckets + 1) */
+    int texel_buckets;
 } rsm_world_distribution;
 
 /* The guide's cells on each face of the box (G x G), and the largest share of the pilot's rays
