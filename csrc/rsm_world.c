@@ -35,28 +35,24 @@ static void map_uv(v3 d, float *u, float *v)
     *v = 0.5f + asinf(clampf(d.z, -1.0f, 1.0f)) * RSM_INV_PI;
 }
 
-/* A world direction located on the map: its direction in the map's frame and its (u, v).
-   Computed once per direction and shared by the lookups (the density, the radiance) that
-   need it. */
+/* A world direction on the map: its (u, v), the texel (x, y) it falls in and the cosine of
+   its latitude. Found once per direction and shared by its lookups (the density, the
+   radiance): from the direction (map_locate), or as drawn (map_sample). */
 typedef struct map_point {
-    v3 dm;
-    float u, v;
+    float u, v, cos_lat;
+    int x, y;
 } map_point;
 
 static map_point map_locate(const rsm_scene *sc, v3 d)
 {
-    map_point q;
-    q.dm = mat3_apply(sc->world_map_rotation, d);
-    map_uv(q.dm, &q.u, &q.v);
-    return q;
-}
-
-/* The texel (*x, *y) that a map point falls in. */
-static void map_point_texel(const rsm_scene *sc, const map_point *q, int *x, int *y)
-{
     const int W = sc->world_map_width, H = sc->world_map_height;
-    *x = clampi((int)(q->u * (float)W), 0, W - 1);
-    *y = clampi((int)(q->v * (float)H), 0, H - 1);
+    const v3 dm = mat3_apply(sc->world_map_rotation, d);
+    map_point q;
+    map_uv(dm, &q.u, &q.v);
+    q.x = clampi((int)(q.u * (float)W), 0, W - 1);
+    q.y = clampi((int)(q.v * (float)H), 0, H - 1);
+    q.cos_lat = sqrtf(fmaxf(0.0f, 1.0f - dm.z * dm.z));
+    return q;
 }
 
 /* One part of the map at a map point, linearly interpolated. The parts add up to the whole
@@ -379,19 +375,19 @@ void rsm_world_free(rsm_ctx *ctx, rsm_world_light *w)
 /* Density per steradian of a distribution over the map at a map point. */
 static float map_pdf(const rsm_scene *sc, const rsm_world_distribution *dist, const map_point *q)
 {
-    const int W = sc->world_map_width, H = sc->world_map_height;
-    int x, y;
-    map_point_texel(sc, q, &x, &y);
+    const int W = sc->world_map_width, H = sc->world_map_height, x = q->x, y = q->y;
     const float *cdf = dist->texel_cdf + (size_t)y * ((size_t)W + 1);
     const float p_texel = (dist->row_cdf[y + 1] - dist->row_cdf[y]) * (cdf[x + 1] - cdf[x]);
-    const float cos_lat = sqrtf(fmaxf(0.0f, 1.0f - q->dm.z * q->dm.z));
+    const float cos_lat = q->cos_lat;
     if (!(cos_lat > 1e-6f)) return 0.0f;
     /* Uniform in (u, v) within the texel: dw = 2 pi^2 cos(lat) du dv. */
     return p_texel * (float)W * (float)H / (2.0f * RSM_PI * RSM_PI * cos_lat);
 }
 
-/* A direction drawn from a distribution over the map by the point (xi1, xi2) of [0, 1)^2. */
-static v3 map_sample(const rsm_scene *sc, const rsm_world_distribution *dist, float xi1, float xi2)
+/* A direction drawn from a distribution over the map by the point (xi1, xi2) of [0, 1)^2, and
+   where it was drawn (*q): its texel is the one whose probability drew it. */
+static v3 map_sample(const rsm_scene *sc, const rsm_world_distribution *dist, float xi1, float xi2,
+                     map_point *q)
 {
     const int W = sc->world_map_width, H = sc->world_map_height;
     float fy, fx;
@@ -401,7 +397,13 @@ static v3 map_sample(const rsm_scene *sc, const rsm_world_distribution *dist, fl
                              dist->texel_start + (size_t)y * ((size_t)kb + 1), kb, xi2, &fx);
     const float u = ((float)x + fx) / (float)W, v = ((float)y + fy) / (float)H;
     const float phi = (0.5f - u) * 2.0f * RSM_PI, lat = (v - 0.5f) * RSM_PI;
-    const v3 dm = v3_make(cosf(lat) * cosf(phi), cosf(lat) * sinf(phi), sinf(lat));
+    const float cos_lat = cosf(lat);
+    q->u = u;
+    q->v = v;
+    q->x = x;
+    q->y = y;
+    q->cos_lat = cos_lat;
+    const v3 dm = v3_make(cos_lat * cosf(phi), cos_lat * sinf(phi), sinf(lat));
     return mat3_apply_transposed(sc->world_map_rotation, dm);
 }
 
@@ -517,6 +519,8 @@ static int sky_sample(const void *user, int i, rsm_segment *seg, v3 *weight)
     const rsm_world_light *w = e->w;
     v3 dir;
     float a, b, p_guide = -1.0f; /* the guide's density, when the guide drew dir */
+    map_point q;
+    int located = 0; /* q holds dir's place on the map */
     if (i < e->n_cos) {
         /* Cosine-weighted: uniform on the unit disk, lifted onto the hemisphere. */
         rsm_lattice(i, e->n_cos, e->s1, e->s2, &a, &b);
@@ -526,7 +530,8 @@ static int sky_sample(const void *user, int i, rsm_segment *seg, v3 *weight)
             v3_add(v3_add(v3_mul(e->f.x, local.x), v3_mul(e->f.y, local.y)), v3_mul(e->f.z, local.z)), e->n);
     } else if (i < e->n_cos + e->n_map) {
         rsm_lattice(i - e->n_cos, e->n_map, e->s3, e->s4, &a, &b);
-        dir = map_sample(w->scene, &w->sky_dist, a, b);
+        dir = map_sample(w->scene, &w->sky_dist, a, b, &q);
+        located = 1;
     } else {
         rsm_lattice(i - e->n_cos - e->n_map, e->n_guide, e->s5, e->s6, &a, &b);
         dir = guide_sample(w, e->p, a, b, &p_guide);
@@ -536,7 +541,7 @@ static int sky_sample(const void *user, int i, rsm_segment *seg, v3 *weight)
     if (w->scene || e->n_guide > 0) {
         const float cos_n = v3_dot(dir, e->n);
         if (!(cos_n > 0.0f)) return 0;
-        const map_point q = w->scene ? map_locate(w->scene, dir) : (map_point){v3_make(0, 0, 0), 0.0f, 0.0f};
+        if (w->scene && !located) q = map_locate(w->scene, dir);
         float pdf = (float)e->n_cos * cos_n * RSM_INV_PI;
         if (e->n_map > 0) pdf += (float)e->n_map * map_pdf(w->scene, &w->sky_dist, &q);
         if (e->n_guide > 0) pdf += (float)e->n_guide * (p_guide >= 0.0f ? p_guide : guide_pdf(w, e->p, dir));
@@ -675,16 +680,14 @@ static int sun_sample(const void *user, int i, rsm_segment *seg, v3 *weight)
     const rsm_world_light *w = e->w;
     float a, b;
     rsm_lattice(i, w->sun_samples, e->s1, e->s2, &a, &b);
-    const v3 dir = map_sample(w->scene, &w->sun_dist, a, b);
+    map_point q;
+    const v3 dir = map_sample(w->scene, &w->sun_dist, a, b, &q);
     const float cos_n = v3_dot(dir, e->n);
     if (v3_dot(dir, e->ng) <= 0.0f || !(cos_n > 0.0f)) return 0;
-    const map_point q = map_locate(w->scene, dir);
     const float pdf = (float)w->sun_samples * map_pdf(w->scene, &w->sun_dist, &q);
     if (!(pdf > 0.0f)) return 0;
     /* The sun's texel as it is (see rsm_world_sun_irradiance). */
-    int x, y;
-    map_point_texel(w->scene, &q, &x, &y);
-    *weight = v3_mul(texel(w->scene, w->sun, PART_SUN, x, y), cos_n / pdf);
+    *weight = v3_mul(texel(w->scene, w->sun, PART_SUN, q.x, q.y), cos_n / pdf);
     *seg = rsm_rays_toward(w->rays, e->p, e->ng, dir, FLT_MAX);
     return 1;
 }
