@@ -106,9 +106,10 @@ static float world_max_radiance(const rsm_scene *sc)
 {
     const float L = v3_max3(v3_load(sc->world));
     if (!sc->world_map) return L;
+    /* The texels are finite and >= 0 (rsm_validate): a plain comparison, not fmaxf's call. */
     float texel_max = 0.0f;
     const size_t n = (size_t)sc->world_map_width * (size_t)sc->world_map_height * 3;
-    for (size_t i = 0; i < n; i++) texel_max = fmaxf(texel_max, sc->world_map[i]);
+    for (size_t i = 0; i < n; i++) texel_max = sc->world_map[i] > texel_max ? sc->world_map[i] : texel_max;
     return L * texel_max;
 }
 
