@@ -62,7 +62,8 @@ static v3 map_part_at(const rsm_scene *sc, const unsigned char *sun, int part, c
     const int W = sc->world_map_width, H = sc->world_map_height;
     /* Texel centres at (i + 0.5) / W: repeat across u, clamp at the poles. */
     const float x = q->u * (float)W - 0.5f, y = clampf(q->v * (float)H - 0.5f, 0.0f, (float)(H - 1));
-    const float xf = floorf(x), yf = floorf(y);
+    /* Their floors, without floorf's call: y >= 0 truncates to it, x >= -0.5 once below 0. */
+    const float xt = (float)(int)x, xf = xt > x ? xt - 1.0f : xt, yf = (float)(int)y;
     const float fx = x - xf, fy = y - yf;
     /* u is in [0, 1]: the floor is in [-1, W] and rarely outside [0, W) (a division). */
     int x0 = (int)xf;
