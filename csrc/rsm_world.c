@@ -323,7 +323,7 @@ static rsm_status find_sun(rsm_ctx *ctx, const rsm_scene *sc, const float *lum, 
 static rsm_status prepare_map(rsm_ctx *ctx, const rsm_scene *sc, rsm_world_light *w, float *lum,
                               float *dilated, double *row_c)
 {
-    const int W = sc->world_map_width, H = sc->world_map_height;
+    const int H = sc->world_map_height;
     for (int y = 0; y < H; y++) row_c[y] = (double)row_cos(y, H);
     lum_job job = {sc, NULL, PART_ALL, v3_make(1, 1, 1), NULL, lum};
     rsm_status st = rsm_parallel_for(ctx, H, luminance_row_task, &job);
@@ -341,7 +341,6 @@ static rsm_status prepare_map(rsm_ctx *ctx, const rsm_scene *sc, rsm_world_light
                                  &w->sun_dist, &st);
         if (st != RSM_OK) return st;
     }
-    (void)W;
     if (!(sky + sun > 0.0)) w->radiance = v3_make(0, 0, 0); /* a black map lights nothing */
     return RSM_OK;
 }
