@@ -5,11 +5,18 @@ is one Blender process running ``tests/blender/render_scene.py`` (a crash or a l
 render cannot touch another). Cycles references are cached in ``tests/.cache`` under a key
 made of everything that determines them (scene, resolution, bounces, samples, seed, the
 Blender version, and hashes of scenes.py and render_scene.py), and in memory for the
-session.
+session. The references the suite uses are also kept in the repository, in
+``tests/references`` (as Blender keeps its render tests' reference images), under the same
+names: a clean clone renders only those whose key has changed (a scene, a script or a Blender
+version changed), and the suite stays within its time on two cores.
 
 Also a command line for measurements that are reports, not tests:
     python tests/blender_harness.py noise         # Cycles reference noise and times
     python tests/blender_harness.py lights        # Cycles' spot/point/area/sun units
+and for the stored references:
+    python tests/blender_harness.py store         # after a whole run of the suite: copy the
+                                                  # references it used into tests/references
+                                                  # and drop the ones it no longer uses
 """
 
 import argparse
@@ -48,6 +55,9 @@ SKY_SCENES = os.path.join(TESTS, "blender", "sky_scenes.py")
 MATERIAL_SCRIPT = os.path.join(TESTS, "blender", "render_material_scene.py")
 MATERIAL_SCENES = os.path.join(TESTS, "blender", "material_scenes.py")
 CACHE_DIR = os.path.join(TESTS, ".cache")
+REFERENCE_DIR = os.path.join(TESTS, "references")
+# The references this run of the suite used, one file name a line (for `store`).
+USED_LIST = os.path.join(TESTS, "out", "references_used.txt")
 OUT_DIR = os.path.join(TESTS, "out")
 FIGURES = os.path.join(OUT_DIR, "figures.txt")
 
@@ -323,8 +333,15 @@ def render_result(blender, scene, engine, res=RES, bounces=0, samples=None, sett
         key = cache_key(blender, scene, res, bounces, samples, seed)
         if key in _SESSION:
             return _SESSION[key]
-        path = os.path.join(CACHE_DIR, f"{scene}-b{bounces}-s{samples}-{blender}-{key}.npz")
-        if not os.path.exists(path):
+        name = f"{scene}-b{bounces}-s{samples}-{blender}-{key}.npz"
+        os.makedirs(os.path.dirname(USED_LIST), exist_ok=True)
+        with open(USED_LIST, "a") as used:
+            used.write(name + "\n")
+        path = os.path.join(CACHE_DIR, name)
+        stored = os.path.join(REFERENCE_DIR, name)
+        if os.path.exists(stored):
+            result = _load(stored)
+        elif not os.path.exists(path):
             os.makedirs(CACHE_DIR, exist_ok=True)
             tmp = path + f".{os.getpid()}.tmp.npz"
             run = run_render(blender, scene, engine, res, bounces, samples, None, seed,
@@ -452,15 +469,35 @@ def measure_lights(blenders, samples=64):
                sun3_pixel=foot["probe_sun"], sun3_expected=albedo / math.pi * 3.0)
 
 
+def store_references():
+    """Copy the references of USED_LIST (the last whole run's) into REFERENCE_DIR from the
+    cache, and remove those there that it did not use."""
+    with open(USED_LIST) as f:
+        used = sorted({line.strip() for line in f if line.strip()})
+    os.makedirs(REFERENCE_DIR, exist_ok=True)
+    for name in used:
+        target = os.path.join(REFERENCE_DIR, name)
+        if not os.path.exists(target):
+            shutil.copyfile(os.path.join(CACHE_DIR, name), target)
+    dropped = [n for n in os.listdir(REFERENCE_DIR) if n not in set(used)]
+    for name in dropped:
+        os.remove(os.path.join(REFERENCE_DIR, name))
+    size = sum(os.path.getsize(os.path.join(REFERENCE_DIR, n)) for n in used)
+    print(f"{len(used)} references in {REFERENCE_DIR} ({size / 2**20:.1f} MiB), "
+          f"{len(dropped)} dropped")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("what", choices=("noise", "lights"))
+    p.add_argument("what", choices=("noise", "lights", "store"))
     p.add_argument("--blender", action="append", choices=sorted(BLENDERS))
     p.add_argument("--scene", action="append", help="noise: only these scenes")
     p.add_argument("--samples", type=int, help="noise: this many samples instead")
     a = p.parse_args(argv)
     blenders = a.blender or sorted(BLENDERS)
-    if a.what == "noise":
+    if a.what == "store":
+        store_references()
+    elif a.what == "noise":
         cases = [((s, b), a.samples or n) for (s, b), n in CYCLES_SAMPLES.items()
                  if not a.scene or s in a.scene]
         measure_noise(blenders, cases)

@@ -56,6 +56,12 @@ def rsm():
     return get
 
 
+def pytest_sessionstart(session):
+    """The list of references this run uses starts empty (blender_harness.USED_LIST)."""
+    if os.path.exists(bh.USED_LIST):
+        os.remove(bh.USED_LIST)
+
+
 def pytest_sessionfinish(session, exitstatus):
     """With RSM_RECORD_FIGURES=1: write what the tests measured into tests/figures.json and
     regenerate README.md's figures block (tools/figures.py)."""
