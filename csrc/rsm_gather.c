@@ -735,6 +735,15 @@ v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *par
                         rays_traced);
         const float seen = E.x + E.y + E.z;
         var = unoccluded > 0.0f ? var * (seen / unoccluded) : 0.0f;
+        /* Drawing K of the samples to trace adds noise of its own: each draw finds its share
+           C / K of the light seen or blocked, so the K draws estimate the seen fraction
+           f = seen / C with variance f (1 - f) / K (at most: the draws are stratified), which
+           is C^2 f (1 - f) / K = seen (C - seen) / K of E. Where much of the unoccluded light
+           is blocked (an interior lit through windows, whose map sees the light's pool from
+           outside) this noise is the larger part, and the coarse grid's filter and contrast
+           test must weigh differences against it. */
+        if (params->vis_rays > 0 && unoccluded > 0.0f)
+            var += seen * fmaxf(unoccluded - seen, 0.0f) / (float)params->vis_rays;
     }
     if (variance) *variance = var * (RSM_INV_PI * RSM_INV_PI);
     return v3_mul(E, RSM_INV_PI);
