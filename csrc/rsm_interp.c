@@ -248,3 +248,76 @@ int rsm_coarse_lookup(const rsm_coarse *c, const rsm_view *view, float px, float
     *E = v3_mul(sum, 1.0f / wsum);
     return 1;
 }
+
+enum { LAZY_EMPTY = 0, LAZY_BUSY = 1, LAZY_READY = 2 };
+
+rsm_status rsm_lazy_grid_alloc(rsm_ctx *ctx, int W, int H, int step, rsm_lazy_grid *g)
+{
+    g->state = NULL;
+    rsm_coarse *c = &g->c;
+    rsm_status st = rsm_coarse_nodes(ctx, W, H, step, c);
+    if (st != RSM_OK) return st;
+    const size_t n = (size_t)c->gw * c->gh;
+    c->E = rsm_alloc(ctx, n * 3, sizeof(float));
+    c->depth = rsm_alloc(ctx, n, sizeof(float));
+    c->p = rsm_alloc(ctx, n * 3, sizeof(float));
+    c->n = rsm_alloc(ctx, n * 3, sizeof(float));
+    c->valid = rsm_alloc(ctx, n, 1);
+    g->state = rsm_alloc(ctx, n, sizeof(atomic_uchar));
+    if (!c->E || !c->depth || !c->p || !c->n || !c->valid || !g->state) return RSM_ERR_NOMEM;
+    for (size_t i = 0; i < n; i++) atomic_init(&g->state[i], LAZY_EMPTY);
+    return RSM_OK;
+}
+
+void rsm_lazy_grid_free(rsm_ctx *ctx, rsm_lazy_grid *g)
+{
+    rsm_coarse_free(ctx, &g->c);
+    rsm_free(ctx, (void *)g->state);
+    g->state = NULL;
+}
+
+/* Node j (at node column gx, row gy) evaluated, by this thread if no other has begun it, else
+   once the one that has is done. The one that claims it writes it and only then marks it
+   ready (release); a reader sees it ready (acquire) before reading it. */
+static void lazy_node(rsm_lazy_grid *g, const rsm_view *view, int gx, int gy, rsm_node_fn node,
+                      void *user, int thread, int64_t *evals, int64_t *rays)
+{
+    rsm_coarse *c = &g->c;
+    const size_t j = (size_t)gy * c->gw + gx;
+    unsigned char s = atomic_load_explicit(&g->state[j], memory_order_acquire);
+    if (s == LAZY_READY) return;
+    unsigned char expect = LAZY_EMPTY;
+    if (s == LAZY_EMPTY &&
+        atomic_compare_exchange_strong_explicit(&g->state[j], &expect, LAZY_BUSY,
+                                                memory_order_acq_rel, memory_order_acquire)) {
+        v3 p = v3_make(0, 0, 0), n = v3_make(0, 0, 0), E = v3_make(0, 0, 0);
+        const int hit = node(user, c->xs[gx], c->ys[gy], thread, &p, &n, &E, evals, rays);
+        c->valid[j] = (unsigned char)(hit != 0);
+        c->depth[j] = hit ? rsm_view_depth(view, p) : 0.0f;
+        c->E[3 * j] = E.x; c->E[3 * j + 1] = E.y; c->E[3 * j + 2] = E.z;
+        c->p[3 * j] = p.x; c->p[3 * j + 1] = p.y; c->p[3 * j + 2] = p.z;
+        c->n[3 * j] = n.x; c->n[3 * j + 1] = n.y; c->n[3 * j + 2] = n.z;
+        atomic_store_explicit(&g->state[j], LAZY_READY, memory_order_release);
+        return;
+    }
+    /* Another thread is evaluating it (one gather): wait for it. */
+    while (atomic_load_explicit(&g->state[j], memory_order_acquire) != LAZY_READY) {
+    }
+}
+
+int rsm_lazy_lookup(rsm_lazy_grid *g, const rsm_view *view, float px, float py, v3 p, v3 n,
+                    float depth, int min_agree, rsm_node_fn node, void *user, int thread,
+                    int64_t *evals, int64_t *rays, v3 *E)
+{
+    const rsm_coarse *c = &g->c;
+    int gx, gy;
+    float fx, fy;
+    locate(c->xs, c->gw, c->step, px, &gx, &fx);
+    locate(c->ys, c->gh, c->step, py, &gy, &fy);
+    const int gx1 = c->gw > 1 ? gx + 1 : gx, gy1 = c->gh > 1 ? gy + 1 : gy;
+    lazy_node(g, view, gx, gy, node, user, thread, evals, rays);
+    lazy_node(g, view, gx1, gy, node, user, thread, evals, rays);
+    lazy_node(g, view, gx, gy1, node, user, thread, evals, rays);
+    lazy_node(g, view, gx1, gy1, node, user, thread, evals, rays);
+    return rsm_coarse_lookup(c, view, px, py, p, n, depth, min_agree, E);
+}

@@ -3,6 +3,8 @@
 #ifndef RSM_INTERP_H
 #define RSM_INTERP_H
 
+#include <stdatomic.h>
+
 #include "rsm_gather.h"
 
 typedef struct rsm_coarse {
@@ -59,5 +61,31 @@ int64_t rsm_coarse_rays(const rsm_coarse *coarse);
    follow (by more than a factor 1.5, beyond their noise): the caller gathers in full there. */
 int rsm_coarse_lookup(const rsm_coarse *coarse, const rsm_view *view, float px, float py, v3 p,
                       v3 n, float depth, int min_agree, v3 *E);
+
+/* A grid whose nodes are evaluated where a lookup first needs them, not all ahead: the finer
+   grid that pixels no node of a coarse grid agrees with fall back to (dense geometry, whose
+   normals change from pixel to pixel, as a fluted column's). A node's value is a function of
+   the node alone (its pixel's first camera sample, its own hash), so the pixels are the same
+   whichever thread evaluates it, and it is evaluated once. */
+typedef struct rsm_lazy_grid {
+    rsm_coarse c;          /* E, depth, p, n, valid (no E_raw, no var: no filter, no contrast
+                              test); row counters unused */
+    atomic_uchar *state;   /* per node: LAZY_EMPTY, LAZY_BUSY, LAZY_READY (rsm_interp.c) */
+} rsm_lazy_grid;
+
+/* Evaluates a lazy grid's node at pixel (x, y) on `thread`: its surface (*p, *n) and
+   irradiance *E; returns 0 (nothing else set) where the pixel's first sample sees no surface.
+   *evals and *rays grow by the evaluation's counts. */
+typedef int (*rsm_node_fn)(void *user, int x, int y, int thread, v3 *p, v3 *n, v3 *E,
+                           int64_t *evals, int64_t *rays);
+
+rsm_status rsm_lazy_grid_alloc(rsm_ctx *ctx, int W, int H, int step, rsm_lazy_grid *grid);
+void rsm_lazy_grid_free(rsm_ctx *ctx, rsm_lazy_grid *grid);
+
+/* rsm_coarse_lookup on a lazy grid, its 4 nodes around (px, py) evaluated by `node` first
+   where no lookup has yet (their counts added to *evals, *rays by the thread that does). */
+int rsm_lazy_lookup(rsm_lazy_grid *grid, const rsm_view *view, float px, float py, v3 p, v3 n,
+                    float depth, int min_agree, rsm_node_fn node, void *user, int thread,
+                    int64_t *evals, int64_t *rays, v3 *E);
 
 #endif

@@ -13,13 +13,16 @@
 
 /* Purposes of the pixel hash; a shadow's are 1 + 8 x its part (never 5 or 6 mod 8). */
 enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2, PURPOSE_WORLD_PIXEL = 6, PURPOSE_WORLD_SUN = 7,
-       PURPOSE_EMIT_PIXEL = 12, PURPOSE_FURTHER_PIXEL = 13 };
+       PURPOSE_EMIT_PIXEL = 12, PURPOSE_FURTHER_PIXEL = 13, PURPOSE_FURTHER_FINE = 15 };
 
 /* The maps' bounce and the world's light are read from the grid where 3 of a pixel's 4 nodes
    agree with its surface; the further bounces' light, where one does (see further_stage). */
 enum { NODES_AGREE = 3, FURTHER_NODES_AGREE = 1 };
 /* The further bounces' grid has nodes up to this many times farther apart than the maps'. */
 enum { FURTHER_STEP_SCALE = 2 };
+/* Pixels between the nodes of the grid the further bounces' light falls back to where none of
+   its grid's nodes agrees with a pixel (further_stage). */
+enum { FURTHER_FINE_STEP = 2 };
 
 typedef struct render_state {
     rsm_ctx *ctx;
@@ -46,6 +49,7 @@ typedef struct render_state {
     rsm_bounces bounces;        /* the points that carry bounces 2 and on */
     rsm_gather_params further;  /* their gather: the points alone, no map */
     rsm_coarse further_grid;    /* its irradiance at nodes FURTHER_STEP_SCALE x the grid's step apart */
+    rsm_lazy_grid further_fine; /* its finer grid, nodes evaluated where read (or state NULL) */
     float *further_plane;       /* 3 per pixel: the further bounces' radiance */
     int64_t *further_rows;      /* 4 per camera row: their pass's counters */
     rsm_coarse coarse;

@@ -155,6 +155,8 @@ typedef struct irradiance_pass {
     render_state *rs;
     const rsm_coarse *grid;     /* NULL: every surface in full */
     int min_agree;              /* nodes that must agree with a surface to read it from the grid */
+    rsm_lazy_grid *fine;        /* NULL, or the finer grid read where `grid` is not */
+    uint32_t fine_purpose;      /* of the hash of fine's nodes */
     rsm_pass_fn full;
     uint32_t purpose;           /* of the pixel hash for `full` */
     float *plane;               /* 3 per pixel: the mean of rho E / pi over its samples */
@@ -177,6 +179,7 @@ static v3 further_full(const render_state *rs, const rsm_surface *s, int32_t tri
                       rs->scratch ? &rs->scratch[thread] : NULL, evals, rays, NULL);
 }
 
+
 /* Pass 0 of the bounce points (rsm_bounces.h): the world's light (its sky and its sun) and the
    emitters', shadowed, at a point on either side of a surface (whose normal is its geometric
    one); the hashes are the points', apart from the pixels'. */
@@ -190,6 +193,24 @@ static v3 seed_irradiance(const void *user, v3 p, v3 n, int32_t tri, uint32_t ha
     if (rs->seed_emitters)
         E = v3_add(E, rsm_emitters_irradiance(&rs->emitters, p, n, n, tri, hash, rays));
     return E;
+}
+
+/* A node of a pass's fine grid (rsm_node_fn, user: the pass): the pass's light at the surface
+   of pixel (x, y)'s first camera sample, evaluated in full, as a coarse grid's node takes it. */
+static int fine_node(void *user, int x, int y, int thread, v3 *p, v3 *n, v3 *E, int64_t *evals,
+                     int64_t *rays)
+{
+    const irradiance_pass *pass = (const irradiance_pass *)user;
+    const render_state *rs = pass->rs;
+    const int64_t e = ((int64_t)y * rs->cam.width + x) * rs->cam.spp;
+    const int32_t tri = rs->vb.tri[e];
+    if (tri < 0) return 0;
+    const rsm_surface s = rsm_surface_at(rs->scene, &rs->cam, tri, rs->vb.b1[e], rs->vb.b2[e]);
+    *p = s.p;
+    *n = s.n;
+    *E = pass->full(rs, &s, tri, rsm_pixel_hash((uint32_t)rs->set->seed, x, y, 0, pass->fine_purpose),
+                    thread, evals, rays);
+    return 1;
 }
 
 /* One row of an irradiance pass: per pixel, the mean over its camera samples of rho E / pi,
@@ -239,6 +260,11 @@ static rsm_status irradiance_row_task(void *user, int64_t y, int thread)
                 }
                 if (pass->grid &&
                     rsm_coarse_lookup(pass->grid, cam, px, py, s.p, s.n, depth, pass->min_agree, &E)) {
+                    interpolated = 1;
+                } else if (pass->fine &&
+                           rsm_lazy_lookup(pass->fine, cam, px, py, s.p, s.n, depth,
+                                           pass->min_agree, fine_node, (void *)pass, thread,
+                                           &evals, &rays, &E)) {
                     interpolated = 1;
                 } else {
                     E = pass->full(rs, &s, f->tri,
@@ -505,6 +531,7 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, (void *)rs->rsm_list);
     rsm_coarse_free(ctx, &rs->coarse);
     rsm_coarse_free(ctx, &rs->further_grid);
+    rsm_lazy_grid_free(ctx, &rs->further_fine);
     rsm_free(ctx, rs->further_plane);
     rsm_free(ctx, rs->further_rows);
     rsm_gather_scratch_free(ctx, rs->scratch);
@@ -533,9 +560,10 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->world_rows);
 }
 
-rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, int min_agree,
-                             rsm_pass_fn full, uint32_t purpose, float **plane, int64_t **rows,
-                             int64_t *rays_stat)
+/* rsm_pipeline_pass, with a fine grid (NULL: none) for where `grid` is not read. */
+static rsm_status pass_with_fine(render_state *rs, const rsm_coarse *grid, int min_agree,
+                                 rsm_lazy_grid *fine, uint32_t fine_purpose, rsm_pass_fn full,
+                                 uint32_t purpose, float **plane, int64_t **rows, int64_t *rays_stat)
 {
     const int W = rs->set->width, H = rs->set->height;
     *plane = rsm_alloc(rs->ctx, (size_t)W * H, 3 * sizeof(float));
@@ -543,12 +571,20 @@ rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, int min_a
     if (!*plane || !*rows) return RSM_ERR_NOMEM;
     int64_t *r = *rows;
     memset(r, 0, (size_t)H * 4 * sizeof(int64_t));
-    irradiance_pass pass = {rs, grid, min_agree, full, purpose, *plane, r, r + H, r + 2 * H, r + 3 * H};
+    irradiance_pass pass = {rs, grid, min_agree, fine, fine_purpose, full, purpose, *plane,
+                            r, r + H, r + 2 * H, r + 3 * H};
     rsm_status st = rsm_parallel_for(rs->ctx, H, irradiance_row_task, &pass);
     if (st != RSM_OK) return st;
     if (rays_stat)
         for (int y = 0; y < H; y++) *rays_stat += pass.row_rays[y];
     return RSM_OK;
+}
+
+rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, int min_agree,
+                             rsm_pass_fn full, uint32_t purpose, float **plane, int64_t **rows,
+                             int64_t *rays_stat)
+{
+    return pass_with_fine(rs, grid, min_agree, NULL, 0, full, purpose, plane, rows, rays_stat);
 }
 
 /* The further bounces' stage (rsm_bounces.h): the points' light, added to the indirect plane.
@@ -558,7 +594,12 @@ rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, int min_a
    nodes continues its surface (the maps' bounce needs three): every pixel then costs a lookup
    but the grid's nodes and the few pixels no node agrees with, and not the points' sum that
    the maps' gather would add at each pixel it gathers in full (the corners, the silhouettes).
-   Its nodes carry no sampling noise (the points are summed), so the grid has no filter. */
+   Its nodes carry no sampling noise (the points are summed), so the grid has no filter.
+   Where no node agrees with a pixel (dense geometry: a fluted column's facets, a pixel or two
+   wide, turn its normal by more than the test allows from one node to the next), the pixel
+   reads a finer grid, FURTHER_FINE_STEP pixels apart, whose nodes are evaluated only there
+   (rsm_lazy_grid): along a column's facets they continue its surface, and a few nodes stand
+   for the many pixels between them that would each be evaluated in full. */
 static rsm_status further_stage(render_state *rs)
 {
     rsm_ctx *ctx = rs->ctx;
@@ -583,9 +624,17 @@ static rsm_status further_stage(render_state *rs)
         /* No contrast test either: that is for the maps' sampled light (rsm_coarse_lookup). */
         rsm_free(ctx, rs->further_grid.var);
         rs->further_grid.var = NULL;
+        if (step > FURTHER_FINE_STEP) {
+            st = rsm_lazy_grid_alloc(ctx, set->width, set->height, FURTHER_FINE_STEP,
+                                     &rs->further_fine);
+            if (st != RSM_OK) return st;
+        }
     }
-    rsm_status st = rsm_pipeline_pass(rs, use_grid ? &rs->further_grid : NULL, FURTHER_NODES_AGREE,
-                                      further_full, PURPOSE_FURTHER_PIXEL, &rs->further_plane, &rs->further_rows, NULL);
+    const int fine = rs->further_fine.state != NULL;
+    rsm_status st = pass_with_fine(rs, use_grid ? &rs->further_grid : NULL, FURTHER_NODES_AGREE,
+                                   fine ? &rs->further_fine : NULL, PURPOSE_FURTHER_FINE,
+                                   further_full, PURPOSE_FURTHER_PIXEL, &rs->further_plane,
+                                   &rs->further_rows, NULL);
     if (st != RSM_OK) return st;
     const size_t n = 3 * (size_t)set->width * (size_t)set->height;
     for (size_t i = 0; i < n; i++) rs->indirect[i] += rs->further_plane[i];
@@ -888,7 +937,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             memset(rs.indirect, 0, (size_t)set->width * H * 3 * sizeof(float));
     }
     if (rs.n_rsm > 0) {
-        irradiance_pass bounce = {&rs, rs.use_coarse ? &rs.coarse : NULL, NODES_AGREE, bounce_full,
+        irradiance_pass bounce = {&rs, rs.use_coarse ? &rs.coarse : NULL, NODES_AGREE, NULL, 0, bounce_full,
                                   PURPOSE_SHADE_GATHER, rs.indirect, rs.row_evals, rs.row_interp,
                                   rs.row_surface, rs.row_rays};
         st = rsm_parallel_for(&ctx, H, irradiance_row_task, &bounce);
