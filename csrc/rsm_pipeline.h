@@ -16,13 +16,14 @@ enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2, PURPOSE_WORLD_PIXEL = 6, PU
        PURPOSE_EMIT_PIXEL = 12, PURPOSE_FURTHER_PIXEL = 13, PURPOSE_FURTHER_FINE = 15 };
 
 /* The maps' bounce and the world's light are read from the grid where 3 of a pixel's 4 nodes
-   agree with its surface; the further bounces' light, where one does (see further_stage). */
+   agree with its surface; the further bounces' light, where one does (see further_stage), from
+   its grid or its fine grid (FINE_STEP). */
 enum { NODES_AGREE = 3, FURTHER_NODES_AGREE = 1 };
 /* The further bounces' grid has nodes up to this many times farther apart than the maps'. */
 enum { FURTHER_STEP_SCALE = 2 };
-/* Pixels between the nodes of the grid the further bounces' light falls back to where none of
-   its grid's nodes agrees with a pixel (further_stage). */
-enum { FURTHER_FINE_STEP = 2 };
+/* Pixels between the nodes of the fine grid (rsm_lazy_grid) that the further bounces' light
+   falls back to where its grid cannot be read (irradiance_row_task). */
+enum { FINE_STEP = 2 };
 
 typedef struct render_state {
     rsm_ctx *ctx;

@@ -214,11 +214,18 @@ static int fine_node(void *user, int x, int y, int thread, v3 *p, v3 *n, v3 *E, 
 }
 
 /* One row of an irradiance pass: per pixel, the mean over its camera samples of rho E / pi,
-   interpolated from the grid where the surfaces agree and evaluated in full where they do
-   not. Each fragment's irradiance is looked up once; a fragment that continues the surface of
-   an earlier one (normals within ~11 degrees, on its plane within a pixel) shares its
-   irradiance: it varies over far more than a pixel, and the anti-aliasing samples are there
-   for edges, not for this light. */
+   interpolated from the grid where the surfaces agree, else from the pass's fine grid (the
+   further bounces' have one) where as many of its nodes do, and evaluated in full where none
+   does. The fine grid is for dense geometry (the 250k-triangle hall's fluted columns): there
+   normals turn by more than the test allows from one coarse node to the next, and each pixel
+   would be evaluated in full; nodes FINE_STEP pixels apart, evaluated only where read,
+   continue those surfaces (along a column's facets) and stand for the pixels between them.
+   The maps' bounce has none: fine nodes of its sampled light, unfiltered and untested for
+   contrast, took the test rooms' bounce (the sun room's) farther from Cycles than the pixels'
+   own gathers. Each fragment's irradiance is looked up once; a fragment that continues the
+   surface of an earlier one (normals within ~11 degrees, on its plane within a pixel) shares
+   its irradiance: it varies over far more than a pixel, and the anti-aliasing samples are
+   there for edges, not for this light. */
 static rsm_status irradiance_row_task(void *user, int64_t y, int thread)
 {
     const irradiance_pass *pass = (const irradiance_pass *)user;
@@ -595,11 +602,8 @@ rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, int min_a
    but the grid's nodes and the few pixels no node agrees with, and not the points' sum that
    the maps' gather would add at each pixel it gathers in full (the corners, the silhouettes).
    Its nodes carry no sampling noise (the points are summed), so the grid has no filter.
-   Where no node agrees with a pixel (dense geometry: a fluted column's facets, a pixel or two
-   wide, turn its normal by more than the test allows from one node to the next), the pixel
-   reads a finer grid, FURTHER_FINE_STEP pixels apart, whose nodes are evaluated only there
-   (rsm_lazy_grid): along a column's facets they continue its surface, and a few nodes stand
-   for the many pixels between them that would each be evaluated in full. */
+   Where no node agrees with a pixel, the pixel reads a fine grid of its own
+   (irradiance_row_task). */
 static rsm_status further_stage(render_state *rs)
 {
     rsm_ctx *ctx = rs->ctx;
@@ -624,8 +628,8 @@ static rsm_status further_stage(render_state *rs)
         /* No contrast test either: that is for the maps' sampled light (rsm_coarse_lookup). */
         rsm_free(ctx, rs->further_grid.var);
         rs->further_grid.var = NULL;
-        if (step > FURTHER_FINE_STEP) {
-            st = rsm_lazy_grid_alloc(ctx, set->width, set->height, FURTHER_FINE_STEP,
+        if (step > FINE_STEP) {
+            st = rsm_lazy_grid_alloc(ctx, set->width, set->height, FINE_STEP,
                                      &rs->further_fine);
             if (st != RSM_OK) return st;
         }
@@ -937,8 +941,8 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
             memset(rs.indirect, 0, (size_t)set->width * H * 3 * sizeof(float));
     }
     if (rs.n_rsm > 0) {
-        irradiance_pass bounce = {&rs, rs.use_coarse ? &rs.coarse : NULL, NODES_AGREE, NULL, 0, bounce_full,
-                                  PURPOSE_SHADE_GATHER, rs.indirect, rs.row_evals, rs.row_interp,
+        irradiance_pass bounce = {&rs, rs.use_coarse ? &rs.coarse : NULL, NODES_AGREE, NULL, 0,
+                                  bounce_full, PURPOSE_SHADE_GATHER, rs.indirect, rs.row_evals, rs.row_interp,
                                   rs.row_surface, rs.row_rays};
         st = rsm_parallel_for(&ctx, H, irradiance_row_task, &bounce);
         if (st != RSM_OK) goto done;
