@@ -251,10 +251,8 @@ int rsm_coarse_lookup(const rsm_coarse *c, const rsm_view *view, float px, float
 
 enum { LAZY_EMPTY = 0, LAZY_BUSY = 1, LAZY_READY = 2 };
 
-rsm_status rsm_lazy_grid_alloc(rsm_ctx *ctx, int W, int H, int step, rsm_lazy_grid *g)
+rsm_status rsm_coarse_plain(rsm_ctx *ctx, int W, int H, int step, rsm_coarse *c)
 {
-    g->state = NULL;
-    rsm_coarse *c = &g->c;
     rsm_status st = rsm_coarse_nodes(ctx, W, H, step, c);
     if (st != RSM_OK) return st;
     const size_t n = (size_t)c->gw * c->gh;
@@ -263,8 +261,18 @@ rsm_status rsm_lazy_grid_alloc(rsm_ctx *ctx, int W, int H, int step, rsm_lazy_gr
     c->p = rsm_alloc(ctx, n * 3, sizeof(float));
     c->n = rsm_alloc(ctx, n * 3, sizeof(float));
     c->valid = rsm_alloc(ctx, n, 1);
+    return c->E && c->depth && c->p && c->n && c->valid ? RSM_OK : RSM_ERR_NOMEM;
+}
+
+rsm_status rsm_lazy_grid_alloc(rsm_ctx *ctx, int W, int H, int step, rsm_lazy_grid *g)
+{
+    g->state = NULL;
+    rsm_coarse *c = &g->c;
+    rsm_status st = rsm_coarse_plain(ctx, W, H, step, c);
+    if (st != RSM_OK) return st;
+    const size_t n = (size_t)c->gw * c->gh;
     g->state = rsm_alloc(ctx, n, sizeof(atomic_uchar));
-    if (!c->E || !c->depth || !c->p || !c->n || !c->valid || !g->state) return RSM_ERR_NOMEM;
+    if (!g->state) return RSM_ERR_NOMEM;
     for (size_t i = 0; i < n; i++) atomic_init(&g->state[i], LAZY_EMPTY);
     return RSM_OK;
 }

@@ -44,6 +44,9 @@ uint32_t rsm_pixel_hash(uint32_t seed, int x, int y, int k, uint32_t purpose);
 /* Lays out the grid's nodes for a W x H image (gw, gh, step, xs, ys; every other field zeroed):
    every `step` pixels, and on the last row and column. Free with rsm_coarse_free. */
 rsm_status rsm_coarse_nodes(rsm_ctx *ctx, int W, int H, int step, rsm_coarse *coarse);
+/* rsm_coarse_nodes, and the arrays of a grid without filter or noise (E, depth, p, n, valid;
+   E_raw, var and the row counters NULL). */
+rsm_status rsm_coarse_plain(rsm_ctx *ctx, int W, int H, int step, rsm_coarse *coarse);
 
 rsm_status rsm_coarse_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam, const rsm_rsm *const *rsm,
                             int n_rsm, const rsm_gather_params *params, int step, uint32_t seed,

@@ -49,16 +49,10 @@ rsm_status rsm_light_grid_build(rsm_ctx *ctx, const rsm_camera_surfaces *cam,
                                 rsm_grid_irradiance_fn fn, const void *user, uint32_t purpose,
                                 int step, uint32_t seed, rsm_coarse *c)
 {
-    rsm_status st = rsm_coarse_nodes(ctx, cam->view->width, cam->view->height, step, c);
+    rsm_status st = rsm_coarse_plain(ctx, cam->view->width, cam->view->height, step, c);
     if (st != RSM_OK) return st;
-    const size_t n = (size_t)c->gw * c->gh;
-    c->E = rsm_alloc(ctx, n * 3, sizeof(float));
-    c->depth = rsm_alloc(ctx, n, sizeof(float));
-    c->p = rsm_alloc(ctx, n * 3, sizeof(float));
-    c->n = rsm_alloc(ctx, n * 3, sizeof(float));
-    c->valid = rsm_alloc(ctx, n, 1);
     c->row_rays = rsm_calloc(ctx, (size_t)c->gh, sizeof(int64_t));
-    if (!c->E || !c->depth || !c->p || !c->n || !c->valid || !c->row_rays) return RSM_ERR_NOMEM;
+    if (!c->row_rays) return RSM_ERR_NOMEM;
     grid_job job = {ctx, cam, fn, user, purpose, seed, c};
     return rsm_parallel_for(ctx, c->gh, grid_row_task, &job);
 }
