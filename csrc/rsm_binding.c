@@ -318,6 +318,7 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "plan_world", PyBool_FromLong(st->plan_world)) < 0 ||
         put(d, "world_reason", PyUnicode_FromString(st->world_reason)) < 0 ||
         put(d, "plan_emitters", PyBool_FromLong(st->plan_emitters)) < 0 ||
+        put(d, "plan_specular", PyLong_FromLong(st->plan_specular)) < 0 ||
         put(d, "emit_reason", PyUnicode_FromString(st->emit_reason)) < 0) {
         Py_DECREF(d);
         return NULL;
@@ -399,7 +400,7 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     sc.n_triangles = nt;
     sc.n_materials = nm_alb;
     sc.n_lights = nl;
-    size_t n_uv, n_col, n_mtex, n_mflag;
+    size_t n_uv, n_col, n_mtex, n_mflag, n_mbsdf;
     if (get_optional_array(scene_d, "uvs", "f", 4, 2, &b, &p, &n_uv) < 0 ||
         check_rows("uvs", n_uv, "vertices", nv_pos) < 0) goto out;
     sc.uvs = p;
@@ -412,6 +413,9 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     if (get_optional_array(scene_d, "mat_flags", "i", 4, 1, &b, &p, &n_mflag) < 0 ||
         check_rows("mat_flags", n_mflag, "materials", nm_alb) < 0) goto out;
     sc.mat_flags = p;
+    if (get_optional_array(scene_d, "mat_bsdf", "f", 4, RSM_BSDF_STRIDE, &b, &p, &n_mbsdf) < 0 ||
+        check_rows("mat_bsdf", n_mbsdf, "materials", nm_alb) < 0) goto out;
+    sc.mat_bsdf = p;
     if (get_optional_array(scene_d, "textures", "i", 4, RSM_TEXTURE_STRIDE, &b, &p,
                            &sc.n_textures) < 0) goto out;
     sc.textures = p;
@@ -453,6 +457,7 @@ static PyObject *py_render(PyObject *self, PyObject *args)
         {"combined", &o.combined, 4}, {"direct", &o.direct, 3}, {"indirect", &o.indirect, 3},
         {"emission", &o.emission, 3}, {"albedo", &o.albedo, 3}, {"normal", &o.normal, 3},
         {"depth", &o.depth, 1},       {"shadow", &o.shadow, 1},
+        {"glossy_direct", &o.glossy_direct, 3}, {"glossy_color", &o.glossy_color, 3},
     };
     const size_t n_pixels = (size_t)(s.width > 0 ? s.width : 0) * (size_t)(s.height > 0 ? s.height : 0);
     Py_ssize_t n_given = PyDict_Size(planes_d), n_known = 0;
@@ -681,6 +686,7 @@ PyMODINIT_FUNC PyInit__core(void)
     if (PyModule_AddObject(m, "DEFAULT_SETTINGS", defaults) < 0) goto fail;
     if (PyModule_AddIntConstant(m, "LIGHT_STRIDE", RSM_LIGHT_STRIDE) < 0) goto fail;
     if (PyModule_AddIntConstant(m, "TEXTURE_STRIDE", RSM_TEXTURE_STRIDE) < 0) goto fail;
+    if (PyModule_AddIntConstant(m, "BSDF_STRIDE", RSM_BSDF_STRIDE) < 0) goto fail;
     return m;
 fail:
     Py_DECREF(m);

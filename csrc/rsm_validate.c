@@ -274,6 +274,25 @@ static rsm_status validate_surface_data(const rsm_scene *sc, char *error)
                             "(holdout) and 4 (hidden from the camera)", m, (int)f);
             if (f & RSM_MAT_VERTEX_COLOR) need_colors = 1;
         }
+        if (sc->mat_bsdf) {
+            const float *b = sc->mat_bsdf + (size_t)RSM_BSDF_STRIDE * m;
+            static const char *const names[] = {
+#define RSM_X_STR(name) #name,
+                RSM_BSDF_COLUMNS(RSM_X_STR)
+#undef RSM_X_STR
+            };
+            /* Each column's range: the enums, the two flags, the IOR; the rest in [0, 1]. */
+            for (int c = 0; c < RSM_BSDF_STRIDE; c++) {
+                const float v = b[c];
+                float lo = 0.0f, hi = 1.0f;
+                if (c == RSM_B_spec_model) hi = RSM_SPEC_LAST;
+                if (c == RSM_B_ior) lo = 1.0f, hi = 100.0f;
+                const int whole = c == RSM_B_model || c == RSM_B_spec_model || c == RSM_B_multiscatter;
+                if (!(v >= lo && v <= hi) || (whole && v != floorf(v)))
+                    return fail(error, "mat_bsdf[%zu].%s = %g must be %s in [%g, %g]", m, names[c], v,
+                                whole ? "a whole number" : "a number", lo, hi);
+            }
+        }
     }
     if (need_uvs && sc->n_vertices && !sc->uvs)
         return fail(error, "a material has a texture but the scene has no uvs");

@@ -44,6 +44,9 @@ WORLD_SCENES = os.path.join(TESTS, "blender", "world_scenes.py")
 # The scenes under a Sky Texture, likewise (they use world_scenes.py's Suzanne: keyed by both).
 SKY_SCRIPT = os.path.join(TESTS, "blender", "render_sky_scene.py")
 SKY_SCENES = os.path.join(TESTS, "blender", "sky_scenes.py")
+# The Principled BSDF scenes, likewise.
+MATERIAL_SCRIPT = os.path.join(TESTS, "blender", "render_material_scene.py")
+MATERIAL_SCENES = os.path.join(TESTS, "blender", "material_scenes.py")
 CACHE_DIR = os.path.join(TESTS, ".cache")
 OUT_DIR = os.path.join(TESTS, "out")
 FIGURES = os.path.join(OUT_DIR, "figures.txt")
@@ -102,6 +105,11 @@ CYCLES_SAMPLES = {
     ("sky_suzanne", 1): 256,
     ("sky_suzanne_no_sun", 0): 256,
     ("sky_suzanne_preetham", 0): 256,
+    # The Principled BSDF (material_scenes.py): the spheres' references at 1024 samples, so
+    # that their noise (two seeds, taken out) is a tenth of the sharpest highlight's error.
+    ("cornell_principled", 1): 512,
+    ("spheres_spot", 0): 1024,
+    ("spheres_sun", 0): 1024,
 }
 
 
@@ -219,6 +227,8 @@ def run_render(blender, scene, engine, res=RES, bounces=0, samples=64, settings=
         args += ["--set", f"{key}={value}"]
     cmd = (script_command(blender, WORLD_SCRIPT, *args) if scene in world_scene_names()
            else script_command(blender, SKY_SCRIPT, *args) if scene in scene_names(SKY_SCENES)
+           else script_command(blender, MATERIAL_SCRIPT, *args)
+           if scene in scene_names(MATERIAL_SCENES)
            else BLENDERS[blender] + args)
 
     def limit():
@@ -287,6 +297,9 @@ def cache_key(blender, scene, res, bounces, samples, seed):
     if scene in scene_names(SKY_SCENES):
         parts.update(world_scenes=_file_hash(WORLD_SCENES), sky_scenes=_file_hash(SKY_SCENES),
                      sky_script=_file_hash(SKY_SCRIPT))
+    if scene in scene_names(MATERIAL_SCENES):  # likewise
+        parts.update(material_scenes=_file_hash(MATERIAL_SCENES),
+                     material_script=_file_hash(MATERIAL_SCRIPT))
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:24]
 
 
