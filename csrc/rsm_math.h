@@ -44,6 +44,8 @@ static inline float v3_max3(v3 a) { return fmaxf(a.x, fmaxf(a.y, a.z)); }
 /* min and max of numbers known not to be NaN: inlined, where fminf and fmaxf are libm calls. */
 static inline float minf(float a, float b) { return a < b ? a : b; }
 static inline float maxf(float a, float b) { return a > b ? a : b; }
+static inline double mind(double a, double b) { return a < b ? a : b; }
+static inline double maxd(double a, double b) { return a > b ? a : b; }
 static inline float clampf(float x, float lo, float hi) { return x < lo ? lo : (x > hi ? hi : x); }
 static inline int clampi(int x, int lo, int hi) { return x < lo ? lo : (x > hi ? hi : x); }
 static inline float smoothstepf(float x)

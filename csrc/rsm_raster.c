@@ -5,7 +5,7 @@
 #include <float.h>
 #include <string.h>
 
-enum { BAND_ROWS = 16, MAX_CLIPPED = 2 };
+enum { BAND_ROWS = 16, MAX_CLIPPED = 2, POLL_ROWS = 64 };
 
 /* A clipped, projected triangle: screen positions, 1/w, depth, and for each corner its
    barycentric weights in the original triangle (clipping creates new corners). Screen positions
@@ -104,7 +104,7 @@ typedef struct clip_vert { v3 p; float bw[3]; } clip_vert;
    a dense mesh seen in a small light map are such. */
 static inline int holds_pixel_centre(double lo, double hi)
 {
-    const double margin = 0.01 + 1e-6 * fmax(fabs(lo), fabs(hi));
+    const double margin = 0.01 + 1e-6 * maxd(fabs(lo), fabs(hi));
     return floor(hi + margin - 0.5) >= ceil(lo - margin - 0.5);
 }
 
@@ -169,16 +169,16 @@ static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_
             s->invw[c] = iw[i];
             s->depth[c] = dz[i];
             for (int j = 0; j < 3; j++) s->bw[c][j] = poly[i].bw[j];
-            xmin = fmin(xmin, sx[i]); xmax = fmax(xmax, sx[i]);
-            ymin = fmin(ymin, sy[i]); ymax = fmax(ymax, sy[i]);
+            xmin = mind(xmin, sx[i]); xmax = maxd(xmax, sx[i]);
+            ymin = mind(ymin, sy[i]); ymax = maxd(ymax, sy[i]);
         }
         if (xmax < 0.0 || ymax < 0.0 || xmin > W || ymin > H) continue;
         if (view->spp == 1 && (!holds_pixel_centre(xmin, xmax) || !holds_pixel_centre(ymin, ymax)))
             continue; /* smaller than a texel and between the texels' samples */
-        s->x0 = (int32_t)floor(fmax(xmin, 0.0));
-        s->y0 = (int32_t)floor(fmax(ymin, 0.0));
-        s->x1 = (int32_t)fmin(ceil(xmax) + 1.0, W);
-        s->y1 = (int32_t)fmin(ceil(ymax) + 1.0, H);
+        s->x0 = (int32_t)floor(maxd(xmin, 0.0));
+        s->y0 = (int32_t)floor(maxd(ymin, 0.0));
+        s->x1 = (int32_t)mind(ceil(xmax) + 1.0, W);
+        s->y1 = (int32_t)mind(ceil(ymax) + 1.0, H);
         if (s->x0 >= s->x1 || s->y0 >= s->y1) continue;
         s->tri = tri;
         filled++;
@@ -210,7 +210,7 @@ static rsm_status setup_task(void *user, int64_t chunk, int thread)
             q[c] = frame_to_local(&job->view->frame, v3_load(sc->positions + 3 * (size_t)vi));
         }
         /* Entirely beyond the far plane, or entirely behind the near plane: nothing to draw. */
-        float zmax = fmaxf(q[0].z, fmaxf(q[1].z, q[2].z)), zmin = fminf(q[0].z, fminf(q[1].z, q[2].z));
+        float zmax = maxf(q[0].z, maxf(q[1].z, q[2].z)), zmin = minf(q[0].z, minf(q[1].z, q[2].z));
         if (-zmax > job->view->zfar || -zmin < job->view->znear) continue;
         const int filled = setup_triangle(job->view, q, (int32_t)t, s);
         s += filled;
@@ -225,12 +225,17 @@ static rsm_status setup_task(void *user, int64_t chunk, int thread)
    relative margin that covers the rounding between this test and the setup's projection in
    double, near and far exactly as setup_task tests them). A triangle whose three corners share
    a bit lies wholly outside that plane, and so does all of it that clipping keeps: it covers
-   no sample of the view. */
-static inline unsigned outcode(const rsm_view *v, v3 q)
+   no sample of the view. e_view: the view's share of the margin, ortho_margin(v). */
+static inline float ortho_margin(const rsm_view *v)
+{
+    return 1e-5f * (fabsf(v->l) + fabsf(v->r) + fabsf(v->b) + fabsf(v->t));
+}
+
+static inline unsigned outcode(const rsm_view *v, v3 q, float e_view)
 {
     const float d = -q.z, s = v->ortho ? 1.0f : d;
     float e = 1e-5f * (fabsf(q.x) + fabsf(q.y) + fabsf(q.z));
-    if (v->ortho) e += 1e-5f * (fabsf(v->l) + fabsf(v->r) + fabsf(v->b) + fabsf(v->t));
+    if (v->ortho) e += e_view;
     unsigned m = 0;
     if (q.x - v->l * s < -e) m |= 1;
     if (v->r * s - q.x < -e) m |= 2;
@@ -251,17 +256,20 @@ typedef struct classify_job {
 
 enum { CLASSIFY_CHUNK = 8192 };
 
+RSM_AVX2_CLONES
 static rsm_status vertex_codes_task(void *user, int64_t chunk, int thread)
 {
     (void)thread;
     classify_job *job = (classify_job *)user;
     int64_t i0 = chunk * CLASSIFY_CHUNK, i1 = i0 + CLASSIFY_CHUNK;
     if (i1 > (int64_t)job->scene->n_vertices) i1 = (int64_t)job->scene->n_vertices;
+    float e_view[8]; /* at most 8 views (a mask byte) */
+    for (int v = 0; v < job->n_views; v++) e_view[v] = ortho_margin(&job->views[v]);
     for (int64_t i = i0; i < i1; i++) {
         const v3 p = v3_load(job->scene->positions + 3 * (size_t)i);
         for (int v = 0; v < job->n_views; v++)
-            job->codes[(size_t)i * job->n_views + v] =
-                (uint8_t)outcode(&job->views[v], frame_to_local(&job->views[v].frame, p));
+            job->codes[(size_t)i * job->n_views + v] = (uint8_t)outcode(
+                &job->views[v], frame_to_local(&job->views[v].frame, p), e_view[v]);
     }
     return RSM_OK;
 }
@@ -428,6 +436,7 @@ static rsm_status band_task(void *user, int64_t band, int thread)
     }
     float ox[RSM_MAX_AA], oy[RSM_MAX_AA];
     if (spp <= 1) rsm_view_shifted_offset(view, 0, 0.0f, 0.0f, &ox[0], &oy[0]); /* the centre */
+    int poll_in = 1; /* polls at the first row, then every POLL_ROWS */
     for (int64_t li = job->band_start[band]; li < job->band_start[band + 1]; li++) {
         const tri_setup *s = &job->setups[job->band_list[li]];
         const double ax = s->px[0], ay = s->py[0], bx = s->px[1], by = s->py[1];
@@ -445,10 +454,15 @@ static rsm_status band_task(void *user, int64_t band, int thread)
         const double A2 = -(by - ay), B2 = bx - ax, C2 = (by - ay) * ax - (bx - ax) * ay;
         const float a[3] = {(float)A0, (float)A1, (float)A2}, b[3] = {(float)B0, (float)B1, (float)B2};
         /* How far each can rise across a pixel from its corner. */
-        const double hi0 = fmax(A0, 0.0) + fmax(B0, 0.0), hi1 = fmax(A1, 0.0) + fmax(B1, 0.0);
-        const double hi2 = fmax(A2, 0.0) + fmax(B2, 0.0);
+        const double hi0 = maxd(A0, 0.0) + maxd(B0, 0.0), hi1 = maxd(A1, 0.0) + maxd(B1, 0.0);
+        const double hi2 = maxd(A2, 0.0) + maxd(B2, 0.0);
         for (int y = y0; y < y1; y++) {
-            if (rsm_poll(job->ctx, thread)) return RSM_ERR_CANCELLED;
+            /* A cancel is seen within POLL_ROWS rows of triangles: a dense mesh's triangles
+               span a row or two each, and a poll per row cost more than their setup. */
+            if (--poll_in == 0) {
+                poll_in = POLL_ROWS;
+                if (rsm_poll(job->ctx, thread)) return RSM_ERR_CANCELLED;
+            }
             const double Y = (double)y;
             int xs = s->x0, xe = s->x1;
             if (!row_span(A0, B0 * Y + C0 + hi0, &xs, &xe) || !row_span(A1, B1 * Y + C1 + hi1, &xs, &xe) ||

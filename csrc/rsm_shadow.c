@@ -22,18 +22,35 @@ static int window_names(const int32_t *tri, int size, int cx, int cy, int32_t t)
     return 0;
 }
 
+typedef struct thin_job {
+    rsm_ctx *ctx;
+    const rsm_scene *scene;
+    const rsm_view *v;
+    const uint8_t *mask;
+    uint8_t bit;
+    const int32_t *tri;
+    unsigned char *thin;
+} thin_job;
+
+enum { THIN_CHUNK = 4096 };
+
 /* Marks in `thin` (size x size, zeroed) each texel that a thin triangle of the scene overlaps
    (conservatively: any part of the texel's square) while no texel of its 3 x 3 window names
-   that triangle, among the triangles `mask` gives this face (`bit`). Returns how many texels
-   were marked (the caller checks for a cancel). */
-static int64_t mark_thin(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *v,
-                         const uint8_t *mask, uint8_t bit, const int32_t *tri, unsigned char *thin)
+   that triangle, among the triangles `mask` gives this face (`bit`), THIN_CHUNK triangles a
+   task. Whether a texel is marked depends on the map and the triangles alone, not on the order
+   they come in, so the tasks may share texels: they load and store the marks atomically (a
+   relaxed byte each way), and the marks are counted once all are made. */
+static rsm_status mark_thin_task(void *user, int64_t chunk, int thread)
 {
+    const thin_job *job = (const thin_job *)user;
+    const rsm_scene *scene = job->scene;
+    const rsm_view *v = job->v;
     const int size = v->width;
-    int64_t marked = 0;
-    for (size_t t = 0; t < scene->n_triangles; t++) {
-        if ((t & 4095) == 0 && rsm_poll(ctx, 0)) return marked;
-        if (!(mask[t] & bit)) continue; /* outside this face */
+    if (rsm_poll(job->ctx, thread)) return RSM_ERR_CANCELLED;
+    const size_t t0 = (size_t)chunk * THIN_CHUNK;
+    const size_t t1 = t0 + THIN_CHUNK < scene->n_triangles ? t0 + THIN_CHUNK : scene->n_triangles;
+    for (size_t t = t0; t < t1; t++) {
+        if (!(job->mask[t] & job->bit)) continue; /* outside this face */
         const uint32_t *vi = scene->triangles + 3 * t;
         float px[3], py[3], d;
         int behind = 0;
@@ -45,11 +62,11 @@ static int64_t mark_thin(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *v
         const float ey[3] = {py[1] - py[0], py[2] - py[1], py[0] - py[2]};
         const float area2 = fabsf(ex[0] * ey[1] - ey[0] * ex[1]);
         float longest2 = 0.0f;
-        for (int k = 0; k < 3; k++) longest2 = fmaxf(longest2, ex[k] * ex[k] + ey[k] * ey[k]);
+        for (int k = 0; k < 3; k++) longest2 = maxf(longest2, ex[k] * ex[k] + ey[k] * ey[k]);
         /* A degenerate triangle blocks no ray; a wide one covers texel centres. */
         if (!(area2 > 0.0f) || !(area2 * area2 < THIN_TEXELS * THIN_TEXELS * longest2)) continue;
-        const float ymin = fminf(py[0], fminf(py[1], py[2])), ymax = fmaxf(py[0], fmaxf(py[1], py[2]));
-        const int r0 = (int)floorf(fmaxf(ymin, 0.0f)), r1 = (int)floorf(fminf(ymax, (float)size - 0.5f));
+        const float ymin = minf(py[0], minf(py[1], py[2])), ymax = maxf(py[0], maxf(py[1], py[2]));
+        const int r0 = (int)floorf(maxf(ymin, 0.0f)), r1 = (int)floorf(minf(ymax, (float)size - 0.5f));
         for (int row = r0; row <= r1; row++) {
             /* The triangle's x extent inside the band [row, row + 1]: its corners in the band
                and its edges' crossings of the band's two lines. */
@@ -58,31 +75,49 @@ static int64_t mark_thin(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *v
             for (int k = 0; k < 3; k++) {
                 const int k1 = (k + 1) % 3;
                 if (py[k] >= y0 && py[k] <= y1) {
-                    xmin = fminf(xmin, px[k]);
-                    xmax = fmaxf(xmax, px[k]);
+                    xmin = minf(xmin, px[k]);
+                    xmax = maxf(xmax, px[k]);
                 }
                 const float ya = py[k], yb = py[k1];
                 for (int e = 0; e < 2; e++) {
                     const float yl = e ? y1 : y0;
                     if ((ya - yl) * (yb - yl) < 0.0f) {
                         const float xc = px[k] + (px[k1] - px[k]) * (yl - ya) / (yb - ya);
-                        xmin = fminf(xmin, xc);
-                        xmax = fmaxf(xmax, xc);
+                        xmin = minf(xmin, xc);
+                        xmax = maxf(xmax, xc);
                     }
                 }
             }
             if (xmin > xmax) continue;
-            const int c0 = (int)floorf(fmaxf(xmin, 0.0f));
-            const int c1 = (int)floorf(fminf(xmax, (float)size - 0.5f));
+            const int c0 = (int)floorf(maxf(xmin, 0.0f));
+            const int c1 = (int)floorf(minf(xmax, (float)size - 0.5f));
             for (int col = c0; col <= c1; col++) {
-                unsigned char *m = &thin[(size_t)row * size + col];
-                if (*m || window_names(tri, size, col, row, (int32_t)t)) continue;
-                *m = 1;
-                marked++;
+                unsigned char *m = &job->thin[(size_t)row * size + col];
+                if (__atomic_load_n(m, __ATOMIC_RELAXED) ||
+                    window_names(job->tri, size, col, row, (int32_t)t))
+                    continue;
+                __atomic_store_n(m, (unsigned char)1, __ATOMIC_RELAXED);
             }
         }
     }
-    return marked;
+    return RSM_OK;
+}
+
+/* mark_thin_task over the scene's triangles; *marked: how many texels it marked. */
+static rsm_status mark_thin(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *v,
+                            const uint8_t *mask, uint8_t bit, const int32_t *tri,
+                            unsigned char *thin, int64_t *marked)
+{
+    thin_job job = {ctx, scene, v, mask, bit, tri, thin};
+    *marked = 0;
+    const rsm_status st = rsm_parallel_for(
+        ctx, ((int64_t)scene->n_triangles + THIN_CHUNK - 1) / THIN_CHUNK, mark_thin_task, &job);
+    if (st != RSM_OK) return st;
+    const int64_t n = (int64_t)v->width * v->height;
+    int64_t count = 0;
+    for (int64_t i = 0; i < n; i++) count += thin[i];
+    *marked = count;
+    return RSM_OK;
 }
 
 rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *light,
@@ -122,14 +157,15 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
             st = RSM_ERR_NOMEM;
             break;
         }
-        const int64_t marked = mark_thin(ctx, scene, &sm->views.view[v], mask, (uint8_t)(1u << v),
-                                         sm->tri[v], sm->thin[v]);
+        int64_t marked = 0;
+        st = mark_thin(ctx, scene, &sm->views.view[v], mask, (uint8_t)(1u << v), sm->tri[v],
+                       sm->thin[v], &marked);
+        if (st != RSM_OK) break;
         if (marked == 0) {
             rsm_free(ctx, sm->thin[v]);
             sm->thin[v] = NULL;
         }
         sm->n_thin += marked;
-        if (rsm_poll(ctx, 0)) st = RSM_ERR_CANCELLED;
     }
     rsm_free(ctx, mask);
     return st;
