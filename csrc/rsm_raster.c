@@ -361,20 +361,31 @@ static inline __attribute__((always_inline)) void cover_sample(const sample_cons
 /* Draws the samples of pixel (x, y) that triangle s covers and is nearest at. The edge
    functions come in at the pixel's corner (computed in double from the triangle's setup, then
    rounded: near an edge they are small, so float keeps their fraction of a pixel) and are
-   stepped to each sample in float; the AVX2 clone of band_task does 8 samples at a time. */
-static inline void cover_pixel(const tri_setup *s, const rsm_view *view, const float *ox,
-                               const float *oy, const float w[3], const float a[3],
-                               const float b[3], const int tl[3], float inv_area,
-                               int32_t *restrict tri, float *restrict depth, float *restrict b1,
-                               float *restrict b2)
+   stepped to each sample in float; the AVX2 clone of band_task does 8 samples at a time.
+   spp: the view's, passed in so that a call with a constant count (band_task's for 16) gets
+   loops of known length, unrolled and without remainders. */
+static inline __attribute__((always_inline)) void cover_pixel(
+    const tri_setup *s, const rsm_view *view, const int spp, const float *ox, const float *oy,
+    const float w[3], const float a[3], const float b[3], const int tl[3], float inv_area,
+    int32_t *restrict tri, float *restrict depth, float *restrict b1, float *restrict b2)
 {
     const sample_consts k = sample_consts_of(s, view, tl, inv_area);
-    const int spp = view->spp;
     const float w0c = w[0], w1c = w[1], w2c = w[2], a0 = a[0], a1 = a[1], a2 = a[2];
     const float bb0 = b[0], bb1 = b[1], bb2 = b[2];
     for (int j = 0; j < spp; j++)
         cover_sample(k, w0c + a0 * ox[j] + bb0 * oy[j], w1c + a1 * ox[j] + bb1 * oy[j],
                      w2c + a2 * ox[j] + bb2 * oy[j], tri + j, depth + j, b1 + j, b2 + j);
+}
+
+/* The offsets of pixel (x, y)'s spp samples (spp > 1, the view's; a constant where the caller
+   can, as for cover_pixel). */
+static inline __attribute__((always_inline)) void pixel_offsets(const rsm_view *view, int x,
+                                                                int y, const int spp,
+                                                                float *ox, float *oy)
+{
+    float u1, u2;
+    rsm_view_pixel_shift(view, x, y, &u1, &u2);
+    for (int k = 0; k < spp; k++) rsm_view_shifted_offset(view, k, u1, u2, &ox[k], &oy[k]);
 }
 
 /* cover_pixel for a one-sample view (a shadow map, an RSM: the sample at each pixel's centre)
@@ -481,15 +492,17 @@ static rsm_status band_task(void *user, int64_t band, int thread)
             for (int x = xs; x < xe; x++, W0 += A0, W1 += A1, W2 += A2) {
                 /* A pixel wholly outside one edge holds no sample of the triangle. */
                 if (W0 + hi0 < 0.0 || W1 + hi1 < 0.0 || W2 + hi2 < 0.0) continue;
-                if (spp > 1) {
-                    float u1, u2;
-                    rsm_view_pixel_shift(view, x, y, &u1, &u2);
-                    for (int k = 0; k < spp; k++) rsm_view_shifted_offset(view, k, u1, u2, &ox[k], &oy[k]);
-                }
                 const float w[3] = {(float)W0, (float)W1, (float)W2};
                 const int64_t e = ((int64_t)y * W + x) * spp;
-                cover_pixel(s, view, ox, oy, w, a, b, tl, inv_area, vb->tri + e, depth + (e - e0),
-                            vb->b1 + e, vb->b2 + e);
+                if (spp == 16) { /* the default anti-aliasing: its loops unrolled */
+                    pixel_offsets(view, x, y, 16, ox, oy);
+                    cover_pixel(s, view, 16, ox, oy, w, a, b, tl, inv_area, vb->tri + e,
+                                depth + (e - e0), vb->b1 + e, vb->b2 + e);
+                } else {
+                    pixel_offsets(view, x, y, spp, ox, oy);
+                    cover_pixel(s, view, spp, ox, oy, w, a, b, tl, inv_area, vb->tri + e,
+                                depth + (e - e0), vb->b1 + e, vb->b2 + e);
+                }
             }
         }
     }
