@@ -40,11 +40,11 @@ static bool on_progress(void *user, double fraction)
 double rsm_rays_memory(size_t n_vertices, size_t n_triangles)
 {
     /* Embree's own vertex and index copies, and a BVH4 over Triangle4 leaves (about 100 bytes
-       a triangle at medium quality), with room for the builder's scratch. */
+       a triangle), with room for the builder's scratch. */
     return 16.0 * (double)n_vertices + 12.0 * (double)n_triangles + 160.0 * (double)n_triangles;
 }
 
-rsm_status rsm_rays_build(rsm_ctx *ctx, const rsm_scene *sc, rsm_rays *rays)
+rsm_status rsm_rays_build(rsm_ctx *ctx, const rsm_scene *sc, int64_t pixels, rsm_rays *rays)
 {
     memset(rays, 0, sizeof *rays);
     build_state bs;
@@ -82,9 +82,18 @@ rsm_status rsm_rays_build(rsm_ctx *ctx, const rsm_scene *sc, rsm_rays *rays)
         return rsm_fail(ctx, RSM_ERR_NOMEM, "the ray tracer (Embree) could not allocate %zu "
                         "triangles", sc->n_triangles);
     }
+    /* Embree's low quality (its Morton builder) where the triangles outnumber the pixels, else
+       medium (SAH binning). Measured with callgrind, one thread: on the 270k-triangle hall at
+       256 x 256 the low build takes 110M instructions against 668M, and the queries 5% more
+       (1012M against 966M); on 300k triangles at 1920 x 1080 the build saves 685M but the
+       gather's queries cost 26% more (4.83G against 3.83G). The answers are the same (the
+       same triangle test; only the tree differs). */
+    const enum RTCBuildQuality quality =
+        (double)sc->n_triangles >= (double)pixels ? RTC_BUILD_QUALITY_LOW : RTC_BUILD_QUALITY_MEDIUM;
     if (any) {
         memcpy(vertices, sc->positions, sc->n_vertices * 3 * sizeof(float));
         memcpy(indices, sc->triangles, sc->n_triangles * 3 * sizeof(uint32_t));
+        rtcSetGeometryBuildQuality(geom, quality);
         rtcCommitGeometry(geom);
         rtcAttachGeometry(scene, geom);
         rtcReleaseGeometry(geom);
@@ -92,7 +101,7 @@ rsm_status rsm_rays_build(rsm_ctx *ctx, const rsm_scene *sc, rsm_rays *rays)
     /* Robust: no optimisation that trades accuracy for speed (a segment between two walls must
        not slip through the edge they share). */
     rtcSetSceneFlags(scene, RTC_SCENE_FLAG_ROBUST);
-    rtcSetSceneBuildQuality(scene, RTC_BUILD_QUALITY_MEDIUM);
+    rtcSetSceneBuildQuality(scene, quality);
     rtcSetSceneProgressMonitorFunction(scene, on_progress, &bs);
     rtcCommitScene(scene);
     rtcSetSceneProgressMonitorFunction(scene, NULL, NULL);

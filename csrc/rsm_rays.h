@@ -21,8 +21,10 @@ typedef struct rsm_rays {
 /* Builds the hierarchy over all triangles of the scene (cancel is asked while it builds).
    Returns RSM_ERR_NOMEM when the ray tracer cannot allocate, RSM_ERR_CANCELLED when asked to
    stop; ctx->error then names the reason. `rays` is zeroed first, so rsm_rays_free is always
-   safe on it. */
-rsm_status rsm_rays_build(rsm_ctx *ctx, const rsm_scene *scene, rsm_rays *rays);
+   safe on it. pixels: the camera's, for which hierarchy to build: where the triangles outnumber
+   them, the queries (which grow with the pixels) cost less than the build, and a quicker build
+   of a somewhat slower hierarchy pays; elsewhere the slower build does. */
+rsm_status rsm_rays_build(rsm_ctx *ctx, const rsm_scene *scene, int64_t pixels, rsm_rays *rays);
 void rsm_rays_free(rsm_rays *rays);
 
 /* How far the ends of a segment are moved off their surfaces (along the normal, toward the

@@ -769,7 +769,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     for (int i = 0; i < rs.n_lights * RSM_MAX_PARTS; i++) n_thin += rs.shadow[i].n_thin;
     if ((set->visibility > 0 && rs.n_rsm > 0) || n_thin > 0 || rs.use_world || rs.use_emitters) {
         t0 = rsm_now();
-        st = rsm_rays_build(&ctx, scene, &rs.rays);
+        st = rsm_rays_build(&ctx, scene, (int64_t)set->width * H, &rs.rays);
         if (st != RSM_OK) goto done;
         for (int i = 0; i < rs.n_lights * RSM_MAX_PARTS; i++) rs.shadow[i].rays = &rs.rays;
         if (stats) stats->time_rays = rsm_now() - t0;

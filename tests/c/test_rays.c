@@ -22,7 +22,10 @@ static void floor_and_wall(tu_scene *s)
     tu_quad(s, (float[]){0, -1, 0.5f}, (float[]){0, 2, 0}, (float[]){0, 0, 0.5f}, m);
 }
 
-static rsm_status build(const tu_scene *s, int threads, rsm_rays *rays, const rsm_callbacks *cb)
+/* pixels: the camera's, which choose the hierarchy's build quality (rsm_rays_build): 0 for
+   the low one, a billion for the medium one. */
+static rsm_status build(const tu_scene *s, int threads, int64_t pixels, rsm_rays *rays,
+                        const rsm_callbacks *cb)
 {
     rsm_ctx ctx;
     memset(&ctx, 0, sizeof ctx);
@@ -30,7 +33,7 @@ static rsm_status build(const tu_scene *s, int threads, rsm_rays *rays, const rs
     ctx.cb = cb;
     atomic_init(&ctx.cancelled, 0);
     const rsm_scene sc = tu_scene_view(s);
-    return rsm_rays_build(&ctx, &sc, rays);
+    return rsm_rays_build(&ctx, &sc, pixels, rays);
 }
 
 static int blocked(const rsm_rays *rays, v3 a, v3 na, v3 b, v3 nb)
@@ -47,9 +50,11 @@ static void test_segments(void)
 {
     tu_scene s;
     floor_and_wall(&s);
-    for (int threads = 1; threads <= 2; threads++) {
+    /* On one and two threads, with either hierarchy: the same answers. */
+    for (int run = 0; run < 4; run++) {
+        const int threads = 1 + run % 2;
         rsm_rays rays;
-        CHECK_INT_EQ(build(&s, threads, &rays, NULL), RSM_OK);
+        CHECK_INT_EQ(build(&s, threads, run < 2 ? 1000000000 : 0, &rays, NULL), RSM_OK);
         const v3 up = v3_make(0, 0, 1);
         /* Floor to floor across the wall's gap: free; above the gap, through the wall: not. */
         CHECK_INT_EQ(blocked(&rays, v3_make(-0.5f, 0, 0), up, v3_make(0.5f, 0, 0), up), 0);
@@ -82,7 +87,7 @@ static void test_empty_scene(void)
     tu_scene s;
     tu_scene_init(&s);
     rsm_rays rays;
-    CHECK_INT_EQ(build(&s, 2, &rays, NULL), RSM_OK);
+    CHECK_INT_EQ(build(&s, 2, 0, &rays, NULL), RSM_OK);
     rsm_segment seg = rsm_rays_toward(&rays, v3_make(0, 0, 0), v3_make(0, 0, 1), v3_make(0, 0, 1), 10.0f);
     unsigned char occ = 2;
     rsm_rays_occluded(&rays, 1, &seg, 0, &occ);
@@ -104,7 +109,7 @@ static void test_cancel_while_building(void)
     memset(&cb, 0, sizeof cb);
     cb.progress = cancel_now;
     rsm_rays rays;
-    const rsm_status st = build(&s, 1, &rays, &cb);
+    const rsm_status st = build(&s, 1, 1000000000, &rays, &cb);
     CHECK_MSG(st == RSM_ERR_CANCELLED || st == RSM_OK, "status %s", tu_status_name(st));
     rsm_rays_free(&rays);
 }
