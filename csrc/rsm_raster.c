@@ -221,16 +221,18 @@ static rsm_status setup_task(void *user, int64_t chunk, int thread)
     return RSM_OK;
 }
 
-/* Outcode of view-space point q: a bit for each frustum plane it lies outside of (sides by a
-   relative margin that covers the rounding between this test and the setup's projection in
-   double, near and far exactly as setup_task tests them). A triangle whose three corners share
-   a bit lies wholly outside that plane, and so does all of it that clipping keeps: it covers
-   no sample of the view. e_view: the view's share of the margin, ortho_margin(v). */
+/* The part of outcode's margin an orthographic view adds, the same at every vertex. */
 static inline float ortho_margin(const rsm_view *v)
 {
     return 1e-5f * (fabsf(v->l) + fabsf(v->r) + fabsf(v->b) + fabsf(v->t));
 }
 
+/* Outcode of view-space point q: a bit for each frustum plane it lies outside of (sides by a
+   relative margin that covers the rounding between this test and the setup's projection in
+   double, near and far exactly as setup_task tests them). A triangle whose three corners share
+   a bit lies wholly outside that plane, and so does all of it that clipping keeps: it covers
+   no sample of the view. e_view: the view's share of the margin, ortho_margin(v), computed
+   once per view. */
 static inline unsigned outcode(const rsm_view *v, v3 q, float e_view)
 {
     const float d = -q.z, s = v->ortho ? 1.0f : d;
