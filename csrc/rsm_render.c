@@ -1020,7 +1020,7 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     for (int i = 0; i < rs.n_lights * RSM_MAX_PARTS; i++) n_thin += rs.shadow[i].n_thin;
     if ((set->visibility > 0 && rs.n_rsm > 0) || n_thin > 0 || rs.use_world || rs.use_emitters) {
         t0 = rsm_now();
-        st = rsm_rays_build(&ctx, scene, &rs.rays);
+        st = rsm_rays_build(&ctx, scene, (int64_t)set->width * H, &rs.rays);
         if (st != RSM_OK) goto done;
         for (int i = 0; i < rs.n_lights * RSM_MAX_PARTS; i++) rs.shadow[i].rays = &rs.rays;
         if (stats) stats->time_rays = rsm_now() - t0;
@@ -1205,5 +1205,8 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     if (callbacks && callbacks->progress) callbacks->progress(callbacks->progress_user, 1.0f);
 done:
     free_state(&ctx, &rs);
+    /* Every stage that sees the cancel stops with RSM_ERR_CANCELLED; the message is said once
+       here, whichever of them saw it first (a task's early return carries none). */
+    if (st == RSM_ERR_CANCELLED) rsm_fail(&ctx, st, "cancelled");
     return st;
 }
