@@ -76,6 +76,8 @@ typedef struct render_state {
                                    light adds to a pixel directly (albedo_max x their brightest
                                    radiance) */
     int seed_world, seed_emitters; /* their light bounces: it seeds the bounce points */
+    rsm_bounce_seed seed;       /* what seeds the bounce points (pass 0), when `seeded` */
+    int seeded, bounce_on;      /* pass 0 runs; bounces after the maps' first run */
     rsm_bounds world, visible;  /* boxes of the scene and of what the camera sees */
     float albedo_max;           /* the brightest albedo anywhere (x the most its lobe reflects) */
     rsm_lobe *lobes;            /* per material its lobes (rsm_bsdf.h), NULL: Lambert's all */

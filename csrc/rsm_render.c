@@ -7,6 +7,7 @@
  * resolve the pixels (box filter). Each stage is a parallel loop whose tasks own their output
  * rows. */
 #include <float.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -835,20 +836,14 @@ static rsm_status further_stage(render_state *rs)
     return RSM_OK;
 }
 
-rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_output *out,
-                      rsm_stats *stats, const rsm_callbacks *callbacks, char *error)
+/* Checks the scene and the settings, and that the render fits in memory: every light's faces
+   (a point light has six; an area light five for its RSM and five for each part's shadow map;
+   a spot one or, wider than 120 degrees, up to six) at the largest RSM any light asks for
+   with its own map_size. */
+static rsm_status check_inputs(const rsm_scene *scene, const rsm_settings *set, char *error)
 {
-    if (error) error[0] = '\0';
-    if (!scene || !set || !out) {
-        if (error) snprintf(error, RSM_ERROR_LEN, "rsm_render needs a scene, settings and outputs");
-        return RSM_ERR_INVALID;
-    }
-    if (stats) memset(stats, 0, sizeof *stats);
     rsm_status st = rsm_validate_scene(scene, error);
     if (st != RSM_OK) return st;
-    /* The memory check counts every light's faces (a point light has six; an area light five
-       for its RSM and five for each part's shadow map; a spot one or, wider than 120 degrees,
-       up to six) at the largest RSM any light asks for with its own map_size. */
     rsm_settings sized = *set;
     size_t faces = 0;
     for (size_t l = 0; l < scene->n_lights; l++) {
@@ -863,8 +858,364 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     /* The materials' lobes (rsm_bsdf.h), counted as the 12-byte texels they would fill. */
     const size_t lobe_texels =
         scene->mat_bsdf ? (scene->n_materials * sizeof(rsm_lobe) + 11) / 12 : 0;
-    st = rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles,
-                               scene->n_texels + world_texels + lobe_texels, faces, error);
+    return rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles,
+                                 scene->n_texels + world_texels + lobe_texels, faces, error);
+}
+
+/* The state's per-row counters and per-light arrays. */
+static rsm_status state_alloc(render_state *rs)
+{
+    rsm_ctx *ctx = rs->ctx;
+    const size_t H = (size_t)rs->set->height, n = (size_t)rs->n_lights;
+    rs->row_bounds = rsm_alloc(ctx, H, sizeof(rsm_bounds));
+    rs->row_evals = rsm_calloc(ctx, H, sizeof(int64_t));
+    rs->row_interp = rsm_calloc(ctx, H, sizeof(int64_t));
+    rs->row_surface = rsm_calloc(ctx, H, sizeof(int64_t));
+    rs->row_rays = rsm_calloc(ctx, H, sizeof(int64_t));
+    rs->lights = rsm_calloc(ctx, n, sizeof(rsm_light));
+    rs->light_direct = rsm_calloc(ctx, n, sizeof(int));
+    rs->light_shadow = rsm_calloc(ctx, n, sizeof(int));
+    rs->light_rsm = rsm_calloc(ctx, n, sizeof(int));
+    rs->light_bound = rsm_calloc(ctx, n, sizeof(double));
+    rs->n_parts = rsm_calloc(ctx, n, sizeof(int));
+    rs->part = rsm_calloc(ctx, n * RSM_MAX_PARTS, sizeof(rsm_light));
+    rs->shadow = rsm_calloc(ctx, n * RSM_MAX_PARTS, sizeof(rsm_shadow_map));
+    rs->rsm = rsm_calloc(ctx, n, sizeof(rsm_rsm));
+    rs->rsm_list = rsm_calloc(ctx, n, sizeof(rsm_rsm *));
+    return rs->row_bounds && rs->row_evals && rs->row_interp && rs->row_surface && rs->row_rays &&
+                   rs->lights && rs->light_direct && rs->light_shadow && rs->light_rsm &&
+                   rs->light_bound && rs->n_parts && rs->part && rs->shadow && rs->rsm && rs->rsm_list
+               ? RSM_OK
+               : RSM_ERR_NOMEM;
+}
+
+/* 1. The camera's visibility buffer, the bounds of what it sees and of the whole scene, and
+   what the materials can show: the brightest albedo anywhere (times the most its lobe
+   reflects of light from every direction) bounds how much of a bounce any receiver reflects;
+   whether any surface emits decides whether emission is added at all. */
+static rsm_status camera_stage(render_state *rs)
+{
+    rsm_ctx *ctx = rs->ctx;
+    const rsm_scene *scene = rs->scene;
+    const rsm_settings *set = rs->set;
+    const int H = set->height;
+    rsm_status st = rsm_vbuffer_alloc(ctx, &rs->vb, (int64_t)set->width * H * set->aa_samples, 0);
+    if (st != RSM_OK) return st;
+    int64_t drawn = 0;
+    st = rsm_raster_view(ctx, scene, &rs->cam, &rs->vb, &drawn);
+    if (st != RSM_OK) return st;
+    st = rsm_parallel_for(ctx, H, visible_row_task, rs);
+    if (st != RSM_OK) return st;
+    rsm_bounds visible, world;
+    memset(&visible, 0, sizeof visible);
+    memset(&world, 0, sizeof world);
+    visible.empty = world.empty = 1;
+    for (int y = 0; y < H; y++) {
+        if (rs->row_bounds[y].empty) continue;
+        rsm_bounds_add(&visible, rs->row_bounds[y].lo);
+        rsm_bounds_add(&visible, rs->row_bounds[y].hi);
+    }
+    for (size_t i = 0; i < scene->n_vertices; i++) rsm_bounds_add(&world, v3_load(scene->positions + 3 * i));
+    rs->visible = visible;
+    rs->world = world;
+    st = rsm_lobes_prepare(ctx, scene, &rs->lobes);
+    if (st != RSM_OK) return st;
+    float albedo_max = 0.0f;
+    for (size_t m = 0; m < scene->n_materials; m++) {
+        albedo_max = fmaxf(albedo_max, rsm_material_albedo_max(scene, m) *
+                                           (rs->lobes ? rsm_lobe_diffuse_max(&rs->lobes[m]) : 1.0f));
+        if (rs->lobes && rs->lobes[m].spec != RSM_SPEC_NONE) rs->has_specular++;
+        if (v3_max3(v3_load(scene->mat_emission + 3 * m)) > 0.0f) rs->has_emission = 1;
+    }
+    rs->albedo_max = albedo_max;
+    rs->has_background = v3_max3(v3_load(scene->background)) > 0.0f && !set->film_transparent;
+    if (rs->stats) rs->stats->triangles_drawn = drawn;
+    return RSM_OK;
+}
+
+/* 3. The planned shadow maps and RSMs (a face that cannot hold a visible receiver is left out
+   as its map is made), each light's taking its share of the stage's progress. */
+static rsm_status maps_stage(render_state *rs)
+{
+    rsm_ctx *ctx = rs->ctx;
+    const rsm_scene *scene = rs->scene;
+    const rsm_settings *set = rs->set;
+    rsm_stats *stats = rs->stats;
+    const int force = set->force_all;
+    const double t0 = rsm_now();
+    double t_rsm = 0.0;
+    for (int l = 0; l < rs->n_lights; l++) {
+        const rsm_light *L = &rs->lights[l];
+        rsm_progress_stage(ctx, 0.12f + 0.18f * (float)l / (float)rs->n_lights,
+                           0.18f / (float)rs->n_lights);
+        rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
+        if (rs->light_shadow[l]) {
+            if (!rs->tri_plane) {
+                rs->tri_plane = rsm_alloc(ctx, scene->n_triangles, 4 * sizeof(float));
+                if (!rs->tri_plane) return RSM_ERR_NOMEM;
+                rsm_triangle_planes(scene, rs->tri_plane);
+            }
+            int faces = 0, cube_faces = 0;
+            for (int q = 0; q < rs->n_parts[l]; q++) {
+                rsm_shadow_map *sm = &rs->shadow[l * RSM_MAX_PARTS + q];
+                rsm_status st = rsm_shadow_build(ctx, scene, &rs->part[l * RSM_MAX_PARTS + q],
+                                                 set->shadow_map_size, rs->world, rs->visible, !force,
+                                                 rs->tri_plane, sm);
+                if (st != RSM_OK) return st;
+                faces += sm->views.n;
+                if (sm->views.cube) cube_faces += L->type == RSM_LIGHT_AREA ? 5 : 6;
+            }
+            if (plan) plan->shadow_views = faces;
+            if (stats) stats->faces_rendered += faces;
+            if (faces < cube_faces)
+                rsm_plan_reason(stats, l, "%d of %d shadow faces see nothing visible: not rendered",
+                                cube_faces - faces, cube_faces);
+        }
+        if (rs->light_rsm[l]) {
+            const double tr = rsm_now();
+            const int size = L->map_size > 0 ? L->map_size : set->map_size;
+            rsm_status st = rsm_rsm_build(ctx, scene, rs->lobes, L, size, rs->world, rs->visible,
+                                          RSM_SUN_RSM_GROW, !force, &rs->rsm[l]);
+            t_rsm += rsm_now() - tr;
+            if (st != RSM_OK) return st;
+            if (stats) stats->faces_rendered += rs->rsm[l].views.n;
+            rs->rsm[l].light_index = l;
+            if (plan) {
+                plan->rsm_views = rs->rsm[l].views.n;
+                for (int c = 0; c < 3; c++) plan->rsm_flux[c] = rs->rsm[l].flux[c];
+            }
+            rs->rsm_list[rs->n_rsm++] = &rs->rsm[l];
+        }
+    }
+    if (stats) {
+        stats->time_rsm = t_rsm;
+        stats->time_shadow = rsm_now() - t0 - t_rsm;
+        stats->n_plan = rs->n_lights < RSM_MAX_LIGHTS_PLAN ? rs->n_lights : RSM_MAX_LIGHTS_PLAN;
+    }
+    return RSM_OK;
+}
+
+/* 4. The ray tracer, where the plan needs it: for the visibility of a gathered bounce, for hard
+   shadows where a shadow map cannot see a thin occluder, and for the shadows of the world's
+   and the emitters' light. */
+static rsm_status rays_stage(render_state *rs)
+{
+    const rsm_settings *set = rs->set;
+    int64_t n_thin = 0;
+    for (int i = 0; i < rs->n_lights * RSM_MAX_PARTS; i++) n_thin += rs->shadow[i].n_thin;
+    if (!((set->visibility > 0 && rs->n_rsm > 0) || n_thin > 0 || rs->use_world || rs->use_emitters))
+        return RSM_OK;
+    const double t0 = rsm_now();
+    rsm_status st = rsm_rays_build(rs->ctx, rs->scene, (int64_t)set->width * set->height, &rs->rays);
+    if (st != RSM_OK) return st;
+    for (int i = 0; i < rs->n_lights * RSM_MAX_PARTS; i++) rs->shadow[i].rays = &rs->rays;
+    if (rs->stats) rs->stats->time_rays = rsm_now() - t0;
+    return RSM_OK;
+}
+
+/* 5. The world's light: at the grid's nodes, then per pixel from them (in full off them).
+   Before the bounces: a closed room's world is left out here, and bounces nothing. */
+static rsm_status world_stage(render_state *rs)
+{
+    return rs->use_world ? rsm_world_stage(rs) : RSM_OK;
+}
+
+/* 6. The emitters' light, at every pixel. */
+static rsm_status emitters_stage(render_state *rs)
+{
+    return rs->use_emitters ? rsm_emitters_stage(rs) : RSM_OK;
+}
+
+/* 7. The gather's pattern, what seeds the bounce points (the world's and the emitters' light,
+   pass 0, rsm_bounces.h, left out where the plan's bound says its bounce cannot change a
+   pixel), and each thread's room for its samples with visibility. */
+static rsm_status gather_setup_stage(render_state *rs)
+{
+    rsm_ctx *ctx = rs->ctx;
+    const rsm_settings *set = rs->set;
+    const int force = set->force_all;
+    rs->gather.samples = set->samples;
+    rs->gather.radius = set->radius;
+    rs->gather.weighting = set->weighting;
+    rs->gather.brute_force = set->brute_force;
+    rs->directions = rsm_alloc(ctx, (size_t)set->samples * 2, sizeof(float));
+    if (!rs->directions) return RSM_ERR_NOMEM;
+    rsm_gather_directions(rs->directions, set->samples);
+    rs->gather.directions = rs->directions;
+    rs->seed_world = set->indirect && rs->use_world;
+    rs->seed_emitters = set->indirect && rs->use_emitters;
+    const rsm_bounce_seed seed = {
+        rs->seed_world || rs->seed_emitters ? seed_irradiance : NULL, rs,
+        force ? INFINITY
+              : (rs->seed_world ? rs->world_bound : 0.0) + (rs->seed_emitters ? rs->emit_bound : 0.0),
+        rs->seed_world && rs->seed_emitters ? "the world's and the emitters'"
+                                            : rs->seed_world ? "the world's" : "the emitters'"};
+    rs->seed = seed;
+    rs->seeded = seed.irradiance != NULL && set->bounce_points > 0;
+    rs->bounce_on = (rs->n_rsm > 0 && set->bounces > 1) || rs->seeded;
+    if (!(rs->rays.scene && set->visibility > 0)) return RSM_OK;
+    rs->gather.rays = &rs->rays;
+    rs->gather.vis_rays = set->visibility == 1 ? set->visibility_rays : 0;
+    rs->scratch = rsm_calloc(ctx, (size_t)ctx->threads, sizeof(rsm_gather_scratch));
+    if (!rs->scratch) return RSM_ERR_NOMEM;
+    /* The further bounces' points, both sides of each, may all carry light. */
+    const size_t points = rs->bounce_on ? 2 * (size_t)set->bounce_points : 0;
+    return rsm_gather_scratch_alloc(ctx, ctx->threads,
+                                    rsm_gather_capacity(rs->rsm_list, rs->n_rsm, &rs->gather) + points,
+                                    rs->scratch);
+}
+
+/* 8. The further bounces: points over the scene carry the lamps' light bounced twice and more,
+   and every bounce of the world's and the emitters'. */
+static rsm_status bounces_stage(render_state *rs)
+{
+    const rsm_settings *set = rs->set;
+    const int force = set->force_all;
+    double first_bound = 0.0;
+    for (int l = 0; l < rs->n_lights; l++)
+        if (rs->light_rsm[l]) first_bound += rs->light_bound[l];
+    rsm_status st = rsm_bounces_build(rs->ctx, rs->scene, rs->lobes, rs->rsm_list, rs->n_rsm, &rs->gather,
+                                      rs->scratch, rs->seeded ? &rs->seed : NULL,
+                                      rs->bounce_on ? set->bounces : 1, set->bounce_points,
+                                      (uint32_t)set->seed, rs->albedo_max, force ? INFINITY : first_bound,
+                                      force ? 0.0 : (double)set->prune_radiance, &rs->bounces);
+    if (st != RSM_OK) return st;
+    rsm_stats *stats = rs->stats;
+    if (stats) {
+        stats->bounces = rs->bounces.ran;
+        stats->bounce_points = rs->bounces.n;
+        stats->bounce_lights = rs->n_rsm;
+        stats->bounce_world = rs->bounces.seeded && rs->seed_world;
+        stats->bounce_emitters = rs->bounces.seeded && rs->seed_emitters;
+        stats->bounce_rays = rs->bounces.rays;
+        snprintf(stats->bounce_reason, sizeof stats->bounce_reason, "%s", rs->bounces.why);
+    }
+    return RSM_OK;
+}
+
+/* 9. The maps' gather on the coarse grid. */
+static rsm_status coarse_stage(render_state *rs)
+{
+    const rsm_settings *set = rs->set;
+    rs->use_coarse = rs->n_rsm > 0 && set->interpolation && set->interp_step > 1;
+    if (!rs->use_coarse) return RSM_OK;
+    rsm_camera_surfaces cs = {rs->scene, &rs->cam, &rs->vb};
+    return rsm_coarse_build(rs->ctx, &cs, rs->rsm_list, rs->n_rsm, &rs->gather, set->interp_step,
+                            (uint32_t)set->seed, rs->scratch, &rs->coarse);
+}
+
+/* 10. The maps' bounce per pixel: interpolated from the grid, or gathered where it cannot be. */
+static rsm_status indirect_stage(render_state *rs)
+{
+    const rsm_settings *set = rs->set;
+    const size_t px = (size_t)set->width * (size_t)set->height;
+    if (rs->n_rsm > 0 || rs->bounces.n > 0) {
+        if (rs->out->indirect) {
+            rs->indirect = rs->out->indirect;
+        } else {
+            rs->indirect = rsm_alloc(rs->ctx, px, 3 * sizeof(float));
+            if (!rs->indirect) return RSM_ERR_NOMEM;
+            rs->own_indirect = 1;
+        }
+        if (rs->n_rsm == 0) /* the points' light alone (the world's, the emitters'): from zero */
+            memset(rs->indirect, 0, px * 3 * sizeof(float));
+    }
+    if (rs->n_rsm == 0) return RSM_OK;
+    irradiance_pass bounce = {rs, rs->use_coarse ? &rs->coarse : NULL, NODES_AGREE, NULL, 0,
+                              bounce_full, PURPOSE_SHADE_GATHER, rs->indirect, rs->row_evals, rs->row_interp,
+                              rs->row_surface, rs->row_rays};
+    return rsm_parallel_for(rs->ctx, set->height, irradiance_row_task, &bounce);
+}
+
+/* 10b. The further bounces' light (the points: the lamps' bounces after the first, every
+   bounce of the world's and the emitters' light): at the coarser grid's nodes, then per pixel
+   from them, added to the indirect plane. */
+static rsm_status further_bounces_stage(render_state *rs)
+{
+    return rs->bounces.n > 0 ? further_stage(rs) : RSM_OK;
+}
+
+/* 11. Direct light, emission and the pixels of every plane (at an emitter's edge in view, each
+   surface's share of the pixel measured finer: rsm_coverage.h). */
+static rsm_status shade_stage(render_state *rs)
+{
+    const rsm_settings *set = rs->set;
+    if (rs->has_emission) {
+        rs->edge_classes = rsm_alloc(rs->ctx, (size_t)set->width * set->height, 1);
+        if (!rs->edge_classes) return RSM_ERR_NOMEM;
+        rsm_status st = rsm_coverage_classes(rs->ctx, rs->scene, &rs->cam, &rs->vb, rs->edge_classes);
+        if (st != RSM_OK) return st;
+    }
+    return rsm_parallel_for(rs->ctx, set->height, shade_row_task, rs);
+}
+
+/* The render's counters, summed over its rows and grids, and what the plan chose. */
+static void finish_stats(const render_state *rs, rsm_stats *stats)
+{
+    const int H = rs->set->height;
+    int64_t evals = rs->use_coarse ? rsm_coarse_evals(&rs->coarse) : 0, interp = 0, surf = 0;
+    int64_t rays = rs->use_coarse ? rsm_coarse_rays(&rs->coarse) : 0;
+    for (int y = 0; y < H; y++) {
+        evals += rs->row_evals[y];
+        rays += rs->row_rays[y];
+        interp += rs->row_interp[y];
+        surf += rs->row_surface[y];
+    }
+    if (rs->further_rows) { /* the further bounces' pass (its counters: rows of 4, see run_pass) */
+        evals += rsm_coarse_evals(&rs->further_grid); /* 0 without a grid (no rows) */
+        rays += rsm_coarse_rays(&rs->further_grid);
+        for (int y = 0; y < H; y++) {
+            evals += rs->further_rows[y];
+            rays += rs->further_rows[3 * H + y];
+        }
+    }
+    stats->gather_samples = evals;
+    stats->visibility_rays = rays;
+    stats->interpolated_share = surf > 0 && rs->n_rsm > 0 ? (double)interp / (double)surf : 0.0;
+    stats->threads = rs->ctx->threads;
+    stats->plan_emission = rs->has_emission;
+    stats->plan_background = rs->has_background;
+    stats->plan_interpolation = rs->use_coarse;
+    stats->plan_world = rs->use_world;
+    stats->plan_emitters = rs->use_emitters;
+    stats->plan_specular = rs->has_specular;
+}
+
+/* The pipeline, in order. Each stage's wall time goes to its stats field (`time`, an offset
+   into rsm_stats; NO_TIME: the stage times its own parts), and its progress is the share
+   [progress, progress + span) of the render's (progress < 0: the stage reports its own). */
+#define NO_TIME ((size_t)-1)
+typedef struct pipeline_stage {
+    rsm_status (*run)(render_state *rs);
+    float progress, span;
+    size_t time;
+} pipeline_stage;
+
+static const pipeline_stage PIPELINE[] = {
+    {camera_stage, 0.0f, 0.1f, offsetof(rsm_stats, time_raster)},
+    {rsm_plan_render, 0.1f, 0.02f, offsetof(rsm_stats, time_plan)}, /* 2. the render plan */
+    {maps_stage, -1.0f, 0.0f, NO_TIME},
+    {rays_stage, -1.0f, 0.0f, NO_TIME},
+    {world_stage, 0.3f, 0.05f, offsetof(rsm_stats, time_world)},
+    {emitters_stage, 0.35f, 0.05f, offsetof(rsm_stats, time_emitters)},
+    {gather_setup_stage, -1.0f, 0.0f, NO_TIME},
+    {bounces_stage, 0.4f, 0.1f, offsetof(rsm_stats, time_bounces)},
+    {coarse_stage, 0.5f, 0.15f, offsetof(rsm_stats, time_gather)},
+    {indirect_stage, 0.65f, 0.2f, offsetof(rsm_stats, time_interp)},
+    {further_bounces_stage, -1.0f, 0.0f, offsetof(rsm_stats, time_bounces)},
+    {shade_stage, 0.85f, 0.15f, offsetof(rsm_stats, time_shade)},
+};
+
+rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_output *out,
+                      rsm_stats *stats, const rsm_callbacks *callbacks, char *error)
+{
+    if (error) error[0] = '\0';
+    if (!scene || !set || !out) {
+        if (error) snprintf(error, RSM_ERROR_LEN, "rsm_render needs a scene, settings and outputs");
+        return RSM_ERR_INVALID;
+    }
+    if (stats) memset(stats, 0, sizeof *stats);
+    rsm_status st = check_inputs(scene, set, error);
     if (st != RSM_OK) return st;
 
     const double t_start = rsm_now();
@@ -882,328 +1233,25 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
     rs.scene = scene;
     rs.set = set;
     rs.out = out;
+    rs.stats = stats;
     rs.n_lights = (int)scene->n_lights;
     camera_view(scene, set, &rs.cam);
-    const int H = set->height;
-    rs.row_bounds = rsm_alloc(&ctx, (size_t)H, sizeof(rsm_bounds));
-    rs.row_evals = rsm_calloc(&ctx, (size_t)H, sizeof(int64_t));
-    rs.row_interp = rsm_calloc(&ctx, (size_t)H, sizeof(int64_t));
-    rs.row_surface = rsm_calloc(&ctx, (size_t)H, sizeof(int64_t));
-    rs.row_rays = rsm_calloc(&ctx, (size_t)H, sizeof(int64_t));
-    rs.lights = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_light));
-    rs.light_direct = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
-    rs.light_shadow = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
-    rs.light_rsm = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
-    rs.light_bound = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(double));
-    rs.n_parts = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(int));
-    rs.part = rsm_calloc(&ctx, (size_t)rs.n_lights * RSM_MAX_PARTS, sizeof(rsm_light));
-    rs.shadow = rsm_calloc(&ctx, (size_t)rs.n_lights * RSM_MAX_PARTS, sizeof(rsm_shadow_map));
-    rs.rsm = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_rsm));
-    rs.rsm_list = rsm_calloc(&ctx, (size_t)rs.n_lights, sizeof(rsm_rsm *));
-    if (!rs.row_bounds || !rs.row_evals || !rs.row_interp || !rs.row_surface || !rs.row_rays || !rs.lights ||
-        !rs.light_direct || !rs.light_shadow || !rs.light_rsm || !rs.light_bound || !rs.n_parts || !rs.part || !rs.shadow || !rs.rsm || !rs.rsm_list) {
-        st = RSM_ERR_NOMEM;
-        goto done;
+    st = state_alloc(&rs);
+    for (size_t i = 0; st == RSM_OK && i < sizeof PIPELINE / sizeof PIPELINE[0]; i++) {
+        const pipeline_stage *stage = &PIPELINE[i];
+        const double t0 = rsm_now();
+        if (stage->progress >= 0.0f) rsm_progress_stage(&ctx, stage->progress, stage->span);
+        st = stage->run(&rs);
+        if (st == RSM_OK && stats && stage->time != NO_TIME)
+            *(double *)((char *)stats + stage->time) += rsm_now() - t0;
     }
-
-    /* 1. The camera's visibility buffer, and the bounds of what it sees. */
-    double t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.0f, 0.1f);
-    st = rsm_vbuffer_alloc(&ctx, &rs.vb, (int64_t)set->width * H * set->aa_samples, 0);
-    if (st != RSM_OK) goto done;
-    int64_t drawn = 0;
-    st = rsm_raster_view(&ctx, scene, &rs.cam, &rs.vb, &drawn);
-    if (st != RSM_OK) goto done;
-    st = rsm_parallel_for(&ctx, H, visible_row_task, &rs);
-    if (st != RSM_OK) goto done;
-    rsm_bounds visible, world;
-    memset(&visible, 0, sizeof visible);
-    memset(&world, 0, sizeof world);
-    visible.empty = world.empty = 1;
-    for (int y = 0; y < H; y++) {
-        if (rs.row_bounds[y].empty) continue;
-        rsm_bounds_add(&visible, rs.row_bounds[y].lo);
-        rsm_bounds_add(&visible, rs.row_bounds[y].hi);
-    }
-    for (size_t i = 0; i < scene->n_vertices; i++) rsm_bounds_add(&world, v3_load(scene->positions + 3 * i));
-    /* The brightest albedo anywhere (times the most its lobe reflects of light from every
-       direction) bounds how much of a bounce any receiver reflects; whether any surface emits
-       decides whether emission is added at all. */
-    st = rsm_lobes_prepare(&ctx, scene, &rs.lobes);
-    if (st != RSM_OK) goto done;
-    float albedo_max = 0.0f;
-    for (size_t m = 0; m < scene->n_materials; m++) {
-        albedo_max = fmaxf(albedo_max, rsm_material_albedo_max(scene, m) *
-                                           (rs.lobes ? rsm_lobe_diffuse_max(&rs.lobes[m]) : 1.0f));
-        if (rs.lobes && rs.lobes[m].spec != RSM_SPEC_NONE) rs.has_specular++;
-        if (v3_max3(v3_load(scene->mat_emission + 3 * m)) > 0.0f) rs.has_emission = 1;
-    }
-    rs.has_background = v3_max3(v3_load(scene->background)) > 0.0f && !set->film_transparent;
-    if (stats) {
-        stats->time_raster = rsm_now() - t0;
-        stats->triangles_drawn = drawn;
-    }
-
-    /* 2. The render plan: for each light, before any of its passes, what it gets and why. */
-    t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.1f, 0.02f);
-    rs.world = world;
-    rs.visible = visible;
-    rs.albedo_max = albedo_max;
-    rs.stats = stats;
-    st = rsm_plan_render(&rs);
-    if (st != RSM_OK) goto done;
-    const double t_plan = rsm_now() - t0;
-    const int force = set->force_all;
-
-
-    /* 3. The planned shadow maps and RSMs (a face that cannot hold a visible receiver is left
-       out as its map is made). */
-    t0 = rsm_now();
-    double t_rsm = 0.0;
-    for (int l = 0; l < rs.n_lights; l++) {
-        const rsm_light *L = &rs.lights[l];
-        /* Each light's maps take their share of the stage's progress. */
-        rsm_progress_stage(&ctx, 0.12f + 0.18f * (float)l / (float)rs.n_lights,
-                           0.18f / (float)rs.n_lights);
-        rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
-        if (rs.light_shadow[l]) {
-            if (!rs.tri_plane) {
-                rs.tri_plane = rsm_alloc(&ctx, scene->n_triangles, 4 * sizeof(float));
-                if (!rs.tri_plane) {
-                    st = RSM_ERR_NOMEM;
-                    goto done;
-                }
-                rsm_triangle_planes(scene, rs.tri_plane);
-            }
-            int faces = 0, cube_faces = 0;
-            for (int q = 0; q < rs.n_parts[l]; q++) {
-                rsm_shadow_map *sm = &rs.shadow[l * RSM_MAX_PARTS + q];
-                st = rsm_shadow_build(&ctx, scene, &rs.part[l * RSM_MAX_PARTS + q],
-                                      set->shadow_map_size, world, visible, !force, rs.tri_plane, sm);
-                if (st != RSM_OK) goto done;
-                faces += sm->views.n;
-                if (sm->views.cube) cube_faces += L->type == RSM_LIGHT_AREA ? 5 : 6;
-            }
-            if (plan) plan->shadow_views = faces;
-            if (stats) stats->faces_rendered += faces;
-            if (faces < cube_faces)
-                rsm_plan_reason(stats, l, "%d of %d shadow faces see nothing visible: not rendered",
-                            cube_faces - faces, cube_faces);
+    if (st == RSM_OK) {
+        if (stats) {
+            finish_stats(&rs, stats);
+            stats->time_total = rsm_now() - t_start;
         }
-        if (rs.light_rsm[l]) {
-            double tr = rsm_now();
-            const int size = L->map_size > 0 ? L->map_size : set->map_size;
-            st = rsm_rsm_build(&ctx, scene, rs.lobes, L, size, world, visible, RSM_SUN_RSM_GROW, !force, &rs.rsm[l]);
-            t_rsm += rsm_now() - tr;
-            if (st != RSM_OK) goto done;
-            if (stats) stats->faces_rendered += rs.rsm[l].views.n;
-            rs.rsm[l].light_index = l;
-            if (plan) {
-                plan->rsm_views = rs.rsm[l].views.n;
-                for (int c = 0; c < 3; c++) plan->rsm_flux[c] = rs.rsm[l].flux[c];
-            }
-            rs.rsm_list[rs.n_rsm++] = &rs.rsm[l];
-        }
+        if (callbacks && callbacks->progress) callbacks->progress(callbacks->progress_user, 1.0f);
     }
-    if (stats) {
-        stats->time_plan = t_plan;
-        stats->time_rsm = t_rsm;
-        stats->time_shadow = rsm_now() - t0 - t_rsm;
-        stats->n_plan = rs.n_lights < RSM_MAX_LIGHTS_PLAN ? rs.n_lights : RSM_MAX_LIGHTS_PLAN;
-    }
-
-    /* 4. The ray tracer, where the plan needs it: for the visibility of a gathered bounce, and
-       for hard shadows where a shadow map cannot see a thin occluder, and for the shadows of
-       the world's and the emitters' light. */
-    int64_t n_thin = 0;
-    for (int i = 0; i < rs.n_lights * RSM_MAX_PARTS; i++) n_thin += rs.shadow[i].n_thin;
-    if ((set->visibility > 0 && rs.n_rsm > 0) || n_thin > 0 || rs.use_world || rs.use_emitters) {
-        t0 = rsm_now();
-        st = rsm_rays_build(&ctx, scene, (int64_t)set->width * H, &rs.rays);
-        if (st != RSM_OK) goto done;
-        for (int i = 0; i < rs.n_lights * RSM_MAX_PARTS; i++) rs.shadow[i].rays = &rs.rays;
-        if (stats) stats->time_rays = rsm_now() - t0;
-    }
-
-    /* 5. The world's light: at the grid's nodes, then per pixel from them (in full off them).
-       Before the bounces: a closed room's world is left out here, and bounces nothing. */
-    t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.3f, 0.05f);
-    if (rs.use_world) {
-        st = rsm_world_stage(&rs);
-        if (st != RSM_OK) goto done;
-    }
-    if (stats) stats->time_world = rsm_now() - t0;
-
-    /* 6. The emitters' light, at every pixel. */
-    t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.35f, 0.05f);
-    if (rs.use_emitters) {
-        st = rsm_emitters_stage(&rs);
-        if (st != RSM_OK) goto done;
-    }
-    if (stats) stats->time_emitters = rsm_now() - t0;
-
-    /* 7. The gather's pattern, and each thread's room for its samples with visibility. */
-    rs.gather.samples = set->samples;
-    rs.gather.radius = set->radius;
-    rs.gather.weighting = set->weighting;
-    rs.gather.brute_force = set->brute_force;
-    rs.directions = rsm_alloc(&ctx, (size_t)set->samples * 2, sizeof(float));
-    if (!rs.directions) {
-        st = RSM_ERR_NOMEM;
-        goto done;
-    }
-    rsm_gather_directions(rs.directions, set->samples);
-    rs.gather.directions = rs.directions;
-    /* The world's and the emitters' light seeds the bounce points (pass 0, rsm_bounces.h),
-       which leave it out where the plan's bound says its bounce cannot change a pixel. */
-    const double prune = force ? 0.0 : (double)set->prune_radiance;
-    rs.seed_world = set->indirect && rs.use_world;
-    rs.seed_emitters = set->indirect && rs.use_emitters;
-    const rsm_bounce_seed seed = {
-        rs.seed_world || rs.seed_emitters ? seed_irradiance : NULL, &rs,
-        force ? INFINITY
-              : (rs.seed_world ? rs.world_bound : 0.0) + (rs.seed_emitters ? rs.emit_bound : 0.0),
-        rs.seed_world && rs.seed_emitters ? "the world's and the emitters'"
-                                          : rs.seed_world ? "the world's" : "the emitters'"};
-    const int seeded = seed.irradiance != NULL && set->bounce_points > 0;
-    const int further = (rs.n_rsm > 0 && set->bounces > 1) || seeded;
-    if (rs.rays.scene && set->visibility > 0) {
-        rs.gather.rays = &rs.rays;
-        rs.gather.vis_rays = set->visibility == 1 ? set->visibility_rays : 0;
-        rs.scratch = rsm_calloc(&ctx, (size_t)ctx.threads, sizeof(rsm_gather_scratch));
-        if (!rs.scratch) {
-            st = RSM_ERR_NOMEM;
-            goto done;
-        }
-        /* The further bounces' points, both sides of each, may all carry light. */
-        const size_t points = further ? 2 * (size_t)set->bounce_points : 0;
-        st = rsm_gather_scratch_alloc(&ctx, ctx.threads,
-                                      rsm_gather_capacity(rs.rsm_list, rs.n_rsm, &rs.gather) + points,
-                                      rs.scratch);
-        if (st != RSM_OK) goto done;
-    }
-
-    /* 8. The further bounces: points over the scene carry the lamps' light bounced twice and
-       more, and every bounce of the world's and the emitters'. */
-    t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.4f, 0.1f);
-    double first_bound = 0.0;
-    for (int l = 0; l < rs.n_lights; l++)
-        if (rs.light_rsm[l]) first_bound += rs.light_bound[l];
-    st = rsm_bounces_build(&ctx, scene, rs.lobes, rs.rsm_list, rs.n_rsm, &rs.gather, rs.scratch,
-                           seeded ? &seed : NULL, further ? set->bounces : 1, set->bounce_points,
-                           (uint32_t)set->seed, albedo_max, force ? INFINITY : first_bound,
-                           prune, &rs.bounces);
-    if (st != RSM_OK) goto done;
-    if (stats) {
-        stats->time_bounces = rsm_now() - t0;
-        stats->bounces = rs.bounces.ran;
-        stats->bounce_points = rs.bounces.n;
-        stats->bounce_lights = rs.n_rsm;
-        stats->bounce_world = rs.bounces.seeded && rs.seed_world;
-        stats->bounce_emitters = rs.bounces.seeded && rs.seed_emitters;
-        stats->bounce_rays = rs.bounces.rays;
-        snprintf(stats->bounce_reason, sizeof stats->bounce_reason, "%s", rs.bounces.why);
-    }
-
-    /* 9. The maps' gather on the coarse grid. */
-    t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.5f, 0.15f);
-    rs.use_coarse = rs.n_rsm > 0 && set->interpolation && set->interp_step > 1;
-    if (rs.use_coarse) {
-        rsm_camera_surfaces cs = {scene, &rs.cam, &rs.vb};
-        st = rsm_coarse_build(&ctx, &cs, rs.rsm_list, rs.n_rsm, &rs.gather, set->interp_step,
-                              (uint32_t)set->seed, rs.scratch, &rs.coarse);
-        if (st != RSM_OK) goto done;
-    }
-    if (stats) stats->time_gather = rsm_now() - t0;
-
-    /* 10. Indirect light per pixel: interpolated from the grid, or gathered where it cannot be. */
-    t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.65f, 0.2f);
-    if (rs.n_rsm > 0 || rs.bounces.n > 0) {
-        if (out->indirect) {
-            rs.indirect = out->indirect;
-        } else {
-            rs.indirect = rsm_alloc(&ctx, (size_t)set->width * H, 3 * sizeof(float));
-            if (!rs.indirect) {
-                st = RSM_ERR_NOMEM;
-                goto done;
-            }
-            rs.own_indirect = 1;
-        }
-        if (rs.n_rsm == 0) /* the points' light alone (the world's, the emitters'): from zero */
-            memset(rs.indirect, 0, (size_t)set->width * H * 3 * sizeof(float));
-    }
-    if (rs.n_rsm > 0) {
-        irradiance_pass bounce = {&rs, rs.use_coarse ? &rs.coarse : NULL, NODES_AGREE, NULL, 0,
-                                  bounce_full, PURPOSE_SHADE_GATHER, rs.indirect, rs.row_evals, rs.row_interp,
-                                  rs.row_surface, rs.row_rays};
-        st = rsm_parallel_for(&ctx, H, irradiance_row_task, &bounce);
-        if (st != RSM_OK) goto done;
-    }
-    if (stats) stats->time_interp = rsm_now() - t0;
-
-    /* 10b. The further bounces' light (the points: the lamps' bounces after the first, every
-       bounce of the world's and the emitters' light): at the coarser grid's nodes, then per
-       pixel from them. */
-    t0 = rsm_now();
-    if (rs.bounces.n > 0) {
-        st = further_stage(&rs);
-        if (st != RSM_OK) goto done;
-    }
-    if (stats) stats->time_bounces += rsm_now() - t0;
-
-    /* 11. Direct light, emission and the pixels of every plane (at an emitter's edge in view,
-       each surface's share of the pixel measured finer: rsm_coverage.h). */
-    t0 = rsm_now();
-    rsm_progress_stage(&ctx, 0.85f, 0.15f);
-    if (rs.has_emission) {
-        rs.edge_classes = rsm_alloc(&ctx, (size_t)set->width * H, 1);
-        if (!rs.edge_classes) {
-            st = RSM_ERR_NOMEM;
-            goto done;
-        }
-        st = rsm_coverage_classes(&ctx, scene, &rs.cam, &rs.vb, rs.edge_classes);
-        if (st != RSM_OK) goto done;
-    }
-    st = rsm_parallel_for(&ctx, H, shade_row_task, &rs);
-    if (st != RSM_OK) goto done;
-    if (stats) {
-        stats->time_shade = rsm_now() - t0;
-        int64_t evals = rs.use_coarse ? rsm_coarse_evals(&rs.coarse) : 0, interp = 0, surf = 0;
-        int64_t rays = rs.use_coarse ? rsm_coarse_rays(&rs.coarse) : 0;
-        for (int y = 0; y < H; y++) {
-            evals += rs.row_evals[y];
-            rays += rs.row_rays[y];
-            interp += rs.row_interp[y];
-            surf += rs.row_surface[y];
-        }
-        if (rs.further_rows) { /* the further bounces' pass (its counters: rows of 4, see run_pass) */
-            evals += rsm_coarse_evals(&rs.further_grid); /* 0 without a grid (no rows) */
-            rays += rsm_coarse_rays(&rs.further_grid);
-            for (int y = 0; y < H; y++) {
-                evals += rs.further_rows[y];
-                rays += rs.further_rows[3 * H + y];
-            }
-        }
-        stats->gather_samples = evals;
-        stats->visibility_rays = rays;
-        stats->interpolated_share = surf > 0 && rs.n_rsm > 0 ? (double)interp / (double)surf : 0.0;
-        stats->threads = ctx.threads;
-        stats->plan_emission = rs.has_emission;
-        stats->plan_background = rs.has_background;
-        stats->plan_interpolation = rs.use_coarse;
-        stats->plan_world = rs.use_world;
-        stats->plan_emitters = rs.use_emitters;
-        stats->plan_specular = rs.has_specular;
-        stats->time_total = rsm_now() - t_start;
-    }
-    if (callbacks && callbacks->progress) callbacks->progress(callbacks->progress_user, 1.0f);
-done:
     free_state(&ctx, &rs);
     /* Every stage that sees the cancel stops with RSM_ERR_CANCELLED; the message is said once
        here, whichever of them saw it first (a task's early return carries none). */
