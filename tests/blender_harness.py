@@ -31,6 +31,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import textwrap
 import time
 from dataclasses import dataclass, field
 
@@ -44,14 +45,13 @@ if os.path.join(REPO, "addon") not in sys.path:  # run as a script, or from benc
 from rsm_render import metrics  # noqa: E402 (needs the path above; no bpy)
 SCRIPT = os.path.join(TESTS, "blender", "render_scene.py")
 SCENES = os.path.join(TESTS, "blender", "scenes.py")
-# The world-lit scenes: a file and a script of their own, so that adding one leaves the cache
-# keys of scenes.py's references (which hash scenes.py and render_scene.py) as they are.
+# The world-lit scenes, the Sky Texture's and the Principled BSDF's: a file and a script of
+# their own each (SCENE_FILES), so that adding one leaves the cache keys of scenes.py's
+# references (which hash scenes.py and render_scene.py) as they are.
 WORLD_SCRIPT = os.path.join(TESTS, "blender", "render_world_scene.py")
 WORLD_SCENES = os.path.join(TESTS, "blender", "world_scenes.py")
-# The scenes under a Sky Texture, likewise (they use world_scenes.py's Suzanne: keyed by both).
 SKY_SCRIPT = os.path.join(TESTS, "blender", "render_sky_scene.py")
 SKY_SCENES = os.path.join(TESTS, "blender", "sky_scenes.py")
-# The Principled BSDF scenes, likewise.
 MATERIAL_SCRIPT = os.path.join(TESTS, "blender", "render_material_scene.py")
 MATERIAL_SCENES = os.path.join(TESTS, "blender", "material_scenes.py")
 CACHE_DIR = os.path.join(TESTS, ".cache")
@@ -131,9 +131,26 @@ def scene_names(path):
         return frozenset(re.findall(r"^def build_(\w+)\(", f.read(), re.M))
 
 
-def world_scene_names():
-    """The scenes world_scenes.py builds."""
-    return scene_names(WORLD_SCENES)
+# The scene files beside scenes.py: each with the script that renders its scenes and the files
+# its references' keys hash, by the names the keys give them (so that the keys stay as they
+# were when each file came).
+SCENE_FILES = (
+    (WORLD_SCENES, WORLD_SCRIPT, {"world_scenes": WORLD_SCENES, "world_script": WORLD_SCRIPT}),
+    # They use world_scenes.py's Suzanne: keyed by both.
+    (SKY_SCENES, SKY_SCRIPT, {"world_scenes": WORLD_SCENES, "sky_scenes": SKY_SCENES,
+                              "sky_script": SKY_SCRIPT}),
+    (MATERIAL_SCENES, MATERIAL_SCRIPT, {"material_scenes": MATERIAL_SCENES,
+                                        "material_script": MATERIAL_SCRIPT}),
+)
+
+
+def scene_file(scene):
+    """(script, keyed files) of the scene file beside scenes.py that builds `scene`, or None
+    for a scene of scenes.py (rendered by render_scene.py)."""
+    for path, script, keyed in SCENE_FILES:
+        if scene in scene_names(path):
+            return script, keyed
+    return None
 
 
 def _find_blenders():
@@ -160,6 +177,36 @@ def script_command(blender, script, *args):
         return [BLENDERS["bpy"][0], script, "--", *args]
     return [BLENDERS[blender][0], "-b", "--factory-startup", "--python-exit-code", "3",
             "--python", script, "--", *args]
+
+
+# How a check script run by run_script starts, in a Blender: `repo` and `out` from its command
+# line, an empty scene (the factory startup's own, or Blender's emptied), the add-on
+# registered, its core and export modules imported.
+ADDON_SCRIPT_HEAD = textwrap.dedent('''
+    import json, math, os, sys
+    import bpy
+    import numpy as np
+    repo, out = sys.argv[sys.argv.index("--") + 1:]
+    sys.path[:0] = [os.path.join(repo, "addon")]
+    if "--factory-startup" not in sys.argv:
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+    import rsm_render
+    from rsm_render import core, export
+    rsm_render.register()
+''')
+
+
+def run_script(blender, tmp_path, text, out_name):
+    """Write `text` as a script into tmp_path and run it in one of BLENDERS with the
+    repository and tmp_path / out_name after '--' (what ADDON_SCRIPT_HEAD reads); return that
+    path once the script has exited with 0, fail with the end of its output otherwise."""
+    script = tmp_path / (os.path.splitext(out_name)[0] + "_check.py")
+    script.write_text(text)
+    out = tmp_path / out_name
+    run = subprocess.run(script_command(blender, str(script), REPO, str(out)),
+                         capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
+    return out
 
 
 @functools.lru_cache(maxsize=None)
@@ -235,11 +282,8 @@ def run_render(blender, scene, engine, res=RES, bounces=0, samples=64, settings=
         if isinstance(value, bool):
             value = "true" if value else "false"
         args += ["--set", f"{key}={value}"]
-    cmd = (script_command(blender, WORLD_SCRIPT, *args) if scene in world_scene_names()
-           else script_command(blender, SKY_SCRIPT, *args) if scene in scene_names(SKY_SCENES)
-           else script_command(blender, MATERIAL_SCRIPT, *args)
-           if scene in scene_names(MATERIAL_SCENES)
-           else BLENDERS[blender] + args)
+    other = scene_file(scene)
+    cmd = script_command(blender, other[0], *args) if other else BLENDERS[blender] + args
 
     def limit():
         if memory_limit_gb:
@@ -302,14 +346,9 @@ def cache_key(blender, scene, res, bounces, samples, seed):
     parts = dict(scene=scene, res=res, bounces=bounces, samples=samples, seed=seed,
                  blender=blender_version(blender), scenes=_file_hash(SCENES),
                  script=_file_hash(SCRIPT))
-    if scene in world_scene_names():  # its builder and script too (scenes.py's stay unkeyed)
-        parts.update(world_scenes=_file_hash(WORLD_SCENES), world_script=_file_hash(WORLD_SCRIPT))
-    if scene in scene_names(SKY_SCENES):
-        parts.update(world_scenes=_file_hash(WORLD_SCENES), sky_scenes=_file_hash(SKY_SCENES),
-                     sky_script=_file_hash(SKY_SCRIPT))
-    if scene in scene_names(MATERIAL_SCENES):  # likewise
-        parts.update(material_scenes=_file_hash(MATERIAL_SCENES),
-                     material_script=_file_hash(MATERIAL_SCRIPT))
+    other = scene_file(scene)
+    if other:  # its builder and script too (scenes.py's stay unkeyed)
+        parts.update({name: _file_hash(path) for name, path in other[1].items()})
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:24]
 
 

@@ -10,7 +10,6 @@ what a plain Python loop over mesh.loop_triangles and the objects' matrices says
 Blenders.
 """
 
-import subprocess
 import textwrap
 
 import numpy as np
@@ -20,20 +19,10 @@ import blender_harness as bh
 
 pytestmark = pytest.mark.blender
 
-SCRIPT = textwrap.dedent('''
-    import os, sys
-    import bpy
-    import numpy as np
+SCRIPT = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
     from mathutils import Matrix
-    repo, out = sys.argv[sys.argv.index("--") + 1:]
-    sys.path[:0] = [os.path.join(repo, "addon")]
-    if "--factory-startup" not in sys.argv:
-        bpy.ops.wm.read_factory_settings(use_empty=True)
     for ob in list(bpy.data.objects):
         bpy.data.objects.remove(ob)
-    import rsm_render
-    from rsm_render import export
-    rsm_render.register()
 
     # A grid of 3 x 4 vertices that the faces share (so that vertex and corner indices differ).
     verts = [(0, 0, 0), (1, 0, 0.1), (2, 0, 0), (3, 0, 0.2),
@@ -103,13 +92,7 @@ SCRIPT = textwrap.dedent('''
 
 
 def test_mesh_export_matches_blender_per_element(blender, tmp_path):
-    script = tmp_path / "export_check.py"
-    script.write_text(SCRIPT)
-    out = str(tmp_path / "export.npz")
-    run = subprocess.run(bh.script_command(blender, str(script), bh.REPO, out),
-                         capture_output=True, text=True, timeout=300, cwd=bh.REPO)
-    assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
-    d = np.load(out)
+    d = np.load(bh.run_script(blender, tmp_path, SCRIPT, "export.npz"))
     # 2 + 1 + 1 + 2 + 4 + 2 triangles per copy.
     assert d["positions"].shape == d["ref_positions"].shape == (2 * 12 * 3, 3)
     # float64 transforms, then float32: within float32 rounding of coordinates up to ~7.

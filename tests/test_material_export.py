@@ -5,7 +5,6 @@ warning; the roughness is clamped to [0, 1] as Cycles clamps it; the specular lo
 each version's inputs."""
 
 import json
-import subprocess
 import textwrap
 
 import pytest
@@ -14,16 +13,7 @@ import blender_harness as bh
 
 pytestmark = pytest.mark.blender
 
-SCRIPT = textwrap.dedent('''
-    import json, os, sys
-    import bpy
-    repo, out = sys.argv[sys.argv.index("--") + 1:]
-    sys.path[:0] = [os.path.join(repo, "addon")]
-    if "--factory-startup" not in sys.argv:
-        bpy.ops.wm.read_factory_settings(use_empty=True)
-    import rsm_render
-    from rsm_render import export
-    rsm_render.register()
+SCRIPT = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
     warnings = []
 
     def material(name, kind, roughness=0.5):
@@ -82,13 +72,7 @@ def test_material_lobes(blender, tmp_path):
     """Each version's Principled and Glossy BSDF, with its node defaults: 3.x's Specular 0.5,
     Specular Tint 0 and GGX; 4.x's Specular IOR Level 0.5, IOR 1.5, white tint and
     Multiscatter GGX."""
-    script = tmp_path / "lobes.py"
-    script.write_text(SCRIPT)
-    out = tmp_path / "lobes.json"
-    run = subprocess.run(bh.script_command(blender, str(script), bh.REPO, str(out)),
-                         capture_output=True, text=True, timeout=300, cwd=bh.REPO)
-    assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
-    r = json.loads(out.read_text())
+    r = json.loads(bh.run_script(blender, tmp_path, SCRIPT, "lobes.json").read_text())
     rows = {k: _row(v) for k, v in r["rows"].items()}
     assert rows["diffuse"] == _row([LAMBERT, 0.0, 0, 1.0, 0.0, 0.5, 1.5, 1.0, 1.0, 1.0, 0])
     mixed = [w for w in r["warnings"] if "mixes diffuse lobes" in w]

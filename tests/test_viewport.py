@@ -6,7 +6,6 @@ final render of the same view. The GPU upload needs a window: it was looked at u
 """
 
 import os
-import subprocess
 import textwrap
 import threading
 
@@ -300,13 +299,7 @@ def test_viewport_frame_from_a_depsgraph(blender, tmp_path):
     """Through a camera view, the viewport's full-resolution pass is the final render: the
     same camera from the 3D View's matrices as export gives from the camera object, and the
     same pixels from the depsgraph as the F12 render."""
-    script = tmp_path / "view.py"
-    script.write_text(VIEW_SCRIPT)
-    out = str(tmp_path / "view.npz")
-    run = subprocess.run(bh.script_command(blender, str(script), bh.REPO, out),
-                         capture_output=True, text=True, timeout=300, cwd=bh.REPO)
-    assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
-    d = np.load(out)
+    d = np.load(bh.run_script(blender, tmp_path, VIEW_SCRIPT, "view.npz"))
     np.testing.assert_allclose(d["view_plane"], d["export_plane"], rtol=1e-5, atol=1e-6)
     # Blender's matrices are float32: far = P23 / (P22 + 1) with P22 close to -1 carries a
     # relative error of about eps32 * far / near (6e-8 * 1e4 = 6e-4 here; measured 6.6e-5).
@@ -393,13 +386,7 @@ def test_engine_view_update_and_draw(blender, tmp_path):
     A draw shows the newest frame, so which passes get drawn depends on timing (on a loaded
     machine the 16 x 16 and 32 x 32 passes can both finish between two draws): the order of
     the passes is checked on the frames the passes made, the drawing on the frames drawn."""
-    script = tmp_path / "draw.py"
-    script.write_text(DRAW_SCRIPT)
-    out = str(tmp_path / "draw.npz")
-    run = subprocess.run(bh.script_command(blender, str(script), bh.REPO, out),
-                         capture_output=True, text=True, timeout=300, cwd=bh.REPO)
-    assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
-    d = np.load(out)
+    d = np.load(bh.run_script(blender, tmp_path, DRAW_SCRIPT, "draw.npz"))
     shapes, generations = d["shapes"], d["generations"]
     bh.record(f"viewport_engine[{blender}]", frames_drawn=int(d["n_frames"]),
               redraws=int(d["redraws"]), last_stats=str(d["stats"][-1]))

@@ -6,7 +6,6 @@ mesh an emitter; and the Sky Texture (Nishita and Preetham read, the rest warned
 
 import json
 import math
-import subprocess
 import textwrap
 
 import numpy as np
@@ -17,17 +16,7 @@ import blender_harness as bh
 pytestmark = pytest.mark.blender
 
 # What both scripts start with: the add-on registered, an empty world with its Background.
-PRELUDE = textwrap.dedent('''
-    import json, math, os, sys
-    import bpy
-    import numpy as np
-    repo, out = sys.argv[sys.argv.index("--") + 1:]
-    sys.path[:0] = [os.path.join(repo, "addon")]
-    if "--factory-startup" not in sys.argv:
-        bpy.ops.wm.read_factory_settings(use_empty=True)
-    import rsm_render
-    from rsm_render import core, export
-    rsm_render.register()
+PRELUDE = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
     world = bpy.data.worlds.new("W")
     world.use_nodes = True
     nodes, links = world.node_tree.nodes, world.node_tree.links
@@ -92,13 +81,7 @@ def _srgb_to_linear(v):
 
 def _run(blender, tmp_path, script_text):
     """Run a script in Blender and return the results it wrote."""
-    script = tmp_path / "world_check.py"
-    script.write_text(script_text)
-    out = tmp_path / "world.json"
-    run = subprocess.run(bh.script_command(blender, str(script), bh.REPO, str(out)),
-                         capture_output=True, text=True, timeout=300, cwd=bh.REPO)
-    assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
-    return json.loads(out.read_text())
+    return json.loads(bh.run_script(blender, tmp_path, script_text, "world.json").read_text())
 
 
 def test_world_export(blender, tmp_path):
