@@ -17,6 +17,7 @@
 #include "rsm_gather.h"
 
 #include <float.h>
+#include <stdatomic.h>
 #include <string.h>
 
 /* Texels: the log-uniform density starts this far from the receiver's projection, when there
@@ -176,13 +177,39 @@ static inline float near_eps(float r2, v3 x)
 }
 
 enum { NEAR_N = (2 * NEAR_K + 1) * (2 * NEAR_K + 1) };
+/* Samples whose texels the AVX-512 path prefetches before it reads them. */
+enum { PREFETCH_CHUNK = 128 };
+
+/* Where a gather with visibility puts what each of its samples adds: c (3 floats a sample),
+   lum (their sum) and t (its texel), each at the sample's place in the scratch; all NULL
+   without visibility. */
+typedef struct sink {
+    float *c, *lum;
+    const rsm_texel **t;
+} sink;
+
+/* The sink from sample k of o on. */
+static inline sink sink_at(sink o, size_t k)
+{
+    if (!o.c) return o;
+    return (sink){o.c + 3 * k, o.lum + k, o.t + k};
+}
+
+/* Sample j's colour and luminance into o. */
+static inline __attribute__((always_inline)) void sink_put(sink o, size_t j, v3 c)
+{
+    o.c[3 * j] = c.x;
+    o.c[3 * j + 1] = c.y;
+    o.c[3 * j + 2] = c.z;
+    o.lum[j] = c.x + c.y + c.z;
+}
 
 /* The window's texels, each added once (they bring no noise): the disk formula for all of them
    in one vectorized pass, then the footprint integral for those that x is within
    sqrt(NEAR_EXACT_R2) radii of. Returns their sum; with out_c, what each adds (3 floats) and
    its texel, as the sampled gather's; *n_out counts them. */
 static v3 gather_window(const rsm_view *view, const rsm_rsm_view *m, const int win[4], v3 x, v3 n,
-                        float *out_c, const rsm_texel **out_t, int *n_out)
+                        sink out, int *n_out)
 {
     const int size = m->size;
     const float *tf = (const float *)m->texel;
@@ -207,11 +234,9 @@ static v3 gather_window(const rsm_view *view, const rsm_rsm_view *m, const int w
         }
         const v3 Ei = v3_make(t->fr * gj, t->fg * gj, t->fb * gj);
         E = v3_add(E, Ei);
-        if (out_c) {
-            out_c[3 * j] = Ei.x;
-            out_c[3 * j + 1] = Ei.y;
-            out_c[3 * j + 2] = Ei.z;
-            out_t[j] = t;
+        if (out.c) {
+            sink_put(out, (size_t)j, Ei);
+            out.t[j] = t;
         }
     }
     *n_out = count;
@@ -235,41 +260,64 @@ static void near_window(int size, float s, float t, int w[4])
 }
 
 /* What the m_n samples of a block add (r, g, b each), interleaved as the visibility's scratch
-   holds them. */
-static inline __attribute__((always_inline)) void store_block(float *dst, int m_n, const float *r,
+   holds them, and their sums. */
+static inline __attribute__((always_inline)) void store_block(sink o, int m_n, const float *r,
                                                               const float *g, const float *b)
 {
     for (int j = 0; j < m_n; j++) {
-        dst[3 * j] = r[j];
-        dst[3 * j + 1] = g[j];
-        dst[3 * j + 2] = b[j];
+        o.c[3 * j] = r[j];
+        o.c[3 * j + 1] = g[j];
+        o.c[3 * j + 2] = b[j];
+        o.lum[j] = r[j] + g[j] + b[j];
     }
 }
 
-/* The sampled gather over one map, in blocks of GATHER_BLOCK samples, as three loops the
-   compiler vectorizes (gcc -fopt-info-vec lists them): where each sample lands, what its texel
-   adds, and the sum. Nothing in them branches on the data, so no sample costs a mispredicted
-   branch; a sample outside the map reads texel 0 with weight 0. The AVX2 clone (chosen at run
-   time where the CPU has it) does the same operations in the same order, so every machine gets
-   the same pixels. A sample that lands in the near-field window [wx0, wx1] x [wy0, wy1] (the
-   window is passed as numbers: through a pointer, gcc no longer vectorizes the first loop)
-   has weight 0. */
+/* One map's sampled gather: what gather_view hands each implementation. */
+typedef struct sample_set {
+    const rsm_ctexel *ct;        /* the map's compact texels */
+    const rsm_texel *texel;      /* its records (the visibility's texel pointers) */
+    const rsm_compact_view *cv;
+    int size;
+    const float *dir_s, *dir_c;  /* the pattern's directions, sines and cosines (n each) */
+    int n;
+    float s, t, R;               /* the projection and the radius, texels */
+    float scale;                 /* the weights' factor, times the map's flux scale */
+    int weighting;
+    float u1, rot_s, rot_c;      /* the per-pixel offset of xi1 and rotation */
+    int wx0, wx1, wy0, wy1;      /* the near-field window, inclusive (empty: wx0 > wx1) */
+    v3 x, nrm;                   /* the receiver */
+} sample_set;
+
+/* A compact texel's disk term (disk_term's formula) depends on d^2 only through d^2 (d^2 + r^2):
+   both paths take a texel only with 1e-18 < d^2 < 1e18 (1 nm to 1e6 km), so that the product
+   stays a normal float and the AVX-512 path's reciprocal needs no other guard. */
+#define SAMPLE_D2_MIN 1e-18f
+#define SAMPLE_D2_MAX 1e18f
+
+/* The portable sampled gather, in blocks of GATHER_BLOCK samples, as loops the compiler
+   vectorizes (gcc -fopt-info-vec lists them): where each sample lands, what its texel adds,
+   and the sum. Nothing in them branches on the data, so no sample costs a mispredicted
+   branch; a sample outside the map, or in the near-field window, reads texel 0 with weight 0.
+   The sum runs in LANES lanes in a fixed order: the same pixels for any thread count. */
 RSM_AVX2_CLONES
-static v3 gather_samples(const rsm_texel *texel, int size, const float *directions, int n_samples,
-                         float s, float t, float R, float scale, int weighting, float u1,
-                         float rot_s, float rot_c, int wx0, int wx1, int wy0, int wy1, v3 x,
-                         v3 n, float *out_c, const rsm_texel **out_t, float *sum_sq)
+static v3 gather_samples_portable(const sample_set *set, sink out, float *sum_sq)
 {
+    /* Locals, not loads through set: with them gcc vectorizes the first loop. */
+    const rsm_ctexel *ct = set->ct;
+    const rsm_compact_view cv = *set->cv;
+    const int size = set->size, n_samples = set->n, weighting = set->weighting;
+    const float *dir_s = set->dir_s, *dir_c = set->dir_c;
+    const float s = set->s, t = set->t, R = set->R, scale = set->scale, u1 = set->u1;
+    const float rot_s = set->rot_s, rot_c = set->rot_c;
+    const int wx0 = set->wx0, wx1 = set->wx1, wy0 = set->wy0, wy1 = set->wy1;
+    const v3 x = set->x, n = set->nrm;
     float acc_r[LANES] = {0}, acc_g[LANES] = {0}, acc_b[LANES] = {0}, acc_q[LANES] = {0};
     const float inv_n = 1.0f / (float)n_samples;
     /* The weight's extra xi1 of the paper's weighting, as 0 or 1: exact, and no branch. */
     const float paper = weighting == RSM_WEIGHTING_PAPER ? 1.0f : 0.0f;
-    /* The texels as floats (rsm_texel: px, py, pz, r2, fr, fg, fb, n_oct), indexed by float. */
-    const float *tf = (const float *)texel;
-    const int32_t *ti = (const int32_t *)texel;
     int32_t bi[GATHER_BLOCK];
-    float bw[GATHER_BLOCK], br[GATHER_BLOCK], bgc[GATHER_BLOCK], bb[GATHER_BLOCK];
-    float r_log[GATHER_BLOCK];
+    float bw[GATHER_BLOCK], bcx[GATHER_BLOCK], bcy[GATHER_BLOCK];
+    float br[GATHER_BLOCK], bgc[GATHER_BLOCK], bb[GATHER_BLOCK], r_log[GATHER_BLOCK];
     /* The mixture's two radial densities, each as p(r) 2 pi r: uniform in r, 1/R; uniform in
        log r over [r0, R], 1/(r L). Each takes every other sample of the stratified sequence,
        and a sample's weight is 1/(N p) under their half-half mixture (one-sample MIS with the
@@ -283,6 +331,9 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
     /* r0 e^(L xi1) of the odd samples, xi1 = (k + u1) / N, by a running product. */
     const float log_step = mix ? expf(2.0f * L * inv_n) : 1.0f;
     float r_next = mix ? r0 * expf(L * (1.0f + u1) * inv_n) : 0.0f;
+    /* x relative to c0, and the receiver's normal negated (cos_x = -n.v). */
+    const float xo_x = x.x - cv.c0[0], xo_y = x.y - cv.c0[1], xo_z = x.z - cv.c0[2];
+    const float r2_base = cv.r2_base, persp = cv.ortho ? 0.0f : 1.0f;
     for (int k0 = 0; k0 < n_samples; k0 += GATHER_BLOCK) {
         const int m_n = n_samples - k0 < GATHER_BLOCK ? n_samples - k0 : GATHER_BLOCK;
         if (mix) {
@@ -294,7 +345,7 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
         for (int j = 0; j < m_n; j++) {
             const int k = k0 + j;
             const float xi1 = ((float)k + u1) * inv_n;
-            const float bs = directions[2 * k], bc = directions[2 * k + 1];
+            const float bs = dir_s[k], bc = dir_c[k];
             const float sin_a = bs * rot_c + bc * rot_s, cos_a = bc * rot_c - bs * rot_s;
             const int from_log = mix & k;
             const float r = from_log ? r_log[j] : R * xi1;
@@ -305,29 +356,47 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
             ty -= fy < (float)ty;
             const int inside = (tx >= 0) & (ty >= 0) & (tx < size) & (ty < size) &
                                ((tx < wx0) | (tx > wx1) | (ty < wy0) | (ty > wy1));
-            bi[j] = (ty * size + tx) * inside * TEXEL_FLOATS;
+            bi[j] = (ty * size + tx) * inside;
+            bcx[j] = inside ? (float)tx : 0.0f;
+            bcy[j] = inside ? (float)ty : 0.0f;
             const float log_term = mix && r >= r0 ? 0.5f / (r * L) : 0.0f;
             const float w = mix ? scale * r / (uniform_term + log_term)
                                 : scale * xi1 * (paper * xi1 + (1.0f - paper));
             bw[j] = inside ? w : 0.0f;
         }
         for (int j = 0; j < m_n; j++) {
-            const int32_t i = bi[j];
-            float height, d2;
-            const float gw = disk_term(tf, ti, i, x, n, &height, &d2) * bw[j];
-            br[j] = tf[i + 4] * gw;
-            bgc[j] = tf[i + 5] * gw;
-            bb[j] = tf[i + 6] * gw;
+            const rsm_ctexel *c = &ct[bi[j]];
+            const float depth = c->depth, cx = bcx[j], cy = bcy[j];
+            /* x - x_p, x_p = c0 + cx c1 + cy c2 + depth (d0 + cx d1 + cy d2) */
+            const float vx = xo_x - cx * cv.c1[0] - cy * cv.c2[0] -
+                             depth * (cv.d0[0] + cx * cv.d1[0] + cy * cv.d2[0]);
+            const float vy = xo_y - cx * cv.c1[1] - cy * cv.c2[1] -
+                             depth * (cv.d0[1] + cx * cv.d1[1] + cy * cv.d2[1]);
+            const float vz = xo_z - cx * cv.c1[2] - cy * cv.c2[2] -
+                             depth * (cv.d0[2] + cx * cv.d1[2] + cy * cv.d2[2]);
+            const float d2 = vx * vx + vy * vy + vz * vz;
+            const float cos_x = -(n.x * vx + n.y * vy + n.z * vz);
+            const v3 u = rsm_oct_unnormalized(c->n_oct);
+            const float u_dot_v = u.x * vx + u.y * vy + u.z * vz;
+            const float len = sqrtf(u.x * u.x + u.y * u.y + u.z * u.z);
+            const float rel = rsm_half_to_float(c->r2);
+            const float r2 = rel * r2_base * (persp * depth * depth + (1.0f - persp));
+            const float g = u_dot_v * cos_x / (len * d2 * (d2 + r2));
+            const int take = (u_dot_v > 0.0f) & (cos_x > 0.0f) & (d2 > SAMPLE_D2_MIN) &
+                             (d2 < SAMPLE_D2_MAX);
+            const float gw = take ? g * bw[j] : 0.0f;
+            br[j] = rsm_half_to_float(c->fr) * gw;
+            bgc[j] = rsm_half_to_float(c->fg) * gw;
+            bb[j] = rsm_half_to_float(c->fb) * gw;
         }
         /* For visibility: what each sample adds, and its texel. */
-        if (out_c) {
-            store_block(out_c + 3 * (size_t)k0, m_n, br, bgc, bb);
-            for (int j = 0; j < m_n; j++) out_t[k0 + j] = (const rsm_texel *)(tf + bi[j]);
+        if (out.c) {
+            store_block(sink_at(out, (size_t)k0), m_n, br, bgc, bb);
+            for (int j = 0; j < m_n; j++) out.t[k0 + j] = set->texel + bi[j];
         }
         /* Sample j adds to lane j % LANES of each sum: the lanes are independent chains the
            compiler keeps in vector registers (one chain would make every add wait for the one
-           before it), and the order of the additions is fixed, so every clone and thread
-           count gives the same sum. */
+           before it), and the order of the additions is fixed. */
         for (int j0 = 0; j0 < m_n; j0 += LANES) {
             const int m_l = m_n - j0 < LANES ? m_n - j0 : LANES;
             for (int l = 0; l < m_l; l++) {
@@ -339,19 +408,314 @@ static v3 gather_samples(const rsm_texel *texel, int size, const float *directio
             }
         }
     }
-    float E[3];
-    E[0] = lane_sum(acc_r);
-    E[1] = lane_sum(acc_g);
-    E[2] = lane_sum(acc_b);
     *sum_sq = lane_sum(acc_q);
-    return v3_make(E[0], E[1], E[2]);
+    return v3_make(lane_sum(acc_r), lane_sum(acc_g), lane_sum(acc_b));
 }
 
-/* The gather over one face of a map; with out_c, what each of its samples adds (3 floats) and
-   its texel go to out_c and out_t, and *n_out counts them. */
+#if RSM_GATHER_AVX512
+#include <immintrin.h>
+
+#define AVX512_TARGET __attribute__((target("avx512f,fma,f16c")))
+
+
+/* The low (hi = 0) or high 16 bits of each lane, as half, to float. */
+static inline __attribute__((always_inline)) AVX512_TARGET __m512 half_lanes(__m512i v, int hi)
+{
+    return _mm512_cvtph_ps(_mm512_cvtepi32_epi16(hi ? _mm512_srli_epi32(v, 16) : v));
+}
+
+/* The sampled gather 16 samples at a time (AVX-512F with FMA and F16C): the portable path's
+   estimator, with its two divisions and square root as the instructions' reciprocal estimates
+   (relative error under 2^-14 each, a quarter of the half-precision flux's 2^-11, so no
+   Newton step) and its products fused. Each block of 16 reads its
+   texels by four 8-lane gathers of 8 bytes (a compact texel is two). `ortho` and `mix` (the
+   mixture weighting) are constants at each call, so the unused terms drop out. The sum runs in 16 lanes and is reduced
+   in a fixed order: the same pixels for any thread count. */
+static inline __attribute__((always_inline)) AVX512_TARGET v3
+gather16(const sample_set *set, sink out, float *sum_sq, const int ortho,
+         const int mix)
+{
+    const rsm_compact_view *cv = set->cv;
+    const int n_samples = set->n;
+    const float inv_n = 1.0f / (float)n_samples;
+    const int weighting = set->weighting;
+    const float paper = weighting == RSM_WEIGHTING_PAPER ? 1.0f : 0.0f;
+    const float R = set->R;
+    const float r_start = set->wx0 <= set->wx1 ? (float)NEAR_K : MIX_R0;
+    const float r0 = mix ? fminf(r_start, 0.5f * R) : 0.0f;
+    const float L = mix ? logf(R / r0) : 0.0f;
+    const float uniform_term = mix ? 0.5f / R : 1.0f / R;
+    const float log_step = mix ? expf(2.0f * L * inv_n) : 1.0f;
+    /* The odd lanes' r0 e^(L xi1): the block's first odd sample's, times log_step^i for the
+       i-th odd lane; the first advances by log_step^8 a block. */
+    float pw[16];
+    float p = 1.0f;
+    for (int j = 0; j < 16; j++) {
+        pw[j] = p;
+        if (j & 1) p *= log_step;
+    }
+    const __m512 log_pow = _mm512_loadu_ps(pw);
+    const float log_step8 = p;
+    float r_first = mix ? r0 * expf(L * (1.0f + set->u1) * inv_n) : 0.0f;
+    const __mmask16 odd = mix ? (__mmask16)0xaaaa : 0;
+
+    const __m512 iota = _mm512_setr_ps(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    const __m512i even_idx = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+    const __m512i odd_idx = _mm512_add_epi32(even_idx, _mm512_set1_epi32(1));
+    const __m512 u1 = _mm512_set1_ps(set->u1), vinv_n = _mm512_set1_ps(inv_n);
+    const __m512 rot_s = _mm512_set1_ps(set->rot_s), rot_c = _mm512_set1_ps(set->rot_c);
+    const __m512 vs = _mm512_set1_ps(set->s), vt = _mm512_set1_ps(set->t), vR = _mm512_set1_ps(R);
+    const __m512 scale = _mm512_set1_ps(set->scale), vr0 = _mm512_set1_ps(r0), vL = _mm512_set1_ps(L);
+    const __m512 vuniform = _mm512_set1_ps(uniform_term);
+    const __m512 vpaper = _mm512_set1_ps(paper), vnot_paper = _mm512_set1_ps(1.0f - paper);
+    const __m512i vsize = _mm512_set1_epi32(set->size);
+    const __m512i wx0 = _mm512_set1_epi32(set->wx0), wx1 = _mm512_set1_epi32(set->wx1);
+    const __m512i wy0 = _mm512_set1_epi32(set->wy0), wy1 = _mm512_set1_epi32(set->wy1);
+    const __m512 xo_x = _mm512_set1_ps(set->x.x - cv->c0[0]), xo_y = _mm512_set1_ps(set->x.y - cv->c0[1]),
+                 xo_z = _mm512_set1_ps(set->x.z - cv->c0[2]);
+    const __m512 mnx = _mm512_set1_ps(-set->nrm.x), mny = _mm512_set1_ps(-set->nrm.y),
+                 mnz = _mm512_set1_ps(-set->nrm.z);
+    const __m512 c1x = _mm512_set1_ps(cv->c1[0]), c1y = _mm512_set1_ps(cv->c1[1]), c1z = _mm512_set1_ps(cv->c1[2]);
+    const __m512 c2x = _mm512_set1_ps(cv->c2[0]), c2y = _mm512_set1_ps(cv->c2[1]), c2z = _mm512_set1_ps(cv->c2[2]);
+    const __m512 d0x = _mm512_set1_ps(cv->d0[0]), d0y = _mm512_set1_ps(cv->d0[1]), d0z = _mm512_set1_ps(cv->d0[2]);
+    const __m512 d1x = _mm512_set1_ps(cv->d1[0]), d1y = _mm512_set1_ps(cv->d1[1]), d1z = _mm512_set1_ps(cv->d1[2]);
+    const __m512 d2x = _mm512_set1_ps(cv->d2[0]), d2y = _mm512_set1_ps(cv->d2[1]), d2z = _mm512_set1_ps(cv->d2[2]);
+    const __m512 r2_base = _mm512_set1_ps(cv->r2_base);
+    const __m512 one = _mm512_set1_ps(1.0f), zero = _mm512_setzero_ps();
+    const __m512 oct_unit = _mm512_set1_ps(1.0f / 32767.0f);
+    const __m512i sign = _mm512_set1_epi32((int)0x80000000u);
+    const __m512 d2_min = _mm512_set1_ps(SAMPLE_D2_MIN), d2_max = _mm512_set1_ps(SAMPLE_D2_MAX);
+    const long long *base = (const long long *)set->ct;
+    /* Where what a block adds goes, r g b interleaved: output vector o's lane e holds channel
+       (16 o + e) % 3 of sample (16 o + e) / 3; first r and g are merged, then b. */
+    int rg_i[3][16], b_i[3][16];
+    for (int o = 0; o < 3; o++)
+        for (int e = 0; e < 16; e++) {
+            const int q = 16 * o + e, j = q / 3, c = q % 3;
+            rg_i[o][e] = c == 0 ? j : 16 + j;
+            b_i[o][e] = c == 2 ? 16 + j : e;
+        }
+    __m512 acc_r = zero, acc_g = zero, acc_b = zero, acc_q = zero;
+    /* The samples a chunk at a time, in three passes. First where each lands and its weight;
+       those that land on a texel of the map outside the window (about half of them: the rest
+       fall off the map, with weight 0) are packed to the front of the chunk's arrays, and
+       their texels prefetched (a map beyond L2 is read at random: the loads would otherwise
+       wait on memory a block at a time). Then what each packed sample adds, 16 at a time.
+       Last, with visibility, the packed results are put back in the samples' order. */
+    int32_t c_idx[PREFETCH_CHUNK + 16], c_tx[PREFETCH_CHUNK + 16], c_ty[PREFETCH_CHUNK + 16];
+    float c_w[PREFETCH_CHUNK + 16];
+    float c_r[PREFETCH_CHUNK + 16], c_g[PREFETCH_CHUNK + 16], c_b[PREFETCH_CHUNK + 16];
+    __mmask16 c_in[PREFETCH_CHUNK / 16];
+    int c_off[PREFETCH_CHUNK / 16];
+    for (int c0 = 0; c0 < n_samples; c0 += PREFETCH_CHUNK) {
+    const int c1 = n_samples - c0 < PREFETCH_CHUNK ? n_samples : c0 + PREFETCH_CHUNK;
+    int packed = 0;
+    for (int k0 = c0; k0 < c1; k0 += 16) {
+        const int m_n = n_samples - k0 < 16 ? n_samples - k0 : 16;
+        const __mmask16 live = (__mmask16)((1u << m_n) - 1u);
+        const __m512 kf = _mm512_add_ps(_mm512_set1_ps((float)k0), iota);
+        const __m512 xi1 = _mm512_mul_ps(_mm512_add_ps(kf, u1), vinv_n);
+        const __m512 bs = _mm512_maskz_loadu_ps(live, set->dir_s + k0);
+        const __m512 bc = _mm512_maskz_loadu_ps(live, set->dir_c + k0);
+        const __m512 sin_a = _mm512_fmadd_ps(bs, rot_c, _mm512_mul_ps(bc, rot_s));
+        const __m512 cos_a = _mm512_fmsub_ps(bc, rot_c, _mm512_mul_ps(bs, rot_s));
+        const __m512 r_lin = _mm512_mul_ps(vR, xi1);
+        const __m512 r_log = _mm512_mul_ps(_mm512_set1_ps(r_first), log_pow);
+        r_first *= log_step8;
+        const __m512 r = _mm512_mask_blend_ps(odd, r_lin, r_log);
+        const __m512 fx = _mm512_fmadd_ps(r, sin_a, vs), fy = _mm512_fmadd_ps(r, cos_a, vt);
+        const __m512i tx = _mm512_cvt_roundps_epi32(fx, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+        const __m512i ty = _mm512_cvt_roundps_epi32(fy, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+        /* In the map (an unsigned compare also rejects negative and out-of-range values), and
+           outside the window. */
+        __mmask16 in = _mm512_mask_cmplt_epu32_mask(live, tx, vsize);
+        in = _mm512_mask_cmplt_epu32_mask(in, ty, vsize);
+        __mmask16 win = _mm512_cmpge_epi32_mask(tx, wx0);
+        win = _mm512_mask_cmple_epi32_mask(win, tx, wx1);
+        win = _mm512_mask_cmpge_epi32_mask(win, ty, wy0);
+        win = _mm512_mask_cmple_epi32_mask(win, ty, wy1);
+        in = (__mmask16)(in & ~win);
+        const __m512i idx = _mm512_maskz_add_epi32(in, _mm512_mullo_epi32(ty, vsize), tx);
+        /* The weight: for the mixture scale r / (uniform + 0.5 / (r L)) (one division, as
+           scale r^2 L / (uniform r L + 0.5), where r >= r0), else scale xi1 (paper xi1 + 1 - paper). */
+        __m512 w;
+        if (mix) {
+            const __mmask16 far = _mm512_cmp_ps_mask(r, vr0, _CMP_GE_OQ);
+            const __m512 rL = _mm512_mul_ps(r, vL);
+            const __m512 num = _mm512_mask_mul_ps(r, far, r, rL);
+            const __m512 den = _mm512_mask_fmadd_ps(rL, far, vuniform, _mm512_set1_ps(0.5f));
+            const __m512 den_all = _mm512_mask_blend_ps(far, vuniform, den);
+            w = _mm512_mul_ps(_mm512_mul_ps(scale, num), _mm512_rcp14_ps(den_all));
+        } else {
+            w = _mm512_mul_ps(_mm512_mul_ps(scale, xi1), _mm512_fmadd_ps(vpaper, xi1, vnot_paper));
+        }
+        const int q = (k0 - c0) / 16;
+        /* Packed: each vector stored whole, the next block's overwriting past its lanes. */
+        _mm512_storeu_si512(c_idx + packed, _mm512_maskz_compress_epi32(in, idx));
+        _mm512_storeu_si512(c_tx + packed, _mm512_maskz_compress_epi32(in, tx));
+        _mm512_storeu_si512(c_ty + packed, _mm512_maskz_compress_epi32(in, ty));
+        _mm512_storeu_ps(c_w + packed, _mm512_maskz_compress_ps(in, w));
+        c_in[q] = in;
+        c_off[q] = packed;
+        packed += __builtin_popcount((unsigned)in);
+    }
+    for (int j = 0; j < packed; j++) _mm_prefetch((const char *)(set->ct + c_idx[j]), _MM_HINT_T0);
+    for (int p0 = 0; p0 < packed; p0 += 16) {
+        const int m_p = packed - p0 < 16 ? packed - p0 : 16;
+        const __mmask16 in = (__mmask16)((1u << m_p) - 1u);
+        const __m512i idx = _mm512_loadu_si512(c_idx + p0);
+        const __m512i tx = _mm512_loadu_si512(c_tx + p0);
+        const __m512i ty = _mm512_loadu_si512(c_ty + p0);
+        const __m512 w = _mm512_loadu_ps(c_w + p0);
+        /* The texels: 8 bytes at a time, (depth, n_oct) and (fr fg, fb r2), for 8 lanes each. */
+        const __m512i qi = _mm512_slli_epi32(idx, 1); /* in 8-byte units */
+        const __m256i qi_lo = _mm512_castsi512_si256(qi), qi_hi = _mm512_extracti64x4_epi64(qi, 1);
+        const __mmask8 in_lo = (__mmask8)(in & 0xff), in_hi = (__mmask8)(in >> 8);
+        const __m512i zi = _mm512_setzero_si512();
+        const __m512i a_lo = _mm512_mask_i32gather_epi64(zi, in_lo, qi_lo, base, 8);
+        const __m512i a_hi = _mm512_mask_i32gather_epi64(zi, in_hi, qi_hi, base, 8);
+        const __m512i b_lo = _mm512_mask_i32gather_epi64(zi, in_lo, qi_lo, base + 1, 8);
+        const __m512i b_hi = _mm512_mask_i32gather_epi64(zi, in_hi, qi_hi, base + 1, 8);
+        const __m512 depth = _mm512_castsi512_ps(_mm512_permutex2var_epi32(a_lo, even_idx, a_hi));
+        const __m512i oct = _mm512_permutex2var_epi32(a_lo, odd_idx, a_hi);
+        const __m512i frg = _mm512_permutex2var_epi32(b_lo, even_idx, b_hi);
+        const __m512i fbr = _mm512_permutex2var_epi32(b_lo, odd_idx, b_hi);
+        /* The octahedral normal (rsm_oct_unnormalized). */
+        __m512 nu = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_srai_epi32(_mm512_slli_epi32(oct, 16), 16)), oct_unit);
+        __m512 nv = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_srai_epi32(oct, 16)), oct_unit);
+        const __m512 au = _mm512_abs_ps(nu), av = _mm512_abs_ps(nv);
+        const __m512 nz = _mm512_sub_ps(_mm512_sub_ps(one, au), av);
+        const __mmask16 fold = _mm512_cmp_ps_mask(nz, zero, _CMP_LT_OQ);
+        const __m512 fu = _mm512_castsi512_ps(_mm512_or_si512(
+            _mm512_castps_si512(_mm512_sub_ps(one, av)), _mm512_and_si512(_mm512_castps_si512(nu), sign)));
+        const __m512 fv = _mm512_castsi512_ps(_mm512_or_si512(
+            _mm512_castps_si512(_mm512_sub_ps(one, au)), _mm512_and_si512(_mm512_castps_si512(nv), sign)));
+        nu = _mm512_mask_blend_ps(fold, nu, fu);
+        nv = _mm512_mask_blend_ps(fold, nv, fv);
+        /* x - x_p */
+        const __m512 cx = _mm512_cvtepi32_ps(tx), cy = _mm512_cvtepi32_ps(ty);
+        __m512 vx, vy, vz, r2;
+        const __m512 rel = half_lanes(fbr, 1);
+        if (ortho) {
+            vx = _mm512_fnmadd_ps(depth, d0x, _mm512_fnmadd_ps(cy, c2x, _mm512_fnmadd_ps(cx, c1x, xo_x)));
+            vy = _mm512_fnmadd_ps(depth, d0y, _mm512_fnmadd_ps(cy, c2y, _mm512_fnmadd_ps(cx, c1y, xo_y)));
+            vz = _mm512_fnmadd_ps(depth, d0z, _mm512_fnmadd_ps(cy, c2z, _mm512_fnmadd_ps(cx, c1z, xo_z)));
+            r2 = _mm512_mul_ps(rel, r2_base);
+        } else {
+            vx = _mm512_fnmadd_ps(depth, _mm512_fmadd_ps(cy, d2x, _mm512_fmadd_ps(cx, d1x, d0x)), xo_x);
+            vy = _mm512_fnmadd_ps(depth, _mm512_fmadd_ps(cy, d2y, _mm512_fmadd_ps(cx, d1y, d0y)), xo_y);
+            vz = _mm512_fnmadd_ps(depth, _mm512_fmadd_ps(cy, d2z, _mm512_fmadd_ps(cx, d1z, d0z)), xo_z);
+            r2 = _mm512_mul_ps(_mm512_mul_ps(rel, r2_base), _mm512_mul_ps(depth, depth));
+        }
+        const __m512 d2 = _mm512_fmadd_ps(vz, vz, _mm512_fmadd_ps(vy, vy, _mm512_mul_ps(vx, vx)));
+        const __m512 cos_x = _mm512_fmadd_ps(mnz, vz, _mm512_fmadd_ps(mny, vy, _mm512_mul_ps(mnx, vx)));
+        const __m512 udv = _mm512_fmadd_ps(nz, vz, _mm512_fmadd_ps(nv, vy, _mm512_mul_ps(nu, vx)));
+        const __m512 len2 = _mm512_fmadd_ps(nz, nz, _mm512_fmadd_ps(nv, nv, _mm512_mul_ps(nu, nu)));
+        __mmask16 take = _mm512_mask_cmp_ps_mask(in, udv, zero, _CMP_GT_OQ);
+        take = _mm512_mask_cmp_ps_mask(take, cos_x, zero, _CMP_GT_OQ);
+        take = _mm512_mask_cmp_ps_mask(take, d2, d2_min, _CMP_GT_OQ);
+        take = _mm512_mask_cmp_ps_mask(take, d2, d2_max, _CMP_LT_OQ);
+        const __m512 den = _mm512_mul_ps(d2, _mm512_add_ps(d2, r2));
+        const __m512 g = _mm512_mul_ps(_mm512_mul_ps(udv, cos_x), _mm512_mul_ps(_mm512_rsqrt14_ps(len2), _mm512_rcp14_ps(den)));
+        const __m512 gw = _mm512_maskz_mul_ps(take, g, w);
+        const __m512 br = _mm512_mul_ps(half_lanes(frg, 0), gw);
+        const __m512 bg = _mm512_mul_ps(half_lanes(frg, 1), gw);
+        const __m512 bb = _mm512_mul_ps(half_lanes(fbr, 0), gw);
+        acc_r = _mm512_add_ps(acc_r, br);
+        acc_g = _mm512_add_ps(acc_g, bg);
+        acc_b = _mm512_add_ps(acc_b, bb);
+        const __m512 lum = _mm512_add_ps(_mm512_add_ps(br, bg), bb);
+        acc_q = _mm512_fmadd_ps(lum, lum, acc_q);
+        if (out.c) {
+            _mm512_storeu_ps(c_r + p0, br);
+            _mm512_storeu_ps(c_g + p0, bg);
+            _mm512_storeu_ps(c_b + p0, bb);
+        }
+    }
+    for (int k0 = c0; k0 < c1 && out.c; k0 += 16) {
+        /* The packed results back at their samples' lanes (0 at the others), and stored as
+           the visibility's scratch holds them. */
+        const int m_n = n_samples - k0 < 16 ? n_samples - k0 : 16;
+        const __mmask16 live = (__mmask16)((1u << m_n) - 1u);
+        const int q = (k0 - c0) / 16, at = c_off[q];
+        const __mmask16 in = c_in[q];
+        const __m512 br = _mm512_maskz_expand_ps(in, _mm512_loadu_ps(c_r + at));
+        const __m512 bg = _mm512_maskz_expand_ps(in, _mm512_loadu_ps(c_g + at));
+        const __m512 bb = _mm512_maskz_expand_ps(in, _mm512_loadu_ps(c_b + at));
+        const __m512i idx = _mm512_maskz_expand_epi32(in, _mm512_loadu_si512(c_idx + at));
+        {
+            const __m512 lum = _mm512_add_ps(_mm512_add_ps(br, bg), bb);
+            _mm512_mask_storeu_ps(out.lum + k0, live, lum);
+            float *dst = out.c + 3 * (size_t)k0;
+            for (int o = 0; o < 3; o++) {
+                const __m512 rg = _mm512_permutex2var_ps(br, _mm512_loadu_si512(rg_i[o]), bg);
+                const __m512 v = _mm512_permutex2var_ps(rg, _mm512_loadu_si512(b_i[o]), bb);
+                const int left = 3 * m_n - 16 * o;
+                const __mmask16 keep = (__mmask16)(left >= 16 ? 0xffffu : left > 0 ? (1u << left) - 1u : 0u);
+                _mm512_mask_storeu_ps(dst + 16 * o, keep, v);
+            }
+            /* Each sample's record: texel + idx, 32 bytes a record. */
+            const __m512i tb = _mm512_set1_epi64((long long)(uintptr_t)set->texel);
+            const __m512i p_lo = _mm512_add_epi64(tb, _mm512_slli_epi64(_mm512_cvtepu32_epi64(_mm512_castsi512_si256(idx)), 5));
+            const __m512i p_hi = _mm512_add_epi64(tb, _mm512_slli_epi64(_mm512_cvtepu32_epi64(_mm512_extracti64x4_epi64(idx, 1)), 5));
+            _mm512_mask_storeu_epi64((void *)(out.t + k0), (__mmask8)(live & 0xff), p_lo);
+            _mm512_mask_storeu_epi64((void *)(out.t + k0 + 8), (__mmask8)(live >> 8), p_hi);
+        }
+    }
+    }
+    *sum_sq = _mm512_reduce_add_ps(acc_q);
+    return v3_make(_mm512_reduce_add_ps(acc_r), _mm512_reduce_add_ps(acc_g), _mm512_reduce_add_ps(acc_b));
+}
+
+AVX512_TARGET
+static v3 gather_samples_avx512(const sample_set *set, sink out, float *sum_sq)
+{
+    if (set->weighting == RSM_WEIGHTING_MIXTURE)
+        return set->cv->ortho ? gather16(set, out, sum_sq, 1, 1)
+                              : gather16(set, out, sum_sq, 0, 1);
+    return set->cv->ortho ? gather16(set, out, sum_sq, 1, 0)
+                          : gather16(set, out, sum_sq, 0, 0);
+}
+#endif
+
+/* The implementation the CPU runs: AVX-512 where it has AVX-512F (its F16C and FMA come with
+   it), else the portable one (itself cloned for AVX2); or as rsm_gather_set_path forced. */
+static _Atomic int forced_path = RSM_GATHER_PATH_AUTO;
+
+void rsm_gather_set_path(int path) { forced_path = path; }
+
+int rsm_gather_path(void)
+{
+    const int forced = forced_path;
+#if RSM_GATHER_AVX512
+    if (forced == RSM_GATHER_PATH_AUTO || forced == RSM_GATHER_PATH_AVX512) {
+        __builtin_cpu_init();
+        if (__builtin_cpu_supports("avx512f")) return RSM_GATHER_PATH_AVX512;
+    }
+#endif
+    (void)forced;
+    return RSM_GATHER_PATH_PORTABLE;
+}
+
+static v3 gather_samples(const sample_set *set, sink out, float *sum_sq)
+{
+#if RSM_GATHER_AVX512
+    static _Atomic int cached = -1;
+    int path = cached;
+    if (path < 0 || forced_path != RSM_GATHER_PATH_AUTO) {
+        path = rsm_gather_path();
+        if (forced_path == RSM_GATHER_PATH_AUTO) cached = path;
+    }
+    if (path == RSM_GATHER_PATH_AVX512) return gather_samples_avx512(set, out, sum_sq);
+#endif
+    return gather_samples_portable(set, out, sum_sq);
+}
+
+/* The gather over one face of a map; with out.c, what each of its samples adds and its texel
+   go to out, and *n_out counts them. */
 static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gather_params *p,
-                      int n_samples, v3 x, v3 n, uint32_t rnd, int64_t *evals, float *out_c,
-                      const rsm_texel **out_t, int *n_out, float *var)
+                      int n_samples, v3 x, v3 n, uint32_t rnd, int64_t *evals, sink out,
+                      int *n_out, float *var)
 {
     const int size = m->size;
     float s, t, depth;
@@ -374,18 +738,15 @@ static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gat
                 const rsm_texel *tex = &m->texel[(size_t)ty * size + tx];
                 const v3 Ei = texel_irradiance(tex, x, n);
                 E = v3_add(E, Ei);
-                if (out_c) {
-                    out_c[3 * (size_t)k] = Ei.x;
-                    out_c[3 * (size_t)k + 1] = Ei.y;
-                    out_c[3 * (size_t)k + 2] = Ei.z;
-                    out_t[k] = tex;
+                if (out.c) {
+                    sink_put(out, (size_t)k, Ei);
+                    out.t[k] = tex;
                 }
                 k++;
             }
         }
         int n_win = 0;
-        E = v3_add(E, gather_window(view, m, win, x, n, out_c ? out_c + 3 * (size_t)k : NULL,
-                                    out_t ? out_t + k : NULL, &n_win));
+        E = v3_add(E, gather_window(view, m, win, x, n, sink_at(out, (size_t)k), &n_win));
         if (n_out) *n_out = k + n_win;
         *evals += (int64_t)size * size;
         *var = 0.0f; /* the sum itself: no sampling noise */
@@ -393,7 +754,7 @@ static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gat
     }
     /* The window's texels, each once: no noise of their own. */
     int n_near = 0;
-    const v3 E_near = gather_window(view, m, win, x, n, out_c, out_t, &n_near);
+    const v3 E_near = gather_window(view, m, win, x, n, out, &n_near);
     const float R = p->radius * (float)size;
     const float scale = p->weighting == RSM_WEIGHTING_PAPER ? 3.0f * RSM_PI * R * R / (float)n_samples
                       : p->weighting == RSM_WEIGHTING_MIXTURE ? 2.0f * RSM_PI / (float)n_samples
@@ -404,10 +765,11 @@ static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gat
     *evals += n_samples + n_near;
     if (n_out) *n_out = n_near + n_samples;
     float sum_sq;
-    const v3 E = gather_samples(m->texel, size, p->directions, n_samples, s, t, R, scale,
-                                p->weighting, u1, rot_s, rot_c, win[0], win[1], win[2], win[3], x, n,
-                                out_c ? out_c + 3 * (size_t)n_near : NULL,
-                                out_t ? out_t + n_near : NULL, &sum_sq);
+    const sample_set set = {m->ctexel, m->texel, &m->cv, size, p->directions,
+                            p->directions + p->samples, n_samples, s, t, R,
+                            scale * m->cv.flux_scale, p->weighting, u1, rot_s, rot_c, win[0], win[1],
+                            win[2], win[3], x, n};
+    const v3 E = gather_samples(&set, sink_at(out, (size_t)n_near), &sum_sq);
     /* The variance of a sum of N samples taken as independent, N/(N-1) sum (c_k - mean)^2 from
        the sum of their squares: an upper bound for the stratified pattern's. */
     const float sum = E.x + E.y + E.z;
@@ -423,8 +785,8 @@ void rsm_gather_directions(float *dst, int n)
         /* frac in double: k phi loses its fraction in float for large k. */
         double f = (double)k * 0.6180339887498949;
         float a = (float)(2.0 * 3.14159265358979323846 * (f - floor(f)));
-        dst[2 * k] = sinf(a);
-        dst[2 * k + 1] = cosf(a);
+        dst[k] = sinf(a);
+        dst[n + k] = cosf(a);
     }
 }
 
@@ -452,9 +814,9 @@ rsm_status rsm_gather_scratch_alloc(rsm_ctx *ctx, int threads, size_t cap, rsm_g
        leaves the next one aligned for its pointers. */
     cap = (cap + 7) & ~(size_t)7;
     if (cap < 8) cap = 8;
-    /* Per sample: 3 floats, a texel pointer, a pick and its weight, a segment, a flag; and
-       (more than) a block's sum. */
-    const size_t per = 3 * sizeof(float) + sizeof(rsm_texel *) + sizeof(int) + 2 * sizeof(float) +
+    /* Per sample: 3 floats and their sum, a texel pointer, a pick and its weight, a segment, a
+       flag; and (more than) a block's sum. */
+    const size_t per = 4 * sizeof(float) + sizeof(rsm_texel *) + sizeof(int) + 2 * sizeof(float) +
                        sizeof(rsm_segment) + 1;
     char *block = rsm_alloc(ctx, (size_t)threads * cap, per);
     if (!block) return RSM_ERR_NOMEM;
@@ -470,6 +832,8 @@ rsm_status rsm_gather_scratch_alloc(rsm_ctx *ctx, int threads, size_t cap, rsm_g
         s->c = (float *)p;
         p += cap * 3 * sizeof(float);
         s->pick_w = (float *)p;
+        p += cap * sizeof(float);
+        s->lum = (float *)p;
         p += cap * sizeof(float);
         s->block_lum = (float *)p;
         p += cap * sizeof(float);
@@ -489,25 +853,27 @@ void rsm_gather_scratch_free(rsm_ctx *ctx, rsm_gather_scratch *first)
 /* What sample j of a gather adds before visibility, as luminance (r + g + b). */
 static inline float sample_lum(const rsm_gather_scratch *sc, int j)
 {
-    return sc->c[3 * j] + sc->c[3 * j + 1] + sc->c[3 * j + 2];
+    return sc->lum[j];
 }
 
 /* sc->block_lum[b]: the luminance that samples b B to b B + B - 1 add (B = RSM_RESAMPLE_BLOCK),
-   each full block's in a loop the compiler vectorizes; returns the number of blocks. */
+   from sc->lum (which the gathers fill with each sample's r + g + b), each block's in a loop
+   the compiler vectorizes; returns the number of blocks. */
 RSM_AVX2_CLONES
 static int block_lums(rsm_gather_scratch *sc, int m)
 {
+    const float *lum = sc->lum;
     const int full = m / RSM_RESAMPLE_BLOCK;
     for (int b = 0; b < full; b++) {
-        const float *c = sc->c + 3 * RSM_RESAMPLE_BLOCK * (size_t)b;
+        const float *l = lum + RSM_RESAMPLE_BLOCK * (size_t)b;
         float lanes[LANES] = {0};
-        for (int k0 = 0; k0 < 3 * RSM_RESAMPLE_BLOCK; k0 += LANES)
-            for (int l = 0; l < LANES; l++) lanes[l] += c[k0 + l];
+        for (int k0 = 0; k0 < RSM_RESAMPLE_BLOCK; k0 += LANES)
+            for (int i = 0; i < LANES; i++) lanes[i] += l[k0 + i];
         sc->block_lum[b] = lane_sum(lanes);
     }
     if (full * RSM_RESAMPLE_BLOCK == m) return full;
     float tail = 0.0f;
-    for (int j = full * RSM_RESAMPLE_BLOCK; j < m; j++) tail += sample_lum(sc, j);
+    for (int j = full * RSM_RESAMPLE_BLOCK; j < m; j++) tail += lum[j];
     sc->block_lum[full] = tail;
     return full + 1;
 }
@@ -524,6 +890,7 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
     if (!(C > 0.0f)) return v3_make(0, 0, 0);
     int n_pick = 0;
     const int K = p->vis_rays;
+    const int n_blocks = block_lums(sc, m);
     if (K <= 0) {
         for (int j = 0; j < m; j++) {
             if (!(sample_lum(sc, j) > 0.0f)) continue;
@@ -540,7 +907,6 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
         const float step = C / (float)K;
         float target = rsm_u01(rnd) * step, run = 0.0f;
         int drawn = 0, last = -1;
-        const int n_blocks = block_lums(sc, m);
         for (int b = 0; b < n_blocks && drawn < K; b++) {
             const float block = sc->block_lum[b];
             if (!(target < run + block)) {
@@ -585,7 +951,13 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
         }
     }
     /* The drawn samples whose segments are traced are packed to the front; a sample whose ends
-       touch has nothing between them and is seen. */
+       touch has nothing between them and is seen. Their records are fetched first, all at
+       once: each is a random one of a map's (not in cache, since the gather read the compact
+       texels), and one at a time each would wait for memory. */
+    for (int i = 0; i < n_pick; i++) {
+        const int j = sc->pick[i];
+        __builtin_prefetch(j < m_maps ? sc->t[j] : p->points->record + (j - m_maps));
+    }
     double E[3] = {0.0, 0.0, 0.0};
     int n_trace = 0;
     for (int i = 0; i < n_pick; i++) {
@@ -614,7 +986,7 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
 /* Every point's disk term at x, in blocks the compiler vectorizes; with out_c, what each adds.
    The sum runs in lanes in a fixed order (deterministic, as the samples'). */
 RSM_AVX2_CLONES
-static v3 gather_points(const rsm_points *pt, v3 x, v3 n, float *out_c)
+static v3 gather_points(const rsm_points *pt, v3 x, v3 n, sink out)
 {
     float acc_r[LANES] = {0}, acc_g[LANES] = {0}, acc_b[LANES] = {0};
     float br[GATHER_BLOCK], bgc[GATHER_BLOCK], bb[GATHER_BLOCK], bh[GATHER_BLOCK], bd2[GATHER_BLOCK];
@@ -650,7 +1022,7 @@ static v3 gather_points(const rsm_points *pt, v3 x, v3 n, float *out_c)
             bgc[j] = t->fg * g;
             bb[j] = t->fb * g;
         }
-        if (out_c) store_block(out_c + 3 * (size_t)k0, m_n, br, bgc, bb);
+        if (out.c) store_block(sink_at(out, (size_t)k0), m_n, br, bgc, bb);
         for (int j0 = 0; j0 < m_n; j0 += LANES) {
             const int m_l = m_n - j0 < LANES ? m_n - j0 : LANES;
             for (int l = 0; l < m_l; l++) {
@@ -707,6 +1079,8 @@ v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *par
     float var = 0.0f;
     const int traced = params->rays != NULL;
     int m = 0;
+    const sink none = {NULL, NULL, NULL};
+    const sink all = traced ? (sink){scratch->c, scratch->lum, scratch->t} : none;
     for (int l = 0; l < n_rsm; l++) {
         const rsm_rsm *r = rsm[l];
         const int per_view = samples_per_view(r, params);
@@ -715,16 +1089,14 @@ v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *par
             int got = 0;
             float var_view;
             E = v3_add(E, gather_view(&r->views.view[v], &r->map[v], params, per_view, x, n, h, evals,
-                                      traced ? scratch->c + 3 * (size_t)m : NULL,
-                                      traced ? scratch->t + m : NULL, traced ? &got : NULL,
-                                      &var_view));
+                                      sink_at(all, (size_t)m), traced ? &got : NULL, &var_view));
             var += var_view;
             m += got;
         }
     }
     const int m_maps = m;
     if (params->points && params->points->n > 0) {
-        E = v3_add(E, gather_points(params->points, x, n, traced ? scratch->c + 3 * (size_t)m : NULL));
+        E = v3_add(E, gather_points(params->points, x, n, sink_at(all, (size_t)m)));
         *evals += params->points->n;
         m += traced ? params->points->n : 0;
     }

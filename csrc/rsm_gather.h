@@ -13,7 +13,7 @@ typedef struct rsm_gather_params {
     float radius;     /* fraction of the map side */
     int weighting;    /* RSM_WEIGHTING_* */
     int brute_force;  /* every texel, weight 1 */
-    const float *directions; /* `samples` pairs (sin, cos) of 2 pi frac(k phi): the pattern's
+    const float *directions; /* sin then cos (`samples` each) of 2 pi frac(k phi): the pattern's
                                 angles before the per-pixel rotation (rsm_gather_directions) */
     const rsm_rays *rays;    /* NULL: no visibility (every texel reaches every receiver) */
     int vis_rays;            /* rays per gather; 0: one for every sample that adds light */
@@ -48,6 +48,7 @@ enum { RSM_RESAMPLE_BLOCK = 16 };
 typedef struct rsm_gather_scratch {
     int cap;                 /* samples it holds */
     float *c;                /* 3 per sample: what it adds, before visibility */
+    float *lum;              /* per sample: its r + g + b */
     const rsm_texel **t;     /* per sample of the maps: its texel (a point's is its record) */
     int *pick;               /* the samples traced */
     float *pick_w;           /* their weights */
@@ -64,7 +65,23 @@ size_t rsm_gather_capacity(const rsm_rsm *const *rsm, int n_rsm, const rsm_gathe
 rsm_status rsm_gather_scratch_alloc(rsm_ctx *ctx, int threads, size_t cap, rsm_gather_scratch *dst);
 void rsm_gather_scratch_free(rsm_ctx *ctx, rsm_gather_scratch *first);
 
-/* Fills dst (2 x n floats) with the sampling pattern's unrotated directions. */
+/* The sampled gather's implementations: AVX-512 (16 samples at a time, FMA, F16C) where the
+   CPU has it, else the portable one (written for the compiler to vectorize, cloned for AVX2).
+   They agree to a few float roundings per sample (tests/c/test_gather.c). */
+enum { RSM_GATHER_PATH_AUTO = 0, RSM_GATHER_PATH_PORTABLE = 1, RSM_GATHER_PATH_AVX512 = 2 };
+#if defined(__GNUC__) && defined(__x86_64__)
+#define RSM_GATHER_AVX512 1
+#else
+#define RSM_GATHER_AVX512 0
+#endif
+/* Forces a path for every later gather (RSM_GATHER_PATH_AUTO: the CPU's best); a path the CPU
+   lacks falls back to the portable one. For tests and benchmarks: not for use mid-render. */
+void rsm_gather_set_path(int path);
+/* The path gathers take now. */
+int rsm_gather_path(void);
+
+/* Fills dst (2 x n floats) with the sampling pattern's unrotated directions: n sines, then
+   their n cosines. */
 void rsm_gather_directions(float *dst, int n);
 
 /* E = 1/pi sum_p Phi_p cos(theta_p) cos(theta_x) / (d^2 + r_p^2), W/m^2, over the RSMs of

@@ -76,10 +76,98 @@ static rsm_status alloc_map(rsm_ctx *ctx, rsm_rsm_view *m, int size)
 {
     const size_t n = (size_t)size * size;
     m->size = size;
-    /* One spare record to align the texels to 32 bytes whatever the allocator's alignment. */
-    m->block = rsm_alloc(ctx, n + 1, sizeof(rsm_texel));
+    /* The records, then the compact texels; two spare records align both (the records to 32
+       bytes, the compact texels, which start a whole number of records later, to 64). */
+    m->block = rsm_alloc(ctx, n + n / 2 + 3, sizeof(rsm_texel));
     if (!m->block) return RSM_ERR_NOMEM;
     m->texel = (rsm_texel *)(((uintptr_t)m->block + 31u) & ~(uintptr_t)31u);
+    m->ctexel = (rsm_ctexel *)(((uintptr_t)(m->texel + n) + 63u) & ~(uintptr_t)63u);
+    return RSM_OK;
+}
+
+uint16_t rsm_half_from_float(float f)
+{
+    if (!(f > 0.0f)) return 0; /* 0, negative zero, NaN */
+    if (f >= 65504.0f) return 0x7bffu;
+    union { float f; uint32_t u; } b = {f};
+    const uint32_t e = (b.u >> 23) & 0xffu, m = b.u & 0x7fffffu;
+    if (e < 113) {
+        /* Below half's smallest normal (2^-14): a multiple of 2^-24, rounded to nearest even
+           (at most 2^-24 away). */
+        if (e < 102) return 0;
+        const uint32_t full = m | 0x800000u, shift = 126u - e; /* value = full 2^(e - 150) */
+        uint32_t q = full >> shift;
+        const uint32_t rest = full & ((1u << shift) - 1u), half = 1u << (shift - 1u);
+        q += rest > half || (rest == half && (q & 1u));
+        return (uint16_t)q;
+    }
+    /* Normal: 10 of the 23 mantissa bits, rounded to nearest even (a carry into the exponent
+       is the right result; 65504 above bounds it). */
+    uint32_t h = ((e - 112u) << 10) | (m >> 13);
+    const uint32_t rest = m & 0x1fffu;
+    h += rest > 0x1000u || (rest == 0x1000u && (h & 1u));
+    return (uint16_t)(h > 0x7bffu ? 0x7bffu : h);
+}
+
+/* The constants that turn map m's compact texels back into positions (rsm_compact_view), and
+   its flux scale: the power of two that brings its largest flux to at most 2^15, well inside
+   half's range (65504), so that no texel's flux overflows, whatever the light's power, and
+   those down to 2^-29 of the largest keep half's full 11 bits (smaller ones, subnormal, are
+   within 2^-40 of the largest: nothing a sum over texels can see). */
+static void compact_constants(const rsm_view *v, int size, float flux_max, rsm_compact_view *cv)
+{
+    const float du = (v->r - v->l) / (float)size, dv = (v->t - v->b) / (float)size;
+    const float u0 = v->l + 0.5f * du, v0 = v->b + 0.5f * dv;
+    const v3 fx = v->frame.x, fy = v->frame.y, fz = v->frame.z, o = v->frame.origin;
+    const v3 a0 = v3_add(v3_mul(fx, u0), v3_mul(fy, v0)), ax = v3_mul(fx, du), ay = v3_mul(fy, dv);
+    const v3 zero = v3_make(0, 0, 0);
+    const v3 c0 = v->ortho ? v3_add(o, a0) : o, c1 = v->ortho ? ax : zero, c2 = v->ortho ? ay : zero;
+    const v3 d0 = v->ortho ? v3_neg(fz) : v3_sub(a0, fz), d1 = v->ortho ? zero : ax,
+             d2 = v->ortho ? zero : ay;
+    const v3 *src[6] = {&c0, &c1, &c2, &d0, &d1, &d2};
+    float *dst[6] = {cv->c0, cv->c1, cv->c2, cv->d0, cv->d1, cv->d2};
+    for (int k = 0; k < 6; k++) {
+        dst[k][0] = src[k]->x;
+        dst[k][1] = src[k]->y;
+        dst[k][2] = src[k]->z;
+    }
+    cv->ortho = v->ortho;
+    cv->r2_base = fabsf(du * dv) * RSM_INV_PI;
+    int e = 0;
+    if (flux_max > 0.0f && isfinite(flux_max)) frexpf(flux_max, &e); /* flux_max < 2^e */
+    cv->flux_scale = ldexpf(1.0f, e - 15 < -126 ? -126 : e - 15);
+}
+
+typedef struct compact_job {
+    const rsm_view *view;
+    rsm_rsm_view *map;
+} compact_job;
+
+/* Row y of a map's compact texels from its records. A radius whose ratio to its map's r2_base
+   (times depth^2) falls outside half's normal range is clamped to it: only a texel almost at a
+   spot light's position, whose disk term nothing near enough to see the difference reads. */
+static rsm_status compact_row_task(void *user, int64_t y, int thread)
+{
+    (void)thread;
+    const compact_job *job = (const compact_job *)user;
+    const rsm_rsm_view *m = job->map;
+    const rsm_compact_view *cv = &m->cv;
+    const v3 o = job->view->frame.origin, fz = job->view->frame.z;
+    const float inv_scale = 1.0f / cv->flux_scale;
+    for (int x = 0; x < m->size; x++) {
+        const size_t i = (size_t)y * m->size + x;
+        const rsm_texel *t = &m->texel[i];
+        rsm_ctexel *c = &m->ctexel[i];
+        const float depth = v3_dot(v3_sub(o, v3_make(t->px, t->py, t->pz)), fz);
+        c->depth = depth;
+        c->n_oct = t->n_oct;
+        c->fr = rsm_half_from_float(t->fr * inv_scale);
+        c->fg = rsm_half_from_float(t->fg * inv_scale);
+        c->fb = rsm_half_from_float(t->fb * inv_scale);
+        const float base = cv->ortho ? cv->r2_base : cv->r2_base * depth * depth;
+        const float rel = base > 0.0f ? t->r2 / base : 65504.0f;
+        c->r2 = rsm_half_from_float(clampf(rel, 6.103515625e-5f, 65504.0f));
+    }
     return RSM_OK;
 }
 
@@ -115,9 +203,17 @@ rsm_status rsm_rsm_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_lobe *l
             st = rsm_parallel_for(ctx, size, rsm_row_task, &job);
         }
         rsm_vbuffer_free(ctx, &vb);
-        if (st == RSM_OK)
+        if (st == RSM_OK) {
             for (int y = 0; y < size; y++)
                 for (int c = 0; c < 3; c++) rsm->flux[c] += row_flux[3 * y + c];
+            float flux_max = 0.0f;
+            const rsm_texel *t = rsm->map[v].texel;
+            for (size_t i = 0; i < (size_t)size * size; i++)
+                flux_max = fmaxf(flux_max, fmaxf(t[i].fr, fmaxf(t[i].fg, t[i].fb)));
+            compact_constants(&rsm->views.view[v], size, flux_max, &rsm->map[v].cv);
+            compact_job cj = {&rsm->views.view[v], &rsm->map[v]};
+            st = rsm_parallel_for(ctx, size, compact_row_task, &cj);
+        }
     }
     rsm_free(ctx, row_flux);
     rsm_free(ctx, mask);

@@ -16,11 +16,52 @@ typedef struct rsm_texel {
     uint32_t n_oct;        /* normal n_p, facing the light (rsm_oct_encode) */
 } rsm_texel;
 
+/* The same texel as the sampled gather reads it, 16 bytes (four to a cache line, so a map of
+   512^2 is 4 MiB rather than 8): the position as its depth along the ray through the texel's
+   centre (rsm_compact_view: exact but for float rounding, since the map's surface point is
+   taken at the texel centre), the normal as in rsm_texel, and the flux and radius in half
+   precision (IEEE binary16, relative rounding error at most 2^-11), each scaled per map so
+   that no value overflows (rsm_compact_view). */
+typedef struct rsm_ctexel {
+    float depth;           /* dot(O - x_p, z) of the view's frame: x_p = rsm_compact_view's P */
+    uint32_t n_oct;        /* as rsm_texel's */
+    uint16_t fr, fg;       /* Phi_p / flux_scale, half */
+    uint16_t fb, r2;       /* Phi_p / flux_scale; r2 / (r2_base (ortho ? 1 : depth^2)), half */
+} rsm_ctexel;
+
+/* What turns a compact texel back into world units. Texel (tx, ty) at depth t lies at
+   P = c0 + tx c1 + ty c2 + t (d0 + tx d1 + ty d2) (c1, c2 zero for a perspective map, d1, d2
+   for an orthographic one; the half-texel offset to its centre is folded into c0 and d0);
+   its flux is flux_scale times the stored, and r2 = r2_base * stored * (ortho ? 1 : t^2).
+   flux_scale is a power of two, so the scaling itself rounds nothing. */
+typedef struct rsm_compact_view {
+    float c0[3], c1[3], c2[3], d0[3], d1[3], d2[3];
+    float flux_scale, r2_base;
+    int ortho;
+} rsm_compact_view;
+
 typedef struct rsm_rsm_view {
     int size;              /* texels per side */
     rsm_texel *texel;      /* size x size, 32-byte aligned */
-    void *block;           /* the allocation texel points into */
+    rsm_ctexel *ctexel;    /* the same texels, compact (64-byte aligned), for the sampled gather */
+    rsm_compact_view cv;
+    void *block;           /* the allocation texel and ctexel point into */
 } rsm_rsm_view;
+
+/* IEEE binary16 from a finite, non-negative float, rounded to nearest even; values above the
+   largest half (65504) give 65504, NaN gives 0. */
+uint16_t rsm_half_from_float(float f);
+
+/* The float a binary16 number of sign 0 holds (normal or subnormal; never Inf or NaN here).
+   Branch-free, so that loops over it vectorize. */
+static inline __attribute__((always_inline)) float rsm_half_to_float(uint32_t h)
+{
+    const uint32_t mag = h & 0x7fffu;
+    union { uint32_t u; float f; } n;
+    n.u = (mag << 13) + 0x38000000u;                   /* rebias the exponent 15 -> 127 */
+    const float sub = (float)(mag & 0x3ffu) * 5.9604644775390625e-8f; /* m 2^-24 */
+    return (mag & 0x7c00u) ? n.f : sub;
+}
 
 static inline int16_t rsm_oct_quantize(float v)
 {
