@@ -5,7 +5,13 @@
 
 #include <float.h>
 
+#include "rsm_gather.h"
+#include "rsm_reflective.h"
+
 static const double PI = 3.14159265358979323846;
+/* The gather's two paths: the share of the sum and of one value they may differ by
+   (test_gather_paths_agree). */
+static const double GATHER_PATHS_SUM = 5e-5, GATHER_PATHS_PIXEL = 2e-4;
 
 /* A 200 m square floor at z = 0 (normal +Z), albedo 0.8. */
 static void floor_scene(tu_scene *s)
@@ -278,12 +284,15 @@ static void cornell_settings(rsm_settings *set)
     set->interp_step = 3;
 }
 
-/* Byte-identical planes for 1, 2, 3 and all threads, with every feature on. */
+/* Byte-identical planes for 1, 2, 3 and all threads, with every feature on, by each of the
+   gather's paths (test_gather_paths_agree compares the paths). */
 static void test_threads_identical(void)
 {
     tu_scene s;
     cornell(&s);
-    for (int variant = 0; variant < 2; variant++) {
+    for (int v = 0; v < 4; v++) {
+        const int variant = v & 1;
+        rsm_gather_set_path(v < 2 ? RSM_GATHER_PATH_AUTO : RSM_GATHER_PATH_PORTABLE);
         rsm_settings set;
         cornell_settings(&set);
         if (variant) {
@@ -303,8 +312,8 @@ static void test_threads_identical(void)
             if (render(&s, &set, &im, &st) == RSM_OK) {
                 for (int p = 0; p < TU_N_PLANES; p++)
                     CHECK_MSG(memcmp(ref.plane[p], im.plane[p], tu_plane_len(&im, p) * sizeof(float)) == 0,
-                              "variant %d: plane %s differs between 1 and %d threads", variant,
-                              TU_PLANE_NAMES[p], counts[t]);
+                              "variant %d, gather path %d: plane %s differs between 1 and %d threads",
+                              variant, rsm_gather_path(), TU_PLANE_NAMES[p], counts[t]);
                 CHECK_INT_EQ(st.gather_samples, st_ref.gather_samples);
                 CHECK(st.interpolated_share == st_ref.interpolated_share);
             }
@@ -312,6 +321,7 @@ static void test_threads_identical(void)
         }
         tu_image_free(&ref);
     }
+    rsm_gather_set_path(RSM_GATHER_PATH_AUTO);
 }
 
 /* The Cornell box scaled by s (positions, camera, light positions, sizes and radii; point, spot
@@ -373,6 +383,155 @@ static void test_scale_invariance(void)
         tu_image_free(&im);
     }
     tu_image_free(&ref);
+}
+
+/* The sampled gather's AVX-512 path against the portable one, on the Cornell box with its four
+   lights (a spot, a point light's six perspective faces, a sun's orthographic map, an area
+   light), with each weighting. Both read the same compact texels (the same half-precision
+   flux), so they differ only by the AVX-512 path's reciprocal estimates (under 2^-14 each, two
+   a sample: at most 1.2e-4 of it), its fused products and its summation order (float
+   roundings); measured: 2.7e-5 of a value at most, 1.4e-5 of the sum. */
+static void test_gather_paths_agree(void)
+{
+    rsm_gather_set_path(RSM_GATHER_PATH_AVX512);
+    const int have = rsm_gather_path() == RSM_GATHER_PATH_AVX512;
+    rsm_gather_set_path(RSM_GATHER_PATH_AUTO);
+    if (!have) {
+        printf("     (this CPU has no AVX-512: only the portable path runs)\n");
+        return;
+    }
+    tu_scene s;
+    cornell(&s);
+    for (int weighting = 0; weighting < 3; weighting++) {
+        rsm_settings set;
+        cornell_settings(&set);
+        set.aa_samples = 1;
+        set.interpolation = 0;
+        set.visibility = 0;
+        set.samples = 256;
+        set.weighting = weighting;
+        set.threads = 2;
+        tu_image im[2];
+        rsm_status st[2];
+        const int paths[2] = {RSM_GATHER_PATH_PORTABLE, RSM_GATHER_PATH_AVX512};
+        for (int k = 0; k < 2; k++) {
+            rsm_gather_set_path(paths[k]);
+            st[k] = render(&s, &set, &im[k], NULL);
+        }
+        rsm_gather_set_path(RSM_GATHER_PATH_AUTO);
+        if (st[0] == RSM_OK && st[1] == RSM_OK) {
+            double sum[2] = {0, 0}, worst = 0;
+            int64_t far = 0, n = 0;
+            for (int y = 0; y < set.height; y++)
+                for (int x = 0; x < set.width; x++)
+                    for (int c = 0; c < 3; c++) {
+                        const double a = tu_px(&im[0], 2, x, y, c), b = tu_px(&im[1], 2, x, y, c);
+                        sum[0] += a;
+                        sum[1] += b;
+                        const double rel = fabs(a - b) / fmax(fabs(a), 1e-6);
+                        worst = fmax(worst, rel);
+                        far += rel > GATHER_PATHS_PIXEL;
+                        n++;
+                    }
+            printf("     weighting %d: indirect sums %.7g, %.7g; largest relative difference %.2e\n",
+                   weighting, sum[0], sum[1], worst);
+            CHECK_MSG(fabs(sum[1] - sum[0]) <= GATHER_PATHS_SUM * sum[0],
+                      "weighting %d: the paths' indirect sums %g and %g", weighting, sum[0], sum[1]);
+            CHECK_MSG(far == 0, "weighting %d: %lld of %lld values differ by more than %g",
+                      weighting, (long long)far, (long long)n, GATHER_PATHS_PIXEL);
+        }
+        tu_image_free(&im[0]);
+        tu_image_free(&im[1]);
+    }
+}
+
+/* Light powers from 1e-15 to 1e20 W (the largest the core takes) give the same image scaled:
+   each map's flux is scaled by a power of two into half's range before it is rounded (65504
+   is half's largest), so no texel overflows or flushes to zero, and the images agree to the
+   half's rounding: each texel's flux rounds differently at each scale, by at most 2^-11
+   between the two (so 1e-3 of a value is the bound), and float's. */
+static void test_extreme_flux(void)
+{
+    tu_scene s;
+    cornell(&s);
+    rsm_settings set;
+    cornell_settings(&set);
+    set.interpolation = 0;
+    set.threads = 2;
+    set.prune_radiance = 0.0f; /* the plan's absolute threshold would drop the dim scene's bounce */
+    /* Without visibility: its draws are made in proportion to the samples' light, and a
+       rounding can move one to a neighbouring sample (noise, not the gather's precision). */
+    set.visibility = 0;
+    tu_image ref;
+    if (render(&s, &set, &ref, NULL) != RSM_OK) {
+        tu_image_free(&ref);
+        return;
+    }
+    /* 1e20 over the largest power of the scene (300 W), and a tiny factor. */
+    const double factors[2] = {1e20 / 300.0, 1e-15};
+    for (int f = 0; f < 2; f++) {
+        tu_scene t = s;
+        /* Every source of light: the lights, the emitter, the background and world. */
+        for (size_t l = 0; l < t.nl; l++)
+            for (int c = 0; c < 3; c++) t.lights[(size_t)RSM_LIGHT_STRIDE * l + RSM_L_power_r + c] *= (float)factors[f];
+        for (size_t i = 0; i < 3 * t.nm; i++) t.emission[i] *= (float)factors[f];
+        for (int c = 0; c < 3; c++) {
+            t.background[c] *= (float)factors[f];
+            t.world[c] *= (float)factors[f];
+        }
+        tu_image im;
+        if (render(&t, &set, &im, NULL) == RSM_OK) {
+            double sum_ref = 0, sum = 0, worst = 0;
+            int64_t far = 0, n = 0;
+            for (int y = 0; y < set.height; y++)
+                for (int x = 0; x < set.width; x++)
+                    for (int c = 0; c < 3; c++) {
+                        const double a = tu_px(&ref, 2, x, y, c), b = tu_px(&im, 2, x, y, c) / factors[f];
+                        CHECK(isfinite(b));
+                        sum_ref += a;
+                        sum += b;
+                        far += fabs(a - b) > 1e-3 * fabs(a) + 1e-7;
+                        worst = fmax(worst, fabs(a - b) / fmax(fabs(a), 1e-7));
+                        n++;
+                    }
+            printf("     power x %g: largest relative difference %.2e\n", factors[f], worst);
+            CHECK_MSG(sum_ref > 0 && fabs(sum - sum_ref) <= 1e-3 * sum_ref,
+                      "power x %g: indirect sum / factor %g, unscaled %g", factors[f], sum, sum_ref);
+            CHECK_MSG(far == 0, "power x %g: %lld of %lld indirect values off by more than 0.1 %%",
+                      factors[f], (long long)far, (long long)n);
+        }
+        tu_image_free(&im);
+    }
+    tu_image_free(&ref);
+}
+
+/* rsm_half_from_float rounds to nearest even, as F16C's conversion does, over every half
+   (each one back from its float exactly, and each midpoint between neighbours), and clamps:
+   above 65504 to 65504, negative and NaN to 0. */
+static void test_half_conversion(void)
+{
+    int bad = 0;
+    for (uint32_t h = 0; h < 0x7c00u; h++) {
+        const float f = rsm_half_to_float(h);
+        bad += rsm_half_from_float(f) != (h ? h : 0);
+        if (h + 1 < 0x7c00u) {
+            /* The midpoint rounds to the even one of the two. */
+            const float mid = (float)(0.5 * ((double)f + (double)rsm_half_to_float(h + 1)));
+            const uint32_t want = (h & 1u) ? h + 1 : h;
+            bad += rsm_half_from_float(mid) != want;
+            /* Just above the midpoint: up; just below: down. */
+            bad += rsm_half_from_float(nextafterf(mid, INFINITY)) != h + 1;
+            bad += rsm_half_from_float(nextafterf(mid, 0.0f)) != h;
+        }
+    }
+    CHECK_MSG(bad == 0, "%d halves convert wrongly", bad);
+    CHECK_INT_EQ(rsm_half_from_float(1e30f), 0x7bff);
+    CHECK_INT_EQ(rsm_half_from_float(65520.0f), 0x7bff);
+    CHECK_INT_EQ(rsm_half_from_float(-1.0f), 0);
+    CHECK_INT_EQ(rsm_half_from_float(NAN), 0);
+    CHECK_INT_EQ(rsm_half_from_float(1e-30f), 0);
+    CHECK(rsm_half_to_float(0x7bffu) == 65504.0f);
+    CHECK(rsm_half_to_float(1u) == 5.9604644775390625e-8f);
 }
 
 /* Every plane finite, indirect >= 0 everywhere and > 0 on the walls; the statistics agree. */
@@ -746,6 +905,9 @@ int main(void)
     RUN(test_light_touching_surface);
     RUN(test_huge_direction);
     RUN(test_threads_identical);
+    RUN(test_gather_paths_agree);
+    RUN(test_extreme_flux);
+    RUN(test_half_conversion);
     RUN(test_cornell_indirect);
     RUN(test_scale_invariance);
     RUN(test_gather_converges_to_brute_force);
