@@ -180,6 +180,17 @@ enum { NEAR_N = (2 * NEAR_K + 1) * (2 * NEAR_K + 1) };
 /* Samples whose texels the AVX-512 path prefetches before it reads them. */
 enum { PREFETCH_CHUNK = 128 };
 
+/* One chunk of samples after the AVX-512 path's first pass: those that land on the map outside
+   the window, packed (texel index, texel coordinates, weight), and where each block of 16
+   samples' packed ones start (off) and which of its lanes they were (in). */
+typedef struct packed_chunk {
+    int32_t idx[PREFETCH_CHUNK + 16], tx[PREFETCH_CHUNK + 16], ty[PREFETCH_CHUNK + 16];
+    float w[PREFETCH_CHUNK + 16];
+    uint16_t in[PREFETCH_CHUNK / 16];
+    int off[PREFETCH_CHUNK / 16];
+    int packed;
+} packed_chunk;
+
 /* Where a gather with visibility puts what each of its samples adds: c (3 floats a sample),
    lum (their sum) and t (its texel), each at the sample's place in the scratch; all NULL
    without visibility. */
@@ -502,12 +513,18 @@ gather16(const sample_set *set, sink out, float *sum_sq, const int ortho,
        their texels prefetched (a map beyond L2 is read at random: the loads would otherwise
        wait on memory a block at a time). Then what each packed sample adds, 16 at a time.
        Last, with visibility, the packed results are put back in the samples' order. */
-    int32_t c_idx[PREFETCH_CHUNK + 16], c_tx[PREFETCH_CHUNK + 16], c_ty[PREFETCH_CHUNK + 16];
-    float c_w[PREFETCH_CHUNK + 16];
+    /* Two chunks in flight: the first pass of chunk ci runs before the second of chunk ci - 1,
+       whose blocks each prefetch 16 of chunk ci's texels, so the prefetches are spread over
+       the work rather than issued all at once. */
+    packed_chunk bufs[2];
     float c_r[PREFETCH_CHUNK + 16], c_g[PREFETCH_CHUNK + 16], c_b[PREFETCH_CHUNK + 16];
-    __mmask16 c_in[PREFETCH_CHUNK / 16];
-    int c_off[PREFETCH_CHUNK / 16];
-    for (int c0 = 0; c0 < n_samples; c0 += PREFETCH_CHUNK) {
+    const int n_chunks = (n_samples + PREFETCH_CHUNK - 1) / PREFETCH_CHUNK;
+    for (int ci = 0; ci <= n_chunks; ci++) {
+    if (ci < n_chunks) {
+    packed_chunk *nb = &bufs[ci & 1];
+    int32_t *c_idx = nb->idx, *c_tx = nb->tx, *c_ty = nb->ty;
+    float *c_w = nb->w;
+    const int c0 = ci * PREFETCH_CHUNK;
     const int c1 = n_samples - c0 < PREFETCH_CHUNK ? n_samples : c0 + PREFETCH_CHUNK;
     int packed = 0;
     for (int k0 = c0; k0 < c1; k0 += 16) {
@@ -555,12 +572,28 @@ gather16(const sample_set *set, sink out, float *sum_sq, const int ortho,
         _mm512_storeu_si512(c_tx + packed, _mm512_maskz_compress_epi32(in, tx));
         _mm512_storeu_si512(c_ty + packed, _mm512_maskz_compress_epi32(in, ty));
         _mm512_storeu_ps(c_w + packed, _mm512_maskz_compress_ps(in, w));
-        c_in[q] = in;
-        c_off[q] = packed;
+        nb->in[q] = in;
+        nb->off[q] = packed;
         packed += __builtin_popcount((unsigned)in);
     }
-    for (int j = 0; j < packed; j++) _mm_prefetch((const char *)(set->ct + c_idx[j]), _MM_HINT_T0);
+    nb->packed = packed;
+    if (ci == 0)
+        for (int j = 0; j < packed; j++) _mm_prefetch((const char *)(set->ct + c_idx[j]), _MM_HINT_T0);
+    }
+    if (ci == 0) continue;
+    /* The second and third passes over chunk ci - 1. */
+    const packed_chunk *cb = &bufs[(ci - 1) & 1];
+    const int32_t *c_idx = cb->idx, *c_tx = cb->tx, *c_ty = cb->ty;
+    const float *c_w = cb->w;
+    const int packed = cb->packed;
+    const int c0 = (ci - 1) * PREFETCH_CHUNK;
+    const int c1 = n_samples - c0 < PREFETCH_CHUNK ? n_samples : c0 + PREFETCH_CHUNK;
+    const int32_t *pf = bufs[ci & 1].idx;
+    const int pf_n = ci < n_chunks ? bufs[ci & 1].packed : 0;
+    int pf_at = 0;
     for (int p0 = 0; p0 < packed; p0 += 16) {
+        for (const int pf_end = pf_at + 16 < pf_n ? pf_at + 16 : pf_n; pf_at < pf_end; pf_at++)
+            _mm_prefetch((const char *)(set->ct + pf[pf_at]), _MM_HINT_T0);
         const int m_p = packed - p0 < 16 ? packed - p0 : 16;
         const __mmask16 in = (__mmask16)((1u << m_p) - 1u);
         const __m512i idx = _mm512_loadu_si512(c_idx + p0);
@@ -632,13 +665,14 @@ gather16(const sample_set *set, sink out, float *sum_sq, const int ortho,
             _mm512_storeu_ps(c_b + p0, bb);
         }
     }
+    for (; pf_at < pf_n; pf_at++) _mm_prefetch((const char *)(set->ct + pf[pf_at]), _MM_HINT_T0);
     for (int k0 = c0; k0 < c1 && out.c; k0 += 16) {
         /* The packed results back at their samples' lanes (0 at the others), and stored as
            the visibility's scratch holds them. */
         const int m_n = n_samples - k0 < 16 ? n_samples - k0 : 16;
         const __mmask16 live = (__mmask16)((1u << m_n) - 1u);
-        const int q = (k0 - c0) / 16, at = c_off[q];
-        const __mmask16 in = c_in[q];
+        const int q = (k0 - c0) / 16, at = cb->off[q];
+        const __mmask16 in = cb->in[q];
         const __m512 br = _mm512_maskz_expand_ps(in, _mm512_loadu_ps(c_r + at));
         const __m512 bg = _mm512_maskz_expand_ps(in, _mm512_loadu_ps(c_g + at));
         const __m512 bb = _mm512_maskz_expand_ps(in, _mm512_loadu_ps(c_b + at));
