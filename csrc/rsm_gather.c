@@ -426,14 +426,9 @@ static v3 gather_samples_portable(const sample_set *set, sink out, float *sum_sq
 #if RSM_GATHER_AVX512
 #include <immintrin.h>
 
-#define AVX512_TARGET __attribute__((target("avx512f,fma,f16c")))
+#define AVX512_TARGET __attribute__((target("avx512f,avx512bw,fma,f16c")))
 
 
-/* The low (hi = 0) or high 16 bits of each lane, as half, to float. */
-static inline __attribute__((always_inline)) AVX512_TARGET __m512 half_lanes(__m512i v, int hi)
-{
-    return _mm512_cvtph_ps(_mm512_cvtepi32_epi16(hi ? _mm512_srli_epi32(v, 16) : v));
-}
 
 /* The sampled gather 16 samples at a time (AVX-512F with FMA and F16C): the portable path's
    estimator, with its two divisions and square root as the instructions' reciprocal estimates
@@ -480,8 +475,13 @@ gather16(const sample_set *set, sink out, float *sum_sq, const int ortho,
     const __m512 vuniform = _mm512_set1_ps(uniform_term);
     const __m512 vpaper = _mm512_set1_ps(paper), vnot_paper = _mm512_set1_ps(1.0f - paper);
     const __m512i vsize = _mm512_set1_epi32(set->size);
-    const __m512i wx0 = _mm512_set1_epi32(set->wx0), wx1 = _mm512_set1_epi32(set->wx1);
-    const __m512i wy0 = _mm512_set1_epi32(set->wy0), wy1 = _mm512_set1_epi32(set->wy1);
+    /* In the window: tx - wx0 <= wx1 - wx0, unsigned (one compare an axis); an empty window
+       starts past the map, where no sample that is inside it lands. */
+    const int win_empty = set->wx0 > set->wx1 || set->wy0 > set->wy1;
+    const __m512i wx0 = _mm512_set1_epi32(win_empty ? set->size + 1 : set->wx0);
+    const __m512i wy0 = _mm512_set1_epi32(win_empty ? set->size + 1 : set->wy0);
+    const __m512i wx_span = _mm512_set1_epi32(win_empty ? 0 : set->wx1 - set->wx0);
+    const __m512i wy_span = _mm512_set1_epi32(win_empty ? 0 : set->wy1 - set->wy0);
     const __m512 xo_x = _mm512_set1_ps(set->x.x - cv->c0[0]), xo_y = _mm512_set1_ps(set->x.y - cv->c0[1]),
                  xo_z = _mm512_set1_ps(set->x.z - cv->c0[2]);
     const __m512 mnx = _mm512_set1_ps(-set->nrm.x), mny = _mm512_set1_ps(-set->nrm.y),
@@ -497,6 +497,14 @@ gather16(const sample_set *set, sink out, float *sum_sq, const int ortho,
     const __m512i sign = _mm512_set1_epi32((int)0x80000000u);
     const __m512 d2_min = _mm512_set1_ps(SAMPLE_D2_MIN), d2_max = _mm512_set1_ps(SAMPLE_D2_MAX);
     const long long *base = (const long long *)set->ct;
+    /* Word j of rg_words picks fr of texel j (j < 16) or fg of texel j - 16 from the two
+       gathered vectors (8 texels of 4 halves each); plus 2, fb and r2. */
+    int16_t rgw[32];
+    for (int j = 0; j < 32; j++) {
+        const int tex = j & 15;
+        rgw[j] = (int16_t)((tex < 8 ? 4 * tex : 32 + 4 * (tex - 8)) + (j >> 4));
+    }
+    const __m512i rg_words = _mm512_loadu_si512(rgw), two_w = _mm512_set1_epi16(2);
     /* Where what a block adds goes, r g b interleaved: output vector o's lane e holds channel
        (16 o + e) % 3 of sample (16 o + e) / 3; first r and g are merged, then b. */
     int rg_i[3][16], b_i[3][16];
@@ -547,10 +555,8 @@ gather16(const sample_set *set, sink out, float *sum_sq, const int ortho,
            outside the window. */
         __mmask16 in = _mm512_mask_cmplt_epu32_mask(live, tx, vsize);
         in = _mm512_mask_cmplt_epu32_mask(in, ty, vsize);
-        __mmask16 win = _mm512_cmpge_epi32_mask(tx, wx0);
-        win = _mm512_mask_cmple_epi32_mask(win, tx, wx1);
-        win = _mm512_mask_cmpge_epi32_mask(win, ty, wy0);
-        win = _mm512_mask_cmple_epi32_mask(win, ty, wy1);
+        __mmask16 win = _mm512_cmple_epu32_mask(_mm512_sub_epi32(tx, wx0), wx_span);
+        win = _mm512_mask_cmple_epu32_mask(win, _mm512_sub_epi32(ty, wy0), wy_span);
         in = (__mmask16)(in & ~win);
         const __m512i idx = _mm512_maskz_add_epi32(in, _mm512_mullo_epi32(ty, vsize), tx);
         /* The weight: for the mixture scale r / (uniform + 0.5 / (r L)) (one division, as
@@ -611,8 +617,9 @@ gather16(const sample_set *set, sink out, float *sum_sq, const int ortho,
         const __m512i b_hi = _mm512_mask_i32gather_epi64(zi, in_hi, qi_hi, base + 1, 8);
         const __m512 depth = _mm512_castsi512_ps(_mm512_permutex2var_epi32(a_lo, even_idx, a_hi));
         const __m512i oct = _mm512_permutex2var_epi32(a_lo, odd_idx, a_hi);
-        const __m512i frg = _mm512_permutex2var_epi32(b_lo, even_idx, b_hi);
-        const __m512i fbr = _mm512_permutex2var_epi32(b_lo, odd_idx, b_hi);
+        /* The halves in two vectors of 32: fr of the 16 texels then fg; fb then r2. */
+        const __m512i rg = _mm512_permutex2var_epi16(b_lo, rg_words, b_hi);
+        const __m512i br2 = _mm512_permutex2var_epi16(b_lo, _mm512_add_epi16(rg_words, two_w), b_hi);
         /* The octahedral normal (rsm_oct_unnormalized). */
         __m512 nu = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_srai_epi32(_mm512_slli_epi32(oct, 16), 16)), oct_unit);
         __m512 nv = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_srai_epi32(oct, 16)), oct_unit);
@@ -628,7 +635,7 @@ gather16(const sample_set *set, sink out, float *sum_sq, const int ortho,
         /* x - x_p */
         const __m512 cx = _mm512_cvtepi32_ps(tx), cy = _mm512_cvtepi32_ps(ty);
         __m512 vx, vy, vz, r2;
-        const __m512 rel = half_lanes(fbr, 1);
+        const __m512 rel = _mm512_cvtph_ps(_mm512_extracti64x4_epi64(br2, 1));
         if (ortho) {
             vx = _mm512_fnmadd_ps(depth, d0x, _mm512_fnmadd_ps(cy, c2x, _mm512_fnmadd_ps(cx, c1x, xo_x)));
             vy = _mm512_fnmadd_ps(depth, d0y, _mm512_fnmadd_ps(cy, c2y, _mm512_fnmadd_ps(cx, c1y, xo_y)));
@@ -651,9 +658,9 @@ gather16(const sample_set *set, sink out, float *sum_sq, const int ortho,
         const __m512 den = _mm512_mul_ps(d2, _mm512_add_ps(d2, r2));
         const __m512 g = _mm512_mul_ps(_mm512_mul_ps(udv, cos_x), _mm512_mul_ps(_mm512_rsqrt14_ps(len2), _mm512_rcp14_ps(den)));
         const __m512 gw = _mm512_maskz_mul_ps(take, g, w);
-        const __m512 br = _mm512_mul_ps(half_lanes(frg, 0), gw);
-        const __m512 bg = _mm512_mul_ps(half_lanes(frg, 1), gw);
-        const __m512 bb = _mm512_mul_ps(half_lanes(fbr, 0), gw);
+        const __m512 br = _mm512_mul_ps(_mm512_cvtph_ps(_mm512_castsi512_si256(rg)), gw);
+        const __m512 bg = _mm512_mul_ps(_mm512_cvtph_ps(_mm512_extracti64x4_epi64(rg, 1)), gw);
+        const __m512 bb = _mm512_mul_ps(_mm512_cvtph_ps(_mm512_castsi512_si256(br2)), gw);
         acc_r = _mm512_add_ps(acc_r, br);
         acc_g = _mm512_add_ps(acc_g, bg);
         acc_b = _mm512_add_ps(acc_b, bb);
@@ -724,7 +731,8 @@ int rsm_gather_path(void)
 #if RSM_GATHER_AVX512
     if (forced == RSM_GATHER_PATH_AUTO || forced == RSM_GATHER_PATH_AVX512) {
         __builtin_cpu_init();
-        if (__builtin_cpu_supports("avx512f")) return RSM_GATHER_PATH_AVX512;
+        if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw"))
+            return RSM_GATHER_PATH_AVX512;
     }
 #endif
     (void)forced;
