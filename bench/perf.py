@@ -165,39 +165,52 @@ def cpu_mhz():
     return None
 
 
-def gather_rate(w, h, map_size, repeat):
+def gather_rate(w, h, map_size, repeat, visibility=None):
     """Texel evaluations per second of the gather alone, and the threads: the sampled gather at
     every pixel (interpolation off, one camera sample) with 1024 samples against 16, the
-    difference in evaluations over the difference in the time of that stage."""
+    difference in evaluations over the difference in the time of that stage. `visibility`: the
+    core's setting (None: its default, sampled)."""
     sc = cornell()
     runs = {}
+    extra = {} if visibility is None else {"visibility": visibility}
     for n in (16, 1024):
-        runs[n] = core_render(sc, {"width": w, "height": h, "aa_samples": 1, "samples": n,
-                                   "interpolation": 0, "map_size": map_size}, repeat)
+        runs[n] = core_render(sc, dict({"width": w, "height": h, "aa_samples": 1, "samples": n,
+                                        "interpolation": 0, "map_size": map_size}, **extra),
+                              repeat)
     evals = runs[1024]["gather_samples"] - runs[16]["gather_samples"]
     seconds = runs[1024]["time_interp"] - runs[16]["time_interp"]
     return evals / seconds, runs[1024]["threads"]
 
 
 def gather_throughput(args):
-    """The gather's rate at the target's 512^2 map (8 MiB of texels, beyond the 2 MiB L2 of a
-    core) and at a 64^2 map (128 KiB, in L2), against the limits of the machine."""
+    """The gather's rate at the target's 512^2 map (4 MiB of compact texels, beyond the 2 MiB L2
+    of a core) and at a 64^2 map (64 KiB, in L2), without visibility and with the default, against
+    the limits of the machine."""
     w = h = 256 if args.quick else 512
     rate, threads = gather_rate(w, h, 512, args.repeat)
     small, _ = gather_rate(w, h, 64, args.repeat)
+    bare, _ = gather_rate(w, h, 512, args.repeat, visibility=0)
+    bare_small, _ = gather_rate(w, h, 64, args.repeat, visibility=0)
     bw = memory_bandwidth()
-    # One evaluation reads one 32-byte texel record (8 fields of 4 bytes, half a cache line,
-    # from anywhere in the map around the receiver) and does about 40 operations of arithmetic
-    # (two dot products, d^2, the octahedral normal, the weight with its square root and one
-    # division, three products), 8 to an AVX2 instruction. Its 8 fields are 8 load operations
-    # (a vgatherdps loads 8 lanes); a core issues at most 2 loads per cycle, so even with every
-    # load in L1 it evaluates at most clock * 2 / 8 texels per second.
-    bytes_per_eval, loads_per_eval = 32, 8
+    # One evaluation reads one 16-byte compact texel (a quarter of a cache line, from anywhere
+    # in the map around the receiver) as two 8-byte lanes of a gather, and does about 60
+    # operations of arithmetic (where the sample lands and its weight, the position from the
+    # depth, the octahedral normal, the half-precision flux, two dot products, d^2, reciprocal
+    # estimates, three products), 16 to an AVX-512 instruction. A sample that lands off the map
+    # reads nothing (about half of them on the Cornell box). A core issues at least 2 loads per
+    # cycle, so with every load in L1 the loads allow clock texels per second a core: the
+    # arithmetic, about 5 cycles an evaluation, bounds it, not the loads.
+    bytes_per_eval, loads_per_eval = 16, 2
     mhz = cpu_mhz()
     print(f"\nGather ({w}x{h}, 1 camera sample, 1024 vs 16 samples, {threads} threads):")
-    print(f"  512^2 map: {rate / 1e9:.3f}e9 evaluations/s in all, {rate / threads / 1e9:.3f}e9 "
-          f"per core (target {TARGET_GATHER_RATE / 1e9:.0f}e9 on both cores)")
-    print(f"  64^2 map (in L2): {small / 1e9:.3f}e9 evaluations/s in all")
+    print(f"  512^2 map, visibility none: {bare / 1e9:.3f}e9 evaluations/s in all, "
+          f"{bare / threads / 1e9:.3f}e9 per core (target {TARGET_GATHER_RATE / 1e9:.0f}e9 on both "
+          f"cores); 64^2 map (in L2): {bare_small / 1e9:.3f}e9")
+    # With the default visibility each gather also traces up to 32 rays (more distinct ones at
+    # 1024 samples than at 16, whose draws fall on fewer samples), whose time is in the
+    # difference too.
+    print(f"  512^2 map, visibility sampled (the default): {rate / 1e9:.3f}e9 evaluations/s in "
+          f"all, {rate / threads / 1e9:.3f}e9 per core; 64^2 map: {small / 1e9:.3f}e9")
     print(f"  memory bandwidth (copy, one thread): {bw / 1e9:.1f} GB/s -> at {bytes_per_eval} "
           f"bytes/evaluation at most {bw / bytes_per_eval / 1e9:.2f}e9 evaluations/s from DRAM")
     if mhz:
@@ -205,7 +218,8 @@ def gather_throughput(args):
         print(f"  load ports: {loads_per_eval} loads/evaluation, 2 per cycle at {mhz:.0f} MHz "
               f"-> at most {bound / 1e9:.2f}e9 evaluations/s on {threads} cores with every "
               f"load in L1")
-    return {"rate": rate, "per_core": rate / threads, "rate_l2_map": small, "bandwidth": bw,
+    return {"rate": rate, "per_core": rate / threads, "rate_l2_map": small,
+            "rate_no_visibility": bare, "rate_no_visibility_l2_map": bare_small, "bandwidth": bw,
             "mhz": mhz}
 
 

@@ -390,15 +390,16 @@ static v3 gather_samples_portable(const sample_set *set, sink out, float *sum_sq
             const v3 u = rsm_oct_unnormalized(c->n_oct);
             const float u_dot_v = u.x * vx + u.y * vy + u.z * vz;
             const float len = sqrtf(u.x * u.x + u.y * u.y + u.z * u.z);
-            const float rel = rsm_half_to_float(c->r2);
+            const uint32_t frg = c->frg, fbr = c->fbr;
+            const float rel = rsm_half_to_float(fbr >> 16);
             const float r2 = rel * r2_base * (persp * depth * depth + (1.0f - persp));
             const float g = u_dot_v * cos_x / (len * d2 * (d2 + r2));
             const int take = (u_dot_v > 0.0f) & (cos_x > 0.0f) & (d2 > SAMPLE_D2_MIN) &
                              (d2 < SAMPLE_D2_MAX);
             const float gw = take ? g * bw[j] : 0.0f;
-            br[j] = rsm_half_to_float(c->fr) * gw;
-            bgc[j] = rsm_half_to_float(c->fg) * gw;
-            bb[j] = rsm_half_to_float(c->fb) * gw;
+            br[j] = rsm_half_to_float(frg & 0xffffu) * gw;
+            bgc[j] = rsm_half_to_float(frg >> 16) * gw;
+            bb[j] = rsm_half_to_float(fbr & 0xffffu) * gw;
         }
         /* For visibility: what each sample adds, and its texel. */
         if (out.c) {

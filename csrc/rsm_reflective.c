@@ -161,12 +161,11 @@ static rsm_status compact_row_task(void *user, int64_t y, int thread)
         const float depth = v3_dot(v3_sub(o, v3_make(t->px, t->py, t->pz)), fz);
         c->depth = depth;
         c->n_oct = t->n_oct;
-        c->fr = rsm_half_from_float(t->fr * inv_scale);
-        c->fg = rsm_half_from_float(t->fg * inv_scale);
-        c->fb = rsm_half_from_float(t->fb * inv_scale);
         const float base = cv->ortho ? cv->r2_base : cv->r2_base * depth * depth;
         const float rel = base > 0.0f ? t->r2 / base : 65504.0f;
-        c->r2 = rsm_half_from_float(clampf(rel, 6.103515625e-5f, 65504.0f));
+        c->frg = rsm_half_from_float(t->fr * inv_scale) | (uint32_t)rsm_half_from_float(t->fg * inv_scale) << 16;
+        c->fbr = rsm_half_from_float(t->fb * inv_scale) |
+                 (uint32_t)rsm_half_from_float(clampf(rel, 6.103515625e-5f, 65504.0f)) << 16;
     }
     return RSM_OK;
 }

@@ -25,8 +25,8 @@ typedef struct rsm_texel {
 typedef struct rsm_ctexel {
     float depth;           /* dot(O - x_p, z) of the view's frame: x_p = rsm_compact_view's P */
     uint32_t n_oct;        /* as rsm_texel's */
-    uint16_t fr, fg;       /* Phi_p / flux_scale, half */
-    uint16_t fb, r2;       /* Phi_p / flux_scale; r2 / (r2_base (ortho ? 1 : depth^2)), half */
+    uint32_t frg;          /* Phi_p / flux_scale, half: red in the low 16 bits, green above */
+    uint32_t fbr;          /* blue likewise, and above it r2 / (r2_base (ortho ? 1 : depth^2)) */
 } rsm_ctexel;
 
 /* What turns a compact texel back into world units. Texel (tx, ty) at depth t lies at
