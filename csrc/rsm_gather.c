@@ -428,295 +428,308 @@ static v3 gather_samples_portable(const sample_set *set, sink out, float *sum_sq
 #include <immintrin.h>
 
 #define AVX512_TARGET __attribute__((target("avx512f,avx512bw,fma,f16c")))
+#define AVX512_INLINE static inline __attribute__((always_inline)) AVX512_TARGET
 
+/* What the AVX-512 path's passes share: the sample set's numbers, each in all 16 lanes. */
+typedef struct lanes16 {
+    __m512 u1, inv_n, rot_s, rot_c, s, t, R, scale, r0, L, uniform, paper, not_paper;
+    __m512 log_pow;                /* lane j: log_step^(j / 2), for the odd lanes' radii */
+    __mmask16 odd;                 /* the lanes the log-uniform density draws (mixture only) */
+    __m512i size, wx0, wy0, wx_span, wy_span;
+    __m512 xo[3], minus_n[3];      /* x - c0; -n */
+    __m512 c1[3], c2[3], d0[3], d1[3], d2[3], r2_base;
+    __m512i half_rg, half_br;      /* words picking fr|fg and fb|r2 of 16 texels (gather16) */
+    __m512i even, odd_i;           /* dword indices 0, 2, .. 30 and 1, 3, .. 31 */
+} lanes16;
 
+/* Pass 1 over samples k0 .. k0 + m_n - 1 (block q of chunk c): where each lands and its weight
+   (the portable path's formulas); those that land on the map outside the window are packed
+   into c from c->packed on. *r_first: the block's first odd sample's log-uniform radius. */
+AVX512_INLINE void pack_block(const lanes16 *k, const sample_set *set, int k0, int m_n, int q,
+                              const int mix, float r_first, packed_chunk *c)
+{
+    const __mmask16 live = (__mmask16)((1u << m_n) - 1u);
+    const __m512 iota = _mm512_setr_ps(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    const __m512 xi1 = _mm512_mul_ps(_mm512_add_ps(_mm512_add_ps(_mm512_set1_ps((float)k0), iota), k->u1),
+                                     k->inv_n);
+    const __m512 bs = _mm512_maskz_loadu_ps(live, set->dir_s + k0);
+    const __m512 bc = _mm512_maskz_loadu_ps(live, set->dir_c + k0);
+    const __m512 sin_a = _mm512_fmadd_ps(bs, k->rot_c, _mm512_mul_ps(bc, k->rot_s));
+    const __m512 cos_a = _mm512_fmsub_ps(bc, k->rot_c, _mm512_mul_ps(bs, k->rot_s));
+    const __m512 r = _mm512_mask_blend_ps(k->odd, _mm512_mul_ps(k->R, xi1),
+                                          _mm512_mul_ps(_mm512_set1_ps(r_first), k->log_pow));
+    const __m512 fx = _mm512_fmadd_ps(r, sin_a, k->s), fy = _mm512_fmadd_ps(r, cos_a, k->t);
+    const __m512i tx = _mm512_cvt_roundps_epi32(fx, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+    const __m512i ty = _mm512_cvt_roundps_epi32(fy, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+    /* On the map (the unsigned compare rejects negative values too) and outside the window
+       (tx - wx0 <= wx1 - wx0, unsigned). */
+    __mmask16 in = _mm512_mask_cmplt_epu32_mask(live, tx, k->size);
+    in = _mm512_mask_cmplt_epu32_mask(in, ty, k->size);
+    __mmask16 win = _mm512_cmple_epu32_mask(_mm512_sub_epi32(tx, k->wx0), k->wx_span);
+    win = _mm512_mask_cmple_epu32_mask(win, _mm512_sub_epi32(ty, k->wy0), k->wy_span);
+    in = (__mmask16)(in & ~win);
+    const __m512i idx = _mm512_maskz_add_epi32(in, _mm512_mullo_epi32(ty, k->size), tx);
+    /* The weight: for the mixture scale r / (uniform + 0.5 / (r L)), with one division as
+       scale r^2 L / (uniform r L + 0.5) where r >= r0; else scale xi1 (paper xi1 + 1 - paper). */
+    __m512 w;
+    if (mix) {
+        const __mmask16 far = _mm512_cmp_ps_mask(r, k->r0, _CMP_GE_OQ);
+        const __m512 rL = _mm512_mul_ps(r, k->L);
+        const __m512 num = _mm512_mask_mul_ps(r, far, r, rL);
+        const __m512 den = _mm512_mask_fmadd_ps(rL, far, k->uniform, _mm512_set1_ps(0.5f));
+        w = _mm512_mul_ps(_mm512_mul_ps(k->scale, num),
+                          _mm512_rcp14_ps(_mm512_mask_blend_ps(far, k->uniform, den)));
+    } else {
+        w = _mm512_mul_ps(_mm512_mul_ps(k->scale, xi1), _mm512_fmadd_ps(k->paper, xi1, k->not_paper));
+    }
+    /* Each vector stored whole: the next block's overwrite what lies past its lanes. */
+    const int at = c->packed;
+    _mm512_storeu_si512(c->idx + at, _mm512_maskz_compress_epi32(in, idx));
+    _mm512_storeu_si512(c->tx + at, _mm512_maskz_compress_epi32(in, tx));
+    _mm512_storeu_si512(c->ty + at, _mm512_maskz_compress_epi32(in, ty));
+    _mm512_storeu_ps(c->w + at, _mm512_maskz_compress_ps(in, w));
+    c->in[q] = in;
+    c->off[q] = at;
+    c->packed = at + __builtin_popcount((unsigned)in);
+}
 
-/* The sampled gather 16 samples at a time (AVX-512F with FMA and F16C): the portable path's
-   estimator, with its two divisions and square root as the instructions' reciprocal estimates
-   (relative error under 2^-14 each, a quarter of the half-precision flux's 2^-11, so no
-   Newton step) and its products fused. Each block of 16 reads its
-   texels by four 8-lane gathers of 8 bytes (a compact texel is two). `ortho` and `mix` (the
-   mixture weighting) are constants at each call, so the unused terms drop out. The sum runs in 16 lanes and is reduced
-   in a fixed order: the same pixels for any thread count. */
-static inline __attribute__((always_inline)) AVX512_TARGET v3
-gather16(const sample_set *set, sink out, float *sum_sq, const int ortho,
-         const int mix)
+/* Pass 2: what packed samples p0 .. p0 + 15 of c add (at most 16, the rest of the lanes off),
+   r g b and their luminance, added to acc[0..3] (r, g, b, luminance squared) and, with rgb,
+   stored at rgb[0..2] + p0. */
+AVX512_INLINE void eval_packed(const lanes16 *k, const sample_set *set, const packed_chunk *c,
+                               int p0, const int ortho, __m512 acc[4], float *const rgb[3])
+{
+    const int m_p = c->packed - p0 < 16 ? c->packed - p0 : 16;
+    const __mmask16 in = (__mmask16)((1u << m_p) - 1u);
+    const __m512i tx = _mm512_loadu_si512(c->tx + p0), ty = _mm512_loadu_si512(c->ty + p0);
+    const __m512 w = _mm512_loadu_ps(c->w + p0);
+    /* The texels as two 8-byte halves, (depth, n_oct) and (fr fg, fb r2), 8 lanes a gather. */
+    const __m512i qi = _mm512_slli_epi32(_mm512_loadu_si512(c->idx + p0), 1); /* 8-byte units */
+    const __m256i qi_lo = _mm512_castsi512_si256(qi), qi_hi = _mm512_extracti64x4_epi64(qi, 1);
+    const __mmask8 in_lo = (__mmask8)(in & 0xffu), in_hi = (__mmask8)(in >> 8);
+    const long long *base = (const long long *)set->ct;
+    const __m512i zero_i = _mm512_setzero_si512();
+    const __m512i a_lo = _mm512_mask_i32gather_epi64(zero_i, in_lo, qi_lo, base, 8);
+    const __m512i a_hi = _mm512_mask_i32gather_epi64(zero_i, in_hi, qi_hi, base, 8);
+    const __m512i b_lo = _mm512_mask_i32gather_epi64(zero_i, in_lo, qi_lo, base + 1, 8);
+    const __m512i b_hi = _mm512_mask_i32gather_epi64(zero_i, in_hi, qi_hi, base + 1, 8);
+    const __m512 depth = _mm512_castsi512_ps(_mm512_permutex2var_epi32(a_lo, k->even, a_hi));
+    const __m512i oct = _mm512_permutex2var_epi32(a_lo, k->odd_i, a_hi);
+    /* The halves, 32 to a vector: fr of the 16 texels then fg; fb then r2. */
+    const __m512i rg = _mm512_permutex2var_epi16(b_lo, k->half_rg, b_hi);
+    const __m512i br2 = _mm512_permutex2var_epi16(b_lo, k->half_br, b_hi);
+    /* The octahedral normal, unnormalized (rsm_oct_unnormalized). */
+    const __m512 one = _mm512_set1_ps(1.0f), zero = _mm512_setzero_ps();
+    const __m512 unit = _mm512_set1_ps(1.0f / 32767.0f);
+    __m512 nu = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_srai_epi32(_mm512_slli_epi32(oct, 16), 16)), unit);
+    __m512 nv = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_srai_epi32(oct, 16)), unit);
+    const __m512 au = _mm512_abs_ps(nu), av = _mm512_abs_ps(nv);
+    const __m512 nz = _mm512_sub_ps(_mm512_sub_ps(one, au), av);
+    const __mmask16 fold = _mm512_cmp_ps_mask(nz, zero, _CMP_LT_OQ);
+    const __m512i sign = _mm512_set1_epi32((int)0x80000000u);
+    const __m512 fu = _mm512_castsi512_ps(_mm512_or_si512(_mm512_castps_si512(_mm512_sub_ps(one, av)),
+                                                          _mm512_and_si512(_mm512_castps_si512(nu), sign)));
+    const __m512 fv = _mm512_castsi512_ps(_mm512_or_si512(_mm512_castps_si512(_mm512_sub_ps(one, au)),
+                                                          _mm512_and_si512(_mm512_castps_si512(nv), sign)));
+    nu = _mm512_mask_blend_ps(fold, nu, fu);
+    nv = _mm512_mask_blend_ps(fold, nv, fv);
+    /* v = x - x_p, x_p from the depth (rsm_compact_view), and r2. */
+    const __m512 cx = _mm512_cvtepi32_ps(tx), cy = _mm512_cvtepi32_ps(ty);
+    const __m512 rel = _mm512_cvtph_ps(_mm512_extracti64x4_epi64(br2, 1));
+    __m512 v[3], r2;
+    for (int a = 0; a < 3; a++)
+        v[a] = ortho ? _mm512_fnmadd_ps(depth, k->d0[a],
+                                        _mm512_fnmadd_ps(cy, k->c2[a], _mm512_fnmadd_ps(cx, k->c1[a], k->xo[a])))
+                     : _mm512_fnmadd_ps(depth, _mm512_fmadd_ps(cy, k->d2[a], _mm512_fmadd_ps(cx, k->d1[a], k->d0[a])),
+                                        k->xo[a]);
+    r2 = ortho ? _mm512_mul_ps(rel, k->r2_base)
+               : _mm512_mul_ps(_mm512_mul_ps(rel, k->r2_base), _mm512_mul_ps(depth, depth));
+    const __m512 d2 = _mm512_fmadd_ps(v[2], v[2], _mm512_fmadd_ps(v[1], v[1], _mm512_mul_ps(v[0], v[0])));
+    const __m512 cos_x = _mm512_fmadd_ps(k->minus_n[2], v[2],
+                                         _mm512_fmadd_ps(k->minus_n[1], v[1], _mm512_mul_ps(k->minus_n[0], v[0])));
+    const __m512 udv = _mm512_fmadd_ps(nz, v[2], _mm512_fmadd_ps(nv, v[1], _mm512_mul_ps(nu, v[0])));
+    const __m512 len2 = _mm512_fmadd_ps(nz, nz, _mm512_fmadd_ps(nv, nv, _mm512_mul_ps(nu, nu)));
+    __mmask16 take = _mm512_mask_cmp_ps_mask(in, udv, zero, _CMP_GT_OQ);
+    take = _mm512_mask_cmp_ps_mask(take, cos_x, zero, _CMP_GT_OQ);
+    take = _mm512_mask_cmp_ps_mask(take, d2, _mm512_set1_ps(SAMPLE_D2_MIN), _CMP_GT_OQ);
+    take = _mm512_mask_cmp_ps_mask(take, d2, _mm512_set1_ps(SAMPLE_D2_MAX), _CMP_LT_OQ);
+    /* g = (u.v) cos_x / (|u| d^2 (d^2 + r^2)), times the weight. */
+    const __m512 den = _mm512_mul_ps(d2, _mm512_add_ps(d2, r2));
+    const __m512 g = _mm512_mul_ps(_mm512_mul_ps(udv, cos_x),
+                                   _mm512_mul_ps(_mm512_rsqrt14_ps(len2), _mm512_rcp14_ps(den)));
+    const __m512 gw = _mm512_maskz_mul_ps(take, g, w);
+    const __m512 er = _mm512_mul_ps(_mm512_cvtph_ps(_mm512_castsi512_si256(rg)), gw);
+    const __m512 eg = _mm512_mul_ps(_mm512_cvtph_ps(_mm512_extracti64x4_epi64(rg, 1)), gw);
+    const __m512 eb = _mm512_mul_ps(_mm512_cvtph_ps(_mm512_castsi512_si256(br2)), gw);
+    const __m512 lum = _mm512_add_ps(_mm512_add_ps(er, eg), eb);
+    acc[0] = _mm512_add_ps(acc[0], er);
+    acc[1] = _mm512_add_ps(acc[1], eg);
+    acc[2] = _mm512_add_ps(acc[2], eb);
+    acc[3] = _mm512_fmadd_ps(lum, lum, acc[3]);
+    if (rgb[0]) {
+        _mm512_storeu_ps(rgb[0] + p0, er);
+        _mm512_storeu_ps(rgb[1] + p0, eg);
+        _mm512_storeu_ps(rgb[2] + p0, eb);
+    }
+}
+
+/* Pass 3 (with visibility): block q of chunk c (samples k0 .. k0 + m_n - 1) back in its samples'
+   order, 0 where a sample packed out, into the sink as the visibility's scratch holds it. */
+AVX512_INLINE void unpack_block(const sample_set *set, const packed_chunk *c, int q, int k0, int m_n,
+                                float *const rgb[3], sink out)
+{
+    const __mmask16 live = (__mmask16)((1u << m_n) - 1u), in = (__mmask16)c->in[q];
+    const int at = c->off[q];
+    const __m512 er = _mm512_maskz_expand_ps(in, _mm512_loadu_ps(rgb[0] + at));
+    const __m512 eg = _mm512_maskz_expand_ps(in, _mm512_loadu_ps(rgb[1] + at));
+    const __m512 eb = _mm512_maskz_expand_ps(in, _mm512_loadu_ps(rgb[2] + at));
+    const __m512i idx = _mm512_maskz_expand_epi32(in, _mm512_loadu_si512(c->idx + at));
+    _mm512_mask_storeu_ps(out.lum + k0, live, _mm512_add_ps(_mm512_add_ps(er, eg), eb));
+    /* r g b interleaved: output vector o's lane e is channel (16 o + e) % 3 of sample
+       (16 o + e) / 3, r and g merged by one permute, then b by another. */
+    float *dst = out.c + 3 * (size_t)k0;
+    for (int o = 0; o < 3; o++) {
+        int rg_i[16], b_i[16];
+        for (int e = 0; e < 16; e++) {
+            const int p = 16 * o + e, j = p / 3, ch = p % 3;
+            rg_i[e] = ch == 0 ? j : 16 + j;
+            b_i[e] = ch == 2 ? 16 + j : e;
+        }
+        const __m512 rg = _mm512_permutex2var_ps(er, _mm512_loadu_si512(rg_i), eg);
+        const __m512 all = _mm512_permutex2var_ps(rg, _mm512_loadu_si512(b_i), eb);
+        const int left = 3 * m_n - 16 * o;
+        const __mmask16 keep = (__mmask16)(left >= 16 ? 0xffffu : left > 0 ? (1u << left) - 1u : 0u);
+        _mm512_mask_storeu_ps(dst + 16 * o, keep, all);
+    }
+    /* Each sample's record: texel + idx, 32 bytes a record. */
+    const __m512i tb = _mm512_set1_epi64((long long)(uintptr_t)set->texel);
+    const __m512i lo = _mm512_cvtepu32_epi64(_mm512_castsi512_si256(idx));
+    const __m512i hi = _mm512_cvtepu32_epi64(_mm512_extracti64x4_epi64(idx, 1));
+    _mm512_mask_storeu_epi64((void *)(out.t + k0), (__mmask8)(live & 0xffu),
+                             _mm512_add_epi64(tb, _mm512_slli_epi64(lo, 5)));
+    _mm512_mask_storeu_epi64((void *)(out.t + k0 + 8), (__mmask8)(live >> 8),
+                             _mm512_add_epi64(tb, _mm512_slli_epi64(hi, 5)));
+}
+
+/* The sampled gather 16 samples at a time (AVX-512F and BW, FMA, F16C): the portable path's
+   estimator, with its two divisions and square root as the instructions' reciprocal
+   estimates (relative error under 2^-14 each, a quarter of the half-precision flux's 2^-11,
+   so no Newton step) and its products fused. `ortho` and `mix` (the mixture weighting) are
+   constants at each call, so the unused terms drop out.
+   The samples go a chunk of PREFETCH_CHUNK at a time, in three passes: pack_block (where each
+   lands; the half or so that land on the map outside the window are packed), eval_packed
+   (what those add), and with visibility unpack_block (the results back in the samples'
+   order). Chunk ci's first pass runs before chunk ci - 1's second, whose blocks each prefetch
+   16 of chunk ci's texels: a map beyond L2 is read at random, and the loads would otherwise
+   wait on memory a block at a time. The sums run in 16 lanes, in an order fixed by the
+   samples alone, and are reduced in a fixed order: the same pixels for any thread count. */
+AVX512_INLINE v3 gather16(const sample_set *set, sink out, float *sum_sq, const int ortho, const int mix)
 {
     const rsm_compact_view *cv = set->cv;
     const int n_samples = set->n;
-    const float inv_n = 1.0f / (float)n_samples;
-    const int weighting = set->weighting;
-    const float paper = weighting == RSM_WEIGHTING_PAPER ? 1.0f : 0.0f;
-    const float R = set->R;
+    const float inv_n = 1.0f / (float)n_samples, R = set->R;
+    const float paper = set->weighting == RSM_WEIGHTING_PAPER ? 1.0f : 0.0f;
     const float r_start = set->wx0 <= set->wx1 ? (float)NEAR_K : MIX_R0;
     const float r0 = mix ? fminf(r_start, 0.5f * R) : 0.0f;
     const float L = mix ? logf(R / r0) : 0.0f;
-    const float uniform_term = mix ? 0.5f / R : 1.0f / R;
     const float log_step = mix ? expf(2.0f * L * inv_n) : 1.0f;
-    /* The odd lanes' r0 e^(L xi1): the block's first odd sample's, times log_step^i for the
-       i-th odd lane; the first advances by log_step^8 a block. */
-    float pw[16];
-    float p = 1.0f;
+    lanes16 k;
+    float pw[16], p = 1.0f;
     for (int j = 0; j < 16; j++) {
         pw[j] = p;
         if (j & 1) p *= log_step;
     }
-    const __m512 log_pow = _mm512_loadu_ps(pw);
-    const float log_step8 = p;
-    float r_first = mix ? r0 * expf(L * (1.0f + set->u1) * inv_n) : 0.0f;
-    const __mmask16 odd = mix ? (__mmask16)0xaaaa : 0;
-
-    const __m512 iota = _mm512_setr_ps(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-    const __m512i even_idx = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
-    const __m512i odd_idx = _mm512_add_epi32(even_idx, _mm512_set1_epi32(1));
-    const __m512 u1 = _mm512_set1_ps(set->u1), vinv_n = _mm512_set1_ps(inv_n);
-    const __m512 rot_s = _mm512_set1_ps(set->rot_s), rot_c = _mm512_set1_ps(set->rot_c);
-    const __m512 vs = _mm512_set1_ps(set->s), vt = _mm512_set1_ps(set->t), vR = _mm512_set1_ps(R);
-    const __m512 scale = _mm512_set1_ps(set->scale), vr0 = _mm512_set1_ps(r0), vL = _mm512_set1_ps(L);
-    const __m512 vuniform = _mm512_set1_ps(uniform_term);
-    const __m512 vpaper = _mm512_set1_ps(paper), vnot_paper = _mm512_set1_ps(1.0f - paper);
-    const __m512i vsize = _mm512_set1_epi32(set->size);
-    /* In the window: tx - wx0 <= wx1 - wx0, unsigned (one compare an axis); an empty window
-       starts past the map, where no sample that is inside it lands. */
+    const float log_step8 = p; /* a block holds 8 odd samples: its first one's radius advances by this */
+    k.log_pow = _mm512_loadu_ps(pw);
+    k.odd = mix ? (__mmask16)0xaaaau : 0;
+    k.u1 = _mm512_set1_ps(set->u1);
+    k.inv_n = _mm512_set1_ps(inv_n);
+    k.rot_s = _mm512_set1_ps(set->rot_s);
+    k.rot_c = _mm512_set1_ps(set->rot_c);
+    k.s = _mm512_set1_ps(set->s);
+    k.t = _mm512_set1_ps(set->t);
+    k.R = _mm512_set1_ps(R);
+    k.scale = _mm512_set1_ps(set->scale);
+    k.r0 = _mm512_set1_ps(r0);
+    k.L = _mm512_set1_ps(L);
+    k.uniform = _mm512_set1_ps(mix ? 0.5f / R : 1.0f / R);
+    k.paper = _mm512_set1_ps(paper);
+    k.not_paper = _mm512_set1_ps(1.0f - paper);
+    k.size = _mm512_set1_epi32(set->size);
+    /* An empty window starts past the map, where no sample on the map lands. */
     const int win_empty = set->wx0 > set->wx1 || set->wy0 > set->wy1;
-    const __m512i wx0 = _mm512_set1_epi32(win_empty ? set->size + 1 : set->wx0);
-    const __m512i wy0 = _mm512_set1_epi32(win_empty ? set->size + 1 : set->wy0);
-    const __m512i wx_span = _mm512_set1_epi32(win_empty ? 0 : set->wx1 - set->wx0);
-    const __m512i wy_span = _mm512_set1_epi32(win_empty ? 0 : set->wy1 - set->wy0);
-    const __m512 xo_x = _mm512_set1_ps(set->x.x - cv->c0[0]), xo_y = _mm512_set1_ps(set->x.y - cv->c0[1]),
-                 xo_z = _mm512_set1_ps(set->x.z - cv->c0[2]);
-    const __m512 mnx = _mm512_set1_ps(-set->nrm.x), mny = _mm512_set1_ps(-set->nrm.y),
-                 mnz = _mm512_set1_ps(-set->nrm.z);
-    const __m512 c1x = _mm512_set1_ps(cv->c1[0]), c1y = _mm512_set1_ps(cv->c1[1]), c1z = _mm512_set1_ps(cv->c1[2]);
-    const __m512 c2x = _mm512_set1_ps(cv->c2[0]), c2y = _mm512_set1_ps(cv->c2[1]), c2z = _mm512_set1_ps(cv->c2[2]);
-    const __m512 d0x = _mm512_set1_ps(cv->d0[0]), d0y = _mm512_set1_ps(cv->d0[1]), d0z = _mm512_set1_ps(cv->d0[2]);
-    const __m512 d1x = _mm512_set1_ps(cv->d1[0]), d1y = _mm512_set1_ps(cv->d1[1]), d1z = _mm512_set1_ps(cv->d1[2]);
-    const __m512 d2x = _mm512_set1_ps(cv->d2[0]), d2y = _mm512_set1_ps(cv->d2[1]), d2z = _mm512_set1_ps(cv->d2[2]);
-    const __m512 r2_base = _mm512_set1_ps(cv->r2_base);
-    const __m512 one = _mm512_set1_ps(1.0f), zero = _mm512_setzero_ps();
-    const __m512 oct_unit = _mm512_set1_ps(1.0f / 32767.0f);
-    const __m512i sign = _mm512_set1_epi32((int)0x80000000u);
-    const __m512 d2_min = _mm512_set1_ps(SAMPLE_D2_MIN), d2_max = _mm512_set1_ps(SAMPLE_D2_MAX);
-    const long long *base = (const long long *)set->ct;
-    /* Word j of rg_words picks fr of texel j (j < 16) or fg of texel j - 16 from the two
-       gathered vectors (8 texels of 4 halves each); plus 2, fb and r2. */
-    int16_t rgw[32];
+    k.wx0 = _mm512_set1_epi32(win_empty ? set->size + 1 : set->wx0);
+    k.wy0 = _mm512_set1_epi32(win_empty ? set->size + 1 : set->wy0);
+    k.wx_span = _mm512_set1_epi32(win_empty ? 0 : set->wx1 - set->wx0);
+    k.wy_span = _mm512_set1_epi32(win_empty ? 0 : set->wy1 - set->wy0);
+    const float x[3] = {set->x.x, set->x.y, set->x.z}, n[3] = {set->nrm.x, set->nrm.y, set->nrm.z};
+    for (int a = 0; a < 3; a++) {
+        k.xo[a] = _mm512_set1_ps(x[a] - cv->c0[a]);
+        k.minus_n[a] = _mm512_set1_ps(-n[a]);
+        k.c1[a] = _mm512_set1_ps(cv->c1[a]);
+        k.c2[a] = _mm512_set1_ps(cv->c2[a]);
+        k.d0[a] = _mm512_set1_ps(cv->d0[a]);
+        k.d1[a] = _mm512_set1_ps(cv->d1[a]);
+        k.d2[a] = _mm512_set1_ps(cv->d2[a]);
+    }
+    k.r2_base = _mm512_set1_ps(cv->r2_base);
+    /* Word j picks fr of texel j (j < 16) or fg of texel j - 16 from the two gathered vectors
+       of 8 texels' 4 halves; 2 words on, fb and r2. */
+    int16_t words[32];
     for (int j = 0; j < 32; j++) {
         const int tex = j & 15;
-        rgw[j] = (int16_t)((tex < 8 ? 4 * tex : 32 + 4 * (tex - 8)) + (j >> 4));
+        words[j] = (int16_t)((tex < 8 ? 4 * tex : 32 + 4 * (tex - 8)) + (j >> 4));
     }
-    const __m512i rg_words = _mm512_loadu_si512(rgw), two_w = _mm512_set1_epi16(2);
-    /* Where what a block adds goes, r g b interleaved: output vector o's lane e holds channel
-       (16 o + e) % 3 of sample (16 o + e) / 3; first r and g are merged, then b. */
-    int rg_i[3][16], b_i[3][16];
-    for (int o = 0; o < 3; o++)
-        for (int e = 0; e < 16; e++) {
-            const int q = 16 * o + e, j = q / 3, c = q % 3;
-            rg_i[o][e] = c == 0 ? j : 16 + j;
-            b_i[o][e] = c == 2 ? 16 + j : e;
-        }
-    __m512 acc_r = zero, acc_g = zero, acc_b = zero, acc_q = zero;
-    /* The samples a chunk at a time, in three passes. First where each lands and its weight;
-       those that land on a texel of the map outside the window (about half of them: the rest
-       fall off the map, with weight 0) are packed to the front of the chunk's arrays, and
-       their texels prefetched (a map beyond L2 is read at random: the loads would otherwise
-       wait on memory a block at a time). Then what each packed sample adds, 16 at a time.
-       Last, with visibility, the packed results are put back in the samples' order. */
-    /* Two chunks in flight: the first pass of chunk ci runs before the second of chunk ci - 1,
-       whose blocks each prefetch 16 of chunk ci's texels, so the prefetches are spread over
-       the work rather than issued all at once. */
-    packed_chunk bufs[2];
+    k.half_rg = _mm512_loadu_si512(words);
+    k.half_br = _mm512_add_epi16(k.half_rg, _mm512_set1_epi16(2));
+    k.even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+    k.odd_i = _mm512_add_epi32(k.even, _mm512_set1_epi32(1));
+
+    __m512 acc[4] = {_mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps()};
+    packed_chunk chunk[2];
     float c_r[PREFETCH_CHUNK + 16], c_g[PREFETCH_CHUNK + 16], c_b[PREFETCH_CHUNK + 16];
+    float *const rgb[3] = {out.c ? c_r : NULL, c_g, c_b};
+    float r_first = mix ? r0 * expf(L * (1.0f + set->u1) * inv_n) : 0.0f;
     const int n_chunks = (n_samples + PREFETCH_CHUNK - 1) / PREFETCH_CHUNK;
     for (int ci = 0; ci <= n_chunks; ci++) {
-    if (ci < n_chunks) {
-    packed_chunk *nb = &bufs[ci & 1];
-    int32_t *c_idx = nb->idx, *c_tx = nb->tx, *c_ty = nb->ty;
-    float *c_w = nb->w;
-    const int c0 = ci * PREFETCH_CHUNK;
-    const int c1 = n_samples - c0 < PREFETCH_CHUNK ? n_samples : c0 + PREFETCH_CHUNK;
-    int packed = 0;
-    for (int k0 = c0; k0 < c1; k0 += 16) {
-        const int m_n = n_samples - k0 < 16 ? n_samples - k0 : 16;
-        const __mmask16 live = (__mmask16)((1u << m_n) - 1u);
-        const __m512 kf = _mm512_add_ps(_mm512_set1_ps((float)k0), iota);
-        const __m512 xi1 = _mm512_mul_ps(_mm512_add_ps(kf, u1), vinv_n);
-        const __m512 bs = _mm512_maskz_loadu_ps(live, set->dir_s + k0);
-        const __m512 bc = _mm512_maskz_loadu_ps(live, set->dir_c + k0);
-        const __m512 sin_a = _mm512_fmadd_ps(bs, rot_c, _mm512_mul_ps(bc, rot_s));
-        const __m512 cos_a = _mm512_fmsub_ps(bc, rot_c, _mm512_mul_ps(bs, rot_s));
-        const __m512 r_lin = _mm512_mul_ps(vR, xi1);
-        const __m512 r_log = _mm512_mul_ps(_mm512_set1_ps(r_first), log_pow);
-        r_first *= log_step8;
-        const __m512 r = _mm512_mask_blend_ps(odd, r_lin, r_log);
-        const __m512 fx = _mm512_fmadd_ps(r, sin_a, vs), fy = _mm512_fmadd_ps(r, cos_a, vt);
-        const __m512i tx = _mm512_cvt_roundps_epi32(fx, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
-        const __m512i ty = _mm512_cvt_roundps_epi32(fy, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
-        /* In the map (an unsigned compare also rejects negative and out-of-range values), and
-           outside the window. */
-        __mmask16 in = _mm512_mask_cmplt_epu32_mask(live, tx, vsize);
-        in = _mm512_mask_cmplt_epu32_mask(in, ty, vsize);
-        __mmask16 win = _mm512_cmple_epu32_mask(_mm512_sub_epi32(tx, wx0), wx_span);
-        win = _mm512_mask_cmple_epu32_mask(win, _mm512_sub_epi32(ty, wy0), wy_span);
-        in = (__mmask16)(in & ~win);
-        const __m512i idx = _mm512_maskz_add_epi32(in, _mm512_mullo_epi32(ty, vsize), tx);
-        /* The weight: for the mixture scale r / (uniform + 0.5 / (r L)) (one division, as
-           scale r^2 L / (uniform r L + 0.5), where r >= r0), else scale xi1 (paper xi1 + 1 - paper). */
-        __m512 w;
-        if (mix) {
-            const __mmask16 far = _mm512_cmp_ps_mask(r, vr0, _CMP_GE_OQ);
-            const __m512 rL = _mm512_mul_ps(r, vL);
-            const __m512 num = _mm512_mask_mul_ps(r, far, r, rL);
-            const __m512 den = _mm512_mask_fmadd_ps(rL, far, vuniform, _mm512_set1_ps(0.5f));
-            const __m512 den_all = _mm512_mask_blend_ps(far, vuniform, den);
-            w = _mm512_mul_ps(_mm512_mul_ps(scale, num), _mm512_rcp14_ps(den_all));
-        } else {
-            w = _mm512_mul_ps(_mm512_mul_ps(scale, xi1), _mm512_fmadd_ps(vpaper, xi1, vnot_paper));
-        }
-        const int q = (k0 - c0) / 16;
-        /* Packed: each vector stored whole, the next block's overwriting past its lanes. */
-        _mm512_storeu_si512(c_idx + packed, _mm512_maskz_compress_epi32(in, idx));
-        _mm512_storeu_si512(c_tx + packed, _mm512_maskz_compress_epi32(in, tx));
-        _mm512_storeu_si512(c_ty + packed, _mm512_maskz_compress_epi32(in, ty));
-        _mm512_storeu_ps(c_w + packed, _mm512_maskz_compress_ps(in, w));
-        nb->in[q] = in;
-        nb->off[q] = packed;
-        packed += __builtin_popcount((unsigned)in);
-    }
-    nb->packed = packed;
-    if (ci == 0)
-        for (int j = 0; j < packed; j++) _mm_prefetch((const char *)(set->ct + c_idx[j]), _MM_HINT_T0);
-    }
-    if (ci == 0) continue;
-    /* The second and third passes over chunk ci - 1. */
-    const packed_chunk *cb = &bufs[(ci - 1) & 1];
-    const int32_t *c_idx = cb->idx, *c_tx = cb->tx, *c_ty = cb->ty;
-    const float *c_w = cb->w;
-    const int packed = cb->packed;
-    const int c0 = (ci - 1) * PREFETCH_CHUNK;
-    const int c1 = n_samples - c0 < PREFETCH_CHUNK ? n_samples : c0 + PREFETCH_CHUNK;
-    const int32_t *pf = bufs[ci & 1].idx;
-    const int pf_n = ci < n_chunks ? bufs[ci & 1].packed : 0;
-    int pf_at = 0;
-    for (int p0 = 0; p0 < packed; p0 += 16) {
-        for (const int pf_end = pf_at + 16 < pf_n ? pf_at + 16 : pf_n; pf_at < pf_end; pf_at++)
-            _mm_prefetch((const char *)(set->ct + pf[pf_at]), _MM_HINT_T0);
-        const int m_p = packed - p0 < 16 ? packed - p0 : 16;
-        const __mmask16 in = (__mmask16)((1u << m_p) - 1u);
-        const __m512i idx = _mm512_loadu_si512(c_idx + p0);
-        const __m512i tx = _mm512_loadu_si512(c_tx + p0);
-        const __m512i ty = _mm512_loadu_si512(c_ty + p0);
-        const __m512 w = _mm512_loadu_ps(c_w + p0);
-        /* The texels: 8 bytes at a time, (depth, n_oct) and (fr fg, fb r2), for 8 lanes each. */
-        const __m512i qi = _mm512_slli_epi32(idx, 1); /* in 8-byte units */
-        const __m256i qi_lo = _mm512_castsi512_si256(qi), qi_hi = _mm512_extracti64x4_epi64(qi, 1);
-        const __mmask8 in_lo = (__mmask8)(in & 0xff), in_hi = (__mmask8)(in >> 8);
-        const __m512i zi = _mm512_setzero_si512();
-        const __m512i a_lo = _mm512_mask_i32gather_epi64(zi, in_lo, qi_lo, base, 8);
-        const __m512i a_hi = _mm512_mask_i32gather_epi64(zi, in_hi, qi_hi, base, 8);
-        const __m512i b_lo = _mm512_mask_i32gather_epi64(zi, in_lo, qi_lo, base + 1, 8);
-        const __m512i b_hi = _mm512_mask_i32gather_epi64(zi, in_hi, qi_hi, base + 1, 8);
-        const __m512 depth = _mm512_castsi512_ps(_mm512_permutex2var_epi32(a_lo, even_idx, a_hi));
-        const __m512i oct = _mm512_permutex2var_epi32(a_lo, odd_idx, a_hi);
-        /* The halves in two vectors of 32: fr of the 16 texels then fg; fb then r2. */
-        const __m512i rg = _mm512_permutex2var_epi16(b_lo, rg_words, b_hi);
-        const __m512i br2 = _mm512_permutex2var_epi16(b_lo, _mm512_add_epi16(rg_words, two_w), b_hi);
-        /* The octahedral normal (rsm_oct_unnormalized). */
-        __m512 nu = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_srai_epi32(_mm512_slli_epi32(oct, 16), 16)), oct_unit);
-        __m512 nv = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_srai_epi32(oct, 16)), oct_unit);
-        const __m512 au = _mm512_abs_ps(nu), av = _mm512_abs_ps(nv);
-        const __m512 nz = _mm512_sub_ps(_mm512_sub_ps(one, au), av);
-        const __mmask16 fold = _mm512_cmp_ps_mask(nz, zero, _CMP_LT_OQ);
-        const __m512 fu = _mm512_castsi512_ps(_mm512_or_si512(
-            _mm512_castps_si512(_mm512_sub_ps(one, av)), _mm512_and_si512(_mm512_castps_si512(nu), sign)));
-        const __m512 fv = _mm512_castsi512_ps(_mm512_or_si512(
-            _mm512_castps_si512(_mm512_sub_ps(one, au)), _mm512_and_si512(_mm512_castps_si512(nv), sign)));
-        nu = _mm512_mask_blend_ps(fold, nu, fu);
-        nv = _mm512_mask_blend_ps(fold, nv, fv);
-        /* x - x_p */
-        const __m512 cx = _mm512_cvtepi32_ps(tx), cy = _mm512_cvtepi32_ps(ty);
-        __m512 vx, vy, vz, r2;
-        const __m512 rel = _mm512_cvtph_ps(_mm512_extracti64x4_epi64(br2, 1));
-        if (ortho) {
-            vx = _mm512_fnmadd_ps(depth, d0x, _mm512_fnmadd_ps(cy, c2x, _mm512_fnmadd_ps(cx, c1x, xo_x)));
-            vy = _mm512_fnmadd_ps(depth, d0y, _mm512_fnmadd_ps(cy, c2y, _mm512_fnmadd_ps(cx, c1y, xo_y)));
-            vz = _mm512_fnmadd_ps(depth, d0z, _mm512_fnmadd_ps(cy, c2z, _mm512_fnmadd_ps(cx, c1z, xo_z)));
-            r2 = _mm512_mul_ps(rel, r2_base);
-        } else {
-            vx = _mm512_fnmadd_ps(depth, _mm512_fmadd_ps(cy, d2x, _mm512_fmadd_ps(cx, d1x, d0x)), xo_x);
-            vy = _mm512_fnmadd_ps(depth, _mm512_fmadd_ps(cy, d2y, _mm512_fmadd_ps(cx, d1y, d0y)), xo_y);
-            vz = _mm512_fnmadd_ps(depth, _mm512_fmadd_ps(cy, d2z, _mm512_fmadd_ps(cx, d1z, d0z)), xo_z);
-            r2 = _mm512_mul_ps(_mm512_mul_ps(rel, r2_base), _mm512_mul_ps(depth, depth));
-        }
-        const __m512 d2 = _mm512_fmadd_ps(vz, vz, _mm512_fmadd_ps(vy, vy, _mm512_mul_ps(vx, vx)));
-        const __m512 cos_x = _mm512_fmadd_ps(mnz, vz, _mm512_fmadd_ps(mny, vy, _mm512_mul_ps(mnx, vx)));
-        const __m512 udv = _mm512_fmadd_ps(nz, vz, _mm512_fmadd_ps(nv, vy, _mm512_mul_ps(nu, vx)));
-        const __m512 len2 = _mm512_fmadd_ps(nz, nz, _mm512_fmadd_ps(nv, nv, _mm512_mul_ps(nu, nu)));
-        __mmask16 take = _mm512_mask_cmp_ps_mask(in, udv, zero, _CMP_GT_OQ);
-        take = _mm512_mask_cmp_ps_mask(take, cos_x, zero, _CMP_GT_OQ);
-        take = _mm512_mask_cmp_ps_mask(take, d2, d2_min, _CMP_GT_OQ);
-        take = _mm512_mask_cmp_ps_mask(take, d2, d2_max, _CMP_LT_OQ);
-        const __m512 den = _mm512_mul_ps(d2, _mm512_add_ps(d2, r2));
-        const __m512 g = _mm512_mul_ps(_mm512_mul_ps(udv, cos_x), _mm512_mul_ps(_mm512_rsqrt14_ps(len2), _mm512_rcp14_ps(den)));
-        const __m512 gw = _mm512_maskz_mul_ps(take, g, w);
-        const __m512 br = _mm512_mul_ps(_mm512_cvtph_ps(_mm512_castsi512_si256(rg)), gw);
-        const __m512 bg = _mm512_mul_ps(_mm512_cvtph_ps(_mm512_extracti64x4_epi64(rg, 1)), gw);
-        const __m512 bb = _mm512_mul_ps(_mm512_cvtph_ps(_mm512_castsi512_si256(br2)), gw);
-        acc_r = _mm512_add_ps(acc_r, br);
-        acc_g = _mm512_add_ps(acc_g, bg);
-        acc_b = _mm512_add_ps(acc_b, bb);
-        const __m512 lum = _mm512_add_ps(_mm512_add_ps(br, bg), bb);
-        acc_q = _mm512_fmadd_ps(lum, lum, acc_q);
-        if (out.c) {
-            _mm512_storeu_ps(c_r + p0, br);
-            _mm512_storeu_ps(c_g + p0, bg);
-            _mm512_storeu_ps(c_b + p0, bb);
-        }
-    }
-    for (; pf_at < pf_n; pf_at++) _mm_prefetch((const char *)(set->ct + pf[pf_at]), _MM_HINT_T0);
-    for (int k0 = c0; k0 < c1 && out.c; k0 += 16) {
-        /* The packed results back at their samples' lanes (0 at the others), and stored as
-           the visibility's scratch holds them. */
-        const int m_n = n_samples - k0 < 16 ? n_samples - k0 : 16;
-        const __mmask16 live = (__mmask16)((1u << m_n) - 1u);
-        const int q = (k0 - c0) / 16, at = cb->off[q];
-        const __mmask16 in = cb->in[q];
-        const __m512 br = _mm512_maskz_expand_ps(in, _mm512_loadu_ps(c_r + at));
-        const __m512 bg = _mm512_maskz_expand_ps(in, _mm512_loadu_ps(c_g + at));
-        const __m512 bb = _mm512_maskz_expand_ps(in, _mm512_loadu_ps(c_b + at));
-        const __m512i idx = _mm512_maskz_expand_epi32(in, _mm512_loadu_si512(c_idx + at));
-        {
-            const __m512 lum = _mm512_add_ps(_mm512_add_ps(br, bg), bb);
-            _mm512_mask_storeu_ps(out.lum + k0, live, lum);
-            float *dst = out.c + 3 * (size_t)k0;
-            for (int o = 0; o < 3; o++) {
-                const __m512 rg = _mm512_permutex2var_ps(br, _mm512_loadu_si512(rg_i[o]), bg);
-                const __m512 v = _mm512_permutex2var_ps(rg, _mm512_loadu_si512(b_i[o]), bb);
-                const int left = 3 * m_n - 16 * o;
-                const __mmask16 keep = (__mmask16)(left >= 16 ? 0xffffu : left > 0 ? (1u << left) - 1u : 0u);
-                _mm512_mask_storeu_ps(dst + 16 * o, keep, v);
+        if (ci < n_chunks) {
+            packed_chunk *next = &chunk[ci & 1];
+            next->packed = 0;
+            const int c0 = ci * PREFETCH_CHUNK;
+            for (int k0 = c0; k0 < n_samples && k0 < c0 + PREFETCH_CHUNK; k0 += 16) {
+                pack_block(&k, set, k0, n_samples - k0 < 16 ? n_samples - k0 : 16, (k0 - c0) / 16, mix,
+                           r_first, next);
+                r_first *= log_step8;
             }
-            /* Each sample's record: texel + idx, 32 bytes a record. */
-            const __m512i tb = _mm512_set1_epi64((long long)(uintptr_t)set->texel);
-            const __m512i p_lo = _mm512_add_epi64(tb, _mm512_slli_epi64(_mm512_cvtepu32_epi64(_mm512_castsi512_si256(idx)), 5));
-            const __m512i p_hi = _mm512_add_epi64(tb, _mm512_slli_epi64(_mm512_cvtepu32_epi64(_mm512_extracti64x4_epi64(idx, 1)), 5));
-            _mm512_mask_storeu_epi64((void *)(out.t + k0), (__mmask8)(live & 0xff), p_lo);
-            _mm512_mask_storeu_epi64((void *)(out.t + k0 + 8), (__mmask8)(live >> 8), p_hi);
+            if (ci == 0)
+                for (int j = 0; j < next->packed; j++)
+                    _mm_prefetch((const char *)(set->ct + next->idx[j]), _MM_HINT_T0);
         }
+        if (ci == 0) continue;
+        const packed_chunk *cur = &chunk[(ci - 1) & 1];
+        const int32_t *ahead = chunk[ci & 1].idx;
+        const int n_ahead = ci < n_chunks ? chunk[ci & 1].packed : 0;
+        int fetched = 0;
+        for (int p0 = 0; p0 < cur->packed; p0 += 16) {
+            for (const int end = fetched + 16 < n_ahead ? fetched + 16 : n_ahead; fetched < end; fetched++)
+                _mm_prefetch((const char *)(set->ct + ahead[fetched]), _MM_HINT_T0);
+            eval_packed(&k, set, cur, p0, ortho, acc, rgb);
+        }
+        for (; fetched < n_ahead; fetched++) _mm_prefetch((const char *)(set->ct + ahead[fetched]), _MM_HINT_T0);
+        const int c0 = (ci - 1) * PREFETCH_CHUNK;
+        for (int k0 = c0; out.c && k0 < n_samples && k0 < c0 + PREFETCH_CHUNK; k0 += 16)
+            unpack_block(set, cur, (k0 - c0) / 16, k0, n_samples - k0 < 16 ? n_samples - k0 : 16, rgb, out);
     }
-    }
-    *sum_sq = _mm512_reduce_add_ps(acc_q);
-    return v3_make(_mm512_reduce_add_ps(acc_r), _mm512_reduce_add_ps(acc_g), _mm512_reduce_add_ps(acc_b));
+    *sum_sq = _mm512_reduce_add_ps(acc[3]);
+    return v3_make(_mm512_reduce_add_ps(acc[0]), _mm512_reduce_add_ps(acc[1]), _mm512_reduce_add_ps(acc[2]));
 }
 
 AVX512_TARGET
 static v3 gather_samples_avx512(const sample_set *set, sink out, float *sum_sq)
 {
     if (set->weighting == RSM_WEIGHTING_MIXTURE)
-        return set->cv->ortho ? gather16(set, out, sum_sq, 1, 1)
-                              : gather16(set, out, sum_sq, 0, 1);
-    return set->cv->ortho ? gather16(set, out, sum_sq, 1, 0)
-                          : gather16(set, out, sum_sq, 0, 0);
+        return set->cv->ortho ? gather16(set, out, sum_sq, 1, 1) : gather16(set, out, sum_sq, 0, 1);
+    return set->cv->ortho ? gather16(set, out, sum_sq, 1, 0) : gather16(set, out, sum_sq, 0, 0);
 }
 #endif
 

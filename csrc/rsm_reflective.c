@@ -110,10 +110,13 @@ uint16_t rsm_half_from_float(float f)
 }
 
 /* The constants that turn map m's compact texels back into positions (rsm_compact_view), and
-   its flux scale: the power of two that brings its largest flux to at most 2^15, well inside
-   half's range (65504), so that no texel's flux overflows, whatever the light's power, and
-   those down to 2^-29 of the largest keep half's full 11 bits (smaller ones, subnormal, are
-   within 2^-40 of the largest: nothing a sum over texels can see). */
+   its flux scale: its largest flux over 2^15, so that the largest stored value is 2^15, well
+   inside half's range (65504): no texel's flux overflows, whatever the light's power, and those
+   down to 2^-29 of the largest keep half's full 11 bits (smaller ones, subnormal, are within
+   2^-40 of the largest: nothing a sum over texels can see). The scale follows the light's
+   power exactly, so a light k times as bright stores the same halves (but where a float
+   rounding moves a value across a half's rounding boundary, about one in 2^12) and renders k
+   times the image. */
 static void compact_constants(const rsm_view *v, int size, float flux_max, rsm_compact_view *cv)
 {
     const float du = (v->r - v->l) / (float)size, dv = (v->t - v->b) / (float)size;
@@ -133,9 +136,7 @@ static void compact_constants(const rsm_view *v, int size, float flux_max, rsm_c
     }
     cv->ortho = v->ortho;
     cv->r2_base = fabsf(du * dv) * RSM_INV_PI;
-    int e = 0;
-    if (flux_max > 0.0f && isfinite(flux_max)) frexpf(flux_max, &e); /* flux_max < 2^e */
-    cv->flux_scale = ldexpf(1.0f, e - 15 < -126 ? -126 : e - 15);
+    cv->flux_scale = flux_max > 0.0f && isfinite(flux_max) ? fmaxf(flux_max / 32768.0f, FLT_MIN) : 1.0f;
 }
 
 typedef struct compact_job {

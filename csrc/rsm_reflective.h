@@ -33,7 +33,7 @@ typedef struct rsm_ctexel {
    P = c0 + tx c1 + ty c2 + t (d0 + tx d1 + ty d2) (c1, c2 zero for a perspective map, d1, d2
    for an orthographic one; the half-texel offset to its centre is folded into c0 and d0);
    its flux is flux_scale times the stored, and r2 = r2_base * stored * (ortho ? 1 : t^2).
-   flux_scale is a power of two, so the scaling itself rounds nothing. */
+   flux_scale is the map's largest flux over 2^15 (rsm_reflective.c: compact_constants). */
 typedef struct rsm_compact_view {
     float c0[3], c1[3], c2[3], d0[3], d1[3], d2[3];
     float flux_scale, r2_base;

@@ -446,10 +446,11 @@ static void test_gather_paths_agree(void)
 }
 
 /* Light powers from 1e-15 to 1e20 W (the largest the core takes) give the same image scaled:
-   each map's flux is scaled by a power of two into half's range before it is rounded (65504
-   is half's largest), so no texel overflows or flushes to zero, and the images agree to the
-   half's rounding: each texel's flux rounds differently at each scale, by at most 2^-11
-   between the two (so 1e-3 of a value is the bound), and float's. */
+   each map's flux is scaled by its largest into half's range before it is rounded (65504 is
+   half's largest), so no texel overflows or flushes to zero, and a light k times as bright
+   stores the same halves but where a float rounding moves one across a half's rounding
+   boundary (by 2^-11 of that texel). Bound: 1e-4 of a value (as tests/test_core_stability.py
+   asks of the whole image); measured 5e-7. */
 static void test_extreme_flux(void)
 {
     tu_scene s;
@@ -490,14 +491,14 @@ static void test_extreme_flux(void)
                         CHECK(isfinite(b));
                         sum_ref += a;
                         sum += b;
-                        far += fabs(a - b) > 1e-3 * fabs(a) + 1e-7;
+                        far += fabs(a - b) > 1e-4 * fabs(a) + 1e-7;
                         worst = fmax(worst, fabs(a - b) / fmax(fabs(a), 1e-7));
                         n++;
                     }
             printf("     power x %g: largest relative difference %.2e\n", factors[f], worst);
-            CHECK_MSG(sum_ref > 0 && fabs(sum - sum_ref) <= 1e-3 * sum_ref,
+            CHECK_MSG(sum_ref > 0 && fabs(sum - sum_ref) <= 1e-4 * sum_ref,
                       "power x %g: indirect sum / factor %g, unscaled %g", factors[f], sum, sum_ref);
-            CHECK_MSG(far == 0, "power x %g: %lld of %lld indirect values off by more than 0.1 %%",
+            CHECK_MSG(far == 0, "power x %g: %lld of %lld indirect values off by more than 1e-4",
                       factors[f], (long long)far, (long long)n);
         }
         tu_image_free(&im);
