@@ -430,6 +430,18 @@ static v3 gather_samples_portable(const sample_set *set, sink out, float *sum_sq
 #define AVX512_TARGET __attribute__((target("avx512f,avx512bw,fma,f16c")))
 #define AVX512_INLINE static inline __attribute__((always_inline)) AVX512_TARGET
 
+/* 16 samples' r, g, b as 48 interleaved floats, three vectors: lane e of vector o is channel
+   (16 o + e) % 3 of sample (16 o + e) / 3. INTERLEAVE_RG[o] merges r (lanes 0-15) and g (16-31)
+   for it, INTERLEAVE_B[o] then puts b (16-31) in the blue lanes. */
+static const int32_t INTERLEAVE_RG[3][16] __attribute__((aligned(64))) = {
+    {0, 16, 16, 1, 17, 17, 2, 18, 18, 3, 19, 19, 4, 20, 20, 5},
+    {21, 21, 6, 22, 22, 7, 23, 23, 8, 24, 24, 9, 25, 25, 10, 26},
+    {26, 11, 27, 27, 12, 28, 28, 13, 29, 29, 14, 30, 30, 15, 31, 31}};
+static const int32_t INTERLEAVE_B[3][16] __attribute__((aligned(64))) = {
+    {0, 1, 16, 3, 4, 17, 6, 7, 18, 9, 10, 19, 12, 13, 20, 15},
+    {0, 21, 2, 3, 22, 5, 6, 23, 8, 9, 24, 11, 12, 25, 14, 15},
+    {26, 1, 2, 27, 4, 5, 28, 7, 8, 29, 10, 11, 30, 13, 14, 31}};
+
 /* What the AVX-512 path's passes share: the sample set's numbers, each in all 16 lanes. */
 typedef struct lanes16 {
     __m512 u1, inv_n, rot_s, rot_c, s, t, R, scale, r0, L, uniform, paper, not_paper;
@@ -585,18 +597,11 @@ AVX512_INLINE void unpack_block(const sample_set *set, const packed_chunk *c, in
     const __m512 eb = _mm512_maskz_expand_ps(in, _mm512_loadu_ps(rgb[2] + at));
     const __m512i idx = _mm512_maskz_expand_epi32(in, _mm512_loadu_si512(c->idx + at));
     _mm512_mask_storeu_ps(out.lum + k0, live, _mm512_add_ps(_mm512_add_ps(er, eg), eb));
-    /* r g b interleaved: output vector o's lane e is channel (16 o + e) % 3 of sample
-       (16 o + e) / 3, r and g merged by one permute, then b by another. */
+    /* r g b interleaved (INTERLEAVE_RG, INTERLEAVE_B). */
     float *dst = out.c + 3 * (size_t)k0;
     for (int o = 0; o < 3; o++) {
-        int rg_i[16], b_i[16];
-        for (int e = 0; e < 16; e++) {
-            const int p = 16 * o + e, j = p / 3, ch = p % 3;
-            rg_i[e] = ch == 0 ? j : 16 + j;
-            b_i[e] = ch == 2 ? 16 + j : e;
-        }
-        const __m512 rg = _mm512_permutex2var_ps(er, _mm512_loadu_si512(rg_i), eg);
-        const __m512 all = _mm512_permutex2var_ps(rg, _mm512_loadu_si512(b_i), eb);
+        const __m512 rg = _mm512_permutex2var_ps(er, _mm512_load_si512(INTERLEAVE_RG[o]), eg);
+        const __m512 all = _mm512_permutex2var_ps(rg, _mm512_load_si512(INTERLEAVE_B[o]), eb);
         const int left = 3 * m_n - 16 * o;
         const __mmask16 keep = (__mmask16)(left >= 16 ? 0xffffu : left > 0 ? (1u << left) - 1u : 0u);
         _mm512_mask_storeu_ps(dst + 16 * o, keep, all);
