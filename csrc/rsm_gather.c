@@ -974,33 +974,37 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
                 run += block;
                 continue;
             }
-            const int j1 = m - b * RSM_RESAMPLE_BLOCK < RSM_RESAMPLE_BLOCK ? m : (b + 1) * RSM_RESAMPLE_BLOCK;
-            for (int j = b * RSM_RESAMPLE_BLOCK; j < j1 && drawn < K; j++) {
-                const float lum = sample_lum(sc, j);
-                if (!(lum > 0.0f)) continue;
-                last = j;
-                run += lum;
+            /* The block's running sums first (in order, as the walk adds them: adding a
+               sample that adds nothing changes no sum), then straight to each sample a point
+               falls in: no branch on each sample's light. */
+            const int j0 = b * RSM_RESAMPLE_BLOCK;
+            const int len = m - j0 < RSM_RESAMPLE_BLOCK ? m - j0 : RSM_RESAMPLE_BLOCK;
+            float upto[RSM_RESAMPLE_BLOCK];
+            for (int i = 0; i < len; i++) {
+                run += sample_lum(sc, j0 + i);
+                upto[i] = run;
+            }
+            for (int i = 0; drawn < K && target < run; i++) {
+                while (!(target < upto[i])) i++; /* the first whose sum passes the point */
                 int draws = 0;
-                while (drawn < K && target < run) {
+                while (drawn < K && target < upto[i]) {
                     draws++;
                     drawn++;
                     target += step;
                 }
-                if (draws == 0) continue;
-                sc->pick[n_pick] = j;
-                sc->pick_w[n_pick] = (float)draws * step / lum;
+                sc->pick[n_pick] = j0 + i;
+                sc->pick_w[n_pick] = (float)draws * step / sample_lum(sc, j0 + i);
                 n_pick++;
             }
         }
         /* The running sum may end a rounding short of C: the draws left over are the last
            sample's that adds light. */
-        if (drawn < K) {
-            for (int j = m - 1; j > last; j--)
+        if (drawn < K)
+            for (int j = m - 1; j >= 0; j--)
                 if (sample_lum(sc, j) > 0.0f) {
                     last = j;
                     break;
                 }
-        }
         if (drawn < K && last >= 0) {
             const float lum = sample_lum(sc, last);
             if (n_pick == 0 || sc->pick[n_pick - 1] != last) {
