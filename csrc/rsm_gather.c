@@ -706,6 +706,12 @@ AVX512_INLINE v3 gather16(const sample_set *set, sink out, float *sum_sq, const 
                            r_first, next);
                 r_first *= log_step8;
             }
+            /* The last block of 16 that eval_packed reads runs past the packed samples: zeros
+               there, not what an earlier chunk left (or nothing written at all). */
+            _mm512_storeu_si512(next->idx + next->packed, _mm512_setzero_si512());
+            _mm512_storeu_si512(next->tx + next->packed, _mm512_setzero_si512());
+            _mm512_storeu_si512(next->ty + next->packed, _mm512_setzero_si512());
+            _mm512_storeu_ps(next->w + next->packed, _mm512_setzero_ps());
             if (ci == 0)
                 for (int j = 0; j < next->packed; j++)
                     _mm_prefetch((const char *)(set->ct + next->idx[j]), _MM_HINT_T0);
