@@ -67,7 +67,8 @@ void rsm_gather_scratch_free(rsm_ctx *ctx, rsm_gather_scratch *first);
 
 /* The sampled gather's implementations: AVX-512 (16 samples at a time, FMA, F16C) where the
    CPU has it, else the portable one (written for the compiler to vectorize, cloned for AVX2).
-   They agree to a few float roundings per sample (tests/c/test_gather.c). */
+   They agree to a few float roundings per sample (tests/c/test_render.c,
+   test_gather_paths_agree). */
 enum { RSM_GATHER_PATH_AUTO = 0, RSM_GATHER_PATH_PORTABLE = 1, RSM_GATHER_PATH_AVX512 = 2 };
 #if defined(__GNUC__) && defined(__x86_64__)
 #define RSM_GATHER_AVX512 1

@@ -18,10 +18,11 @@ typedef struct rsm_texel {
 
 /* The same texel as the sampled gather reads it, 16 bytes (four to a cache line, so a map of
    512^2 is 4 MiB rather than 8): the position as its depth along the ray through the texel's
-   centre (rsm_compact_view: exact but for float rounding, since the map's surface point is
-   taken at the texel centre), the normal as in rsm_texel, and the flux and radius in half
-   precision (IEEE binary16, relative rounding error at most 2^-11), each scaled per map so
-   that no value overflows (rsm_compact_view). */
+   centre (rsm_compact_view; the record's point, rasterized at the texel centre, lies within
+   0.6 % of a texel radius of that ray, measured on the C tests' 32^2 maps, 0.07 % on 512^2),
+   the normal as in rsm_texel, and the flux and radius in half precision (IEEE binary16,
+   relative rounding error at most 2^-11), each scaled per map so that no value overflows
+   (rsm_compact_view). */
 typedef struct rsm_ctexel {
     float depth;           /* dot(O - x_p, z) of the view's frame: x_p = rsm_compact_view's P */
     uint32_t n_oct;        /* as rsm_texel's */

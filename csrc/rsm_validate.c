@@ -67,11 +67,12 @@ static memory_parts memory_estimate(const rsm_settings *s, size_t n_vertices, si
     m.camera += (double)rsm_world_pilot_rows(s->width, s->height) * (RSM_WORLD_GUIDE_CELLS * 8.0 + 16.0) +
                 (RSM_WORLD_GUIDE_CELLS + 7.0 * RSM_WORLD_GUIDE_G + 1.0) * 4.0;
     /* Per light face: the shadow depth and triangles stay while the RSMs are made (RSM texels
-       are 32 bytes), and the largest face's visibility buffer is alive while it renders. */
+       are a 32-byte record and a 16-byte compact copy), and the largest face's visibility
+       buffer is alive while it renders. */
     const double sm = (double)s->shadow_map_size * (double)s->shadow_map_size;
     const double rm = (double)s->map_size * (double)s->map_size;
     double per_face = sm * 9.0; /* depth, triangle and the thin-occluder flags */
-    if (s->indirect) per_face += rm * 32.0;
+    if (s->indirect) per_face += rm * 48.0;
     m.maps = (double)n_light_faces * per_face + (sm > rm ? sm : rm) * 16.0;
     /* The further bounces' points, both sides of each (rsm_bounces.c): the side, two fluxes,
        two gather records and their arrays (rsm_points), and room for it in each thread's
