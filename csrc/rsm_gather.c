@@ -184,8 +184,12 @@ enum { PREFETCH_CHUNK = 128 };
    the window, packed (texel index, texel coordinates, weight), and where each block of 16
    samples' packed ones start (off) and which of its lanes they were (in). */
 typedef struct packed_chunk {
-    int32_t idx[PREFETCH_CHUNK + 16], tx[PREFETCH_CHUNK + 16], ty[PREFETCH_CHUNK + 16];
-    float w[PREFETCH_CHUNK + 16];
+    /* 64-byte aligned as declared: the compiler may use aligned vector moves on them, and
+       AddressSanitizer's relocated frames keep declared alignments only. */
+    int32_t idx[PREFETCH_CHUNK + 16] __attribute__((aligned(64)));
+    int32_t tx[PREFETCH_CHUNK + 16] __attribute__((aligned(64)));
+    int32_t ty[PREFETCH_CHUNK + 16] __attribute__((aligned(64)));
+    float w[PREFETCH_CHUNK + 16] __attribute__((aligned(64)));
     uint16_t in[PREFETCH_CHUNK / 16];
     int off[PREFETCH_CHUNK / 16];
     int packed;
@@ -442,6 +446,13 @@ static const int32_t INTERLEAVE_B[3][16] __attribute__((aligned(64))) = {
     {0, 21, 2, 3, 22, 5, 6, 23, 8, 9, 24, 11, 12, 25, 14, 15},
     {26, 1, 2, 27, 4, 5, 28, 7, 8, 29, 10, 11, 30, 13, 14, 31}};
 
+/* Word j picks fr of texel j (j < 16) or fg of texel j - 16 from the two gathered vectors of
+   8 texels' 4 halves each (texel i's at words 4 i .. 4 i + 3 of the pair); 2 words on, fb and
+   r2. */
+static const int16_t HALF_RG[32] __attribute__((aligned(64))) = {
+    0, 4, 8, 12, 16, 20, 24, 28, 32, 36, 40, 44, 48, 52, 56, 60,
+    1, 5, 9, 13, 17, 21, 25, 29, 33, 37, 41, 45, 49, 53, 57, 61};
+
 /* What the AVX-512 path's passes share: the sample set's numbers, each in all 16 lanes. */
 typedef struct lanes16 {
     __m512 u1, inv_n, rot_s, rot_c, s, t, R, scale, r0, L, uniform, paper, not_paper;
@@ -639,13 +650,16 @@ AVX512_INLINE v3 gather16(const sample_set *set, sink out, float *sum_sq, const 
     const float L = mix ? logf(R / r0) : 0.0f;
     const float log_step = mix ? expf(2.0f * L * inv_n) : 1.0f;
     lanes16 k;
-    float pw[16], p = 1.0f;
-    for (int j = 0; j < 16; j++) {
-        pw[j] = p;
-        if (j & 1) p *= log_step;
+    /* Lane j: log_step^(j / 2), built in registers (a stack array loaded as a vector is given
+       64-byte alignment, which AddressSanitizer's relocated frames do not keep). */
+    float pw[8], p = 1.0f;
+    for (int i = 0; i < 8; i++) {
+        pw[i] = p;
+        p *= log_step;
     }
     const float log_step8 = p; /* a block holds 8 odd samples: its first one's radius advances by this */
-    k.log_pow = _mm512_loadu_ps(pw);
+    k.log_pow = _mm512_setr_ps(pw[0], pw[0], pw[1], pw[1], pw[2], pw[2], pw[3], pw[3], pw[4], pw[4], pw[5],
+                               pw[5], pw[6], pw[6], pw[7], pw[7]);
     k.odd = mix ? (__mmask16)0xaaaau : 0;
     k.u1 = _mm512_set1_ps(set->u1);
     k.inv_n = _mm512_set1_ps(inv_n);
@@ -678,21 +692,16 @@ AVX512_INLINE v3 gather16(const sample_set *set, sink out, float *sum_sq, const 
         k.d2[a] = _mm512_set1_ps(cv->d2[a]);
     }
     k.r2_base = _mm512_set1_ps(cv->r2_base);
-    /* Word j picks fr of texel j (j < 16) or fg of texel j - 16 from the two gathered vectors
-       of 8 texels' 4 halves; 2 words on, fb and r2. */
-    int16_t words[32];
-    for (int j = 0; j < 32; j++) {
-        const int tex = j & 15;
-        words[j] = (int16_t)((tex < 8 ? 4 * tex : 32 + 4 * (tex - 8)) + (j >> 4));
-    }
-    k.half_rg = _mm512_loadu_si512(words);
+    k.half_rg = _mm512_load_si512(HALF_RG);
     k.half_br = _mm512_add_epi16(k.half_rg, _mm512_set1_epi16(2));
     k.even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
     k.odd_i = _mm512_add_epi32(k.even, _mm512_set1_epi32(1));
 
     __m512 acc[4] = {_mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps()};
     packed_chunk chunk[2];
-    float c_r[PREFETCH_CHUNK + 16], c_g[PREFETCH_CHUNK + 16], c_b[PREFETCH_CHUNK + 16];
+    float c_r[PREFETCH_CHUNK + 16] __attribute__((aligned(64)));
+    float c_g[PREFETCH_CHUNK + 16] __attribute__((aligned(64)));
+    float c_b[PREFETCH_CHUNK + 16] __attribute__((aligned(64)));
     float *const rgb[3] = {out.c ? c_r : NULL, c_g, c_b};
     float r_first = mix ? r0 * expf(L * (1.0f + set->u1) * inv_n) : 0.0f;
     const int n_chunks = (n_samples + PREFETCH_CHUNK - 1) / PREFETCH_CHUNK;
