@@ -170,6 +170,16 @@ typedef struct rsm_scene {
                                      sRGB-encoded where the texture says so), each row-major
                                      with row 0 at the bottom (Blender's order) */
     size_t n_texels;
+    /* Optional (NULL: none): material programs (rsm_program.h), compiled by the add-on from a
+       material's shader nodes, and the per-vertex inputs they read. */
+    const int32_t *mat_program;   /* n_materials offsets into program, -1 for none: the albedo
+                                     is mat_albedo x the program's colour */
+    const int32_t *program;       /* n_program_words words of all programs */
+    size_t n_program_words;
+    const float *prog_uvs;        /* n_uv_maps x n_vertices x 2: the UV maps programs read */
+    size_t n_uv_maps;
+    const float *prog_generated;  /* n_vertices x 3: Generated texture coordinates */
+    const float *prog_object;     /* n_vertices x 3: Object texture coordinates */
     const float *lights;          /* n_lights x RSM_LIGHT_STRIDE */
     size_t n_lights;
     rsm_camera camera;

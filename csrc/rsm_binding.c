@@ -10,12 +10,13 @@
 #include <string.h>
 
 #include "rsm.h"
+#include "rsm_program.h"
 
 static PyObject *Cancelled;
 
 typedef struct buffers {
-    Py_buffer views[32];
-    const char *names[32]; /* the key each was taken from */
+    Py_buffer views[48];
+    const char *names[48]; /* the key each was taken from */
     int n;
 } buffers;
 
@@ -421,6 +422,27 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     sc.textures = p;
     if (get_optional_array(scene_d, "tex_pixels", "f", 4, 3, &b, &p, &sc.n_texels) < 0) goto out;
     sc.tex_pixels = p;
+    /* Material programs (rsm_program.h) and their per-vertex inputs. */
+    size_t n_mprog, n_prog_uv, n_gen, n_obj;
+    if (get_optional_array(scene_d, "mat_program", "i", 4, 1, &b, &p, &n_mprog) < 0 ||
+        check_rows("mat_program", n_mprog, "materials", nm_alb) < 0) goto out;
+    sc.mat_program = p;
+    if (get_optional_array(scene_d, "program", "i", 4, 1, &b, &p, &sc.n_program_words) < 0) goto out;
+    sc.program = p;
+    if (get_optional_array(scene_d, "prog_uvs", "f", 4, 2, &b, &p, &n_prog_uv) < 0) goto out;
+    sc.prog_uvs = p;
+    if (n_prog_uv % (nv_pos ? nv_pos : 1) != 0 || (n_prog_uv && !nv_pos)) {
+        PyErr_Format(PyExc_ValueError, "prog_uvs has %zu rows, not a whole number of UV maps of "
+                     "the scene's %zu vertices", n_prog_uv, nv_pos);
+        goto out;
+    }
+    sc.n_uv_maps = nv_pos ? n_prog_uv / nv_pos : 0;
+    if (get_optional_array(scene_d, "prog_generated", "f", 4, 3, &b, &p, &n_gen) < 0 ||
+        check_rows("prog_generated", n_gen, "vertices", nv_pos) < 0) goto out;
+    sc.prog_generated = p;
+    if (get_optional_array(scene_d, "prog_object", "f", 4, 3, &b, &p, &n_obj) < 0 ||
+        check_rows("prog_object", n_obj, "vertices", nv_pos) < 0) goto out;
+    sc.prog_object = p;
     if (get_float_seq(scene_d, "cam_to_world", sc.camera.to_world, 16) < 0) goto out;
     if (get_float_seq(scene_d, "cam_plane", sc.camera.plane, 4) < 0) goto out;
     float clip[2];
@@ -634,7 +656,57 @@ static PyObject *py_sky_preetham_map(PyObject *self, PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* program_fold(code int32, regs float32): runs code that reads no texture or vertex input
+   (rsm_program.h) over the writable register file regs; ValueError names a bad word. */
+static PyObject *py_program_fold(PyObject *self, PyObject *args)
+{
+    (void)self;
+    PyObject *d;
+    if (!PyArg_ParseTuple(args, "O!", &PyDict_Type, &d)) return NULL;
+    buffers b = {0};
+    void *code, *regs;
+    size_t n_code, n_regs;
+    char error[RSM_ERROR_LEN] = "";
+    if (get_array(d, "code", "i", 4, 1, 0, &b, &code, &n_code) < 0 ||
+        get_array(d, "regs", "f", 4, 1, 1, &b, &regs, &n_regs) < 0) {
+        buffers_release(&b);
+        return NULL;
+    }
+    const rsm_status st = rsm_program_fold(code, n_code, regs, n_regs, error);
+    buffers_release(&b);
+    if (st != RSM_OK) return raise_status(st, error);
+    Py_RETURN_NONE;
+}
+
+/* ((name, signature, (enum names...)), ...) of the program's opcodes, in opcode order. */
+static PyObject *program_ops(void)
+{
+    PyObject *ops = PyTuple_New(RSM_OP_COUNT);
+    if (!ops) return NULL;
+    for (int i = 0; i < RSM_OP_COUNT; i++) {
+        const rsm_program_op_info *info = &rsm_program_ops[i];
+        const int n = rsm_program_enum_count(info->enums);
+        PyObject *names = PyTuple_New(n);
+        if (!names) goto fail;
+        for (int k = 0; k < n; k++) {
+            PyObject *name = PyUnicode_FromString(info->enums[k]);
+            if (!name) { Py_DECREF(names); goto fail; }
+            PyTuple_SET_ITEM(names, k, name);
+        }
+        PyObject *row = Py_BuildValue("(ssN)", info->name, info->signature, names);
+        if (!row) goto fail;
+        PyTuple_SET_ITEM(ops, i, row);
+    }
+    return ops;
+fail:
+    Py_DECREF(ops);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
+    {"program_fold", py_program_fold, METH_VARARGS,
+     "program_fold({'code': int32 array, 'regs': float32 array}): runs material-program code "
+     "that reads no texture or vertex input over regs, in place (csrc/rsm_program.h)."},
     {"available_memory", py_available_memory, METH_NOARGS,
      "available_memory() -> bytes this process can still allocate (MemAvailable and its memory "
      "cgroups' room, less a margin); 0 when unknown."},
@@ -687,6 +759,11 @@ PyMODINIT_FUNC PyInit__core(void)
     if (PyModule_AddIntConstant(m, "LIGHT_STRIDE", RSM_LIGHT_STRIDE) < 0) goto fail;
     if (PyModule_AddIntConstant(m, "TEXTURE_STRIDE", RSM_TEXTURE_STRIDE) < 0) goto fail;
     if (PyModule_AddIntConstant(m, "BSDF_STRIDE", RSM_BSDF_STRIDE) < 0) goto fail;
+    PyObject *ops = program_ops();
+    if (!ops || PyModule_AddObject(m, "PROGRAM_OPS", ops) < 0) goto fail;
+    if (PyModule_AddIntConstant(m, "PROGRAM_HEADER", RSM_PROGRAM_HEADER) < 0 ||
+        PyModule_AddIntConstant(m, "PROGRAM_TABLE", RSM_PROGRAM_TABLE) < 0 ||
+        PyModule_AddIntConstant(m, "PROGRAM_MAX_REGS", RSM_PROGRAM_MAX_REGS) < 0) goto fail;
     return m;
 fail:
     Py_DECREF(m);

@@ -8,6 +8,8 @@
 
 #include <math.h>
 
+#include "rsm_program.h"
+
 /* Texel (i, j) of texture row `tex`, or black when a CLIP texture is read outside. */
 static v3 texel(const rsm_scene *sc, const int32_t *tex, int i, int j)
 {
@@ -104,10 +106,20 @@ float rsm_material_albedo_max(const rsm_scene *sc, size_t m)
     return v3_max3(v3_load(sc->mat_albedo + 3 * m));
 }
 
+/* The albedo of a material with a program: its albedo x the program's colour (in [0, 1]). */
+static v3 program_albedo(const rsm_scene *sc, size_t m, v3 rho, int32_t tri, float b1, float b2)
+{
+    const rsm_point_inputs in = {tri, b1, b2};
+    rsm_program_out out;
+    rsm_program_eval(sc, m, &in, &out);
+    return v3_hadamard(rho, out.color);
+}
+
 v3 rsm_albedo_at(const rsm_scene *sc, int32_t tri, float b1, float b2)
 {
     const size_t m = (size_t)sc->tri_material[tri];
     v3 rho = v3_load(sc->mat_albedo + 3 * m);
+    if (sc->mat_program && sc->mat_program[m] >= 0) return program_albedo(sc, m, rho, tri, b1, b2);
     const int t = sc->mat_texture ? sc->mat_texture[m] : -1;
     const int vcol = sc->mat_flags && (sc->mat_flags[m] & RSM_MAT_VERTEX_COLOR);
     if (t < 0 && !vcol) return rho;

@@ -15,19 +15,22 @@ v3 rsm_texture_sample(const rsm_scene *scene, int t, float u, float v);
 /* Diffuse albedo of triangle `tri` at barycentric weights (b1, b2) of its 2nd and 3rd vertex. */
 v3 rsm_albedo_at(const rsm_scene *scene, int32_t tri, float b1, float b2);
 
-/* Whether material m reads a texture or the vertex colours (else its albedo is constant). */
+/* Whether material m reads a texture, the vertex colours or a program (else its albedo is
+   constant). */
 static inline int rsm_material_has_varying_albedo(const rsm_scene *scene, size_t m)
 {
     return (scene->mat_texture && scene->mat_texture[m] >= 0) ||
-           (scene->mat_flags && (scene->mat_flags[m] & RSM_MAT_VERTEX_COLOR));
+           (scene->mat_flags && (scene->mat_flags[m] & RSM_MAT_VERTEX_COLOR)) ||
+           (scene->mat_program && scene->mat_program[m] >= 0);
 }
 
 /* Whether any material reads a texture or the vertex colours (else the albedo is constant per
    material and rsm_albedo_at is just mat_albedo). */
 int rsm_scene_has_varying_albedo(const rsm_scene *scene);
 
-/* Largest value any channel of rsm_albedo_at can take for material m (texture and vertex
-   colours are in [0, 1], so at most the material's albedo; an upper bound of the bounce). */
+/* Largest value any channel of rsm_albedo_at can take for material m (texture, vertex colours
+   and a program's colour are in [0, 1], so at most the material's albedo; an upper bound of
+   the bounce). */
 float rsm_material_albedo_max(const rsm_scene *scene, size_t m);
 
 #endif

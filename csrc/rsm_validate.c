@@ -8,6 +8,7 @@
 #include <string.h>
 
 #include "rsm_context.h"
+#include "rsm_program.h"
 #include "rsm_rays.h"
 #include "rsm_world.h"
 
@@ -225,6 +226,140 @@ static const char *const TEXTURE_COLUMN_NAMES[] = {
 #undef RSM_X_NAME
 };
 
+/* Code of one program (n_code words over n_regs registers), as rsm_program.h spells it: every
+   opcode known, every operand in range, the per-vertex inputs it reads present. `where`
+   names the program in the message ("material 3"); word indices count from the code's start. */
+rsm_status rsm_program_check_code(const rsm_scene *sc, const int32_t *code, size_t n_code,
+                                  int32_t n_regs, const char *where, char *error)
+{
+    size_t pc = 0;
+    while (pc < n_code) {
+        const int32_t op = code[pc];
+        if (op < 0 || op >= RSM_OP_COUNT)
+            return fail(error, "%s: word %zu of its code is opcode %d, not one in [0, %d)", where, pc,
+                        (int)op, RSM_OP_COUNT);
+        const rsm_program_op_info *info = &rsm_program_ops[op];
+        size_t at = pc + 1;
+        for (const char *s = info->signature; *s; s++) {
+            const size_t width = (size_t)rsm_program_operand_words(*s);
+            if (at + width > n_code)
+                return fail(error, "%s: its %s at word %zu runs past the end of its %zu words of code",
+                            where, info->name, pc, n_code);
+            const int32_t w = code[at];
+            const int wide = *s == 'V' || *s == 'v';
+            switch (*s) {
+            case 'F': case 'f': case 'V': case 'v':
+                if (w < 0 || w + (wide ? 3 : 1) > n_regs)
+                    return fail(error, "%s: word %zu (%s operand) is register %d, outside its %d "
+                                "registers", where, at, info->name, (int)w, (int)n_regs);
+                break;
+            case 'e': {
+                const int n = rsm_program_enum_count(info->enums);
+                if (w < 0 || w >= n)
+                    return fail(error, "%s: word %zu (%s operand) is %d, not one of its %d kinds",
+                                where, at, info->name, (int)w, n);
+                break;
+            }
+            case 'b':
+                if (w != 0 && w != 1)
+                    return fail(error, "%s: word %zu (%s flag) is %d, not 0 or 1", where, at,
+                                info->name, (int)w);
+                break;
+            case 't':
+                if (w < 0 || (size_t)w >= (sc ? sc->n_textures : 0))
+                    return fail(error, "%s: word %zu (%s) is texture %d, not one of the scene's %zu",
+                                where, at, info->name, (int)w, sc ? sc->n_textures : 0);
+                break;
+            case 'u':
+                if (w < 0 || (size_t)w >= (sc ? sc->n_uv_maps : 0))
+                    return fail(error, "%s: word %zu (%s) is UV map %d, not one of the scene's %zu "
+                                "(prog_uvs)", where, at, info->name, (int)w, sc ? sc->n_uv_maps : 0);
+                break;
+            default: /* 'k', 'T': finite floats */
+                for (size_t k = 0; k < width; k++) {
+                    float f;
+                    memcpy(&f, &code[at + k], sizeof f);
+                    if (!isfinite(f))
+                        return fail(error, "%s: word %zu (%s constant) is not a finite float", where,
+                                    at + k, info->name);
+                }
+                break;
+            }
+            at += width;
+        }
+        const int needs_vertices = sc && sc->n_vertices > 0;
+        if ((op == RSM_OP_GENERATED && (!sc || (needs_vertices && !sc->prog_generated))) ||
+            (op == RSM_OP_OBJECT && (!sc || (needs_vertices && !sc->prog_object))) ||
+            (op == RSM_OP_ATTRIBUTE && (!sc || (needs_vertices && !sc->colors))) ||
+            (op == RSM_OP_UV && !sc))
+            return fail(error, "%s: its %s at word %zu reads a per-vertex input the scene does not "
+                        "have (prog_generated, prog_object or colors)", where, info->name, pc);
+        pc = at;
+    }
+    return RSM_OK;
+}
+
+/* Every material's program: its header, its constants, its outputs and its code. */
+static rsm_status validate_programs(const rsm_scene *sc, char *error)
+{
+    if (!sc->mat_program) return RSM_OK;
+    if (sc->n_program_words > RSM_MAX_ELEMENTS || sc->n_uv_maps > 64)
+        return fail(error, "the scene has %zu program words and %zu UV maps: over the limit of %d "
+                    "words and 64 maps", sc->n_program_words, sc->n_uv_maps, RSM_MAX_ELEMENTS);
+    if ((sc->n_program_words && !sc->program) || (sc->n_uv_maps && !sc->prog_uvs))
+        return fail(error, "a program array with a nonzero count is missing (NULL)");
+    for (size_t i = 0; i < sc->n_uv_maps * sc->n_vertices * 2; i++)
+        if (!(fabsf(sc->prog_uvs[i]) <= 1e30f))
+            return fail(error, "prog_uvs[%zu] = %g is not finite", i, sc->prog_uvs[i]);
+    const float *coords[2] = {sc->prog_generated, sc->prog_object};
+    const char *names[2] = {"prog_generated", "prog_object"};
+    for (int c = 0; c < 2; c++)
+        for (size_t i = 0; coords[c] && i < sc->n_vertices * 3; i++)
+            if (!(fabsf(coords[c][i]) <= 1e30f))
+                return fail(error, "%s[%zu] = %g is not finite", names[c], i, coords[c][i]);
+    for (size_t m = 0; m < sc->n_materials; m++) {
+        const int32_t off = sc->mat_program[m];
+        if (off == -1) continue;
+        char where[64];
+        snprintf(where, sizeof where, "material %zu's program", m);
+        if (off < 0 || (size_t)off + RSM_PROGRAM_HEADER > sc->n_program_words)
+            return fail(error, "mat_program[%zu] = %d is not -1 or the start of a program in the "
+                        "%zu words of program", m, (int)off, sc->n_program_words);
+        const int32_t *p = sc->program + off;
+        const int32_t n_regs = p[0], n_consts = p[1], n_code = p[2];
+        if (n_regs < 1 || n_regs > RSM_PROGRAM_MAX_REGS)
+            return fail(error, "%s: word 0 (registers) is %d, not in [1, %d]", where, (int)n_regs,
+                        RSM_PROGRAM_MAX_REGS);
+        if (n_consts < 0 || n_consts > n_regs || n_code < 0)
+            return fail(error, "%s: words 1-2 (%d constants, %d words of code) are out of range", where,
+                        (int)n_consts, (int)n_code);
+        const size_t end = (size_t)off + RSM_PROGRAM_HEADER + 2 * (size_t)n_consts + (size_t)n_code;
+        if (end > sc->n_program_words)
+            return fail(error, "%s reaches word %zu, past the %zu words of program", where, end,
+                        sc->n_program_words);
+        static const char *const outs[3] = {"colour", "alpha", "normal colour"};
+        for (int k = 0; k < 3; k++) {
+            const int32_t o = p[3 + k], width = k == 1 ? 1 : 3;
+            if (o < -1 || (o >= 0 && o + width > n_regs))
+                return fail(error, "%s: word %d (its %s output) is register %d, outside its %d "
+                            "registers", where, 3 + k, outs[k], (int)o, (int)n_regs);
+        }
+        const int32_t *consts = p + RSM_PROGRAM_HEADER;
+        for (int32_t i = 0; i < n_consts; i++) {
+            float f;
+            memcpy(&f, &consts[2 * i + 1], sizeof f);
+            if (consts[2 * i] < 0 || consts[2 * i] >= n_regs || !isfinite(f))
+                return fail(error, "%s: constant %d (words %d-%d) is register %d = %g: a register "
+                            "outside its %d or not finite", where, (int)i, RSM_PROGRAM_HEADER + 2 * (int)i,
+                            RSM_PROGRAM_HEADER + 2 * (int)i + 1, (int)consts[2 * i], (double)f, (int)n_regs);
+        }
+        const rsm_status st = rsm_program_check_code(sc, consts + 2 * n_consts, (size_t)n_code, n_regs,
+                                                     where, error);
+        if (st != RSM_OK) return st;
+    }
+    return RSM_OK;
+}
+
 /* UVs, vertex colours, textures and the per-material texture indices and flags. */
 static rsm_status validate_surface_data(const rsm_scene *sc, char *error)
 {
@@ -294,6 +429,8 @@ static rsm_status validate_surface_data(const rsm_scene *sc, char *error)
             }
         }
     }
+    const rsm_status programs = validate_programs(sc, error);
+    if (programs != RSM_OK) return programs;
     if (need_uvs && sc->n_vertices && !sc->uvs)
         return fail(error, "a material has a texture but the scene has no uvs");
     if (need_colors && sc->n_vertices && !sc->colors)

@@ -11,6 +11,10 @@
 #define RSM_MAX_COORD 1e8f /* m: beyond it float positions are spaced 8 m apart */
 
 rsm_status rsm_validate_scene(const rsm_scene *scene, char *error);
+/* One program's code (rsm_program.h): every opcode and operand in range for n_regs registers
+   and the scene's textures and per-vertex inputs (sc may be NULL: none). */
+rsm_status rsm_program_check_code(const rsm_scene *sc, const int32_t *code, size_t n_code,
+                                  int32_t n_regs, const char *where, char *error);
 rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_t n_triangles,
                                  size_t n_texels, size_t n_light_faces, char *error);
 
