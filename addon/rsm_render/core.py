@@ -40,6 +40,12 @@ Scene dict (arrays are converted to the dtypes below, C-contiguous):
                                   texels are sRGB-encoded); rows from texture_row
     tex_pixels    float32 (P, 3)  RGB texels in [0, 1] of all textures, each image row-major,
                                   row 0 at the bottom (Blender's image order)
+    mat_program   int32   (M,)    offset of each material's program in `program`, -1 for
+                                  none: the albedo is mat_albedo times the program's colour
+    program       int32   (W,)    the programs' words (csrc/rsm_program.h; compiled from the
+                                  shader nodes by shader_program.py)
+    prog_uvs      float32 (K, V, 2) the UV maps programs read (their UV opcode's index)
+    prog_generated, prog_object  float32 (V, 3)  Generated and Object texture coordinates
     camera        dict: to_world float (4, 4) camera-to-world matrix, ortho bool,
                   plane (left, right, bottom, top) of the image plane at distance 1 for a
                   perspective camera (shift and sensor fit included) or in metres for an
@@ -75,6 +81,11 @@ SPEC_NONE, SPEC_PRINCIPLED_3, SPEC_PRINCIPLED_4, SPEC_GLOSSY_3, SPEC_GLOSSY_4 = 
 BSDF_COLUMNS = ("model", "roughness", "spec_model", "spec_weight", "metallic", "specular", "ior",
                 "tint_r", "tint_g", "tint_b", "multiscatter")
 assert len(BSDF_COLUMNS) == _core.BSDF_STRIDE
+
+# Material programs (csrc/rsm_program.h): (name, operand signature, enum names) per opcode.
+PROGRAM_OPS = tuple(_core.PROGRAM_OPS)
+PROGRAM_HEADER, PROGRAM_TABLE = _core.PROGRAM_HEADER, _core.PROGRAM_TABLE
+PROGRAM_MAX_REGS = _core.PROGRAM_MAX_REGS
 
 # Column names of the lights array, in the C core's order (one source of truth: csrc/rsm.h).
 LIGHT_COLUMNS = tuple(_core.LIGHT_COLUMNS)
@@ -230,6 +241,11 @@ def pack_scene(scene):
         "mat_bsdf": _optional(scene, "mat_bsdf", np.float32, (len(BSDF_COLUMNS),)),
         "textures": _optional(scene, "textures", np.int32, (len(TEXTURE_COLUMNS),)),
         "tex_pixels": _optional(scene, "tex_pixels", np.float32, (3,)),
+        "mat_program": _optional(scene, "mat_program", np.int32, ()),
+        "program": _optional(scene, "program", np.int32, ()),
+        "prog_uvs": _prog_uvs(scene),
+        "prog_generated": _optional(scene, "prog_generated", np.float32, (3,)),
+        "prog_object": _optional(scene, "prog_object", np.float32, (3,)),
         "positions": _as(scene["positions"], np.float32, (3,), "positions"),
         "normals": _as(scene["normals"], np.float32, (3,), "normals"),
         "triangles": _as(scene["triangles"], np.uint32, (3,), "triangles"),
@@ -250,6 +266,20 @@ def pack_scene(scene):
                                       dtype=np.float32).reshape(3),
         **_world_map(scene),
     }
+
+
+def _prog_uvs(scene):
+    """prog_uvs (K, V, 2) -> the binding's (K * V, 2) rows, or None."""
+    value = scene.get("prog_uvs")
+    if value is None:
+        return None
+    return _as(np.asarray(value, dtype=np.float32).reshape(-1, 2), np.float32, (2,), "prog_uvs")
+
+
+def program_fold(code, regs):
+    """Runs material-program code that reads no texture or vertex input (csrc/rsm_program.h)
+    over the float32 register file regs, in place; ValueError names a bad word."""
+    _core.program_fold({"code": np.ascontiguousarray(code, dtype=np.int32), "regs": regs})
 
 
 def _world_map(scene):

@@ -13,7 +13,7 @@ import bpy
 import mathutils
 import numpy as np
 
-from . import core, props
+from . import core, props, shader_program
 
 
 class ExportError(Exception):
@@ -94,6 +94,8 @@ def export_scene(depsgraph, warn, camera=None, test_break=None):
     positions, normals, tri_material, uvs, colors = geometry.finish()
     mat_albedo, mat_emission = materials.arrays()
     return {
+        **geometry.program_inputs(),
+        **materials.program_arrays(),
         "positions": positions,
         "normals": normals,
         "triangles": np.arange(len(positions), dtype=np.uint32).reshape(-1, 3),
@@ -164,12 +166,29 @@ def _read_uvs(mesh, tri_loops):
     layer = next((layer for layer in mesh.uv_layers if layer.active_render), None)
     if layer is None:
         return None
+    return _read_uv_layer(mesh, layer, tri_loops)
+
+
+def _read_uv_layer(mesh, layer, tri_loops):
     uv = _attribute_array(mesh, layer.name, "vector", 2, len(mesh.loops)) if _MESH_ATTRIBUTES \
         else None
     if uv is None:
         uv = np.empty(len(mesh.loops) * 2, dtype=np.float32)
         layer.data.foreach_get("uv", uv)
     return uv.reshape(-1, 2)[tri_loops]
+
+
+def _read_program_inputs(mesh, tri_loops, uvs):
+    """What material programs may read of a mesh besides the active render UV map (uvs):
+    {UV map name: (3T, 2) float32} of its other UV maps, and its texture space (location,
+    size) for Generated coordinates, with Blender's 1 for a flat side."""
+    maps = {'': uvs} if uvs is not None else {}
+    for layer in mesh.uv_layers:
+        maps[layer.name] = uvs if layer.active_render and uvs is not None else \
+            _read_uv_layer(mesh, layer, tri_loops)
+    location = np.array(getattr(mesh, "texspace_location", (0.0, 0.0, 0.0)), dtype=np.float64)
+    size = np.array(getattr(mesh, "texspace_size", (1.0, 1.0, 1.0)), dtype=np.float64)
+    return maps, (location, np.where(size != 0.0, size, 1.0))
 
 
 def _read_colors(mesh, tri_vertices, tri_loops):
@@ -197,7 +216,8 @@ def read_mesh(mesh):
 
     Returns (co (V, 3) float32 vertex positions, tri_vertices (3T,) and tri_loops (3T,) uint32:
     each triangle corner's vertex and face corner, corner_normals (L, 3) float32,
-    material_index (T,) int32, uvs (3T, 2) float32 or None, colors {name: (3T, 3) float32}) or
+    material_index (T,) int32, uvs (3T, 2) float32 or None, colors {name: (3T, 3) float32},
+    the mesh's inputs of material programs (_read_program_inputs)) or
     None for a mesh without faces. Normals are Blender's corner normals, which already are the
     face normal on flat faces and honour sharp edges, auto smooth and custom normals. UVs are
     the active render UV map's; colours every colour attribute's (see _read_colors). Indices are
@@ -234,9 +254,10 @@ def read_mesh(mesh):
     else:
         mesh.calc_normals_split()
         mesh.loops.foreach_get("normal", corner_normals)
+    uvs = _read_uvs(mesh, tri_loops)
     return (co.reshape(-1, 3), tri_vertices, tri_loops, corner_normals.reshape(-1, 3),
-            material_index, _read_uvs(mesh, tri_loops),
-            _read_colors(mesh, tri_vertices, tri_loops))
+            material_index, uvs, _read_colors(mesh, tri_vertices, tri_loops),
+            _read_program_inputs(mesh, tri_loops, uvs))
 
 
 def transform_points(matrices, points):
@@ -275,6 +296,7 @@ class _Mesh(NamedTuple):
     used_slots: np.ndarray
     uvs: object
     colors: dict
+    program_inputs: tuple  # ({UV map name: (3T, 2)}, (texture space location, size))
 
 
 class _GeometryBuilder:
@@ -314,9 +336,10 @@ class _GeometryBuilder:
                 ob.to_mesh_clear()
         if mesh_data is None:
             return None
-        co, tri_vertices, tri_loops, corner_normals, material_index, uvs, colors = mesh_data
+        co, tri_vertices, tri_loops, corner_normals, material_index, uvs, colors, inputs = \
+            mesh_data
         return _Mesh(co, tri_vertices, tri_loops, corner_normals, material_index,
-                     np.unique(material_index), uvs, colors)
+                     np.unique(material_index), uvs, colors, inputs)
 
     def add(self, ob, matrix_world, flags=0):
         key = self._mesh_key(ob)
@@ -399,6 +422,7 @@ class _GeometryBuilder:
                     colors[start:end] = np.clip(np.tile(corner_colors, (len(matrices), 1)),
                                                 0.0, 1.0)
             start = end
+        self._program_arrays = self._program_inputs(n_corners)
         if uvs is not None and not np.isfinite(uvs).all():
             self.warn("Some UV coordinates are not finite (NaN or infinite); they read UV (0, 0)")
             uvs[~np.isfinite(uvs)] = 0.0
@@ -407,6 +431,53 @@ class _GeometryBuilder:
                       "black")
             colors[~np.isfinite(colors)] = 0.0
         return positions, normals, tri_material, uvs, colors
+
+
+    def _program_inputs(self, n_corners):
+        """The per-corner inputs material programs read, in the groups' order (as finish()
+        writes the corners): {"prog_uvs": (K, V, 2), "prog_generated", "prog_object": (V, 3)},
+        each only when some program reads it (a scene without programs gets none)."""
+        names = self.materials.uv_names
+        programs = [p for p in self.materials.program if p is not None]
+        out = {}
+        if not programs:
+            return out
+        generated = any(p.uses_generated for p in programs)
+        obj = any(p.uses_object for p in programs)
+        prog_uvs = np.zeros((len(names), n_corners, 2), np.float32) if names else None
+        gen = np.zeros((n_corners, 3), np.float32) if generated else None
+        obc = np.zeros((n_corners, 3), np.float32) if obj else None
+        start = 0
+        for (key, material_ids, name), matrices in self.groups.items():
+            mesh = self.meshes[key]
+            n = len(mesh.tri_vertices)
+            end = start + len(matrices) * n
+            maps, (location, size) = mesh.program_inputs
+            for uv_name, k in names.items():
+                if uv_name in maps:
+                    prog_uvs[k, start:end] = np.tile(maps[uv_name], (len(matrices), 1))
+                elif any(self.materials.program[row] is not None for row in material_ids):
+                    self.warn(f"Object '{name}' has no UV map "
+                              f"'{uv_name or '(active render)'}'; it reads UV (0, 0)")
+            co = mesh.co[mesh.tri_vertices].astype(np.float64)
+            if obc is not None:
+                obc[start:end] = np.tile(co, (len(matrices), 1))
+            if gen is not None:
+                # Blender's Generated coordinates: the texture space (auto: the bounds) to
+                # [0, 1] on each axis.
+                gen[start:end] = np.tile((co - location) / (2.0 * size) + 0.5, (len(matrices), 1))
+            start = end
+        for key, array in (("prog_uvs", prog_uvs), ("prog_generated", gen), ("prog_object", obc)):
+            if array is not None:
+                if not np.isfinite(array).all():
+                    self.warn(f"Some {key[5:]} texture coordinates are not finite; they read 0")
+                    array[~np.isfinite(array)] = 0.0
+                out[key] = array
+        return out
+
+    def program_inputs(self):
+        """What _program_inputs made in finish() ({} before, or without programs)."""
+        return getattr(self, "_program_arrays", {})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -503,6 +574,8 @@ class MaterialTable:
         self.index = {}   # (material address (None: the grey fallback), object flags) -> row
         self.closures = {}  # material address -> its closure, read once
         self.textures = TextureTable(warn)
+        self.program = []       # per row: its shader_program.Program or None
+        self.uv_names = {}      # UV map name ('' the active render one) -> prog_uvs index
 
     def _row(self, key, closure, flags):
         self.index[key] = len(self.albedo)
@@ -511,8 +584,13 @@ class MaterialTable:
         self.texture.append(closure.texture)
         self.lobe.append(closure.lobe)
         self.spec.append(closure.spec)
-        self.vertex_color.append(closure.vertex_color)
-        self.flags.append(flags | (core.MAT_VERTEX_COLOR if closure.vertex_color is not None else 0)
+        program = closure.program
+        self.program.append(program)
+        # A program reads its colour attribute itself; the flag is today's direct path.
+        self.vertex_color.append(program.attribute if program is not None
+                                 else closure.vertex_color)
+        direct_color = program is None and closure.vertex_color is not None
+        self.flags.append(flags | (core.MAT_VERTEX_COLOR if direct_color else 0)
                           | (core.MAT_HOLDOUT if closure.holdout else 0))
         return self.index[key]
 
@@ -524,8 +602,8 @@ class MaterialTable:
         key = (material.as_pointer(), flags)
         if key not in self.index:
             if material.as_pointer() not in self.closures:
-                self.closures[material.as_pointer()] = material_closure(material, self.warn,
-                                                                        self.textures)
+                self.closures[material.as_pointer()] = material_closure(
+                    material, self.warn, self.textures, self.uv_index)
             self._row(key, self.closures[material.as_pointer()], flags)
         return self.index[key]
 
@@ -543,6 +621,26 @@ class MaterialTable:
                           "rendered grey diffuse")
             ids[int(slot)] = self.material_id(material, flags)
         return tuple(ids)
+
+    def uv_index(self, name):
+        """The prog_uvs index of UV map `name` ('' the active render one), added on first use."""
+        return self.uv_names.setdefault(name, len(self.uv_names))
+
+    def program_arrays(self):
+        """-> {"mat_program": (M,) int32 offsets (-1 none), "program": int32 words} of the
+        rows' programs, or {} when no row has one (the core then runs none)."""
+        if all(p is None for p in self.program):
+            return {}
+        offsets, words, at = [], [], 0
+        for program in self.program:
+            if program is None:
+                offsets.append(-1)
+                continue
+            offsets.append(at)
+            words.append(program.words)
+            at += len(program.words)
+        return {"mat_program": np.array(offsets, dtype=np.int32),
+                "program": np.concatenate(words).astype(np.int32)}
 
     def arrays(self):
         """-> mat_albedo (M, 3) in [0, 1], mat_emission (M, 3) >= 0, float32."""
@@ -590,19 +688,23 @@ class Closure:
     None)."""
 
     def __init__(self, albedo, emission, texture=-1, vertex_color=None, holdout=False,
-                 lobe=LAMBERT_LOBE, spec=None):
+                 lobe=LAMBERT_LOBE, spec=None, program=None):
         self.albedo, self.emission = tuple(albedo), tuple(emission)
         self.texture, self.vertex_color, self.holdout = texture, vertex_color, holdout
         self.lobe, self.spec = lobe, spec
+        self.program = program  # a shader_program.Program: the albedo's colour, or None
 
 
-def material_closure(material, warn, textures=None):
+def material_closure(material, warn, textures=None, uv_index=None):
     """The Closure of a Blender material as RSM renders it.
 
     Read from the node tree as Cycles sees it (the active output for target ALL or CYCLES);
     a material without nodes is a diffuse surface of its viewport colour, as in Cycles.
     textures: the TextureTable that Image Texture nodes are added to (None: textures are read
     as their node's socket value, with a warning).
+    uv_index: MaterialTable.uv_index, which numbers the UV maps a material program reads
+    (None, or no textures: no program; a node chain gives its input's own value, with a
+    warning).
     """
     reader = None
     if not material.use_nodes or material.node_tree is None:
@@ -614,7 +716,7 @@ def material_closure(material, warn, textures=None):
                  "rendered grey diffuse")
             return Closure(GREY_ALBEDO, BLACK)
         reader = _ShaderReader(f"Material '{material.name}'", warn, world=False,
-                               textures=textures)
+                               textures=textures, uv_index=uv_index)
         albedo, emission = reader.closure(output.inputs['Surface'])
     if not (np.isfinite(albedo).all() and np.isfinite(emission).all()):
         warn(f"Material '{material.name}' has a non-finite (NaN or infinite) colour or "
@@ -623,7 +725,7 @@ def material_closure(material, warn, textures=None):
     if reader is None:
         return Closure(albedo, emission)
     return Closure(albedo, emission, reader.texture, reader.vertex_color, reader.holdout,
-                   reader.lobe(), reader.specular())
+                   reader.lobe(), reader.specular(), reader.program())
 
 
 def world_radiance(world, warn):
@@ -854,11 +956,17 @@ class _ShaderReader:
     than an RGB or Value node use the socket's own value, with a warning.
     """
 
-    def __init__(self, owner, warn, world, textures=None):
+    def __init__(self, owner, warn, world, textures=None, uv_index=None):
         self.owner = owner
         self.warn = warn
         self.world = world
         self.textures = textures
+        # The material program that node chains into the base colour compile into (None: no
+        # programs, e.g. for the world); program_color: whether its colour output is taken.
+        self.compiler = None
+        if textures is not None and uv_index is not None:
+            self.compiler = shader_program.Compiler(owner, warn, textures, uv_index, self._source)
+        self.program_color = False
         # What the albedo is multiplied by: a texture row, a colour attribute ('' the active
         # render one); one of each per material. holdout: a Holdout shader was reached.
         self.texture = -1
@@ -949,10 +1057,11 @@ class _ShaderReader:
             self.warn(f"{self.owner}: image texture '{source.name}' has no image; rendered "
                       "magenta, as Cycles")
             return np.array([1.0, 0.0, 1.0])
-        if kind == 'ShaderNodeTexImage' and output.name == 'Color' and self.textures is not None:
+        if (kind == 'ShaderNodeTexImage' and output.name == 'Color' and self.textures is not None
+                and (self.compiler is None or self._plain_uv(source, groups))):
             texture = self._image_texture(source, groups)
             if texture is not None:
-                if self.texture >= 0 and self.texture != texture:
+                if (self.texture >= 0 and self.texture != texture) or self.program_color:
                     self.warn(f"{self.owner}: more than one image texture feeds the colour; RSM "
                               f"uses the first, '{source.name}' gives its input's own value")
                     return self._color(node, name, groups, quiet_link=True)
@@ -963,13 +1072,45 @@ class _ShaderReader:
                  and source.attribute_type == 'GEOMETRY')):
             attribute = source.layer_name if kind == 'ShaderNodeVertexColor' else \
                 source.attribute_name
-            if self.vertex_color is not None and self.vertex_color != attribute:
+            if (self.vertex_color is not None and self.vertex_color != attribute) or \
+                    self.program_color:
                 self.warn(f"{self.owner}: more than one colour attribute feeds the colour; RSM "
                           f"uses the first, '{source.name}' gives its input's own value")
                 return self._color(node, name, groups, quiet_link=True)
             self.vertex_color = attribute
             return np.ones(3)
+        if self.compiler is not None and source is not None and source.type not in {'RGB', 'VALUE'}:
+            return self._program_color(node, name, groups)
         return self._color(node, name, groups)
+
+    def _plain_uv(self, tex, groups):
+        """Whether an Image Texture reads the active render UV map as it is (today's direct
+        texture path; anything else on its Vector goes through the material program)."""
+        vector, _ = self._source(tex.inputs['Vector'], groups)
+        if vector is None:
+            return True
+        node = vector.node
+        return ((node.bl_idname == 'ShaderNodeUVMap' and not node.uv_map) or
+                (node.bl_idname == 'ShaderNodeTexCoord' and vector.name == 'UV'))
+
+    def _program_color(self, node, name, groups):
+        """A base colour input driven by a node chain: compiled into the material's program
+        (whose colour then multiplies the returned 1), or its folded constant."""
+        if self.program_color or self.texture >= 0 or self.vertex_color is not None:
+            self.warn(f"{self.owner}: more than one varying colour feeds the material's colour; "
+                      f"RSM uses the first, '{node.name}' gives its input's own value")
+            return self._color(node, name, groups, quiet_link=True)
+        value = self.compiler.set_output('color', node.inputs[name], groups)
+        if value is not None:  # constant throughout: folded
+            value = np.asarray(value, dtype=np.float64)
+            return value if value.shape == (3,) else np.full(3, float(value))
+        self.program_color = True
+        return np.ones(3)
+
+    def program(self):
+        """The material's compiled program (shader_program.Program), or None."""
+        return self.compiler.program() if self.compiler is not None and self.program_color \
+            else None
 
     def _image_texture(self, tex, groups):
         """Texture table row of an Image Texture node, or None (its socket value applies)."""
@@ -1089,7 +1230,7 @@ class _ShaderReader:
     def _count_closure(self):
         self.n_closures += 1
         if self.n_closures == 2 and (self.texture >= 0 or self.vertex_color is not None
-                                     or self.holdout):
+                                     or self.holdout or self.program_color):
             self.warn(f"{self.owner}: a textured, colour-attribute or holdout shader is mixed "
                       "with another; RSM applies the texture, colour or holdout to the whole mix")
 
