@@ -54,6 +54,8 @@ SKY_SCRIPT = os.path.join(TESTS, "blender", "render_sky_scene.py")
 SKY_SCENES = os.path.join(TESTS, "blender", "sky_scenes.py")
 MATERIAL_SCRIPT = os.path.join(TESTS, "blender", "render_material_scene.py")
 MATERIAL_SCENES = os.path.join(TESTS, "blender", "material_scenes.py")
+PROGRAM_SCRIPT = os.path.join(TESTS, "blender", "render_program_scene.py")
+PROGRAM_SCENES = os.path.join(TESTS, "blender", "program_scenes.py")
 CACHE_DIR = os.path.join(TESTS, ".cache")
 REFERENCE_DIR = os.path.join(TESTS, "references")
 # The references this run of the suite used, one file name a line (for `store`).
@@ -120,6 +122,10 @@ CYCLES_SAMPLES = {
     ("cornell_principled", 1): 512,
     ("spheres_spot", 0): 1024,
     ("spheres_sun", 0): 1024,
+    # Material programs (program_scenes.py): flat tiles in a hard sun, whose only noise is the
+    # pixel filter's over the textures.
+    ("node_materials", 0): 256,
+    ("node_materials_relief", 0): 256,
 }
 
 
@@ -141,6 +147,9 @@ SCENE_FILES = (
                               "sky_script": SKY_SCRIPT}),
     (MATERIAL_SCENES, MATERIAL_SCRIPT, {"material_scenes": MATERIAL_SCENES,
                                         "material_script": MATERIAL_SCRIPT}),
+    # The material programs' node chains (program_scenes.py).
+    (PROGRAM_SCENES, PROGRAM_SCRIPT, {"program_scenes": PROGRAM_SCENES,
+                                      "program_script": PROGRAM_SCRIPT}),
 )
 
 

@@ -1,0 +1,319 @@
+"""The material program compiler (addon/rsm_render/shader_program.py) in both Blenders: each
+node's constant folding against the formula of Cycles' node (the folded value is the core's
+own evaluator run at compile time), both versions' Mix and Separate/Combine nodes, the
+programs a varying graph compiles to (and the fast path a plain texture keeps), what the
+export adds for them, and the warning that names a node it cannot evaluate.
+"""
+
+import colorsys
+import json
+import textwrap
+
+import numpy as np
+import pytest
+
+import blender_harness as bh
+
+pytestmark = pytest.mark.blender
+
+SCRIPT = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
+    warnings = []
+    table = export.MaterialTable(warnings.append)
+    out_rows = {}
+
+    def graph(name):
+        mat = bpy.data.materials.new(name)
+        mat.use_nodes = True
+        nodes, links = mat.node_tree.nodes, mat.node_tree.links
+        nodes.clear()
+        bsdf = nodes.new("ShaderNodeBsdfDiffuse")
+        output = nodes.new("ShaderNodeOutputMaterial")
+        links.new(bsdf.outputs[0], output.inputs["Surface"])
+        return mat, nodes, links, bsdf
+
+    def finish(name, mat):
+        row = table.material_id(mat)
+        program = table.program[row]
+        out_rows[name] = {"albedo": table.arrays()[0][row].tolist(), "texture": table.texture[row],
+                          "program": None if program is None else program.words.tolist(),
+                          "generated": bool(program and program.uses_generated),
+                          "object": bool(program and program.uses_object)}
+
+    def rgb(nodes, c):
+        n = nodes.new("ShaderNodeRGB")
+        n.outputs[0].default_value = (*c, 1.0)
+        return n.outputs[0]
+
+    def ident(sockets, identifier):
+        return next(s for s in sockets if s.identifier == identifier)
+
+    A, B = (0.8, 0.4, 0.2), (0.5, 0.6, 0.9)
+    # MixRGB (3.x's node, still readable in 4.x), every blend at factor 0.6.
+    for blend in ("MIX", "MULTIPLY", "SCREEN", "OVERLAY", "DODGE", "BURN", "HUE", "SOFT_LIGHT",
+                  "LINEAR_LIGHT", "DIVIDE", "VALUE"):
+        mat, nodes, links, bsdf = graph("MixRGB" + blend)
+        mix = nodes.new("ShaderNodeMixRGB")
+        mix.blend_type = blend
+        mix.inputs["Fac"].default_value = 0.6
+        links.new(rgb(nodes, A), mix.inputs["Color1"])
+        links.new(rgb(nodes, B), mix.inputs["Color2"])
+        links.new(mix.outputs[0], bsdf.inputs["Color"])
+        finish("mixrgb_" + blend, mat)
+    # The Mix node (3.4 on): RGBA with an unclamped factor 1.3, FLOAT into the colour.
+    mat, nodes, links, bsdf = graph("MixNode")
+    mix = nodes.new("ShaderNodeMix")
+    mix.data_type = "RGBA"
+    mix.blend_type = "SUBTRACT"
+    mix.clamp_factor = False
+    ident(mix.inputs, "Factor_Float").default_value = 1.3
+    links.new(rgb(nodes, A), ident(mix.inputs, "A_Color"))
+    links.new(rgb(nodes, (0.1, 0.05, 0.1)), ident(mix.inputs, "B_Color"))
+    links.new(ident(mix.outputs, "Result_Color"), bsdf.inputs["Color"])
+    finish("mix_rgba_unclamped", mat)
+    mat, nodes, links, bsdf = graph("MixFloat")
+    mix = nodes.new("ShaderNodeMix")
+    mix.data_type = "FLOAT"
+    ident(mix.inputs, "Factor_Float").default_value = 0.25
+    ident(mix.inputs, "A_Float").default_value = 0.2
+    ident(mix.inputs, "B_Float").default_value = 0.6
+    links.new(ident(mix.outputs, "Result_Float"), bsdf.inputs["Color"])
+    finish("mix_float", mat)
+    # Hue/Saturation/Value.
+    mat, nodes, links, bsdf = graph("HSV")
+    hsv = nodes.new("ShaderNodeHueSaturation")
+    hsv.inputs["Hue"].default_value = 0.2
+    hsv.inputs["Saturation"].default_value = 1.5
+    hsv.inputs["Value"].default_value = 0.9
+    hsv.inputs["Fac"].default_value = 0.8
+    links.new(rgb(nodes, A), hsv.inputs["Color"])
+    links.new(hsv.outputs[0], bsdf.inputs["Color"])
+    finish("hsv", mat)
+    # Invert -> Gamma -> Bright/Contrast.
+    mat, nodes, links, bsdf = graph("Chain")
+    inv, gam, bc = (nodes.new(k) for k in ("ShaderNodeInvert", "ShaderNodeGamma",
+                                           "ShaderNodeBrightContrast"))
+    inv.inputs["Fac"].default_value = 0.7
+    gam.inputs["Gamma"].default_value = 2.2
+    bc.inputs["Bright"].default_value = 0.05
+    bc.inputs["Contrast"].default_value = 0.5
+    links.new(rgb(nodes, A), inv.inputs["Color"])
+    links.new(inv.outputs[0], gam.inputs["Color"])
+    links.new(gam.outputs[0], bc.inputs["Color"])
+    links.new(bc.outputs[0], bsdf.inputs["Color"])
+    finish("invert_gamma_bright", mat)
+    # ColorRamp (Ease, three stops) at a colour's luminance; its value from Blender beside.
+    mat, nodes, links, bsdf = graph("Ramp")
+    ramp = nodes.new("ShaderNodeValToRGB")
+    ramp.color_ramp.interpolation = "EASE"
+    ramp.color_ramp.elements.new(0.4).color = (0.9, 0.1, 0.2, 1.0)
+    links.new(rgb(nodes, A), ramp.inputs["Fac"])
+    links.new(ramp.outputs["Color"], bsdf.inputs["Color"])
+    finish("ramp", mat)
+    luma = 0.2126 * A[0] + 0.7152 * A[1] + 0.0722 * A[2]
+    ramp_blender = list(ramp.color_ramp.evaluate(luma))[:3]
+    # RGB Curves: the combined curve lifted in the middle, red pulled down.
+    mat, nodes, links, bsdf = graph("Curves")
+    curves = nodes.new("ShaderNodeRGBCurve")
+    curves.mapping.curves[3].points.new(0.5, 0.7)
+    curves.mapping.curves[0].points.new(0.5, 0.3)
+    curves.mapping.update()
+    links.new(rgb(nodes, A), curves.inputs["Color"])
+    links.new(curves.outputs[0], bsdf.inputs["Color"])
+    finish("curves", mat)
+    m = curves.mapping
+    m.initialize()
+    curves_blender = [m.evaluate(m.curves[3], m.evaluate(m.curves[k], A[k])) for k in range(3)]
+    # Math (power, clamped) of a colour (its luminance) and a value.
+    mat, nodes, links, bsdf = graph("Math")
+    mth = nodes.new("ShaderNodeMath")
+    mth.operation = "POWER"
+    mth.use_clamp = True
+    links.new(rgb(nodes, A), mth.inputs[0])
+    mth.inputs[1].default_value = 0.5
+    links.new(mth.outputs[0], bsdf.inputs["Color"])
+    finish("math_power", mat)
+    # Vector Math: cross product of two vectors, as a colour.
+    mat, nodes, links, bsdf = graph("VMath")
+    vm = nodes.new("ShaderNodeVectorMath")
+    vm.operation = "CROSS_PRODUCT"
+    vm.inputs[0].default_value = (0.2, 0.1, 0.7)
+    vm.inputs[1].default_value = (0.3, 0.9, 0.1)
+    links.new(vm.outputs["Vector"], bsdf.inputs["Color"])
+    finish("vmath_cross", mat)
+    # Separate HSV of a colour into Combine RGB (H, S, V as R, G, B), each version's nodes.
+    if bpy.app.version >= (4, 0, 0):
+        sep, comb = nodes_pair = ("ShaderNodeSeparateColor", "ShaderNodeCombineColor")
+    else:
+        sep, comb = ("ShaderNodeSeparateHSV", "ShaderNodeCombineRGB")
+    mat, nodes, links, bsdf = graph("SepComb")
+    s_node, c_node = nodes.new(sep), nodes.new(comb)
+    if bpy.app.version >= (4, 0, 0):
+        s_node.mode = "HSV"
+    links.new(rgb(nodes, A), s_node.inputs[0])
+    for k in range(3):
+        links.new(s_node.outputs[k], c_node.inputs[k])
+    links.new(c_node.outputs[0], bsdf.inputs["Color"])
+    finish("separate_hsv", mat)
+    # Varying graphs: a plain texture (the fast path), a texture through Mapping (a
+    # program reading the active UV map), a checker on Generated, a gradient on Object.
+    img = bpy.data.images.new("T", 4, 4)
+    mat, nodes, links, bsdf = graph("Plain")
+    tex = nodes.new("ShaderNodeTexImage")
+    tex.image = img
+    links.new(tex.outputs["Color"], bsdf.inputs["Color"])
+    finish("plain_texture", mat)
+    mat, nodes, links, bsdf = graph("Mapped")
+    tex = nodes.new("ShaderNodeTexImage")
+    tex.image = img
+    mapping = nodes.new("ShaderNodeMapping")
+    mapping.inputs["Scale"].default_value = (3, 3, 1)
+    uvmap = nodes.new("ShaderNodeUVMap")
+    uvmap.uv_map = "Second"
+    links.new(uvmap.outputs[0], mapping.inputs["Vector"])
+    links.new(mapping.outputs[0], tex.inputs["Vector"])
+    links.new(tex.outputs["Color"], bsdf.inputs["Color"])
+    finish("mapped_texture", mat)
+    mat, nodes, links, bsdf = graph("Checker")
+    links.new(nodes.new("ShaderNodeTexChecker").outputs["Color"], bsdf.inputs["Color"])
+    finish("checker_generated", mat)
+    mat, nodes, links, bsdf = graph("Gradient")
+    grad = nodes.new("ShaderNodeTexGradient")
+    tc = nodes.new("ShaderNodeTexCoord")
+    links.new(tc.outputs["Object"], grad.inputs["Vector"])
+    links.new(grad.outputs["Color"], bsdf.inputs["Color"])
+    finish("gradient_object", mat)
+    # A node the compiler does not evaluate: a Noise Texture into a Mix.
+    mat, nodes, links, bsdf = graph("Noisy")
+    mix = nodes.new("ShaderNodeMixRGB")
+    mix.inputs["Fac"].default_value = 0.5
+    mix.inputs["Color1"].default_value = (0.2, 0.2, 0.2, 1)
+    links.new(nodes.new("ShaderNodeTexNoise").outputs["Color"], mix.inputs["Color2"])
+    links.new(mix.outputs[0], bsdf.inputs["Color"])
+    finish("noise_fallback", mat)
+    with open(out, "w") as f:
+        json.dump({"rows": out_rows, "warnings": warnings, "uv_names": table.uv_names,
+                   "ramp_blender": ramp_blender, "curves_blender": curves_blender,
+                   "version": list(bpy.app.version)}, f)
+    sys.stdout.flush()
+    os._exit(0)
+''')
+
+A, B = np.array([0.8, 0.4, 0.2]), np.array([0.5, 0.6, 0.9])
+LUMA = np.array([0.2126, 0.7152, 0.0722])
+
+
+def lerp(a, b, t):
+    return a * (1 - t) + b * t
+
+
+def hsv(c):
+    return np.array(colorsys.rgb_to_hsv(*c))
+
+
+def rgb(h):
+    return np.array(colorsys.hsv_to_rgb(*h))
+
+
+# Cycles' blends (kernel/svm/color_util.h) of A and B at t, for the blends the script uses.
+def _blend(mode, t, a, b):
+    one = np.ones(3)
+    if mode == "MIX": return lerp(a, b, t)
+    if mode == "MULTIPLY": return lerp(a, a * b, t)
+    if mode == "SCREEN": return one - ((1 - t) + t * (one - b)) * (one - a)
+    if mode == "OVERLAY":
+        return np.where(a < 0.5, a * ((1 - t) + 2 * t * b), 1 - ((1 - t) + 2 * t * (1 - b)) * (1 - a))
+    if mode == "DODGE": return np.minimum(a / (1 - t * b), 1)
+    if mode == "BURN": return np.clip(1 - (1 - a) / ((1 - t) + t * b), 0, 1)
+    if mode == "HUE":
+        h = hsv(a); h[0] = hsv(b)[0]
+        return lerp(a, rgb(h), t)
+    if mode == "SOFT_LIGHT":
+        scr = one - (one - b) * (one - a)
+        return (1 - t) * a + t * ((one - a) * b * a + a * scr)
+    if mode == "LINEAR_LIGHT": return a + t * (2 * b - 1)
+    if mode == "DIVIDE": return (1 - t) * a + t * a / b
+    assert mode == "VALUE"
+    h = hsv(a); h[2] = (1 - t) * h[2] + t * hsv(b)[2]
+    return rgb(h)
+
+
+@pytest.fixture(scope="module")
+def compiled(request):
+    cache = {}
+
+    def get(blender, tmp_path):
+        if blender not in cache:
+            cache[blender] = json.loads(bh.run_script(blender, tmp_path, SCRIPT,
+                                                      "programs.json").read_text())
+        return cache[blender]
+    return get
+
+
+def _albedo(r, name):
+    row = r["rows"][name]
+    assert row["program"] is None, f"{name} should fold to a constant"
+    return np.array(row["albedo"])
+
+
+@pytest.mark.parametrize("mode", ["MIX", "MULTIPLY", "SCREEN", "OVERLAY", "DODGE", "BURN", "HUE",
+                                  "SOFT_LIGHT", "LINEAR_LIGHT", "DIVIDE", "VALUE"])
+def test_mixrgb_blends_fold(blender, tmp_path, compiled, mode):
+    r = compiled(blender, tmp_path)
+    expected = np.clip(_blend(mode, 0.6, A, B), 0, 1)
+    np.testing.assert_allclose(_albedo(r, "mixrgb_" + mode), expected, atol=1e-5)
+
+
+def test_mix_node_fold(blender, tmp_path, compiled):
+    """The Mix node's unclamped factor (1.3) extrapolates; its FLOAT mode feeds a colour as
+    three equal channels."""
+    r = compiled(blender, tmp_path)
+    sub = lerp(A, A - np.array([0.1, 0.05, 0.1]), 1.3)
+    np.testing.assert_allclose(_albedo(r, "mix_rgba_unclamped"), np.clip(sub, 0, 1), atol=1e-5)
+    np.testing.assert_allclose(_albedo(r, "mix_float"), np.full(3, lerp(0.2, 0.6, 0.25)), atol=1e-6)
+
+
+def test_color_nodes_fold(blender, tmp_path, compiled):
+    r = compiled(blender, tmp_path)
+    h = hsv(A)
+    h[0] = (h[0] + 0.2 + 0.5) % 1.0
+    h[1] = min(h[1] * 1.5, 1.0)
+    h[2] *= 0.9
+    np.testing.assert_allclose(_albedo(r, "hsv"), np.clip(lerp(A, rgb(h), 0.8), 0, 1), atol=1e-5)
+    x = lerp(A, 1 - A, 0.7) ** 2.2
+    np.testing.assert_allclose(_albedo(r, "invert_gamma_bright"),
+                               np.clip(1.5 * x + 0.05 - 0.25, 0, 1), atol=1e-5)
+    # The ramp's and the curves' tables (256 entries, linear between) against Blender's own
+    # evaluation of the node at that point.
+    np.testing.assert_allclose(_albedo(r, "ramp"), r["ramp_blender"], atol=2e-3)
+    np.testing.assert_allclose(_albedo(r, "curves"), r["curves_blender"], atol=2e-3)
+    # Math: a colour into a float input is its luminance.
+    np.testing.assert_allclose(_albedo(r, "math_power"), np.full(3, np.sqrt(LUMA @ A)), atol=1e-5)
+    cross = np.cross([0.2, 0.1, 0.7], [0.3, 0.9, 0.1])
+    np.testing.assert_allclose(_albedo(r, "vmath_cross"), np.clip(cross, 0, 1), atol=1e-6)
+    np.testing.assert_allclose(_albedo(r, "separate_hsv"), hsv(A), atol=1e-5)
+
+
+def test_varying_graphs_compile_to_programs(blender, tmp_path, compiled):
+    """A plain texture keeps the fast path (a texture row, no program); a mapped one, a
+    checker and a gradient become programs, reading the UV map by name, Generated and Object
+    coordinates as they ask."""
+    r = compiled(blender, tmp_path)
+    rows = r["rows"]
+    assert rows["plain_texture"]["texture"] >= 0 and rows["plain_texture"]["program"] is None
+    for name in ("mapped_texture", "checker_generated", "gradient_object"):
+        assert rows[name]["program"] is not None and rows[name]["texture"] == -1, name
+        assert rows[name]["albedo"] == [1.0, 1.0, 1.0]
+    assert r["uv_names"] == {"Second": 0}
+    assert rows["checker_generated"]["generated"] and not rows["checker_generated"]["object"]
+    assert rows["gradient_object"]["object"] and not rows["gradient_object"]["generated"]
+
+
+def test_unsupported_node_falls_back_with_a_warning(blender, tmp_path, compiled):
+    """The Noise Texture gives the Mix input its own value (Color2's default grey 0.5), named in
+    a warning with the material; the Mix is then constant."""
+    r = compiled(blender, tmp_path)
+    warned = [w for w in r["warnings"] if "Noise Texture" in w]
+    assert len(warned) == 1 and "Material 'Noisy'" in warned[0] and "own value" in warned[0]
+    np.testing.assert_allclose(_albedo(r, "noise_fallback"), lerp(np.full(3, 0.2), np.full(3, 0.5), 0.5),
+                               atol=1e-6)
+    assert [w for w in r["warnings"] if "Noise" not in w] == [], r["warnings"]
