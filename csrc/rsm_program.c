@@ -22,6 +22,15 @@ const rsm_program_op_info rsm_program_ops[RSM_OP_COUNT] = {
 #undef RSM_X_INFO
 };
 
+/* Words of each instruction: its opcode and one word a signature letter, but a table
+   (RSM_PROGRAM_TABLE RGBA floats) for the 'T' of RAMP and CURVES. */
+#define RSM_X_WORDS(name, sig, enums) \
+    (int)sizeof(sig) + (RSM_OP_##name == RSM_OP_RAMP || RSM_OP_##name == RSM_OP_CURVES ? 4 * RSM_PROGRAM_TABLE - 1 : 0),
+static const int op_words[RSM_OP_COUNT] = {RSM_PROGRAM_OPS(RSM_X_WORDS)};
+#undef RSM_X_WORDS
+
+int rsm_program_instruction_words(int op) { return op_words[op]; }
+
 int rsm_program_enum_count(const char *const *enums)
 {
     int n = 0;
@@ -217,6 +226,10 @@ static float smoothminf(float a, float b, float k)
     return fminf(a, b) - h * h * h * k * (1.0f / 6.0f);
 }
 
+/* Cycles' safe_powf: 0 for a negative base and a fractional exponent. */
+static float safe_powf(float a, float b) { return (a < 0.0f && b != floorf(b)) ? 0.0f : powf(a, b); }
+static float signf(float a) { return a == 0.0f ? 0.0f : (a > 0.0f ? 1.0f : -1.0f); }
+
 static float math_op(int op, float a, float b, float c)
 {
     switch (op) {
@@ -225,8 +238,7 @@ static float math_op(int op, float a, float b, float c)
     case 2: return a * b;
     case 3: return safe_divide(a, b);
     case 4: return a * b + c;
-    case 5: /* POWER: 0 for a negative base and a fractional exponent */
-        return (a < 0.0f && b != floorf(b)) ? 0.0f : powf(a, b);
+    case 5: return safe_powf(a, b);
     case 6: return (a <= 0.0f || b <= 0.0f) ? 0.0f : safe_divide(logf(a), logf(b));
     case 7: return a > 0.0f ? sqrtf(a) : 0.0f;
     case 8: return a > 0.0f ? 1.0f / sqrtf(a) : 0.0f;
@@ -236,7 +248,7 @@ static float math_op(int op, float a, float b, float c)
     case 12: return fmaxf(a, b);
     case 13: return a < b ? 1.0f : 0.0f;
     case 14: return a > b ? 1.0f : 0.0f;
-    case 15: return a == 0.0f ? 0.0f : (a > 0.0f ? 1.0f : -1.0f);
+    case 15: return signf(a);
     case 16: return (a == b || fabsf(a - b) <= fmaxf(c, FLT_EPSILON)) ? 1.0f : 0.0f;
     case 17: return smoothminf(a, b, c);
     case 18: return -smoothminf(-a, -b, c);
@@ -316,7 +328,9 @@ static void vector_math(int op, v3 a, v3 b, v3 c, float scale, v3 *vec, float *v
     }
     case 24: *vec = v3_make(sinf(a.x), sinf(a.y), sinf(a.z)); break;
     case 25: *vec = v3_make(cosf(a.x), cosf(a.y), cosf(a.z)); break;
-    default: *vec = v3_make(tanf(a.x), tanf(a.y), tanf(a.z)); break;
+    case 26: *vec = v3_make(tanf(a.x), tanf(a.y), tanf(a.z)); break;
+    case 27: *vec = v3_make(safe_powf(a.x, b.x), safe_powf(a.y, b.y), safe_powf(a.z, b.z)); break;
+    default: *vec = v3_make(signf(a.x), signf(a.y), signf(a.z)); break;
     }
 }
 
@@ -341,7 +355,13 @@ static v3 rotate_back(const v3 r[3], v3 v)
 static v3 mapping(int type, v3 v, v3 loc, v3 rot, v3 scale)
 {
     v3 r[3];
-    euler_rows(rot, r);
+    if (rot.x == 0.0f && rot.y == 0.0f && rot.z == 0.0f) { /* no rotation: skip the trigonometry */
+        r[0] = v3_make(1, 0, 0);
+        r[1] = v3_make(0, 1, 0);
+        r[2] = v3_make(0, 0, 1);
+    } else {
+        euler_rows(rot, r);
+    }
     switch (type) {
     case 0: return v3_add(rotate(r, v3_hadamard(v, scale)), loc);          /* POINT */
     case 1: return safe_divide3(rotate_back(r, v3_sub(v, loc)), scale);    /* TEXTURE */
@@ -350,13 +370,18 @@ static v3 mapping(int type, v3 v, v3 loc, v3 rot, v3 scale)
     }
 }
 
+/* floor(x) as an int kept where an int holds it (a huge coordinate is one cell anyway; NaN
+   is cell 0). */
+static int cell_index(float x)
+{
+    const float f = floorf(x);
+    return f >= -1e9f ? (f <= 1e9f ? (int)f : 1000000000) : (f < -1e9f ? -1000000000 : 0);
+}
+
 static float checker(v3 p)
 {
     p = v3_mul(v3_add(p, v3_make(1e-6f, 1e-6f, 1e-6f)), 0.999999f);
-    /* Kept where an int holds the cell index (a huge coordinate is one cell anyway). */
-    const int xi = abs((int)clampf(floorf(p.x), -1e9f, 1e9f));
-    const int yi = abs((int)clampf(floorf(p.y), -1e9f, 1e9f));
-    const int zi = abs((int)clampf(floorf(p.z), -1e9f, 1e9f));
+    const int xi = abs(cell_index(p.x)), yi = abs(cell_index(p.y)), zi = abs(cell_index(p.z));
     return ((xi % 2 == yi % 2) == (zi % 2)) ? 1.0f : 0.0f;
 }
 
@@ -564,9 +589,7 @@ void rsm_program_run(const rsm_scene *sc, const int32_t *code, size_t n_code, fl
             put3(r, w[1], v3_make(r[w[2]], r[w[2]], r[w[2]]));
             break;
         }
-        size_t len = 1;
-        for (const char *s = rsm_program_ops[op].signature; *s; s++) len += (size_t)rsm_program_operand_words(*s);
-        pc += len;
+        pc += (size_t)op_words[op];
     }
 }
 

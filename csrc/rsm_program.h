@@ -80,7 +80,7 @@ enum rsm_program_op {
     X(rsm_program_vector_math_ops, "ADD", "SUBTRACT", "MULTIPLY", "DIVIDE", "MULTIPLY_ADD",     \
       "CROSS_PRODUCT", "PROJECT", "REFLECT", "REFRACT", "FACEFORWARD", "DOT_PRODUCT",            \
       "DISTANCE", "LENGTH", "SCALE", "NORMALIZE", "ABSOLUTE", "MINIMUM", "MAXIMUM", "FLOOR",     \
-      "CEIL", "FRACTION", "MODULO", "WRAP", "SNAP", "SINE", "COSINE", "TANGENT")                 \
+      "CEIL", "FRACTION", "MODULO", "WRAP", "SNAP", "SINE", "COSINE", "TANGENT", "POWER", "SIGN") \
     X(rsm_program_conversions, "HSV_TO_RGB", "HSL_TO_RGB", "RGB_TO_HSV", "RGB_TO_HSL")         \
     X(rsm_program_gradient_types, "LINEAR", "QUADRATIC", "EASING", "DIAGONAL", "SPHERICAL",     \
       "QUADRATIC_SPHERE", "RADIAL")
@@ -97,6 +97,9 @@ extern const rsm_program_op_info rsm_program_ops[RSM_OP_COUNT];
 
 /* Number of names of a NULL-terminated enum array. */
 int rsm_program_enum_count(const char *const *enums);
+
+/* Words of an instruction of opcode op (its signature's operands and the opcode). */
+int rsm_program_instruction_words(int op);
 
 /* Words an operand of signature letter c takes (T: the whole table). */
 static inline int rsm_program_operand_words(char c)

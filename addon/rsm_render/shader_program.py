@@ -167,10 +167,9 @@ class Compiler:
         output, found = self.source(socket, groups)
         if output is None:  # found: the unlinked socket whose own value applies
             if default_vector == 'UV':
-                return self.emit('UV', None, self.uv_index(''))
+                return self.coordinates('UV', '')
             if default_vector == 'GENERATED':
-                self.uses_generated = True
-                return self.emit('GENERATED', None)
+                return self.coordinates('GENERATED')
             return self._socket_value(found)
         key = (output.as_pointer(), tuple(g.as_pointer() for g in found))
         if key in self.cache:
@@ -187,6 +186,19 @@ class Compiler:
         val = (val[0], val[1], output.type)
         self.cache[key] = val
         return val
+
+    def coordinates(self, kind, uv_map=''):
+        """The surface's coordinates: 'UV' (of a UV map by name, '' the active render one),
+        'GENERATED' or 'OBJECT'; one instruction for all the nodes that read the same."""
+        key = (kind, uv_map)
+        if key not in self.cache:
+            if kind == 'UV':
+                self.cache[key] = self.emit('UV', None, self.uv_index(uv_map))
+            else:
+                self.uses_generated |= kind == 'GENERATED'
+                self.uses_object |= kind == 'OBJECT'
+                self.cache[key] = self.emit(kind, None)
+        return self.cache[key]
 
     def _socket_value(self, socket):
         value = getattr(socket, "default_value", 0.0)
@@ -268,13 +280,11 @@ def _image(c, node, output, groups):
 
 def _tex_coord(c, node, output, groups):
     if output.name == 'UV':
-        return c.emit('UV', None, c.uv_index(''))
+        return c.coordinates('UV', '')
     if output.name == 'Generated':
-        c.uses_generated = True
-        return c.emit('GENERATED', None)
+        return c.coordinates('GENERATED')
     if output.name == 'Object' and node.object is None:
-        c.uses_object = True
-        return c.emit('OBJECT', None)
+        return c.coordinates('OBJECT')
     raise Unsupported(f"output {output.name}" + (" of another object" if output.name == 'Object'
                                                  else ""))
 
@@ -282,7 +292,7 @@ def _tex_coord(c, node, output, groups):
 def _uv_map(c, node, output, groups):
     if getattr(node, "from_instancer", False):
         raise Unsupported("UVs from the instancer")
-    return c.emit('UV', None, c.uv_index(node.uv_map))
+    return c.coordinates('UV', node.uv_map)
 
 
 def _attribute(c, node, output, groups):
