@@ -120,6 +120,13 @@ def readme_block(table):
             + _both(sky["preetham"]["rel_rmse"], _pct) + "; the Nishita sun disc's irradiance, "
             "Cycles' over the core's: "
             + _both(sky["nishita_disc"]["irradiance_ratio"], lambda v: f"{v:.3f}") + ".", 95)]
+    programs = [c for k, c in cases.items() if k.startswith("programs_vs_cycles/")]
+    for c in programs:
+        m = c["metrics"]
+        lines += ["", textwrap.fill(
+            f"{c['title']}, against Cycles (the reference's noise out): |bias| "
+            + _both(m["worst_abs_bias"], _pct) + ", rel RMSE "
+            + _both(m["worst_rel_rmse"], _pct) + ".", 95)]
     roof = cases.get("core/world_bounce_roof")
     if roof:
         v = roof["metrics"]["indirect_over_exact"]["measured"]["core"]
