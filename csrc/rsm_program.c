@@ -596,9 +596,8 @@ void rsm_program_run(const rsm_scene *sc, const int32_t *code, size_t n_code, fl
 void rsm_program_eval(const rsm_scene *sc, size_t m, const rsm_point_inputs *in, rsm_program_out *out)
 {
     const int32_t *p = sc->program + sc->mat_program[m];
-    const int32_t n_regs = p[0], n_consts = p[1], n_code = p[2];
-    float regs[RSM_PROGRAM_MAX_REGS];
-    memset(regs, 0, sizeof(float) * (size_t)n_regs);
+    const int32_t n_consts = p[1], n_code = p[2];
+    float regs[RSM_PROGRAM_MAX_REGS]; /* not cleared: validated, each is set before it is read */
     const int32_t *consts = p + RSM_PROGRAM_HEADER;
     for (int32_t i = 0; i < n_consts; i++) regs[consts[2 * i]] = word_float(consts[2 * i + 1]);
     rsm_program_run(sc, consts + 2 * n_consts, (size_t)n_code, regs, in);
@@ -614,7 +613,8 @@ rsm_status rsm_program_fold(const int32_t *code, size_t n_code, float *regs, siz
                             char *error)
 {
     if (n_regs > RSM_PROGRAM_MAX_REGS) n_regs = RSM_PROGRAM_MAX_REGS;
-    const rsm_status st = rsm_program_check_code(NULL, code, n_code, (int32_t)n_regs, "folded code", error);
+    const rsm_status st = rsm_program_check_code(NULL, code, n_code, (int32_t)n_regs, NULL, "folded code",
+                                                   error);
     if (st != RSM_OK) return st;
     rsm_program_run(NULL, code, n_code, regs, NULL);
     return RSM_OK;

@@ -10,8 +10,9 @@
  *                   albedo is then constant)
  *   [4] out_alpha   register of the alpha (-1: none)
  *   [5] out_normal  first of three registers of the Normal Map node's Color input (-1: none)
- *   then n_consts pairs (register, float bits), then n_code words of instructions. All
- *   registers start at 0. An instruction is its opcode followed by its operands, as its
+ *   then n_consts pairs (register, float bits), then n_code words of instructions. A
+ *   register must be a constant or written by an earlier instruction before an instruction or
+ *   an output reads it (the validation checks it; registers are not cleared). An instruction is its opcode followed by its operands, as its
  *   signature below spells them, one word each:
  *     F / V  register written: a float / the first of three (a colour or vector)
  *     f / v  register read:    a float / the first of three

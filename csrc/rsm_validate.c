@@ -230,7 +230,8 @@ static const char *const TEXTURE_COLUMN_NAMES[] = {
    opcode known, every operand in range, the per-vertex inputs it reads present. `where`
    names the program in the message ("material 3"); word indices count from the code's start. */
 rsm_status rsm_program_check_code(const rsm_scene *sc, const int32_t *code, size_t n_code,
-                                  int32_t n_regs, const char *where, char *error)
+                                  int32_t n_regs, unsigned char *defined, const char *where,
+                                  char *error)
 {
     size_t pc = 0;
     while (pc < n_code) {
@@ -252,6 +253,12 @@ rsm_status rsm_program_check_code(const rsm_scene *sc, const int32_t *code, size
                 if (w < 0 || w + (wide ? 3 : 1) > n_regs)
                     return fail(error, "%s: word %zu (%s operand) is register %d, outside its %d "
                                 "registers", where, at, info->name, (int)w, (int)n_regs);
+                if (defined && (*s == 'f' || *s == 'v'))
+                    for (int k = 0; k < (wide ? 3 : 1); k++)
+                        if (!defined[w + k])
+                            return fail(error, "%s: word %zu (%s operand) reads register %d before "
+                                        "any constant or instruction sets it", where, at,
+                                        info->name, (int)(w + k));
                 break;
             case 'e': {
                 const int n = rsm_program_enum_count(info->enums);
@@ -294,6 +301,12 @@ rsm_status rsm_program_check_code(const rsm_scene *sc, const int32_t *code, size
             (op == RSM_OP_UV && !sc))
             return fail(error, "%s: its %s at word %zu reads a per-vertex input the scene does not "
                         "have (prog_generated, prog_object or colors)", where, info->name, pc);
+        if (defined) { /* what it writes is set from here on */
+            size_t o = pc + 1;
+            for (const char *s = info->signature; *s; o += (size_t)rsm_program_operand_words(*s), s++)
+                if (*s == 'F' || *s == 'V')
+                    for (int k = 0; k < (*s == 'V' ? 3 : 1); k++) defined[code[o] + k] = 1;
+        }
         pc = at;
     }
     return RSM_OK;
@@ -345,6 +358,10 @@ static rsm_status validate_programs(const rsm_scene *sc, char *error)
                             "registers", where, 3 + k, outs[k], (int)o, (int)n_regs);
         }
         const int32_t *consts = p + RSM_PROGRAM_HEADER;
+        /* Registers are not cleared before a program runs: each must be a constant or written
+           before it is read. */
+        unsigned char defined[RSM_PROGRAM_MAX_REGS];
+        memset(defined, 0, (size_t)n_regs);
         for (int32_t i = 0; i < n_consts; i++) {
             float f;
             memcpy(&f, &consts[2 * i + 1], sizeof f);
@@ -352,10 +369,18 @@ static rsm_status validate_programs(const rsm_scene *sc, char *error)
                 return fail(error, "%s: constant %d (words %d-%d) is register %d = %g: a register "
                             "outside its %d or not finite", where, (int)i, RSM_PROGRAM_HEADER + 2 * (int)i,
                             RSM_PROGRAM_HEADER + 2 * (int)i + 1, (int)consts[2 * i], (double)f, (int)n_regs);
+            defined[consts[2 * i]] = 1;
         }
         const rsm_status st = rsm_program_check_code(sc, consts + 2 * n_consts, (size_t)n_code, n_regs,
-                                                     where, error);
+                                                     defined, where, error);
         if (st != RSM_OK) return st;
+        for (int k = 0; k < 3; k++) {
+            const int32_t o = p[3 + k];
+            for (int c = 0; o >= 0 && c < (k == 1 ? 1 : 3); c++)
+                if (!defined[o + c])
+                    return fail(error, "%s: its %s output (word %d) is register %d, which nothing "
+                                "sets", where, outs[k], 3 + k, (int)(o + c));
+        }
     }
     return RSM_OK;
 }

@@ -344,6 +344,9 @@ HEAD = core.PROGRAM_HEADER + 2  # the code's first word (one constant)
     ("code past the end", lambda w: _set(w, 2, 10 ** 6), "past the"),
     ("output register", lambda w: _set(w, 3, 999), "colour output"),
     ("nan constant", lambda w: _set(w, core.PROGRAM_HEADER + 1, bits(float("nan"))), "constant 0"),
+    ("unset read", lambda w: _set(_set(w, 0, w[0] + 3), HEAD + 10, w[0]),
+     r"word 10 \(INVERT operand\) reads register 11 before any constant or instruction sets it"),
+    ("unset output", lambda w: _set(_set(w, 0, w[0] + 3), 3, w[0]), "which nothing sets"),
     ("truncated", lambda w: w[:-2] and _set(w[:-2], 2, len(w) - 2 - HEAD), "runs past the end"),
 ])
 def test_bad_programs_are_refused(name, words, match):

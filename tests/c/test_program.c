@@ -115,19 +115,25 @@ static int32_t random_operand(char c, int n_regs, uint32_t h)
     }
 }
 
-/* Random programs of random instructions (a few operands out of range): each is refused with
-   a message naming the program or runs, whatever NaN or infinity its arithmetic makes, to an
-   albedo in [0, mat_albedo]. */
+/* Random programs of random instructions over registers that all start as constants (a few
+   operands out of range): each is refused with a message naming the program or runs,
+   whatever NaN or infinity its arithmetic makes, to an albedo in [0, mat_albedo]. */
 static void test_random_programs(void)
 {
     uint32_t seed = 12345;
     int accepted = 0, refused = 0;
-    enum { WORDS = 8 + 6 * (8 + 4 * RSM_PROGRAM_TABLE) };
+    enum { WORDS = RSM_PROGRAM_HEADER + 2 * 32 + 6 * (8 + 4 * RSM_PROGRAM_TABLE) };
     static int32_t program[WORDS];
     const int32_t mat_program[1] = {0};
     for (int trial = 0; trial < 4000; trial++) {
         const int n_regs = 8 + (int)(rsm_hash(seed++) % 24);
-        int at = 8;
+        /* Every register a constant (from -10 to 10), so that any read finds it set. */
+        const int code = RSM_PROGRAM_HEADER + 2 * n_regs;
+        for (int r = 0; r < n_regs; r++) {
+            program[RSM_PROGRAM_HEADER + 2 * r] = r;
+            program[RSM_PROGRAM_HEADER + 2 * r + 1] = fbits((float)((int)(rsm_hash(seed++) % 2001) - 1000) * 0.01f);
+        }
+        int at = code;
         const int n_ops = 1 + (int)(rsm_hash(seed++) % 6);
         for (int i = 0; i < n_ops; i++) {
             const int op = (int)(rsm_hash(seed++) % RSM_OP_COUNT);
@@ -137,13 +143,11 @@ static void test_random_programs(void)
                     program[at++] = random_operand(*c, n_regs, rsm_hash(seed++));
         }
         program[0] = n_regs;
-        program[1] = 1;
-        program[2] = at - 8;
+        program[1] = n_regs;
+        program[2] = at - code;
         program[3] = (int32_t)(rsm_hash(seed++) % (uint32_t)(n_regs - 2));
         program[4] = (int32_t)(rsm_hash(seed++) % (uint32_t)n_regs) - 1;
         program[5] = -1;
-        program[6] = 0;
-        program[7] = fbits(0.7f);
         rsm_scene sc = program_scene(program, (size_t)at, mat_program);
         static const float COLORS[9] = {0.1f, 0.2f, 0.3f, 0.9f, 0.8f, 0.7f, 0.5f, 0.5f, 0.0f};
         sc.colors = COLORS; /* what an ATTRIBUTE reads */
