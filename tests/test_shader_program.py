@@ -190,8 +190,30 @@ SCRIPT = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
     links.new(nodes.new("ShaderNodeTexNoise").outputs["Color"], mix.inputs["Color2"])
     links.new(mix.outputs[0], bsdf.inputs["Color"])
     finish("noise_fallback", mat)
+    # The extra outputs: a Principled Alpha (an image's alpha, halved) and a Normal Map's
+    # Color (the image's colour), compiled beside the colour into one program.
+    from rsm_render import shader_program
+    mat, nodes, links, bsdf = graph("Outputs")
+    principled = nodes.new("ShaderNodeBsdfPrincipled")
+    normal_map = nodes.new("ShaderNodeNormalMap")
+    tex = nodes.new("ShaderNodeTexImage")
+    tex.image = img
+    half = nodes.new("ShaderNodeMath")
+    half.operation = "MULTIPLY"
+    half.inputs[1].default_value = 0.5
+    links.new(tex.outputs["Alpha"], half.inputs[0])
+    links.new(half.outputs[0], principled.inputs["Alpha"])
+    links.new(tex.outputs["Color"], normal_map.inputs["Color"])
+    links.new(tex.outputs["Color"], principled.inputs["Base Color"])
+    compiler = shader_program.Compiler("Material 'Outputs'", warnings.append, table.textures,
+                                       table.uv_index, export._ShaderReader._source)
+    constants = [compiler.set_output(name, socket, ()) for name, socket in (
+        ("color", principled.inputs["Base Color"]), ("alpha", principled.inputs["Alpha"]),
+        ("normal", normal_map.inputs["Color"]))]
+    outputs_program = compiler.program().words.tolist()
     with open(out, "w") as f:
-        json.dump({"rows": out_rows, "warnings": warnings, "uv_names": table.uv_names,
+        json.dump({"outputs_program": outputs_program,
+                   "outputs_constant": [c is not None for c in constants], "rows": out_rows, "warnings": warnings, "uv_names": table.uv_names,
                    "ramp_blender": ramp_blender, "curves_blender": curves_blender,
                    "version": list(bpy.app.version)}, f)
     sys.stdout.flush()
@@ -303,7 +325,7 @@ def test_varying_graphs_compile_to_programs(blender, tmp_path, compiled):
     for name in ("mapped_texture", "checker_generated", "gradient_object"):
         assert rows[name]["program"] is not None and rows[name]["texture"] == -1, name
         assert rows[name]["albedo"] == [1.0, 1.0, 1.0]
-    assert r["uv_names"] == {"Second": 0}
+    assert r["uv_names"]["Second"] == 0  # the first UV map a program asked for by name
     assert rows["checker_generated"]["generated"] and not rows["checker_generated"]["object"]
     assert rows["gradient_object"]["object"] and not rows["gradient_object"]["generated"]
 
@@ -317,3 +339,14 @@ def test_unsupported_node_falls_back_with_a_warning(blender, tmp_path, compiled)
     np.testing.assert_allclose(_albedo(r, "noise_fallback"), lerp(np.full(3, 0.2), np.full(3, 0.5), 0.5),
                                atol=1e-6)
     assert [w for w in r["warnings"] if "Noise" not in w] == [], r["warnings"]
+
+
+def test_alpha_and_normal_colour_outputs(blender, tmp_path, compiled):
+    """A program can carry the alpha and the Normal Map's colour beside the colour (header
+    words 3, 4 and 5, csrc/rsm_program.h): the image's colour is read once for both, its alpha
+    through the Math node. The C tests evaluate such outputs (tests/c/test_program.c)."""
+    r = compiled(blender, tmp_path)
+    words = r["outputs_program"]
+    assert r["outputs_constant"] == [False, False, False]
+    color, alpha, normal = words[3:6]
+    assert color >= 0 and alpha >= 0 and normal == color
