@@ -10,11 +10,10 @@ import math
 import numpy as np
 import pytest
 
-import core_scenes as cs
 from rsm_render import core
+from test_textures import _plane_scene
 
 OPS = {name: (i, sig, enums) for i, (name, sig, enums) in enumerate(core.PROGRAM_OPS)}
-SUN = 3.0
 RES = 32
 SETTINGS = dict(width=RES, height=RES, aa_samples=1, indirect=0)
 TEXTURE = np.random.default_rng(5).uniform(0.02, 0.98, (4, 5, 3)).astype(np.float32)
@@ -65,24 +64,15 @@ class Asm:
         return head + self.code
 
 
-def plane(program=None, albedo=(1.0, 1.0, 1.0)):
-    """The 2 m plane of test_textures.py (UVs -0.5 to 1.5) with TEXTURE, and a program."""
-    b = cs.SceneBuilder()
-    m = b.material(albedo)
-    b.quad((-1, -1, 0), (2, 0, 0), (0, 2, 0), m)
-    b.light(core.LIGHT_SUN, (SUN,) * 3, radius=0.0)
-    sc = b.scene(cs.orthographic((0, 0, 5), (0, 0, 0), 1.0, clip=(0.1, 10.0)))
-    st = np.array([(0, 0), (0, 1), (1, 0), (1, 1)], dtype=np.float64)
-    sc["uvs"] = -0.5 + 2.0 * st
-    h, w = TEXTURE.shape[:2]
-    sc["textures"] = core.texture_row(0, w, h, core.TEX_REPEAT, core.TEX_LINEAR)[None]
-    sc["tex_pixels"] = TEXTURE.reshape(-1, 3)
-    sc["mat_texture"] = [0]
+def plane(program=None):
+    """test_textures.py's 2 m plane (UVs -0.5 to 1.5) with TEXTURE, and a program."""
+    sc = _plane_scene(TEXTURE, core.TEX_REPEAT, core.TEX_LINEAR)
     if program is not None:
+        st = np.array([(0, 0), (0, 1), (1, 0), (1, 1)], dtype=np.float64)
         sc["mat_texture"] = [-1]
         sc["mat_program"] = [0]
         sc["program"] = program
-        sc["prog_uvs"] = sc["uvs"][None]
+        sc["prog_uvs"] = np.asarray(sc["uvs"])[None]
         # Generated: the plane's own [0, 1] box (z 0.5); Object: its positions.
         sc["prog_generated"] = np.column_stack([st, np.full(4, 0.5)])
         sc["prog_object"] = sc["positions"]

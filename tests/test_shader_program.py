@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import blender_harness as bh
+from test_core_programs import blend as _blend, lerp
 
 pytestmark = pytest.mark.blender
 
@@ -224,39 +225,12 @@ A, B = np.array([0.8, 0.4, 0.2]), np.array([0.5, 0.6, 0.9])
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 
-def lerp(a, b, t):
-    return a * (1 - t) + b * t
-
-
 def hsv(c):
     return np.array(colorsys.rgb_to_hsv(*c))
 
 
 def rgb(h):
     return np.array(colorsys.hsv_to_rgb(*h))
-
-
-# Cycles' blends (kernel/svm/color_util.h) of A and B at t, for the blends the script uses.
-def _blend(mode, t, a, b):
-    one = np.ones(3)
-    if mode == "MIX": return lerp(a, b, t)
-    if mode == "MULTIPLY": return lerp(a, a * b, t)
-    if mode == "SCREEN": return one - ((1 - t) + t * (one - b)) * (one - a)
-    if mode == "OVERLAY":
-        return np.where(a < 0.5, a * ((1 - t) + 2 * t * b), 1 - ((1 - t) + 2 * t * (1 - b)) * (1 - a))
-    if mode == "DODGE": return np.minimum(a / (1 - t * b), 1)
-    if mode == "BURN": return np.clip(1 - (1 - a) / ((1 - t) + t * b), 0, 1)
-    if mode == "HUE":
-        h = hsv(a); h[0] = hsv(b)[0]
-        return lerp(a, rgb(h), t)
-    if mode == "SOFT_LIGHT":
-        scr = one - (one - b) * (one - a)
-        return (1 - t) * a + t * ((one - a) * b * a + a * scr)
-    if mode == "LINEAR_LIGHT": return a + t * (2 * b - 1)
-    if mode == "DIVIDE": return (1 - t) * a + t * a / b
-    assert mode == "VALUE"
-    h = hsv(a); h[2] = (1 - t) * h[2] + t * hsv(b)[2]
-    return rgb(h)
 
 
 @pytest.fixture(scope="module")

@@ -1114,12 +1114,7 @@ class _ShaderReader:
 
     def _image_texture(self, tex, groups):
         """Texture table row of an Image Texture node, or None (its socket value applies)."""
-        label = f"{self.owner}: image texture '{tex.name}'"
-        if tex.projection != 'FLAT':
-            self.warn(f"{label}: {tex.projection.lower()} projection is not supported; it is "
-                      "mapped flat by the UV map")
-        if tex.image.source == 'TILED':
-            self.warn(f"{label}: UDIM tiles are not supported; the first tile is used")
+        label = shader_program.image_texture_label(self.owner, tex, self.warn)
         vector, _ = self._source(tex.inputs['Vector'], groups)
         if vector is not None:
             node = vector.node

@@ -262,15 +262,22 @@ def _value(c, node, output, groups):
     return c.const(float(node.outputs[0].default_value))
 
 
+def image_texture_label(owner, node, warn):
+    """The warnings' prefix for an Image Texture node, warning of what is read otherwise than
+    Cycles reads it (a projection but Flat, UDIM tiles)."""
+    label = f"{owner}: image texture '{node.name}'"
+    if node.projection != 'FLAT':
+        warn(f"{label}: {node.projection.lower()} projection is not supported; it is mapped "
+             "flat")
+    if node.image.source == 'TILED':
+        warn(f"{label}: UDIM tiles are not supported; the first tile is used")
+    return label
+
+
 def _image(c, node, output, groups):
     if node.image is None:
         return c.const((1.0, 0.0, 1.0))  # Cycles' missing-image magenta
-    label = f"{c.owner}: image texture '{node.name}'"
-    if node.projection != 'FLAT':
-        c.warn(f"{label}: {node.projection.lower()} projection is not supported; it is mapped "
-               "flat")
-    if node.image.source == 'TILED':
-        c.warn(f"{label}: UDIM tiles are not supported; the first tile is used")
+    label = image_texture_label(c.owner, node, c.warn)
     if output.name not in ('Color', 'Alpha'):
         raise Unsupported(f"output {output.name}")
     texture = c.textures.texture_id(node.image, node.extension, node.interpolation, label)
@@ -410,28 +417,28 @@ def _vector_math(c, node, output, groups):
     return vector if output.name == 'Vector' else value
 
 
-def _separate(c, node, output, groups):
-    conversion = _SEPARATE[node.bl_idname]
+def _conversion(node, kinds, modes):
+    """The CONVERT enum index a separate or combine node needs (None: plain components)."""
+    conversion = kinds[node.bl_idname]
     if conversion == 'mode':
-        conversion = _MODE_FROM_RGB.get(node.mode, 'unknown')
-        if conversion == 'unknown':
+        if node.mode not in modes:
             raise Unsupported(f"mode {node.mode}")
+        conversion = modes[node.mode]
+    return None if conversion is None else _OPS['CONVERT'][2].index(conversion)
+
+
+def _separate(c, node, output, groups):
+    conversion = _conversion(node, _SEPARATE, _MODE_FROM_RGB)
     val = c.convert(c.input(node.inputs[0], groups), 'v')
     if conversion is not None:
-        val = c.emit('CONVERT', None, _OPS['CONVERT'][2].index(conversion), val)
+        val = c.emit('CONVERT', None, conversion, val)
     return ('f', val[1] + _out_index(node, output))
 
 
 def _combine(c, node, output, groups):
-    conversion = _COMBINE[node.bl_idname]
-    if conversion == 'mode':
-        conversion = _MODE_TO_RGB.get(node.mode, 'unknown')
-        if conversion == 'unknown':
-            raise Unsupported(f"mode {node.mode}")
+    conversion = _conversion(node, _COMBINE, _MODE_TO_RGB)
     val = c.emit('COMBINE', None, *(c.input(node.inputs[i], groups) for i in range(3)))
-    if conversion is not None:
-        val = c.emit('CONVERT', None, _OPS['CONVERT'][2].index(conversion), val)
-    return val
+    return val if conversion is None else c.emit('CONVERT', None, conversion, val)
 
 
 def _checker(c, node, output, groups):
