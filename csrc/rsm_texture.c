@@ -106,7 +106,11 @@ float rsm_material_albedo_max(const rsm_scene *sc, size_t m)
     return v3_max3(v3_load(sc->mat_albedo + 3 * m));
 }
 
-/* The albedo of a material with a program: its albedo x the program's colour (in [0, 1]). */
+/* The albedo of a material with a program: its albedo x the program's colour (in [0, 1]).
+   Kept out of line, so that rsm_albedo_at's other paths stay as they were. */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
 static v3 program_albedo(const rsm_scene *sc, size_t m, v3 rho, int32_t tri, float b1, float b2)
 {
     const rsm_point_inputs in = {tri, b1, b2};
@@ -119,10 +123,14 @@ v3 rsm_albedo_at(const rsm_scene *sc, int32_t tri, float b1, float b2)
 {
     const size_t m = (size_t)sc->tri_material[tri];
     v3 rho = v3_load(sc->mat_albedo + 3 * m);
-    if (sc->mat_program && sc->mat_program[m] >= 0) return program_albedo(sc, m, rho, tri, b1, b2);
     const int t = sc->mat_texture ? sc->mat_texture[m] : -1;
     const int vcol = sc->mat_flags && (sc->mat_flags[m] & RSM_MAT_VERTEX_COLOR);
-    if (t < 0 && !vcol) return rho;
+    if (t < 0 && !vcol) {
+        /* A program only where the material has neither a texture nor the vertex colours (the
+           add-on never gives it both), so that those paths cost what they did. */
+        if (sc->mat_program && sc->mat_program[m] >= 0) return program_albedo(sc, m, rho, tri, b1, b2);
+        return rho;
+    }
     const uint32_t *vi = sc->triangles + 3 * (size_t)tri;
     const float b0 = 1.0f - b1 - b2;
     if (t >= 0) {
