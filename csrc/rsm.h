@@ -173,7 +173,8 @@ typedef struct rsm_scene {
     /* Optional (NULL: none): material programs (rsm_program.h), compiled by the add-on from a
        material's shader nodes, and the per-vertex inputs they read. */
     const int32_t *mat_program;   /* n_materials offsets into program, -1 for none: the albedo
-                                     is mat_albedo x the program's colour */
+                                     is mat_albedo x the program's colour (read only where the
+                                     material has no texture and no RSM_MAT_VERTEX_COLOR) */
     const int32_t *program;       /* n_program_words words of all programs */
     size_t n_program_words;
     const float *prog_uvs;        /* n_uv_maps x n_vertices x 2: the UV maps programs read */
