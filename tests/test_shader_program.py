@@ -324,3 +324,77 @@ def test_alpha_and_normal_colour_outputs(blender, tmp_path, compiled):
     assert r["outputs_constant"] == [False, False, False]
     color, alpha, normal = words[3:6]
     assert color >= 0 and alpha >= 0 and normal == color
+
+
+EXPORT_SCRIPT = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
+    # Two planes side by side facing an orthographic camera above: the left's colour is a
+    # colour attribute through Invert, the right's the u of its second UV map (all 0.3) as a
+    # grey; both through material programs, exported and rendered by the core.
+    warnings = []
+    for ob in list(bpy.data.objects):  # the factory startup's cube, camera and light
+        bpy.data.objects.remove(ob, do_unlink=True)
+    def plane(name, x):
+        bpy.ops.mesh.primitive_plane_add(size=1.0, location=(x, 0, 0))
+        ob = bpy.context.active_object
+        ob.name = name
+        return ob
+    left, right = plane("Left", -0.6), plane("Right", 0.6)
+    attr = left.data.color_attributes.new("Paint", 'FLOAT_COLOR', 'CORNER')
+    for d in attr.data:
+        d.color = (0.8, 0.4, 0.2, 1.0)
+    second = right.data.uv_layers.new(name="Second")
+    for d in second.data:
+        d.uv = (0.3, 0.9)
+    def material(name):
+        mat = bpy.data.materials.new(name)
+        mat.use_nodes = True
+        nodes = mat.node_tree.nodes
+        nodes.clear()
+        bsdf = nodes.new("ShaderNodeBsdfDiffuse")
+        out_node = nodes.new("ShaderNodeOutputMaterial")
+        mat.node_tree.links.new(bsdf.outputs[0], out_node.inputs["Surface"])
+        return mat, nodes, mat.node_tree.links, bsdf
+    mat, nodes, links, bsdf = material("Painted")
+    a = nodes.new("ShaderNodeAttribute")
+    a.attribute_name = "Paint"
+    inv = nodes.new("ShaderNodeInvert")
+    links.new(a.outputs["Color"], inv.inputs["Color"])
+    links.new(inv.outputs[0], bsdf.inputs["Color"])
+    left.data.materials.append(mat)
+    mat, nodes, links, bsdf = material("ByName")
+    uv = nodes.new("ShaderNodeUVMap")
+    uv.uv_map = "Second"
+    sep = nodes.new("ShaderNodeSeparateXYZ")
+    links.new(uv.outputs[0], sep.inputs[0])
+    links.new(sep.outputs[0], bsdf.inputs["Color"])
+    right.data.materials.append(mat)
+    cam = bpy.data.objects.new("Cam", bpy.data.cameras.new("Cam"))
+    cam.data.type = 'ORTHO'
+    cam.data.ortho_scale = 2.4
+    cam.location = (0, 0, 5)
+    bpy.context.scene.collection.objects.link(cam)
+    bpy.context.scene.camera = cam
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", 'SUN'))
+    bpy.context.scene.collection.objects.link(sun)
+    sc = export.export_scene(bpy.context.evaluated_depsgraph_get(), warnings.append)
+    img = core.render(sc, {"width": 48, "height": 48, "aa_samples": 1, "indirect": 0},
+                      outputs=["albedo"])["albedo"]
+    with open(out, "w") as f:
+        json.dump({"left": img[24, 8].tolist(), "right": img[24, 40].tolist(),
+                   "flags": sc["mat_flags"].tolist(), "has": sorted(k for k in sc if k.startswith("prog")),
+                   "uv_maps": int(np.asarray(sc["prog_uvs"]).shape[0]), "warnings": warnings}, f)
+    sys.stdout.flush()
+    os._exit(0)
+''')
+
+
+def test_programs_read_attributes_and_uv_maps_by_name(blender, tmp_path):
+    """Exported and rendered: a colour attribute through Invert (1 - colour), and the u of a
+    UV map named in a UV Map node (0.3), with only the per-vertex inputs they read exported
+    and no vertex-colour flag (the program reads the attribute itself)."""
+    r = json.loads(bh.run_script(blender, tmp_path, EXPORT_SCRIPT, "export.json").read_text())
+    np.testing.assert_allclose(r["left"], [0.2, 0.6, 0.8], atol=1e-5, err_msg=str(r))
+    np.testing.assert_allclose(r["right"], [0.3, 0.3, 0.3], atol=1e-5, err_msg=str(r))
+    assert r["has"] == ["prog_uvs", "program"] and r["uv_maps"] == 1
+    assert all(f & 1 == 0 for f in r["flags"])
+    assert r["warnings"] == [], r["warnings"]

@@ -456,7 +456,9 @@ class _GeometryBuilder:
             for uv_name, k in names.items():
                 if uv_name in maps:
                     prog_uvs[k, start:end] = np.tile(maps[uv_name], (len(matrices), 1))
-                elif any(self.materials.program[row] is not None for row in material_ids):
+                elif any(self.materials.program[row] is not None
+                         and uv_name in self.materials.program[row].uv_maps
+                         for row in material_ids):
                     self.warn(f"Object '{name}' has no UV map "
                               f"'{uv_name or '(active render)'}'; it reads UV (0, 0)")
             co = mesh.co[mesh.tri_vertices].astype(np.float64)

@@ -55,9 +55,10 @@ def _f32_bits(value):
 class Program:
     """One material's compiled program: its words (rsm_program.h's layout) and what it reads."""
 
-    def __init__(self, words, uses_generated, uses_object, attribute):
+    def __init__(self, words, uses_generated, uses_object, attribute, uv_maps=()):
         self.words = np.asarray(words, dtype=np.int32)
         self.uses_generated, self.uses_object = uses_generated, uses_object
+        self.uv_maps = frozenset(uv_maps)  # the names of the UV maps it reads
         self.attribute = attribute  # the colour attribute it reads ('' active render) or None
 
 
@@ -228,7 +229,9 @@ class Compiler:
                  self.outputs["alpha"], self.outputs["normal"]]
         for reg in consts:
             words += [reg, _f32_bits(self.known[reg])]
-        return Program(words + self.code, self.uses_generated, self.uses_object, self.attribute)
+        uv_maps = {key[1] for key in self.cache if isinstance(key, tuple) and key[0] == 'UV'}
+        return Program(words + self.code, self.uses_generated, self.uses_object, self.attribute,
+                       uv_maps)
 
     # ------------------------------------------------------------ nodes
 
