@@ -133,6 +133,13 @@ SCRIPT = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
     mth.inputs[1].default_value = 0.5
     links.new(mth.outputs[0], bsdf.inputs["Color"])
     finish("math_power", mat)
+    # An overflow folded (exp(1000)): the largest float, not infinity, and white.
+    mat, nodes, links, bsdf = graph("Overflow")
+    mth = nodes.new("ShaderNodeMath")
+    mth.operation = "EXPONENT"
+    mth.inputs[0].default_value = 1000.0
+    links.new(mth.outputs[0], bsdf.inputs["Color"])
+    finish("math_overflow", mat)
     # Vector Math: cross product of two vectors, as a colour.
     mat, nodes, links, bsdf = graph("VMath")
     vm = nodes.new("ShaderNodeVectorMath")
@@ -284,6 +291,7 @@ def test_color_nodes_fold(blender, tmp_path, compiled):
     np.testing.assert_allclose(_albedo(r, "curves"), r["curves_blender"], atol=2e-3)
     # Math: a colour into a float input is its luminance.
     np.testing.assert_allclose(_albedo(r, "math_power"), np.full(3, np.sqrt(LUMA @ A)), atol=1e-5)
+    np.testing.assert_array_equal(_albedo(r, "math_overflow"), np.ones(3))
     cross = np.cross([0.2, 0.1, 0.7], [0.3, 0.9, 0.1])
     np.testing.assert_allclose(_albedo(r, "vmath_cross"), np.clip(cross, 0, 1), atol=1e-6)
     np.testing.assert_allclose(_albedo(r, "separate_hsv"), hsv(A), atol=1e-5)

@@ -14,9 +14,9 @@ The opcodes, their operands and the enums' names come from the core (core.PROGRA
 that the add-on and csrc/rsm_program.h cannot disagree.
 """
 
-import numpy as np
+import math
 
-import bpy
+import numpy as np
 
 from . import core
 
@@ -25,7 +25,7 @@ _OPS = {name: (index, signature, enums)
 # Opcodes that read the surface (texture, per-vertex inputs): never folded.
 _VARYING = frozenset({'UV', 'GENERATED', 'OBJECT', 'ATTRIBUTE', 'IMAGE'})
 _TABLE = core.PROGRAM_TABLE
-_LUMA = np.array([0.2126, 0.7152, 0.0722])
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 # The Mix node: ShaderNodeMixRGB (3.x, and still in 4.x files) and ShaderNodeMix (from 3.4),
 # whose sockets of each data type share names and differ by identifier.
@@ -39,9 +39,9 @@ _COMBINE = {'ShaderNodeCombineRGB': None, 'ShaderNodeCombineXYZ': None,
             'ShaderNodeCombineHSV': 'HSV_TO_RGB', 'ShaderNodeCombineColor': 'mode'}
 _MODE_FROM_RGB = {'RGB': None, 'HSV': 'RGB_TO_HSV', 'HSL': 'RGB_TO_HSL'}
 _MODE_TO_RGB = {'RGB': None, 'HSV': 'HSV_TO_RGB', 'HSL': 'HSL_TO_RGB'}
-# Blender 4.x names the Image Texture's and Checker's sockets as 3.x does; only the Mix node
-# and the separate/combine nodes differ, and both kinds are read whichever version made them.
-_HAS_MIX_NODE = bpy.app.version >= (3, 4, 0)
+# Where Blender 3.x and 4.x differ (the Mix node, Separate/Combine Color against RGB and HSV),
+# each node is read by its own type: Blender 3.4 has both Mix nodes, and 4.x still opens
+# files with the legacy ones.
 
 
 class Unsupported(Exception):
@@ -140,7 +140,11 @@ class Compiler:
             core.program_fold(np.array(words, dtype=np.int32), regs)
             for kind, reg in outs:
                 for i in range(3 if kind == 'v' else 1):
-                    self.known[reg + i] = float(regs[reg + i])
+                    # The core takes finite constants only: NaN folds to 0, an overflow to the
+                    # largest float of its sign.
+                    v = float(regs[reg + i])
+                    self.known[reg + i] = v if math.isfinite(v) else (
+                        0.0 if math.isnan(v) else math.copysign(_FLOAT32_MAX, v))
         else:
             for kind, reg in reads:
                 self.read.update(range(reg, reg + (3 if kind == 'v' else 1)))
@@ -469,5 +473,3 @@ _NODES = {
     'ShaderNodeTexChecker': _checker, 'ShaderNodeTexGradient': _gradient,
     **{kind: _separate for kind in _SEPARATE}, **{kind: _combine for kind in _COMBINE},
 }
-if not _HAS_MIX_NODE:
-    del _NODES['ShaderNodeMix']
