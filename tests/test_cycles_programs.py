@@ -9,6 +9,8 @@ out, against issue 13's targets and the measured figures of tests/figures.json (
 of each); each comparison is a row of tests/out/report.html.
 """
 
+import os
+
 import numpy as np
 import pytest
 
@@ -25,6 +27,11 @@ REL_RMSE_TARGET = 0.05
 COLUMNS, ROWS, TILE, GAP = 4, 3, 1.0, 0.15
 WIDTH = COLUMNS * TILE + (COLUMNS + 1) * GAP
 SETTINGS = {"indirect": False}
+# The scenes compared: the node materials, and with RSM_PROGRAM_RELIEF=1 also their relief
+# variant (normal maps on every other tile, an alpha-masked card casting a patterned shadow),
+# which issue 13's normal-map and alpha work renders; its figures are recorded when it is run.
+SCENES = ["node_materials"] + (["node_materials_relief"]
+                               if os.environ.get("RSM_PROGRAM_RELIEF", "") not in ("", "0") else [])
 
 
 def tile_masks(shape, shrink=2.0):
@@ -43,10 +50,10 @@ def tile_masks(shape, shrink=2.0):
     return masks
 
 
-def test_node_materials_vs_cycles(blender, cycles_reference, rsm):
+@pytest.mark.parametrize("scene", SCENES)
+def test_node_materials_vs_cycles(blender, scene, cycles_reference, rsm):
     """Each tile's bias and relative RMSE (noise out) within the issue's 1 % and 5 %, the
     worst of each within its measured figure."""
-    scene = "node_materials"
     ref = cycles_reference(blender, scene, bounces=0)
     ref1 = bh.render_result(blender, scene, "CYCLES", bh.RES, 0, seed=1)
     r = rsm(blender, scene, **SETTINGS)
@@ -72,7 +79,7 @@ def test_node_materials_vs_cycles(blender, cycles_reference, rsm):
     figures = {f"{k}_{w}": v for k, (b_, e_) in rows.items()
                for w, v in (("bias", b_), ("rel_rmse", e_))}
     render_report.add(f"{case} [{bid}]", r.image, ref.image, figures, failures)
-    bh.record(f"node_materials_vs_cycles[{blender}]", version=r.version, rsm_s=r.seconds,
+    bh.record(f"{scene}_vs_cycles[{blender}]", version=r.version, rsm_s=r.seconds,
               cycles_s=ref.seconds, worst_abs_bias=worst_bias, worst_rel_rmse=worst_rmse,
               **figures)
     assert not failures, "\n".join(failures)

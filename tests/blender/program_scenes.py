@@ -36,9 +36,9 @@ def _image(name, pixels, non_color=False):
     """A packed 8-bit image of (H, W, 4) pixels in [0, 1] (row 0 at the bottom)."""
     h, w = pixels.shape[:2]
     img = bpy.data.images.new(name, w, h, alpha=True)
-    img.pixels.foreach_set(np.ascontiguousarray(pixels, dtype=np.float32).reshape(-1))
-    if non_color:
+    if non_color:  # before the pixels: a generated image's colour space change regenerates it
         img.colorspace_settings.name = "Non-Color"
+    img.pixels.foreach_set(np.ascontiguousarray(pixels, dtype=np.float32).reshape(-1))
     img.pack()
     return img
 
