@@ -311,6 +311,7 @@ class _GeometryBuilder:
         self.warn = warn
         self.meshes = {}   # key -> (positions, normals, material_index, used slots) or None
         self.groups = {}   # (mesh key, material ids, object name) -> list of 4x4 matrices
+        self._program_arrays = {}  # the programs' per-corner inputs, made by finish()
 
     def _mesh_key(self, ob):
         # An evaluated mesh is its own datablock per distinct geometry (modifiers make a new
@@ -432,7 +433,6 @@ class _GeometryBuilder:
             colors[~np.isfinite(colors)] = 0.0
         return positions, normals, tri_material, uvs, colors
 
-
     def _program_inputs(self, n_corners):
         """The per-corner inputs material programs read, in the groups' order (as finish()
         writes the corners): {"prog_uvs": (K, V, 2), "prog_generated", "prog_object": (V, 3)},
@@ -469,17 +469,19 @@ class _GeometryBuilder:
                 # [0, 1] on each axis.
                 gen[start:end] = np.tile((co - location) / (2.0 * size) + 0.5, (len(matrices), 1))
             start = end
-        for key, array in (("prog_uvs", prog_uvs), ("prog_generated", gen), ("prog_object", obc)):
+        for key, array, what in (("prog_uvs", prog_uvs, "UV"), ("prog_generated", gen, "Generated"),
+                                 ("prog_object", obc, "Object")):
             if array is not None:
                 if not np.isfinite(array).all():
-                    self.warn(f"Some {key[5:]} texture coordinates are not finite; they read 0")
+                    self.warn(f"Some {what} texture coordinates are not finite (NaN or infinite); "
+                              "they read 0")
                     array[~np.isfinite(array)] = 0.0
                 out[key] = array
         return out
 
     def program_inputs(self):
         """What _program_inputs made in finish() ({} before, or without programs)."""
-        return getattr(self, "_program_arrays", {})
+        return self._program_arrays
 
 
 # ---------------------------------------------------------------------------------------------
@@ -954,8 +956,9 @@ class _ShaderReader:
     """Evaluates the shader node graph that feeds a Surface socket into (albedo, emission).
 
     The closures RSM renders (diffuse and emission) combine linearly, so Add and Mix shaders are
-    exact; reroutes, muted nodes and node groups are followed. Inputs driven by anything other
-    than an RGB or Value node use the socket's own value, with a warning.
+    exact; reroutes, muted nodes and node groups are followed. A base colour driven by a node
+    chain is compiled into the material's program (shader_program.py); other inputs driven by
+    anything other than an RGB or Value node use the socket's own value, with a warning.
     """
 
     def __init__(self, owner, warn, world, textures=None, uv_index=None):
