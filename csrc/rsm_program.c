@@ -24,8 +24,9 @@ const rsm_program_op_info rsm_program_ops[RSM_OP_COUNT] = {
 
 /* Words of each instruction: its opcode and one word a signature letter, but a table
    (RSM_PROGRAM_TABLE RGBA floats) for the 'T' of RAMP and CURVES. */
-#define RSM_X_WORDS(name, sig, enums) \
-    (int)sizeof(sig) + (RSM_OP_##name == RSM_OP_RAMP || RSM_OP_##name == RSM_OP_CURVES ? 4 * RSM_PROGRAM_TABLE - 1 : 0),
+#define RSM_X_WORDS(name, sig, enums)                                                          \
+    (int)sizeof(sig) +                                                                         \
+        (RSM_OP_##name == RSM_OP_RAMP || RSM_OP_##name == RSM_OP_CURVES ? 4 * RSM_PROGRAM_TABLE - 1 : 0),
 static const int op_words[RSM_OP_COUNT] = {RSM_PROGRAM_OPS(RSM_X_WORDS)};
 #undef RSM_X_WORDS
 
@@ -545,7 +546,8 @@ void rsm_program_run(const rsm_scene *sc, const int32_t *code, size_t n_code, fl
         case RSM_OP_BRIGHT_CONTRAST: {
             const v3 c = reg3(r, w[2]);
             const float contrast = r[w[4]], a = 1.0f + contrast, b = r[w[3]] - contrast * 0.5f;
-            put3(r, w[1], v3_make(fmaxf(a * c.x + b, 0.0f), fmaxf(a * c.y + b, 0.0f), fmaxf(a * c.z + b, 0.0f)));
+            put3(r, w[1], v3_make(fmaxf(a * c.x + b, 0.0f), fmaxf(a * c.y + b, 0.0f),
+                                  fmaxf(a * c.z + b, 0.0f)));
             break;
         }
         case RSM_OP_MATH: {

@@ -80,7 +80,8 @@ def plane(program=None):
 
 
 def albedo(sc, **settings):
-    return core.render(sc, dict(SETTINGS, **settings), outputs=["albedo"])["albedo"].astype(np.float64)
+    out = core.render(sc, dict(SETTINGS, **settings), outputs=["albedo"])
+    return out["albedo"].astype(np.float64)
 
 
 def textured_program(asm, vector=None):
@@ -166,7 +167,8 @@ def blend(mode, t, a, b):
     if mode == "DIVIDE": return np.where(b != 0, (1 - t) * a + t * a / np.where(b != 0, b, 1), a)
     if mode == "DODGE":
         tmp = 1 - t * b
-        return np.where(a == 0, a, np.where(tmp <= 0, 1, np.minimum(a / np.where(tmp > 0, tmp, 1), 1)))
+        q = np.minimum(a / np.where(tmp > 0, tmp, 1), 1)
+        return np.where(a == 0, a, np.where(tmp <= 0, 1, q))
     if mode == "BURN":
         tmp = (1 - t) + t * b
         return np.where(tmp <= 0, 0, np.clip(1 - (1 - a) / np.where(tmp > 0, tmp, 1), 0, 1))
@@ -257,12 +259,14 @@ MATH = {
     "DIVIDE": lambda a, b, c: a / b, "POWER": lambda a, b, c: a ** b,
     "MULTIPLY_ADD": lambda a, b, c: a * b + c, "SQRT": lambda a, b, c: np.sqrt(a),
     "LOGARITHM": lambda a, b, c: np.log(a) / np.log(b),
-    "SMOOTH_MIN": lambda a, b, c: np.minimum(a, b) - np.maximum(c - np.abs(a - b), 0) ** 3 / c ** 2 / 6,
+    "SMOOTH_MIN": lambda a, b, c: (np.minimum(a, b)
+                                   - np.maximum(c - np.abs(a - b), 0) ** 3 / c ** 2 / 6),
     "WRAP": lambda a, b, c: a - (b - c) * np.floor((a - c) / (b - c)),
     "PINGPONG": lambda a, b, c: np.abs(np.mod((a - b) / (2 * b), 1) * 2 * b - b),
     "SINE": lambda a, b, c: np.sin(a), "ARCTAN2": lambda a, b, c: np.arctan2(a, b),
     "FLOORED_MODULO": lambda a, b, c: a - np.floor(a / b) * b,
-    "SNAP": lambda a, b, c: np.floor(a / b) * b, "COMPARE": lambda a, b, c: (np.abs(a - b) <= c) * 1.0,
+    "SNAP": lambda a, b, c: np.floor(a / b) * b,
+    "COMPARE": lambda a, b, c: (np.abs(a - b) <= c) * 1.0,
 }
 
 

@@ -66,8 +66,8 @@ def test_node_materials_vs_cycles(blender, scene, cycles_reference, rsm):
         noise = np.sqrt(((b1 - b) ** 2).mean()) / b.mean() / np.sqrt(2.0)
         rows[f"tile{i}"] = (bias, float(np.sqrt(max(rmse ** 2 - noise ** 2, 0.0))))
         if abs(bias) > BIAS_TARGET or rows[f"tile{i}"][1] > REL_RMSE_TARGET:
-            failures.append(f"{scene} tile {i}: bias {bias:+.4f}, rel RMSE {rows[f'tile{i}'][1]:.4f}"
-                            f" (noise out) beyond the issue's {BIAS_TARGET:.0%} / "
+            failures.append(f"{scene} tile {i}: bias {bias:+.4f}, rel RMSE "
+                            f"{rows[f'tile{i}'][1]:.4f} (noise out) beyond the issue's {BIAS_TARGET:.0%} / "
                             f"{REL_RMSE_TARGET:.0%}")
     worst_bias = max(abs(b_) for b_, _ in rows.values())
     worst_rmse = max(e_ for _, e_ in rows.values())

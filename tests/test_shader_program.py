@@ -221,7 +221,8 @@ SCRIPT = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
     outputs_program = compiler.program().words.tolist()
     with open(out, "w") as f:
         json.dump({"outputs_program": outputs_program,
-                   "outputs_constant": [c is not None for c in constants], "rows": out_rows, "warnings": warnings, "uv_names": table.uv_names,
+                   "outputs_constant": [c is not None for c in constants], "rows": out_rows,
+                   "warnings": warnings, "uv_names": table.uv_names,
                    "ramp_blender": ramp_blender, "curves_blender": curves_blender,
                    "version": list(bpy.app.version)}, f)
     sys.stdout.flush()
@@ -318,8 +319,8 @@ def test_unsupported_node_falls_back_with_a_warning(blender, tmp_path, compiled)
     r = compiled(blender, tmp_path)
     warned = [w for w in r["warnings"] if "Noise Texture" in w]
     assert len(warned) == 1 and "Material 'Noisy'" in warned[0] and "own value" in warned[0]
-    np.testing.assert_allclose(_albedo(r, "noise_fallback"), lerp(np.full(3, 0.2), np.full(3, 0.5), 0.5),
-                               atol=1e-6)
+    np.testing.assert_allclose(_albedo(r, "noise_fallback"),
+                               lerp(np.full(3, 0.2), np.full(3, 0.5), 0.5), atol=1e-6)
     assert [w for w in r["warnings"] if "Noise" not in w] == [], r["warnings"]
 
 
@@ -389,7 +390,8 @@ EXPORT_SCRIPT = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
                       outputs=["albedo"])["albedo"]
     with open(out, "w") as f:
         json.dump({"left": img[24, 8].tolist(), "right": img[24, 40].tolist(),
-                   "flags": sc["mat_flags"].tolist(), "has": sorted(k for k in sc if k.startswith("prog")),
+                   "flags": sc["mat_flags"].tolist(),
+                   "has": sorted(k for k in sc if k.startswith("prog")),
                    "uv_maps": int(np.asarray(sc["prog_uvs"]).shape[0]), "warnings": warnings}, f)
     sys.stdout.flush()
     os._exit(0)

@@ -52,7 +52,8 @@ def _textures():
     colour[..., :3] = rng.uniform(0.1, 0.95, (16, 16, 3))
     yy, xx = np.mgrid[0:16, 0:16] + 0.5
     grey = np.ones((16, 16, 4))
-    grey[..., :3] = (0.5 + 0.45 * np.sin(xx / 16 * 2 * np.pi) * np.cos(yy / 16 * 4 * np.pi))[..., None]
+    wave = np.sin(xx / 16 * 2 * np.pi) * np.cos(yy / 16 * 4 * np.pi)
+    grey[..., :3] = (0.5 + 0.45 * wave)[..., None]
     normal = np.ones((16, 16, 4))
     slope_x, slope_y = 0.4 * np.cos(xx / 16 * 4 * np.pi), 0.4 * np.cos(yy / 16 * 2 * np.pi)
     n = np.stack([-slope_x, -slope_y, np.ones_like(xx)], -1)
