@@ -53,6 +53,7 @@ add_library(rsm_core STATIC
   csrc/rsm_plan.c
   csrc/rsm_occluders.c
   csrc/rsm_texture.c
+  csrc/rsm_surface.c
   csrc/rsm_bsdf.c
   csrc/rsm_rays.c
   csrc/rsm_world.c

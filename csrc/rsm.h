@@ -137,6 +137,46 @@ enum rsm_spec_model {
 };
 #define RSM_SPEC_LAST 4
 
+/* Columns of one mat_detail row (floats): a material's shading normal and alpha
+   (rsm_surface.h), each read from a texture (a row of `textures`, sampled at the point's UV)
+   or a constant.
+     normal_space     enum rsm_normal_space: what perturbs the shading normal
+     normal_texture   -1 or a texture index: the Normal Map's Color, or the Bump's Height (the
+                      luminance of its colour); -1: the constant below (a constant height has
+                      no slope: no Bump)
+     normal_strength  >= 0: the node's Strength
+     normal_r/g/b     [0, 1]: the Normal Map's constant Color
+     strength_mix     0: the strength blends the mapped normal with the surface's (Blender 3.x,
+                      and object and world space in 4.x); 1: it scales the tangent-space
+                      colour's x and y (Blender 4.x's tangent space)
+     bump_distance    finite: the Bump's Distance, negative when inverted
+     obj_00 .. obj_22 row-major 3 x 3: an object-space normal's transform to world space (the
+                      object's inverse transpose, any scale; object space only)
+     alpha            [0, 1]: the constant alpha (x the texture's)
+     alpha_texture    -1 or a texture index with an alpha plane (tex_alpha_offset): its alpha
+                      at the point's UV */
+#define RSM_DETAIL_COLUMNS(X)                                                                  \
+    X(normal_space) X(normal_texture) X(normal_strength) X(normal_r) X(normal_g) X(normal_b)   \
+    X(strength_mix) X(bump_distance) X(obj_00) X(obj_01) X(obj_02) X(obj_10) X(obj_11)        \
+    X(obj_12) X(obj_20) X(obj_21) X(obj_22) X(alpha) X(alpha_texture)
+
+enum rsm_detail_column {
+#define RSM_X_ENUM(name) RSM_D_##name,
+    RSM_DETAIL_COLUMNS(RSM_X_ENUM)
+#undef RSM_X_ENUM
+    RSM_DETAIL_STRIDE
+};
+
+/* Normal Map spaces and the Bump node. */
+enum rsm_normal_space {
+    RSM_NORMAL_NONE = 0,
+    RSM_NORMAL_TANGENT = 1, /* in the UV map's tangent space: needs the scene's tangents */
+    RSM_NORMAL_OBJECT = 2,
+    RSM_NORMAL_WORLD = 3,
+    RSM_NORMAL_BUMP = 4,    /* the Bump node over the height texture */
+};
+#define RSM_NORMAL_LAST 4
+
 typedef struct rsm_camera {
     float to_world[16]; /* camera-to-world, row-major 4x4; its rotation part may carry scale */
     int ortho;          /* 0 perspective, 1 orthographic */
@@ -170,6 +210,16 @@ typedef struct rsm_scene {
                                      sRGB-encoded where the texture says so), each row-major
                                      with row 0 at the bottom (Blender's order) */
     size_t n_texels;
+    /* Optional surface detail (NULL: none; rsm_surface.h): shading normals and alpha. */
+    const float *mat_detail;      /* n_materials x RSM_DETAIL_STRIDE */
+    const float *tangents;        /* n_vertices x 4: unit world tangent of the normal map's UV
+                                     map (Blender's, MikkTSpace) and the bitangent sign (+-1,
+                                     the object's mirroring included); required when a material
+                                     has a tangent-space normal map, zero elsewhere */
+    const int32_t *tex_alpha_offset; /* n_textures: where texture t's alpha plane starts in
+                                     tex_alpha (texels), -1 for none */
+    const float *tex_alpha;       /* n_alpha_texels alphas in [0, 1], laid out as tex_pixels */
+    size_t n_alpha_texels;
     const float *lights;          /* n_lights x RSM_LIGHT_STRIDE */
     size_t n_lights;
     rsm_camera camera;

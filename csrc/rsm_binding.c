@@ -421,6 +421,19 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     sc.textures = p;
     if (get_optional_array(scene_d, "tex_pixels", "f", 4, 3, &b, &p, &sc.n_texels) < 0) goto out;
     sc.tex_pixels = p;
+    /* Surface detail (rsm_surface.h): shading normals and alpha. */
+    size_t n_mdetail, n_tan, n_alpha_off;
+    if (get_optional_array(scene_d, "mat_detail", "f", 4, RSM_DETAIL_STRIDE, &b, &p, &n_mdetail) < 0 ||
+        check_rows("mat_detail", n_mdetail, "materials", nm_alb) < 0) goto out;
+    sc.mat_detail = p;
+    if (get_optional_array(scene_d, "tangents", "f", 4, 4, &b, &p, &n_tan) < 0 ||
+        check_rows("tangents", n_tan, "vertices", nv_pos) < 0) goto out;
+    sc.tangents = p;
+    if (get_optional_array(scene_d, "tex_alpha_offset", "i", 4, 1, &b, &p, &n_alpha_off) < 0 ||
+        check_rows("tex_alpha_offset", n_alpha_off, "textures", sc.n_textures) < 0) goto out;
+    sc.tex_alpha_offset = p;
+    if (get_optional_array(scene_d, "tex_alpha", "f", 4, 1, &b, &p, &sc.n_alpha_texels) < 0) goto out;
+    sc.tex_alpha = p;
     if (get_float_seq(scene_d, "cam_to_world", sc.camera.to_world, 16) < 0) goto out;
     if (get_float_seq(scene_d, "cam_plane", sc.camera.plane, 4) < 0) goto out;
     float clip[2];
@@ -687,6 +700,7 @@ PyMODINIT_FUNC PyInit__core(void)
     if (PyModule_AddIntConstant(m, "LIGHT_STRIDE", RSM_LIGHT_STRIDE) < 0) goto fail;
     if (PyModule_AddIntConstant(m, "TEXTURE_STRIDE", RSM_TEXTURE_STRIDE) < 0) goto fail;
     if (PyModule_AddIntConstant(m, "BSDF_STRIDE", RSM_BSDF_STRIDE) < 0) goto fail;
+    if (PyModule_AddIntConstant(m, "DETAIL_STRIDE", RSM_DETAIL_STRIDE) < 0) goto fail;
     return m;
 fail:
     Py_DECREF(m);

@@ -145,6 +145,9 @@ static rsm_status place(rsm_ctx *ctx, const rsm_scene *sc, const rsm_lobe *lobes
         /* What a lobe other than Lambert's reflects of light from every direction, toward
            every direction (rsm_lobe_diffuse_mean). */
         if (lobes) albedo = v3_mul(albedo, rsm_lobe_diffuse_mean(&lobes[sc->tri_material[t]]));
+        /* A surface with alpha reflects alpha of what reaches it (rsm_surface.h). */
+        if (rsm_material_alpha_tested(sc, (size_t)sc->tri_material[t]))
+            albedo = v3_mul(albedo, rsm_alpha_at(sc, (int32_t)t, b1, b2));
         sides[2 * k] = (side){p, n, albedo, (int32_t)t};
         sides[2 * k + 1] = (side){p, v3_neg(n), albedo, (int32_t)t};
     }

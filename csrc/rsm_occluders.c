@@ -434,6 +434,8 @@ rsm_status rsm_occluders_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_v
             rsm_free(ctx, cand);
             return rsm_fail(ctx, RSM_ERR_CANCELLED, "cancelled");
         }
+        /* A surface with alpha lets light through: it proves nothing hidden. */
+        if (rsm_material_alpha_tested(scene, (size_t)scene->tri_material[t])) continue;
         const uint32_t *vi = scene->triangles + 3 * t;
         double p[3][3];
         for (int k = 0; k < 3; k++) load3(scene->positions + 3 * (size_t)vi[k], p[k]);

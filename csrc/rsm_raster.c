@@ -360,6 +360,72 @@ static inline __attribute__((always_inline)) void cover_sample(const sample_cons
     *b2 = wins ? p0 * k.c02 + p1 * k.c12 + p2 * k.c22 : *b2;
 }
 
+/* cover_sample for a triangle whose material is alpha-tested (rsm_surface.h): a sample it
+   would win keeps it only where the hashed test h passes, with probability its alpha there
+   (Cycles' stochastic transparency), else the sample keeps what it holds and a surface behind
+   may take it. The same coverage as cover_sample (it is called first), so an opaque part of
+   the surface meets its neighbours without cracks. */
+static void cover_sample_alpha(const sample_consts k, const rsm_scene *sc, uint32_t h, float w0,
+                               float w1, float w2, int32_t *tri, float *depth, float *b1,
+                               float *b2)
+{
+    int32_t t = *tri;
+    float z = *depth, p1 = *b1, p2 = *b2;
+    cover_sample(k, w0, w1, w2, &t, &z, &p1, &p2);
+    if (!(z < *depth) || !rsm_alpha_passes(sc, k.t, p1, p2, h)) return;
+    *tri = t;
+    *depth = z;
+    *b1 = p1;
+    *b2 = p2;
+}
+
+/* The alpha test's hash of sample k of pixel (x, y) of a view, for triangle t: independent
+   per sample, per triangle (stacked cards are tested apart) and per view seed. */
+static inline uint32_t alpha_hash(const rsm_view *view, int x, int y, int k, int32_t t)
+{
+    return rsm_hash3((uint32_t)x * 0x8da6b343u ^ (uint32_t)y * 0xd8163841u,
+                     (uint32_t)k ^ ((uint32_t)t * 0x9E3779B9u),
+                     view->seed * 0x85ebca6bu + RSM_ALPHA_PURPOSE);
+}
+
+/* The samples of pixels xs to xe - 1 of row y that an alpha-tested triangle covers: what
+   cover_row_one (one sample per pixel) or cover_pixel (each pixel's spp) do, one sample at a
+   time with its edge functions computed as they compute them, each through the alpha test. */
+static void cover_row_alpha(const tri_setup *s, const rsm_view *view, const rsm_scene *sc, int y,
+                            int xs, int xe, const double A[3], const double BYC[3],
+                            const float a[3], const float b[3], const int tl[3], float inv_area,
+                            const double hi[3], int32_t *tri, float *depth, float *b1, float *b2)
+{
+    const sample_consts k = sample_consts_of(s, view, tl, inv_area);
+    const int spp = view->spp;
+    if (spp == 1) {
+        const float ha0 = a[0] * 0.5f, ha1 = a[1] * 0.5f, ha2 = a[2] * 0.5f;
+        const float hb0 = b[0] * 0.5f, hb1 = b[1] * 0.5f, hb2 = b[2] * 0.5f;
+        for (int x = xs; x < xe; x++)
+            cover_sample_alpha(k, sc, alpha_hash(view, x, y, 0, s->tri),
+                               (float)(A[0] * (double)x + BYC[0]) + ha0 + hb0,
+                               (float)(A[1] * (double)x + BYC[1]) + ha1 + hb1,
+                               (float)(A[2] * (double)x + BYC[2]) + ha2 + hb2, tri + x, depth + x,
+                               b1 + x, b2 + x);
+        return;
+    }
+    float ox[RSM_MAX_AA], oy[RSM_MAX_AA];
+    for (int x = xs; x < xe; x++) {
+        const double W0 = A[0] * (double)x + BYC[0], W1 = A[1] * (double)x + BYC[1];
+        const double W2 = A[2] * (double)x + BYC[2];
+        if (W0 + hi[0] < 0.0 || W1 + hi[1] < 0.0 || W2 + hi[2] < 0.0) continue;
+        const float w0 = (float)W0, w1 = (float)W1, w2 = (float)W2;
+        float u1, u2;
+        rsm_view_pixel_shift(view, x, y, &u1, &u2);
+        for (int j = 0; j < spp; j++) rsm_view_shifted_offset(view, j, u1, u2, &ox[j], &oy[j]);
+        const int64_t e = (int64_t)x * spp;
+        for (int j = 0; j < spp; j++)
+            cover_sample_alpha(k, sc, alpha_hash(view, x, y, j, s->tri), w0 + a[0] * ox[j] + b[0] * oy[j],
+                               w1 + a[1] * ox[j] + b[1] * oy[j], w2 + a[2] * ox[j] + b[2] * oy[j],
+                               tri + e + j, depth + e + j, b1 + e + j, b2 + e + j);
+    }
+}
+
 /* Draws the samples of pixel (x, y) that triangle s covers and is nearest at. The edge
    functions come in at the pixel's corner (computed in double from the triangle's setup, then
    rounded: near an edge they are small, so float keeps their fraction of a pixel) and are
@@ -460,6 +526,8 @@ static rsm_status band_task(void *user, int64_t band, int thread)
                            top_left(ax - cx, ay - cy),  /* edge c->a, weight of b */
                            top_left(bx - ax, by - ay)}; /* edge a->b, weight of c */
         const int y0 = s->y0 > yb0 ? s->y0 : yb0, y1 = s->y1 < yb1 ? s->y1 : yb1;
+        /* An alpha-tested material's samples go through its test (an opaque one's never). */
+        const int alpha = rsm_material_alpha_tested(job->scene, (size_t)job->scene->tri_material[s->tri]);
         /* Edge functions as planes over the screen, w_i = A_i x + B_i y + C_i (w0: edge b->c,
            the weight of a; w1: c->a; w2: a->b), stepped by A_i from pixel to pixel. */
         const double A0 = -(cy - by), B0 = cx - bx, C0 = (cy - by) * bx - (cx - bx) * by;
@@ -481,6 +549,14 @@ static rsm_status band_task(void *user, int64_t band, int thread)
             if (!row_span(A0, B0 * Y + C0 + hi0, &xs, &xe) || !row_span(A1, B1 * Y + C1 + hi1, &xs, &xe) ||
                 !row_span(A2, B2 * Y + C2 + hi2, &xs, &xe))
                 continue;
+            if (alpha) {
+                const double A[3] = {A0, A1, A2}, BYC[3] = {B0 * Y + C0, B1 * Y + C1, B2 * Y + C2};
+                const double hi[3] = {hi0, hi1, hi2};
+                const int64_t e = (int64_t)y * W * spp;
+                cover_row_alpha(s, view, job->scene, y, xs, xe, A, BYC, a, b, tl, inv_area, hi,
+                                vb->tri + e, depth + (e - e0), vb->b1 + e, vb->b2 + e);
+                continue;
+            }
             if (spp == 1) {
                 const double A[3] = {A0, A1, A2}, BYC[3] = {B0 * Y + C0, B1 * Y + C1, B2 * Y + C2};
                 const int64_t e = (int64_t)y * W;

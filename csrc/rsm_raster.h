@@ -5,6 +5,7 @@
 #include "rsm.h"
 #include "rsm_context.h"
 #include "rsm_math.h"
+#include "rsm_surface.h"
 
 /* A pinhole (or orthographic) view: view space = frame_to_local(world), looking down -Z. */
 typedef struct rsm_view {
@@ -114,7 +115,8 @@ static inline v3 rsm_surface_position(const rsm_scene *scene, int32_t tri, float
 
 /* Interpolates position and normals of triangle `tri` at (b1, b2), as seen from `view`: both
    normals are flipped, as Cycles does, when the geometric normal faces away from the eye.
-   A zero or non-finite shading normal falls back to the geometric one. */
+   A zero or non-finite shading normal falls back to the geometric one; a material's Normal
+   Map or Bump perturbs it (rsm_shading_normal_at). */
 static inline rsm_surface rsm_surface_at(const rsm_scene *scene, const rsm_view *view, int32_t tri,
                                          float b1, float b2)
 {
@@ -130,6 +132,8 @@ static inline rsm_surface rsm_surface_at(const rsm_scene *scene, const rsm_view 
     const v3 n1 = v3_load(scene->normals + 3 * (size_t)vi[1]);
     const v3 n2 = v3_load(scene->normals + 3 * (size_t)vi[2]);
     s.n = v3_normalize_or(v3_add(v3_mul(n0, b0), v3_add(v3_mul(n1, b1), v3_mul(n2, b2))), s.ng);
+    /* A Normal Map or Bump perturbs it, in the mesh's orientation (rsm_surface.h). */
+    if (scene->mat_detail) s.n = rsm_shading_normal_at(scene, tri, b1, b2, s.n, s.ng);
     const v3 toward = view->ortho ? view->frame.z : v3_sub(view->frame.origin, s.p);
     if (v3_dot(s.ng, toward) < 0.0f) { /* seen from behind: shade the side that is seen */
         s.ng = v3_neg(s.ng);

@@ -1,6 +1,8 @@
 /* rsm_rays.c: the ray-query stage on Embree 3. */
 #include "rsm_rays.h"
 
+#include "rsm_surface.h"
+
 #include <embree3/rtcore.h>
 #include <float.h>
 #include <pthread.h>
@@ -35,6 +37,41 @@ static bool on_progress(void *user, double fraction)
     build_state *bs = (build_state *)user;
     if (pthread_equal(pthread_self(), bs->caller)) return rsm_poll(bs->ctx, 0) == 0;
     return rsm_poll(bs->ctx, 1) == 0;
+}
+
+/* Bits of a float, for the alpha filter's hash. */
+static inline uint32_t float_bits(float f)
+{
+    uint32_t u;
+    memcpy(&u, &f, sizeof u);
+    return u;
+}
+
+/* Embree's filter for the hits on alpha-tested surfaces (rsm_surface.h): a hit counts with
+   probability the surface's alpha there, by a hash of the ray and the triangle, so that a
+   segment's answer is the same however the threads share the rays (and however often Embree
+   asks about the same hit); opaque surfaces always count. Over many rays a surface of alpha a
+   lets 1 - a of them through, as Cycles' transparent shadows do. */
+static void alpha_filter(const struct RTCFilterFunctionNArguments *args)
+{
+    const rsm_scene *sc = (const rsm_scene *)args->geometryUserPtr;
+    const unsigned N = args->N;
+    /* Embree's SOA layouts (rtcore_ray.h): a hit's Ng x, y, z, u, v, primID, ...; a ray's
+       org x, y, z, tnear, dir x, y, z, ..., each N wide. */
+    const float *hit = (const float *)args->hit, *ray = (const float *)args->ray;
+    const uint32_t *hit_prim = (const uint32_t *)args->hit + 5 * (size_t)N;
+    for (unsigned i = 0; i < N; i++) {
+        if (args->valid[i] == 0) continue;
+        const uint32_t prim = hit_prim[i];
+        if (!rsm_material_alpha_tested(sc, (size_t)sc->tri_material[prim])) continue;
+        const float u = hit[3 * N + i], v = hit[4 * N + i];
+        const uint32_t h = rsm_hash3(
+            float_bits(ray[i]) ^ rsm_hash(float_bits(ray[N + i])) ^ float_bits(ray[2 * N + i]) * 0x9E3779B9u,
+            float_bits(ray[4 * N + i]) ^ rsm_hash(float_bits(ray[5 * N + i])) ^
+                float_bits(ray[6 * N + i]) * 0x85ebca6bu,
+            prim * 0xc2b2ae35u + RSM_ALPHA_PURPOSE);
+        if (!rsm_alpha_passes(sc, (int32_t)prim, u, v, h)) args->valid[i] = 0;
+    }
 }
 
 double rsm_rays_memory(size_t n_vertices, size_t n_triangles)
@@ -94,6 +131,11 @@ rsm_status rsm_rays_build(rsm_ctx *ctx, const rsm_scene *sc, int64_t pixels, rsm
         memcpy(vertices, sc->positions, sc->n_vertices * 3 * sizeof(float));
         memcpy(indices, sc->triangles, sc->n_triangles * 3 * sizeof(uint32_t));
         rtcSetGeometryBuildQuality(geom, quality);
+        if (rsm_scene_has_alpha(sc)) { /* no filter, and no cost, for opaque scenes */
+            rtcSetGeometryUserData(geom, (void *)sc);
+            rtcSetGeometryOccludedFilterFunction(geom, alpha_filter);
+            rtcSetGeometryIntersectFilterFunction(geom, alpha_filter);
+        }
         rtcCommitGeometry(geom);
         rtcAttachGeometry(scene, geom);
         rtcReleaseGeometry(geom);

@@ -227,7 +227,8 @@ static float pcf_bilinear(const float *depth, int size, const receiver *rc, floa
 
 /* Does the segment from x along unit d, for t in (t_min, t_max), cross triangle t? (Moller and
    Trumbore 1997, both sides.) */
-static int segment_hits(const rsm_scene *sc, int32_t t, v3 x, v3 d, float t_min, float t_max)
+static int segment_hits(const rsm_scene *sc, int32_t t, v3 x, v3 d, float t_min, float t_max,
+                        float *hit_u, float *hit_v)
 {
     const uint32_t *vi = sc->triangles + 3 * (size_t)t;
     const v3 p0 = v3_load(sc->positions + 3 * (size_t)vi[0]);
@@ -244,6 +245,8 @@ static int segment_hits(const rsm_scene *sc, int32_t t, v3 x, v3 d, float t_min,
     const float v = v3_dot(d, q) * inv;
     if (v < 0.0f || u + v > 1.0f) return 0;
     const float h = v3_dot(e2, q) * inv;
+    *hit_u = u;
+    *hit_v = v;
     return h > t_min && h < t_max;
 }
 
@@ -272,15 +275,16 @@ static int window_triangles(const int32_t *tri, int size, int x0, int x1, int y0
 /* Hits nearer than this share of a texel are the receiver's neighbours in its own surface. */
 static const float NEIGHBOUR_GAP = 0.01f;
 
-/* Whether x's view of the light, along unit wi at distance dist (FLT_MAX for a sun), is
-   crossed by one of the triangles, counting only hits beyond NEIGHBOUR_GAP texels (of size
-   `texel` at x). First each triangle's plane: where the ray crosses it (the neighbours of the
+/* The share of the light that x's view of it, along unit wi at distance dist (FLT_MAX for a
+   sun), lets through the triangles: 0 when an opaque one crosses it, 1 - alpha for each
+   alpha-tested one, counting only hits beyond NEIGHBOUR_GAP texels (of size `texel` at x). First each triangle's plane: where the ray crosses it (the neighbours of the
    receiver's own surface, most of what the texels name, it crosses at 0; a degenerate
    triangle nowhere), within bounds a little wider than those of the exact test, which
    decides. */
-static int segment_blocked(const rsm_shadow_map *sm, const int32_t *cand, int n, v3 x, v3 wi,
-                           float dist, float texel)
+static float segment_transmittance(const rsm_shadow_map *sm, const int32_t *cand, int n, v3 x,
+                                   v3 wi, float dist, float texel)
 {
+    float through = 1.0f;
     const float t_min = NEIGHBOUR_GAP * texel;
     const float t_max = dist < FLT_MAX ? dist * (1.0f - 1e-5f) : FLT_MAX;
     for (int i = 0; i < n; i++) {
@@ -288,9 +292,15 @@ static int segment_blocked(const rsm_shadow_map *sm, const int32_t *cand, int n,
         const float along = q[0] * wi.x + q[1] * wi.y + q[2] * wi.z;
         const float h = (q[3] - (q[0] * x.x + q[1] * x.y + q[2] * x.z)) / along;
         if (!(h > 0.5f * t_min && h < 1.001f * t_max)) continue;
-        if (segment_hits(sm->scene, cand[i], x, wi, t_min, t_max)) return 1;
+        float u, v;
+        if (!segment_hits(sm->scene, cand[i], x, wi, t_min, t_max, &u, &v)) continue;
+        /* An alpha-tested surface lets (1 - alpha) through at the crossing (Cycles' transparent
+           shadows); any other stops the light. */
+        if (!rsm_material_alpha_tested(sm->scene, (size_t)sm->scene->tri_material[cand[i]])) return 0.0f;
+        through *= 1.0f - rsm_alpha_at(sm->scene, cand[i], u, v);
+        if (through == 0.0f) return 0.0f;
     }
-    return 0;
+    return through;
 }
 
 /* Hard shadow, exact: an occluder of the ray from x to the light covers x's projection, so it
@@ -304,7 +314,7 @@ static float hard_visibility(const rsm_shadow_map *sm, const int32_t *tri, int s
     const int cx = (int)floorf(px), cy = (int)floorf(py);
     int32_t cand[9];
     const int n = window_triangles(tri, size, cx - 1, cx + 1, cy - 1, cy + 1, own_tri, cand, 9);
-    return segment_blocked(sm, cand, n, x, wi, dist, texel) ? 0.0f : 1.0f;
+    return segment_transmittance(sm, cand, n, x, wi, dist, texel);
 }
 
 /* Whether continuous texel (px, py) lies outside a size x size map (where nothing shadows). */
@@ -407,7 +417,7 @@ enum { WINDOW = 6, WINDOW_TRIANGLES = WINDOW * WINDOW };
    what the texels name): for points x_k of the receiver's plane (normal ng) within r of c, a
    candidate plane (unit q, q . p = q3) is at |q3 - q . x_k| <= |q3 - q . c| + |q - (q . ng) ng| r,
    and the directions toward the light differ from wc's (at c) by at most `spread`, so
-   |h_k| <= D / A, and below that gap the plane test of segment_blocked would turn every
+   |h_k| <= D / A, and below that gap the plane test of segment_transmittance would turn every
    sample's ray away. Returns the candidates kept. */
 static int drop_coplanar(const rsm_shadow_map *sm, const rsm_light *L, int32_t *cand, int n_cand,
                          v3 c, float r, v3 ng, float texel_lo)
@@ -433,8 +443,8 @@ static int drop_coplanar(const rsm_shadow_map *sm, const rsm_light *L, int32_t *
     return kept;
 }
 
-/* vis[k] = 0 for each sample (not flagged in `skip`) whose ray to the light crosses a
-   candidate; texel[k]: the size of a texel at sample k. The others keep their value. */
+/* vis[k] times the light each sample (not flagged in `skip`) lets through the candidates its
+   ray to the light crosses (0 for an opaque one); texel[k]: the size of a texel at sample k. The others keep their value. */
 static void test_samples(const rsm_shadow_map *sm, const rsm_light *L, const int32_t *cand,
                          int n_cand, int n, const v3 *x, const float *texel,
                          const unsigned char *skip, v3 ng, float *vis)
@@ -444,7 +454,7 @@ static void test_samples(const rsm_shadow_map *sm, const rsm_light *L, const int
         v3 wi = ng;
         float dist = 0.0f;
         rsm_light_direction(L, x[k], &wi, &dist);
-        if (segment_blocked(sm, cand, n_cand, x[k], wi, dist, texel[k])) vis[k] = 0.0f;
+        vis[k] *= segment_transmittance(sm, cand, n_cand, x[k], wi, dist, texel[k]);
     }
 }
 

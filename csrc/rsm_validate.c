@@ -314,6 +314,89 @@ static rsm_status validate_surface_data(const rsm_scene *sc, char *error)
     return RSM_OK;
 }
 
+static const char *const DETAIL_COLUMN_NAMES[] = {
+#define RSM_X_NAME(name) #name,
+    RSM_DETAIL_COLUMNS(RSM_X_NAME)
+#undef RSM_X_NAME
+};
+
+/* Whether v names texture -1 (none) or one of the scene's. */
+static int texture_index_ok(float v, size_t n_textures)
+{
+    return v == floorf(v) && v >= -1.0f && (v < 0.0f || (double)v < (double)n_textures);
+}
+
+/* The surface detail (rsm_surface.h): mat_detail's columns, the tangents the tangent-space
+   normal maps need, and the alpha planes the alpha textures read. */
+static rsm_status validate_surface_detail(const rsm_scene *sc, char *error)
+{
+    if (sc->n_alpha_texels > RSM_MAX_ELEMENTS)
+        return fail(error, "tex_alpha has %zu texels: over the limit of %d", sc->n_alpha_texels,
+                    RSM_MAX_ELEMENTS);
+    if (sc->n_alpha_texels && !sc->tex_alpha)
+        return fail(error, "tex_alpha is missing (NULL) but n_alpha_texels is %zu", sc->n_alpha_texels);
+    for (size_t i = 0; i < sc->n_alpha_texels; i++)
+        if (!(sc->tex_alpha[i] >= 0.0f && sc->tex_alpha[i] <= 1.0f))
+            return fail(error, "tex_alpha[%zu] = %g must be in [0, 1]", i, sc->tex_alpha[i]);
+    if (sc->tex_alpha_offset)
+        for (size_t t = 0; t < sc->n_textures; t++) {
+            const int32_t off = sc->tex_alpha_offset[t];
+            const int32_t *row = sc->textures + (size_t)RSM_TEXTURE_STRIDE * t;
+            if (off < -1 || (off >= 0 && (uint64_t)off + (uint64_t)row[RSM_T_width] *
+                                                   (uint64_t)row[RSM_T_height] > sc->n_alpha_texels))
+                return fail(error, "tex_alpha_offset[%zu] = %d: a %d x %d alpha plane there does "
+                            "not fit in the %zu texels of tex_alpha", t, (int)off,
+                            (int)row[RSM_T_width], (int)row[RSM_T_height], sc->n_alpha_texels);
+        }
+    if (!sc->mat_detail) return RSM_OK;
+    int need_tangents = 0, need_uvs = 0;
+    for (size_t m = 0; m < sc->n_materials; m++) {
+        const float *d = sc->mat_detail + (size_t)RSM_DETAIL_STRIDE * m;
+        for (int c = 0; c < RSM_DETAIL_STRIDE; c++)
+            if (!isfinite(d[c]) || fabsf(d[c]) > 1e30f)
+                return fail(error, "mat_detail[%zu].%s = %g is not finite", m, DETAIL_COLUMN_NAMES[c], d[c]);
+        const float space = d[RSM_D_normal_space];
+        if (!(space >= 0.0f && space <= RSM_NORMAL_LAST && space == floorf(space)))
+            return fail(error, "mat_detail[%zu].normal_space = %g is not a whole number in [0, %d]",
+                        m, space, RSM_NORMAL_LAST);
+        static const int textures[] = {RSM_D_normal_texture, RSM_D_alpha_texture};
+        for (int k = 0; k < 2; k++)
+            if (!texture_index_ok(d[textures[k]], sc->n_textures))
+                return fail(error, "mat_detail[%zu].%s = %g is not -1 or a texture index in [0, %zu)",
+                            m, DETAIL_COLUMN_NAMES[textures[k]], d[textures[k]], sc->n_textures);
+        if (!(d[RSM_D_normal_strength] >= 0.0f))
+            return fail(error, "mat_detail[%zu].normal_strength = %g must be >= 0", m,
+                        d[RSM_D_normal_strength]);
+        static const int unit[] = {RSM_D_normal_r, RSM_D_normal_g, RSM_D_normal_b, RSM_D_alpha};
+        for (int k = 0; k < 4; k++)
+            if (!(d[unit[k]] >= 0.0f && d[unit[k]] <= 1.0f))
+                return fail(error, "mat_detail[%zu].%s = %g must be in [0, 1]", m,
+                            DETAIL_COLUMN_NAMES[unit[k]], d[unit[k]]);
+        if (!(d[RSM_D_strength_mix] == 0.0f || d[RSM_D_strength_mix] == 1.0f))
+            return fail(error, "mat_detail[%zu].strength_mix = %g is not 0 or 1", m, d[RSM_D_strength_mix]);
+        const int32_t at = (int32_t)d[RSM_D_alpha_texture];
+        if (at >= 0 && (!sc->tex_alpha_offset || sc->tex_alpha_offset[at] < 0))
+            return fail(error, "mat_detail[%zu].alpha_texture = %d has no alpha plane "
+                        "(tex_alpha_offset)", m, (int)at);
+        if (space == RSM_NORMAL_TANGENT) need_tangents = 1;
+        if (d[RSM_D_normal_texture] >= 0.0f || at >= 0) need_uvs = 1;
+    }
+    if (need_uvs && sc->n_vertices && !sc->uvs)
+        return fail(error, "a material's mat_detail reads a texture but the scene has no uvs");
+    if (need_tangents && sc->n_vertices && !sc->tangents)
+        return fail(error, "a material has a tangent-space normal map but the scene has no tangents");
+    if (sc->tangents)
+        for (size_t i = 0; i < sc->n_vertices; i++) {
+            const float *t = sc->tangents + 4 * i;
+            for (int k = 0; k < 4; k++)
+                if (!isfinite(t[k]) || fabsf(t[k]) > 1e30f)
+                    return fail(error, "tangents[%zu][%d] = %g is not finite", i, k, t[k]);
+            if (!(fabsf(t[3]) <= 1.0f))
+                return fail(error, "tangents[%zu] sign = %g must be in [-1, 1]", i, t[3]);
+        }
+    return RSM_OK;
+}
+
 rsm_status rsm_validate_scene(const rsm_scene *sc, char *error)
 {
     if (sc->n_vertices > RSM_MAX_ELEMENTS || sc->n_triangles > RSM_MAX_ELEMENTS ||
@@ -357,6 +440,8 @@ rsm_status rsm_validate_scene(const rsm_scene *sc, char *error)
         }
     }
     rsm_status st = validate_surface_data(sc, error);
+    if (st != RSM_OK) return st;
+    st = validate_surface_detail(sc, error);
     if (st != RSM_OK) return st;
     for (size_t l = 0; l < sc->n_lights; l++) {
         rsm_status st = validate_light(sc->lights + (size_t)RSM_LIGHT_STRIDE * l, l, error);

@@ -40,6 +40,13 @@ Scene dict (arrays are converted to the dtypes below, C-contiguous):
                                   texels are sRGB-encoded); rows from texture_row
     tex_pixels    float32 (P, 3)  RGB texels in [0, 1] of all textures, each image row-major,
                                   row 0 at the bottom (Blender's image order)
+    mat_detail    float32 (M, len(DETAIL_COLUMNS)) per material its shading normal (a Normal
+                                  Map in NORMAL_TANGENT, NORMAL_OBJECT or NORMAL_WORLD space, or
+                                  NORMAL_BUMP) and its alpha; rows from detail_row
+    tangents      float32 (V, 4)  unit world tangent and bitangent sign per vertex (needed by
+                                  tangent-space normal maps)
+    tex_alpha_offset int32 (N,)   where each texture's alpha plane starts in tex_alpha, -1 none
+    tex_alpha     float32 (A,)    alphas in [0, 1] of the textures whose alpha is read
     camera        dict: to_world float (4, 4) camera-to-world matrix, ortho bool,
                   plane (left, right, bottom, top) of the image plane at distance 1 for a
                   perspective camera (shift and sensor fit included) or in metres for an
@@ -75,6 +82,13 @@ SPEC_NONE, SPEC_PRINCIPLED_3, SPEC_PRINCIPLED_4, SPEC_GLOSSY_3, SPEC_GLOSSY_4 = 
 BSDF_COLUMNS = ("model", "roughness", "spec_model", "spec_weight", "metallic", "specular", "ior",
                 "tint_r", "tint_g", "tint_b", "multiscatter")
 assert len(BSDF_COLUMNS) == _core.BSDF_STRIDE
+# Surface detail (csrc/rsm.h's RSM_DETAIL_COLUMNS): shading normals and alpha.
+NORMAL_NONE, NORMAL_TANGENT, NORMAL_OBJECT, NORMAL_WORLD, NORMAL_BUMP = 0, 1, 2, 3, 4
+DETAIL_COLUMNS = ("normal_space", "normal_texture", "normal_strength", "normal_r", "normal_g",
+                  "normal_b", "strength_mix", "bump_distance", "obj_00", "obj_01", "obj_02",
+                  "obj_10", "obj_11", "obj_12", "obj_20", "obj_21", "obj_22", "alpha",
+                  "alpha_texture")
+assert len(DETAIL_COLUMNS) == _core.DETAIL_STRIDE
 
 # Column names of the lights array, in the C core's order (one source of truth: csrc/rsm.h).
 LIGHT_COLUMNS = tuple(_core.LIGHT_COLUMNS)
@@ -208,6 +222,18 @@ def bsdf_row(model=DIFFUSE_LAMBERT, roughness=0.5, spec_model=SPEC_NONE, spec_we
                      *tint, int(bool(multiscatter))], dtype=np.float32)
 
 
+def detail_row(normal_space=NORMAL_NONE, normal_texture=-1, normal_strength=1.0,
+               normal_color=(0.5, 0.5, 1.0), strength_mix=False, bump_distance=1.0,
+               object_matrix=None, alpha=1.0, alpha_texture=-1):
+    """One row of the mat_detail array (csrc/rsm.h's RSM_DETAIL_COLUMNS). object_matrix: the
+    3 x 3 transform of an object-space normal to world space (identity when None);
+    bump_distance negative for an inverted Bump."""
+    obj = np.eye(3) if object_matrix is None else np.asarray(object_matrix, dtype=np.float64)
+    return np.array([normal_space, normal_texture, normal_strength, *normal_color,
+                     int(bool(strength_mix)), bump_distance, *obj.reshape(9), alpha,
+                     alpha_texture], dtype=np.float32)
+
+
 def _optional(scene, name, dtype, shape_tail):
     value = scene.get(name)
     if value is None:
@@ -230,6 +256,10 @@ def pack_scene(scene):
         "mat_bsdf": _optional(scene, "mat_bsdf", np.float32, (len(BSDF_COLUMNS),)),
         "textures": _optional(scene, "textures", np.int32, (len(TEXTURE_COLUMNS),)),
         "tex_pixels": _optional(scene, "tex_pixels", np.float32, (3,)),
+        "mat_detail": _optional(scene, "mat_detail", np.float32, (len(DETAIL_COLUMNS),)),
+        "tangents": _optional(scene, "tangents", np.float32, (4,)),
+        "tex_alpha_offset": _optional(scene, "tex_alpha_offset", np.int32, ()),
+        "tex_alpha": _optional(scene, "tex_alpha", np.float32, ()),
         "positions": _as(scene["positions"], np.float32, (3,), "positions"),
         "normals": _as(scene["normals"], np.float32, (3,), "normals"),
         "triangles": _as(scene["triangles"], np.uint32, (3,), "triangles"),

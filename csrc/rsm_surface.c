@@ -1,0 +1,212 @@
+/* rsm_surface.c: shading normals (Normal Map, Bump) and alpha at a surface point.
+ *
+ * Normal Map, as Cycles' svm_node_normal_map: the colour c in [0, 1] becomes 2c - 1; in
+ * tangent space the normal is c.x T + c.y B + c.z N with B = sign (N x T), T and sign the
+ * vertex tangents interpolated (Blender's MikkTSpace tangents of the UV map); in object space
+ * the object's normal transform of c, in world space c itself. Strength blends the result with
+ * N (Blender 3.x, and object and world space in 4.x) or, in 4.x's tangent space, scales c.x
+ * and c.y and brings c.z toward 1 (strength_mix 1).
+ *
+ * Bump, as Cycles' svm_node_set_bump, which differentiates the height h in screen space
+ * (h at the point and one pixel's step right and up) and turns the normal against the height's
+ * surface gradient: N' = normalize(N - distance grad h), then blended with N by Strength. Here
+ * the gradient comes from the height texture's own differences: dh/du and dh/dv by central
+ * differences one texel apart, carried onto the surface by the gradients of u and v over the
+ * triangle (its positions and UVs). That is the same gradient wherever the texture is smooth
+ * over a pixel's footprint; where it is finer than a pixel, Cycles' screen-space step averages
+ * it away and this does not.
+ *
+ * Alpha: the material's constant times the alpha plane of its alpha texture (sampled with the
+ * texture's extension and interpolation, never sRGB-decoded). */
+#include "rsm_surface.h"
+
+#include "rsm_texture.h"
+
+#include <math.h>
+
+int rsm_scene_has_alpha(const rsm_scene *sc)
+{
+    if (!sc->mat_detail) return 0;
+    for (size_t m = 0; m < sc->n_materials; m++)
+        if (rsm_material_alpha_tested(sc, m)) return 1;
+    return 0;
+}
+
+/* The point's UV, interpolated over the triangle's vertices. */
+static void uv_at(const rsm_scene *sc, const uint32_t *vi, float b1, float b2, float *u, float *v)
+{
+    const float b0 = 1.0f - b1 - b2;
+    const float *uv0 = sc->uvs + 2 * (size_t)vi[0], *uv1 = sc->uvs + 2 * (size_t)vi[1];
+    const float *uv2 = sc->uvs + 2 * (size_t)vi[2];
+    *u = uv0[0] * b0 + uv1[0] * b1 + uv2[0] * b2;
+    *v = uv0[1] * b0 + uv1[1] * b1 + uv2[1] * b2;
+}
+
+static v3 unit_or(v3 a, v3 fallback)
+{
+    const float l2 = v3_len2(a);
+    if (!(l2 > 1e-30f) || !isfinite(l2)) return fallback;
+    return v3_mul(a, 1.0f / sqrtf(l2));
+}
+
+/* Rec. 709 luminance: Blender's colour-to-float conversion of a linked socket. */
+static float luma(v3 c) { return 0.2126f * c.x + 0.7152f * c.y + 0.0722f * c.z; }
+
+/* The normal a Normal Map node gives (unit, or n where it cannot). */
+static v3 normal_map(const rsm_scene *sc, const float *d, const uint32_t *vi, float b1, float b2,
+                     v3 n)
+{
+    v3 c = v3_make(d[RSM_D_normal_r], d[RSM_D_normal_g], d[RSM_D_normal_b]);
+    const int t = (int)d[RSM_D_normal_texture];
+    if (t >= 0) {
+        float u, v;
+        uv_at(sc, vi, b1, b2, &u, &v);
+        c = rsm_texture_sample(sc, t, u, v);
+    }
+    c = v3_make(2.0f * c.x - 1.0f, 2.0f * c.y - 1.0f, 2.0f * c.z - 1.0f);
+    const int space = (int)d[RSM_D_normal_space];
+    const float strength = fmaxf(d[RSM_D_normal_strength], 0.0f);
+    const int scale_xy = d[RSM_D_strength_mix] != 0.0f && space == RSM_NORMAL_TANGENT;
+    v3 N;
+    if (space == RSM_NORMAL_TANGENT) {
+        const float b0 = 1.0f - b1 - b2;
+        const float *t0 = sc->tangents + 4 * (size_t)vi[0], *t1 = sc->tangents + 4 * (size_t)vi[1];
+        const float *t2 = sc->tangents + 4 * (size_t)vi[2];
+        const v3 T = v3_make(t0[0] * b0 + t1[0] * b1 + t2[0] * b2, t0[1] * b0 + t1[1] * b1 + t2[1] * b2,
+                             t0[2] * b0 + t1[2] * b1 + t2[2] * b2);
+        const float sign = t0[3] * b0 + t1[3] * b1 + t2[3] * b2;
+        if (!(v3_len2(T) > 1e-30f)) return n; /* no tangent here (Cycles: the tangent is 0) */
+        const v3 B = v3_mul(v3_cross(n, T), sign);
+        if (scale_xy) {
+            c.x *= strength;
+            c.y *= strength;
+            c.z = 1.0f + (c.z - 1.0f) * fminf(strength, 1.0f);
+        }
+        N = v3_add(v3_add(v3_mul(T, c.x), v3_mul(B, c.y)), v3_mul(n, c.z));
+    } else if (space == RSM_NORMAL_OBJECT) {
+        const float *o = d + RSM_D_obj_00;
+        N = v3_make(o[0] * c.x + o[1] * c.y + o[2] * c.z, o[3] * c.x + o[4] * c.y + o[5] * c.z,
+                    o[6] * c.x + o[7] * c.y + o[8] * c.z);
+    } else {
+        N = c;
+    }
+    N = unit_or(N, n);
+    if (!scale_xy && strength != 1.0f) N = unit_or(v3_add(n, v3_mul(v3_sub(N, n), strength)), n);
+    return N;
+}
+
+/* The height texture's luminance at (u, v). */
+static float height_at(const rsm_scene *sc, int t, float u, float v)
+{
+    return luma(rsm_texture_sample(sc, t, u, v));
+}
+
+/* The normal a Bump node gives (unit, or n where it cannot). */
+static v3 bump(const rsm_scene *sc, const float *d, const uint32_t *vi, float b1, float b2, v3 n,
+               v3 ng)
+{
+    const int t = (int)d[RSM_D_normal_texture];
+    if (t < 0) return n;
+    const int32_t *tex = sc->textures + (size_t)RSM_TEXTURE_STRIDE * (size_t)t;
+    /* The gradients of u and v in the triangle's plane: g . e1 = du1, g . e2 = du2, g in the
+       plane, g = (du1 (e2 x nc) + du2 (nc x e1)) / |nc|^2 with nc = e1 x e2. */
+    const v3 p0 = v3_load(sc->positions + 3 * (size_t)vi[0]);
+    const v3 e1 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[1]), p0);
+    const v3 e2 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[2]), p0);
+    const v3 nc = v3_cross(e1, e2);
+    const float a2 = v3_len2(nc);
+    if (!(a2 > 1e-30f) || !isfinite(a2)) return n;
+    const float *uv0 = sc->uvs + 2 * (size_t)vi[0], *uv1 = sc->uvs + 2 * (size_t)vi[1];
+    const float *uv2 = sc->uvs + 2 * (size_t)vi[2];
+    const v3 r1 = v3_mul(v3_cross(e2, nc), 1.0f / a2), r2 = v3_mul(v3_cross(nc, e1), 1.0f / a2);
+    const v3 grad_u = v3_add(v3_mul(r1, uv1[0] - uv0[0]), v3_mul(r2, uv2[0] - uv0[0]));
+    const v3 grad_v = v3_add(v3_mul(r1, uv1[1] - uv0[1]), v3_mul(r2, uv2[1] - uv0[1]));
+    float u, v;
+    uv_at(sc, vi, b1, b2, &u, &v);
+    const float du = 1.0f / (float)tex[RSM_T_width], dv = 1.0f / (float)tex[RSM_T_height];
+    const float dh_du = (height_at(sc, t, u + du, v) - height_at(sc, t, u - du, v)) / (2.0f * du);
+    const float dh_dv = (height_at(sc, t, u, v + dv) - height_at(sc, t, u, v - dv)) / (2.0f * dv);
+    v3 grad = v3_add(v3_mul(grad_u, dh_du), v3_mul(grad_v, dh_dv));
+    /* The gradient along the shading normal's own tangent plane (a smooth mesh's normal is not
+       the face's). */
+    grad = v3_sub(grad, v3_mul(n, v3_dot(grad, n)));
+    (void)ng;
+    v3 N = unit_or(v3_sub(n, v3_mul(grad, d[RSM_D_bump_distance])), n);
+    const float strength = fmaxf(d[RSM_D_normal_strength], 0.0f);
+    if (strength != 1.0f) N = unit_or(v3_add(v3_mul(N, strength), v3_mul(n, 1.0f - strength)), n);
+    return N;
+}
+
+v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 n, v3 ng)
+{
+    const float *d = rsm_detail_row(sc, (size_t)sc->tri_material[tri]);
+    if (!d) return n;
+    const int space = (int)d[RSM_D_normal_space];
+    if (space == RSM_NORMAL_NONE) return n;
+    const uint32_t *vi = sc->triangles + 3 * (size_t)tri;
+    return space == RSM_NORMAL_BUMP ? bump(sc, d, vi, b1, b2, n, ng) : normal_map(sc, d, vi, b1, b2, n);
+}
+
+/* Alpha texel (i, j) of a w x h plane at `off`, with the extension's rule (REPEAT callers stay
+   within one period), 0 outside a CLIP texture. */
+static float alpha_texel(const rsm_scene *sc, size_t off, int w, int h, int ext, int i, int j)
+{
+    if (ext == RSM_TEX_REPEAT) {
+        i = i < 0 ? i + w : (i >= w ? i - w : i);
+        j = j < 0 ? j + h : (j >= h ? j - h : j);
+    } else if (ext == RSM_TEX_EXTEND) {
+        i = clampi(i, 0, w - 1);
+        j = clampi(j, 0, h - 1);
+    }
+    if (i < 0 || j < 0 || i >= w || j >= h) return 0.0f;
+    return sc->tex_alpha[off + (size_t)j * (size_t)w + (size_t)i];
+}
+
+static int floor_int(double x) { return (int)fmin(fmax(floor(x), -1e9), 1e9); }
+
+/* The alpha plane of texture t at (u, v), sampled as rsm_texture_sample samples its colour. */
+static float alpha_sample(const rsm_scene *sc, int t, float u, float v)
+{
+    const int32_t *tex = sc->textures + (size_t)RSM_TEXTURE_STRIDE * (size_t)t;
+    const int w = tex[RSM_T_width], h = tex[RSM_T_height], ext = tex[RSM_T_extension];
+    const size_t off = (size_t)sc->tex_alpha_offset[t];
+    if (!isfinite(u) || !isfinite(v)) return 0.0f;
+    if (ext == RSM_TEX_CLIP && (u < 0.0f || v < 0.0f || u > 1.0f || v > 1.0f)) return 0.0f;
+    double x = (double)u * w, y = (double)v * h;
+    if (ext == RSM_TEX_REPEAT) {
+        x -= floor(x / w) * w;
+        y -= floor(y / h) * h;
+        if (!(x >= 0.0 && x < w)) x = 0.0;
+        if (!(y >= 0.0 && y < h)) y = 0.0;
+    }
+    if (tex[RSM_T_interpolation] == RSM_TEX_CLOSEST) {
+        int i = floor_int(x), j = floor_int(y);
+        if (ext != RSM_TEX_REPEAT) { /* u = 1 exactly is the last texel */
+            if (i == w) i = w - 1;
+            if (j == h) j = h - 1;
+        }
+        return alpha_texel(sc, off, w, h, ext, i, j);
+    }
+    const double xs = x - 0.5, ys = y - 0.5;
+    const int i0 = floor_int(xs), j0 = floor_int(ys);
+    const float fx = (float)(xs - floor(xs)), fy = (float)(ys - floor(ys));
+    const float a00 = alpha_texel(sc, off, w, h, ext, i0, j0);
+    const float a10 = alpha_texel(sc, off, w, h, ext, i0 + 1, j0);
+    const float a01 = alpha_texel(sc, off, w, h, ext, i0, j0 + 1);
+    const float a11 = alpha_texel(sc, off, w, h, ext, i0 + 1, j0 + 1);
+    return (a00 * (1.0f - fx) + a10 * fx) * (1.0f - fy) + (a01 * (1.0f - fx) + a11 * fx) * fy;
+}
+
+float rsm_alpha_at(const rsm_scene *sc, int32_t tri, float b1, float b2)
+{
+    const float *d = rsm_detail_row(sc, (size_t)sc->tri_material[tri]);
+    if (!d) return 1.0f;
+    float alpha = d[RSM_D_alpha];
+    const int t = (int)d[RSM_D_alpha_texture];
+    if (t >= 0 && alpha > 0.0f) {
+        float u, v;
+        uv_at(sc, sc->triangles + 3 * (size_t)tri, b1, b2, &u, &v);
+        alpha *= alpha_sample(sc, t, u, v);
+    }
+    return clampf(alpha, 0.0f, 1.0f);
+}

@@ -1,0 +1,59 @@
+/* rsm_surface.h: a surface point's detail beyond its colour: its shading normal from a Normal
+ * Map or Bump node (rsm_shading_normal_at), and its alpha (rsm_alpha_at), as Cycles evaluates
+ * them. The material's row of mat_detail (RSM_DETAIL_COLUMNS) says what each reads: a constant
+ * or an image texture at the point's UV. A scene without mat_detail has neither: every call
+ * below then returns at its first test, and no stage does any of this work. */
+#ifndef RSM_SURFACE_H
+#define RSM_SURFACE_H
+
+#include "rsm.h"
+#include "rsm_math.h"
+
+/* Purpose of the alpha test's hash (apart from the pixel hashes of rsm_pipeline.h). */
+enum { RSM_ALPHA_PURPOSE = 0xA1u };
+
+/* The material's detail row, or NULL when the scene has none. */
+static inline const float *rsm_detail_row(const rsm_scene *sc, size_t m)
+{
+    return sc->mat_detail ? sc->mat_detail + (size_t)RSM_DETAIL_STRIDE * m : NULL;
+}
+
+/* Whether material m's shading normal is perturbed (a Normal Map or a Bump). */
+static inline int rsm_material_has_normal_detail(const rsm_scene *sc, size_t m)
+{
+    const float *d = rsm_detail_row(sc, m);
+    return d && d[RSM_D_normal_space] != (float)RSM_NORMAL_NONE;
+}
+
+/* Whether material m can be less than opaque anywhere: the camera, the shadows and the RSMs
+   test its alpha; an opaque material (alpha 1, no alpha texture) is never tested. */
+static inline int rsm_material_alpha_tested(const rsm_scene *sc, size_t m)
+{
+    const float *d = rsm_detail_row(sc, m);
+    return d && (d[RSM_D_alpha] < 1.0f || d[RSM_D_alpha_texture] >= 0.0f);
+}
+
+/* Whether any material is alpha-tested. */
+int rsm_scene_has_alpha(const rsm_scene *sc);
+
+/* The shading normal of triangle tri at (b1, b2), in the mesh's orientation (before a view
+   flips it to the side it sees): `n` is the interpolated vertex normal (unit), `ng` the
+   geometric one (unit). The material's Normal Map (tangent space with the vertex tangents,
+   object space through its detail row's matrix, world space) or Bump perturbs it; without
+   either, n itself. Always unit and finite: a perturbation that comes out zero or not finite
+   gives n. */
+v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 n, v3 ng);
+
+/* Alpha of triangle tri at (b1, b2) in [0, 1]: the material's constant times its alpha
+   texture's alpha plane (tex_alpha) at the point's UV; 1 for an opaque material. */
+float rsm_alpha_at(const rsm_scene *sc, int32_t tri, float b1, float b2);
+
+/* The hashed alpha test of one sample (Cycles' stochastic transparency): whether the surface
+   is there for a sample whose hash is h, with probability alpha. */
+static inline int rsm_alpha_passes(const rsm_scene *sc, int32_t tri, float b1, float b2,
+                                   uint32_t h)
+{
+    return rsm_u01(h) < rsm_alpha_at(sc, tri, b1, b2);
+}
+
+#endif
