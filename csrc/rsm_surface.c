@@ -147,6 +147,27 @@ v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v
     return space == RSM_NORMAL_BUMP ? bump(sc, d, vi, b1, b2, n, ng) : normal_map(sc, d, vi, b1, b2, n);
 }
 
+v3 rsm_valid_reflection(v3 ng, v3 I, v3 n)
+{
+    const float iz = v3_dot(I, ng);
+    const float threshold = fminf(0.9f * iz, 0.01f);
+    const v3 r = v3_sub(v3_mul(n, 2.0f * v3_dot(n, I)), I);
+    if (v3_dot(ng, r) >= threshold || !(iz > 0.0f)) return n;
+    /* In the frame of ng (z) and n's part across it (x), the new normal (nx, nz) solves
+       2 (nx ix + nz iz) nz - iz = t; squared, 4 a nz^4 - 2 b nz^2 + c = 0 with a = ix^2 + iz^2,
+       b = 2 (a + iz t), c = (iz + t)^2, of which one root solves the unsquared equation: the
+       larger where ix < 0, the smaller otherwise. */
+    const v3 x = unit_or(v3_sub(n, v3_mul(ng, v3_dot(n, ng))), n);
+    const float ix = v3_dot(I, x);
+    const float a = ix * ix + iz * iz;
+    const float b = 2.0f * (a + iz * threshold);
+    const float c = (iz + threshold) * (iz + threshold);
+    const float root = sqrtf(fmaxf(b * b - 4.0f * a * c, 0.0f));
+    const float nz2 = 0.25f * (ix < 0.0f ? b + root : b - root) / a;
+    const float nz = sqrtf(clampf(nz2, 0.0f, 1.0f)), nx = sqrtf(clampf(1.0f - nz2, 0.0f, 1.0f));
+    return unit_or(v3_add(v3_mul(x, nx), v3_mul(ng, nz)), ng);
+}
+
 /* Alpha texel (i, j) of a w x h plane at `off`, with the extension's rule (REPEAT callers stay
    within one period), 0 outside a CLIP texture. */
 static float alpha_texel(const rsm_scene *sc, size_t off, int w, int h, int ext, int i, int j)

@@ -44,6 +44,15 @@ int rsm_scene_has_alpha(const rsm_scene *sc);
    gives n. */
 v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 n, v3 ng);
 
+/* Cycles' correction of a shading normal n (unit) whose mirror image of the view direction I
+   (unit, toward the viewer) would fall below the surface of geometric normal ng (unit, on the
+   viewer's side): n turned toward ng, in their plane, just enough that the reflection rises
+   min(0.9 I.ng, 0.01) above the surface (ensure_valid_specular_reflection in Blender 4.x,
+   ensure_valid_reflection in 3.x: the same root of the same equation). Cycles applies it to
+   every BSDF's normal; here only to perturbed normals (a Normal Map's or a Bump's), so that
+   the interpolated normals of other surfaces stay as they are. */
+v3 rsm_valid_reflection(v3 ng, v3 I, v3 n);
+
 /* Alpha of triangle tri at (b1, b2) in [0, 1]: the material's constant times its alpha
    texture's alpha plane (tex_alpha) at the point's UV; 1 for an opaque material. */
 float rsm_alpha_at(const rsm_scene *sc, int32_t tri, float b1, float b2);

@@ -54,6 +54,8 @@ SKY_SCRIPT = os.path.join(TESTS, "blender", "render_sky_scene.py")
 SKY_SCENES = os.path.join(TESTS, "blender", "sky_scenes.py")
 MATERIAL_SCRIPT = os.path.join(TESTS, "blender", "render_material_scene.py")
 MATERIAL_SCENES = os.path.join(TESTS, "blender", "material_scenes.py")
+RELIEF_SCRIPT = os.path.join(TESTS, "blender", "render_relief_scene.py")
+RELIEF_SCENES = os.path.join(TESTS, "blender", "relief_scenes.py")
 CACHE_DIR = os.path.join(TESTS, ".cache")
 REFERENCE_DIR = os.path.join(TESTS, "references")
 # The references this run of the suite used, one file name a line (for `store`).
@@ -120,6 +122,10 @@ CYCLES_SAMPLES = {
     ("cornell_principled", 1): 512,
     ("spheres_spot", 0): 1024,
     ("spheres_sun", 0): 1024,
+    # Normal maps, bumps and alpha (relief_scenes.py): direct light, the noise taken out.
+    ("relief_normal", 0): 512,
+    ("relief_bump", 0): 512,
+    ("relief_alpha", 0): 512,
 }
 
 
@@ -141,6 +147,8 @@ SCENE_FILES = (
                               "sky_script": SKY_SCRIPT}),
     (MATERIAL_SCENES, MATERIAL_SCRIPT, {"material_scenes": MATERIAL_SCENES,
                                         "material_script": MATERIAL_SCRIPT}),
+    (RELIEF_SCENES, RELIEF_SCRIPT, {"relief_scenes": RELIEF_SCENES,
+                                    "relief_script": RELIEF_SCRIPT}),
 )
 
 

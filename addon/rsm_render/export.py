@@ -13,7 +13,7 @@ import bpy
 import mathutils
 import numpy as np
 
-from . import core, props
+from . import core, props, surface_detail
 
 
 class ExportError(Exception):
@@ -93,6 +93,7 @@ def export_scene(depsgraph, warn, camera=None, test_break=None):
             geometry.add(ob, instance.matrix_world, flags)
     positions, normals, tri_material, uvs, colors = geometry.finish()
     mat_albedo, mat_emission = materials.arrays()
+    tex_alpha_offset, tex_alpha = materials.alpha_planes.arrays(len(materials.textures.rows()))
     return {
         "positions": positions,
         "normals": normals,
@@ -107,6 +108,11 @@ def export_scene(depsgraph, warn, camera=None, test_break=None):
         "colors": colors,
         "textures": materials.textures.rows(),
         "tex_pixels": materials.textures.pixels(),
+        # Surface detail (surface_detail.py): None, no arrays, for a scene without any.
+        "mat_detail": surface_detail.detail_arrays(materials.detail),
+        "tangents": geometry.tangents,
+        "tex_alpha_offset": tex_alpha_offset,
+        "tex_alpha": tex_alpha,
         "light_names": light_names,  # for the render report; the core ignores it
         "lights": (np.stack(lights) if lights
                    else np.zeros((0, len(core.LIGHT_COLUMNS)), dtype=np.float32)),
@@ -289,6 +295,8 @@ class _GeometryBuilder:
         self.warn = warn
         self.meshes = {}   # key -> (positions, normals, material_index, used slots) or None
         self.groups = {}   # (mesh key, material ids, object name) -> list of 4x4 matrices
+        self.corner_tangents = {}  # (mesh key, UV map name) -> (3T, 4) object-space tangents
+        self.tangents = None  # (V, 4) world tangents, when a material has a tangent-space map
 
     def _mesh_key(self, ob):
         # An evaluated mesh is its own datablock per distinct geometry (modifiers make a new
@@ -328,6 +336,24 @@ class _GeometryBuilder:
         material_ids = self.materials.slot_ids(ob, mesh.used_slots, flags)
         group = self.groups.setdefault((key, material_ids, ob.name), [])
         group.append(np.array(matrix_world, dtype=np.float64))
+        self._read_tangents(ob, key, mesh, material_ids)
+
+    def _read_tangents(self, ob, key, mesh, material_ids):
+        """The tangents of each UV map a tangent-space normal map of ob's materials names
+        (once per mesh and map; only meshes with such a material do this work)."""
+        for row in set(material_ids):
+            detail = self.materials.detail[row]
+            if detail is None or detail.tangent_uv is None or \
+                    (key, detail.tangent_uv) in self.corner_tangents:
+                continue
+            data = ob.data if ob.type == 'MESH' else ob.to_mesh()
+            try:
+                self.corner_tangents[(key, detail.tangent_uv)] = surface_detail.mesh_tangents(
+                    data, detail.tangent_uv, mesh.tri_loops, mesh.corner_normals, mesh.co,
+                    mesh.tri_vertices, mesh.uvs, f"Object '{ob.name}'", self.warn)
+            finally:
+                if ob.type != 'MESH':
+                    ob.to_mesh_clear()
 
     def _corner_attributes(self, key, material_ids, name, slot):
         """(3T, 2) UVs and (3T, 3) colours of one mesh for the materials of its slots: the UVs
@@ -338,7 +364,7 @@ class _GeometryBuilder:
         corner_uvs, corner_colors = np.zeros((n, 2), np.float32), np.ones((n, 3), np.float32)
         for row in np.unique(np.asarray(material_ids)[slot]):
             corners = np.repeat(np.asarray(material_ids)[slot] == row, 3)
-            if self.materials.texture[row] >= 0:
+            if self.materials.texture[row] >= 0 or self.materials.reads_uv(row):
                 if uvs is None:
                     self.warn(f"Object '{name}' has a texture but no UV map; the texture is read "
                               "at UV (0, 0)")
@@ -355,6 +381,18 @@ class _GeometryBuilder:
                     corner_colors[corners] = 0.0
         return corner_uvs, corner_colors
 
+    def _write_tangents(self, key, material_ids, slot, matrices, start, end):
+        """World tangents of one group's corners whose material has a tangent-space map."""
+        n = len(slot) * 3
+        corner = np.zeros((n, 4), np.float32)
+        for row in set(material_ids):
+            detail = self.materials.detail[row]
+            if detail is None or detail.tangent_uv is None:
+                continue
+            corners = np.repeat(np.asarray(material_ids)[slot] == row, 3)
+            corner[corners] = self.corner_tangents[(key, detail.tangent_uv)][corners]
+        self.tangents[start:end] = surface_detail.transform_tangents(matrices, corner).reshape(-1, 4)
+
     def finish(self):
         """-> positions (V, 3), normals (V, 3) float32, tri_material (V/3,) int32, uvs (V, 2)
         and colors (V, 3) float32 (None when no material uses them)."""
@@ -363,7 +401,11 @@ class _GeometryBuilder:
         positions = np.empty((n_corners, 3), dtype=np.float32)
         normals = np.empty((n_corners, 3), dtype=np.float32)
         tri_material = np.empty(n_corners // 3, dtype=np.int32)
-        want_uvs = any(t >= 0 for t in self.materials.texture)
+        want_uvs = any(t >= 0 for t in self.materials.texture) or \
+            any(self.materials.reads_uv(row) for row in range(len(self.materials.texture)))
+        want_tangents = any(d is not None and d.tangent_uv is not None
+                            for d in self.materials.detail)
+        self.tangents = np.zeros((n_corners, 4), dtype=np.float32) if want_tangents else None
         want_colors = any(c is not None for c in self.materials.vertex_color)
         uvs = np.zeros((n_corners, 2), dtype=np.float32) if want_uvs else None
         colors = np.ones((n_corners, 3), dtype=np.float32) if want_colors else None
@@ -391,6 +433,8 @@ class _GeometryBuilder:
             slot = np.clip(material_index, 0, len(material_ids) - 1)
             tri_material[start // 3:end // 3] = np.tile(np.asarray(material_ids)[slot],
                                                         len(matrices))
+            if want_tangents:
+                self._write_tangents(key, material_ids, slot, matrices, start, end)
             if want_uvs or want_colors:
                 corner_uvs, corner_colors = self._corner_attributes(key, material_ids, name, slot)
                 if want_uvs:
@@ -500,6 +544,8 @@ class MaterialTable:
         self.flags = []         # per row: core.MAT_* bits
         self.lobe = []          # per row: (core.DIFFUSE_* model, roughness)
         self.spec = []          # per row: Specular (or None)
+        self.detail = []        # per row: surface_detail.Detail (or None)
+        self.alpha_planes = surface_detail.AlphaPlanes()
         self.index = {}   # (material address (None: the grey fallback), object flags) -> row
         self.closures = {}  # material address -> its closure, read once
         self.textures = TextureTable(warn)
@@ -512,6 +558,7 @@ class MaterialTable:
         self.lobe.append(closure.lobe)
         self.spec.append(closure.spec)
         self.vertex_color.append(closure.vertex_color)
+        self.detail.append(closure.detail)
         self.flags.append(flags | (core.MAT_VERTEX_COLOR if closure.vertex_color is not None else 0)
                           | (core.MAT_HOLDOUT if closure.holdout else 0))
         return self.index[key]
@@ -524,8 +571,8 @@ class MaterialTable:
         key = (material.as_pointer(), flags)
         if key not in self.index:
             if material.as_pointer() not in self.closures:
-                self.closures[material.as_pointer()] = material_closure(material, self.warn,
-                                                                        self.textures)
+                self.closures[material.as_pointer()] = material_closure(
+                    material, self.warn, self.textures, self.alpha_planes)
             self._row(key, self.closures[material.as_pointer()], flags)
         return self.index[key]
 
@@ -543,6 +590,10 @@ class MaterialTable:
                           "rendered grey diffuse")
             ids[int(slot)] = self.material_id(material, flags)
         return tuple(ids)
+
+    def reads_uv(self, row):
+        """Whether row's surface detail reads a texture (at the UVs)."""
+        return self.detail[row] is not None and self.detail[row].reads_uv
 
     def arrays(self):
         """-> mat_albedo (M, 3) in [0, 1], mat_emission (M, 3) >= 0, float32."""
@@ -590,19 +641,21 @@ class Closure:
     None)."""
 
     def __init__(self, albedo, emission, texture=-1, vertex_color=None, holdout=False,
-                 lobe=LAMBERT_LOBE, spec=None):
+                 lobe=LAMBERT_LOBE, spec=None, detail=None):
         self.albedo, self.emission = tuple(albedo), tuple(emission)
         self.texture, self.vertex_color, self.holdout = texture, vertex_color, holdout
         self.lobe, self.spec = lobe, spec
+        self.detail = detail  # surface_detail.Detail: its normal and alpha, or None
 
 
-def material_closure(material, warn, textures=None):
+def material_closure(material, warn, textures=None, alpha_planes=None):
     """The Closure of a Blender material as RSM renders it.
 
     Read from the node tree as Cycles sees it (the active output for target ALL or CYCLES);
     a material without nodes is a diffuse surface of its viewport colour, as in Cycles.
     textures: the TextureTable that Image Texture nodes are added to (None: textures are read
-    as their node's socket value, with a warning).
+    as their node's socket value, with a warning); alpha_planes: the AlphaPlanes their alpha
+    goes to (None: no surface detail is read).
     """
     reader = None
     if not material.use_nodes or material.node_tree is None:
@@ -622,8 +675,11 @@ def material_closure(material, warn, textures=None):
         return Closure(GREY_ALBEDO, BLACK)
     if reader is None:
         return Closure(albedo, emission)
+    detail = None
+    if textures is not None and alpha_planes is not None:
+        detail = surface_detail.read_detail(output.inputs['Surface'], reader, alpha_planes, warn)
     return Closure(albedo, emission, reader.texture, reader.vertex_color, reader.holdout,
-                   reader.lobe(), reader.specular())
+                   reader.lobe(), reader.specular(), detail)
 
 
 def world_radiance(world, warn):
@@ -1048,6 +1104,13 @@ class _ShaderReader:
             a = self.closure(node.inputs[0], groups, share)
             b = self.closure(node.inputs[1], groups, share)
             return a[0] + b[0], a[1] + b[1]
+        if kind == 'ShaderNodeMixShader' and not self.world:
+            # A mix with a Transparent BSDF is the other shader with alpha (surface_detail).
+            clear = surface_detail.transparent_side(self, node, groups)
+            if clear is not None:
+                return self.closure(node.inputs[3 - clear], groups, share)
+        if not self.world and kind == 'ShaderNodeBsdfTransparent':
+            return np.zeros(3), np.zeros(3)  # alpha 0 (surface_detail): no surface
         if kind == 'ShaderNodeMixShader':
             fac = min(max(self._float(node, 'Fac', groups), 0.0), 1.0)
             a = self.closure(node.inputs[1], groups, share * (1.0 - fac))

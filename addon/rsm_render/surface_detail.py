@@ -1,0 +1,315 @@
+"""A material's surface detail for the core's mat_detail row (csrc/rsm.h, RSM_DETAIL_COLUMNS):
+its shading normal (a Normal Map or a Bump node on the Normal input of a Principled, Diffuse or
+Glossy BSDF) and its alpha (the Principled BSDF's Alpha, a Mix Shader of a Transparent BSDF
+with another shader), and the per-vertex tangents that tangent-space normal maps read.
+
+Each value is read from an Image Texture linked straight into its socket (with the image's UV
+map, as the base colour's texture is read) or from the socket's constant; anything else is
+left out with a warning naming the node and the material. A material with neither gives no row
+(None): a scene without normal maps or alpha sends the core no new arrays.
+"""
+
+from typing import NamedTuple
+
+import bpy
+import numpy as np
+
+from . import core
+
+# Cycles' Normal Map node in tangent space: Blender 4.x scales the colour's x and y by the
+# Strength (and brings z toward 1); 3.x blends the mapped normal with the surface's.
+_STRENGTH_SCALES_TANGENT = bpy.app.version >= (4, 0, 0)
+_BSDFS = frozenset({'ShaderNodeBsdfPrincipled', 'ShaderNodeBsdfDiffuse', 'ShaderNodeBsdfGlossy',
+                    'ShaderNodeBsdfAnisotropic'})
+_SPACES = {'TANGENT': core.NORMAL_TANGENT, 'OBJECT': core.NORMAL_OBJECT,
+           'WORLD': core.NORMAL_WORLD}
+
+
+class Detail(NamedTuple):
+    """A material's mat_detail row, and what its mesh must give: tangents of a UV map (its
+    name, '' for the active render one; None: no tangents) and UVs (reads_uv)."""
+    row: np.ndarray
+    tangent_uv: object
+    reads_uv: bool
+
+
+class AlphaPlanes:
+    """The alpha planes of the textures whose alpha is read: tex_alpha_offset per texture row
+    and the planes in one array (row 0 at the bottom, as tex_pixels)."""
+
+    def __init__(self):
+        self.offsets = {}   # texture row -> offset in texels
+        self._planes, self._count = [], 0
+
+    def add(self, row, image, owner, warn):
+        if row in self.offsets:
+            return
+        width, height = (int(v) for v in image.size)
+        channels = image.channels
+        if width * height == 0:
+            alpha = np.ones(1, np.float32)  # a missing image: the texture table's 1 x 1 magenta
+        elif channels < 4 and channels != 2:
+            alpha = np.ones(width * height, np.float32)  # no alpha channel: opaque, as Cycles
+        else:
+            flat = np.empty(width * height * channels, dtype=np.float32)
+            image.pixels.foreach_get(flat)
+            alpha = flat.reshape(-1, channels)[:, channels - 1].copy()
+            if not np.isfinite(alpha).all():
+                warn(f"{owner}: image '{image.name}' has non-finite alpha; it reads opaque")
+                alpha[~np.isfinite(alpha)] = 1.0
+        self.offsets[row] = self._count
+        self._planes.append(np.clip(alpha, 0.0, 1.0).astype(np.float32))
+        self._count += len(alpha)
+
+    def arrays(self, n_textures):
+        """-> (tex_alpha_offset (N,) int32, tex_alpha (A,) float32), or (None, None) when no
+        texture's alpha is read."""
+        if not self.offsets:
+            return None, None
+        offsets = np.full(n_textures, -1, dtype=np.int32)
+        for row, offset in self.offsets.items():
+            offsets[row] = offset
+        return offsets, np.concatenate(self._planes)
+
+
+class _Reader:
+    """Walks the shaders that feed a Surface socket for their normal and alpha inputs, with a
+    _ShaderReader's link following (_source), values (_value) and textures (_image_texture)."""
+
+    def __init__(self, shader_reader, alpha_planes, warn):
+        self.r = shader_reader
+        self.owner = shader_reader.owner
+        self.alpha_planes = alpha_planes
+        self.warn = warn
+        self.bsdfs = []            # (node, groups) of the BSDFs reached
+        self.alpha = 1.0           # the constant alpha factors' product
+        self.alpha_texture = -1    # the texture row whose alpha multiplies it
+        self.reads_uv = False
+
+    def walk(self, socket, groups):
+        output, groups = self.r._source(socket, groups)
+        if output is None:
+            return
+        node = output.node
+        kind = node.bl_idname
+        if kind == 'ShaderNodeMixShader':
+            clear = transparent_side(self.r, node, groups)
+            if clear is None:
+                self.walk(node.inputs[1], groups)
+                self.walk(node.inputs[2], groups)
+                return
+            # The factor is the second input's share: the surface's alpha when the Transparent
+            # BSDF is the first, its complement when it is the second.
+            self._alpha_factor(node, 'Fac', groups, complement=clear == 2)
+            self.walk(node.inputs[3 - clear], groups)
+        elif kind == 'ShaderNodeAddShader':
+            self.walk(node.inputs[0], groups)
+            self.walk(node.inputs[1], groups)
+        elif kind == 'ShaderNodeBsdfTransparent':
+            self.alpha = 0.0  # nothing but transparency: no surface at all
+        elif kind in _BSDFS:
+            self.bsdfs.append((node, groups))
+            if kind == 'ShaderNodeBsdfPrincipled' and 'Alpha' in node.inputs:
+                self._alpha_factor(node, 'Alpha', groups)
+
+    def _alpha_factor(self, node, name, groups, complement=False):
+        """Multiplies the alpha by input `name` of `node`: an Image Texture's Alpha linked into
+        it, or its value."""
+        output, _ = self.r._source(node.inputs[name], groups)
+        source = None if output is None else output.node
+        if (source is not None and source.bl_idname == 'ShaderNodeTexImage'
+                and output.name == 'Alpha' and source.image is not None and not complement):
+            if self.alpha_texture >= 0:
+                self.warn(f"{self.owner}: more than one image texture feeds the alpha; RSM uses "
+                          f"the first, '{node.name}' reads its input's own value")
+            else:
+                row = self.r._image_texture(source, groups)
+                self.alpha_planes.add(row, source.image, self.owner, self.warn)
+                self.alpha_texture = row
+                self.reads_uv = True
+                return
+        value = self.r._value(node.inputs[name], groups, node, quiet=True)
+        if value is None:
+            self.warn(f"{self.owner}: input '{name}' of '{node.name}' is driven by "
+                      f"'{source.name}', which RSM does not evaluate for alpha; using the "
+                      "input's own value")
+            value = node.inputs[name].default_value
+        value = float(np.mean(value)) if isinstance(value, np.ndarray) else float(value)
+        value = min(max(value if np.isfinite(value) else 1.0, 0.0), 1.0)
+        self.alpha *= 1.0 - value if complement else value
+
+    def normal(self):
+        """(normal space, texture row, strength, colour, strength_mix, bump distance, tangent
+        UV map name) of the first BSDF's Normal input, or None."""
+        linked = []
+        for node, groups in self.bsdfs:
+            if 'Normal' not in node.inputs:
+                continue
+            output, inner = self.r._source(node.inputs['Normal'], groups)
+            if output is not None:
+                linked.append((node, output, inner))
+        if not linked:
+            return None
+        node, output, groups = linked[0]
+        if any(o.node != output.node for _, o, _ in linked[1:]):
+            self.warn(f"{self.owner}: its shaders read different normals; RSM uses the one of "
+                      f"'{node.name}' for all of them")
+        source = output.node
+        if source.bl_idname == 'ShaderNodeNormalMap':
+            return self._normal_map(source, groups)
+        if source.bl_idname == 'ShaderNodeBump':
+            return self._bump(source, groups)
+        self.warn(f"{self.owner}: the Normal input of '{node.name}' is driven by "
+                  f"'{source.name}', which RSM does not evaluate; the mesh's normal is used")
+        return None
+
+    def _texture_into(self, node, name, groups):
+        """The texture row of an Image Texture whose Color is linked into input `name`, or
+        None."""
+        output, _ = self.r._source(node.inputs[name], groups)
+        source = None if output is None else output.node
+        if (source is not None and source.bl_idname == 'ShaderNodeTexImage'
+                and output.name == 'Color' and source.image is not None):
+            self.reads_uv = True
+            return self.r._image_texture(source, groups)
+        return None
+
+    def _normal_map(self, node, groups):
+        space = _SPACES.get(node.space)
+        if space is None:
+            self.warn(f"{self.owner}: Normal Map '{node.name}' in {node.space.title()} space is "
+                      "not supported; the mesh's normal is used")
+            return None
+        if space == core.NORMAL_OBJECT:
+            self.warn(f"{self.owner}: Normal Map '{node.name}' in Object space is not supported "
+                      "yet; the mesh's normal is used")
+            return None
+        strength = self.r._float(node, 'Strength', groups)
+        texture = self._texture_into(node, 'Color', groups)
+        color = (0.5, 0.5, 1.0)
+        if texture is None:
+            color = tuple(min(max(float(c), 0.0), 1.0) for c in self.r._color(node, 'Color', groups))
+        uv = node.uv_map if space == core.NORMAL_TANGENT else None
+        return (space, -1 if texture is None else texture, strength, color,
+                _STRENGTH_SCALES_TANGENT, 1.0, uv)
+
+    def _bump(self, node, groups):
+        output, _ = self.r._source(node.inputs['Normal'], groups)
+        if output is not None:
+            self.warn(f"{self.owner}: the Normal input of Bump '{node.name}' is not evaluated; "
+                      "the bump perturbs the mesh's normal")
+        texture = self._texture_into(node, 'Height', groups)
+        if texture is None:
+            self.r._float(node, 'Height', groups)  # warns when it is driven by something else
+            return None  # a constant height has no slope
+        strength = self.r._float(node, 'Strength', groups)
+        distance = self.r._float(node, 'Distance', groups)
+        return (core.NORMAL_BUMP, texture, strength, (0.5, 0.5, 1.0), False,
+                -distance if node.invert else distance, None)
+
+
+def transparent_side(shader_reader, mix, groups):
+    """1 or 2: the input of a Mix Shader that a Transparent BSDF drives (the other does not),
+    else None."""
+    sides = []
+    for i in (1, 2):
+        output, _ = shader_reader._source(mix.inputs[i], groups)
+        sides.append(output is not None and output.node.bl_idname == 'ShaderNodeBsdfTransparent')
+    if sides[0] == sides[1]:
+        return None
+    return 1 if sides[0] else 2
+
+
+def read_detail(surface, shader_reader, alpha_planes, warn):
+    """The Detail of the shaders feeding Surface socket `surface`, or None when the material
+    has neither a normal input nor alpha."""
+    reader = _Reader(shader_reader, alpha_planes, warn)
+    reader.walk(surface, ())
+    normal = reader.normal()
+    alpha, alpha_texture = reader.alpha, reader.alpha_texture
+    if normal is None and alpha >= 1.0 and alpha_texture < 0:
+        return None
+    if alpha <= 0.0:
+        alpha_texture = -1
+    space, texture, strength, color, mix, distance, uv = normal or (
+        core.NORMAL_NONE, -1, 1.0, (0.5, 0.5, 1.0), False, 1.0, None)
+    if not (np.isfinite(strength) and np.isfinite(distance)):
+        warn(f"{shader_reader.owner}: its normal's Strength or Distance is not finite; the "
+             "mesh's normal is used")
+        space, texture, uv = core.NORMAL_NONE, -1, None
+    row = core.detail_row(space, texture, max(strength, 0.0), color, mix, distance,
+                          alpha=alpha, alpha_texture=alpha_texture)
+    return Detail(row, uv, reader.reads_uv)
+
+
+def detail_arrays(details):
+    """mat_detail (M, len(DETAIL_COLUMNS)) float32 of per-row Details (None: nothing), or None
+    when no row has any."""
+    if all(d is None for d in details):
+        return None
+    plain = core.detail_row()
+    return np.stack([plain if d is None else d.row for d in details]).astype(np.float32)
+
+
+# ---------------------------------------------------------------------------------------------
+# Tangents
+
+def mesh_tangents(mesh, uv_name, tri_loops, corner_normals, co, tri_vertices, uvs, label, warn):
+    """(3T, 4) float32 object-space tangent and bitangent sign per triangle corner of `mesh` for
+    UV map uv_name ('' the active render one): Blender's MikkTSpace tangents
+    (mesh.calc_tangents), or, for a mesh it cannot do them for (n-gons), tangents from each
+    triangle's UV derivatives, with a warning."""
+    layers = mesh.uv_layers
+    layer = layers.get(uv_name) if uv_name else next((l for l in layers if l.active_render), None)
+    if layer is None:
+        warn(f"{label}: no UV map '{uv_name or '(active render)'}' for its normal map; the "
+             "mesh's normal is used")
+        return np.zeros((len(tri_loops), 4), np.float32)
+    try:
+        mesh.calc_tangents(uvmap=layer.name)
+    except RuntimeError as error:
+        warn(f"{label}: Blender cannot compute its tangents ({error}); they are taken from each "
+             "triangle's UVs")
+        return _triangle_tangents(co, tri_vertices, corner_normals[tri_loops], uvs)
+    n = len(mesh.loops)
+    tangent = np.empty(n * 3, np.float32)
+    sign = np.empty(n, np.float32)
+    mesh.loops.foreach_get("tangent", tangent)
+    mesh.loops.foreach_get("bitangent_sign", sign)
+    out = np.concatenate([tangent.reshape(-1, 3), sign[:, None]], axis=1)[tri_loops]
+    mesh.free_tangents()
+    return out
+
+
+def _triangle_tangents(co, tri_vertices, normals, uvs):
+    """Per corner: the direction of increasing u over its triangle, made orthogonal to the
+    corner's normal, and the sign of the UV map's handedness."""
+    p = co[tri_vertices].reshape(-1, 3, 3).astype(np.float64)
+    uv = (np.zeros((len(tri_vertices), 2)) if uvs is None else uvs).reshape(-1, 3, 2)
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    d1, d2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
+    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+    inv = np.where(np.abs(det) > 1e-20, 1.0 / np.where(det == 0, 1, det), 0.0)
+    t = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * inv[:, None]
+    b = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * inv[:, None]
+    n = normals.reshape(-1, 3, 3).astype(np.float64)
+    t = np.repeat(t[:, None], 3, axis=1)
+    t -= n * np.einsum('tci,tci->tc', t, n)[..., None]
+    length = np.linalg.norm(t, axis=-1, keepdims=True)
+    t = np.where(length > 1e-20, t / np.where(length > 0, length, 1), 0.0)
+    sign = np.where(np.einsum('tci,tci->tc', np.cross(n, t), b[:, None]) < 0, -1.0, 1.0)
+    return np.concatenate([t, sign[..., None]], axis=-1).reshape(-1, 4).astype(np.float32)
+
+
+def transform_tangents(matrices, tangents):
+    """(K, 4, 4) matrices applied to (C, 4) object-space tangents and signs -> (K, C, 4): the
+    tangent as a direction (normalized; zero stays zero) and the sign flipped for a mirroring
+    matrix, so that B = sign (N x T) in world space is the object's bitangent carried over."""
+    linear = matrices[:, :3, :3]
+    t = tangents[:, :3].astype(np.float64) @ linear.transpose(0, 2, 1)
+    length = np.linalg.norm(t, axis=-1, keepdims=True)
+    good = np.isfinite(length) & (length > 0)
+    t = np.where(good, t / np.where(good, length, 1.0), 0.0)
+    det = np.linalg.det(linear)
+    sign = tangents[None, :, 3] * np.where(det < 0, -1.0, 1.0)[:, None]
+    return np.concatenate([t, sign[..., None]], axis=-1)
