@@ -150,6 +150,8 @@ enum rsm_spec_model {
                       and object and world space in 4.x); 1: it scales the tangent-space
                       colour's x and y (Blender 4.x's tangent space)
      bump_distance    finite: the Bump's Distance, negative when inverted
+     terminator       enum rsm_terminator: how Cycles of the material's Blender treats a
+                      perturbed normal near the shadow terminator (rsm_surface.h)
      obj_00 .. obj_22 row-major 3 x 3: an object-space normal's transform to world space (the
                       object's inverse transpose, any scale; object space only)
      alpha            [0, 1]: the constant alpha (x the texture's)
@@ -157,7 +159,7 @@ enum rsm_spec_model {
                       at the point's UV */
 #define RSM_DETAIL_COLUMNS(X)                                                                  \
     X(normal_space) X(normal_texture) X(normal_strength) X(normal_r) X(normal_g) X(normal_b)   \
-    X(strength_mix) X(bump_distance) X(obj_00) X(obj_01) X(obj_02) X(obj_10) X(obj_11)        \
+    X(strength_mix) X(bump_distance) X(terminator) X(obj_00) X(obj_01) X(obj_02) X(obj_10) X(obj_11)        \
     X(obj_12) X(obj_20) X(obj_21) X(obj_22) X(alpha) X(alpha_texture)
 
 enum rsm_detail_column {
@@ -176,6 +178,11 @@ enum rsm_normal_space {
     RSM_NORMAL_BUMP = 4,    /* the Bump node over the height texture */
 };
 #define RSM_NORMAL_LAST 4
+
+/* Cycles' treatment of a perturbed normal: Blender 3.x raises it where it would mirror the
+   view below the surface and dims the light by Chiang et al.'s bump shadowing term; 4.x dims
+   the diffuse light by the microfacet shadowing of Conty Estevez et al. */
+enum rsm_terminator { RSM_TERMINATOR_NONE = 0, RSM_TERMINATOR_3X = 1, RSM_TERMINATOR_4X = 2 };
 
 typedef struct rsm_camera {
     float to_world[16]; /* camera-to-world, row-major 4x4; its rotation part may carry scale */

@@ -140,8 +140,8 @@ static inline rsm_surface rsm_surface_at(const rsm_scene *scene, const rsm_view 
         s.n = v3_neg(s.n);
     }
     /* A perturbed normal is raised toward ng where it would mirror the view below the
-       surface, as Cycles does (rsm_valid_reflection). */
-    if (scene->mat_detail && rsm_material_has_normal_detail(scene, (size_t)scene->tri_material[tri]))
+       surface, as Blender 3.x's Cycles does (rsm_valid_reflection). */
+    if (scene->mat_detail && rsm_material_raises_normal(scene, (size_t)scene->tri_material[tri]))
         s.n = rsm_valid_reflection(s.ng, v3_normalize_or(toward, s.ng), s.n);
     s.material = scene->tri_material[tri];
     return s;

@@ -548,6 +548,7 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
             const size_t m = (size_t)s.material;
             const rsm_lobe *lobe = rs->lobes ? &rs->lobes[m] : NULL;
             const int specular = lobe && lobe->spec != RSM_SPEC_NONE;
+            const int detail_normal = rsm_material_has_normal_detail(sc, m);
             const v3 V = toward_camera(cam, s.p);
             const float cos_v = v3_dot(s.n, V);
             const v3 base = specular ? rsm_albedo_at(sc, f->tri, f->b1, f->b2) : v3_make(0, 0, 0);
@@ -588,9 +589,13 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                     const v3 E_in = rsm_light_irradiance(part, s.p, s.n, &wi, &dist);
                     if (E_in.x == 0.0f && E_in.y == 0.0f && E_in.z == 0.0f) continue;
                     const double lum = (double)E_in.x + E_in.y + E_in.z;
-                    const v3 E = !lobe ? E_in
-                                       : v3_mul(E_in, rsm_lobe_diffuse(lobe, v3_dot(s.n, wi), cos_v,
-                                                                       v3_dot(wi, V)));
+                    v3 E = !lobe ? E_in
+                                 : v3_mul(E_in, rsm_lobe_diffuse(lobe, v3_dot(s.n, wi), cos_v,
+                                                                 v3_dot(wi, V)));
+                    /* A perturbed normal's diffuse light, dimmed near the terminator as
+                       Cycles dims it (rsm_surface.h). */
+                    if (detail_normal)
+                        E = v3_mul(E, rsm_bump_shadowing(sc, f->tri, f->b1, f->b2, s.ng, s.n, wi));
                     if (n_dense) { /* the dense grid's mean, the same at every sample */
                         v3 fsum = v3_make(0, 0, 0);
                         /* A point or spot light's direction from each point (a sun's, an

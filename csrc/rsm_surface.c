@@ -154,18 +154,65 @@ v3 rsm_valid_reflection(v3 ng, v3 I, v3 n)
     const v3 r = v3_sub(v3_mul(n, 2.0f * v3_dot(n, I)), I);
     if (v3_dot(ng, r) >= threshold || !(iz > 0.0f)) return n;
     /* In the frame of ng (z) and n's part across it (x), the new normal (nx, nz) solves
-       2 (nx ix + nz iz) nz - iz = t; squared, 4 a nz^4 - 2 b nz^2 + c = 0 with a = ix^2 + iz^2,
-       b = 2 (a + iz t), c = (iz + t)^2, of which one root solves the unsquared equation: the
-       larger where ix < 0, the smaller otherwise. */
+       2 (nx ix + nz iz) nz - iz = t: nz^2 = (c +- b) / (2 a) with a = ix^2 + iz^2,
+       b = sqrt(ix^2 (a - t^2)), c = iz t + a. Blender 3.x's choice: a root in (0, 1]; of two,
+       the one with the shallower reflection when both mirror the view above the surface, else
+       the one that mirrors it higher; none: ng itself. */
     const v3 x = unit_or(v3_sub(n, v3_mul(ng, v3_dot(n, ng))), n);
     const float ix = v3_dot(I, x);
     const float a = ix * ix + iz * iz;
-    const float b = 2.0f * (a + iz * threshold);
-    const float c = (iz + threshold) * (iz + threshold);
-    const float root = sqrtf(fmaxf(b * b - 4.0f * a * c, 0.0f));
-    const float nz2 = 0.25f * (ix < 0.0f ? b + root : b - root) / a;
-    const float nz = sqrtf(clampf(nz2, 0.0f, 1.0f)), nx = sqrtf(clampf(1.0f - nz2, 0.0f, 1.0f));
-    return unit_or(v3_add(v3_mul(x, nx), v3_mul(ng, nz)), ng);
+    const float b = sqrtf(fmaxf(ix * ix * (a - threshold * threshold), 0.0f));
+    const float c = iz * threshold + a;
+    const float z2[2] = {0.5f * (c + b) / a, 0.5f * (c - b) / a};
+    int ok[2];
+    float rz[2], nx[2], nz[2];
+    for (int k = 0; k < 2; k++) {
+        ok[k] = z2[k] > 1e-5f && z2[k] <= 1.0f + 1e-5f;
+        nz[k] = sqrtf(clampf(z2[k], 0.0f, 1.0f));
+        nx[k] = sqrtf(clampf(1.0f - z2[k], 0.0f, 1.0f));
+        rz[k] = 2.0f * (nx[k] * ix + nz[k] * iz) * nz[k] - iz;
+    }
+    int pick;
+    if (ok[0] && ok[1]) {
+        const int both_up = rz[0] >= 1e-5f && rz[1] >= 1e-5f;
+        pick = both_up ? (rz[0] < rz[1] ? 0 : 1) : (rz[0] > rz[1] ? 0 : 1);
+    } else if (ok[0] || ok[1]) {
+        pick = ok[0] ? 0 : 1;
+    } else {
+        return ng;
+    }
+    return unit_or(v3_add(v3_mul(x, nx[pick]), v3_mul(ng, nz[pick])), ng);
+}
+
+float rsm_bump_shadowing(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 ng, v3 n, v3 wi)
+{
+    const float *d = rsm_detail_row(sc, (size_t)sc->tri_material[tri]);
+    if (!d || d[RSM_D_normal_space] == (float)RSM_NORMAL_NONE) return 1.0f;
+    const int model = (int)d[RSM_D_terminator];
+    if (model == RSM_TERMINATOR_3X) {
+        const float cos_ni = v3_dot(n, wi), cos_gn = v3_dot(ng, n);
+        const float den = cos_ni * cos_gn;
+        const float g = den != 0.0f ? v3_dot(ng, wi) / den : 0.0f;
+        if (g >= 1.0f) return 1.0f;
+        if (!(g >= 0.0f)) return 0.0f;
+        return g * (1.0f + g - g * g);
+    }
+    if (model != RSM_TERMINATOR_4X) return 1.0f;
+    /* The interpolated normal on the side of ng (a zero one: ng). */
+    const uint32_t *vi = sc->triangles + 3 * (size_t)tri;
+    const float b0 = 1.0f - b1 - b2;
+    const v3 s = v3_add(v3_mul(v3_load(sc->normals + 3 * (size_t)vi[0]), b0),
+                        v3_add(v3_mul(v3_load(sc->normals + 3 * (size_t)vi[1]), b1),
+                               v3_mul(v3_load(sc->normals + 3 * (size_t)vi[2]), b2)));
+    v3 ns = unit_or(s, ng);
+    if (v3_dot(ns, ng) < 0.0f) ns = v3_neg(ns);
+    const float cos_i = fabsf(v3_dot(ns, wi)), cos_d = fabsf(v3_dot(ns, n));
+    if (cos_d >= 1.0f || cos_i >= 1.0f) return 1.0f;
+    if (cos_i < 1e-6f) return 0.0f;
+    const float alpha2 = clampf(0.125f * (1.0f / (cos_d * cos_d) - 1.0f), 0.0f, 1.0f);
+    /* Smith's G1 for GGX: 2 / (1 + sqrt(1 + alpha^2 tan^2 theta_i)). */
+    const float tan2 = (1.0f - cos_i * cos_i) / (cos_i * cos_i);
+    return 2.0f / (1.0f + sqrtf(1.0f + alpha2 * tan2));
 }
 
 /* Alpha texel (i, j) of a w x h plane at `off`, with the extension's rule (REPEAT callers stay

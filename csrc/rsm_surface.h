@@ -25,6 +25,15 @@ static inline int rsm_material_has_normal_detail(const rsm_scene *sc, size_t m)
     return d && d[RSM_D_normal_space] != (float)RSM_NORMAL_NONE;
 }
 
+/* Whether material m's perturbed normal is raised where it would mirror the view below the
+   surface (rsm_valid_reflection). */
+static inline int rsm_material_raises_normal(const rsm_scene *sc, size_t m)
+{
+    const float *d = rsm_detail_row(sc, m);
+    return d && d[RSM_D_normal_space] != (float)RSM_NORMAL_NONE &&
+           d[RSM_D_terminator] == (float)RSM_TERMINATOR_3X;
+}
+
 /* Whether material m can be less than opaque anywhere: the camera, the shadows and the RSMs
    test its alpha; an opaque material (alpha 1, no alpha texture) is never tested. */
 static inline int rsm_material_alpha_tested(const rsm_scene *sc, size_t m)
@@ -44,14 +53,24 @@ int rsm_scene_has_alpha(const rsm_scene *sc);
    gives n. */
 v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 n, v3 ng);
 
-/* Cycles' correction of a shading normal n (unit) whose mirror image of the view direction I
-   (unit, toward the viewer) would fall below the surface of geometric normal ng (unit, on the
-   viewer's side): n turned toward ng, in their plane, just enough that the reflection rises
-   min(0.9 I.ng, 0.01) above the surface (ensure_valid_specular_reflection in Blender 4.x,
-   ensure_valid_reflection in 3.x: the same root of the same equation). Cycles applies it to
-   every BSDF's normal; here only to perturbed normals (a Normal Map's or a Bump's), so that
+/* Blender 3.x Cycles' correction of a shading normal n (unit) whose mirror image of the view
+   direction I (unit, toward the viewer) would fall below the surface of geometric normal ng
+   (unit, on the viewer's side): n turned toward ng, in their plane, just enough that the
+   reflection rises min(0.9 I.ng, 0.01) above the surface (its ensure_valid_reflection).
+   Cycles 3.x applies it to every BSDF's normal, 4.x (in another form) to its glossy BSDFs'
+   only; here to perturbed normals (a Normal Map's or a Bump's) where the material's
+   terminator is RSM_TERMINATOR_3X (the 3.x add-on's), for its diffuse and its specular lobe alike, so that
    the interpolated normals of other surfaces stay as they are. */
 v3 rsm_valid_reflection(v3 ng, v3 I, v3 n);
+
+/* The factor Cycles dims a light from unit direction wi by at a point of triangle tri whose
+   normal a Normal Map or Bump perturbed to n (unit, on the side of ng, the geometric normal,
+   that the viewer sees), by the material's terminator: Blender 3.x's bump shadowing term
+   (Chiang, Li and Burley 2019: g = ng.wi / (n.wi ng.n), -g^3 + g^2 + g below 1), 4.x's
+   microfacet shadowing (Conty Estevez, Lecocq and Stein 2019: GGX's G1 toward wi about the
+   interpolated normal, its alpha^2 = tan^2 of the angle between that normal and n over 8);
+   1 for other materials. Applied to the diffuse light of the lights. */
+float rsm_bump_shadowing(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 ng, v3 n, v3 wi);
 
 /* Alpha of triangle tri at (b1, b2) in [0, 1]: the material's constant times its alpha
    texture's alpha plane (tex_alpha) at the point's UV; 1 for an opaque material. */

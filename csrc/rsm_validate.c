@@ -372,8 +372,15 @@ static rsm_status validate_surface_detail(const rsm_scene *sc, char *error)
             if (!(d[unit[k]] >= 0.0f && d[unit[k]] <= 1.0f))
                 return fail(error, "mat_detail[%zu].%s = %g must be in [0, 1]", m,
                             DETAIL_COLUMN_NAMES[unit[k]], d[unit[k]]);
-        if (!(d[RSM_D_strength_mix] == 0.0f || d[RSM_D_strength_mix] == 1.0f))
-            return fail(error, "mat_detail[%zu].strength_mix = %g is not 0 or 1", m, d[RSM_D_strength_mix]);
+        if (!(d[RSM_D_terminator] >= 0.0f && d[RSM_D_terminator] <= RSM_TERMINATOR_4X &&
+              d[RSM_D_terminator] == floorf(d[RSM_D_terminator])))
+            return fail(error, "mat_detail[%zu].terminator = %g is not 0, 1 or 2", m,
+                        d[RSM_D_terminator]);
+        static const int flags[] = {RSM_D_strength_mix};
+        for (int k = 0; k < 1; k++)
+            if (!(d[flags[k]] == 0.0f || d[flags[k]] == 1.0f))
+                return fail(error, "mat_detail[%zu].%s = %g is not 0 or 1", m,
+                            DETAIL_COLUMN_NAMES[flags[k]], d[flags[k]]);
         const int32_t at = (int32_t)d[RSM_D_alpha_texture];
         if (at >= 0 && (!sc->tex_alpha_offset || sc->tex_alpha_offset[at] < 0))
             return fail(error, "mat_detail[%zu].alpha_texture = %d has no alpha plane "

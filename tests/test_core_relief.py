@@ -35,7 +35,7 @@ SETTINGS = {"width": 32, "height": 32, "indirect": 0}
 
 
 @pytest.mark.parametrize("tangent", [(1, 0, 0, 1), (0, 1, 0, -1)])
-@pytest.mark.parametrize("tilt_deg", [20.0, 40.0])
+@pytest.mark.parametrize("tilt_deg", [20.0, 55.0])
 def test_constant_tangent_normal_tilts_as_a_tilted_plane(tangent, tilt_deg):
     """A constant tangent-space normal (sin t, 0, cos t) in the frame (T, B = sign N x T, N)
     lights the plane as the sun tilted by t the other way does the plain plane, exactly; for
@@ -60,12 +60,12 @@ def test_constant_tangent_normal_tilts_as_a_tilted_plane(tangent, tilt_deg):
 
 def test_grazing_view_raises_the_normal_as_cycles():
     """Seen straight down, a normal tilted by 55 degrees would mirror the view below the plane:
-    Cycles raises it toward the plane's normal until the mirrored view is 0.01 above it
+    Cycles 3.x raises it toward the plane's normal until the mirrored view is 0.01 above it
     (2 n.z^2 - 1 = 0.01), keeping its azimuth; the light follows that normal."""
     sc = _plane_scene()
     sc["tangents"] = np.tile(np.float32([1, 0, 0, 1]), (len(sc["positions"]), 1))
     t = np.radians(55.0)
-    sc["mat_detail"] = core.detail_row(core.NORMAL_TANGENT,
+    sc["mat_detail"] = core.detail_row(core.NORMAL_TANGENT, terminator=core.TERMINATOR_3X,
                                        normal_color=_encode((np.sin(t), 0, np.cos(t))))[None]
     r = core.render(sc, SETTINGS)
     nz = np.sqrt(0.505)
@@ -281,7 +281,8 @@ def test_bump_with_huge_distance_stays_finite():
 
 @pytest.mark.parametrize("field, value, words", [
     ("mat_detail", lambda d: d.__setitem__((0, 0), 7), "mat_detail[0].normal_space"),
-    ("mat_detail", lambda d: d.__setitem__((0, 17), 1.5), "mat_detail[0].alpha"),
+    ("mat_detail", lambda d: d.__setitem__((0, 18), 1.5), "mat_detail[0].alpha"),
+    ("mat_detail", lambda d: d.__setitem__((0, 8), 0.5), "mat_detail[0].terminator"),
     ("mat_detail", lambda d: d.__setitem__((0, 2), np.nan), "mat_detail[0].normal_strength"),
     ("mat_detail", lambda d: d.__setitem__((0, 1), 3), "mat_detail[0].normal_texture"),
     ("tangents", lambda t: t.__setitem__((2, 3), np.inf), "tangents[2]"),

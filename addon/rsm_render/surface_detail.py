@@ -19,6 +19,10 @@ from . import core
 # Cycles' Normal Map node in tangent space: Blender 4.x scales the colour's x and y by the
 # Strength (and brings z toward 1); 3.x blends the mapped normal with the surface's.
 _STRENGTH_SCALES_TANGENT = bpy.app.version >= (4, 0, 0)
+# Cycles' treatment of a perturbed normal near the shadow terminator (csrc/rsm.h's
+# rsm_terminator): 3.x raises it where it would mirror the view below the surface and dims the
+# light by Chiang's bump shadowing; 4.x dims the diffuse light by a microfacet shadowing.
+_TERMINATOR = core.TERMINATOR_4X if bpy.app.version >= (4, 0, 0) else core.TERMINATOR_3X
 _BSDFS = frozenset({'ShaderNodeBsdfPrincipled', 'ShaderNodeBsdfDiffuse', 'ShaderNodeBsdfGlossy',
                     'ShaderNodeBsdfAnisotropic'})
 _SPACES = {'TANGENT': core.NORMAL_TANGENT, 'OBJECT': core.NORMAL_OBJECT,
@@ -101,16 +105,27 @@ class _Reader:
             # The factor is the second input's share: the surface's alpha when the Transparent
             # BSDF is the first, its complement when it is the second.
             self._alpha_factor(node, 'Fac', groups, complement=clear == 2)
+            self._white(node.inputs[clear], groups)
             self.walk(node.inputs[3 - clear], groups)
         elif kind == 'ShaderNodeAddShader':
             self.walk(node.inputs[0], groups)
             self.walk(node.inputs[1], groups)
         elif kind == 'ShaderNodeBsdfTransparent':
             self.alpha = 0.0  # nothing but transparency: no surface at all
+            self._white(socket, groups)
         elif kind in _BSDFS:
             self.bsdfs.append((node, groups))
             if kind == 'ShaderNodeBsdfPrincipled' and 'Alpha' in node.inputs:
                 self._alpha_factor(node, 'Alpha', groups)
+
+    def _white(self, socket, groups):
+        """Warns when the Transparent BSDF feeding `socket` is not white (it tints what it lets
+        through in Cycles; RSM lets all of it through)."""
+        output, groups = self.r._source(socket, groups)
+        color = self.r._value(output.node.inputs['Color'], groups, output.node, quiet=True)
+        if color is None or np.any(np.asarray(color) < 1.0):
+            self.warn(f"{self.owner}: Transparent BSDF '{output.node.name}' is not white; RSM "
+                      "lets all the light through, as a white one")
 
     def _alpha_factor(self, node, name, groups, complement=False):
         """Multiplies the alpha by input `name` of `node`: an Image Texture's Alpha linked into
@@ -238,7 +253,8 @@ def read_detail(surface, shader_reader, alpha_planes, warn):
              "mesh's normal is used")
         space, texture, uv = core.NORMAL_NONE, -1, None
     row = core.detail_row(space, texture, max(strength, 0.0), color, mix, distance,
-                          alpha=alpha, alpha_texture=alpha_texture)
+                          _TERMINATOR if normal else core.TERMINATOR_NONE, alpha=alpha,
+                          alpha_texture=alpha_texture)
     return Detail(row, uv, reader.reads_uv)
 
 
