@@ -38,6 +38,19 @@ typedef struct raster_job {
     int64_t band_entries;   /* entries of one band */
 } raster_job;
 
+rsm_surface rsm_surface_detailed(const rsm_scene *scene, const rsm_view *view, int32_t tri,
+                                 float b1, float b2)
+{
+    rsm_surface s = rsm_surface_plain(scene, view, tri, b1, b2);
+    const uint32_t *vi = scene->triangles + 3 * (size_t)tri;
+    const v3 p0 = v3_load(scene->positions + 3 * (size_t)vi[0]);
+    const v3 face = v3_cross(v3_sub(v3_load(scene->positions + 3 * (size_t)vi[1]), p0),
+                             v3_sub(v3_load(scene->positions + 3 * (size_t)vi[2]), p0));
+    const v3 toward = view->ortho ? view->frame.z : v3_sub(view->frame.origin, s.p);
+    s.n = rsm_surface_detail(scene, tri, b1, b2, toward, v3_dot(s.ng, face) < 0.0f, s.n, s.ng);
+    return s;
+}
+
 rsm_status rsm_vbuffer_alloc(rsm_ctx *ctx, rsm_vbuffer *vb, int64_t n, int keep_depth)
 {
     memset(vb, 0, sizeof *vb);

@@ -113,12 +113,11 @@ static inline v3 rsm_surface_position(const rsm_scene *scene, int32_t tri, float
     return v3_add(v3_mul(p0, b0), v3_add(v3_mul(p1, b1), v3_mul(p2, b2)));
 }
 
-/* Interpolates position and normals of triangle `tri` at (b1, b2), as seen from `view`: both
-   normals are flipped, as Cycles does, when the geometric normal faces away from the eye.
-   A zero or non-finite shading normal falls back to the geometric one; a material's Normal
-   Map or Bump perturbs it (rsm_shading_normal_at). */
-static inline rsm_surface rsm_surface_at(const rsm_scene *scene, const rsm_view *view, int32_t tri,
-                                         float b1, float b2)
+/* rsm_surface_at without the surface detail: the interpolated normals (both flipped, as Cycles
+   does, when the geometric normal faces away from the eye; a zero or non-finite shading
+   normal falls back to the geometric one). */
+static inline rsm_surface rsm_surface_plain(const rsm_scene *scene, const rsm_view *view,
+                                            int32_t tri, float b1, float b2)
 {
     rsm_surface s;
     const uint32_t *vi = scene->triangles + 3 * (size_t)tri;
@@ -132,19 +131,30 @@ static inline rsm_surface rsm_surface_at(const rsm_scene *scene, const rsm_view 
     const v3 n1 = v3_load(scene->normals + 3 * (size_t)vi[1]);
     const v3 n2 = v3_load(scene->normals + 3 * (size_t)vi[2]);
     s.n = v3_normalize_or(v3_add(v3_mul(n0, b0), v3_add(v3_mul(n1, b1), v3_mul(n2, b2))), s.ng);
-    /* A Normal Map or Bump perturbs it, in the mesh's orientation (rsm_surface.h). */
-    if (scene->mat_detail) s.n = rsm_shading_normal_at(scene, tri, b1, b2, s.n, s.ng);
     const v3 toward = view->ortho ? view->frame.z : v3_sub(view->frame.origin, s.p);
     if (v3_dot(s.ng, toward) < 0.0f) { /* seen from behind: shade the side that is seen */
         s.ng = v3_neg(s.ng);
         s.n = v3_neg(s.n);
     }
-    /* A perturbed normal is raised toward ng where it would mirror the view below the
-       surface, as Blender 3.x's Cycles does (rsm_valid_reflection). */
-    if (scene->mat_detail && rsm_material_raises_normal(scene, (size_t)scene->tri_material[tri]))
-        s.n = rsm_valid_reflection(s.ng, v3_normalize_or(toward, s.ng), s.n);
     s.material = scene->tri_material[tri];
     return s;
+}
+
+/* rsm_surface_plain with a material's Normal Map or Bump applied (rsm_surface_detail). Out of
+   line, so that scenes without mat_detail pay one test in rsm_surface_at and nothing more. */
+rsm_surface rsm_surface_detailed(const rsm_scene *scene, const rsm_view *view, int32_t tri,
+                                 float b1, float b2);
+
+/* Interpolates position and normals of triangle `tri` at (b1, b2), as seen from `view`: both
+   normals are flipped, as Cycles does, when the geometric normal faces away from the eye.
+   A zero or non-finite shading normal falls back to the geometric one; a material's Normal
+   Map or Bump perturbs it (rsm_shading_normal_at). */
+static inline rsm_surface rsm_surface_at(const rsm_scene *scene, const rsm_view *view, int32_t tri,
+                                         float b1, float b2)
+{
+    if (__builtin_expect(scene->mat_detail != NULL, 0))
+        return rsm_surface_detailed(scene, view, tri, b1, b2);
+    return rsm_surface_plain(scene, view, tri, b1, b2);
 }
 
 #endif

@@ -232,6 +232,19 @@ static float alpha_texel(const rsm_scene *sc, size_t off, int w, int h, int ext,
 
 static int floor_int(double x) { return (int)fmin(fmax(floor(x), -1e9), 1e9); }
 
+v3 rsm_surface_detail(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 toward,
+                      int behind, v3 n, v3 ng)
+{
+    const size_t m = (size_t)sc->tri_material[tri];
+    if (!rsm_material_has_normal_detail(sc, m)) return n;
+    /* Perturbed in the mesh's orientation, then turned to the side the view sees. */
+    const v3 n_mesh = behind ? v3_neg(n) : n, ng_mesh = behind ? v3_neg(ng) : ng;
+    v3 p = rsm_shading_normal_at(sc, tri, b1, b2, n_mesh, ng_mesh);
+    if (behind) p = v3_neg(p);
+    if (rsm_material_raises_normal(sc, m)) p = rsm_valid_reflection(ng, unit_or(toward, ng), p);
+    return p;
+}
+
 /* The alpha plane of texture t at (u, v), sampled as rsm_texture_sample samples its colour. */
 static float alpha_sample(const rsm_scene *sc, int t, float u, float v)
 {

@@ -53,6 +53,14 @@ int rsm_scene_has_alpha(const rsm_scene *sc);
    gives n. */
 v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 n, v3 ng);
 
+/* rsm_surface_at's part for a scene with mat_detail: n, the interpolated normal as the view
+   sees it (flipped with ng, the geometric one, when the triangle is seen from `behind`),
+   gives the material's perturbed normal (rsm_shading_normal_at, in the mesh's orientation,
+   then flipped likewise), raised where its terminator says (rsm_valid_reflection, the view
+   `toward` the viewer, any length). Unchanged for a material without a Normal Map or Bump. */
+v3 rsm_surface_detail(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 toward,
+                      int behind, v3 n, v3 ng);
+
 /* Blender 3.x Cycles' correction of a shading normal n (unit) whose mirror image of the view
    direction I (unit, toward the viewer) would fall below the surface of geometric normal ng
    (unit, on the viewer's side): n turned toward ng, in their plane, just enough that the

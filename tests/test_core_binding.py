@@ -144,7 +144,8 @@ def scenes(draw):
         field = draw(st.sampled_from(["positions", "normals", "triangles", "tri_material",
                                       "mat_albedo", "mat_emission", "lights", "uvs", "colors",
                                       "mat_texture", "mat_flags", "textures", "tex_pixels",
-                                      "mat_bsdf", "background", "world"]))
+                                      "mat_bsdf", "background", "world", "mat_detail",
+                                      "tangents", "tex_alpha_offset", "tex_alpha"]))
         if field in ("positions", "normals"):
             sc[field] = draw(arrays(draw(st.sampled_from([nv, nv - 1, 0, 3])), 3, coords))
         elif field == "triangles":
@@ -176,6 +177,18 @@ def scenes(draw):
             sc[field] = lights.astype(draw(st.sampled_from([np.float32, np.float64])))
         elif field in ("background", "world"):
             sc[field] = draw(st.lists(FLOATS, min_size=3, max_size=3))
+        elif field == "mat_detail":  # surface detail (csrc/rsm_surface.c)
+            sc[field] = draw(arrays(draw(st.sampled_from([3, 2])), len(core.DETAIL_COLUMNS),
+                                    st.one_of(st.integers(-1, 4).map(float),
+                                              st.floats(0, 1, width=32), FLOATS)))
+        elif field == "tangents":
+            sc[field] = draw(arrays(draw(st.sampled_from([nv, 3])), 4,
+                                    st.one_of(st.floats(-1, 1, width=32), FLOATS)))
+        elif field == "tex_alpha_offset":
+            sc[field] = draw(arrays(1, 1, st.one_of(st.integers(-1, 4), INTS))).reshape(-1)
+        elif field == "tex_alpha":
+            sc[field] = draw(arrays(draw(st.sampled_from([4, 16, 0])), 1,
+                                    st.one_of(st.floats(0, 1, width=32), FLOATS))).reshape(-1)
     return sc
 
 
