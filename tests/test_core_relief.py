@@ -90,6 +90,19 @@ def test_world_space_normal_and_strength():
         np.testing.assert_allclose(r["combined"], plain["combined"], rtol=1e-6)
 
 
+def test_object_space_normal_turns_with_the_object():
+    """An Object-space map's colour is turned by the object's normal transform (its row's
+    matrix, any scale): here a quarter turn about z of an object scaled by 3."""
+    sc = _plane_scene()
+    c = np.array([0.4, 0.1, 0.9])
+    turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    sc["mat_detail"] = core.detail_row(core.NORMAL_OBJECT, normal_color=_encode(c),
+                                       object_matrix=3.0 * turn)[None]
+    r = core.render(sc, SETTINGS)
+    want = turn @ (c / np.linalg.norm(c))
+    np.testing.assert_allclose(r["normal"][16, 16], want, atol=1e-3)
+
+
 def _height_texture(scene, height, size=64):
     """Adds a linear REPEAT texture of an (size, size) height field as texture 0."""
     rgb = np.repeat(np.asarray(height, dtype=np.float32).reshape(-1, 1), 3, axis=1)

@@ -1,8 +1,9 @@
 """The surface detail as the add-on exports it (addon/rsm_render/surface_detail.py) in both
 Blenders: Normal Map and Bump rows, Blender's tangents (only for meshes whose materials have a
 tangent-space map, mirrored objects' signs flipped), alpha from Principled Alpha and
-Transparent mixes with the alpha planes of the textures it reads, the warnings for what is not
-read, and no new arrays at all for a scene without any of it."""
+Transparent mixes with the alpha planes of the textures it reads, an Object-space map's object
+transform, the warnings for what is not read, and no new arrays at all for a scene without any
+of it."""
 
 import json
 import textwrap
@@ -108,7 +109,8 @@ SCRIPT = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
     nmap.space = "OBJECT"
     links.new(nmap.outputs["Normal"], bsdf.inputs["Normal"])
     plane("Odd", odd, (0, 6, 0))
-    plane("ObjSpace", objspace, (3, 6, 0))
+    ob = plane("ObjSpace", objspace, (3, 6, 0), scale=(2, 2, 2))
+    ob.rotation_euler = (0.0, 0.0, math.pi / 2)
 
     sc = export_now()
     cols = core.DETAIL_COLUMNS
@@ -167,5 +169,8 @@ def test_detail_export(blender, tmp_path):
     assert (odd["normal_r"], odd["normal_g"], odd["normal_b"]) == (0.5, 0.5, 1.0)
     w = r["warnings"]
     assert any("'Odd'" in m and "Checker" in m for m in w), w
-    assert any("'ObjSpace'" in m and "Object space" in m for m in w), w
+    obj = rows["ObjSpace"]["detail"]  # the object's rotation (its scale divided out)
+    assert obj["normal_space"] == 2
+    turn = [obj[f"obj_{i}{j}"] for i in range(3) for j in range(3)]
+    assert turn == pytest.approx([0, -1, 0, 1, 0, 0, 0, 0, 1], abs=1e-6)
     assert not any("Transparent" in m or "'Leaf'" in m for m in w), w

@@ -6,6 +6,7 @@ slots a global material table, light objects rows of the lights array. Bulk data
 foreach_get into numpy; there is no Python loop per vertex or triangle.
 """
 
+import copy
 import math
 from typing import NamedTuple
 
@@ -333,7 +334,7 @@ class _GeometryBuilder:
         mesh = self.meshes[key]
         if mesh is None:
             return
-        material_ids = self.materials.slot_ids(ob, mesh.used_slots, flags)
+        material_ids = self.materials.slot_ids(ob, mesh.used_slots, flags, matrix_world)
         group = self.groups.setdefault((key, material_ids, ob.name), [])
         group.append(np.array(matrix_world, dtype=np.float64))
         self._read_tangents(ob, key, mesh, material_ids)
@@ -563,21 +564,31 @@ class MaterialTable:
                           | (core.MAT_HOLDOUT if closure.holdout else 0))
         return self.index[key]
 
-    def material_id(self, material, flags=0):
+    def material_id(self, material, flags=0, matrix=None):
+        """Row of a material with object flags; matrix: the object's 4 x 4 world matrix, which
+        a material with an Object-space normal map gets a row of its own for."""
         if material is None:
             if (None, flags) not in self.index:
                 self._row((None, flags), Closure(GREY_ALBEDO, BLACK), flags)
             return self.index[(None, flags)]
+        if material.as_pointer() not in self.closures:
+            self.closures[material.as_pointer()] = material_closure(
+                material, self.warn, self.textures, self.alpha_planes)
+        closure = self.closures[material.as_pointer()]
         key = (material.as_pointer(), flags)
+        # An Object-space normal map: a row per object transform (surface_detail.object_detail).
+        detail = surface_detail.object_detail(closure.detail, matrix)
+        if detail is not closure.detail:
+            key += (detail.row.tobytes(),)
+            closure = copy.copy(closure)
+            closure.detail = detail
         if key not in self.index:
-            if material.as_pointer() not in self.closures:
-                self.closures[material.as_pointer()] = material_closure(
-                    material, self.warn, self.textures, self.alpha_planes)
-            self._row(key, self.closures[material.as_pointer()], flags)
+            self._row(key, closure, flags)
         return self.index[key]
 
-    def slot_ids(self, ob, used_slots, flags=0):
-        """Material row per material slot of ob, as a tuple; only used slots are resolved."""
+    def slot_ids(self, ob, used_slots, flags=0, matrix=None):
+        """Material row per material slot of ob, as a tuple; only used slots are resolved.
+        matrix: the instance's world matrix (for Object-space normal maps)."""
         slots = ob.material_slots
         if len(slots) == 0:
             self.warn(f"Object '{ob.name}' has no material; rendered grey diffuse")
@@ -588,7 +599,7 @@ class MaterialTable:
             if material is None:
                 self.warn(f"Object '{ob.name}': material slot {int(slot) + 1} is empty; "
                           "rendered grey diffuse")
-            ids[int(slot)] = self.material_id(material, flags)
+            ids[int(slot)] = self.material_id(material, flags, matrix)
         return tuple(ids)
 
     def reads_uv(self, row):

@@ -195,10 +195,6 @@ class _Reader:
             self.warn(f"{self.owner}: Normal Map '{node.name}' in {node.space.title()} space is "
                       "not supported; the mesh's normal is used")
             return None
-        if space == core.NORMAL_OBJECT:
-            self.warn(f"{self.owner}: Normal Map '{node.name}' in Object space is not supported "
-                      "yet; the mesh's normal is used")
-            return None
         strength = self.r._float(node, 'Strength', groups)
         texture = self._texture_into(node, 'Color', groups)
         color = (0.5, 0.5, 1.0)
@@ -256,6 +252,27 @@ def read_detail(surface, shader_reader, alpha_planes, warn):
                           _TERMINATOR if normal else core.TERMINATOR_NONE, alpha=alpha,
                           alpha_texture=alpha_texture)
     return Detail(row, uv, reader.reads_uv)
+
+
+def object_detail(detail, matrix):
+    """The Detail of an Object-space normal map for an object of 4 x 4 world matrix `matrix`:
+    its row with the object's normal transform (the inverse transpose of the linear part, as
+    a cofactor matrix whose sign keeps mirrored objects' normals out; the core normalizes).
+    Any other detail, or no matrix, is returned as it is."""
+    if detail is None or detail.row[0] != core.NORMAL_OBJECT or matrix is None:
+        return detail
+    m = np.array(matrix, dtype=np.float64)[:3, :3]
+    c0, c1, c2 = m[:, 0], m[:, 1], m[:, 2]
+    cofactor = np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=-1)
+    if np.linalg.det(m) < 0.0:
+        cofactor = -cofactor
+    if not np.isfinite(cofactor).all() or not np.abs(cofactor).max() > 0.0:
+        cofactor = np.eye(3)
+    cofactor /= np.abs(cofactor).max()  # any scale: the core normalizes the result
+    start = core.DETAIL_COLUMNS.index("obj_00")
+    row = detail.row.copy()
+    row[start:start + 9] = cofactor.reshape(9)
+    return detail._replace(row=row)
 
 
 def detail_arrays(details):
