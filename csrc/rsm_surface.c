@@ -215,23 +215,6 @@ float rsm_bump_shadowing(const rsm_scene *sc, int32_t tri, float b1, float b2, v
     return 2.0f / (1.0f + sqrtf(1.0f + alpha2 * tan2));
 }
 
-/* Alpha texel (i, j) of a w x h plane at `off`, with the extension's rule (REPEAT callers stay
-   within one period), 0 outside a CLIP texture. */
-static float alpha_texel(const rsm_scene *sc, size_t off, int w, int h, int ext, int i, int j)
-{
-    if (ext == RSM_TEX_REPEAT) {
-        i = i < 0 ? i + w : (i >= w ? i - w : i);
-        j = j < 0 ? j + h : (j >= h ? j - h : j);
-    } else if (ext == RSM_TEX_EXTEND) {
-        i = clampi(i, 0, w - 1);
-        j = clampi(j, 0, h - 1);
-    }
-    if (i < 0 || j < 0 || i >= w || j >= h) return 0.0f;
-    return sc->tex_alpha[off + (size_t)j * (size_t)w + (size_t)i];
-}
-
-static int floor_int(double x) { return (int)fmin(fmax(floor(x), -1e9), 1e9); }
-
 v3 rsm_surface_detail(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 toward,
                       int behind, v3 n, v3 ng)
 {
@@ -249,33 +232,15 @@ v3 rsm_surface_detail(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 t
 static float alpha_sample(const rsm_scene *sc, int t, float u, float v)
 {
     const int32_t *tex = sc->textures + (size_t)RSM_TEXTURE_STRIDE * (size_t)t;
-    const int w = tex[RSM_T_width], h = tex[RSM_T_height], ext = tex[RSM_T_extension];
-    const size_t off = (size_t)sc->tex_alpha_offset[t];
-    if (!isfinite(u) || !isfinite(v)) return 0.0f;
-    if (ext == RSM_TEX_CLIP && (u < 0.0f || v < 0.0f || u > 1.0f || v > 1.0f)) return 0.0f;
-    double x = (double)u * w, y = (double)v * h;
-    if (ext == RSM_TEX_REPEAT) {
-        x -= floor(x / w) * w;
-        y -= floor(y / h) * h;
-        if (!(x >= 0.0 && x < w)) x = 0.0;
-        if (!(y >= 0.0 && y < h)) y = 0.0;
-    }
-    if (tex[RSM_T_interpolation] == RSM_TEX_CLOSEST) {
-        int i = floor_int(x), j = floor_int(y);
-        if (ext != RSM_TEX_REPEAT) { /* u = 1 exactly is the last texel */
-            if (i == w) i = w - 1;
-            if (j == h) j = h - 1;
-        }
-        return alpha_texel(sc, off, w, h, ext, i, j);
-    }
-    const double xs = x - 0.5, ys = y - 0.5;
-    const int i0 = floor_int(xs), j0 = floor_int(ys);
-    const float fx = (float)(xs - floor(xs)), fy = (float)(ys - floor(ys));
-    const float a00 = alpha_texel(sc, off, w, h, ext, i0, j0);
-    const float a10 = alpha_texel(sc, off, w, h, ext, i0 + 1, j0);
-    const float a01 = alpha_texel(sc, off, w, h, ext, i0, j0 + 1);
-    const float a11 = alpha_texel(sc, off, w, h, ext, i0 + 1, j0 + 1);
-    return (a00 * (1.0f - fx) + a10 * fx) * (1.0f - fy) + (a01 * (1.0f - fx) + a11 * fx) * fy;
+    rsm_texture_taps taps;
+    if (!rsm_texture_taps_at(tex, u, v, &taps)) return 0.0f;
+    const float *plane = sc->tex_alpha + (size_t)sc->tex_alpha_offset[t];
+    float a[4];
+    for (int k = 0; k < (taps.closest ? 1 : 4); k++)
+        a[k] = taps.index[k] < 0 ? 0.0f : plane[taps.index[k]];
+    if (taps.closest) return a[0];
+    const float fx = taps.fx, fy = taps.fy;
+    return (a[0] * (1.0f - fx) + a[1] * fx) * (1.0f - fy) + (a[2] * (1.0f - fx) + a[3] * fx) * fy;
 }
 
 float rsm_alpha_at(const rsm_scene *sc, int32_t tri, float b1, float b2)

@@ -8,8 +8,9 @@
 
 #include <math.h>
 
-/* Texel (i, j) of texture row `tex`, or black when a CLIP texture is read outside. */
-static v3 texel(const rsm_scene *sc, const int32_t *tex, int i, int j)
+/* Index of texel (i, j) of texture row `tex` among its texels (j * width + i), or -1 where a
+   CLIP texture is read outside (black). */
+static int64_t texel_index(const int32_t *tex, int i, int j)
 {
     const int w = tex[RSM_T_width], h = tex[RSM_T_height];
     switch (tex[RSM_T_extension]) {
@@ -22,10 +23,10 @@ static v3 texel(const rsm_scene *sc, const int32_t *tex, int i, int j)
         j = clampi(j, 0, h - 1);
         break;
     default: /* RSM_TEX_CLIP */
-        if (i < 0 || j < 0 || i >= w || j >= h) return v3_make(0, 0, 0);
+        if (i < 0 || j < 0 || i >= w || j >= h) return -1;
         break;
     }
-    return v3_load(sc->tex_pixels + 3 * ((size_t)tex[RSM_T_offset] + (size_t)j * w + (size_t)i));
+    return (int64_t)j * w + i;
 }
 
 /* floor() of a texture coordinate as an int, kept in a range where int arithmetic is safe
@@ -52,14 +53,12 @@ v3 rsm_texture_sample(const rsm_scene *sc, int t, float u, float v)
     return v3_make(srgb_to_linear(c.x), srgb_to_linear(c.y), srgb_to_linear(c.z));
 }
 
-/* The texture's stored values at (u, v), interpolated as they are stored. */
-static v3 sample_encoded(const rsm_scene *sc, int t, float u, float v)
+int rsm_texture_taps_at(const int32_t *tex, float u, float v, rsm_texture_taps *taps)
 {
-    const int32_t *tex = sc->textures + (size_t)RSM_TEXTURE_STRIDE * (size_t)t;
     const int w = tex[RSM_T_width], h = tex[RSM_T_height];
     const int ext = tex[RSM_T_extension];
-    if (!isfinite(u) || !isfinite(v)) return v3_make(0, 0, 0);
-    if (ext == RSM_TEX_CLIP && (u < 0.0f || v < 0.0f || u > 1.0f || v > 1.0f)) return v3_make(0, 0, 0);
+    if (!isfinite(u) || !isfinite(v)) return 0;
+    if (ext == RSM_TEX_CLIP && (u < 0.0f || v < 0.0f || u > 1.0f || v > 1.0f)) return 0;
     const int repeat = ext == RSM_TEX_REPEAT;
     /* Coordinates in texels; for REPEAT the whole periods are taken off first so that the
        fraction keeps its precision far from the origin. */
@@ -72,21 +71,46 @@ static v3 sample_encoded(const rsm_scene *sc, int t, float u, float v)
         if (!(x >= 0.0 && x < w)) x = 0.0;
         if (!(y >= 0.0 && y < h)) y = 0.0;
     }
-    if (tex[RSM_T_interpolation] == RSM_TEX_CLOSEST) {
+    taps->closest = tex[RSM_T_interpolation] == RSM_TEX_CLOSEST;
+    if (taps->closest) {
         int i = floor_to_int(x), j = floor_to_int(y);
         /* u = 1 exactly is the last texel, not the one past it. */
         if (!repeat) {
             if (i == w) i = w - 1;
             if (j == h) j = h - 1;
         }
-        return texel(sc, tex, i, j);
+        taps->index[0] = texel_index(tex, i, j);
+        return 1;
     }
     const double xs = x - 0.5, ys = y - 0.5;
     const double fx0 = floor(xs), fy0 = floor(ys);
-    const float fx = (float)(xs - fx0), fy = (float)(ys - fy0);
+    taps->fx = (float)(xs - fx0);
+    taps->fy = (float)(ys - fy0);
     const int i0 = floor_to_int(fx0), j0 = floor_to_int(fy0);
-    const v3 a = texel(sc, tex, i0, j0), b = texel(sc, tex, i0 + 1, j0);
-    const v3 c = texel(sc, tex, i0, j0 + 1), d = texel(sc, tex, i0 + 1, j0 + 1);
+    taps->index[0] = texel_index(tex, i0, j0);
+    taps->index[1] = texel_index(tex, i0 + 1, j0);
+    taps->index[2] = texel_index(tex, i0, j0 + 1);
+    taps->index[3] = texel_index(tex, i0 + 1, j0 + 1);
+    return 1;
+}
+
+/* Tap k's texel of a lookup into the texels at `px` (black for -1). */
+static inline v3 tap_rgb(const float *px, const rsm_texture_taps *t, int k)
+{
+    return t->index[k] < 0 ? v3_make(0, 0, 0) : v3_load(px + 3 * (size_t)t->index[k]);
+}
+
+/* The texture's stored values at (u, v), interpolated as they are stored. */
+static v3 sample_encoded(const rsm_scene *sc, int t, float u, float v)
+{
+    const int32_t *tex = sc->textures + (size_t)RSM_TEXTURE_STRIDE * (size_t)t;
+    rsm_texture_taps taps;
+    if (!rsm_texture_taps_at(tex, u, v, &taps)) return v3_make(0, 0, 0);
+    const float *px = sc->tex_pixels + 3 * (size_t)tex[RSM_T_offset];
+    if (taps.closest) return tap_rgb(px, &taps, 0);
+    const float fx = taps.fx, fy = taps.fy;
+    const v3 a = tap_rgb(px, &taps, 0), b = tap_rgb(px, &taps, 1);
+    const v3 c = tap_rgb(px, &taps, 2), d = tap_rgb(px, &taps, 3);
     const v3 bottom = v3_add(v3_mul(a, 1.0f - fx), v3_mul(b, fx));
     const v3 top = v3_add(v3_mul(c, 1.0f - fx), v3_mul(d, fx));
     return v3_add(v3_mul(bottom, 1.0f - fy), v3_mul(top, fy));

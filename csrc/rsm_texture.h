@@ -12,6 +12,19 @@
    interpolation. The texture table entry must have been validated. */
 v3 rsm_texture_sample(const rsm_scene *scene, int t, float u, float v);
 
+/* The texels a lookup at (u, v) of texture row `tex` (validated) blends, as
+   rsm_texture_sample reads them: index[k] among the texture's texels (j * width + i from its
+   offset), -1 where it reads black (CLIP outside); Closest reads index[0], Linear blends
+   index[0..3] ((i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1)) by fx across and fy up.
+   Returns 0, filling nothing, where the whole lookup is black (a coordinate not finite, or a
+   CLIP texture outside [0, 1]). For planes laid out as the colours (an alpha plane). */
+typedef struct rsm_texture_taps {
+    int64_t index[4];
+    float fx, fy;
+    int closest;
+} rsm_texture_taps;
+int rsm_texture_taps_at(const int32_t *tex, float u, float v, rsm_texture_taps *taps);
+
 /* Diffuse albedo of triangle `tri` at barycentric weights (b1, b2) of its 2nd and 3rd vertex. */
 v3 rsm_albedo_at(const rsm_scene *scene, int32_t tri, float b1, float b2);
 
