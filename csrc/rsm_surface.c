@@ -8,13 +8,17 @@
  * and c.y and brings c.z toward 1 (strength_mix 1).
  *
  * Bump, as Cycles' svm_node_set_bump, which differentiates the height h in screen space
- * (h at the point and one pixel's step right and up) and turns the normal against the height's
- * surface gradient: N' = normalize(N - distance grad h), then blended with N by Strength. Here
+ * (h at the point and a step right and up: a whole pixel in Blender 3.x, the Filter Width, a
+ * tenth of one by default, in 4.x) and turns the normal against the height's surface gradient:
+ * N' = normalize(N - distance grad h), then blended with N by Strength. Here
  * the gradient comes from the height texture's own differences: dh/du and dh/dv by central
  * differences one texel apart, carried onto the surface by the gradients of u and v over the
  * triangle (its positions and UVs). That is the same gradient wherever the texture is smooth
  * over a pixel's footprint; where it is finer than a pixel, Cycles' screen-space step averages
  * it away and this does not.
+ *
+ * Near the shadow terminator, Cycles treats a perturbed normal as each version does
+ * (rsm_bump_shadowing, rsm_valid_reflection).
  *
  * Alpha: the material's constant times the alpha plane of its alpha texture (sampled with the
  * texture's extension and interpolation, never sRGB-decoded). */
@@ -102,8 +106,7 @@ static float height_at(const rsm_scene *sc, int t, float u, float v)
 }
 
 /* The normal a Bump node gives (unit, or n where it cannot). */
-static v3 bump(const rsm_scene *sc, const float *d, const uint32_t *vi, float b1, float b2, v3 n,
-               v3 ng)
+static v3 bump(const rsm_scene *sc, const float *d, const uint32_t *vi, float b1, float b2, v3 n)
 {
     const int t = (int)d[RSM_D_normal_texture];
     if (t < 0) return n;
@@ -130,21 +133,20 @@ static v3 bump(const rsm_scene *sc, const float *d, const uint32_t *vi, float b1
     /* The gradient along the shading normal's own tangent plane (a smooth mesh's normal is not
        the face's). */
     grad = v3_sub(grad, v3_mul(n, v3_dot(grad, n)));
-    (void)ng;
     v3 N = unit_or(v3_sub(n, v3_mul(grad, d[RSM_D_bump_distance])), n);
     const float strength = fmaxf(d[RSM_D_normal_strength], 0.0f);
     if (strength != 1.0f) N = unit_or(v3_add(v3_mul(N, strength), v3_mul(n, 1.0f - strength)), n);
     return N;
 }
 
-v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 n, v3 ng)
+v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 n)
 {
     const float *d = rsm_detail_row(sc, (size_t)sc->tri_material[tri]);
     if (!d) return n;
     const int space = (int)d[RSM_D_normal_space];
     if (space == RSM_NORMAL_NONE) return n;
     const uint32_t *vi = sc->triangles + 3 * (size_t)tri;
-    return space == RSM_NORMAL_BUMP ? bump(sc, d, vi, b1, b2, n, ng) : normal_map(sc, d, vi, b1, b2, n);
+    return space == RSM_NORMAL_BUMP ? bump(sc, d, vi, b1, b2, n) : normal_map(sc, d, vi, b1, b2, n);
 }
 
 v3 rsm_valid_reflection(v3 ng, v3 I, v3 n)
@@ -221,8 +223,7 @@ v3 rsm_surface_detail(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 t
     const size_t m = (size_t)sc->tri_material[tri];
     if (!rsm_material_has_normal_detail(sc, m)) return n;
     /* Perturbed in the mesh's orientation, then turned to the side the view sees. */
-    const v3 n_mesh = behind ? v3_neg(n) : n, ng_mesh = behind ? v3_neg(ng) : ng;
-    v3 p = rsm_shading_normal_at(sc, tri, b1, b2, n_mesh, ng_mesh);
+    v3 p = rsm_shading_normal_at(sc, tri, b1, b2, behind ? v3_neg(n) : n);
     if (behind) p = v3_neg(p);
     if (rsm_material_raises_normal(sc, m)) p = rsm_valid_reflection(ng, unit_or(toward, ng), p);
     return p;

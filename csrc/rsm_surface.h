@@ -46,12 +46,12 @@ static inline int rsm_material_alpha_tested(const rsm_scene *sc, size_t m)
 int rsm_scene_has_alpha(const rsm_scene *sc);
 
 /* The shading normal of triangle tri at (b1, b2), in the mesh's orientation (before a view
-   flips it to the side it sees): `n` is the interpolated vertex normal (unit), `ng` the
-   geometric one (unit). The material's Normal Map (tangent space with the vertex tangents,
+   flips it to the side it sees): `n` is the interpolated vertex normal (unit; the face's
+   on a flat face). The material's Normal Map (tangent space with the vertex tangents,
    object space through its detail row's matrix, world space) or Bump perturbs it; without
    either, n itself. Always unit and finite: a perturbation that comes out zero or not finite
    gives n. */
-v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 n, v3 ng);
+v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 n);
 
 /* rsm_surface_at's part for a scene with mat_detail: n, the interpolated normal as the view
    sees it (flipped with ng, the geometric one, when the triangle is seen from `behind`),

@@ -298,6 +298,9 @@ def mesh_tangents(mesh, uv_name, tri_loops, corner_normals, co, tri_vertices, uv
         warn(f"{label}: no UV map '{uv_name or '(active render)'}' for its normal map; the "
              "mesh's normal is used")
         return np.zeros((len(tri_loops), 4), np.float32)
+    if not layer.active_render:
+        warn(f"{label}: its normal map's UV map '{layer.name}' is not the active render one; "
+             "the tangents follow it, the texture is read with the active render UV map")
     try:
         mesh.calc_tangents(uvmap=layer.name)
     except RuntimeError as error:
