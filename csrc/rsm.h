@@ -150,6 +150,9 @@ enum rsm_spec_model {
                       and object and world space in 4.x); 1: it scales the tangent-space
                       colour's x and y (Blender 4.x's tangent space)
      bump_distance    finite: the Bump's Distance, negative when inverted
+     bump_step        [0, 100]: 0, the height's slope from the texture's own differences; > 0,
+                      Cycles' differences this many pixels of the view along its x and y (a
+                      whole pixel in Blender 3.x, the Bump's Filter Width in 4.x)
      terminator       enum rsm_terminator: how Cycles of the material's Blender treats a
                       perturbed normal near the shadow terminator (rsm_surface.h)
      obj_00 .. obj_22 row-major 3 x 3: an object-space normal's transform to world space (the
@@ -159,7 +162,7 @@ enum rsm_spec_model {
                       at the point's UV */
 #define RSM_DETAIL_COLUMNS(X)                                                                  \
     X(normal_space) X(normal_texture) X(normal_strength) X(normal_r) X(normal_g) X(normal_b)   \
-    X(strength_mix) X(bump_distance) X(terminator) X(obj_00) X(obj_01) X(obj_02) X(obj_10) X(obj_11)        \
+    X(strength_mix) X(bump_distance) X(bump_step) X(terminator) X(obj_00) X(obj_01) X(obj_02) X(obj_10) X(obj_11)        \
     X(obj_12) X(obj_20) X(obj_21) X(obj_22) X(alpha) X(alpha_texture)
 
 enum rsm_detail_column {

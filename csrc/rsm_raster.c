@@ -47,7 +47,25 @@ rsm_surface rsm_surface_detailed(const rsm_scene *scene, const rsm_view *view, i
     const v3 face = v3_cross(v3_sub(v3_load(scene->positions + 3 * (size_t)vi[1]), p0),
                              v3_sub(v3_load(scene->positions + 3 * (size_t)vi[2]), p0));
     const v3 toward = view->ortho ? view->frame.z : v3_sub(view->frame.origin, s.p);
-    s.n = rsm_surface_detail(scene, tri, b1, b2, toward, v3_dot(s.ng, face) < 0.0f, s.n, s.ng);
+    /* A Bump over the view's pixels: where the rays through the next pixel across and up meet
+       the triangle's plane (Cycles' ray differentials). */
+    v3 dp[2];
+    int have_dp = 0;
+    float px, py, depth;
+    if (rsm_material_bump_in_pixels(scene, (size_t)s.material) &&
+        rsm_view_project(view, s.p, &px, &py, &depth)) {
+        have_dp = 1;
+        for (int k = 0; k < 2 && have_dp; k++) {
+            v3 o;
+            const v3 d = rsm_view_ray(view, px + (k == 0), py + (k == 1), &o);
+            const float along = v3_dot(s.ng, d);
+            const float t = v3_dot(s.ng, v3_sub(s.p, o)) / along;
+            dp[k] = v3_sub(v3_madd(o, d, t), s.p);
+            have_dp = fabsf(along) > 1e-6f && isfinite(t) && isfinite(v3_len2(dp[k]));
+        }
+    }
+    s.n = rsm_surface_detail(scene, tri, b1, b2, toward, v3_dot(s.ng, face) < 0.0f, s.n, s.ng,
+                             have_dp ? dp : NULL);
     return s;
 }
 

@@ -10,12 +10,10 @@
  * Bump, as Cycles' svm_node_set_bump, which differentiates the height h in screen space
  * (h at the point and a step right and up: a whole pixel in Blender 3.x, the Filter Width, a
  * tenth of one by default, in 4.x) and turns the normal against the height's surface gradient:
- * N' = normalize(N - distance grad h), then blended with N by Strength. Here
- * the gradient comes from the height texture's own differences: dh/du and dh/dv by central
- * differences one texel apart, carried onto the surface by the gradients of u and v over the
- * triangle (its positions and UVs). That is the same gradient wherever the texture is smooth
- * over a pixel's footprint; where it is finer than a pixel, Cycles' screen-space step averages
- * it away and this does not.
+ * N' = normalize(N - distance grad h), then blended with N by Strength. The same here, with the
+ * view's pixel (rsm_surface_detailed: where the rays through the next pixel meet the triangle's
+ * plane) and the UVs there by the gradients of u and v over the triangle; where the view is not
+ * known, from the height texture's own central differences one texel apart.
  *
  * Near the shadow terminator, Cycles treats a perturbed normal as each version does
  * (rsm_bump_shadowing, rsm_valid_reflection).
@@ -106,7 +104,26 @@ static float height_at(const rsm_scene *sc, int t, float u, float v)
 }
 
 /* The normal a Bump node gives (unit, or n where it cannot). */
-static v3 bump(const rsm_scene *sc, const float *d, const uint32_t *vi, float b1, float b2, v3 n)
+/* Cycles' Bump over one pixel of the view (dp[0], dp[1]: the surface's offsets along its x
+   and y) times `step`: the height at the point and at the two offsets (their UVs by the
+   gradients of u and v), and N' = normalize(|det| N - distance sign(det) surfgrad) with
+   Rx = dPdy x N, Ry = N x dPdx, det = dPdx . Rx, surfgrad = (h_x - h_c) Rx + (h_y - h_c) Ry. */
+static v3 bump_in_pixels(const rsm_scene *sc, int t, float u, float v, v3 grad_u, v3 grad_v,
+                         const v3 *dp, float step, float distance, v3 n)
+{
+    const v3 dx = v3_mul(dp[0], step), dy = v3_mul(dp[1], step);
+    const float hc = height_at(sc, t, u, v);
+    const float hx = height_at(sc, t, u + v3_dot(grad_u, dx), v + v3_dot(grad_v, dx));
+    const float hy = height_at(sc, t, u + v3_dot(grad_u, dy), v + v3_dot(grad_v, dy));
+    const v3 rx = v3_cross(dy, n), ry = v3_cross(n, dx);
+    const float det = v3_dot(dx, rx);
+    const v3 surfgrad = v3_add(v3_mul(rx, hx - hc), v3_mul(ry, hy - hc));
+    const float sign = det < 0.0f ? -1.0f : (det > 0.0f ? 1.0f : 0.0f);
+    return unit_or(v3_sub(v3_mul(n, fabsf(det)), v3_mul(surfgrad, distance * sign)), n);
+}
+
+static v3 bump(const rsm_scene *sc, const float *d, const uint32_t *vi, float b1, float b2, v3 n,
+               const v3 *dp)
 {
     const int t = (int)d[RSM_D_normal_texture];
     if (t < 0) return n;
@@ -126,27 +143,34 @@ static v3 bump(const rsm_scene *sc, const float *d, const uint32_t *vi, float b1
     const v3 grad_v = v3_add(v3_mul(r1, uv1[1] - uv0[1]), v3_mul(r2, uv2[1] - uv0[1]));
     float u, v;
     uv_at(sc, vi, b1, b2, &u, &v);
-    const float du = 1.0f / (float)tex[RSM_T_width], dv = 1.0f / (float)tex[RSM_T_height];
-    const float dh_du = (height_at(sc, t, u + du, v) - height_at(sc, t, u - du, v)) / (2.0f * du);
-    const float dh_dv = (height_at(sc, t, u, v + dv) - height_at(sc, t, u, v - dv)) / (2.0f * dv);
-    v3 grad = v3_add(v3_mul(grad_u, dh_du), v3_mul(grad_v, dh_dv));
-    /* The gradient along the shading normal's own tangent plane (a smooth mesh's normal is not
-       the face's). */
-    grad = v3_sub(grad, v3_mul(n, v3_dot(grad, n)));
-    v3 N = unit_or(v3_sub(n, v3_mul(grad, d[RSM_D_bump_distance])), n);
+    v3 N;
+    if (dp && d[RSM_D_bump_step] > 0.0f) {
+        N = bump_in_pixels(sc, t, u, v, grad_u, grad_v, dp, d[RSM_D_bump_step],
+                           d[RSM_D_bump_distance], n);
+    } else {
+        const float du = 1.0f / (float)tex[RSM_T_width], dv = 1.0f / (float)tex[RSM_T_height];
+        const float dh_du = (height_at(sc, t, u + du, v) - height_at(sc, t, u - du, v)) / (2.0f * du);
+        const float dh_dv = (height_at(sc, t, u, v + dv) - height_at(sc, t, u, v - dv)) / (2.0f * dv);
+        v3 grad = v3_add(v3_mul(grad_u, dh_du), v3_mul(grad_v, dh_dv));
+        /* The gradient along the shading normal's own tangent plane (a smooth mesh's normal is
+           not the face's). */
+        grad = v3_sub(grad, v3_mul(n, v3_dot(grad, n)));
+        N = unit_or(v3_sub(n, v3_mul(grad, d[RSM_D_bump_distance])), n);
+    }
     const float strength = fmaxf(d[RSM_D_normal_strength], 0.0f);
     if (strength != 1.0f) N = unit_or(v3_add(v3_mul(N, strength), v3_mul(n, 1.0f - strength)), n);
     return N;
 }
 
-v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 n)
+v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 n,
+                         const v3 *dp)
 {
     const float *d = rsm_detail_row(sc, (size_t)sc->tri_material[tri]);
     if (!d) return n;
     const int space = (int)d[RSM_D_normal_space];
     if (space == RSM_NORMAL_NONE) return n;
     const uint32_t *vi = sc->triangles + 3 * (size_t)tri;
-    return space == RSM_NORMAL_BUMP ? bump(sc, d, vi, b1, b2, n) : normal_map(sc, d, vi, b1, b2, n);
+    return space == RSM_NORMAL_BUMP ? bump(sc, d, vi, b1, b2, n, dp) : normal_map(sc, d, vi, b1, b2, n);
 }
 
 v3 rsm_valid_reflection(v3 ng, v3 I, v3 n)
@@ -218,12 +242,12 @@ float rsm_bump_shadowing(const rsm_scene *sc, int32_t tri, float b1, float b2, v
 }
 
 v3 rsm_surface_detail(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 toward,
-                      int behind, v3 n, v3 ng)
+                      int behind, v3 n, v3 ng, const v3 *dp)
 {
     const size_t m = (size_t)sc->tri_material[tri];
     if (!rsm_material_has_normal_detail(sc, m)) return n;
     /* Perturbed in the mesh's orientation, then turned to the side the view sees. */
-    v3 p = rsm_shading_normal_at(sc, tri, b1, b2, behind ? v3_neg(n) : n);
+    v3 p = rsm_shading_normal_at(sc, tri, b1, b2, behind ? v3_neg(n) : n, dp);
     if (behind) p = v3_neg(p);
     if (rsm_material_raises_normal(sc, m)) p = rsm_valid_reflection(ng, unit_or(toward, ng), p);
     return p;

@@ -34,6 +34,14 @@ static inline int rsm_material_raises_normal(const rsm_scene *sc, size_t m)
            d[RSM_D_terminator] == (float)RSM_TERMINATOR_3X;
 }
 
+/* Whether material m's Bump differentiates over the view's pixels (rsm_shading_normal_at's
+   dp). */
+static inline int rsm_material_bump_in_pixels(const rsm_scene *sc, size_t m)
+{
+    const float *d = rsm_detail_row(sc, m);
+    return d && d[RSM_D_normal_space] == (float)RSM_NORMAL_BUMP && d[RSM_D_bump_step] > 0.0f;
+}
+
 /* Whether material m can be less than opaque anywhere: the camera, the shadows and the RSMs
    test its alpha; an opaque material (alpha 1, no alpha texture) is never tested. */
 static inline int rsm_material_alpha_tested(const rsm_scene *sc, size_t m)
@@ -47,19 +55,22 @@ int rsm_scene_has_alpha(const rsm_scene *sc);
 
 /* The shading normal of triangle tri at (b1, b2), in the mesh's orientation (before a view
    flips it to the side it sees): `n` is the interpolated vertex normal (unit; the face's
-   on a flat face). The material's Normal Map (tangent space with the vertex tangents,
+   on a flat face); dp: the surface's offsets for one pixel of the view along its x and y
+   (NULL: unknown; a Bump then takes its texture's own differences). The material's Normal Map (tangent space with the vertex tangents,
    object space through its detail row's matrix, world space) or Bump perturbs it; without
    either, n itself. Always unit and finite: a perturbation that comes out zero or not finite
    gives n. */
-v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 n);
+v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 n,
+                         const v3 *dp);
 
 /* rsm_surface_at's part for a scene with mat_detail: n, the interpolated normal as the view
    sees it (flipped with ng, the geometric one, when the triangle is seen from `behind`),
    gives the material's perturbed normal (rsm_shading_normal_at, in the mesh's orientation,
    then flipped likewise), raised where its terminator says (rsm_valid_reflection, the view
-   `toward` the viewer, any length). Unchanged for a material without a Normal Map or Bump. */
+   `toward` the viewer, any length); dp as rsm_shading_normal_at's, in either orientation.
+   Unchanged for a material without a Normal Map or Bump. */
 v3 rsm_surface_detail(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 toward,
-                      int behind, v3 n, v3 ng);
+                      int behind, v3 n, v3 ng, const v3 *dp);
 
 /* Blender 3.x Cycles' correction of a shading normal n (unit) whose mirror image of the view
    direction I (unit, toward the viewer) would fall below the surface of geometric normal ng

@@ -376,6 +376,9 @@ static rsm_status validate_surface_detail(const rsm_scene *sc, char *error)
               d[RSM_D_terminator] == floorf(d[RSM_D_terminator])))
             return fail(error, "mat_detail[%zu].terminator = %g is not 0, 1 or 2", m,
                         d[RSM_D_terminator]);
+        if (!(d[RSM_D_bump_step] >= 0.0f && d[RSM_D_bump_step] <= 100.0f))
+            return fail(error, "mat_detail[%zu].bump_step = %g must be in [0, 100]", m,
+                        d[RSM_D_bump_step]);
         static const int flags[] = {RSM_D_strength_mix};
         for (int k = 0; k < 1; k++)
             if (!(d[flags[k]] == 0.0f || d[flags[k]] == 1.0f))

@@ -292,12 +292,18 @@ def test_bump_with_huge_distance_stays_finite():
     assert r["combined"][..., :3].max() <= ALBEDO / np.pi * SUN * 1.0001
 
 
+def _set(column, value):
+    """Sets mat_detail[0].column to value."""
+    return lambda d: d.__setitem__((0, core.DETAIL_COLUMNS.index(column)), value)
+
+
 @pytest.mark.parametrize("field, value, words", [
-    ("mat_detail", lambda d: d.__setitem__((0, 0), 7), "mat_detail[0].normal_space"),
-    ("mat_detail", lambda d: d.__setitem__((0, 18), 1.5), "mat_detail[0].alpha"),
-    ("mat_detail", lambda d: d.__setitem__((0, 8), 0.5), "mat_detail[0].terminator"),
-    ("mat_detail", lambda d: d.__setitem__((0, 2), np.nan), "mat_detail[0].normal_strength"),
-    ("mat_detail", lambda d: d.__setitem__((0, 1), 3), "mat_detail[0].normal_texture"),
+    ("mat_detail", _set("normal_space", 7), "mat_detail[0].normal_space"),
+    ("mat_detail", _set("alpha", 1.5), "mat_detail[0].alpha"),
+    ("mat_detail", _set("terminator", 0.5), "mat_detail[0].terminator"),
+    ("mat_detail", _set("bump_step", -1.0), "mat_detail[0].bump_step"),
+    ("mat_detail", _set("normal_strength", np.nan), "mat_detail[0].normal_strength"),
+    ("mat_detail", _set("normal_texture", 3), "mat_detail[0].normal_texture"),
     ("tangents", lambda t: t.__setitem__((2, 3), np.inf), "tangents[2]"),
 ])
 def test_refuses_bad_detail(field, value, words):

@@ -20,14 +20,6 @@ pytestmark = pytest.mark.blender
 
 BIAS_TARGET = 0.01
 REL_RMSE_TARGET = 0.05
-# Comparisons known to miss the target, and why; their measured figures are still
-# asserted, and one that comes within the target fails until it is taken off this list.
-KNOWN_GAPS = {
-    ("blender3", "relief_bump"): "Blender 3.x's Bump differentiates the height over a whole "
-    "pixel (a forward difference one pixel along), which smooths and shifts the relief at the "
-    "pixel scale; RSM takes the height texture's own central differences (as 4.x's 0.1-pixel "
-    "step nearly does)",
-}
 
 
 def compare(a, b, b1):
@@ -50,19 +42,11 @@ def test_relief_vs_cycles(blender, scene, cycles_reference, rsm):
     case = f"relief_vs_cycles/{scene}"
     failures = [msg for msg in (figure_table.check(case, "bias", bid, bias, bound="both"),
                                 figure_table.check(case, "rel_rmse", bid, rel_rmse)) if msg]
-    beyond = abs(bias) > BIAS_TARGET or rel_rmse > REL_RMSE_TARGET
-    gap = KNOWN_GAPS.get((blender, scene))
-    target = (f"{scene}: bias {bias:+.4f}, rel RMSE {rel_rmse:.4f} (noise {noise:.4f} out) "
-              f"beyond the issue's {BIAS_TARGET:.0%} / {REL_RMSE_TARGET:.0%}")
-    if beyond and not gap:
-        failures.append(target)
-    if gap and not beyond:
-        failures.append(f"{scene} [{bid}] is now within the issue's target: take it off "
-                        "KNOWN_GAPS")
+    if abs(bias) > BIAS_TARGET or rel_rmse > REL_RMSE_TARGET:
+        failures.append(f"{scene}: bias {bias:+.4f}, rel RMSE {rel_rmse:.4f} (noise {noise:.4f} "
+                        f"out) beyond the issue's {BIAS_TARGET:.0%} / {REL_RMSE_TARGET:.0%}")
     render_report.add(f"{case} [{bid}]", r.image, ref.image,
                       {"bias": bias, "rel_rmse": rel_rmse, "reference_noise": noise}, failures)
     bh.record(f"relief_vs_cycles[{blender}-{scene}]", version=r.version, bias=bias,
               rel_rmse=rel_rmse, reference_noise=noise, rsm_s=r.seconds, cycles_s=ref.seconds)
     assert not failures, "\n".join(failures)
-    if gap and beyond:
-        pytest.xfail(f"{target}: {gap}")

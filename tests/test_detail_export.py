@@ -165,6 +165,8 @@ def test_detail_export(blender, tmp_path):
     assert rows["Half"]["detail"]["alpha"] == pytest.approx(0.5 * 0.6)
     bumped = rows["Bumped"]["detail"]
     assert bumped["normal_space"] == 4 and bumped["bump_distance"] == pytest.approx(-0.3)
+    # Cycles' step: the node's Filter Width (4.x, 0.1 pixel by default), a whole pixel in 3.x.
+    assert bumped["bump_step"] == pytest.approx(0.1 if v4 else 1.0)
     odd = rows["Odd"]["detail"]  # the Color's own value, the flat normal, with a warning
     assert (odd["normal_r"], odd["normal_g"], odd["normal_b"]) == (0.5, 0.5, 1.0)
     w = r["warnings"]

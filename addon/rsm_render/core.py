@@ -86,7 +86,7 @@ assert len(BSDF_COLUMNS) == _core.BSDF_STRIDE
 NORMAL_NONE, NORMAL_TANGENT, NORMAL_OBJECT, NORMAL_WORLD, NORMAL_BUMP = 0, 1, 2, 3, 4
 TERMINATOR_NONE, TERMINATOR_3X, TERMINATOR_4X = 0, 1, 2
 DETAIL_COLUMNS = ("normal_space", "normal_texture", "normal_strength", "normal_r", "normal_g",
-                  "normal_b", "strength_mix", "bump_distance", "terminator", "obj_00", "obj_01", "obj_02",
+                  "normal_b", "strength_mix", "bump_distance", "bump_step", "terminator", "obj_00", "obj_01", "obj_02",
                   "obj_10", "obj_11", "obj_12", "obj_20", "obj_21", "obj_22", "alpha",
                   "alpha_texture")
 assert len(DETAIL_COLUMNS) == _core.DETAIL_STRIDE
@@ -225,13 +225,13 @@ def bsdf_row(model=DIFFUSE_LAMBERT, roughness=0.5, spec_model=SPEC_NONE, spec_we
 
 def detail_row(normal_space=NORMAL_NONE, normal_texture=-1, normal_strength=1.0,
                normal_color=(0.5, 0.5, 1.0), strength_mix=False, bump_distance=1.0,
-               terminator=TERMINATOR_NONE, object_matrix=None, alpha=1.0, alpha_texture=-1):
+               bump_step=0.0, terminator=TERMINATOR_NONE, object_matrix=None, alpha=1.0, alpha_texture=-1):
     """One row of the mat_detail array (csrc/rsm.h's RSM_DETAIL_COLUMNS). object_matrix: the
     3 x 3 transform of an object-space normal to world space (identity when None);
     bump_distance negative for an inverted Bump."""
     obj = np.eye(3) if object_matrix is None else np.asarray(object_matrix, dtype=np.float64)
     return np.array([normal_space, normal_texture, normal_strength, *normal_color,
-                     int(bool(strength_mix)), bump_distance, terminator,
+                     int(bool(strength_mix)), bump_distance, bump_step, terminator,
                      *obj.reshape(9), alpha,
                      alpha_texture], dtype=np.float32)
 

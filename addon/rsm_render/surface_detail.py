@@ -155,7 +155,7 @@ class _Reader:
 
     def normal(self):
         """(normal space, texture row, strength, colour, strength_mix, bump distance, tangent
-        UV map name) of the first BSDF's Normal input, or None."""
+        UV map name, bump step in pixels) of the first BSDF's Normal input, or None."""
         linked = []
         for node, groups in self.bsdfs:
             if 'Normal' not in node.inputs:
@@ -202,7 +202,7 @@ class _Reader:
             color = tuple(min(max(float(c), 0.0), 1.0) for c in self.r._color(node, 'Color', groups))
         uv = node.uv_map if space == core.NORMAL_TANGENT else None
         return (space, -1 if texture is None else texture, strength, color,
-                _STRENGTH_SCALES_TANGENT, 1.0, uv)
+                _STRENGTH_SCALES_TANGENT, 1.0, uv, 0.0)
 
     def _bump(self, node, groups):
         output, _ = self.r._source(node.inputs['Normal'], groups)
@@ -215,8 +215,13 @@ class _Reader:
             return None  # a constant height has no slope
         strength = self.r._float(node, 'Strength', groups)
         distance = self.r._float(node, 'Distance', groups)
+        # Cycles' step over the view's pixels: the Filter Width where the node has one (4.x),
+        # else a whole pixel (3.x).
+        step = self.r._float(node, 'Filter Width', groups) if 'Filter Width' in node.inputs \
+            else 1.0
+        step = min(max(step, 1e-3), 100.0) if np.isfinite(step) else 1.0
         return (core.NORMAL_BUMP, texture, strength, (0.5, 0.5, 1.0), False,
-                -distance if node.invert else distance, None)
+                -distance if node.invert else distance, None, step)
 
 
 def transparent_side(shader_reader, mix, groups):
@@ -242,13 +247,13 @@ def read_detail(surface, shader_reader, alpha_planes, warn):
         return None
     if alpha <= 0.0:
         alpha_texture = -1
-    space, texture, strength, color, mix, distance, uv = normal or (
-        core.NORMAL_NONE, -1, 1.0, (0.5, 0.5, 1.0), False, 1.0, None)
+    space, texture, strength, color, mix, distance, uv, step = normal or (
+        core.NORMAL_NONE, -1, 1.0, (0.5, 0.5, 1.0), False, 1.0, None, 0.0)
     if not (np.isfinite(strength) and np.isfinite(distance)):
         warn(f"{shader_reader.owner}: its normal's Strength or Distance is not finite; the "
              "mesh's normal is used")
         space, texture, uv = core.NORMAL_NONE, -1, None
-    row = core.detail_row(space, texture, max(strength, 0.0), color, mix, distance,
+    row = core.detail_row(space, texture, max(strength, 0.0), color, mix, distance, step,
                           _TERMINATOR if normal else core.TERMINATOR_NONE, alpha=alpha,
                           alpha_texture=alpha_texture)
     return Detail(row, uv, reader.reads_uv)
