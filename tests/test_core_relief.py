@@ -110,17 +110,21 @@ def _height_texture(scene, height, size=64):
     scene["tex_pixels"] = rgb
 
 
-def test_bump_of_a_ramp_tilts_the_normal():
-    """A Bump over a height that rises linearly in u by 1 over the texture, on a plane whose u
-    spans 20 m: slope 1/20 x distance, so the normal tilts by atan(distance / 20) against the
-    slope (toward -x); inverted, toward +x. Read away from the wrap of the repeating ramp."""
+@pytest.mark.parametrize("step", [0.0, 0.1, 1.0])
+def test_bump_of_a_ramp_tilts_the_normal(step):
+    """A Bump over a height that rises linearly in u by 0.9 over the texture, on a plane whose
+    u spans 20 m: slope 0.9 / 20 x distance, so the normal tilts by that against the slope
+    (toward -x); inverted, toward +x. The same whether the slope is taken from the texture's
+    own differences (step 0) or over a tenth of the view's pixel or a whole one, as Cycles
+    takes it. Read away from the wrap of the repeating ramp."""
     size, distance = 64, 8.0
     u = (np.arange(size) + 0.5) / size
     for invert in (False, True):
         sc = _plane_scene()
         _height_texture(sc, np.tile(u, (size, 1)) * 0.9)
         d = -distance if invert else distance
-        sc["mat_detail"] = core.detail_row(core.NORMAL_BUMP, normal_texture=0, bump_distance=d)[None]
+        sc["mat_detail"] = core.detail_row(core.NORMAL_BUMP, normal_texture=0, bump_distance=d,
+                                           bump_step=step)[None]
         r = core.render(sc, SETTINGS)
         slope = 0.9 * d / 20.0
         want = np.array([-slope, 0.0, 1.0]) / np.hypot(slope, 1.0)
@@ -260,16 +264,20 @@ def test_alpha_camera_share_and_threads():
     assert share == pytest.approx(0.3, abs=0.02)
 
 
+@pytest.mark.parametrize("terminator", [core.TERMINATOR_NONE, core.TERMINATOR_3X,
+                                        core.TERMINATOR_4X])
 @pytest.mark.parametrize("color", [(1.0, 0.5, 0.5), (0.5, 0.5, 0.0), (0.5, 0.5, 0.5),
                                    (0.0, 1.0, 0.5001)])
-def test_grazing_and_flipped_normals_are_finite_and_bounded(color):
+def test_grazing_and_flipped_normals_are_finite_and_bounded(color, terminator):
     """Normal maps whose normal lies in the surface, points into it, or is zero (the colour of
     a zero vector: it falls back to the surface's normal): every plane finite, the light no
-    more than a surface facing the lights would get, with the bounce on."""
+    more than a surface facing the lights would get, with the bounce on; with each version's
+    treatment near the terminator."""
     sc = _card_scene(alpha=None)
     n_v = len(sc["positions"])
     sc["tangents"] = np.tile(np.float32([1, 0, 0, 1]), (n_v, 1))
-    sc["mat_detail"] = np.stack([core.detail_row(core.NORMAL_TANGENT, normal_color=color)] * 2)
+    sc["mat_detail"] = np.stack([core.detail_row(core.NORMAL_TANGENT, normal_color=color,
+                                                 terminator=terminator)] * 2)
     r = core.render(sc, {"width": 48, "height": 48, "indirect": 1, "bounces": 2})
     for name in PLANES:
         assert np.isfinite(r[name]).all(), name
@@ -280,13 +288,15 @@ def test_grazing_and_flipped_normals_are_finite_and_bounded(color):
     assert (norms <= 1.0 + 1e-4).all()
 
 
-def test_bump_with_huge_distance_stays_finite():
+@pytest.mark.parametrize("step", [0.0, 1.0])
+def test_bump_with_huge_distance_stays_finite(step):
     """A Bump of distance 1e6 over a noisy height: finite, unit normals, bounded light."""
     rng = np.random.default_rng(1)
     sc = _plane_scene(30.0)
     _height_texture(sc, rng.random((64, 64)))
-    sc["mat_detail"] = core.detail_row(core.NORMAL_BUMP, normal_texture=0,
-                                       bump_distance=1e6)[None]
+    sc["mat_detail"] = core.detail_row(core.NORMAL_BUMP, normal_texture=0, bump_distance=1e6,
+                                       bump_step=step,
+                                       terminator=core.TERMINATOR_4X)[None]
     r = core.render(sc, SETTINGS)
     assert np.isfinite(r["combined"]).all() and np.isfinite(r["normal"]).all()
     assert r["combined"][..., :3].max() <= ALBEDO / np.pi * SUN * 1.0001
