@@ -120,6 +120,16 @@ def readme_block(table):
             + _both(sky["preetham"]["rel_rmse"], _pct) + "; the Nishita sun disc's irradiance, "
             "Cycles' over the core's: "
             + _both(sky["nishita_disc"]["irradiance_ratio"], lambda v: f"{v:.3f}") + ".", 95)]
+    relief = [(k.split("/")[1], c["metrics"]) for k, c in cases.items()
+              if k.startswith("relief_vs_cycles/")]
+    if relief:
+        names = {"relief_normal": "normal-mapped tiles and sphere", "relief_bump": "bump tiles",
+                 "relief_alpha": "alpha-masked cards and their shadows"}
+        lines += ["", textwrap.fill(
+            "Normal maps, bumps and alpha against Cycles, direct light (tests/test_cycles_relief"
+            ".py; the mean's bias, then the rel RMSE with the reference's noise taken out): "
+            + "; ".join(f"{names.get(scene, scene)} {_both(m['bias'], lambda v: f'{100 * v:+.2f} %')}, "
+                        f"{_both(m['rel_rmse'], _pct)}" for scene, m in relief) + ".", 95)]
     roof = cases.get("core/world_bounce_roof")
     if roof:
         v = roof["metrics"]["indirect_over_exact"]["measured"]["core"]
