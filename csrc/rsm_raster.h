@@ -5,6 +5,7 @@
 #include "rsm.h"
 #include "rsm_context.h"
 #include "rsm_math.h"
+#include "rsm_surface.h"
 
 /* A pinhole (or orthographic) view: view space = frame_to_local(world), looking down -Z. */
 typedef struct rsm_view {
@@ -112,11 +113,11 @@ static inline v3 rsm_surface_position(const rsm_scene *scene, int32_t tri, float
     return v3_add(v3_mul(p0, b0), v3_add(v3_mul(p1, b1), v3_mul(p2, b2)));
 }
 
-/* Interpolates position and normals of triangle `tri` at (b1, b2), as seen from `view`: both
-   normals are flipped, as Cycles does, when the geometric normal faces away from the eye.
-   A zero or non-finite shading normal falls back to the geometric one. */
-static inline rsm_surface rsm_surface_at(const rsm_scene *scene, const rsm_view *view, int32_t tri,
-                                         float b1, float b2)
+/* rsm_surface_at without the surface detail: the interpolated normals (both flipped, as Cycles
+   does, when the geometric normal faces away from the eye; a zero or non-finite shading
+   normal falls back to the geometric one). */
+static inline rsm_surface rsm_surface_plain(const rsm_scene *scene, const rsm_view *view,
+                                            int32_t tri, float b1, float b2)
 {
     rsm_surface s;
     const uint32_t *vi = scene->triangles + 3 * (size_t)tri;
@@ -137,6 +138,23 @@ static inline rsm_surface rsm_surface_at(const rsm_scene *scene, const rsm_view 
     }
     s.material = scene->tri_material[tri];
     return s;
+}
+
+/* rsm_surface_plain with a material's Normal Map or Bump applied (rsm_surface_detail). Out of
+   line, so that scenes without mat_detail pay one test in rsm_surface_at and nothing more. */
+rsm_surface rsm_surface_detailed(const rsm_scene *scene, const rsm_view *view, int32_t tri,
+                                 float b1, float b2);
+
+/* Interpolates position and normals of triangle `tri` at (b1, b2), as seen from `view`: both
+   normals are flipped, as Cycles does, when the geometric normal faces away from the eye.
+   A zero or non-finite shading normal falls back to the geometric one; a material's Normal
+   Map or Bump perturbs it (rsm_shading_normal_at). */
+static inline rsm_surface rsm_surface_at(const rsm_scene *scene, const rsm_view *view, int32_t tri,
+                                         float b1, float b2)
+{
+    if (__builtin_expect(scene->mat_detail != NULL, 0))
+        return rsm_surface_detailed(scene, view, tri, b1, b2);
+    return rsm_surface_plain(scene, view, tri, b1, b2);
 }
 
 #endif

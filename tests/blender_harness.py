@@ -56,6 +56,8 @@ MATERIAL_SCRIPT = os.path.join(TESTS, "blender", "render_material_scene.py")
 MATERIAL_SCENES = os.path.join(TESTS, "blender", "material_scenes.py")
 PROGRAM_SCRIPT = os.path.join(TESTS, "blender", "render_program_scene.py")
 PROGRAM_SCENES = os.path.join(TESTS, "blender", "program_scenes.py")
+RELIEF_SCRIPT = os.path.join(TESTS, "blender", "render_relief_scene.py")
+RELIEF_SCENES = os.path.join(TESTS, "blender", "relief_scenes.py")
 CACHE_DIR = os.path.join(TESTS, ".cache")
 REFERENCE_DIR = os.path.join(TESTS, "references")
 # The references this run of the suite used, one file name a line (for `store`).
@@ -126,6 +128,10 @@ CYCLES_SAMPLES = {
     # pixel filter's over the textures.
     ("node_materials", 0): 256,
     ("node_materials_relief", 0): 256,
+    # Normal maps, bumps and alpha (relief_scenes.py): direct light, the noise taken out.
+    ("relief_normal", 0): 512,
+    ("relief_bump", 0): 512,
+    ("relief_alpha", 0): 512,
 }
 
 
@@ -150,6 +156,8 @@ SCENE_FILES = (
     # The material programs' node chains (program_scenes.py).
     (PROGRAM_SCENES, PROGRAM_SCRIPT, {"program_scenes": PROGRAM_SCENES,
                                       "program_script": PROGRAM_SCRIPT}),
+    (RELIEF_SCENES, RELIEF_SCRIPT, {"relief_scenes": RELIEF_SCENES,
+                                    "relief_script": RELIEF_SCRIPT}),
 )
 
 
