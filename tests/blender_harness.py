@@ -155,7 +155,8 @@ SCENE_FILES = (
                                         "material_script": MATERIAL_SCRIPT}),
     # The material programs' node chains (program_scenes.py).
     (PROGRAM_SCENES, PROGRAM_SCRIPT, {"program_scenes": PROGRAM_SCENES,
-                                      "program_script": PROGRAM_SCRIPT}),
+                                      "program_script": PROGRAM_SCRIPT,
+                                      "relief_script": RELIEF_SCRIPT}),
     (RELIEF_SCENES, RELIEF_SCRIPT, {"relief_scenes": RELIEF_SCENES,
                                     "relief_script": RELIEF_SCRIPT}),
 )

@@ -12,10 +12,13 @@ import traceback
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import program_scenes  # noqa: E402  (needs the path above)
+import render_relief_scene  # noqa: E402  (Cycles' set-up for alpha: transparent bounces)
 import render_scene  # noqa: E402
 
 if __name__ == "__main__":
     render_scene.scenes = program_scenes  # parse_args and main read scenes.BUILDERS
+    # The relief variant's alpha card is seen through as Cycles' defaults do.
+    render_scene.setup_cycles = render_relief_scene.setup_cycles
     try:
         render_scene.main()
     except SystemExit as exit_:  # argparse
