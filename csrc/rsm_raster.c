@@ -392,26 +392,28 @@ static inline __attribute__((always_inline)) void cover_sample(const sample_cons
 }
 
 /* cover_sample for a triangle whose material is alpha-tested (rsm_surface.h): a sample it
-   would win keeps it only where the hashed test h passes, with probability its alpha there
+   would win keeps it only where its alpha there exceeds the threshold u, a uniform draw, so
+   with probability alpha
    (Cycles' stochastic transparency), else the sample keeps what it holds and a surface behind
    may take it. The same coverage as cover_sample (it is called first), so an opaque part of
    the surface meets its neighbours without cracks. */
-static void cover_sample_alpha(const sample_consts k, const rsm_scene *sc, uint32_t h, float w0,
+static void cover_sample_alpha(const sample_consts k, const rsm_scene *sc, float u, float w0,
                                float w1, float w2, int32_t *tri, float *depth, float *b1,
                                float *b2)
 {
     int32_t t = *tri;
     float z = *depth, p1 = *b1, p2 = *b2;
     cover_sample(k, w0, w1, w2, &t, &z, &p1, &p2);
-    if (!(z < *depth) || !rsm_alpha_passes(sc, k.t, p1, p2, h)) return;
+    if (!(z < *depth) || !rsm_alpha_passes_u(sc, k.t, p1, p2, u)) return;
     *tri = t;
     *depth = z;
     *b1 = p1;
     *b2 = p2;
 }
 
-/* The alpha test's hash of sample k of pixel (x, y) of a view, for triangle t: independent
-   per sample, per triangle (stacked cards are tested apart) and per view seed. */
+/* The alpha test's hash of pixel (x, y) of a view, for triangle t (k: 0, the draw the
+   pixel's stratified thresholds start from): independent per pixel, per triangle (stacked cards
+   are tested apart) and per view seed. */
 static inline uint32_t alpha_hash(const rsm_view *view, int x, int y, int k, int32_t t)
 {
     return rsm_hash3((uint32_t)x * 0x8da6b343u ^ (uint32_t)y * 0xd8163841u,
@@ -433,7 +435,7 @@ static void cover_row_alpha(const tri_setup *s, const rsm_view *view, const rsm_
         const float ha0 = a[0] * 0.5f, ha1 = a[1] * 0.5f, ha2 = a[2] * 0.5f;
         const float hb0 = b[0] * 0.5f, hb1 = b[1] * 0.5f, hb2 = b[2] * 0.5f;
         for (int x = xs; x < xe; x++)
-            cover_sample_alpha(k, sc, alpha_hash(view, x, y, 0, s->tri),
+            cover_sample_alpha(k, sc, rsm_u01(alpha_hash(view, x, y, 0, s->tri)),
                                (float)(A[0] * (double)x + BYC[0]) + ha0 + hb0,
                                (float)(A[1] * (double)x + BYC[1]) + ha1 + hb1,
                                (float)(A[2] * (double)x + BYC[2]) + ha2 + hb2, tri + x, depth + x,
@@ -450,10 +452,20 @@ static void cover_row_alpha(const tri_setup *s, const rsm_view *view, const rsm_
         rsm_view_pixel_shift(view, x, y, &u1, &u2);
         for (int j = 0; j < spp; j++) rsm_view_shifted_offset(view, j, u1, u2, &ox[j], &oy[j]);
         const int64_t e = (int64_t)x * spp;
-        for (int j = 0; j < spp; j++)
-            cover_sample_alpha(k, sc, alpha_hash(view, x, y, j, s->tri), w0 + a[0] * ox[j] + b[0] * oy[j],
+        /* The pixel's thresholds are stratified: one uniform draw r per pixel and triangle,
+           sample j's at frac(r + j phi) (the golden ratio's sequence, whose spp points split
+           [0, 1) into gaps of at most three lengths). Where the alpha is even over the pixel,
+           about alpha x spp of its samples pass, not a binomial count of them: the camera's
+           noise at fractional alpha falls from sqrt(alpha (1 - alpha) / spp) to about 1 / spp
+           of the contrast, and the mean is unchanged (each threshold is uniform). */
+        const float r = rsm_u01(alpha_hash(view, x, y, 0, s->tri));
+        for (int j = 0; j < spp; j++) {
+            const float g = r + (float)j * 0.618033989f;
+            const float u = g - floorf(g);
+            cover_sample_alpha(k, sc, u < 1.0f ? u : 0.0f, w0 + a[0] * ox[j] + b[0] * oy[j],
                                w1 + a[1] * ox[j] + b[1] * oy[j], w2 + a[2] * ox[j] + b[2] * oy[j],
                                tri + e + j, depth + e + j, b1 + e + j, b2 + e + j);
+        }
     }
 }
 

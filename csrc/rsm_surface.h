@@ -103,4 +103,11 @@ static inline int rsm_alpha_passes(const rsm_scene *sc, int32_t tri, float b1, f
     return rsm_u01(h) < rsm_alpha_at(sc, tri, b1, b2);
 }
 
+/* The same test with its uniform threshold u in [0, 1) given (a stratified one). */
+static inline int rsm_alpha_passes_u(const rsm_scene *sc, int32_t tri, float b1, float b2,
+                                     float u)
+{
+    return u < rsm_alpha_at(sc, tri, b1, b2);
+}
+
 #endif

@@ -9,8 +9,6 @@ out, against issue 13's targets and the measured figures of tests/figures.json (
 of each); each comparison is a row of tests/out/report.html.
 """
 
-import os
-
 import numpy as np
 import pytest
 
@@ -27,11 +25,9 @@ REL_RMSE_TARGET = 0.05
 COLUMNS, ROWS, TILE, GAP = 4, 3, 1.0, 0.15
 WIDTH = COLUMNS * TILE + (COLUMNS + 1) * GAP
 SETTINGS = {"indirect": False}
-# The scenes compared: the node materials, and with RSM_PROGRAM_RELIEF=1 also their relief
-# variant (normal maps on every other tile, an alpha-masked card casting a patterned shadow),
-# which issue 13's normal-map and alpha work renders; its figures are recorded when it is run.
-SCENES = ["node_materials"] + (["node_materials_relief"]
-                               if os.environ.get("RSM_PROGRAM_RELIEF", "") not in ("", "0") else [])
+# The scenes compared: the node materials, and their relief variant (normal maps on every other
+# tile, an alpha-masked card casting a patterned shadow).
+SCENES = ["node_materials", "node_materials_relief"]
 
 
 def tile_masks(shape, shrink=2.0):
