@@ -61,7 +61,9 @@ add_library(rsm_core STATIC
   csrc/rsm_coverage.c
   csrc/rsm_emission.c
   csrc/rsm_world_stage.c
-  csrc/rsm_emission_stage.c)
+  csrc/rsm_emission_stage.c
+  csrc/rsm_light_tree.c
+  csrc/rsm_many_lights.c)
 target_include_directories(rsm_core PUBLIC csrc)
 target_link_libraries(rsm_core PUBLIC embree Threads::Threads m)
 

@@ -276,6 +276,8 @@ typedef struct rsm_light_plan {
     int map_size;      /* RSM texels per side */
     double rsm_flux[3];/* sum of the reflected flux of all RSM texels, W */
     double bounce_bound; /* upper bound of the radiance its bounce adds to a visible pixel */
+    int by_ray;        /* one of many lights: sampled from the light tree, shadowed by rays, its
+                          bounce carried by the bounce points (no maps) */
     char reason[160];  /* what was skipped and why, empty when nothing was */
 } rsm_light_plan;
 
@@ -288,6 +290,7 @@ typedef struct rsm_stats {
         time_shade, time_total;  /* time_rays: building the ray tracer's hierarchy */
     double time_world;          /* the world's light: its grid and the pixels off the grid */
     double time_emitters;       /* the emissive surfaces' light on others, likewise */
+    double time_many;           /* the lights by ray: their tree and their direct light, s */
     double interpolated_share;  /* fraction of camera samples whose indirect was interpolated */
     int64_t gather_samples;     /* texel evaluations made by the gather */
     int64_t visibility_rays;    /* segments traced for the bounce's visibility */
@@ -317,8 +320,19 @@ typedef struct rsm_stats {
                                    materials have none) */
     char emit_reason[160];      /* why they did not; empty if they did */
     int faces_rendered;         /* light-view faces rasterized (shadow maps and RSMs) */
-    int n_plan;                 /* entries in plan (min(n_lights, RSM_MAX_LIGHTS_PLAN)) */
+    int n_plan;                 /* entries in plan (min(n_lights, RSM_MAX_LIGHTS_PLAN)), or in
+                                   plan_all when given (min(n_lights, plan_all_capacity)) */
     rsm_light_plan plan[RSM_MAX_LIGHTS_PLAN];
+    /* Many lights (more than 16: the plan keeps maps for the few that matter alone, and
+       samples the rest from a light tree, shadowed by rays). */
+    int lights_mapped;          /* lights rendered with their own maps or direct light */
+    int lights_by_ray;          /* lights sampled from the light tree */
+    int64_t many_rays;          /* shadow rays traced toward them at the pixels */
+    char lights_summary[160];   /* every light, grouped: "400 point lights: 3 mapped, 397 by ray" */
+    /* Caller-owned, set before the call and kept by it (NULL: none): room for the plan of every
+       light, filled instead of `plan`. */
+    rsm_light_plan *plan_all;
+    int plan_all_capacity;
 } rsm_stats;
 
 typedef struct rsm_callbacks {

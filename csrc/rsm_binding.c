@@ -7,6 +7,7 @@
 
 #include <float.h>
 #include <math.h>
+#include <limits.h>
 #include <string.h>
 
 #include "rsm.h"
@@ -319,7 +320,12 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "world_reason", PyUnicode_FromString(st->world_reason)) < 0 ||
         put(d, "plan_emitters", PyBool_FromLong(st->plan_emitters)) < 0 ||
         put(d, "plan_specular", PyLong_FromLong(st->plan_specular)) < 0 ||
-        put(d, "emit_reason", PyUnicode_FromString(st->emit_reason)) < 0) {
+        put(d, "emit_reason", PyUnicode_FromString(st->emit_reason)) < 0 ||
+        put(d, "time_many", PyFloat_FromDouble(st->time_many)) < 0 ||
+        put(d, "lights_mapped", PyLong_FromLong(st->lights_mapped)) < 0 ||
+        put(d, "lights_by_ray", PyLong_FromLong(st->lights_by_ray)) < 0 ||
+        put(d, "many_rays", PyLong_FromLongLong(st->many_rays)) < 0 ||
+        put(d, "lights_summary", PyUnicode_FromString(st->lights_summary)) < 0) {
         Py_DECREF(d);
         return NULL;
     }
@@ -331,12 +337,13 @@ static PyObject *plan_to_list(const rsm_stats *st)
     PyObject *list = PyList_New(0);
     if (!list) return NULL;
     for (int i = 0; i < st->n_plan; i++) {
-        const rsm_light_plan *p = &st->plan[i];
+        const rsm_light_plan *p = st->plan_all ? &st->plan_all[i] : &st->plan[i];
         PyObject *d = PyDict_New();
         if (!d || put(d, "direct", PyBool_FromLong(p->direct)) < 0 ||
             put(d, "shadow_views", PyLong_FromLong(p->shadow_views)) < 0 ||
             put(d, "rsm_views", PyLong_FromLong(p->rsm_views)) < 0 ||
             put(d, "gather", PyBool_FromLong(p->gather)) < 0 ||
+            put(d, "by_ray", PyBool_FromLong(p->by_ray)) < 0 ||
             put(d, "bounce_bound", PyFloat_FromDouble(p->bounce_bound)) < 0 ||
             put(d, "map_size", PyLong_FromLong(p->map_size)) < 0 ||
             put(d, "rsm_flux", Py_BuildValue("(ddd)", p->rsm_flux[0], p->rsm_flux[1], p->rsm_flux[2])) < 0 ||
@@ -496,10 +503,16 @@ static PyObject *py_render(PyObject *self, PyObject *args)
         cb.progress_user = &ps;
     }
     rsm_stats *stats = PyMem_Calloc(1, sizeof(rsm_stats));
-    if (!stats) {
+    /* Room for every light's plan (the stats' own holds the first RSM_MAX_LIGHTS_PLAN). */
+    rsm_light_plan *plan_all = PyMem_Calloc(sc.n_lights > 0 ? sc.n_lights : 1, sizeof(rsm_light_plan));
+    if (!stats || !plan_all) {
+        PyMem_Free(stats);
+        PyMem_Free(plan_all);
         PyErr_NoMemory();
         goto out;
     }
+    stats->plan_all = plan_all;
+    stats->plan_all_capacity = sc.n_lights < (size_t)INT_MAX ? (int)sc.n_lights : INT_MAX;
     char error[RSM_ERROR_LEN] = "";
     ps.saved = PyEval_SaveThread();
     rsm_status st = rsm_render(&sc, &s, &o, stats, &cb, error);
@@ -515,6 +528,7 @@ static PyObject *py_render(PyObject *self, PyObject *args)
             Py_CLEAR(result);
     }
     PyMem_Free(stats);
+    PyMem_Free(plan_all);
 out:
     buffers_release(&b);
     return result;

@@ -8,13 +8,15 @@
 #include "rsm_bsdf.h"
 #include "rsm_emission.h"
 #include "rsm_interp.h"
+#include "rsm_many_lights.h"
 #include "rsm_occluders.h"
 #include "rsm_shadow.h"
 #include "rsm_world.h"
 
 /* Purposes of the pixel hash; a shadow's are 1 + 8 x its part (never 5 or 6 mod 8). */
 enum { PURPOSE_SHADOW = 1, PURPOSE_SHADE_GATHER = 2, PURPOSE_WORLD_PIXEL = 6, PURPOSE_WORLD_SUN = 7,
-       PURPOSE_EMIT_PIXEL = 12, PURPOSE_FURTHER_PIXEL = 13, PURPOSE_FURTHER_FINE = 15 };
+       PURPOSE_EMIT_PIXEL = 12, PURPOSE_FURTHER_PIXEL = 13, PURPOSE_FURTHER_FINE = 15,
+       PURPOSE_MANY_PIXEL = 20 };
 
 /* The maps' bounce and the world's light are read from the grid where 3 of a pixel's 4 nodes
    agree with its surface; the further bounces' light, where one does (see further_stage), from
@@ -89,6 +91,15 @@ typedef struct render_state {
     int *light_hidden;          /* the plan: per light, the planes that prove it hidden, or 0 */
     int occluders_sealed;       /* the plan: the region around the view closes */
     rsm_stats *stats;           /* may be NULL */
+    /* Many lights (rsm_many_lights.h): the plan's lists, the tree, their light. */
+    int *direct_list, n_direct; /* the lights shaded per fragment (light_direct), in order */
+    int *many_index, n_many;    /* the lights by ray, in order */
+    int many_direct_on;         /* some of them light what the camera sees */
+    double many_bounce_bound;   /* the sum of their bounces' bounds (the plan's) */
+    rsm_many_lights many;
+    float *many_direct;         /* 3 per pixel: their diffuse radiance (shadowed), or NULL */
+    int64_t *many_rows;         /* 4 per camera row: their pass's counters */
+    int seed_many;              /* their light bounces: it seeds the bounce points */
 } render_state;
 
 /* A light's irradiance, W/m^2, at camera surface s of triangle tri, evaluated in full (not
@@ -125,5 +136,9 @@ rsm_status rsm_world_stage(render_state *rs);
    (rs->emit_direct). */
 rsm_status rsm_emitters_plan(render_state *rs);
 rsm_status rsm_emitters_stage(render_state *rs);
+
+/* The lights by ray (rsm_many_lights.c): the light tree and their direct light on the pixels
+   (rs->many_direct); nothing without any. */
+rsm_status rsm_many_lights_stage(render_state *rs);
 
 #endif

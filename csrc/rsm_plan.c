@@ -3,7 +3,9 @@
  * the camera sees (its faces' frusta) and no closed surface hides it (rsm_occluders.h); an RSM
  * and its gather when its bounce can add the display step to a pixel (rsm_rsm_bounce_bound) and
  * can get into the closed region around the view. */
+#include <math.h>
 #include <stdarg.h>
+#include <stdlib.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -21,12 +23,20 @@ static void append_reason(char *r, size_t cap, const char *fmt, va_list ap)
     vsnprintf(r + used, cap - used, fmt, ap);
 }
 
+rsm_light_plan *rsm_plan_entry(rsm_stats *stats, int l)
+{
+    if (!stats || l < 0) return NULL;
+    if (stats->plan_all) return l < stats->plan_all_capacity ? &stats->plan_all[l] : NULL;
+    return l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
+}
+
 void rsm_plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
 {
-    if (!stats || l >= RSM_MAX_LIGHTS_PLAN) return;
+    rsm_light_plan *plan = rsm_plan_entry(stats, l);
+    if (!plan) return;
     va_list ap;
     va_start(ap, fmt);
-    append_reason(stats->plan[l].reason, sizeof stats->plan[l].reason, fmt, ap);
+    append_reason(plan->reason, sizeof plan->reason, fmt, ap);
     va_end(ap);
 }
 
@@ -68,7 +78,7 @@ static rsm_status plan_light_task(void *user, int64_t index, int thread)
     rsm_light *L = &rs->lights[l];
     rsm_light_load(scene->lights + (size_t)RSM_LIGHT_STRIDE * l, L);
     rs->n_parts[l] = rsm_light_parts(L, &rs->part[l * RSM_MAX_PARTS]);
-    rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
+    rsm_light_plan *plan = rsm_plan_entry(stats, l);
     if (!(v3_max3(L->power) > 0.0f)) {
         rsm_plan_reason(stats, l, "no power (colour or energy is zero): nothing rendered");
         return RSM_OK;
@@ -164,6 +174,111 @@ static rsm_status hidden_lights(render_state *rs)
     return RSM_OK;
 }
 
+static float luminance(v3 c) { return 0.2126f * c.x + 0.7152f * c.y + 0.0722f * c.z; }
+
+/* What light l may light in view, for the ranking: its power over the squared distance from
+   what the camera sees (at least the half diagonal of its box: inside it, any light may be
+   next to a visible surface). */
+static double view_share(const render_state *rs, const rsm_light *L)
+{
+    const v3 centre = v3_mul(v3_add(rs->visible.lo, rs->visible.hi), 0.5f);
+    const double r2 = 0.25 * (double)v3_len2(v3_sub(rs->visible.hi, rs->visible.lo));
+    const double d2 = (double)v3_len2(v3_sub(L->pos, centre));
+    return (double)fmaxf(luminance(L->power), 0.0f) / fmax(fmax(d2, r2), 1e-12);
+}
+
+typedef struct ranked { double score; int light; } ranked;
+
+static int ranked_cmp(const void *a, const void *b)
+{
+    const ranked *x = (const ranked *)a, *y = (const ranked *)b;
+    if (x->score > y->score) return -1;
+    if (x->score < y->score) return 1;
+    return (x->light > y->light) - (x->light < y->light);
+}
+
+/* Many lights (rsm_many_lights.h): with more than RSM_MANY_MIN, the point, spot and area
+   lights the plan kept are ranked by view_share; the first, while each holds RSM_MANY_SHARE of
+   the sum (at most RSM_MANY_MAPPED), keep their maps, the others are by ray (their maps and
+   per-fragment light dropped). Then the list of the lights shaded per fragment, and the
+   stats' grouped line. */
+static rsm_status many_lights_plan(render_state *rs)
+{
+    rsm_ctx *ctx = rs->ctx;
+    rsm_stats *stats = rs->stats;
+    const int n = rs->n_lights;
+    rs->direct_list = rsm_alloc(ctx, (size_t)(n > 0 ? n : 1), sizeof(int));
+    rs->many_index = rsm_alloc(ctx, (size_t)(n > 0 ? n : 1), sizeof(int));
+    if (!rs->direct_list || !rs->many_index) return RSM_ERR_NOMEM;
+    if (n > RSM_MANY_MIN && !rs->set->force_all) {
+        ranked *r = rsm_alloc(ctx, (size_t)n, sizeof *r);
+        if (!r) return RSM_ERR_NOMEM;
+        int m = 0;
+        double total = 0.0;
+        for (int l = 0; l < n; l++) {
+            const rsm_light *L = &rs->lights[l];
+            if (L->type == RSM_LIGHT_SUN || !(rs->light_direct[l] || rs->light_rsm[l])) continue;
+            r[m].score = view_share(rs, L);
+            r[m].light = l;
+            total += r[m++].score;
+        }
+        qsort(r, (size_t)m, sizeof *r, ranked_cmp);
+        int mapped = 0;
+        while (mapped < m && mapped < RSM_MANY_MAPPED && r[mapped].score >= RSM_MANY_SHARE * total) mapped++;
+        /* The lights by ray in the order of the scene (the tree sorts them itself). */
+        unsigned char *by_ray = rsm_calloc(ctx, (size_t)n, 1);
+        if (!by_ray) {
+            rsm_free(ctx, r);
+            return RSM_ERR_NOMEM;
+        }
+        for (int i = mapped; i < m; i++) by_ray[r[i].light] = 1;
+        for (int l = 0; l < n; l++) {
+            if (!by_ray[l]) continue;
+            rs->many_index[rs->n_many++] = l;
+            rs->many_direct_on |= rs->light_direct[l];
+            if (rs->set->indirect && rs->lights[l].use_rsm) rs->many_bounce_bound += rs->light_bound[l];
+            rsm_light_plan *plan = rsm_plan_entry(stats, l);
+            if (plan) {
+                plan->by_ray = 1;
+                plan->gather = 0;
+            }
+            rsm_plan_reason(stats, l, "one of %d lights by ray (its share of the view %.2g %%): "
+                            "no maps, its bounce by the bounce points", m - mapped,
+                            total > 0.0 ? 100.0 * view_share(rs, &rs->lights[l]) / total : 0.0);
+            rs->light_direct[l] = rs->light_shadow[l] = rs->light_rsm[l] = 0;
+        }
+        rsm_free(ctx, by_ray);
+        rsm_free(ctx, r);
+    }
+    for (int l = 0; l < n; l++)
+        if (rs->light_direct[l]) rs->direct_list[rs->n_direct++] = l;
+    if (!stats) return RSM_OK;
+    /* The grouped line: the lights by type, then what they got. */
+    static const char *const type_name[4] = {"point", "spot", "sun", "area"};
+    int count[4] = {0, 0, 0, 0}, mapped = 0;
+    for (int l = 0; l < n; l++) {
+        const int t = rs->lights[l].type;
+        if (t >= 0 && t < 4) count[t]++;
+        mapped += rs->light_direct[l] || rs->light_shadow[l] || rs->light_rsm[l];
+    }
+    char *line = stats->lights_summary;
+    const size_t cap = sizeof stats->lights_summary;
+    size_t used = 0;
+    for (int t = 0, shown = 0; t < 4; t++) {
+        if (!count[t] || used >= cap) continue;
+        used += (size_t)snprintf(line + used, cap - used, "%s%d %s", shown++ ? ", " : "", count[t],
+                                 type_name[t]);
+    }
+    if (used < cap)
+        used += (size_t)snprintf(line + used, cap - used, "%s light%s: %d mapped, %d by ray",
+                                 n == 0 ? "no" : "", n == 1 ? "" : "s", mapped, rs->n_many);
+    if (used < cap && n - mapped - rs->n_many > 0)
+        snprintf(line + used, cap - used, ", %d skipped", n - mapped - rs->n_many);
+    stats->lights_mapped = mapped;
+    stats->lights_by_ray = rs->n_many;
+    return RSM_OK;
+}
+
 rsm_status rsm_plan_render(render_state *rs)
 {
     rsm_ctx *ctx = rs->ctx;
@@ -197,6 +312,8 @@ rsm_status rsm_plan_render(render_state *rs)
     rsm_occluders_free(ctx, &rs->occluders);
     rsm_free(ctx, rs->light_hidden);
     rs->light_hidden = NULL;
+    if (st != RSM_OK) return st;
+    st = many_lights_plan(rs);
     if (st != RSM_OK) return st;
     st = rsm_world_plan(rs);
     if (st != RSM_OK) return st;

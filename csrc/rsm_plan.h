@@ -17,8 +17,12 @@
    rs->cam; writes the plan entries of rs->stats (may be NULL). */
 rsm_status rsm_plan_render(render_state *rs);
 
+/* Light l's entry of the plan in stats (plan_all when given, else plan), NULL past its room
+   or without stats. */
+rsm_light_plan *rsm_plan_entry(rsm_stats *stats, int l);
+
 /* Adds a sentence to light l's plan (after "; " when it holds one already): what was skipped
-   and why. Nothing without stats, or past RSM_MAX_LIGHTS_PLAN. */
+   and why. Nothing without stats, or past the plan's room (rsm_plan_entry). */
 void rsm_plan_reason(rsm_stats *stats, int l, const char *fmt, ...)
 #if defined(__GNUC__)
     __attribute__((format(printf, 3, 4)))

@@ -208,6 +208,8 @@ static v3 seed_irradiance(const void *user, v3 p, v3 n, int32_t tri, uint32_t ha
                    rsm_world_sun_irradiance(&rs->world_light, p, n, n, hash, rays));
     if (rs->seed_emitters)
         E = v3_add(E, rsm_emitters_irradiance(&rs->emitters, p, n, n, tri, hash, rays));
+    if (rs->seed_many)
+        E = v3_add(E, rsm_many_irradiance(&rs->many, p, n, n, hash, RSM_MANY_SEED_SAMPLES, 1, rays));
     return E;
 }
 
@@ -578,8 +580,8 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                     P_dense_pt[n_dense] = sq.p;
                     n_dense++;
                 }
-            for (int l = 0; l < rs->n_lights; l++) {
-                if (!rs->light_direct[l]) continue;
+            for (int d = 0; d < rs->n_direct; d++) { /* the lights the plan shades here */
+                const int l = rs->direct_list[d];
                 for (int q = 0; q < rs->n_parts[l]; q++) {
                     const int pi = l * RSM_MAX_PARTS + q;
                     const rsm_light *part = &rs->part[pi];
@@ -683,6 +685,10 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                                (rs->emit_direct ? rs->emit_direct[3 * p + c] : 0.0f);
             world = world_sum;
         }
+        if (rs->many_direct) { /* the lights by ray (rsm_many_lights.h): direct light too */
+            for (int c = 0; c < 3; c++) world_sum[c] += rs->many_direct[3 * p + c];
+            world = world_sum;
+        }
         if (out->combined) {
             for (int c = 0; c < 4; c++) out->combined[4 * p + c] = combined[c] * inv_spp;
             if (indirect)
@@ -756,6 +762,11 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->emit_rows);
     rsm_free(ctx, rs->edge_classes);
     rsm_free(ctx, rs->world_rows);
+    rsm_free(ctx, rs->direct_list);
+    rsm_free(ctx, rs->many_index);
+    rsm_light_tree_free(ctx, &rs->many.tree);
+    rsm_free(ctx, rs->many_direct);
+    rsm_free(ctx, rs->many_rows);
 }
 
 /* rsm_pipeline_pass, with a fine grid (NULL: none) for where `grid` is not read. */
@@ -846,20 +857,37 @@ static rsm_status check_inputs(const rsm_scene *scene, const rsm_settings *set, 
     if (st != RSM_OK) return st;
     rsm_settings sized = *set;
     size_t faces = 0;
+    /* With many lights, at most RSM_MANY_MAPPED besides the suns keep maps (rsm_many_lights.h):
+       those with the most faces are counted, and the rest by their records alone. */
+    const int many = scene->n_lights > RSM_MANY_MIN && !set->force_all;
+    size_t most[RSM_MANY_MAPPED] = {0};
     for (size_t l = 0; l < scene->n_lights; l++) {
         rsm_light L;
         rsm_light_load(scene->lights + (size_t)RSM_LIGHT_STRIDE * l, &L);
         if (L.map_size > sized.map_size) sized.map_size = L.map_size;
-        faces += (size_t)rsm_light_max_faces(&L) * (L.type == RSM_LIGHT_AREA ? 1 + RSM_MAX_PARTS : 1);
+        size_t f = (size_t)rsm_light_max_faces(&L) * (L.type == RSM_LIGHT_AREA ? 1 + RSM_MAX_PARTS : 1);
+        if (!many || L.type == RSM_LIGHT_SUN) {
+            faces += f;
+            continue;
+        }
+        for (int k = 0; k < RSM_MANY_MAPPED; k++) /* keeps the largest, in descending order */
+            if (f > most[k]) {
+                const size_t t = most[k];
+                most[k] = f;
+                f = t;
+            }
     }
+    for (int k = 0; k < RSM_MANY_MAPPED; k++) faces += most[k];
     /* A world map's texels count twice: the map, and its sampling distribution beside it. */
     const size_t world_texels =
         scene->world_map ? 2 * (size_t)scene->world_map_width * (size_t)scene->world_map_height : 0;
     /* The materials' lobes (rsm_bsdf.h), counted as the 12-byte texels they would fill. */
     const size_t lobe_texels =
         scene->mat_bsdf ? (scene->n_materials * sizeof(rsm_lobe) + 11) / 12 : 0;
+    /* Each light's records (rsm_many_lights_memory), likewise. */
+    const size_t light_texels = (size_t)(rsm_many_lights_memory(scene->n_lights) / 12.0) + 1;
     return rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles,
-                                 scene->n_texels + world_texels + lobe_texels, faces, error);
+                                 scene->n_texels + world_texels + lobe_texels + light_texels, faces, error);
 }
 
 /* The state's per-row counters and per-light arrays. */
@@ -948,7 +976,7 @@ static rsm_status maps_stage(render_state *rs)
         const rsm_light *L = &rs->lights[l];
         rsm_progress_stage(ctx, 0.12f + 0.18f * (float)l / (float)rs->n_lights,
                            0.18f / (float)rs->n_lights);
-        rsm_light_plan *plan = stats && l < RSM_MAX_LIGHTS_PLAN ? &stats->plan[l] : NULL;
+        rsm_light_plan *plan = rsm_plan_entry(stats, l);
         if (rs->light_shadow[l]) {
             if (!rs->tri_plane) {
                 rs->tri_plane = rsm_alloc(ctx, scene->n_triangles, 4 * sizeof(float));
@@ -990,7 +1018,8 @@ static rsm_status maps_stage(render_state *rs)
     if (stats) {
         stats->time_rsm = t_rsm;
         stats->time_shadow = rsm_now() - t0 - t_rsm;
-        stats->n_plan = rs->n_lights < RSM_MAX_LIGHTS_PLAN ? rs->n_lights : RSM_MAX_LIGHTS_PLAN;
+        const int room = stats->plan_all ? stats->plan_all_capacity : RSM_MAX_LIGHTS_PLAN;
+        stats->n_plan = rs->n_lights < room ? rs->n_lights : room;
     }
     return RSM_OK;
 }
@@ -1003,7 +1032,8 @@ static rsm_status rays_stage(render_state *rs)
     const rsm_settings *set = rs->set;
     int64_t n_thin = 0;
     for (int i = 0; i < rs->n_lights * RSM_MAX_PARTS; i++) n_thin += rs->shadow[i].n_thin;
-    if (!((set->visibility > 0 && rs->n_rsm > 0) || n_thin > 0 || rs->use_world || rs->use_emitters))
+    if (!((set->visibility > 0 && rs->n_rsm > 0) || n_thin > 0 || rs->use_world || rs->use_emitters ||
+          rs->n_many > 0))
         return RSM_OK;
     const double t0 = rsm_now();
     rsm_status st = rsm_rays_build(rs->ctx, rs->scene, (int64_t)set->width * set->height, &rs->rays);
@@ -1044,12 +1074,22 @@ static rsm_status gather_setup_stage(render_state *rs)
     rs->gather.directions = rs->directions;
     rs->seed_world = set->indirect && rs->use_world;
     rs->seed_emitters = set->indirect && rs->use_emitters;
+    /* The lights by ray: their bounces' bounds (the plan's, which already hold albedo_max x
+       RSM_BOUNCE_LAYERS), as the direct bound the seed's is taken for. */
+    rs->seed_many = set->indirect && rs->n_many > 0 && rs->many_bounce_bound > 0.0 &&
+                    (force || rs->many_bounce_bound >= (double)set->prune_radiance);
+    const double many_bound = rs->seed_many && rs->albedo_max > 0.0f
+                                  ? rs->many_bounce_bound / ((double)rs->albedo_max * RSM_BOUNCE_LAYERS)
+                                  : 0.0;
     const rsm_bounce_seed seed = {
-        rs->seed_world || rs->seed_emitters ? seed_irradiance : NULL, rs,
+        rs->seed_world || rs->seed_emitters || rs->seed_many ? seed_irradiance : NULL, rs,
         force ? INFINITY
-              : (rs->seed_world ? rs->world_bound : 0.0) + (rs->seed_emitters ? rs->emit_bound : 0.0),
-        rs->seed_world && rs->seed_emitters ? "the world's and the emitters'"
-                                            : rs->seed_world ? "the world's" : "the emitters'"};
+              : (rs->seed_world ? rs->world_bound : 0.0) + (rs->seed_emitters ? rs->emit_bound : 0.0) +
+                    many_bound,
+        rs->seed_many ? (rs->seed_world || rs->seed_emitters ? "the many lights' and the world's or the emitters'"
+                                                             : "the many lights'")
+        : rs->seed_world && rs->seed_emitters ? "the world's and the emitters'"
+                                              : rs->seed_world ? "the world's" : "the emitters'"};
     rs->seed = seed;
     rs->seeded = seed.irradiance != NULL && set->bounce_points > 0;
     rs->bounce_on = (rs->n_rsm > 0 && set->bounces > 1) || rs->seeded;
@@ -1198,6 +1238,7 @@ static const pipeline_stage PIPELINE[] = {
     {rays_stage, -1.0f, 0.0f, NO_TIME},
     {world_stage, 0.3f, 0.05f, offsetof(rsm_stats, time_world)},
     {emitters_stage, 0.35f, 0.05f, offsetof(rsm_stats, time_emitters)},
+    {rsm_many_lights_stage, 0.38f, 0.02f, offsetof(rsm_stats, time_many)}, /* 6b. lights by ray */
     {gather_setup_stage, -1.0f, 0.0f, NO_TIME},
     {bounces_stage, 0.4f, 0.1f, offsetof(rsm_stats, time_bounces)},
     {coarse_stage, 0.5f, 0.15f, offsetof(rsm_stats, time_gather)},
@@ -1214,7 +1255,16 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         if (error) snprintf(error, RSM_ERROR_LEN, "rsm_render needs a scene, settings and outputs");
         return RSM_ERR_INVALID;
     }
-    if (stats) memset(stats, 0, sizeof *stats);
+    if (stats) { /* zeroed, but for the caller's room for the plan */
+        rsm_light_plan *plan_all = stats->plan_all;
+        const int capacity = plan_all ? stats->plan_all_capacity : 0;
+        memset(stats, 0, sizeof *stats);
+        if (plan_all && capacity > 0) {
+            memset(plan_all, 0, (size_t)capacity * sizeof *plan_all);
+            stats->plan_all = plan_all;
+            stats->plan_all_capacity = capacity;
+        }
+    }
     rsm_status st = check_inputs(scene, set, error);
     if (st != RSM_OK) return st;
 

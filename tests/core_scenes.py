@@ -183,3 +183,16 @@ def many_lights_room():
                            use_shadow=0)]
     sc["lights"] = np.stack(rows)
     return sc
+
+
+def cornell_many(n=400, total=8.0, strong=None):
+    """The Cornell box lit only by n equal point lights of `total` W in all (many_light_layout's
+    positions); strong=(power, position): one more point light, first in the list."""
+    from many_light_layout import light_positions
+    sc = cornell_box(light=None)
+    rows = [] if strong is None else [core.light_row(core.LIGHT_POINT, (strong[0],) * 3,
+                                                     position=strong[1], radius=0.0)]
+    rows += [core.light_row(core.LIGHT_POINT, (total / n,) * 3, position=p, radius=0.0)
+             for p in light_positions(n)]
+    sc["lights"] = np.stack(rows).astype(np.float32)
+    return sc

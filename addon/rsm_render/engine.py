@@ -156,12 +156,15 @@ def preview_settings(settings):
 
 
 def plan_summary(plan):
-    """'Lights: 3 direct, 2 shadowed, 1 bounce (1 skipped)' from the core's render plan."""
-    direct = sum(1 for p in plan if p["direct"])
+    """'Lights: 3 direct, 2 shadowed, 1 bounce (1 skipped)' from the core's render plan, and
+    ', 397 by ray' for the many lights sampled from the light tree (csrc/rsm_many_lights.h)."""
+    by_ray = sum(1 for p in plan if p.get("by_ray"))
+    direct = sum(1 for p in plan if p["direct"] and not p.get("by_ray"))
     shadowed = sum(1 for p in plan if p["shadow_views"])
     bounce = sum(1 for p in plan if p["gather"])
-    skipped = sum(1 for p in plan if not p["direct"] and not p["gather"])
+    skipped = sum(1 for p in plan if not p["direct"] and not p["gather"] and not p.get("by_ray"))
     return (f"Lights: {direct} direct, {shadowed} shadowed, {bounce} bounce"
+            + (f", {by_ray} by ray" if by_ray else "")
             + (f" ({skipped} skipped)" if skipped else ""))
 
 
@@ -272,11 +275,14 @@ class RSMRenderEngine(bpy.types.RenderEngine):
         self.update_progress(1.0)
         self.update_stats("", stats_line(export_time, result["stats"], handback_time)
                           + " | " + plan_summary(result["plan"]))
-        # What the render plan skipped, and why: one line per light that had something skipped.
+        # What the render plan skipped, and why: one line per light that had something skipped;
+        # the many lights by ray in one line for all of them.
         for name, entry in zip([] if self.is_preview else scene_dict["light_names"],
                                result["plan"]):
-            if entry["reason"]:
+            if entry["reason"] and not entry.get("by_ray"):
                 self.report({'INFO'}, f"RSM light '{name}': {entry['reason']}")
+        if not self.is_preview and result["stats"].get("lights_by_ray"):
+            self.report({'INFO'}, f"RSM lights: {result['stats']['lights_summary']}")
         if not self.is_preview and result["stats"].get("bounce_reason"):
             self.report({'INFO'}, f"RSM bounces: {result['stats']['bounce_reason']}")
         # The world's light: what of it the plan left out (a closed room, too faint), for a
