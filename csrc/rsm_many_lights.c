@@ -36,33 +36,46 @@ v3 rsm_many_irradiance(const rsm_many_lights *m, v3 p, v3 n, v3 ng, uint32_t has
     unsigned char occluded[RSM_MANY_MAX_SAMPLES];
     v3 sum = v3_make(0, 0, 0);
     int k = 0;
+    /* The light cut: what each of its nodes gives p unshadowed; the samples choose among them
+       by their weights (stratified, rotated per point), then a light within the chosen one
+       by the tree, weighed by its own irradiance over its probability. */
+    int cut[RSM_LIGHT_TREE_MAX_CUT];
+    v3 est[RSM_LIGHT_TREE_MAX_CUT];
+    float w[RSM_LIGHT_TREE_MAX_CUT], cdf[RSM_LIGHT_TREE_MAX_CUT + 1];
+    const int n_cut = rsm_light_tree_cut(&m->tree, p, n, RSM_MANY_CUT, RSM_MANY_CUT_ERROR, cut, est, w);
+    cdf[0] = 0.0f;
+    for (int j = 0; j < n_cut; j++) cdf[j + 1] = cdf[j] + w[j];
+    const float total = cdf[n_cut];
+    if (!(total > 0.0f) || !(total < FLT_MAX)) return sum;
     const float shift = rsm_u01(rsm_hash(hash ^ 0x3c6ef372u));
+    int j = 0;
     for (int i = 0; i < samples; i++) {
-        /* Stratified over the tree's order, rotated per point. */
-        float u = ((float)i + shift) / (float)samples;
-        if (!(u < 1.0f)) u = 0.99999994f;
+        const float u = ((float)i + shift) / (float)samples * total;
+        while (j + 1 < n_cut && !(u < cdf[j + 1])) j++;
+        const float share = (cdf[j + 1] - cdf[j]) / total;
+        if (!(share > 0.0f)) continue;
+        const uint32_t h = rsm_hash(hash + 0x9E3779B9u * (uint32_t)(i + 1));
         float pdf;
-        const int l = rsm_light_tree_sample(&m->tree, p, n, u, &pdf);
+        const int l = rsm_light_tree_sample_from(&m->tree, cut[j], p, n, rsm_u01(h), &pdf);
         if (l < 0) continue;
         const rsm_light *L = &m->tree.lights[l];
         if (bounce_only && !L->use_rsm) continue;
+        /* The light's own irradiance over its probability: unbiased, whatever the node's
+           estimate was (that only chose the node). */
         v3 wi;
         float dist;
-        const v3 E = rsm_light_irradiance(L, p, n, &wi, &dist);
-        if (!(v3_max3(E) > 0.0f)) continue;
-        const float w = 1.0f / (pdf * (float)samples);
-        const v3 Ew = v3_mul(E, w);
+        const v3 E = m->tree.node[cut[j]].leaf ? est[j] : rsm_light_irradiance(L, p, n, &wi, &dist);
+        const v3 Ew = v3_mul(E, 1.0f / (pdf * share * (float)samples));
         if (!(v3_max3(Ew) < FLT_MAX)) continue;
         if (!L->use_shadow) {
             sum = v3_add(sum, Ew);
             continue;
         }
-        const uint32_t h = rsm_hash(hash + 0x9E3779B9u * (uint32_t)(i + 1));
-        const v3 y = light_target(L, p, rsm_u01(h), rsm_u01(rsm_hash(h ^ 0x85ebca6bu)));
-        const v3 to = v3_sub(y, p);
+        const uint32_t h2 = rsm_hash(h ^ 0x85ebca6bu);
+        const v3 y = light_target(L, p, rsm_u01(h2), rsm_u01(rsm_hash(h2 ^ 0xc2b2ae35u)));
         /* Geometrically behind its own surface (a shading normal that leans past it): dark,
            as the emitters' light is there. */
-        if (!(v3_dot(ng, to) > 0.0f)) continue;
+        if (!(v3_dot(ng, v3_sub(y, p)) > 0.0f)) continue;
         if (!rsm_rays_segment(m->rays, p, ng, y, v3_make(0, 0, 0), &seg[k])) {
             sum = v3_add(sum, Ew); /* too close for anything to lie between */
             continue;

@@ -2,11 +2,13 @@
  * the plan (rsm_plan.c) keeps maps only for the few that matter alone, each lighting at least
  * RSM_MANY_SHARE of what all of them light in view (at most RSM_MANY_MAPPED of them); every
  * other point, spot and area light is sampled from a light tree (rsm_light_tree.h):
- *   - its direct light at each pixel's surfaces: RSM_MANY_SAMPLES lights chosen by the tree
- *     (stratified in the tree's order), each weighed by its unshadowed irradiance over its
- *     probability, and shadowed by a ray to a point of the light (a random point of an area
- *     light, or of a disc of the light's radius facing the receiver: soft shadows as sampled
- *     area lights, where the maps' shadows filter);
+ *   - its direct light at each pixel's surfaces: a light cut of the tree for the surface
+ *     (rsm_light_tree_cut: single lights near it, large nodes far from it), RSM_MANY_SAMPLES
+ *     lights chosen from it (a node by its estimate, stratified, then a light within it by
+ *     the tree), each weighed by its unshadowed irradiance over its probability (unbiased),
+ *     and shadowed by a ray to a point of the light (a random point of an area light, or of
+ *     a disc of the light's radius facing the receiver: soft shadows as sampled area lights,
+ *     where the maps' shadows filter);
  *   - its bounce by the bounce points (rsm_bounces.h), which it seeds beside the world's and
  *     the emitters' light, RSM_MANY_SEED_SAMPLES lights a point.
  * So its cost grows with the pixels and the samples, and only by log n with the lights, and
@@ -25,8 +27,16 @@ enum { RSM_MANY_MIN = 16 };
 enum { RSM_MANY_MAPPED = 8 };
 /* A light keeps its maps when it lights at least this share of what all of them light in view. */
 #define RSM_MANY_SHARE 0.05
-/* Lights chosen per pixel surface, and per bounce point side. */
-enum { RSM_MANY_SAMPLES = 16, RSM_MANY_SEED_SAMPLES = 64, RSM_MANY_MAX_SAMPLES = 64 };
+/* Shadow rays per pixel surface, and per bounce point side, and the light cut they choose
+   from (rsm_light_tree_cut): at most RSM_MANY_CUT nodes, refined until no node's error bound
+   is over RSM_MANY_CUT_ERROR of the whole. Measured on the Cornell box lit by 400 point
+   lights (tests/core_scenes.py's cornell_many) at 256 x 256, the direct light's noise (two
+   seeds, relative RMSE / sqrt 2): 29 % with the tree alone (a cut of one node) and 16 rays;
+   at 16 rays 12.6 % with a cut of 16 nodes, 10.5 % of 32, 8.0 % of 64; at 32 rays 5.2 % of
+   32 nodes, 4.6 % of 64, for 1.7 times the cut's cost (the stage's 0.83 s on one thread). */
+enum { RSM_MANY_SAMPLES = 32, RSM_MANY_SEED_SAMPLES = 64, RSM_MANY_MAX_SAMPLES = 64 };
+enum { RSM_MANY_CUT = 32 };
+#define RSM_MANY_CUT_ERROR 0.002f
 
 typedef struct rsm_many_lights {
     rsm_light_tree tree;

@@ -89,10 +89,12 @@ def test_odd_lights_give_finite_bounded_light(case):
     col = {name: i for i, name in enumerate(core.LIGHT_COLUMNS)}
     power = [col["power_r"], col["power_g"], col["power_b"]]
     pos = [col["pos_x"], col["pos_y"], col["pos_z"]]
+    # Powers of two apart from the base's 0.02 W, so that every product scales exactly and the
+    # same choices are made.
     if case == "tiny":
-        rows[:, power] = 1e-20
+        rows[:, power] = 0.02 * 2.0**-64  # 1e-21 W
     elif case == "huge":
-        rows[:, power] = 1e15
+        rows[:, power] = 0.02 * 2.0**50  # 2e13 W
     elif case == "coincident":
         rows[:, pos] = (0.0, 0.3, 1.5)
     elif case == "on_wall":  # on the ceiling and the back wall: zero distance to a surface
@@ -108,7 +110,7 @@ def test_odd_lights_give_finite_bounded_light(case):
         # points' own pruning is by radiance, so a pixel may differ), and the tiny lights'
         # bounce is below what a pixel shows: left out, as the plan says.
         k = 0.02 / float(rows[0, power[0]])
-        np.testing.assert_allclose(r["direct"] * k, ref["direct"], rtol=1e-4, atol=1e-9)
+        np.testing.assert_allclose(r["direct"] * k, ref["direct"], rtol=1e-5, atol=1e-12)
         if case == "huge":
             assert abs(r["indirect"].mean() * k / ref["indirect"].mean() - 1.0) < 0.01
         else:
