@@ -54,6 +54,9 @@ SKY_SCRIPT = os.path.join(TESTS, "blender", "render_sky_scene.py")
 SKY_SCENES = os.path.join(TESTS, "blender", "sky_scenes.py")
 MATERIAL_SCRIPT = os.path.join(TESTS, "blender", "render_material_scene.py")
 MATERIAL_SCENES = os.path.join(TESTS, "blender", "material_scenes.py")
+MANY_SCRIPT = os.path.join(TESTS, "blender", "render_many_light_scene.py")
+MANY_SCENES = os.path.join(TESTS, "blender", "many_light_scenes.py")
+MANY_LAYOUT = os.path.join(TESTS, "many_light_layout.py")
 CACHE_DIR = os.path.join(TESTS, ".cache")
 REFERENCE_DIR = os.path.join(TESTS, "references")
 # The references this run of the suite used, one file name a line (for `store`).
@@ -120,6 +123,10 @@ CYCLES_SAMPLES = {
     ("cornell_principled", 1): 512,
     ("spheres_spot", 0): 1024,
     ("spheres_sun", 0): 1024,
+    # Many lights (many_light_scenes.py): Cycles' light tree picks among the 400 lights, and
+    # their noise (two seeds) is taken out of the error as the world's is.
+    ("cornell_many_400", 1): 256,
+    ("cornell_strong_400", 1): 256,
 }
 
 
@@ -141,6 +148,9 @@ SCENE_FILES = (
                               "sky_script": SKY_SCRIPT}),
     (MATERIAL_SCENES, MATERIAL_SCRIPT, {"material_scenes": MATERIAL_SCENES,
                                         "material_script": MATERIAL_SCRIPT}),
+    # They use scenes.py's Cornell room and many_light_layout.py's positions: keyed by both.
+    (MANY_SCENES, MANY_SCRIPT, {"many_light_scenes": MANY_SCENES,
+                                "many_light_layout": MANY_LAYOUT, "many_script": MANY_SCRIPT}),
 )
 
 

@@ -89,10 +89,16 @@ static void build(tu_scene *s)
     s->world[2] = 0.4f;
 }
 
-static void run_until_success(int threads, int interpolation)
+/* many: 20 weak point lights more, so that the plan samples them from the light tree
+   (csrc/rsm_many_lights.h) and its allocations are counted too. */
+static void run_until_success(int threads, int interpolation, int many)
 {
     tu_scene s;
     build(&s);
+    for (int i = 0; many && i < 20; i++) {
+        float *l = tu_light(&s, RSM_LIGHT_POINT, 0.5f);
+        tu_light_pos(l, -1.5f + 0.15f * (float)i, -1.0f + 0.1f * (float)(i % 5), 1.0f + 0.05f * (float)i);
+    }
     rsm_scene sc = tu_scene_view(&s);
     /* A world map too, so that its sampling distribution is allocated: 8 x 4 texels, a bright
        one among a dim sky. */
@@ -155,17 +161,18 @@ static void run_until_success(int threads, int interpolation)
     CHECK_MSG(wrong_status == 0, "%ld failing renders returned another status than RSM_ERR_NOMEM", wrong_status);
     CHECK_MSG(leaks == 0, "%ld renders left blocks allocated", leaks);
     CHECK_MSG(no_message == 0, "%ld RSM_ERR_NOMEM without an error sentence", no_message);
-    printf("     threads %d, interpolation %d: %ld allocations per render, each failed once\n", threads,
-           interpolation, needed);
+    printf("     threads %d, interpolation %d%s: %ld allocations per render, each failed once\n",
+           threads, interpolation, many ? ", 24 lights" : "", needed);
     /* Every allocation counts: a render with no injected failure frees all it took. */
     tu_image_free(&im);
 }
 
 static void test_every_allocation_fails_cleanly(void)
 {
-    run_until_success(1, 1);
-    run_until_success(2, 1);
-    run_until_success(2, 0);
+    run_until_success(1, 1, 0);
+    run_until_success(2, 1, 0);
+    run_until_success(2, 0, 0);
+    run_until_success(2, 1, 1);
 }
 
 /* An allocator that always fails: RSM_ERR_NOMEM at once; no allocator: malloc and free. */

@@ -126,7 +126,7 @@ static inline double tu_now(void)
 
 /* ---- scene building ------------------------------------------------------------------- */
 
-enum { TU_MAX_VERTS = 256, TU_MAX_TRIS = 256, TU_MAX_MATS = 8, TU_MAX_LIGHTS = 8 };
+enum { TU_MAX_VERTS = 256, TU_MAX_TRIS = 256, TU_MAX_MATS = 8, TU_MAX_LIGHTS = 32 };
 
 /* A scene held in fixed arrays; tu_scene_view() points an rsm_scene at them. */
 typedef struct tu_scene {
