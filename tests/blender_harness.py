@@ -123,10 +123,11 @@ CYCLES_SAMPLES = {
     ("cornell_principled", 1): 512,
     ("spheres_spot", 0): 1024,
     ("spheres_sun", 0): 1024,
-    # Many lights (many_light_scenes.py): Cycles' light tree picks among the 400 lights, and
-    # their noise (two seeds) is taken out of the error as the world's is.
+    # Many lights (many_light_scenes.py): 400 equal lights, which Cycles without its light
+    # tree picks alike; their noise (two seeds, 11 %) is taken out of the error as the world's
+    # is. Not cornell_strong_400: picking the strong light once in 401 leaves 110 % noise at
+    # 256 samples (its check is the core's, tests/test_core_many_lights.py).
     ("cornell_many_400", 1): 256,
-    ("cornell_strong_400", 1): 256,
 }
 
 

@@ -35,7 +35,11 @@ TARGET_BIAS, TARGET_REL_RMSE = 0.01, 0.05  # issue 15's "done when"
 # half its rays there.
 
 
-def _compare(case, blender, scene, cycles_reference, rsm):
+def _compare(case, blender, scene, cycles_reference, rsm,
+             targets=(TARGET_BIAS, TARGET_REL_RMSE)):
+    """Compare the case's RSM render with its Cycles reference against tests/figures.json,
+    and against the issue's targets (|bias|, relative RMSE with the reference's noise out)."""
+    target_bias, target_rel_rmse = targets
     entry = figure_table.load()["cases"][case]
     bounces, res = entry["cycles_bounces"], bh.res_for(blender, scene)
     ref = cycles_reference(blender, scene, bounces=bounces, res=res)
@@ -56,8 +60,8 @@ def _compare(case, blender, scene, cycles_reference, rsm):
               rsm_s=r.seconds, cycles_s=ref.seconds,
               cycles_samples=bh.CYCLES_SAMPLES[(scene, bounces)])
     assert not failures, "\n".join(failures)
-    assert abs(bias) <= TARGET_BIAS, f"bias {bias:+.4f} beyond the issue's target"
-    assert rel_rmse_denoised <= TARGET_REL_RMSE, (
+    assert abs(bias) <= target_bias, f"bias {bias:+.4f} beyond the issue's target"
+    assert rel_rmse_denoised <= target_rel_rmse, (
         f"relative RMSE {rel_rmse_denoised:.4f} (noise out) beyond the issue's target")
 
 

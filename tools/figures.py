@@ -72,7 +72,8 @@ def readme_block(table):
     for key, case in cases.items():
         if not key.startswith(("direct_vs_cycles/", "indirect_vs_cycles/", "bounces_vs_cycles/",
                                "textured_room", "world_vs_cycles/", "sky_vs_cycles/",
-                               "emitter_vs_cycles/", "materials_vs_cycles/cornell")):
+                               "emitter_vs_cycles/", "materials_vs_cycles/cornell",
+                               "many_lights_vs_cycles/")):
             continue
         m = case["metrics"]
         err = _both(m["rel_rmse"], _pct)

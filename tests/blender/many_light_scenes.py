@@ -15,10 +15,6 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import scenes  # noqa: E402
 from many_light_layout import light_positions  # noqa: E402
 
-# The strong light of cornell_strong_400: power and position (over the floor's middle, so that
-# the tall box's shadow falls on the floor in view).
-STRONG = (100.0, (0.25, 0.2, 1.6))
-
 
 def many_lights(n, total):
     """n equal point lights of `total` W in all, without radius (hard shadows)."""
@@ -31,20 +27,6 @@ def build_cornell_many_400(resolution):
     info = scenes._cornell(resolution)
     many_lights(400, 8.0)
     return dict(info, lights=400, total_w=8.0)
-
-
-def build_cornell_strong_400(resolution):
-    """cornell_many_400 and one 100 W point light (STRONG): the one light that matters alone."""
-    info = build_cornell_many_400(resolution)
-    scenes.light("POINT", STRONG[1], energy=STRONG[0], radius=0.0)
-    return dict(info, strong=STRONG)
-
-
-def build_cornell_strong_only(resolution):
-    """The strong light of cornell_strong_400 alone."""
-    info = scenes._cornell(resolution)
-    scenes.light("POINT", STRONG[1], energy=STRONG[0], radius=0.0)
-    return dict(info, strong=STRONG)
 
 
 def build_cornell_many_4000(resolution):
