@@ -4,10 +4,12 @@ with its default settings but one bounce (as the comparisons with Cycles), from 
 the pixels of Blender's render result.
 
     .venv/bin/python bench/many_lights.py [--repeat 3] [--cycles-samples 16] [--only 400|4000]
+        [--bounces 1]
 
 Each case runs in a process of its own (bpy): the scene is built, the engine renders it
 `repeat` times; printed are the median wall time of bpy.ops.render.render, its parts (the
-export, the core, the hand-back to Blender; engine.last_timing), the core's stage times, the
+export, the core, the hand-back to Blender; engine.last_timing), its CPU time over all threads
+(what the load of a shared machine changes least), the core's stage times, the
 render plan's grouped line, and the peak memory the render added to the process (VmHWM after
 less before: export, core and hand-back together, so at least the core's own). With
 --cycles-samples N the 1080p case also renders Cycles at N samples and one bounce with two
@@ -39,7 +41,7 @@ def vm_hwm():
         return next(int(line.split()[1]) * 1024 for line in f if line.startswith("VmHWM:"))
 
 
-def child(scene_name, width, height, repeat, engine, samples, seed, out):
+def child(scene_name, width, height, repeat, engine, samples, seed, out, bounces=1):
     """In a bpy process: build, render, write the figures (and the image) to `out`."""
     sys.path[:0] = [os.path.join(TESTS, "blender"), TESTS]
     import bpy  # noqa: PLC0415
@@ -55,20 +57,21 @@ def child(scene_name, width, height, repeat, engine, samples, seed, out):
         scene.render.engine = "CYCLES"
         render_scene.setup_cycles(scene, 1, samples, seed)
     else:
-        render_scene.setup_rsm(scene, ["bounces=1"])
+        render_scene.setup_rsm(scene, [f"bounces={bounces}"])
     fd, exr = tempfile.mkstemp(suffix=".exr")
     os.close(fd)
     render_scene.setup_output(scene, exr)
     base = vm_hwm()
-    walls, timings = [], []
+    walls, cpus, timings = [], [], []
     for i in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         bpy.ops.render.render(write_still=i == repeat - 1)
         walls.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
         if engine == "RSM":
             from rsm_render import engine as rsm_engine  # noqa: PLC0415
             timings.append(dict(rsm_engine.last_timing))
-    figures = {"walls": walls, "growth": vm_hwm() - base}
+    figures = {"walls": walls, "cpus": cpus, "growth": vm_hwm() - base}
     if timings:
         last = timings[-1]
         figures.update(export=statistics.median(t["export"] for t in timings),
@@ -83,12 +86,12 @@ def child(scene_name, width, height, repeat, engine, samples, seed, out):
         json.dump(figures, f)
 
 
-def run_child(case, repeat, engine="RSM", samples=0, seed=0):
+def run_child(case, repeat, engine="RSM", samples=0, seed=0, bounces=1):
     scene, w, h = CASES[case]
     fd, out = tempfile.mkstemp(suffix=".json")
     os.close(fd)
     cmd = [sys.executable, os.path.abspath(__file__), "--child", scene, str(w), str(h),
-           str(repeat), engine, str(samples), str(seed), out]
+           str(repeat), engine, str(samples), str(seed), out, str(bounces)]
     run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode != 0:
         sys.exit(f"{engine} render of {scene} failed:\n{run.stdout[-2000:]}\n{run.stderr[-4000:]}")
@@ -117,20 +120,26 @@ def main():
     ap.add_argument("--cycles-samples", type=int, default=0,
                     help="render the 1080p case's Cycles reference at this many samples (0: no)")
     ap.add_argument("--only", choices=sorted(CASES))
+    ap.add_argument("--bounces", type=int, default=1,
+                    help="RSM's bounces (the add-on's default is 4; the comparisons take 1)")
     args = ap.parse_args()
     for case in ([args.only] if args.only else list(CASES)):
         scene, w, h = CASES[case]
         load = os.getloadavg()[0]
-        fig, image = run_child(case, args.repeat)
-        print(f"{scene} {w}x{h}, RSM (1 bounce), median of {args.repeat}: "
+        fig, image = run_child(case, args.repeat, bounces=args.bounces)
+        print(f"{scene} {w}x{h}, RSM ({args.bounces} bounce{'s' * (args.bounces > 1)}), median "
+              f"of {args.repeat}: "
               f"{statistics.median(fig['walls']):.2f} s (export {fig['export']:.2f}, core "
-              f"{fig['core']:.2f}, hand-back {fig['handback']:.2f}); peak memory added "
+              f"{fig['core']:.2f}, hand-back {fig['handback']:.2f}), CPU time (all threads) "
+              f"{statistics.median(fig['cpus']):.2f} s; peak memory added "
               f"{fig['growth'] / 2**20:.0f} MiB; load average {load:.2f}")
         st = fig["stats"]
         print("  " + st["lights_summary"] + "; stages: " + ", ".join(
             f"{k[5:]} {v:.2f}" for k, v in st.items() if k.startswith("time_") and v >= 0.005))
         errors = None
-        if case == "400":
+        if args.bounces != 1:  # the references are Cycles' at one bounce
+            pass
+        elif case == "400":
             sys.path.insert(0, TESTS)
             import blender_harness as bh  # noqa: PLC0415
             refs = [bh.render_result("bpy", scene, "CYCLES", bounces=1, seed=s) for s in (0, 1)]
@@ -155,6 +164,7 @@ def main():
 if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "--child":
         a = sys.argv[2:]
-        child(a[0], int(a[1]), int(a[2]), int(a[3]), a[4], int(a[5]), int(a[6]), a[7])
+        child(a[0], int(a[1]), int(a[2]), int(a[3]), a[4], int(a[5]), int(a[6]), a[7],
+              int(a[8]) if len(a) > 8 else 1)
     else:
         main()

@@ -8,7 +8,9 @@
  *     the tree), each weighed by its unshadowed irradiance over its probability (unbiased),
  *     and shadowed by a ray to a point of the light (a random point of an area light, or of
  *     a disc of the light's radius facing the receiver: soft shadows as sampled area lights,
- *     where the maps' shadows filter);
+ *     where the maps' shadows filter; the share of the light's points in view stands for the
+ *     share of its light, exact for a light unshadowed, wholly shadowed or small against its
+ *     distance);
  *   - its bounce by the bounce points (rsm_bounces.h), which it seeds beside the world's and
  *     the emitters' light, RSM_MANY_SEED_SAMPLES lights a point.
  * So its cost grows with the pixels and the samples, and only by log n with the lights, and
