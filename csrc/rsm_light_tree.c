@@ -120,13 +120,14 @@ double rsm_light_tree_memory(size_t n)
 
 /* What node nd may give a receiver at p with normal n (the header's importance); a single
    light's is its unshadowed irradiance. */
-static float importance(const rsm_light_tree *t, const rsm_light_tree_node *nd, v3 p, v3 n)
+static float importance(const rsm_light_tree *t, const rsm_light_tree_node *nd, v3 p, v3 n,
+                        v3 *E_leaf)
 {
-    if (nd->leaf) {
+    if (nd->leaf) { /* *E_leaf: that irradiance */
         v3 wi;
         float dist;
-        const v3 E = rsm_light_irradiance(&t->lights[t->light[nd->first]], p, n, &wi, &dist);
-        const float e = luminance(E);
+        *E_leaf = rsm_light_irradiance(&t->lights[t->light[nd->first]], p, n, &wi, &dist);
+        const float e = luminance(*E_leaf);
         return e > 0.0f && e < FLT_MAX ? e : 0.0f;
     }
     const v3 centre = v3_mul(v3_add(nd->lo, nd->hi), 0.5f), half = v3_mul(v3_sub(nd->hi, nd->lo), 0.5f);
@@ -261,9 +262,10 @@ int rsm_light_tree_cut(const rsm_light_tree *t, v3 p, v3 n, int max, float rel_e
 #define CUT_ADD(at_, slot_)                                                                   \
     do {                                                                                      \
         const rsm_light_tree_node *nd_ = &t->node[at_];                                       \
-        const float imp_ = importance(t, nd_, p, n);                                          \
+        v3 e_;                                                                                \
+        const float imp_ = importance(t, nd_, p, n, &e_);                                     \
         if (!(imp_ > 0.0f)) break; /* below the horizon, or a light that gives nothing */    \
-        const v3 e_ = estimate_of(t, nd_, p, n);                                              \
+        if (!nd_->leaf) e_ = estimate_of(t, nd_, p, n);                                       \
         total += luminance(e_);                                                               \
         if (nd_->leaf) {                                                                      \
             cut[k] = at_;                                                                     \
@@ -304,19 +306,17 @@ int rsm_light_tree_cut(const rsm_light_tree *t, v3 p, v3 n, int max, float rel_e
     return k;
 }
 
-int rsm_light_tree_sample_from(const rsm_light_tree *t, int node, v3 p, v3 n, float u, float *pdf)
+int rsm_light_tree_sample_from(const rsm_light_tree *t, int node, v3 p, v3 n, float u, float *pdf,
+                               v3 *E)
 {
     *pdf = 0.0f;
-    if (t->n < 1) return -1;
-    float prob = 1.0f;
+    if (t->n < 1 || t->node[node].leaf) return -1;
+    float prob = 1.0f, chosen = 0.0f;
     int at = node;
-    if (t->node[at].leaf) { /* a single light of the cut: the caller knows it lights p */
-        *pdf = 1.0f;
-        return t->light[t->node[at].first];
-    }
     while (!t->node[at].leaf) {
         const int a = at + 1, b = t->node[at].first;
-        const float ia = importance(t, &t->node[a], p, n), ib = importance(t, &t->node[b], p, n);
+        v3 Ea = v3_make(0, 0, 0), Eb = v3_make(0, 0, 0);
+        const float ia = importance(t, &t->node[a], p, n, &Ea), ib = importance(t, &t->node[b], p, n, &Eb);
         const float sum = ia + ib;
         if (!(sum > 0.0f) || !(sum < FLT_MAX)) return -1;
         const float pa = ia / sum;
@@ -324,14 +324,18 @@ int rsm_light_tree_sample_from(const rsm_light_tree *t, int node, v3 p, v3 n, fl
             u = u / pa;
             prob *= pa;
             at = a;
+            chosen = ia;
+            *E = Ea;
         } else {
             u = (u - pa) / (1.0f - pa);
             prob *= 1.0f - pa;
             at = b;
+            chosen = ib;
+            *E = Eb;
         }
         u = clampf(u, 0.0f, 0.99999994f);
     }
-    if (!(prob > 0.0f) || !(importance(t, &t->node[at], p, n) > 0.0f)) return -1;
+    if (!(prob > 0.0f) || !(chosen > 0.0f)) return -1;
     *pdf = prob;
     return t->light[t->node[at].first];
 }

@@ -56,10 +56,13 @@ enum { RSM_LIGHT_TREE_MAX_CUT = 64 };
 int rsm_light_tree_cut(const rsm_light_tree *tree, v3 p, v3 n, int max, float rel_error, int *cut,
                        v3 *est, float *weight);
 
-/* Picks a light of node `node`'s subtree for a receiver at p (normal n) with u in [0, 1), down
-   from it by the children's importance: returns the render's index of the light and its
-   probability within the node in *pdf, or -1 when none of them can light the receiver. */
-int rsm_light_tree_sample_from(const rsm_light_tree *tree, int node, v3 p, v3 n, float u, float *pdf);
+/* Picks a light of inner node `node`'s subtree for a receiver at p (normal n) with u in
+   [0, 1), down from it by the children's importance: returns the render's index of the light,
+   its probability within the node in *pdf and its unshadowed irradiance at p in *E, or -1 when
+   none of them can light the receiver (or `node` is a single light: the cut's est is its
+   irradiance). */
+int rsm_light_tree_sample_from(const rsm_light_tree *tree, int node, v3 p, v3 n, float u, float *pdf,
+                               v3 *E);
 
 /* Bytes the tree takes for n lights. */
 double rsm_light_tree_memory(size_t n);

@@ -55,16 +55,16 @@ v3 rsm_many_irradiance(const rsm_many_lights *m, v3 p, v3 n, v3 ng, uint32_t has
         const float share = (cdf[j + 1] - cdf[j]) / total;
         if (!(share > 0.0f)) continue;
         const uint32_t h = rsm_hash(hash + 0x9E3779B9u * (uint32_t)(i + 1));
-        float pdf;
-        const int l = rsm_light_tree_sample_from(&m->tree, cut[j], p, n, rsm_u01(h), &pdf);
+        /* The light's own irradiance over its probability: unbiased, whatever the node's
+           estimate was (that only chose the node). A single light of the cut is its own. */
+        float pdf = 1.0f;
+        v3 E = est[j];
+        const rsm_light_tree_node *nd = &m->tree.node[cut[j]];
+        const int l = nd->leaf ? m->tree.light[nd->first]
+                               : rsm_light_tree_sample_from(&m->tree, cut[j], p, n, rsm_u01(h), &pdf, &E);
         if (l < 0) continue;
         const rsm_light *L = &m->tree.lights[l];
         if (bounce_only && !L->use_rsm) continue;
-        /* The light's own irradiance over its probability: unbiased, whatever the node's
-           estimate was (that only chose the node). */
-        v3 wi;
-        float dist;
-        const v3 E = m->tree.node[cut[j]].leaf ? est[j] : rsm_light_irradiance(L, p, n, &wi, &dist);
         const v3 Ew = v3_mul(E, 1.0f / (pdf * share * (float)samples));
         if (!(v3_max3(Ew) < FLT_MAX)) continue;
         if (!L->use_shadow) {
