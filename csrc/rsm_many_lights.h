@@ -34,9 +34,11 @@ enum { RSM_MANY_MAPPED = 8 };
    is over RSM_MANY_CUT_ERROR of the whole. Measured on the Cornell box lit by 400 point
    lights (tests/core_scenes.py's cornell_many) at 256 x 256, the direct light's noise (two
    seeds, relative RMSE / sqrt 2): 29 % with the tree alone (a cut of one node) and 16 rays;
-   at 16 rays 12.6 % with a cut of 16 nodes, 10.5 % of 32, 8.0 % of 64; at 32 rays 5.2 % of
-   32 nodes, 4.6 % of 64, for 1.7 times the cut's cost (the stage's 0.83 s on one thread). */
-enum { RSM_MANY_SAMPLES = 32, RSM_MANY_SEED_SAMPLES = 64, RSM_MANY_MAX_SAMPLES = 64 };
+   with a cut of 32 nodes, 9.0 % at 16 rays, 6.5 % at 24, 5.2 % at 32, for a render of 0.55,
+   0.69 and 0.85 s on one thread (a cut of 24 nodes: 6.8 % at 24 rays, 0.67 s; of 16: 6.1 %
+   at 32, 0.79 s). 24 rays keep the 400-light box's error against Cycles (4.4 % at 32 rays,
+   its reference's noise taken out) well inside the issue's 10 % for a fifth less time. */
+enum { RSM_MANY_SAMPLES = 24, RSM_MANY_SEED_SAMPLES = 64, RSM_MANY_MAX_SAMPLES = 64 };
 enum { RSM_MANY_CUT = 32 };
 #define RSM_MANY_CUT_ERROR 0.002f
 
