@@ -13,7 +13,7 @@ export, the core, the hand-back to Blender; engine.last_timing), its CPU time ov
 render plan's grouped line, and the peak memory the render added to the process (VmHWM after
 less before: export, core and hand-back together, so at least the core's own). With
 --cycles-samples N the 1080p case also renders Cycles at N samples and one bounce with two
-seeds, and prints the relative RMSE and the mean ratio of RSM's image against the first, with
+seeds (cached in bench/out/cache), and prints the relative RMSE and the mean ratio of RSM's image against the first, with
 the reference's noise (the two seeds' difference / sqrt 2) taken out in quadrature; the 256
 case compares with the tests' cached Cycles reference (tests/blender_harness.py, 256 samples,
 two seeds). The machine's load average is printed beside the times: they are wall times.
@@ -86,8 +86,29 @@ def child(scene_name, width, height, repeat, engine, samples, seed, out, bounces
         json.dump(figures, f)
 
 
+CACHE = os.path.join(HERE, "out", "cache")
+
+
 def run_child(case, repeat, engine="RSM", samples=0, seed=0, bounces=1):
+    """Figures and image of one render in a process of its own; a Cycles render is cached in
+    bench/out/cache, keyed by the scene file's and this file's contents and the settings."""
     scene, w, h = CASES[case]
+    import numpy as np  # noqa: PLC0415
+    cached = None
+    if engine == "CYCLES":
+        import hashlib  # noqa: PLC0415
+        digest = hashlib.sha256()
+        for path in (os.path.join(TESTS, "blender", "many_light_scenes.py"),
+                     os.path.join(TESTS, "many_light_layout.py"),
+                     os.path.join(TESTS, "blender", "scenes.py"),
+                     os.path.join(TESTS, "blender", "render_scene.py")):
+            with open(path, "rb") as f:
+                digest.update(f.read())
+        cached = os.path.join(CACHE, f"{scene}-{w}x{h}-s{samples}-seed{seed}-"
+                                     f"{digest.hexdigest()[:16]}.npz")
+        if os.path.exists(cached):
+            data = np.load(cached)
+            return json.loads(str(data["figures"])), data["image"]
     fd, out = tempfile.mkstemp(suffix=".json")
     os.close(fd)
     cmd = [sys.executable, os.path.abspath(__file__), "--child", scene, str(w), str(h),
@@ -95,12 +116,14 @@ def run_child(case, repeat, engine="RSM", samples=0, seed=0, bounces=1):
     run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode != 0:
         sys.exit(f"{engine} render of {scene} failed:\n{run.stdout[-2000:]}\n{run.stderr[-4000:]}")
-    import numpy as np  # noqa: PLC0415
     with open(out) as f:
         figures = json.load(f)
     image = np.load(out + ".npy")
     os.remove(out)
     os.remove(out + ".npy")
+    if cached:
+        os.makedirs(CACHE, exist_ok=True)
+        np.savez_compressed(cached, image=image, figures=json.dumps(figures))
     return figures, image
 
 
