@@ -57,6 +57,8 @@ MATERIAL_SCENES = os.path.join(TESTS, "blender", "material_scenes.py")
 MANY_SCRIPT = os.path.join(TESTS, "blender", "render_many_light_scene.py")
 MANY_SCENES = os.path.join(TESTS, "blender", "many_light_scenes.py")
 MANY_LAYOUT = os.path.join(TESTS, "many_light_layout.py")
+PROGRAM_SCRIPT = os.path.join(TESTS, "blender", "render_program_scene.py")
+PROGRAM_SCENES = os.path.join(TESTS, "blender", "program_scenes.py")
 CACHE_DIR = os.path.join(TESTS, ".cache")
 REFERENCE_DIR = os.path.join(TESTS, "references")
 # The references this run of the suite used, one file name a line (for `store`).
@@ -128,6 +130,10 @@ CYCLES_SAMPLES = {
     # is. Not cornell_strong_400: picking the strong light once in 401 leaves 110 % noise at
     # 256 samples (its check is the core's, tests/test_core_many_lights.py).
     ("cornell_many_400", 1): 256,
+    # Material programs (program_scenes.py): flat tiles in a hard sun, whose only noise is the
+    # pixel filter's over the textures.
+    ("node_materials", 0): 256,
+    ("node_materials_relief", 0): 256,
 }
 
 
@@ -152,6 +158,9 @@ SCENE_FILES = (
     # They use scenes.py's Cornell room and many_light_layout.py's positions: keyed by both.
     (MANY_SCENES, MANY_SCRIPT, {"many_light_scenes": MANY_SCENES,
                                 "many_light_layout": MANY_LAYOUT, "many_script": MANY_SCRIPT}),
+    # The material programs' node chains (program_scenes.py).
+    (PROGRAM_SCENES, PROGRAM_SCRIPT, {"program_scenes": PROGRAM_SCENES,
+                                      "program_script": PROGRAM_SCRIPT}),
 )
 
 
