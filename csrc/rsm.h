@@ -274,6 +274,11 @@ typedef struct rsm_output {
                              as direct's is) */
     float *glossy_color;  /* 3: the specular lobe's colour at the view direction, as Cycles'
                              Glossy Color (what its reflectance is toward the camera) */
+    /* Room for every light's plan (NULL: only the first RSM_MAX_LIGHTS_PLAN, in rsm_stats'
+       plan): light_plan_capacity entries, filled in the lights' order when stats are asked
+       for (rsm_stats' n_plan says how many). */
+    struct rsm_light_plan *light_plan;
+    int light_plan_capacity;
 } rsm_output;
 
 enum { RSM_MAX_LIGHTS_PLAN = 64 };
@@ -340,8 +345,8 @@ typedef struct rsm_stats {
     int lights_by_ray;          /* lights sampled from the light tree */
     int64_t many_rays;          /* shadow rays traced toward them at the pixels */
     char lights_summary[160];   /* every light, grouped: "400 point lights: 3 mapped, 397 by ray" */
-    /* Caller-owned, set before the call and kept by it (NULL: none): room for the plan of every
-       light, filled instead of `plan`. */
+    /* Where the plan went instead of `plan`: rsm_output's light_plan when given (NULL: in
+       `plan`), and its room. Written by rsm_render, not read. */
     rsm_light_plan *plan_all;
     int plan_all_capacity;
 } rsm_stats;

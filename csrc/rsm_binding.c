@@ -533,8 +533,8 @@ static PyObject *py_render(PyObject *self, PyObject *args)
         PyErr_NoMemory();
         goto out;
     }
-    stats->plan_all = plan_all;
-    stats->plan_all_capacity = sc.n_lights < (size_t)INT_MAX ? (int)sc.n_lights : INT_MAX;
+    o.light_plan = plan_all;
+    o.light_plan_capacity = sc.n_lights < (size_t)INT_MAX ? (int)sc.n_lights : INT_MAX;
     char error[RSM_ERROR_LEN] = "";
     ps.saved = PyEval_SaveThread();
     rsm_status st = rsm_render(&sc, &s, &o, stats, &cb, error);

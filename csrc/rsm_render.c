@@ -1255,14 +1255,12 @@ rsm_status rsm_render(const rsm_scene *scene, const rsm_settings *set, rsm_outpu
         if (error) snprintf(error, RSM_ERROR_LEN, "rsm_render needs a scene, settings and outputs");
         return RSM_ERR_INVALID;
     }
-    if (stats) { /* zeroed, but for the caller's room for the plan */
-        rsm_light_plan *plan_all = stats->plan_all;
-        const int capacity = plan_all ? stats->plan_all_capacity : 0;
+    if (stats) {
         memset(stats, 0, sizeof *stats);
-        if (plan_all && capacity > 0) {
-            memset(plan_all, 0, (size_t)capacity * sizeof *plan_all);
-            stats->plan_all = plan_all;
-            stats->plan_all_capacity = capacity;
+        if (out->light_plan && out->light_plan_capacity > 0) { /* the plan goes there */
+            memset(out->light_plan, 0, (size_t)out->light_plan_capacity * sizeof *out->light_plan);
+            stats->plan_all = out->light_plan;
+            stats->plan_all_capacity = out->light_plan_capacity;
         }
     }
     rsm_status st = check_inputs(scene, set, error);

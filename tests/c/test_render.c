@@ -314,6 +314,48 @@ static void test_threads_identical(void)
     }
 }
 
+/* Past 16 lights (csrc/rsm_many_lights.h): 30 equal point lights, none lighting 5 % of the
+   view alone, are all by ray; every light's plan goes to the output's room for it (past the
+   stats' 64), whatever the stats held before the call; the same pixels for 1 and 3 threads. */
+static void test_many_lights(void)
+{
+    tu_scene s;
+    cornell(&s);
+    s.nl = 0;
+    for (int i = 0; i < 30; i++) {
+        float *l = tu_light(&s, RSM_LIGHT_POINT, 2.0f);
+        tu_light_pos(l, -0.8f + 0.05f * (float)i, -0.5f + 0.05f * (float)(i % 7), 1.3f + 0.02f * (float)i);
+    }
+    rsm_settings set;
+    cornell_settings(&set);
+    tu_image a, b;
+    rsm_light_plan plans[30];
+    rsm_stats st;
+    memset(&st, 0xab, sizeof st); /* an output: what it held is not read */
+    rsm_scene sc = tu_scene_view(&s);
+    char error[RSM_ERROR_LEN];
+    for (int t = 0; t < 2; t++) {
+        tu_image *im = t ? &b : &a;
+        tu_image_alloc(im, set.width, set.height);
+        im->out.light_plan = plans;
+        im->out.light_plan_capacity = 30;
+        set.threads = t ? 3 : 1;
+        CHECK_STATUS(rsm_render(&sc, &set, &im->out, &st, NULL, error), RSM_OK, error);
+        CHECK_INT_EQ(tu_count_nonfinite(im), 0);
+    }
+    CHECK_INT_EQ(st.n_plan, 30);
+    CHECK_INT_EQ(st.lights_by_ray, 30);
+    CHECK_INT_EQ(st.faces_rendered, 0);
+    CHECK(st.many_rays > 0);
+    CHECK_HAS(st.lights_summary, "30 point lights: 0 mapped, 30 by ray");
+    for (int l = 0; l < 30; l++) CHECK(plans[l].by_ray && plans[l].direct && plans[l].shadow_views == 0);
+    for (int p = 0; p < TU_N_PLANES; p++)
+        CHECK_MSG(memcmp(a.plane[p], b.plane[p], tu_plane_len(&a, p) * sizeof(float)) == 0,
+                  "plane %s differs between 1 and 3 threads", TU_PLANE_NAMES[p]);
+    tu_image_free(&a);
+    tu_image_free(&b);
+}
+
 /* The Cornell box scaled by s (positions, camera, light positions, sizes and radii; point, spot
    and area powers by s^2, which keeps the irradiance) renders the same image: the core's lengths
    are relative to the scene (rsm_light.c). Not to the bit: rounding moves a few edge samples. */
@@ -746,6 +788,7 @@ int main(void)
     RUN(test_light_touching_surface);
     RUN(test_huge_direction);
     RUN(test_threads_identical);
+    RUN(test_many_lights);
     RUN(test_cornell_indirect);
     RUN(test_scale_invariance);
     RUN(test_gather_converges_to_brute_force);
