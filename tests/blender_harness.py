@@ -54,6 +54,9 @@ SKY_SCRIPT = os.path.join(TESTS, "blender", "render_sky_scene.py")
 SKY_SCENES = os.path.join(TESTS, "blender", "sky_scenes.py")
 MATERIAL_SCRIPT = os.path.join(TESTS, "blender", "render_material_scene.py")
 MATERIAL_SCENES = os.path.join(TESTS, "blender", "material_scenes.py")
+MANY_SCRIPT = os.path.join(TESTS, "blender", "render_many_light_scene.py")
+MANY_SCENES = os.path.join(TESTS, "blender", "many_light_scenes.py")
+MANY_LAYOUT = os.path.join(TESTS, "many_light_layout.py")
 PROGRAM_SCRIPT = os.path.join(TESTS, "blender", "render_program_scene.py")
 PROGRAM_SCENES = os.path.join(TESTS, "blender", "program_scenes.py")
 RELIEF_SCRIPT = os.path.join(TESTS, "blender", "render_relief_scene.py")
@@ -124,6 +127,11 @@ CYCLES_SAMPLES = {
     ("cornell_principled", 1): 512,
     ("spheres_spot", 0): 1024,
     ("spheres_sun", 0): 1024,
+    # Many lights (many_light_scenes.py): 400 equal lights, which Cycles without its light
+    # tree picks alike; their noise (two seeds, 11 %) is taken out of the error as the world's
+    # is. Not cornell_strong_400: picking the strong light once in 401 leaves 110 % noise at
+    # 256 samples (its check is the core's, tests/test_core_many_lights.py).
+    ("cornell_many_400", 1): 256,
     # Material programs (program_scenes.py): flat tiles in a hard sun, whose only noise is the
     # pixel filter's over the textures.
     ("node_materials", 0): 256,
@@ -153,6 +161,9 @@ SCENE_FILES = (
                               "sky_script": SKY_SCRIPT}),
     (MATERIAL_SCENES, MATERIAL_SCRIPT, {"material_scenes": MATERIAL_SCENES,
                                         "material_script": MATERIAL_SCRIPT}),
+    # They use scenes.py's Cornell room and many_light_layout.py's positions: keyed by both.
+    (MANY_SCENES, MANY_SCRIPT, {"many_light_scenes": MANY_SCENES,
+                                "many_light_layout": MANY_LAYOUT, "many_script": MANY_SCRIPT}),
     # The material programs' node chains (program_scenes.py).
     (PROGRAM_SCENES, PROGRAM_SCRIPT, {"program_scenes": PROGRAM_SCENES,
                                       "program_script": PROGRAM_SCRIPT,
