@@ -53,6 +53,8 @@ add_library(rsm_core STATIC
   csrc/rsm_plan.c
   csrc/rsm_occluders.c
   csrc/rsm_texture.c
+  csrc/rsm_program.c
+  csrc/rsm_surface.c
   csrc/rsm_bsdf.c
   csrc/rsm_rays.c
   csrc/rsm_world.c
@@ -61,7 +63,9 @@ add_library(rsm_core STATIC
   csrc/rsm_coverage.c
   csrc/rsm_emission.c
   csrc/rsm_world_stage.c
-  csrc/rsm_emission_stage.c)
+  csrc/rsm_emission_stage.c
+  csrc/rsm_light_tree.c
+  csrc/rsm_many_lights.c)
 target_include_directories(rsm_core PUBLIC csrc)
 target_link_libraries(rsm_core PUBLIC embree Threads::Threads m)
 

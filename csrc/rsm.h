@@ -137,6 +137,56 @@ enum rsm_spec_model {
 };
 #define RSM_SPEC_LAST 4
 
+/* Columns of one mat_detail row (floats): a material's shading normal and alpha
+   (rsm_surface.h), each read from a texture (a row of `textures`, sampled at the point's UV)
+   or a constant.
+     normal_space     enum rsm_normal_space: what perturbs the shading normal
+     normal_texture   -1 or a texture index: the Normal Map's Color, or the Bump's Height (the
+                      luminance of its colour); -1: the constant below (a constant height has
+                      no slope: no Bump)
+     normal_strength  >= 0: the node's Strength
+     normal_r/g/b     [0, 1]: the Normal Map's constant Color
+     strength_mix     0: the strength blends the mapped normal with the surface's (Blender 3.x,
+                      and object and world space in 4.x); 1: it scales the tangent-space
+                      colour's x and y (Blender 4.x's tangent space)
+     bump_distance    finite: the Bump's Distance, negative when inverted
+     bump_step        [0, 100]: 0, the height's slope from the texture's own differences; > 0,
+                      Cycles' differences this many pixels of the view along its x and y (a
+                      whole pixel in Blender 3.x, the Bump's Filter Width in 4.x)
+     terminator       enum rsm_terminator: how Cycles of the material's Blender treats a
+                      perturbed normal near the shadow terminator (rsm_surface.h)
+     obj_00 .. obj_22 row-major 3 x 3: an object-space normal's transform to world space (the
+                      object's inverse transpose, any scale; object space only)
+     alpha            [0, 1]: the constant alpha (x the texture's)
+     alpha_texture    -1 or a texture index with an alpha plane (tex_alpha_offset): its alpha
+                      at the point's UV */
+#define RSM_DETAIL_COLUMNS(X)                                                                  \
+    X(normal_space) X(normal_texture) X(normal_strength) X(normal_r) X(normal_g) X(normal_b)   \
+    X(strength_mix) X(bump_distance) X(bump_step) X(terminator) X(obj_00) X(obj_01) X(obj_02) X(obj_10) X(obj_11)        \
+    X(obj_12) X(obj_20) X(obj_21) X(obj_22) X(alpha) X(alpha_texture)
+
+enum rsm_detail_column {
+#define RSM_X_ENUM(name) RSM_D_##name,
+    RSM_DETAIL_COLUMNS(RSM_X_ENUM)
+#undef RSM_X_ENUM
+    RSM_DETAIL_STRIDE
+};
+
+/* Normal Map spaces and the Bump node. */
+enum rsm_normal_space {
+    RSM_NORMAL_NONE = 0,
+    RSM_NORMAL_TANGENT = 1, /* in the UV map's tangent space: needs the scene's tangents */
+    RSM_NORMAL_OBJECT = 2,
+    RSM_NORMAL_WORLD = 3,
+    RSM_NORMAL_BUMP = 4,    /* the Bump node over the height texture */
+};
+#define RSM_NORMAL_LAST 4
+
+/* Cycles' treatment of a perturbed normal: Blender 3.x raises it where it would mirror the
+   view below the surface and dims the light by Chiang et al.'s bump shadowing term; 4.x dims
+   the diffuse light by the microfacet shadowing of Conty Estevez et al. */
+enum rsm_terminator { RSM_TERMINATOR_NONE = 0, RSM_TERMINATOR_3X = 1, RSM_TERMINATOR_4X = 2 };
+
 typedef struct rsm_camera {
     float to_world[16]; /* camera-to-world, row-major 4x4; its rotation part may carry scale */
     int ortho;          /* 0 perspective, 1 orthographic */
@@ -170,6 +220,27 @@ typedef struct rsm_scene {
                                      sRGB-encoded where the texture says so), each row-major
                                      with row 0 at the bottom (Blender's order) */
     size_t n_texels;
+    /* Optional (NULL: none): material programs (rsm_program.h), compiled by the add-on from a
+       material's shader nodes, and the per-vertex inputs they read. */
+    const int32_t *mat_program;   /* n_materials offsets into program, -1 for none: the albedo
+                                     is mat_albedo x the program's colour (read only where the
+                                     material has no texture and no RSM_MAT_VERTEX_COLOR) */
+    const int32_t *program;       /* n_program_words words of all programs */
+    size_t n_program_words;
+    const float *prog_uvs;        /* n_uv_maps x n_vertices x 2: the UV maps programs read */
+    size_t n_uv_maps;
+    const float *prog_generated;  /* n_vertices x 3: Generated texture coordinates */
+    const float *prog_object;     /* n_vertices x 3: Object texture coordinates */
+    /* Optional surface detail (NULL: none; rsm_surface.h): shading normals and alpha. */
+    const float *mat_detail;      /* n_materials x RSM_DETAIL_STRIDE */
+    const float *tangents;        /* n_vertices x 4: unit world tangent of the normal map's UV
+                                     map (Blender's, MikkTSpace) and the bitangent sign (+-1,
+                                     the object's mirroring included); required when a material
+                                     has a tangent-space normal map, zero elsewhere */
+    const int32_t *tex_alpha_offset; /* n_textures: where texture t's alpha plane starts in
+                                     tex_alpha (texels), -1 for none */
+    const float *tex_alpha;       /* n_alpha_texels alphas in [0, 1], laid out as tex_pixels */
+    size_t n_alpha_texels;
     const float *lights;          /* n_lights x RSM_LIGHT_STRIDE */
     size_t n_lights;
     rsm_camera camera;
@@ -263,6 +334,11 @@ typedef struct rsm_output {
                              as direct's is) */
     float *glossy_color;  /* 3: the specular lobe's colour at the view direction, as Cycles'
                              Glossy Color (what its reflectance is toward the camera) */
+    /* Room for every light's plan (NULL: only the first RSM_MAX_LIGHTS_PLAN, in rsm_stats'
+       plan): light_plan_capacity entries, filled in the lights' order when stats are asked
+       for (rsm_stats' n_plan says how many). */
+    struct rsm_light_plan *light_plan;
+    int light_plan_capacity;
 } rsm_output;
 
 enum { RSM_MAX_LIGHTS_PLAN = 64 };
@@ -276,6 +352,8 @@ typedef struct rsm_light_plan {
     int map_size;      /* RSM texels per side */
     double rsm_flux[3];/* sum of the reflected flux of all RSM texels, W */
     double bounce_bound; /* upper bound of the radiance its bounce adds to a visible pixel */
+    int by_ray;        /* one of many lights: sampled from the light tree, shadowed by rays, its
+                          bounce carried by the bounce points (no maps) */
     char reason[160];  /* what was skipped and why, empty when nothing was */
 } rsm_light_plan;
 
@@ -288,6 +366,7 @@ typedef struct rsm_stats {
         time_shade, time_total;  /* time_rays: building the ray tracer's hierarchy */
     double time_world;          /* the world's light: its grid and the pixels off the grid */
     double time_emitters;       /* the emissive surfaces' light on others, likewise */
+    double time_many;           /* the lights by ray: their tree and their direct light, s */
     double interpolated_share;  /* fraction of camera samples whose indirect was interpolated */
     int64_t gather_samples;     /* texel evaluations made by the gather */
     int64_t visibility_rays;    /* segments traced for the bounce's visibility */
@@ -317,8 +396,19 @@ typedef struct rsm_stats {
                                    materials have none) */
     char emit_reason[160];      /* why they did not; empty if they did */
     int faces_rendered;         /* light-view faces rasterized (shadow maps and RSMs) */
-    int n_plan;                 /* entries in plan (min(n_lights, RSM_MAX_LIGHTS_PLAN)) */
+    int n_plan;                 /* entries in plan (min(n_lights, RSM_MAX_LIGHTS_PLAN)), or in
+                                   plan_all when given (min(n_lights, plan_all_capacity)) */
     rsm_light_plan plan[RSM_MAX_LIGHTS_PLAN];
+    /* Many lights (more than 16: the plan keeps maps for the few that matter alone, and
+       samples the rest from a light tree, shadowed by rays). */
+    int lights_mapped;          /* lights rendered with their own maps or direct light */
+    int lights_by_ray;          /* lights sampled from the light tree */
+    int64_t many_rays;          /* shadow rays traced toward them at the pixels */
+    char lights_summary[160];   /* every light, grouped: "400 point lights: 3 mapped, 397 by ray" */
+    /* Where the plan went instead of `plan`: rsm_output's light_plan when given (NULL: in
+       `plan`), and its room. Written by rsm_render, not read. */
+    rsm_light_plan *plan_all;
+    int plan_all_capacity;
 } rsm_stats;
 
 typedef struct rsm_callbacks {

@@ -7,15 +7,17 @@
 
 #include <float.h>
 #include <math.h>
+#include <limits.h>
 #include <string.h>
 
 #include "rsm.h"
+#include "rsm_program.h"
 
 static PyObject *Cancelled;
 
 typedef struct buffers {
-    Py_buffer views[32];
-    const char *names[32]; /* the key each was taken from */
+    Py_buffer views[48];
+    const char *names[48]; /* the key each was taken from */
     int n;
 } buffers;
 
@@ -319,7 +321,12 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "world_reason", PyUnicode_FromString(st->world_reason)) < 0 ||
         put(d, "plan_emitters", PyBool_FromLong(st->plan_emitters)) < 0 ||
         put(d, "plan_specular", PyLong_FromLong(st->plan_specular)) < 0 ||
-        put(d, "emit_reason", PyUnicode_FromString(st->emit_reason)) < 0) {
+        put(d, "emit_reason", PyUnicode_FromString(st->emit_reason)) < 0 ||
+        put(d, "time_many", PyFloat_FromDouble(st->time_many)) < 0 ||
+        put(d, "lights_mapped", PyLong_FromLong(st->lights_mapped)) < 0 ||
+        put(d, "lights_by_ray", PyLong_FromLong(st->lights_by_ray)) < 0 ||
+        put(d, "many_rays", PyLong_FromLongLong(st->many_rays)) < 0 ||
+        put(d, "lights_summary", PyUnicode_FromString(st->lights_summary)) < 0) {
         Py_DECREF(d);
         return NULL;
     }
@@ -331,12 +338,13 @@ static PyObject *plan_to_list(const rsm_stats *st)
     PyObject *list = PyList_New(0);
     if (!list) return NULL;
     for (int i = 0; i < st->n_plan; i++) {
-        const rsm_light_plan *p = &st->plan[i];
+        const rsm_light_plan *p = st->plan_all ? &st->plan_all[i] : &st->plan[i];
         PyObject *d = PyDict_New();
         if (!d || put(d, "direct", PyBool_FromLong(p->direct)) < 0 ||
             put(d, "shadow_views", PyLong_FromLong(p->shadow_views)) < 0 ||
             put(d, "rsm_views", PyLong_FromLong(p->rsm_views)) < 0 ||
             put(d, "gather", PyBool_FromLong(p->gather)) < 0 ||
+            put(d, "by_ray", PyBool_FromLong(p->by_ray)) < 0 ||
             put(d, "bounce_bound", PyFloat_FromDouble(p->bounce_bound)) < 0 ||
             put(d, "map_size", PyLong_FromLong(p->map_size)) < 0 ||
             put(d, "rsm_flux", Py_BuildValue("(ddd)", p->rsm_flux[0], p->rsm_flux[1], p->rsm_flux[2])) < 0 ||
@@ -421,6 +429,40 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     sc.textures = p;
     if (get_optional_array(scene_d, "tex_pixels", "f", 4, 3, &b, &p, &sc.n_texels) < 0) goto out;
     sc.tex_pixels = p;
+    /* Material programs (rsm_program.h) and their per-vertex inputs. */
+    size_t n_mprog, n_prog_uv, n_gen, n_obj;
+    if (get_optional_array(scene_d, "mat_program", "i", 4, 1, &b, &p, &n_mprog) < 0 ||
+        check_rows("mat_program", n_mprog, "materials", nm_alb) < 0) goto out;
+    sc.mat_program = p;
+    if (get_optional_array(scene_d, "program", "i", 4, 1, &b, &p, &sc.n_program_words) < 0) goto out;
+    sc.program = p;
+    if (get_optional_array(scene_d, "prog_uvs", "f", 4, 2, &b, &p, &n_prog_uv) < 0) goto out;
+    sc.prog_uvs = p;
+    if (n_prog_uv % (nv_pos ? nv_pos : 1) != 0 || (n_prog_uv && !nv_pos)) {
+        PyErr_Format(PyExc_ValueError, "prog_uvs has %zu rows, not a whole number of UV maps of "
+                     "the scene's %zu vertices", n_prog_uv, nv_pos);
+        goto out;
+    }
+    sc.n_uv_maps = nv_pos ? n_prog_uv / nv_pos : 0;
+    if (get_optional_array(scene_d, "prog_generated", "f", 4, 3, &b, &p, &n_gen) < 0 ||
+        check_rows("prog_generated", n_gen, "vertices", nv_pos) < 0) goto out;
+    sc.prog_generated = p;
+    if (get_optional_array(scene_d, "prog_object", "f", 4, 3, &b, &p, &n_obj) < 0 ||
+        check_rows("prog_object", n_obj, "vertices", nv_pos) < 0) goto out;
+    sc.prog_object = p;
+    /* Surface detail (rsm_surface.h): shading normals and alpha. */
+    size_t n_mdetail, n_tan, n_alpha_off;
+    if (get_optional_array(scene_d, "mat_detail", "f", 4, RSM_DETAIL_STRIDE, &b, &p, &n_mdetail) < 0 ||
+        check_rows("mat_detail", n_mdetail, "materials", nm_alb) < 0) goto out;
+    sc.mat_detail = p;
+    if (get_optional_array(scene_d, "tangents", "f", 4, 4, &b, &p, &n_tan) < 0 ||
+        check_rows("tangents", n_tan, "vertices", nv_pos) < 0) goto out;
+    sc.tangents = p;
+    if (get_optional_array(scene_d, "tex_alpha_offset", "i", 4, 1, &b, &p, &n_alpha_off) < 0 ||
+        check_rows("tex_alpha_offset", n_alpha_off, "textures", sc.n_textures) < 0) goto out;
+    sc.tex_alpha_offset = p;
+    if (get_optional_array(scene_d, "tex_alpha", "f", 4, 1, &b, &p, &sc.n_alpha_texels) < 0) goto out;
+    sc.tex_alpha = p;
     if (get_float_seq(scene_d, "cam_to_world", sc.camera.to_world, 16) < 0) goto out;
     if (get_float_seq(scene_d, "cam_plane", sc.camera.plane, 4) < 0) goto out;
     float clip[2];
@@ -496,10 +538,16 @@ static PyObject *py_render(PyObject *self, PyObject *args)
         cb.progress_user = &ps;
     }
     rsm_stats *stats = PyMem_Calloc(1, sizeof(rsm_stats));
-    if (!stats) {
+    /* Room for every light's plan (the stats' own holds the first RSM_MAX_LIGHTS_PLAN). */
+    rsm_light_plan *plan_all = PyMem_Calloc(sc.n_lights > 0 ? sc.n_lights : 1, sizeof(rsm_light_plan));
+    if (!stats || !plan_all) {
+        PyMem_Free(stats);
+        PyMem_Free(plan_all);
         PyErr_NoMemory();
         goto out;
     }
+    o.light_plan = plan_all;
+    o.light_plan_capacity = sc.n_lights < (size_t)INT_MAX ? (int)sc.n_lights : INT_MAX;
     char error[RSM_ERROR_LEN] = "";
     ps.saved = PyEval_SaveThread();
     rsm_status st = rsm_render(&sc, &s, &o, stats, &cb, error);
@@ -515,6 +563,7 @@ static PyObject *py_render(PyObject *self, PyObject *args)
             Py_CLEAR(result);
     }
     PyMem_Free(stats);
+    PyMem_Free(plan_all);
 out:
     buffers_release(&b);
     return result;
@@ -634,7 +683,57 @@ static PyObject *py_sky_preetham_map(PyObject *self, PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* program_fold(code int32, regs float32): runs code that reads no texture or vertex input
+   (rsm_program.h) over the writable register file regs; ValueError names a bad word. */
+static PyObject *py_program_fold(PyObject *self, PyObject *args)
+{
+    (void)self;
+    PyObject *d;
+    if (!PyArg_ParseTuple(args, "O!", &PyDict_Type, &d)) return NULL;
+    buffers b = {0};
+    void *code, *regs;
+    size_t n_code, n_regs;
+    char error[RSM_ERROR_LEN] = "";
+    if (get_array(d, "code", "i", 4, 1, 0, &b, &code, &n_code) < 0 ||
+        get_array(d, "regs", "f", 4, 1, 1, &b, &regs, &n_regs) < 0) {
+        buffers_release(&b);
+        return NULL;
+    }
+    const rsm_status st = rsm_program_fold(code, n_code, regs, n_regs, error);
+    buffers_release(&b);
+    if (st != RSM_OK) return raise_status(st, error);
+    Py_RETURN_NONE;
+}
+
+/* ((name, signature, (enum names...)), ...) of the program's opcodes, in opcode order. */
+static PyObject *program_ops(void)
+{
+    PyObject *ops = PyTuple_New(RSM_OP_COUNT);
+    if (!ops) return NULL;
+    for (int i = 0; i < RSM_OP_COUNT; i++) {
+        const rsm_program_op_info *info = &rsm_program_ops[i];
+        const int n = rsm_program_enum_count(info->enums);
+        PyObject *names = PyTuple_New(n);
+        if (!names) goto fail;
+        for (int k = 0; k < n; k++) {
+            PyObject *name = PyUnicode_FromString(info->enums[k]);
+            if (!name) { Py_DECREF(names); goto fail; }
+            PyTuple_SET_ITEM(names, k, name);
+        }
+        PyObject *row = Py_BuildValue("(ssN)", info->name, info->signature, names);
+        if (!row) goto fail;
+        PyTuple_SET_ITEM(ops, i, row);
+    }
+    return ops;
+fail:
+    Py_DECREF(ops);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
+    {"program_fold", py_program_fold, METH_VARARGS,
+     "program_fold({'code': int32 array, 'regs': float32 array}): runs material-program code "
+     "that reads no texture or vertex input over regs, in place (csrc/rsm_program.h)."},
     {"available_memory", py_available_memory, METH_NOARGS,
      "available_memory() -> bytes this process can still allocate (MemAvailable and its memory "
      "cgroups' room, less a margin); 0 when unknown."},
@@ -687,6 +786,12 @@ PyMODINIT_FUNC PyInit__core(void)
     if (PyModule_AddIntConstant(m, "LIGHT_STRIDE", RSM_LIGHT_STRIDE) < 0) goto fail;
     if (PyModule_AddIntConstant(m, "TEXTURE_STRIDE", RSM_TEXTURE_STRIDE) < 0) goto fail;
     if (PyModule_AddIntConstant(m, "BSDF_STRIDE", RSM_BSDF_STRIDE) < 0) goto fail;
+    PyObject *ops = program_ops();
+    if (!ops || PyModule_AddObject(m, "PROGRAM_OPS", ops) < 0) goto fail;
+    if (PyModule_AddIntConstant(m, "PROGRAM_HEADER", RSM_PROGRAM_HEADER) < 0 ||
+        PyModule_AddIntConstant(m, "PROGRAM_TABLE", RSM_PROGRAM_TABLE) < 0 ||
+        PyModule_AddIntConstant(m, "PROGRAM_MAX_REGS", RSM_PROGRAM_MAX_REGS) < 0) goto fail;
+    if (PyModule_AddIntConstant(m, "DETAIL_STRIDE", RSM_DETAIL_STRIDE) < 0) goto fail;
     return m;
 fail:
     Py_DECREF(m);

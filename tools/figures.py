@@ -72,7 +72,8 @@ def readme_block(table):
     for key, case in cases.items():
         if not key.startswith(("direct_vs_cycles/", "indirect_vs_cycles/", "bounces_vs_cycles/",
                                "textured_room", "world_vs_cycles/", "sky_vs_cycles/",
-                               "emitter_vs_cycles/", "materials_vs_cycles/cornell")):
+                               "emitter_vs_cycles/", "materials_vs_cycles/cornell",
+                               "many_lights_vs_cycles/")):
             continue
         m = case["metrics"]
         err = _both(m["rel_rmse"], _pct)
@@ -120,6 +121,23 @@ def readme_block(table):
             + _both(sky["preetham"]["rel_rmse"], _pct) + "; the Nishita sun disc's irradiance, "
             "Cycles' over the core's: "
             + _both(sky["nishita_disc"]["irradiance_ratio"], lambda v: f"{v:.3f}") + ".", 95)]
+    programs = [c for k, c in cases.items() if k.startswith("programs_vs_cycles/")]
+    for c in programs:
+        m = c["metrics"]
+        lines += ["", textwrap.fill(
+            f"{c['title']}, against Cycles (the reference's noise out): |bias| "
+            + _both(m["worst_abs_bias"], _pct) + ", rel RMSE "
+            + _both(m["worst_rel_rmse"], _pct) + ".", 95)]
+    relief = [(k.split("/")[1], c["metrics"]) for k, c in cases.items()
+              if k.startswith("relief_vs_cycles/")]
+    if relief:
+        names = {"relief_normal": "normal-mapped tiles and sphere", "relief_bump": "bump tiles",
+                 "relief_alpha": "alpha-masked cards and their shadows"}
+        lines += ["", textwrap.fill(
+            "Normal maps, bumps and alpha against Cycles, direct light (tests/test_cycles_relief"
+            ".py; the mean's bias, then the rel RMSE with the reference's noise taken out): "
+            + "; ".join(f"{names.get(scene, scene)} {_both(m['bias'], lambda v: f'{100 * v:+.2f} %')}, "
+                        f"{_both(m['rel_rmse'], _pct)}" for scene, m in relief) + ".", 95)]
     roof = cases.get("core/world_bounce_roof")
     if roof:
         v = roof["metrics"]["indirect_over_exact"]["measured"]["core"]
