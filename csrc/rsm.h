@@ -143,7 +143,9 @@ enum rsm_spec_model {
      normal_space     enum rsm_normal_space: what perturbs the shading normal
      normal_texture   -1 or a texture index: the Normal Map's Color, or the Bump's Height (the
                       luminance of its colour); -1: the constant below (a constant height has
-                      no slope: no Bump)
+                      no slope: no Bump); RSM_DETAIL_PROGRAM: the material's program's normal
+                      output (rsm_program.h): the Normal Map's Color, or the Bump's Height in
+                      its first component
      normal_strength  >= 0: the node's Strength
      normal_r/g/b     [0, 1]: the Normal Map's constant Color
      strength_mix     0: the strength blends the mapped normal with the surface's (Blender 3.x,
@@ -159,11 +161,16 @@ enum rsm_spec_model {
                       object's inverse transpose, any scale; object space only)
      alpha            [0, 1]: the constant alpha (x the texture's)
      alpha_texture    -1 or a texture index with an alpha plane (tex_alpha_offset): its alpha
-                      at the point's UV */
+                      at the point's UV; RSM_DETAIL_PROGRAM: the material's program's alpha
+                      output */
 #define RSM_DETAIL_COLUMNS(X)                                                                  \
     X(normal_space) X(normal_texture) X(normal_strength) X(normal_r) X(normal_g) X(normal_b)   \
     X(strength_mix) X(bump_distance) X(bump_step) X(terminator) X(obj_00) X(obj_01) X(obj_02) X(obj_10) X(obj_11)        \
     X(obj_12) X(obj_20) X(obj_21) X(obj_22) X(alpha) X(alpha_texture)
+
+/* normal_texture and alpha_texture: the value is the material program's output, not a
+   texture's (the material must have a program with that output). */
+#define RSM_DETAIL_PROGRAM (-2)
 
 enum rsm_detail_column {
 #define RSM_X_ENUM(name) RSM_D_##name,

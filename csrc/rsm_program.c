@@ -465,7 +465,10 @@ void rsm_program_run(const rsm_scene *sc, const int32_t *code, size_t n_code, fl
         case RSM_OP_IMAGE: {
             const v3 p = reg3(r, w[4]);
             put3(r, w[1], rsm_texture_sample(sc, w[3], p.x, p.y));
-            r[w[2]] = 1.0f; /* the texture table holds RGB: every texel is opaque */
+            /* The texture's alpha plane where the add-on gave it one (it does for the textures
+               whose alpha a program reads), else opaque. */
+            r[w[2]] = sc->tex_alpha_offset && sc->tex_alpha_offset[w[3]] >= 0
+                          ? rsm_texture_alpha(sc, w[3], p.x, p.y) : 1.0f;
             break;
         }
         case RSM_OP_MAPPING:

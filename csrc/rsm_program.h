@@ -131,6 +131,13 @@ static inline int rsm_material_has_program(const rsm_scene *sc, size_t m)
     return sc->mat_program && sc->mat_program[m] >= 0;
 }
 
+/* Whether material m has a program that computes its colour (a program may compute only its
+   alpha or its normal, rsm_surface.h). */
+static inline int rsm_material_has_program_color(const rsm_scene *sc, size_t m)
+{
+    return rsm_material_has_program(sc, m) && sc->program[sc->mat_program[m] + 3] >= 0;
+}
+
 /* Runs material m's program (it must have one, validated) at a point. Thread-safe: the
    register file is on the stack. */
 void rsm_program_eval(const rsm_scene *sc, size_t material, const rsm_point_inputs *in,

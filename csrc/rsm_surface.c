@@ -13,15 +13,20 @@
  * N' = normalize(N - distance grad h), then blended with N by Strength. The same here, with the
  * view's pixel (rsm_surface_detailed: where the rays through the next pixel meet the triangle's
  * plane) and the UVs there by the gradients of u and v over the triangle; where the view is not
- * known, from the height texture's own central differences one texel apart.
+ * known, from the height texture's own central differences one texel apart. A height the
+ * material program computes (mat_detail's RSM_DETAIL_PROGRAM) is differenced alike: the program
+ * run at the point and at the two offsets (over a thousandth of the triangle's edges where the
+ * view is not known).
  *
  * Near the shadow terminator, Cycles treats a perturbed normal as each version does
  * (rsm_bump_shadowing, rsm_valid_reflection).
  *
  * Alpha: the material's constant times the alpha plane of its alpha texture (sampled with the
- * texture's extension and interpolation, never sRGB-decoded). */
+ * texture's extension and interpolation, never sRGB-decoded), or times its program's alpha.
+ * A Normal Map's colour likewise: the texture's, the constant, or the program's. */
 #include "rsm_surface.h"
 
+#include "rsm_program.h"
 #include "rsm_texture.h"
 
 #include <math.h>
@@ -54,9 +59,22 @@ static v3 unit_or(v3 a, v3 fallback)
 /* Rec. 709 luminance: Blender's colour-to-float conversion of a linked socket. */
 static float luma(v3 c) { return 0.2126f * c.x + 0.7152f * c.y + 0.0722f * c.z; }
 
+/* The material program's outputs at (b1, b2) of triangle tri (rsm_program_eval); kept out of
+   line, so that the texture and constant paths stay as they were. */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static rsm_program_out program_at(const rsm_scene *sc, int32_t tri, float b1, float b2)
+{
+    const rsm_point_inputs in = {tri, b1, b2};
+    rsm_program_out out;
+    rsm_program_eval(sc, (size_t)sc->tri_material[tri], &in, &out);
+    return out;
+}
+
 /* The normal a Normal Map node gives (unit, or n where it cannot). */
-static v3 normal_map(const rsm_scene *sc, const float *d, const uint32_t *vi, float b1, float b2,
-                     v3 n)
+static v3 normal_map(const rsm_scene *sc, const float *d, int32_t tri, const uint32_t *vi,
+                     float b1, float b2, v3 n)
 {
     v3 c = v3_make(d[RSM_D_normal_r], d[RSM_D_normal_g], d[RSM_D_normal_b]);
     const int t = (int)d[RSM_D_normal_texture];
@@ -64,6 +82,8 @@ static v3 normal_map(const rsm_scene *sc, const float *d, const uint32_t *vi, fl
         float u, v;
         uv_at(sc, vi, b1, b2, &u, &v);
         c = rsm_texture_sample(sc, t, u, v);
+    } else if (t == RSM_DETAIL_PROGRAM) {
+        c = program_at(sc, tri, b1, b2).normal_color;
     }
     c = v3_make(2.0f * c.x - 1.0f, 2.0f * c.y - 1.0f, 2.0f * c.z - 1.0f);
     const int space = (int)d[RSM_D_normal_space];
@@ -103,18 +123,11 @@ static float height_at(const rsm_scene *sc, int t, float u, float v)
     return luma(rsm_texture_sample(sc, t, u, v));
 }
 
-/* The normal a Bump node gives (unit, or n where it cannot). */
-/* Cycles' Bump over one pixel of the view (dp[0], dp[1]: the surface's offsets along its x
-   and y) times `step`: the height at the point and at the two offsets (their UVs by the
-   gradients of u and v), and N' = normalize(|det| N - distance sign(det) surfgrad) with
-   Rx = dPdy x N, Ry = N x dPdx, det = dPdx . Rx, surfgrad = (h_x - h_c) Rx + (h_y - h_c) Ry. */
-static v3 bump_in_pixels(const rsm_scene *sc, int t, float u, float v, v3 grad_u, v3 grad_v,
-                         const v3 *dp, float step, float distance, v3 n)
+/* Cycles' Bump of the heights h_c at the point and h_x, h_y at its offsets dx, dy:
+   N' = normalize(|det| N - distance sign(det) surfgrad) with Rx = dy x N, Ry = N x dx,
+   det = dx . Rx, surfgrad = (h_x - h_c) Rx + (h_y - h_c) Ry. */
+static v3 bump_of_heights(v3 dx, v3 dy, float hc, float hx, float hy, float distance, v3 n)
 {
-    const v3 dx = v3_mul(dp[0], step), dy = v3_mul(dp[1], step);
-    const float hc = height_at(sc, t, u, v);
-    const float hx = height_at(sc, t, u + v3_dot(grad_u, dx), v + v3_dot(grad_v, dx));
-    const float hy = height_at(sc, t, u + v3_dot(grad_u, dy), v + v3_dot(grad_v, dy));
     const v3 rx = v3_cross(dy, n), ry = v3_cross(n, dx);
     const float det = v3_dot(dx, rx);
     const v3 surfgrad = v3_add(v3_mul(rx, hx - hc), v3_mul(ry, hy - hc));
@@ -122,12 +135,43 @@ static v3 bump_in_pixels(const rsm_scene *sc, int t, float u, float v, v3 grad_u
     return unit_or(v3_sub(v3_mul(n, fabsf(det)), v3_mul(surfgrad, distance * sign)), n);
 }
 
-static v3 bump(const rsm_scene *sc, const float *d, const uint32_t *vi, float b1, float b2, v3 n,
-               const v3 *dp)
+/* Cycles' Bump over one pixel of the view (dp[0], dp[1]: the surface's offsets along its x
+   and y) times `step`: the height texture at the point and at the two offsets (their UVs by
+   the gradients of u and v). */
+static v3 bump_in_pixels(const rsm_scene *sc, int t, float u, float v, v3 grad_u, v3 grad_v,
+                         const v3 *dp, float step, float distance, v3 n)
+{
+    const v3 dx = v3_mul(dp[0], step), dy = v3_mul(dp[1], step);
+    const float hc = height_at(sc, t, u, v);
+    const float hx = height_at(sc, t, u + v3_dot(grad_u, dx), v + v3_dot(grad_v, dx));
+    const float hy = height_at(sc, t, u + v3_dot(grad_u, dy), v + v3_dot(grad_v, dy));
+    return bump_of_heights(dx, dy, hc, hx, hy, distance, n);
+}
+
+/* The Bump of the material program's height (its normal output's first component) at the
+   point and at its offsets dx, dy, the program run at each (their barycentric weights by the
+   weights' gradients r1, r2 over the triangle's plane; outside the triangle they extrapolate
+   its per-vertex inputs linearly, as Cycles' differentials do). */
+static v3 bump_of_program(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 r1, v3 r2,
+                          v3 dx, v3 dy, float distance, v3 n)
+{
+    const float hc = program_at(sc, tri, b1, b2).normal_color.x;
+    const float hx = program_at(sc, tri, b1 + v3_dot(r1, dx), b2 + v3_dot(r2, dx)).normal_color.x;
+    const float hy = program_at(sc, tri, b1 + v3_dot(r1, dy), b2 + v3_dot(r2, dy)).normal_color.x;
+    return bump_of_heights(dx, dy, hc, hx, hy, distance, n);
+}
+
+/* Offsets along the triangle's edges, a thousandth of each, that a program's Bump takes its
+   differences over where the view's pixel is not known. */
+#define RSM_PROGRAM_BUMP_EDGE 1e-3f
+
+/* The normal a Bump node gives (unit, or n where it cannot). */
+
+static v3 bump(const rsm_scene *sc, const float *d, int32_t tri, const uint32_t *vi, float b1,
+               float b2, v3 n, const v3 *dp)
 {
     const int t = (int)d[RSM_D_normal_texture];
-    if (t < 0) return n;
-    const int32_t *tex = sc->textures + (size_t)RSM_TEXTURE_STRIDE * (size_t)t;
+    if (t < 0 && t != RSM_DETAIL_PROGRAM) return n;
     /* The gradients of u and v in the triangle's plane: g . e1 = du1, g . e2 = du2, g in the
        plane, g = (du1 (e2 x nc) + du2 (nc x e1)) / |nc|^2 with nc = e1 x e2. */
     const v3 p0 = v3_load(sc->positions + 3 * (size_t)vi[0]);
@@ -136,26 +180,36 @@ static v3 bump(const rsm_scene *sc, const float *d, const uint32_t *vi, float b1
     const v3 nc = v3_cross(e1, e2);
     const float a2 = v3_len2(nc);
     if (!(a2 > 1e-30f) || !isfinite(a2)) return n;
-    const float *uv0 = sc->uvs + 2 * (size_t)vi[0], *uv1 = sc->uvs + 2 * (size_t)vi[1];
-    const float *uv2 = sc->uvs + 2 * (size_t)vi[2];
     const v3 r1 = v3_mul(v3_cross(e2, nc), 1.0f / a2), r2 = v3_mul(v3_cross(nc, e1), 1.0f / a2);
-    const v3 grad_u = v3_add(v3_mul(r1, uv1[0] - uv0[0]), v3_mul(r2, uv2[0] - uv0[0]));
-    const v3 grad_v = v3_add(v3_mul(r1, uv1[1] - uv0[1]), v3_mul(r2, uv2[1] - uv0[1]));
-    float u, v;
-    uv_at(sc, vi, b1, b2, &u, &v);
     v3 N;
-    if (dp && d[RSM_D_bump_step] > 0.0f) {
-        N = bump_in_pixels(sc, t, u, v, grad_u, grad_v, dp, d[RSM_D_bump_step],
-                           d[RSM_D_bump_distance], n);
+    if (t == RSM_DETAIL_PROGRAM) {
+        const int pixels = dp && d[RSM_D_bump_step] > 0.0f;
+        const v3 dx = pixels ? v3_mul(dp[0], d[RSM_D_bump_step]) : v3_mul(e1, RSM_PROGRAM_BUMP_EDGE);
+        const v3 dy = pixels ? v3_mul(dp[1], d[RSM_D_bump_step]) : v3_mul(e2, RSM_PROGRAM_BUMP_EDGE);
+        N = bump_of_program(sc, tri, b1, b2, r1, r2, dx, dy, d[RSM_D_bump_distance], n);
     } else {
-        const float du = 1.0f / (float)tex[RSM_T_width], dv = 1.0f / (float)tex[RSM_T_height];
-        const float dh_du = (height_at(sc, t, u + du, v) - height_at(sc, t, u - du, v)) / (2.0f * du);
-        const float dh_dv = (height_at(sc, t, u, v + dv) - height_at(sc, t, u, v - dv)) / (2.0f * dv);
-        v3 grad = v3_add(v3_mul(grad_u, dh_du), v3_mul(grad_v, dh_dv));
-        /* The gradient along the shading normal's own tangent plane (a smooth mesh's normal is
-           not the face's). */
-        grad = v3_sub(grad, v3_mul(n, v3_dot(grad, n)));
-        N = unit_or(v3_sub(n, v3_mul(grad, d[RSM_D_bump_distance])), n);
+        const float *uv0 = sc->uvs + 2 * (size_t)vi[0], *uv1 = sc->uvs + 2 * (size_t)vi[1];
+        const float *uv2 = sc->uvs + 2 * (size_t)vi[2];
+        const v3 grad_u = v3_add(v3_mul(r1, uv1[0] - uv0[0]), v3_mul(r2, uv2[0] - uv0[0]));
+        const v3 grad_v = v3_add(v3_mul(r1, uv1[1] - uv0[1]), v3_mul(r2, uv2[1] - uv0[1]));
+        float u, v;
+        uv_at(sc, vi, b1, b2, &u, &v);
+        if (dp && d[RSM_D_bump_step] > 0.0f) {
+            N = bump_in_pixels(sc, t, u, v, grad_u, grad_v, dp, d[RSM_D_bump_step],
+                               d[RSM_D_bump_distance], n);
+        } else {
+            const int32_t *tex = sc->textures + (size_t)RSM_TEXTURE_STRIDE * (size_t)t;
+            const float du = 1.0f / (float)tex[RSM_T_width], dv = 1.0f / (float)tex[RSM_T_height];
+            const float dh_du =
+                (height_at(sc, t, u + du, v) - height_at(sc, t, u - du, v)) / (2.0f * du);
+            const float dh_dv =
+                (height_at(sc, t, u, v + dv) - height_at(sc, t, u, v - dv)) / (2.0f * dv);
+            v3 grad = v3_add(v3_mul(grad_u, dh_du), v3_mul(grad_v, dh_dv));
+            /* The gradient along the shading normal's own tangent plane (a smooth mesh's
+               normal is not the face's). */
+            grad = v3_sub(grad, v3_mul(n, v3_dot(grad, n)));
+            N = unit_or(v3_sub(n, v3_mul(grad, d[RSM_D_bump_distance])), n);
+        }
     }
     const float strength = fmaxf(d[RSM_D_normal_strength], 0.0f);
     if (strength != 1.0f) N = unit_or(v3_add(v3_mul(N, strength), v3_mul(n, 1.0f - strength)), n);
@@ -170,7 +224,8 @@ v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v
     const int space = (int)d[RSM_D_normal_space];
     if (space == RSM_NORMAL_NONE) return n;
     const uint32_t *vi = sc->triangles + 3 * (size_t)tri;
-    return space == RSM_NORMAL_BUMP ? bump(sc, d, vi, b1, b2, n, dp) : normal_map(sc, d, vi, b1, b2, n);
+    return space == RSM_NORMAL_BUMP ? bump(sc, d, tri, vi, b1, b2, n, dp)
+                                    : normal_map(sc, d, tri, vi, b1, b2, n);
 }
 
 v3 rsm_valid_reflection(v3 ng, v3 I, v3 n)
@@ -253,21 +308,6 @@ v3 rsm_surface_detail(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 t
     return p;
 }
 
-/* The alpha plane of texture t at (u, v), sampled as rsm_texture_sample samples its colour. */
-static float alpha_sample(const rsm_scene *sc, int t, float u, float v)
-{
-    const int32_t *tex = sc->textures + (size_t)RSM_TEXTURE_STRIDE * (size_t)t;
-    rsm_texture_taps taps;
-    if (!rsm_texture_taps_at(tex, u, v, &taps)) return 0.0f;
-    const float *plane = sc->tex_alpha + (size_t)sc->tex_alpha_offset[t];
-    float a[4];
-    for (int k = 0; k < (taps.closest ? 1 : 4); k++)
-        a[k] = taps.index[k] < 0 ? 0.0f : plane[taps.index[k]];
-    if (taps.closest) return a[0];
-    const float fx = taps.fx, fy = taps.fy;
-    return (a[0] * (1.0f - fx) + a[1] * fx) * (1.0f - fy) + (a[2] * (1.0f - fx) + a[3] * fx) * fy;
-}
-
 float rsm_alpha_at(const rsm_scene *sc, int32_t tri, float b1, float b2)
 {
     const float *d = rsm_detail_row(sc, (size_t)sc->tri_material[tri]);
@@ -277,7 +317,9 @@ float rsm_alpha_at(const rsm_scene *sc, int32_t tri, float b1, float b2)
     if (t >= 0 && alpha > 0.0f) {
         float u, v;
         uv_at(sc, sc->triangles + 3 * (size_t)tri, b1, b2, &u, &v);
-        alpha *= alpha_sample(sc, t, u, v);
+        alpha *= rsm_texture_alpha(sc, t, u, v);
+    } else if (t == RSM_DETAIL_PROGRAM && alpha > 0.0f) {
+        alpha *= program_at(sc, tri, b1, b2).alpha;
     }
     return clampf(alpha, 0.0f, 1.0f);
 }

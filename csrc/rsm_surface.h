@@ -1,7 +1,7 @@
 /* rsm_surface.h: a surface point's detail beyond its colour: its shading normal from a Normal
  * Map or Bump node (rsm_shading_normal_at), and its alpha (rsm_alpha_at), as Cycles evaluates
- * them. The material's row of mat_detail (RSM_DETAIL_COLUMNS) says what each reads: a constant
- * or an image texture at the point's UV. A scene without mat_detail has neither: every call
+ * them. The material's row of mat_detail (RSM_DETAIL_COLUMNS) says what each reads: a constant,
+ * an image texture at the point's UV, or the material program's output (RSM_DETAIL_PROGRAM). A scene without mat_detail has neither: every call
  * below then returns at its first test, and no stage does any of this work. */
 #ifndef RSM_SURFACE_H
 #define RSM_SURFACE_H
@@ -43,11 +43,12 @@ static inline int rsm_material_bump_in_pixels(const rsm_scene *sc, size_t m)
 }
 
 /* Whether material m can be less than opaque anywhere: the camera, the shadows and the RSMs
-   test its alpha; an opaque material (alpha 1, no alpha texture) is never tested. */
+   test its alpha; an opaque material (alpha 1, no alpha texture or program alpha) is never
+   tested. */
 static inline int rsm_material_alpha_tested(const rsm_scene *sc, size_t m)
 {
     const float *d = rsm_detail_row(sc, m);
-    return d && (d[RSM_D_alpha] < 1.0f || d[RSM_D_alpha_texture] >= 0.0f);
+    return d && (d[RSM_D_alpha] < 1.0f || d[RSM_D_alpha_texture] != -1.0f);
 }
 
 /* Whether any material is alpha-tested. */
@@ -92,7 +93,8 @@ v3 rsm_valid_reflection(v3 ng, v3 I, v3 n);
 float rsm_bump_shadowing(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 ng, v3 n, v3 wi);
 
 /* Alpha of triangle tri at (b1, b2) in [0, 1]: the material's constant times its alpha
-   texture's alpha plane (tex_alpha) at the point's UV; 1 for an opaque material. */
+   texture's alpha plane (tex_alpha) at the point's UV, or times its program's alpha output;
+   1 for an opaque material. */
 float rsm_alpha_at(const rsm_scene *sc, int32_t tri, float b1, float b2);
 
 /* The hashed alpha test of one sample (Cycles' stochastic transparency): whether the surface

@@ -6,6 +6,7 @@
 
 #include "rsm.h"
 #include "rsm_math.h"
+#include "rsm_program.h"
 
 /* RGB of texture `t` at (u, v) (texture space: (0, 0) the bottom-left corner of the image,
    (1, 1) the top-right; texel centres at (i + 0.5) / width), with its extension and
@@ -25,6 +26,10 @@ typedef struct rsm_texture_taps {
 } rsm_texture_taps;
 int rsm_texture_taps_at(const int32_t *tex, float u, float v, rsm_texture_taps *taps);
 
+/* The alpha plane of texture t (it must have one: tex_alpha_offset[t] >= 0) at (u, v), sampled
+   as rsm_texture_sample samples its colour (never sRGB-decoded). */
+float rsm_texture_alpha(const rsm_scene *scene, int t, float u, float v);
+
 /* Diffuse albedo of triangle `tri` at barycentric weights (b1, b2) of its 2nd and 3rd vertex. */
 v3 rsm_albedo_at(const rsm_scene *scene, int32_t tri, float b1, float b2);
 
@@ -34,7 +39,7 @@ static inline int rsm_material_has_varying_albedo(const rsm_scene *scene, size_t
 {
     return (scene->mat_texture && scene->mat_texture[m] >= 0) ||
            (scene->mat_flags && (scene->mat_flags[m] & RSM_MAT_VERTEX_COLOR)) ||
-           (scene->mat_program && scene->mat_program[m] >= 0);
+           rsm_material_has_program_color(scene, m);
 }
 
 /* Whether any material reads a texture or the vertex colours (else the albedo is constant per

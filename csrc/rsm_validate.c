@@ -522,10 +522,23 @@ static rsm_status validate_surface_detail(const rsm_scene *sc, char *error)
             return fail(error, "mat_detail[%zu].normal_space = %g is not a whole number in [0, %d]",
                         m, space, RSM_NORMAL_LAST);
         static const int textures[] = {RSM_D_normal_texture, RSM_D_alpha_texture};
-        for (int k = 0; k < 2; k++)
+        for (int k = 0; k < 2; k++) {
+            /* RSM_DETAIL_PROGRAM: the program's normal (word 5) or alpha (word 4) output,
+               which the material's program must have (validate_programs checked it). */
+            if (d[textures[k]] == (float)RSM_DETAIL_PROGRAM) {
+                const int word = k == 0 ? 5 : 4;
+                if (!rsm_material_has_program(sc, m) || sc->program[sc->mat_program[m] + word] < 0)
+                    return fail(error, "mat_detail[%zu].%s = %d (the program's output) but material "
+                                "%zu has no program with its %s output", m,
+                                DETAIL_COLUMN_NAMES[textures[k]], RSM_DETAIL_PROGRAM, m,
+                                k == 0 ? "normal" : "alpha");
+                continue;
+            }
             if (!texture_index_ok(d[textures[k]], sc->n_textures))
-                return fail(error, "mat_detail[%zu].%s = %g is not -1 or a texture index in [0, %zu)",
-                            m, DETAIL_COLUMN_NAMES[textures[k]], d[textures[k]], sc->n_textures);
+                return fail(error, "mat_detail[%zu].%s = %g is not -1, %d (the program's output) "
+                            "or a texture index in [0, %zu)", m, DETAIL_COLUMN_NAMES[textures[k]],
+                            d[textures[k]], RSM_DETAIL_PROGRAM, sc->n_textures);
+        }
         if (!(d[RSM_D_normal_strength] >= 0.0f))
             return fail(error, "mat_detail[%zu].normal_strength = %g must be >= 0", m,
                         d[RSM_D_normal_strength]);

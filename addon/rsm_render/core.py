@@ -91,6 +91,8 @@ assert len(BSDF_COLUMNS) == _core.BSDF_STRIDE
 # Surface detail (csrc/rsm.h's RSM_DETAIL_COLUMNS): shading normals and alpha.
 NORMAL_NONE, NORMAL_TANGENT, NORMAL_OBJECT, NORMAL_WORLD, NORMAL_BUMP = 0, 1, 2, 3, 4
 TERMINATOR_NONE, TERMINATOR_3X, TERMINATOR_4X = 0, 1, 2
+# mat_detail's normal_texture and alpha_texture: the material program's output (csrc/rsm.h).
+DETAIL_PROGRAM = -2
 DETAIL_COLUMNS = ("normal_space", "normal_texture", "normal_strength", "normal_r", "normal_g",
                   "normal_b", "strength_mix", "bump_distance", "bump_step", "terminator", "obj_00", "obj_01", "obj_02",
                   "obj_10", "obj_11", "obj_12", "obj_20", "obj_21", "obj_22", "alpha",
