@@ -14,7 +14,7 @@ import blender_harness as bh
 
 pytestmark = pytest.mark.blender
 
-SCRIPT = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
+HELPERS = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
     for ob in list(bpy.data.objects):
         bpy.data.objects.remove(ob, do_unlink=True)
     warnings = []
@@ -50,6 +50,14 @@ SCRIPT = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
         dg = bpy.context.evaluated_depsgraph_get()
         return export.export_scene(dg, warnings.append)
 
+    def row_of(sc, ob):
+        """The material row of the triangles around object ob's location."""
+        centre = sc["positions"].reshape(-1, 3, 3).mean(axis=1)
+        near = np.hypot(centre[:, 0] - ob.location[0], centre[:, 1] - ob.location[1]) < 1.2
+        return int(sc["tri_material"][near][0]), np.repeat(near, 3)
+''')
+
+SCRIPT = HELPERS + textwrap.dedent('''
     result = {"version": list(bpy.app.version)}
     plain, *_ = material("Plain")
     plane("Plain", plain, (0, 0, 0))
@@ -99,10 +107,10 @@ SCRIPT = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
     plane("Bumped", bumped, (6, 3, 0))
 
     odd, nodes, links, bsdf = material("Odd")
-    checker = nodes.new("ShaderNodeTexChecker")
+    noise = nodes.new("ShaderNodeTexNoise")  # a node the material program does not evaluate
+    noise.name = "Noisy"
     nmap = nodes.new("ShaderNodeNormalMap")
-    nmap.name = "Checker Map"
-    links.new(checker.outputs["Color"], nmap.inputs["Color"])
+    links.new(noise.outputs["Color"], nmap.inputs["Color"])
     links.new(nmap.outputs["Normal"], bsdf.inputs["Normal"])
     objspace, nodes, links, bsdf = material("ObjSpace")
     nmap = nodes.new("ShaderNodeNormalMap")
@@ -117,16 +125,10 @@ SCRIPT = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
     rows = {}
     table_rows = sc["mat_detail"].tolist()
     # Rows are in the order the materials were first met: read them back by the objects' corners.
-    tri_material = sc["tri_material"]
-    positions = sc["positions"]
     for ob in bpy.data.objects:
         if ob.type != "MESH":
             continue
-        x, y = ob.location[0], ob.location[1]
-        centre = positions.reshape(-1, 3, 3).mean(axis=1)
-        near = np.hypot(centre[:, 0] - x, centre[:, 1] - y) < 1.2
-        m = int(tri_material[near][0])
-        corners = np.repeat(near, 3)
+        m, corners = row_of(sc, ob)
         rows[ob.name] = {"detail": dict(zip(cols, table_rows[m])),
                          "tangents": sc["tangents"][corners].tolist()}
     result["rows"] = rows
@@ -170,9 +172,145 @@ def test_detail_export(blender, tmp_path):
     odd = rows["Odd"]["detail"]  # the Color's own value, the flat normal, with a warning
     assert (odd["normal_r"], odd["normal_g"], odd["normal_b"]) == (0.5, 0.5, 1.0)
     w = r["warnings"]
-    assert any("'Odd'" in m and "Checker" in m for m in w), w
+    assert any("'Odd'" in m and "Noisy" in m for m in w), w
     obj = rows["ObjSpace"]["detail"]  # the object's rotation (its scale divided out)
     assert obj["normal_space"] == 2
     turn = [obj[f"obj_{i}{j}"] for i in range(3) for j in range(3)]
     assert turn == pytest.approx([0, -1, 0, 1, 0, 0, 0, 0, 1], abs=1e-6)
     assert not any("Transparent" in m or "'Leaf'" in m for m in w), w
+
+
+PROGRAM_SCRIPT = HELPERS + textwrap.dedent('''
+    def principled_alpha(name, location, chain):
+        """A material whose Principled Alpha is fed by chain(nodes, links) -> output socket."""
+        mat, nodes, links, bsdf = material(name)
+        links.new(chain(nodes, links), bsdf.inputs["Alpha"])
+        return plane(name, mat, location)
+
+    def tiled_mask(nodes, links):
+        tex = nodes.new("ShaderNodeTexImage")
+        tex.image = image("tiled mask", 0.25)
+        coords = nodes.new("ShaderNodeTexCoord")
+        mapping = nodes.new("ShaderNodeMapping")
+        mapping.inputs["Scale"].default_value = (3.0, 3.0, 1.0)
+        links.new(coords.outputs["UV"], mapping.inputs["Vector"])
+        links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
+        return tex.outputs["Alpha"]
+
+    def ramped_mask(nodes, links):
+        tex = nodes.new("ShaderNodeTexImage")
+        tex.image = image("ramp mask", 1.0)
+        ramp = nodes.new("ShaderNodeValToRGB")
+        links.new(tex.outputs["Color"], ramp.inputs["Fac"])
+        return ramp.outputs["Color"]
+
+    def straight_mask(nodes, links):
+        tex = nodes.new("ShaderNodeTexImage")
+        tex.image = image("straight mask", 0.75)
+        return tex.outputs["Alpha"]
+
+    objects = {"Tiled": principled_alpha("Tiled", (0, 0, 0), tiled_mask),
+               "Ramped": principled_alpha("Ramped", (3, 0, 0), ramped_mask),
+               "Straight": principled_alpha("Straight", (6, 0, 0), straight_mask)}
+
+    # The Transparent BSDF second: the surface's alpha is 1 - the factor.
+    flipped, nodes, links, bsdf = material("Flipped")
+    tex = nodes.new("ShaderNodeTexImage")
+    tex.image = image("flipped mask", 0.25)
+    clear = nodes.new("ShaderNodeBsdfTransparent")
+    mix = nodes.new("ShaderNodeMixShader")
+    links.new(tex.outputs["Alpha"], mix.inputs["Fac"])
+    links.new(bsdf.outputs[0], mix.inputs[1])
+    links.new(clear.outputs[0], mix.inputs[2])
+    links.new(mix.outputs[0], nodes["Material Output"].inputs["Surface"])
+    objects["Flipped"] = plane("Flipped", flipped, (0, 3, 0))
+
+    mapped, nodes, links, bsdf = material("MappedNormal")
+    tex = nodes.new("ShaderNodeTexImage")
+    tex.image = image("tiled normal", 1.0)
+    mapping = nodes.new("ShaderNodeMapping")
+    mapping.inputs["Scale"].default_value = (2.0, 2.0, 1.0)
+    coords = nodes.new("ShaderNodeTexCoord")
+    links.new(coords.outputs["UV"], mapping.inputs["Vector"])
+    links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
+    nmap = nodes.new("ShaderNodeNormalMap")
+    links.new(tex.outputs["Color"], nmap.inputs["Color"])
+    links.new(nmap.outputs["Normal"], bsdf.inputs["Normal"])
+    objects["MappedNormal"] = plane("MappedNormal", mapped, (3, 3, 0))
+
+    mathbump, nodes, links, bsdf = material("MathBump")
+    tex = nodes.new("ShaderNodeTexImage")
+    tex.image = image("height", 1.0)
+    times = nodes.new("ShaderNodeMath")
+    times.operation = "MULTIPLY"
+    times.inputs[1].default_value = 2.0
+    bump = nodes.new("ShaderNodeBump")
+    links.new(tex.outputs["Color"], times.inputs[0])
+    links.new(times.outputs[0], bump.inputs["Height"])
+    links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
+    objects["MathBump"] = plane("MathBump", mathbump, (6, 3, 0))
+
+    # A colour program that reads an Image Texture's Alpha (no surface alpha).
+    mixed, nodes, links, bsdf = material("AlphaMix")
+    tex = nodes.new("ShaderNodeTexImage")
+    tex.image = image("colour mask", 0.5)
+    mix = nodes.new("ShaderNodeMixRGB")
+    mix.inputs["Color1"].default_value = (1, 0, 0, 1)
+    mix.inputs["Color2"].default_value = (0, 0, 1, 1)
+    links.new(tex.outputs["Alpha"], mix.inputs["Fac"])
+    links.new(mix.outputs["Color"], bsdf.inputs["Base Color"])
+    objects["AlphaMix"] = plane("AlphaMix", mixed, (0, 6, 0))
+
+    sc = export_now()
+    result = {"version": list(bpy.app.version), "rows": {}, "warnings": list(warnings)}
+    offsets = sc["tex_alpha_offset"]
+    for name, ob in objects.items():
+        m, corners = row_of(sc, ob)
+        off = int(sc["mat_program"][m]) if sc["mat_program"] is not None else -1
+        head = sc["program"][off:off + 6].tolist() if off >= 0 else None
+        result["rows"][name] = {
+            "detail": dict(zip(core.DETAIL_COLUMNS, sc["mat_detail"][m].tolist())),
+            "program": head, "tangents": bool(np.abs(sc["tangents"][corners]).sum() > 0)}
+    # The alpha planes' values (each image's alpha is one value throughout).
+    result["planes"] = sorted(set(np.round(sc["tex_alpha"], 3).tolist()))
+    result["n_planes"] = int((offsets >= 0).sum())
+    # The exported scene renders (the core validates the new column values).
+    render = core.render(sc, {"width": 16, "height": 16, "indirect": 0})
+    result["finite"] = bool(np.isfinite(render["combined"]).all())
+    with open(out, "w") as f:
+        json.dump(result, f)
+    sys.stdout.flush()
+    os._exit(0)
+''')
+
+
+def test_node_chains_feed_the_program_outputs(blender, tmp_path):
+    """Alpha, a Normal Map's Color and a Bump's Height driven by node chains the material
+    program evaluates (a Mapping-tiled mask, a ColorRamp, a Transparent mix's complemented
+    factor, a Mapping-tiled normal map, a Math node on a height) are compiled into the
+    program's alpha and normal outputs (mat_detail's DETAIL_PROGRAM), without a colour output;
+    an Image Texture linked straight in stays the direct path (a texture row, no program); a
+    colour program reading a texture's Alpha gets its alpha plane; all without warnings."""
+    r = json.loads(bh.run_script(blender, tmp_path, PROGRAM_SCRIPT, "chains.json").read_text())
+    rows = r["rows"]
+    for name in ("Tiled", "Ramped", "Flipped"):
+        d, head = rows[name]["detail"], rows[name]["program"]
+        assert d["alpha_texture"] == -2 and d["alpha"] == 1.0, name
+        assert d["normal_space"] == 0, name
+        assert head is not None and head[3] == -1 and head[4] >= 0 and head[5] == -1, name
+    straight = rows["Straight"]
+    assert straight["detail"]["alpha_texture"] >= 0 and straight["program"] is None
+    normal = rows["MappedNormal"]
+    assert normal["detail"]["normal_space"] == 1 and normal["detail"]["normal_texture"] == -2
+    assert normal["program"][5] >= 0 and normal["program"][3] == -1 and normal["tangents"]
+    bump = rows["MathBump"]
+    assert bump["detail"]["normal_space"] == 4 and bump["detail"]["normal_texture"] == -2
+    assert bump["program"][5] >= 0 and not bump["tangents"]
+    colour = rows["AlphaMix"]
+    assert colour["program"][3] >= 0 and colour["program"][4] == -1
+    assert colour["detail"]["alpha_texture"] == -1
+    # Alpha planes: the three masks the programs read (0.25 twice, 0.5 for the colour's) and
+    # the straight one (0.75); the ramp's mask is read by its colour only.
+    assert r["planes"] == [0.25, 0.5, 0.75] and r["n_planes"] == 4
+    assert r["finite"]
+    assert r["warnings"] == [], r["warnings"]

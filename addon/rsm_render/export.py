@@ -637,10 +637,13 @@ class MaterialTable:
         self.spec.append(closure.spec)
         program = closure.program
         self.program.append(program)
-        # A program reads its colour attribute itself; the flag is today's direct path.
+        # A program reads its colour attribute itself; the flag is today's direct path (also
+        # for a program of the alpha or normal only, which reads the same attribute if any:
+        # _ShaderReader gives its compiler the direct path's).
+        program_color = program is not None and program.has_color
         self.vertex_color.append(program.attribute if program is not None
-                                 else closure.vertex_color)
-        direct_color = program is None and closure.vertex_color is not None
+                                 and program.attribute is not None else closure.vertex_color)
+        direct_color = not program_color and closure.vertex_color is not None
         self.detail.append(closure.detail)
         self.flags.append(flags | (core.MAT_VERTEX_COLOR if direct_color else 0)
                           | (core.MAT_HOLDOUT if closure.holdout else 0))
@@ -784,7 +787,7 @@ def material_closure(material, warn, textures=None, uv_index=None, alpha_planes=
                  "rendered grey diffuse")
             return Closure(GREY_ALBEDO, BLACK)
         reader = _ShaderReader(f"Material '{material.name}'", warn, world=False,
-                               textures=textures, uv_index=uv_index)
+                               textures=textures, uv_index=uv_index, alpha_planes=alpha_planes)
         albedo, emission = reader.closure(output.inputs['Surface'])
     if not (np.isfinite(albedo).all() and np.isfinite(emission).all()):
         warn(f"Material '{material.name}' has a non-finite (NaN or infinite) colour or "
@@ -1028,16 +1031,18 @@ class _ShaderReader:
     anything other than an RGB or Value node use the socket's own value, with a warning.
     """
 
-    def __init__(self, owner, warn, world, textures=None, uv_index=None):
+    def __init__(self, owner, warn, world, textures=None, uv_index=None, alpha_planes=None):
         self.owner = owner
         self.warn = warn
         self.world = world
         self.textures = textures
-        # The material program that node chains into the base colour compile into (None: no
-        # programs, e.g. for the world); program_color: whether its colour output is taken.
+        # The material program that node chains into the base colour (and, surface_detail.py,
+        # the alpha and the normal's input) compile into (None: no programs, e.g. for the
+        # world); program_color: whether its colour output is taken.
         self.compiler = None
         if textures is not None and uv_index is not None:
-            self.compiler = shader_program.Compiler(owner, warn, textures, uv_index, self._source)
+            self.compiler = shader_program.Compiler(owner, warn, textures, uv_index, self._source,
+                                                    alpha_planes)
         self.program_color = False
         # What the albedo is multiplied by: a texture row, a colour attribute ('' the active
         # render one); one of each per material. holdout: a Holdout shader was reached.
@@ -1150,6 +1155,8 @@ class _ShaderReader:
                           f"uses the first, '{source.name}' gives its input's own value")
                 return self._color(node, name, groups, quiet_link=True)
             self.vertex_color = attribute
+            if self.compiler is not None:  # a program of the alpha or normal reads the same one
+                self.compiler.attribute = attribute
             return np.ones(3)
         if self.compiler is not None and source is not None and source.type not in {'RGB', 'VALUE'}:
             return self._program_color(node, name, groups)
@@ -1180,9 +1187,9 @@ class _ShaderReader:
         return np.ones(3)
 
     def program(self):
-        """The material's compiled program (shader_program.Program), or None."""
-        return self.compiler.program() if self.compiler is not None and self.program_color \
-            else None
+        """The material's compiled program (shader_program.Program: its colour, alpha and
+        normal outputs, whichever vary), or None."""
+        return self.compiler.program() if self.compiler is not None else None
 
     def _image_texture(self, tex, groups):
         """Texture table row of an Image Texture node, or None (its socket value applies)."""

@@ -1,5 +1,5 @@
-"""Material programs: the shader nodes that feed a closure's colour (and its alpha and a Normal
-Map's colour) compiled into the core's flat program (csrc/rsm_program.h), as Cycles compiles
+"""Material programs: the shader nodes that feed a closure's colour, its alpha and a Normal
+Map's colour or a Bump's height compiled into the core's flat program (csrc/rsm_program.h), as Cycles compiles
 its nodes for SVM.
 
 A program is a list of int32 words over a register file of floats; each node output gets its
@@ -61,6 +61,12 @@ class Program:
         self.uv_maps = frozenset(uv_maps)  # the names of the UV maps it reads
         self.attribute = attribute  # the colour attribute it reads ('' active render) or None
 
+    @property
+    def has_color(self):
+        """Whether it computes the material's colour (a program may give only its alpha or its
+        normal's input, surface_detail.py)."""
+        return int(self.words[3]) >= 0
+
 
 class Compiler:
     """Compiles the node graphs feeding one material's inputs into one program.
@@ -68,10 +74,13 @@ class Compiler:
     owner: "Material 'name'" for warnings; warn: callable(message); textures: the
     TextureTable Image Texture nodes are added to; uv_index: callable(UV map name ('' the
     active render one)) -> the scene's UV map index; source: _ShaderReader._source (follows
-    reroutes, muted nodes and groups)."""
+    reroutes, muted nodes and groups); alpha_planes: the surface_detail.AlphaPlanes that the
+    textures whose Alpha output a program reads get their alpha plane in (None: none, their
+    Alpha reads 1)."""
 
-    def __init__(self, owner, warn, textures, uv_index, source):
+    def __init__(self, owner, warn, textures, uv_index, source, alpha_planes=None):
         self.owner, self.warn, self.textures = owner, warn, textures
+        self.alpha_planes = alpha_planes
         self.uv_index, self.source = uv_index, source
         self.n_regs = 0
         self.known = {}       # register -> its constant value (folded or given)
@@ -212,14 +221,22 @@ class Compiler:
         except TypeError:
             return self.const(float(value))
 
-    def set_output(self, name, socket, groups):
-        """Compiles what feeds `socket` as the program's output `name` ('color', 'alpha' or
-        'normal'). Returns its constant value (a float or an RGB array) when it does not vary
-        over the surface, else None."""
-        letter = 'f' if name == 'alpha' else 'v'
+    def set_output(self, name, socket, groups, complement=False):
+        """Compiles what feeds `socket` as the program's output `name`: 'color', 'alpha',
+        'normal' (a Normal Map's Color) or 'height' (a Bump's Height, a float, repeated in the
+        normal output's three registers: what csrc/rsm.h's RSM_DETAIL_PROGRAM reads for a
+        Bump). complement: the output is 1 minus the value (a Transparent mix's factor when
+        the Transparent BSDF is its second shader). Returns its constant value (a float or an
+        RGB array) when it does not vary over the surface, else None."""
+        letter = 'f' if name in ('alpha', 'height') else 'v'
         val = self.convert(self.input(socket, groups), letter)
+        if complement:
+            val = self.emit('MATH', None, _OPS['MATH'][2].index('SUBTRACT'), 0, self.const(1.0),
+                            val, self.const(0.0))
         if self.is_const(val):
             return self.value_of(val)
+        if name == 'height':
+            name, letter, val = 'normal', 'v', self.emit('SPLAT', None, val)
         self.outputs[name] = val[1]
         self.read.update(range(val[1], val[1] + (1 if letter == 'f' else 3)))
         return None
@@ -282,12 +299,15 @@ def image_texture_label(owner, node, warn):
 
 
 def _image(c, node, output, groups):
-    if node.image is None:
-        return c.const((1.0, 0.0, 1.0))  # Cycles' missing-image magenta
+    if node.image is None:  # Cycles' missing image: magenta, opaque
+        return c.const(1.0) if output.name == 'Alpha' else c.const((1.0, 0.0, 1.0))
     label = image_texture_label(c.owner, node, c.warn)
     if output.name not in ('Color', 'Alpha'):
         raise Unsupported(f"output {output.name}")
     texture = c.textures.texture_id(node.image, node.extension, node.interpolation, label)
+    if output.name == 'Alpha' and c.alpha_planes is not None:
+        # The core reads the Alpha from the texture's alpha plane (1 without one).
+        c.alpha_planes.add(texture, node.image, c.owner, c.warn)
     color, alpha = c.emit('IMAGE', None, None, texture, c._in(node, 'Vector', groups, 'UV'))
     return color if output.name == 'Color' else alpha
 

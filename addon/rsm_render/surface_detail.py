@@ -3,10 +3,13 @@ its shading normal (a Normal Map or a Bump node on the Normal input of a Princip
 Glossy BSDF) and its alpha (the Principled BSDF's Alpha, a Mix Shader of a Transparent BSDF
 with another shader), and the per-vertex tangents that tangent-space normal maps read.
 
-Each value is read from an Image Texture linked straight into its socket (with the image's UV
-map, as the base colour's texture is read) or from the socket's constant; anything else is
-left out with a warning naming the node and the material. A material with neither gives no row
-(None): a scene without normal maps or alpha sends the core no new arrays.
+Each value is read from an Image Texture linked straight into its socket (with the active
+render UV map, as the base colour's texture is read), from the socket's constant, or, for a
+node chain the material program can evaluate (an Image Texture through a Mapping, a ColorRamp
+on a mask, a Math node on a height; shader_program.py), from the program's alpha or normal
+output (core.DETAIL_PROGRAM in the row); what the program cannot evaluate is left out with a
+warning naming the node and the material. A material with neither gives no row (None): a scene
+without normal maps or alpha sends the core no new arrays.
 """
 
 from typing import NamedTuple
@@ -87,7 +90,8 @@ class _Reader:
         self.warn = warn
         self.bsdfs = []            # (node, groups) of the BSDFs reached
         self.alpha = 1.0           # the constant alpha factors' product
-        self.alpha_texture = -1    # the texture row whose alpha multiplies it
+        self.alpha_texture = -1    # the texture row whose alpha multiplies it, or
+                                   # core.DETAIL_PROGRAM: the program's alpha output
         self.reads_uv = False
 
     def walk(self, socket, groups):
@@ -127,28 +131,58 @@ class _Reader:
             self.warn(f"{self.owner}: Transparent BSDF '{output.node.name}' is not white; RSM "
                       "lets all the light through, as a white one")
 
+    def _direct_texture(self, source, groups):
+        """Whether an Image Texture node is read by the direct path (an image, the active
+        render UV map as it is; else the material program reads it, where there is one)."""
+        return source.image is not None and (self.r.compiler is None
+                                             or self.r._plain_uv(source, groups))
+
+    def _compiled(self, node, name, groups, output, complement=False):
+        """Input `name` of `node` driven by a node chain, compiled as the program's output
+        `output` (shader_program.Compiler.set_output): (True, None) when it varies over the
+        surface, (False, its folded constant) when it does not, (False, None) when no chain
+        drives it or there is no program to compile into."""
+        compiler = self.r.compiler
+        output_socket, _ = self.r._source(node.inputs[name], groups)
+        if compiler is None or output_socket is None or \
+                output_socket.node.type in {'RGB', 'VALUE'}:
+            return False, None
+        value = compiler.set_output(output, node.inputs[name], groups, complement)
+        return value is None, value
+
     def _alpha_factor(self, node, name, groups, complement=False):
         """Multiplies the alpha by input `name` of `node`: an Image Texture's Alpha linked into
-        it, or its value."""
+        it, a node chain (the program's alpha output, or its folded constant), or its value.
+        The core multiplies the constant by one varying alpha: a second one reads its input's
+        own value."""
         output, _ = self.r._source(node.inputs[name], groups)
         source = None if output is None else output.node
-        if (source is not None and source.bl_idname == 'ShaderNodeTexImage'
-                and output.name == 'Alpha' and source.image is not None and not complement):
-            if self.alpha_texture >= 0:
-                self.warn(f"{self.owner}: more than one image texture feeds the alpha; RSM uses "
-                          f"the first, '{node.name}' reads its input's own value")
-            else:
-                row = self.r._image_texture(source, groups)
-                self.alpha_planes.add(row, source.image, self.owner, self.warn)
-                self.alpha_texture = row
-                self.reads_uv = True
-                return
-        value = self.r._value(node.inputs[name], groups, node, quiet=True)
-        if value is None:
-            self.warn(f"{self.owner}: input '{name}' of '{node.name}' is driven by "
-                      f"'{source.name}', which RSM does not evaluate for alpha; using the "
-                      "input's own value")
+        varies = source is not None and source.type not in {'RGB', 'VALUE'}
+        if varies and self.alpha_texture != -1:
+            self.warn(f"{self.owner}: more than one varying value feeds the alpha; RSM uses the "
+                      f"first, '{node.name}' reads its input's own value")
             value = node.inputs[name].default_value
+        elif (varies and source.bl_idname == 'ShaderNodeTexImage' and output.name == 'Alpha'
+              and not complement and self._direct_texture(source, groups)):
+            row = self.r._image_texture(source, groups)
+            self.alpha_planes.add(row, source.image, self.owner, self.warn)
+            self.alpha_texture = row
+            self.reads_uv = True
+            return
+        else:
+            varying, value = self._compiled(node, name, groups, 'alpha', complement)
+            if varying:
+                self.alpha_texture = core.DETAIL_PROGRAM
+                return
+            if value is not None and complement:
+                value = 1.0 - float(value)  # folded complemented: the factor itself
+            if value is None:
+                value = self.r._value(node.inputs[name], groups, node, quiet=True)
+            if value is None:
+                self.warn(f"{self.owner}: input '{name}' of '{node.name}' is driven by "
+                          f"'{source.name}', which RSM does not evaluate for alpha; using the "
+                          "input's own value")
+                value = node.inputs[name].default_value
         value = float(np.mean(value)) if isinstance(value, np.ndarray) else float(value)
         value = min(max(value if np.isfinite(value) else 1.0, 0.0), 1.0)
         self.alpha *= 1.0 - value if complement else value
@@ -179,12 +213,12 @@ class _Reader:
         return None
 
     def _texture_into(self, node, name, groups):
-        """The texture row of an Image Texture whose Color is linked into input `name`, or
-        None."""
+        """The texture row of an Image Texture whose Color is linked into input `name` (and
+        read by the direct path), or None."""
         output, _ = self.r._source(node.inputs[name], groups)
         source = None if output is None else output.node
         if (source is not None and source.bl_idname == 'ShaderNodeTexImage'
-                and output.name == 'Color' and source.image is not None):
+                and output.name == 'Color' and self._direct_texture(source, groups)):
             self.reads_uv = True
             return self.r._image_texture(source, groups)
         return None
@@ -199,7 +233,13 @@ class _Reader:
         texture = self._texture_into(node, 'Color', groups)
         color = (0.5, 0.5, 1.0)
         if texture is None:
-            color = tuple(min(max(float(c), 0.0), 1.0) for c in self.r._color(node, 'Color', groups))
+            varying, value = self._compiled(node, 'Color', groups, 'normal')
+            if varying:
+                texture = core.DETAIL_PROGRAM
+            else:
+                value = self.r._color(node, 'Color', groups) if value is None else value
+                value = np.broadcast_to(np.nan_to_num(np.asarray(value, np.float64), nan=0.5), 3)
+                color = tuple(min(max(float(c), 0.0), 1.0) for c in value)
         uv = node.uv_map if space == core.NORMAL_TANGENT else None
         return (space, -1 if texture is None else texture, strength, color,
                 _STRENGTH_SCALES_TANGENT, 1.0, uv, 0.0)
@@ -211,8 +251,12 @@ class _Reader:
                       "the bump perturbs the mesh's normal")
         texture = self._texture_into(node, 'Height', groups)
         if texture is None:
-            self.r._float(node, 'Height', groups)  # warns when it is driven by something else
-            return None  # a constant height has no slope
+            varying, value = self._compiled(node, 'Height', groups, 'height')
+            if not varying:
+                if value is None:  # warns when it is driven by something else
+                    self.r._float(node, 'Height', groups)
+                return None  # a constant height has no slope
+            texture = core.DETAIL_PROGRAM
         strength = self.r._float(node, 'Strength', groups)
         distance = self.r._float(node, 'Distance', groups)
         # Cycles' step over the view's pixels: the Filter Width where the node has one (4.x),
@@ -243,7 +287,7 @@ def read_detail(surface, shader_reader, alpha_planes, warn):
     reader.walk(surface, ())
     normal = reader.normal()
     alpha, alpha_texture = reader.alpha, reader.alpha_texture
-    if normal is None and alpha >= 1.0 and alpha_texture < 0:
+    if normal is None and alpha >= 1.0 and alpha_texture == -1:
         return None
     if alpha <= 0.0:
         alpha_texture = -1
