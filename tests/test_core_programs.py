@@ -301,6 +301,47 @@ def test_checker_and_gradient_on_generated(plain):
     np.testing.assert_allclose(albedo(plane(a.words(color=out))), expected, atol=3e-5)
 
 
+def test_image_alpha_reads_the_alpha_plane(plain):
+    """The Image Texture's Alpha is the texture's alpha plane (tex_alpha), sampled as its colour
+    is: a program whose colour is the Alpha gives the very albedo of one whose colour is a
+    texture holding those values as RGB; a texture without a plane reads opaque (1)."""
+    alpha = np.random.default_rng(6).uniform(0.0, 1.0, TEXTURE.shape[:2]).astype(np.float32)
+
+    def colour_of(texture, output):
+        asm = Asm()
+        color, a = asm.op("IMAGE", None, None, texture, asm.op("UV", None, 0))
+        return asm.words(color=asm.op("SPLAT", None, a) if output == "alpha" else color)
+
+    def scene(words, with_plane=True):
+        """plane() with the program, texture 1 holding the alpha as RGB, and texture 0's alpha
+        plane (with_plane)."""
+        sc = plane(words)
+        h, w = TEXTURE.shape[:2]
+        sc["textures"] = np.stack([sc["textures"][0], core.texture_row(h * w, w, h)])
+        sc["tex_pixels"] = np.concatenate([TEXTURE.reshape(-1, 3),
+                                           np.repeat(alpha.reshape(-1, 1), 3, axis=1)])
+        if with_plane:
+            sc["tex_alpha_offset"] = np.array([0, -1], np.int32)
+            sc["tex_alpha"] = alpha.reshape(-1)
+        return sc
+    from_alpha = albedo(scene(colour_of(0, "alpha")))
+    from_rgb = albedo(scene(colour_of(1, "color")))
+    assert np.array_equal(from_alpha, from_rgb)
+    assert from_alpha.std() > 0.1
+    opaque = albedo(scene(colour_of(0, "alpha"), with_plane=False))
+    assert np.array_equal(opaque, np.ones_like(from_alpha))
+
+
+def test_program_without_a_colour_leaves_the_albedo(plain):
+    """A program that computes only an alpha (or a normal colour) leaves the material's albedo
+    as it is: the plain texture's, the fast path's pixels."""
+    asm = Asm()
+    _, a = asm.op("IMAGE", None, None, 0, asm.op("UV", None, 0))
+    sc = plane(asm.words(alpha=a))
+    sc["mat_texture"] = [0]
+    assert np.array_equal(albedo(sc), plain)
+
+
 def test_same_pixels_for_any_thread_count():
     a = Asm()
     hue, sat, val, fac = a.const(0.2), a.const(1.2), a.const(1.0), a.const(1.0)

@@ -8,6 +8,8 @@ import pytest
 
 from rsm_render import core
 import core_scenes as cs
+import figure_table
+from test_core_programs import Asm
 
 ALBEDO = 0.8
 SUN = 3.0
@@ -345,4 +347,152 @@ def test_refuses_missing_tangents_and_bad_alpha_planes():
     sc = _card_scene(alpha=1.0, alpha_texture=np.ones((4, 4)))
     sc["tangents"] = np.zeros((3, 4), np.float32)
     with pytest.raises(ValueError, match="tangents has 3 rows"):
+        core.render(sc, SETTINGS)
+
+
+# ------------------------------------------------------------------ the program's outputs
+
+def _with_program(sc, material, words, n_materials):
+    """Gives material `material` of sc the program `words` (the others none), reading the
+    scene's UVs as its UV map 0."""
+    offsets = np.full(n_materials, -1, np.int32)
+    offsets[material] = 0
+    sc["mat_program"] = offsets
+    sc["program"] = words
+    sc["prog_uvs"] = np.asarray(sc["uvs"], np.float32)[None]
+    return sc
+
+
+def _image_program(output, vector=None, height=False):
+    """UV -> (vector(asm, uv)) -> IMAGE of texture 0, its Alpha ('alpha') or its Color
+    ('normal'; the luminance repeated, as the add-on compiles a Bump's Height, where height)
+    as the program's output."""
+    asm = Asm()
+    uv = asm.op("UV", None, 0)
+    color, alpha = asm.op("IMAGE", None, None, 0, uv if vector is None else vector(asm, uv))
+    if output == "alpha":
+        return asm.words(alpha=alpha)
+    if height:
+        color = asm.op("SPLAT", None, asm.op("LUMA", None, color))
+    return asm.words(normal=color)
+
+
+def test_program_alpha_is_the_direct_alpha_texture():
+    """A card whose alpha is the program's (UV -> Image Texture's Alpha, its alpha plane)
+    renders the very pixels of the same card with the texture as its alpha texture: camera,
+    shadows, RSM and bounce alike."""
+    checker = (np.add.outer(np.arange(4), np.arange(4)) % 2).astype(np.float32) * 0.7 + 0.1
+    settings = {"width": 64, "height": 64, "indirect": 1, "bounces": 1, "aa_samples": 4}
+    direct = _card_scene(alpha=0.9, alpha_texture=checker)
+    program = _with_program(_card_scene(alpha=0.9, alpha_texture=checker), 1,
+                            _image_program("alpha"), 2)
+    program["mat_detail"][1, core.DETAIL_COLUMNS.index("alpha_texture")] = core.DETAIL_PROGRAM
+    a, b = core.render(direct, settings), core.render(program, settings)
+    for name in PLANES:
+        assert np.array_equal(a[name], b[name]), name
+
+
+def test_program_alpha_through_a_mapping_tiles_the_mask():
+    """A 2 x 2 alpha checker read through a Mapping that scales the UVs by 3 casts the very
+    shadow of the 6 x 6 checker read straight (3 u x 2 and 6 u fall in the same cells here);
+    read without the Mapping, it casts another."""
+    def cells(n):
+        return (np.add.outer(np.arange(n), np.arange(n)) % 2).astype(np.float32)
+    settings = {"width": 128, "height": 128, "indirect": 0}
+
+    def scale(asm, uv):
+        zero, three = asm.const(0.0, 0.0, 0.0), asm.const(3.0, 3.0, 1.0)
+        return asm.op("MAPPING", None, "POINT", uv, zero, zero, three)
+
+    def tiled(vector):
+        sc = _with_program(_card_scene(alpha=1.0, alpha_texture=cells(2),
+                                       camera_sees_card=False), 1,
+                           _image_program("alpha", vector), 2)
+        sc["mat_detail"][1, core.DETAIL_COLUMNS.index("alpha_texture")] = core.DETAIL_PROGRAM
+        return core.render(sc, settings)
+    direct = core.render(_card_scene(alpha=1.0, alpha_texture=cells(6),
+                                     camera_sees_card=False), settings)
+    mapped, unmapped = tiled(scale), tiled(None)
+    for name in PLANES:
+        assert np.array_equal(direct[name], mapped[name]), name
+    assert not np.array_equal(direct["direct"], unmapped["direct"])
+    mask = _under_card(direct, _card_scene(), half=0.99)
+    lit = mapped["direct"][mask].mean(axis=-1)
+    assert 0.3 < (lit < 0.5 * lit.max()).mean() < 0.7  # the checker's shadow is there
+
+
+def test_program_normal_map_is_the_direct_texture():
+    """A tangent-space Normal Map whose colour is the program's (UV -> Image Texture) renders
+    the very pixels of the texture read straight."""
+    rng = np.random.default_rng(3)
+    sc = _plane_scene(25.0)
+    sc["tangents"] = np.tile(np.float32([1, 0, 0, 1]), (len(sc["positions"]), 1))
+    n = rng.normal(size=(8 * 8, 3)) * (0.4, 0.4, 0.0) + (0, 0, 1)
+    sc["textures"] = core.texture_row(0, 8, 8)[None]
+    sc["tex_pixels"] = ((n / np.linalg.norm(n, axis=-1, keepdims=True) + 1) / 2).astype(np.float32)
+    sc["mat_detail"] = core.detail_row(core.NORMAL_TANGENT, normal_texture=0,
+                                       terminator=core.TERMINATOR_4X)[None]
+    direct = core.render(sc, SETTINGS)
+    sc = _with_program(sc, 0, _image_program("normal"), 1)
+    sc["mat_detail"][0, core.DETAIL_COLUMNS.index("normal_texture")] = core.DETAIL_PROGRAM
+    program = core.render(sc, SETTINGS)
+    for name in ("combined", "normal", "direct"):
+        assert np.array_equal(direct[name], program[name]), name
+    assert np.abs(direct["normal"][..., 0]).max() > 0.1  # the map does tilt the normal
+
+
+def _bump_pair(height, step, distance=8.0):
+    """The renders of a plane whose Bump reads `height` ((64, 64)) as a texture straight and
+    as the program's height (the texture's luminance, repeated)."""
+    sc = _plane_scene(20.0)
+    _height_texture(sc, height)
+    sc["mat_detail"] = core.detail_row(core.NORMAL_BUMP, normal_texture=0,
+                                       bump_distance=distance, bump_step=step)[None]
+    direct = core.render(sc, SETTINGS)
+    sc = _with_program(sc, 0, _image_program("normal", height=True), 1)
+    sc["mat_detail"][0, core.DETAIL_COLUMNS.index("normal_texture")] = core.DETAIL_PROGRAM
+    return direct, core.render(sc, SETTINGS)
+
+
+@pytest.mark.parametrize("step", [0.0, 0.1, 1.0])
+def test_program_bump_of_a_ramp_tilts_the_normal(step):
+    """A Bump whose height is the program's, over the view's pixel (a tenth, a whole one) or,
+    without it (step 0), over offsets along the triangle's edges: the ramp's slope, as the
+    height texture read straight gives (test_bump_of_a_ramp_tilts_the_normal)."""
+    u = (np.arange(64) + 0.5) / 64
+    direct, program = _bump_pair(np.tile(u, (64, 1)) * 0.9, step)
+    slope = 0.9 * 8.0 / 20.0
+    want = np.array([-slope, 0.0, 1.0]) / np.hypot(slope, 1.0)
+    np.testing.assert_allclose(program["normal"][16, 16], want, atol=2e-3)
+    np.testing.assert_allclose(program["normal"][16, 16], direct["normal"][16, 16], atol=2e-3)
+
+
+@pytest.mark.parametrize("step", [0.1, 1.0])
+def test_program_bump_is_the_direct_bump(step):
+    """Over the view's pixel, the program's height and the texture read straight are taken at
+    the same offsets (the program's by barycentric weights, the texture's by UV gradients): the
+    same normals and light over a noisy height, but for the offsets' rounding."""
+    height = np.random.default_rng(4).random((64, 64)) * 0.05
+    direct, program = _bump_pair(height, step)
+    assert np.abs(direct["normal"][..., 0]).max() > 0.05  # the noise does tilt the normal
+    case = f"core/program_bump/{step:g}"
+    failures = [figure_table.check(case, metric, "core", np.abs(program[plane] - direct[plane]).max())
+                for metric, plane in (("max_normal_diff", "normal"),
+                                      ("max_combined_diff", "combined"))]
+    assert not any(failures), failures
+
+
+def test_refuses_program_columns_without_the_program_output():
+    sc = _card_scene(alpha=1.0)
+    sc["mat_detail"][1, core.DETAIL_COLUMNS.index("alpha_texture")] = core.DETAIL_PROGRAM
+    with pytest.raises(ValueError, match=r"mat_detail\[1\].alpha_texture = -2 .* no program"):
+        core.render(sc, SETTINGS)
+    sc = _with_program(_card_scene(alpha=1.0, alpha_texture=np.ones((2, 2))), 1,
+                       _image_program("alpha"), 2)
+    sc["mat_detail"][1, core.DETAIL_COLUMNS.index("normal_space")] = core.NORMAL_WORLD
+    sc["mat_detail"][1, core.DETAIL_COLUMNS.index("normal_texture")] = core.DETAIL_PROGRAM
+    with pytest.raises(ValueError, match=r"normal_texture = -2 .* its normal output"):
+        core.render(sc, SETTINGS)
+    sc["mat_detail"][1, core.DETAIL_COLUMNS.index("normal_texture")] = -3
+    with pytest.raises(ValueError, match=r"normal_texture = -3 is not -1, -2"):
         core.render(sc, SETTINGS)
