@@ -126,7 +126,7 @@ static float height_at(const rsm_scene *sc, int t, float u, float v)
 /* Cycles' Bump of the heights h_c at the point and h_x, h_y at its offsets dx, dy:
    N' = normalize(|det| N - distance sign(det) surfgrad) with Rx = dy x N, Ry = N x dx,
    det = dx . Rx, surfgrad = (h_x - h_c) Rx + (h_y - h_c) Ry. */
-static v3 bump_of_heights(v3 dx, v3 dy, float hc, float hx, float hy, float distance, v3 n)
+static inline v3 bump_of_heights(v3 dx, v3 dy, float hc, float hx, float hy, float distance, v3 n)
 {
     const v3 rx = v3_cross(dy, n), ry = v3_cross(n, dx);
     const float det = v3_dot(dx, rx);
@@ -148,72 +148,87 @@ static v3 bump_in_pixels(const rsm_scene *sc, int t, float u, float v, v3 grad_u
     return bump_of_heights(dx, dy, hc, hx, hy, distance, n);
 }
 
-/* The Bump of the material program's height (its normal output's first component) at the
-   point and at its offsets dx, dy, the program run at each (their barycentric weights by the
-   weights' gradients r1, r2 over the triangle's plane; outside the triangle they extrapolate
-   its per-vertex inputs linearly, as Cycles' differentials do). */
-static v3 bump_of_program(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 r1, v3 r2,
-                          v3 dx, v3 dy, float distance, v3 n)
+/* The triangle's edges e1, e2 from its first vertex and the gradients r1, r2 of the
+   barycentric weights b1, b2 over its plane (a value's gradient g in the plane with
+   g . e1 = d1, g . e2 = d2 is d1 r1 + d2 r2: r1 = (e2 x nc) / |nc|^2, r2 = (nc x e1) / |nc|^2,
+   nc = e1 x e2). 0 for a degenerate triangle. */
+static inline int triangle_frame(const rsm_scene *sc, const uint32_t *vi, v3 *e1, v3 *e2, v3 *r1,
+                                 v3 *r2)
 {
-    const float hc = program_at(sc, tri, b1, b2).normal_color.x;
-    const float hx = program_at(sc, tri, b1 + v3_dot(r1, dx), b2 + v3_dot(r2, dx)).normal_color.x;
-    const float hy = program_at(sc, tri, b1 + v3_dot(r1, dy), b2 + v3_dot(r2, dy)).normal_color.x;
-    return bump_of_heights(dx, dy, hc, hx, hy, distance, n);
+    const v3 p0 = v3_load(sc->positions + 3 * (size_t)vi[0]);
+    *e1 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[1]), p0);
+    *e2 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[2]), p0);
+    const v3 nc = v3_cross(*e1, *e2);
+    const float a2 = v3_len2(nc);
+    if (!(a2 > 1e-30f) || !isfinite(a2)) return 0;
+    *r1 = v3_mul(v3_cross(*e2, nc), 1.0f / a2);
+    *r2 = v3_mul(v3_cross(nc, *e1), 1.0f / a2);
+    return 1;
+}
+
+/* The Bump's Strength: its normal N blended with the surface's n. */
+static inline v3 bump_strength(const float *d, v3 N, v3 n)
+{
+    const float strength = fmaxf(d[RSM_D_normal_strength], 0.0f);
+    if (strength != 1.0f) N = unit_or(v3_add(v3_mul(N, strength), v3_mul(n, 1.0f - strength)), n);
+    return N;
+}
+
+/* The normal a Bump node of a height texture gives (unit, or n where it cannot). */
+static v3 bump(const rsm_scene *sc, const float *d, const uint32_t *vi, float b1, float b2, v3 n,
+               const v3 *dp)
+{
+    const int t = (int)d[RSM_D_normal_texture];
+    if (t < 0) return n;
+    const int32_t *tex = sc->textures + (size_t)RSM_TEXTURE_STRIDE * (size_t)t;
+    v3 e1, e2, r1, r2;
+    if (!triangle_frame(sc, vi, &e1, &e2, &r1, &r2)) return n;
+    const float *uv0 = sc->uvs + 2 * (size_t)vi[0], *uv1 = sc->uvs + 2 * (size_t)vi[1];
+    const float *uv2 = sc->uvs + 2 * (size_t)vi[2];
+    const v3 grad_u = v3_add(v3_mul(r1, uv1[0] - uv0[0]), v3_mul(r2, uv2[0] - uv0[0]));
+    const v3 grad_v = v3_add(v3_mul(r1, uv1[1] - uv0[1]), v3_mul(r2, uv2[1] - uv0[1]));
+    float u, v;
+    uv_at(sc, vi, b1, b2, &u, &v);
+    v3 N;
+    if (dp && d[RSM_D_bump_step] > 0.0f) {
+        N = bump_in_pixels(sc, t, u, v, grad_u, grad_v, dp, d[RSM_D_bump_step],
+                           d[RSM_D_bump_distance], n);
+    } else {
+        const float du = 1.0f / (float)tex[RSM_T_width], dv = 1.0f / (float)tex[RSM_T_height];
+        const float dh_du = (height_at(sc, t, u + du, v) - height_at(sc, t, u - du, v)) / (2.0f * du);
+        const float dh_dv = (height_at(sc, t, u, v + dv) - height_at(sc, t, u, v - dv)) / (2.0f * dv);
+        v3 grad = v3_add(v3_mul(grad_u, dh_du), v3_mul(grad_v, dh_dv));
+        /* The gradient along the shading normal's own tangent plane (a smooth mesh's normal is
+           not the face's). */
+        grad = v3_sub(grad, v3_mul(n, v3_dot(grad, n)));
+        N = unit_or(v3_sub(n, v3_mul(grad, d[RSM_D_bump_distance])), n);
+    }
+    return bump_strength(d, N, n);
 }
 
 /* Offsets along the triangle's edges, a thousandth of each, that a program's Bump takes its
    differences over where the view's pixel is not known. */
 #define RSM_PROGRAM_BUMP_EDGE 1e-3f
 
-/* The normal a Bump node gives (unit, or n where it cannot). */
-
-static v3 bump(const rsm_scene *sc, const float *d, int32_t tri, const uint32_t *vi, float b1,
-               float b2, v3 n, const v3 *dp)
+/* The normal a Bump node of the material program's height (its normal output's first
+   component) gives: the program run at the point and at its offsets over the view's pixel
+   (their barycentric weights by the weights' gradients; outside the triangle they extrapolate
+   its per-vertex inputs linearly, as Cycles' differentials do). Out of line, as program_at. */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static v3 bump_of_program(const rsm_scene *sc, const float *d, int32_t tri, const uint32_t *vi,
+                          float b1, float b2, v3 n, const v3 *dp)
 {
-    const int t = (int)d[RSM_D_normal_texture];
-    if (t < 0 && t != RSM_DETAIL_PROGRAM) return n;
-    /* The gradients of u and v in the triangle's plane: g . e1 = du1, g . e2 = du2, g in the
-       plane, g = (du1 (e2 x nc) + du2 (nc x e1)) / |nc|^2 with nc = e1 x e2. */
-    const v3 p0 = v3_load(sc->positions + 3 * (size_t)vi[0]);
-    const v3 e1 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[1]), p0);
-    const v3 e2 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[2]), p0);
-    const v3 nc = v3_cross(e1, e2);
-    const float a2 = v3_len2(nc);
-    if (!(a2 > 1e-30f) || !isfinite(a2)) return n;
-    const v3 r1 = v3_mul(v3_cross(e2, nc), 1.0f / a2), r2 = v3_mul(v3_cross(nc, e1), 1.0f / a2);
-    v3 N;
-    if (t == RSM_DETAIL_PROGRAM) {
-        const int pixels = dp && d[RSM_D_bump_step] > 0.0f;
-        const v3 dx = pixels ? v3_mul(dp[0], d[RSM_D_bump_step]) : v3_mul(e1, RSM_PROGRAM_BUMP_EDGE);
-        const v3 dy = pixels ? v3_mul(dp[1], d[RSM_D_bump_step]) : v3_mul(e2, RSM_PROGRAM_BUMP_EDGE);
-        N = bump_of_program(sc, tri, b1, b2, r1, r2, dx, dy, d[RSM_D_bump_distance], n);
-    } else {
-        const float *uv0 = sc->uvs + 2 * (size_t)vi[0], *uv1 = sc->uvs + 2 * (size_t)vi[1];
-        const float *uv2 = sc->uvs + 2 * (size_t)vi[2];
-        const v3 grad_u = v3_add(v3_mul(r1, uv1[0] - uv0[0]), v3_mul(r2, uv2[0] - uv0[0]));
-        const v3 grad_v = v3_add(v3_mul(r1, uv1[1] - uv0[1]), v3_mul(r2, uv2[1] - uv0[1]));
-        float u, v;
-        uv_at(sc, vi, b1, b2, &u, &v);
-        if (dp && d[RSM_D_bump_step] > 0.0f) {
-            N = bump_in_pixels(sc, t, u, v, grad_u, grad_v, dp, d[RSM_D_bump_step],
-                               d[RSM_D_bump_distance], n);
-        } else {
-            const int32_t *tex = sc->textures + (size_t)RSM_TEXTURE_STRIDE * (size_t)t;
-            const float du = 1.0f / (float)tex[RSM_T_width], dv = 1.0f / (float)tex[RSM_T_height];
-            const float dh_du =
-                (height_at(sc, t, u + du, v) - height_at(sc, t, u - du, v)) / (2.0f * du);
-            const float dh_dv =
-                (height_at(sc, t, u, v + dv) - height_at(sc, t, u, v - dv)) / (2.0f * dv);
-            v3 grad = v3_add(v3_mul(grad_u, dh_du), v3_mul(grad_v, dh_dv));
-            /* The gradient along the shading normal's own tangent plane (a smooth mesh's
-               normal is not the face's). */
-            grad = v3_sub(grad, v3_mul(n, v3_dot(grad, n)));
-            N = unit_or(v3_sub(n, v3_mul(grad, d[RSM_D_bump_distance])), n);
-        }
-    }
-    const float strength = fmaxf(d[RSM_D_normal_strength], 0.0f);
-    if (strength != 1.0f) N = unit_or(v3_add(v3_mul(N, strength), v3_mul(n, 1.0f - strength)), n);
-    return N;
+    v3 e1, e2, r1, r2;
+    if (!triangle_frame(sc, vi, &e1, &e2, &r1, &r2)) return n;
+    const int pixels = dp && d[RSM_D_bump_step] > 0.0f;
+    const v3 dx = pixels ? v3_mul(dp[0], d[RSM_D_bump_step]) : v3_mul(e1, RSM_PROGRAM_BUMP_EDGE);
+    const v3 dy = pixels ? v3_mul(dp[1], d[RSM_D_bump_step]) : v3_mul(e2, RSM_PROGRAM_BUMP_EDGE);
+    const float hc = program_at(sc, tri, b1, b2).normal_color.x;
+    const float hx = program_at(sc, tri, b1 + v3_dot(r1, dx), b2 + v3_dot(r2, dx)).normal_color.x;
+    const float hy = program_at(sc, tri, b1 + v3_dot(r1, dy), b2 + v3_dot(r2, dy)).normal_color.x;
+    return bump_strength(d, bump_of_heights(dx, dy, hc, hx, hy, d[RSM_D_bump_distance], n), n);
 }
 
 v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 n,
@@ -224,8 +239,9 @@ v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v
     const int space = (int)d[RSM_D_normal_space];
     if (space == RSM_NORMAL_NONE) return n;
     const uint32_t *vi = sc->triangles + 3 * (size_t)tri;
-    return space == RSM_NORMAL_BUMP ? bump(sc, d, tri, vi, b1, b2, n, dp)
-                                    : normal_map(sc, d, tri, vi, b1, b2, n);
+    if (space != RSM_NORMAL_BUMP) return normal_map(sc, d, tri, vi, b1, b2, n);
+    return d[RSM_D_normal_texture] == (float)RSM_DETAIL_PROGRAM ? bump_of_program(sc, d, tri, vi, b1, b2, n, dp)
+                                                                : bump(sc, d, vi, b1, b2, n, dp);
 }
 
 v3 rsm_valid_reflection(v3 ng, v3 I, v3 n)
@@ -308,18 +324,27 @@ v3 rsm_surface_detail(const rsm_scene *sc, int32_t tri, float b1, float b2, v3 t
     return p;
 }
 
+/* The alpha constant times the program's alpha, in [0, 1]; out of line (a tail call), so that
+   the texture path of rsm_alpha_at stays as it was. */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static float program_alpha(const rsm_scene *sc, int32_t tri, float b1, float b2, float alpha)
+{
+    return clampf(alpha * program_at(sc, tri, b1, b2).alpha, 0.0f, 1.0f);
+}
+
 float rsm_alpha_at(const rsm_scene *sc, int32_t tri, float b1, float b2)
 {
     const float *d = rsm_detail_row(sc, (size_t)sc->tri_material[tri]);
     if (!d) return 1.0f;
     float alpha = d[RSM_D_alpha];
     const int t = (int)d[RSM_D_alpha_texture];
-    if (t >= 0 && alpha > 0.0f) {
+    if (t != -1 && alpha > 0.0f) { /* a texture's, or the program's (RSM_DETAIL_PROGRAM) */
+        if (t < 0) return program_alpha(sc, tri, b1, b2, alpha);
         float u, v;
         uv_at(sc, sc->triangles + 3 * (size_t)tri, b1, b2, &u, &v);
         alpha *= rsm_texture_alpha(sc, t, u, v);
-    } else if (t == RSM_DETAIL_PROGRAM && alpha > 0.0f) {
-        alpha *= program_at(sc, tri, b1, b2).alpha;
     }
     return clampf(alpha, 0.0f, 1.0f);
 }

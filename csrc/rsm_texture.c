@@ -96,20 +96,6 @@ int rsm_texture_taps_at(const int32_t *tex, float u, float v, rsm_texture_taps *
     return 1;
 }
 
-float rsm_texture_alpha(const rsm_scene *sc, int t, float u, float v)
-{
-    const int32_t *tex = sc->textures + (size_t)RSM_TEXTURE_STRIDE * (size_t)t;
-    rsm_texture_taps taps;
-    if (!rsm_texture_taps_at(tex, u, v, &taps)) return 0.0f;
-    const float *plane = sc->tex_alpha + (size_t)sc->tex_alpha_offset[t];
-    float a[4];
-    for (int k = 0; k < (taps.closest ? 1 : 4); k++)
-        a[k] = taps.index[k] < 0 ? 0.0f : plane[taps.index[k]];
-    if (taps.closest) return a[0];
-    const float fx = taps.fx, fy = taps.fy;
-    return (a[0] * (1.0f - fx) + a[1] * fx) * (1.0f - fy) + (a[2] * (1.0f - fx) + a[3] * fx) * fy;
-}
-
 /* Tap k's texel of a lookup into the texels at `px` (black for -1). */
 static inline v3 tap_rgb(const float *px, const rsm_texture_taps *t, int k)
 {

@@ -27,8 +27,21 @@ typedef struct rsm_texture_taps {
 int rsm_texture_taps_at(const int32_t *tex, float u, float v, rsm_texture_taps *taps);
 
 /* The alpha plane of texture t (it must have one: tex_alpha_offset[t] >= 0) at (u, v), sampled
-   as rsm_texture_sample samples its colour (never sRGB-decoded). */
-float rsm_texture_alpha(const rsm_scene *scene, int t, float u, float v);
+   as rsm_texture_sample samples its colour (never sRGB-decoded). Inline: the alpha test's
+   inner loop. */
+static inline float rsm_texture_alpha(const rsm_scene *sc, int t, float u, float v)
+{
+    const int32_t *tex = sc->textures + (size_t)RSM_TEXTURE_STRIDE * (size_t)t;
+    rsm_texture_taps taps;
+    if (!rsm_texture_taps_at(tex, u, v, &taps)) return 0.0f;
+    const float *plane = sc->tex_alpha + (size_t)sc->tex_alpha_offset[t];
+    float a[4];
+    for (int k = 0; k < (taps.closest ? 1 : 4); k++)
+        a[k] = taps.index[k] < 0 ? 0.0f : plane[taps.index[k]];
+    if (taps.closest) return a[0];
+    const float fx = taps.fx, fy = taps.fy;
+    return (a[0] * (1.0f - fx) + a[1] * fx) * (1.0f - fy) + (a[2] * (1.0f - fx) + a[3] * fx) * fy;
+}
 
 /* Diffuse albedo of triangle `tri` at barycentric weights (b1, b2) of its 2nd and 3rd vertex. */
 v3 rsm_albedo_at(const rsm_scene *scene, int32_t tri, float b1, float b2);
