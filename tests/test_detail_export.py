@@ -45,6 +45,21 @@ HELPERS = bh.ADDON_SCRIPT_HEAD + textwrap.dedent('''
         ob.data.materials.append(mat)
         return ob
 
+    def masked(name, image_name, alpha, transparent_first):
+        """A material: a Mix Shader of a Transparent BSDF (first or second) and the Principled
+        BSDF, its factor an image's Alpha."""
+        mat, nodes, links, bsdf = material(name)
+        tex = nodes.new("ShaderNodeTexImage")
+        tex.image = image(image_name, alpha)
+        clear = nodes.new("ShaderNodeBsdfTransparent")
+        mix = nodes.new("ShaderNodeMixShader")
+        links.new(tex.outputs["Alpha"], mix.inputs["Fac"])
+        shaders = (clear, bsdf) if transparent_first else (bsdf, clear)
+        links.new(shaders[0].outputs[0], mix.inputs[1])
+        links.new(shaders[1].outputs[0], mix.inputs[2])
+        links.new(mix.outputs[0], nodes["Material Output"].inputs["Surface"])
+        return mat
+
     def export_now():
         warnings.clear()
         dg = bpy.context.evaluated_depsgraph_get()
@@ -75,16 +90,7 @@ SCRIPT = HELPERS + textwrap.dedent('''
     plane("Mapped", nm, (3, 0, 0))
     plane("Mirrored", nm, (6, 0, 0), scale=(-1, 1, 1))
 
-    leaf, nodes, links, bsdf = material("Leaf")
-    tex = nodes.new("ShaderNodeTexImage")
-    tex.image = image("mask", 0.25)
-    clear = nodes.new("ShaderNodeBsdfTransparent")
-    mix = nodes.new("ShaderNodeMixShader")
-    links.new(tex.outputs["Alpha"], mix.inputs["Fac"])
-    links.new(clear.outputs[0], mix.inputs[1])
-    links.new(bsdf.outputs[0], mix.inputs[2])
-    links.new(mix.outputs[0], nodes["Material Output"].inputs["Surface"])
-    plane("Leaf", leaf, (0, 3, 0))
+    plane("Leaf", masked("Leaf", "mask", 0.25, transparent_first=True), (0, 3, 0))
 
     half, nodes, links, bsdf = material("Half")
     bsdf.inputs["Alpha"].default_value = 0.5
@@ -187,77 +193,61 @@ PROGRAM_SCRIPT = HELPERS + textwrap.dedent('''
         links.new(chain(nodes, links), bsdf.inputs["Alpha"])
         return plane(name, mat, location)
 
-    def tiled_mask(nodes, links):
+    def texture(nodes, links, image_name, alpha, scale=None):
+        """An Image Texture node of a 4 x 4 image of that alpha, its UVs scaled by a Mapping
+        (scale: x and y) or read plain."""
         tex = nodes.new("ShaderNodeTexImage")
-        tex.image = image("tiled mask", 0.25)
-        coords = nodes.new("ShaderNodeTexCoord")
-        mapping = nodes.new("ShaderNodeMapping")
-        mapping.inputs["Scale"].default_value = (3.0, 3.0, 1.0)
-        links.new(coords.outputs["UV"], mapping.inputs["Vector"])
-        links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
-        return tex.outputs["Alpha"]
+        tex.image = image(image_name, alpha)
+        if scale is not None:
+            coords = nodes.new("ShaderNodeTexCoord")
+            mapping = nodes.new("ShaderNodeMapping")
+            mapping.inputs["Scale"].default_value = (scale, scale, 1.0)
+            links.new(coords.outputs["UV"], mapping.inputs["Vector"])
+            links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
+        return tex
+
+    def tiled_mask(nodes, links):
+        return texture(nodes, links, "tiled mask", 0.25, scale=3.0).outputs["Alpha"]
 
     def ramped_mask(nodes, links):
-        tex = nodes.new("ShaderNodeTexImage")
-        tex.image = image("ramp mask", 1.0)
         ramp = nodes.new("ShaderNodeValToRGB")
-        links.new(tex.outputs["Color"], ramp.inputs["Fac"])
+        links.new(texture(nodes, links, "ramp mask", 1.0).outputs["Color"], ramp.inputs["Fac"])
         return ramp.outputs["Color"]
 
     def straight_mask(nodes, links):
-        tex = nodes.new("ShaderNodeTexImage")
-        tex.image = image("straight mask", 0.75)
-        return tex.outputs["Alpha"]
+        return texture(nodes, links, "straight mask", 0.75).outputs["Alpha"]
 
     objects = {"Tiled": principled_alpha("Tiled", (0, 0, 0), tiled_mask),
                "Ramped": principled_alpha("Ramped", (3, 0, 0), ramped_mask),
                "Straight": principled_alpha("Straight", (6, 0, 0), straight_mask)}
 
     # The Transparent BSDF second: the surface's alpha is 1 - the factor.
-    flipped, nodes, links, bsdf = material("Flipped")
-    tex = nodes.new("ShaderNodeTexImage")
-    tex.image = image("flipped mask", 0.25)
-    clear = nodes.new("ShaderNodeBsdfTransparent")
-    mix = nodes.new("ShaderNodeMixShader")
-    links.new(tex.outputs["Alpha"], mix.inputs["Fac"])
-    links.new(bsdf.outputs[0], mix.inputs[1])
-    links.new(clear.outputs[0], mix.inputs[2])
-    links.new(mix.outputs[0], nodes["Material Output"].inputs["Surface"])
-    objects["Flipped"] = plane("Flipped", flipped, (0, 3, 0))
+    objects["Flipped"] = plane("Flipped", masked("Flipped", "flipped mask", 0.25,
+                                                 transparent_first=False), (0, 3, 0))
 
     mapped, nodes, links, bsdf = material("MappedNormal")
-    tex = nodes.new("ShaderNodeTexImage")
-    tex.image = image("tiled normal", 1.0)
-    mapping = nodes.new("ShaderNodeMapping")
-    mapping.inputs["Scale"].default_value = (2.0, 2.0, 1.0)
-    coords = nodes.new("ShaderNodeTexCoord")
-    links.new(coords.outputs["UV"], mapping.inputs["Vector"])
-    links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
     nmap = nodes.new("ShaderNodeNormalMap")
-    links.new(tex.outputs["Color"], nmap.inputs["Color"])
+    links.new(texture(nodes, links, "tiled normal", 1.0, scale=2.0).outputs["Color"],
+              nmap.inputs["Color"])
     links.new(nmap.outputs["Normal"], bsdf.inputs["Normal"])
     objects["MappedNormal"] = plane("MappedNormal", mapped, (3, 3, 0))
 
     mathbump, nodes, links, bsdf = material("MathBump")
-    tex = nodes.new("ShaderNodeTexImage")
-    tex.image = image("height", 1.0)
     times = nodes.new("ShaderNodeMath")
     times.operation = "MULTIPLY"
     times.inputs[1].default_value = 2.0
     bump = nodes.new("ShaderNodeBump")
-    links.new(tex.outputs["Color"], times.inputs[0])
+    links.new(texture(nodes, links, "height", 1.0).outputs["Color"], times.inputs[0])
     links.new(times.outputs[0], bump.inputs["Height"])
     links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
     objects["MathBump"] = plane("MathBump", mathbump, (6, 3, 0))
 
     # A colour program that reads an Image Texture's Alpha (no surface alpha).
     mixed, nodes, links, bsdf = material("AlphaMix")
-    tex = nodes.new("ShaderNodeTexImage")
-    tex.image = image("colour mask", 0.5)
     mix = nodes.new("ShaderNodeMixRGB")
     mix.inputs["Color1"].default_value = (1, 0, 0, 1)
     mix.inputs["Color2"].default_value = (0, 0, 1, 1)
-    links.new(tex.outputs["Alpha"], mix.inputs["Fac"])
+    links.new(texture(nodes, links, "colour mask", 0.5).outputs["Alpha"], mix.inputs["Fac"])
     links.new(mix.outputs["Color"], bsdf.inputs["Base Color"])
     objects["AlphaMix"] = plane("AlphaMix", mixed, (0, 6, 0))
 
