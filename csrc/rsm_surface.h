@@ -1,8 +1,9 @@
 /* rsm_surface.h: a surface point's detail beyond its colour: its shading normal from a Normal
  * Map or Bump node (rsm_shading_normal_at), and its alpha (rsm_alpha_at), as Cycles evaluates
  * them. The material's row of mat_detail (RSM_DETAIL_COLUMNS) says what each reads: a constant,
- * an image texture at the point's UV, or the material program's output (RSM_DETAIL_PROGRAM). A scene without mat_detail has neither: every call
- * below then returns at its first test, and no stage does any of this work. */
+ * an image texture at the point's UV, or the material program's output (RSM_DETAIL_PROGRAM).
+ * A scene without mat_detail has neither: every call below then returns at its first test,
+ * and no stage does any of this work. */
 #ifndef RSM_SURFACE_H
 #define RSM_SURFACE_H
 

@@ -528,8 +528,8 @@ static rsm_status validate_surface_detail(const rsm_scene *sc, char *error)
             if (d[textures[k]] == (float)RSM_DETAIL_PROGRAM) {
                 const int word = k == 0 ? 5 : 4;
                 if (!rsm_material_has_program(sc, m) || sc->program[sc->mat_program[m] + word] < 0)
-                    return fail(error, "mat_detail[%zu].%s = %d (the program's output) but material "
-                                "%zu has no program with its %s output", m,
+                    return fail(error, "mat_detail[%zu].%s = %d (the program's output) but "
+                                "material %zu has no program with its %s output", m,
                                 DETAIL_COLUMN_NAMES[textures[k]], RSM_DETAIL_PROGRAM, m,
                                 k == 0 ? "normal" : "alpha");
                 continue;

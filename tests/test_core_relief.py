@@ -476,7 +476,8 @@ def test_program_bump_is_the_direct_bump(step):
     direct, program = _bump_pair(height, step)
     assert np.abs(direct["normal"][..., 0]).max() > 0.05  # the noise does tilt the normal
     case = f"core/program_bump/{step:g}"
-    failures = [figure_table.check(case, metric, "core", np.abs(program[plane] - direct[plane]).max())
+    failures = [figure_table.check(case, metric, "core",
+                                   np.abs(program[plane] - direct[plane]).max())
                 for metric, plane in (("max_normal_diff", "normal"),
                                       ("max_combined_diff", "combined"))]
     assert not any(failures), failures

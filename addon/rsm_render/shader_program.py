@@ -1,6 +1,6 @@
 """Material programs: the shader nodes that feed a closure's colour, its alpha and a Normal
-Map's colour or a Bump's height compiled into the core's flat program (csrc/rsm_program.h), as Cycles compiles
-its nodes for SVM.
+Map's colour or a Bump's height compiled into the core's flat program (csrc/rsm_program.h),
+as Cycles compiles its nodes for SVM.
 
 A program is a list of int32 words over a register file of floats; each node output gets its
 own registers (a float one, or three for a colour or vector), each node one instruction.
