@@ -240,9 +240,9 @@ v3 rsm_shading_normal_at(const rsm_scene *sc, int32_t tri, float b1, float b2, v
     if (space == RSM_NORMAL_NONE) return n;
     const uint32_t *vi = sc->triangles + 3 * (size_t)tri;
     if (space != RSM_NORMAL_BUMP) return normal_map(sc, d, tri, vi, b1, b2, n);
-    if (d[RSM_D_normal_texture] == (float)RSM_DETAIL_PROGRAM)
-        return bump_of_program(sc, d, tri, vi, b1, b2, n, dp);
-    return bump(sc, d, vi, b1, b2, n, dp);
+    const int program = d[RSM_D_normal_texture] == (float)RSM_DETAIL_PROGRAM;
+    return program ? bump_of_program(sc, d, tri, vi, b1, b2, n, dp)
+                   : bump(sc, d, vi, b1, b2, n, dp);
 }
 
 v3 rsm_valid_reflection(v3 ng, v3 I, v3 n)
