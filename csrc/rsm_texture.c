@@ -152,7 +152,8 @@ v3 rsm_albedo_at(const rsm_scene *sc, int32_t tri, float b1, float b2)
     if (t < 0 && !vcol) {
         /* A program only where the material has neither a texture nor the vertex colours (the
            add-on never gives it both), so that those paths cost what they did. */
-        if (sc->mat_program && sc->mat_program[m] >= 0) return program_albedo(sc, m, rho, tri, b1, b2);
+        /* (A program may compute only a material's alpha or normal: no colour then.) */
+        if (rsm_material_has_program_color(sc, m)) return program_albedo(sc, m, rho, tri, b1, b2);
         return rho;
     }
     const uint32_t *vi = sc->triangles + 3 * (size_t)tri;
