@@ -53,6 +53,7 @@ add_library(rsm_core STATIC
   csrc/rsm_plan.c
   csrc/rsm_occluders.c
   csrc/rsm_texture.c
+  csrc/rsm_albedo_cache.c
   csrc/rsm_program.c
   csrc/rsm_surface.c
   csrc/rsm_bsdf.c

@@ -100,6 +100,9 @@ typedef struct render_state {
     float *many_direct;         /* 3 per pixel: their diffuse radiance (shadowed), or NULL */
     int64_t *many_rows;         /* 4 per camera row: their pass's counters */
     int seed_many;              /* their light bounces: it seeds the bounce points */
+    /* Each camera sample's albedo, packed (rsm_albedo_cache.h), where its material's varies;
+       NULL: none varies, or the cache is off (every pass evaluates rsm_albedo_at). */
+    uint32_t *albedo;
 } render_state;
 
 /* A light's irradiance, W/m^2, at camera surface s of triangle tri, evaluated in full (not

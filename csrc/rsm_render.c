@@ -12,6 +12,7 @@
 #include <string.h>
 
 #include "rsm_pipeline.h"
+#include "rsm_albedo_cache.h"
 #include "rsm_coverage.h"
 #include "rsm_plan.h"
 #include "rsm_texture.h"
@@ -148,8 +149,16 @@ static int pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int1
     return n;
 }
 
+/* The albedo of camera sample e (on triangle tri, whose material's albedo varies): from the
+   render's cache where it keeps one (rsm_albedo_cache.h), else evaluated. */
+static inline v3 sample_albedo(const render_state *rs, int32_t tri, int64_t e)
+{
+    return rs->albedo ? rsm_albedo_unpack(rs->albedo[e])
+                      : rsm_albedo_at(rs->scene, tri, rs->vb.b1[e], rs->vb.b2[e]);
+}
+
 /* Sum over the samples of fragment i of their albedo: per sample where the material has a
-   texture or vertex colours, else the material's albedo times their number. */
+   texture, vertex colours or a program, else the material's albedo times their number. */
 static v3 fragment_albedo_sum(const render_state *rs, const fragment *f, int i, const int16_t *of,
                               int64_t e0)
 {
@@ -159,7 +168,7 @@ static v3 fragment_albedo_sum(const render_state *rs, const fragment *f, int i, 
         return v3_mul(v3_load(sc->mat_albedo + 3 * m), (float)f[i].n);
     v3 sum = v3_make(0, 0, 0);
     for (int k = f[i].first; k < rs->cam.spp; k++)
-        if (of[k] == i) sum = v3_add(sum, rsm_albedo_at(sc, f[i].tri, rs->vb.b1[e0 + k], rs->vb.b2[e0 + k]));
+        if (of[k] == i) sum = v3_add(sum, sample_albedo(rs, f[i].tri, e0 + k));
     return sum;
 }
 
@@ -646,7 +655,7 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                 rho_sum = v3_make(0, 0, 0);
                 for (int j = 0; j < n_s; j++) {
                     const int k = sample[j];
-                    const v3 rho = rsm_albedo_at(sc, f->tri, rs->vb.b1[e0 + k], rs->vb.b2[e0 + k]);
+                    const v3 rho = sample_albedo(rs, f->tri, e0 + k);
                     rho_sum = v3_add(rho_sum, rho);
                     L_direct = v3_add(L_direct, v3_hadamard(rho, E_sample[j]));
                 }
@@ -772,6 +781,7 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_light_tree_free(ctx, &rs->many.tree);
     rsm_free(ctx, rs->many_direct);
     rsm_free(ctx, rs->many_rows);
+    rsm_free(ctx, rs->albedo);
 }
 
 /* rsm_pipeline_pass, with a fine grid (NULL: none) for where `grid` is not read. */
@@ -891,8 +901,15 @@ static rsm_status check_inputs(const rsm_scene *scene, const rsm_settings *set, 
         scene->mat_bsdf ? (scene->n_materials * sizeof(rsm_lobe) + 11) / 12 : 0;
     /* Each light's records (rsm_many_lights_memory), likewise. */
     const size_t light_texels = (size_t)(rsm_many_lights_memory(scene->n_lights) / 12.0) + 1;
+    /* The camera samples' albedo cache (rsm_albedo_cache.h), where any material's varies. */
+    const size_t albedo_texels =
+        set->albedo_cache && rsm_scene_has_varying_albedo(scene)
+            ? ((size_t)set->width * (size_t)set->height * (size_t)set->aa_samples *
+                   RSM_ALBEDO_CACHE_BYTES + 11) / 12
+            : 0;
     return rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles,
-                                 scene->n_texels + world_texels + lobe_texels + light_texels, faces, error);
+                                 scene->n_texels + world_texels + lobe_texels + light_texels + albedo_texels,
+                                 faces, error);
 }
 
 /* The state's per-row counters and per-light arrays. */
@@ -964,6 +981,16 @@ static rsm_status camera_stage(render_state *rs)
     rs->has_background = v3_max3(v3_load(scene->background)) > 0.0f && !set->film_transparent;
     if (rs->stats) rs->stats->triangles_drawn = drawn;
     return RSM_OK;
+}
+
+/* 1b. Each camera sample's albedo, once (rsm_albedo_cache.h): the shade stage and every
+   irradiance pass read it from there (nothing where no material's albedo varies). */
+static rsm_status albedo_stage(render_state *rs)
+{
+    const rsm_settings *set = rs->set;
+    if (!set->albedo_cache) return RSM_OK;
+    return rsm_albedo_cache_build(rs->ctx, rs->scene, &rs->vb, set->width, set->height,
+                                  set->aa_samples, &rs->albedo);
 }
 
 /* 3. The planned shadow maps and RSMs (a face that cannot hold a visible receiver is left out
@@ -1238,6 +1265,7 @@ typedef struct pipeline_stage {
 
 static const pipeline_stage PIPELINE[] = {
     {camera_stage, 0.0f, 0.1f, offsetof(rsm_stats, time_raster)},
+    {albedo_stage, 0.1f, 0.0f, offsetof(rsm_stats, time_shade)}, /* 1b. the samples' albedo */
     {rsm_plan_render, 0.1f, 0.02f, offsetof(rsm_stats, time_plan)}, /* 2. the render plan */
     {maps_stage, -1.0f, 0.0f, NO_TIME},
     {rays_stage, -1.0f, 0.0f, NO_TIME},

@@ -130,6 +130,7 @@ rsm_status rsm_validate_settings(const rsm_settings *s, size_t n_vertices, size_
     CHECK_RANGE(film_transparent, 0, 1);
     CHECK_RANGE(prune_radiance, 0.0, 1e30);
     CHECK_RANGE(force_all, 0, 1);
+    CHECK_RANGE(albedo_cache, 0, 1);
     if (!(s->memory_limit >= 0.0 && isfinite(s->memory_limit)))
         return fail(error, "setting memory_limit = %g must be a finite number of bytes >= 0",
                     s->memory_limit);

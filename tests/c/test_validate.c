@@ -442,6 +442,7 @@ static const setting_case SETTING_CASES[] = {
     CASE(film_transparent, -1, 2),
     CASE(prune_radiance, -1e-9, NAN, INFINITY, 1e31),
     CASE(force_all, -1, 2),
+    CASE(albedo_cache, -1, 2),
     CASE(memory_limit, -1.0, NAN, INFINITY, -INFINITY),
 };
 enum { N_SETTING_CASES = sizeof SETTING_CASES / sizeof SETTING_CASES[0] };
