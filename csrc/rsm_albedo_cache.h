@@ -1,56 +1,39 @@
-/* rsm_albedo_cache.h: each camera sample's albedo, evaluated once per render, right after the
- * camera's raster, and kept for the stages that read it per sample (the shade stage and every
- * irradiance pass: the maps' bounce, the world's light, the emitters', the further bounces).
- * Only samples on materials whose albedo varies (a texture, vertex colours, a program) are
- * evaluated; a scene without such materials allocates nothing and its stages read mat_albedo
- * as before. Internal to the core.
+/* rsm_albedo_cache.h: the albedo stage. Right after the camera's raster, each camera sample's
+ * albedo is evaluated once and summed per fragment (a pixel's samples on one triangle,
+ * rsm_pixel_fragments), in the order every pass summed it, and kept for the stages that read
+ * it: each irradiance pass (the maps' bounce, the world's light, the emitters', the further
+ * bounces) weighs a fragment's light by that sum, and the shade stage too wherever the
+ * fragment's samples are lit alike (all but a shadow's edge, where it evaluates each sample's
+ * albedo again, by its own light). Before, every one of those passes evaluated every sample's
+ * albedo anew: a texture's taps or a material program, several times per sample.
  *
- * Each value is packed in 32 bits, per channel the square root of the albedo (in [0, 1]) in
- * fixed point: red and green 11 bits (Q = 2047), blue 10 (Q = 1023), the eye being least
- * sensitive to blue. Decoding is q / Q squared, so 0 and 1 are exact and the error of a
- * channel of albedo x is at most sqrt(x) / Q + 1 / (4 Q^2): 4.9e-4 (red, green) and 9.8e-4
- * (blue) at x = 1, 4.9e-5 / 9.8e-5 at x = 0.01, i.e. relative 1 / (Q sqrt(x)). As an sRGB
- * display value that is at most 7e-4 of full scale in every channel for any x (the
- * encoding's steps follow the eye's, as sRGB's do), under a fifth of an 8-bit step. */
+ * The sums are the very floats the passes computed, so their pixels are unchanged; the shade
+ * stage's (sum rho_k) E for sum (rho_k E) differs by the rounding of the product's order (a
+ * float's 1e-7 relative). Only where some material's albedo varies (a texture, vertex colours,
+ * a program) is anything kept, for every fragment (3 floats) and pixel (its first fragment's
+ * index); a plain scene allocates nothing. The room is counted for RSM_ALBEDO_FRAGMENTS
+ * fragments a pixel (at most the samples); a view with more (dense geometry: most of its
+ * pixels split among several triangles) keeps none, and its passes evaluate the albedo as
+ * before. Internal to the core. */
 #ifndef RSM_ALBEDO_CACHE_H
 #define RSM_ALBEDO_CACHE_H
 
-#include "rsm.h"
-#include "rsm_context.h"
-#include "rsm_math.h"
-#include "rsm_raster.h"
+#include "rsm_pipeline.h"
 
-enum { RSM_ALBEDO_Q_RG = 2047, RSM_ALBEDO_Q_B = 1023 };
+/* Fragments a pixel the sums have room for, on average over the image. */
+enum { RSM_ALBEDO_FRAGMENTS = 4 };
 
-/* Bytes per camera sample of the cache (where the scene has a varying albedo). */
-enum { RSM_ALBEDO_CACHE_BYTES = 4 };
+/* Bytes of the sums for a width x height render with spp samples a pixel (the most it takes). */
+double rsm_albedo_cache_memory(int width, int height, int spp);
 
-static inline uint32_t rsm_albedo_pack_channel(float x, int q)
-{
-    const float s = sqrtf(x > 0.0f ? (x < 1.0f ? x : 1.0f) : 0.0f); /* NaN: 0 */
-    return (uint32_t)(s * (float)q + 0.5f);
-}
+/* Fragment i's albedo sum over its samples (of the pixel whose first entry is e0), evaluated:
+   rsm_albedo_at per sample, in sample order. */
+v3 rsm_fragment_albedo_eval(const render_state *rs, const fragment *f, int i, const int16_t *of,
+                            int64_t e0);
 
-static inline uint32_t rsm_albedo_pack(v3 c)
-{
-    return rsm_albedo_pack_channel(c.x, RSM_ALBEDO_Q_RG) |
-           rsm_albedo_pack_channel(c.y, RSM_ALBEDO_Q_RG) << 11 |
-           rsm_albedo_pack_channel(c.z, RSM_ALBEDO_Q_B) << 22;
-}
-
-static inline v3 rsm_albedo_unpack(uint32_t p)
-{
-    const float r = (float)(p & 2047u) * (1.0f / (float)RSM_ALBEDO_Q_RG);
-    const float g = (float)((p >> 11) & 2047u) * (1.0f / (float)RSM_ALBEDO_Q_RG);
-    const float b = (float)(p >> 22) * (1.0f / (float)RSM_ALBEDO_Q_B);
-    return v3_make(r * r, g * g, b * b);
-}
-
-/* The cache of the camera's samples `vb` (width x height x spp entries), made here (*out; left
-   NULL when no material's albedo varies): per sample on such a material (not a holdout) its
-   packed rsm_albedo_at, else 0 (never read). Rows in parallel: the same values for any
-   thread count. */
-rsm_status rsm_albedo_cache_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_vbuffer *vb,
-                                  int width, int height, int spp, uint32_t **out);
+/* The stage: rs->albedo_first and rs->albedo_sum (left NULL where no material's albedo varies
+   or the view has more fragments than the room counted). Rows in parallel, each writing its own
+   range: the same sums for any thread count. */
+rsm_status rsm_albedo_stage(render_state *rs);
 
 #endif

@@ -100,10 +100,32 @@ typedef struct render_state {
     float *many_direct;         /* 3 per pixel: their diffuse radiance (shadowed), or NULL */
     int64_t *many_rows;         /* 4 per camera row: their pass's counters */
     int seed_many;              /* their light bounces: it seeds the bounce points */
-    /* Each camera sample's albedo, packed (rsm_albedo_cache.h), where its material's varies;
-       NULL: none varies, or the cache is off (every pass evaluates rsm_albedo_at). */
-    uint32_t *albedo;
+    /* The albedo stage's sums (rsm_albedo_cache.h): per pixel the index of its first
+       fragment's, and per fragment the sum of its samples' albedo (3 floats); NULL: no
+       material's albedo varies, or there is no cache (every pass evaluates rsm_albedo_at). */
+    int64_t *albedo_first;
+    float *albedo_sum;
 } render_state;
+
+/* The camera samples of one pixel grouped by the triangle they hit: the pixel's fragments, as
+   in multisample anti-aliasing. What is smooth across a pixel (the surface's normal, the
+   unshadowed irradiance, the bounce, emission, a constant albedo) is evaluated once per
+   fragment, at the mean of its samples' barycentric weights, which is their mean position
+   (position is affine in them); what can change inside a pixel (coverage, a shadow's edge, a
+   texture) stays per sample. */
+typedef struct fragment {
+    int32_t tri;
+    int n;          /* samples */
+    int first;      /* its first sample's index in the pixel */
+    float b1, b2;   /* mean barycentric weights */
+} fragment;
+
+enum { SAMPLE_BACKGROUND = -1, SAMPLE_HOLDOUT = -2 };
+
+/* Groups the samples of the pixel whose first entry is e0 (rsm_render.c): the fragments in
+   order of their first sample, of[k] = sample k's fragment (or SAMPLE_BACKGROUND /
+   SAMPLE_HOLDOUT). Returns the number of fragments. */
+int rsm_pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int16_t *of);
 
 /* A light's irradiance, W/m^2, at camera surface s of triangle tri, evaluated in full (not
    read from a grid); `hash` seeds it; *evals and *rays grow by the gather's evaluations and the

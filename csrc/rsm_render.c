@@ -82,25 +82,7 @@ static float camera_lobe_albedo(const render_state *rs, const rsm_surface *s)
     return rsm_lobe_diffuse_view(&rs->lobes[s->material], v3_dot(s->n, toward_camera(&rs->cam, s->p)));
 }
 
-/* The camera samples of one pixel grouped by the triangle they hit: the pixel's fragments, as
-   in multisample anti-aliasing. What is smooth across a pixel (the surface's normal, the
-   unshadowed irradiance, the bounce, emission, a constant albedo) is evaluated once per
-   fragment, at the mean of its samples' barycentric weights, which is their mean position
-   (position is affine in them); what can change inside a pixel (coverage, a shadow's edge, a
-   texture) stays per sample. */
-typedef struct fragment {
-    int32_t tri;
-    int n;          /* samples */
-    int first;      /* its first sample's index in the pixel */
-    float b1, b2;   /* mean barycentric weights */
-} fragment;
-
-enum { SAMPLE_BACKGROUND = -1, SAMPLE_HOLDOUT = -2 };
-
-/* Groups the samples of the pixel whose first entry is e0: the fragments in order of their
-   first sample, of[k] = sample k's fragment (or SAMPLE_BACKGROUND / SAMPLE_HOLDOUT). Returns
-   the number of fragments. */
-static int pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int16_t *of)
+int rsm_pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int16_t *of)
 {
     const int spp = rs->cam.spp;
     const int32_t *tri = rs->vb.tri + e0;
@@ -149,16 +131,9 @@ static int pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int1
     return n;
 }
 
-/* The albedo of camera sample e (on triangle tri, whose material's albedo varies): from the
-   render's cache where it keeps one (rsm_albedo_cache.h), else evaluated. */
-static inline v3 sample_albedo(const render_state *rs, int32_t tri, int64_t e)
-{
-    return rs->albedo ? rsm_albedo_unpack(rs->albedo[e])
-                      : rsm_albedo_at(rs->scene, tri, rs->vb.b1[e], rs->vb.b2[e]);
-}
-
 /* Sum over the samples of fragment i of their albedo: per sample where the material has a
-   texture, vertex colours or a program, else the material's albedo times their number. */
+   texture, vertex colours or a program (from the albedo stage's sums where it keeps them:
+   rsm_albedo_cache.h), else the material's albedo times their number. */
 static v3 fragment_albedo_sum(const render_state *rs, const fragment *f, int i, const int16_t *of,
                               int64_t e0)
 {
@@ -166,10 +141,9 @@ static v3 fragment_albedo_sum(const render_state *rs, const fragment *f, int i, 
     const size_t m = (size_t)sc->tri_material[f[i].tri];
     if (!rsm_material_has_varying_albedo(sc, m))
         return v3_mul(v3_load(sc->mat_albedo + 3 * m), (float)f[i].n);
-    v3 sum = v3_make(0, 0, 0);
-    for (int k = f[i].first; k < rs->cam.spp; k++)
-        if (of[k] == i) sum = v3_add(sum, sample_albedo(rs, f[i].tri, e0 + k));
-    return sum;
+    if (rs->albedo_sum)
+        return v3_load(rs->albedo_sum + 3 * ((size_t)rs->albedo_first[e0 / rs->cam.spp] + (size_t)i));
+    return rsm_fragment_albedo_eval(rs, f, i, of, e0);
 }
 
 /* A light that the render evaluates per camera surface as irradiance E (W/m^2) and hands the
@@ -269,7 +243,7 @@ static rsm_status irradiance_row_task(void *user, int64_t y, int thread)
     for (int x = 0; x < W; x++) {
         if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
         const int64_t e0 = ((int64_t)y * W + x) * spp;
-        const int n_frag = pixel_fragments(rs, e0, frag, of);
+        const int n_frag = rsm_pixel_fragments(rs, e0, frag, of);
         float sum[3] = {0, 0, 0};
         int n_rep = 0;
         for (int i = 0; i < n_frag; i++) {
@@ -471,7 +445,7 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
     for (int x = 0; x < W; x++) {
         if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
         const int64_t e0 = ((int64_t)y * W + x) * spp;
-        const int n_frag = pixel_fragments(rs, e0, frag, of);
+        const int n_frag = rsm_pixel_fragments(rs, e0, frag, of);
         /* Each fragment's weight in camera samples, and the rest's (the background's): their
            counts, or at an emitter's edge their shares of the pixel measured finer. */
         float weight[RSM_MAX_AA], rest_weight = (float)spp, rest_scale = 1.0f;
@@ -651,11 +625,21 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
                 }
             }
             v3 L_direct = v3_make(0, 0, 0), rho_sum;
-            if (rsm_material_has_varying_albedo(sc, m)) {
+            int uniform = rs->albedo_sum != NULL; /* every sample of it lit alike */
+            for (int j = 1; j < n_s && uniform; j++)
+                uniform = E_sample[j].x == E_sample[0].x && E_sample[j].y == E_sample[0].y &&
+                          E_sample[j].z == E_sample[0].z;
+            if (rsm_material_has_varying_albedo(sc, m) && uniform) {
+                /* The samples' albedo summed once, by the albedo stage: the sum times the light
+                   (the same up to the rounding of the product's order). */
+                rho_sum = fragment_albedo_sum(rs, frag, i, of, e0);
+                L_direct = v3_hadamard(rho_sum, E_sample[0]);
+            } else if (rsm_material_has_varying_albedo(sc, m)) {
+                /* A shadow's edge across the fragment: each sample's albedo by its light. */
                 rho_sum = v3_make(0, 0, 0);
                 for (int j = 0; j < n_s; j++) {
                     const int k = sample[j];
-                    const v3 rho = sample_albedo(rs, f->tri, e0 + k);
+                    const v3 rho = rsm_albedo_at(sc, f->tri, rs->vb.b1[e0 + k], rs->vb.b2[e0 + k]);
                     rho_sum = v3_add(rho_sum, rho);
                     L_direct = v3_add(L_direct, v3_hadamard(rho, E_sample[j]));
                 }
@@ -781,7 +765,8 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_light_tree_free(ctx, &rs->many.tree);
     rsm_free(ctx, rs->many_direct);
     rsm_free(ctx, rs->many_rows);
-    rsm_free(ctx, rs->albedo);
+    rsm_free(ctx, rs->albedo_first);
+    rsm_free(ctx, rs->albedo_sum);
 }
 
 /* rsm_pipeline_pass, with a fine grid (NULL: none) for where `grid` is not read. */
@@ -901,11 +886,10 @@ static rsm_status check_inputs(const rsm_scene *scene, const rsm_settings *set, 
         scene->mat_bsdf ? (scene->n_materials * sizeof(rsm_lobe) + 11) / 12 : 0;
     /* Each light's records (rsm_many_lights_memory), likewise. */
     const size_t light_texels = (size_t)(rsm_many_lights_memory(scene->n_lights) / 12.0) + 1;
-    /* The camera samples' albedo cache (rsm_albedo_cache.h), where any material's varies. */
+    /* The albedo stage's sums (rsm_albedo_cache.h), where any material's albedo varies. */
     const size_t albedo_texels =
         set->albedo_cache && rsm_scene_has_varying_albedo(scene)
-            ? ((size_t)set->width * (size_t)set->height * (size_t)set->aa_samples *
-                   RSM_ALBEDO_CACHE_BYTES + 11) / 12
+            ? (size_t)(rsm_albedo_cache_memory(set->width, set->height, set->aa_samples) / 12.0) + 1
             : 0;
     return rsm_validate_settings(&sized, scene->n_vertices, scene->n_triangles,
                                  scene->n_texels + world_texels + lobe_texels + light_texels + albedo_texels,
@@ -983,14 +967,12 @@ static rsm_status camera_stage(render_state *rs)
     return RSM_OK;
 }
 
-/* 1b. Each camera sample's albedo, once (rsm_albedo_cache.h): the shade stage and every
-   irradiance pass read it from there (nothing where no material's albedo varies). */
+/* 1b. Each camera sample's albedo, once, summed per fragment (rsm_albedo_cache.h): every
+   irradiance pass and the shade stage read the sums (nothing where no material's albedo
+   varies). */
 static rsm_status albedo_stage(render_state *rs)
 {
-    const rsm_settings *set = rs->set;
-    if (!set->albedo_cache) return RSM_OK;
-    return rsm_albedo_cache_build(rs->ctx, rs->scene, &rs->vb, set->width, set->height,
-                                  set->aa_samples, &rs->albedo);
+    return rs->set->albedo_cache ? rsm_albedo_stage(rs) : RSM_OK;
 }
 
 /* 3. The planned shadow maps and RSMs (a face that cannot hold a visible receiver is left out

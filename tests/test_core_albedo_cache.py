@@ -1,9 +1,10 @@
-"""The camera samples' albedo cache (csrc/rsm_albedo_cache.h): each sample's albedo evaluated
-once per render, packed in 32 bits (the square root per channel, 11/11/10 bits), and read by the
-shade stage and every irradiance pass. Against the same render evaluating it per pass
-(albedo_cache=0): within the packing's error for textured, vertex-coloured, program, normal-mapped
-and alpha materials; exactly the same pixels for a plain scene (which allocates nothing) and for
-any thread count; and its memory counted in the estimate, 4 bytes a sample."""
+"""The albedo stage (csrc/rsm_albedo_cache.h): each camera sample's albedo evaluated once per
+render and summed per fragment, the sums read by every irradiance pass and by the shade stage
+where a fragment's samples are lit alike. Against the same render evaluating it per pass
+(albedo_cache=0), for textured, vertex-coloured, program, normal-mapped and alpha materials:
+the same indirect and albedo planes bit for bit (the sums are the floats each pass computed),
+the direct light within the rounding of a product's order; the very same pixels for a plain
+scene (which keeps nothing) and for any thread count; and its memory counted in the estimate."""
 
 import re
 
@@ -14,23 +15,18 @@ from rsm_render import core
 import core_scenes as cs
 from test_core_programs import Asm, textured_program
 
-# The packing's bound per channel on an albedo in [0, 1] (rsm_albedo_cache.h): sqrt(x) / Q +
-# 1 / (4 Q^2) at x = 1.
-EPS = np.array([1 / 2047 + 0.25 / 2047**2, 1 / 2047 + 0.25 / 2047**2, 1 / 1023 + 0.25 / 1023**2])
+# (sum_k rho_k) E against sum_k (rho_k E) over n <= 16 samples, and the light's own sum: each
+# a float sum of at most 17 non-negative terms, within 17 x 2^-24 = 1.0e-6 relative; twice that.
+RTOL = 2 * 17 * 2.0**-24
 SETTINGS = dict(width=64, height=64, aa_samples=16, samples=64, bounces=2, threads=1)
 
 
-def _srgb(x):
-    x = np.clip(x, 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
-
-
-def _materials_scene(kind):
+def _materials_scene(kind, subdivide=4):
     """The Cornell box with its white material (walls, boxes) made `kind`: an sRGB texture, vertex
     colours, a program (UV -> Image Texture), the texture with a tangent-space normal map, or the
     texture on an alpha 0.6 material (the boxes and walls half seen through); red and green
     stay plain."""
-    sc = cs.cornell_box("spot", subdivide=4)
+    sc = cs.cornell_box("spot", subdivide=subdivide)
     p = np.asarray(sc["positions"], np.float64)
     n_v = len(p)
     rng = np.random.default_rng(7)
@@ -67,29 +63,17 @@ def _materials_scene(kind):
 
 
 @pytest.mark.parametrize("kind", ["texture", "vertex", "program", "normal", "alpha"])
-def test_cached_albedo_is_the_evaluated_one_within_its_packing(kind):
-    """The receivers' light is the same with and without the cache (the bounce's texels read
-    the albedo themselves), so a pixel moves by sum_k (rho'_k - rho_k) L_k / n: at most EPS
-    times its mean L, which combined / albedo estimates (the samples' albedos may differ inside
-    a pixel: a factor 1.5 of room); a mean bias under 1e-4 of the mean, and under a fifth of an
-    8-bit step on the display (the packing's 7e-4 of full scale); the albedo pass within EPS."""
+def test_cached_albedo_gives_the_evaluated_image(kind):
     sc = _materials_scene(kind)
-    planes = ["combined", "albedo"]
+    planes = ["combined", "direct", "indirect", "albedo"]
     off = core.render(sc, dict(SETTINGS, albedo_cache=0), outputs=planes)
     on = core.render(sc, dict(SETTINGS, albedo_cache=1), outputs=planes)
-    a, b = off["combined"][..., :3].astype(np.float64), on["combined"][..., :3].astype(np.float64)
-    assert np.isfinite(b).all()
-    assert not np.array_equal(a, b)  # the cache is read: its values are not exact
-    rho = off["albedo"].astype(np.float64)
-    seen = (rho >= 0.05).all(axis=-1)
-    assert seen.mean() > 0.5
-    bound = 1.5 * EPS * a[seen] / rho[seen] + 1e-7
-    worst = (np.abs(b - a)[seen] / bound).max()
-    assert worst <= 1.0, f"{kind}: {worst:.2f} x the packing's bound"
-    assert abs((b - a).mean()) <= 1e-4 * a.mean()
-    assert np.abs(_srgb(b) - _srgb(a)).max() <= 7e-4 * 1.05
-    # The albedo pass: the mean of the samples' packed albedos.
-    assert (np.abs(on["albedo"] - rho) <= EPS + 1e-7).all()
+    for name in ("indirect", "albedo"):
+        assert np.array_equal(on[name], off[name]), name
+    assert off["indirect"].max() > 0.01 * off["direct"].max()  # the passes read the sums
+    for name in ("combined", "direct"):
+        assert np.isfinite(on[name]).all()
+        np.testing.assert_allclose(on[name], off[name], rtol=RTOL, atol=1e-12, err_msg=name)
 
 
 @pytest.mark.parametrize("kind", ["plain", "texture", "program"])
@@ -110,6 +94,22 @@ def test_plain_scene_is_unchanged():
         assert np.array_equal(on[name], off[name]), name
 
 
+def test_dense_view_keeps_no_sums():
+    """Walls of 200 x 200 quads each at 32 x 32 pixels: most pixels split among more triangles
+    than the room counted (4 fragments a pixel on average), so the stage keeps nothing and the
+    passes evaluate the albedo as before: the very same pixels as without it (with the sums,
+    the direct light would differ in its last bits)."""
+    sc = _materials_scene("texture", subdivide=200)
+    settings = dict(SETTINGS, width=32, height=32, indirect=0)
+    on = core.render(sc, dict(settings, albedo_cache=1))
+    off = core.render(sc, dict(settings, albedo_cache=0))
+    assert np.array_equal(on["combined"], off["combined"])
+    coarse = _materials_scene("texture")
+    on = core.render(coarse, dict(settings, albedo_cache=1))
+    off = core.render(coarse, dict(settings, albedo_cache=0))
+    assert not np.array_equal(on["combined"], off["combined"])
+
+
 def _estimate(sc, **settings):
     """The render's estimate of its bytes, from the core's refusal at a 1-byte limit (GiB, 2
     digits; the core's own check, which knows the scene, past core.render's size check)."""
@@ -122,11 +122,12 @@ def _estimate(sc, **settings):
 
 
 def test_estimate_counts_the_cache_at_full_hd():
-    """At 1920 x 1080 x 16 samples the cache is 4 bytes a sample, 0.124 GiB, counted where some
-    material's albedo varies and the cache is on, and only there."""
+    """At 1920 x 1080 x 16 samples the sums take at most 56 bytes a pixel (room for 4 fragments
+    of 12 bytes and an 8-byte index: 0.108 GiB), counted where some material's albedo varies and
+    the stage is on, and only there."""
     plain = cs.cornell_box("spot")
     textured = _materials_scene("texture")
-    cache = 1920 * 1080 * 16 * 4 / 2**30
+    cache = (1920 * 1080 * 56 + 1081 * 8) / 2**30
     base = _estimate(textured, albedo_cache=0)
     assert _estimate(textured) == pytest.approx(base + cache, abs=0.011)
     assert _estimate(plain) == pytest.approx(_estimate(plain, albedo_cache=0), abs=1e-9)
