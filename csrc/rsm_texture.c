@@ -7,28 +7,30 @@
 #include "rsm_texture.h"
 
 #include <math.h>
+#include <pthread.h>
 
 #include "rsm_program.h"
 
-/* Index of texel (i, j) of texture row `tex` among its texels (j * width + i), or -1 where a
-   CLIP texture is read outside (black). */
-static int64_t texel_index(const int32_t *tex, int i, int j)
+/* Texel column (or row) i of a texture n texels wide along that axis, with its extension;
+   -1 where a CLIP texture is read outside (black). Each axis is wrapped once per lookup, not
+   once per tap. */
+static inline int texel_axis(int i, int n, int extension)
 {
-    const int w = tex[RSM_T_width], h = tex[RSM_T_height];
-    switch (tex[RSM_T_extension]) {
-    case RSM_TEX_REPEAT: /* callers stay within one period: i in [-1, w], j in [-1, h] */
-        i = i < 0 ? i + w : (i >= w ? i - w : i);
-        j = j < 0 ? j + h : (j >= h ? j - h : j);
-        break;
+    switch (extension) {
+    case RSM_TEX_REPEAT: /* callers stay within one period: i in [-1, n] */
+        return i < 0 ? i + n : (i >= n ? i - n : i);
     case RSM_TEX_EXTEND:
-        i = clampi(i, 0, w - 1);
-        j = clampi(j, 0, h - 1);
-        break;
+        return clampi(i, 0, n - 1);
     default: /* RSM_TEX_CLIP */
-        if (i < 0 || j < 0 || i >= w || j >= h) return -1;
-        break;
+        return i < 0 || i >= n ? -1 : i;
     }
-    return (int64_t)j * w + i;
+}
+
+/* Index of texel (i, j) among the texture's texels (j * width + i), or -1 where either axis
+   reads outside a CLIP texture. */
+static inline int64_t texel_at(int i, int j, int w)
+{
+    return i < 0 || j < 0 ? -1 : (int64_t)j * w + i;
 }
 
 /* floor() of a texture coordinate as an int, kept in a range where int arithmetic is safe
@@ -41,9 +43,39 @@ static int floor_to_int(double x)
     return (int)f;
 }
 
-static float srgb_to_linear(float c)
+static float srgb_to_linear_exact(float c)
 {
     return c <= 0.04045f ? c * (1.0f / 12.92f) : powf((c + 0.055f) * (1.0f / 1.055f), 2.4f);
+}
+
+/* The sRGB decode above its linear toe, from a table of SRGB_STEPS + 1 values over [0, 1]
+   (computed in double once, on first use), interpolated linearly: a powf per channel was a
+   fifth of a textured sample's cost. The interpolation's error is at most h^2 / 8 x f'' =
+   2.3e-8 (h = 1 / 4096, f'' <= 3.02 on [0, 1]), and in the one interval holding the toe's end
+   (0.04045, where the slope steps from 0.0774 to 0.0787) h x 0.0013 / 4 = 8.2e-8, against
+   values >= 0.0031 there: a relative error under 3e-5 and an absolute one under 1e-7, the
+   size of a float's own rounding at 1 (6e-8), far below an 8-bit display step (1/255 of
+   sRGB). Values a float texture can hold outside [0, 1] (NaN included) take the formula. */
+enum { SRGB_STEPS = 4096 };
+static float srgb_table[SRGB_STEPS + 1];
+static pthread_once_t srgb_once = PTHREAD_ONCE_INIT;
+
+static void srgb_table_fill(void)
+{
+    for (int i = 0; i <= SRGB_STEPS; i++) {
+        const double c = (double)i / SRGB_STEPS;
+        srgb_table[i] = (float)(c <= 0.04045 ? c / 12.92 : pow((c + 0.055) / 1.055, 2.4));
+    }
+}
+
+static inline float srgb_to_linear(float c)
+{
+    if (c <= 0.04045f || !(c <= 1.0f)) return srgb_to_linear_exact(c);
+    const float t = c * (float)SRGB_STEPS;
+    int i = (int)t;
+    if (i >= SRGB_STEPS) i = SRGB_STEPS - 1;
+    const float f = t - (float)i;
+    return srgb_table[i] + f * (srgb_table[i + 1] - srgb_table[i]);
 }
 
 static v3 sample_encoded(const rsm_scene *sc, int t, float u, float v);
@@ -52,6 +84,7 @@ v3 rsm_texture_sample(const rsm_scene *sc, int t, float u, float v)
 {
     const v3 c = sample_encoded(sc, t, u, v);
     if (!sc->textures[(size_t)RSM_TEXTURE_STRIDE * (size_t)t + RSM_T_srgb]) return c;
+    pthread_once(&srgb_once, srgb_table_fill);
     return v3_make(srgb_to_linear(c.x), srgb_to_linear(c.y), srgb_to_linear(c.z));
 }
 
@@ -81,7 +114,7 @@ int rsm_texture_taps_at(const int32_t *tex, float u, float v, rsm_texture_taps *
             if (i == w) i = w - 1;
             if (j == h) j = h - 1;
         }
-        taps->index[0] = texel_index(tex, i, j);
+        taps->index[0] = texel_at(texel_axis(i, w, ext), texel_axis(j, h, ext), w);
         return 1;
     }
     const double xs = x - 0.5, ys = y - 0.5;
@@ -89,10 +122,12 @@ int rsm_texture_taps_at(const int32_t *tex, float u, float v, rsm_texture_taps *
     taps->fx = (float)(xs - fx0);
     taps->fy = (float)(ys - fy0);
     const int i0 = floor_to_int(fx0), j0 = floor_to_int(fy0);
-    taps->index[0] = texel_index(tex, i0, j0);
-    taps->index[1] = texel_index(tex, i0 + 1, j0);
-    taps->index[2] = texel_index(tex, i0, j0 + 1);
-    taps->index[3] = texel_index(tex, i0 + 1, j0 + 1);
+    const int ia = texel_axis(i0, w, ext), ib = texel_axis(i0 + 1, w, ext);
+    const int ja = texel_axis(j0, h, ext), jb = texel_axis(j0 + 1, h, ext);
+    taps->index[0] = texel_at(ia, ja, w);
+    taps->index[1] = texel_at(ib, ja, w);
+    taps->index[2] = texel_at(ia, jb, w);
+    taps->index[3] = texel_at(ib, jb, w);
     return 1;
 }
 
