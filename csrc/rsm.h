@@ -305,9 +305,9 @@ typedef struct rsm_scene {
                                        linear) at exposure 0 */                                \
     X(int, force_all, 0)          /* 1: skip nothing the plan could skip (for comparison) */ \
     X(int, albedo_cache, 1)       /* 1: each camera sample's albedo is evaluated once and  \
-                                     kept packed for every pass (rsm_albedo_cache.h: within \
-                                     1e-3 per channel); 0: each pass evaluates it again (for \
-                                     comparison) */                                          \
+                                     summed per fragment for every pass (rsm_albedo_cache.h: \
+                                     the same pixels up to a float's rounding); 0: each pass \
+                                     evaluates it again (for comparison) */                  \
     X(double, memory_limit, 0.0)  /* bytes the render may use, the scene arrays included;  \
                                      0 = rsm_available_memory() (3/4 of physical memory   \
                                      where that is unknown) */
