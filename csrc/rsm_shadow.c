@@ -103,6 +103,33 @@ static rsm_status mark_thin_task(void *user, int64_t chunk, int thread)
     return RSM_OK;
 }
 
+/* The bits of a thin[] byte: the texel is marked (THIN_SELF, mark_thin_task's 1), and some
+   texel of its 3 x 3 window is (THIN_NEAR), so that near_thin reads one byte per sample, not
+   nine; THIN_ROW is the row's part of that on the way (the window's middle row). */
+enum { THIN_SELF = 1, THIN_ROW = 2, THIN_NEAR = 4 };
+
+/* Sets THIN_NEAR over a size x size plane of marks: the 3 x 3 dilation of THIN_SELF, as two
+   passes (along the rows into THIN_ROW, then across them), each reading only the bit the
+   other does not write. */
+static void dilate_thin(unsigned char *thin, int size)
+{
+    for (int y = 0; y < size; y++) {
+        unsigned char *r = thin + (size_t)y * size;
+        for (int x = 0; x < size; x++) {
+            const int any = (r[x] | (x > 0 ? r[x - 1] : 0) | (x + 1 < size ? r[x + 1] : 0)) & THIN_SELF;
+            if (any) r[x] |= THIN_ROW;
+        }
+    }
+    for (int y = 0; y < size; y++) {
+        unsigned char *r = thin + (size_t)y * size;
+        const unsigned char *below = y > 0 ? r - size : NULL, *above = y + 1 < size ? r + size : NULL;
+        for (int x = 0; x < size; x++) {
+            const int any = (r[x] | (below ? below[x] : 0) | (above ? above[x] : 0)) & THIN_ROW;
+            if (any) r[x] |= THIN_NEAR;
+        }
+    }
+}
+
 /* mark_thin_task over the scene's triangles; *marked: how many texels it marked. */
 static rsm_status mark_thin(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *v,
                             const uint8_t *mask, uint8_t bit, const int32_t *tri,
@@ -117,6 +144,7 @@ static rsm_status mark_thin(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view
     int64_t count = 0;
     for (int64_t i = 0; i < n; i++) count += thin[i];
     *marked = count;
+    if (count > 0) dilate_thin(thin, v->width);
     return RSM_OK;
 }
 
@@ -521,10 +549,12 @@ static int near_thin(const rsm_shadow_map *sm, const rsm_light *L, v3 x)
     float px, py, d;
     if (!rsm_view_project(v, x, &px, &py, &d)) return 0;
     const int size = v->width, cx = (int)floorf(px), cy = (int)floorf(py);
-    for (int y = cy - 1; y <= cy + 1; y++) {
+    if (cx >= 0 && cy >= 0 && cx < size && cy < size) /* the window's marks, dilated once */
+        return (sm->thin[vi][(size_t)cy * size + cx] & THIN_NEAR) != 0;
+    for (int y = cy - 1; y <= cy + 1; y++) { /* a window over the map's edge */
         if (y < 0 || y >= size) continue;
         for (int xx = cx - 1; xx <= cx + 1; xx++)
-            if (xx >= 0 && xx < size && sm->thin[vi][(size_t)y * size + xx]) return 1;
+            if (xx >= 0 && xx < size && (sm->thin[vi][(size_t)y * size + xx] & THIN_SELF)) return 1;
     }
     return 0;
 }
