@@ -105,27 +105,26 @@ static rsm_status mark_thin_task(void *user, int64_t chunk, int thread)
 
 /* The bits of a thin[] byte: the texel is marked (THIN_SELF, mark_thin_task's 1), and some
    texel of its 3 x 3 window is (THIN_NEAR), so that near_thin reads one byte per sample, not
-   nine; THIN_ROW is the row's part of that on the way (the window's middle row). */
-enum { THIN_SELF = 1, THIN_ROW = 2, THIN_NEAR = 4 };
+   nine. */
+enum { THIN_SELF = 1, THIN_NEAR = 2 };
 
-/* Sets THIN_NEAR over a size x size plane of marks: the 3 x 3 dilation of THIN_SELF, as two
-   passes (along the rows into THIN_ROW, then across them), each reading only the bit the
-   other does not write. */
+/* Sets THIN_NEAR over a size x size plane of marks: the 3 x 3 window of each marked texel. The
+   marks are few (a wire's texels) and the plane large: it is scanned 8 bytes at a time, and
+   the windows set where a word holds a mark. */
 static void dilate_thin(unsigned char *thin, int size)
 {
-    for (int y = 0; y < size; y++) {
-        unsigned char *r = thin + (size_t)y * size;
-        for (int x = 0; x < size; x++) {
-            const int any = (r[x] | (x > 0 ? r[x - 1] : 0) | (x + 1 < size ? r[x + 1] : 0)) & THIN_SELF;
-            if (any) r[x] |= THIN_ROW;
-        }
-    }
-    for (int y = 0; y < size; y++) {
-        unsigned char *r = thin + (size_t)y * size;
-        const unsigned char *below = y > 0 ? r - size : NULL, *above = y + 1 < size ? r + size : NULL;
-        for (int x = 0; x < size; x++) {
-            const int any = (r[x] | (below ? below[x] : 0) | (above ? above[x] : 0)) & THIN_ROW;
-            if (any) r[x] |= THIN_NEAR;
+    const size_t n = (size_t)size * size;
+    for (size_t i0 = 0; i0 < n; i0 += 8) {
+        uint64_t word = 0;
+        const size_t m = n - i0 < 8 ? n - i0 : 8;
+        memcpy(&word, thin + i0, m);
+        if (!(word & 0x0101010101010101ull)) continue;
+        for (size_t i = i0; i < i0 + m; i++) {
+            if (!(thin[i] & THIN_SELF)) continue;
+            const int x = (int)(i % (size_t)size), y = (int)(i / (size_t)size);
+            for (int yy = y > 0 ? y - 1 : 0; yy <= y + 1 && yy < size; yy++)
+                for (int xx = x > 0 ? x - 1 : 0; xx <= x + 1 && xx < size; xx++)
+                    thin[(size_t)yy * size + xx] |= THIN_NEAR;
         }
     }
 }
