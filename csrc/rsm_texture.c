@@ -49,13 +49,14 @@ static float srgb_to_linear_exact(float c)
 }
 
 /* The sRGB decode above its linear toe, from a table of SRGB_STEPS + 1 values over [0, 1]
-   (computed in double once, on first use), interpolated linearly: a powf per channel was a
-   fifth of a textured sample's cost. The interpolation's error is at most h^2 / 8 x f'' =
-   2.3e-8 (h = 1 / 4096, f'' <= 3.02 on [0, 1]), and in the one interval holding the toe's end
-   (0.04045, where the slope steps from 0.0774 to 0.0787) h x 0.0013 / 4 = 8.2e-8, against
-   values >= 0.0031 there: a relative error under 3e-5 and an absolute one under 1e-7, the
-   size of a float's own rounding at 1 (6e-8), far below an 8-bit display step (1/255 of
-   sRGB). Values a float texture can hold outside [0, 1] (NaN included) take the formula. */
+   (computed in double once, on first use), interpolated linearly: a powf per channel was 8 %
+   of bench/material_cost.py's node room (callgrind). The interpolation's error is at most
+   h^2 / 8 x f'' = 2.3e-8 (h = 1 / 4096, f'' <= 3.02 on [0, 1]), and in the one interval
+   holding the toe's end (0.04045, where the slope steps from 0.0774 to 0.0787) h x 0.0013 / 4
+   = 8.2e-8, against values >= 0.0031 there: a relative error under 3e-5 and an absolute one
+   under 1e-7, the size of a float's own rounding at 1 (6e-8), far below an 8-bit display step
+   (1/255 of sRGB). Values a float texture can hold outside [0, 1] (NaN included) take the
+   formula. */
 enum { SRGB_STEPS = 4096 };
 static float srgb_table[SRGB_STEPS + 1];
 static pthread_once_t srgb_once = PTHREAD_ONCE_INIT;
