@@ -243,10 +243,41 @@ static void test_validation(void)
 #undef FRESH
 }
 
+/* The sRGB decode (a table, interpolated) against the formula in double, over every encoded
+   value a float can hold in steps of 2^-20 of [0, 1]: within 1e-7 absolute and 3e-5 relative,
+   the bounds rsm_texture.c derives; 0 and 1 exact. */
+static void test_srgb_decode_table(void)
+{
+    float texel[3];
+    int32_t row[RSM_TEXTURE_STRIDE];
+    rsm_scene sc = texture_scene(row, RSM_TEX_REPEAT, RSM_TEX_CLOSEST, 1);
+    row[RSM_T_width] = row[RSM_T_height] = 1;
+    sc.tex_pixels = texel;
+    sc.n_texels = 1;
+    double worst_abs = 0.0, worst_rel = 0.0;
+    for (int i = 0; i <= 1 << 20; i++) {
+        const float c = (float)i / (float)(1 << 20);
+        texel[0] = texel[1] = texel[2] = c;
+        const v3 d = rsm_texture_sample(&sc, 0, 0.5f, 0.5f);
+        const double want = c <= 0.04045 ? c / 12.92 : pow((c + 0.055) / 1.055, 2.4);
+        const double err = fabs((double)d.x - want);
+        if (err > worst_abs) worst_abs = err;
+        if (want > 0.0 && err / want > worst_rel) worst_rel = err / want;
+        CHECK_MSG(d.x == d.y && d.y == d.z, "channels differ at %g", (double)c);
+    }
+    CHECK_MSG(worst_abs <= 1e-7, "worst absolute error %g", worst_abs);
+    CHECK_MSG(worst_rel <= 3e-5, "worst relative error %g", worst_rel);
+    texel[0] = texel[1] = texel[2] = 1.0f;
+    CHECK(rsm_texture_sample(&sc, 0, 0.5f, 0.5f).x == 1.0f);
+    texel[0] = texel[1] = texel[2] = 0.0f;
+    CHECK(rsm_texture_sample(&sc, 0, 0.5f, 0.5f).x == 0.0f);
+}
+
 int main(void)
 {
     RUN(test_closest);
     RUN(test_linear);
+    RUN(test_srgb_decode_table);
     RUN(test_far_and_nonfinite_uvs);
     RUN(test_textured_floor_any_threads);
     RUN(test_validation);
