@@ -103,6 +103,32 @@ static rsm_status mark_thin_task(void *user, int64_t chunk, int thread)
     return RSM_OK;
 }
 
+/* The bits of a thin[] byte: the texel is marked (THIN_SELF, mark_thin_task's 1), and some
+   texel of its 3 x 3 window is (THIN_NEAR), so that near_thin reads one byte per sample, not
+   nine. */
+enum { THIN_SELF = 1, THIN_NEAR = 2 };
+
+/* Sets THIN_NEAR over a size x size plane of marks: the 3 x 3 window of each marked texel. The
+   marks are few (a wire's texels) and the plane large: it is scanned 8 bytes at a time, and
+   the windows set where a word holds a mark. */
+static void dilate_thin(unsigned char *thin, int size)
+{
+    const size_t n = (size_t)size * size;
+    for (size_t i0 = 0; i0 < n; i0 += 8) {
+        uint64_t word = 0;
+        const size_t m = n - i0 < 8 ? n - i0 : 8;
+        memcpy(&word, thin + i0, m);
+        if (!(word & 0x0101010101010101ull)) continue;
+        for (size_t i = i0; i < i0 + m; i++) {
+            if (!(thin[i] & THIN_SELF)) continue;
+            const int x = (int)(i % (size_t)size), y = (int)(i / (size_t)size);
+            for (int yy = y > 0 ? y - 1 : 0; yy <= y + 1 && yy < size; yy++)
+                for (int xx = x > 0 ? x - 1 : 0; xx <= x + 1 && xx < size; xx++)
+                    thin[(size_t)yy * size + xx] |= THIN_NEAR;
+        }
+    }
+}
+
 /* mark_thin_task over the scene's triangles; *marked: how many texels it marked. */
 static rsm_status mark_thin(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *v,
                             const uint8_t *mask, uint8_t bit, const int32_t *tri,
@@ -117,6 +143,7 @@ static rsm_status mark_thin(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view
     int64_t count = 0;
     for (int64_t i = 0; i < n; i++) count += thin[i];
     *marked = count;
+    if (count > 0) dilate_thin(thin, v->width);
     return RSM_OK;
 }
 
@@ -521,10 +548,12 @@ static int near_thin(const rsm_shadow_map *sm, const rsm_light *L, v3 x)
     float px, py, d;
     if (!rsm_view_project(v, x, &px, &py, &d)) return 0;
     const int size = v->width, cx = (int)floorf(px), cy = (int)floorf(py);
-    for (int y = cy - 1; y <= cy + 1; y++) {
+    if (cx >= 0 && cy >= 0 && cx < size && cy < size) /* the window's marks, dilated once */
+        return (sm->thin[vi][(size_t)cy * size + cx] & THIN_NEAR) != 0;
+    for (int y = cy - 1; y <= cy + 1; y++) { /* a window over the map's edge */
         if (y < 0 || y >= size) continue;
         for (int xx = cx - 1; xx <= cx + 1; xx++)
-            if (xx >= 0 && xx < size && sm->thin[vi][(size_t)y * size + xx]) return 1;
+            if (xx >= 0 && xx < size && (sm->thin[vi][(size_t)y * size + xx] & THIN_SELF)) return 1;
     }
     return 0;
 }
