@@ -26,7 +26,10 @@ file name), with as many diffuse bounces in the reference as the case renders:
   ``cornell_emitter``, the Cornell box lit only by its ceiling quad, from
   tests/blender/world_scenes.py) at --light-bounces diffuse bounces (default 0: the bounce of
   the world's and the emitters' light is not built yet; 1 measures it once it is): RSM at its
-  defaults and a few camera and world/emitter sample counts, raw and denoised Cycles, EEVEE.
+  defaults and a few camera and world/emitter sample counts, raw and denoised Cycles, EEVEE;
+  and (issue 19) ``cornell_many_400``, the Cornell room lit by 400 point lights
+  (tests/blender/many_light_scenes.py), at one bounce: RSM at its defaults and other camera
+  sample counts, raw and denoised Cycles (no EEVEE).
 
 Every render is timed in this one Blender process as an artist waits for it (the time of
 ``bpy.ops.render.render``: export to pixels, median of --repeat runs after one warm-up render;
@@ -123,6 +126,12 @@ BOUNCE_SCENES = ("cornell_spot", "sun_room")
 BOUNCE_COUNTS = (1, 2, 4)
 BOUNCE_SPP = (1, 2, 4, 8, 16, 32, 64, 128)
 LIGHT_SCENES = ("world_hdri", "cornell_emitter")
+# Light cases lit by many lamps (issue 19: tests/blender/many_light_scenes.py), at one bounce as
+# that issue compares them; their RSM settings vary the camera samples only (each camera
+# surface draws its own lights and shadow rays), and EEVEE is left out (software GL with 400
+# lights only measures the software GL).
+MANY_SCENES = ("cornell_many_400",)
+MANY_BOUNCES = 1
 LIGHT_BOUNCES = 0  # the world's and the emitters' bounce is not built yet (issue 15)
 AXES = ("sweep", "bounces", "light")
 # RSM settings the light cases vary besides the camera samples (names of scene.rsm).
@@ -327,9 +336,16 @@ def light_sweep(defaults, scene, smoke=False):
     return points
 
 
+def many_sweep(defaults, smoke=False):
+    """The RSM settings of a many-lights case: the defaults and other camera sample counts."""
+    d = rsm_default(defaults)
+    return [d] if smoke else [d] + [dict(d, aa_samples=aa) for aa in (4, 8, 32, 64)]
+
+
 def plan_cases(defaults, res, smoke=False, axes=AXES, scenes=SCENES,
                bounce_scenes=BOUNCE_SCENES, bounce_counts=BOUNCE_COUNTS,
-               light_scenes=LIGHT_SCENES, light_bounces=LIGHT_BOUNCES, cycles_spp=CYCLES_SPP,
+               light_scenes=LIGHT_SCENES, light_bounces=LIGHT_BOUNCES, many_scenes=MANY_SCENES,
+               cycles_spp=CYCLES_SPP,
                denoise_spp=DENOISE_SPP, bounce_spp=BOUNCE_SPP, ref_samples=REF_SAMPLES,
                axis_ref_samples=AXIS_REF_SAMPLES, eevee_samples=EEVEE_SAMPLES):
     """The cases to render, in order: dicts with id, scene, bounces, axis, ref_samples,
@@ -361,6 +377,13 @@ def plan_cases(defaults, res, smoke=False, axes=AXES, scenes=SCENES,
                           "cycles_spp": list(bounce_spp if smoke else cycles_spp),
                           "denoise_spp": [] if smoke else list(denoise_spp),
                           "eevee": eevee_samples, "rsm": light_sweep(defaults, scene, smoke)})
+        for scene in many_scenes:
+            cases.append({"id": f"{scene}_b{MANY_BOUNCES}", "scene": scene,
+                          "bounces": MANY_BOUNCES, "axis": "light",
+                          "ref_samples": axis_ref_samples,
+                          "cycles_spp": list(bounce_spp if smoke else cycles_spp),
+                          "denoise_spp": [] if smoke else list(denoise_spp),
+                          "eevee": 0, "rsm": many_sweep(defaults, smoke)})
     for c in cases:
         c["res"] = res
     return cases
@@ -396,8 +419,9 @@ def _blender_modules():
         sys.path.insert(0, ADDON_DIR)
     import render_scene  # the harness's Cycles and output settings, reused as they are
     import scenes
+    import many_light_scenes
     import world_scenes
-    return bpy, render_scene, scenes, world_scenes
+    return bpy, render_scene, scenes, world_scenes, many_light_scenes
 
 
 def _file_hash(*paths):
@@ -412,7 +436,8 @@ class Renderer:
     """Builds a scene in this Blender and renders it with either engine, timed."""
 
     def __init__(self, out_dir, repeat):
-        self.bpy, self.render_scene, self.scenes, self.world_scenes = _blender_modules()
+        (self.bpy, self.render_scene, self.scenes, self.world_scenes,
+         self.many_light_scenes) = _blender_modules()
         import rsm_render
         rsm_render.register()
         self.defaults = dict(rsm_render.core.DEFAULT_SETTINGS)
@@ -446,6 +471,9 @@ class Renderer:
         elif name in self.scenes.BUILDERS:
             self.scenes.BUILDERS[name](res)
             source = _file_hash(self.scenes.__file__)
+        elif name in self.many_light_scenes.BUILDERS:  # on scenes.py's Cornell room
+            self.many_light_scenes.BUILDERS[name](res)
+            source = _file_hash(self.many_light_scenes.__file__, self.scenes.__file__)
         else:  # world_scenes.py builds on scenes.py and feature_scenes.py's helpers
             self.world_scenes.BUILDERS[name](res)
             source = _file_hash(self.world_scenes.__file__, self.scenes.__file__,
@@ -600,7 +628,8 @@ def collect(args):
     cases = plan_cases(renderer.defaults, args.res, smoke=args.smoke, axes=args.axes,
                        scenes=args.scene, bounce_scenes=args.bounce_scene,
                        bounce_counts=args.bounce_counts, light_scenes=args.light_scene,
-                       light_bounces=args.light_bounces, cycles_spp=args.cycles_spp,
+                       light_bounces=args.light_bounces, many_scenes=args.many_scene,
+                       cycles_spp=args.cycles_spp,
                        denoise_spp=args.denoise_spp, bounce_spp=args.bounce_spp,
                        ref_samples=args.ref_samples, axis_ref_samples=args.axis_ref_samples,
                        eevee_samples=args.eevee_samples)
@@ -832,7 +861,8 @@ def summary_lines(res, meta, presets_note):
         f"  Cycles at RSM's error ({res['how_t']}): {res['t_eq']:.3f} s, "
         f"Cycles / RSM time = {_fmt_ratio(res['t_eq'] / d['time_s'])}",
         f"  Cycles at RSM's time ({res['how_e']}): rel RMSE {_fmt_pct(res['e_eq'])}, "
-        f"Cycles / RSM error = {res['e_eq'] / d['rel_rmse']:.2f}x",
+        "Cycles / RSM error = " + (f"{res['e_eq'] / d['rel_rmse']:.2f}x" if d["rel_rmse"] > 0
+                                   else "- (RSM's error is below the reference's noise)"),
     ]
     if res["oidn_at"]:
         lines.append(f"  fastest Cycles + OIDN at RSM's rel RMSE: {_oidn_text(res, 'rel_rmse')}")
@@ -1196,6 +1226,9 @@ def parse_args(argv):
     p.add_argument("--bounce-counts", type=int, nargs="+", default=list(BOUNCE_COUNTS))
     p.add_argument("--light-scene", action="append",
                    help=f"a world- or emitter-lit scene (default: {', '.join(LIGHT_SCENES)})")
+    p.add_argument("--many-scene", action="append",
+                   help=f"a scene lit by many lamps, a light case at {MANY_BOUNCES} bounce "
+                        f"(default: {', '.join(MANY_SCENES)}; --smoke: none)")
     p.add_argument("--light-bounces", type=int, default=LIGHT_BOUNCES,
                    help="diffuse bounces of the light cases (default 0: direct light)")
     p.add_argument("--res", type=int, help="pixels per side (default 256; --smoke: 32)")
@@ -1226,6 +1259,7 @@ def parse_args(argv):
         if a.bounce_counts == list(BOUNCE_COUNTS):
             a.bounce_counts = [1, 2]
         a.light_scene = a.light_scene or ["cornell_emitter"]
+        a.many_scene = a.many_scene or []
         if a.cycles_spp == list(CYCLES_SPP):
             a.cycles_spp = [1, 4]
         if a.bounce_spp == list(BOUNCE_SPP):
@@ -1244,6 +1278,7 @@ def parse_args(argv):
     a.scene = a.scene or list(SCENES)
     a.bounce_scene = a.bounce_scene or list(BOUNCE_SCENES)
     a.light_scene = a.light_scene or list(LIGHT_SCENES)
+    a.many_scene = list(MANY_SCENES) if a.many_scene is None else a.many_scene
     a.out = os.path.abspath(a.out)
     return a
 

@@ -131,7 +131,8 @@ def test_plan_cases():
     ids = [c["id"] for c in cases]
     assert ids == ["cornell_box", "sun_room", "cornell_spot_b1", "cornell_spot_b2",
                    "cornell_spot_b4", "sun_room_b2", "sun_room_b4", "world_hdri_b0",
-                   "cornell_emitter_b0"], "the sun room at 1 bounce is the sweep's"
+                   "cornell_emitter_b0", "cornell_many_400_b1"], \
+        "the sun room at 1 bounce is the sweep's"
     default = av.rsm_default(core.DEFAULT_SETTINGS)
     by_id = {c["id"]: c for c in cases}
     for c in cases:
@@ -146,7 +147,14 @@ def test_plan_cases():
         assert c["axis"] == "bounces" and c["rsm"] == [default] and not c["denoise_spp"]
         assert c["ref_samples"] == av.AXIS_REF_SAMPLES and c["cycles_spp"] == list(av.BOUNCE_SPP)
     assert by_id["cornell_spot_b4"]["bounces"] == 4
-    light = av.plan_cases(core.DEFAULT_SETTINGS, 64, axes=("light",), light_bounces=1)
+    # The many-lights case: one bounce whatever the light cases' count, denoised Cycles, no
+    # EEVEE, the camera samples varied from the defaults.
+    many = by_id["cornell_many_400_b1"]
+    assert many["axis"] == "light" and many["bounces"] == 1 and many["eevee"] == 0
+    assert many["denoise_spp"] == list(av.DENOISE_SPP) and many["rsm"][0] == default
+    assert {p["aa_samples"] for p in many["rsm"][1:]} == {4, 8, 32, 64}
+    light = av.plan_cases(core.DEFAULT_SETTINGS, 64, axes=("light",), light_bounces=1,
+                          many_scenes=())
     assert [(c["id"], c["bounces"]) for c in light] == [("world_hdri_b1", 1),
                                                         ("cornell_emitter_b1", 1)]
     assert all(c["denoise_spp"] and c["eevee"] for c in light)
