@@ -6,6 +6,7 @@ slots a global material table, light objects rows of the lights array. Bulk data
 foreach_get into numpy; there is no Python loop per vertex or triangle.
 """
 
+import contextlib
 import copy
 import math
 from typing import NamedTuple
@@ -185,17 +186,26 @@ def _read_uv_layer(mesh, layer, tri_loops):
     return uv.reshape(-1, 2)[tri_loops]
 
 
-def _read_program_inputs(mesh, tri_loops, uvs):
-    """What material programs may read of a mesh besides the active render UV map (uvs):
-    {UV map name: (3T, 2) float32} of its other UV maps, and its texture space (location,
-    size) for Generated coordinates, with Blender's 1 for a flat side."""
-    maps = {'': uvs} if uvs is not None else {}
-    for layer in mesh.uv_layers:
-        maps[layer.name] = uvs if layer.active_render and uvs is not None else \
-            _read_uv_layer(mesh, layer, tri_loops)
+def _texture_space(mesh):
+    """The mesh's texture space (location, size) for Generated coordinates, with Blender's 1
+    for a flat side."""
     location = np.array(getattr(mesh, "texspace_location", (0.0, 0.0, 0.0)), dtype=np.float64)
     size = np.array(getattr(mesh, "texspace_size", (1.0, 1.0, 1.0)), dtype=np.float64)
-    return maps, (location, np.where(size != 0.0, size, 1.0))
+    return location, np.where(size != 0.0, size, 1.0)
+
+
+@contextlib.contextmanager
+def _mesh_data(ob):
+    """ob's mesh datablock: its own data for a mesh, else a conversion freed afterwards (the
+    same triangulation read_mesh made of it)."""
+    if ob.type == 'MESH':
+        yield ob.data
+        return
+    data = ob.to_mesh()
+    try:
+        yield data
+    finally:
+        ob.to_mesh_clear()
 
 
 def _read_colors(mesh, tri_vertices, tri_loops):
@@ -224,7 +234,7 @@ def read_mesh(mesh):
     Returns (co (V, 3) float32 vertex positions, tri_vertices (3T,) and tri_loops (3T,) uint32:
     each triangle corner's vertex and face corner, corner_normals (L, 3) float32,
     material_index (T,) int32, uvs (3T, 2) float32 or None, colors {name: (3T, 3) float32},
-    the mesh's inputs of material programs (_read_program_inputs)) or
+    its texture space (_texture_space)) or
     None for a mesh without faces. Normals are Blender's corner normals, which already are the
     face normal on flat faces and honour sharp edges, auto smooth and custom normals. UVs are
     the active render UV map's; colours every colour attribute's (see _read_colors). Indices are
@@ -264,7 +274,7 @@ def read_mesh(mesh):
     uvs = _read_uvs(mesh, tri_loops)
     return (co.reshape(-1, 3), tri_vertices, tri_loops, corner_normals.reshape(-1, 3),
             material_index, uvs, _read_colors(mesh, tri_vertices, tri_loops),
-            _read_program_inputs(mesh, tri_loops, uvs))
+            _texture_space(mesh))
 
 
 def transform_points(matrices, points):
@@ -303,7 +313,7 @@ class _Mesh(NamedTuple):
     used_slots: np.ndarray
     uvs: object
     colors: dict
-    program_inputs: tuple  # ({UV map name: (3T, 2)}, (texture space location, size))
+    texspace: tuple  # (texture space location, size), for Generated coordinates
 
 
 class _GeometryBuilder:
@@ -320,6 +330,7 @@ class _GeometryBuilder:
         self.groups = {}   # (mesh key, material ids, object name) -> list of 4x4 matrices
         self._program_arrays = {}  # the programs' per-corner inputs, made by finish()
         self.corner_tangents = {}  # (mesh key, UV map name) -> (3T, 4) object-space tangents
+        self.corner_uvs = {}  # (mesh key, UV map name) -> (3T, 2) UVs a program reads, or None
         self.tangents = None  # (V, 4) world tangents, when a material has a tangent-space map
 
     def _mesh_key(self, ob):
@@ -346,10 +357,10 @@ class _GeometryBuilder:
                 ob.to_mesh_clear()
         if mesh_data is None:
             return None
-        co, tri_vertices, tri_loops, corner_normals, material_index, uvs, colors, inputs = \
+        co, tri_vertices, tri_loops, corner_normals, material_index, uvs, colors, texspace = \
             mesh_data
         return _Mesh(co, tri_vertices, tri_loops, corner_normals, material_index,
-                     np.unique(material_index), uvs, colors, inputs)
+                     np.unique(material_index), uvs, colors, texspace)
 
     def add(self, ob, matrix_world, flags=0):
         key = self._mesh_key(ob)
@@ -362,6 +373,7 @@ class _GeometryBuilder:
         group = self.groups.setdefault((key, material_ids, ob.name), [])
         group.append(np.array(matrix_world, dtype=np.float64))
         self._read_tangents(ob, key, mesh, material_ids)
+        self._read_program_uvs(ob, key, mesh, material_ids)
 
     def _read_tangents(self, ob, key, mesh, material_ids):
         """The tangents of each UV map a tangent-space normal map of ob's materials names
@@ -371,14 +383,27 @@ class _GeometryBuilder:
             if detail is None or detail.tangent_uv is None or \
                     (key, detail.tangent_uv) in self.corner_tangents:
                 continue
-            data = ob.data if ob.type == 'MESH' else ob.to_mesh()
-            try:
+            with _mesh_data(ob) as data:
                 self.corner_tangents[(key, detail.tangent_uv)] = surface_detail.mesh_tangents(
                     data, detail.tangent_uv, mesh.tri_loops, mesh.corner_normals, mesh.co,
                     mesh.tri_vertices, mesh.uvs, f"Object '{ob.name}'", self.warn)
-            finally:
-                if ob.type != 'MESH':
-                    ob.to_mesh_clear()
+
+    def _read_program_uvs(self, ob, key, mesh, material_ids):
+        """The UV maps that the programs of ob's materials name, besides the active render one
+        (mesh.uvs): once per mesh and map (None where the mesh has none of that name), and
+        only for meshes with such a material."""
+        names = {uv_name for row in set(material_ids) if self.materials.program[row] is not None
+                 for uv_name in self.materials.program[row].uv_maps
+                 if uv_name and (key, uv_name) not in self.corner_uvs}
+        if not names:
+            return
+        with _mesh_data(ob) as data:
+            for uv_name in names:
+                layer = data.uv_layers.get(uv_name)
+                self.corner_uvs[(key, uv_name)] = (
+                    None if layer is None else mesh.uvs
+                    if layer.active_render and mesh.uvs is not None
+                    else _read_uv_layer(data, layer, mesh.tri_loops))
 
     def _corner_attributes(self, key, material_ids, name, slot):
         """(3T, 2) UVs and (3T, 3) colours of one mesh for the materials of its slots: the UVs
@@ -497,10 +522,11 @@ class _GeometryBuilder:
             mesh = self.meshes[key]
             n = len(mesh.tri_vertices)
             end = start + len(matrices) * n
-            maps, (location, size) = mesh.program_inputs
+            location, size = mesh.texspace
             for uv_name, k in names.items():
-                if uv_name in maps:
-                    prog_uvs[k, start:end] = np.tile(maps[uv_name], (len(matrices), 1))
+                uvs = mesh.uvs if uv_name == '' else self.corner_uvs.get((key, uv_name))
+                if uvs is not None:
+                    prog_uvs[k, start:end] = np.tile(uvs, (len(matrices), 1))
                 elif any(self.materials.program[row] is not None
                          and uv_name in self.materials.program[row].uv_maps
                          for row in material_ids):
