@@ -24,8 +24,8 @@ file name), with as many diffuse bounces in the reference as the case renders:
   2 x 2048).
 - **light** (issue 15: ``world_hdri``, Suzanne under a sky map with a sun, and
   ``cornell_emitter``, the Cornell box lit only by its ceiling quad, from
-  tests/blender/world_scenes.py) at --light-bounces diffuse bounces (default 0: the bounce of
-  the world's and the emitters' light is not built yet; 1 measures it once it is): RSM at its
+  tests/blender/world_scenes.py) at --light-bounces diffuse bounces (default 0, their direct
+  light, as the study's committed runs measured it; 1 adds their bounce): RSM at its
   defaults and a few camera and world/emitter sample counts, raw and denoised Cycles, EEVEE;
   and (issue 19) ``cornell_many_400``, the Cornell room lit by 400 point lights
   (tests/blender/many_light_scenes.py), at one bounce: RSM at its defaults and other camera
@@ -132,7 +132,7 @@ LIGHT_SCENES = ("world_hdri", "cornell_emitter")
 # lights only measures the software GL).
 MANY_SCENES = ("cornell_many_400",)
 MANY_BOUNCES = 1
-LIGHT_BOUNCES = 0  # the world's and the emitters' bounce is not built yet (issue 15)
+LIGHT_BOUNCES = 0  # their direct light (--light-bounces 1: their bounce too, issue 15's)
 AXES = ("sweep", "bounces", "light")
 # RSM settings the light cases vary besides the camera samples (names of scene.rsm).
 LIGHT_KEYS = ("world_samples", "emitter_samples")
@@ -369,21 +369,18 @@ def plan_cases(defaults, res, smoke=False, axes=AXES, scenes=SCENES,
                               "cycles_spp": list(bounce_spp), "denoise_spp": [], "eevee": 0,
                               "rsm": [rsm_default(defaults)]})
     if "light" in axes:
-        for scene in light_scenes:
+        # (scene, bounces, EEVEE samples, RSM settings): the world- and emitter-lit scenes,
+        # then those lit by many lamps.
+        light = [(scene, light_bounces, eevee_samples, light_sweep(defaults, scene, smoke))
+                 for scene in light_scenes]
+        light += [(scene, MANY_BOUNCES, 0, many_sweep(defaults, smoke)) for scene in many_scenes]
+        for scene, bounces, eevee, rsm in light:
             # A smoke run's light case has no denoised Cycles: the sweep case's tests that.
-            cases.append({"id": f"{scene}_b{light_bounces}", "scene": scene,
-                          "bounces": light_bounces, "axis": "light",
-                          "ref_samples": axis_ref_samples,
+            cases.append({"id": f"{scene}_b{bounces}", "scene": scene, "bounces": bounces,
+                          "axis": "light", "ref_samples": axis_ref_samples,
                           "cycles_spp": list(bounce_spp if smoke else cycles_spp),
                           "denoise_spp": [] if smoke else list(denoise_spp),
-                          "eevee": eevee_samples, "rsm": light_sweep(defaults, scene, smoke)})
-        for scene in many_scenes:
-            cases.append({"id": f"{scene}_b{MANY_BOUNCES}", "scene": scene,
-                          "bounces": MANY_BOUNCES, "axis": "light",
-                          "ref_samples": axis_ref_samples,
-                          "cycles_spp": list(bounce_spp if smoke else cycles_spp),
-                          "denoise_spp": [] if smoke else list(denoise_spp),
-                          "eevee": 0, "rsm": many_sweep(defaults, smoke)})
+                          "eevee": eevee, "rsm": rsm})
     for c in cases:
         c["res"] = res
     return cases
