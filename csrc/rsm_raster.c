@@ -411,13 +411,13 @@ static void cover_sample_alpha(const sample_consts k, const rsm_scene *sc, float
     *b2 = p2;
 }
 
-/* The alpha test's hash of pixel (x, y) of a view, for triangle t (k: 0, the draw the
-   pixel's stratified thresholds start from): independent per pixel, per triangle (stacked cards
-   are tested apart) and per view seed. */
-static inline uint32_t alpha_hash(const rsm_view *view, int x, int y, int k, int32_t t)
+/* The alpha test's hash of pixel (x, y) of a view, for triangle t (the draw its stratified
+   thresholds start from): independent per pixel, per triangle (stacked cards are tested apart)
+   and per view seed. */
+static inline uint32_t alpha_hash(const rsm_view *view, int x, int y, int32_t t)
 {
     return rsm_hash3((uint32_t)x * 0x8da6b343u ^ (uint32_t)y * 0xd8163841u,
-                     (uint32_t)k ^ ((uint32_t)t * 0x9E3779B9u),
+                     (uint32_t)t * 0x9E3779B9u,
                      view->seed * 0x85ebca6bu + RSM_ALPHA_PURPOSE);
 }
 
@@ -435,7 +435,7 @@ static void cover_row_alpha(const tri_setup *s, const rsm_view *view, const rsm_
         const float ha0 = a[0] * 0.5f, ha1 = a[1] * 0.5f, ha2 = a[2] * 0.5f;
         const float hb0 = b[0] * 0.5f, hb1 = b[1] * 0.5f, hb2 = b[2] * 0.5f;
         for (int x = xs; x < xe; x++)
-            cover_sample_alpha(k, sc, rsm_u01(alpha_hash(view, x, y, 0, s->tri)),
+            cover_sample_alpha(k, sc, rsm_u01(alpha_hash(view, x, y, s->tri)),
                                (float)(A[0] * (double)x + BYC[0]) + ha0 + hb0,
                                (float)(A[1] * (double)x + BYC[1]) + ha1 + hb1,
                                (float)(A[2] * (double)x + BYC[2]) + ha2 + hb2, tri + x, depth + x,
@@ -458,7 +458,7 @@ static void cover_row_alpha(const tri_setup *s, const rsm_view *view, const rsm_
            about alpha x spp of its samples pass, not a binomial count of them: the camera's
            noise at fractional alpha falls from sqrt(alpha (1 - alpha) / spp) to about 1 / spp
            of the contrast, and the mean is unchanged (each threshold is uniform). */
-        const float r = rsm_u01(alpha_hash(view, x, y, 0, s->tri));
+        const float r = rsm_u01(alpha_hash(view, x, y, s->tri));
         for (int j = 0; j < spp; j++) {
             const float g = r + (float)j * 0.618033989f;
             const float u = g - floorf(g);
