@@ -119,6 +119,16 @@ static int check_rows(const char *key, size_t count, const char *what, size_t ex
     return 0;
 }
 
+/* get_optional_array for an array of one row per vertex, material, ... (`what`, of which the
+   scene has `expected`): absent, empty or that many rows. */
+static int get_optional_rows(PyObject *dict, const char *key, const char *format, Py_ssize_t group,
+                             buffers *b, void **ptr, const char *what, size_t expected)
+{
+    size_t count;
+    if (get_optional_array(dict, key, format, 4, group, b, ptr, &count) < 0) return -1;
+    return check_rows(key, count, what, expected);
+}
+
 static int get_float_seq(PyObject *dict, const char *key, float *dst, int n)
 {
     buffers b = {0};
@@ -408,21 +418,16 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     sc.n_triangles = nt;
     sc.n_materials = nm_alb;
     sc.n_lights = nl;
-    size_t n_uv, n_col, n_mtex, n_mflag, n_mbsdf;
-    if (get_optional_array(scene_d, "uvs", "f", 4, 2, &b, &p, &n_uv) < 0 ||
-        check_rows("uvs", n_uv, "vertices", nv_pos) < 0) goto out;
+    if (get_optional_rows(scene_d, "uvs", "f", 2, &b, &p, "vertices", nv_pos) < 0) goto out;
     sc.uvs = p;
-    if (get_optional_array(scene_d, "colors", "f", 4, 3, &b, &p, &n_col) < 0 ||
-        check_rows("colors", n_col, "vertices", nv_pos) < 0) goto out;
+    if (get_optional_rows(scene_d, "colors", "f", 3, &b, &p, "vertices", nv_pos) < 0) goto out;
     sc.colors = p;
-    if (get_optional_array(scene_d, "mat_texture", "i", 4, 1, &b, &p, &n_mtex) < 0 ||
-        check_rows("mat_texture", n_mtex, "materials", nm_alb) < 0) goto out;
+    if (get_optional_rows(scene_d, "mat_texture", "i", 1, &b, &p, "materials", nm_alb) < 0) goto out;
     sc.mat_texture = p;
-    if (get_optional_array(scene_d, "mat_flags", "i", 4, 1, &b, &p, &n_mflag) < 0 ||
-        check_rows("mat_flags", n_mflag, "materials", nm_alb) < 0) goto out;
+    if (get_optional_rows(scene_d, "mat_flags", "i", 1, &b, &p, "materials", nm_alb) < 0) goto out;
     sc.mat_flags = p;
-    if (get_optional_array(scene_d, "mat_bsdf", "f", 4, RSM_BSDF_STRIDE, &b, &p, &n_mbsdf) < 0 ||
-        check_rows("mat_bsdf", n_mbsdf, "materials", nm_alb) < 0) goto out;
+    if (get_optional_rows(scene_d, "mat_bsdf", "f", RSM_BSDF_STRIDE, &b, &p, "materials", nm_alb) < 0)
+        goto out;
     sc.mat_bsdf = p;
     if (get_optional_array(scene_d, "textures", "i", 4, RSM_TEXTURE_STRIDE, &b, &p,
                            &sc.n_textures) < 0) goto out;
@@ -430,9 +435,8 @@ static PyObject *py_render(PyObject *self, PyObject *args)
     if (get_optional_array(scene_d, "tex_pixels", "f", 4, 3, &b, &p, &sc.n_texels) < 0) goto out;
     sc.tex_pixels = p;
     /* Material programs (rsm_program.h) and their per-vertex inputs. */
-    size_t n_mprog, n_prog_uv, n_gen, n_obj;
-    if (get_optional_array(scene_d, "mat_program", "i", 4, 1, &b, &p, &n_mprog) < 0 ||
-        check_rows("mat_program", n_mprog, "materials", nm_alb) < 0) goto out;
+    size_t n_prog_uv;
+    if (get_optional_rows(scene_d, "mat_program", "i", 1, &b, &p, "materials", nm_alb) < 0) goto out;
     sc.mat_program = p;
     if (get_optional_array(scene_d, "program", "i", 4, 1, &b, &p, &sc.n_program_words) < 0) goto out;
     sc.program = p;
@@ -444,22 +448,18 @@ static PyObject *py_render(PyObject *self, PyObject *args)
         goto out;
     }
     sc.n_uv_maps = nv_pos ? n_prog_uv / nv_pos : 0;
-    if (get_optional_array(scene_d, "prog_generated", "f", 4, 3, &b, &p, &n_gen) < 0 ||
-        check_rows("prog_generated", n_gen, "vertices", nv_pos) < 0) goto out;
+    if (get_optional_rows(scene_d, "prog_generated", "f", 3, &b, &p, "vertices", nv_pos) < 0) goto out;
     sc.prog_generated = p;
-    if (get_optional_array(scene_d, "prog_object", "f", 4, 3, &b, &p, &n_obj) < 0 ||
-        check_rows("prog_object", n_obj, "vertices", nv_pos) < 0) goto out;
+    if (get_optional_rows(scene_d, "prog_object", "f", 3, &b, &p, "vertices", nv_pos) < 0) goto out;
     sc.prog_object = p;
     /* Surface detail (rsm_surface.h): shading normals and alpha. */
-    size_t n_mdetail, n_tan, n_alpha_off;
-    if (get_optional_array(scene_d, "mat_detail", "f", 4, RSM_DETAIL_STRIDE, &b, &p, &n_mdetail) < 0 ||
-        check_rows("mat_detail", n_mdetail, "materials", nm_alb) < 0) goto out;
+    if (get_optional_rows(scene_d, "mat_detail", "f", RSM_DETAIL_STRIDE, &b, &p, "materials", nm_alb) < 0)
+        goto out;
     sc.mat_detail = p;
-    if (get_optional_array(scene_d, "tangents", "f", 4, 4, &b, &p, &n_tan) < 0 ||
-        check_rows("tangents", n_tan, "vertices", nv_pos) < 0) goto out;
+    if (get_optional_rows(scene_d, "tangents", "f", 4, &b, &p, "vertices", nv_pos) < 0) goto out;
     sc.tangents = p;
-    if (get_optional_array(scene_d, "tex_alpha_offset", "i", 4, 1, &b, &p, &n_alpha_off) < 0 ||
-        check_rows("tex_alpha_offset", n_alpha_off, "textures", sc.n_textures) < 0) goto out;
+    if (get_optional_rows(scene_d, "tex_alpha_offset", "i", 1, &b, &p, "textures", sc.n_textures) < 0)
+        goto out;
     sc.tex_alpha_offset = p;
     if (get_optional_array(scene_d, "tex_alpha", "f", 4, 1, &b, &p, &sc.n_alpha_texels) < 0) goto out;
     sc.tex_alpha = p;
