@@ -147,6 +147,36 @@ static rsm_status mark_thin(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view
     return RSM_OK;
 }
 
+/* The tiles of a soft shadow's face (rsm_shadow_map.tile_depth, tile_tri). */
+static rsm_status build_tiles(rsm_ctx *ctx, rsm_shadow_map *sm, int v)
+{
+    const int size = sm->views.view[v].width, nt = (size + RSM_SHADOW_TILE - 1) / RSM_SHADOW_TILE;
+    sm->tile_depth[v] = rsm_alloc(ctx, (size_t)nt * nt, 2 * sizeof(float));
+    sm->tile_tri[v] = rsm_alloc(ctx, (size_t)nt * nt, sizeof(int32_t));
+    if (!sm->tile_depth[v] || !sm->tile_tri[v]) return RSM_ERR_NOMEM;
+    const float *depth = sm->depth[v];
+    const int32_t *tri = sm->tri[v];
+    for (int ty = 0; ty < nt; ty++)
+        for (int tx = 0; tx < nt; tx++) {
+            float lo = FLT_MAX, hi = -FLT_MAX;
+            int32_t one = -1;
+            const int y1 = (ty + 1) * RSM_SHADOW_TILE < size ? (ty + 1) * RSM_SHADOW_TILE : size;
+            const int x1 = (tx + 1) * RSM_SHADOW_TILE < size ? (tx + 1) * RSM_SHADOW_TILE : size;
+            for (int y = ty * RSM_SHADOW_TILE; y < y1; y++)
+                for (int x = tx * RSM_SHADOW_TILE; x < x1; x++) {
+                    const size_t i = (size_t)y * size + x;
+                    lo = fminf(lo, depth[i]);
+                    hi = fmaxf(hi, depth[i]);
+                    if (tri[i] >= 0 && one != -2) one = one == -1 || one == tri[i] ? tri[i] : -2;
+                }
+            const size_t t = (size_t)ty * nt + tx;
+            sm->tile_depth[v][2 * t] = lo;
+            sm->tile_depth[v][2 * t + 1] = hi;
+            sm->tile_tri[v][t] = one;
+        }
+    return RSM_OK;
+}
+
 rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_light *light,
                             int size, rsm_bounds scene_bounds, rsm_bounds visible, int cull,
                             const float *tri_plane, rsm_shadow_map *sm)
@@ -177,8 +207,12 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
         }
         rsm_vbuffer_free(ctx, &vb);
         if (st != RSM_OK) break;
-        /* Hard shadows only: a soft shadow's filter already blurs over its texels. */
-        if (light->radius > 0.0f) continue;
+        /* Hard shadows only: a soft shadow's filter already blurs over its texels. A soft
+           one gets its tiles instead. */
+        if (light->radius > 0.0f) {
+            st = build_tiles(ctx, sm, v);
+            continue;
+        }
         sm->thin[v] = rsm_calloc(ctx, (size_t)n, 1);
         if (!sm->thin[v]) {
             st = RSM_ERR_NOMEM;
@@ -205,6 +239,8 @@ void rsm_shadow_free(rsm_ctx *ctx, rsm_shadow_map *sm)
         rsm_free(ctx, sm->depth[v]);
         rsm_free(ctx, sm->tri[v]);
         rsm_free(ctx, sm->thin[v]);
+        rsm_free(ctx, sm->tile_depth[v]);
+        rsm_free(ctx, sm->tile_tri[v]);
     }
     memset(sm, 0, sizeof *sm);
 }
@@ -360,6 +396,9 @@ static const float POISSON[16][2] = {
     {0.14383161f, -0.14100790f},
 };
 enum { N_TAPS = 16 };
+/* How far from the disk's centre a tap can land, in filter radii, whatever its rotation: the
+   table's farthest point lies 1.234 from it. */
+#define POISSON_REACH 1.25f
 
 float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, v3 ng,
                             int32_t own_tri, v3 wi, float dist, uint32_t rnd)
@@ -574,9 +613,190 @@ static void visibility_by_ray(const rsm_shadow_map *sm, const rsm_light *L, int 
     for (int k = 0; k < n; k++) vis[k] = occluded[k] ? 0.0f : 1.0f;
 }
 
+/* The receivers rsm_shadow_visibility makes of a fragment's points for a light with a radius,
+   on one face of its map: per point its offset position, the tolerance of its own plane,
+   its depth less the bias, its projection, its texel and the reach of its blocker search. */
+typedef struct soft_receivers {
+    int n, vi, size;
+    v3 ng;
+    v3 xo[RSM_MAX_AA];
+    float tol[RSM_MAX_AA], d[RSM_MAX_AA], px[RSM_MAX_AA], py[RSM_MAX_AA];
+    float texel[RSM_MAX_AA], depth[RSM_MAX_AA], reach[RSM_MAX_AA];
+    float d_lo, d_hi; /* the least and greatest biased depth */
+} soft_receivers;
+
+static int soft_receivers_make(const rsm_shadow_map *sm, const rsm_light *L, int n, const v3 *x,
+                               v3 ng, soft_receivers *r)
+{
+    const int vi = rsm_light_view_for(&sm->views, L, x[0]);
+    if (vi < 0 || !sm->depth[vi] || !sm->tile_depth[vi]) return 0;
+    const rsm_view *v = &sm->views.view[vi];
+    const float plane_texel = (v->r - v->l) / (float)v->width;
+    r->n = n;
+    r->vi = vi;
+    r->size = v->width;
+    r->ng = ng;
+    r->d_lo = FLT_MAX;
+    r->d_hi = -FLT_MAX;
+    for (int k = 0; k < n; k++) {
+        if (k > 0 && rsm_light_view_for(&sm->views, L, x[k]) != vi) return 0;
+        float px, py, d;
+        if (!rsm_view_project(v, x[k], &px, &py, &d)) return 0;
+        const float texel = v->ortho ? plane_texel : plane_texel * d;
+        v3 wi = ng;
+        float dist = 0.0f;
+        rsm_light_direction(L, x[k], &wi, &dist);
+        r->xo[k] = v3_add(x[k], v3_mul(v3_dot(ng, wi) >= 0.0f ? ng : v3_neg(ng), 0.5f * texel));
+        if (!rsm_view_project(v, r->xo[k], &px, &py, &d)) return 0;
+        /* Inside the map (and no NaN): outside_map's complement. */
+        if (!(px >= 0.0f && py >= 0.0f && px <= (float)r->size && py <= (float)r->size)) return 0;
+        r->px[k] = px;
+        r->py[k] = py;
+        r->depth[k] = d;
+        r->texel[k] = texel;
+        r->d[k] = d - 0.5f * texel;
+        r->tol[k] = 2.0f * texel;
+        r->d_lo = fminf(r->d_lo, r->d[k]);
+        r->d_hi = fmaxf(r->d_hi, r->d[k]);
+        const float light_texels = L->type == RSM_LIGHT_SUN ? tanf(0.5f * L->radius) * d / texel
+                                                            : L->radius / texel;
+        r->reach[k] = clampf(light_texels, 1.0f, 16.0f) * POISSON_REACH;
+    }
+    return 1;
+}
+
+/* The texels (a box, inclusive, clamped to the map) within reach[k] + pad of each point. */
+typedef struct texel_box { int x0, x1, y0, y1; } texel_box;
+
+static texel_box soft_box(const soft_receivers *r, const float *reach, float pad)
+{
+    texel_box b = {INT32_MAX, INT32_MIN, INT32_MAX, INT32_MIN};
+    for (int k = 0; k < r->n; k++) {
+        const float e = reach[k] + pad;
+        const int x0 = clampi((int)floorf(r->px[k] - e), 0, r->size - 1);
+        const int x1 = clampi((int)floorf(r->px[k] + e), 0, r->size - 1);
+        const int y0 = clampi((int)floorf(r->py[k] - e), 0, r->size - 1);
+        const int y1 = clampi((int)floorf(r->py[k] + e), 0, r->size - 1);
+        b.x0 = x0 < b.x0 ? x0 : b.x0;
+        b.x1 = x1 > b.x1 ? x1 : b.x1;
+        b.y0 = y0 < b.y0 ? y0 : b.y0;
+        b.y1 = y1 > b.y1 ? y1 : b.y1;
+    }
+    return b;
+}
+
+/* Of triangle t's plane q, by lit_by's own-surface test against every receiver: 1 if it is
+   every one's own surface, 0 if none's, -1 if some's. */
+static int own_plane_of(const float *q, const soft_receivers *r)
+{
+    if (!(fabsf(q[0] * r->ng.x + q[1] * r->ng.y + q[2] * r->ng.z) > 0.866f)) return 0;
+    int own = 0;
+    for (int k = 0; k < r->n; k++)
+        own += fabsf(q[0] * r->xo[k].x + q[1] * r->xo[k].y + q[2] * r->xo[k].z - q[3]) < r->tol[k];
+    return own == r->n ? 1 : own == 0 ? 0 : -1;
+}
+
+/* Whether every texel of box b lets light through to every receiver (lit 1: lit_by is 1 for
+   each) or stops it for every one (lit 0: lit_by is 0 for each). A tile passes whole by its
+   depths (beyond the deepest receiver; before the nearest) or by its one triangle; the tiles
+   of several triangles pass texel by texel. */
+static int soft_box_all(const rsm_shadow_map *sm, const soft_receivers *r, texel_box b, int lit)
+{
+    const int vi = r->vi, size = r->size, T = RSM_SHADOW_TILE;
+    const int nt = (size + T - 1) / T;
+    const float *depth = sm->depth[vi], *tile_depth = sm->tile_depth[vi];
+    const int32_t *tri = sm->tri[vi];
+    int32_t seen[2] = {-1, -1}; /* triangles found to pass (own surfaces, or foreign ones) */
+    for (int ty = b.y0 / T; ty <= b.y1 / T; ty++)
+        for (int tx = b.x0 / T; tx <= b.x1 / T; tx++) {
+            const size_t ti = (size_t)ty * nt + tx;
+            const float lo = tile_depth[2 * ti], hi = tile_depth[2 * ti + 1];
+            if (lit && r->d_hi <= lo) continue; /* every texel beyond every receiver */
+            int32_t t = sm->tile_tri[vi][ti];
+            /* One triangle in every texel (lit: or none), before every receiver when dark. */
+            if (t >= 0 && (lit || hi < r->d_lo)) {
+                if (t == seen[0] || t == seen[1]) continue;
+                if (own_plane_of(sm->tri_plane + 4 * (size_t)t, r) != lit) return 0;
+                seen[1] = seen[0];
+                seen[0] = t;
+                continue;
+            }
+            const int ya = ty * T > b.y0 ? ty * T : b.y0, yb = ty * T + T - 1 < b.y1 ? ty * T + T - 1 : b.y1;
+            const int xa = tx * T > b.x0 ? tx * T : b.x0, xb = tx * T + T - 1 < b.x1 ? tx * T + T - 1 : b.x1;
+            for (int y = ya; y <= yb; y++)
+                for (int x = xa; x <= xb; x++) {
+                    const size_t i = (size_t)y * size + x;
+                    if (lit && r->d_hi <= depth[i]) continue;
+                    if (!lit && !(depth[i] < r->d_lo)) return 0;
+                    t = tri[i];
+                    if (t < 0) {
+                        if (lit) continue;
+                        return 0;
+                    }
+                    if (t == seen[0] || t == seen[1]) continue;
+                    if (own_plane_of(sm->tri_plane + 4 * (size_t)t, r) != lit) return 0;
+                    seen[1] = seen[0];
+                    seen[0] = t;
+                }
+        }
+    return 1;
+}
+
+/* The least depth of the texels of box b (from its tiles: at most the least of them). */
+static float soft_box_least_depth(const rsm_shadow_map *sm, const soft_receivers *r, texel_box b)
+{
+    const int T = RSM_SHADOW_TILE, nt = (r->size + T - 1) / T;
+    float lo = FLT_MAX;
+    for (int ty = b.y0 / T; ty <= b.y1 / T; ty++)
+        for (int tx = b.x0 / T; tx <= b.x1 / T; tx++)
+            lo = fminf(lo, sm->tile_depth[r->vi][2 * ((size_t)ty * nt + tx)]);
+    return lo;
+}
+
+/* The fragment's points' soft shadow where it is the same for all of them and found from the
+   tiles: 1 (vis all 1 or all 0) or 0 (the caller tests each). Per point, rsm_shadow_visibility
+   returns 1 when its blocker search (taps within reach[k]) finds no blocker, else the mean of
+   bilinear taps within its filter radius, which its blockers' mean depth zb sets; zb is at
+   least the search box's least depth, so the filter is at most the radius that depth gives.
+   So every texel of the search box lit for every point gives 1; every texel within the
+   largest filter (and a texel for the bilinear taps) lit gives 1 too (their weights sum to 1:
+   the point's own test may round to 1 - 6e-8); and every texel of both dark gives 0. */
+static int soft_fragment(const rsm_shadow_map *sm, const rsm_light *L, int n, const v3 *x, v3 ng,
+                         float *vis)
+{
+    soft_receivers r;
+    if (!soft_receivers_make(sm, L, n, x, ng, &r)) return 0;
+    const texel_box search = soft_box(&r, r.reach, 0.0f);
+    float value = 1.0f;
+    if (!soft_box_all(sm, &r, search, 1)) {
+        const float zb = soft_box_least_depth(sm, &r, search);
+        float filter_reach[RSM_MAX_AA];
+        for (int k = 0; k < n; k++) {
+            const float gap = fmaxf(r.depth[k] - zb, 0.0f);
+            const float w = L->type == RSM_LIGHT_SUN ? 2.0f * tanf(0.5f * L->radius) * gap
+                                                     : 2.0f * L->radius * gap / fmaxf(zb, 1e-6f);
+            const float filter = clampf(0.5f * w / r.texel[k], 0.5f, (float)RSM_SHADOW_MARGIN - 2.0f);
+            filter_reach[k] = filter * POISSON_REACH;
+        }
+        const texel_box taps = soft_box(&r, filter_reach, 1.0f);
+        if (!soft_box_all(sm, &r, taps, 1)) {
+            const texel_box both = {search.x0 < taps.x0 ? search.x0 : taps.x0,
+                                    search.x1 > taps.x1 ? search.x1 : taps.x1,
+                                    search.y0 < taps.y0 ? search.y0 : taps.y0,
+                                    search.y1 > taps.y1 ? search.y1 : taps.y1};
+            if (!soft_box_all(sm, &r, both, 0)) return 0;
+            value = 0.0f;
+        }
+    }
+    for (int k = 0; k < n; k++) vis[k] = value;
+    return 1;
+}
+
 void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *L, int n, const v3 *x,
                              v3 ng, int32_t own_tri, const uint32_t *rnd, float *vis)
 {
+    if (L->radius > 0.0f && n > 1 && n <= RSM_MAX_AA && soft_fragment(sm, L, n, x, ng, vis))
+        return;
     if (sm->n_thin > 0 && sm->rays && !(L->radius > 0.0f) && n <= RSM_MAX_AA) {
         int thin = 0;
         for (int k = 0; k < n && !thin; k++) thin = near_thin(sm, L, x[k]);

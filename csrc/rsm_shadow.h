@@ -16,11 +16,19 @@ typedef struct rsm_shadow_map {
        ray (NULL: no such texel). */
     unsigned char *thin[RSM_MAX_VIEWS];
     int64_t n_thin;              /* such texels over all views */
+    /* A light with a radius: per view, per tile of RSM_SHADOW_TILE x RSM_SHADOW_TILE texels,
+       the least and the greatest depth of its texels (2 floats), and the one triangle its
+       texels name (-1: none, -2: more than one). They let a fragment's soft shadow be found
+       wholly lit or wholly dark a tile at a time (rsm_shadow_visibility_n). */
+    float *tile_depth[RSM_MAX_VIEWS];
+    int32_t *tile_tri[RSM_MAX_VIEWS];
     const rsm_rays *rays;        /* set before shading when n_thin > 0 (not owned) */
 } rsm_shadow_map;
 
 /* Texels of border each face keeps so that filter taps stay inside it. */
 enum { RSM_SHADOW_MARGIN = 16 };
+/* Texels per side of a soft shadow's tiles. */
+enum { RSM_SHADOW_TILE = 4 };
 
 /* Renders the faces of the light's shadow map that can hold a visible receiver (all faces
    when `cull` is 0). tri_plane: 4 floats per scene triangle (rsm_triangle_planes). */
@@ -49,7 +57,9 @@ float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *light, v3
    vis[0..n-1], each toward the light from its own point; rnd: the samples' hashes, read only
    for a light with a radius (NULL otherwise). A hard shadow reads the map once for all of them;
    a sample may then be shadowed by a triangle just outside its own 3 x 3 texels that its ray
-   crosses (exact, as the rest of the test). */
+   crosses (exact, as the rest of the test). A soft shadow whose every filter tap of every point
+   would be lit, or every one dark, is found so from the map's tiles, with the value each
+   point's own test gives (up to the rounding of its bilinear weights' sum). */
 void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *light, int n,
                              const v3 *x, v3 ng, int32_t own_tri, const uint32_t *rnd,
                              float *vis);

@@ -72,7 +72,9 @@ static memory_parts memory_estimate(const rsm_settings *s, size_t n_vertices, si
        buffer is alive while it renders. */
     const double sm = (double)s->shadow_map_size * (double)s->shadow_map_size;
     const double rm = (double)s->map_size * (double)s->map_size;
-    double per_face = sm * 9.0; /* depth, triangle and the thin-occluder flags */
+    /* Depth, triangle and the thin-occluder flags; a soft shadow's tiles (12 bytes a tile of
+       RSM_SHADOW_TILE^2 = 16 texels). */
+    double per_face = sm * (9.0 + 12.0 / 16.0);
     if (s->indirect) per_face += rm * 48.0;
     m.maps = (double)n_light_faces * per_face + (sm > rm ? sm : rm) * 16.0;
     /* The further bounces' points, both sides of each (rsm_bounces.c): the side, two fluxes,

@@ -1,0 +1,126 @@
+/* test_shadow.c: a fragment's soft shadow (rsm_shadow_visibility_n) against each of its points
+ * tested alone (rsm_shadow_visibility): the tiles that find a fragment wholly lit or wholly
+ * dark must give the value every point's own test gives, for a spot, a point light (a cube
+ * map) and a sun with a radius, over lit floor, penumbrae, umbrae and the blockers' own
+ * faces, on one and two threads. */
+#include "test_util.h"
+
+#include "rsm_shadow.h"
+
+/* A 4 x 4 m floor at z = 0 (6 x 6 quads, so that tiles hold one triangle or several), a level
+   card at z = 0.6, a tilted one, and a wall standing on the floor. */
+static void blockers_scene(tu_scene *s)
+{
+    tu_scene_init(s);
+    const int m = tu_material(s, 0.5f, 0.5f, 0.5f, 0, 0, 0);
+    const float q = 4.0f / 6.0f;
+    for (int i = 0; i < 6; i++)
+        for (int j = 0; j < 6; j++)
+            tu_quad(s, (float[]){-2.0f + q * (float)i, -2.0f + q * (float)j, 0},
+                    (float[]){q, 0, 0}, (float[]){0, q, 0}, m);
+    tu_quad(s, (float[]){-0.9f, -0.5f, 0.6f}, (float[]){0.7f, 0, 0}, (float[]){0, 0.6f, 0}, m);
+    tu_quad(s, (float[]){0.3f, 0.2f, 0.3f}, (float[]){0.6f, 0, 0.3f}, (float[]){0, 0.5f, 0}, m);
+    tu_quad(s, (float[]){-0.3f, 0.8f, 0}, (float[]){0.9f, 0, 0}, (float[]){0, 0, 0.8f}, m);
+}
+
+static uint32_t next(uint32_t *state)
+{
+    *state = *state * 1664525u + 1013904223u;
+    return *state;
+}
+
+static float u01(uint32_t *state) { return (float)(next(state) >> 8) * (1.0f / 16777216.0f); }
+
+typedef struct counts { int lit, dark, partial; double worst; } counts;
+
+/* Fragments of 16 points on the floor and on the level card's top, spread over `spread` m
+   (a pixel's footprint), each point against its own test. */
+static counts compare(const rsm_shadow_map *sm, const rsm_light *L, const rsm_scene *sc,
+                      float spread, uint32_t seed)
+{
+    counts c = {0, 0, 0, 0.0};
+    uint32_t state = seed;
+    enum { N = 16 };
+    for (int f = 0; f < 3000; f++) {
+        const int on_card = f % 5 == 0;
+        const v3 centre = on_card ? v3_make(-0.9f + 0.7f * u01(&state), -0.5f + 0.6f * u01(&state), 0.6f)
+                                  : v3_make(-1.9f + 3.8f * u01(&state), -1.9f + 3.8f * u01(&state), 0.0f);
+        const v3 ng = v3_make(0, 0, 1);
+        v3 x[N];
+        uint32_t rnd[N];
+        for (int k = 0; k < N; k++) {
+            x[k] = v3_add(centre, v3_make(spread * (u01(&state) - 0.5f), spread * (u01(&state) - 0.5f), 0));
+            rnd[k] = next(&state);
+        }
+        const int32_t own = on_card ? (int32_t)sc->n_triangles - 6 : 0;
+        float vis[N];
+        rsm_shadow_visibility_n(sm, L, N, x, ng, own, rnd, vis);
+        int ones = 0, zeros = 0;
+        for (int k = 0; k < N; k++) {
+            v3 wi = ng;
+            float dist = 0.0f;
+            rsm_light_direction(L, x[k], &wi, &dist);
+            const float alone = rsm_shadow_visibility(sm, L, x[k], ng, own, wi, dist, rnd[k]);
+            const double diff = fabs((double)vis[k] - (double)alone);
+            if (diff > c.worst) c.worst = diff;
+            CHECK_MSG(isfinite(vis[k]) && vis[k] >= 0.0f && vis[k] <= 1.0f, "vis %g", vis[k]);
+            ones += alone == 1.0f;
+            zeros += alone == 0.0f;
+        }
+        if (ones == N) c.lit++;
+        else if (zeros == N) c.dark++;
+        else c.partial++;
+    }
+    return c;
+}
+
+static void test_fragments_match_their_points(void)
+{
+    tu_scene s;
+    blockers_scene(&s);
+    float *spot = tu_light(&s, RSM_LIGHT_SPOT, 500.0f);
+    tu_light_pos(spot, 0.1f, -0.2f, 3.0f);
+    spot[RSM_L_radius] = 0.15f;
+    spot[RSM_L_spot_size] = 1.6f;
+    float *point = tu_light(&s, RSM_LIGHT_POINT, 500.0f);
+    tu_light_pos(point, 0.4f, 0.3f, 2.2f);
+    point[RSM_L_radius] = 0.3f;
+    float *sun = tu_light(&s, RSM_LIGHT_SUN, 3.0f);
+    tu_light_dir(sun, 0.3f, 0.2f, -1.0f);
+    sun[RSM_L_radius] = 0.09f;
+    const rsm_scene sc = tu_scene_view(&s);
+    float *planes = malloc(sizeof(float) * 4 * sc.n_triangles);
+    if (!planes) tu_abort("out of memory");
+    rsm_triangle_planes(&sc, planes);
+    rsm_bounds world = {v3_make(-2, -2, 0), v3_make(2, 2, 0.8f), 0};
+    for (int l = 0; l < 3; l++)
+        for (int threads = 1; threads <= 2; threads++) {
+            rsm_light L;
+            rsm_light_load(s.lights + (size_t)RSM_LIGHT_STRIDE * l, &L);
+            rsm_ctx ctx;
+            memset(&ctx, 0, sizeof ctx);
+            ctx.threads = threads;
+            atomic_init(&ctx.cancelled, 0);
+            rsm_shadow_map sm;
+            CHECK_INT_EQ(rsm_shadow_build(&ctx, &sc, &L, 256, world, world, 0, planes, &sm), RSM_OK);
+            for (int v = 0; v < sm.views.n; v++) CHECK(sm.tile_depth[v] != NULL);
+            /* Footprints of a pixel at 1920 x 1080 and at 256 x 256 here. */
+            for (int spread = 0; spread < 2; spread++) {
+                const counts c = compare(&sm, &L, &sc, spread ? 0.03f : 0.004f, 17u + 7u * (uint32_t)l);
+                CHECK_MSG(c.worst <= 1e-6, "light %d: a fragment differs from its points by %g",
+                          l, c.worst);
+                /* The scene has all three kinds of fragment, so both shortcuts are tried. */
+                CHECK_MSG(c.lit > 100 && c.dark > 50 && c.partial > 20,
+                          "light %d: %d lit, %d dark, %d partial fragments", l, c.lit, c.dark,
+                          c.partial);
+            }
+            rsm_shadow_free(&ctx, &sm);
+        }
+    free(planes);
+}
+
+int main(void)
+{
+    RUN(test_fragments_match_their_points);
+    TEST_FINISH();
+}
