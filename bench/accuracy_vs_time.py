@@ -88,6 +88,11 @@ README = os.path.join(REPO, "README.md")
 README_FIGURE = os.path.join(HERE, "accuracy_cornell.png")
 README_BEGIN = "<!-- accuracy-table: written by bench/accuracy_vs_time.py -->"
 README_END = "<!-- accuracy-table end -->"
+# A peers run (--sweep peers: RSM's default and a few cheaper settings against raw and
+# denoised Cycles, at 256 x 256 and 1920 x 1080) has a README block and figures of its own.
+README_PEERS = ("<!-- peers-table: written by bench/accuracy_vs_time.py --sweep peers -->",
+                "<!-- peers-table end -->")
+PEERS_FIGURES = os.path.join(HERE, "peers")
 PRESET_SCENE = "cornell_box"
 
 # The RSM settings a point of the sweep sets (names of scene.rsm and of the core's settings).
@@ -319,6 +324,14 @@ def rsm_sweep(defaults, smoke=False):
     return unique
 
 
+def peers_sweep(defaults):
+    """The RSM settings of a peers run (--sweep peers): the defaults and the cheaper camera
+    and gather samples of the front, enough for a front to plot at 1920 x 1080, where the full
+    sweep would take hours."""
+    d = rsm_default(defaults)
+    return [d, dict(d, aa_samples=4), dict(d, aa_samples=8), dict(d, aa_samples=8, samples=200)]
+
+
 def light_sweep(defaults, scene, smoke=False):
     """The RSM settings of a world- or emitter-lit case: the defaults, camera samples and the
     samples of the light the scene has (world rays, or emitter samples) one at a time, and
@@ -347,18 +360,21 @@ def plan_cases(defaults, res, smoke=False, axes=AXES, scenes=SCENES,
                light_scenes=LIGHT_SCENES, light_bounces=LIGHT_BOUNCES, many_scenes=MANY_SCENES,
                cycles_spp=CYCLES_SPP,
                denoise_spp=DENOISE_SPP, bounce_spp=BOUNCE_SPP, ref_samples=REF_SAMPLES,
-               axis_ref_samples=AXIS_REF_SAMPLES, eevee_samples=EEVEE_SAMPLES):
-    """The cases to render, in order: dicts with id, scene, bounces, axis, ref_samples,
-    cycles_spp, denoise_spp (Cycles + OIDN sample counts, () for none), eevee (samples, 0 for
-    none) and rsm (settings; the first is the default). A bounce count that a sweep case of the
-    same scene renders is not a case of its own (the bounce axis reads the sweep's)."""
+               axis_ref_samples=AXIS_REF_SAMPLES, eevee_samples=EEVEE_SAMPLES, sweep="full"):
+    """The cases to render at ``res`` (N or (width, height)), in order: dicts with id, scene,
+    bounces, axis, res ([width, height]), ref_samples, cycles_spp, denoise_spp (Cycles + OIDN
+    sample counts, () for none), eevee (samples, 0 for none) and rsm (settings; the first is
+    the default). A bounce count that a sweep case of the same scene renders is not a case of
+    its own (the bounce axis reads the sweep's). sweep: 'full' (rsm_sweep) or 'peers'
+    (peers_sweep) for the sweep cases. A non-square resolution's ids end in _WxH."""
     cases = []
     if "sweep" in axes:
         for scene in scenes:
+            points = peers_sweep(defaults) if sweep == "peers" else rsm_sweep(defaults, smoke)
             cases.append({"id": scene, "scene": scene, "bounces": 1, "axis": "sweep",
                           "ref_samples": ref_samples, "cycles_spp": list(cycles_spp),
                           "denoise_spp": list(denoise_spp), "eevee": eevee_samples,
-                          "rsm": rsm_sweep(defaults, smoke)})
+                          "rsm": points})
     if "bounces" in axes:
         for scene in bounce_scenes:
             for b in bounce_counts:
@@ -381,8 +397,10 @@ def plan_cases(defaults, res, smoke=False, axes=AXES, scenes=SCENES,
                           "cycles_spp": list(bounce_spp if smoke else cycles_spp),
                           "denoise_spp": [] if smoke else list(denoise_spp),
                           "eevee": eevee, "rsm": rsm})
+    w, h = res_of(res)
     for c in cases:
-        c["res"] = res
+        c["res"] = [w, h]
+        c["id"] += res_suffix((w, h))
     return cases
 
 
@@ -404,6 +422,39 @@ def describe(settings):
         if key in settings:
             text += f", {settings[key]} {names[key]}"
     return text
+
+
+def parse_res(text):
+    """(width, height) of a --res value: 'N' (N x N) or 'WxH'."""
+    m = re.fullmatch(r"\s*(\d+)\s*(?:[xX]\s*(\d+)\s*)?", str(text))
+    if not m:
+        raise ValueError(f"--res {text!r}: say N or WxH (256, 1920x1080)")
+    w = int(m.group(1))
+    h = int(m.group(2)) if m.group(2) else w
+    if not (8 <= w <= 8192 and 8 <= h <= 8192):
+        raise ValueError(f"--res {text!r}: each side from 8 to 8192 pixels")
+    return w, h
+
+
+def res_of(res):
+    """(width, height) of a case's or a run's resolution: [w, h], or N from a renders.json
+    written before non-square resolutions (N x N)."""
+    if isinstance(res, int):
+        return res, res
+    w, h = res
+    return int(w), int(h)
+
+
+def res_text(res, sep=" x "):
+    w, h = res_of(res)
+    return f"{w}{sep}{h}"
+
+
+def res_suffix(res):
+    """What a case id carries of its resolution: nothing when square (the study's default
+    and every run before 1920 x 1080), '_WxH' otherwise."""
+    w, h = res_of(res)
+    return "" if w == h else f"_{w}x{h}"
 
 
 # ============================================================================ rendering (bpy)
@@ -455,8 +506,11 @@ class Renderer:
         self.has_eevee_next = EEVEE_ENGINE in engines.keys()
 
     def build(self, name, res):
-        """Build scene ``name`` at ``res`` pixels, unless it is the one built last (each
-        render sets every setting it depends on)."""
+        """Build scene ``name`` at ``res`` ((width, height)) pixels, unless it is the one
+        built last (each render sets every setting it depends on). The scenes are built
+        square, at the height; a wider image keeps the camera's sensor fit (AUTO: the wider
+        side spans the lens's field of view), as a user changing the output size would."""
+        res = res_of(res)
         if getattr(self, "built", None) == (name, res):
             return
         bpy = self.bpy
@@ -466,19 +520,19 @@ class Renderer:
             bpy.ops.wm.open_mainfile(filepath=EXAMPLE_BLEND)
             source = _file_hash(EXAMPLE_BLEND)
         elif name in self.scenes.BUILDERS:
-            self.scenes.BUILDERS[name](res)
+            self.scenes.BUILDERS[name](res[1])
             source = _file_hash(self.scenes.__file__)
         elif name in self.many_light_scenes.BUILDERS:  # on scenes.py's Cornell room
-            self.many_light_scenes.BUILDERS[name](res)
+            self.many_light_scenes.BUILDERS[name](res[1])
             source = _file_hash(self.many_light_scenes.__file__, self.scenes.__file__)
         else:  # world_scenes.py builds on scenes.py and feature_scenes.py's helpers
-            self.world_scenes.BUILDERS[name](res)
+            self.world_scenes.BUILDERS[name](res[1])
             source = _file_hash(self.world_scenes.__file__, self.scenes.__file__,
                                 os.path.join(TESTS_BLENDER, "feature_scenes.py"))
         self.rsm_render.register()  # again: loading factory settings may have removed it
         scene = bpy.context.scene
         r = scene.render
-        r.resolution_x = r.resolution_y = res
+        r.resolution_x, r.resolution_y = res
         r.resolution_percentage = 100
         r.threads_mode = "AUTO"
         self.close()  # the previous scene's file
@@ -492,7 +546,7 @@ class Renderer:
     def _pixels(self):
         image = self.bpy.data.images["Render Result"]
         image.save_render(self.exr, scene=self.scene)
-        return self.render_scene.load_exr(self.exr, self.res, self.res)
+        return self.render_scene.load_exr(self.exr, *self.res)
 
     def _render(self):
         """One timed render: (seconds, the engine's last stats line or '').
@@ -581,7 +635,9 @@ class Renderer:
         os.makedirs(cache_dir, exist_ok=True)
         images, seconds = [], []
         for seed in REF_SEEDS:
-            tag = (f"ref-{name}-{self.res}px-bounces{bounces}-{samples}spp-seed{seed}-"
+            w, h = self.res
+            size = f"{w}px" if w == h else f"{w}x{h}px"
+            tag = (f"ref-{name}-{size}-bounces{bounces}-{samples}spp-seed{seed}-"
                    f"blender{self.version.split()[0]}-{self.source}.npz")
             path = os.path.join(cache_dir, tag)
             if os.path.exists(path):
@@ -622,14 +678,16 @@ def collect(args):
     """Render everything; save renders.json (records) and renders.npz (images) in args.out."""
     os.makedirs(args.out, exist_ok=True)
     renderer = Renderer(args.out, args.repeat)
-    cases = plan_cases(renderer.defaults, args.res, smoke=args.smoke, axes=args.axes,
-                       scenes=args.scene, bounce_scenes=args.bounce_scene,
-                       bounce_counts=args.bounce_counts, light_scenes=args.light_scene,
-                       light_bounces=args.light_bounces, many_scenes=args.many_scene,
-                       cycles_spp=args.cycles_spp,
-                       denoise_spp=args.denoise_spp, bounce_spp=args.bounce_spp,
-                       ref_samples=args.ref_samples, axis_ref_samples=args.axis_ref_samples,
-                       eevee_samples=args.eevee_samples)
+    cases = []
+    for i, res in enumerate(args.res):  # each resolution's cases, with its own references
+        cases += plan_cases(renderer.defaults, res, smoke=args.smoke, axes=args.axes,
+                            scenes=args.scene, bounce_scenes=args.bounce_scene,
+                            bounce_counts=args.bounce_counts, light_scenes=args.light_scene,
+                            light_bounces=args.light_bounces, many_scenes=args.many_scene,
+                            cycles_spp=args.cycles_spp_at[i], denoise_spp=args.denoise_spp_at[i],
+                            bounce_spp=args.bounce_spp, ref_samples=args.ref_samples[i],
+                            axis_ref_samples=args.axis_ref_samples,
+                            eevee_samples=args.eevee_samples_at[i], sweep=args.sweep)
     notes = []
     denoisers = DENOISERS if renderer.has_oidn else ()
     if not renderer.has_oidn:
@@ -638,12 +696,12 @@ def collect(args):
     if not renderer.has_eevee_next and any(c["eevee"] for c in cases):
         notes.append(f"Blender {renderer.version} has no EEVEE Next: no EEVEE renders.")
     records, images = [], {}
-    meta = {"blender": renderer.version, "res": args.res, "repeat": args.repeat,
+    meta = {"blender": renderer.version, "res": list(args.res[0]), "repeat": args.repeat,
             "ref_seeds": list(REF_SEEDS), "cases": [{k: v for k, v in c.items() if k != "rsm"}
                                                    for c in cases],
             "defaults": dict(rsm_default(renderer.defaults),
                              **{k: renderer.defaults[k] for k in LIGHT_KEYS}),
-            "smoke": args.smoke, "notes": notes, "cpus": os.cpu_count(),
+            "smoke": args.smoke, "sweep": args.sweep, "notes": notes, "cpus": os.cpu_count(),
             "load_before": os.getloadavg()[0], "started": time.strftime("%Y-%m-%d %H:%M:%S"),
             "denoisers": [list(d) for d in denoisers]}
     t_start = time.perf_counter()
@@ -651,15 +709,17 @@ def collect(args):
     try:
         for case in cases:
             cid, bounces = case["id"], case["bounces"]
-            print(f"{cid}: {case['scene']} at {args.res}x{args.res}, {bounces} diffuse bounce(s)",
-                  flush=True)
-            renderer.build(case["scene"], args.res)
+            print(f"{cid}: {case['scene']} at {res_text(case['res'], 'x')}, {bounces} diffuse "
+                  "bounce(s)", flush=True)
+            renderer.build(case["scene"], case["res"])
             t_ref = time.perf_counter()
             refs, ref_seconds = renderer.reference(case["scene"], case["ref_samples"], bounces,
                                                    os.path.join(args.out, "cache"))
             ref_seconds_now += time.perf_counter() - t_ref
             images[f"{cid}/ref0"], images[f"{cid}/ref1"] = refs
             meta[f"{cid}/ref_seconds"] = ref_seconds
+            if args.references_only:
+                continue
             case_denoisers = denoisers if case["denoise_spp"] else ()
             # One warm-up render per engine (kernels, caches, OpenImageDenoise's set-up), not
             # recorded; not in a smoke run, whose times are no measure.
@@ -817,7 +877,7 @@ def analyse_case(case, meta, records, images):
 
 def _case_title(case, meta):
     return (f"{case['id']}: {case['scene']} with {case['bounces']} diffuse "
-            f"bounce{'' if case['bounces'] == 1 else 's'}, {meta['res']} x {meta['res']} px")
+            f"bounce{'' if case['bounces'] == 1 else 's'}, {res_text(case.get('res', meta['res']))} px")
 
 
 def _reference_text(res, meta):
@@ -879,9 +939,10 @@ def summary_lines(res, meta, presets_note):
     return lines
 
 
-def headline_table(results, meta):
+def headline_table(results, meta, with_res=False):
     """Markdown: per case with denoised Cycles, RSM's default against the fastest denoised
-    configuration at equal error, by relative RMSE and by FLIP."""
+    configuration at equal error, by relative RMSE and by FLIP (with_res: each case's
+    resolution in its name)."""
     out = ["| case | RSM default | fastest Cycles + OIDN at RSM's rel RMSE | time ratio | "
            "fastest Cycles + OIDN at RSM's FLIP | time ratio | raw Cycles at RSM's rel RMSE "
            "| EEVEE Next (error only) |",
@@ -891,7 +952,8 @@ def headline_table(results, meta):
             continue
         d = res["default"]
         b = res["case"]["bounces"]
-        cells = [f"{res['case']['scene']}, {b} bounce{'' if b == 1 else 's'}",
+        size = f", {res_text(res['case'].get('res', meta['res']))}" if with_res else ""
+        cells = [f"{res['case']['scene']}{size}, {b} bounce{'' if b == 1 else 's'}",
                  f"{d['time_s']:.3f} s, {_fmt_pct(d['rel_rmse'])}, FLIP {d['flip']:.3f}"]
         for metric in ("rel_rmse", "flip"):
             best, ratio = res["oidn_at"][metric]
@@ -935,8 +997,11 @@ def bounce_table(results, bounce_scenes, bounce_counts):
     return out if len(out) > 2 else []
 
 
-def analyse(out, presets_path, figure_path, readme_path):
-    """Metrics, CSV, plots, tables, presets and the printed summary from out/renders.*."""
+def analyse(out, presets_path, figure_path, readme_path, peers_dir=None):
+    """Metrics, CSV, plots, tables, presets and the printed summary from out/renders.*.
+    presets_path, figure_path, readme_path: where the presets, the Cornell box's figure and
+    the README table go (None: nowhere); peers_dir: a peers run's, where every case's figure
+    goes (its README block is README_PEERS)."""
     with open(os.path.join(out, "renders.json")) as f:
         data = json.load(f)
     meta, records = data["meta"], data["records"]
@@ -961,6 +1026,10 @@ def analyse(out, presets_path, figure_path, readme_path):
             plot(res, meta, os.path.join(out, f"accuracy_{name}.png"),
                  "the addon's quality presets" if ours
                  else "quality presets, picked on this front")
+            if peers_dir:
+                os.makedirs(peers_dir, exist_ok=True)
+                shutil.copyfile(os.path.join(out, f"accuracy_{name}.png"),
+                                os.path.join(peers_dir, f"accuracy_{name}.png"))
         table = markdown_table(res, meta)
         with open(os.path.join(out, f"accuracy_{name}.md"), "w") as f:
             f.write(table)
@@ -973,13 +1042,14 @@ def analyse(out, presets_path, figure_path, readme_path):
     bounce_counts = sorted({c["bounces"] for c in cases if c["axis"] == "bounces"} |
                            {c["bounces"] for c in cases if c["axis"] == "sweep"
                             and c["scene"] in bounce_scenes})
-    head = headline_table(results, meta)
+    resolutions = list(dict.fromkeys(res_text(c.get("res", meta["res"])) for c in cases))
+    head = headline_table(results, meta, with_res=len(resolutions) > 1)
     bounces = bounce_table(results, bounce_scenes, bounce_counts)
     minutes = meta.get("render_seconds", 0.0) / 60.0
     took = (f"renders took {minutes:.1f} min ({meta.get('reference_seconds', 0.0) / 60.0:.1f} "
             f"of it for references not cached) on {meta['cpus']} CPUs (load average "
             f"{meta['load_before']:.1f} before, {meta['load_after']:.1f} after)")
-    doc = [f"{meta['res']} x {meta['res']} px, Blender {meta['blender']}, {meta['cpus']} CPUs, "
+    doc = [f"{' and '.join(resolutions)} px, Blender {meta['blender']}, {meta['cpus']} CPUs, "
            f"{meta['started']}; times: median of {meta['repeat']} renders, export to pixels; "
            f"{took}."]
     doc += [f"Note: {n}" for n in meta.get("notes", [])]
@@ -995,7 +1065,9 @@ def analyse(out, presets_path, figure_path, readme_path):
     summary_md = "\n".join(doc) + "\n"
     with open(os.path.join(out, "accuracy_summary.md"), "w") as f:
         f.write(summary_md)
-    if readme_path and published_table is not None:
+    if readme_path and peers_dir:
+        write_readme_table(readme_path, summary_md, README_PEERS)
+    elif readme_path and published_table is not None:
         write_readme_table(readme_path, summary_md + "\n" + published_table)
     write_csv(os.path.join(out, "accuracy.csv"), rows)
     if presets_path and all_presets is not None:
@@ -1038,7 +1110,7 @@ def presets_document(res, meta):
     case = res["case"]
     return {
         "written_by": "bench/accuracy_vs_time.py (do not edit by hand: re-run it)",
-        "scene": case["scene"], "resolution": [meta["res"], meta["res"]],
+        "scene": case["scene"], "resolution": list(res_of(case.get("res", meta["res"]))),
         "blender": meta["blender"], "cpus": meta["cpus"], "measured": meta["started"],
         "reference": f"Cycles, {case['bounces']} diffuse bounce, {len(meta['ref_seeds'])} x "
                      f"{case['ref_samples']} spp (noise {100 * res['noise']:.2f} %)",
@@ -1106,16 +1178,17 @@ def markdown_table(res, meta):
     return "\n".join(out) + "\n"
 
 
-def write_readme_table(path, table):
+def write_readme_table(path, table, markers=(README_BEGIN, README_END)):
     """Replace the text between the README's markers with the table (if the markers exist)."""
     if not os.path.exists(path):
         return
     with open(path) as f:
         text = f.read()
-    start, end = text.find(README_BEGIN), text.find(README_END)
+    begin, end_marker = markers
+    start, end = text.find(begin), text.find(end_marker)
     if start < 0 or end < start:
         return
-    text = text[:start + len(README_BEGIN)] + "\n" + table + text[end:]
+    text = text[:start + len(begin)] + "\n" + table + text[end:]
     with open(path, "w") as f:
         f.write(text)
 
@@ -1201,7 +1274,8 @@ def plot(res, meta, path, presets_label="quality presets, picked on this front")
     axes[1].legend(handles=[h for h, l in zip(*axes[1].get_legend_handles_labels())
                             if l.startswith("FLIP between")], fontsize=7, loc="upper right")
     fig.suptitle(f"{case['scene'].replace('_', ' ')}, {case['bounces']} diffuse "
-                 f"bounce{'' if case['bounces'] == 1 else 's'}, {meta['res']}x{meta['res']}: "
+                 f"bounce{'' if case['bounces'] == 1 else 's'}, "
+                 f"{res_text(case.get('res', meta['res']), 'x')}: "
                  f"error against time (Blender {meta['blender'].split()[0]}, {meta['cpus']} "
                  "CPUs)", fontsize=11)
     fig.subplots_adjust(left=0.07, right=0.99, bottom=0.09, top=0.93, wspace=0.2)
@@ -1228,19 +1302,31 @@ def parse_args(argv):
                         f"(default: {', '.join(MANY_SCENES)}; --smoke: none)")
     p.add_argument("--light-bounces", type=int, default=LIGHT_BOUNCES,
                    help="diffuse bounces of the light cases (default 0: direct light)")
-    p.add_argument("--res", type=int, help="pixels per side (default 256; --smoke: 32)")
+    p.add_argument("--res", nargs="+", type=parse_res,
+                   help="N (N x N) or WxH, one or more: each resolution renders every case "
+                        "against references of its own (default 256; --smoke: 32)")
+    p.add_argument("--sweep", choices=("full", "peers"), default="full",
+                   help="the sweep cases' RSM settings: full (the grid the presets come "
+                        "from) or peers (the defaults and three cheaper settings: a peers "
+                        "run, whose table and figures go to README_PEERS and bench/peers)")
     p.add_argument("--repeat", type=int,
                    help="timed renders per setting, of which the median (default 3; --smoke: 1)")
-    p.add_argument("--ref-samples", type=int, default=REF_SAMPLES,
-                   help="samples of each of a sweep case's two reference renders")
+    p.add_argument("--ref-samples", type=int, nargs="+", default=[REF_SAMPLES],
+                   help="samples of each of a sweep case's two reference renders (one per "
+                        "--res, or one for all)")
     p.add_argument("--axis-ref-samples", type=int, default=AXIS_REF_SAMPLES,
                    help="the same for the bounce and light cases")
     p.add_argument("--cycles-spp", type=int, nargs="+", default=list(CYCLES_SPP))
     p.add_argument("--denoise-spp", type=int, nargs="*", default=list(DENOISE_SPP),
                    help="Cycles + OIDN sample counts (none: no denoised Cycles)")
+    p.add_argument("--max-spp", type=int, nargs="+",
+                   help="per --res, the most samples of raw and denoised Cycles rendered "
+                        "there (a 1920 x 1080 render takes 31.6x a 256 x 256 one's time)")
     p.add_argument("--bounce-spp", type=int, nargs="+", default=list(BOUNCE_SPP))
-    p.add_argument("--eevee-samples", type=int, default=EEVEE_SAMPLES,
-                   help="EEVEE Next's samples (0: no EEVEE)")
+    p.add_argument("--eevee-samples", type=int, nargs="+", default=[EEVEE_SAMPLES],
+                   help="EEVEE Next's samples (0: no EEVEE), one per --res or one for all")
+    p.add_argument("--references-only", action="store_true",
+                   help="render (and cache) the references only")
     p.add_argument("--out", default=DEFAULT_OUT)
     p.add_argument("--smoke", action="store_true",
                    help="32 x 32, one case of each axis: two RSM settings (one outside the "
@@ -1249,7 +1335,6 @@ def parse_args(argv):
     p.add_argument("--analyse", metavar="DIR", help="only analyse the renders saved in DIR")
     a = p.parse_args(argv)
     if a.smoke:
-        a.res = a.res or 32
         a.repeat = a.repeat or 1
         a.scene = a.scene or ["cornell_spot"]
         a.bounce_scene = a.bounce_scene or ["cornell_spot"]
@@ -1263,13 +1348,26 @@ def parse_args(argv):
             a.bounce_spp = [1]
         if a.denoise_spp == list(DENOISE_SPP):
             a.denoise_spp = [1]
-        if a.ref_samples == REF_SAMPLES:
-            a.ref_samples = 16
+        if a.ref_samples == [REF_SAMPLES]:
+            a.ref_samples = [16]
         if a.axis_ref_samples == AXIS_REF_SAMPLES:
             a.axis_ref_samples = 4
-        if a.eevee_samples == EEVEE_SAMPLES:
-            a.eevee_samples = 0  # its first render compiles shaders for seconds
-    a.res = a.res or 256
+        if a.eevee_samples == [EEVEE_SAMPLES]:
+            a.eevee_samples = [0]  # its first render compiles shaders for seconds
+    a.res = a.res or [(32, 32) if a.smoke else (256, 256)]
+    n = len(a.res)
+
+    def per_res(values, name):
+        if len(values) == 1:
+            return list(values) * n
+        if len(values) != n:
+            p.error(f"{name}: one value, or one per --res ({n})")
+        return list(values)
+    a.ref_samples = per_res(a.ref_samples, "--ref-samples")
+    a.eevee_samples_at = per_res(a.eevee_samples, "--eevee-samples")
+    limits = per_res(a.max_spp, "--max-spp") if a.max_spp else [None] * n
+    a.cycles_spp_at = [[s for s in a.cycles_spp if m is None or s <= m] for m in limits]
+    a.denoise_spp_at = [[s for s in a.denoise_spp if m is None or s <= m] for m in limits]
     a.repeat = a.repeat or 3
     a.axes = a.axes or list(AXES)
     a.scene = a.scene or list(SCENES)
@@ -1280,14 +1378,16 @@ def parse_args(argv):
     return a
 
 
-def published_paths(smoke, out, case_ids):
-    """Where the presets, the README figure and the README table go."""
+def published_paths(smoke, out, case_ids, sweep="full"):
+    """Where the presets, the README figure, the README table and a peers run's figures go."""
     if smoke:
         return os.path.join(out, "presets.json"), os.path.join(
-            out, "accuracy_cornell.png"), None
+            out, "accuracy_cornell.png"), None, None
+    if sweep == "peers":  # its own README block and figures; the presets need the full sweep
+        return None, None, README, PEERS_FIGURES
     if PRESET_SCENE not in case_ids:
-        return None, None, None
-    return PRESETS_JSON, README_FIGURE, README
+        return None, None, None, None
+    return PRESETS_JSON, README_FIGURE, README, None
 
 
 def _analysis_available():
@@ -1311,13 +1411,16 @@ def main():
         with open(os.path.join(args.out, "renders.json")) as f:
             meta = json.load(f)["meta"]
         ids = [c["id"] for c in meta["cases"]]
-        analyse(args.out, *published_paths(meta["smoke"], args.out, ids))
+        analyse(args.out, *published_paths(meta["smoke"], args.out, ids,
+                                           meta.get("sweep", "full")))
         return 0
     collect(args)
+    if args.references_only:
+        return 0
     if _analysis_available():
         with open(os.path.join(args.out, "renders.json")) as f:
             ids = [c["id"] for c in json.load(f)["meta"]["cases"]]
-        analyse(args.out, *published_paths(args.smoke, args.out, ids))
+        analyse(args.out, *published_paths(args.smoke, args.out, ids, args.sweep))
         return 0
     venv_python = os.path.join(REPO, ".venv", "bin", "python")
     cmd = [venv_python, os.path.abspath(__file__), "--analyse", args.out]

@@ -137,7 +137,7 @@ def test_plan_cases():
     by_id = {c["id"]: c for c in cases}
     for c in cases:
         assert all(c["rsm"][0][k] == default[k] for k in av.RSM_KEYS), c["id"]
-        assert c["res"] == 256
+        assert c["res"] == [256, 256]
     for cid in ("cornell_box", "sun_room"):
         assert by_id[cid]["bounces"] == 1 and by_id[cid]["denoise_spp"] == list(av.DENOISE_SPP)
         assert by_id[cid]["eevee"] == av.EEVEE_SAMPLES
@@ -158,6 +158,26 @@ def test_plan_cases():
     assert [(c["id"], c["bounces"]) for c in light] == [("world_hdri_b1", 1),
                                                         ("cornell_emitter_b1", 1)]
     assert all(c["denoise_spp"] and c["eevee"] for c in light)
+
+
+def test_a_peers_run_at_1920_by_1080():
+    assert av.parse_res("256") == (256, 256) and av.parse_res("1920x1080") == (1920, 1080)
+    for bad in ("", "x", "1920x", "4", "1920x1080x2", "99999"):
+        with pytest.raises(ValueError):
+            av.parse_res(bad)
+    cases = av.plan_cases(core.DEFAULT_SETTINGS, (1920, 1080), axes=("sweep",), sweep="peers")
+    assert [c["id"] for c in cases] == ["cornell_box_1920x1080", "sun_room_1920x1080"]
+    default = av.rsm_default(core.DEFAULT_SETTINGS)
+    for c in cases:
+        assert c["res"] == [1920, 1080] and c["rsm"][0] == default
+        assert c["rsm"] == av.peers_sweep(core.DEFAULT_SETTINGS)
+    # One value for every resolution, or one each; the sample counts capped per resolution.
+    a = av.parse_args(["--res", "256", "1920x1080", "--sweep", "peers", "--ref-samples", "1024",
+                       "256", "--max-spp", "128", "16"])
+    assert a.res == [(256, 256), (1920, 1080)] and a.ref_samples == [1024, 256]
+    assert max(a.cycles_spp_at[1]) == 16 and max(a.denoise_spp_at[1]) == 16
+    assert max(a.cycles_spp_at[0]) == 128 and a.eevee_samples_at == [av.EEVEE_SAMPLES] * 2
+    assert av.res_of(256) == (256, 256), "a renders.json of before [w, h]"
 
 
 def test_light_sweep_varies_the_scene_s_own_light():
