@@ -615,14 +615,15 @@ static void visibility_by_ray(const rsm_shadow_map *sm, const rsm_light *L, int 
 
 /* The receivers rsm_shadow_visibility makes of a fragment's points for a light with a radius,
    on one face of its map: per point its offset position, the tolerance of its own plane,
-   its depth less the bias, its projection, its texel and the reach of its blocker search. */
+   its depth less the bias, its depth and its texel; and what their projections span. */
 typedef struct soft_receivers {
     int n, vi, size;
     v3 ng;
     v3 xo[RSM_MAX_AA];
-    float tol[RSM_MAX_AA], d[RSM_MAX_AA], px[RSM_MAX_AA], py[RSM_MAX_AA];
-    float texel[RSM_MAX_AA], depth[RSM_MAX_AA], reach[RSM_MAX_AA];
-    float d_lo, d_hi; /* the least and greatest biased depth */
+    float tol[RSM_MAX_AA], d[RSM_MAX_AA], texel[RSM_MAX_AA], depth[RSM_MAX_AA];
+    float reach;                 /* the farthest a blocker search reaches, texels */
+    float px_lo, px_hi, py_lo, py_hi; /* the points' projections span these */
+    float d_lo, d_hi;            /* the least and greatest biased depth */
 } soft_receivers;
 
 static int soft_receivers_make(const rsm_shadow_map *sm, const rsm_light *L, int n, const v3 *x,
@@ -636,13 +637,15 @@ static int soft_receivers_make(const rsm_shadow_map *sm, const rsm_light *L, int
     r->vi = vi;
     r->size = v->width;
     r->ng = ng;
-    r->d_lo = FLT_MAX;
-    r->d_hi = -FLT_MAX;
+    r->d_lo = r->px_lo = r->py_lo = FLT_MAX;
+    r->d_hi = r->px_hi = r->py_hi = r->reach = -FLT_MAX;
     for (int k = 0; k < n; k++) {
         if (k > 0 && rsm_light_view_for(&sm->views, L, x[k]) != vi) return 0;
-        float px, py, d;
-        if (!rsm_view_project(v, x[k], &px, &py, &d)) return 0;
+        /* The depth rsm_view_project gives, without the rest of the projection. */
+        float d = -v3_dot(v->frame.z, v3_sub(x[k], v->frame.origin));
+        if (!v->ortho && !(d > 1e-12f)) return 0;
         const float texel = v->ortho ? plane_texel : plane_texel * d;
+        float px, py;
         v3 wi = ng;
         float dist = 0.0f;
         rsm_light_direction(L, x[k], &wi, &dist);
@@ -650,8 +653,10 @@ static int soft_receivers_make(const rsm_shadow_map *sm, const rsm_light *L, int
         if (!rsm_view_project(v, r->xo[k], &px, &py, &d)) return 0;
         /* Inside the map (and no NaN): outside_map's complement. */
         if (!(px >= 0.0f && py >= 0.0f && px <= (float)r->size && py <= (float)r->size)) return 0;
-        r->px[k] = px;
-        r->py[k] = py;
+        r->px_lo = fminf(r->px_lo, px);
+        r->px_hi = fmaxf(r->px_hi, px);
+        r->py_lo = fminf(r->py_lo, py);
+        r->py_hi = fmaxf(r->py_hi, py);
         r->depth[k] = d;
         r->texel[k] = texel;
         r->d[k] = d - 0.5f * texel;
@@ -660,28 +665,21 @@ static int soft_receivers_make(const rsm_shadow_map *sm, const rsm_light *L, int
         r->d_hi = fmaxf(r->d_hi, r->d[k]);
         const float light_texels = L->type == RSM_LIGHT_SUN ? tanf(0.5f * L->radius) * d / texel
                                                             : L->radius / texel;
-        r->reach[k] = clampf(light_texels, 1.0f, 16.0f) * POISSON_REACH;
+        r->reach = fmaxf(r->reach, clampf(light_texels, 1.0f, 16.0f) * POISSON_REACH);
     }
     return 1;
 }
 
-/* The texels (a box, inclusive, clamped to the map) within reach[k] + pad of each point. */
+/* The texels (a box, inclusive, clamped to the map) within `reach` of every point's
+   projection: the points' own boxes, and a little more where their reaches differ. */
 typedef struct texel_box { int x0, x1, y0, y1; } texel_box;
 
-static texel_box soft_box(const soft_receivers *r, const float *reach, float pad)
+static texel_box soft_box(const soft_receivers *r, float reach)
 {
-    texel_box b = {INT32_MAX, INT32_MIN, INT32_MAX, INT32_MIN};
-    for (int k = 0; k < r->n; k++) {
-        const float e = reach[k] + pad;
-        const int x0 = clampi((int)floorf(r->px[k] - e), 0, r->size - 1);
-        const int x1 = clampi((int)floorf(r->px[k] + e), 0, r->size - 1);
-        const int y0 = clampi((int)floorf(r->py[k] - e), 0, r->size - 1);
-        const int y1 = clampi((int)floorf(r->py[k] + e), 0, r->size - 1);
-        b.x0 = x0 < b.x0 ? x0 : b.x0;
-        b.x1 = x1 > b.x1 ? x1 : b.x1;
-        b.y0 = y0 < b.y0 ? y0 : b.y0;
-        b.y1 = y1 > b.y1 ? y1 : b.y1;
-    }
+    const texel_box b = {clampi((int)floorf(r->px_lo - reach), 0, r->size - 1),
+                         clampi((int)floorf(r->px_hi + reach), 0, r->size - 1),
+                         clampi((int)floorf(r->py_lo - reach), 0, r->size - 1),
+                         clampi((int)floorf(r->py_hi + reach), 0, r->size - 1)};
     return b;
 }
 
@@ -766,19 +764,20 @@ static int soft_fragment(const rsm_shadow_map *sm, const rsm_light *L, int n, co
 {
     soft_receivers r;
     if (!soft_receivers_make(sm, L, n, x, ng, &r)) return 0;
-    const texel_box search = soft_box(&r, r.reach, 0.0f);
+    const texel_box search = soft_box(&r, r.reach);
     float value = 1.0f;
     if (!soft_box_all(sm, &r, search, 1)) {
         const float zb = soft_box_least_depth(sm, &r, search);
-        float filter_reach[RSM_MAX_AA];
+        float filter_reach = 0.0f;
         for (int k = 0; k < n; k++) {
             const float gap = fmaxf(r.depth[k] - zb, 0.0f);
             const float w = L->type == RSM_LIGHT_SUN ? 2.0f * tanf(0.5f * L->radius) * gap
                                                      : 2.0f * L->radius * gap / fmaxf(zb, 1e-6f);
             const float filter = clampf(0.5f * w / r.texel[k], 0.5f, (float)RSM_SHADOW_MARGIN - 2.0f);
-            filter_reach[k] = filter * POISSON_REACH;
+            filter_reach = fmaxf(filter_reach, filter * POISSON_REACH);
         }
-        const texel_box taps = soft_box(&r, filter_reach, 1.0f);
+        /* A bilinear tap reads the texel past its point too. */
+        const texel_box taps = soft_box(&r, filter_reach + 1.0f);
         if (!soft_box_all(sm, &r, taps, 1)) {
             const texel_box both = {search.x0 < taps.x0 ? search.x0 : taps.x0,
                                     search.x1 > taps.x1 ? search.x1 : taps.x1,
