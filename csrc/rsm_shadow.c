@@ -509,12 +509,72 @@ static int drop_coplanar(const rsm_shadow_map *sm, const rsm_light *L, int32_t *
     return kept;
 }
 
+/* The samples' distance from their centroid c, at most. */
+static float samples_radius(int n, const v3 *x, v3 c)
+{
+    float r2 = 0.0f;
+    for (int k = 0; k < n; k++) r2 = fmaxf(r2, v3_len2(v3_sub(x[k], c)));
+    return sqrtf(r2);
+}
+
+/* Whether every ray from a point within r of c along the unit direction d (a sun's: the same
+   for all) crosses opaque triangle t beyond t_min, as segment_hits finds it for each. Its
+   Moller-Trumbore terms at c, u, v and the distance h, are linear in the ray's origin: across
+   the points they move by at most r times the norm of their gradient. Each must clear its
+   bound by that, and by a hundred times its own rounding (its terms' size in float's
+   precision), so that no point's own test can land on the other side. */
+static int covers_all(const rsm_scene *sc, int32_t t, v3 c, float r, v3 d, float t_min)
+{
+    if (rsm_material_alpha_tested(sc, (size_t)sc->tri_material[t])) return 0;
+    const uint32_t *vi = sc->triangles + 3 * (size_t)t;
+    const v3 p0 = v3_load(sc->positions + 3 * (size_t)vi[0]);
+    const v3 e1 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[1]), p0);
+    const v3 e2 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[2]), p0);
+    const v3 pv = v3_cross(d, e2);
+    const float det = v3_dot(e1, pv);
+    if (!(fabsf(det) > 0.0f)) return 0;
+    const float inv = fabsf(1.0f / det);
+    const v3 s = v3_sub(c, p0);
+    const v3 q = v3_cross(s, e1);
+    const float u = v3_dot(s, pv) / det, v = v3_dot(d, q) / det, h = v3_dot(e2, q) / det;
+    const float reach = r + v3_len(s);           /* the farthest a point lies from p0 */
+    const float gu = v3_len(pv) * inv;           /* |grad u| */
+    const float gv = v3_len(v3_cross(e1, d)) * inv;
+    const float gh = v3_len(v3_cross(e1, e2)) * inv;
+    const float eps = 1e-5f;                     /* ~100 float roundings */
+    const float du = r * gu + eps * reach * gu, dv = r * gv + eps * reach * gv;
+    const float dh = r * gh + eps * reach * gh;
+    return u > du && v > dv && u + v < 1.0f - du - dv && h - dh > 2.0f * t_min && isfinite(h);
+}
+
 /* vis[k] times the light each sample (not flagged in `skip`) lets through the candidates its
-   ray to the light crosses (0 for an opaque one); texel[k]: the size of a texel at sample k. The others keep their value. */
+   ray to the light crosses (0 for an opaque one); texel[k]: the size of a texel at sample k. The others keep their value.
+   Under a sun, an opaque candidate that every sample's ray crosses (covers_all) darkens them
+   all at once: what each one's test would find. */
 static void test_samples(const rsm_shadow_map *sm, const rsm_light *L, const int32_t *cand,
                          int n_cand, int n, const v3 *x, const float *texel,
                          const unsigned char *skip, v3 ng, float *vis)
 {
+    int skipped = 0;
+    for (int k = 0; skip && k < n; k++) skipped |= skip[k];
+    if (L->type == RSM_LIGHT_SUN && n > 1 && n_cand > 0 && !skipped) {
+        v3 c = v3_make(0, 0, 0);
+        float texel_hi = 0.0f;
+        for (int k = 0; k < n; k++) {
+            c = v3_add(c, x[k]);
+            texel_hi = fmaxf(texel_hi, texel[k]);
+        }
+        c = v3_mul(c, 1.0f / (float)n);
+        const float r = samples_radius(n, x, c) * 1.001f + 1e-7f;
+        v3 wi = ng;
+        float dist = 0.0f;
+        rsm_light_direction(L, c, &wi, &dist);
+        for (int i = 0; i < n_cand; i++)
+            if (covers_all(sm->scene, cand[i], c, r, wi, NEIGHBOUR_GAP * texel_hi)) {
+                for (int k = 0; k < n; k++) vis[k] = 0.0f;
+                return;
+            }
+    }
     for (int k = 0; k < n && n_cand > 0; k++) {
         if (skip && skip[k]) continue;
         v3 wi = ng;
@@ -522,14 +582,6 @@ static void test_samples(const rsm_shadow_map *sm, const rsm_light *L, const int
         rsm_light_direction(L, x[k], &wi, &dist);
         vis[k] *= segment_transmittance(sm, cand, n_cand, x[k], wi, dist, texel[k]);
     }
-}
-
-/* The samples' distance from their centroid c, at most. */
-static float samples_radius(int n, const v3 *x, v3 c)
-{
-    float r2 = 0.0f;
-    for (int k = 0; k < n; k++) r2 = fmaxf(r2, v3_len2(v3_sub(x[k], c)));
-    return sqrtf(r2);
 }
 
 /* The hard shadow of n samples in a map of one view, without projecting each: their window is

@@ -2,7 +2,8 @@
  * tested alone (rsm_shadow_visibility): the tiles that find a fragment wholly lit or wholly
  * dark must give the value every point's own test gives, for a spot, a point light (a cube
  * map) and a sun with a radius, over lit floor, penumbrae, umbrae and the blockers' own
- * faces, on one and two threads. */
+ * faces, on one and two threads; and a hard sun's fragments, darkened at once where one
+ * triangle covers them, against an exact ray test of each point. */
 #include "test_util.h"
 
 #include "rsm_shadow.h"
@@ -119,8 +120,95 @@ static void test_fragments_match_their_points(void)
     free(planes);
 }
 
+/* Whether the ray from x along unit d (to a sun) crosses a triangle of the scene beyond
+   0.1 mm (so not the floor it starts on), in double precision (Moller-Trumbore). */
+static int blocked_exactly(const rsm_scene *sc, v3 x, v3 d)
+{
+    for (size_t t = 0; t < sc->n_triangles; t++) {
+        const uint32_t *vi = sc->triangles + 3 * t;
+        double p[3][3];
+        for (int i = 0; i < 3; i++)
+            for (int a = 0; a < 3; a++) p[i][a] = sc->positions[3 * vi[i] + a];
+        double e1[3], e2[3], s[3], pv[3], q[3];
+        for (int a = 0; a < 3; a++) {
+            e1[a] = p[1][a] - p[0][a];
+            e2[a] = p[2][a] - p[0][a];
+        }
+        const double dd[3] = {d.x, d.y, d.z}, xx[3] = {x.x, x.y, x.z};
+        pv[0] = dd[1] * e2[2] - dd[2] * e2[1];
+        pv[1] = dd[2] * e2[0] - dd[0] * e2[2];
+        pv[2] = dd[0] * e2[1] - dd[1] * e2[0];
+        const double det = e1[0] * pv[0] + e1[1] * pv[1] + e1[2] * pv[2];
+        if (fabs(det) < 1e-15) continue;
+        for (int a = 0; a < 3; a++) s[a] = xx[a] - p[0][a];
+        const double u = (s[0] * pv[0] + s[1] * pv[1] + s[2] * pv[2]) / det;
+        q[0] = s[1] * e1[2] - s[2] * e1[1];
+        q[1] = s[2] * e1[0] - s[0] * e1[2];
+        q[2] = s[0] * e1[1] - s[1] * e1[0];
+        const double v = (dd[0] * q[0] + dd[1] * q[1] + dd[2] * q[2]) / det;
+        const double h = (e2[0] * q[0] + e2[1] * q[1] + e2[2] * q[2]) / det;
+        if (u >= 0 && v >= 0 && u + v <= 1 && h > 1e-4) return 1;
+    }
+    return 0;
+}
+
+/* A sun without radius: a fragment's hard shadow (whole fragments darkened at once where one
+   triangle covers every sample's ray) against each sample's segment tested exactly. */
+static void test_hard_sun_fragments_are_exact(void)
+{
+    tu_scene s;
+    blockers_scene(&s);
+    float *sun = tu_light(&s, RSM_LIGHT_SUN, 3.0f);
+    tu_light_dir(sun, 0.3f, 0.2f, -1.0f);
+    const rsm_scene sc = tu_scene_view(&s);
+    float *planes = malloc(sizeof(float) * 4 * sc.n_triangles);
+    if (!planes) tu_abort("out of memory");
+    rsm_triangle_planes(&sc, planes);
+    rsm_light L;
+    rsm_light_load(s.lights, &L);
+    rsm_ctx ctx;
+    memset(&ctx, 0, sizeof ctx);
+    ctx.threads = 1;
+    atomic_init(&ctx.cancelled, 0);
+    rsm_bounds world = {v3_make(-2, -2, 0), v3_make(2, 2, 0.8f), 0};
+    rsm_shadow_map sm;
+    CHECK_INT_EQ(rsm_shadow_build(&ctx, &sc, &L, 512, world, world, 0, planes, &sm), RSM_OK);
+    uint32_t state = 5;
+    int samples = 0, wrong = 0, dark = 0;
+    enum { N = 16 };
+    for (int f = 0; f < 4000; f++) {
+        const v3 centre = v3_make(-1.9f + 3.8f * u01(&state), -1.9f + 3.8f * u01(&state), 0.0f);
+        const float spread = f % 2 ? 0.004f : 0.012f;
+        v3 x[N];
+        for (int k = 0; k < N; k++)
+            x[k] = v3_add(centre, v3_make(spread * (u01(&state) - 0.5f), spread * (u01(&state) - 0.5f), 0));
+        /* The floor's quad under the centre: its first triangle (the other is no blocker either). */
+        const int i = (int)((centre.x + 2.0f) * 1.5f), j = (int)((centre.y + 2.0f) * 1.5f);
+        const int32_t own = (int32_t)(2 * (6 * i + j));
+        float vis[N];
+        rsm_shadow_visibility_n(&sm, &L, N, x, v3_make(0, 0, 1), own, NULL, vis);
+        int zeros = 0;
+        for (int k = 0; k < N; k++) {
+            v3 wi = v3_make(0, 0, 1);
+            float dist = 0.0f;
+            rsm_light_direction(&L, x[k], &wi, &dist);
+            const int hit = blocked_exactly(&sc, x[k], wi);
+            samples++;
+            wrong += (vis[k] == 0.0f) != hit;
+            zeros += vis[k] == 0.0f;
+        }
+        dark += zeros == N;
+    }
+    /* Only samples within float rounding of a shadow's edge may differ. */
+    CHECK_MSG(wrong <= samples / 2000, "%d of %d samples differ from the exact test", wrong, samples);
+    CHECK_MSG(dark > 200, "only %d wholly dark fragments", dark);
+    rsm_shadow_free(&ctx, &sm);
+    free(planes);
+}
+
 int main(void)
 {
     RUN(test_fragments_match_their_points);
+    RUN(test_hard_sun_fragments_are_exact);
     TEST_FINISH();
 }
