@@ -129,14 +129,24 @@ v3 rsm_view_ray(const rsm_view *view, float px, float py, v3 *origin)
 
 typedef struct clip_vert { v3 p; float bw[3]; } clip_vert;
 
-/* Whether [lo, hi] (screen, pixels) reaches some pixel centre k + 1/2, the one sample of a
-   pixel when spp is 1, with a margin well beyond the rounding of the edge functions that decide
-   coverage: a triangle whose box reaches none in x or in y covers no sample. Most triangles of
-   a dense mesh seen in a small light map are such. */
-static inline int holds_pixel_centre(double lo, double hi)
+/* The pixels [*p0, *p1) along one axis (of n) that may hold a sample of a triangle spanning
+   [lo, hi] on it (screen, pixels), with a margin well beyond the rounding of the edge functions
+   that decide coverage. With one sample per pixel (spp 1) it sits at the pixel's centre k + 1/2,
+   and only the pixels whose centre [lo, hi] reaches can hold one: most triangles of a dense mesh
+   seen in a small light map reach none, and a triangle a texel wide reaches one or two, not the
+   three or four its box touches. Otherwise a pixel's samples lie in [k, k + 1), and the pixels
+   from floor(lo) to floor(hi) may hold one. Returns 0 where none may. */
+static inline int sample_span(double lo, double hi, int one, double n, int32_t *p0, int32_t *p1)
 {
     const double margin = 0.01 + 1e-6 * maxd(fabs(lo), fabs(hi));
-    return floor(hi + margin - 0.5) >= ceil(lo - margin - 0.5);
+    /* Clamped in double before the conversion: a clipped corner can lie far off screen. */
+    const double from = maxd(lo - margin, -1.0), to = mind(hi + margin, n);
+    const double first = maxd(one ? ceil(from - 0.5) : floor(from), 0.0);
+    const double last = mind(one ? floor(to - 0.5) : floor(to), n - 1.0);
+    if (!(first <= last)) return 0;
+    *p0 = (int32_t)first;
+    *p1 = (int32_t)last + 1;
+    return 1;
 }
 
 /* Clips a view-space triangle to z <= -znear and projects what is left; returns how many
@@ -203,14 +213,10 @@ static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_
             xmin = mind(xmin, sx[i]); xmax = maxd(xmax, sx[i]);
             ymin = mind(ymin, sy[i]); ymax = maxd(ymax, sy[i]);
         }
-        if (xmax < 0.0 || ymax < 0.0 || xmin > W || ymin > H) continue;
-        if (view->spp == 1 && (!holds_pixel_centre(xmin, xmax) || !holds_pixel_centre(ymin, ymax)))
-            continue; /* smaller than a texel and between the texels' samples */
-        s->x0 = (int32_t)floor(maxd(xmin, 0.0));
-        s->y0 = (int32_t)floor(maxd(ymin, 0.0));
-        s->x1 = (int32_t)mind(ceil(xmax) + 1.0, W);
-        s->y1 = (int32_t)mind(ceil(ymax) + 1.0, H);
-        if (s->x0 >= s->x1 || s->y0 >= s->y1) continue;
+        const int one = view->spp == 1;
+        if (!sample_span(xmin, xmax, one, W, &s->x0, &s->x1) ||
+            !sample_span(ymin, ymax, one, H, &s->y0, &s->y1))
+            continue; /* off the view, or (one sample a pixel) between the pixels' samples */
         s->tri = tri;
         filled++;
     }
