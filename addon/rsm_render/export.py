@@ -277,9 +277,21 @@ def read_mesh(mesh):
             _texture_space(mesh))
 
 
+def _apply_linear(matrices, vectors):
+    """(K, 3, 3) matrices applied to (V, 3) vectors -> (K, V, 3) float64. One matrix (an object
+    without instances, the usual case) is one 2-D product in float64: numpy's stacked product of
+    float32 vectors with a float64 matrix took four times as long for the same numbers."""
+    vectors = vectors.astype(np.float64, copy=False)
+    if len(matrices) == 1:
+        return (vectors @ matrices[0].T)[None]
+    return vectors @ matrices.transpose(0, 2, 1)
+
+
 def transform_points(matrices, points):
     """(K, 4, 4) affine matrices applied to (V, 3) points -> (K, V, 3) float64."""
-    return points @ matrices[:, :3, :3].transpose(0, 2, 1) + matrices[:, None, :3, 3]
+    world = _apply_linear(matrices[:, :3, :3], points)
+    world += matrices[:, None, :3, 3]
+    return world
 
 
 def transform_normals(matrices, normals):
@@ -295,7 +307,7 @@ def transform_normals(matrices, normals):
     cofactor = np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=-1)
     det = np.einsum('ki,ki->k', c0, cofactor[:, :, 0])
     cofactor *= np.where(det < 0.0, -1.0, 1.0)[:, None, None]
-    n = normals @ cofactor.transpose(0, 2, 1)
+    n = _apply_linear(cofactor, normals)
     length = np.sqrt(np.einsum('kvi,kvi->kv', n, n))
     good = np.isfinite(length) & (length > 0.0)
     n /= np.where(good, length, 1.0)[..., None]
@@ -467,18 +479,27 @@ class _GeometryBuilder:
             n_tris = len(material_index)
             end = start + len(matrices) * 3 * n_tris
             # Vertices and face corners are transformed (fewer than the triangle corners: a
-            # grid has half as many vertices as triangles), then spread to the corners.
-            world = transform_points(matrices, mesh.co)[:, mesh.tri_vertices]
+            # grid has half as many vertices as triangles), rounded to float32, then spread to
+            # the corners (the same numbers as rounding the corners: half the bytes to move).
+            world = transform_points(matrices, mesh.co)
             # NaN/inf from the mesh or the matrix, or beyond float32: refuse the render and say
-            # where, rather than draw a scene that is not the one the user made.
-            finite = np.abs(world) <= _FLOAT32_MAX
-            if not finite.all():
-                n_bad = int(np.count_nonzero(~finite.reshape(-1, 9).all(-1)))
-                raise ExportError(f"Object '{name}' has {n_bad} triangles with non-finite vertex "
-                                  "positions (NaN or infinite); fix the mesh or its transform")
-            positions[start:end] = world.reshape(-1, 3)
-            normals[start:end] = transform_normals(matrices, mesh.corner_normals)[
-                :, mesh.tri_loops].reshape(-1, 3)
+            # where, rather than draw a scene that is not the one the user made. The vertices
+            # are tested first; only where one fails are the triangles' corners (a vertex no
+            # triangle uses does not count).
+            if not (np.abs(world) <= _FLOAT32_MAX).all():
+                finite = np.abs(world[:, mesh.tri_vertices]) <= _FLOAT32_MAX
+                if not finite.all():
+                    n_bad = int(np.count_nonzero(~finite.reshape(-1, 9).all(-1)))
+                    raise ExportError(f"Object '{name}' has {n_bad} triangles with non-finite "
+                                      "vertex positions (NaN or infinite); fix the mesh or its "
+                                      "transform")
+            with np.errstate(over="ignore", invalid="ignore"):  # only unused vertices overflow
+                world = world.astype(np.float32)
+            k = len(matrices)
+            np.take(world, mesh.tri_vertices, axis=1,
+                    out=positions[start:end].reshape(k, -1, 3))
+            np.take(transform_normals(matrices, mesh.corner_normals).astype(np.float32),
+                    mesh.tri_loops, axis=1, out=normals[start:end].reshape(k, -1, 3))
             # Blender clamps a face's material index to the last slot.
             slot = np.clip(material_index, 0, len(material_ids) - 1)
             tri_material[start // 3:end // 3] = np.tile(np.asarray(material_ids)[slot],
