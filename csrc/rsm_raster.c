@@ -430,12 +430,12 @@ static inline uint32_t alpha_hash(const rsm_view *view, int x, int y, int32_t t)
 /* The samples of pixels xs to xe - 1 of row y that an alpha-tested triangle covers: what
    cover_row_one (one sample per pixel) or cover_pixel (each pixel's spp) do, one sample at a
    time with its edge functions computed as they compute them, each through the alpha test. */
-static void cover_row_alpha(const tri_setup *s, const rsm_view *view, const rsm_scene *sc, int y,
-                            int xs, int xe, const double A[3], const double BYC[3],
-                            const float a[3], const float b[3], const int tl[3], float inv_area,
+static void cover_row_alpha(const sample_consts *kp, const tri_setup *s, const rsm_view *view,
+                            const rsm_scene *sc, int y, int xs, int xe, const double A[3],
+                            const double BYC[3], const float a[3], const float b[3],
                             const double hi[3], int32_t *tri, float *depth, float *b1, float *b2)
 {
-    const sample_consts k = sample_consts_of(s, view, tl, inv_area);
+    const sample_consts k = *kp;
     const int spp = view->spp;
     if (spp == 1) {
         const float ha0 = a[0] * 0.5f, ha1 = a[1] * 0.5f, ha2 = a[2] * 0.5f;
@@ -482,11 +482,10 @@ static void cover_row_alpha(const tri_setup *s, const rsm_view *view, const rsm_
    spp: the view's, passed in so that a call with a constant count (band_task's for 16) gets
    loops of known length, unrolled and without remainders. */
 static inline __attribute__((always_inline)) void cover_pixel(
-    const tri_setup *s, const rsm_view *view, const int spp, const float *ox, const float *oy,
-    const float w[3], const float a[3], const float b[3], const int tl[3], float inv_area,
-    int32_t *restrict tri, float *restrict depth, float *restrict b1, float *restrict b2)
+    const sample_consts k, const int spp, const float *ox, const float *oy, const float w[3],
+    const float a[3], const float b[3], int32_t *restrict tri, float *restrict depth,
+    float *restrict b1, float *restrict b2)
 {
-    const sample_consts k = sample_consts_of(s, view, tl, inv_area);
     const float w0c = w[0], w1c = w[1], w2c = w[2], a0 = a[0], a1 = a[1], a2 = a[2];
     const float bb0 = b[0], bb1 = b[1], bb2 = b[2];
     for (int j = 0; j < spp; j++)
@@ -509,13 +508,11 @@ static inline __attribute__((always_inline)) void pixel_offsets(const rsm_view *
    over pixels xs to xe - 1 of a row at once: the loop runs along the row, so it vectorizes
    across pixels where cover_pixel's runs across a pixel's samples (of which there is one).
    Each pixel's edge functions are what band_task hands cover_pixel, computed the same way. */
-static inline void cover_row_one(const tri_setup *s, const rsm_view *view, int xs, int xe,
-                                 const double A[3], const double BYC[3], const float a[3],
-                                 const float b[3], const int tl[3], float inv_area,
+static inline void cover_row_one(const sample_consts k, int xs, int xe, const double A[3],
+                                 const double BYC[3], const float a[3], const float b[3],
                                  int32_t *restrict tri, float *restrict depth, float *restrict b1,
                                  float *restrict b2)
 {
-    const sample_consts k = sample_consts_of(s, view, tl, inv_area);
     const double A0 = A[0], A1 = A[1], A2 = A[2], C0 = BYC[0], C1 = BYC[1], C2 = BYC[2];
     /* The pixel's centre: half a pixel along each axis from its corner. */
     const float ha0 = a[0] * 0.5f, ha1 = a[1] * 0.5f, ha2 = a[2] * 0.5f;
@@ -586,6 +583,8 @@ static rsm_status band_task(void *user, int64_t band, int thread)
         /* How far each can rise across a pixel from its corner. */
         const double hi0 = maxd(A0, 0.0) + maxd(B0, 0.0), hi1 = maxd(A1, 0.0) + maxd(B1, 0.0);
         const double hi2 = maxd(A2, 0.0) + maxd(B2, 0.0);
+        /* What each sample's test reads of the triangle, made once for all its samples. */
+        const sample_consts k = sample_consts_of(s, view, tl, inv_area);
         for (int y = y0; y < y1; y++) {
             /* A cancel is seen within POLL_ROWS rows of triangles: a dense mesh's triangles
                span a row or two each, and a poll per row cost more than their setup. */
@@ -602,14 +601,14 @@ static rsm_status band_task(void *user, int64_t band, int thread)
                 const double A[3] = {A0, A1, A2}, BYC[3] = {B0 * Y + C0, B1 * Y + C1, B2 * Y + C2};
                 const double hi[3] = {hi0, hi1, hi2};
                 const int64_t e = (int64_t)y * W * spp;
-                cover_row_alpha(s, view, job->scene, y, xs, xe, A, BYC, a, b, tl, inv_area, hi,
+                cover_row_alpha(&k, s, view, job->scene, y, xs, xe, A, BYC, a, b, hi,
                                 vb->tri + e, depth + (e - e0), vb->b1 + e, vb->b2 + e);
                 continue;
             }
             if (spp == 1) {
                 const double A[3] = {A0, A1, A2}, BYC[3] = {B0 * Y + C0, B1 * Y + C1, B2 * Y + C2};
                 const int64_t e = (int64_t)y * W;
-                cover_row_one(s, view, xs, xe, A, BYC, a, b, tl, inv_area, vb->tri + e,
+                cover_row_one(k, xs, xe, A, BYC, a, b, vb->tri + e,
                               depth + (e - e0), vb->b1 + e, vb->b2 + e);
                 continue;
             }
@@ -623,11 +622,11 @@ static rsm_status band_task(void *user, int64_t band, int thread)
                 const int64_t e = ((int64_t)y * W + x) * spp;
                 if (spp == 16) { /* the default anti-aliasing: its loops unrolled */
                     pixel_offsets(view, x, y, 16, ox, oy);
-                    cover_pixel(s, view, 16, ox, oy, w, a, b, tl, inv_area, vb->tri + e,
+                    cover_pixel(k, 16, ox, oy, w, a, b, vb->tri + e,
                                 depth + (e - e0), vb->b1 + e, vb->b2 + e);
                 } else {
                     pixel_offsets(view, x, y, spp, ox, oy);
-                    cover_pixel(s, view, spp, ox, oy, w, a, b, tl, inv_area, vb->tri + e,
+                    cover_pixel(k, spp, ox, oy, w, a, b, vb->tri + e,
                                 depth + (e - e0), vb->b1 + e, vb->b2 + e);
                 }
             }
