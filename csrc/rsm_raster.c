@@ -340,6 +340,10 @@ rsm_status rsm_raster_classify(rsm_ctx *ctx, const rsm_scene *scene, const rsm_v
         memset(mask, 0, scene->n_triangles);
         return RSM_OK;
     }
+    if (n_views == 1) { /* its setup culls as well as the outcodes would (rsm_raster.h) */
+        memset(mask, 1, scene->n_triangles);
+        return RSM_OK;
+    }
     job.codes = rsm_alloc(ctx, scene->n_vertices ? scene->n_vertices : 1, (size_t)n_views);
     if (!job.codes) return RSM_ERR_NOMEM;
     rsm_status st = rsm_parallel_for(

@@ -52,12 +52,17 @@ static rsm_status mark_thin_task(void *user, int64_t chunk, int thread)
     for (size_t t = t0; t < t1; t++) {
         if (!(job->mask[t] & job->bit)) continue; /* outside this face */
         const uint32_t *vi = scene->triangles + 3 * t;
-        float px[3], py[3], d;
+        float px[3], py[3], d[3];
         int behind = 0;
         for (int k = 0; k < 3; k++)
             behind |= !rsm_view_project(v, v3_load(scene->positions + 3 * (size_t)vi[k]), &px[k],
-                                        &py[k], &d);
+                                        &py[k], &d[k]);
         if (behind) continue; /* it reaches the light's near plane: not thin as seen from it */
+        /* Wholly before the near plane or beyond the far one (the test the raster's setup and
+           rsm_raster_classify make): not in the map. */
+        if ((d[0] < v->znear && d[1] < v->znear && d[2] < v->znear) ||
+            (d[0] > v->zfar && d[1] > v->zfar && d[2] > v->zfar))
+            continue;
         const float ex[3] = {px[1] - px[0], px[2] - px[1], px[0] - px[2]};
         const float ey[3] = {py[1] - py[0], py[2] - py[1], py[0] - py[2]};
         const float area2 = fabsf(ex[0] * ey[1] - ey[0] * ex[1]);
