@@ -35,6 +35,8 @@ typedef struct raster_job {
     int32_t *band_list;     /* setup indices, ascending within a band */
     int n_bands;
     float *band_depth;      /* without vb->depth: a band of depth per thread */
+    float *band_bary;       /* without vb->b1 and b2: a band of each per thread, for the
+                               samples whose coverage needs them (alpha tests) */
     int64_t band_entries;   /* entries of one band */
 } raster_job;
 
@@ -401,6 +403,23 @@ static inline __attribute__((always_inline)) void cover_sample(const sample_cons
     *b2 = wins ? p0 * k.c02 + p1 * k.c12 + p2 * k.c22 : *b2;
 }
 
+/* cover_sample for a view that keeps no barycentrics (a shadow map): the same test and depth,
+   and so the same triangle wins each sample. */
+static inline __attribute__((always_inline)) void cover_sample_depth(const sample_consts k,
+                                                                     float w0, float w1, float w2,
+                                                                     int32_t *tri, float *depth)
+{
+    const int covered = ((w0 > 0.0f) | ((w0 == 0.0f) & k.tl0)) &
+                        ((w1 > 0.0f) | ((w1 == 0.0f) & k.tl1)) &
+                        ((w2 > 0.0f) | ((w2 == 0.0f) & k.tl2));
+    const float l0 = w0 * k.inv_area, l1 = w1 * k.inv_area, l2 = w2 * k.inv_area;
+    const float z = k.ortho ? l0 * k.z0 + l1 * k.z1 + l2 * k.z2
+                            : 1.0f / (l0 * k.iw0 + l1 * k.iw1 + l2 * k.iw2);
+    const int wins = covered & (z >= k.znear) & (z <= k.zfar) & (z < *depth);
+    *depth = wins ? z : *depth;
+    *tri = wins ? k.t : *tri;
+}
+
 /* cover_sample for a triangle whose material is alpha-tested (rsm_surface.h): a sample it
    would win keeps it only where its alpha there exceeds the threshold u, a uniform draw, so
    with probability alpha
@@ -527,6 +546,20 @@ static inline void cover_row_one(const sample_consts k, int xs, int xe, const do
                      (float)(A2 * (double)x + C2) + ha2 + hb2, tri + x, depth + x, b1 + x, b2 + x);
 }
 
+/* cover_row_one for a view that keeps no barycentrics (cover_sample_depth). */
+static inline void cover_row_depth(const sample_consts k, int xs, int xe, const double A[3],
+                                   const double BYC[3], const float a[3], const float b[3],
+                                   int32_t *restrict tri, float *restrict depth)
+{
+    const double A0 = A[0], A1 = A[1], A2 = A[2], C0 = BYC[0], C1 = BYC[1], C2 = BYC[2];
+    const float ha0 = a[0] * 0.5f, ha1 = a[1] * 0.5f, ha2 = a[2] * 0.5f;
+    const float hb0 = b[0] * 0.5f, hb1 = b[1] * 0.5f, hb2 = b[2] * 0.5f;
+    for (int x = xs; x < xe; x++)
+        cover_sample_depth(k, (float)(A0 * (double)x + C0) + ha0 + hb0,
+                           (float)(A1 * (double)x + C1) + ha1 + hb1,
+                           (float)(A2 * (double)x + C2) + ha2 + hb2, tri + x, depth + x);
+}
+
 /* Narrows [*xs, *xe) to the pixels x of a row where an edge's A x + c >= 0 may hold (c: the
    rest of its edge function on the row, and how far it rises across a pixel); 0 when none
    does. The bound is found in double and widened by a pixel each way against its rounding:
@@ -558,11 +591,18 @@ static rsm_status band_task(void *user, int64_t band, int thread)
     const int64_t e0 = (int64_t)yb0 * W * spp, e1 = (int64_t)yb1 * W * spp;
     /* The depth of entry e is depth[e - e0]: the kept plane, or this thread's scratch. */
     float *depth = vb->depth ? vb->depth + e0 : job->band_depth + (int64_t)thread * job->band_entries;
+    /* The same for the barycentrics; a view that keeps none (a shadow map, one sample a
+       pixel: rsm_raster_view_masked refuses others) computes them only for the alpha test,
+       into scratch of its thread. */
+    const int bary = vb->b1 != NULL;
+    float *b1 = bary ? vb->b1 + e0 : job->band_bary + (int64_t)thread * 2 * job->band_entries;
+    float *b2 = bary ? vb->b2 + e0 : b1 + job->band_entries;
     for (int64_t e = e0; e < e1; e++) {
         vb->tri[e] = -1;
         depth[e - e0] = FLT_MAX;
-        vb->b1[e] = vb->b2[e] = 0.0f;
     }
+    if (bary)
+        for (int64_t e = e0; e < e1; e++) b1[e - e0] = b2[e - e0] = 0.0f;
     float ox[RSM_MAX_AA], oy[RSM_MAX_AA];
     if (spp <= 1) rsm_view_shifted_offset(view, 0, 0.0f, 0.0f, &ox[0], &oy[0]); /* the centre */
     int poll_in = 1; /* polls at the first row, then every POLL_ROWS */
@@ -606,14 +646,17 @@ static rsm_status band_task(void *user, int64_t band, int thread)
                 const double hi[3] = {hi0, hi1, hi2};
                 const int64_t e = (int64_t)y * W * spp;
                 cover_row_alpha(&k, s, view, job->scene, y, xs, xe, A, BYC, a, b, hi,
-                                vb->tri + e, depth + (e - e0), vb->b1 + e, vb->b2 + e);
+                                vb->tri + e, depth + (e - e0), b1 + (e - e0), b2 + (e - e0));
                 continue;
             }
             if (spp == 1) {
                 const double A[3] = {A0, A1, A2}, BYC[3] = {B0 * Y + C0, B1 * Y + C1, B2 * Y + C2};
                 const int64_t e = (int64_t)y * W;
-                cover_row_one(k, xs, xe, A, BYC, a, b, vb->tri + e,
-                              depth + (e - e0), vb->b1 + e, vb->b2 + e);
+                if (bary)
+                    cover_row_one(k, xs, xe, A, BYC, a, b, vb->tri + e, depth + (e - e0),
+                                  b1 + (e - e0), b2 + (e - e0));
+                else
+                    cover_row_depth(k, xs, xe, A, BYC, a, b, vb->tri + e, depth + (e - e0));
                 continue;
             }
             double W0 = A0 * (double)xs + B0 * Y + C0;
@@ -660,6 +703,9 @@ rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rs
     job.n_bands = (view->height + BAND_ROWS - 1) / BAND_ROWS;
     const int64_t n_chunks = ((int64_t)scene->n_triangles + SETUP_CHUNK - 1) / SETUP_CHUNK;
     rsm_status st = RSM_OK;
+    if (!vb->b1 != !vb->b2 || (!vb->b1 && view->spp != 1))
+        return rsm_fail(ctx, RSM_ERR_INVALID, "raster: barycentrics dropped for a view of more "
+                                              "than one sample a pixel");
 
     /* Where each chunk's setups go: only the triangles the mask lets through get slots. */
     job.chunk_first = rsm_alloc(ctx, (size_t)n_chunks + 1, sizeof(int64_t));
@@ -689,6 +735,12 @@ rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rs
         job.band_entries = (int64_t)BAND_ROWS * view->width * view->spp;
         job.band_depth = rsm_alloc(ctx, (size_t)slots * (size_t)job.band_entries, sizeof(float));
         if (!job.band_depth) { st = RSM_ERR_NOMEM; goto done; }
+    }
+    if (!vb->b1) { /* zeroed once: a sample the alpha test refuses reads what it held */
+        const int slots = ctx->threads < job.n_bands ? ctx->threads : job.n_bands;
+        job.band_entries = (int64_t)BAND_ROWS * view->width * view->spp;
+        job.band_bary = rsm_calloc(ctx, (size_t)slots * 2 * (size_t)job.band_entries, sizeof(float));
+        if (!job.band_bary) { st = RSM_ERR_NOMEM; goto done; }
     }
 
     st = rsm_parallel_for(ctx, n_chunks, setup_task, &job);
@@ -725,6 +777,7 @@ rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rs
 done:
     rsm_free(ctx, job.setups);
     rsm_free(ctx, job.band_depth);
+    rsm_free(ctx, job.band_bary);
     rsm_free(ctx, job.band_start);
     rsm_free(ctx, job.band_list);
     rsm_free(ctx, job.chunk_first);

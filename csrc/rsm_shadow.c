@@ -168,19 +168,16 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
     if (!mask) return RSM_ERR_NOMEM;
     rsm_status st = rsm_raster_classify(ctx, scene, sm->views.view, sm->views.n, mask);
     for (int v = 0; v < sm->views.n && st == RSM_OK; v++) {
-        rsm_vbuffer vb;
-        st = rsm_vbuffer_alloc(ctx, &vb, n, 1);
-        if (st != RSM_OK) break;
+        /* The depth and triangle planes; no barycentrics (the raster then computes none). */
+        sm->depth[v] = rsm_alloc(ctx, (size_t)n, sizeof(float));
+        sm->tri[v] = rsm_alloc(ctx, (size_t)n, sizeof(int32_t));
+        if (!sm->depth[v] || !sm->tri[v]) {
+            st = RSM_ERR_NOMEM;
+            break;
+        }
+        rsm_vbuffer vb = {sm->tri[v], NULL, NULL, sm->depth[v]};
         st = rsm_raster_view_masked(ctx, scene, &sm->views.view[v], &vb, NULL, mask,
                                     (uint8_t)(1u << v));
-        if (st == RSM_OK) {
-            /* Keep the depth and triangle planes, drop the barycentrics. */
-            sm->depth[v] = vb.depth;
-            sm->tri[v] = vb.tri;
-            vb.depth = NULL;
-            vb.tri = NULL;
-        }
-        rsm_vbuffer_free(ctx, &vb);
         if (st != RSM_OK) break;
         /* Hard shadows only: a soft shadow's filter already blurs over its texels. */
         if (light->radius > 0.0f) continue;
