@@ -101,21 +101,6 @@ void rsm_view_sample_offset(const rsm_view *view, int x, int y, int k, float *ox
     rsm_view_shifted_offset(view, k, u1, u2, ox, oy);
 }
 
-int rsm_view_project(const rsm_view *view, v3 p_world, float *px, float *py, float *depth)
-{
-    v3 q = frame_to_local(&view->frame, p_world);
-    float d = -q.z, u = q.x, v = q.y;
-    if (!view->ortho) {
-        if (!(d > 1e-12f)) return 0;
-        u /= d;
-        v /= d;
-    }
-    *px = (u - view->l) / (view->r - view->l) * (float)view->width;
-    *py = (v - view->b) / (view->t - view->b) * (float)view->height;
-    *depth = d;
-    return 1;
-}
-
 v3 rsm_view_ray(const rsm_view *view, float px, float py, v3 *origin)
 {
     float u = view->l + (view->r - view->l) * px / (float)view->width;

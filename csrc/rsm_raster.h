@@ -77,8 +77,23 @@ static inline float rsm_view_depth(const rsm_view *view, v3 p)
     return clampf(-frame_to_local(&view->frame, p).z, view->znear, view->zfar);
 }
 
-/* World point -> continuous pixel coordinates and depth; returns 0 when behind the near plane. */
-int rsm_view_project(const rsm_view *view, v3 p_world, float *px, float *py, float *depth);
+/* World point -> continuous pixel coordinates and depth; returns 0 when behind the near plane.
+   Inline: the shadow map's thin-triangle test projects every corner of the scene with it. */
+static inline int rsm_view_project(const rsm_view *view, v3 p_world, float *px, float *py,
+                                   float *depth)
+{
+    v3 q = frame_to_local(&view->frame, p_world);
+    float d = -q.z, u = q.x, v = q.y;
+    if (!view->ortho) {
+        if (!(d > 1e-12f)) return 0;
+        u /= d;
+        v /= d;
+    }
+    *px = (u - view->l) / (view->r - view->l) * (float)view->width;
+    *py = (v - view->b) / (view->t - view->b) * (float)view->height;
+    *depth = d;
+    return 1;
+}
 
 /* Direction (world, unit) from the view's eye through continuous pixel (px, py); for an
    orthographic view the eye moves with the pixel and `origin` says where it is. */

@@ -53,11 +53,11 @@ static rsm_status mark_thin_task(void *user, int64_t chunk, int thread)
         if (!(job->mask[t] & job->bit)) continue; /* outside this face */
         const uint32_t *vi = scene->triangles + 3 * t;
         float px[3], py[3], d[3];
-        int behind = 0;
-        for (int k = 0; k < 3; k++)
-            behind |= !rsm_view_project(v, v3_load(scene->positions + 3 * (size_t)vi[k]), &px[k],
-                                        &py[k], &d[k]);
-        if (behind) continue; /* it reaches the light's near plane: not thin as seen from it */
+        int c = 0; /* the corners projected */
+        while (c < 3 && rsm_view_project(v, v3_load(scene->positions + 3 * (size_t)vi[c]), &px[c],
+                                         &py[c], &d[c]))
+            c++;
+        if (c < 3) continue; /* it reaches the light's near plane: not thin as seen from it */
         /* Wholly before the near plane or beyond the far one (the test the raster's setup and
            rsm_raster_classify make): not in the map. */
         if ((d[0] < v->znear && d[1] < v->znear && d[2] < v->znear) ||
