@@ -362,9 +362,11 @@ static inline sample_consts sample_consts_of(const tri_setup *s, const rsm_view 
 }
 
 /* One sample with edge functions (w0, w1, w2): covered by the top-left rule and nearer than
-   what *depth holds, it takes the triangle and its barycentrics; otherwise all stay. No branch,
-   so the loops calling it vectorize (gcc -fopt-info-vec). */
-static inline __attribute__((always_inline)) void cover_sample(const sample_consts k, float w0,
+   what *depth holds, it takes the triangle and (bary, a constant where it is called: else b1
+   and b2 are not read and the weights not computed) its barycentrics; otherwise all stay. No
+   branch, so the loops calling it vectorize (gcc -fopt-info-vec). */
+static inline __attribute__((always_inline)) void cover_sample(const sample_consts k,
+                                                               const int bary, float w0,
                                                                float w1, float w2, int32_t *tri,
                                                                float *depth, float *b1, float *b2)
 {
@@ -384,25 +386,9 @@ static inline __attribute__((always_inline)) void cover_sample(const sample_cons
     const int wins = covered & (z >= k.znear) & (z <= k.zfar) & (z < *depth);
     *depth = wins ? z : *depth;
     *tri = wins ? k.t : *tri;
+    if (!bary) return;
     *b1 = wins ? p0 * k.c01 + p1 * k.c11 + p2 * k.c21 : *b1;
     *b2 = wins ? p0 * k.c02 + p1 * k.c12 + p2 * k.c22 : *b2;
-}
-
-/* cover_sample for a view that keeps no barycentrics (a shadow map): the same test and depth,
-   and so the same triangle wins each sample. */
-static inline __attribute__((always_inline)) void cover_sample_depth(const sample_consts k,
-                                                                     float w0, float w1, float w2,
-                                                                     int32_t *tri, float *depth)
-{
-    const int covered = ((w0 > 0.0f) | ((w0 == 0.0f) & k.tl0)) &
-                        ((w1 > 0.0f) | ((w1 == 0.0f) & k.tl1)) &
-                        ((w2 > 0.0f) | ((w2 == 0.0f) & k.tl2));
-    const float l0 = w0 * k.inv_area, l1 = w1 * k.inv_area, l2 = w2 * k.inv_area;
-    const float z = k.ortho ? l0 * k.z0 + l1 * k.z1 + l2 * k.z2
-                            : 1.0f / (l0 * k.iw0 + l1 * k.iw1 + l2 * k.iw2);
-    const int wins = covered & (z >= k.znear) & (z <= k.zfar) & (z < *depth);
-    *depth = wins ? z : *depth;
-    *tri = wins ? k.t : *tri;
 }
 
 /* cover_sample for a triangle whose material is alpha-tested (rsm_surface.h): a sample it
@@ -417,7 +403,7 @@ static void cover_sample_alpha(const sample_consts k, const rsm_scene *sc, float
 {
     int32_t t = *tri;
     float z = *depth, p1 = *b1, p2 = *b2;
-    cover_sample(k, w0, w1, w2, &t, &z, &p1, &p2);
+    cover_sample(k, 1, w0, w1, w2, &t, &z, &p1, &p2);
     if (!(z < *depth) || !rsm_alpha_passes_u(sc, k.t, p1, p2, u)) return;
     *tri = t;
     *depth = z;
@@ -497,7 +483,7 @@ static inline __attribute__((always_inline)) void cover_pixel(
     const float w0c = w[0], w1c = w[1], w2c = w[2], a0 = a[0], a1 = a[1], a2 = a[2];
     const float bb0 = b[0], bb1 = b[1], bb2 = b[2];
     for (int j = 0; j < spp; j++)
-        cover_sample(k, w0c + a0 * ox[j] + bb0 * oy[j], w1c + a1 * ox[j] + bb1 * oy[j],
+        cover_sample(k, 1, w0c + a0 * ox[j] + bb0 * oy[j], w1c + a1 * ox[j] + bb1 * oy[j],
                      w2c + a2 * ox[j] + bb2 * oy[j], tri + j, depth + j, b1 + j, b2 + j);
 }
 
@@ -515,34 +501,22 @@ static inline __attribute__((always_inline)) void pixel_offsets(const rsm_view *
 /* cover_pixel for a one-sample view (a shadow map, an RSM: the sample at each pixel's centre)
    over pixels xs to xe - 1 of a row at once: the loop runs along the row, so it vectorizes
    across pixels where cover_pixel's runs across a pixel's samples (of which there is one).
-   Each pixel's edge functions are what band_task hands cover_pixel, computed the same way. */
-static inline void cover_row_one(const sample_consts k, int xs, int xe, const double A[3],
-                                 const double BYC[3], const float a[3], const float b[3],
-                                 int32_t *restrict tri, float *restrict depth, float *restrict b1,
-                                 float *restrict b2)
+   Each pixel's edge functions are what band_task hands cover_pixel, computed the same way.
+   bary 0 (a constant): b1 and b2 are NULL and no barycentrics are made. */
+static inline __attribute__((always_inline)) void cover_row_one(
+    const sample_consts k, const int bary, int xs, int xe, const double A[3], const double BYC[3],
+    const float a[3], const float b[3], int32_t *restrict tri, float *restrict depth,
+    float *restrict b1, float *restrict b2)
 {
     const double A0 = A[0], A1 = A[1], A2 = A[2], C0 = BYC[0], C1 = BYC[1], C2 = BYC[2];
     /* The pixel's centre: half a pixel along each axis from its corner. */
     const float ha0 = a[0] * 0.5f, ha1 = a[1] * 0.5f, ha2 = a[2] * 0.5f;
     const float hb0 = b[0] * 0.5f, hb1 = b[1] * 0.5f, hb2 = b[2] * 0.5f;
     for (int x = xs; x < xe; x++)
-        cover_sample(k, (float)(A0 * (double)x + C0) + ha0 + hb0,
+        cover_sample(k, bary, (float)(A0 * (double)x + C0) + ha0 + hb0,
                      (float)(A1 * (double)x + C1) + ha1 + hb1,
-                     (float)(A2 * (double)x + C2) + ha2 + hb2, tri + x, depth + x, b1 + x, b2 + x);
-}
-
-/* cover_row_one for a view that keeps no barycentrics (cover_sample_depth). */
-static inline void cover_row_depth(const sample_consts k, int xs, int xe, const double A[3],
-                                   const double BYC[3], const float a[3], const float b[3],
-                                   int32_t *restrict tri, float *restrict depth)
-{
-    const double A0 = A[0], A1 = A[1], A2 = A[2], C0 = BYC[0], C1 = BYC[1], C2 = BYC[2];
-    const float ha0 = a[0] * 0.5f, ha1 = a[1] * 0.5f, ha2 = a[2] * 0.5f;
-    const float hb0 = b[0] * 0.5f, hb1 = b[1] * 0.5f, hb2 = b[2] * 0.5f;
-    for (int x = xs; x < xe; x++)
-        cover_sample_depth(k, (float)(A0 * (double)x + C0) + ha0 + hb0,
-                           (float)(A1 * (double)x + C1) + ha1 + hb1,
-                           (float)(A2 * (double)x + C2) + ha2 + hb2, tri + x, depth + x);
+                     (float)(A2 * (double)x + C2) + ha2 + hb2, tri + x, depth + x,
+                     bary ? b1 + x : NULL, bary ? b2 + x : NULL);
 }
 
 /* Narrows [*xs, *xe) to the pixels x of a row where an edge's A x + c >= 0 may hold (c: the
@@ -638,10 +612,11 @@ static rsm_status band_task(void *user, int64_t band, int thread)
                 const double A[3] = {A0, A1, A2}, BYC[3] = {B0 * Y + C0, B1 * Y + C1, B2 * Y + C2};
                 const int64_t e = (int64_t)y * W;
                 if (bary)
-                    cover_row_one(k, xs, xe, A, BYC, a, b, vb->tri + e, depth + (e - e0),
+                    cover_row_one(k, 1, xs, xe, A, BYC, a, b, vb->tri + e, depth + (e - e0),
                                   b1 + (e - e0), b2 + (e - e0));
                 else
-                    cover_row_depth(k, xs, xe, A, BYC, a, b, vb->tri + e, depth + (e - e0));
+                    cover_row_one(k, 0, xs, xe, A, BYC, a, b, vb->tri + e, depth + (e - e0),
+                                  NULL, NULL);
                 continue;
             }
             double W0 = A0 * (double)xs + B0 * Y + C0;
@@ -714,16 +689,15 @@ rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rs
     job.setups = rsm_alloc(ctx, (size_t)(n_setups ? n_setups : 1), sizeof(tri_setup));
     job.band_start = rsm_calloc(ctx, (size_t)job.n_bands + 1, sizeof(int64_t));
     if (!job.setups || !job.band_start) { st = RSM_ERR_NOMEM; goto done; }
+    /* The planes a view does not keep: a band per thread (a thread's index is below both the
+       thread count and the number of bands). */
+    const int slots = ctx->threads < job.n_bands ? ctx->threads : job.n_bands;
+    job.band_entries = (int64_t)BAND_ROWS * view->width * view->spp;
     if (!vb->depth) {
-        /* A thread's index is below both the thread count and the number of bands. */
-        const int slots = ctx->threads < job.n_bands ? ctx->threads : job.n_bands;
-        job.band_entries = (int64_t)BAND_ROWS * view->width * view->spp;
         job.band_depth = rsm_alloc(ctx, (size_t)slots * (size_t)job.band_entries, sizeof(float));
         if (!job.band_depth) { st = RSM_ERR_NOMEM; goto done; }
     }
     if (!vb->b1) { /* zeroed once: a sample the alpha test refuses reads what it held */
-        const int slots = ctx->threads < job.n_bands ? ctx->threads : job.n_bands;
-        job.band_entries = (int64_t)BAND_ROWS * view->width * view->spp;
         job.band_bary = rsm_calloc(ctx, (size_t)slots * 2 * (size_t)job.band_entries, sizeof(float));
         if (!job.band_bary) { st = RSM_ERR_NOMEM; goto done; }
     }

@@ -552,6 +552,126 @@ static void test_threads_identical(void)
     free(mat);
 }
 
+/* A mesh of triangles smaller than a pixel (a dense mesh seen from afar, or in a light map of
+   one sample per texel): each triangle's pixel bounds are the pixels that may hold one of its
+   samples, a pixel-centre test when there is one sample a pixel; none of its samples may be
+   lost to them, and no sample may be covered twice. */
+static void test_subpixel_mesh_watertight(void)
+{
+    enum { N = 48, W = 23, H = 19, NV = (N + 1) * (N + 1), NT = 2 * N * N };
+    static int count[W * H * 4];
+    float *pos = malloc(sizeof(float) * 3 * NV), *nrm = calloc(3 * NV, sizeof(float));
+    uint32_t *tri = malloc(sizeof(uint32_t) * 3 * NT);
+    int32_t *mat = calloc(NT, sizeof(int32_t));
+    const float albedo[3] = {0.5f, 0.5f, 0.5f}, emission[3] = {0, 0, 0};
+    for (int trial = 0; trial < 4; trial++) {
+        const int ortho = trial & 1, spp = trial & 2 ? 4 : 1;
+        for (int j = 0; j <= N; j++)
+            for (int i = 0; i <= N; i++) {
+                float x = -1.2f + 2.4f * (float)i / N, y = -1.2f + 2.4f * (float)j / N;
+                /* Moved by at most a fifth of the spacing: every cell stays convex. */
+                if (i > 0 && i < N) x += frand(-0.01f, 0.01f);
+                if (j > 0 && j < N) y += frand(-0.01f, 0.01f);
+                const float z = -2.0f - 0.3f * x + 0.2f * y;
+                if (!ortho) { x *= -z; y *= -z; } /* keep the mesh over the whole view */
+                float *p = pos + 3 * (j * (N + 1) + i);
+                p[0] = x; p[1] = y; p[2] = z;
+            }
+        for (int j = 0; j < N; j++)
+            for (int i = 0; i < N; i++) {
+                const uint32_t a = (uint32_t)(j * (N + 1) + i), b = a + 1, c = a + N + 2, d = a + N + 1;
+                const uint32_t quad[6] = {a, b, c, a, c, d};
+                memcpy(tri + 6 * (j * N + i), quad, sizeof quad);
+            }
+        rsm_scene sc;
+        memset(&sc, 0, sizeof sc);
+        sc.positions = pos;
+        sc.normals = nrm;
+        sc.n_vertices = NV;
+        sc.triangles = tri;
+        sc.tri_material = mat;
+        sc.n_triangles = NT;
+        sc.mat_albedo = albedo;
+        sc.mat_emission = emission;
+        sc.n_materials = 1;
+        rsm_view view = view_identity(ortho, W, H, spp, 1.0f, 0.5f, 100.0f);
+        view.seed = (uint32_t)trial;
+        coverage_counts(&sc, &view, count);
+        char what[64];
+        snprintf(what, sizeof what, "sub-pixel mesh, %s, %d spp", ortho ? "ortho" : "perspective",
+                 spp);
+        check_exactly_once(count, &view, what);
+    }
+    free(pos);
+    free(nrm);
+    free(tri);
+    free(mat);
+}
+
+/* A view that keeps no barycentrics (a shadow map) gets the triangle and depth planes a view
+   that keeps them gets, for one sample a pixel; more samples with none kept are refused. The
+   mask of a light of one view lets every triangle through (its raster culls them), and the
+   image through it is the unmasked one. */
+static void test_depth_only_view(void)
+{
+    enum { NT = 3000, W = 47, H = 41 };
+    float *pos = malloc(sizeof(float) * 9 * NT), *nrm = calloc(9 * NT, sizeof(float));
+    uint32_t *tri = malloc(sizeof(uint32_t) * 3 * NT);
+    int32_t *mat = calloc(NT, sizeof(int32_t));
+    uint8_t *mask = malloc(NT);
+    const float albedo[3] = {0.5f, 0.5f, 0.5f}, emission[3] = {0, 0, 0};
+    for (int t = 0; t < NT; t++) {
+        float cx = frand(-4, 4), cy = frand(-4, 4), cz = frand(-8, 1.5f), r = frand(0.005f, 1.0f);
+        for (int c = 0; c < 3; c++) {
+            pos[9 * t + 3 * c] = cx + frand(-r, r);
+            pos[9 * t + 3 * c + 1] = cy + frand(-r, r);
+            pos[9 * t + 3 * c + 2] = cz + frand(-r, r);
+            tri[3 * t + c] = (uint32_t)(3 * t + c);
+        }
+    }
+    rsm_scene sc;
+    memset(&sc, 0, sizeof sc);
+    sc.positions = pos;
+    sc.normals = nrm;
+    sc.n_vertices = 3 * NT;
+    sc.triangles = tri;
+    sc.tri_material = mat;
+    sc.n_triangles = NT;
+    sc.mat_albedo = albedo;
+    sc.mat_emission = emission;
+    sc.n_materials = 1;
+    rsm_ctx ctx;
+    char error[RSM_ERROR_LEN];
+    for (int ortho = 0; ortho < 2; ortho++) {
+        const rsm_view view = view_identity(ortho, W, H, 1, ortho ? 3.0f : 0.8f, 0.2f, 100.0f);
+        const size_t n = (size_t)n_entries(&view);
+        rsm_vbuffer ref;
+        if (raster(&sc, &view, 2, &ref, NULL) != RSM_OK) { CHECK(0); continue; }
+        CHECK(count_hits(&ref, (int64_t)n) > (int64_t)n / 2);
+        ctx_init(&ctx, 2, error);
+        CHECK_INT_EQ(rsm_raster_classify(&ctx, &sc, &view, 1, mask), RSM_OK);
+        int all = 1;
+        for (int t = 0; t < NT; t++) all &= mask[t] == 1;
+        CHECK_MSG(all, "one view's mask does not let every triangle through");
+        rsm_vbuffer vb = {malloc(n * sizeof(int32_t)), NULL, NULL, malloc(n * sizeof(float))};
+        CHECK_INT_EQ(rsm_raster_view_masked(&ctx, &sc, &view, &vb, NULL, mask, 1), RSM_OK);
+        CHECK(memcmp(ref.tri, vb.tri, n * sizeof(int32_t)) == 0);
+        CHECK(memcmp(ref.depth, vb.depth, n * sizeof(float)) == 0);
+        rsm_view aa = view;
+        aa.spp = 4;
+        ctx_init(&ctx, 1, error);
+        CHECK_INT_EQ(rsm_raster_view(&ctx, &sc, &aa, &vb, NULL), RSM_ERR_INVALID);
+        free(vb.tri);
+        free(vb.depth);
+        vb_free(&ref);
+    }
+    free(pos);
+    free(nrm);
+    free(tri);
+    free(mat);
+    free(mask);
+}
+
 /* A right triangle in the bottom-left corner, wide along x and short along y: row 0 is the
    bottom, column 0 the left, and neither a flip nor a transpose goes unnoticed. */
 static void build_corner_scene(tu_scene *s)
@@ -643,6 +763,8 @@ int main(void)
     RUN(test_degenerate);
     RUN(test_depth_order_and_ties);
     RUN(test_threads_identical);
+    RUN(test_subpixel_mesh_watertight);
+    RUN(test_depth_only_view);
     RUN(test_orientation_corner);
     TEST_FINISH();
 }
