@@ -37,9 +37,10 @@ addon, scenes_dir, name, renders = sys.argv[1], sys.argv[2], sys.argv[3], int(sy
 settings = json.loads(sys.argv[5])
 import bpy
 sys.path[:0] = [scenes_dir, addon]
-import scenes, sky_scenes, world_scenes
+import dense_scenes, scenes, sky_scenes, world_scenes
 bpy.ops.wm.read_factory_settings(use_empty=False)
-builders = {**scenes.BUILDERS, **world_scenes.BUILDERS, **sky_scenes.BUILDERS}
+builders = {**scenes.BUILDERS, **world_scenes.BUILDERS, **sky_scenes.BUILDERS,
+            "hall": dense_scenes.build_hall}
 builders[name](256)
 import rsm_render
 rsm_render.register()
@@ -90,8 +91,8 @@ def renders_of(addon, scene, renders, settings=None):
 def add_run_arguments(p):
     """The options both benchmarks take: which scenes, how many rounds and renders."""
     p.add_argument("--scene", action="append", help="of tests/blender/scenes.py, world_scenes.py "
-                   "(world_hdri, sky_room) or sky_scenes.py (sky_suzanne) (default: cornell_spot "
-                   "and sun_room)")
+                   "(world_hdri, sky_room), sky_scenes.py (sky_suzanne) or dense_scenes.py (hall) "
+                   "(default: cornell_spot and sun_room)")
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--renders", type=int, default=5, help="timed renders per process")
 
