@@ -130,6 +130,41 @@ static float frand(float lo, float hi)
     return lo + (hi - lo) * (float)(rng_state >> 8) * (1.0f / 16777216.0f);
 }
 
+/* The scene held in the caller's arrays (nv vertices, nt triangles), one grey material. */
+static rsm_scene array_scene(const float *pos, const float *nrm, size_t nv, const uint32_t *tri,
+                             const int32_t *mat, size_t nt)
+{
+    static const float albedo[3] = {0.5f, 0.5f, 0.5f}, emission[3] = {0, 0, 0};
+    rsm_scene sc;
+    memset(&sc, 0, sizeof sc);
+    sc.positions = pos;
+    sc.normals = nrm;
+    sc.n_vertices = nv;
+    sc.triangles = tri;
+    sc.tri_material = mat;
+    sc.n_triangles = nt;
+    sc.mat_albedo = albedo;
+    sc.mat_emission = emission;
+    sc.n_materials = 1;
+    return sc;
+}
+
+/* nt separate triangles (a vertex per corner, into pos and tri) of corners up to r (between
+   r_min and r_max) from centres in [-xy, xy]^2 x [-8, 1.5]: in front of the near plane,
+   across it and behind the eye. */
+static void random_soup(int nt, float xy, float r_min, float r_max, float *pos, uint32_t *tri)
+{
+    for (int t = 0; t < nt; t++) {
+        float cx = frand(-xy, xy), cy = frand(-xy, xy), cz = frand(-8, 1.5f), r = frand(r_min, r_max);
+        for (int c = 0; c < 3; c++) {
+            pos[9 * t + 3 * c] = cx + frand(-r, r);
+            pos[9 * t + 3 * c + 1] = cy + frand(-r, r);
+            pos[9 * t + 3 * c + 2] = cz + frand(-r, r);
+            tri[3 * t + c] = (uint32_t)(3 * t + c);
+        }
+    }
+}
+
 /* ---- tests ------------------------------------------------------------------------------ */
 
 /* A quad that is exactly the screen: its diagonal runs through every pixel centre on it, so
@@ -506,27 +541,8 @@ static void test_threads_identical(void)
     float *pos = malloc(sizeof(float) * 9 * NT), *nrm = calloc(9 * NT, sizeof(float));
     uint32_t *tri = malloc(sizeof(uint32_t) * 3 * NT);
     int32_t *mat = calloc(NT, sizeof(int32_t));
-    const float albedo[3] = {0.5f, 0.5f, 0.5f}, emission[3] = {0, 0, 0};
-    for (int t = 0; t < NT; t++) {
-        float cx = frand(-3, 3), cy = frand(-3, 3), cz = frand(-8, 1.5f), r = frand(0.01f, 1.5f);
-        for (int c = 0; c < 3; c++) {
-            pos[9 * t + 3 * c] = cx + frand(-r, r);
-            pos[9 * t + 3 * c + 1] = cy + frand(-r, r);
-            pos[9 * t + 3 * c + 2] = cz + frand(-r, r);
-            tri[3 * t + c] = (uint32_t)(3 * t + c);
-        }
-    }
-    rsm_scene sc;
-    memset(&sc, 0, sizeof sc);
-    sc.positions = pos;
-    sc.normals = nrm;
-    sc.n_vertices = 3 * NT;
-    sc.triangles = tri;
-    sc.tri_material = mat;
-    sc.n_triangles = NT;
-    sc.mat_albedo = albedo;
-    sc.mat_emission = emission;
-    sc.n_materials = 1;
+    random_soup(NT, 3.0f, 0.01f, 1.5f, pos, tri);
+    const rsm_scene sc = array_scene(pos, nrm, 3 * NT, tri, mat, NT);
     for (int ortho = 0; ortho < 2; ortho++) {
         rsm_view view = view_identity(ortho, W, H, SPP, ortho ? 3.0f : 0.8f, 0.2f, 100.0f);
         rsm_vbuffer ref, vb;
@@ -563,7 +579,7 @@ static void test_subpixel_mesh_watertight(void)
     float *pos = malloc(sizeof(float) * 3 * NV), *nrm = calloc(3 * NV, sizeof(float));
     uint32_t *tri = malloc(sizeof(uint32_t) * 3 * NT);
     int32_t *mat = calloc(NT, sizeof(int32_t));
-    const float albedo[3] = {0.5f, 0.5f, 0.5f}, emission[3] = {0, 0, 0};
+    const rsm_scene sc = array_scene(pos, nrm, NV, tri, mat, NT);
     for (int trial = 0; trial < 4; trial++) {
         const int ortho = trial & 1, spp = trial & 2 ? 4 : 1;
         for (int j = 0; j <= N; j++)
@@ -583,17 +599,6 @@ static void test_subpixel_mesh_watertight(void)
                 const uint32_t quad[6] = {a, b, c, a, c, d};
                 memcpy(tri + 6 * (j * N + i), quad, sizeof quad);
             }
-        rsm_scene sc;
-        memset(&sc, 0, sizeof sc);
-        sc.positions = pos;
-        sc.normals = nrm;
-        sc.n_vertices = NV;
-        sc.triangles = tri;
-        sc.tri_material = mat;
-        sc.n_triangles = NT;
-        sc.mat_albedo = albedo;
-        sc.mat_emission = emission;
-        sc.n_materials = 1;
         rsm_view view = view_identity(ortho, W, H, spp, 1.0f, 0.5f, 100.0f);
         view.seed = (uint32_t)trial;
         coverage_counts(&sc, &view, count);
@@ -619,27 +624,8 @@ static void test_depth_only_view(void)
     uint32_t *tri = malloc(sizeof(uint32_t) * 3 * NT);
     int32_t *mat = calloc(NT, sizeof(int32_t));
     uint8_t *mask = malloc(NT);
-    const float albedo[3] = {0.5f, 0.5f, 0.5f}, emission[3] = {0, 0, 0};
-    for (int t = 0; t < NT; t++) {
-        float cx = frand(-4, 4), cy = frand(-4, 4), cz = frand(-8, 1.5f), r = frand(0.005f, 1.0f);
-        for (int c = 0; c < 3; c++) {
-            pos[9 * t + 3 * c] = cx + frand(-r, r);
-            pos[9 * t + 3 * c + 1] = cy + frand(-r, r);
-            pos[9 * t + 3 * c + 2] = cz + frand(-r, r);
-            tri[3 * t + c] = (uint32_t)(3 * t + c);
-        }
-    }
-    rsm_scene sc;
-    memset(&sc, 0, sizeof sc);
-    sc.positions = pos;
-    sc.normals = nrm;
-    sc.n_vertices = 3 * NT;
-    sc.triangles = tri;
-    sc.tri_material = mat;
-    sc.n_triangles = NT;
-    sc.mat_albedo = albedo;
-    sc.mat_emission = emission;
-    sc.n_materials = 1;
+    random_soup(NT, 4.0f, 0.005f, 1.0f, pos, tri);
+    const rsm_scene sc = array_scene(pos, nrm, 3 * NT, tri, mat, NT);
     rsm_ctx ctx;
     char error[RSM_ERROR_LEN];
     for (int ortho = 0; ortho < 2; ortho++) {
