@@ -294,6 +294,13 @@ def transform_points(matrices, points):
     return world
 
 
+def _cross(a, b):
+    """np.cross of (K, 3) rows, the same products and differences without its per-call work
+    (a twentieth of a millisecond, three times per object)."""
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=-1)
+
+
 def transform_normals(matrices, normals):
     """(K, 4, 4) matrices applied to (V, 3) normals -> (K, V, 3) unit normals, float64.
 
@@ -304,12 +311,15 @@ def transform_normals(matrices, normals):
     come out zero or non-finite are set to zero, which tells the core to use the face normal.
     """
     c0, c1, c2 = (matrices[:, :3, i] for i in range(3))
-    cofactor = np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=-1)
+    cofactor = np.stack([_cross(c1, c2), _cross(c2, c0), _cross(c0, c1)], axis=-1)
     det = np.einsum('ki,ki->k', c0, cofactor[:, :, 0])
     cofactor *= np.where(det < 0.0, -1.0, 1.0)[:, None, None]
     n = _apply_linear(cofactor, normals)
     length = np.sqrt(np.einsum('kvi,kvi->kv', n, n))
     good = np.isfinite(length) & (length > 0.0)
+    if good.all():  # the usual case: no mask to apply
+        n /= length[..., None]
+        return n
     n /= np.where(good, length, 1.0)[..., None]
     n[~good] = 0.0
     return n
