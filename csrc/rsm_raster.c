@@ -136,9 +136,20 @@ static inline int sample_span(double lo, double hi, int one, double n, int32_t *
     return 1;
 }
 
+/* Pixels per unit of the image plane across and up (the setups' projection scale), made once
+   per view: two divisions in double that each triangle's setup made again. */
+typedef struct view_scale { double kx, ky; } view_scale;
+
+static view_scale view_scale_of(const rsm_view *view)
+{
+    return (view_scale){(double)view->width / ((double)view->r - view->l),
+                        (double)view->height / ((double)view->t - view->b)};
+}
+
 /* Clips a view-space triangle to z <= -znear and projects what is left; returns how many
    setups (0..2) it filled. */
-static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_setup *out)
+static int setup_triangle(const rsm_view *view, view_scale scale, const v3 q[3], int32_t tri,
+                          tri_setup *out)
 {
     clip_vert in[3], poly[4];
     for (int i = 0; i < 3; i++) {
@@ -147,7 +158,14 @@ static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_
     }
     int n = 0;
     const float zc = -view->znear;
-    for (int i = 0; i < 3; i++) {
+    /* Wholly in front of the near plane (most triangles): the polygon is the triangle, as the
+       clipping loop below would copy it. */
+    const clip_vert *poly_of = poly;
+    if (q[0].z <= zc && q[1].z <= zc && q[2].z <= zc) {
+        poly_of = in;
+        n = 3;
+    }
+    for (int i = 0; i < 3 && poly_of == poly; i++) {
         const clip_vert *a = &in[i], *b = &in[(i + 1) % 3];
         int a_in = a->p.z <= zc, b_in = b->p.z <= zc;
         if (a_in) poly[n++] = *a;
@@ -168,9 +186,9 @@ static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_
     double sx[4], sy[4];
     float iw[4], dz[4];
     const double W = (double)view->width, H = (double)view->height;
-    const double kx = W / ((double)view->r - view->l), ky = H / ((double)view->t - view->b);
+    const double kx = scale.kx, ky = scale.ky;
     for (int i = 0; i < n; i++) {
-        double d = -(double)poly[i].p.z, u = poly[i].p.x, v = poly[i].p.y;
+        double d = -(double)poly_of[i].p.z, u = poly_of[i].p.x, v = poly_of[i].p.y;
         iw[i] = 1.0f;
         if (!view->ortho) {
             iw[i] = (float)(1.0 / d);
@@ -196,7 +214,7 @@ static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_
             s->py[c] = sy[i];
             s->invw[c] = iw[i];
             s->depth[c] = dz[i];
-            for (int j = 0; j < 3; j++) s->bw[c][j] = poly[i].bw[j];
+            for (int j = 0; j < 3; j++) s->bw[c][j] = poly_of[i].bw[j];
             xmin = mind(xmin, sx[i]); xmax = maxd(xmax, sx[i]);
             ymin = mind(ymin, sy[i]); ymax = maxd(ymax, sy[i]);
         }
@@ -223,6 +241,7 @@ static rsm_status setup_task(void *user, int64_t chunk, int thread)
        those. */
     tri_setup *first = &job->setups[MAX_CLIPPED * job->chunk_first[chunk]], *s = first;
     int32_t drawn = 0;
+    const view_scale scale = view_scale_of(job->view);
     for (int64_t t = t0; t < t1; t++) {
         if (job->mask && !(job->mask[t] & job->bit)) continue; /* cannot cover this view */
         if (job->view->skip_flags && sc->mat_flags &&
@@ -236,7 +255,7 @@ static rsm_status setup_task(void *user, int64_t chunk, int thread)
         /* Entirely beyond the far plane, or entirely behind the near plane: nothing to draw. */
         float zmax = maxf(q[0].z, maxf(q[1].z, q[2].z)), zmin = minf(q[0].z, minf(q[1].z, q[2].z));
         if (-zmax > job->view->zfar || -zmin < job->view->znear) continue;
-        const int filled = setup_triangle(job->view, q, (int32_t)t, s);
+        const int filled = setup_triangle(job->view, scale, q, (int32_t)t, s);
         s += filled;
         drawn += filled > 0;
     }
