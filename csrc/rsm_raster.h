@@ -117,8 +117,7 @@ rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rs
    the triangles that may fall in it, instead of every triangle of the scene. A light of one
    view (a sun's, a spot's) gets every bit set without a test: its one raster's setup
    transforms each triangle's corners once either way (an exported scene has a vertex per
-   corner) and culls those off the view itself, and the outcodes cost as much again (84M of
-   the 250k-triangle hall's instructions per map). */
+   corner) and culls those off the view itself, and the outcodes would cost as much again. */
 rsm_status rsm_raster_classify(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *views,
                                int n_views, uint8_t *mask);
 

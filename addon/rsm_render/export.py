@@ -280,7 +280,7 @@ def read_mesh(mesh):
 def _apply_linear(matrices, vectors):
     """(K, 3, 3) matrices applied to (V, 3) vectors -> (K, V, 3) float64. One matrix (an object
     without instances, the usual case) is one 2-D product in float64: numpy's stacked product of
-    float32 vectors with a float64 matrix took four times as long for the same numbers."""
+    float32 vectors with a float64 matrix gives the same numbers several times slower."""
     vectors = vectors.astype(np.float64, copy=False)
     if len(matrices) == 1:
         return (vectors @ matrices[0].T)[None]
@@ -295,8 +295,8 @@ def transform_points(matrices, points):
 
 
 def _cross(a, b):
-    """np.cross of (K, 3) rows, the same products and differences without its per-call work
-    (a twentieth of a millisecond, three times per object)."""
+    """np.cross of (K, 3) rows: the same products and differences, without np.cross's own work
+    per call (three calls per object), which costs more than its arithmetic here."""
     return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
                      a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=-1)
 
