@@ -35,6 +35,8 @@ typedef struct raster_job {
     int32_t *band_list;     /* setup indices, ascending within a band */
     int n_bands;
     float *band_depth;      /* without vb->depth: a band of depth per thread */
+    float *band_bary;       /* without vb->b1 and b2: a band of each per thread, for the
+                               samples whose coverage needs them (alpha tests) */
     int64_t band_entries;   /* entries of one band */
 } raster_job;
 
@@ -99,21 +101,6 @@ void rsm_view_sample_offset(const rsm_view *view, int x, int y, int k, float *ox
     rsm_view_shifted_offset(view, k, u1, u2, ox, oy);
 }
 
-int rsm_view_project(const rsm_view *view, v3 p_world, float *px, float *py, float *depth)
-{
-    v3 q = frame_to_local(&view->frame, p_world);
-    float d = -q.z, u = q.x, v = q.y;
-    if (!view->ortho) {
-        if (!(d > 1e-12f)) return 0;
-        u /= d;
-        v /= d;
-    }
-    *px = (u - view->l) / (view->r - view->l) * (float)view->width;
-    *py = (v - view->b) / (view->t - view->b) * (float)view->height;
-    *depth = d;
-    return 1;
-}
-
 v3 rsm_view_ray(const rsm_view *view, float px, float py, v3 *origin)
 {
     float u = view->l + (view->r - view->l) * px / (float)view->width;
@@ -129,19 +116,40 @@ v3 rsm_view_ray(const rsm_view *view, float px, float py, v3 *origin)
 
 typedef struct clip_vert { v3 p; float bw[3]; } clip_vert;
 
-/* Whether [lo, hi] (screen, pixels) reaches some pixel centre k + 1/2, the one sample of a
-   pixel when spp is 1, with a margin well beyond the rounding of the edge functions that decide
-   coverage: a triangle whose box reaches none in x or in y covers no sample. Most triangles of
-   a dense mesh seen in a small light map are such. */
-static inline int holds_pixel_centre(double lo, double hi)
+/* The pixels [*p0, *p1) along one axis (of n) that may hold a sample of a triangle spanning
+   [lo, hi] on it (screen, pixels), with a margin well beyond the rounding of the edge functions
+   that decide coverage. With one sample per pixel (spp 1) it sits at the pixel's centre k + 1/2,
+   and only the pixels whose centre [lo, hi] reaches can hold one: most triangles of a dense mesh
+   seen in a small light map reach none, and a triangle a texel wide reaches one or two, not the
+   three or four its box touches. Otherwise a pixel's samples lie in [k, k + 1), and the pixels
+   from floor(lo) to floor(hi) may hold one. Returns 0 where none may. */
+static inline int sample_span(double lo, double hi, int one, double n, int32_t *p0, int32_t *p1)
 {
     const double margin = 0.01 + 1e-6 * maxd(fabs(lo), fabs(hi));
-    return floor(hi + margin - 0.5) >= ceil(lo - margin - 0.5);
+    /* Clamped in double before the conversion: a clipped corner can lie far off screen. */
+    const double from = maxd(lo - margin, -1.0), to = mind(hi + margin, n);
+    const double first = maxd(one ? ceil(from - 0.5) : floor(from), 0.0);
+    const double last = mind(one ? floor(to - 0.5) : floor(to), n - 1.0);
+    if (!(first <= last)) return 0;
+    *p0 = (int32_t)first;
+    *p1 = (int32_t)last + 1;
+    return 1;
+}
+
+/* Pixels per unit of the image plane across and up (the setups' projection scale), made once
+   per view: two divisions in double that each triangle's setup made again. */
+typedef struct view_scale { double kx, ky; } view_scale;
+
+static view_scale view_scale_of(const rsm_view *view)
+{
+    return (view_scale){(double)view->width / ((double)view->r - view->l),
+                        (double)view->height / ((double)view->t - view->b)};
 }
 
 /* Clips a view-space triangle to z <= -znear and projects what is left; returns how many
    setups (0..2) it filled. */
-static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_setup *out)
+static int setup_triangle(const rsm_view *view, view_scale scale, const v3 q[3], int32_t tri,
+                          tri_setup *out)
 {
     clip_vert in[3], poly[4];
     for (int i = 0; i < 3; i++) {
@@ -150,7 +158,14 @@ static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_
     }
     int n = 0;
     const float zc = -view->znear;
-    for (int i = 0; i < 3; i++) {
+    /* Wholly in front of the near plane (most triangles): the polygon is the triangle, as the
+       clipping loop below would copy it. */
+    const clip_vert *poly_of = poly;
+    if (q[0].z <= zc && q[1].z <= zc && q[2].z <= zc) {
+        poly_of = in;
+        n = 3;
+    }
+    for (int i = 0; i < 3 && poly_of == poly; i++) {
         const clip_vert *a = &in[i], *b = &in[(i + 1) % 3];
         int a_in = a->p.z <= zc, b_in = b->p.z <= zc;
         if (a_in) poly[n++] = *a;
@@ -171,9 +186,9 @@ static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_
     double sx[4], sy[4];
     float iw[4], dz[4];
     const double W = (double)view->width, H = (double)view->height;
-    const double kx = W / ((double)view->r - view->l), ky = H / ((double)view->t - view->b);
+    const double kx = scale.kx, ky = scale.ky;
     for (int i = 0; i < n; i++) {
-        double d = -(double)poly[i].p.z, u = poly[i].p.x, v = poly[i].p.y;
+        double d = -(double)poly_of[i].p.z, u = poly_of[i].p.x, v = poly_of[i].p.y;
         iw[i] = 1.0f;
         if (!view->ortho) {
             iw[i] = (float)(1.0 / d);
@@ -199,18 +214,14 @@ static int setup_triangle(const rsm_view *view, const v3 q[3], int32_t tri, tri_
             s->py[c] = sy[i];
             s->invw[c] = iw[i];
             s->depth[c] = dz[i];
-            for (int j = 0; j < 3; j++) s->bw[c][j] = poly[i].bw[j];
+            for (int j = 0; j < 3; j++) s->bw[c][j] = poly_of[i].bw[j];
             xmin = mind(xmin, sx[i]); xmax = maxd(xmax, sx[i]);
             ymin = mind(ymin, sy[i]); ymax = maxd(ymax, sy[i]);
         }
-        if (xmax < 0.0 || ymax < 0.0 || xmin > W || ymin > H) continue;
-        if (view->spp == 1 && (!holds_pixel_centre(xmin, xmax) || !holds_pixel_centre(ymin, ymax)))
-            continue; /* smaller than a texel and between the texels' samples */
-        s->x0 = (int32_t)floor(maxd(xmin, 0.0));
-        s->y0 = (int32_t)floor(maxd(ymin, 0.0));
-        s->x1 = (int32_t)mind(ceil(xmax) + 1.0, W);
-        s->y1 = (int32_t)mind(ceil(ymax) + 1.0, H);
-        if (s->x0 >= s->x1 || s->y0 >= s->y1) continue;
+        const int one = view->spp == 1;
+        if (!sample_span(xmin, xmax, one, W, &s->x0, &s->x1) ||
+            !sample_span(ymin, ymax, one, H, &s->y0, &s->y1))
+            continue; /* off the view, or (one sample a pixel) between the pixels' samples */
         s->tri = tri;
         filled++;
     }
@@ -230,6 +241,7 @@ static rsm_status setup_task(void *user, int64_t chunk, int thread)
        those. */
     tri_setup *first = &job->setups[MAX_CLIPPED * job->chunk_first[chunk]], *s = first;
     int32_t drawn = 0;
+    const view_scale scale = view_scale_of(job->view);
     for (int64_t t = t0; t < t1; t++) {
         if (job->mask && !(job->mask[t] & job->bit)) continue; /* cannot cover this view */
         if (job->view->skip_flags && sc->mat_flags &&
@@ -243,7 +255,7 @@ static rsm_status setup_task(void *user, int64_t chunk, int thread)
         /* Entirely beyond the far plane, or entirely behind the near plane: nothing to draw. */
         float zmax = maxf(q[0].z, maxf(q[1].z, q[2].z)), zmin = minf(q[0].z, minf(q[1].z, q[2].z));
         if (-zmax > job->view->zfar || -zmin < job->view->znear) continue;
-        const int filled = setup_triangle(job->view, q, (int32_t)t, s);
+        const int filled = setup_triangle(job->view, scale, q, (int32_t)t, s);
         s += filled;
         drawn += filled > 0;
     }
@@ -334,6 +346,10 @@ rsm_status rsm_raster_classify(rsm_ctx *ctx, const rsm_scene *scene, const rsm_v
         memset(mask, 0, scene->n_triangles);
         return RSM_OK;
     }
+    if (n_views == 1) { /* its setup culls as well as the outcodes would (rsm_raster.h) */
+        memset(mask, 1, scene->n_triangles);
+        return RSM_OK;
+    }
     job.codes = rsm_alloc(ctx, scene->n_vertices ? scene->n_vertices : 1, (size_t)n_views);
     if (!job.codes) return RSM_ERR_NOMEM;
     rsm_status st = rsm_parallel_for(
@@ -365,9 +381,11 @@ static inline sample_consts sample_consts_of(const tri_setup *s, const rsm_view 
 }
 
 /* One sample with edge functions (w0, w1, w2): covered by the top-left rule and nearer than
-   what *depth holds, it takes the triangle and its barycentrics; otherwise all stay. No branch,
-   so the loops calling it vectorize (gcc -fopt-info-vec). */
-static inline __attribute__((always_inline)) void cover_sample(const sample_consts k, float w0,
+   what *depth holds, it takes the triangle and (bary, a constant where it is called: else b1
+   and b2 are not read and the weights not computed) its barycentrics; otherwise all stay. No
+   branch, so the loops calling it vectorize (gcc -fopt-info-vec). */
+static inline __attribute__((always_inline)) void cover_sample(const sample_consts k,
+                                                               const int bary, float w0,
                                                                float w1, float w2, int32_t *tri,
                                                                float *depth, float *b1, float *b2)
 {
@@ -387,6 +405,7 @@ static inline __attribute__((always_inline)) void cover_sample(const sample_cons
     const int wins = covered & (z >= k.znear) & (z <= k.zfar) & (z < *depth);
     *depth = wins ? z : *depth;
     *tri = wins ? k.t : *tri;
+    if (!bary) return;
     *b1 = wins ? p0 * k.c01 + p1 * k.c11 + p2 * k.c21 : *b1;
     *b2 = wins ? p0 * k.c02 + p1 * k.c12 + p2 * k.c22 : *b2;
 }
@@ -403,7 +422,7 @@ static void cover_sample_alpha(const sample_consts k, const rsm_scene *sc, float
 {
     int32_t t = *tri;
     float z = *depth, p1 = *b1, p2 = *b2;
-    cover_sample(k, w0, w1, w2, &t, &z, &p1, &p2);
+    cover_sample(k, 1, w0, w1, w2, &t, &z, &p1, &p2);
     if (!(z < *depth) || !rsm_alpha_passes_u(sc, k.t, p1, p2, u)) return;
     *tri = t;
     *depth = z;
@@ -424,12 +443,12 @@ static inline uint32_t alpha_hash(const rsm_view *view, int x, int y, int32_t t)
 /* The samples of pixels xs to xe - 1 of row y that an alpha-tested triangle covers: what
    cover_row_one (one sample per pixel) or cover_pixel (each pixel's spp) do, one sample at a
    time with its edge functions computed as they compute them, each through the alpha test. */
-static void cover_row_alpha(const tri_setup *s, const rsm_view *view, const rsm_scene *sc, int y,
-                            int xs, int xe, const double A[3], const double BYC[3],
-                            const float a[3], const float b[3], const int tl[3], float inv_area,
+static void cover_row_alpha(const sample_consts *kp, const tri_setup *s, const rsm_view *view,
+                            const rsm_scene *sc, int y, int xs, int xe, const double A[3],
+                            const double BYC[3], const float a[3], const float b[3],
                             const double hi[3], int32_t *tri, float *depth, float *b1, float *b2)
 {
-    const sample_consts k = sample_consts_of(s, view, tl, inv_area);
+    const sample_consts k = *kp;
     const int spp = view->spp;
     if (spp == 1) {
         const float ha0 = a[0] * 0.5f, ha1 = a[1] * 0.5f, ha2 = a[2] * 0.5f;
@@ -476,15 +495,14 @@ static void cover_row_alpha(const tri_setup *s, const rsm_view *view, const rsm_
    spp: the view's, passed in so that a call with a constant count (band_task's for 16) gets
    loops of known length, unrolled and without remainders. */
 static inline __attribute__((always_inline)) void cover_pixel(
-    const tri_setup *s, const rsm_view *view, const int spp, const float *ox, const float *oy,
-    const float w[3], const float a[3], const float b[3], const int tl[3], float inv_area,
-    int32_t *restrict tri, float *restrict depth, float *restrict b1, float *restrict b2)
+    const sample_consts k, const int spp, const float *ox, const float *oy, const float w[3],
+    const float a[3], const float b[3], int32_t *restrict tri, float *restrict depth,
+    float *restrict b1, float *restrict b2)
 {
-    const sample_consts k = sample_consts_of(s, view, tl, inv_area);
     const float w0c = w[0], w1c = w[1], w2c = w[2], a0 = a[0], a1 = a[1], a2 = a[2];
     const float bb0 = b[0], bb1 = b[1], bb2 = b[2];
     for (int j = 0; j < spp; j++)
-        cover_sample(k, w0c + a0 * ox[j] + bb0 * oy[j], w1c + a1 * ox[j] + bb1 * oy[j],
+        cover_sample(k, 1, w0c + a0 * ox[j] + bb0 * oy[j], w1c + a1 * ox[j] + bb1 * oy[j],
                      w2c + a2 * ox[j] + bb2 * oy[j], tri + j, depth + j, b1 + j, b2 + j);
 }
 
@@ -502,22 +520,22 @@ static inline __attribute__((always_inline)) void pixel_offsets(const rsm_view *
 /* cover_pixel for a one-sample view (a shadow map, an RSM: the sample at each pixel's centre)
    over pixels xs to xe - 1 of a row at once: the loop runs along the row, so it vectorizes
    across pixels where cover_pixel's runs across a pixel's samples (of which there is one).
-   Each pixel's edge functions are what band_task hands cover_pixel, computed the same way. */
-static inline void cover_row_one(const tri_setup *s, const rsm_view *view, int xs, int xe,
-                                 const double A[3], const double BYC[3], const float a[3],
-                                 const float b[3], const int tl[3], float inv_area,
-                                 int32_t *restrict tri, float *restrict depth, float *restrict b1,
-                                 float *restrict b2)
+   Each pixel's edge functions are what band_task hands cover_pixel, computed the same way.
+   bary 0 (a constant): b1 and b2 are NULL and no barycentrics are made. */
+static inline __attribute__((always_inline)) void cover_row_one(
+    const sample_consts k, const int bary, int xs, int xe, const double A[3], const double BYC[3],
+    const float a[3], const float b[3], int32_t *restrict tri, float *restrict depth,
+    float *restrict b1, float *restrict b2)
 {
-    const sample_consts k = sample_consts_of(s, view, tl, inv_area);
     const double A0 = A[0], A1 = A[1], A2 = A[2], C0 = BYC[0], C1 = BYC[1], C2 = BYC[2];
     /* The pixel's centre: half a pixel along each axis from its corner. */
     const float ha0 = a[0] * 0.5f, ha1 = a[1] * 0.5f, ha2 = a[2] * 0.5f;
     const float hb0 = b[0] * 0.5f, hb1 = b[1] * 0.5f, hb2 = b[2] * 0.5f;
     for (int x = xs; x < xe; x++)
-        cover_sample(k, (float)(A0 * (double)x + C0) + ha0 + hb0,
+        cover_sample(k, bary, (float)(A0 * (double)x + C0) + ha0 + hb0,
                      (float)(A1 * (double)x + C1) + ha1 + hb1,
-                     (float)(A2 * (double)x + C2) + ha2 + hb2, tri + x, depth + x, b1 + x, b2 + x);
+                     (float)(A2 * (double)x + C2) + ha2 + hb2, tri + x, depth + x,
+                     bary ? b1 + x : NULL, bary ? b2 + x : NULL);
 }
 
 /* Narrows [*xs, *xe) to the pixels x of a row where an edge's A x + c >= 0 may hold (c: the
@@ -551,11 +569,18 @@ static rsm_status band_task(void *user, int64_t band, int thread)
     const int64_t e0 = (int64_t)yb0 * W * spp, e1 = (int64_t)yb1 * W * spp;
     /* The depth of entry e is depth[e - e0]: the kept plane, or this thread's scratch. */
     float *depth = vb->depth ? vb->depth + e0 : job->band_depth + (int64_t)thread * job->band_entries;
+    /* The same for the barycentrics; a view that keeps none (a shadow map, one sample a
+       pixel: rsm_raster_view_masked refuses others) computes them only for the alpha test,
+       into scratch of its thread. */
+    const int bary = vb->b1 != NULL;
+    float *b1 = bary ? vb->b1 + e0 : job->band_bary + (int64_t)thread * 2 * job->band_entries;
+    float *b2 = bary ? vb->b2 + e0 : b1 + job->band_entries;
     for (int64_t e = e0; e < e1; e++) {
         vb->tri[e] = -1;
         depth[e - e0] = FLT_MAX;
-        vb->b1[e] = vb->b2[e] = 0.0f;
     }
+    if (bary)
+        for (int64_t e = e0; e < e1; e++) b1[e - e0] = b2[e - e0] = 0.0f;
     float ox[RSM_MAX_AA], oy[RSM_MAX_AA];
     if (spp <= 1) rsm_view_shifted_offset(view, 0, 0.0f, 0.0f, &ox[0], &oy[0]); /* the centre */
     int poll_in = 1; /* polls at the first row, then every POLL_ROWS */
@@ -580,6 +605,8 @@ static rsm_status band_task(void *user, int64_t band, int thread)
         /* How far each can rise across a pixel from its corner. */
         const double hi0 = maxd(A0, 0.0) + maxd(B0, 0.0), hi1 = maxd(A1, 0.0) + maxd(B1, 0.0);
         const double hi2 = maxd(A2, 0.0) + maxd(B2, 0.0);
+        /* What each sample's test reads of the triangle, made once for all its samples. */
+        const sample_consts k = sample_consts_of(s, view, tl, inv_area);
         for (int y = y0; y < y1; y++) {
             /* A cancel is seen within POLL_ROWS rows of triangles: a dense mesh's triangles
                span a row or two each, and a poll per row cost more than their setup. */
@@ -596,15 +623,19 @@ static rsm_status band_task(void *user, int64_t band, int thread)
                 const double A[3] = {A0, A1, A2}, BYC[3] = {B0 * Y + C0, B1 * Y + C1, B2 * Y + C2};
                 const double hi[3] = {hi0, hi1, hi2};
                 const int64_t e = (int64_t)y * W * spp;
-                cover_row_alpha(s, view, job->scene, y, xs, xe, A, BYC, a, b, tl, inv_area, hi,
-                                vb->tri + e, depth + (e - e0), vb->b1 + e, vb->b2 + e);
+                cover_row_alpha(&k, s, view, job->scene, y, xs, xe, A, BYC, a, b, hi,
+                                vb->tri + e, depth + (e - e0), b1 + (e - e0), b2 + (e - e0));
                 continue;
             }
             if (spp == 1) {
                 const double A[3] = {A0, A1, A2}, BYC[3] = {B0 * Y + C0, B1 * Y + C1, B2 * Y + C2};
                 const int64_t e = (int64_t)y * W;
-                cover_row_one(s, view, xs, xe, A, BYC, a, b, tl, inv_area, vb->tri + e,
-                              depth + (e - e0), vb->b1 + e, vb->b2 + e);
+                if (bary)
+                    cover_row_one(k, 1, xs, xe, A, BYC, a, b, vb->tri + e, depth + (e - e0),
+                                  b1 + (e - e0), b2 + (e - e0));
+                else
+                    cover_row_one(k, 0, xs, xe, A, BYC, a, b, vb->tri + e, depth + (e - e0),
+                                  NULL, NULL);
                 continue;
             }
             double W0 = A0 * (double)xs + B0 * Y + C0;
@@ -617,11 +648,11 @@ static rsm_status band_task(void *user, int64_t band, int thread)
                 const int64_t e = ((int64_t)y * W + x) * spp;
                 if (spp == 16) { /* the default anti-aliasing: its loops unrolled */
                     pixel_offsets(view, x, y, 16, ox, oy);
-                    cover_pixel(s, view, 16, ox, oy, w, a, b, tl, inv_area, vb->tri + e,
+                    cover_pixel(k, 16, ox, oy, w, a, b, vb->tri + e,
                                 depth + (e - e0), vb->b1 + e, vb->b2 + e);
                 } else {
                     pixel_offsets(view, x, y, spp, ox, oy);
-                    cover_pixel(s, view, spp, ox, oy, w, a, b, tl, inv_area, vb->tri + e,
+                    cover_pixel(k, spp, ox, oy, w, a, b, vb->tri + e,
                                 depth + (e - e0), vb->b1 + e, vb->b2 + e);
                 }
             }
@@ -651,6 +682,9 @@ rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rs
     job.n_bands = (view->height + BAND_ROWS - 1) / BAND_ROWS;
     const int64_t n_chunks = ((int64_t)scene->n_triangles + SETUP_CHUNK - 1) / SETUP_CHUNK;
     rsm_status st = RSM_OK;
+    if (!vb->b1 != !vb->b2 || (!vb->b1 && view->spp != 1))
+        return rsm_fail(ctx, RSM_ERR_INVALID, "raster: barycentrics dropped for a view of more "
+                                              "than one sample a pixel");
 
     /* Where each chunk's setups go: only the triangles the mask lets through get slots. */
     job.chunk_first = rsm_alloc(ctx, (size_t)n_chunks + 1, sizeof(int64_t));
@@ -674,12 +708,17 @@ rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rs
     job.setups = rsm_alloc(ctx, (size_t)(n_setups ? n_setups : 1), sizeof(tri_setup));
     job.band_start = rsm_calloc(ctx, (size_t)job.n_bands + 1, sizeof(int64_t));
     if (!job.setups || !job.band_start) { st = RSM_ERR_NOMEM; goto done; }
+    /* The planes a view does not keep: a band per thread (a thread's index is below both the
+       thread count and the number of bands). */
+    const int slots = ctx->threads < job.n_bands ? ctx->threads : job.n_bands;
+    job.band_entries = (int64_t)BAND_ROWS * view->width * view->spp;
     if (!vb->depth) {
-        /* A thread's index is below both the thread count and the number of bands. */
-        const int slots = ctx->threads < job.n_bands ? ctx->threads : job.n_bands;
-        job.band_entries = (int64_t)BAND_ROWS * view->width * view->spp;
         job.band_depth = rsm_alloc(ctx, (size_t)slots * (size_t)job.band_entries, sizeof(float));
         if (!job.band_depth) { st = RSM_ERR_NOMEM; goto done; }
+    }
+    if (!vb->b1) { /* zeroed once: a sample the alpha test refuses reads what it held */
+        job.band_bary = rsm_calloc(ctx, (size_t)slots * 2 * (size_t)job.band_entries, sizeof(float));
+        if (!job.band_bary) { st = RSM_ERR_NOMEM; goto done; }
     }
 
     st = rsm_parallel_for(ctx, n_chunks, setup_task, &job);
@@ -716,6 +755,7 @@ rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rs
 done:
     rsm_free(ctx, job.setups);
     rsm_free(ctx, job.band_depth);
+    rsm_free(ctx, job.band_bary);
     rsm_free(ctx, job.band_start);
     rsm_free(ctx, job.band_list);
     rsm_free(ctx, job.chunk_first);

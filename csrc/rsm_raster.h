@@ -23,7 +23,9 @@ typedef struct rsm_view {
 /* One entry per sample, at index (y * width + x) * spp + k, row 0 at the bottom. */
 typedef struct rsm_vbuffer {
     int32_t *tri;   /* triangle index, -1 where nothing was hit */
-    float *b1, *b2; /* barycentric weights of the triangle's 2nd and 3rd vertex */
+    float *b1, *b2; /* barycentric weights of the triangle's 2nd and 3rd vertex; both NULL
+                       for a one-sample view that keeps none (a shadow map: its raster computes
+                       them only where an alpha test needs them) */
     float *depth;   /* distance along the view axis, m; NULL when not kept (rsm_view_depth of
                        the position gives it) */
 } rsm_vbuffer;
@@ -75,8 +77,23 @@ static inline float rsm_view_depth(const rsm_view *view, v3 p)
     return clampf(-frame_to_local(&view->frame, p).z, view->znear, view->zfar);
 }
 
-/* World point -> continuous pixel coordinates and depth; returns 0 when behind the near plane. */
-int rsm_view_project(const rsm_view *view, v3 p_world, float *px, float *py, float *depth);
+/* World point -> continuous pixel coordinates and depth; returns 0 when behind the near plane.
+   Inline: the shadow map's thin-triangle test projects every corner of the scene with it. */
+static inline int rsm_view_project(const rsm_view *view, v3 p_world, float *px, float *py,
+                                   float *depth)
+{
+    v3 q = frame_to_local(&view->frame, p_world);
+    float d = -q.z, u = q.x, v = q.y;
+    if (!view->ortho) {
+        if (!(d > 1e-12f)) return 0;
+        u /= d;
+        v /= d;
+    }
+    *px = (u - view->l) / (view->r - view->l) * (float)view->width;
+    *py = (v - view->b) / (view->t - view->b) * (float)view->height;
+    *depth = d;
+    return 1;
+}
 
 /* Direction (world, unit) from the view's eye through continuous pixel (px, py); for an
    orthographic view the eye moves with the pixel and `origin` says where it is. */
@@ -97,7 +114,10 @@ rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rs
 /* For the n_views (at most 8) views of one light, bit v of mask[t] (n_triangles bytes) is set
    unless triangle t lies wholly outside one plane of view v's frustum. Each vertex is
    transformed once per view, not once per triangle and view; a cube face then sets up only
-   the triangles that may fall in it, instead of every triangle of the scene. */
+   the triangles that may fall in it, instead of every triangle of the scene. A light of one
+   view (a sun's, a spot's) gets every bit set without a test: its one raster's setup
+   transforms each triangle's corners once either way (an exported scene has a vertex per
+   corner) and culls those off the view itself, and the outcodes would cost as much again. */
 rsm_status rsm_raster_classify(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *views,
                                int n_views, uint8_t *mask);
 

@@ -52,12 +52,17 @@ static rsm_status mark_thin_task(void *user, int64_t chunk, int thread)
     for (size_t t = t0; t < t1; t++) {
         if (!(job->mask[t] & job->bit)) continue; /* outside this face */
         const uint32_t *vi = scene->triangles + 3 * t;
-        float px[3], py[3], d;
-        int behind = 0;
-        for (int k = 0; k < 3; k++)
-            behind |= !rsm_view_project(v, v3_load(scene->positions + 3 * (size_t)vi[k]), &px[k],
-                                        &py[k], &d);
-        if (behind) continue; /* it reaches the light's near plane: not thin as seen from it */
+        float px[3], py[3], d[3];
+        int c = 0; /* the corners projected */
+        while (c < 3 && rsm_view_project(v, v3_load(scene->positions + 3 * (size_t)vi[c]), &px[c],
+                                         &py[c], &d[c]))
+            c++;
+        if (c < 3) continue; /* it reaches the light's near plane: not thin as seen from it */
+        /* Wholly before the near plane or beyond the far one (the test the raster's setup and
+           rsm_raster_classify make): not in the map. */
+        if ((d[0] < v->znear && d[1] < v->znear && d[2] < v->znear) ||
+            (d[0] > v->zfar && d[1] > v->zfar && d[2] > v->zfar))
+            continue;
         const float ex[3] = {px[1] - px[0], px[2] - px[1], px[0] - px[2]};
         const float ey[3] = {py[1] - py[0], py[2] - py[1], py[0] - py[2]};
         const float area2 = fabsf(ex[0] * ey[1] - ey[0] * ex[1]);
@@ -193,19 +198,16 @@ rsm_status rsm_shadow_build(rsm_ctx *ctx, const rsm_scene *scene, const rsm_ligh
     if (!mask) return RSM_ERR_NOMEM;
     rsm_status st = rsm_raster_classify(ctx, scene, sm->views.view, sm->views.n, mask);
     for (int v = 0; v < sm->views.n && st == RSM_OK; v++) {
-        rsm_vbuffer vb;
-        st = rsm_vbuffer_alloc(ctx, &vb, n, 1);
-        if (st != RSM_OK) break;
+        /* The depth and triangle planes; no barycentrics (the raster then computes none). */
+        sm->depth[v] = rsm_alloc(ctx, (size_t)n, sizeof(float));
+        sm->tri[v] = rsm_alloc(ctx, (size_t)n, sizeof(int32_t));
+        if (!sm->depth[v] || !sm->tri[v]) {
+            st = RSM_ERR_NOMEM;
+            break;
+        }
+        rsm_vbuffer vb = {sm->tri[v], NULL, NULL, sm->depth[v]};
         st = rsm_raster_view_masked(ctx, scene, &sm->views.view[v], &vb, NULL, mask,
                                     (uint8_t)(1u << v));
-        if (st == RSM_OK) {
-            /* Keep the depth and triangle planes, drop the barycentrics. */
-            sm->depth[v] = vb.depth;
-            sm->tri[v] = vb.tri;
-            vb.depth = NULL;
-            vb.tri = NULL;
-        }
-        rsm_vbuffer_free(ctx, &vb);
         if (st != RSM_OK) break;
         /* Hard shadows only: a soft shadow's filter already blurs over its texels. A soft
            one gets its tiles instead. */
