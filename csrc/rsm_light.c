@@ -71,6 +71,66 @@ static float spot_mask(const rsm_light *L, v3 w)
     return L->spot_cos ? mask * c : mask;
 }
 
+/* A spot with a radius masks each ray from a point of its sphere by the ray's own direction
+   (Cycles samples the sphere and evaluates the cone per sample, in 3.x and 4.x alike): seen
+   from distance dist, the mask is averaged over the cap of directions, half-angle asin(radius /
+   dist), toward the sphere, which widens the blend by about that angle. Where the whole cap
+   lies on one side of the blend the centre's mask stands for it. Elsewhere the cap is taken
+   in CAP_RINGS rings (midpoints in the cosine of the angle to its centre: uniform in solid
+   angle); on a ring the cosine to the axis is A + B cos(phi), so the azimuths wholly inside
+   the blend's inner edge, and those beyond its outer one, are found exactly (acos), and only
+   the azimuths within the blend are summed, at CAP_SPOKES midpoints: a hard cone's edge (no
+   blend) is then exact on each ring. */
+enum { CAP_RINGS = 8, CAP_SPOKES = 8 };
+
+/* The spot's mask at cos cw to its axis (spot_mask's formula). */
+static float spot_mask_cos(const rsm_light *L, float cw)
+{
+    if (cw <= L->cos_half_spot) return 0.0f;
+    const float m = L->spot_smooth_inv == 0.0f ? 1.0f : smoothstepf((cw - L->cos_half_spot) * L->spot_smooth_inv);
+    return L->spot_cos ? m * cw : m;
+}
+
+static float spot_mask_from(const rsm_light *L, v3 w, float dist)
+{
+    if (!(L->radius > 0.0f) || !(dist > L->radius)) return spot_mask(L, w);
+    const float c = clampf(v3_dot(w, L->dir), -1.0f, 1.0f);
+    const float sin_a = L->radius / dist, cos_a = sqrtf(1.0f - sin_a * sin_a);
+    const float s = sqrtf(fmaxf(1.0f - c * c, 0.0f));
+    const float ch = L->cos_half_spot;
+    const float cin = L->spot_smooth_inv > 0.0f ? ch + 1.0f / L->spot_smooth_inv : ch;
+    if (c * cos_a + s * sin_a <= ch) return 0.0f;        /* the cap wholly outside the cone */
+    if (c * cos_a - s * sin_a >= cin) return spot_mask(L, w); /* wholly within the blend's inner edge */
+    float sum = 0.0f;
+    for (int i = 0; i < CAP_RINGS; i++) {
+        const float cb = 1.0f - (1.0f - cos_a) * ((float)i + 0.5f) / (float)CAP_RINGS;
+        const float A = cb * c, B = sqrtf(fmaxf(1.0f - cb * cb, 0.0f)) * s;
+        if (!(B > 1e-7f)) {
+            sum += spot_mask_cos(L, A);
+            continue;
+        }
+        /* cos phi0 = (ch - A) / B: the ring leaves the cone at phi0, the blend's inner edge at
+           phi1 <= phi0; on [0, phi1] the mask is 1 (times the cosine before 4.0). */
+        const float phi0 = acosf(clampf((ch - A) / B, -1.0f, 1.0f));
+        const float phi1 = acosf(clampf((cin - A) / B, -1.0f, 1.0f));
+        float ring = L->spot_cos ? A * phi1 + B * sinf(phi1) : phi1;
+        if (phi0 > phi1) {
+            const float step = (phi0 - phi1) / (float)CAP_SPOKES;
+            for (int j = 0; j < CAP_SPOKES; j++)
+                ring += step * spot_mask_cos(L, A + B * cosf(phi1 + step * ((float)j + 0.5f)));
+        }
+        sum += ring * RSM_INV_PI;
+    }
+    return sum / (float)CAP_RINGS;
+}
+
+v3 rsm_light_intensity_from(const rsm_light *L, v3 w, float dist)
+{
+    if (L->type == RSM_LIGHT_SPOT)
+        return v3_mul(L->power, 0.25f * RSM_INV_PI * spot_mask_from(L, w, dist));
+    return rsm_light_intensity(L, w);
+}
+
 v3 rsm_light_intensity(const rsm_light *L, v3 w)
 {
     switch (L->type) {
@@ -162,7 +222,7 @@ v3 rsm_light_irradiance(const rsm_light *L, v3 x, v3 n, v3 *wi, float *dist)
     }
     float c = v3_dot(n, *wi);
     if (c <= 0.0f) return zero;
-    v3 I = rsm_light_intensity(L, v3_neg(*wi));
+    v3 I = rsm_light_intensity_from(L, v3_neg(*wi), *dist);
     return v3_mul(I, c / d2);
 }
 

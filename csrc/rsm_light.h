@@ -30,6 +30,10 @@ int rsm_light_parts(const rsm_light *light, rsm_light *parts);
 /* Radiant intensity (W/sr) a point, spot or area light sends along unit direction `w` (from
    the light); the spot cone and blend included. Zero for a sun. */
 v3 rsm_light_intensity(const rsm_light *light, v3 w);
+/* The same seen from dist m away: a spot with a radius has its cone's mask averaged over the
+   directions toward its sphere, as Cycles samples it (a point in its cone's blend sees part of
+   the sphere outside it). */
+v3 rsm_light_intensity_from(const rsm_light *light, v3 w, float dist);
 
 /* Unshadowed irradiance (W/m^2) at x on a surface with normal n, and the unit direction to the
    light and its distance (FLT_MAX for a sun) for the shadow test. */

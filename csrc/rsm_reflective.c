@@ -51,8 +51,8 @@ static rsm_status rsm_row_task(void *user, int64_t y, int thread)
             float omega = du * dv * cos_axis * cos_axis * cos_axis;
             /* Direction from the light through the texel centre, toward the surface point. */
             v3 wl = v3_normalize_or(v3_sub(s.p, L->pos), w);
-            flux = v3_mul(rsm_light_intensity(L, wl), omega);
             float dist = v3_len(v3_sub(s.p, L->pos));
+            flux = v3_mul(rsm_light_intensity_from(L, wl, dist), omega);
             area_perp = omega * dist * dist;
         }
         v3 phi = v3_hadamard(albedo, flux);

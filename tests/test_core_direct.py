@@ -103,6 +103,44 @@ def test_spot_cone_masks_like_cycles():
     np.testing.assert_allclose(row, expect, rtol=0.01, atol=1e-3 * expect.max())
 
 
+def cap_mean_mask(c_axis, half_angle, size, blend, n=400):
+    """The spot's mask averaged uniformly in solid angle over the cap of directions of
+    half-angle `half_angle` whose centre is at cos `c_axis` to the axis (a dense midpoint rule,
+    independent of the core's)."""
+    cb = 1.0 - (1.0 - np.cos(half_angle)) * (np.arange(n) + 0.5) / n
+    phi = 2 * np.pi * (np.arange(n) + 0.5) / n
+    sb = np.sqrt(1 - cb * cb)
+    s = np.sqrt(1 - c_axis * c_axis)
+    cw = cb[:, None] * c_axis + sb[:, None] * np.cos(phi)[None, :] * s
+    ch = np.cos(size / 2)
+    t = np.clip((cw - ch) / ((1 - ch) * blend), 0, 1) if blend > 0 else (cw > ch).astype(float)
+    return float(np.mean(np.where(cw > ch, t * t * (3 - 2 * t), 0.0)))
+
+
+@pytest.mark.parametrize("blend", [0.0, 0.1])
+def test_spot_with_a_radius_masks_each_ray_of_its_sphere(blend):
+    # Cycles samples a spot's sphere and masks each sampled ray by its own direction: a point
+    # near the cone's edge sees part of the sphere inside the cone, the rest outside. The
+    # image along a row through the edge follows the point light's falloff times the mask
+    # averaged over the cap of directions toward the sphere.
+    P, h, size, radius = 1000.0, 1.0, np.radians(60.0), 0.15
+    sc = cs.plane_under_point(P, h, light_type=core.LIGHT_SPOT, spot_size=size,
+                              spot_blend=blend, radius=radius, use_shadow=0)
+    sc["camera"] = cs.orthographic((0, 0, 5), (0, 0, 0), 1.0, clip=(0.1, 10))
+    r = core.render(sc, {"width": 128, "height": 128, "indirect": 0, "aa_samples": 1})
+    row = r["combined"][64, :, 0]
+    xs = (np.arange(128) + 0.5) / 128 * 2 - 1
+    d = np.sqrt(h * h + xs * xs)
+    c = h / d
+    mask = np.array([cap_mean_mask(ci, np.arcsin(radius / di), size, blend) for ci, di in zip(c, d)])
+    expect = ALBEDO / np.pi * P / (4 * np.pi) * c / (d * d) * mask
+    # The edge at x = tan(30 deg) = 0.577 m is blurred over about +-0.15 m: the mask is neither
+    # 0 nor 1 on several pixels each side, where the unblurred mask would be.
+    edge = (mask > 0.05) & (mask < 0.95)
+    assert edge.sum() >= 8
+    np.testing.assert_allclose(row, expect, rtol=0.01, atol=2e-3 * expect.max())
+
+
 def test_shadow_of_a_box_is_dark_and_penumbra_widens_with_radius():
     b = cs.SceneBuilder()
     m = b.material((ALBEDO,) * 3)
