@@ -290,19 +290,31 @@ static float pcf_bilinear(const float *depth, int size, const receiver *rc, floa
     return (s00 * (1 - ax) + s10 * ax) * (1 - ay) + (s01 * (1 - ax) + s11 * ax) * ay;
 }
 
+/* Moller and Trumbore's (1997) terms of triangle t for rays along d: a corner, the two edges
+   from it, d x e2 and the determinant. Returns 0 where the rays run in the triangle's plane,
+   or it is degenerate. */
+typedef struct mt_terms { v3 p0, e1, e2, pv; float det; } mt_terms;
+
+static int mt_terms_of(const rsm_scene *sc, int32_t t, v3 d, mt_terms *m)
+{
+    const uint32_t *vi = sc->triangles + 3 * (size_t)t;
+    m->p0 = v3_load(sc->positions + 3 * (size_t)vi[0]);
+    m->e1 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[1]), m->p0);
+    m->e2 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[2]), m->p0);
+    m->pv = v3_cross(d, m->e2);
+    m->det = v3_dot(m->e1, m->pv);
+    return fabsf(m->det) > 0.0f;
+}
+
 /* Does the segment from x along unit d, for t in (t_min, t_max), cross triangle t? (Moller and
-   Trumbore 1997, both sides.) */
+   Trumbore, both sides.) */
 static int segment_hits(const rsm_scene *sc, int32_t t, v3 x, v3 d, float t_min, float t_max,
                         float *hit_u, float *hit_v)
 {
-    const uint32_t *vi = sc->triangles + 3 * (size_t)t;
-    const v3 p0 = v3_load(sc->positions + 3 * (size_t)vi[0]);
-    const v3 e1 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[1]), p0);
-    const v3 e2 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[2]), p0);
-    const v3 pv = v3_cross(d, e2);
-    const float det = v3_dot(e1, pv);
-    if (!(fabsf(det) > 0.0f)) return 0; /* the ray runs in the triangle's plane, or it is degenerate */
-    const float inv = 1.0f / det;
+    mt_terms m;
+    if (!mt_terms_of(sc, t, d, &m)) return 0;
+    const v3 p0 = m.p0, e1 = m.e1, e2 = m.e2, pv = m.pv;
+    const float inv = 1.0f / m.det;
     const v3 s = v3_sub(x, p0);
     const float u = v3_dot(s, pv) * inv;
     if (u < 0.0f || u > 1.0f) return 0;
@@ -527,15 +539,11 @@ static float samples_radius(int n, const v3 *x, v3 c)
    precision), so that no point's own test can land on the other side. */
 static int covers_all(const rsm_scene *sc, int32_t t, v3 c, float r, v3 d, float t_min)
 {
-    if (rsm_material_alpha_tested(sc, (size_t)sc->tri_material[t])) return 0;
-    const uint32_t *vi = sc->triangles + 3 * (size_t)t;
-    const v3 p0 = v3_load(sc->positions + 3 * (size_t)vi[0]);
-    const v3 e1 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[1]), p0);
-    const v3 e2 = v3_sub(v3_load(sc->positions + 3 * (size_t)vi[2]), p0);
-    const v3 pv = v3_cross(d, e2);
-    const float det = v3_dot(e1, pv);
-    if (!(fabsf(det) > 0.0f)) return 0;
-    const float inv = fabsf(1.0f / det);
+    mt_terms m;
+    if (rsm_material_alpha_tested(sc, (size_t)sc->tri_material[t]) || !mt_terms_of(sc, t, d, &m))
+        return 0;
+    const v3 p0 = m.p0, e1 = m.e1, e2 = m.e2, pv = m.pv;
+    const float det = m.det, inv = fabsf(1.0f / det);
     const v3 s = v3_sub(c, p0);
     const v3 q = v3_cross(s, e1);
     const float u = v3_dot(s, pv) / det, v = v3_dot(d, q) / det, h = v3_dot(e2, q) / det;
