@@ -51,6 +51,11 @@ With the cornell_box case it also writes the quality presets the addon offers
 figure (bench/accuracy_cornell.png) and the README table between its markers (the summary and
 the Cornell box's table); --smoke writes those into --out instead.
 
+A peers run (issue 16: ``--sweep peers --axis sweep --res 256 1920x1080``) measures RSM's
+defaults and three cheaper settings against raw and denoised Cycles at each resolution given
+(each with references of its own; a non-square case's id ends in _WxH); it writes the README's
+peers block and every case's figure into bench/peers, and no presets.
+
 The renders need Blender; the analysis needs numpy, flip-evaluator and matplotlib (the
 venv's). Under Blender 3.4, whose Python lacks the last two, the renders are saved in --out
 and the analysis runs in .venv/bin/python (``--analyse DIR`` does only that part). Debian's
