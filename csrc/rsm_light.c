@@ -63,13 +63,15 @@ int rsm_light_parts(const rsm_light *L, rsm_light *parts)
     return 4;
 }
 
-static float spot_mask(const rsm_light *L, v3 w)
+/* The spot's mask (and before 4.0 its cosine) at cos cw to its axis. */
+static float spot_mask_cos(const rsm_light *L, float cw)
 {
-    float c = v3_dot(w, L->dir);
-    if (c <= L->cos_half_spot) return 0.0f;
-    float mask = L->spot_smooth_inv == 0.0f ? 1.0f : smoothstepf((c - L->cos_half_spot) * L->spot_smooth_inv);
-    return L->spot_cos ? mask * c : mask;
+    if (cw <= L->cos_half_spot) return 0.0f;
+    const float m = L->spot_smooth_inv == 0.0f ? 1.0f : smoothstepf((cw - L->cos_half_spot) * L->spot_smooth_inv);
+    return L->spot_cos ? m * cw : m;
 }
+
+static float spot_mask(const rsm_light *L, v3 w) { return spot_mask_cos(L, v3_dot(w, L->dir)); }
 
 /* A spot with a radius masks each ray from a point of its sphere by the ray's own direction
    (Cycles samples the sphere and evaluates the cone per sample, in 3.x and 4.x alike): seen
@@ -82,14 +84,6 @@ static float spot_mask(const rsm_light *L, v3 w)
    the azimuths within the blend are summed, at CAP_SPOKES midpoints: a hard cone's edge (no
    blend) is then exact on each ring. */
 enum { CAP_RINGS = 8, CAP_SPOKES = 8 };
-
-/* The spot's mask at cos cw to its axis (spot_mask's formula). */
-static float spot_mask_cos(const rsm_light *L, float cw)
-{
-    if (cw <= L->cos_half_spot) return 0.0f;
-    const float m = L->spot_smooth_inv == 0.0f ? 1.0f : smoothstepf((cw - L->cos_half_spot) * L->spot_smooth_inv);
-    return L->spot_cos ? m * cw : m;
-}
 
 static float spot_mask_from(const rsm_light *L, v3 w, float dist)
 {

@@ -560,22 +560,17 @@ static int covers_all(const rsm_scene *sc, int32_t t, v3 c, float r, v3 d, float
 /* vis[k] times the light each sample (not flagged in `skip`) lets through the candidates its
    ray to the light crosses (0 for an opaque one); texel[k]: the size of a texel at sample k. The others keep their value.
    Under a sun, an opaque candidate that every sample's ray crosses (covers_all) darkens them
-   all at once: what each one's test would find. */
+   all at once: what each one's test would find. c: the samples' centroid; r: at least their
+   distance from it (the caller's, who has both). */
 static void test_samples(const rsm_shadow_map *sm, const rsm_light *L, const int32_t *cand,
                          int n_cand, int n, const v3 *x, const float *texel,
-                         const unsigned char *skip, v3 ng, float *vis)
+                         const unsigned char *skip, v3 ng, v3 c, float r, float *vis)
 {
     int skipped = 0;
     for (int k = 0; skip && k < n; k++) skipped |= skip[k];
     if (L->type == RSM_LIGHT_SUN && n > 1 && n_cand > 0 && !skipped) {
-        v3 c = v3_make(0, 0, 0);
         float texel_hi = 0.0f;
-        for (int k = 0; k < n; k++) {
-            c = v3_add(c, x[k]);
-            texel_hi = fmaxf(texel_hi, texel[k]);
-        }
-        c = v3_mul(c, 1.0f / (float)n);
-        const float r = samples_radius(n, x, c) * 1.001f + 1e-7f;
+        for (int k = 0; k < n; k++) texel_hi = fmaxf(texel_hi, texel[k]);
         v3 wi = ng;
         float dist = 0.0f;
         rsm_light_direction(L, c, &wi, &dist);
@@ -635,7 +630,7 @@ static int hard_from_centroid(const rsm_shadow_map *sm, const rsm_light *L, int 
     float texel[RSM_MAX_AA];
     for (int k = 0; k < n; k++)
         texel[k] = v->ortho ? plane_texel : plane_texel * rsm_view_depth(v, x[k]);
-    test_samples(sm, L, cand, n_cand, n, x, texel, NULL, ng, vis);
+    test_samples(sm, L, cand, n_cand, n, x, texel, NULL, ng, c, r, vis);
     return 1;
 }
 
@@ -677,12 +672,12 @@ static void visibility_by_ray(const rsm_shadow_map *sm, const rsm_light *L, int 
 
 /* The receivers rsm_shadow_visibility makes of a fragment's points for a light with a radius,
    on one face of its map: per point its offset position, the tolerance of its own plane,
-   its depth less the bias, its depth and its texel; and what their projections span. */
+   its depth and its texel; what their projections span, and their depths less the bias. */
 typedef struct soft_receivers {
     int n, vi, size;
     v3 ng;
     v3 xo[RSM_MAX_AA];
-    float tol[RSM_MAX_AA], d[RSM_MAX_AA], texel[RSM_MAX_AA], depth[RSM_MAX_AA];
+    float tol[RSM_MAX_AA], texel[RSM_MAX_AA], depth[RSM_MAX_AA];
     float reach;                 /* the farthest a blocker search reaches, texels */
     float px_lo, px_hi, py_lo, py_hi; /* the points' projections span these */
     float d_lo, d_hi;            /* the least and greatest biased depth */
@@ -721,10 +716,9 @@ static int soft_receivers_make(const rsm_shadow_map *sm, const rsm_light *L, int
         r->py_hi = fmaxf(r->py_hi, py);
         r->depth[k] = d;
         r->texel[k] = texel;
-        r->d[k] = d - 0.5f * texel;
         r->tol[k] = 2.0f * texel;
-        r->d_lo = fminf(r->d_lo, r->d[k]);
-        r->d_hi = fmaxf(r->d_hi, r->d[k]);
+        r->d_lo = fminf(r->d_lo, d - 0.5f * texel);
+        r->d_hi = fmaxf(r->d_hi, d - 0.5f * texel);
         const float light_texels = L->type == RSM_LIGHT_SUN ? tanf(0.5f * L->radius) * d / texel
                                                             : L->radius / texel;
         r->reach = fmaxf(r->reach, clampf(light_texels, 1.0f, 16.0f) * POISSON_REACH);
@@ -760,6 +754,18 @@ static int own_plane_of(const float *q, const soft_receivers *r)
    each) or stops it for every one (lit 0: lit_by is 0 for each). A tile passes whole by its
    depths (beyond the deepest receiver; before the nearest) or by its one triangle; the tiles
    of several triangles pass texel by texel. */
+/* Whether triangle t lets the test pass (soft_box_all: `lit`, every receiver's own surface;
+   dark, none's); seen holds the last two found to, which are not tested again. */
+static int triangle_passes(const rsm_shadow_map *sm, const soft_receivers *r, int32_t t, int lit,
+                           int32_t seen[2])
+{
+    if (t == seen[0] || t == seen[1]) return 1;
+    if (own_plane_of(sm->tri_plane + 4 * (size_t)t, r) != lit) return 0;
+    seen[1] = seen[0];
+    seen[0] = t;
+    return 1;
+}
+
 static int soft_box_all(const rsm_shadow_map *sm, const soft_receivers *r, texel_box b, int lit)
 {
     const int vi = r->vi, size = r->size, T = RSM_SHADOW_TILE;
@@ -775,10 +781,7 @@ static int soft_box_all(const rsm_shadow_map *sm, const soft_receivers *r, texel
             int32_t t = sm->tile_tri[vi][ti];
             /* One triangle in every texel (lit: or none), before every receiver when dark. */
             if (t >= 0 && (lit || hi < r->d_lo)) {
-                if (t == seen[0] || t == seen[1]) continue;
-                if (own_plane_of(sm->tri_plane + 4 * (size_t)t, r) != lit) return 0;
-                seen[1] = seen[0];
-                seen[0] = t;
+                if (!triangle_passes(sm, r, t, lit, seen)) return 0;
                 continue;
             }
             const int ya = ty * T > b.y0 ? ty * T : b.y0, yb = ty * T + T - 1 < b.y1 ? ty * T + T - 1 : b.y1;
@@ -793,10 +796,7 @@ static int soft_box_all(const rsm_shadow_map *sm, const soft_receivers *r, texel
                         if (lit) continue;
                         return 0;
                     }
-                    if (t == seen[0] || t == seen[1]) continue;
-                    if (own_plane_of(sm->tri_plane + 4 * (size_t)t, r) != lit) return 0;
-                    seen[1] = seen[0];
-                    seen[0] = t;
+                    if (!triangle_passes(sm, r, t, lit, seen)) return 0;
                 }
         }
     return 1;
@@ -911,11 +911,13 @@ void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *L, int n
     const int size = sm->views.view[vi].width;
     int n_cand = window_triangles(sm->tri[vi], size, x0 - 1, x1 + 1, y0 - 1, y1 + 1, own_tri,
                                   cand, WINDOW_TRIANGLES);
+    float r = 0.0f;
     if (n_cand > 0) {
         c = v3_mul(c, 1.0f / (float)n);
-        n_cand = drop_coplanar(sm, L, cand, n_cand, c, samples_radius(n, x, c), ng, texel_min);
+        r = samples_radius(n, x, c);
+        n_cand = drop_coplanar(sm, L, cand, n_cand, c, r, ng, texel_min);
     }
-    test_samples(sm, L, cand, n_cand, n, x, texel, outside, ng, vis);
+    test_samples(sm, L, cand, n_cand, n, x, texel, outside, ng, c, r * 1.001f + 1e-7f, vis);
 }
 
 void rsm_triangle_planes(const rsm_scene *scene, float *dst)
