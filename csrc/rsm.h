@@ -287,7 +287,7 @@ typedef struct rsm_scene {
     X(int, map_size, 256)         /* RSM texels per side */                                 \
     X(int, shadow_map_size, 1024) /* shadow map texels per side */                          \
     X(int, interpolation, 1)      /* screen-space interpolation of indirect light */        \
-    X(int, interp_step, 4)        /* coarse grid spacing, pixels */                         \
+    X(int, interp_step, 4)        /* coarse grid spacing, pixels (grown past 960 wide) */   \
     X(int, weighting, 2)          /* 0 consistent (uniform in distance, weight ~ xi1), 1 the \
                                      paper's xi1^2, 2 half uniform and half log-uniform in   \
                                      distance, weighted as one mixture */                    \
@@ -399,6 +399,8 @@ typedef struct rsm_stats {
     int plan_emission;          /* some material emits: emission is added */
     int plan_background;        /* the camera sees the non-black world somewhere */
     int plan_interpolation;     /* the coarse grid was gathered */
+    int plan_grid_step;         /* the coarse grids' spacing, pixels: interp_step, grown with an
+                                   image larger than 960 pixels on its longer side */
     int plan_world;             /* the world's light was evaluated */
     char world_reason[160];     /* why it was not, or what of it was left out; empty if none */
     int plan_emitters;          /* emissive surfaces lit the others */

@@ -327,6 +327,7 @@ static PyObject *stats_to_dict(const rsm_stats *st)
         put(d, "plan_emission", PyBool_FromLong(st->plan_emission)) < 0 ||
         put(d, "plan_background", PyBool_FromLong(st->plan_background)) < 0 ||
         put(d, "plan_interpolation", PyBool_FromLong(st->plan_interpolation)) < 0 ||
+        put(d, "plan_grid_step", PyLong_FromLong(st->plan_grid_step)) < 0 ||
         put(d, "plan_world", PyBool_FromLong(st->plan_world)) < 0 ||
         put(d, "world_reason", PyUnicode_FromString(st->world_reason)) < 0 ||
         put(d, "plan_emitters", PyBool_FromLong(st->plan_emitters)) < 0 ||

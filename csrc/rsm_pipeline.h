@@ -57,6 +57,7 @@ typedef struct render_state {
     float *further_plane;       /* 3 per pixel: the further bounces' radiance */
     int64_t *further_rows;      /* 4 per camera row: their pass's counters */
     rsm_coarse coarse;
+    int grid_step;              /* the plan: the coarse grids' spacing, pixels (rsm_plan_grid_step) */
     int use_coarse;
     int has_emission, has_background;
     rsm_bounds *row_bounds;     /* visible bounds per camera row */

@@ -279,10 +279,19 @@ static rsm_status many_lights_plan(render_state *rs)
     return RSM_OK;
 }
 
+int rsm_plan_grid_step(const rsm_settings *set)
+{
+    const int64_t side = set->width > set->height ? set->width : set->height;
+    const int64_t step = set->interp_step;
+    if (step <= 1 || side <= RSM_GRID_REFERENCE_SIDE) return set->interp_step;
+    return (int)((step * side + RSM_GRID_REFERENCE_SIDE / 2) / RSM_GRID_REFERENCE_SIDE);
+}
+
 rsm_status rsm_plan_render(render_state *rs)
 {
     rsm_ctx *ctx = rs->ctx;
     const rsm_scene *scene = rs->scene;
+    rs->grid_step = rsm_plan_grid_step(rs->set);
     rs->n_groups = (scene->n_triangles + RSM_GROUP_TRIANGLES - 1) / RSM_GROUP_TRIANGLES;
     rs->groups = rsm_alloc(ctx, rs->n_groups, sizeof(rsm_bounds));
     rs->order = rsm_alloc(ctx, scene->n_triangles, sizeof(uint32_t));

@@ -11,7 +11,18 @@
    light comes from surfaces near the visible ones. */
 #define RSM_SUN_RSM_GROW 0.5f
 
-/* Makes the plan: rs->light_direct, light_shadow, light_rsm, light_bound, lights, parts and
+/* The coarse grids' spacing in an image's longer side of this many pixels or fewer is the
+   interp_step setting; beyond it the spacing grows with that side, so that the grid is as dense
+   in the scene as at this size: the indirect light's detail is the scene's, and a larger image
+   does not add to it, while the grid's gathers would grow with its pixels. */
+#define RSM_GRID_REFERENCE_SIDE 960
+
+/* The spacing, pixels, of the coarse grids (the maps' bounce, the further bounces', the
+   world's) of an image of these settings: interp_step up to RSM_GRID_REFERENCE_SIDE pixels on
+   the longer side, then in proportion to it, rounded; 1 (no grid) stays 1. */
+int rsm_plan_grid_step(const rsm_settings *set);
+
+/* Makes the plan: rs->grid_step, rs->light_direct, light_shadow, light_rsm, light_bound, lights, parts and
    n_parts for every light (making rs->occluders when a light could be hidden), then
    rsm_world_plan and rsm_emitters_plan. Reads rs->world, rs->visible, rs->albedo_max and
    rs->cam; writes the plan entries of rs->stats (may be NULL). */

@@ -812,7 +812,7 @@ static rsm_status further_stage(render_state *rs)
     const rsm_settings *set = rs->set;
     rs->further = rs->gather;
     rs->further.points = &rs->bounces.points;
-    const int use_grid = set->interpolation && set->interp_step > 1;
+    const int use_grid = set->interpolation && rs->grid_step > 1;
     if (use_grid) {
         /* The points' light changes over their spacing, sqrt(area each), at the fastest (their
            squares' exact near field): nodes at most half that apart, as the camera sees the
@@ -820,9 +820,9 @@ static rsm_status further_stage(render_state *rs)
         const float spacing = sqrtf(RSM_PI * rs->bounces.points.r2);
         const v3 mid = v3_mul(v3_add(rs->visible.lo, rs->visible.hi), 0.5f);
         const float depth = rsm_view_depth(&rs->cam, mid);
-        const float most = (float)(FURTHER_STEP_SCALE * set->interp_step);
+        const float most = (float)(FURTHER_STEP_SCALE * rs->grid_step);
         const float fit = fminf(0.5f * spacing / rsm_pixel_world(&rs->cam, depth), most);
-        const int step = fit >= (float)set->interp_step ? (int)fit : set->interp_step; /* NaN too */
+        const int step = fit >= (float)rs->grid_step ? (int)fit : rs->grid_step; /* NaN too */
         rsm_camera_surfaces cs = {rs->scene, &rs->cam, &rs->vb};
         rsm_status st = rsm_coarse_build(ctx, &cs, NULL, 0, &rs->further, step,
                                          (uint32_t)set->seed, rs->scratch, &rs->further_grid);
@@ -1151,10 +1151,10 @@ static rsm_status bounces_stage(render_state *rs)
 static rsm_status coarse_stage(render_state *rs)
 {
     const rsm_settings *set = rs->set;
-    rs->use_coarse = rs->n_rsm > 0 && set->interpolation && set->interp_step > 1;
+    rs->use_coarse = rs->n_rsm > 0 && set->interpolation && rs->grid_step > 1;
     if (!rs->use_coarse) return RSM_OK;
     rsm_camera_surfaces cs = {rs->scene, &rs->cam, &rs->vb};
-    return rsm_coarse_build(rs->ctx, &cs, rs->rsm_list, rs->n_rsm, &rs->gather, set->interp_step,
+    return rsm_coarse_build(rs->ctx, &cs, rs->rsm_list, rs->n_rsm, &rs->gather, rs->grid_step,
                             (uint32_t)set->seed, rs->scratch, &rs->coarse);
 }
 
@@ -1230,6 +1230,7 @@ static void finish_stats(const render_state *rs, rsm_stats *stats)
     stats->plan_emission = rs->has_emission;
     stats->plan_background = rs->has_background;
     stats->plan_interpolation = rs->use_coarse;
+    stats->plan_grid_step = rs->grid_step;
     stats->plan_world = rs->use_world;
     stats->plan_emitters = rs->use_emitters;
     stats->plan_specular = rs->has_specular;

@@ -152,11 +152,11 @@ rsm_status rsm_world_stage(render_state *rs)
     rs->world_light.rays = &rs->rays;
     rsm_status st = world_guide_stage(rs);
     if (st != RSM_OK) return st;
-    const int use_grid = set->interpolation && set->interp_step > 1;
+    const int use_grid = set->interpolation && rs->grid_step > 1;
     if (use_grid) {
         rsm_camera_surfaces cs = {rs->scene, &rs->cam, &rs->vb};
         st = rsm_light_grid_build(ctx, &cs, world_node, &rs->world_light,
-                                             RSM_WORLD_PURPOSE_NODE, set->interp_step,
+                                             RSM_WORLD_PURPOSE_NODE, rs->grid_step,
                                              (uint32_t)set->seed, &rs->world_grid);
         if (st != RSM_OK) return st;
         const size_t n = (size_t)rs->world_grid.gw * rs->world_grid.gh;

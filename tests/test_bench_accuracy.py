@@ -217,7 +217,7 @@ def test_a_zero_error_keeps_the_curve_finite():
 def test_stats_line_is_parsed():
     line = ("Fra:1 Mem:11M | Time:00:00.36 | Export 0.01s | Raster 0.02s | Shadow 0.04s | "
             "RSM 0.01s | Rays 0.00s | Bounces 0.03s (4 ran) | Gather 0.01s | "
-            "Interpolation 0.23s (79% interpolated) | "
+            "Interpolation 0.23s (79% interpolated, grid 8 px) | "
             "World 0.00s | Emitters 0.00s | Shade 0.04s | "
             "Hand-back 0.00s | Lights: 1 direct, 1 shadowed, 1 bounce")
     stages = av.parse_stats(line)

@@ -101,3 +101,27 @@ def test_emission_and_world_only_when_present():
     # The room is closed, so the camera sees no background; the plan still adds it where seen.
     assert r["stats"]["plan_background"]
     assert r["emission"][..., 0].max() == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("width, height, step, used", [
+    (64, 64, 4, 4), (960, 16, 4, 4), (1920, 8, 4, 8), (8, 1920, 4, 8), (1280, 8, 4, 5),
+    (3840, 8, 4, 16), (1920, 8, 1, 1), (3840, 8, 64, 256)])
+def test_the_grid_is_as_dense_in_the_scene_as_at_960_pixels(width, height, step, used):
+    # interp_step is the spacing up to 960 pixels on the longer side; a larger image's grid
+    # is spaced in proportion (rounded), and a spacing of 1 (no grid) stays so.
+    r = core.render(cs.cornell_box(), dict(SETTINGS, width=width, height=height, aa_samples=1,
+                                           interp_step=step, samples=16))
+    assert r["stats"]["plan_grid_step"] == used
+    assert r["stats"]["plan_interpolation"] == (used > 1)
+    assert np.isfinite(r["combined"]).all() and r["indirect"].max() > 0.0
+
+
+def test_a_wider_grid_gathers_fewer_nodes():
+    # At 1920 pixels the default spacing 4 is used as 8: a quarter of the nodes of spacing 4
+    # (interp_step 2 there), beside the pixels gathered in full where the nodes disagree. The
+    # evaluations measured 0.70 of spacing 4's.
+    base = dict(SETTINGS, width=1920, height=540, aa_samples=1, samples=16, map_size=64)
+    wide = core.render(cs.cornell_box(), dict(base, interp_step=4))["stats"]
+    fine = core.render(cs.cornell_box(), dict(base, interp_step=2))["stats"]
+    assert (wide["plan_grid_step"], fine["plan_grid_step"]) == (8, 4)
+    assert wide["gather_samples"] < 0.8 * fine["gather_samples"]

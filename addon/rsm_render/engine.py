@@ -42,7 +42,10 @@ def stats_line(export_time, stats, handback_time):
         if key in stats:
             part = f"{label} {stats[key]:.2f}s"
             if key == "time_interp" and "interpolated_share" in stats:
-                part += f" ({100.0 * stats['interpolated_share']:.0f}% interpolated)"
+                part += f" ({100.0 * stats['interpolated_share']:.0f}% interpolated"
+                if stats.get("plan_interpolation") and "plan_grid_step" in stats:
+                    part += f", grid {stats['plan_grid_step']} px"
+                part += ")"
             if key == "time_bounces" and stats.get("bounces", 0) > 0:
                 part += f" ({stats['bounces']} ran{bounced(stats)})"
             parts.append(part)

@@ -92,10 +92,13 @@ class RSMSceneSettings(bpy.types.PropertyGroup):
         default=bool(_DEFAULTS["interpolation"]))
     interp_step: IntProperty(
         name="Step",
-        description="Spacing in pixels of the coarse interpolation grid. Larger gathers "
-                    "fewer grid points but leaves more pixels to gather on their own where "
-                    "neighbours disagree, so it is not always faster (the stats line shows the "
-                    "share interpolated); larger blurs more indirect detail",
+        description="Spacing in pixels of the coarse interpolation grid, for images up to "
+                    "960 pixels on their longer side; a larger image's grid is spaced in "
+                    "proportion (8 pixels at 1920 x 1080), as dense in the scene as at 960. "
+                    "Larger gathers fewer grid points but leaves more pixels to gather on their "
+                    "own where neighbours disagree, so it is not always faster (the stats line "
+                    "shows the share interpolated and the spacing used); larger blurs more "
+                    "indirect detail",
         default=_DEFAULTS["interp_step"], min=1, max=64, soft_max=16, subtype='PIXEL')
     weighting: EnumProperty(
         name="Weighting",
