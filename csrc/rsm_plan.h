@@ -22,10 +22,10 @@
    the longer side, then in proportion to it, rounded; 1 (no grid) stays 1. */
 int rsm_plan_grid_step(const rsm_settings *set);
 
-/* Makes the plan: rs->grid_step, rs->light_direct, light_shadow, light_rsm, light_bound, lights, parts and
-   n_parts for every light (making rs->occluders when a light could be hidden), then
-   rsm_world_plan and rsm_emitters_plan. Reads rs->world, rs->visible, rs->albedo_max and
-   rs->cam; writes the plan entries of rs->stats (may be NULL). */
+/* Makes the plan: rs->grid_step, then rs->light_direct, light_shadow, light_rsm, light_bound,
+   lights, parts and n_parts for every light (making rs->occluders when a light could be
+   hidden), then rsm_world_plan and rsm_emitters_plan. Reads rs->world, rs->visible,
+   rs->albedo_max and rs->cam; writes the plan entries of rs->stats (may be NULL). */
 rsm_status rsm_plan_render(render_state *rs);
 
 /* Light l's entry of the plan in stats (plan_all when given, else plan), NULL past its room
