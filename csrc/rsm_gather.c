@@ -465,6 +465,18 @@ typedef struct lanes16 {
     __m512i even, odd_i;           /* dword indices 0, 2, .. 30 and 1, 3, .. 31 */
 } lanes16;
 
+/* The mixture weighting's weight of a sample at radius r: scale r / (uniform + 0.5 / (r L)),
+   with one division as scale r^2 L / (uniform r L + 0.5) where r >= r0; else scale r / uniform. */
+AVX512_INLINE __m512 mixture_weight(const lanes16 *k, __m512 r)
+{
+    const __mmask16 far = _mm512_cmp_ps_mask(r, k->r0, _CMP_GE_OQ);
+    const __m512 rL = _mm512_mul_ps(r, k->L);
+    const __m512 num = _mm512_mask_mul_ps(r, far, r, rL);
+    const __m512 den = _mm512_mask_fmadd_ps(rL, far, k->uniform, _mm512_set1_ps(0.5f));
+    return _mm512_mul_ps(_mm512_mul_ps(k->scale, num),
+                         _mm512_rcp14_ps(_mm512_mask_blend_ps(far, k->uniform, den)));
+}
+
 /* Pass 1 over samples k0 .. k0 + m_n - 1 (block q of chunk c): where each lands and its weight
    (the portable path's formulas); those that land on the map outside the window are packed
    into c from c->packed on. *r_first: the block's first odd sample's log-uniform radius. */
@@ -492,19 +504,10 @@ AVX512_INLINE void pack_block(const lanes16 *k, const sample_set *set, int k0, i
     win = _mm512_mask_cmple_epu32_mask(win, _mm512_sub_epi32(ty, k->wy0), k->wy_span);
     in = (__mmask16)(in & ~win);
     const __m512i idx = _mm512_maskz_add_epi32(in, _mm512_mullo_epi32(ty, k->size), tx);
-    /* The weight: for the mixture scale r / (uniform + 0.5 / (r L)), with one division as
-       scale r^2 L / (uniform r L + 0.5) where r >= r0; else scale xi1 (paper xi1 + 1 - paper). */
-    __m512 w;
-    if (mix) {
-        const __mmask16 far = _mm512_cmp_ps_mask(r, k->r0, _CMP_GE_OQ);
-        const __m512 rL = _mm512_mul_ps(r, k->L);
-        const __m512 num = _mm512_mask_mul_ps(r, far, r, rL);
-        const __m512 den = _mm512_mask_fmadd_ps(rL, far, k->uniform, _mm512_set1_ps(0.5f));
-        w = _mm512_mul_ps(_mm512_mul_ps(k->scale, num),
-                          _mm512_rcp14_ps(_mm512_mask_blend_ps(far, k->uniform, den)));
-    } else {
-        w = _mm512_mul_ps(_mm512_mul_ps(k->scale, xi1), _mm512_fmadd_ps(k->paper, xi1, k->not_paper));
-    }
+    /* The mixture's weight depends on r alone: pass 2 makes it from r for the packed samples
+       only (mixture_weight). The other weightings': scale xi1 (paper xi1 + 1 - paper). */
+    const __m512 w = mix ? r : _mm512_mul_ps(_mm512_mul_ps(k->scale, xi1),
+                                             _mm512_fmadd_ps(k->paper, xi1, k->not_paper));
     /* Each vector stored whole: the next block's overwrite what lies past its lanes. */
     const int at = c->packed;
     _mm512_storeu_si512(c->idx + at, _mm512_maskz_compress_epi32(in, idx));
@@ -520,12 +523,12 @@ AVX512_INLINE void pack_block(const lanes16 *k, const sample_set *set, int k0, i
    r g b and their luminance, added to acc[0..3] (r, g, b, luminance squared) and, with rgb,
    stored at rgb[0..2] + p0. */
 AVX512_INLINE void eval_packed(const lanes16 *k, const sample_set *set, const packed_chunk *c,
-                               int p0, const int ortho, __m512 acc[4], float *const rgb[3])
+                               int p0, const int ortho, const int mix, __m512 acc[4], float *const rgb[3])
 {
     const int m_p = c->packed - p0 < 16 ? c->packed - p0 : 16;
     const __mmask16 in = (__mmask16)((1u << m_p) - 1u);
     const __m512i tx = _mm512_loadu_si512(c->tx + p0), ty = _mm512_loadu_si512(c->ty + p0);
-    const __m512 w = _mm512_loadu_ps(c->w + p0);
+    const __m512 w = mix ? mixture_weight(k, _mm512_loadu_ps(c->w + p0)) : _mm512_loadu_ps(c->w + p0);
     /* The texels as two 8-byte halves, (depth, n_oct) and (fr fg, fb r2), 8 lanes a gather. */
     const __m512i qi = _mm512_slli_epi32(_mm512_loadu_si512(c->idx + p0), 1); /* 8-byte units */
     const __m256i qi_lo = _mm512_castsi512_si256(qi), qi_hi = _mm512_extracti64x4_epi64(qi, 1);
@@ -733,7 +736,7 @@ AVX512_INLINE v3 gather16(const sample_set *set, sink out, float *sum_sq, const 
         for (int p0 = 0; p0 < cur->packed; p0 += 16) {
             for (const int end = fetched + 16 < n_ahead ? fetched + 16 : n_ahead; fetched < end; fetched++)
                 _mm_prefetch((const char *)(set->ct + ahead[fetched]), _MM_HINT_T0);
-            eval_packed(&k, set, cur, p0, ortho, acc, rgb);
+            eval_packed(&k, set, cur, p0, ortho, mix, acc, rgb);
         }
         for (; fetched < n_ahead; fetched++) _mm_prefetch((const char *)(set->ct + ahead[fetched]), _MM_HINT_T0);
         const int c0 = (ci - 1) * PREFETCH_CHUNK;
