@@ -477,22 +477,20 @@ AVX512_INLINE __m512 mixture_weight(const lanes16 *k, __m512 r)
                          _mm512_rcp14_ps(_mm512_mask_blend_ps(far, k->uniform, den)));
 }
 
-/* Pass 1 over samples k0 .. k0 + m_n - 1 (block q of chunk c): where each lands and its weight
-   (the portable path's formulas); those that land on the map outside the window are packed
-   into c from c->packed on. *r_first: the block's first odd sample's log-uniform radius. */
+/* Pass 1 over samples k0 .. k0 + m_n - 1 (block q of chunk c; kf: k0 .. k0 + 15 as floats):
+   where each lands and its weight (the portable path's formulas); those that land on the map
+   outside the window are packed into c from c->packed on. r_first: the block's first odd
+   sample's log-uniform radius. */
 AVX512_INLINE void pack_block(const lanes16 *k, const sample_set *set, int k0, int m_n, int q,
-                              const int mix, float r_first, packed_chunk *c)
+                              const int mix, float r_first, __m512 kf, packed_chunk *c)
 {
     const __mmask16 live = (__mmask16)((1u << m_n) - 1u);
-    const __m512 iota = _mm512_setr_ps(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-    const __m512 xi1 = _mm512_mul_ps(_mm512_add_ps(_mm512_add_ps(_mm512_set1_ps((float)k0), iota), k->u1),
-                                     k->inv_n);
+    const __m512 xi1 = _mm512_mul_ps(_mm512_add_ps(kf, k->u1), k->inv_n);
     const __m512 bs = _mm512_maskz_loadu_ps(live, set->dir_s + k0);
     const __m512 bc = _mm512_maskz_loadu_ps(live, set->dir_c + k0);
     const __m512 sin_a = _mm512_fmadd_ps(bs, k->rot_c, _mm512_mul_ps(bc, k->rot_s));
     const __m512 cos_a = _mm512_fmsub_ps(bc, k->rot_c, _mm512_mul_ps(bs, k->rot_s));
-    const __m512 r = _mm512_mask_blend_ps(k->odd, _mm512_mul_ps(k->R, xi1),
-                                          _mm512_mul_ps(_mm512_set1_ps(r_first), k->log_pow));
+    const __m512 r = _mm512_mask_mul_ps(_mm512_mul_ps(k->R, xi1), k->odd, _mm512_set1_ps(r_first), k->log_pow);
     const __m512 fx = _mm512_fmadd_ps(r, sin_a, k->s), fy = _mm512_fmadd_ps(r, cos_a, k->t);
     const __m512i tx = _mm512_cvt_roundps_epi32(fx, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
     const __m512i ty = _mm512_cvt_roundps_epi32(fy, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
@@ -708,6 +706,7 @@ AVX512_INLINE v3 gather16(const sample_set *set, sink out, float *sum_sq, const 
     float *const rgb[3] = {out.c ? c_r : NULL, c_g, c_b};
     float r_first = mix ? r0 * expf(L * (1.0f + set->u1) * inv_n) : 0.0f;
     const int n_chunks = (n_samples + PREFETCH_CHUNK - 1) / PREFETCH_CHUNK;
+    __m512 kf = _mm512_setr_ps(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
     for (int ci = 0; ci <= n_chunks; ci++) {
         if (ci < n_chunks) {
             packed_chunk *next = &chunk[ci & 1];
@@ -715,8 +714,9 @@ AVX512_INLINE v3 gather16(const sample_set *set, sink out, float *sum_sq, const 
             const int c0 = ci * PREFETCH_CHUNK;
             for (int k0 = c0; k0 < n_samples && k0 < c0 + PREFETCH_CHUNK; k0 += 16) {
                 pack_block(&k, set, k0, n_samples - k0 < 16 ? n_samples - k0 : 16, (k0 - c0) / 16, mix,
-                           r_first, next);
+                           r_first, kf, next);
                 r_first *= log_step8;
+                kf = _mm512_add_ps(kf, _mm512_set1_ps(16.0f)); /* exact: k < 2^24 */
             }
             /* The last block of 16 that eval_packed reads runs past the packed samples: zeros
                there, not what an earlier chunk left (or nothing written at all). */
