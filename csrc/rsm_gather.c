@@ -1043,12 +1043,13 @@ static v3 visible_sum(const rsm_gather_params *p, rsm_gather_scratch *sc, int m,
     }
     double E[3] = {0.0, 0.0, 0.0};
     int n_trace = 0;
+    const v3 x_off = rsm_rays_lift(p->rays, x, n); /* every segment's receiver end */
     for (int i = 0; i < n_pick; i++) {
         const int j = sc->pick[i];
         const float w = sc->pick_w[i];
         const rsm_texel *t = j < m_maps ? sc->t[j] : p->points->record + (j - m_maps);
-        if (rsm_rays_segment(p->rays, x, n, v3_make(t->px, t->py, t->pz), rsm_oct_decode(t->n_oct),
-                             &sc->seg[n_trace])) {
+        if (rsm_rays_segment_from(p->rays, x_off, v3_make(t->px, t->py, t->pz),
+                                  rsm_oct_decode(t->n_oct), &sc->seg[n_trace])) {
             sc->pick[n_trace] = j;
             sc->pick_w[n_trace] = w;
             n_trace++;

@@ -175,8 +175,12 @@ void rsm_rays_free(rsm_rays *rays)
 
 int rsm_rays_segment(const rsm_rays *rays, v3 a, v3 na, v3 b, v3 nb, rsm_segment *seg)
 {
-    const v3 a_off = v3_madd(a, na, rsm_rays_offset(rays, a));
-    const v3 b_off = v3_madd(b, nb, rsm_rays_offset(rays, b));
+    return rsm_rays_segment_from(rays, rsm_rays_lift(rays, a, na), b, nb, seg);
+}
+
+int rsm_rays_segment_from(const rsm_rays *rays, v3 a_off, v3 b, v3 nb, rsm_segment *seg)
+{
+    const v3 b_off = rsm_rays_lift(rays, b, nb);
     const v3 ab = v3_sub(b_off, a_off);
     const float len = v3_len(ab);
     if (!(len > 0.0f) || !isfinite(len)) return 0;

@@ -48,6 +48,16 @@ typedef struct rsm_segment {
    leaves *seg untouched when the two ends are too close to hold an occluder between them. */
 int rsm_rays_segment(const rsm_rays *rays, v3 a, v3 na, v3 b, v3 nb, rsm_segment *seg);
 
+/* End a of rsm_rays_segment moved off its surface: what rsm_rays_segment_from takes, for many
+   segments from one point. */
+static inline v3 rsm_rays_lift(const rsm_rays *rays, v3 a, v3 na)
+{
+    return v3_madd(a, na, rsm_rays_offset(rays, a));
+}
+
+/* rsm_rays_segment from a_off = rsm_rays_lift(rays, a, na). */
+int rsm_rays_segment_from(const rsm_rays *rays, v3 a_off, v3 b, v3 nb, rsm_segment *seg);
+
 /* The segment from a (normal na) toward a direction `dir` (unit) up to distance `dist`
    (FLT_MAX: to infinity, a sun), its start moved off its surface. */
 rsm_segment rsm_rays_toward(const rsm_rays *rays, v3 a, v3 na, v3 dir, float dist);
