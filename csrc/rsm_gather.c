@@ -490,7 +490,8 @@ AVX512_INLINE void pack_block(const lanes16 *k, const sample_set *set, int k0, i
     const __m512 bc = _mm512_maskz_loadu_ps(live, set->dir_c + k0);
     const __m512 sin_a = _mm512_fmadd_ps(bs, k->rot_c, _mm512_mul_ps(bc, k->rot_s));
     const __m512 cos_a = _mm512_fmsub_ps(bc, k->rot_c, _mm512_mul_ps(bs, k->rot_s));
-    const __m512 r = _mm512_mask_mul_ps(_mm512_mul_ps(k->R, xi1), k->odd, _mm512_set1_ps(r_first), k->log_pow);
+    const __m512 r = _mm512_mask_mul_ps(_mm512_mul_ps(k->R, xi1), k->odd, _mm512_set1_ps(r_first),
+                                        k->log_pow);
     const __m512 fx = _mm512_fmadd_ps(r, sin_a, k->s), fy = _mm512_fmadd_ps(r, cos_a, k->t);
     const __m512i tx = _mm512_cvt_roundps_epi32(fx, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
     const __m512i ty = _mm512_cvt_roundps_epi32(fy, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
