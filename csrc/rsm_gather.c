@@ -522,12 +522,14 @@ AVX512_INLINE void pack_block(const lanes16 *k, const sample_set *set, int k0, i
    r g b and their luminance, added to acc[0..3] (r, g, b, luminance squared) and, with rgb,
    stored at rgb[0..2] + p0. */
 AVX512_INLINE void eval_packed(const lanes16 *k, const sample_set *set, const packed_chunk *c,
-                               int p0, const int ortho, const int mix, __m512 acc[4], float *const rgb[3])
+                               int p0, const int ortho, const int mix, __m512 acc[4],
+                               float *const rgb[3])
 {
     const int m_p = c->packed - p0 < 16 ? c->packed - p0 : 16;
     const __mmask16 in = (__mmask16)((1u << m_p) - 1u);
     const __m512i tx = _mm512_loadu_si512(c->tx + p0), ty = _mm512_loadu_si512(c->ty + p0);
-    const __m512 w = mix ? mixture_weight(k, _mm512_loadu_ps(c->w + p0)) : _mm512_loadu_ps(c->w + p0);
+    const __m512 packed_w = _mm512_loadu_ps(c->w + p0); /* the radius with the mixture */
+    const __m512 w = mix ? mixture_weight(k, packed_w) : packed_w;
     /* The texels as two 8-byte halves, (depth, n_oct) and (fr fg, fb r2), 8 lanes a gather. */
     const __m512i qi = _mm512_slli_epi32(_mm512_loadu_si512(c->idx + p0), 1); /* 8-byte units */
     const __m256i qi_lo = _mm512_castsi512_si256(qi), qi_hi = _mm512_extracti64x4_epi64(qi, 1);
