@@ -181,8 +181,9 @@ enum { NEAR_N = (2 * NEAR_K + 1) * (2 * NEAR_K + 1) };
 enum { PREFETCH_CHUNK = 128 };
 
 /* One chunk of samples after the AVX-512 path's first pass: those that land on the map outside
-   the window, packed (texel index, texel coordinates, weight), and where each block of 16
-   samples' packed ones start (off) and which of its lanes they were (in). */
+   the window, packed (texel index, texel coordinates, and the weight or, with the mixture
+   weighting, the radius the second pass makes it from), and where each block of 16 samples'
+   packed ones start (off) and which of its lanes they were (in). */
 typedef struct packed_chunk {
     /* 64-byte aligned as declared: the compiler may use aligned vector moves on them, and
        AddressSanitizer's relocated frames keep declared alignments only. */
