@@ -54,7 +54,6 @@ typedef struct render_state {
     rsm_gather_params further;  /* their gather: the points alone, no map */
     rsm_coarse further_grid;    /* its irradiance at nodes FURTHER_STEP_SCALE x the grid's step apart */
     rsm_lazy_grid further_fine; /* its finer grid, nodes evaluated where read (or state NULL) */
-    float *further_plane;       /* 3 per pixel: the further bounces' radiance */
     int64_t *further_rows;      /* 4 per camera row: their pass's counters */
     rsm_coarse coarse;
     int use_coarse;

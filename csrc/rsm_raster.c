@@ -575,12 +575,12 @@ static rsm_status band_task(void *user, int64_t band, int thread)
     const int bary = vb->b1 != NULL;
     float *b1 = bary ? vb->b1 + e0 : job->band_bary + (int64_t)thread * 2 * job->band_entries;
     float *b2 = bary ? vb->b2 + e0 : b1 + job->band_entries;
+    /* The barycentrics are not cleared: a sample's are written with its triangle, and read
+       only where it has one (rsm_vbuffer). */
     for (int64_t e = e0; e < e1; e++) {
         vb->tri[e] = -1;
         depth[e - e0] = FLT_MAX;
     }
-    if (bary)
-        for (int64_t e = e0; e < e1; e++) b1[e - e0] = b2[e - e0] = 0.0f;
     float ox[RSM_MAX_AA], oy[RSM_MAX_AA];
     if (spp <= 1) rsm_view_shifted_offset(view, 0, 0.0f, 0.0f, &ox[0], &oy[0]); /* the centre */
     int poll_in = 1; /* polls at the first row, then every POLL_ROWS */

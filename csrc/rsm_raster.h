@@ -23,7 +23,8 @@ typedef struct rsm_view {
 /* One entry per sample, at index (y * width + x) * spp + k, row 0 at the bottom. */
 typedef struct rsm_vbuffer {
     int32_t *tri;   /* triangle index, -1 where nothing was hit */
-    float *b1, *b2; /* barycentric weights of the triangle's 2nd and 3rd vertex; both NULL
+    float *b1, *b2; /* barycentric weights of the triangle's 2nd and 3rd vertex, undefined
+                       where tri is -1 (the raster does not clear them); both NULL
                        for a one-sample view that keeps none (a shadow map: its raster computes
                        them only where an alpha test needs them) */
     float *depth;   /* distance along the view axis, m; NULL when not kept (rsm_view_depth of

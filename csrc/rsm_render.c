@@ -159,6 +159,7 @@ typedef struct irradiance_pass {
     rsm_pass_fn full;
     uint32_t purpose;           /* of the pixel hash for `full` */
     float *plane;               /* 3 per pixel: the mean of rho E / pi over its samples */
+    int add;                    /* 1: the mean is added to what plane holds */
     int64_t *row_evals, *row_interp, *row_surface, *row_rays; /* per camera row */
 } irradiance_pass;
 
@@ -292,7 +293,10 @@ static rsm_status irradiance_row_task(void *user, int64_t y, int thread)
             add3(sum, lobe == 1.0f ? rho_E : v3_mul(rho_E, lobe));
         }
         float *dst = pass->plane + 3 * ((size_t)y * W + x);
-        for (int c = 0; c < 3; c++) dst[c] = sum[c] * scale;
+        if (pass->add)
+            for (int c = 0; c < 3; c++) dst[c] += sum[c] * scale;
+        else
+            for (int c = 0; c < 3; c++) dst[c] = sum[c] * scale;
     }
     pass->row_evals[y] = evals;
     pass->row_rays[y] = rays;
@@ -734,7 +738,6 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_coarse_free(ctx, &rs->coarse);
     rsm_coarse_free(ctx, &rs->further_grid);
     rsm_lazy_grid_free(ctx, &rs->further_fine);
-    rsm_free(ctx, rs->further_plane);
     rsm_free(ctx, rs->further_rows);
     rsm_gather_scratch_free(ctx, rs->scratch);
     rsm_free(ctx, rs->scratch);
@@ -769,18 +772,20 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->albedo_sum);
 }
 
-/* rsm_pipeline_pass, with a fine grid (NULL: none) for where `grid` is not read. */
-static rsm_status pass_with_fine(render_state *rs, const rsm_coarse *grid, int min_agree,
-                                 rsm_lazy_grid *fine, uint32_t fine_purpose, rsm_pass_fn full,
-                                 uint32_t purpose, float **plane, int64_t **rows, int64_t *rays_stat)
+/* rsm_pipeline_pass, with a fine grid (NULL: none) for where `grid` is not read, into a plane
+   of 3 floats per pixel that the caller gives (add 1: the pass's light is added to what it
+   holds). */
+static rsm_status pass_into(render_state *rs, const rsm_coarse *grid, int min_agree,
+                            rsm_lazy_grid *fine, uint32_t fine_purpose, rsm_pass_fn full,
+                            uint32_t purpose, float *plane, int add, int64_t **rows,
+                            int64_t *rays_stat)
 {
-    const int W = rs->set->width, H = rs->set->height;
-    *plane = rsm_alloc(rs->ctx, (size_t)W * H, 3 * sizeof(float));
+    const int H = rs->set->height;
     if (!*rows) *rows = rsm_alloc(rs->ctx, (size_t)H * 4, sizeof(int64_t));
-    if (!*plane || !*rows) return RSM_ERR_NOMEM;
+    if (!*rows) return RSM_ERR_NOMEM;
     int64_t *r = *rows;
     memset(r, 0, (size_t)H * 4 * sizeof(int64_t));
-    irradiance_pass pass = {rs, grid, min_agree, fine, fine_purpose, full, purpose, *plane,
+    irradiance_pass pass = {rs, grid, min_agree, fine, fine_purpose, full, purpose, plane, add,
                             r, r + H, r + 2 * H, r + 3 * H};
     rsm_status st = rsm_parallel_for(rs->ctx, H, irradiance_row_task, &pass);
     if (st != RSM_OK) return st;
@@ -793,7 +798,9 @@ rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, int min_a
                              rsm_pass_fn full, uint32_t purpose, float **plane, int64_t **rows,
                              int64_t *rays_stat)
 {
-    return pass_with_fine(rs, grid, min_agree, NULL, 0, full, purpose, plane, rows, rays_stat);
+    *plane = rsm_alloc(rs->ctx, (size_t)rs->set->width * rs->set->height, 3 * sizeof(float));
+    if (!*plane) return RSM_ERR_NOMEM;
+    return pass_into(rs, grid, min_agree, NULL, 0, full, purpose, *plane, 0, rows, rays_stat);
 }
 
 /* The further bounces' stage (rsm_bounces.h): the points' light, added to the indirect plane.
@@ -837,14 +844,9 @@ static rsm_status further_stage(render_state *rs)
         }
     }
     const int fine = rs->further_fine.state != NULL;
-    rsm_status st = pass_with_fine(rs, use_grid ? &rs->further_grid : NULL, FURTHER_NODES_AGREE,
-                                   fine ? &rs->further_fine : NULL, PURPOSE_FURTHER_FINE,
-                                   further_full, PURPOSE_FURTHER_PIXEL, &rs->further_plane,
-                                   &rs->further_rows, NULL);
-    if (st != RSM_OK) return st;
-    const size_t n = 3 * (size_t)set->width * (size_t)set->height;
-    for (size_t i = 0; i < n; i++) rs->indirect[i] += rs->further_plane[i];
-    return RSM_OK;
+    return pass_into(rs, use_grid ? &rs->further_grid : NULL, FURTHER_NODES_AGREE,
+                     fine ? &rs->further_fine : NULL, PURPOSE_FURTHER_FINE, further_full,
+                     PURPOSE_FURTHER_PIXEL, rs->indirect, 1, &rs->further_rows, NULL);
 }
 
 /* Checks the scene and the settings, and that the render fits in memory: every light's faces
@@ -1176,7 +1178,7 @@ static rsm_status indirect_stage(render_state *rs)
     }
     if (rs->n_rsm == 0) return RSM_OK;
     irradiance_pass bounce = {rs, rs->use_coarse ? &rs->coarse : NULL, NODES_AGREE, NULL, 0,
-                              bounce_full, PURPOSE_SHADE_GATHER, rs->indirect, rs->row_evals, rs->row_interp,
+                              bounce_full, PURPOSE_SHADE_GATHER, rs->indirect, 0, rs->row_evals, rs->row_interp,
                               rs->row_surface, rs->row_rays};
     return rsm_parallel_for(rs->ctx, set->height, irradiance_row_task, &bounce);
 }

@@ -79,13 +79,13 @@ static memory_parts memory_estimate(const rsm_settings *s, size_t n_vertices, si
     m.maps = (double)n_light_faces * per_face + (sm > rm ? sm : rm) * 16.0;
     /* The further bounces' points, both sides of each (rsm_bounces.c): the side, two fluxes,
        two gather records and their arrays (rsm_points), and room for it in each thread's
-       gather scratch (49 bytes a sample; counted for 16 threads); their light's pass: a plane,
-       per-row counters, its grid and its fine grid (rsm_render.c's further_stage; an
-       rsm_lazy_grid, nodes 2 pixels apart, each its irradiance, depth, position, normal and
-       two bytes). */
+       gather scratch (49 bytes a sample; counted for 16 threads); their light's pass (added
+       to the indirect plane): per-row counters, its grid and its fine grid (rsm_render.c's
+       further_stage; an rsm_lazy_grid, nodes 2 pixels apart, each its irradiance, depth,
+       position, normal and two bytes). */
     if (s->indirect && s->bounces > 1) {
         m.maps += (double)s->bounce_points * 2.0 * (36.0 + 24.0 + 64.0 + 72.0 + 16.0 * 49.0);
-        m.camera += px * 12.0 + (double)s->height * 32.0 +
+        m.camera += (double)s->height * 32.0 +
                     px / ((double)s->interp_step * (double)s->interp_step) * 44.0 + px / 4.0 * 42.0;
     }
     /* The scene as the caller holds it (positions, normals, uvs and colours per vertex;
