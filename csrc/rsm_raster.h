@@ -122,16 +122,31 @@ rsm_status rsm_raster_view_masked(rsm_ctx *ctx, const rsm_scene *scene, const rs
 rsm_status rsm_raster_classify(rsm_ctx *ctx, const rsm_scene *scene, const rsm_view *views,
                                int n_views, uint8_t *mask);
 
+/* A triangle's three corners (world positions), loaded once for the many points of it that
+   a pixel's samples or a row's runs of samples hold. */
+typedef struct rsm_corners { v3 p0, p1, p2; } rsm_corners;
+
+static inline rsm_corners rsm_triangle_corners(const rsm_scene *scene, int32_t tri)
+{
+    const uint32_t *vi = scene->triangles + 3 * (size_t)tri;
+    return (rsm_corners){v3_load(scene->positions + 3 * (size_t)vi[0]),
+                         v3_load(scene->positions + 3 * (size_t)vi[1]),
+                         v3_load(scene->positions + 3 * (size_t)vi[2])};
+}
+
+/* The point (b1, b2) of the triangle of corners c (what rsm_surface_position computes). */
+static inline v3 rsm_corners_point(const rsm_corners *c, float b1, float b2)
+{
+    const float b0 = 1.0f - b1 - b2;
+    return v3_add(v3_mul(c->p0, b0), v3_add(v3_mul(c->p1, b1), v3_mul(c->p2, b2)));
+}
+
 /* World position of the point (b1, b2) of triangle tri. Inline, as rsm_surface_at: every
    stage calls them once per camera sample. */
 static inline v3 rsm_surface_position(const rsm_scene *scene, int32_t tri, float b1, float b2)
 {
-    const uint32_t *vi = scene->triangles + 3 * (size_t)tri;
-    const v3 p0 = v3_load(scene->positions + 3 * (size_t)vi[0]);
-    const v3 p1 = v3_load(scene->positions + 3 * (size_t)vi[1]);
-    const v3 p2 = v3_load(scene->positions + 3 * (size_t)vi[2]);
-    const float b0 = 1.0f - b1 - b2;
-    return v3_add(v3_mul(p0, b0), v3_add(v3_mul(p1, b1), v3_mul(p2, b2)));
+    const rsm_corners c = rsm_triangle_corners(scene, tri);
+    return rsm_corners_point(&c, b1, b2);
 }
 
 /* rsm_surface_at without the surface detail: the interpolated normals (both flipped, as Cycles

@@ -18,6 +18,29 @@
 #include "rsm_texture.h"
 #include "rsm_validate.h"
 
+/* rsm_bounds_add of the n points (xs, ys, zs), in order. */
+static inline void bounds_add_points(rsm_bounds *b, int n, const float *xs, const float *ys,
+                                     const float *zs)
+{
+    int k = 0;
+    if (b->empty && n > 0) {
+        b->lo = b->hi = v3_make(xs[0], ys[0], zs[0]);
+        b->empty = 0;
+        k = 1;
+    }
+    v3 lo = b->lo, hi = b->hi;
+    for (; k < n; k++) {
+        lo = v3_make(minf(lo.x, xs[k]), minf(lo.y, ys[k]), minf(lo.z, zs[k]));
+        hi = v3_make(maxf(hi.x, xs[k]), maxf(hi.y, ys[k]), maxf(hi.z, zs[k]));
+    }
+    b->lo = lo;
+    b->hi = hi;
+}
+
+/* The bounds of row y's camera samples' positions. A pixel inside one triangle (most) has its
+   positions made in one loop over its samples, with that triangle's corners loaded once:
+   rsm_corners_point's arithmetic per coordinate, vectorized across the samples. */
+RSM_AVX2_CLONES
 static rsm_status visible_row_task(void *user, int64_t y, int thread)
 {
     (void)thread;
@@ -25,10 +48,35 @@ static rsm_status visible_row_task(void *user, int64_t y, int thread)
     rsm_bounds b;
     memset(&b, 0, sizeof b);
     b.empty = 1;
-    const int64_t e0 = y * rs->cam.width * rs->cam.spp, e1 = e0 + (int64_t)rs->cam.width * rs->cam.spp;
-    for (int64_t e = e0; e < e1; e++) {
-        if (rs->vb.tri[e] < 0) continue;
-        rsm_bounds_add(&b, rsm_surface_position(rs->scene, rs->vb.tri[e], rs->vb.b1[e], rs->vb.b2[e]));
+    const int W = rs->cam.width, spp = rs->cam.spp;
+    float xs[RSM_MAX_AA], ys[RSM_MAX_AA], zs[RSM_MAX_AA];
+    for (int x = 0; x < W; x++) {
+        const int64_t e0 = ((int64_t)y * W + x) * spp;
+        const int32_t *tri = rs->vb.tri + e0;
+        const float *b1 = rs->vb.b1 + e0, *b2 = rs->vb.b2 + e0;
+        int same = 1;
+        for (int k = 1; k < spp; k++) same &= tri[k] == tri[0];
+        if (same && tri[0] >= 0 && spp == 16) { /* the default anti-aliasing: 16, unrolled */
+            const rsm_corners c = rsm_triangle_corners(rs->scene, tri[0]);
+            for (int k = 0; k < 16; k++) {
+                const float w0 = 1.0f - b1[k] - b2[k];
+                xs[k] = c.p0.x * w0 + (c.p1.x * b1[k] + c.p2.x * b2[k]);
+                ys[k] = c.p0.y * w0 + (c.p1.y * b1[k] + c.p2.y * b2[k]);
+                zs[k] = c.p0.z * w0 + (c.p1.z * b1[k] + c.p2.z * b2[k]);
+            }
+            bounds_add_points(&b, 16, xs, ys, zs);
+            continue;
+        }
+        int32_t last = -1;
+        rsm_corners c = {{0, 0, 0}, {0, 0, 0}, {0, 0, 0}};
+        for (int k = 0; k < spp; k++) {
+            if (tri[k] < 0) continue;
+            if (tri[k] != last) {
+                c = rsm_triangle_corners(rs->scene, tri[k]);
+                last = tri[k];
+            }
+            rsm_bounds_add(&b, rsm_corners_point(&c, b1[k], b2[k]));
+        }
     }
     rs->row_bounds[y] = b;
     return RSM_OK;
@@ -82,20 +130,24 @@ static float camera_lobe_albedo(const render_state *rs, const rsm_surface *s)
     return rsm_lobe_diffuse_view(&rs->lobes[s->material], v3_dot(s->n, toward_camera(&rs->cam, s->p)));
 }
 
-int rsm_pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int16_t *of)
+/* rsm_pixel_fragments for spp samples a pixel (the camera's; a constant where the caller can,
+   so that the loops over a pixel's samples have a known length). */
+static inline __attribute__((always_inline)) int pixel_fragments_of(const render_state *rs,
+                                                                    int64_t e0, fragment *f,
+                                                                    int16_t *of, const int spp)
 {
-    const int spp = rs->cam.spp;
     const int32_t *tri = rs->vb.tri + e0;
+    const float *b1s = rs->vb.b1 + e0, *b2s = rs->vb.b2 + e0;
     /* Most pixels lie inside one triangle: their sums are plain loops (vectorized). */
     int same = 1;
     for (int k = 1; k < spp; k++) same &= tri[k] == tri[0];
     if (same && tri[0] >= 0 && !is_holdout(rs->scene, tri[0])) {
         float b1 = 0.0f, b2 = 0.0f;
         for (int k = 0; k < spp; k++) {
-            b1 += rs->vb.b1[e0 + k];
-            b2 += rs->vb.b2[e0 + k];
-            of[k] = 0;
+            b1 += b1s[k];
+            b2 += b2s[k];
         }
+        for (int k = 0; k < spp; k++) of[k] = 0;
         const float inv = 1.0f / (float)spp;
         f[0].tri = tri[0];
         f[0].n = spp;
@@ -105,23 +157,35 @@ int rsm_pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int16_t
         return 1;
     }
     int n = 0;
+    /* A sample on the triangle of the one before it joins what that one joined (a fragment,
+       or the holdout): the test and the search are made once per run of samples. */
+    int32_t last_tri = -1;
+    int last_of = SAMPLE_BACKGROUND;
     for (int k = 0; k < spp; k++) {
-        const int32_t tri = rs->vb.tri[e0 + k];
-        if (tri < 0) { of[k] = SAMPLE_BACKGROUND; continue; }
-        if (is_holdout(rs->scene, tri)) { of[k] = SAMPLE_HOLDOUT; continue; }
-        int i = 0;
-        while (i < n && f[i].tri != tri) i++;
-        if (i == n) {
-            f[n].tri = tri;
-            f[n].n = 0;
-            f[n].first = k;
-            f[n].b1 = f[n].b2 = 0.0f;
-            n++;
+        const int32_t t = tri[k];
+        if (t < 0) { of[k] = SAMPLE_BACKGROUND; continue; }
+        if (t != last_tri) {
+            last_tri = t;
+            if (is_holdout(rs->scene, t)) {
+                last_of = SAMPLE_HOLDOUT;
+            } else {
+                int i = 0;
+                while (i < n && f[i].tri != t) i++;
+                if (i == n) {
+                    f[n].tri = t;
+                    f[n].n = 0;
+                    f[n].first = k;
+                    f[n].b1 = f[n].b2 = 0.0f;
+                    n++;
+                }
+                last_of = i;
+            }
         }
-        f[i].n++;
-        f[i].b1 += rs->vb.b1[e0 + k];
-        f[i].b2 += rs->vb.b2[e0 + k];
-        of[k] = (int16_t)i;
+        of[k] = (int16_t)last_of;
+        if (last_of < 0) continue; /* the holdout */
+        f[last_of].n++;
+        f[last_of].b1 += b1s[k];
+        f[last_of].b2 += b2s[k];
     }
     for (int i = 0; i < n; i++) {
         const float inv = 1.0f / (float)f[i].n;
@@ -129,6 +193,13 @@ int rsm_pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int16_t
         f[i].b2 *= inv;
     }
     return n;
+}
+
+int rsm_pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int16_t *of)
+{
+    /* The default anti-aliasing's count as a constant: its loops unrolled. */
+    if (rs->cam.spp == 16) return pixel_fragments_of(rs, e0, f, of, 16);
+    return pixel_fragments_of(rs, e0, f, of, rs->cam.spp);
 }
 
 /* Sum over the samples of fragment i of their albedo: per sample where the material has a
@@ -523,12 +594,22 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
             const rsm_surface s = rsm_surface_at(sc, cam, f->tri, f->b1, f->b2);
             /* The fragment's samples, in order: sample[j] is the pixel's sample index. */
             int sample[RSM_MAX_AA], n_s = 0;
-            for (int k = f->first; k < spp; k++)
-                if (of[k] == i) sample[n_s++] = k;
-            for (int j = 0; j < n_s; j++) {
-                E_sample[j] = v3_make(0, 0, 0);
-                p_sample[j] = rsm_surface_position(sc, f->tri, rs->vb.b1[e0 + sample[j]],
-                                                   rs->vb.b2[e0 + sample[j]]);
+            const rsm_corners corners = rsm_triangle_corners(sc, f->tri);
+            if (f->n == spp) { /* the whole pixel (most): its samples in order */
+                n_s = spp;
+                for (int j = 0; j < n_s; j++) {
+                    sample[j] = j;
+                    E_sample[j] = v3_make(0, 0, 0);
+                    p_sample[j] = rsm_corners_point(&corners, rs->vb.b1[e0 + j], rs->vb.b2[e0 + j]);
+                }
+            } else {
+                for (int k = f->first; k < spp; k++)
+                    if (of[k] == i) sample[n_s++] = k;
+                for (int j = 0; j < n_s; j++) {
+                    E_sample[j] = v3_make(0, 0, 0);
+                    p_sample[j] = rsm_corners_point(&corners, rs->vb.b1[e0 + sample[j]],
+                                                    rs->vb.b2[e0 + sample[j]]);
+                }
             }
             /* A lobe other than Lambert's weighs each light by what it reflects of it toward
                the camera (rsm_bsdf.h); a specular lobe adds its own, per sample as shadowed
@@ -843,6 +924,7 @@ static rsm_status further_stage(render_state *rs)
             if (st != RSM_OK) return st;
         }
     }
+    /* Added to the indirect plane as each row is made (the maps' bounce, or zero, is there). */
     const int fine = rs->further_fine.state != NULL;
     return pass_into(rs, use_grid ? &rs->further_grid : NULL, FURTHER_NODES_AGREE,
                      fine ? &rs->further_fine : NULL, PURPOSE_FURTHER_FINE, further_full,
