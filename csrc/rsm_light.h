@@ -104,7 +104,18 @@ int rsm_light_max_faces(const rsm_light *light);
 int rsm_light_reaches(const rsm_light *light, rsm_bounds scene, rsm_bounds visible);
 
 /* The view of `views` that holds world point x (-1 if none): the cube face its direction falls
-   in, or the single view. */
-int rsm_light_view_for(const rsm_light_views *views, const rsm_light *light, v3 x);
+   in, or the single view. Inline: the shadow tests ask it for every camera sample. */
+static inline int rsm_light_view_for(const rsm_light_views *views, const rsm_light *L, v3 x)
+{
+    if (views->n == 0) return -1;
+    if (!views->cube) return 0;
+    v3 d = frame_dir_to_local(&L->frame, v3_sub(x, L->pos));
+    float ax = fabsf(d.x), ay = fabsf(d.y), az = fabsf(d.z);
+    int face;
+    if (ax >= ay && ax >= az) face = d.x >= 0 ? 0 : 1;
+    else if (ay >= az) face = d.y >= 0 ? 2 : 3;
+    else face = d.z >= 0 ? 4 : 5;
+    return views->view_of_face[face];
+}
 
 #endif

@@ -44,6 +44,19 @@ static inline float v3_max3(v3 a) { return fmaxf(a.x, fmaxf(a.y, a.z)); }
 /* min and max of numbers known not to be NaN: inlined, where fminf and fmaxf are libm calls. */
 static inline float minf(float a, float b) { return a < b ? a : b; }
 static inline float maxf(float a, float b) { return a > b ? a : b; }
+/* fminf and fmaxf as glibc's x86-64 code computes them (one NaN argument gives the other, two
+   give their sum, a tie of signed zeros gives the second), inlined: without
+   -ffinite-math-only gcc calls libm's for each. */
+static inline float rsm_fminf(float a, float b)
+{
+    if (b != b) return a != a ? a + b : a;
+    return a != a ? b : (a < b ? a : b);
+}
+static inline float rsm_fmaxf(float a, float b)
+{
+    if (b != b) return a != a ? a + b : a;
+    return a != a ? b : (a > b ? a : b);
+}
 static inline double mind(double a, double b) { return a < b ? a : b; }
 static inline double maxd(double a, double b) { return a > b ? a : b; }
 static inline float clampf(float x, float lo, float hi) { return x < lo ? lo : (x > hi ? hi : x); }

@@ -192,7 +192,7 @@ rsm_segment rsm_rays_toward(const rsm_rays *rays, v3 a, v3 na, v3 dir, float dis
     const float off = rsm_rays_offset(rays, a);
     s.org = v3_madd(a, na, off);
     s.dir = dir;
-    s.tfar = dist == FLT_MAX ? INFINITY : fmaxf(dist - 2.0f * off, 0.0f);
+    s.tfar = dist == FLT_MAX ? INFINITY : rsm_fmaxf(dist - 2.0f * off, 0.0f);
     return s;
 }
 

@@ -33,7 +33,7 @@ void rsm_rays_free(rsm_rays *rays);
    bits of them). */
 static inline float rsm_rays_offset(const rsm_rays *rays, v3 p)
 {
-    const float m = fmaxf(fabsf(p.x), fmaxf(fabsf(p.y), fabsf(p.z)));
+    const float m = rsm_fmaxf(fabsf(p.x), rsm_fmaxf(fabsf(p.y), fabsf(p.z)));
     return rays->offset_abs + 8e-6f * m;
 }
 

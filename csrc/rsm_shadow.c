@@ -170,8 +170,8 @@ static rsm_status build_tiles(rsm_ctx *ctx, rsm_shadow_map *sm, int v)
             for (int y = ty * RSM_SHADOW_TILE; y < y1; y++)
                 for (int x = tx * RSM_SHADOW_TILE; x < x1; x++) {
                     const size_t i = (size_t)y * size + x;
-                    lo = fminf(lo, depth[i]);
-                    hi = fmaxf(hi, depth[i]);
+                    lo = rsm_fminf(lo, depth[i]);
+                    hi = rsm_fmaxf(hi, depth[i]);
                     if (tri[i] >= 0 && one != -2) one = one == -1 || one == tri[i] ? tri[i] : -2;
                 }
             const size_t t = (size_t)ty * nt + tx;
@@ -473,7 +473,7 @@ float rsm_shadow_visibility(const rsm_shadow_map *sm, const rsm_light *L, v3 x, 
         float zb = sum_b / (float)n_b;
         /* Penumbra width at the receiver: light size x (receiver - blocker) / blocker. */
         float w = L->type == RSM_LIGHT_SUN ? 2.0f * tanf(0.5f * L->radius) * (d - zb)
-                                           : 2.0f * L->radius * (d - zb) / fmaxf(zb, 1e-6f);
+                                           : 2.0f * L->radius * (d - zb) / rsm_fmaxf(zb, 1e-6f);
         filter = clampf(0.5f * w / texel, 0.5f, (float)RSM_SHADOW_MARGIN - 2.0f);
     }
     float sum = 0.0f;
@@ -527,7 +527,7 @@ static int drop_coplanar(const rsm_shadow_map *sm, const rsm_light *L, int32_t *
 static float samples_radius(int n, const v3 *x, v3 c)
 {
     float r2 = 0.0f;
-    for (int k = 0; k < n; k++) r2 = fmaxf(r2, v3_len2(v3_sub(x[k], c)));
+    for (int k = 0; k < n; k++) r2 = rsm_fmaxf(r2, v3_len2(v3_sub(x[k], c)));
     return sqrtf(r2);
 }
 
@@ -570,7 +570,7 @@ static void test_samples(const rsm_shadow_map *sm, const rsm_light *L, const int
     for (int k = 0; skip && k < n; k++) skipped |= skip[k];
     if (L->type == RSM_LIGHT_SUN && n > 1 && n_cand > 0 && !skipped) {
         float texel_hi = 0.0f;
-        for (int k = 0; k < n; k++) texel_hi = fmaxf(texel_hi, texel[k]);
+        for (int k = 0; k < n; k++) texel_hi = rsm_fmaxf(texel_hi, texel[k]);
         v3 wi = ng;
         float dist = 0.0f;
         rsm_light_direction(L, c, &wi, &dist);
@@ -710,18 +710,18 @@ static int soft_receivers_make(const rsm_shadow_map *sm, const rsm_light *L, int
         if (!rsm_view_project(v, r->xo[k], &px, &py, &d)) return 0;
         /* Inside the map (and no NaN): outside_map's complement. */
         if (!(px >= 0.0f && py >= 0.0f && px <= (float)r->size && py <= (float)r->size)) return 0;
-        r->px_lo = fminf(r->px_lo, px);
-        r->px_hi = fmaxf(r->px_hi, px);
-        r->py_lo = fminf(r->py_lo, py);
-        r->py_hi = fmaxf(r->py_hi, py);
+        r->px_lo = rsm_fminf(r->px_lo, px);
+        r->px_hi = rsm_fmaxf(r->px_hi, px);
+        r->py_lo = rsm_fminf(r->py_lo, py);
+        r->py_hi = rsm_fmaxf(r->py_hi, py);
         r->depth[k] = d;
         r->texel[k] = texel;
         r->tol[k] = 2.0f * texel;
-        r->d_lo = fminf(r->d_lo, d - 0.5f * texel);
-        r->d_hi = fmaxf(r->d_hi, d - 0.5f * texel);
+        r->d_lo = rsm_fminf(r->d_lo, d - 0.5f * texel);
+        r->d_hi = rsm_fmaxf(r->d_hi, d - 0.5f * texel);
         const float light_texels = L->type == RSM_LIGHT_SUN ? tanf(0.5f * L->radius) * d / texel
                                                             : L->radius / texel;
-        r->reach = fmaxf(r->reach, clampf(light_texels, 1.0f, 16.0f) * POISSON_REACH);
+        r->reach = rsm_fmaxf(r->reach, clampf(light_texels, 1.0f, 16.0f) * POISSON_REACH);
     }
     return 1;
 }
@@ -809,7 +809,7 @@ static float soft_box_least_depth(const rsm_shadow_map *sm, const soft_receivers
     float lo = FLT_MAX;
     for (int ty = b.y0 / T; ty <= b.y1 / T; ty++)
         for (int tx = b.x0 / T; tx <= b.x1 / T; tx++)
-            lo = fminf(lo, sm->tile_depth[r->vi][2 * ((size_t)ty * nt + tx)]);
+            lo = rsm_fminf(lo, sm->tile_depth[r->vi][2 * ((size_t)ty * nt + tx)]);
     return lo;
 }
 
@@ -832,11 +832,11 @@ static int soft_fragment(const rsm_shadow_map *sm, const rsm_light *L, int n, co
         const float zb = soft_box_least_depth(sm, &r, search);
         float filter_reach = 0.0f;
         for (int k = 0; k < n; k++) {
-            const float gap = fmaxf(r.depth[k] - zb, 0.0f);
+            const float gap = rsm_fmaxf(r.depth[k] - zb, 0.0f);
             const float w = L->type == RSM_LIGHT_SUN ? 2.0f * tanf(0.5f * L->radius) * gap
-                                                     : 2.0f * L->radius * gap / fmaxf(zb, 1e-6f);
+                                                     : 2.0f * L->radius * gap / rsm_fmaxf(zb, 1e-6f);
             const float filter = clampf(0.5f * w / r.texel[k], 0.5f, (float)RSM_SHADOW_MARGIN - 2.0f);
-            filter_reach = fmaxf(filter_reach, filter * POISSON_REACH);
+            filter_reach = rsm_fmaxf(filter_reach, filter * POISSON_REACH);
         }
         /* A bilinear tap reads the texel past its point too. */
         const texel_box taps = soft_box(&r, filter_reach + 1.0f);
@@ -885,7 +885,7 @@ void rsm_shadow_visibility_n(const rsm_shadow_map *sm, const rsm_light *L, int n
         if (!ok) break;
         const float plane_texel = (v->r - v->l) / (float)v->width;
         texel[k] = v->ortho ? plane_texel : plane_texel * d;
-        texel_min = fminf(texel_min, texel[k]);
+        texel_min = rsm_fminf(texel_min, texel[k]);
         c = v3_add(c, x[k]);
         outside[k] = (unsigned char)outside_map(px[k], py[k], v->width);
         if (outside[k]) continue; /* lit, as rsm_shadow_visibility says */

@@ -206,8 +206,28 @@ static void test_hard_sun_fragments_are_exact(void)
     free(planes);
 }
 
+/* rsm_fminf and rsm_fmaxf (what the shadow and ray code call) give libm's bits for every pair
+   of special and ordinary values, NaNs and signed zeros included. */
+static void test_inline_min_max_match_libm(void)
+{
+    const float v[] = {0.0f, -0.0f, 1.0f, -1.0f, 1e-38f, -1e-45f, 3.5f, FLT_MAX, -FLT_MAX,
+                       INFINITY, -INFINITY, NAN, -NAN};
+    const int n = (int)(sizeof v / sizeof v[0]);
+    /* Through volatile: libm's functions are called, not folded by the compiler. */
+    float (*volatile lib_min)(float, float) = fminf, (*volatile lib_max)(float, float) = fmaxf;
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            const float a = v[i], b = v[j];
+            const float m0 = lib_min(a, b), m1 = rsm_fminf(a, b);
+            const float x0 = lib_max(a, b), x1 = rsm_fmaxf(a, b);
+            CHECK_MSG(memcmp(&m0, &m1, sizeof m0) == 0, "fminf(%g, %g): %g, %g", a, b, m0, m1);
+            CHECK_MSG(memcmp(&x0, &x1, sizeof x0) == 0, "fmaxf(%g, %g): %g, %g", a, b, x0, x1);
+        }
+}
+
 int main(void)
 {
+    RUN(test_inline_min_max_match_libm);
     RUN(test_fragments_match_their_points);
     RUN(test_hard_sun_fragments_are_exact);
     TEST_FINISH();
