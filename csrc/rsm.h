@@ -381,7 +381,9 @@ typedef struct rsm_stats {
     double interpolated_share;  /* fraction of camera samples whose indirect was interpolated */
     int64_t gather_samples;     /* texel evaluations made by the gather */
     int64_t visibility_rays;    /* segments traced for the bounce's visibility */
-    double time_bounces;        /* the points of the further bounces and their light, s */
+    double time_bounces;        /* the points of the further bounces and their grids, s (their
+                                   light per pixel is in time_interp, made in one sweep with the
+                                   maps' bounce) */
     int bounces;                /* diffuse bounces in the image (0 without any bounce) */
     int bounce_points;          /* point sides that carry the further bounces' light */
     char bounce_reason[160];    /* how many bounces ran, why no more, and whose light bounced */

@@ -286,93 +286,121 @@ static int fine_node(void *user, int x, int y, int thread, v3 *p, v3 *n, v3 *E, 
     return 1;
 }
 
-/* One row of an irradiance pass: per pixel, the mean over its camera samples of rho a E / pi,
-   interpolated from the grid where the surfaces agree, else from the pass's fine grid (the
-   further bounces' have one) where as many of its nodes do, and evaluated in full where none
-   does. The fine grid is for dense geometry (the 250k-triangle hall's fluted columns): there
-   normals turn by more than the test allows from one coarse node to the next, and each pixel
-   would be evaluated in full; nodes FINE_STEP pixels apart, evaluated only where read,
-   continue those surfaces (along a column's facets) and stand for the pixels between them.
-   The maps' bounce has none: fine nodes of its sampled light, unfiltered and untested for
-   contrast, took the test rooms' bounce (the sun room's) farther from Cycles than the pixels'
-   own gathers. Each fragment's irradiance is looked up once; a fragment that continues the
-   surface of an earlier one (normals within ~11 degrees, on its plane within a pixel) shares
-   its irradiance: it varies over far more than a pixel, and the anti-aliasing samples are
-   there for edges, not for this light. */
+/* The passes one sweep over the pixels makes (at most two: the maps' bounce and the further
+   bounces'), in order: a pixel's fragments, their surfaces, albedo and lobe are made once for
+   all of them, and each pass adds its light to its plane after those before it. */
+enum { MAX_SWEEP_PASSES = 2 };
+typedef struct irradiance_sweep {
+    const irradiance_pass *pass[MAX_SWEEP_PASSES];
+    int n;
+} irradiance_sweep;
+
+/* One row of a sweep's irradiance passes: per pixel and pass, the mean over its camera samples
+   of rho a E / pi, interpolated from the pass's grid where the surfaces agree, else from its
+   fine grid (the further bounces' have one) where as many of its nodes do, and evaluated in
+   full where none does. The fine grid is for dense geometry (the 250k-triangle hall's fluted
+   columns): there normals turn by more than the test allows from one coarse node to the next,
+   and each pixel would be evaluated in full; nodes FINE_STEP pixels apart, evaluated only where
+   read, continue those surfaces (along a column's facets) and stand for the pixels between
+   them. The maps' bounce has none: fine nodes of its sampled light, unfiltered and untested
+   for contrast, took the test rooms' bounce (the sun room's) farther from Cycles than the
+   pixels' own gathers. Each fragment's irradiance is looked up once per pass; a fragment that
+   continues the surface of an earlier one (normals within ~11 degrees, on its plane within a
+   pixel) shares its irradiance: it varies over far more than a pixel, and the anti-aliasing
+   samples are there for edges, not for this light. */
 static rsm_status irradiance_row_task(void *user, int64_t y, int thread)
 {
-    const irradiance_pass *pass = (const irradiance_pass *)user;
-    render_state *rs = pass->rs;
+    const irradiance_sweep *sweep = (const irradiance_sweep *)user;
+    render_state *rs = sweep->pass[0]->rs;
     const rsm_scene *sc = rs->scene;
     const rsm_view *cam = &rs->cam;
-    const int W = cam->width, spp = cam->spp;
+    const int W = cam->width, spp = cam->spp, n_pass = sweep->n;
     const float scale = RSM_INV_PI / (float)spp;
-    int64_t evals = 0, interp = 0, surfaces = 0, rays = 0;
+    int64_t evals[MAX_SWEEP_PASSES] = {0}, interp[MAX_SWEEP_PASSES] = {0};
+    int64_t rays[MAX_SWEEP_PASSES] = {0}, surfaces = 0;
     fragment frag[RSM_MAX_AA];
     int16_t of[RSM_MAX_AA];
-    v3 rep_p[RSM_MAX_AA], rep_n[RSM_MAX_AA], rep_E[RSM_MAX_AA];
-    int rep_interp[RSM_MAX_AA];
+    v3 rep_p[MAX_SWEEP_PASSES][RSM_MAX_AA], rep_n[MAX_SWEEP_PASSES][RSM_MAX_AA];
+    v3 rep_E[MAX_SWEEP_PASSES][RSM_MAX_AA];
+    int rep_interp[MAX_SWEEP_PASSES][RSM_MAX_AA];
     for (int x = 0; x < W; x++) {
         if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
         const int64_t e0 = ((int64_t)y * W + x) * spp;
         const int n_frag = rsm_pixel_fragments(rs, e0, frag, of);
-        float sum[3] = {0, 0, 0};
-        int n_rep = 0;
+        float sum[MAX_SWEEP_PASSES][3] = {{0, 0, 0}, {0, 0, 0}};
+        int n_rep[MAX_SWEEP_PASSES] = {0, 0};
         for (int i = 0; i < n_frag; i++) {
             const fragment *f = &frag[i];
             surfaces += f->n;
             const rsm_surface s = rsm_surface_at(sc, cam, f->tri, f->b1, f->b2);
             const float depth = rsm_view_depth(cam, s.p);
             const float tol = rsm_pixel_world(cam, depth);
-            v3 E;
-            int r = 0;
-            while (r < n_rep && !rsm_surfaces_agree(rep_p[r], rep_n[r], s.p, s.n, 0.98f, tol)) r++;
-            if (r < n_rep) {
-                E = rep_E[r];
-                interp += rep_interp[r] * f->n;
-            } else {
-                int interpolated = 0;
-                /* Where the fragment's mean position lies in the image (inside the pixel). */
-                float px, py, d;
-                if (!rsm_view_project(cam, s.p, &px, &py, &d)) {
-                    px = (float)x + 0.5f;
-                    py = (float)y + 0.5f;
-                }
-                if (pass->grid &&
-                    rsm_coarse_lookup(pass->grid, cam, px, py, s.p, s.n, depth, pass->min_agree, &E)) {
-                    interpolated = 1;
-                } else if (pass->fine &&
-                           rsm_lazy_lookup(pass->fine, cam, px, py, s.p, s.n, depth,
-                                           pass->min_agree, fine_node, (void *)pass, thread,
-                                           &evals, &rays, &E)) {
-                    interpolated = 1;
-                } else {
-                    E = pass->full(rs, &s, f->tri,
-                                   rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, f->first,
-                                                  pass->purpose),
-                                   thread, &evals, &rays);
-                }
-                interp += interpolated * f->n;
-                rep_interp[n_rep] = interpolated;
-                rep_p[n_rep] = s.p;
-                rep_n[n_rep] = s.n;
-                rep_E[n_rep] = E;
-                n_rep++;
-            }
-            const v3 rho_E = v3_hadamard(fragment_albedo_sum(rs, frag, i, of, e0), E);
+            const v3 rho = fragment_albedo_sum(rs, frag, i, of, e0);
             const float lobe = camera_lobe_albedo(rs, &s);
-            add3(sum, lobe == 1.0f ? rho_E : v3_mul(rho_E, lobe));
+            /* Where the fragment's mean position lies in the image (inside the pixel), made
+               when a pass first needs it. */
+            int projected = 0;
+            float px = 0.0f, py = 0.0f;
+            for (int q = 0; q < n_pass; q++) {
+                const irradiance_pass *pass = sweep->pass[q];
+                v3 E;
+                int r = 0;
+                while (r < n_rep[q] &&
+                       !rsm_surfaces_agree(rep_p[q][r], rep_n[q][r], s.p, s.n, 0.98f, tol))
+                    r++;
+                if (r < n_rep[q]) {
+                    E = rep_E[q][r];
+                    interp[q] += rep_interp[q][r] * f->n;
+                } else {
+                    int interpolated = 0;
+                    if (!projected) {
+                        float d;
+                        if (!rsm_view_project(cam, s.p, &px, &py, &d)) {
+                            px = (float)x + 0.5f;
+                            py = (float)y + 0.5f;
+                        }
+                        projected = 1;
+                    }
+                    if (pass->grid && rsm_coarse_lookup(pass->grid, cam, px, py, s.p, s.n, depth,
+                                                        pass->min_agree, &E)) {
+                        interpolated = 1;
+                    } else if (pass->fine &&
+                               rsm_lazy_lookup(pass->fine, cam, px, py, s.p, s.n, depth,
+                                               pass->min_agree, fine_node, (void *)pass, thread,
+                                               &evals[q], &rays[q], &E)) {
+                        interpolated = 1;
+                    } else {
+                        E = pass->full(rs, &s, f->tri,
+                                       rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, f->first,
+                                                      pass->purpose),
+                                       thread, &evals[q], &rays[q]);
+                    }
+                    interp[q] += interpolated * f->n;
+                    rep_interp[q][n_rep[q]] = interpolated;
+                    rep_p[q][n_rep[q]] = s.p;
+                    rep_n[q][n_rep[q]] = s.n;
+                    rep_E[q][n_rep[q]] = E;
+                    n_rep[q]++;
+                }
+                const v3 rho_E = v3_hadamard(rho, E);
+                add3(sum[q], lobe == 1.0f ? rho_E : v3_mul(rho_E, lobe));
+            }
         }
-        float *dst = pass->plane + 3 * ((size_t)y * W + x);
-        if (pass->add)
-            for (int c = 0; c < 3; c++) dst[c] += sum[c] * scale;
-        else
-            for (int c = 0; c < 3; c++) dst[c] = sum[c] * scale;
+        for (int q = 0; q < n_pass; q++) {
+            float *dst = sweep->pass[q]->plane + 3 * ((size_t)y * W + x);
+            if (sweep->pass[q]->add)
+                for (int c = 0; c < 3; c++) dst[c] += sum[q][c] * scale;
+            else
+                for (int c = 0; c < 3; c++) dst[c] = sum[q][c] * scale;
+        }
     }
-    pass->row_evals[y] = evals;
-    pass->row_rays[y] = rays;
-    pass->row_interp[y] = interp;
-    pass->row_surface[y] = surfaces;
+    for (int q = 0; q < n_pass; q++) {
+        const irradiance_pass *pass = sweep->pass[q];
+        pass->row_evals[y] = evals[q];
+        pass->row_rays[y] = rays[q];
+        pass->row_interp[y] = interp[q];
+        pass->row_surface[y] = surfaces;
+    }
     return RSM_OK;
 }
 
@@ -853,39 +881,35 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->albedo_sum);
 }
 
-/* rsm_pipeline_pass, with a fine grid (NULL: none) for where `grid` is not read, into a plane
-   of 3 floats per pixel that the caller gives (add 1: the pass's light is added to what it
-   holds). */
-static rsm_status pass_into(render_state *rs, const rsm_coarse *grid, int min_agree,
-                            rsm_lazy_grid *fine, uint32_t fine_purpose, rsm_pass_fn full,
-                            uint32_t purpose, float *plane, int add, int64_t **rows,
-                            int64_t *rays_stat)
+rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, int min_agree,
+                             rsm_pass_fn full, uint32_t purpose, float **plane, int64_t **rows,
+                             int64_t *rays_stat)
 {
-    const int H = rs->set->height;
+    const int W = rs->set->width, H = rs->set->height;
+    *plane = rsm_alloc(rs->ctx, (size_t)W * H, 3 * sizeof(float));
     if (!*rows) *rows = rsm_alloc(rs->ctx, (size_t)H * 4, sizeof(int64_t));
-    if (!*rows) return RSM_ERR_NOMEM;
+    if (!*plane || !*rows) return RSM_ERR_NOMEM;
     int64_t *r = *rows;
     memset(r, 0, (size_t)H * 4 * sizeof(int64_t));
-    irradiance_pass pass = {rs, grid, min_agree, fine, fine_purpose, full, purpose, plane, add,
+    irradiance_pass pass = {rs, grid, min_agree, NULL, 0, full, purpose, *plane, 0,
                             r, r + H, r + 2 * H, r + 3 * H};
-    rsm_status st = rsm_parallel_for(rs->ctx, H, irradiance_row_task, &pass);
+    irradiance_sweep sweep = {{&pass, NULL}, 1};
+    rsm_status st = rsm_parallel_for(rs->ctx, H, irradiance_row_task, &sweep);
     if (st != RSM_OK) return st;
     if (rays_stat)
         for (int y = 0; y < H; y++) *rays_stat += pass.row_rays[y];
     return RSM_OK;
 }
 
-rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, int min_agree,
-                             rsm_pass_fn full, uint32_t purpose, float **plane, int64_t **rows,
-                             int64_t *rays_stat)
+/* Whether the further bounces' light is read from a grid (interpolation on). */
+static int further_uses_grid(const rsm_settings *set)
 {
-    *plane = rsm_alloc(rs->ctx, (size_t)rs->set->width * rs->set->height, 3 * sizeof(float));
-    if (!*plane) return RSM_ERR_NOMEM;
-    return pass_into(rs, grid, min_agree, NULL, 0, full, purpose, *plane, 0, rows, rays_stat);
+    return set->interpolation && set->interp_step > 1;
 }
 
-/* The further bounces' stage (rsm_bounces.h): the points' light, added to the indirect plane.
-   It is a pass of its own, apart from the maps' bounce, because it is smoother: a thousand
+/* The further bounces' grids (rsm_bounces.h); their pass (the points' light, added to the
+   indirect plane) is made in indirect_stage's sweep, after the maps' bounce. It is a pass of
+   its own, apart from the maps' bounce, because it is smoother: a thousand
    points over the whole scene, each a surface's worth of light, where a map's texels carry the
    sharp edges of a light's pool. So its grid is coarser, and a pixel reads it where one of its
    nodes continues its surface (the maps' bounce needs three): every pixel then costs a lookup
@@ -900,8 +924,7 @@ static rsm_status further_stage(render_state *rs)
     const rsm_settings *set = rs->set;
     rs->further = rs->gather;
     rs->further.points = &rs->bounces.points;
-    const int use_grid = set->interpolation && set->interp_step > 1;
-    if (use_grid) {
+    if (further_uses_grid(set)) {
         /* The points' light changes over their spacing, sqrt(area each), at the fastest (their
            squares' exact near field): nodes at most half that apart, as the camera sees the
            middle of what it sees, and never closer than the maps' grid's. */
@@ -924,11 +947,7 @@ static rsm_status further_stage(render_state *rs)
             if (st != RSM_OK) return st;
         }
     }
-    /* Added to the indirect plane as each row is made (the maps' bounce, or zero, is there). */
-    const int fine = rs->further_fine.state != NULL;
-    return pass_into(rs, use_grid ? &rs->further_grid : NULL, FURTHER_NODES_AGREE,
-                     fine ? &rs->further_fine : NULL, PURPOSE_FURTHER_FINE, further_full,
-                     PURPOSE_FURTHER_PIXEL, rs->indirect, 1, &rs->further_rows, NULL);
+    return RSM_OK;
 }
 
 /* Checks the scene and the settings, and that the render fits in memory: every light's faces
@@ -1242,7 +1261,16 @@ static rsm_status coarse_stage(render_state *rs)
                             (uint32_t)set->seed, rs->scratch, &rs->coarse);
 }
 
-/* 10. The maps' bounce per pixel: interpolated from the grid, or gathered where it cannot be. */
+/* 9b. The further bounces' grids (their light: the points', the lamps' bounces after the
+   first, every bounce of the world's and the emitters' light). */
+static rsm_status further_grid_stage(render_state *rs)
+{
+    return rs->bounces.n > 0 ? further_stage(rs) : RSM_OK;
+}
+
+/* 10. The indirect light per pixel, in one sweep over the pixels: the maps' bounce,
+   interpolated from the grid or gathered where it cannot be, then the further bounces' added
+   from theirs. */
 static rsm_status indirect_stage(render_state *rs)
 {
     const rsm_settings *set = rs->set;
@@ -1258,19 +1286,26 @@ static rsm_status indirect_stage(render_state *rs)
         if (rs->n_rsm == 0) /* the points' light alone (the world's, the emitters'): from zero */
             memset(rs->indirect, 0, px * 3 * sizeof(float));
     }
-    if (rs->n_rsm == 0) return RSM_OK;
-    irradiance_pass bounce = {rs, rs->use_coarse ? &rs->coarse : NULL, NODES_AGREE, NULL, 0,
-                              bounce_full, PURPOSE_SHADE_GATHER, rs->indirect, 0, rs->row_evals, rs->row_interp,
-                              rs->row_surface, rs->row_rays};
-    return rsm_parallel_for(rs->ctx, set->height, irradiance_row_task, &bounce);
-}
-
-/* 10b. The further bounces' light (the points: the lamps' bounces after the first, every
-   bounce of the world's and the emitters' light): at the coarser grid's nodes, then per pixel
-   from them, added to the indirect plane. */
-static rsm_status further_bounces_stage(render_state *rs)
-{
-    return rs->bounces.n > 0 ? further_stage(rs) : RSM_OK;
+    irradiance_sweep sweep = {{NULL, NULL}, 0};
+    const irradiance_pass bounce = {rs, rs->use_coarse ? &rs->coarse : NULL, NODES_AGREE, NULL, 0,
+                                    bounce_full, PURPOSE_SHADE_GATHER, rs->indirect, 0, rs->row_evals,
+                                    rs->row_interp, rs->row_surface, rs->row_rays};
+    if (rs->n_rsm > 0) sweep.pass[sweep.n++] = &bounce;
+    irradiance_pass further;
+    if (rs->bounces.n > 0) { /* added to the maps' bounce, or to zero */
+        const int H = set->height;
+        rs->further_rows = rsm_calloc(rs->ctx, (size_t)H * 4, sizeof(int64_t));
+        if (!rs->further_rows) return RSM_ERR_NOMEM;
+        int64_t *r = rs->further_rows;
+        const int fine = rs->further_fine.state != NULL;
+        further = (irradiance_pass){rs, further_uses_grid(set) ? &rs->further_grid : NULL,
+                                    FURTHER_NODES_AGREE, fine ? &rs->further_fine : NULL,
+                                    PURPOSE_FURTHER_FINE, further_full, PURPOSE_FURTHER_PIXEL,
+                                    rs->indirect, 1, r, r + H, r + 2 * H, r + 3 * H};
+        sweep.pass[sweep.n++] = &further;
+    }
+    if (sweep.n == 0) return RSM_OK;
+    return rsm_parallel_for(rs->ctx, set->height, irradiance_row_task, &sweep);
 }
 
 /* 11. Direct light, emission and the pixels of every plane (at an emitter's edge in view, each
@@ -1341,8 +1376,8 @@ static const pipeline_stage PIPELINE[] = {
     {gather_setup_stage, -1.0f, 0.0f, NO_TIME},
     {bounces_stage, 0.4f, 0.1f, offsetof(rsm_stats, time_bounces)},
     {coarse_stage, 0.5f, 0.15f, offsetof(rsm_stats, time_gather)},
+    {further_grid_stage, -1.0f, 0.0f, offsetof(rsm_stats, time_bounces)},
     {indirect_stage, 0.65f, 0.2f, offsetof(rsm_stats, time_interp)},
-    {further_bounces_stage, -1.0f, 0.0f, offsetof(rsm_stats, time_bounces)},
     {shade_stage, 0.85f, 0.15f, offsetof(rsm_stats, time_shade)},
 };
 
