@@ -18,6 +18,29 @@
 #include "rsm_texture.h"
 #include "rsm_validate.h"
 
+/* rsm_bounds_add of the n points (xs, ys, zs), in order. */
+static inline void bounds_add_points(rsm_bounds *b, int n, const float *xs, const float *ys,
+                                     const float *zs)
+{
+    int k = 0;
+    if (b->empty && n > 0) {
+        b->lo = b->hi = v3_make(xs[0], ys[0], zs[0]);
+        b->empty = 0;
+        k = 1;
+    }
+    v3 lo = b->lo, hi = b->hi;
+    for (; k < n; k++) {
+        lo = v3_make(minf(lo.x, xs[k]), minf(lo.y, ys[k]), minf(lo.z, zs[k]));
+        hi = v3_make(maxf(hi.x, xs[k]), maxf(hi.y, ys[k]), maxf(hi.z, zs[k]));
+    }
+    b->lo = lo;
+    b->hi = hi;
+}
+
+/* The bounds of row y's camera samples' positions. A pixel inside one triangle (most) has its
+   positions made in one loop over its samples, with that triangle's corners loaded once:
+   rsm_corners_point's arithmetic per coordinate, vectorized across the samples. */
+RSM_AVX2_CLONES
 static rsm_status visible_row_task(void *user, int64_t y, int thread)
 {
     (void)thread;
@@ -25,10 +48,35 @@ static rsm_status visible_row_task(void *user, int64_t y, int thread)
     rsm_bounds b;
     memset(&b, 0, sizeof b);
     b.empty = 1;
-    const int64_t e0 = y * rs->cam.width * rs->cam.spp, e1 = e0 + (int64_t)rs->cam.width * rs->cam.spp;
-    for (int64_t e = e0; e < e1; e++) {
-        if (rs->vb.tri[e] < 0) continue;
-        rsm_bounds_add(&b, rsm_surface_position(rs->scene, rs->vb.tri[e], rs->vb.b1[e], rs->vb.b2[e]));
+    const int W = rs->cam.width, spp = rs->cam.spp;
+    float xs[RSM_MAX_AA], ys[RSM_MAX_AA], zs[RSM_MAX_AA];
+    for (int x = 0; x < W; x++) {
+        const int64_t e0 = ((int64_t)y * W + x) * spp;
+        const int32_t *tri = rs->vb.tri + e0;
+        const float *b1 = rs->vb.b1 + e0, *b2 = rs->vb.b2 + e0;
+        int same = 1;
+        for (int k = 1; k < spp; k++) same &= tri[k] == tri[0];
+        if (same && tri[0] >= 0 && spp == 16) { /* the default anti-aliasing: 16, unrolled */
+            const rsm_corners c = rsm_triangle_corners(rs->scene, tri[0]);
+            for (int k = 0; k < 16; k++) {
+                const float w0 = 1.0f - b1[k] - b2[k];
+                xs[k] = c.p0.x * w0 + (c.p1.x * b1[k] + c.p2.x * b2[k]);
+                ys[k] = c.p0.y * w0 + (c.p1.y * b1[k] + c.p2.y * b2[k]);
+                zs[k] = c.p0.z * w0 + (c.p1.z * b1[k] + c.p2.z * b2[k]);
+            }
+            bounds_add_points(&b, 16, xs, ys, zs);
+            continue;
+        }
+        int32_t last = -1;
+        rsm_corners c = {{0, 0, 0}, {0, 0, 0}, {0, 0, 0}};
+        for (int k = 0; k < spp; k++) {
+            if (tri[k] < 0) continue;
+            if (tri[k] != last) {
+                c = rsm_triangle_corners(rs->scene, tri[k]);
+                last = tri[k];
+            }
+            rsm_bounds_add(&b, rsm_corners_point(&c, b1[k], b2[k]));
+        }
     }
     rs->row_bounds[y] = b;
     return RSM_OK;
@@ -82,20 +130,24 @@ static float camera_lobe_albedo(const render_state *rs, const rsm_surface *s)
     return rsm_lobe_diffuse_view(&rs->lobes[s->material], v3_dot(s->n, toward_camera(&rs->cam, s->p)));
 }
 
-int rsm_pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int16_t *of)
+/* rsm_pixel_fragments for spp samples a pixel (the camera's; a constant where the caller can,
+   so that the loops over a pixel's samples have a known length). */
+static inline __attribute__((always_inline)) int pixel_fragments_of(const render_state *rs,
+                                                                    int64_t e0, fragment *f,
+                                                                    int16_t *of, const int spp)
 {
-    const int spp = rs->cam.spp;
     const int32_t *tri = rs->vb.tri + e0;
+    const float *b1s = rs->vb.b1 + e0, *b2s = rs->vb.b2 + e0;
     /* Most pixels lie inside one triangle: their sums are plain loops (vectorized). */
     int same = 1;
     for (int k = 1; k < spp; k++) same &= tri[k] == tri[0];
     if (same && tri[0] >= 0 && !is_holdout(rs->scene, tri[0])) {
         float b1 = 0.0f, b2 = 0.0f;
         for (int k = 0; k < spp; k++) {
-            b1 += rs->vb.b1[e0 + k];
-            b2 += rs->vb.b2[e0 + k];
-            of[k] = 0;
+            b1 += b1s[k];
+            b2 += b2s[k];
         }
+        for (int k = 0; k < spp; k++) of[k] = 0;
         const float inv = 1.0f / (float)spp;
         f[0].tri = tri[0];
         f[0].n = spp;
@@ -105,23 +157,35 @@ int rsm_pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int16_t
         return 1;
     }
     int n = 0;
+    /* A sample on the triangle of the one before it joins what that one joined (a fragment,
+       or the holdout): the test and the search are made once per run of samples. */
+    int32_t last_tri = -1;
+    int last_of = SAMPLE_BACKGROUND;
     for (int k = 0; k < spp; k++) {
-        const int32_t tri = rs->vb.tri[e0 + k];
-        if (tri < 0) { of[k] = SAMPLE_BACKGROUND; continue; }
-        if (is_holdout(rs->scene, tri)) { of[k] = SAMPLE_HOLDOUT; continue; }
-        int i = 0;
-        while (i < n && f[i].tri != tri) i++;
-        if (i == n) {
-            f[n].tri = tri;
-            f[n].n = 0;
-            f[n].first = k;
-            f[n].b1 = f[n].b2 = 0.0f;
-            n++;
+        const int32_t t = tri[k];
+        if (t < 0) { of[k] = SAMPLE_BACKGROUND; continue; }
+        if (t != last_tri) {
+            last_tri = t;
+            if (is_holdout(rs->scene, t)) {
+                last_of = SAMPLE_HOLDOUT;
+            } else {
+                int i = 0;
+                while (i < n && f[i].tri != t) i++;
+                if (i == n) {
+                    f[n].tri = t;
+                    f[n].n = 0;
+                    f[n].first = k;
+                    f[n].b1 = f[n].b2 = 0.0f;
+                    n++;
+                }
+                last_of = i;
+            }
         }
-        f[i].n++;
-        f[i].b1 += rs->vb.b1[e0 + k];
-        f[i].b2 += rs->vb.b2[e0 + k];
-        of[k] = (int16_t)i;
+        of[k] = (int16_t)last_of;
+        if (last_of < 0) continue; /* the holdout */
+        f[last_of].n++;
+        f[last_of].b1 += b1s[k];
+        f[last_of].b2 += b2s[k];
     }
     for (int i = 0; i < n; i++) {
         const float inv = 1.0f / (float)f[i].n;
@@ -129,6 +193,13 @@ int rsm_pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int16_t
         f[i].b2 *= inv;
     }
     return n;
+}
+
+int rsm_pixel_fragments(const render_state *rs, int64_t e0, fragment *f, int16_t *of)
+{
+    /* The default anti-aliasing's count as a constant: its loops unrolled. */
+    if (rs->cam.spp == 16) return pixel_fragments_of(rs, e0, f, of, 16);
+    return pixel_fragments_of(rs, e0, f, of, rs->cam.spp);
 }
 
 /* Sum over the samples of fragment i of their albedo: per sample where the material has a
@@ -159,6 +230,7 @@ typedef struct irradiance_pass {
     rsm_pass_fn full;
     uint32_t purpose;           /* of the pixel hash for `full` */
     float *plane;               /* 3 per pixel: the mean of rho E / pi over its samples */
+    int add;                    /* 1: the mean is added to what plane holds */
     int64_t *row_evals, *row_interp, *row_surface, *row_rays; /* per camera row */
 } irradiance_pass;
 
@@ -214,90 +286,121 @@ static int fine_node(void *user, int x, int y, int thread, v3 *p, v3 *n, v3 *E, 
     return 1;
 }
 
-/* One row of an irradiance pass: per pixel, the mean over its camera samples of rho a E / pi,
-   interpolated from the grid where the surfaces agree, else from the pass's fine grid (the
-   further bounces' have one) where as many of its nodes do, and evaluated in full where none
-   does. The fine grid is for dense geometry (the 250k-triangle hall's fluted columns): there
-   normals turn by more than the test allows from one coarse node to the next, and each pixel
-   would be evaluated in full; nodes FINE_STEP pixels apart, evaluated only where read,
-   continue those surfaces (along a column's facets) and stand for the pixels between them.
-   The maps' bounce has none: fine nodes of its sampled light, unfiltered and untested for
-   contrast, took the test rooms' bounce (the sun room's) farther from Cycles than the pixels'
-   own gathers. Each fragment's irradiance is looked up once; a fragment that continues the
-   surface of an earlier one (normals within ~11 degrees, on its plane within a pixel) shares
-   its irradiance: it varies over far more than a pixel, and the anti-aliasing samples are
-   there for edges, not for this light. */
+/* The passes one sweep over the pixels makes (at most two: the maps' bounce and the further
+   bounces'), in order: a pixel's fragments, their surfaces, albedo and lobe are made once for
+   all of them, and each pass adds its light to its plane after those before it. */
+enum { MAX_SWEEP_PASSES = 2 };
+typedef struct irradiance_sweep {
+    const irradiance_pass *pass[MAX_SWEEP_PASSES];
+    int n;
+} irradiance_sweep;
+
+/* One row of a sweep's irradiance passes: per pixel and pass, the mean over its camera samples
+   of rho a E / pi, interpolated from the pass's grid where the surfaces agree, else from its
+   fine grid (the further bounces' have one) where as many of its nodes do, and evaluated in
+   full where none does. The fine grid is for dense geometry (the 250k-triangle hall's fluted
+   columns): there normals turn by more than the test allows from one coarse node to the next,
+   and each pixel would be evaluated in full; nodes FINE_STEP pixels apart, evaluated only where
+   read, continue those surfaces (along a column's facets) and stand for the pixels between
+   them. The maps' bounce has none: fine nodes of its sampled light, unfiltered and untested
+   for contrast, took the test rooms' bounce (the sun room's) farther from Cycles than the
+   pixels' own gathers. Each fragment's irradiance is looked up once per pass; a fragment that
+   continues the surface of an earlier one (normals within ~11 degrees, on its plane within a
+   pixel) shares its irradiance: it varies over far more than a pixel, and the anti-aliasing
+   samples are there for edges, not for this light. */
 static rsm_status irradiance_row_task(void *user, int64_t y, int thread)
 {
-    const irradiance_pass *pass = (const irradiance_pass *)user;
-    render_state *rs = pass->rs;
+    const irradiance_sweep *sweep = (const irradiance_sweep *)user;
+    render_state *rs = sweep->pass[0]->rs;
     const rsm_scene *sc = rs->scene;
     const rsm_view *cam = &rs->cam;
-    const int W = cam->width, spp = cam->spp;
+    const int W = cam->width, spp = cam->spp, n_pass = sweep->n;
     const float scale = RSM_INV_PI / (float)spp;
-    int64_t evals = 0, interp = 0, surfaces = 0, rays = 0;
+    int64_t evals[MAX_SWEEP_PASSES] = {0}, interp[MAX_SWEEP_PASSES] = {0};
+    int64_t rays[MAX_SWEEP_PASSES] = {0}, surfaces = 0;
     fragment frag[RSM_MAX_AA];
     int16_t of[RSM_MAX_AA];
-    v3 rep_p[RSM_MAX_AA], rep_n[RSM_MAX_AA], rep_E[RSM_MAX_AA];
-    int rep_interp[RSM_MAX_AA];
+    v3 rep_p[MAX_SWEEP_PASSES][RSM_MAX_AA], rep_n[MAX_SWEEP_PASSES][RSM_MAX_AA];
+    v3 rep_E[MAX_SWEEP_PASSES][RSM_MAX_AA];
+    int rep_interp[MAX_SWEEP_PASSES][RSM_MAX_AA];
     for (int x = 0; x < W; x++) {
         if (rsm_poll(rs->ctx, thread)) return RSM_ERR_CANCELLED;
         const int64_t e0 = ((int64_t)y * W + x) * spp;
         const int n_frag = rsm_pixel_fragments(rs, e0, frag, of);
-        float sum[3] = {0, 0, 0};
-        int n_rep = 0;
+        float sum[MAX_SWEEP_PASSES][3] = {{0, 0, 0}, {0, 0, 0}};
+        int n_rep[MAX_SWEEP_PASSES] = {0, 0};
         for (int i = 0; i < n_frag; i++) {
             const fragment *f = &frag[i];
             surfaces += f->n;
             const rsm_surface s = rsm_surface_at(sc, cam, f->tri, f->b1, f->b2);
             const float depth = rsm_view_depth(cam, s.p);
             const float tol = rsm_pixel_world(cam, depth);
-            v3 E;
-            int r = 0;
-            while (r < n_rep && !rsm_surfaces_agree(rep_p[r], rep_n[r], s.p, s.n, 0.98f, tol)) r++;
-            if (r < n_rep) {
-                E = rep_E[r];
-                interp += rep_interp[r] * f->n;
-            } else {
-                int interpolated = 0;
-                /* Where the fragment's mean position lies in the image (inside the pixel). */
-                float px, py, d;
-                if (!rsm_view_project(cam, s.p, &px, &py, &d)) {
-                    px = (float)x + 0.5f;
-                    py = (float)y + 0.5f;
-                }
-                if (pass->grid &&
-                    rsm_coarse_lookup(pass->grid, cam, px, py, s.p, s.n, depth, pass->min_agree, &E)) {
-                    interpolated = 1;
-                } else if (pass->fine &&
-                           rsm_lazy_lookup(pass->fine, cam, px, py, s.p, s.n, depth,
-                                           pass->min_agree, fine_node, (void *)pass, thread,
-                                           &evals, &rays, &E)) {
-                    interpolated = 1;
-                } else {
-                    E = pass->full(rs, &s, f->tri,
-                                   rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, f->first,
-                                                  pass->purpose),
-                                   thread, &evals, &rays);
-                }
-                interp += interpolated * f->n;
-                rep_interp[n_rep] = interpolated;
-                rep_p[n_rep] = s.p;
-                rep_n[n_rep] = s.n;
-                rep_E[n_rep] = E;
-                n_rep++;
-            }
-            const v3 rho_E = v3_hadamard(fragment_albedo_sum(rs, frag, i, of, e0), E);
+            const v3 rho = fragment_albedo_sum(rs, frag, i, of, e0);
             const float lobe = camera_lobe_albedo(rs, &s);
-            add3(sum, lobe == 1.0f ? rho_E : v3_mul(rho_E, lobe));
+            /* Where the fragment's mean position lies in the image (inside the pixel), made
+               when a pass first needs it. */
+            int projected = 0;
+            float px = 0.0f, py = 0.0f;
+            for (int q = 0; q < n_pass; q++) {
+                const irradiance_pass *pass = sweep->pass[q];
+                v3 E;
+                int r = 0;
+                while (r < n_rep[q] &&
+                       !rsm_surfaces_agree(rep_p[q][r], rep_n[q][r], s.p, s.n, 0.98f, tol))
+                    r++;
+                if (r < n_rep[q]) {
+                    E = rep_E[q][r];
+                    interp[q] += rep_interp[q][r] * f->n;
+                } else {
+                    int interpolated = 0;
+                    if (!projected) {
+                        float d;
+                        if (!rsm_view_project(cam, s.p, &px, &py, &d)) {
+                            px = (float)x + 0.5f;
+                            py = (float)y + 0.5f;
+                        }
+                        projected = 1;
+                    }
+                    if (pass->grid && rsm_coarse_lookup(pass->grid, cam, px, py, s.p, s.n, depth,
+                                                        pass->min_agree, &E)) {
+                        interpolated = 1;
+                    } else if (pass->fine &&
+                               rsm_lazy_lookup(pass->fine, cam, px, py, s.p, s.n, depth,
+                                               pass->min_agree, fine_node, (void *)pass, thread,
+                                               &evals[q], &rays[q], &E)) {
+                        interpolated = 1;
+                    } else {
+                        E = pass->full(rs, &s, f->tri,
+                                       rsm_pixel_hash((uint32_t)rs->set->seed, x, (int)y, f->first,
+                                                      pass->purpose),
+                                       thread, &evals[q], &rays[q]);
+                    }
+                    interp[q] += interpolated * f->n;
+                    rep_interp[q][n_rep[q]] = interpolated;
+                    rep_p[q][n_rep[q]] = s.p;
+                    rep_n[q][n_rep[q]] = s.n;
+                    rep_E[q][n_rep[q]] = E;
+                    n_rep[q]++;
+                }
+                const v3 rho_E = v3_hadamard(rho, E);
+                add3(sum[q], lobe == 1.0f ? rho_E : v3_mul(rho_E, lobe));
+            }
         }
-        float *dst = pass->plane + 3 * ((size_t)y * W + x);
-        for (int c = 0; c < 3; c++) dst[c] = sum[c] * scale;
+        for (int q = 0; q < n_pass; q++) {
+            float *dst = sweep->pass[q]->plane + 3 * ((size_t)y * W + x);
+            if (sweep->pass[q]->add)
+                for (int c = 0; c < 3; c++) dst[c] += sum[q][c] * scale;
+            else
+                for (int c = 0; c < 3; c++) dst[c] = sum[q][c] * scale;
+        }
     }
-    pass->row_evals[y] = evals;
-    pass->row_rays[y] = rays;
-    pass->row_interp[y] = interp;
-    pass->row_surface[y] = surfaces;
+    for (int q = 0; q < n_pass; q++) {
+        const irradiance_pass *pass = sweep->pass[q];
+        pass->row_evals[y] = evals[q];
+        pass->row_rays[y] = rays[q];
+        pass->row_interp[y] = interp[q];
+        pass->row_surface[y] = surfaces;
+    }
     return RSM_OK;
 }
 
@@ -519,12 +622,22 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
             const rsm_surface s = rsm_surface_at(sc, cam, f->tri, f->b1, f->b2);
             /* The fragment's samples, in order: sample[j] is the pixel's sample index. */
             int sample[RSM_MAX_AA], n_s = 0;
-            for (int k = f->first; k < spp; k++)
-                if (of[k] == i) sample[n_s++] = k;
-            for (int j = 0; j < n_s; j++) {
-                E_sample[j] = v3_make(0, 0, 0);
-                p_sample[j] = rsm_surface_position(sc, f->tri, rs->vb.b1[e0 + sample[j]],
-                                                   rs->vb.b2[e0 + sample[j]]);
+            const rsm_corners corners = rsm_triangle_corners(sc, f->tri);
+            if (f->n == spp) { /* the whole pixel (most): its samples in order */
+                n_s = spp;
+                for (int j = 0; j < n_s; j++) {
+                    sample[j] = j;
+                    E_sample[j] = v3_make(0, 0, 0);
+                    p_sample[j] = rsm_corners_point(&corners, rs->vb.b1[e0 + j], rs->vb.b2[e0 + j]);
+                }
+            } else {
+                for (int k = f->first; k < spp; k++)
+                    if (of[k] == i) sample[n_s++] = k;
+                for (int j = 0; j < n_s; j++) {
+                    E_sample[j] = v3_make(0, 0, 0);
+                    p_sample[j] = rsm_corners_point(&corners, rs->vb.b1[e0 + sample[j]],
+                                                    rs->vb.b2[e0 + sample[j]]);
+                }
             }
             /* A lobe other than Lambert's weighs each light by what it reflects of it toward
                the camera (rsm_bsdf.h); a specular lobe adds its own, per sample as shadowed
@@ -734,7 +847,6 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_coarse_free(ctx, &rs->coarse);
     rsm_coarse_free(ctx, &rs->further_grid);
     rsm_lazy_grid_free(ctx, &rs->further_fine);
-    rsm_free(ctx, rs->further_plane);
     rsm_free(ctx, rs->further_rows);
     rsm_gather_scratch_free(ctx, rs->scratch);
     rsm_free(ctx, rs->scratch);
@@ -769,10 +881,9 @@ static void free_state(rsm_ctx *ctx, render_state *rs)
     rsm_free(ctx, rs->albedo_sum);
 }
 
-/* rsm_pipeline_pass, with a fine grid (NULL: none) for where `grid` is not read. */
-static rsm_status pass_with_fine(render_state *rs, const rsm_coarse *grid, int min_agree,
-                                 rsm_lazy_grid *fine, uint32_t fine_purpose, rsm_pass_fn full,
-                                 uint32_t purpose, float **plane, int64_t **rows, int64_t *rays_stat)
+rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, int min_agree,
+                             rsm_pass_fn full, uint32_t purpose, float **plane, int64_t **rows,
+                             int64_t *rays_stat)
 {
     const int W = rs->set->width, H = rs->set->height;
     *plane = rsm_alloc(rs->ctx, (size_t)W * H, 3 * sizeof(float));
@@ -780,24 +891,25 @@ static rsm_status pass_with_fine(render_state *rs, const rsm_coarse *grid, int m
     if (!*plane || !*rows) return RSM_ERR_NOMEM;
     int64_t *r = *rows;
     memset(r, 0, (size_t)H * 4 * sizeof(int64_t));
-    irradiance_pass pass = {rs, grid, min_agree, fine, fine_purpose, full, purpose, *plane,
+    irradiance_pass pass = {rs, grid, min_agree, NULL, 0, full, purpose, *plane, 0,
                             r, r + H, r + 2 * H, r + 3 * H};
-    rsm_status st = rsm_parallel_for(rs->ctx, H, irradiance_row_task, &pass);
+    irradiance_sweep sweep = {{&pass, NULL}, 1};
+    rsm_status st = rsm_parallel_for(rs->ctx, H, irradiance_row_task, &sweep);
     if (st != RSM_OK) return st;
     if (rays_stat)
         for (int y = 0; y < H; y++) *rays_stat += pass.row_rays[y];
     return RSM_OK;
 }
 
-rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, int min_agree,
-                             rsm_pass_fn full, uint32_t purpose, float **plane, int64_t **rows,
-                             int64_t *rays_stat)
+/* Whether the further bounces' light is read from a grid (interpolation on). */
+static int further_uses_grid(const render_state *rs)
 {
-    return pass_with_fine(rs, grid, min_agree, NULL, 0, full, purpose, plane, rows, rays_stat);
+    return rs->set->interpolation && rs->grid_step > 1;
 }
 
-/* The further bounces' stage (rsm_bounces.h): the points' light, added to the indirect plane.
-   It is a pass of its own, apart from the maps' bounce, because it is smoother: a thousand
+/* The further bounces' grids (rsm_bounces.h); their pass (the points' light, added to the
+   indirect plane) is made in indirect_stage's sweep, after the maps' bounce. It is a pass of
+   its own, apart from the maps' bounce, because it is smoother: a thousand
    points over the whole scene, each a surface's worth of light, where a map's texels carry the
    sharp edges of a light's pool. So its grid is coarser, and a pixel reads it where one of its
    nodes continues its surface (the maps' bounce needs three): every pixel then costs a lookup
@@ -812,8 +924,7 @@ static rsm_status further_stage(render_state *rs)
     const rsm_settings *set = rs->set;
     rs->further = rs->gather;
     rs->further.points = &rs->bounces.points;
-    const int use_grid = set->interpolation && rs->grid_step > 1;
-    if (use_grid) {
+    if (further_uses_grid(rs)) {
         /* The points' light changes over their spacing, sqrt(area each), at the fastest (their
            squares' exact near field): nodes at most half that apart, as the camera sees the
            middle of what it sees, and never closer than the maps' grid's. */
@@ -836,14 +947,6 @@ static rsm_status further_stage(render_state *rs)
             if (st != RSM_OK) return st;
         }
     }
-    const int fine = rs->further_fine.state != NULL;
-    rsm_status st = pass_with_fine(rs, use_grid ? &rs->further_grid : NULL, FURTHER_NODES_AGREE,
-                                   fine ? &rs->further_fine : NULL, PURPOSE_FURTHER_FINE,
-                                   further_full, PURPOSE_FURTHER_PIXEL, &rs->further_plane,
-                                   &rs->further_rows, NULL);
-    if (st != RSM_OK) return st;
-    const size_t n = 3 * (size_t)set->width * (size_t)set->height;
-    for (size_t i = 0; i < n; i++) rs->indirect[i] += rs->further_plane[i];
     return RSM_OK;
 }
 
@@ -1158,7 +1261,16 @@ static rsm_status coarse_stage(render_state *rs)
                             (uint32_t)set->seed, rs->scratch, &rs->coarse);
 }
 
-/* 10. The maps' bounce per pixel: interpolated from the grid, or gathered where it cannot be. */
+/* 9b. The further bounces' grids (their light: the points', the lamps' bounces after the
+   first, every bounce of the world's and the emitters' light). */
+static rsm_status further_grid_stage(render_state *rs)
+{
+    return rs->bounces.n > 0 ? further_stage(rs) : RSM_OK;
+}
+
+/* 10. The indirect light per pixel, in one sweep over the pixels: the maps' bounce,
+   interpolated from the grid or gathered where it cannot be, then the further bounces' added
+   from theirs. */
 static rsm_status indirect_stage(render_state *rs)
 {
     const rsm_settings *set = rs->set;
@@ -1174,19 +1286,26 @@ static rsm_status indirect_stage(render_state *rs)
         if (rs->n_rsm == 0) /* the points' light alone (the world's, the emitters'): from zero */
             memset(rs->indirect, 0, px * 3 * sizeof(float));
     }
-    if (rs->n_rsm == 0) return RSM_OK;
-    irradiance_pass bounce = {rs, rs->use_coarse ? &rs->coarse : NULL, NODES_AGREE, NULL, 0,
-                              bounce_full, PURPOSE_SHADE_GATHER, rs->indirect, rs->row_evals, rs->row_interp,
-                              rs->row_surface, rs->row_rays};
-    return rsm_parallel_for(rs->ctx, set->height, irradiance_row_task, &bounce);
-}
-
-/* 10b. The further bounces' light (the points: the lamps' bounces after the first, every
-   bounce of the world's and the emitters' light): at the coarser grid's nodes, then per pixel
-   from them, added to the indirect plane. */
-static rsm_status further_bounces_stage(render_state *rs)
-{
-    return rs->bounces.n > 0 ? further_stage(rs) : RSM_OK;
+    irradiance_sweep sweep = {{NULL, NULL}, 0};
+    const irradiance_pass bounce = {rs, rs->use_coarse ? &rs->coarse : NULL, NODES_AGREE, NULL, 0,
+                                    bounce_full, PURPOSE_SHADE_GATHER, rs->indirect, 0, rs->row_evals,
+                                    rs->row_interp, rs->row_surface, rs->row_rays};
+    if (rs->n_rsm > 0) sweep.pass[sweep.n++] = &bounce;
+    irradiance_pass further;
+    if (rs->bounces.n > 0) { /* added to the maps' bounce, or to zero */
+        const int H = set->height;
+        rs->further_rows = rsm_calloc(rs->ctx, (size_t)H * 4, sizeof(int64_t));
+        if (!rs->further_rows) return RSM_ERR_NOMEM;
+        int64_t *r = rs->further_rows;
+        const int fine = rs->further_fine.state != NULL;
+        further = (irradiance_pass){rs, further_uses_grid(rs) ? &rs->further_grid : NULL,
+                                    FURTHER_NODES_AGREE, fine ? &rs->further_fine : NULL,
+                                    PURPOSE_FURTHER_FINE, further_full, PURPOSE_FURTHER_PIXEL,
+                                    rs->indirect, 1, r, r + H, r + 2 * H, r + 3 * H};
+        sweep.pass[sweep.n++] = &further;
+    }
+    if (sweep.n == 0) return RSM_OK;
+    return rsm_parallel_for(rs->ctx, set->height, irradiance_row_task, &sweep);
 }
 
 /* 11. Direct light, emission and the pixels of every plane (at an emitter's edge in view, each
@@ -1258,8 +1377,8 @@ static const pipeline_stage PIPELINE[] = {
     {gather_setup_stage, -1.0f, 0.0f, NO_TIME},
     {bounces_stage, 0.4f, 0.1f, offsetof(rsm_stats, time_bounces)},
     {coarse_stage, 0.5f, 0.15f, offsetof(rsm_stats, time_gather)},
+    {further_grid_stage, -1.0f, 0.0f, offsetof(rsm_stats, time_bounces)},
     {indirect_stage, 0.65f, 0.2f, offsetof(rsm_stats, time_interp)},
-    {further_bounces_stage, -1.0f, 0.0f, offsetof(rsm_stats, time_bounces)},
     {shade_stage, 0.85f, 0.15f, offsetof(rsm_stats, time_shade)},
 };
 
