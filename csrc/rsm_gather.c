@@ -173,7 +173,7 @@ static inline __attribute__((always_inline)) float disk_term(const float *tf, co
    would see it fill the sky. */
 static inline float near_eps(float r2, v3 x)
 {
-    return 1e-3f * sqrtf(r2) + 4e-7f * fmaxf(fabsf(x.x), fmaxf(fabsf(x.y), fabsf(x.z)));
+    return 1e-3f * sqrtf(r2) + 4e-7f * rsm_fmaxf(fabsf(x.x), rsm_fmaxf(fabsf(x.y), fabsf(x.z)));
 }
 
 enum { NEAR_N = (2 * NEAR_K + 1) * (2 * NEAR_K + 1) };
@@ -856,7 +856,7 @@ static v3 gather_view(const rsm_view *view, const rsm_rsm_view *m, const rsm_gat
     /* The variance of a sum of N samples taken as independent, N/(N-1) sum (c_k - mean)^2 from
        the sum of their squares: an upper bound for the stratified pattern's. */
     const float sum = E.x + E.y + E.z;
-    *var = n_samples > 1 ? fmaxf(sum_sq - sum * sum / (float)n_samples, 0.0f) *
+    *var = n_samples > 1 ? rsm_fmaxf(sum_sq - sum * sum / (float)n_samples, 0.0f) *
                                ((float)n_samples / (float)(n_samples - 1))
                          : sum * sum;
     return v3_add(E, E_near);
@@ -1203,7 +1203,7 @@ v3 rsm_gather(const rsm_rsm *const *rsm, int n_rsm, const rsm_gather_params *par
            outside) this noise is the larger part, and the coarse grid's filter and contrast
            test must weigh differences against it. */
         if (params->vis_rays > 0 && unoccluded > 0.0f)
-            var += seen * fmaxf(unoccluded - seen, 0.0f) / (float)params->vis_rays;
+            var += seen * rsm_fmaxf(unoccluded - seen, 0.0f) / (float)params->vis_rays;
     }
     if (variance) *variance = var * (RSM_INV_PI * RSM_INV_PI);
     return v3_mul(E, RSM_INV_PI);
