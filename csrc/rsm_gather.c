@@ -479,9 +479,9 @@ AVX512_INLINE __m512 mixture_weight(const lanes16 *k, __m512 r)
 }
 
 /* Pass 1 over samples k0 .. k0 + m_n - 1 (block q of chunk c; kf: k0 .. k0 + 15 as floats):
-   where each lands and its weight (the portable path's formulas); those that land on the map
-   outside the window are packed into c from c->packed on. r_first: the block's first odd
-   sample's log-uniform radius. */
+   where each lands and its weight, or with the mixture weighting its radius (the portable
+   path's formulas); those that land on the map outside the window are packed into c from
+   c->packed on. r_first: the block's first odd sample's log-uniform radius. */
 AVX512_INLINE void pack_block(const lanes16 *k, const sample_set *set, int k0, int m_n, int q,
                               const int mix, float r_first, __m512 kf, packed_chunk *c)
 {
