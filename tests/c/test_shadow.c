@@ -206,8 +206,10 @@ static void test_hard_sun_fragments_are_exact(void)
     free(planes);
 }
 
-/* rsm_fminf and rsm_fmaxf (what the shadow and ray code call) give libm's bits for every pair
-   of special and ordinary values, NaNs and signed zeros included. */
+/* rsm_fminf and rsm_fmaxf (what the shadow, ray and gather code call) give libm's bits for every pair
+   of special and ordinary values, one NaN and signed zeros included. Of two NaNs both give a
+   NaN: which one's sign the sum keeps is the compiler's order of its operands (clang, the
+   ThreadSanitizer build, swaps them). */
 static void test_inline_min_max_match_libm(void)
 {
     const float v[] = {0.0f, -0.0f, 1.0f, -1.0f, 1e-38f, -1e-45f, 3.5f, FLT_MAX, -FLT_MAX,
@@ -220,6 +222,11 @@ static void test_inline_min_max_match_libm(void)
             const float a = v[i], b = v[j];
             const float m0 = lib_min(a, b), m1 = rsm_fminf(a, b);
             const float x0 = lib_max(a, b), x1 = rsm_fmaxf(a, b);
+            if (isnan(a) && isnan(b)) {
+                CHECK_MSG(isnan(m0) && isnan(m1), "fminf(%g, %g): %g, %g", a, b, m0, m1);
+                CHECK_MSG(isnan(x0) && isnan(x1), "fmaxf(%g, %g): %g, %g", a, b, x0, x1);
+                continue;
+            }
             CHECK_MSG(memcmp(&m0, &m1, sizeof m0) == 0, "fminf(%g, %g): %g, %g", a, b, m0, m1);
             CHECK_MSG(memcmp(&x0, &x1, sizeof x0) == 0, "fmaxf(%g, %g): %g, %g", a, b, x0, x1);
         }
