@@ -402,7 +402,8 @@ typedef struct rsm_stats {
     int plan_background;        /* the camera sees the non-black world somewhere */
     int plan_interpolation;     /* the coarse grid was gathered */
     int plan_grid_step;         /* the coarse grids' spacing, pixels: interp_step, grown with an
-                                   image larger than 960 pixels on its longer side */
+                                   image larger than 960 pixels on its longer side (1: no grid,
+                                   interpolation off) */
     int plan_world;             /* the world's light was evaluated */
     char world_reason[160];     /* why it was not, or what of it was left out; empty if none */
     int plan_emitters;          /* emissive surfaces lit the others */

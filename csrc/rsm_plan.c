@@ -283,6 +283,7 @@ int rsm_plan_grid_step(const rsm_settings *set)
 {
     const int64_t side = set->width > set->height ? set->width : set->height;
     const int64_t step = set->interp_step;
+    if (!set->interpolation) return 1;
     if (step <= 1 || side <= RSM_GRID_REFERENCE_SIDE) return set->interp_step;
     return (int)((step * side + RSM_GRID_REFERENCE_SIDE / 2) / RSM_GRID_REFERENCE_SIDE);
 }

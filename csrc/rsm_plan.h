@@ -19,7 +19,8 @@
 
 /* The spacing, pixels, of the coarse grids (the maps' bounce, the further bounces', the
    world's) of an image of these settings: interp_step up to RSM_GRID_REFERENCE_SIDE pixels on
-   the longer side, then in proportion to it, rounded; 1 (no grid) stays 1. */
+   the longer side, then in proportion to it, rounded; 1 (no grid) stays 1, and it is 1 with
+   interpolation off. */
 int rsm_plan_grid_step(const rsm_settings *set);
 
 /* Makes the plan: rs->grid_step, then rs->light_direct, light_shadow, light_rsm, light_bound,

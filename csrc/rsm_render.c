@@ -901,12 +901,6 @@ rsm_status rsm_pipeline_pass(render_state *rs, const rsm_coarse *grid, int min_a
     return RSM_OK;
 }
 
-/* Whether the further bounces' light is read from a grid (interpolation on). */
-static int further_uses_grid(const render_state *rs)
-{
-    return rs->set->interpolation && rs->grid_step > 1;
-}
-
 /* The further bounces' grids (rsm_bounces.h); their pass (the points' light, added to the
    indirect plane) is made in indirect_stage's sweep, after the maps' bounce. It is a pass of
    its own, apart from the maps' bounce, because it is smoother: a thousand
@@ -924,7 +918,7 @@ static rsm_status further_stage(render_state *rs)
     const rsm_settings *set = rs->set;
     rs->further = rs->gather;
     rs->further.points = &rs->bounces.points;
-    if (further_uses_grid(rs)) {
+    if (rs->grid_step > 1) {
         /* The points' light changes over their spacing, sqrt(area each), at the fastest (their
            squares' exact near field): nodes at most half that apart, as the camera sees the
            middle of what it sees, and never closer than the maps' grid's. */
@@ -1254,7 +1248,7 @@ static rsm_status bounces_stage(render_state *rs)
 static rsm_status coarse_stage(render_state *rs)
 {
     const rsm_settings *set = rs->set;
-    rs->use_coarse = rs->n_rsm > 0 && set->interpolation && rs->grid_step > 1;
+    rs->use_coarse = rs->n_rsm > 0 && rs->grid_step > 1;
     if (!rs->use_coarse) return RSM_OK;
     rsm_camera_surfaces cs = {rs->scene, &rs->cam, &rs->vb};
     return rsm_coarse_build(rs->ctx, &cs, rs->rsm_list, rs->n_rsm, &rs->gather, rs->grid_step,
@@ -1298,7 +1292,7 @@ static rsm_status indirect_stage(render_state *rs)
         if (!rs->further_rows) return RSM_ERR_NOMEM;
         int64_t *r = rs->further_rows;
         const int fine = rs->further_fine.state != NULL;
-        further = (irradiance_pass){rs, further_uses_grid(rs) ? &rs->further_grid : NULL,
+        further = (irradiance_pass){rs, rs->grid_step > 1 ? &rs->further_grid : NULL,
                                     FURTHER_NODES_AGREE, fine ? &rs->further_fine : NULL,
                                     PURPOSE_FURTHER_FINE, further_full, PURPOSE_FURTHER_PIXEL,
                                     rs->indirect, 1, r, r + H, r + 2 * H, r + 3 * H};

@@ -152,7 +152,7 @@ rsm_status rsm_world_stage(render_state *rs)
     rs->world_light.rays = &rs->rays;
     rsm_status st = world_guide_stage(rs);
     if (st != RSM_OK) return st;
-    const int use_grid = set->interpolation && rs->grid_step > 1;
+    const int use_grid = rs->grid_step > 1;
     if (use_grid) {
         rsm_camera_surfaces cs = {rs->scene, &rs->cam, &rs->vb};
         st = rsm_light_grid_build(ctx, &cs, world_node, &rs->world_light,
