@@ -622,22 +622,17 @@ static rsm_status shade_row_task(void *user, int64_t y, int thread)
             const rsm_surface s = rsm_surface_at(sc, cam, f->tri, f->b1, f->b2);
             /* The fragment's samples, in order: sample[j] is the pixel's sample index. */
             int sample[RSM_MAX_AA], n_s = 0;
-            const rsm_corners corners = rsm_triangle_corners(sc, f->tri);
-            if (f->n == spp) { /* the whole pixel (most): its samples in order */
-                n_s = spp;
-                for (int j = 0; j < n_s; j++) {
-                    sample[j] = j;
-                    E_sample[j] = v3_make(0, 0, 0);
-                    p_sample[j] = rsm_corners_point(&corners, rs->vb.b1[e0 + j], rs->vb.b2[e0 + j]);
-                }
+            if (f->n == spp) { /* the whole pixel (most) */
+                for (n_s = 0; n_s < spp; n_s++) sample[n_s] = n_s;
             } else {
                 for (int k = f->first; k < spp; k++)
                     if (of[k] == i) sample[n_s++] = k;
-                for (int j = 0; j < n_s; j++) {
-                    E_sample[j] = v3_make(0, 0, 0);
-                    p_sample[j] = rsm_corners_point(&corners, rs->vb.b1[e0 + sample[j]],
-                                                    rs->vb.b2[e0 + sample[j]]);
-                }
+            }
+            const rsm_corners corners = rsm_triangle_corners(sc, f->tri);
+            for (int j = 0; j < n_s; j++) {
+                E_sample[j] = v3_make(0, 0, 0);
+                p_sample[j] = rsm_corners_point(&corners, rs->vb.b1[e0 + sample[j]],
+                                                rs->vb.b2[e0 + sample[j]]);
             }
             /* A lobe other than Lambert's weighs each light by what it reflects of it toward
                the camera (rsm_bsdf.h); a specular lobe adds its own, per sample as shadowed

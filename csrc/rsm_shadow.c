@@ -750,10 +750,6 @@ static int own_plane_of(const float *q, const soft_receivers *r)
     return own == r->n ? 1 : own == 0 ? 0 : -1;
 }
 
-/* Whether every texel of box b lets light through to every receiver (lit 1: lit_by is 1 for
-   each) or stops it for every one (lit 0: lit_by is 0 for each). A tile passes whole by its
-   depths (beyond the deepest receiver; before the nearest) or by its one triangle; the tiles
-   of several triangles pass texel by texel. */
 /* Whether triangle t lets the test pass (soft_box_all: `lit`, every receiver's own surface;
    dark, none's); seen holds the last two found to, which are not tested again. */
 static int triangle_passes(const rsm_shadow_map *sm, const soft_receivers *r, int32_t t, int lit,
@@ -766,6 +762,10 @@ static int triangle_passes(const rsm_shadow_map *sm, const soft_receivers *r, in
     return 1;
 }
 
+/* Whether every texel of box b lets light through to every receiver (lit 1: lit_by is 1 for
+   each) or stops it for every one (lit 0: lit_by is 0 for each). A tile passes whole by its
+   depths (beyond the deepest receiver; before the nearest) or by its one triangle; the tiles
+   of several triangles pass texel by texel. */
 static int soft_box_all(const rsm_shadow_map *sm, const soft_receivers *r, texel_box b, int lit)
 {
     const int vi = r->vi, size = r->size, T = RSM_SHADOW_TILE;
