@@ -116,6 +116,13 @@ def test_the_grid_is_as_dense_in_the_scene_as_at_960_pixels(width, height, step,
     assert np.isfinite(r["combined"]).all() and r["indirect"].max() > 0.0
 
 
+def test_no_grid_without_interpolation():
+    r = core.render(cs.cornell_box(), dict(SETTINGS, width=1920, height=8, aa_samples=1,
+                                           samples=16, interpolation=0))
+    assert r["stats"]["plan_grid_step"] == 1 and not r["stats"]["plan_interpolation"]
+    assert r["stats"]["interpolated_share"] == 0.0
+
+
 def test_a_wider_grid_gathers_fewer_nodes():
     # At 1920 pixels the default spacing 4 is used as 8: a quarter of the nodes of spacing 4
     # (interp_step 2 there), beside the pixels gathered in full where the nodes disagree. The
